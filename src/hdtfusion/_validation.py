@@ -1,0 +1,79 @@
+"""Input checks used at the public edge. Each returns the cleaned array or raises InputError."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError
+
+
+def _describe(value: Any) -> str:
+    arr = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    return f"shape {arr.shape} and dtype {arr.dtype}"
+
+
+def as_float_array(value: Any, name: str) -> np.ndarray:
+    """Convert to a float64 array, with a clear error for non-numeric input."""
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"Expected `{name}` to be numeric, got {type(value).__name__}: {exc}") from exc
+
+
+def check_shape(arr: np.ndarray, shape: tuple[int | None, ...], name: str) -> np.ndarray:
+    """Check that ``arr`` has ``shape`` (``None`` matches any size)."""
+    ok = arr.ndim == len(shape) and all(s is None or s == a for s, a in zip(shape, arr.shape))
+    if not ok:
+        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+        raise InputError(f"Expected `{name}` to have shape {want}, got {arr.shape}.")
+    return arr
+
+
+def check_finite(arr: np.ndarray, name: str) -> np.ndarray:
+    """Raise if ``arr`` holds NaN or infinity, saying where."""
+    if not np.isfinite(arr).all():
+        bad = np.argwhere(~np.isfinite(arr))
+        raise InputError(
+            f"Expected `{name}` to be finite, found {len(bad)} non-finite value(s), first at index {tuple(bad[0])}."
+        )
+    return arr
+
+
+def check_vector3(value: Any, name: str) -> np.ndarray:
+    arr = check_shape(as_float_array(value, name), (3,), name)
+    return check_finite(arr, name)
+
+
+def check_points(value: Any, name: str, *, allow_nan: bool = False) -> np.ndarray:
+    """Return ``value`` as a float64 ``(N, 3)`` array (NaN allowed where ``allow_nan``; never inf)."""
+    arr = check_shape(as_float_array(value, name), (None, 3), name)
+    if allow_nan:
+        if np.isinf(arr).any():
+            raise InputError(f"Expected `{name}` to hold finite values or NaN (unknown), found infinity.")
+    else:
+        check_finite(arr, name)
+    return arr
+
+
+def check_positive(value: Any, name: str, *, allow_zero: bool = False) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"Expected `{name}` to be a number, got {value!r}.") from exc
+    if not math.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
+        cond = ">= 0" if allow_zero else "> 0"
+        raise InputError(f"Expected `{name}` to be a finite number {cond}, got {value!r}.")
+    return x
+
+
+def check_stamp(value: Any, name: str = "stamp") -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"Expected `{name}` to be float seconds, got {value!r}.") from exc
+    if not math.isfinite(x):
+        raise InputError(f"Expected `{name}` to be finite seconds, got {value!r}.")
+    return x

@@ -1,0 +1,388 @@
+r"""The streaming skeleton aligner: per-frame Kabsch, the cluster buffer, and stream pairing.
+
+For each pair of skeletons (reference = markerless, moving = inertial) the aligner
+
+1. takes the configured rotation pairs whose joints are finite in both (and confident enough),
+2. finds the rotation :math:`R` by Kabsch on them (SPEC §3) and the translation
+   :math:`t = c_{ref} - R\,c_{mov}` from the centroids of the translation joints,
+3. pushes :math:`T_{ref,mov} = (R, t)` into a :class:`~hdtfusion.ClusterBuffer` with the
+   reference skeleton's stamp, whose output is the current estimate.
+
+A frame that cannot be aligned is not an error: the step is returned with a ``skipped`` reason and
+the estimate holds.
+"""
+
+from __future__ import annotations
+
+import bisect
+import dataclasses
+import math
+from collections import Counter, deque
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from .cluster import ClusterBuffer
+from .config import AlignerConfig
+from .distances import _rotation_distance
+from .errors import DegenerateAlignmentError, InputError
+from .joints import JOINT_SETS
+from .kabsch import _rotation_from_covariance
+from .skeleton import Skeleton
+from .transform import Transform
+
+__all__ = ["SKIP_REASONS", "AlignmentStep", "SkeletonAligner", "mirror_permutation"]
+
+#: The reasons a step can be skipped for (the ``skipped`` field holds one of these).
+SKIP_REASONS = (
+    "too few rotation pairs",
+    "no translation pair",
+    "collinear rotation joints",
+    "no moving skeleton within max_skew",
+    "out-of-order reference stamp",
+    "mirrored reference skeleton",
+)
+(SKIP_FEW_PAIRS, SKIP_NO_TRANSLATION, SKIP_COLLINEAR, SKIP_NO_MOVING, SKIP_OUT_OF_ORDER, SKIP_MIRRORED) = SKIP_REASONS
+
+#: With flip detection, a frame is examined when its rotation is this far from the estimate (rad).
+FLIP_CHECK_ANGLE = math.radians(60.0)
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class AlignmentStep:
+    """The outcome of aligning one reference skeleton.
+
+    Attributes
+    ----------
+    stamp : float
+        The reference skeleton's stamp (seconds); the cluster buffer's clock.
+    frame_transform : Transform or None
+        This frame's own ``T_ref_mov`` (None when skipped).
+    transform : Transform or None
+        The buffer's estimate ``T_ref_mov`` after this step (holds through skipped steps).
+    skipped : str or None
+        Why the frame was not pushed (one of :data:`SKIP_REASONS`), or None.
+    rms : float
+        Kabsch residual RMS of the rotation pairs in metres (NaN when not computed).
+    n_rotation_pairs : int
+        Rotation pairs used (finite in both skeletons).
+    n_clusters : int
+        Clusters in the buffer after this step.
+    flipped : bool
+        Flip detection found this reference skeleton mirrored (front/back) and rejected it.
+    skew : float
+        Seconds between the reference stamp and the nearest moving sample used (0 for ``latest``).
+    """
+
+    stamp: float
+    frame_transform: Transform | None
+    transform: Transform | None
+    skipped: str | None
+    rms: float
+    n_rotation_pairs: int
+    n_clusters: int
+    flipped: bool = False
+    skew: float = 0.0
+
+
+def mirror_permutation(system: str, ids: tuple[int, ...]) -> tuple[int, ...] | None:
+    """Positions ``k`` such that ``ids[k]`` is the left/right mirror of ``ids[i]``; None if the id set
+    is not closed under mirroring or the system is unknown."""
+    names = JOINT_SETS.get(system)
+    if names is None:
+        return None
+    by_name = {n: i for i, n in names.items()}
+
+    def mirror(name: str) -> str:
+        swaps = (("LEFT", "RIGHT"), ("Left", "Right"))
+        for a, b in swaps:
+            if a in name:
+                return name.replace(a, b)
+            if b in name:
+                return name.replace(b, a)
+        return name
+
+    pos = {j: k for k, j in enumerate(ids)}
+    perm = []
+    for j in ids:
+        m = by_name.get(mirror(names[j]))
+        if m is None or m not in pos:
+            return None
+        perm.append(pos[m])
+    return tuple(perm)
+
+
+class SkeletonAligner:
+    """Estimates ``T_ref_mov`` (reference ← moving) from a stream of skeleton pairs.
+
+    Parameters
+    ----------
+    config : AlignerConfig, optional
+        Defaults to :meth:`AlignerConfig` ``()`` (lab mapping, nearest pairing).
+    on_step : callable, optional
+        Called with every :class:`AlignmentStep` the streaming methods produce (one push can
+        resolve several pending reference skeletons; the push returns only the last).
+
+    Examples
+    --------
+    >>> import numpy as np, hdtfusion as hf
+    >>> rng = np.random.default_rng(1)
+    >>> mov = hf.Skeleton(np.arange(1, 24), rng.normal(size=(23, 3)), stamp=0.0, frame_id="xsens")
+    >>> T = hf.Transform.from_quaternion([0, 0, np.sin(0.2), np.cos(0.2)], [1.0, 2.0, 0.0])
+    >>> ref_pos = np.full((32, 3), np.nan)
+    >>> cfg = hf.AlignerConfig()
+    >>> ref_pos[list(cfg.rotation_ids["kinect"])] = T.apply(mov.position_of(cfg.rotation_ids["xsens"]))
+    >>> ref = hf.Skeleton(np.arange(32), ref_pos, stamp=0.0, frame_id="camera")
+    >>> step = hf.SkeletonAligner(cfg).align_pair(ref, mov)
+    >>> step.transform.allclose(T), step.n_rotation_pairs
+    (True, 13)
+    """
+
+    def __init__(self, config: AlignerConfig | None = None, on_step: Callable[[AlignmentStep], Any] | None = None):
+        if config is None:
+            config = AlignerConfig()
+        if not isinstance(config, AlignerConfig):
+            raise InputError(f"Expected an hdtfusion.AlignerConfig, got {type(config).__name__}.")
+        self.config = config
+        self.on_step = on_step
+        self.buffer = ClusterBuffer(
+            config.weight,
+            time_threshold=config.time_threshold,
+            clustering_threshold=config.clustering_threshold,
+            max_translation=config.max_translation,
+            max_rotation=config.max_rotation,
+        )
+        ref, mov = config.reference, config.moving
+        self._n_rot = len(config.rotation_ids[ref])
+        self._ref_ids = np.array(config.rotation_ids[ref] + config.translation_ids[ref], dtype=np.int64)
+        self._mov_ids = np.array(config.rotation_ids[mov] + config.translation_ids[mov], dtype=np.int64)
+        self._index_cache: dict[tuple[int, bytes], np.ndarray] = {}
+        self._mirror = None
+        if config.detect_flips:
+            perm = mirror_permutation(ref, tuple(config.rotation_ids[ref]))
+            self._mirror = None if perm is None else np.array(perm)
+        self._latest_ref: Skeleton | None = None
+        self._latest_mov: Skeleton | None = None
+        self._mov_stamps: deque[float] = deque(maxlen=256)
+        self._mov_points: deque[np.ndarray] = deque(maxlen=256)
+        self._pending: deque[Skeleton] = deque()
+        self._last_ref_stamp = -math.inf
+        self.counters: Counter[str] = Counter()
+        self.last_step: AlignmentStep | None = None
+
+    # --- state ----------------------------------------------------------------------------------
+    @property
+    def transform(self) -> Transform | None:
+        """The current estimate ``T_ref_mov`` (the buffer's mean), or None before any aligned frame."""
+        return self.buffer.mean
+
+    # --- gathering ------------------------------------------------------------------------------
+    def _index(self, skel: Skeleton, ids: np.ndarray, which: int) -> np.ndarray:
+        """Row of each configured id in ``skel`` (-1 if absent), cached per id layout."""
+        key = (which, skel.ids.tobytes())
+        idx = self._index_cache.get(key)
+        if idx is None:
+            idx = skel.index_of(ids)
+            if len(self._index_cache) > 64:
+                self._index_cache.clear()
+            self._index_cache[key] = idx
+        return idx
+
+    def _gather(self, skel: Skeleton, ids: np.ndarray, which: int) -> np.ndarray:
+        idx = self._index(skel, ids, which)
+        if idx.min() < 0:
+            return skel.position_of(ids)
+        return skel.positions[idx]
+
+    def _reference_points(self, ref: Skeleton) -> np.ndarray:
+        P = self._gather(ref, self._ref_ids, 0)
+        mc = self.config.min_confidence
+        if mc is not None and ref.confidences is not None:
+            idx = self._index(ref, self._ref_ids, 0)
+            conf = np.where(idx >= 0, ref.confidences[np.maximum(idx, 0)], -np.inf)
+            low = conf < mc
+            if low.any():
+                P = P.copy()
+                P[low] = np.nan
+        return P
+
+    # --- one pair -------------------------------------------------------------------------------
+    def align_pair(self, reference: Skeleton, moving: Skeleton) -> AlignmentStep:
+        """Align one reference skeleton with one moving skeleton and push the result.
+
+        The buffer's clock is ``reference.stamp``. Returns the step (skipped with a reason when the
+        frame cannot be aligned; never raises for a bad frame).
+        """
+        if not isinstance(reference, Skeleton) or not isinstance(moving, Skeleton):
+            raise InputError(
+                f"Expected two hdtfusion.Skeleton, got {type(reference).__name__} and {type(moving).__name__}."
+            )
+        return self._step(reference.stamp, self._reference_points(reference), self._gather(moving, self._mov_ids, 1))
+
+    def _step(self, stamp: float, P: np.ndarray, Q: np.ndarray, skew: float = 0.0) -> AlignmentStep:
+        n = self._n_rot
+        buf = self.buffer
+        total = P.sum() + Q.sum()
+        if total == total:  # no NaN anywhere: the fast path
+            m, r = Q[:n], P[:n]
+            tm, tr = Q[n:], P[n:]
+            n_pairs = n
+        else:
+            ok = ~(np.isnan(P).any(axis=1) | np.isnan(Q).any(axis=1))
+            okr = ok[:n]
+            n_pairs = int(okr.sum())
+            if n_pairs < 3:
+                return self._skip(stamp, SKIP_FEW_PAIRS, n_pairs, skew)
+            okt = ok[n:]
+            if not okt.any():
+                return self._skip(stamp, SKIP_NO_TRANSLATION, n_pairs, skew)
+            m, r = Q[:n][okr], P[:n][okr]
+            tm, tr = Q[n:][okt], P[n:][okt]
+        cm = m.sum(axis=0) / n_pairs
+        cr = r.sum(axis=0) / n_pairs
+        mc = m - cm
+        rc = r - cr
+        try:
+            R, sigma, d = _rotation_from_covariance(mc.T @ rc)
+        except DegenerateAlignmentError:
+            return self._skip(stamp, SKIP_COLLINEAR, n_pairs, skew)
+        e = float(np.vdot(mc, mc) + np.vdot(rc, rc)) - 2.0 * (sigma[0] + sigma[1] + d * sigma[2])
+        rms = math.sqrt(max(e, 0.0) / n_pairs)
+        if self._mirror is not None and buf._clusters and n_pairs == n:
+            if self._is_mirrored(R, rms, mc, rc, cr, r):
+                self.counters["mirrored"] += 1
+                return self._skip(stamp, SKIP_MIRRORED, n_pairs, skew, rms=rms, flipped=True)
+        if tm.shape[0] == 1:
+            t = tr[0] - R @ tm[0]
+        else:
+            t = tr.mean(axis=0) - R @ tm.mean(axis=0)
+        buf._push_raw(R, t, stamp)
+        clusters = buf._clusters
+        best = clusters[0]
+        step = AlignmentStep(
+            stamp,
+            Transform._unchecked(R, t),
+            Transform._unchecked(best._R, best._t),
+            None,
+            rms,
+            n_pairs,
+            len(clusters),
+            False,
+            skew,
+        )
+        self.last_step = step
+        return step
+
+    def _is_mirrored(self, R, rms, mc, rc, cr, r) -> bool:
+        """True when the left/right mirrored labelling of the reference fits about as well and is
+        closer to the current estimate than the direct fit."""
+        best = self.buffer._clusters[0]
+        d_direct = _rotation_distance(best._R, R)
+        if d_direct < FLIP_CHECK_ANGLE:
+            return False
+        rcm = rc[self._mirror]
+        try:
+            Rm, sm, dm = _rotation_from_covariance(mc.T @ rcm)
+        except DegenerateAlignmentError:
+            return False
+        e = float(np.vdot(mc, mc) + np.vdot(rcm, rcm)) - 2.0 * (sm[0] + sm[1] + dm * sm[2])
+        rms_m = math.sqrt(max(e, 0.0) / mc.shape[0])
+        return _rotation_distance(best._R, Rm) < d_direct and rms_m <= max(1.5 * rms, rms + 0.03)
+
+    def _skip(self, stamp, reason, n_pairs, skew, rms=math.nan, flipped=False) -> AlignmentStep:
+        self.counters[reason] += 1
+        buf = self.buffer
+        step = AlignmentStep(stamp, None, buf.mean, reason, rms, n_pairs, len(buf._clusters), flipped, skew)
+        self.last_step = step
+        return step
+
+    # --- streaming ------------------------------------------------------------------------------
+    def _emit(self, step: AlignmentStep | None) -> AlignmentStep | None:
+        if step is not None and self.on_step is not None:
+            self.on_step(step)
+        return step
+
+    def push_reference(self, skeleton: Skeleton) -> AlignmentStep | None:
+        """Accept a reference (markerless) skeleton; returns the step it completes, if any."""
+        if not isinstance(skeleton, Skeleton):
+            raise InputError(f"Expected an hdtfusion.Skeleton, got {type(skeleton).__name__}.")
+        if skeleton.stamp <= self._last_ref_stamp:
+            self.counters["out_of_order_reference"] += 1
+            return self._emit(self._skip(skeleton.stamp, SKIP_OUT_OF_ORDER, 0, 0.0))
+        self._last_ref_stamp = skeleton.stamp
+        if self.config.pairing == "latest":
+            self._latest_ref = skeleton
+            return self._emit(self._pair_latest())
+        out = None
+        # A pending reference older than max_skew before this one cannot get a later moving sample
+        # any more (streams are merged by stamp): resolve it with what exists.
+        horizon = skeleton.stamp - self.config.max_skew
+        while self._pending and self._pending[0].stamp < horizon:
+            out = self._emit(self._resolve(self._pending.popleft()))
+        if self._mov_stamps and self._mov_stamps[-1] >= skeleton.stamp:
+            out = self._emit(self._resolve(skeleton))
+        else:
+            self._pending.append(skeleton)
+        return out
+
+    def push_moving(self, skeleton: Skeleton) -> AlignmentStep | None:
+        """Accept a moving (inertial) skeleton; returns the step it completes, if any."""
+        if not isinstance(skeleton, Skeleton):
+            raise InputError(f"Expected an hdtfusion.Skeleton, got {type(skeleton).__name__}.")
+        if self.config.pairing == "latest":
+            self._latest_mov = skeleton
+            return self._emit(self._pair_latest())
+        if self._mov_stamps and skeleton.stamp <= self._mov_stamps[-1]:
+            self.counters["out_of_order_moving"] += 1
+            return None
+        self._mov_stamps.append(skeleton.stamp)
+        self._mov_points.append(self._gather(skeleton, self._mov_ids, 1))
+        out = None
+        while self._pending and self._pending[0].stamp <= skeleton.stamp:
+            out = self._emit(self._resolve(self._pending.popleft()))
+        return out
+
+    def flush(self) -> AlignmentStep | None:
+        """Resolve every pending reference skeleton with the moving samples received (end of stream)."""
+        out = None
+        while self._pending:
+            out = self._emit(self._resolve(self._pending.popleft()))
+        return out
+
+    def _pair_latest(self) -> AlignmentStep | None:
+        if self._latest_ref is None or self._latest_mov is None:
+            return None
+        ref, mov = self._latest_ref, self._latest_mov
+        self._latest_ref = self._latest_mov = None
+        return self.align_pair(ref, mov)
+
+    def _resolve(self, ref: Skeleton) -> AlignmentStep:
+        stamps = self._mov_stamps
+        t = ref.stamp
+        Q, skew = interpolate_moving(stamps, self._mov_points, t, self.config.max_skew)
+        if Q is None:
+            return self._skip(t, SKIP_NO_MOVING, 0, skew)
+        return self._step(t, self._reference_points(ref), Q, skew)
+
+
+def interpolate_moving(stamps, points, t: float, max_skew: float) -> tuple[np.ndarray | None, float]:
+    """Moving points at time ``t`` from time-sorted samples.
+
+    Interpolates linearly between the two samples that bracket ``t`` when both are within
+    ``max_skew``; otherwise takes the nearer sample if it is within ``max_skew``; otherwise None.
+    Returns ``(points or None, skew)`` where skew is the distance in time to the nearer sample.
+    """
+    k = bisect.bisect_left(stamps, t)  # stamps[k-1] < t <= stamps[k]
+    n = len(stamps)
+    if k < n and stamps[k] == t:
+        return points[k], 0.0
+    before = t - stamps[k - 1] if k > 0 else math.inf
+    after = stamps[k] - t if k < n else math.inf
+    skew = min(before, after)
+    if before <= max_skew and after <= max_skew:
+        a = before / (before + after)
+        return points[k - 1] + a * (points[k] - points[k - 1]), skew
+    if skew <= max_skew:
+        return (points[k - 1] if before <= after else points[k]), skew
+    return None, skew

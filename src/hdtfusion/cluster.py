@@ -1,0 +1,196 @@
+r"""Outlier-robust mean of a stream of transforms: the cluster buffer (SPEC §6).
+
+Each pushed transform joins the nearest cluster when its normalized distance to that cluster's
+mean is below the clustering threshold, or opens a new cluster. Clusters are kept sorted by size
+(largest first, stable on ties); the first one's mean is the output. Clusters not fed for
+:math:`\tau\sqrt{\text{size}}` seconds expire, and when the two largest clusters' means come
+closer than the threshold the second is dropped.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+
+from ._validation import check_positive, check_stamp
+from .distances import _normalized
+from .errors import InputError
+from .mean import TransformMean
+from .transform import Transform
+
+__all__ = ["Cluster", "ClusterBuffer"]
+
+log = logging.getLogger(__name__)
+
+
+class Cluster(TransformMean):
+    """One cluster: a :class:`TransformMean` plus the stamp of its last push (seconds)."""
+
+    __slots__ = ("_last",)
+
+    def __init__(self, weight: float) -> None:
+        super().__init__(weight)
+        self._last = -math.inf
+
+    @property
+    def last_stamp(self) -> float:
+        """Stamp (seconds) of the most recent push into this cluster."""
+        return self._last
+
+
+class ClusterBuffer:
+    r"""Cluster buffer of transforms whose output is the mean of the largest cluster.
+
+    Parameters
+    ----------
+    weight : float
+        Forgetting factor of each cluster's mean, in (0, 1].
+    time_threshold : float
+        :math:`\tau` in seconds; a cluster whose last push is older than :math:`\tau\sqrt{size}`
+        is dropped. ``<= 0`` disables expiry.
+    clustering_threshold : float
+        :math:`c` in (0, 1); values outside fall back to 0.5 as in the reference (with a warning).
+    max_translation, max_rotation : float
+        Scales of the normalized distance (metres, radians). The reference uses 2 m and
+        :math:`2\pi`; with :math:`2\pi` rotation alone can never open a cluster (SPEC §6), which is
+        why :meth:`hdtfusion.AlignerConfig.lab_default` uses :math:`\pi`.
+
+    Examples
+    --------
+    >>> import hdtfusion as hf
+    >>> buf = hf.ClusterBuffer(0.95, max_rotation=3.141592653589793)
+    >>> near = hf.Transform.from_quaternion([0, 0, 0, 1], [0.01, 0, 0])
+    >>> jump = hf.Transform.from_quaternion([0, 0, 0, 1], [5.0, 0, 0])
+    >>> for k in range(3):
+    ...     buf.push(near, stamp=0.1 * k)
+    >>> buf.push(jump, stamp=0.3)
+    >>> [c.size for c in buf.clusters], buf.mean.translation.round(6).tolist()
+    ([3, 1], [0.01, 0.0, 0.0])
+    """
+
+    def __init__(
+        self,
+        weight: float,
+        time_threshold: float = 10.0,
+        clustering_threshold: float = 0.5,
+        max_translation: float = 2.0,
+        max_rotation: float = 2 * np.pi,
+    ) -> None:
+        TransformMean(weight)  # validates the weight with the same message
+        self._w = float(weight)
+        try:
+            tau = float(time_threshold)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"Expected `time_threshold` to be seconds, got {time_threshold!r}.") from exc
+        if math.isnan(tau):
+            raise InputError("Expected `time_threshold` to be seconds, got NaN.")
+        self._tau = tau
+        try:
+            c = float(clustering_threshold)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"Expected `clustering_threshold` to be a number, got {clustering_threshold!r}.") from exc
+        if not 0.0 < c < 1.0:
+            log.warning("clustering_threshold %r is outside (0, 1); using 0.5 as the reference does", c)
+            c = 0.5
+        self._c = c
+        self._max_t = check_positive(max_translation, "max_translation")
+        self._max_r = check_positive(max_rotation, "max_rotation")
+        self._inv_t = 1.0 / self._max_t
+        self._inv_r = 1.0 / self._max_r
+        self._clusters: list[Cluster] = []
+        self._n_pushed = 0
+
+    # --- parameters -----------------------------------------------------------------------------
+    @property
+    def weight(self) -> float:
+        return self._w
+
+    @property
+    def time_threshold(self) -> float:
+        return self._tau
+
+    @property
+    def clustering_threshold(self) -> float:
+        return self._c
+
+    @property
+    def max_translation(self) -> float:
+        return self._max_t
+
+    @property
+    def max_rotation(self) -> float:
+        return self._max_r
+
+    # --- state ----------------------------------------------------------------------------------
+    @property
+    def clusters(self) -> tuple[Cluster, ...]:
+        """The clusters, largest first (the first one's mean is the output)."""
+        return tuple(self._clusters)
+
+    @property
+    def mean(self) -> Transform | None:
+        """Mean of the largest cluster, or None before the first push (or after all expired)."""
+        return self._clusters[0].mean if self._clusters else None
+
+    @property
+    def n_pushed(self) -> int:
+        """Number of transforms accepted by :meth:`push` so far."""
+        return self._n_pushed
+
+    def push(self, transform: Transform, stamp: float) -> None:
+        """Add a transform observed at ``stamp`` (float seconds; the buffer's only clock)."""
+        if not isinstance(transform, Transform):
+            raise InputError(f"Expected an hdtfusion.Transform, got {type(transform).__name__}.")
+        self._push_raw(transform.rotation, transform.translation, check_stamp(stamp))
+
+    def _push_raw(self, R: np.ndarray, t: np.ndarray, stamp: float) -> None:
+        clusters = self._clusters
+        self._n_pushed += 1
+        # 2. time-based cleanup
+        tau = self._tau
+        if tau > 0 and clusters:
+            kept = [c for c in clusters if stamp - c._last <= tau * math.sqrt(c._size)]
+            if len(kept) != len(clusters):
+                clusters[:] = kept
+        # 3. first cluster
+        if not clusters:
+            self._new_cluster(R, t, stamp)
+            return
+        # 4. nearest cluster (first on ties)
+        inv_t, inv_r = self._inv_t, self._inv_r
+        best, best_d = 0, _normalized(R, t, clusters[0]._R, clusters[0]._t, inv_t, inv_r)
+        for i in range(1, len(clusters)):
+            d = _normalized(R, t, clusters[i]._R, clusters[i]._t, inv_t, inv_r)
+            if d < best_d:
+                best, best_d = i, d
+        if best_d < self._c:
+            c = clusters[best]
+            c._push_raw(R, t)
+            c._last = stamp
+            # 5. stable sort by size: only the grown cluster can move, and only forwards
+            while best > 0 and clusters[best - 1]._size < c._size:
+                clusters[best - 1], clusters[best] = c, clusters[best - 1]
+                best -= 1
+        else:
+            self._new_cluster(R, t, stamp)
+        # 6. distance-based cleanup of the runner-up
+        if len(clusters) >= 2:
+            a, b = clusters[0], clusters[1]
+            if _normalized(a._R, a._t, b._R, b._t, inv_t, inv_r) < self._c:
+                del clusters[1]
+
+    def _new_cluster(self, R: np.ndarray, t: np.ndarray, stamp: float) -> None:
+        c = Cluster(self._w)
+        c._push_raw(R, t)
+        c._last = stamp
+        self._clusters.append(c)
+
+    def reset(self) -> None:
+        """Forget every cluster."""
+        self._clusters.clear()
+
+    def __repr__(self) -> str:
+        sizes = [c.size for c in self._clusters]
+        return f"ClusterBuffer(weight={self._w}, clusters={sizes})"

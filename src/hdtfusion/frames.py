@@ -1,0 +1,111 @@
+r"""A tree of static transforms between named frames, and the root transform of SPEC §2."""
+
+from __future__ import annotations
+
+from .errors import InputError
+from .transform import Transform
+
+__all__ = ["FrameTree", "root_transform"]
+
+
+class FrameTree:
+    r"""Static transforms between named frames (like ROS ``/tf_static``), as a forest.
+
+    ``set(parent, child, T_parent_child)`` adds an edge; ``lookup(target, source)`` returns
+    ``T_target_source``, so that :math:`p_{target} = T\,p_{source}`.
+
+    Examples
+    --------
+    >>> import hdtfusion as hf
+    >>> tree = hf.FrameTree()
+    >>> tree.set("world", "camera", hf.Transform.from_quaternion([0, 0, 0, 1], [1.0, 0, 0]))
+    >>> tree.set("camera", "depth", hf.Transform.from_quaternion([0, 0, 0, 1], [0, 2.0, 0]))
+    >>> tree.lookup("world", "depth").translation.tolist(), tree.root("depth")
+    ([1.0, 2.0, 0.0], 'world')
+    """
+
+    def __init__(self) -> None:
+        self._parent: dict[str, tuple[str, Transform]] = {}
+        self._frames: set[str] = set()
+
+    def set(self, parent: str, child: str, transform: Transform) -> None:
+        """Add or replace the transform ``T_parent_child``."""
+        if not isinstance(transform, Transform):
+            raise InputError(f"Expected an hdtfusion.Transform, got {type(transform).__name__}.")
+        parent, child = str(parent), str(child)
+        if not parent or not child or parent == child:
+            raise InputError(f"Expected two different, non-empty frame names, got {parent!r} and {child!r}.")
+        if child in self._parent and self._parent[child][0] != parent:
+            raise InputError(f"Frame {child!r} already has parent {self._parent[child][0]!r}; a frame has one parent.")
+        if self._frames and parent in self._frames and self._chain_root(parent)[0] == child:
+            raise InputError(f"Adding {parent!r} -> {child!r} would close a cycle.")
+        self._parent[child] = (parent, transform)
+        self._frames.update((parent, child))
+
+    @property
+    def frames(self) -> frozenset[str]:
+        """All frame names known to the tree."""
+        return frozenset(self._frames)
+
+    def edges(self) -> list[tuple[str, str, Transform]]:
+        """Every ``(parent, child, T_parent_child)``."""
+        return [(p, c, T) for c, (p, T) in self._parent.items()]
+
+    def __contains__(self, frame: object) -> bool:
+        return frame in self._frames
+
+    def _chain_root(self, frame: str) -> tuple[str, Transform]:
+        """Root of ``frame`` and ``T_root_frame``."""
+        T = Transform.identity()
+        seen = set()
+        while frame in self._parent:
+            if frame in seen:  # pragma: no cover - set() refuses cycles
+                raise InputError(f"cycle in the frame tree at {frame!r}")
+            seen.add(frame)
+            parent, T_pc = self._parent[frame]
+            T = T_pc @ T
+            frame = parent
+        return frame, T
+
+    def root(self, frame: str) -> str:
+        """The root of the tree that holds ``frame`` (the frame itself if it has no parent)."""
+        return self._chain_root(str(frame))[0]
+
+    def lookup(self, target: str, source: str) -> Transform:
+        """``T_target_source``; raises :class:`InputError` if the frames are not connected."""
+        target, source = str(target), str(source)
+        if target == source:
+            return Transform.identity()
+        for f in (target, source):
+            if f not in self._frames:
+                raise InputError(f"Unknown frame {f!r}; the tree has {sorted(self._frames)}.")
+        rt, T_rt = self._chain_root(target)
+        rs, T_rs = self._chain_root(source)
+        if rt != rs:
+            raise InputError(f"Frames {target!r} (root {rt!r}) and {source!r} (root {rs!r}) are not connected.")
+        return T_rt.inverse() @ T_rs
+
+
+def root_transform(
+    tree: FrameTree, T_ref_mov: Transform, reference_frame: str, moving_frame: str
+) -> tuple[str, str, Transform]:
+    r"""The transform between the roots of the two skeletons' frame trees (SPEC §2).
+
+    .. math:: T_{refroot,movroot} = T_{refroot,refskel}\; T_{ref,mov}\; T_{movroot,movskel}^{-1}
+
+    A frame unknown to the tree is its own root (identity).
+
+    Returns
+    -------
+    (reference_root, moving_root, T_refroot_movroot)
+    """
+
+    def to_root(frame: str) -> tuple[str, Transform]:
+        if frame in tree:
+            r = tree.root(frame)
+            return r, tree.lookup(r, frame)
+        return frame, Transform.identity()
+
+    ref_root, T_rr = to_root(reference_frame)
+    mov_root, T_mm = to_root(moving_frame)
+    return ref_root, mov_root, T_rr @ T_ref_mov @ T_mm.inverse()

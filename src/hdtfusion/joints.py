@@ -1,0 +1,120 @@
+"""Joint and segment definitions of the supported body trackers (SPEC §8).
+
+Ids are those of the trackers themselves: Azure Kinect Body Tracking joint indices are 0-based,
+Xsens MVN segment ids are 1-based (a segment's origin is its proximal joint).
+"""
+
+from __future__ import annotations
+
+from types import MappingProxyType
+
+__all__ = [
+    "BVH_JOINTS",
+    "CONFIDENCE_HIGH",
+    "CONFIDENCE_LOW",
+    "CONFIDENCE_MEDIUM",
+    "CONFIDENCE_NONE",
+    "JOINT_SETS",
+    "KINECT_BONES",
+    "KINECT_JOINTS",
+    "LAB_ROTATION_IDS",
+    "LAB_TRANSLATION_IDS",
+    "XSENS_BONES",
+    "XSENS_SEGMENTS",
+    "joint_id",
+    "joint_name",
+]
+
+_KINECT = (
+    "PELVIS SPINE_NAVEL SPINE_CHEST NECK CLAVICLE_LEFT SHOULDER_LEFT ELBOW_LEFT WRIST_LEFT HAND_LEFT "
+    "HANDTIP_LEFT THUMB_LEFT CLAVICLE_RIGHT SHOULDER_RIGHT ELBOW_RIGHT WRIST_RIGHT HAND_RIGHT HANDTIP_RIGHT "
+    "THUMB_RIGHT HIP_LEFT KNEE_LEFT ANKLE_LEFT FOOT_LEFT HIP_RIGHT KNEE_RIGHT ANKLE_RIGHT FOOT_RIGHT HEAD "
+    "NOSE EYE_LEFT EAR_LEFT EYE_RIGHT EAR_RIGHT"
+).split()
+
+_XSENS = (
+    "Pelvis L5 L3 T12 T8 Neck Head RightShoulder RightUpperArm RightForeArm RightHand LeftShoulder "
+    "LeftUpperArm LeftForeArm LeftHand RightUpperLeg RightLowerLeg RightFoot RightToe LeftUpperLeg "
+    "LeftLowerLeg LeftFoot LeftToe"
+).split()
+
+# The joint names an MVN BVH export uses for the same 23 segments, in segment-id order.
+_BVH = (
+    "Hips Chest Chest2 Chest3 Chest4 Neck Head RightCollar RightShoulder RightElbow RightWrist LeftCollar "
+    "LeftShoulder LeftElbow LeftWrist RightHip RightKnee RightAnkle RightToe LeftHip LeftKnee LeftAnkle LeftToe"
+).split()
+
+#: Azure Kinect joint index -> name (``"PELVIS"``...).
+KINECT_JOINTS = MappingProxyType(dict(enumerate(_KINECT)))
+#: Xsens MVN segment id -> name (``"Pelvis"``...).
+XSENS_SEGMENTS = MappingProxyType({i + 1: n for i, n in enumerate(_XSENS)})
+#: Xsens MVN segment id -> joint name in an MVN BVH export (``"Hips"``...).
+BVH_JOINTS = MappingProxyType({i + 1: n for i, n in enumerate(_BVH)})
+
+#: Bones (parent, child) of the Azure Kinect skeleton.
+KINECT_BONES = (
+    (0, 1), (1, 2), (2, 3), (3, 26), (26, 27), (27, 28), (28, 29), (27, 30), (30, 31),
+    (2, 4), (4, 5), (5, 6), (6, 7), (7, 8), (8, 9), (7, 10),
+    (2, 11), (11, 12), (12, 13), (13, 14), (14, 15), (15, 16), (14, 17),
+    (0, 18), (18, 19), (19, 20), (20, 21), (0, 22), (22, 23), (23, 24), (24, 25),
+)  # fmt: skip
+#: Bones (parent, child) of the Xsens MVN skeleton.
+XSENS_BONES = (
+    (1, 2), (2, 3), (3, 4), (4, 5), (5, 6), (6, 7), (5, 8), (8, 9), (9, 10), (10, 11),
+    (5, 12), (12, 13), (13, 14), (14, 15), (1, 16), (16, 17), (17, 18), (18, 19),
+    (1, 20), (20, 21), (21, 22), (22, 23),
+)  # fmt: skip
+
+#: Known joint sets by system name.
+JOINT_SETS = MappingProxyType({"kinect": KINECT_JOINTS, "xsens": XSENS_SEGMENTS})
+
+#: The lab's default mapping (SPEC §8): system -> joint ids, pairwise.
+LAB_ROTATION_IDS = MappingProxyType(
+    {
+        "kinect": (0, 12, 13, 14, 5, 6, 7, 22, 23, 24, 18, 19, 20),
+        "xsens": (1, 9, 10, 11, 13, 14, 15, 16, 17, 18, 20, 21, 22),
+    }
+)
+LAB_TRANSLATION_IDS = MappingProxyType({"kinect": (0,), "xsens": (1,)})
+
+CONFIDENCE_NONE, CONFIDENCE_LOW, CONFIDENCE_MEDIUM, CONFIDENCE_HIGH = 0, 1, 2, 3
+
+_BY_NAME = {
+    "kinect": {n.lower(): i for i, n in KINECT_JOINTS.items()}
+    | {n.replace("_", "").lower(): i for i, n in KINECT_JOINTS.items()},
+    "xsens": {n.lower(): i for i, n in XSENS_SEGMENTS.items()} | {n.lower(): i for i, n in BVH_JOINTS.items()},
+}
+
+
+def joint_id(system: str, name_or_id: str | int) -> int:
+    """Id of a joint given by id or by name (case-insensitive; Kinect ``ShoulderRight`` or
+    ``SHOULDER_RIGHT``; Xsens MVN segment ``RightUpperArm`` or its BVH name ``RightShoulder``).
+
+    Examples
+    --------
+    >>> joint_id("kinect", "ShoulderRight"), joint_id("xsens", "RightShoulder"), joint_id("xsens", 9)
+    (12, 9, 9)
+    """
+    from .errors import InputError
+
+    if system not in JOINT_SETS:
+        raise InputError(f"Unknown joint system {system!r}; expected one of {sorted(JOINT_SETS)}.")
+    if isinstance(name_or_id, str):
+        key = name_or_id.strip().lower()
+        # Kinect CSV names put the side last without an underscore ("ShoulderRight").
+        if key in _BY_NAME[system]:
+            return _BY_NAME[system][key]
+        raise InputError(f"Unknown {system} joint name {name_or_id!r}.")
+    try:
+        i = int(name_or_id)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"Expected a {system} joint id or name, got {name_or_id!r}.") from exc
+    if i != name_or_id or i not in JOINT_SETS[system]:
+        lo, hi = min(JOINT_SETS[system]), max(JOINT_SETS[system])
+        raise InputError(f"Unknown {system} joint id {name_or_id!r}; expected an integer in {lo}..{hi}.")
+    return i
+
+
+def joint_name(system: str, joint: int) -> str:
+    """Name of a joint id in ``system``."""
+    return JOINT_SETS[system][joint_id(system, joint)]

@@ -1,0 +1,178 @@
+r"""The rigid transform value type.
+
+A :class:`Transform` ``T_a_b`` maps coordinates in frame ``b`` into frame ``a``:
+:math:`p_a = R\,p_b + t`. Compose right to left: ``T_a_c = T_a_b @ T_b_c``.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from ._validation import as_float_array, check_finite, check_shape, check_vector3
+from .errors import InputError
+from .rotations import matrix_from_quat_xyzw, project_to_so3, quat_xyzw_from_matrix
+
+__all__ = ["Transform"]
+
+#: Tolerance on ``|R^T R - I|`` and ``|det R - 1|`` for a matrix to count as a proper rotation.
+ROTATION_TOLERANCE = 1e-6
+
+
+def _readonly(arr: np.ndarray) -> np.ndarray:
+    arr.setflags(write=False)
+    return arr
+
+
+class Transform:
+    r"""An immutable rigid transform: a proper rotation and a translation in metres.
+
+    Parameters
+    ----------
+    rotation : array_like, shape (3, 3)
+        A proper rotation matrix (orthonormal, determinant +1, within ``1e-6``).
+    translation : array_like, shape (3,)
+        Translation in metres.
+    orthonormalize : bool, optional
+        If True, project ``rotation`` onto SO(3) (nearest rotation, by SVD) instead of rejecting a
+        matrix that is not a proper rotation.
+
+    Raises
+    ------
+    InputError
+        On a wrong shape, a non-finite value, or a matrix that is not a proper rotation.
+
+    Examples
+    --------
+    >>> import numpy as np, hdtfusion as hf
+    >>> T = hf.Transform(np.eye(3), [1.0, 0.0, 0.0])
+    >>> T.apply([0.0, 2.0, 0.0])
+    array([1., 2., 0.])
+    >>> (T @ T.inverse()).translation
+    array([0., 0., 0.])
+    """
+
+    __slots__ = ("__dict__", "_rotation", "_translation")
+
+    def __init__(self, rotation: Any, translation: Any, *, orthonormalize: bool = False) -> None:
+        R = check_finite(check_shape(as_float_array(rotation, "rotation"), (3, 3), "rotation"), "rotation")
+        t = check_vector3(translation, "translation")
+        if orthonormalize:
+            R = project_to_so3(R)
+        else:
+            ortho = float(np.abs(R.T @ R - np.eye(3)).max())
+            det = float(np.linalg.det(R))
+            if ortho > ROTATION_TOLERANCE or abs(det - 1.0) > ROTATION_TOLERANCE:
+                raise InputError(
+                    "Expected `rotation` to be a proper rotation matrix (R^T R = I, det R = +1), "
+                    f"got max |R^T R - I| = {ortho:.3g} and det R = {det:.6g}; "
+                    "pass orthonormalize=True to project it onto SO(3)."
+                )
+        object.__setattr__(self, "_rotation", _readonly(np.array(R)))
+        object.__setattr__(self, "_translation", _readonly(np.array(t)))
+
+    @classmethod
+    def _unchecked(cls, rotation: np.ndarray, translation: np.ndarray) -> Transform:
+        """Build without validation, for values the package computed itself (hot paths)."""
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "_rotation", _readonly(rotation))
+        object.__setattr__(obj, "_translation", _readonly(translation))
+        return obj
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError("Transform is immutable")
+
+    # --- constructors -------------------------------------------------------------------------
+    @classmethod
+    def identity(cls) -> Transform:
+        """The identity transform."""
+        return cls._unchecked(np.eye(3), np.zeros(3))
+
+    @classmethod
+    def from_matrix(cls, matrix: Any, *, orthonormalize: bool = False) -> Transform:
+        """From a homogeneous ``(4, 4)`` matrix whose last row is ``[0, 0, 0, 1]``."""
+        m = check_finite(check_shape(as_float_array(matrix, "matrix"), (4, 4), "matrix"), "matrix")
+        if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0], atol=1e-12):
+            raise InputError(f"Expected the last row of `matrix` to be [0, 0, 0, 1], got {m[3].tolist()}.")
+        return cls(m[:3, :3], m[:3, 3], orthonormalize=orthonormalize)
+
+    @classmethod
+    def from_quaternion(cls, quat_xyzw: Any, translation: Any = (0.0, 0.0, 0.0)) -> Transform:
+        """From a quaternion ``(x, y, z, w)`` (normalised here; must not be zero) and a translation."""
+        q = check_finite(check_shape(as_float_array(quat_xyzw, "quat_xyzw"), (4,), "quat_xyzw"), "quat_xyzw")
+        n = float(np.linalg.norm(q))
+        if n < 1e-12:
+            raise InputError(f"Expected `quat_xyzw` to be a non-zero quaternion, got {q.tolist()}.")
+        return cls._unchecked(matrix_from_quat_xyzw(q / n), np.array(check_vector3(translation, "translation")))
+
+    # --- accessors ----------------------------------------------------------------------------
+    @property
+    def rotation(self) -> np.ndarray:
+        """Rotation matrix, shape (3, 3), read-only."""
+        return self._rotation
+
+    @property
+    def translation(self) -> np.ndarray:
+        """Translation in metres, shape (3,), read-only."""
+        return self._translation
+
+    @cached_property
+    def quat_xyzw(self) -> np.ndarray:
+        """Unit quaternion ``(x, y, z, w)`` with ``w >= 0``, shape (4,)."""
+        return _readonly(quat_xyzw_from_matrix(self._rotation))
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """Homogeneous matrix, shape (4, 4) (a new array)."""
+        m = np.eye(4)
+        m[:3, :3] = self._rotation
+        m[:3, 3] = self._translation
+        return m
+
+    # --- group operations ---------------------------------------------------------------------
+    def inverse(self) -> Transform:
+        r"""The inverse :math:`(R^\top, -R^\top t)`."""
+        Rt = self._rotation.T.copy()
+        return Transform._unchecked(Rt, -(Rt @ self._translation))
+
+    def __matmul__(self, other: Transform) -> Transform:
+        if not isinstance(other, Transform):
+            return NotImplemented
+        return Transform._unchecked(
+            self._rotation @ other._rotation, self._rotation @ other._translation + self._translation
+        )
+
+    def apply(self, points: Any) -> np.ndarray:
+        """Map points ``(N, 3)`` or one point ``(3,)``: :math:`p' = R p + t`. NaN rows stay NaN."""
+        p = as_float_array(points, "points")
+        if p.shape == (3,):
+            return self._rotation @ p + self._translation
+        check_shape(p, (None, 3), "points")
+        return p @ self._rotation.T + self._translation
+
+    # --- comparison and display ---------------------------------------------------------------
+    def allclose(self, other: Transform, *, atol: float = 1e-9) -> bool:
+        """True when rotation and translation agree element-wise within ``atol``."""
+        return bool(
+            np.allclose(self._rotation, other._rotation, rtol=0, atol=atol)
+            and np.allclose(self._translation, other._translation, rtol=0, atol=atol)
+        )
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Transform):
+            return NotImplemented
+        return bool(
+            np.array_equal(self._rotation, other._rotation) and np.array_equal(self._translation, other._translation)
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        q = ", ".join(f"{v:.6g}" for v in self.quat_xyzw)
+        t = ", ".join(f"{v:.6g}" for v in self._translation)
+        return f"Transform(quat_xyzw=[{q}], translation=[{t}])"
+
+    def __reduce__(self):
+        return (Transform, (np.array(self._rotation), np.array(self._translation)))

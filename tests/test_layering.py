@@ -1,0 +1,61 @@
+"""The core must not import adapters or optional dependencies; the package must install both ways."""
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+OPTIONAL = ["matplotlib", "mcap", "zstandard", "bleak", "pylsl", "rosbags", "plux", "hdtfusion.adapters"]
+
+
+def test_import_loads_no_optional_dependency():
+    code = (
+        "import sys, hdtfusion, hdtfusion.cli\n"
+        f"bad = [m for m in {OPTIONAL!r} if m in sys.modules]\n"
+        "print(','.join(bad))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""
+
+
+def test_core_sources_never_import_adapters():
+    for path in (ROOT / "src" / "hdtfusion").rglob("*.py"):
+        text = path.read_text()
+        assert "from hdtfusion.adapters" not in text and "import hdtfusion.adapters" not in text, path
+        assert "from ..adapters" not in text, path
+
+
+def test_adapters_import_from_the_installed_package():
+    import hdtfusion.adapters as adapters
+
+    assert Path(adapters.__file__).resolve().parent == ROOT / "adapters"
+
+
+@pytest.mark.slow_build
+def test_wheel_contains_the_adapters_under_hdtfusion(tmp_path):
+    """Build a wheel (no network: the build backend is already installed) and import from it."""
+    out = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-w", str(tmp_path), str(ROOT)],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    wheel = next(tmp_path.glob("hdtfusion-*.whl"))
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "hdtfusion/adapters/__init__.py" in names
+    assert "hdtfusion/py.typed" in names
+    assert not any(n.startswith("adapters/") for n in names)
+    site = tmp_path / "site"
+    zipfile.ZipFile(wheel).extractall(site)
+    code = "import hdtfusion.adapters, hdtfusion; print(hdtfusion.adapters.__file__); print(hdtfusion.__file__)"
+    res = subprocess.run(
+        [sys.executable, "-I", "-c", f"import sys; sys.path.insert(0, {str(site)!r}); {code}"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    adapters_file, core_file = res.stdout.split()
+    assert adapters_file.startswith(str(site)) and core_file.startswith(str(site))
