@@ -22,7 +22,7 @@ def test_recovers_the_transform_from_one_exact_pair():
     assert step.frame_transform.allclose(T, atol=1e-9)
     assert step.transform.allclose(T, atol=1e-9)
     assert step.n_rotation_pairs == 13 and step.n_clusters == 1
-    assert step.rms < 1e-9
+    assert step.rms < 1e-6  # from the singular values: exact data leaves ~sqrt(eps) m
 
 
 def test_original_config_reproduces_the_reference_algorithm():

@@ -23,9 +23,9 @@ from typing import Any
 
 import numpy as np
 
+from ._so3 import angle_of, quat_from_rows, relative
 from .cluster import ClusterBuffer
 from .config import AlignerConfig
-from .distances import _rotation_distance
 from .errors import DegenerateAlignmentError, InputError
 from .joints import JOINT_SETS
 from .kabsch import _rotation_from_covariance
@@ -157,7 +157,12 @@ class SkeletonAligner:
         self._n_rot = len(config.rotation_ids[ref])
         self._ref_ids = np.array(config.rotation_ids[ref] + config.translation_ids[ref], dtype=np.int64)
         self._mov_ids = np.array(config.rotation_ids[mov] + config.translation_ids[mov], dtype=np.int64)
-        self._index_cache: dict[tuple[int, bytes], np.ndarray] = {}
+        n_tr = len(config.translation_ids[ref])
+        # rows: centroid of the rotation joints, centroid of the translation joints
+        self._sel = np.zeros((2, self._n_rot + n_tr))
+        self._sel[0, : self._n_rot] = 1.0 / self._n_rot
+        self._sel[1, self._n_rot :] = 1.0 / n_tr
+        self._index_cache: dict[tuple[int, bytes], tuple[np.ndarray, bool]] = {}
         self._mirror = None
         if config.detect_flips:
             perm = mirror_permutation(ref, tuple(config.rotation_ids[ref]))
@@ -178,28 +183,30 @@ class SkeletonAligner:
         return self.buffer.mean
 
     # --- gathering ------------------------------------------------------------------------------
-    def _index(self, skel: Skeleton, ids: np.ndarray, which: int) -> np.ndarray:
-        """Row of each configured id in ``skel`` (-1 if absent), cached per id layout."""
+    def _index(self, skel: Skeleton, ids: np.ndarray, which: int) -> tuple[np.ndarray, bool]:
+        """Row of each configured id in ``skel`` (-1 if absent) and whether all are present,
+        cached per id layout."""
         key = (which, skel.ids.tobytes())
-        idx = self._index_cache.get(key)
-        if idx is None:
+        hit = self._index_cache.get(key)
+        if hit is None:
             idx = skel.index_of(ids)
+            hit = (idx, bool(idx.min() >= 0))
             if len(self._index_cache) > 64:
                 self._index_cache.clear()
-            self._index_cache[key] = idx
-        return idx
+            self._index_cache[key] = hit
+        return hit
 
     def _gather(self, skel: Skeleton, ids: np.ndarray, which: int) -> np.ndarray:
-        idx = self._index(skel, ids, which)
-        if idx.min() < 0:
-            return skel.position_of(ids)
-        return skel.positions[idx]
+        idx, complete = self._index(skel, ids, which)
+        if complete:
+            return skel.positions[idx]
+        return skel.position_of(ids)
 
     def _reference_points(self, ref: Skeleton) -> np.ndarray:
         P = self._gather(ref, self._ref_ids, 0)
         mc = self.config.min_confidence
         if mc is not None and ref.confidences is not None:
-            idx = self._index(ref, self._ref_ids, 0)
+            idx, _ = self._index(ref, self._ref_ids, 0)
             conf = np.where(idx >= 0, ref.confidences[np.maximum(idx, 0)], -np.inf)
             low = conf < mc
             if low.any():
@@ -222,13 +229,13 @@ class SkeletonAligner:
 
     def _step(self, stamp: float, P: np.ndarray, Q: np.ndarray, skew: float = 0.0) -> AlignmentStep:
         n = self._n_rot
-        buf = self.buffer
-        total = P.sum() + Q.sum()
-        if total == total:  # no NaN anywhere: the fast path
-            m, r = Q[:n], P[:n]
-            tm, tr = Q[n:], P[n:]
-            n_pairs = n
-        else:
+        # Centroids of the rotation rows and of the translation rows in one product each; a NaN
+        # anywhere shows up in them, which sends the frame to the (rarer) masked path.
+        CP = self._sel @ P
+        CQ = self._sel @ Q
+        cp, cpt = CP.tolist()
+        cq, cqt = CQ.tolist()
+        if math.isnan(sum(cp) + sum(cpt) + sum(cq) + sum(cqt)):
             ok = ~(np.isnan(P).any(axis=1) | np.isnan(Q).any(axis=1))
             okr = ok[:n]
             n_pairs = int(okr.sum())
@@ -238,32 +245,39 @@ class SkeletonAligner:
             if not okt.any():
                 return self._skip(stamp, SKIP_NO_TRANSLATION, n_pairs, skew)
             m, r = Q[:n][okr], P[:n][okr]
-            tm, tr = Q[n:][okt], P[n:][okt]
-        cm = m.sum(axis=0) / n_pairs
-        cr = r.sum(axis=0) / n_pairs
-        mc = m - cm
-        rc = r - cr
+            mc = m - m.sum(axis=0) / n_pairs
+            rc = r - r.sum(axis=0) / n_pairs
+            cqt, cpt = Q[n:][okt].mean(axis=0).tolist(), P[n:][okt].mean(axis=0).tolist()
+        else:
+            n_pairs = n
+            mc = Q[:n] - CQ[0]
+            rc = P[:n] - CP[0]
         try:
             R, sigma, d = _rotation_from_covariance(mc.T @ rc)
         except DegenerateAlignmentError:
             return self._skip(stamp, SKIP_COLLINEAR, n_pairs, skew)
         e = float(np.vdot(mc, mc) + np.vdot(rc, rc)) - 2.0 * (sigma[0] + sigma[1] + d * sigma[2])
         rms = math.sqrt(max(e, 0.0) / n_pairs)
-        if self._mirror is not None and buf._clusters and n_pairs == n:
-            if self._is_mirrored(R, rms, mc, rc, cr, r):
-                self.counters["mirrored"] += 1
-                return self._skip(stamp, SKIP_MIRRORED, n_pairs, skew, rms=rms, flipped=True)
-        if tm.shape[0] == 1:
-            t = tr[0] - R @ tm[0]
-        else:
-            t = tr.mean(axis=0) - R @ tm.mean(axis=0)
-        buf._push_raw(R, t, stamp)
+        rows = R.tolist()
+        q = quat_from_rows(rows)
+        buf = self.buffer
+        if self._mirror is not None and buf._clusters and n_pairs == n and self._is_mirrored(q, rms, mc, rc):
+            self.counters["mirrored"] += 1
+            return self._skip(stamp, SKIP_MIRRORED, n_pairs, skew, rms=rms, flipped=True)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rows
+        x, y, z = cqt
+        t = [
+            cpt[0] - (r00 * x + r01 * y + r02 * z),
+            cpt[1] - (r10 * x + r11 * y + r12 * z),
+            cpt[2] - (r20 * x + r21 * y + r22 * z),
+        ]
+        buf._push_q(q, t, stamp)
         clusters = buf._clusters
         best = clusters[0]
         step = AlignmentStep(
             stamp,
-            Transform._unchecked(R, t),
-            Transform._unchecked(best._R, best._t),
+            Transform._lazy(R, q, t),
+            Transform._lazy(None, best._q, best._t),
             None,
             rms,
             n_pairs,
@@ -274,11 +288,11 @@ class SkeletonAligner:
         self.last_step = step
         return step
 
-    def _is_mirrored(self, R, rms, mc, rc, cr, r) -> bool:
+    def _is_mirrored(self, q, rms: float, mc: np.ndarray, rc: np.ndarray) -> bool:
         """True when the left/right mirrored labelling of the reference fits about as well and is
         closer to the current estimate than the direct fit."""
-        best = self.buffer._clusters[0]
-        d_direct = _rotation_distance(best._R, R)
+        best = self.buffer._clusters[0]._q
+        d_direct = angle_of(relative(best, q))
         if d_direct < FLIP_CHECK_ANGLE:
             return False
         rcm = rc[self._mirror]
@@ -288,7 +302,8 @@ class SkeletonAligner:
             return False
         e = float(np.vdot(mc, mc) + np.vdot(rcm, rcm)) - 2.0 * (sm[0] + sm[1] + dm * sm[2])
         rms_m = math.sqrt(max(e, 0.0) / mc.shape[0])
-        return _rotation_distance(best._R, Rm) < d_direct and rms_m <= max(1.5 * rms, rms + 0.03)
+        d_mirror = angle_of(relative(best, quat_from_rows(Rm.tolist())))
+        return d_mirror < d_direct and rms_m <= max(1.5 * rms, rms + 0.03)
 
     def _skip(self, stamp, reason, n_pairs, skew, rms=math.nan, flipped=False) -> AlignmentStep:
         self.counters[reason] += 1

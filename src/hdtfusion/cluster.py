@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
+from ._so3 import angle_of, quat_from_rows, relative
 from ._validation import check_positive, check_stamp
-from .distances import _normalized
 from .errors import InputError
 from .mean import TransformMean
 from .transform import Transform
@@ -146,6 +146,10 @@ class ClusterBuffer:
         self._push_raw(transform.rotation, transform.translation, check_stamp(stamp))
 
     def _push_raw(self, R: np.ndarray, t: np.ndarray, stamp: float) -> None:
+        self._push_q(quat_from_rows(R.tolist()), t.tolist(), stamp)
+
+    def _push_q(self, q, t, stamp: float) -> None:
+        """The algorithm of SPEC §6 on a unit quaternion ``q`` and a translation ``t`` (floats)."""
         clusters = self._clusters
         self._n_pushed += 1
         # 2. time-based cleanup
@@ -156,34 +160,44 @@ class ClusterBuffer:
                 clusters[:] = kept
         # 3. first cluster
         if not clusters:
-            self._new_cluster(R, t, stamp)
+            self._new_cluster(q, t, stamp)
             return
         # 4. nearest cluster (first on ties)
         inv_t, inv_r = self._inv_t, self._inv_r
-        best, best_d = 0, _normalized(R, t, clusters[0]._R, clusters[0]._t, inv_t, inv_r)
-        for i in range(1, len(clusters)):
-            d = _normalized(R, t, clusters[i]._R, clusters[i]._t, inv_t, inv_r)
+        tx, ty, tz = t
+        best = -1
+        best_d = math.inf
+        best_rel = None
+        for i, c in enumerate(clusters):
+            rel = relative(c._q, q)
+            mx, my, mz = c._t
+            dt = math.sqrt((tx - mx) ** 2 + (ty - my) ** 2 + (tz - mz) ** 2) * inv_t
+            dr = angle_of(rel) * inv_r
+            d = max(dt if dt < 1.0 else 1.0, dr if dr < 1.0 else 1.0)
             if d < best_d:
-                best, best_d = i, d
+                best, best_d, best_rel = i, d, rel
         if best_d < self._c:
             c = clusters[best]
-            c._push_raw(R, t)
+            c._push_q(q, best_rel, t)
             c._last = stamp
             # 5. stable sort by size: only the grown cluster can move, and only forwards
             while best > 0 and clusters[best - 1]._size < c._size:
                 clusters[best - 1], clusters[best] = c, clusters[best - 1]
                 best -= 1
         else:
-            self._new_cluster(R, t, stamp)
+            self._new_cluster(q, t, stamp)
         # 6. distance-based cleanup of the runner-up
         if len(clusters) >= 2:
             a, b = clusters[0], clusters[1]
-            if _normalized(a._R, a._t, b._R, b._t, inv_t, inv_r) < self._c:
+            (ax, ay, az), (bx, by, bz) = a._t, b._t
+            dt = math.sqrt((ax - bx) ** 2 + (ay - by) ** 2 + (az - bz) ** 2) * inv_t
+            dr = angle_of(relative(a._q, b._q)) * inv_r
+            if max(min(dt, 1.0), min(dr, 1.0)) < self._c:
                 del clusters[1]
 
-    def _new_cluster(self, R: np.ndarray, t: np.ndarray, stamp: float) -> None:
+    def _new_cluster(self, q, t, stamp: float) -> None:
         c = Cluster(self._w)
-        c._push_raw(R, t)
+        c._push_q(q, q, tuple(t))
         c._last = stamp
         self._clusters.append(c)
 

@@ -13,16 +13,16 @@ of the blocks, whose rotation part is projected back onto SO(3). The recursion
 
 needs no history. For the translation it equals the explicit weighted mean exactly. For the rotation
 it re-projects at every step, as the reference implementation does, which differs slightly from
-projecting the explicit mean once (see ``docs/method.md`` for measured sizes).
+projecting the explicit mean once (see ``docs/method.md`` for measured sizes). The projection of
+the blend of a rotation and the previous mean has a closed form (:mod:`hdtfusion._so3`), so no SVD
+is computed: the state is a unit quaternion, the translation, :math:`W_k` and :math:`w^k`.
 """
 
 from __future__ import annotations
 
-import numpy as np
-
+from ._so3 import mean_step, relative
 from ._validation import check_positive
 from .errors import InputError
-from .rotations import project_to_so3_single
 from .transform import Transform
 
 __all__ = ["TransformMean"]
@@ -56,12 +56,12 @@ class TransformMean:
     (2, 1.5)
     """
 
-    __slots__ = ("_R", "_W", "_pow", "_size", "_t", "_w")
+    __slots__ = ("_W", "_pow", "_q", "_size", "_t", "_w")
 
     def __init__(self, weight: float) -> None:
         self._w = _check_weight(weight)
-        self._R: np.ndarray | None = None
-        self._t: np.ndarray | None = None
+        self._q: tuple[float, float, float, float] | None = None
+        self._t: tuple[float, float, float] | None = None
         self._W = 0.0
         self._pow = 1.0
         self._size = 0
@@ -75,25 +75,29 @@ class TransformMean:
         """Add a transform; it gets weight 1 and every earlier one is multiplied by ``w``."""
         if not isinstance(transform, Transform):
             raise InputError(f"Expected an hdtfusion.Transform, got {type(transform).__name__}.")
-        self._push_raw(transform.rotation, transform.translation)
+        q = transform._quat_tuple()
+        self._push_q(q, relative(self._q, q) if self._size else q, tuple(transform.translation.tolist()))
 
-    def _push_raw(self, R: np.ndarray, t: np.ndarray) -> None:
+    def _push_q(self, q, rel, t) -> None:
+        """Push a rotation ``q`` (with ``rel = conj(mean) * q``, already computed by the caller) and
+        translation ``t`` (3 floats)."""
         if self._size == 0:
-            self._R, self._t = R, t
+            self._q, self._t = q, t
         else:
             self._pow *= self._w
             W = self._W = self._W + self._pow
             a = 1.0 / (1.0 + W)
-            self._R = project_to_so3_single((R + W * self._R) * a)
-            self._t = (t + W * self._t) * a
+            self._q = mean_step(self._q, rel, W)
+            m = self._t
+            self._t = ((t[0] + W * m[0]) * a, (t[1] + W * m[1]) * a, (t[2] + W * m[2]) * a)
         self._size += 1
 
     @property
     def mean(self) -> Transform | None:
         """The current mean, or None before the first push."""
-        if self._R is None:
+        if self._q is None:
             return None
-        return Transform._unchecked(self._R, self._t)
+        return Transform._from_quat_tuple(self._q, self._t)
 
     @property
     def size(self) -> int:

@@ -6,11 +6,11 @@ A :class:`Transform` ``T_a_b`` maps coordinates in frame ``b`` into frame ``a``:
 
 from __future__ import annotations
 
-from functools import cached_property
 from typing import Any
 
 import numpy as np
 
+from ._so3 import quat_from_rows, rows_from_quat
 from ._validation import as_float_array, check_finite, check_shape, check_vector3
 from .errors import InputError
 from .rotations import matrix_from_quat_xyzw, project_to_so3, quat_xyzw_from_matrix
@@ -54,7 +54,7 @@ class Transform:
     array([0., 0., 0.])
     """
 
-    __slots__ = ("__dict__", "_rotation", "_translation")
+    __slots__ = ("_q", "_rot", "_t3", "_tr")
 
     def __init__(self, rotation: Any, translation: Any, *, orthonormalize: bool = False) -> None:
         R = check_finite(check_shape(as_float_array(rotation, "rotation"), (3, 3), "rotation"), "rotation")
@@ -70,16 +70,52 @@ class Transform:
                     f"got max |R^T R - I| = {ortho:.3g} and det R = {det:.6g}; "
                     "pass orthonormalize=True to project it onto SO(3)."
                 )
-        object.__setattr__(self, "_rotation", _readonly(np.array(R)))
-        object.__setattr__(self, "_translation", _readonly(np.array(t)))
+        object.__setattr__(self, "_rot", _readonly(np.array(R)))
+        object.__setattr__(self, "_q", None)
+        object.__setattr__(self, "_tr", _readonly(np.array(t)))
+        object.__setattr__(self, "_t3", None)
 
     @classmethod
     def _unchecked(cls, rotation: np.ndarray, translation: np.ndarray) -> Transform:
         """Build without validation, for values the package computed itself (hot paths)."""
         obj = object.__new__(cls)
-        object.__setattr__(obj, "_rotation", _readonly(rotation))
-        object.__setattr__(obj, "_translation", _readonly(translation))
+        object.__setattr__(obj, "_rot", _readonly(rotation))
+        object.__setattr__(obj, "_q", None)
+        object.__setattr__(obj, "_tr", _readonly(translation))
+        object.__setattr__(obj, "_t3", None)
         return obj
+
+    @classmethod
+    def _lazy(cls, rotation: np.ndarray | None, quat_xyzw, translation3) -> Transform:
+        """Build from a rotation matrix or a unit quaternion (Python floats, w >= 0) and a translation
+        given as 3 floats; the missing arrays are made when first read (hot paths)."""
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "_rot", rotation)
+        object.__setattr__(obj, "_q", quat_xyzw)
+        object.__setattr__(obj, "_tr", None)
+        object.__setattr__(obj, "_t3", translation3)
+        return obj
+
+    @classmethod
+    def _from_quat_tuple(cls, quat_xyzw: tuple[float, float, float, float], translation: Any) -> Transform:
+        """Build from a unit quaternion (Python floats, w >= 0); the matrix is made when first read."""
+        return cls._lazy(None, quat_xyzw, tuple(translation))
+
+    @property
+    def _rotation(self) -> np.ndarray:
+        R = self._rot
+        if R is None:
+            R = _readonly(np.array(rows_from_quat(self._q)))
+            object.__setattr__(self, "_rot", R)
+        return R
+
+    @property
+    def _translation(self) -> np.ndarray:
+        t = self._tr
+        if t is None:
+            t = _readonly(np.array(self._t3, dtype=np.float64))
+            object.__setattr__(self, "_tr", t)
+        return t
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError("Transform is immutable")
@@ -118,10 +154,17 @@ class Transform:
         """Translation in metres, shape (3,), read-only."""
         return self._translation
 
-    @cached_property
+    @property
     def quat_xyzw(self) -> np.ndarray:
         """Unit quaternion ``(x, y, z, w)`` with ``w >= 0``, shape (4,)."""
-        return _readonly(quat_xyzw_from_matrix(self._rotation))
+        if self._q is None:
+            object.__setattr__(self, "_q", tuple(quat_xyzw_from_matrix(self._rotation).tolist()))
+        return _readonly(np.array(self._q))
+
+    def _quat_tuple(self) -> tuple[float, float, float, float]:
+        if self._q is None:
+            object.__setattr__(self, "_q", quat_from_rows(self._rotation.tolist()))
+        return self._q
 
     @property
     def matrix(self) -> np.ndarray:

@@ -1,0 +1,157 @@
+"""hdtfusion benchmarks: per-call latency (median, p99, max) and throughput.
+
+Run ``python benchmarks/run.py`` (``--quick`` for fewer calls, ``--only NAME`` to select). Speed is
+measured here, never asserted in the test suite.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import math
+import platform
+import sys
+import time
+import tracemalloc
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import hdtfusion as hf
+from hdtfusion.joints import LAB_ROTATION_IDS
+
+RESULTS: list[tuple[str, str, float, float, float, str]] = []
+
+
+def timed(name: str, fn: Callable[[int], object], n: int, unit_note: str = "") -> np.ndarray:
+    """Call ``fn(i)`` n times, timing each call; record median/p99/max in microseconds."""
+    for i in range(min(200, n)):  # warm-up
+        fn(i)
+    gc.collect()
+    gc.disable()
+    out = np.empty(n)
+    clock = time.perf_counter_ns
+    try:
+        for i in range(n):
+            t0 = clock()
+            fn(i)
+            out[i] = clock() - t0
+    finally:
+        gc.enable()
+    us = out / 1e3
+    med, p99, mx = np.median(us), np.percentile(us, 99), us.max()
+    RESULTS.append((name, "latency", med, p99, mx, f"{1e6 / med:,.0f} calls/s {unit_note}".strip()))
+    return us
+
+
+def throughput(name: str, count: int, seconds: float, unit: str) -> None:
+    RESULTS.append((name, "throughput", math.nan, math.nan, math.nan, f"{count / seconds:,.0f} {unit}/s"))
+
+
+def note(name: str, text: str) -> None:
+    RESULTS.append((name, "note", math.nan, math.nan, math.nan, text))
+
+
+# --- the in-run baseline: a plain numpy Kabsch, as anyone would write it ---------------------------
+def plain_numpy_kabsch(moving: np.ndarray, reference: np.ndarray):
+    cm, cr = moving.mean(axis=0), reference.mean(axis=0)
+    H = (moving - cm).T @ (reference - cr)
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(Vt.T @ U.T))
+    R = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
+    return R, cr - R @ cm
+
+
+def lab_pairs(n: int, seed: int = 0):
+    """n (reference, moving) skeleton pairs with the lab mapping, noise and a slow drift."""
+    rng = np.random.default_rng(seed)
+    kin, xs = np.array(LAB_ROTATION_IDS["kinect"]), np.array(LAB_ROTATION_IDS["xsens"])
+    pairs = []
+    for k in range(n):
+        mov = rng.normal(scale=0.4, size=(23, 3)) + [0, 0, 1]
+        a = 1e-4 * k
+        T = hf.Transform.from_quaternion([0, 0, math.sin(a / 2), math.cos(a / 2)], [1e-4 * k, 0, 0])
+        ref = np.full((32, 3), np.nan)
+        ref[kin] = T.apply(mov[xs - 1]) + rng.normal(scale=0.02, size=(13, 3))
+        pairs.append(
+            (hf.Skeleton(np.arange(32), ref, k / 30.0, "camera"), hf.Skeleton(np.arange(1, 24), mov, k / 30.0, "xsens"))
+        )
+    return pairs
+
+
+def bench_core(n: int) -> None:
+    pairs = lab_pairs(2000)
+    kin, xs = np.array(LAB_ROTATION_IDS["kinect"]), np.array(LAB_ROTATION_IDS["xsens"])
+    sets = [(m.positions[xs - 1].copy(), r.positions[kin].copy()) for r, m in pairs]
+    L = len(sets)
+    base = timed("plain numpy Kabsch (baseline, 13 pts)", lambda i: plain_numpy_kabsch(*sets[i % L]), n)
+    timed("hf.kabsch (13 pts, validated)", lambda i: hf.kabsch(*sets[i % L]), n)
+
+    buf = hf.ClusterBuffer(0.95, max_rotation=math.pi)
+    Ts = [hf.SkeletonAligner().align_pair(r, m).frame_transform for r, m in pairs[:L]]
+    timed("ClusterBuffer.push", lambda i: buf.push(Ts[i % L], i / 30.0), n)
+
+    aligner = hf.SkeletonAligner(hf.AlignerConfig())
+    ap = timed("SkeletonAligner.align_pair (lab mapping)", lambda i: aligner.align_pair(*pairs[i % L]), n)
+    note("align_pair / plain numpy Kabsch", f"{np.median(ap) / np.median(base):.2f}x (median)")
+    flips = hf.SkeletonAligner(hf.AlignerConfig.lab_default())
+    timed("align_pair, lab_default() (flip detection)", lambda i: flips.align_pair(*pairs[i % L]), n)
+
+    # memory growth over many buffer pushes
+    pushes = 10**6 if n >= 10_000 else 10**5
+    buf = hf.ClusterBuffer(0.95, max_rotation=math.pi)
+    rng = np.random.default_rng(1)
+    raw = [(T.rotation, T.translation) for T in Ts]
+    jumps = [hf.Transform.from_quaternion([0, 0, 0, 1], rng.uniform(-5, 5, 3)) for _ in range(50)]
+    tracemalloc.start()
+    for i in range(2000):
+        buf._push_raw(*raw[i % L], i / 30.0)
+    before = tracemalloc.get_traced_memory()[0]
+    t0 = time.perf_counter()
+    for i in range(2000, pushes):
+        if i % 997 == 0:
+            J = jumps[i % 50]
+            buf._push_raw(J.rotation, J.translation, i / 30.0)
+        else:
+            buf._push_raw(*raw[i % L], i / 30.0)
+    dt = time.perf_counter() - t0
+    after = tracemalloc.get_traced_memory()[0]
+    tracemalloc.stop()
+    note(f"memory growth over {pushes:,} pushes", f"{(after - before) / 1024:.1f} KiB (traced, after warm-up)")
+    throughput("ClusterBuffer pushes (under tracemalloc)", pushes - 2000, dt, "pushes")
+
+
+BENCHES: dict[str, Callable[[int], None]] = {"core": bench_core}
+
+
+def print_table() -> None:
+    print(f"\n{'operation':<52} {'median µs':>10} {'p99 µs':>9} {'max µs':>9}  rate / note")
+    print("-" * 110)
+    for name, kind, med, p99, mx, extra in RESULTS:
+        if kind == "latency":
+            print(f"{name:<52} {med:>10.1f} {p99:>9.1f} {mx:>9.1f}  {extra}")
+        else:
+            print(f"{name:<52} {'':>10} {'':>9} {'':>9}  {extra}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--quick", action="store_true", help="2,000 calls per operation instead of 20,000")
+    parser.add_argument("--only", action="append", choices=sorted(BENCHES), help="run only these groups")
+    args = parser.parse_args(argv)
+    n = 2_000 if args.quick else 20_000
+    print(
+        f"hdtfusion {hf.__version__} | Python {platform.python_version()} | numpy {np.__version__} | "
+        f"{platform.machine()} | {n:,} calls per operation"
+    )
+    for name in args.only or list(BENCHES):
+        BENCHES[name](n)
+    print_table()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
