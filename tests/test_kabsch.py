@@ -144,9 +144,18 @@ def test_batch_kernel_matches_single():
     m = rng.normal(size=(50, 13, 3))
     r = m @ Rotation.random(random_state=2).as_matrix().T + rng.normal(scale=0.05, size=m.shape)
     valid = rng.uniform(size=(50, 13)) > 0.2
-    R, s, d, rms = kabsch_rotations_batch(m, r, valid)
+    valid[:3, :3], valid[:3, 3:] = True, False  # three frames with 3 points
+    m[5] = np.outer(np.arange(13), [1.0, 2.0, 3.0])  # collinear
+    r[5] = m[5]
+    m[6] = m[6] * [1, 1, 0]  # planar ...
+    r[6] = m[6] * [1, -1, 1]  # ... mirrored: the best orthogonal fit is a reflection
+    R, degenerate, d, rms = kabsch_rotations_batch(m, r, valid)
+    assert degenerate.tolist() == [k == 5 for k in range(50)]
+    assert d[6] == -1.0
     for k in range(50):
+        if k == 5:
+            continue
         v = valid[k]
         fit = hf.kabsch(m[k][v], r[k][v])
         np.testing.assert_allclose(R[k], fit.transform.rotation, atol=1e-10)
-        assert rms[k] == pytest.approx(fit.rms, rel=1e-6)
+        assert rms[k] == pytest.approx(fit.rms, rel=1e-6, abs=1e-7)

@@ -8,6 +8,7 @@ in :mod:`hdtfusion.adapters` and are imported only when asked for.
 """
 
 from .aligner import SKIP_REASONS, AlignmentStep, SkeletonAligner
+from .batch import SequenceAlignment, align_sequence
 from .cluster import Cluster, ClusterBuffer
 from .config import AlignerConfig
 from .distances import normalized_distance, rotation_distance, translation_distance
@@ -41,11 +42,13 @@ __all__ = [
     "MissingExtraError",
     "ProtocolError",
     "RigidAlignment",
+    "SequenceAlignment",
     "Skeleton",
     "SkeletonAligner",
     "Transform",
     "TransformMean",
     "__version__",
+    "align_sequence",
     "kabsch",
     "normalized_distance",
     "root_transform",

@@ -91,3 +91,9 @@ def mean_step(mean: Quat, rel: Quat, W: float) -> Quat:
     if qw < 0:
         n = -n
     return (qx / n, qy / n, qz / n, qw / n)
+
+
+def blend(mean: Quat, q, W: float) -> Quat:
+    """:func:`mean_step` with the relative rotation computed here: the nearest rotation to
+    ``(R(q) + W * R(mean)) / (1 + W)``."""
+    return mean_step(mean, relative(mean, q), W)

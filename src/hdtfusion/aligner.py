@@ -47,6 +47,7 @@ SKIP_REASONS = (
 
 #: With flip detection, a frame is examined when its rotation is this far from the estimate (rad).
 FLIP_CHECK_ANGLE = math.radians(60.0)
+_COS_HALF_CHECK = math.cos(FLIP_CHECK_ANGLE / 2)
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
@@ -261,7 +262,11 @@ class SkeletonAligner:
         rows = R.tolist()
         q = quat_from_rows(rows)
         buf = self.buffer
-        if self._mirror is not None and buf._clusters and n_pairs == n and self._is_mirrored(q, rms, mc, rc):
+        if (
+            self._mirror is not None
+            and buf._clusters
+            and is_mirrored(Q[:n], P[:n], self._mirror, buf._clusters[0]._q, q, rms)
+        ):
             self.counters["mirrored"] += 1
             return self._skip(stamp, SKIP_MIRRORED, n_pairs, skew, rms=rms, flipped=True)
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rows
@@ -287,23 +292,6 @@ class SkeletonAligner:
         )
         self.last_step = step
         return step
-
-    def _is_mirrored(self, q, rms: float, mc: np.ndarray, rc: np.ndarray) -> bool:
-        """True when the left/right mirrored labelling of the reference fits about as well and is
-        closer to the current estimate than the direct fit."""
-        best = self.buffer._clusters[0]._q
-        d_direct = angle_of(relative(best, q))
-        if d_direct < FLIP_CHECK_ANGLE:
-            return False
-        rcm = rc[self._mirror]
-        try:
-            Rm, sm, dm = _rotation_from_covariance(mc.T @ rcm)
-        except DegenerateAlignmentError:
-            return False
-        e = float(np.vdot(mc, mc) + np.vdot(rcm, rcm)) - 2.0 * (sm[0] + sm[1] + dm * sm[2])
-        rms_m = math.sqrt(max(e, 0.0) / mc.shape[0])
-        d_mirror = angle_of(relative(best, quat_from_rows(Rm.tolist())))
-        return d_mirror < d_direct and rms_m <= max(1.5 * rms, rms + 0.03)
 
     def _skip(self, stamp, reason, n_pairs, skew, rms=math.nan, flipped=False) -> AlignmentStep:
         self.counters[reason] += 1
@@ -379,6 +367,38 @@ class SkeletonAligner:
         if Q is None:
             return self._skip(t, SKIP_NO_MOVING, 0, skew)
         return self._step(t, self._reference_points(ref), Q, skew)
+
+
+def is_mirrored(moving: np.ndarray, reference: np.ndarray, mirror: np.ndarray, estimate_q, q, rms: float) -> bool:
+    """Flip test: True when the left/right mirrored labelling of the reference rotation joints fits
+    about as well as the direct one (rms <= max(1.5 rms, rms + 3 cm)) and is closer to the current
+    estimate. Only frames more than :data:`FLIP_CHECK_ANGLE` from the estimate are examined.
+
+    ``moving``, ``reference``: the rotation rows ``(n, 3)`` (NaN = missing); ``mirror``: the row
+    permutation that swaps left and right; ``estimate_q``, ``q``: the estimate's and this frame's
+    rotations as unit quaternions.
+    """
+    ex, ey, ez, ew = estimate_q
+    if abs(ex * q[0] + ey * q[1] + ez * q[2] + ew * q[3]) > _COS_HALF_CHECK:
+        return False  # within FLIP_CHECK_ANGLE of the estimate: nothing to examine
+    d_direct = angle_of(relative(estimate_q, q))
+    rm = reference[mirror]
+    ok = ~(np.isnan(moving).any(axis=1) | np.isnan(rm).any(axis=1))
+    k = int(ok.sum())
+    if k < 3:
+        return False
+    m, r = moving[ok], rm[ok]
+    mc = m - m.sum(axis=0) / k
+    rc = r - r.sum(axis=0) / k
+    try:
+        Rm, sm, dm = _rotation_from_covariance(mc.T @ rc)
+    except DegenerateAlignmentError:
+        return False
+    e = float(np.vdot(mc, mc) + np.vdot(rc, rc)) - 2.0 * (sm[0] + sm[1] + dm * sm[2])
+    rms_m = math.sqrt(max(e, 0.0) / k)
+    return angle_of(relative(estimate_q, quat_from_rows(Rm.tolist()))) < d_direct and rms_m <= max(
+        1.5 * rms, rms + 0.03
+    )
 
 
 def interpolate_moving(stamps, points, t: float, max_skew: float) -> tuple[np.ndarray | None, float]:

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from ._so3 import angle_of, quat_from_rows, relative
+from ._so3 import blend, quat_from_rows
 from ._validation import check_positive, check_stamp
 from .errors import InputError
 from .mean import TransformMean
@@ -28,11 +28,12 @@ log = logging.getLogger(__name__)
 class Cluster(TransformMean):
     """One cluster: a :class:`TransformMean` plus the stamp of its last push (seconds)."""
 
-    __slots__ = ("_last",)
+    __slots__ = ("_expiry", "_last")
 
     def __init__(self, weight: float) -> None:
         super().__init__(weight)
         self._last = -math.inf
+        self._expiry = math.inf
 
     @property
     def last_stamp(self) -> float:
@@ -153,53 +154,80 @@ class ClusterBuffer:
         clusters = self._clusters
         self._n_pushed += 1
         # 2. time-based cleanup
-        tau = self._tau
-        if tau > 0 and clusters:
-            kept = [c for c in clusters if stamp - c._last <= tau * math.sqrt(c._size)]
-            if len(kept) != len(clusters):
-                clusters[:] = kept
+        # (each cluster caches last_push + tau * sqrt(size), its expiry stamp; tau <= 0: never)
+        expired = False
+        for c in clusters:
+            if stamp > c._expiry:
+                clusters[:] = [c for c in clusters if stamp <= c._expiry]
+                expired = True
+                break
         # 3. first cluster
         if not clusters:
             self._new_cluster(q, t, stamp)
             return
-        # 4. nearest cluster (first on ties)
+        # 4. nearest cluster (first on ties). The rotation term uses the SPEC formula
+        # 2 acos|<q_a, q_b>| directly; it is skipped when the translation term alone already rules
+        # the cluster out (d = max(d_t, d_r) >= d_t).
         inv_t, inv_r = self._inv_t, self._inv_r
         tx, ty, tz = t
+        qx, qy, qz, qw = q
         best = -1
         best_d = math.inf
-        best_rel = None
+        acos = math.acos
         for i, c in enumerate(clusters):
-            rel = relative(c._q, q)
             mx, my, mz = c._t
             dt = math.sqrt((tx - mx) ** 2 + (ty - my) ** 2 + (tz - mz) ** 2) * inv_t
-            dr = angle_of(rel) * inv_r
-            d = max(dt if dt < 1.0 else 1.0, dr if dr < 1.0 else 1.0)
+            if dt >= 1.0:
+                dt = 1.0
+            if dt >= best_d:
+                continue
+            ax, ay, az, aw = c._q
+            dot = abs(ax * qx + ay * qy + az * qz + aw * qw)
+            dr = 2.0 * acos(dot if dot < 1.0 else 1.0) * inv_r
+            d = dt if dt > dr else (dr if dr < 1.0 else 1.0)
             if d < best_d:
-                best, best_d, best_rel = i, d, rel
+                best, best_d = i, d
         if best_d < self._c:
             c = clusters[best]
-            c._push_q(q, best_rel, t)
+            # TransformMean._push_q, inlined: this runs once per frame
+            c._pow *= c._w
+            W = c._W = c._W + c._pow
+            a = 1.0 / (1.0 + W)
+            c._q = blend(c._q, q, W)
+            mx, my, mz = c._t
+            c._t = ((tx + W * mx) * a, (ty + W * my) * a, (tz + W * mz) * a)
+            c._size += 1
             c._last = stamp
+            c._expiry = stamp + self._tau * math.sqrt(c._size) if self._tau > 0 else math.inf
             # 5. stable sort by size: only the grown cluster can move, and only forwards
             while best > 0 and clusters[best - 1]._size < c._size:
                 clusters[best - 1], clusters[best] = c, clusters[best - 1]
                 best -= 1
         else:
             self._new_cluster(q, t, stamp)
-        # 6. distance-based cleanup of the runner-up
-        if len(clusters) >= 2:
+            best = len(clusters) - 1
+        # 6. distance-based cleanup of the runner-up. After the previous push the first two means
+        # were >= c apart; unless clusters expired just now, they can only be closer if the
+        # cluster that changed is one of them (a new cluster is >= c from every mean anyway).
+        if len(clusters) >= 2 and (expired or (best <= 1 and clusters[best]._size > 1)):
             a, b = clusters[0], clusters[1]
             (ax, ay, az), (bx, by, bz) = a._t, b._t
             dt = math.sqrt((ax - bx) ** 2 + (ay - by) ** 2 + (az - bz) ** 2) * inv_t
-            dr = angle_of(relative(a._q, b._q)) * inv_r
+            (ax, ay, az, aw), (bx, by, bz, bw) = a._q, b._q
+            dot = abs(ax * bx + ay * by + az * bz + aw * bw)
+            dr = 2.0 * math.acos(min(dot, 1.0)) * inv_r
             if max(min(dt, 1.0), min(dr, 1.0)) < self._c:
                 del clusters[1]
 
     def _new_cluster(self, q, t, stamp: float) -> None:
         c = Cluster(self._w)
-        c._push_q(q, q, tuple(t))
-        c._last = stamp
+        c._push_q(tuple(q), None, tuple(t))
+        self._touch(c, stamp)
         self._clusters.append(c)
+
+    def _touch(self, c: Cluster, stamp: float) -> None:
+        c._last = stamp
+        c._expiry = stamp + self._tau * math.sqrt(c._size) if self._tau > 0 else math.inf
 
     def reset(self) -> None:
         """Forget every cluster."""

@@ -41,7 +41,7 @@ COLLINEAR_TOLERANCE = 1e-9
 
 @dataclass(frozen=True)
 class RigidAlignment:
-    """Result of :func:`kabsch`.
+    r"""Result of :func:`kabsch`.
 
     Attributes
     ----------
@@ -51,7 +51,7 @@ class RigidAlignment:
     scale : float
         The similarity scale ``s`` (1.0 unless ``with_scale``).
     rms : float
-        Weighted root-mean-square residual :math:`\\sqrt{E / \\sum w_i}` in metres.
+        Weighted root-mean-square residual :math:`\sqrt{E / \sum w_i}` in metres.
     n_points : int
         Number of point pairs used (finite in both sets, positive weight).
     """
@@ -156,7 +156,7 @@ def _det3(m: np.ndarray) -> float:
 
 
 def kabsch_rotations_batch(moving: np.ndarray, reference: np.ndarray, valid: np.ndarray):
-    """Kabsch rotations for a stack of frames at once (no validation; used by batch alignment).
+    r"""Kabsch rotations for a stack of frames at once (no validation; used by batch alignment).
 
     Parameters
     ----------
@@ -167,29 +167,77 @@ def kabsch_rotations_batch(moving: np.ndarray, reference: np.ndarray, valid: np.
     Returns
     -------
     rotations : ndarray, shape (T, 3, 3)
-    sigma : ndarray, shape (T, 3)
-        Singular values of each cross-covariance (descending).
+    degenerate : ndarray of bool, shape (T,)
+        Coincident or (near-)collinear points (as :func:`kabsch` rejects them).
     d : ndarray, shape (T,)
         The reflection sign used.
     rms : ndarray, shape (T,)
         Residual RMS with the centroid-optimal translation.
+
+    Notes
+    -----
+    The rotation is the orthogonal polar factor of :math:`H^\top`, :math:`V U^\top`, when
+    :math:`\det H > 0`. For well-conditioned frames (:math:`\lvert\det H\rvert / \lVert H\rVert_F^3 > 10^{-6}`,
+    which bounds :math:`\sigma_3/\sigma_1` from below) it is found by the scaled Newton iteration
+    :math:`X \leftarrow (\gamma X + \gamma^{-1} X^{-\top})/2` on element arrays, much faster than
+    one LAPACK SVD per frame; every other frame (reflections, ill-conditioned or collinear points)
+    goes through the SVD, exactly like :func:`kabsch`.
     """
-    w = valid.astype(np.float64)
-    n = w.sum(axis=1)
-    safe_n = np.where(n > 0, n, 1.0)
+    n = valid.sum(axis=1).astype(np.float64)
+    inv_n = 1.0 / np.where(n > 0, n, 1.0)
     m = np.where(valid[..., None], moving, 0.0)
     r = np.where(valid[..., None], reference, 0.0)
-    cm = m.sum(axis=1) / safe_n[:, None]
-    cr = r.sum(axis=1) / safe_n[:, None]
-    mc = (m - cm[:, None, :]) * w[..., None]
-    rc = (r - cr[:, None, :]) * w[..., None]
-    H = np.einsum("tni,tnj->tij", mc, rc)
-    u, s, vt = np.linalg.svd(H)
-    R = np.swapaxes(vt, -1, -2) @ np.swapaxes(u, -1, -2)
-    d = np.where(np.linalg.det(R) < 0, -1.0, 1.0)
-    vt = vt.copy()
-    vt[:, 2, :] *= d[:, None]
-    R = np.swapaxes(vt, -1, -2) @ np.swapaxes(u, -1, -2)
-    e = (mc * mc).sum(axis=(1, 2)) + (rc * rc).sum(axis=(1, 2)) - 2 * (s[:, 0] + s[:, 1] + d * s[:, 2])
-    rms = np.sqrt(np.maximum(e, 0.0) / safe_n)
-    return R, s, d, rms
+    sm = m.sum(axis=1)
+    sr = r.sum(axis=1)
+    # Centred sums from raw moments: H = sum m r^T - n cm cr^T (no centred copies of the points).
+    H = np.matmul(m.transpose(0, 2, 1), r) - np.einsum("ti,tj->tij", sm, sr) * inv_n[:, None, None]
+    ss = np.einsum("tij,tij->t", m, m) + np.einsum("tij,tij->t", r, r)
+    ss -= ((sm * sm).sum(axis=1) + (sr * sr).sum(axis=1)) * inv_n
+    T = H.shape[0]
+    R = np.empty((T, 3, 3))
+    d = np.ones(T)
+    trace = np.empty(T)  # sigma1 + sigma2 + d * sigma3 = tr(H R)
+    degenerate = np.zeros(T, dtype=bool)
+    fro = np.sqrt(np.einsum("tij,tij->t", H, H))
+    det = np.linalg.det(H)
+    good = det > 1e-6 * fro**3
+    X, ok = _polar_newton(np.ascontiguousarray(H[good].transpose(0, 2, 1)))
+    idx = np.flatnonzero(good)
+    R[idx[ok]] = X[ok]
+    rest = np.concatenate([np.flatnonzero(~good), idx[~ok]])
+    if rest.size:
+        u, sv, vt = np.linalg.svd(H[rest])
+        dd = np.where(np.linalg.det(u) * np.linalg.det(vt) < 0, -1.0, 1.0)
+        vt[:, 2, :] *= dd[:, None]
+        R[rest] = np.matmul(vt.transpose(0, 2, 1), u.transpose(0, 2, 1))
+        d[rest] = dd
+        degenerate[rest] = ~(sv[:, 0] > 0) | (sv[:, 1] <= COLLINEAR_TOLERANCE * sv[:, 0])
+    trace[:] = np.einsum("tij,tji->t", H, R)
+    rms = np.sqrt(np.maximum(ss - 2 * trace, 0.0) * inv_n)
+    return R, degenerate, d, rms
+
+
+def _polar_newton(X: np.ndarray, iterations: int = 12) -> tuple[np.ndarray, np.ndarray]:
+    """Orthogonal polar factors of nonsingular 3x3 matrices (det > 0) by scaled Newton iteration
+    (Higham, "Computing the polar decomposition", 1986), on element arrays. Returns the factors and
+    a mask of those that converged to an orthonormal matrix."""
+    x = [X[:, i, j].copy() for i in range(3) for j in range(3)]
+    for k in range(iterations):
+        a, b, c, e, f, g, h, i_, j = x
+        c00, c01, c02 = f * j - g * i_, g * h - e * j, e * i_ - f * h
+        c10, c11, c12 = c * i_ - b * j, a * j - c * h, b * h - a * i_
+        c20, c21, c22 = b * g - c * f, c * e - a * g, a * f - b * e
+        det = a * c00 + b * c01 + c * c02
+        cof = (c00, c01, c02, c10, c11, c12, c20, c21, c22)  # X^{-T} = cof / det
+        if k < 6:
+            nx = np.sqrt(sum(v * v for v in x))
+            nc = np.sqrt(sum(v * v for v in cof)) / np.abs(det)
+            gam = np.sqrt(nc / nx)
+        else:
+            gam = 1.0
+        ga = 0.5 * gam
+        gb = 0.5 / (gam * det)
+        x = [ga * v + gb * w for v, w in zip(x, cof)]
+    out = np.stack(x, axis=1).reshape(-1, 3, 3)
+    err = np.abs(np.matmul(out.transpose(0, 2, 1), out) - np.eye(3)).max(axis=(1, 2))
+    return out, err < 1e-12

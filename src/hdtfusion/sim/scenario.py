@@ -1,0 +1,497 @@
+r"""The lab experiment the demo imitates (SPEC §11): a worker walking an L-shaped line of four
+stations, seen by one markerless camera and wearing a drifting inertial suit.
+
+Everything is deterministic for a seed. :class:`ScenarioConfig` documents every parameter and its
+default; the defaults are physically plausible values (the markerless noise, bias and confidence
+levels of the Azure Kinect body tracker, the drift the lab measured on the Xsens suit), not values
+tuned to flatter the aligner.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..aligner import mirror_permutation
+from ..errors import ConfigError
+from ..transform import Transform
+from . import body
+from .body import KINECT_POINTS, XSENS_POINTS, Pose
+
+__all__ = ["CAMERA", "STATIONS", "ScenarioConfig", "Session", "simulate"]
+
+#: Station k: (x, y) where the worker stands, the heading it faces (rad), seated or not.
+STATIONS = (
+    ((0.0, 0.0), math.pi / 2, False),
+    ((3.0, 0.0), math.pi / 2, False),
+    ((6.0, 0.0), math.pi / 2, False),  # the cobot station
+    ((6.8, 1.8), 0.0, True),  # after the corner of the L, seated
+)
+#: Camera position (world, m) and downward tilt (rad); it looks along +y, behind stations 1-3.
+CAMERA = ((3.2, -3.5, 2.4), math.radians(20.0))
+#: Where the worker stands, facing +y, to touch the tag with the straight left arm.
+TAG_STAND = (1.69, -0.05)
+_MASTER_HZ = 120.0
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """Parameters of the simulated session (all settable from Python and from ``hdtfusion demo``).
+
+    Attributes
+    ----------
+    duration_s : float
+        Length of the session (default 3840 s: 6 cycles of the lab's ~10-min assembly cycle).
+    seed : int
+        Seed of every random choice.
+    start_time : float
+        Unix time of the first sample (default 2026-01-01 08:00 UTC).
+    markerless_hz, inertial_hz : float
+        Sampling rates: Azure Kinect body tracking 30 Hz, Xsens MVN 60 Hz.
+    markerless_offset_s : float
+        Phase of the markerless samples relative to the inertial ones (the streams are not locked).
+    markerless_noise_m : float
+        Per-joint, per-axis Gaussian noise of visible markerless joints (2 cm).
+    joint_bias_m : tuple
+        Range of the constant per-joint offset between the two systems' joint definitions (1-3 cm).
+    occluded_noise_m : float
+        Extra noise of joints the tracker predicts under occlusion (confidence LOW).
+    inertial_noise_m : float
+        Noise of the inertial joint positions (5 mm).
+    drift_translation_mm_s, drift_yaw_mrad_s, drift_tilt_mrad_s : float
+        Trend of the inertial frame's drift (lab: ~1.5 mm/s and ~0.3 mrad/s on average).
+    drift_walk_mm_sqrt_s, drift_yaw_walk_mrad_sqrt_s : float
+        Random-walk part of the drift.
+    dropout_rate : float
+        Fraction of markerless frames with no body (in short runs).
+    outlier_rate : float
+        Fraction of markerless frames that are gross outliers (the whole skeleton misplaced).
+    flips_per_min : float
+        Rate of runs in which the tracker flips its front/back interpretation (left/right labels
+        swapped), lasting ``flip_duration_s``.
+    outage_s : float
+        One long full markerless outage (no frames at all) in the second cycle; 0 disables it.
+    cycle_s : float
+        Nominal cycle time; station work times scale with it.
+    """
+
+    duration_s: float = 3840.0
+    seed: int = 0
+    start_time: float = 1767254400.0
+    markerless_hz: float = 30.0
+    inertial_hz: float = 60.0
+    markerless_offset_s: float = 0.0123
+    markerless_noise_m: float = 0.02
+    joint_bias_m: tuple[float, float] = (0.01, 0.03)
+    occluded_noise_m: float = 0.06
+    inertial_noise_m: float = 0.005
+    drift_translation_mm_s: float = 1.5
+    drift_yaw_mrad_s: float = 0.3
+    drift_tilt_mrad_s: float = 0.01
+    drift_walk_mm_sqrt_s: float = 1.0
+    drift_yaw_walk_mrad_sqrt_s: float = 0.05
+    dropout_rate: float = 0.01
+    outlier_rate: float = 0.001
+    flips_per_min: float = 0.5
+    flip_duration_s: tuple[float, float] = (0.3, 3.0)
+    outage_s: float = 90.0
+    cycle_s: float = 640.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            vals = v if isinstance(v, tuple) else (v,)
+            for x in vals:
+                if not isinstance(x, (int, float)) or isinstance(x, bool) or not math.isfinite(x) or x < 0:
+                    raise ConfigError(f"expected a finite number >= 0, got {v!r}", key=f.name)
+        for key in ("duration_s", "markerless_hz", "inertial_hz", "cycle_s"):
+            if getattr(self, key) <= 0:
+                raise ConfigError(f"expected a number > 0, got {getattr(self, key)!r}", key=key)
+        if self.dropout_rate > 0.5 or self.outlier_rate > 0.5:
+            raise ConfigError(
+                "expected a rate <= 0.5", key="dropout_rate" if self.dropout_rate > 0.5 else "outlier_rate"
+            )
+
+    def replace(self, **changes) -> ScenarioConfig:
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass
+class Session:
+    """A simulated session: the two streams as recorded, and the ground truth.
+
+    Attributes
+    ----------
+    markerless_stamps : (M,) Unix seconds
+    markerless_positions : (M, 32, 3) camera frame, metres; NaN for joints out of view and for
+        frames without a body
+    markerless_confidences : (M, 32) levels 0-3 (SPEC §8)
+    markerless_has_body : (M,) bool
+    markerless_flipped, markerless_outlier : (M,) bool, what the simulator did (truth)
+    inertial_stamps : (I,) Unix seconds
+    inertial_positions : (I, 23, 3) in the drifting inertial frame
+    truth_inertial_world : (I, 23, 3) the same joints in world (ground truth)
+    truth_markerless_world : (M, 32, 3) the markerless joints' true positions in world (with the
+        joint-definition bias, without noise)
+    T_world_inertial_rotation : (I, 3, 3), T_world_inertial_translation : (I, 3)
+        The true drift of the inertial frame.
+    T_world_camera : Transform
+        The static camera calibration.
+    tag_position : (3,) world
+    activity : (I,) int, per inertial sample: 0 walking, 1-4 working at station k, 5 touching the tag
+    markerless_occluded : (I,) bool, per inertial sample: the camera does not see the pelvis then
+    """
+
+    config: ScenarioConfig
+    markerless_stamps: np.ndarray
+    markerless_positions: np.ndarray
+    markerless_confidences: np.ndarray
+    markerless_has_body: np.ndarray
+    markerless_flipped: np.ndarray
+    markerless_outlier: np.ndarray
+    inertial_stamps: np.ndarray
+    inertial_positions: np.ndarray
+    truth_inertial_world: np.ndarray
+    truth_markerless_world: np.ndarray
+    T_world_inertial_rotation: np.ndarray
+    T_world_inertial_translation: np.ndarray
+    T_world_camera: Transform
+    tag_position: np.ndarray
+    activity: np.ndarray
+    markerless_occluded: np.ndarray
+
+    markerless_ids = np.arange(32)
+    inertial_ids = np.arange(1, 24)
+
+    def markerless_skeletons(self):
+        """Iterate the markerless frames that hold a body as :class:`~hdtfusion.Skeleton`."""
+        from ..skeleton import Skeleton
+
+        for k in np.flatnonzero(self.markerless_has_body):
+            yield Skeleton(
+                self.markerless_ids,
+                self.markerless_positions[k],
+                float(self.markerless_stamps[k]),
+                "depth_camera_link",
+                self.markerless_confidences[k],
+            )
+
+    def inertial_skeletons(self):
+        """Iterate the inertial frames as :class:`~hdtfusion.Skeleton`."""
+        from ..skeleton import Skeleton
+
+        for k in range(self.inertial_stamps.shape[0]):
+            yield Skeleton(self.inertial_ids, self.inertial_positions[k], float(self.inertial_stamps[k]), "xsens")
+
+
+# --- schedule ---------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Segment:
+    kind: str  # "walk" | "work" | "touch" | "sit" | "stand"
+    t0: float
+    t1: float
+    start: tuple[float, float]
+    end: tuple[float, float]
+    heading: float
+    station: int = 0
+
+
+def _schedule(cfg: ScenarioConfig, rng: np.random.Generator) -> list[_Segment]:
+    scale = cfg.cycle_s / 640.0
+    work = (140.0, 150.0, 130.0, 170.0)
+    segs: list[_Segment] = []
+    t = 0.0
+    pos = STATIONS[0][0]
+    heading = STATIONS[0][1]
+
+    def walk_to(target, final_heading):
+        nonlocal t, pos, heading
+        dist = math.dist(pos, target)
+        if dist > 1e-6:
+            d = max(dist / rng.uniform(1.0, 1.25), 1.0)
+            segs.append(_Segment("walk", t, t + d, pos, target, math.atan2(target[1] - pos[1], target[0] - pos[0])))
+            t += d
+        pos, heading = target, final_heading
+
+    cycle = 0
+    while t < cfg.duration_s:
+        for k, (where, face, seated) in enumerate(STATIONS):
+            if k == 1:  # touch the tag between stations 1 and 2, before the station-2 task
+                walk_to(TAG_STAND, math.pi / 2)
+                segs.append(_Segment("touch", t, t + 3.0, pos, pos, math.pi / 2))
+                t += 3.0
+            if k == 3:
+                walk_to((6.8, 0.0), 0.0)  # the corner of the L
+            walk_to(where, face)
+            dur = work[k] * scale * rng.uniform(0.9, 1.1)
+            if seated:
+                segs.append(_Segment("sit", t, t + 2.0, pos, pos, face, k + 1))
+                segs.append(_Segment("work", t + 2.0, t + 2.0 + dur, pos, pos, face, k + 1))
+                segs.append(_Segment("stand", t + 2.0 + dur, t + 4.0 + dur, pos, pos, face, k + 1))
+                t += dur + 4.0
+            else:
+                segs.append(_Segment("work", t, t + dur, pos, pos, face, k + 1))
+                t += dur
+        walk_to((6.8, 0.0), math.pi)
+        walk_to(STATIONS[0][0], STATIONS[0][1])
+        cycle += 1
+    return segs
+
+
+def _smoothstep(u):
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * (3 - 2 * u)
+
+
+def _pose_on_grid(cfg: ScenarioConfig, rng: np.random.Generator, segs: list[_Segment], t: np.ndarray):
+    n = t.shape[0]
+    P = {k: np.zeros(n) for k in Pose.__dataclass_fields__}
+    P["pelvis_height"][:] = body.STANDING_PELVIS_HEIGHT
+    activity = np.zeros(n, dtype=np.int8)
+
+    # slow random signals for working motion (sums of sines with seeded frequencies and phases)
+    def slow(amplitude, period_lo, period_hi, k=3):
+        out = np.zeros(n)
+        for _ in range(k):
+            f = 1.0 / rng.uniform(period_lo, period_hi)
+            out += np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi)) / k
+        return amplitude * out
+
+    sway_x, sway_y = slow(0.03, 5, 20), slow(0.03, 5, 20)
+    face_jitter = slow(0.25, 4, 15)
+    lean_w = 0.25 + slow(0.12, 3, 10)
+    arm = {
+        side: (0.9 + slow(0.45, 1.5, 6), 0.2 + np.abs(slow(0.25, 2, 8)), 1.1 + slow(0.45, 1.5, 5))
+        for side in ("r", "l")
+    }
+    idx = np.searchsorted(t, [s.t0 for s in segs] + [segs[-1].t1])
+    for k, s in enumerate(segs):
+        sl = slice(idx[k], idx[k + 1])
+        tt = t[sl]
+        u = (tt - s.t0) / max(s.t1 - s.t0, 1e-9)
+        if s.kind == "walk":
+            e = _smoothstep(u)
+            P["x"][sl] = s.start[0] + (s.end[0] - s.start[0]) * e
+            P["y"][sl] = s.start[1] + (s.end[1] - s.start[1]) * e
+            P["heading"][sl] = s.heading
+            dist = math.dist(s.start, s.end) * e
+            phase = 2 * np.pi * dist / 1.3
+            ramp = np.minimum(1.0, np.minimum(u, 1 - u) * 6)
+            P["hip_flex_r"][sl] = 0.35 * np.sin(phase) * ramp
+            P["hip_flex_l"][sl] = -0.35 * np.sin(phase) * ramp
+            P["knee_flex_r"][sl] = 0.6 * np.maximum(0, np.sin(phase + 0.6)) * ramp
+            P["knee_flex_l"][sl] = 0.6 * np.maximum(0, np.sin(phase + 0.6 + np.pi)) * ramp
+            P["shoulder_flex_r"][sl] = -0.3 * np.sin(phase) * ramp
+            P["shoulder_flex_l"][sl] = 0.3 * np.sin(phase) * ramp
+            P["elbow_flex_r"][sl] = 0.3
+            P["elbow_flex_l"][sl] = 0.3
+            P["shoulder_abd_r"][sl] = 0.08
+            P["shoulder_abd_l"][sl] = 0.08
+            P["pelvis_height"][sl] = body.STANDING_PELVIS_HEIGHT - 0.02 * (1 - np.cos(2 * phase)) / 2 * ramp
+            P["lean"][sl] = 0.05
+        else:
+            P["x"][sl] = s.start[0]
+            P["y"][sl] = s.start[1]
+            P["heading"][sl] = s.heading
+            if s.kind == "touch":
+                # reach with the straight left arm: flexion 90 deg, held in the middle second
+                reach = np.clip(np.minimum(u, 1 - u) * 3, 0, 1)
+                P["shoulder_flex_l"][sl] = (np.pi / 2) * _smoothstep(reach)
+                P["shoulder_abd_r"][sl] = 0.08
+                P["elbow_flex_r"][sl] = 0.3
+                activity[sl] = 5
+                continue
+            seated = s.kind in ("sit", "stand") or (s.kind == "work" and STATIONS[s.station - 1][2])
+            if seated:
+                a = _smoothstep(u) if s.kind == "sit" else (1 - _smoothstep(u) if s.kind == "stand" else 1.0)
+                P["pelvis_height"][sl] = (
+                    body.STANDING_PELVIS_HEIGHT + (body.SEATED_PELVIS_HEIGHT - body.STANDING_PELVIS_HEIGHT) * a
+                )
+                for side in ("r", "l"):
+                    P[f"hip_flex_{side}"][sl] = (np.pi / 2) * a
+                    P[f"knee_flex_{side}"][sl] = (np.pi / 2) * a
+            if s.kind == "work":
+                P["x"][sl] += sway_x[sl] * (0.3 if seated else 1.0)
+                P["y"][sl] += sway_y[sl] * (0.3 if seated else 1.0)
+                P["heading"][sl] += face_jitter[sl]
+                P["lean"][sl] = lean_w[sl] * (0.6 if seated else 1.0)
+                for side in ("r", "l"):
+                    fl, ab, el = arm[side]
+                    P[f"shoulder_flex_{side}"][sl] = fl[sl]
+                    P[f"shoulder_abd_{side}"][sl] = ab[sl]
+                    P[f"elbow_flex_{side}"][sl] = el[sl]
+                activity[sl] = s.station
+    # Smooth the joint angles over 0.4 s so activity changes are continuous (not the position:
+    # walking already starts and stops smoothly).
+    w = int(0.4 * _MASTER_HZ) | 1
+    kernel = np.hanning(w + 2)[1:-1]
+    kernel /= kernel.sum()
+    for k in P:
+        if k not in ("x", "y"):
+            v = np.unwrap(P[k]) if k == "heading" else P[k]
+            P[k] = np.convolve(np.pad(v, w // 2, mode="edge"), kernel, mode="valid")
+    return P, activity
+
+
+def _camera() -> Transform:
+    (cx, cy, cz), tilt = CAMERA
+    z = np.array([0.0, math.cos(tilt), -math.sin(tilt)])  # optical axis (forward)
+    x = np.array([1.0, 0.0, 0.0])  # right
+    y = np.cross(z, x)  # down
+    return Transform(np.stack([x, y, z], axis=1), [cx, cy, cz])
+
+
+def _drift(cfg: ScenarioConfig, rng: np.random.Generator, t: np.ndarray):
+    """T_world_inertial on the grid t (seconds from the start): identity at t = 0."""
+    dt = np.diff(t, prepend=t[0])
+    direction = rng.normal(size=3) * [1.0, 1.0, 0.02]  # mostly horizontal: the suit keeps its feet on the floor
+    direction /= np.linalg.norm(direction)
+    walk = np.cumsum(rng.normal(size=(t.size, 3)) * np.sqrt(dt)[:, None], axis=0) * cfg.drift_walk_mm_sqrt_s
+    trans = (direction[None, :] * cfg.drift_translation_mm_s * t[:, None] + walk) * 1e-3
+    yaw_sign = rng.choice([-1.0, 1.0])
+    yaw = (
+        yaw_sign * cfg.drift_yaw_mrad_s * t
+        + np.cumsum(rng.normal(size=t.size) * np.sqrt(dt)) * cfg.drift_yaw_walk_mrad_sqrt_s
+    ) * 1e-3
+    tilt_dir = rng.normal(size=2)
+    tilt_dir /= np.linalg.norm(tilt_dir)
+    roll = tilt_dir[0] * cfg.drift_tilt_mrad_s * t * 1e-3
+    pitch = tilt_dir[1] * cfg.drift_tilt_mrad_s * t * 1e-3
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.from_euler("ZYX", np.stack([yaw, pitch, roll], axis=1)).as_matrix()
+    return R, trans
+
+
+def _runs(rng, n: int, rate_per_frame: float, lo: int, hi: int) -> np.ndarray:
+    """Boolean mask of ~rate*n frames in runs of lo..hi frames."""
+    mask = np.zeros(n, dtype=bool)
+    if rate_per_frame <= 0:
+        return mask
+    mean_len = (lo + hi) / 2
+    starts = rng.uniform(0, n, size=rng.poisson(rate_per_frame * n / mean_len)).astype(int)
+    for s in starts:
+        mask[s : s + rng.integers(lo, hi + 1)] = True
+    return mask
+
+
+def simulate(config: ScenarioConfig | None = None) -> Session:
+    """Simulate a session (deterministic for ``config.seed``)."""
+    cfg = config or ScenarioConfig()
+    rng = np.random.default_rng(cfg.seed)
+    segs = _schedule(cfg, rng)
+    grid = np.arange(0.0, cfg.duration_s + 1.0, 1.0 / _MASTER_HZ)
+    P, act_grid = _pose_on_grid(cfg, rng, segs, grid)
+    R_drift, t_drift = _drift(cfg, rng, grid)
+
+    def pose_at(times):
+        return Pose(**{k: np.interp(times, grid, v) for k, v in P.items()})
+
+    # --- ground truth at both sampling grids ---------------------------------------------------------
+    ti = np.arange(0.0, cfg.duration_s, 1.0 / cfg.inertial_hz)
+    tm = np.arange(cfg.markerless_offset_s, cfg.duration_s, 1.0 / cfg.markerless_hz)
+    pose_i, pose_m = pose_at(ti), pose_at(tm)
+    xs_world = body.stack(body.to_world(body.points_body(pose_i), pose_i), XSENS_POINTS)
+    pts_m_body = body.points_body(pose_m)
+    # Constant per-joint offsets between the two trackers' joint definitions, in the body frame.
+    lo, hi = cfg.joint_bias_m
+    bias_dir = rng.normal(size=(32, 3))
+    bias_dir /= np.linalg.norm(bias_dir, axis=1, keepdims=True)
+    bias = bias_dir * rng.uniform(lo, hi, size=(32, 1))
+    for j, name in KINECT_POINTS.items():
+        pts_m_body[f"k{j}"] = pts_m_body[name] + bias[j]
+    kin_world = body.stack(body.to_world(pts_m_body, pose_m), {j: f"k{j}" for j in KINECT_POINTS})
+
+    # --- the tag: where the left wrist is at the middle of the first touch -------------------------
+    touch = next(s for s in segs if s.kind == "touch")
+    tp = pose_at(np.array([(touch.t0 + touch.t1) / 2]))
+    tag = body.to_world(body.points_body(tp), tp)["wrist_l"][0]
+
+    # --- inertial stream: world -> drifting frame, plus noise ----------------------------------------
+    Ri = np.stack([np.interp(ti, grid, R_drift[:, a, b]) for a in range(3) for b in range(3)], -1).reshape(-1, 3, 3)
+    u, _, vt = np.linalg.svd(Ri)
+    Ri = u @ vt  # re-orthonormalise after interpolation
+    tri = np.stack([np.interp(ti, grid, t_drift[:, a]) for a in range(3)], -1)
+    noisy = xs_world + rng.normal(scale=cfg.inertial_noise_m, size=xs_world.shape)
+    inertial = np.einsum("tji,tnj->tni", Ri, noisy - tri[:, None, :])  # R^T (p - t)
+
+    # --- markerless stream ------------------------------------------------------------------------
+    T_wc = _camera()
+    T_cw = T_wc.inverse()
+    M = tm.shape[0]
+    pos = T_cw.apply(kin_world.reshape(-1, 3)).reshape(M, 32, 3)
+    conf = np.full((M, 32), 2.0)
+    conf[:, [0, 1, 2, 3, 26]] = 3.0
+    pos += rng.normal(scale=cfg.markerless_noise_m, size=pos.shape)
+    act_m = np.interp(tm, grid, act_grid).round().astype(int)
+    right = [11, 12, 13, 14, 15, 16, 17, 22, 23, 24, 25]
+    lower = [18, 19, 20, 21, 22, 23, 24, 25]
+    # station 1: the bench hides the right side (predicted joints: low confidence, extra error that
+    # drifts slowly, as a tracker extrapolating does)
+    s1 = act_m == 1
+    slow_err = np.cumsum(rng.normal(scale=0.004, size=(M, len(right), 3)), axis=0)
+    slow_err -= np.round(slow_err / 0.08) * 0.08  # keep it bounded (~±4 cm)
+    pos[np.ix_(s1, right)] += rng.normal(scale=cfg.occluded_noise_m, size=(s1.sum(), len(right), 3)) + slow_err[s1]
+    conf[np.ix_(s1, right)] = 1.0
+    # station 4: the table hides the lower body: hips predicted, knees/ankles/feet out of view
+    s4 = act_m == 4
+    pos[np.ix_(s4, [18, 22])] += rng.normal(scale=cfg.occluded_noise_m, size=(s4.sum(), 2, 3))
+    conf[np.ix_(s4, [18, 22])] = 1.0
+    hidden = [j for j in lower if j not in (18, 22)]
+    pos[np.ix_(s4, hidden)] = np.nan
+    conf[np.ix_(s4, hidden)] = 0.0
+    # flips: left/right labels swapped for runs of frames
+    perm = np.array(mirror_permutation("kinect", tuple(range(32))))
+    fmin, fmax = cfg.flip_duration_s
+    flipped = _runs(
+        rng,
+        M,
+        cfg.flips_per_min / 60.0 / cfg.markerless_hz * ((fmin + fmax) / 2 * cfg.markerless_hz),
+        max(1, int(fmin * cfg.markerless_hz)),
+        max(1, int(fmax * cfg.markerless_hz)),
+    )
+    pos[flipped] = pos[flipped][:, perm]
+    conf[flipped] = conf[flipped][:, perm]
+    # gross outliers: the whole skeleton misplaced for single frames
+    outlier = rng.uniform(size=M) < cfg.outlier_rate
+    pos[outlier] += rng.uniform(-1.5, 1.5, size=(outlier.sum(), 1, 3))
+    # no body: short dropouts and one long outage in the second cycle (at station 3)
+    no_body = _runs(rng, M, cfg.dropout_rate, 1, 10)
+    if cfg.outage_s > 0:
+        s3 = [s for s in segs if s.kind == "work" and s.station == 3]
+        start = (s3[1] if len(s3) > 1 else s3[0]).t0 + 10.0
+        no_body |= (tm >= start) & (tm < start + cfg.outage_s)
+    pos[no_body] = np.nan
+    conf[no_body] = 0.0
+    flipped &= ~no_body
+    outlier &= ~no_body
+
+    # per inertial sample: is the markerless pelvis unavailable (occlusion or outage)?
+    nb_i = np.interp(ti, tm, no_body.astype(float)) > 0.5
+    act_i = np.interp(ti, grid, act_grid).round().astype(np.int8)
+    occluded_i = nb_i | (act_i == 1) | (act_i == 4)
+
+    return Session(
+        config=cfg,
+        markerless_stamps=tm + cfg.start_time,
+        markerless_positions=pos,
+        markerless_confidences=conf,
+        markerless_has_body=~no_body,
+        markerless_flipped=flipped,
+        markerless_outlier=outlier,
+        inertial_stamps=ti + cfg.start_time,
+        inertial_positions=inertial,
+        truth_inertial_world=xs_world,
+        truth_markerless_world=kin_world,
+        T_world_inertial_rotation=Ri,
+        T_world_inertial_translation=tri,
+        T_world_camera=T_wc,
+        tag_position=tag,
+        activity=act_i,
+        markerless_occluded=occluded_i,
+    )
