@@ -22,7 +22,10 @@ def test_import_loads_no_optional_dependency():
 
 
 def test_core_sources_never_import_adapters():
+    """Only the CLI (the top layer) may reach the adapters, and only inside its commands."""
     for path in (ROOT / "src" / "hdtfusion").rglob("*.py"):
+        if path.name in ("cli.py", "_cli_more.py"):
+            continue
         text = path.read_text()
         assert "from hdtfusion.adapters" not in text and "import hdtfusion.adapters" not in text, path
         assert "from ..adapters" not in text, path

@@ -48,6 +48,9 @@ SKIP_REASONS = (
 #: With flip detection, a frame is examined when its rotation is this far from the estimate (rad).
 FLIP_CHECK_ANGLE = math.radians(60.0)
 _COS_HALF_CHECK = math.cos(FLIP_CHECK_ANGLE / 2)
+#: ... or when its residual is above this (m): a flipped frame seen on one side only (the other
+#: side occluded) fits badly at a moderate angle instead of well at ~180 degrees.
+FLIP_CHECK_RMS = 0.06
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
@@ -207,12 +210,13 @@ class SkeletonAligner:
         P = self._gather(ref, self._ref_ids, 0)
         mc = self.config.min_confidence
         if mc is not None and ref.confidences is not None:
-            idx, _ = self._index(ref, self._ref_ids, 0)
-            conf = np.where(idx >= 0, ref.confidences[np.maximum(idx, 0)], -np.inf)
+            idx, complete = self._index(ref, self._ref_ids, 0)
+            conf = (
+                ref.confidences[idx] if complete else np.where(idx >= 0, ref.confidences[np.maximum(idx, 0)], -np.inf)
+            )
             low = conf < mc
             if low.any():
-                P = P.copy()
-                P[low] = np.nan
+                P = np.where(low[:, None], np.nan, P)
         return P
 
     # --- one pair -------------------------------------------------------------------------------
@@ -237,18 +241,27 @@ class SkeletonAligner:
         cp, cpt = CP.tolist()
         cq, cqt = CQ.tolist()
         if math.isnan(sum(cp) + sum(cpt) + sum(cq) + sum(cqt)):
-            ok = ~(np.isnan(P).any(axis=1) | np.isnan(Q).any(axis=1))
+            rowsum = P.sum(axis=1) + Q.sum(axis=1)  # NaN where either row has a NaN coordinate
+            ok = rowsum == rowsum
             okr = ok[:n]
-            n_pairs = int(okr.sum())
+            n_pairs = int(np.count_nonzero(okr))
             if n_pairs < 3:
                 return self._skip(stamp, SKIP_FEW_PAIRS, n_pairs, skew)
             okt = ok[n:]
-            if not okt.any():
+            k_t = int(np.count_nonzero(okt))
+            if k_t == 0:
                 return self._skip(stamp, SKIP_NO_TRANSLATION, n_pairs, skew)
             m, r = Q[:n][okr], P[:n][okr]
-            mc = m - m.sum(axis=0) / n_pairs
-            rc = r - r.sum(axis=0) / n_pairs
-            cqt, cpt = Q[n:][okt].mean(axis=0).tolist(), P[n:][okt].mean(axis=0).tolist()
+            mc = m - m.sum(axis=0) * (1.0 / n_pairs)
+            rc = r - r.sum(axis=0) * (1.0 / n_pairs)
+            if k_t == 1 and okt.size == 1:  # the usual single translation joint (the pelvis)
+                cqt, cpt = Q[n].tolist(), P[n].tolist()
+            elif k_t == okt.size:
+                cqt = (Q[n:].sum(axis=0) * (1.0 / k_t)).tolist()
+                cpt = (P[n:].sum(axis=0) * (1.0 / k_t)).tolist()
+            else:
+                cqt = (Q[n:][okt].sum(axis=0) * (1.0 / k_t)).tolist()
+                cpt = (P[n:][okt].sum(axis=0) * (1.0 / k_t)).tolist()
         else:
             n_pairs = n
             mc = Q[:n] - CQ[0]
@@ -372,15 +385,16 @@ class SkeletonAligner:
 def is_mirrored(moving: np.ndarray, reference: np.ndarray, mirror: np.ndarray, estimate_q, q, rms: float) -> bool:
     """Flip test: True when the left/right mirrored labelling of the reference rotation joints fits
     about as well as the direct one (rms <= max(1.5 rms, rms + 3 cm)) and is closer to the current
-    estimate. Only frames more than :data:`FLIP_CHECK_ANGLE` from the estimate are examined.
+    estimate. Only frames more than :data:`FLIP_CHECK_ANGLE` from the estimate, or with a residual
+    above :data:`FLIP_CHECK_RMS`, are examined.
 
     ``moving``, ``reference``: the rotation rows ``(n, 3)`` (NaN = missing); ``mirror``: the row
     permutation that swaps left and right; ``estimate_q``, ``q``: the estimate's and this frame's
     rotations as unit quaternions.
     """
     ex, ey, ez, ew = estimate_q
-    if abs(ex * q[0] + ey * q[1] + ez * q[2] + ew * q[3]) > _COS_HALF_CHECK:
-        return False  # within FLIP_CHECK_ANGLE of the estimate: nothing to examine
+    if rms <= FLIP_CHECK_RMS and abs(ex * q[0] + ey * q[1] + ez * q[2] + ew * q[3]) > _COS_HALF_CHECK:
+        return False  # near the estimate and a good fit: nothing to examine
     d_direct = angle_of(relative(estimate_q, q))
     rm = reference[mirror]
     ok = ~(np.isnan(moving).any(axis=1) | np.isnan(rm).any(axis=1))

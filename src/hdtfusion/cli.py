@@ -1,35 +1,184 @@
-"""The ``hdtfusion`` command line."""
+"""The ``hdtfusion`` command line.
+
+The CLI is the top layer: it may use the core and the adapters (imported only by the commands that
+need them, so a missing extra only affects those).
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
+import logging
 import sys
+from pathlib import Path
+
+from .errors import HdtfusionError
+
+
+def _scenario_from_args(args: argparse.Namespace):
+    from .sim import ScenarioConfig
+
+    changes = {}
+    fields = {f.name: f for f in dataclasses.fields(ScenarioConfig)}
+    for item in args.scenario or []:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or key not in fields:
+            raise HdtfusionError(
+                f"--scenario expects KEY=VALUE with KEY one of: {', '.join(sorted(fields))}; got {item!r}"
+            )
+        default = getattr(ScenarioConfig(), key)
+        try:
+            if isinstance(default, tuple):
+                changes[key] = tuple(float(v) for v in value.split(","))
+            else:
+                changes[key] = type(default)(float(value)) if isinstance(default, int) else float(value)
+        except ValueError:
+            raise HdtfusionError(f"--scenario {key}: expected a number, got {value!r}") from None
+    if args.duration is not None:
+        changes["duration_s"] = args.duration
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    return ScenarioConfig(**changes)
+
+
+def _aligner_config(args: argparse.Namespace):
+    from .config import AlignerConfig
+    from .demo import demo_aligner_config
+
+    if getattr(args, "config", None):
+        cfg = AlignerConfig.from_yaml(args.config)
+    elif getattr(args, "original", False):
+        cfg = AlignerConfig.original()
+    else:
+        cfg = demo_aligner_config()
+    if getattr(args, "min_confidence", None) is not None:
+        cfg = cfg.replace(min_confidence=None if args.min_confidence < 0 else args.min_confidence)
+    return cfg
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from .demo import run_demo
+
+    scenario = _scenario_from_args(args)
+    config = _aligner_config(args)
+    quiet = args.json
+    run = run_demo(scenario, config, args.out, plots=not args.no_plots, progress=not quiet)
+    if args.mcap:
+        from hdtfusion.adapters import mcap_io
+
+        mcap_io.write_session(args.mcap, run.session, run.result, progress=not quiet)
+        if not quiet:
+            print(f"wrote {args.mcap} (try: hdtfusion info {args.mcap})", file=sys.stderr)
+    m = run.metrics
+    if args.json:
+        from .report import _jsonable
+
+        print(json.dumps(_jsonable(m), indent=2))
+        return 0
+    e = m["error_m"]
+    rows = [
+        ("raw inertial pelvis error", e["raw_pelvis"], "m"),
+        ("aligned pelvis error", e["aligned_pelvis"], "m"),
+        ("aligned pelvis, occluded", e["aligned_pelvis_occluded"], "m"),
+        ("aligned left wrist error", e["aligned_wrist_left"], "m"),
+    ]
+    print(f"\n{'':<30}{'p50':>10}{'p95':>10}{'max':>10}")
+    for name, s, unit in rows:
+        print(f"{name:<30}{s['p50']:>10.3f}{s['p95']:>10.3f}{s['max']:>10.3f}  {unit}")
+    h = m["heading_error_deg"]["aligned"]
+    print(f"{'heading error':<30}{h['p50']:>10.2f}{h['p95']:>10.2f}{'':>10}  deg")
+    d = m["drift"]
+    print(
+        f"drift rate: {d['translation_rate_mm_s']:.3f} mm/s (simulated {d['simulated_translation_rate_mm_s']:.3f}), "
+        f"{d['rotation_rate_mrad_s']:.4f} mrad/s (simulated {d['simulated_rotation_rate_mrad_s']:.4f})"
+    )
+    t = m["timing"]
+    print(
+        f"streaming update {t['align_us']['p50']:.1f} µs median, {t['align_us']['p99']:.1f} µs p99; "
+        f"batch {t['pairs_per_s']:,.0f} pairs/s; total {t['total_s']:.1f} s"
+    )
+    missed = [k for k, ok in m["targets"].items() if not ok]
+    print("targets: all met" if not missed else f"targets NOT met: {', '.join(missed)}")
+    print(f"report: {Path(args.out) / 'report.md'}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hdtfusion",
         description="Fuse markerless and inertial motion capture (and physiological sensors) into one skeleton "
-        "in the global frame.",
+        "in the global frame. Run 'hdtfusion COMMAND --help' for the options of a command.",
     )
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    demo = sub.add_parser("demo", help="simulate a walking-worker session, align it and write a report (no hardware)")
-    demo.set_defaults(func=_demo)
+
+    demo = sub.add_parser(
+        "demo",
+        help="simulate a walking-worker session, align it and write a report (no hardware)",
+        description="Simulate the lab experiment (a worker along four stations, a markerless camera, a drifting "
+        "inertial suit), align the inertial skeleton to the camera with the streaming method, compare with the "
+        "ground truth, and write metrics.json, report.md and four figures.",
+    )
+    demo.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="session length in seconds (default 3840: six 10-min cycles)",
+    )
+    demo.add_argument("--seed", type=int, default=None, metavar="N", help="random seed (default 0)")
+    demo.add_argument("--out", default="hdtfusion-demo", metavar="DIR", help="output folder (default ./hdtfusion-demo)")
+    demo.add_argument("--no-plots", action="store_true", help="skip the figures")
+    demo.add_argument("--json", action="store_true", help="print metrics.json on stdout instead of the summary")
+    demo.add_argument(
+        "--mcap",
+        metavar="FILE",
+        help="also write the simulated session and the alignment as an MCAP "
+        "recording with ROS 2 messages (needs the [mcap] extra)",
+    )
+    demo.add_argument(
+        "--scenario",
+        action="append",
+        metavar="KEY=VALUE",
+        help="set a simulator parameter, e.g. --scenario drift_translation_mm_s=3 (repeatable; "
+        "see hdtfusion.sim.ScenarioConfig for all)",
+    )
+    demo.add_argument("--config", metavar="YAML", help="aligner configuration (hdtfusion or marker_ids.yaml layout)")
+    demo.add_argument("--original", action="store_true", help="use the reference node's settings, defects included")
+    demo.add_argument(
+        "--min-confidence",
+        type=float,
+        default=None,
+        metavar="C",
+        help="drop markerless joints below this confidence (default 2; -1 keeps all)",
+    )
+    demo.set_defaults(func=cmd_demo)
+
+    from . import _cli_more
+
+    _cli_more.add_commands(sub)
     return parser
-
-
-def _demo(args: argparse.Namespace) -> int:
-    print("hdtfusion demo: the simulated session is not built yet.")
-    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
+    )
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except (HdtfusionError, OSError) as exc:
+        print(f"hdtfusion {args.command}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

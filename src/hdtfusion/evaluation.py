@@ -164,6 +164,11 @@ def evaluate_session(session, result, latency_us: np.ndarray | None = None, pair
             "skipped_by_reason": result.skip_counts(),
             "simulated_flipped": int(session.markerless_flipped.sum()),
             "flagged_flipped": int(result.flipped.sum()),
+            "flagged_flipped_correctly": int(
+                (result.flipped & session.markerless_flipped[session.markerless_has_body]).sum()
+            )
+            if len(result) == int(session.markerless_has_body.sum())
+            else None,
         },
         "error_m": {
             "raw_pelvis": summary(err_raw),

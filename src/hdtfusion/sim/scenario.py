@@ -462,10 +462,11 @@ def simulate(config: ScenarioConfig | None = None) -> Session:
     pos[outlier] += rng.uniform(-1.5, 1.5, size=(outlier.sum(), 1, 3))
     # no body: short dropouts and one long outage in the second cycle (at station 3)
     no_body = _runs(rng, M, cfg.dropout_rate, 1, 10)
-    if cfg.outage_s > 0:
-        s3 = [s for s in segs if s.kind == "work" and s.station == 3]
-        start = (s3[1] if len(s3) > 1 else s3[0]).t0 + 10.0
-        no_body |= (tm >= start) & (tm < start + cfg.outage_s)
+    if cfg.outage_s > 0:  # during the second visit of station 3 (the first if only one fits)
+        s3 = [s for s in segs if s.kind == "work" and s.station == 3 and s.t0 + 10.0 + cfg.outage_s <= cfg.duration_s]
+        if s3:
+            start = s3[min(1, len(s3) - 1)].t0 + 10.0
+            no_body |= (tm >= start) & (tm < start + cfg.outage_s)
     pos[no_body] = np.nan
     conf[no_body] = 0.0
     flipped &= ~no_body

@@ -1,0 +1,56 @@
+"""Progress output on stderr: a bar on a terminal, plain lines elsewhere (CI logs, pipes)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from contextlib import contextmanager
+
+
+class Progress:
+    """A minimal progress bar. ``with Progress(total, "aligning") as p: p.update(k)``."""
+
+    def __init__(self, total: int, desc: str, stream=None, enabled: bool = True) -> None:
+        self.total = max(int(total), 1)
+        self.desc = desc
+        self.stream = stream or sys.stderr
+        self.enabled = enabled
+        self.tty = enabled and hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.n = 0
+        self._t0 = time.perf_counter()
+        self._last = 0.0
+
+    def __enter__(self) -> Progress:
+        if self.enabled and not self.tty:
+            print(f"{self.desc} ...", file=self.stream, flush=True)
+        return self
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+        if not self.tty:
+            return
+        now = time.perf_counter()
+        if now - self._last < 0.1 and self.n < self.total:
+            return
+        self._last = now
+        frac = min(self.n / self.total, 1.0)
+        bar = "#" * int(30 * frac)
+        rate = self.n / max(now - self._t0, 1e-9)
+        print(f"\r{self.desc:<28} [{bar:<30}] {100 * frac:5.1f}% {rate:,.0f}/s", end="", file=self.stream, flush=True)
+
+    def __exit__(self, *exc) -> None:
+        if not self.enabled:
+            return
+        dt = time.perf_counter() - self._t0
+        if self.tty:
+            print(f"\r{self.desc:<28} [{'#' * 30}] done in {dt:.1f} s" + " " * 12, file=self.stream, flush=True)
+        else:
+            print(f"{self.desc} done in {dt:.1f} s", file=self.stream, flush=True)
+
+
+@contextmanager
+def stage(desc: str, enabled: bool = True, stream=None):
+    """Print ``desc ...`` and, at the end, how long it took."""
+    with Progress(1, desc, stream=stream, enabled=enabled) as p:
+        yield p
+        p.update(1)

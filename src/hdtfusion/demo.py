@@ -1,0 +1,141 @@
+"""The demo job: simulate the lab session, align it, evaluate it, and write the report.
+
+``hdtfusion demo`` calls :func:`run_demo`; it can also be used from Python.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ._progress import Progress, stage
+from .batch import SequenceAlignment, align_sequence
+from .config import AlignerConfig
+from .evaluation import evaluate_session
+from .sim import ScenarioConfig, Session, simulate
+
+__all__ = ["DemoRun", "demo_aligner_config", "measure_latency", "run_demo"]
+
+
+@dataclass
+class DemoRun:
+    """What :func:`run_demo` produced."""
+
+    metrics: dict
+    session: Session
+    result: SequenceAlignment
+    out: Path
+
+
+def demo_aligner_config() -> AlignerConfig:
+    """The demo's aligner: :meth:`AlignerConfig.lab_default` with joints of LOW confidence dropped."""
+    return AlignerConfig.lab_default().replace(min_confidence=2)
+
+
+def measure_latency(session, config: AlignerConfig, seconds: float = 300.0, progress: bool = True) -> np.ndarray:
+    """Stream the first ``seconds`` of the session through :class:`~hdtfusion.SkeletonAligner` (merged
+    by stamp, as they would arrive) and time each call that completes a step, in microseconds."""
+    from .aligner import SkeletonAligner
+    from .skeleton import Skeleton
+
+    t_end = session.inertial_stamps[0] + seconds
+    events = []
+    hb = session.markerless_has_body
+    for k in np.flatnonzero(hb & (session.markerless_stamps < t_end)):
+        events.append(
+            (
+                session.markerless_stamps[k],
+                1,
+                Skeleton(
+                    session.markerless_ids,
+                    session.markerless_positions[k],
+                    float(session.markerless_stamps[k]),
+                    "camera",
+                    session.markerless_confidences[k],
+                ),
+            )
+        )
+    for k in np.flatnonzero(session.inertial_stamps < t_end):
+        events.append(
+            (
+                session.inertial_stamps[k],
+                0,
+                Skeleton(
+                    session.inertial_ids, session.inertial_positions[k], float(session.inertial_stamps[k]), "xsens"
+                ),
+            )
+        )
+    events.sort(key=lambda e: (e[0], e[1]))
+    aligner = SkeletonAligner(config)
+    clock = time.perf_counter_ns
+    out = []
+    with Progress(len(events), "measuring streaming latency", enabled=progress) as bar:
+        for i, (_, kind, skel) in enumerate(events):
+            push = aligner.push_reference if kind else aligner.push_moving
+            t0 = clock()
+            step = push(skel)
+            dt = clock() - t0
+            if step is not None:
+                out.append(dt / 1e3)
+            if i % 2000 == 0:
+                bar.update(2000)
+    return np.array(out)
+
+
+def run_demo(
+    scenario: ScenarioConfig | None = None,
+    config: AlignerConfig | None = None,
+    out: str | Path = "hdtfusion-demo",
+    *,
+    plots: bool = True,
+    progress: bool = True,
+) -> DemoRun:
+    """Simulate, align, evaluate; write ``metrics.json``, ``report.md`` and the figures into ``out``.
+
+    Returns a :class:`DemoRun` with the metrics (the content of ``metrics.json``), the simulated
+    session and the alignment.
+    """
+    from .report import write_figures, write_metrics, write_report
+
+    t_start = time.perf_counter()
+    scenario = scenario or ScenarioConfig()
+    config = config or demo_aligner_config()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with stage(f"simulating {scenario.duration_s:.0f} s (seed {scenario.seed})", enabled=progress):
+        session = simulate(scenario)
+    hb = session.markerless_has_body
+    with stage(
+        f"aligning {int(hb.sum()):,} markerless with {session.inertial_stamps.size:,} inertial frames", enabled=progress
+    ):
+        t0 = time.perf_counter()
+        result = align_sequence(
+            session.markerless_positions[hb],
+            session.inertial_positions,
+            config,
+            reference_stamps=session.markerless_stamps[hb],
+            moving_stamps=session.inertial_stamps,
+            reference_confidences=session.markerless_confidences[hb],
+        )
+        pairs_per_s = len(result) / (time.perf_counter() - t0)
+    latency = measure_latency(session, config, seconds=min(300.0, scenario.duration_s), progress=progress)
+    with stage("evaluating against ground truth", enabled=progress):
+        metrics, series = evaluate_session(session, result, latency, pairs_per_s)
+    figures = []
+    if plots:
+        with stage("drawing figures", enabled=progress):
+            figures = write_figures(session, series, metrics, latency, out)
+    total = time.perf_counter() - t_start
+    metrics["timing"]["total_s"] = total
+    if scenario.duration_s >= ScenarioConfig.duration_s:  # the 60 s target is for the default run
+        metrics["targets"]["runtime_le_60s"] = bool(total <= 60.0)
+    cfg_text = (
+        f"weight {config.weight}, max_rotation {config.max_rotation:.4f} rad, pairing {config.pairing}, "
+        f"min_confidence {config.min_confidence}, flip detection {'on' if config.detect_flips else 'off'}"
+    )
+    write_metrics(metrics, out / "metrics.json")
+    write_report(metrics, figures, out, cfg_text)
+    return DemoRun(metrics, session, result, out)

@@ -1,0 +1,290 @@
+"""Figures and the Markdown report of a demo run (matplotlib, Agg backend, PNG).
+
+matplotlib is an optional dependency (extra ``plots``); it is imported when a figure is drawn.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import require
+
+__all__ = ["write_figures", "write_metrics", "write_report"]
+
+
+def _plt():
+    mpl = require("matplotlib", "plots", "the demo's figures")
+    mpl.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _every(n: int, target: int) -> int:
+    return max(1, n // target)
+
+
+def figure_path(session, series, out: Path) -> Path:
+    """xy path of the skeleton centroid, opacity growing with time: truth, raw inertial, aligned."""
+    plt = _plt()
+    from .sim.scenario import CAMERA, STATIONS
+
+    fig, ax = plt.subplots(figsize=(8, 6.5))
+    k = _every(series["t"].size, 4000)
+    alpha = np.linspace(0.04, 1.0, series["t"][::k].size)
+    for key, color, label in (
+        ("raw", "tab:red", "raw inertial"),
+        ("aligned", "tab:blue", "aligned inertial"),
+        ("truth", "black", "ground truth"),
+    ):
+        pts = series[key][::k]
+        c = pts.mean(axis=1)  # NaN before the first estimate: not drawn
+        rgba = np.zeros((c.shape[0], 4))
+        rgba[:, :3] = plt.matplotlib.colors.to_rgb(color)
+        rgba[:, 3] = alpha
+        ax.scatter(c[:, 0], c[:, 1], s=6 if key == "aligned" else 2, c=rgba, label=label, linewidths=0)
+    for i, ((x, y), _, _) in enumerate(STATIONS):
+        ax.plot(x, y, "s", color="tab:green", ms=9)
+        ax.annotate(f"S{i + 1}", (x, y), textcoords="offset points", xytext=(6, 6))
+    ax.plot(*session.tag_position[:2], "*", color="tab:orange", ms=12, label="tag")
+    ax.plot(*CAMERA[0][:2], "^", color="tab:purple", ms=10, label="camera")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title("Skeleton centroid in world (opacity grows with time)")
+    ax.set_aspect("equal", adjustable="datalim")
+    leg = ax.legend(loc="best")
+    for h in leg.legend_handles[:3]:  # the scatter entries: opaque and readable
+        h.set_alpha(1.0)
+        h.set_sizes([30])
+    ax.grid(alpha=0.3)
+    path = out / "path.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def figure_wrist_tag(session, series, out: Path) -> Path:
+    """Left-wrist-to-tag distance over time: markerless, raw inertial, aligned; with a detail view."""
+    plt = _plt()
+    t = series["t"]
+    tag = session.tag_position
+    d_raw = np.linalg.norm(series["raw"][:, 14] - tag, axis=1)
+    d_al = np.linalg.norm(series["aligned"][:, 14] - tag, axis=1)
+    d_true = np.linalg.norm(series["truth"][:, 14] - tag, axis=1)
+    cam = session.T_world_camera.apply(session.markerless_positions[:, 7])
+    tm = session.markerless_stamps - session.inertial_stamps[0]
+    d_mk = np.linalg.norm(cam - tag, axis=1)
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 7))
+    k = _every(t.size, 20000)
+    km = _every(tm.size, 20000)
+    a1.plot(tm[::km], d_mk[::km], ".", ms=1, color="tab:green", label="markerless")
+    a1.plot(t[::k], d_raw[::k], color="tab:red", lw=0.8, label="raw inertial")
+    a1.plot(t[::k], d_al[::k], color="tab:blue", lw=0.8, label="aligned inertial")
+    a1.set_yscale("log")
+    a1.set_ylabel("left wrist to tag (m)")
+    a1.set_title("Left wrist to tag distance")
+    a1.legend(loc="upper left")
+    a1.grid(alpha=0.3, which="both")
+    touches = np.flatnonzero(np.diff((session.activity == 5).astype(int)) == 1)
+    centre = t[touches[min(2, touches.size - 1)]] + 1.5 if touches.size else t[t.size // 2]
+    win = (t > centre - 8) & (t < centre + 8)
+    winm = (tm > centre - 8) & (tm < centre + 8)
+    a2.plot(tm[winm], d_mk[winm], ".", ms=4, color="tab:green", label="markerless")
+    a2.plot(t[win], d_raw[win], color="tab:red", label="raw inertial")
+    a2.plot(t[win], d_al[win], color="tab:blue", label="aligned inertial")
+    a2.plot(t[win], d_true[win], "--", color="black", lw=0.8, label="ground truth")
+    a2.set_ylim(0, 1.0)
+    a2.set_xlabel("time (s)")
+    a2.set_ylabel("distance (m)")
+    a2.set_title(f"Detail: a touch of the tag at t = {centre:.0f} s")
+    a2.legend(loc="upper right", fontsize=8)
+    a2.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    path = out / "wrist_tag.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def figure_drift(series, metrics, out: Path) -> Path:
+    """Distance of the estimated transform from identity over time, with a linear fit."""
+    plt = _plt()
+    t = series["t"]
+    k = _every(t.size, 5000)
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    d = metrics["drift"]
+    for ax, key, true_key, rate, unit, ylabel in (
+        (axes[0], "est_translation", "true_translation", d["translation_rate_mm_s"], "mm/s", "translation (m)"),
+        (axes[1], "est_rotation", "true_rotation", d["rotation_rate_mrad_s"], "mrad/s", "rotation (rad)"),
+    ):
+        y = series[key]
+        ax.plot(t[::k], y[::k], color="tab:blue", lw=1, label="estimated")
+        ax.plot(t[::k], series[true_key][::k], "--", color="black", lw=0.8, label="simulated")
+        ok = np.isfinite(y)
+        if ok.sum() > 2:
+            slope, icpt = np.polyfit(t[ok], y[ok], 1)
+            ax.plot(
+                t[[0, -1]],
+                icpt + slope * t[[0, -1]],
+                color="tab:orange",
+                lw=1.2,
+                label=f"linear fit: {rate:.3f} {unit}",
+            )
+        ax.set_ylabel(ylabel)
+        ax.legend(loc="upper left")
+        ax.grid(alpha=0.3)
+    axes[0].set_title("Drift of the inertial frame: distance of the estimated world ← inertial from identity")
+    axes[1].set_xlabel("time (s)")
+    fig.tight_layout()
+    path = out / "drift.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def figure_latency(latency_us: np.ndarray, out: Path) -> Path:
+    """Histogram of the per-update latency, log count axis."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    v = latency_us[np.isfinite(latency_us)]
+    if v.size:
+        hi = np.percentile(v, 99.9) * 1.5
+        ax.hist(np.minimum(v, hi), bins=120, color="tab:blue")
+        ax.axvline(np.median(v), color="tab:orange", label=f"median {np.median(v):.1f} µs")
+        ax.axvline(np.percentile(v, 99), color="tab:red", ls="--", label=f"p99 {np.percentile(v, 99):.1f} µs")
+        ax.legend()
+    ax.set_yscale("log")
+    ax.set_xlabel("latency of one alignment update (µs)")
+    ax.set_ylabel("count")
+    ax.set_title("Per-update latency (streaming aligner, this machine)")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path = out / "latency.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_figures(session, series, metrics, latency_us, out: Path) -> list[Path]:
+    """Draw the four figures of SPEC §11 into ``out``; returns their paths."""
+    return [
+        figure_path(session, series, out),
+        figure_wrist_tag(session, series, out),
+        figure_drift(series, metrics, out),
+        figure_latency(latency_us, out),
+    ]
+
+
+def _jsonable(obj: Any):
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, np.generic):
+        return _jsonable(obj.item())
+    return obj
+
+
+def write_metrics(metrics: dict, path: Path) -> None:
+    """``metrics.json`` (NaN written as null)."""
+    path.write_text(json.dumps(_jsonable(metrics), indent=2) + "\n")
+
+
+TARGET_TEXT = {
+    "raw_pelvis_max_above_1m": "raw pelvis error reaches > 1 m (realistic drift)",
+    "aligned_pelvis_p95_le_0.05m": "aligned pelvis error p95 ≤ 0.05 m",
+    "aligned_pelvis_occluded_p95_le_0.15m": "aligned pelvis error during occlusions p95 ≤ 0.15 m",
+    "aligned_wrist_left_p95_le_0.08m": "aligned left wrist error p95 ≤ 0.08 m",
+    "heading_p95_le_3deg": "heading error p95 ≤ 3°",
+    "drift_translation_rate_within_50pct": "estimated translational drift rate within ±50 % of the simulated",
+    "drift_rotation_rate_within_50pct": "estimated rotational drift rate within ±50 % of the simulated",
+    "runtime_le_60s": "the whole command finishes in ≤ 60 s",
+}
+
+
+def write_report(metrics: dict, figures: list[Path], out: Path, config_text: str) -> Path:
+    """``report.md``: the numbers, the targets (met or not, said plainly) and the figures."""
+    m = metrics
+    e = m["error_m"]
+    lines = [
+        "# hdtfusion demo: simulated walking-worker session",
+        "",
+        f"Scenario: {m['scenario']['duration_s']:.0f} s, seed {m['scenario']['seed']}, markerless "
+        f"{m['scenario']['markerless_hz']:g} Hz, inertial {m['scenario']['inertial_hz']:g} Hz. Aligner: "
+        f"{config_text}.",
+        "",
+        f"Frames: {m['frames']['markerless']:,} markerless with a body, {m['frames']['inertial']:,} inertial; "
+        f"{m['frames']['aligned_steps']:,} aligned steps, {m['frames']['skipped']:,} skipped "
+        f"({', '.join(f'{k}: {v:,}' for k, v in m['frames']['skipped_by_reason'].items()) or 'none'}). "
+        f"The simulator flipped {m['frames']['simulated_flipped']:,} markerless frames front/back; flip detection "
+        f"flagged {m['frames']['flagged_flipped']:,}, of which {m['frames']['flagged_flipped_correctly'] or 0:,} "
+        "were flipped.",
+        "",
+        "## Errors against ground truth",
+        "",
+        "| quantity | p50 | p95 | max |",
+        "|---|---|---|---|",
+    ]
+    names = {
+        "raw_pelvis": "raw inertial pelvis (m)",
+        "aligned_pelvis": "aligned pelvis (m)",
+        "aligned_pelvis_occluded": "aligned pelvis, markerless occluded or out (m)",
+        "aligned_wrist_left": "aligned left wrist (m)",
+    }
+    for key, label in names.items():
+        s = e[key]
+        lines.append(f"| {label} | {s['p50']:.4f} | {s['p95']:.4f} | {s['max']:.4f} |")
+    h = m["heading_error_deg"]
+    lines.append(f"| heading of the aligned skeleton (°) | {h['aligned']['p50']:.2f} | {h['aligned']['p95']:.2f} | |")
+    lines.append(
+        f"| heading from the hip line (°, limited by 5 mm suit noise) | {h['aligned_hip_line']['p50']:.2f} | "
+        f"{h['aligned_hip_line']['p95']:.2f} | |"
+    )
+    d = m["drift"]
+    lines += [
+        "",
+        "## Drift of the inertial frame",
+        "",
+        "| | estimated | simulated |",
+        "|---|---|---|",
+        f"| translation rate (mm/s) | {d['translation_rate_mm_s']:.3f} | {d['simulated_translation_rate_mm_s']:.3f} |",
+        f"| rotation rate (mrad/s) | {d['rotation_rate_mrad_s']:.4f} | {d['simulated_rotation_rate_mrad_s']:.4f} |",
+        f"| largest translation (m) | {d['translation_max_m']:.3f} | {d['simulated_translation_max_m']:.3f} |",
+        f"| largest rotation (rad) | {d['rotation_max_rad']:.3f} | {d['simulated_rotation_max_rad']:.3f} |",
+        "",
+        "## Timing (this machine)",
+        "",
+    ]
+    tm = m["timing"]
+    a = tm["align_us"]
+    lines.append(
+        f"Streaming update: median {a['p50']:.1f} µs, p99 {a['p99']:.1f} µs, max {a['max']:.1f} µs. "
+        f"Batch alignment: {tm['pairs_per_s']:,.0f} frame pairs/s. Whole command: {tm.get('total_s', math.nan):.1f} s."
+    )
+    lines += ["", "## Targets", ""]
+    for key, ok in m["targets"].items():
+        lines.append(f"- {'met' if ok else '**NOT MET**'}: {TARGET_TEXT.get(key, key)}")
+    missed = [k for k, ok in m["targets"].items() if not ok]
+    if missed:
+        lines += ["", f"**{len(missed)} target(s) not met** on this run; the numbers above are as measured."]
+    if figures:
+        lines += ["", "## Figures", ""]
+        captions = {
+            "path.png": "Skeleton centroid path in world: raw inertial drifts away, aligned follows the truth.",
+            "wrist_tag.png": "Left wrist to tag: the aligned wrist touches the tag like the markerless one.",
+            "drift.png": "The estimated drift of the inertial frame and its linear fit.",
+            "latency.png": "Per-update latency of the streaming aligner.",
+        }
+        for f in figures:
+            lines += [f"![{f.stem}]({f.name})", "", captions.get(f.name, ""), ""]
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

@@ -1,0 +1,93 @@
+"""align_sequence gives the same steps as streaming, faster."""
+
+import numpy as np
+import pytest
+
+import hdtfusion as hf
+from hdtfusion.sim import ScenarioConfig, simulate
+
+
+@pytest.fixture(scope="module")
+def streams():
+    s = simulate(ScenarioConfig(duration_s=150.0, seed=4, flips_per_min=4.0, outlier_rate=0.01))
+    return s, list(s.markerless_skeletons()), list(s.inertial_skeletons())
+
+
+def _stream(config, refs, movs):
+    steps = []
+    aligner = hf.SkeletonAligner(config, on_step=steps.append)
+    events = sorted([(m.stamp, 0, m) for m in movs] + [(r.stamp, 1, r) for r in refs], key=lambda e: (e[0], e[1]))
+    for _, kind, skel in events:
+        (aligner.push_reference if kind else aligner.push_moving)(skel)
+    aligner.flush()
+    return steps
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        hf.AlignerConfig.lab_default(),
+        hf.AlignerConfig.original(),
+        hf.AlignerConfig(min_confidence=2, max_skew=0.01),
+        hf.AlignerConfig.lab_default().replace(min_confidence=2, time_threshold=0.5),
+    ],
+    ids=["lab_default", "original", "min_confidence", "short_memory"],
+)
+def test_equals_streaming(streams, config):
+    _, refs, movs = streams
+    batch = hf.align_sequence(refs, movs, config)
+    steps = _stream(config, refs, movs)
+    assert len(batch) == len(steps)
+    assert batch.skipped == [s.skipped for s in steps]
+    assert batch.n_clusters.tolist() == [s.n_clusters for s in steps]
+    assert batch.flipped.tolist() == [s.flipped for s in steps]
+    for i, s in enumerate(steps):
+        b = batch.step(i)
+        assert b.stamp == s.stamp
+        assert b.n_rotation_pairs == s.n_rotation_pairs
+        for x, y in ((b.frame_transform, s.frame_transform), (b.transform, s.transform)):
+            assert (x is None) == (y is None)
+            if x is not None:
+                assert hf.rotation_distance(x, y) < 1e-9
+                np.testing.assert_allclose(x.translation, y.translation, atol=1e-9)
+        if not np.isnan(s.rms):
+            assert b.rms == pytest.approx(s.rms, abs=1e-7)
+    if config.detect_flips:
+        assert batch.flipped.sum() > 0  # the scenario has flips and they are caught
+
+
+def test_arrays_and_skeletons_give_the_same_result(streams):
+    s, refs, movs = streams
+    cfg = hf.AlignerConfig.lab_default().replace(min_confidence=2)
+    hb = s.markerless_has_body
+    a = hf.align_sequence(refs, movs, cfg)
+    b = hf.align_sequence(
+        s.markerless_positions[hb],
+        s.inertial_positions,
+        cfg,
+        reference_stamps=s.markerless_stamps[hb],
+        moving_stamps=s.inertial_stamps,
+        reference_confidences=s.markerless_confidences[hb],
+    )
+    np.testing.assert_array_equal(a.skip_code, b.skip_code)
+    np.testing.assert_allclose(a.translation, b.translation, atol=1e-12, equal_nan=True)
+
+
+def test_transform_at_is_causal(streams):
+    _, refs, movs = streams
+    res = hf.align_sequence(refs, movs, hf.AlignerConfig.lab_default())
+    R, t = res.transform_at([res.stamps[0] - 1.0, res.stamps[10], res.stamps[10] + 1e-6])
+    assert np.isnan(t[0]).all()
+    np.testing.assert_array_equal(t[1], res.translation[10])
+    np.testing.assert_array_equal(t[2], res.translation[10])
+
+
+def test_bad_input():
+    with pytest.raises(hf.InputError, match="stamps"):
+        hf.align_sequence(np.zeros((5, 32, 3)), np.zeros((5, 23, 3)))
+    with pytest.raises(hf.InputError, match=r"\(T, N, 3\)"):
+        hf.align_sequence(
+            np.zeros((5, 32)), np.zeros((5, 23, 3)), reference_stamps=np.arange(5), moving_stamps=np.arange(5)
+        )
+    with pytest.raises(hf.InputError, match="Skeleton"):
+        hf.align_sequence([1, 2], [3, 4])

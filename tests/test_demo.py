@@ -1,0 +1,78 @@
+"""hdtfusion demo end to end on a short session."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from hdtfusion.cli import main
+
+KEYS = {
+    "scenario": {"duration_s", "seed", "markerless_hz", "inertial_hz"},
+    "frames": {"markerless", "inertial", "aligned_steps", "skipped"},
+    "error_m": {"raw_pelvis", "aligned_pelvis", "aligned_pelvis_occluded", "aligned_wrist_left"},
+    "heading_error_deg": {"aligned"},
+    "drift": {"translation_rate_mm_s", "rotation_rate_mrad_s", "translation_max_m", "rotation_max_rad"},
+    "timing": {"align_us", "pairs_per_s"},
+}
+
+
+@pytest.fixture(scope="module")
+def demo_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    assert main(["demo", "--duration", "120", "--out", str(out), "--seed", "3"]) == 0
+    return out
+
+
+def test_writes_report_metrics_and_figures(demo_dir):
+    for name in ("metrics.json", "report.md", "path.png", "wrist_tag.png", "drift.png", "latency.png"):
+        assert (demo_dir / name).stat().st_size > 0, name
+    m = json.loads((demo_dir / "metrics.json").read_text())
+    for section, keys in KEYS.items():
+        assert keys <= set(m[section]), section
+    for k in ("raw_pelvis", "aligned_pelvis", "aligned_wrist_left"):
+        assert set(m["error_m"][k]) == {"p50", "p95", "max"}
+    assert set(m["timing"]["align_us"]) == {"p50", "p99", "max"}
+    assert m["scenario"]["duration_s"] == 120 and m["scenario"]["seed"] == 3
+    assert m["frames"]["inertial"] == 7200
+    assert (
+        m["error_m"]["aligned_pelvis"]["p95"] < m["error_m"]["raw_pelvis"]["max"]
+        or m["error_m"]["raw_pelvis"]["max"] < 0.5
+    )
+    report = (demo_dir / "report.md").read_text()
+    assert "![path](path.png)" in report and "## Targets" in report
+
+
+def test_json_and_scenario_options(tmp_path, capsys):
+    out = tmp_path / "d"
+    code = main(
+        [
+            "demo",
+            "--duration",
+            "60",
+            "--out",
+            str(out),
+            "--no-plots",
+            "--json",
+            "--scenario",
+            "drift_translation_mm_s=3",
+            "--scenario",
+            "flip_duration_s=0.5,1",
+        ]
+    )
+    assert code == 0
+    m = json.loads(capsys.readouterr().out)
+    assert m["scenario"]["duration_s"] == 60
+    assert not (out / "path.png").exists()
+    assert m["drift"]["simulated_translation_rate_mm_s"] > 2.0
+
+
+def test_bad_option_is_a_clear_error(tmp_path, capsys):
+    assert main(["demo", "--duration", "10", "--out", str(tmp_path), "--scenario", "nope=1"]) == 2
+    assert "KEY=VALUE" in capsys.readouterr().err
+
+
+def test_help_explains():
+    out = subprocess.run([sys.executable, "-m", "hdtfusion", "demo", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0 and "--duration" in out.stdout and "simulator parameter" in out.stdout
