@@ -11,6 +11,7 @@ The key identity (used by the iterative mean): for a rotation :math:`P` and a ro
 is :math:`\operatorname{diag}(1 + W,\; r\,\mathrm{Rot}_{2}(\varphi))` with
 :math:`r = \lVert (W + \cos\theta, \sin\theta) \rVert`: a rotation times a positive diagonal, whose
 polar factor (the SVD projection, determinant +1) is :math:`\mathrm{Rot}(\hat n, \varphi)`.
+:func:`blend` computes it as a slerp from the previous mean towards the new rotation.
 """
 
 from __future__ import annotations
@@ -72,28 +73,34 @@ def angle_of(rel: Quat) -> float:
     return 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), w)
 
 
-def mean_step(mean: Quat, rel: Quat, W: float) -> Quat:
-    """Nearest rotation to ``(R + W * P) / (1 + W)`` where ``P = mean`` and ``R = mean * rel``."""
-    x, y, z, w = rel
-    s = math.sqrt(x * x + y * y + z * z)
+def blend(mean: Quat, q, W: float) -> Quat:
+    r"""Nearest rotation to ``(R(q) + W R(mean)) / (1 + W)``: :func:`mean_step` written as a slerp.
+
+    With :math:`c = \lvert\langle p, q\rangle\rvert = \cos\Omega` (:math:`\theta = 2\Omega` the angle
+    between the rotations), :math:`q' = \pm q` on :math:`p`'s side and :math:`d = q' - c\,p`
+    (:math:`\lVert d\rVert = \sin\Omega`, computed from the difference for precision), the result is
+    :math:`\cos(\varphi/2)\,p + \sin(\varphi/2)\,d/\lVert d\rVert` with
+    :math:`\varphi = \operatorname{atan2}(\sin\theta, W + \cos\theta)` from the half-angle formulas.
+    """
+    px, py, pz, pw = mean
+    qx, qy, qz, qw = q
+    c = px * qx + py * qy + pz * qz + pw * qw
+    if c < 0:
+        c, qx, qy, qz, qw = -c, -qx, -qy, -qz, -qw
+    dx, dy, dz, dw = qx - c * px, qy - c * py, qz - c * pz, qw - c * pw
+    s = math.sqrt(dx * dx + dy * dy + dz * dz + dw * dw)
     if s == 0.0:
         return mean
-    theta = 2.0 * math.atan2(s, w)
-    half = 0.5 * math.atan2(math.sin(theta), W + math.cos(theta))
-    k = math.sin(half) / s
-    ux, uy, uz, uw = x * k, y * k, z * k, math.cos(half)
-    px, py, pz, pw = mean
-    qx = pw * ux + px * uw + py * uz - pz * uy
-    qy = pw * uy - px * uz + py * uw + pz * ux
-    qz = pw * uz + px * uy - py * ux + pz * uw
-    qw = pw * uw - px * ux - py * uy - pz * uz
-    n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-    if qw < 0:
+    a = W + 2.0 * c * c - 1.0  # W + cos(theta)
+    b = 2.0 * s * c  # sin(theta) >= 0
+    rho = math.sqrt(a * a + b * b)
+    cphi = a / rho
+    ch = math.sqrt(max(0.0, 0.5 * (1.0 + cphi)))  # cos(phi / 2)
+    # sin(phi / 2) >= 0: from sin(phi) / (2 cos(phi / 2)) while that is well conditioned
+    sh = b / (2.0 * rho * ch) if ch > 0.5 else math.sqrt(max(0.0, 0.5 * (1.0 - cphi)))
+    f = sh / s
+    rx, ry, rz, rw = ch * px + f * dx, ch * py + f * dy, ch * pz + f * dz, ch * pw + f * dw
+    n = math.sqrt(rx * rx + ry * ry + rz * rz + rw * rw)
+    if rw < 0:
         n = -n
-    return (qx / n, qy / n, qz / n, qw / n)
-
-
-def blend(mean: Quat, q, W: float) -> Quat:
-    """:func:`mean_step` with the relative rotation computed here: the nearest rotation to
-    ``(R(q) + W * R(mean)) / (1 + W)``."""
-    return mean_step(mean, relative(mean, q), W)
+    return (rx / n, ry / n, rz / n, rw / n)

@@ -17,6 +17,8 @@ import numpy as np
 
 from ._validation import as_float_array
 from .aligner import (
+    _COS_HALF_CHECK,
+    FLIP_CHECK_RMS,
     SKIP_COLLINEAR,
     SKIP_FEW_PAIRS,
     SKIP_MIRRORED,
@@ -272,23 +274,28 @@ def align_sequence(
     n_clusters: list[int] = []
     flipped = np.zeros(S, dtype=bool)
     code_mirror = SKIP_REASONS.index(SKIP_MIRRORED)
-    q_list, t_list, st_list, rms_list = quats.tolist(), t.tolist(), rs.tolist(), rms.tolist()
-    active_list = (skip < 0).tolist()
     Pn, Qn = P[:, :n], Q[:, :n]
     clusters = buf._clusters
     last_q, last_t = nan4, nan3
     push = buf._push_q
-    for i in range(S):
-        if active_list[i]:
-            q = q_list[i]
-            if mirror is not None and clusters and is_mirrored(Qn[i], Pn[i], mirror, clusters[0]._q, q, rms_list[i]):
-                skip[i] = code_mirror
-                flipped[i] = True
-                out_q.append(last_q)
-                out_t.append(last_t)
-                n_clusters.append(len(clusters))
-                continue
-            push(q, t_list[i], st_list[i])
+    check_rms = FLIP_CHECK_RMS
+    cos_check = _COS_HALF_CHECK
+    rows = zip(range(S), (skip < 0).tolist(), quats.tolist(), t.tolist(), rs.tolist(), rms.tolist())
+    for i, active, q, ti, stamp, r_i in rows:
+        if active:
+            if mirror is not None and clusters:
+                # is_mirrored's own pre-test, inlined: most frames are near the estimate and fit well
+                e = clusters[0]._q
+                if (r_i > check_rms or abs(e[0] * q[0] + e[1] * q[1] + e[2] * q[2] + e[3] * q[3]) <= cos_check) and (
+                    is_mirrored(Qn[i], Pn[i], mirror, e, q, r_i)
+                ):
+                    skip[i] = code_mirror
+                    flipped[i] = True
+                    out_q.append(last_q)
+                    out_t.append(last_t)
+                    n_clusters.append(len(clusters))
+                    continue
+            push(q, ti, stamp)
             c0 = clusters[0]
             last_q, last_t = c0._q, c0._t
         out_q.append(last_q)

@@ -221,7 +221,7 @@ class ClusterBuffer:
 
     def _new_cluster(self, q, t, stamp: float) -> None:
         c = Cluster(self._w)
-        c._push_q(tuple(q), None, tuple(t))
+        c._push_q(tuple(q), tuple(t))
         self._touch(c, stamp)
         self._clusters.append(c)
 

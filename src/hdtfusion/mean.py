@@ -20,7 +20,7 @@ is computed: the state is a unit quaternion, the translation, :math:`W_k` and :m
 
 from __future__ import annotations
 
-from ._so3 import mean_step, relative
+from ._so3 import blend
 from ._validation import check_positive
 from .errors import InputError
 from .transform import Transform
@@ -75,19 +75,17 @@ class TransformMean:
         """Add a transform; it gets weight 1 and every earlier one is multiplied by ``w``."""
         if not isinstance(transform, Transform):
             raise InputError(f"Expected an hdtfusion.Transform, got {type(transform).__name__}.")
-        q = transform._quat_tuple()
-        self._push_q(q, relative(self._q, q) if self._size else q, tuple(transform.translation.tolist()))
+        self._push_q(transform._quat_tuple(), tuple(transform.translation.tolist()))
 
-    def _push_q(self, q, rel, t) -> None:
-        """Push a rotation ``q`` (with ``rel = conj(mean) * q``, already computed by the caller) and
-        translation ``t`` (3 floats)."""
+    def _push_q(self, q, t) -> None:
+        """Push a rotation ``q`` (unit quaternion, 4 floats) and a translation ``t`` (3 floats)."""
         if self._size == 0:
             self._q, self._t = q, t
         else:
             self._pow *= self._w
             W = self._W = self._W + self._pow
             a = 1.0 / (1.0 + W)
-            self._q = mean_step(self._q, rel, W)
+            self._q = blend(self._q, q, W)
             m = self._t
             self._t = ((t[0] + W * m[0]) * a, (t[1] + W * m[1]) * a, (t[2] + W * m[2]) * a)
         self._size += 1

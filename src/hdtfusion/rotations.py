@@ -6,12 +6,10 @@ Quaternions are ``(x, y, z, w)`` (the ROS and scipy order) and returned with ``w
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import lapack
 
 __all__ = [
     "matrix_from_quat_xyzw",
     "project_to_so3",
-    "project_to_so3_single",
     "quat_xyzw_from_matrix",
     "rotation_angle",
 ]
@@ -78,23 +76,6 @@ def project_to_so3(matrix: np.ndarray) -> np.ndarray:
     u = u.copy()
     u[..., :, 2] *= d[..., None]
     return u @ vt
-
-
-def project_to_so3_single(matrix: np.ndarray) -> np.ndarray:
-    """:func:`project_to_so3` for one finite ``(3, 3)`` matrix, through LAPACK directly (fast path)."""
-    u, _, vt, info = lapack.dgesvd(matrix)
-    if info != 0:  # pragma: no cover - LAPACK does not fail on finite 3x3 input
-        return project_to_so3(matrix)
-    r = u @ vt
-    if _det3(r) < 0:
-        u[:, 2] = -u[:, 2]
-        r = u @ vt
-    return r
-
-
-def _det3(m: np.ndarray) -> float:
-    (a, b, c), (d, e, f), (g, h, i) = m.tolist()
-    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
 def rotation_angle(rotation_a: np.ndarray, rotation_b: np.ndarray) -> np.ndarray:

@@ -1,0 +1,51 @@
+"""The scalar quaternion kernels behind the cluster buffer."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from hdtfusion import _so3
+from hdtfusion.rotations import matrix_from_quat_xyzw, project_to_so3, quat_xyzw_from_matrix
+
+from .strategies import unit_quaternions
+
+
+@given(unit_quaternions(), unit_quaternions(), st.floats(0.0, 25.0), st.floats(-7.0, 0.0))
+def test_blend_is_the_svd_projection_of_the_weighted_average(p, q, W, log_scale):
+    # half of the cases: q close to p, at scales down to 1e-7 (the usual case in a cluster)
+    if log_scale > -3.5:
+        q = p + (q - p) * 10**log_scale
+        q = q / np.linalg.norm(q)
+    Rp, Rq = matrix_from_quat_xyzw(p), matrix_from_quat_xyzw(q)
+    expected = project_to_so3((Rq + W * Rp) / (1 + W))
+    got = matrix_from_quat_xyzw(np.array(_so3.blend(tuple(p), tuple(q), W)))
+    if abs(float(np.dot(p, q))) < 1e-6 and W == 1.0:
+        return  # exactly opposite half-way blend: the projection is not unique
+    np.testing.assert_allclose(got, expected, atol=1e-9)
+
+
+@given(unit_quaternions())
+def test_quaternion_conversions_agree_with_the_array_kernels(q):
+    rows = matrix_from_quat_xyzw(q).tolist()
+    mine = np.array(_so3.quat_from_rows(rows))
+    assert mine[3] >= 0
+    np.testing.assert_allclose(mine, quat_xyzw_from_matrix(np.array(rows)), atol=1e-12)
+    np.testing.assert_allclose(_so3.rows_from_quat(tuple(mine)), rows, atol=1e-12)
+
+
+@given(unit_quaternions(), unit_quaternions())
+def test_relative_and_angle(a, b):
+    rel = _so3.relative(tuple(a), tuple(b))
+    assert rel[3] >= 0
+    expected = 2 * math.acos(min(1.0, abs(float(np.dot(a, b)))))
+    assert _so3.angle_of(rel) == pytest.approx(expected, abs=1e-6)
+
+
+def test_blend_of_equal_rotations_and_zero_weight():
+    p = (0.0, 0.0, math.sin(0.3), math.cos(0.3))
+    assert _so3.blend(p, p, 3.0) == p
+    q = (0.0, math.sin(0.1), 0.0, math.cos(0.1))
+    np.testing.assert_allclose(_so3.blend(p, q, 0.0), q, atol=1e-12)  # W = 0: the new rotation
