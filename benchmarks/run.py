@@ -124,7 +124,33 @@ def bench_core(n: int) -> None:
     throughput("ClusterBuffer pushes (under tracemalloc)", pushes - 2000, dt, "pushes")
 
 
-BENCHES: dict[str, Callable[[int], None]] = {"core": bench_core}
+def bench_sequence(n: int) -> None:
+    """Batch alignment of the default simulated 64-minute session (the demo's input)."""
+    from hdtfusion.demo import demo_aligner_config
+    from hdtfusion.sim import ScenarioConfig, simulate
+
+    session = simulate(ScenarioConfig(duration_s=3840.0 if n >= 10_000 else 600.0))
+    hb = session.markerless_has_body
+    for label, cfg, conf in (
+        ("align_sequence, AlignerConfig()", hf.AlignerConfig(), None),
+        ("align_sequence, demo config (flips, confidences)", demo_aligner_config(), session.markerless_confidences[hb]),
+    ):
+        times = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            res = hf.align_sequence(
+                session.markerless_positions[hb],
+                session.inertial_positions,
+                cfg,
+                reference_stamps=session.markerless_stamps[hb],
+                moving_stamps=session.inertial_stamps,
+                reference_confidences=conf,
+            )
+            times.append(time.perf_counter() - t0)
+        throughput(f"{label} [{len(res):,} pairs, median of 5]", len(res), float(np.median(times)), "pairs")
+
+
+BENCHES: dict[str, Callable[[int], None]] = {"core": bench_core, "sequence": bench_sequence}
 
 
 def print_table() -> None:

@@ -1,7 +1,94 @@
-"""Commands of the ``hdtfusion`` CLI that use adapters (added by later modules)."""
+"""Commands of the ``hdtfusion`` CLI that use adapters (each imported when its command runs)."""
 
 from __future__ import annotations
+
+import argparse
+import math
+from datetime import datetime, timezone
+
+
+def _fmt_time(t: float) -> str:
+    if not math.isfinite(t):
+        return "-"
+    return datetime.fromtimestamp(t, tz=timezone.utc).strftime("%Y-%m-%d %H:%M:%S.%f")[:-3]
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    from hdtfusion.adapters import mcap_io
+
+    infos = mcap_io.topics(args.recording)
+    width = max([len(t.topic) for t in infos] + [5])
+    twidth = max([len(t.type) for t in infos] + [4])
+    print(
+        f"{'topic':<{width}}  {'type':<{twidth}}  {'messages':>9}  {'first (UTC)':<23}  {'last (UTC)':<23}  hdtfusion"
+    )
+    for t in sorted(infos, key=lambda x: x.topic):
+        print(
+            f"{t.topic:<{width}}  {t.type:<{twidth}}  {t.count:>9,}  {_fmt_time(t.start):<23}  "
+            f"{_fmt_time(t.end):<23}  {t.understood or '-'}"
+        )
+    starts = [t.start for t in infos if math.isfinite(t.start)]
+    ends = [t.end for t in infos if math.isfinite(t.end)]
+    if starts:
+        print(f"\n{sum(t.count for t in infos):,} messages over {max(ends) - min(starts):.1f} s")
+    return 0
+
+
+def cmd_align(args: argparse.Namespace) -> int:
+    import hdtfusion as hf
+    from hdtfusion.adapters import mcap_io
+
+    config = hf.AlignerConfig.from_yaml(args.config) if args.config else hf.AlignerConfig.lab_default()
+    summary = mcap_io.align_recording(
+        args.recording,
+        args.output,
+        config,
+        reference_topic=args.reference_topic,
+        moving_topic=args.moving_topic,
+        batch=args.batch,
+        progress=not args.quiet,
+        markers=not args.no_markers,
+    )
+    print(f"aligned {summary.moving_topic} to {summary.reference_topic}: {summary.steps:,} steps")
+    for reason, n in sorted(summary.skipped.items(), key=lambda kv: -kv[1]):
+        print(f"  skipped {n:,}: {reason}")
+    if summary.final_transform is not None:
+        T = summary.final_transform
+        q = ", ".join(f"{v:.5f}" for v in T.quat_xyzw)
+        t = ", ".join(f"{v:.4f}" for v in T.translation)
+        print(f"final T_{summary.reference_root}_{summary.moving_root}: translation [{t}] m, quat_xyzw [{q}]")
+        print(f"drift estimate: {summary.drift_translation_mm_s:.3f} mm/s, {summary.drift_rotation_mrad_s:.4f} mrad/s")
+    else:
+        print("no frame could be aligned")
+    print(f"wrote {args.output} ({summary.messages_written:,} messages)")
+    return 0
 
 
 def add_commands(sub) -> None:
     """Register the adapter commands on the CLI's sub-parser."""
+    info = sub.add_parser(
+        "info",
+        help="list the topics of an MCAP recording and what hdtfusion reads",
+        description="Topics, message types, counts and time ranges of an MCAP recording with "
+        "ROS 2 messages, and which of them hdtfusion understands (needs the [mcap] extra).",
+    )
+    info.add_argument("recording", metavar="REC.mcap")
+    info.set_defaults(func=cmd_info)
+
+    align = sub.add_parser(
+        "align",
+        help="align the inertial skeleton of a recording to the markerless one",
+        description="Read the markerless (reference) and inertial (moving) skeleton streams of REC.mcap, run the "
+        "aligner, and write OUT.mcap: every original message plus /tf (reference root <- inertial root), "
+        "/hdtfusion/aligned_skeleton, /hdtfusion/alignment (per-step diagnostics) and /hdtfusion/aligned_markers "
+        "(for Foxglove's 3D view). Topics are guessed from their joints when not given.",
+    )
+    align.add_argument("recording", metavar="REC.mcap")
+    align.add_argument("-o", "--output", required=True, metavar="OUT.mcap")
+    align.add_argument("--config", metavar="YAML", help="aligner configuration (default: AlignerConfig.lab_default())")
+    align.add_argument("--reference-topic", metavar="T", help="markerless skeleton topic")
+    align.add_argument("--moving-topic", metavar="T", help="inertial skeleton topic")
+    align.add_argument("--batch", action="store_true", help="align the whole recording at once (same result)")
+    align.add_argument("--no-markers", action="store_true", help="do not write the MarkerArray topic")
+    align.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    align.set_defaults(func=cmd_align)

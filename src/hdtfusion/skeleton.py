@@ -71,6 +71,30 @@ class Skeleton:
         self.skeleton_id = int(skeleton_id)
         self._index: dict[int, int] | None = None
 
+    @classmethod
+    def _trusted(
+        cls,
+        ids: np.ndarray,
+        positions: np.ndarray,
+        stamp: float,
+        frame_id: str = "",
+        confidences: np.ndarray | None = None,
+        skeleton_id: int = 0,
+    ) -> Skeleton:
+        """Build from arrays a reader decoded itself (int64 ids, float64 (N, 3) positions): only the
+        checks that the data could fail are made (unique ids, finite stamp)."""
+        if len(set(ids.tolist())) != ids.shape[0]:
+            raise InputError(f"Expected `ids` to be unique, got {ids.tolist()}.")
+        obj = object.__new__(cls)
+        obj.ids = ids
+        obj.positions = positions
+        obj.stamp = check_stamp(stamp)
+        obj.frame_id = frame_id
+        obj.confidences = confidences
+        obj.skeleton_id = int(skeleton_id)
+        obj._index = None
+        return obj
+
     def index_of(self, joint_ids: Any) -> np.ndarray:
         """Row index of each requested id, -1 where the skeleton does not have it."""
         if self._index is None:

@@ -13,7 +13,7 @@ import numpy as np
 from ._so3 import quat_from_rows, rows_from_quat
 from ._validation import as_float_array, check_finite, check_shape, check_vector3
 from .errors import InputError
-from .rotations import matrix_from_quat_xyzw, project_to_so3, quat_xyzw_from_matrix
+from .rotations import matrix_from_quat_xyzw, project_to_so3
 
 __all__ = ["Transform"]
 
@@ -157,9 +157,7 @@ class Transform:
     @property
     def quat_xyzw(self) -> np.ndarray:
         """Unit quaternion ``(x, y, z, w)`` with ``w >= 0``, shape (4,)."""
-        if self._q is None:
-            object.__setattr__(self, "_q", tuple(quat_xyzw_from_matrix(self._rotation).tolist()))
-        return _readonly(np.array(self._q))
+        return _readonly(np.array(self._quat_tuple()))
 
     def _quat_tuple(self) -> tuple[float, float, float, float]:
         if self._q is None:

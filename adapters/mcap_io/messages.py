@@ -1,0 +1,399 @@
+"""Message definitions hdtfusion writes, and fast codecs for the skeleton message.
+
+The definitions are the ROS 2 ones (Hi-ROS ``hiros_skeleton_msgs``, ``tf2_msgs``,
+``visualization_msgs`` as of Humble), written with fully qualified field types so that Foxglove
+resolves them; hdtfusion's own diagnostics and signal types are in ``hdtfusion_msgs``.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import numpy as np
+
+from hdtfusion.errors import ProtocolError
+
+from .ros2msg import schema_text
+
+DEFINITIONS = {
+    "hiros_skeleton_msgs/StampedSkeleton": """std_msgs/Header header
+int32 id
+builtin_interfaces/Time src_time
+string src_frame
+uint32 max_markers
+uint32 max_links
+float64 confidence
+hiros_skeleton_msgs/Box bounding_box
+hiros_skeleton_msgs/Marker[] markers
+hiros_skeleton_msgs/Link[] links
+""",
+    "hiros_skeleton_msgs/Skeleton": """int32 id
+builtin_interfaces/Time src_time
+string src_frame
+uint32 max_markers
+uint32 max_links
+float64 confidence
+hiros_skeleton_msgs/Box bounding_box
+hiros_skeleton_msgs/Marker[] markers
+hiros_skeleton_msgs/Link[] links
+""",
+    "hiros_skeleton_msgs/SkeletonGroup": "std_msgs/Header header\nhiros_skeleton_msgs/Skeleton[] skeletons\n",
+    "std_msgs/Header": "builtin_interfaces/Time stamp\nstring frame_id\n",
+    "builtin_interfaces/Time": "int32 sec\nuint32 nanosec\n",
+    "builtin_interfaces/Duration": "int32 sec\nuint32 nanosec\n",
+    "hiros_skeleton_msgs/Box": "hiros_skeleton_msgs/KinematicState center\nfloat64 height\nfloat64 length\n"
+    "float64 width\n",
+    "hiros_skeleton_msgs/KinematicState": "geometry_msgs/Pose pose\ngeometry_msgs/Twist velocity\n"
+    "geometry_msgs/Accel acceleration\n",
+    "geometry_msgs/Pose": "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation\n",
+    "geometry_msgs/Point": "float64 x\nfloat64 y\nfloat64 z\n",
+    "geometry_msgs/Quaternion": "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n",
+    "geometry_msgs/Twist": "geometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular\n",
+    "geometry_msgs/Accel": "geometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular\n",
+    "geometry_msgs/Vector3": "float64 x\nfloat64 y\nfloat64 z\n",
+    "hiros_skeleton_msgs/Marker": "int32 id\nstring name\nfloat64 confidence\nhiros_skeleton_msgs/KinematicState center\n",
+    "hiros_skeleton_msgs/Link": "int32 id\nstring name\nint32 parent_marker\nint32 child_marker\nfloat64 confidence\n"
+    "hiros_skeleton_msgs/KinematicState center\n",
+    "geometry_msgs/Transform": "geometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation\n",
+    "geometry_msgs/TransformStamped": "std_msgs/Header header\nstring child_frame_id\n"
+    "geometry_msgs/Transform transform\n",
+    "tf2_msgs/TFMessage": "geometry_msgs/TransformStamped[] transforms\n",
+    "std_msgs/ColorRGBA": "float32 r\nfloat32 g\nfloat32 b\nfloat32 a\n",
+    "sensor_msgs/CompressedImage": "std_msgs/Header header\nstring format\nuint8[] data\n",
+    "visualization_msgs/UVCoordinate": "float32 u\nfloat32 v\n",
+    "visualization_msgs/MeshFile": "string filename\nuint8[] data\n",
+    "visualization_msgs/Marker": """int32 ARROW=0
+int32 CUBE=1
+int32 SPHERE=2
+int32 CYLINDER=3
+int32 LINE_STRIP=4
+int32 LINE_LIST=5
+int32 CUBE_LIST=6
+int32 SPHERE_LIST=7
+int32 POINTS=8
+int32 TEXT_VIEW_FACING=9
+int32 MESH_RESOURCE=10
+int32 TRIANGLE_LIST=11
+int32 ADD=0
+int32 MODIFY=0
+int32 DELETE=2
+int32 DELETEALL=3
+std_msgs/Header header
+string ns
+int32 id
+int32 type
+int32 action
+geometry_msgs/Pose pose
+geometry_msgs/Vector3 scale
+std_msgs/ColorRGBA color
+builtin_interfaces/Duration lifetime
+bool frame_locked
+geometry_msgs/Point[] points
+std_msgs/ColorRGBA[] colors
+string texture_resource
+sensor_msgs/CompressedImage texture
+visualization_msgs/UVCoordinate[] uv_coordinates
+string text
+string mesh_resource
+visualization_msgs/MeshFile mesh_file
+bool mesh_use_embedded_materials
+""",
+    "visualization_msgs/MarkerArray": "visualization_msgs/Marker[] markers\n",
+    "hdtfusion_msgs/AlignmentStep": """# One step of the hdtfusion skeleton aligner (header.stamp: the reference skeleton's stamp).
+std_msgs/Header header
+bool aligned
+string skipped
+float64 rms
+int32 n_rotation_pairs
+int32 n_clusters
+bool flipped
+float64 skew
+geometry_msgs/Transform frame_transform
+geometry_msgs/Transform transform
+""",
+    "hdtfusion_msgs/SignalChunk": """# Samples of one sensor stream (header.stamp: host time of the first sample).
+std_msgs/Header header
+string sensor
+string unit
+float64 sample_rate
+uint32 channels
+float64[] stamps
+float64[] values
+int64[] sensor_stamps_ns
+uint32 gaps
+""",
+}
+
+ROS_NAMES = {
+    "StampedSkeleton": "hiros_skeleton_msgs/msg/StampedSkeleton",
+    "SkeletonGroup": "hiros_skeleton_msgs/msg/SkeletonGroup",
+    "TFMessage": "tf2_msgs/msg/TFMessage",
+    "MarkerArray": "visualization_msgs/msg/MarkerArray",
+    "AlignmentStep": "hdtfusion_msgs/msg/AlignmentStep",
+    "SignalChunk": "hdtfusion_msgs/msg/SignalChunk",
+}
+
+
+def schema_for(ros_name: str) -> bytes:
+    """The ``ros2msg`` schema text of one of the types above (``pkg/msg/Type``)."""
+    pkg, _, t = ros_name.partition("/msg/")
+    return schema_text(f"{pkg}/{t}", DEFINITIONS)
+
+
+def stamp_to_ros(stamp: float) -> tuple[int, int]:
+    """Float seconds -> (sec, nanosec) with 0 <= nanosec < 1e9."""
+    ns = round(stamp * 1e9)
+    return ns // 1_000_000_000, ns % 1_000_000_000
+
+
+def stamp_from_ros(sec: int, nanosec: int) -> float:
+    return sec + nanosec * 1e-9
+
+
+# --- fast StampedSkeleton codec -----------------------------------------------------------------------
+_NAN22 = struct.pack("<22d", *([math.nan] * 22))
+_MARKER_TAIL_DOUBLES = 19  # KinematicState: pose 7 + twist 6 + accel 6
+
+
+def _a(o: int, n: int) -> int:
+    return (o + n - 1) & ~(n - 1)
+
+
+def _put_string(out: bytearray, s: bytes) -> None:
+    out.extend(b"\0" * ((-(len(out) - 4)) % 4))
+    out.extend(struct.pack("<I", len(s) + 1))
+    out.extend(s)
+    out.extend(b"\0")
+
+
+_ARANGE = np.arange(4096, dtype=np.int64)
+_ONE_TWO_THREE = np.arange(1, 4)
+_LATER_MARKER = np.dtype(
+    {
+        "names": ["id", "len", "conf", "tail"],
+        "formats": ["<i4", "<u4", "<f8", ("<f8", _MARKER_TAIL_DOUBLES)],
+        "offsets": [0, 4, 16, 24],
+        "itemsize": 24 + 8 * _MARKER_TAIL_DOUBLES,
+    }
+)  # a marker starting at a multiple of 8 with an empty name: id, name length 1, NUL, padding, doubles
+
+
+def encode_stamped_skeleton(
+    stamp: float,
+    frame_id: str,
+    ids: np.ndarray,
+    positions: np.ndarray,
+    confidences: np.ndarray | None,
+    skeleton_id: int = 0,
+) -> bytes:
+    """CDR bytes of a ``hiros_skeleton_msgs/StampedSkeleton`` with one marker per known joint.
+
+    Joints with NaN positions are left out; unknown values (orientations, velocities, the box)
+    are NaN as the message model prescribes; marker names are empty.
+    """
+    sec, nsec = stamp_to_ros(stamp)
+    fid = frame_id.encode()
+    out = bytearray(b"\x00\x01\x00\x00")
+    out.extend(struct.pack("<iI", sec, nsec))
+    _put_string(out, fid)
+    out.extend(b"\0" * ((-(len(out) - 4)) % 4))
+    known = np.isfinite(positions).all(axis=1)
+    n = int(known.sum())
+    out.extend(struct.pack("<iiI", skeleton_id, sec, nsec))
+    _put_string(out, fid)
+    out.extend(b"\0" * ((-(len(out) - 4)) % 4))
+    out.extend(struct.pack("<II", n, 0))
+    out.extend(b"\0" * ((-(len(out) - 4)) % 8))
+    out.extend(struct.pack("<d", math.nan))
+    out.extend(_NAN22)
+    out.extend(struct.pack("<I", n))
+    if n:
+        tail = np.full((n, _MARKER_TAIL_DOUBLES), math.nan)
+        tail[:, :3] = positions[known]
+        conf = confidences[known] if confidences is not None else np.full(n, math.nan)
+        kid = ids[known]
+        # The first marker starts where the count ends (a multiple of 4, maybe not of 8).
+        o0 = len(out) - 4
+        pad = _a(o0 + 9, 8) - (o0 + 9)
+        out.extend(
+            struct.pack(f"<iIB{pad}x{1 + _MARKER_TAIL_DOUBLES}d", int(kid[0]), 1, 0, float(conf[0]), *tail[0].tolist())
+        )
+        if n > 1:
+            rest = np.zeros(n - 1, dtype=_LATER_MARKER)
+            rest["id"] = kid[1:]
+            rest["len"] = 1
+            rest["conf"] = conf[1:]
+            rest["tail"] = tail[1:]
+            out.extend(rest.tobytes())
+    out.extend(b"\0" * ((-(len(out) - 4)) % 4))
+    out.extend(struct.pack("<I", 0))  # links
+    return bytes(out)
+
+
+def decode_stamped_skeleton_fast(data: bytes | memoryview, grouped: bool = False):
+    """Decode the hdtfusion-relevant fields of a skeleton message; see :func:`_decode_fast`.
+
+    Raises :class:`~hdtfusion.ProtocolError` (with the bytes in hex) when the bytes are too short
+    for what they announce.
+    """
+    try:
+        return _decode_fast(data, grouped)
+    except (struct.error, IndexError, ValueError) as exc:
+        if isinstance(exc, ProtocolError):
+            raise
+        raise ProtocolError(f"skeleton message does not match its schema ({exc})", bytes(data[:64])) from exc
+
+
+def _decode_fast(data: bytes | memoryview, grouped: bool = False):
+    """Decode the fields hdtfusion needs from a little-endian ``StampedSkeleton`` (or each skeleton of
+    a ``SkeletonGroup``) without a generic decoder. Returns a list of
+    ``(stamp, frame_id, skeleton_id, ids, positions (n, 3), confidences)``, or None when the message
+    does not have the standard layout (the caller then uses the generic decoder)."""
+    buf = memoryview(data)
+    if len(buf) < 8 or buf[0] != 0 or buf[1] != 1:
+        return None
+    body = buf[4:]
+    L = len(body)
+    u32 = struct.unpack_from
+
+    def string(o):
+        o = _a(o, 4)
+        (n,) = u32("<I", body, o)
+        end = o + 4 + n
+        if end > L:
+            raise ProtocolError("string runs past the end of the message", bytes(buf[:64]))
+        return bytes(body[o + 4 : end - 1]).decode("utf-8", "replace") if n else "", end
+
+    sec, nsec = u32("<iI", body, 0)
+    frame, o = string(8)
+    stamp = sec + nsec * 1e-9
+    count = 1
+    if grouped:
+        o = _a(o, 4)
+        (count,) = u32("<I", body, o)
+        o += 4
+    f64 = np.frombuffer(body, dtype="<f8", count=L // 8)
+    i32 = np.frombuffer(body, dtype="<i4", count=L // 4)
+    u32v = i32.view("<u4")
+    out = []
+    for _ in range(count):
+        o = _a(o, 4)
+        sid, ssec, snsec = u32("<iiI", body, o)
+        src_frame, o = string(o + 12)
+        o = _a(o, 4) + 8  # max_markers, max_links
+        o = _a(o, 8) + 8 + 8 * 22  # confidence, bounding box
+        (n,) = u32("<I", body, o)
+        o += 4
+        if n == 0:
+            ids = np.empty(0, dtype=np.int64)
+            pos = np.empty((0, 3))
+            conf = np.empty(0)
+        else:
+            (name_len,) = u32("<I", body, o + 4)
+            conf0 = _a(o + 8 + name_len, 8)
+            size0 = conf0 + 8 + 8 * _MARKER_TAIL_DOUBLES - o
+            stride = _a(8 + name_len, 8) + 8 + 8 * _MARKER_TAIL_DOUBLES
+            ar = _ARANGE[:n] if n <= _ARANGE.size else np.arange(n)
+            offs = ar * stride + (o + size0 - stride)  # later markers: a fixed stride
+            offs[0] = o
+            end = int(offs[-1]) + (size0 if n == 1 else stride)
+            if end > L:
+                raise ProtocolError(f"{n} markers run past the end of the message", bytes(buf[:64]))
+            w = offs >> 2
+            if (u32v[w + 1] != name_len).any():
+                return None  # marker names of different lengths: not a fixed stride
+            c = (offs + _a(8 + name_len, 8)) >> 3
+            c[0] = conf0 >> 3
+            ids = i32[w].astype(np.int64)
+            conf = f64[c]
+            pos = f64[c[:, None] + _ONE_TWO_THREE]
+            o = end
+        # links: skip them (hdtfusion does not use them) by walking their names
+        o = _a(o, 4)
+        (nl,) = u32("<I", body, o)
+        o += 4
+        for _ in range(nl):
+            _, o = string(o + 4)
+            o = _a(o, 4) + 8
+            o = _a(o, 8) + 8 + 8 * _MARKER_TAIL_DOUBLES
+        out.append(
+            (
+                stamp_from_ros(ssec, snsec) if grouped else stamp,
+                frame if not grouped else (src_frame or frame),
+                sid,
+                ids,
+                pos,
+                conf,
+                stamp_from_ros(ssec, snsec),
+            )
+        )
+    return out
+
+
+class _Buf:
+    """A little-endian CDR writer (offsets relative to the end of the encapsulation header)."""
+
+    __slots__ = ("b",)
+
+    def __init__(self) -> None:
+        self.b = bytearray(b"\x00\x01\x00\x00")
+
+    def align(self, n: int) -> None:
+        k = (-(len(self.b) - 4)) % n
+        if k:
+            self.b.extend(b"\0" * k)
+
+    def pack(self, fmt: str, *values, align: int = 4) -> None:
+        self.align(align)
+        self.b.extend(struct.pack("<" + fmt, *values))
+
+    def string(self, s: str) -> None:
+        raw = s.encode()
+        self.align(4)
+        self.b.extend(struct.pack("<I", len(raw) + 1))
+        self.b.extend(raw)
+        self.b.extend(b"\0")
+
+
+def encode_tf_message(stamp: float, transforms) -> bytes:
+    """CDR of a ``tf2_msgs/TFMessage``: ``transforms`` is a list of ``(parent, child, (tx, ty, tz),
+    (qx, qy, qz, qw))``."""
+    sec, nsec = stamp_to_ros(stamp)
+    w = _Buf()
+    w.pack("I", len(transforms))
+    for parent, child, t, q in transforms:
+        w.pack("iI", sec, nsec)
+        w.string(parent)
+        w.string(child)
+        w.pack("7d", *t, *q, align=8)
+    return bytes(w.b)
+
+
+def encode_alignment_step(
+    stamp: float,
+    frame_id: str,
+    skipped: str | None,
+    rms: float,
+    n_pairs: int,
+    n_clusters: int,
+    flipped: bool,
+    skew: float,
+    frame_tq,
+    tq,
+) -> bytes:
+    """CDR of an ``hdtfusion_msgs/AlignmentStep``; ``frame_tq`` and ``tq`` are 7 floats
+    (translation, quaternion xyzw), NaN when absent."""
+    sec, nsec = stamp_to_ros(stamp)
+    w = _Buf()
+    w.pack("iI", sec, nsec)
+    w.string(frame_id)
+    w.pack("?", skipped is None, align=1)
+    w.string(skipped or "")
+    w.pack("d", rms, align=8)
+    w.pack("ii", n_pairs, n_clusters)
+    w.pack("?", flipped, align=1)
+    w.pack("d", skew, align=8)
+    w.pack("7d", *frame_tq, align=8)
+    w.pack("7d", *tq, align=8)
+    return bytes(w.b)

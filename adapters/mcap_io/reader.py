@@ -1,0 +1,331 @@
+"""Reading MCAP recordings with ROS 2 messages: topics, skeletons, frame trees."""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import hdtfusion as hf
+from hdtfusion.errors import HdtfusionError, InputError, ProtocolError, require
+
+from . import messages as M
+from .cdr import Codec
+from .ros2msg import normalize, parse_schema
+
+log = logging.getLogger(__name__)
+
+#: Normalised type names hdtfusion understands, and what it reads them as.
+UNDERSTOOD = {
+    "hiros_skeleton_msgs/StampedSkeleton": "skeleton",
+    "hiros_skeleton_msgs/SkeletonGroup": "skeleton",
+    "visualization_msgs/MarkerArray": "skeleton",
+    "tf2_msgs/TFMessage": "transforms",
+    "hdtfusion_msgs/AlignmentStep": "alignment diagnostics",
+    "hdtfusion_msgs/SignalChunk": "signal",
+}
+
+
+def _mcap():
+    return require("mcap", "mcap", "reading and writing MCAP files")
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """One channel of a recording."""
+
+    topic: str
+    type: str
+    count: int
+    start: float  # log time of the first message, Unix seconds (NaN if unknown)
+    end: float
+    understood: str | None  # what hdtfusion reads it as, or None
+
+
+class RecordingError(HdtfusionError, ValueError):
+    """A recording cannot be read as asked (missing topic, unknown type, broken file)."""
+
+
+def _open(path) -> tuple:
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"No such recording: {p}")
+    return p, open(p, "rb")
+
+
+def iter_raw(path, topics: list[str] | None = None, *, warn: bool = True) -> Iterator[tuple]:
+    """Yield ``(schema, channel, message)`` records in file order, lazily.
+
+    A file without its summary (a recording that was killed) is read record by record up to the
+    last complete chunk, with a warning saying so.
+    """
+    mcap = _mcap()
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    from mcap.stream_reader import StreamReader
+
+    p, f = _open(path)
+    with f:
+        try:
+            reader = make_reader(f)
+            summary = reader.get_summary()
+        except (McapError, EOFError, ValueError, OSError, Exception) as exc:
+            summary = None
+            log.debug("no summary in %s: %s", p, exc)
+        if summary is not None:
+            try:
+                yield from reader.iter_messages(topics=topics, log_time_order=False)
+                return
+            except (McapError, EOFError, ValueError) as exc:
+                raise RecordingError(f"{p}: the recording is damaged ({exc})") from exc
+        # No summary: read the data section record by record.
+        f.seek(0)
+        schemas, channels = {}, {}
+        n = 0
+        try:
+            for rec in StreamReader(f, skip_magic=False).records:
+                name = type(rec).__name__
+                if name == "Schema":
+                    schemas[rec.id] = rec
+                elif name == "Channel":
+                    channels[rec.id] = rec
+                elif name == "Message":
+                    ch = channels.get(rec.channel_id)
+                    if ch is None or (topics is not None and ch.topic not in topics):
+                        continue
+                    n += 1
+                    yield schemas.get(ch.schema_id), ch, rec
+        except (McapError, EOFError, ValueError, OSError, Exception) as exc:
+            if warn:
+                warnings.warn(
+                    f"{p} is truncated or damaged ({type(exc).__name__}: {exc}); read {n} messages up to the last "
+                    "complete chunk",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+        del mcap
+
+
+def topics(path, *, time_ranges: bool = True) -> list[TopicInfo]:
+    """The topics of a recording: type, message count, time range (log time, Unix seconds), and
+    what hdtfusion reads them as. ``time_ranges=False`` skips the scan the time ranges need (the
+    counts then come from the file's summary when it has one)."""
+    _mcap()
+    from mcap.reader import make_reader
+
+    p, f = _open(path)
+    summary = None
+    with f:
+        try:
+            summary = make_reader(f).get_summary()
+        except Exception:
+            summary = None
+    if summary is not None and summary.statistics is not None and not time_ranges:
+        out = []
+        for cid, ch in summary.channels.items():
+            schema = summary.schemas.get(ch.schema_id)
+            tname = schema.name if schema else ""
+            out.append(
+                TopicInfo(
+                    ch.topic,
+                    tname,
+                    int(summary.statistics.channel_message_counts.get(cid, 0)),
+                    np.nan,
+                    np.nan,
+                    UNDERSTOOD.get(normalize(tname)) if tname else None,
+                )
+            )
+        return out
+    counts: dict[str, list] = {}
+    for schema, ch, msg in iter_raw(p):
+        c = counts.setdefault(ch.topic, [schema.name if schema else "", 0, np.inf, -np.inf])
+        c[1] += 1
+        c[2] = min(c[2], msg.log_time * 1e-9)
+        c[3] = max(c[3], msg.log_time * 1e-9)
+    if summary is not None:  # channels without messages
+        for ch in summary.channels.values():
+            if ch.topic not in counts:
+                schema = summary.schemas.get(ch.schema_id)
+                counts[ch.topic] = [schema.name if schema else "", 0, np.nan, np.nan]
+    return [
+        TopicInfo(t, v[0], v[1], v[2], v[3], UNDERSTOOD.get(normalize(v[0])) if v[0] else None)
+        for t, v in counts.items()
+    ]
+
+
+class _Decoders:
+    """Codecs per schema id, built from the schema embedded in the file."""
+
+    def __init__(self) -> None:
+        self._by_schema: dict[int, tuple[str, Codec]] = {}
+
+    def get(self, schema) -> tuple[str, Codec]:
+        hit = self._by_schema.get(schema.id)
+        if hit is None:
+            if schema.encoding != "ros2msg":
+                raise RecordingError(
+                    f"schema {schema.name!r} has encoding {schema.encoding!r}; hdtfusion reads ros2msg"
+                )
+            t = normalize(schema.name)
+            hit = (t, Codec(parse_schema(schema.name, schema.data)))
+            self._by_schema[schema.id] = hit
+        return hit
+
+
+def _skeletons_from(t: str, codec: Codec, data: bytes, frame_default: str = "") -> list[hf.Skeleton]:
+    if t in ("hiros_skeleton_msgs/StampedSkeleton", "hiros_skeleton_msgs/SkeletonGroup"):
+        grouped = t.endswith("SkeletonGroup")
+        fast = M.decode_stamped_skeleton_fast(data, grouped=grouped) if _standard(codec, t) else None
+        if fast is not None:
+            out = []
+            for stamp, frame, sid, ids, pos, conf, src in fast:
+                use = stamp if stamp > 0 else src
+                out.append(hf.Skeleton._trusted(ids, pos, use, frame, conf, sid))
+            return out
+        msg = codec.decode(t, data)
+        group = msg["skeletons"] if grouped else [msg]
+        hdr = msg["header"]
+        out = []
+        for sk in group:
+            st = sk["src_time"]
+            stamp = M.stamp_from_ros(st["sec"], st["nanosec"])
+            if not grouped:
+                hs = hdr["stamp"]
+                s2 = M.stamp_from_ros(hs["sec"], hs["nanosec"])
+                stamp = s2 if s2 > 0 else stamp
+            ids = np.array([m["id"] for m in sk["markers"]], dtype=np.int64)
+            pos = np.array([[m["center"]["pose"]["position"][k] for k in "xyz"] for m in sk["markers"]]).reshape(-1, 3)
+            conf = np.array([m["confidence"] for m in sk["markers"]], dtype=float)
+            frame = hdr["frame_id"] if not grouped else (sk.get("src_frame") or hdr["frame_id"])
+            out.append(hf.Skeleton(ids, pos, stamp, frame, conf, skeleton_id=sk["id"]))
+        return out
+    if t == "visualization_msgs/MarkerArray":
+        msg = codec.decode(t, data)
+        bodies: dict[int, list] = {}
+        stamp, frame = None, frame_default
+        for mk in msg["markers"]:
+            if mk.get("action", 0) not in (0, 1):
+                continue
+            body, joint = divmod(int(mk["id"]), 100)
+            p = mk["pose"]["position"]
+            bodies.setdefault(body, []).append((joint, (p["x"], p["y"], p["z"])))
+            if stamp is None:
+                hs = mk["header"]["stamp"]
+                stamp = M.stamp_from_ros(hs["sec"], hs["nanosec"])
+                frame = mk["header"]["frame_id"]
+        out = []
+        for body, items in sorted(bodies.items()):
+            items.sort()
+            ids = np.array([j for j, _ in items], dtype=np.int64)
+            pos = np.array([xyz for _, xyz in items], dtype=float)
+            out.append(hf.Skeleton(ids, pos, stamp or 0.0, frame, skeleton_id=body))
+        return out
+    raise RecordingError(f"messages of type {t} are not skeletons")
+
+
+def _standard(codec: Codec, t: str) -> bool:
+    """True when the embedded definitions match the layout the fast decoder assumes."""
+    cached = getattr(codec, "_hdt_standard", None)
+    if cached is None:
+        from .ros2msg import parse_schema as ps
+
+        ref = ps("hiros_skeleton_msgs/msg/StampedSkeleton", M.schema_for(M.ROS_NAMES["StampedSkeleton"]))
+        keys = (
+            "hiros_skeleton_msgs/Marker",
+            "hiros_skeleton_msgs/Link",
+            "hiros_skeleton_msgs/KinematicState",
+            "hiros_skeleton_msgs/Box",
+            "geometry_msgs/Pose",
+            "std_msgs/Header",
+        )
+        cached = all(codec.defs.get(k) == ref.get(k) for k in keys)
+        if t.endswith("StampedSkeleton"):
+            cached = cached and codec.defs.get(t) == ref[t]
+        codec._hdt_standard = cached
+    return cached
+
+
+def read_skeletons(path, topic: str, *, skeleton_id: int | None = None) -> Iterator[hf.Skeleton]:
+    """Iterate the skeletons of one topic, lazily and in constant memory.
+
+    ``hiros_skeleton_msgs/StampedSkeleton`` gives one skeleton per message, ``SkeletonGroup`` one
+    per contained skeleton, and the Azure Kinect driver's ``visualization_msgs/MarkerArray`` one per
+    body (marker id = body_id * 100 + joint). ``skeleton_id`` keeps only that body. A message whose
+    bytes do not match its schema is skipped with a warning.
+    """
+    infos = {t.topic: t for t in topics(path, time_ranges=False)}
+    if topic not in infos:
+        raise RecordingError(f"{path} has no topic {topic!r}; it has {sorted(infos)}")
+    decoders = _Decoders()
+    bad = 0
+    for schema, _ch, msg in iter_raw(path, [topic]):
+        if schema is None:
+            raise RecordingError(f"topic {topic!r} has no schema")
+        t, codec = decoders.get(schema)
+        if UNDERSTOOD.get(t) != "skeleton":
+            raise RecordingError(f"topic {topic!r} has type {schema.name}, which is not a skeleton type")
+        try:
+            skels = _skeletons_from(t, codec, msg.data)
+        except (ProtocolError, InputError) as exc:
+            bad += 1
+            if bad <= 5:
+                warnings.warn(
+                    f"{topic}: skipped a message at log time {msg.log_time}: {exc}", RuntimeWarning, stacklevel=2
+                )
+            continue
+        for s in skels:
+            if skeleton_id is None or s.skeleton_id == skeleton_id:
+                yield s
+    if bad > 5:
+        warnings.warn(f"{topic}: skipped {bad} messages in all", RuntimeWarning, stacklevel=2)
+
+
+def _transform_from(tr: dict) -> hf.Transform:
+    t, q = tr["translation"], tr["rotation"]
+    return hf.Transform.from_quaternion([q["x"], q["y"], q["z"], q["w"]], [t["x"], t["y"], t["z"]])
+
+
+def iter_transforms(
+    path, topics_: tuple[str, ...] = ("/tf_static", "/tf")
+) -> Iterator[tuple[float, str, str, hf.Transform, str]]:
+    """Yield ``(stamp, parent, child, T_parent_child, topic)`` from TFMessage topics."""
+    present = {t.topic for t in topics(path, time_ranges=False)}
+    wanted = [t for t in topics_ if t in present]
+    if not wanted:
+        return
+    decoders = _Decoders()
+    for schema, ch, msg in iter_raw(path, wanted):
+        t, codec = decoders.get(schema)
+        if t != "tf2_msgs/TFMessage":
+            continue
+        for ts in codec.decode(t, msg.data)["transforms"]:
+            h = ts["header"]
+            yield (
+                M.stamp_from_ros(h["stamp"]["sec"], h["stamp"]["nanosec"]),
+                h["frame_id"],
+                ts["child_frame_id"],
+                _transform_from(ts["transform"]),
+                ch.topic,
+            )
+
+
+def read_frame_tree(path, *, include_dynamic: bool = False) -> hf.FrameTree:
+    """The static transforms of a recording (``/tf_static``; with ``include_dynamic``, also the last
+    value of each ``/tf`` edge not already static) as an :class:`hdtfusion.FrameTree`."""
+    tree = hf.FrameTree()
+    static = set()
+    dynamic = {}
+    for _, parent, child, T, topic in iter_transforms(path):
+        if topic == "/tf_static":
+            tree.set(parent, child, T)
+            static.add(child)
+        elif include_dynamic:
+            dynamic[(parent, child)] = T
+    for (parent, child), T in dynamic.items():
+        if child not in static:
+            tree.set(parent, child, T)
+    return tree

@@ -1,0 +1,327 @@
+"""Writing MCAP recordings with ROS 2 messages, crash-safe."""
+
+from __future__ import annotations
+
+import math
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import hdtfusion as hf
+from hdtfusion.errors import InputError
+
+from . import messages as M
+from .cdr import Codec
+from .reader import _mcap
+from .ros2msg import parse_schema
+
+_COLORS = {
+    "markerless": (0.2, 0.8, 0.2, 1.0),
+    "inertial": (0.9, 0.3, 0.2, 1.0),
+    "aligned": (0.2, 0.4, 1.0, 1.0),
+}
+
+
+def _ns(stamp: float) -> int:
+    return round(stamp * 1e9)
+
+
+class Recorder:
+    """Write an MCAP file with ROS 2 (``ros2msg`` + CDR) messages that ``ros2 bag`` and Foxglove read.
+
+    Use as a context manager. The file stays readable if the process dies: zstd chunks are closed
+    and flushed at least every ``flush_interval`` seconds (wall clock) and whenever they reach
+    ``chunk_size`` bytes, so a recording killed mid-way is readable up to its last complete chunk
+    (:func:`~hdtfusion.adapters.mcap_io.read_skeletons` reads such files with a warning). Leaving the
+    ``with`` block, by an exception or Ctrl-C (and SIGTERM, turned into KeyboardInterrupt while the
+    recorder is open in the main thread), writes the summary and closes the file cleanly.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to create (overwritten).
+    chunk_size : int
+        Bytes of messages per chunk before it is compressed and written.
+    flush_interval : float
+        Seconds between forced chunk flushes.
+    compression : {"zstd", "lz4", "none"}
+    """
+
+    def __init__(
+        self,
+        path,
+        *,
+        chunk_size: int = 512 * 1024,
+        flush_interval: float = 1.0,
+        compression: str = "zstd",
+        library: str = f"hdtfusion {hf.__version__}",
+    ) -> None:
+        _mcap()
+        from mcap.writer import CompressionType, Writer
+
+        kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+        if compression not in kinds:
+            raise InputError(f"Expected compression in {sorted(kinds)}, got {compression!r}.")
+        self.path = Path(path)
+        self._file = open(self.path, "wb")
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=kinds[compression])
+        self._writer.start(profile="ros2", library=library)
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, tuple[int, str]] = {}
+        self._codecs: dict[str, Codec] = {}
+        self._seq: dict[int, int] = {}
+        self._flush_interval = float(flush_interval)
+        self._last_flush = time.monotonic()
+        self._closed = False
+        self._old_sigterm = None
+        self.count = 0
+
+    # --- context ------------------------------------------------------------------------------
+    def __enter__(self) -> Recorder:
+        if threading.current_thread() is threading.main_thread():
+
+            def on_term(signum, frame):
+                raise KeyboardInterrupt
+
+            try:
+                self._old_sigterm = signal.signal(signal.SIGTERM, on_term)
+            except ValueError:  # pragma: no cover - not in the main interpreter
+                self._old_sigterm = None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+        if self._old_sigterm is not None:
+            signal.signal(signal.SIGTERM, self._old_sigterm)
+            self._old_sigterm = None
+
+    def close(self) -> None:
+        """Write the summary and close the file (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._writer.finish()
+        finally:
+            self._file.close()
+
+    def flush(self) -> None:
+        """Close the current chunk and push it to the operating system."""
+        self._writer.flush()
+        self._last_flush = time.monotonic()
+
+    # --- channels ------------------------------------------------------------------------------
+    def _channel(self, topic: str, ros_type: str, schema: bytes | None = None, encoding: str = "ros2msg") -> int:
+        hit = self._channels.get(topic)
+        if hit is not None:
+            if hit[1] != ros_type:
+                raise InputError(f"topic {topic!r} already carries {hit[1]}, not {ros_type}")
+            return hit[0]
+        sid = self._schemas.get(ros_type)
+        if sid is None:
+            data = schema if schema is not None else M.schema_for(ros_type)
+            sid = self._writer.register_schema(name=ros_type, encoding=encoding, data=data)
+            self._schemas[ros_type] = sid
+        cid = self._writer.register_channel(topic=topic, message_encoding="cdr", schema_id=sid)
+        self._channels[topic] = (cid, ros_type)
+        self._seq[cid] = 0
+        return cid
+
+    def codec(self, ros_type: str) -> Codec:
+        c = self._codecs.get(ros_type)
+        if c is None:
+            c = self._codecs[ros_type] = Codec(parse_schema(ros_type, M.schema_for(ros_type)))
+        return c
+
+    def write(
+        self,
+        topic: str,
+        ros_type: str,
+        data: bytes,
+        log_time: float,
+        publish_time: float | None = None,
+        schema: bytes | None = None,
+    ) -> None:
+        """Write one serialized message; times are float Unix seconds."""
+        if self._closed:
+            raise InputError(f"the recorder for {self.path} is closed")
+        cid = self._channel(topic, ros_type, schema)
+        seq = self._seq[cid] = self._seq[cid] + 1
+        lt = _ns(log_time)
+        self._writer.add_message(
+            cid, log_time=lt, data=data, publish_time=_ns(publish_time) if publish_time else lt, sequence=seq
+        )
+        self.count += 1
+        if time.monotonic() - self._last_flush > self._flush_interval:
+            self.flush()
+
+    def write_message(self, topic: str, ros_type: str, value: dict, log_time: float) -> None:
+        """Encode a dict with the type's definition and write it."""
+        self.write(topic, ros_type, self.codec(ros_type).encode(_plain(ros_type), value), log_time)
+
+    # --- typed helpers ------------------------------------------------------------------------
+    def write_skeleton(self, topic: str, skeleton: hf.Skeleton, log_time: float | None = None) -> None:
+        """A ``hiros_skeleton_msgs/msg/StampedSkeleton`` (one marker per known joint)."""
+        data = M.encode_stamped_skeleton(
+            skeleton.stamp,
+            skeleton.frame_id,
+            skeleton.ids,
+            skeleton.positions,
+            skeleton.confidences,
+            skeleton.skeleton_id,
+        )
+        self.write(topic, M.ROS_NAMES["StampedSkeleton"], data, skeleton.stamp if log_time is None else log_time)
+
+    def write_transforms(
+        self,
+        transforms: list[tuple[str, str, hf.Transform]],
+        stamp: float,
+        *,
+        static: bool = False,
+        log_time: float | None = None,
+    ) -> None:
+        """A ``tf2_msgs/msg/TFMessage`` on ``/tf`` (or ``/tf_static``): ``(parent, child, T_parent_child)``."""
+        items = [(p, c, T.translation.tolist(), T._quat_tuple()) for p, c, T in transforms]
+        self.write(
+            "/tf_static" if static else "/tf",
+            M.ROS_NAMES["TFMessage"],
+            M.encode_tf_message(stamp, items),
+            stamp if log_time is None else log_time,
+        )
+
+    def write_alignment_step(self, topic: str, step: Any, frame_id: str, log_time: float | None = None) -> None:
+        """An ``hdtfusion_msgs/msg/AlignmentStep`` with a step's diagnostics (NaN transforms when absent)."""
+
+        def tq(T):
+            return (math.nan,) * 7 if T is None else (*T.translation.tolist(), *T._quat_tuple())
+
+        data = M.encode_alignment_step(
+            step.stamp,
+            frame_id,
+            step.skipped,
+            float(step.rms),
+            int(step.n_rotation_pairs),
+            int(step.n_clusters),
+            bool(step.flipped),
+            float(step.skew),
+            tq(step.frame_transform),
+            tq(step.transform),
+        )
+        self.write(topic, M.ROS_NAMES["AlignmentStep"], data, step.stamp if log_time is None else log_time)
+
+    def write_skeleton_markers(
+        self,
+        topic: str,
+        skeleton: hf.Skeleton,
+        bones,
+        *,
+        ns: str,
+        color=(1, 1, 1, 1),
+        log_time: float | None = None,
+        lifetime: float = 0.25,
+    ) -> None:
+        """A ``visualization_msgs/msg/MarkerArray`` for Foxglove's and RViz's 3D views: the joints as a
+        SPHERE_LIST and the bones as a LINE_LIST."""
+        sec, nsec = M.stamp_to_ros(skeleton.stamp)
+        header = {"stamp": {"sec": sec, "nanosec": nsec}, "frame_id": skeleton.frame_id}
+        pos = skeleton.positions
+        known = np.isfinite(pos).all(axis=1)
+        row = {int(j): k for k, j in enumerate(skeleton.ids.tolist())}
+        seg = [(row[a], row[b]) for a, b in bones if a in row and b in row and known[row[a]] and known[row[b]]]
+        lines = pos[np.array(seg).ravel()] if seg else np.empty((0, 3))
+        life_s = int(lifetime)
+        life = {"sec": life_s, "nanosec": round((lifetime - life_s) * 1e9)}
+        ident = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
+        rgba = dict(zip("rgba", color))
+        base = {
+            "header": header,
+            "ns": ns,
+            "action": 0,
+            "pose": ident,
+            "color": rgba,
+            "lifetime": life,
+            "frame_locked": False,
+        }
+        markers = [
+            dict(base, id=0, type=7, scale={"x": 0.05, "y": 0.05, "z": 0.05}, points=pos[known]),
+            dict(base, id=1, type=5, scale={"x": 0.015, "y": 0.0, "z": 0.0}, points=lines),
+        ]
+        self.write_message(
+            topic, M.ROS_NAMES["MarkerArray"], {"markers": markers}, skeleton.stamp if log_time is None else log_time
+        )
+
+    def write_signal(
+        self,
+        topic: str,
+        *,
+        sensor: str,
+        unit: str,
+        sample_rate: float,
+        stamps,
+        values,
+        sensor_stamps_ns=None,
+        gaps: int = 0,
+        frame_id: str = "",
+        log_time: float | None = None,
+    ) -> None:
+        """An ``hdtfusion_msgs/msg/SignalChunk``: samples ``values`` (n,) or (n, channels) at host ``stamps``."""
+        st = np.asarray(stamps, dtype=float)
+        vals = np.asarray(values, dtype=float)
+        channels = 1 if vals.ndim == 1 else vals.shape[1]
+        first = float(st[0]) if st.size else time.time()
+        sec, nsec = M.stamp_to_ros(first)
+        value = {
+            "header": {"stamp": {"sec": sec, "nanosec": nsec}, "frame_id": frame_id},
+            "sensor": sensor,
+            "unit": unit,
+            "sample_rate": float(sample_rate),
+            "channels": channels,
+            "stamps": st,
+            "values": vals.ravel(),
+            "sensor_stamps_ns": np.asarray(sensor_stamps_ns if sensor_stamps_ns is not None else [], dtype=np.int64),
+            "gaps": int(gaps),
+        }
+        self.write_message(topic, M.ROS_NAMES["SignalChunk"], value, first if log_time is None else log_time)
+
+    def copy(self, schema, channel, message) -> None:
+        """Copy a message read from another recording, with its own schema and times."""
+        if self._closed:
+            raise InputError(f"the recorder for {self.path} is closed")
+        hit = self._channels.get(channel.topic)
+        if hit is None:
+            sid = self._schemas.get(schema.name)
+            if sid is None:
+                sid = self._writer.register_schema(name=schema.name, encoding=schema.encoding, data=schema.data)
+                self._schemas[schema.name] = sid
+            cid = self._writer.register_channel(
+                topic=channel.topic,
+                message_encoding=channel.message_encoding,
+                schema_id=sid,
+                metadata=dict(channel.metadata),
+            )
+            self._channels[channel.topic] = (cid, schema.name)
+            self._seq[cid] = 0
+        else:
+            cid = hit[0]
+        self._writer.add_message(
+            cid,
+            log_time=message.log_time,
+            data=message.data,
+            publish_time=message.publish_time,
+            sequence=message.sequence,
+        )
+        self.count += 1
+        if time.monotonic() - self._last_flush > self._flush_interval:
+            self.flush()
+
+
+def _plain(ros_type: str) -> str:
+    pkg, _, t = ros_type.partition("/msg/")
+    return f"{pkg}/{t}" if t else ros_type
+
+
+__all__ = ["Recorder"]

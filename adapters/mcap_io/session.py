@@ -1,0 +1,268 @@
+"""Whole-recording jobs: write a simulated session, align a recording into a new one."""
+
+from __future__ import annotations
+
+import heapq
+import logging
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import hdtfusion as hf
+from hdtfusion._progress import Progress
+from hdtfusion.joints import KINECT_BONES, XSENS_BONES
+
+from .reader import RecordingError, _Decoders, _skeletons_from, iter_raw, read_frame_tree, read_skeletons, topics
+from .recorder import _COLORS, Recorder
+
+log = logging.getLogger(__name__)
+
+#: Topics hdtfusion writes; never taken as input skeleton streams.
+OUTPUT_PREFIX = "/hdtfusion/"
+
+
+def write_session(path, session, result=None, *, progress: bool = True, markers: bool = True) -> int:
+    """Write a simulated :class:`hdtfusion.sim.Session` as a ROS 2 recording.
+
+    Topics: ``/markerless/skeleton`` (StampedSkeleton in ``depth_camera_link``), ``/xsens/skeleton``
+    (in ``xsens``), ``/tf_static`` (``world`` ← ``depth_camera_link``), and with ``markers``
+    ``/markerless/markers`` (MarkerArray at 10 Hz for a quick look in Foxglove). Returns the number
+    of messages written.
+    """
+    refs = list(session.markerless_skeletons())
+    movs = list(session.inertial_skeletons())
+    for s in refs:
+        s.frame_id = "depth_camera_link"
+    with Recorder(path) as rec, Progress(len(refs) + len(movs), f"writing {path}", enabled=progress) as bar:
+        t0 = float(min(session.markerless_stamps[0], session.inertial_stamps[0]))
+        rec.write_transforms([("world", "depth_camera_link", session.T_world_camera)], t0, static=True)
+        events = heapq.merge(
+            ((s.stamp, 1, s) for s in refs), ((s.stamp, 0, s) for s in movs), key=lambda e: (e[0], e[1])
+        )
+        n_ref = 0
+        for k, (_, kind, s) in enumerate(events):
+            if kind:
+                rec.write_skeleton("/markerless/skeleton", s)
+                n_ref += 1
+                if markers and n_ref % 3 == 1:  # 10 Hz
+                    rec.write_skeleton_markers(
+                        "/markerless/markers", s, KINECT_BONES, ns="markerless", color=_COLORS["markerless"]
+                    )
+            else:
+                rec.write_skeleton("/xsens/skeleton", s)
+            if k % 5000 == 0:
+                bar.update(5000)
+        return rec.count
+
+
+def _classify(first: hf.Skeleton) -> str | None:
+    ids = set(first.ids.tolist())
+    if 0 in ids or max(ids, default=0) > 23 or len(ids) > 23:
+        return "kinect"
+    if ids and min(ids) >= 1 and max(ids) <= 23:
+        return "xsens"
+    return None
+
+
+def guess_skeleton_topics(path, reference: str | None = None, moving: str | None = None) -> tuple[str, str]:
+    """The reference (markerless) and moving (inertial) skeleton topics of a recording.
+
+    Given topics are checked; missing ones are guessed from the joints of the first skeleton
+    (Azure Kinect ids 0-31 vs Xsens MVN 1-23). Raises :class:`RecordingError` listing the
+    candidates when the guess is ambiguous.
+    """
+    infos = [
+        t
+        for t in topics(path, time_ranges=False)
+        if t.understood == "skeleton" and not t.topic.startswith(OUTPUT_PREFIX) and t.count > 0
+    ]
+    names = [t.topic for t in infos]
+    for given, role in ((reference, "reference"), (moving, "moving")):
+        if given is not None and given not in names:
+            raise RecordingError(f"{path}: no skeleton topic {given!r} for the {role} stream; skeleton topics: {names}")
+    if reference and moving:
+        return reference, moving
+    kinds: dict[str, list[str]] = {"kinect": [], "xsens": []}
+    # Prefer skeleton messages over visualization markers of the same body.
+    typed = {t.topic: t.type for t in infos}
+    if any("MarkerArray" not in typed[t] for t in names):
+        names = [t for t in names if "MarkerArray" not in typed[t] or t in (reference, moving)]
+    for t in names:
+        if t in (reference, moving):
+            continue
+        first = next(iter(read_skeletons(path, t)), None)
+        kind = _classify(first) if first is not None else None
+        if kind:
+            kinds[kind].append(t)
+    ref = reference or (kinds["kinect"][0] if len(kinds["kinect"]) == 1 else None)
+    mov = moving or (kinds["xsens"][0] if len(kinds["xsens"]) == 1 else None)
+    if ref is None or mov is None:
+        raise RecordingError(
+            f"{path}: cannot tell which skeleton topics to align (markerless candidates {kinds['kinect']}, "
+            f"inertial candidates {kinds['xsens']}); pass --reference-topic and --moving-topic"
+        )
+    return ref, mov
+
+
+@dataclass
+class AlignSummary:
+    """What :func:`align_recording` did."""
+
+    reference_topic: str
+    moving_topic: str
+    steps: int = 0
+    skipped: dict = field(default_factory=dict)
+    final_transform: hf.Transform | None = None
+    reference_root: str = ""
+    moving_root: str = ""
+    drift_translation_mm_s: float = math.nan
+    drift_rotation_mrad_s: float = math.nan
+    messages_written: int = 0
+    counters: dict = field(default_factory=dict)
+
+
+def align_recording(
+    source,
+    output,
+    config: hf.AlignerConfig | None = None,
+    *,
+    reference_topic: str | None = None,
+    moving_topic: str | None = None,
+    batch: bool = False,
+    progress: bool = True,
+    markers: bool = True,
+) -> AlignSummary:
+    """Align the two skeleton streams of ``source`` and write ``output``.
+
+    ``output`` holds every message of ``source`` and adds ``/tf`` (reference root ← moving root,
+    SPEC §2, at every aligned step), ``/hdtfusion/aligned_skeleton`` (each moving skeleton mapped
+    into the reference root frame with the estimate in force), ``/hdtfusion/alignment``
+    (per-step diagnostics) and, with ``markers``, ``/hdtfusion/aligned_markers`` (MarkerArray).
+    """
+    source, output = Path(source), Path(output)
+    if source.resolve() == output.resolve():
+        raise RecordingError("the output must be a different file from the source")
+    config = config or hf.AlignerConfig.lab_default()
+    ref_topic, mov_topic = guess_skeleton_topics(source, reference_topic, moving_topic)
+    tree = read_frame_tree(source)
+    counts = {t.topic: t.count for t in topics(source, time_ranges=False)}
+    summary = AlignSummary(ref_topic, mov_topic)
+    total = sum(counts.values())
+    stamps, translations, rotations = [], [], []
+    with Recorder(output) as rec:
+        state = {"T": None, "ref_frame": None, "mov_frame": None}
+
+        def publish(step: hf.AlignmentStep) -> None:
+            rec.write_alignment_step("/hdtfusion/alignment", step, state["ref_frame"] or "")
+            if step.transform is None:
+                return
+            ref_root, mov_root, T_root = hf.root_transform(tree, step.transform, state["ref_frame"], state["mov_frame"])
+            state["T"], state["roots"] = T_root, (ref_root, mov_root)
+            if step.skipped is None:
+                rec.write_transforms([(ref_root, mov_root, T_root)], step.stamp)
+                stamps.append(step.stamp)
+                translations.append(T_root.translation)
+                rotations.append(T_root.rotation)
+
+        skipped: Counter = Counter()
+
+        def on_step(step):
+            summary.steps += 1
+            if step.skipped:
+                skipped[step.skipped] += 1
+            publish(step)
+
+        aligner = hf.SkeletonAligner(config, on_step=on_step)
+        decoders = _Decoders()
+        ref_list, mov_list = [], []
+        # One pass over the source: copy every message, and feed the two skeleton streams to the
+        # aligner in the order they were recorded (the order a live aligner would have seen).
+        with Progress(total, "copying and aligning" if not batch else "copying and reading", enabled=progress) as bar:
+            for k, (schema, ch, msg) in enumerate(iter_raw(source)):
+                rec.copy(schema, ch, msg)
+                if k % 5000 == 0:
+                    bar.update(5000)
+                if ch.topic != ref_topic and ch.topic != mov_topic:
+                    continue
+                t, codec = decoders.get(schema)
+                try:
+                    skels = _skeletons_from(t, codec, msg.data)
+                except (hf.ProtocolError, hf.InputError) as exc:
+                    skipped["undecodable message"] += 1
+                    log.warning("%s: skipped a message at log time %d: %s", ch.topic, msg.log_time, exc)
+                    continue
+                for skel in skels:
+                    if ch.topic == ref_topic:
+                        state["ref_frame"] = skel.frame_id
+                        if batch:
+                            ref_list.append(skel)
+                        else:
+                            aligner.push_reference(skel)
+                    else:
+                        state["mov_frame"] = skel.frame_id
+                        if batch:
+                            mov_list.append(skel)
+                            continue
+                        aligner.push_moving(skel)
+                        if state["T"] is not None:
+                            _write_aligned(rec, tree, None, skel, state, config, markers)
+        if batch:
+            if not ref_list or not mov_list:
+                raise RecordingError("one of the skeleton streams is empty")
+            res = hf.align_sequence(ref_list, mov_list, config)
+            with Progress(len(res), "writing the alignment", enabled=progress) as bar:
+                for i in range(len(res)):
+                    on_step(res.step(i))
+                    if i % 5000 == 0:
+                        bar.update(5000)
+            R_in, t_in = res.transform_at([m.stamp for m in mov_list])
+            for m, R, tt in zip(mov_list, R_in, t_in):
+                if not np.isnan(tt[0]):
+                    _write_aligned(rec, tree, hf.Transform._unchecked(R, tt), m, state, config, markers)
+        else:
+            aligner.flush()
+            summary.counters = dict(aligner.counters)
+        summary.skipped = dict(skipped)
+        summary.messages_written = rec.count
+    if state["T"] is not None:
+        summary.final_transform = state["T"]
+        summary.reference_root, summary.moving_root = state["roots"]
+    if len(stamps) > 2:
+        ts = np.asarray(stamps) - stamps[0]
+        tr = np.linalg.norm(np.asarray(translations) - translations[0], axis=1)
+        R0 = rotations[0]
+        rot = hf.rotations.rotation_angle(np.broadcast_to(R0, (len(rotations), 3, 3)), np.asarray(rotations))
+        summary.drift_translation_mm_s = float(np.polyfit(ts, tr, 1)[0] * 1e3)
+        summary.drift_rotation_mrad_s = float(np.polyfit(ts, rot, 1)[0] * 1e3)
+    return summary
+
+
+def _write_aligned(rec, tree, T_ref_mov, moving: hf.Skeleton, state, config, markers: bool) -> None:
+    """The moving skeleton in the reference root frame, with the estimate in force."""
+    if T_ref_mov is not None:
+        ref_root, _, T_root = hf.root_transform(tree, T_ref_mov, state["ref_frame"], state["mov_frame"])
+    else:
+        T_root, (ref_root, _) = state["T"], state["roots"]
+    # T_root maps the moving root frame into the reference root; the skeleton is in its own frame.
+    cache = state.setdefault("to_root", {})
+    T_mm = cache.get(moving.frame_id)
+    if T_mm is None:
+        f = moving.frame_id
+        T_mm = cache[f] = tree.lookup(tree.root(f), f) if f in tree else hf.Transform.identity()
+    aligned = hf.Skeleton._trusted(
+        moving.ids,
+        (T_root @ T_mm).apply(moving.positions),
+        moving.stamp,
+        ref_root,
+        moving.confidences,
+        moving.skeleton_id,
+    )
+    rec.write_skeleton("/hdtfusion/aligned_skeleton", aligned)
+    if markers and round(moving.stamp * 10) != state.get("last_marker_decisecond"):
+        state["last_marker_decisecond"] = round(moving.stamp * 10)  # 10 Hz is enough to look at
+        rec.write_skeleton_markers(
+            "/hdtfusion/aligned_markers", aligned, XSENS_BONES, ns="aligned", color=_COLORS["aligned"]
+        )

@@ -1,0 +1,444 @@
+"""The MCAP adapter: codecs against an independent implementation (rosbags), files, crashes, CLI."""
+
+import math
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+import hdtfusion as hf
+
+mcap_io = pytest.importorskip("hdtfusion.adapters.mcap_io", reason="the [mcap] extra is not installed")
+rosbags_typesys = pytest.importorskip("rosbags.typesys", reason="rosbags (a dev dependency) is not installed")
+from hdtfusion.adapters.mcap_io import messages as M  # noqa: E402
+from hdtfusion.adapters.mcap_io.cdr import Codec  # noqa: E402
+from hdtfusion.adapters.mcap_io.ros2msg import parse_schema  # noqa: E402
+from hdtfusion.sim import ScenarioConfig, simulate  # noqa: E402
+
+SKEL = M.ROS_NAMES["StampedSkeleton"]
+
+
+@pytest.fixture(scope="module")
+def typestore():
+    """rosbags' Humble typestore with the Hi-ROS and hdtfusion types registered from their .msg text."""
+    store = rosbags_typesys.get_typestore(rosbags_typesys.Stores.ROS2_HUMBLE)
+    types = {}
+    for name, text in M.DEFINITIONS.items():
+        pkg, t = name.split("/")
+        if pkg in ("hiros_skeleton_msgs", "hdtfusion_msgs"):
+            types.update(rosbags_typesys.get_types_from_msg(text, f"{pkg}/msg/{t}"))
+    store.register(types)
+    return store
+
+
+def _skeleton(rng, n=32, nan=(5, 17), stamp=1767254400.5, frame="depth_camera_link"):
+    pos = rng.normal(size=(n, 3))
+    pos[list(nan)] = np.nan
+    return hf.Skeleton(np.arange(n), pos, stamp, frame, rng.integers(0, 4, n).astype(float), skeleton_id=2)
+
+
+def test_skeleton_bytes_are_what_rosbags_reads(typestore):
+    rng = np.random.default_rng(0)
+    s = _skeleton(rng)
+    data = M.encode_stamped_skeleton(s.stamp, s.frame_id, s.ids, s.positions, s.confidences, s.skeleton_id)
+    msg = typestore.deserialize_cdr(data, SKEL)
+    known = np.isfinite(s.positions).all(axis=1)
+    assert msg.header.frame_id == "depth_camera_link" and msg.id == 2
+    assert msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9 == pytest.approx(s.stamp, abs=1e-6)
+    assert [m.id for m in msg.markers] == s.ids[known].tolist()
+    np.testing.assert_array_equal(
+        [[m.center.pose.position.x, m.center.pose.position.y, m.center.pose.position.z] for m in msg.markers],
+        s.positions[known],
+    )
+    np.testing.assert_array_equal([m.confidence for m in msg.markers], s.confidences[known])
+    assert math.isnan(msg.markers[0].center.pose.orientation.w) and math.isnan(msg.bounding_box.height)
+    # and rosbags serialises that message back to the same bytes
+    assert bytes(typestore.serialize_cdr(msg, SKEL)) == data
+
+
+def test_rosbags_messages_are_what_we_read(typestore):
+    """Messages built and serialised by rosbags (with names, links, and a group) decode to the same values."""
+    mod = typestore.types
+    Time, Header = mod["builtin_interfaces/msg/Time"], mod["std_msgs/msg/Header"]
+    Point, Quat = mod["geometry_msgs/msg/Point"], mod["geometry_msgs/msg/Quaternion"]
+    Pose, Vec, Twist, Accel = (
+        mod["geometry_msgs/msg/Pose"],
+        mod["geometry_msgs/msg/Vector3"],
+        mod["geometry_msgs/msg/Twist"],
+        mod["geometry_msgs/msg/Accel"],
+    )
+    KS, Box = mod["hiros_skeleton_msgs/msg/KinematicState"], mod["hiros_skeleton_msgs/msg/Box"]
+    Marker, Link = mod["hiros_skeleton_msgs/msg/Marker"], mod["hiros_skeleton_msgs/msg/Link"]
+    Skel, Stamped, Group = (
+        mod["hiros_skeleton_msgs/msg/Skeleton"],
+        mod["hiros_skeleton_msgs/msg/StampedSkeleton"],
+        mod["hiros_skeleton_msgs/msg/SkeletonGroup"],
+    )
+    z = Vec(x=0.0, y=0.0, z=0.0)
+
+    def ks(x, y, zz):
+        return KS(
+            pose=Pose(position=Point(x=x, y=y, z=zz), orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0)),
+            velocity=Twist(linear=z, angular=z),
+            acceleration=Accel(linear=z, angular=z),
+        )
+
+    markers = [
+        Marker(id=i, name=name, confidence=0.5 + i, center=ks(i * 0.1, -i * 0.2, 1.0))
+        for i, name in enumerate(["PELVIS", "SPINE_NAVEL", "", "NECK_LONGER_NAME"])
+    ]
+    links = [Link(id=0, name="pelvis-spine", parent_marker=0, child_marker=1, confidence=1.0, center=ks(0, 0, 0))]
+    box = Box(center=ks(0, 0, 0), height=1.0, length=2.0, width=3.0)
+    stamp = Time(sec=100, nanosec=250_000_000)
+    msg = Stamped(
+        header=Header(stamp=stamp, frame_id="cam"),
+        id=7,
+        src_time=stamp,
+        src_frame="cam",
+        max_markers=32,
+        max_links=1,
+        confidence=0.9,
+        bounding_box=box,
+        markers=markers,
+        links=links,
+    )
+    data = bytes(typestore.serialize_cdr(msg, SKEL))
+    codec = Codec(parse_schema(SKEL, M.schema_for(SKEL)))
+    (s,) = mcap_io.reader._skeletons_from("hiros_skeleton_msgs/StampedSkeleton", codec, data)
+    assert s.ids.tolist() == [0, 1, 2, 3] and s.skeleton_id == 7 and s.frame_id == "cam" and s.stamp == 100.25
+    np.testing.assert_allclose(s.positions[:, 1], [0.0, -0.2, -0.4, -0.6])
+    np.testing.assert_allclose(s.confidences, [0.5, 1.5, 2.5, 3.5])
+    # names of one length take the vectorised path; the generic path gives the same
+    same_names = Stamped(
+        header=msg.header,
+        id=7,
+        src_time=stamp,
+        src_frame="cam",
+        max_markers=32,
+        max_links=0,
+        confidence=0.9,
+        bounding_box=box,
+        markers=[Marker(id=i, name="JNT", confidence=1.0, center=ks(i, i, i)) for i in range(5)],
+        links=links,
+    )
+    d2 = bytes(typestore.serialize_cdr(same_names, SKEL))
+    fast = M.decode_stamped_skeleton_fast(d2)
+    assert fast is not None and fast[0][3].tolist() == [0, 1, 2, 3, 4]
+    np.testing.assert_array_equal(fast[0][4][:, 2], np.arange(5.0))
+    grp = Group(
+        header=Header(stamp=stamp, frame_id="world"),
+        skeletons=[
+            Skel(
+                id=k,
+                src_time=Time(sec=100 + k, nanosec=0),
+                src_frame=f"cam{k}",
+                max_markers=32,
+                max_links=0,
+                confidence=1.0,
+                bounding_box=box,
+                markers=markers[: k + 1],
+                links=[],
+            )
+            for k in range(3)
+        ],
+    )
+    gname = M.ROS_NAMES["SkeletonGroup"]
+    gcodec = Codec(parse_schema(gname, M.schema_for(gname)))
+    skels = mcap_io.reader._skeletons_from(
+        "hiros_skeleton_msgs/SkeletonGroup", gcodec, bytes(typestore.serialize_cdr(grp, gname))
+    )
+    assert [s.skeleton_id for s in skels] == [0, 1, 2] and [len(s) for s in skels] == [1, 2, 3]
+    assert [s.frame_id for s in skels] == ["cam0", "cam1", "cam2"] and skels[2].stamp == 102.0
+
+
+@pytest.mark.parametrize("ros_type", ["TFMessage", "AlignmentStep", "MarkerArray", "SignalChunk"])
+def test_generic_codec_matches_rosbags(typestore, ros_type):
+    name = M.ROS_NAMES[ros_type]
+    codec = Codec(parse_schema(name, M.schema_for(name)))
+    plain = name.replace("/msg/", "/")
+    rng = np.random.default_rng(1)
+    value = {
+        "TFMessage": lambda: {
+            "transforms": [
+                {
+                    "header": {"stamp": {"sec": 5, "nanosec": 7}, "frame_id": "world"},
+                    "child_frame_id": "xsens",
+                    "transform": {
+                        "translation": {"x": 1.0, "y": 2.0, "z": 3.0},
+                        "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                    },
+                }
+            ]
+        },
+        "AlignmentStep": lambda: {
+            "header": {"frame_id": "camera"},
+            "aligned": True,
+            "skipped": "",
+            "rms": 0.03,
+            "n_rotation_pairs": 13,
+            "n_clusters": 2,
+            "flipped": False,
+            "skew": 0.004,
+        },
+        "MarkerArray": lambda: {
+            "markers": [
+                {
+                    "header": {"frame_id": "world"},
+                    "ns": "aligned",
+                    "id": 0,
+                    "type": 7,
+                    "points": rng.normal(size=(23, 3)),
+                    "scale": {"x": 0.05},
+                }
+            ]
+        },
+        "SignalChunk": lambda: {
+            "sensor": "polar_h10_ecg",
+            "unit": "uV",
+            "sample_rate": 130.0,
+            "channels": 1,
+            "stamps": np.arange(73) / 130.0,
+            "values": rng.normal(size=73),
+            "sensor_stamps_ns": np.arange(73, dtype=np.int64),
+            "gaps": 0,
+        },
+    }[ros_type]()
+    data = codec.encode(plain, value)
+    theirs = typestore.deserialize_cdr(data, name)
+    assert bytes(typestore.serialize_cdr(theirs, name)) == data
+    back = codec.decode(plain, data)
+    if ros_type == "MarkerArray":
+        pts = theirs.markers[0].points
+        np.testing.assert_array_equal([[p.x, p.y, p.z] for p in pts], value["markers"][0]["points"])
+        assert back["markers"][0]["ns"] == "aligned"
+    elif ros_type == "SignalChunk":
+        np.testing.assert_array_equal(theirs.values, value["values"])
+        np.testing.assert_array_equal(back["values"], value["values"])
+
+
+def test_record_and_read_back(tmp_path):
+    rng = np.random.default_rng(2)
+    path = tmp_path / "r.mcap"
+    skels = [_skeleton(rng, stamp=1767254400.0 + k / 30) for k in range(50)]
+    T = hf.Transform.from_quaternion([0, 0, 0.6, 0.8], [1, 2, 3])
+    with mcap_io.Recorder(path) as rec:
+        rec.write_transforms([("world", "depth_camera_link", T)], skels[0].stamp, static=True)
+        for s in skels:
+            rec.write_skeleton("/k/skel", s)
+            rec.write_skeleton_markers("/k/markers", s, hf.joints.KINECT_BONES, ns="k")
+    infos = {t.topic: t for t in mcap_io.topics(path)}
+    assert infos["/k/skel"].count == 50 and infos["/k/skel"].type == SKEL
+    assert infos["/k/skel"].start == pytest.approx(skels[0].stamp) and infos["/k/markers"].understood == "skeleton"
+    back = list(mcap_io.read_skeletons(path, "/k/skel"))
+    assert len(back) == 50
+    for a, b in zip(skels, back):
+        known = np.isfinite(a.positions).all(axis=1)
+        np.testing.assert_array_equal(b.ids, a.ids[known])
+        np.testing.assert_array_equal(b.positions, a.positions[known])
+        assert b.stamp == pytest.approx(a.stamp, abs=1e-6) and b.frame_id == a.frame_id
+    tree = mcap_io.read_frame_tree(path)
+    assert tree.lookup("world", "depth_camera_link").allclose(T, atol=1e-12)
+
+
+def test_files_we_write_open_in_rosbags(tmp_path, typestore):
+    """rosbags' own MCAP storage reads the file as a rosbag2 bag (with the metadata it writes)."""
+    from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+
+    rng = np.random.default_rng(3)
+    bag = tmp_path / "bag"
+    skel = _skeleton(rng)
+    with Writer(bag, version=8, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/k/skel", SKEL, typestore=typestore)
+        data = M.encode_stamped_skeleton(skel.stamp, skel.frame_id, skel.ids, skel.positions, skel.confidences)
+        w.write(conn, int(skel.stamp * 1e9), data)
+    mcap_file = next(bag.glob("*.mcap"))
+    (back,) = list(mcap_io.read_skeletons(mcap_file, "/k/skel"))
+    np.testing.assert_array_equal(back.positions, skel.positions[np.isfinite(skel.positions).all(axis=1)])
+    with Reader(bag) as r:
+        ((conn, ts, raw),) = list(r.messages())
+        assert typestore.deserialize_cdr(raw, conn.msgtype).id == 0
+
+
+def test_azure_kinect_marker_array(tmp_path):
+    """The Azure Kinect ROS driver's body tracking: marker id = body * 100 + joint, one skeleton per body."""
+    path = tmp_path / "k4a.mcap"
+    name = M.ROS_NAMES["MarkerArray"]
+    rng = np.random.default_rng(4)
+    bodies = {1: rng.normal(size=(32, 3)), 3: rng.normal(size=(32, 3))}
+    with mcap_io.Recorder(path) as rec:
+        markers = [
+            {
+                "header": {"stamp": {"sec": 10, "nanosec": 0}, "frame_id": "depth_camera_link"},
+                "ns": "",
+                "id": b * 100 + j,
+                "type": 2,
+                "action": 0,
+                "pose": {"position": dict(zip("xyz", pos[j])), "orientation": {"w": 1.0}},
+            }
+            for b, pos in bodies.items()
+            for j in range(32)
+        ]
+        rec.write_message("/body_tracking_data", name, {"markers": markers}, 10.0)
+    skels = list(mcap_io.read_skeletons(path, "/body_tracking_data"))
+    assert [s.skeleton_id for s in skels] == [1, 3]
+    for s in skels:
+        assert s.ids.tolist() == list(range(32)) and s.frame_id == "depth_camera_link" and s.stamp == 10.0
+        np.testing.assert_array_equal(s.positions, bodies[s.skeleton_id])
+    assert [s.skeleton_id for s in mcap_io.read_skeletons(path, "/body_tracking_data", skeleton_id=3)] == [3]
+
+
+def test_schema_with_pkg_msg_spellings_is_accepted(tmp_path):
+    """Bags in the wild mix pkg/msg/Type and pkg/Type; a section defined as MSG: pkg/msg/Type resolves."""
+    text = M.schema_for(SKEL).decode().replace("MSG: hiros_skeleton_msgs/Marker", "MSG: hiros_skeleton_msgs/msg/Marker")
+    text = text.replace("hiros_skeleton_msgs/Marker[] markers", "Marker[] markers")  # a bare, same-package name
+    path = tmp_path / "s.mcap"
+    rng = np.random.default_rng(5)
+    s = _skeleton(rng)
+    with mcap_io.Recorder(path) as rec:
+        data = M.encode_stamped_skeleton(s.stamp, s.frame_id, s.ids, s.positions, s.confidences)
+        rec.write("/s", "hiros_skeleton_msgs/StampedSkeleton", data, s.stamp, schema=text.encode())
+    (back,) = list(mcap_io.read_skeletons(path, "/s"))
+    assert len(back) == 30
+
+
+def test_bad_input_gives_clear_errors(tmp_path):
+    path = tmp_path / "x.mcap"
+    rng = np.random.default_rng(6)
+    with mcap_io.Recorder(path) as rec:
+        s = _skeleton(rng)
+        rec.write_skeleton("/s", s)
+        good = M.encode_stamped_skeleton(s.stamp, s.frame_id, s.ids, s.positions, s.confidences)
+        rec.write("/s", SKEL, good[:200], s.stamp + 1)  # bytes that do not match the schema
+        rec.write("/unknown", "some_pkg/msg/Thing", b"\x00\x01\x00\x00abcd", s.stamp, schema=b"int32 a\n")
+        rec.write_transforms([("a", "b", hf.Transform.identity())], s.stamp)
+    with pytest.raises(mcap_io.RecordingError, match=r"no topic '/nope'.*'/s'"):
+        list(mcap_io.read_skeletons(path, "/nope"))
+    with pytest.raises(mcap_io.RecordingError, match="not a skeleton type"):
+        list(mcap_io.read_skeletons(path, "/unknown"))
+    with pytest.warns(RuntimeWarning, match=r"skipped a message.*hex|skipped a message"):
+        back = list(mcap_io.read_skeletons(path, "/s"))
+    assert len(back) == 1
+    assert {t.topic: t.understood for t in mcap_io.topics(path)}["/unknown"] is None
+    with pytest.raises(hf.InputError, match="No such recording"):
+        mcap_io.topics(tmp_path / "missing.mcap")
+
+
+def test_truncated_file_is_read_up_to_the_last_complete_chunk(tmp_path):
+    path = tmp_path / "t.mcap"
+    rng = np.random.default_rng(7)
+    with mcap_io.Recorder(path, chunk_size=4096) as rec:
+        for k in range(300):
+            rec.write_skeleton("/s", _skeleton(rng, stamp=1000.0 + k))
+    raw = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(raw[: len(raw) // 2])
+    with pytest.warns(RuntimeWarning, match="truncated or damaged"):
+        back = list(mcap_io.read_skeletons(cut, "/s"))
+    assert 50 < len(back) < 300
+    assert [s.stamp for s in back] == [1000.0 + k for k in range(len(back))]
+
+
+WRITER = textwrap.dedent("""
+    import sys, time, numpy as np, hdtfusion as hf
+    from hdtfusion.adapters import mcap_io
+    rng = np.random.default_rng(0)
+    with mcap_io.Recorder(sys.argv[1], flush_interval=0.05) as rec:
+        k = 0
+        while True:
+            rec.write_skeleton("/s", hf.Skeleton(np.arange(23), rng.normal(size=(23, 3)), 1000.0 + k * 0.01))
+            k += 1
+            if k == 200:
+                print("ready", flush=True)
+            if sys.argv[2] == "interrupt" and k == 400:
+                raise KeyboardInterrupt
+            time.sleep(0.0005)
+""")
+
+
+@pytest.mark.parametrize("how", ["sigkill", "interrupt", "sigterm"])
+def test_recording_survives_kill_and_ctrl_c(tmp_path, how):
+    path = tmp_path / f"{how}.mcap"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", WRITER, str(path), how], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    assert proc.stdout.readline().strip() == "ready"
+    if how == "sigkill":
+        time.sleep(0.3)
+        proc.send_signal(signal.SIGKILL)
+    elif how == "sigterm":
+        time.sleep(0.3)
+        proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=20)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        back = list(mcap_io.read_skeletons(path, "/s"))
+    assert len(back) >= 200
+    truncated = any("truncated" in str(w.message) for w in caught)
+    assert truncated == (how == "sigkill")  # a clean close leaves no warning
+    if how == "interrupt":
+        assert len(back) == 400
+
+
+def test_align_command_end_to_end(tmp_path, capsys):
+    from hdtfusion.cli import main
+
+    session = simulate(ScenarioConfig(duration_s=40.0, seed=2, outage_s=0))
+    src, out = tmp_path / "in.mcap", tmp_path / "out.mcap"
+    mcap_io.write_session(src, session, progress=False)
+    assert main(["info", str(src)]) == 0
+    assert "/xsens/skeleton" in capsys.readouterr().out
+    assert main(["align", str(src), "-o", str(out), "-q"]) == 0
+    text = capsys.readouterr().out
+    assert "final T_world_xsens" in text
+    infos = {t.topic: t for t in mcap_io.topics(out)}
+    for topic in (
+        "/xsens/skeleton",
+        "/markerless/skeleton",
+        "/tf",
+        "/tf_static",
+        "/hdtfusion/aligned_skeleton",
+        "/hdtfusion/alignment",
+        "/hdtfusion/aligned_markers",
+    ):
+        assert infos[topic].count > 0, topic
+    # the aligned skeleton is where the truth is: compare its pelvis with the simulated world pelvis
+    aligned = list(mcap_io.read_skeletons(out, "/hdtfusion/aligned_skeleton"))
+    assert aligned[0].frame_id == "world"
+    k = np.searchsorted(session.inertial_stamps, [s.stamp for s in aligned])
+    err = np.linalg.norm(np.stack([s.positions[0] for s in aligned]) - session.truth_inertial_world[k, 0], axis=1)
+    assert np.median(err) < 0.05
+    # batch gives the same final transform
+    out2 = tmp_path / "out2.mcap"
+    s1 = mcap_io.align_recording(src, out, progress=False)
+    s2 = mcap_io.align_recording(src, out2, progress=False, batch=True)
+    assert s1.final_transform.allclose(s2.final_transform, atol=1e-9)
+    assert s1.skipped == s2.skipped
+
+
+def test_ambiguous_topics_are_listed(tmp_path):
+    path = tmp_path / "two.mcap"
+    rng = np.random.default_rng(8)
+    with mcap_io.Recorder(path) as rec:
+        for topic in ("/a", "/b"):
+            rec.write_skeleton(topic, _skeleton(rng))
+        rec.write_skeleton("/x", hf.Skeleton(np.arange(1, 24), rng.normal(size=(23, 3)), 1.0, "xsens"))
+    with pytest.raises(mcap_io.RecordingError, match=r"markerless candidates \['/a', '/b'\]"):
+        mcap_io.guess_skeleton_topics(path)
+    assert mcap_io.guess_skeleton_topics(path, reference="/b") == ("/b", "/x")
+
+
+def test_demo_writes_an_mcap(tmp_path):
+    from hdtfusion.cli import main
+
+    rec = tmp_path / "demo.mcap"
+    assert (
+        main(["demo", "--duration", "30", "--out", str(tmp_path / "d"), "--no-plots", "--json", "--mcap", str(rec)])
+        == 0
+    )
+    names = {t.topic for t in mcap_io.topics(rec)}
+    assert {"/markerless/skeleton", "/xsens/skeleton", "/tf_static"} <= names
