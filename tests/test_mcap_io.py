@@ -18,6 +18,7 @@ rosbags_typesys = pytest.importorskip("rosbags.typesys", reason="rosbags (a dev 
 from hdtfusion.adapters.mcap_io import messages as M  # noqa: E402
 from hdtfusion.adapters.mcap_io.cdr import Codec  # noqa: E402
 from hdtfusion.adapters.mcap_io.ros2msg import parse_schema  # noqa: E402
+
 from hdtfusion.sim import ScenarioConfig, simulate  # noqa: E402
 
 SKEL = M.ROS_NAMES["StampedSkeleton"]

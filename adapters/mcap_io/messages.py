@@ -52,7 +52,8 @@ hiros_skeleton_msgs/Link[] links
     "geometry_msgs/Twist": "geometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular\n",
     "geometry_msgs/Accel": "geometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular\n",
     "geometry_msgs/Vector3": "float64 x\nfloat64 y\nfloat64 z\n",
-    "hiros_skeleton_msgs/Marker": "int32 id\nstring name\nfloat64 confidence\nhiros_skeleton_msgs/KinematicState center\n",
+    "hiros_skeleton_msgs/Marker": "int32 id\nstring name\nfloat64 confidence\n"
+    "hiros_skeleton_msgs/KinematicState center\n",
     "hiros_skeleton_msgs/Link": "int32 id\nstring name\nint32 parent_marker\nint32 child_marker\nfloat64 confidence\n"
     "hiros_skeleton_msgs/KinematicState center\n",
     "geometry_msgs/Transform": "geometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation\n",
@@ -100,7 +101,8 @@ visualization_msgs/MeshFile mesh_file
 bool mesh_use_embedded_materials
 """,
     "visualization_msgs/MarkerArray": "visualization_msgs/Marker[] markers\n",
-    "hdtfusion_msgs/AlignmentStep": """# One step of the hdtfusion skeleton aligner (header.stamp: the reference skeleton's stamp).
+    "hdtfusion_msgs/AlignmentStep": """# One step of the hdtfusion skeleton aligner.
+# header.stamp: the reference skeleton's stamp.
 std_msgs/Header header
 bool aligned
 string skipped

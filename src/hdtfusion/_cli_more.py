@@ -64,8 +64,45 @@ def cmd_align(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_polar(args: argparse.Namespace) -> int:
+    from hdtfusion.adapters.polar_h10 import record
+
+    if args.polar_command == "scan":
+        return record.run_scan(args)
+    return record.run_record(args)
+
+
 def add_commands(sub) -> None:
     """Register the adapter commands on the CLI's sub-parser."""
+    polar = sub.add_parser(
+        "polar",
+        help="Polar H10 chest strap: scan, record ECG/ACC/HR (needs the [ble] extra)",
+        description="Find Polar H10 straps and record their ECG (130 Hz, µV), accelerometer (mG) "
+        "and heart rate/RR intervals. Pair the strap through the operating system first.",
+    )
+    psub = polar.add_subparsers(dest="polar_command", metavar="SUBCOMMAND", required=True)
+    ps = psub.add_parser("scan", help="list the H10 straps in range")
+    ps.add_argument("--timeout", type=float, default=8.0, metavar="S", help="seconds to scan (default 8)")
+    pr = psub.add_parser(
+        "record",
+        help="record a strap to MCAP (or CSV)",
+        description="Record a strap until --duration or Ctrl-C (which stops the strap's streams "
+        "and closes the file). With no stream option, ECG and HR are recorded.",
+    )
+    pr.add_argument("address", help="Bluetooth address or advertised name (e.g. 'Polar H10 1A2B3C4D')")
+    pr.add_argument("--ecg", action="store_true", help="ECG at 130 Hz")
+    pr.add_argument("--acc", type=int, choices=(25, 50, 100, 200), metavar="RATE", help="accelerometer at RATE Hz")
+    pr.add_argument("--hr", action="store_true", help="heart rate and RR intervals")
+    pr.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    pr.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="REC.mcap",
+        help="an .mcap file (with the [mcap] extra), otherwise CSV files named after it",
+    )
+    polar.set_defaults(func=cmd_polar)
+
     info = sub.add_parser(
         "info",
         help="list the topics of an MCAP recording and what hdtfusion reads",
