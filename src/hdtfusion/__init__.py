@@ -24,6 +24,7 @@ from .frames import FrameTree, root_transform
 from .kabsch import RigidAlignment, kabsch
 from .mean import TransformMean
 from .skeleton import Skeleton
+from .timesync import estimate_time_offset
 from .transform import Transform
 
 __version__ = "0.1.0"
@@ -49,6 +50,7 @@ __all__ = [
     "TransformMean",
     "__version__",
     "align_sequence",
+    "estimate_time_offset",
     "kabsch",
     "normalized_distance",
     "root_transform",

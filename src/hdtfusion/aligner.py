@@ -32,7 +32,7 @@ from .kabsch import _rotation_from_covariance
 from .skeleton import Skeleton
 from .transform import Transform
 
-__all__ = ["SKIP_REASONS", "AlignmentStep", "SkeletonAligner", "mirror_permutation"]
+__all__ = ["SKIP_REASONS", "AlignmentStep", "SkeletonAligner", "flip_decision", "mirror_permutation", "mirrored_fit"]
 
 #: The reasons a step can be skipped for (the ``skipped`` field holds one of these).
 SKIP_REASONS = (
@@ -51,6 +51,8 @@ _COS_HALF_CHECK = math.cos(FLIP_CHECK_ANGLE / 2)
 #: ... or when its residual is above this (m): a flipped frame seen on one side only (the other
 #: side occluded) fits badly at a moderate angle instead of well at ~180 degrees.
 FLIP_CHECK_RMS = 0.06
+#: A frame whose mirrored labelling fits better by more than this (m) is flipped, estimate or not.
+FLIP_MARGIN = 0.005
 
 
 @dataclasses.dataclass(frozen=True, slots=True)
@@ -275,10 +277,8 @@ class SkeletonAligner:
         rows = R.tolist()
         q = quat_from_rows(rows)
         buf = self.buffer
-        if (
-            self._mirror is not None
-            and buf._clusters
-            and is_mirrored(Q[:n], P[:n], self._mirror, buf._clusters[0]._q, q, rms)
+        if self._mirror is not None and flip_decision(
+            q, rms, mirrored_fit(Q[:n], P[:n], self._mirror), buf._clusters[0]._q if buf._clusters else None
         ):
             self.counters["mirrored"] += 1
             return self._skip(stamp, SKIP_MIRRORED, n_pairs, skew, rms=rms, flipped=True)
@@ -382,37 +382,56 @@ class SkeletonAligner:
         return self._step(t, self._reference_points(ref), Q, skew)
 
 
-def is_mirrored(moving: np.ndarray, reference: np.ndarray, mirror: np.ndarray, estimate_q, q, rms: float) -> bool:
-    """Flip test: True when the left/right mirrored labelling of the reference rotation joints fits
-    about as well as the direct one (rms <= max(1.5 rms, rms + 3 cm)) and is closer to the current
-    estimate. Only frames more than :data:`FLIP_CHECK_ANGLE` from the estimate, or with a residual
-    above :data:`FLIP_CHECK_RMS`, are examined.
+def mirrored_fit(moving: np.ndarray, reference: np.ndarray, mirror: np.ndarray):
+    """Kabsch fit of the rotation rows with the reference's left/right labels swapped.
 
-    ``moving``, ``reference``: the rotation rows ``(n, 3)`` (NaN = missing); ``mirror``: the row
-    permutation that swaps left and right; ``estimate_q``, ``q``: the estimate's and this frame's
-    rotations as unit quaternions.
+    Returns ``(quaternion, rms)`` or None when fewer than 3 mirrored pairs exist or they are
+    degenerate. ``moving``, ``reference``: ``(n, 3)`` rows (NaN = missing); ``mirror``: the row
+    permutation that swaps left and right.
     """
-    ex, ey, ez, ew = estimate_q
-    if rms <= FLIP_CHECK_RMS and abs(ex * q[0] + ey * q[1] + ez * q[2] + ew * q[3]) > _COS_HALF_CHECK:
-        return False  # near the estimate and a good fit: nothing to examine
-    d_direct = angle_of(relative(estimate_q, q))
     rm = reference[mirror]
     ok = ~(np.isnan(moving).any(axis=1) | np.isnan(rm).any(axis=1))
     k = int(ok.sum())
     if k < 3:
-        return False
+        return None
     m, r = moving[ok], rm[ok]
     mc = m - m.sum(axis=0) / k
     rc = r - r.sum(axis=0) / k
     try:
         Rm, sm, dm = _rotation_from_covariance(mc.T @ rc)
     except DegenerateAlignmentError:
-        return False
+        return None
     e = float(np.vdot(mc, mc) + np.vdot(rc, rc)) - 2.0 * (sm[0] + sm[1] + dm * sm[2])
-    rms_m = math.sqrt(max(e, 0.0) / k)
-    return angle_of(relative(estimate_q, quat_from_rows(Rm.tolist()))) < d_direct and rms_m <= max(
-        1.5 * rms, rms + 0.03
-    )
+    return quat_from_rows(Rm.tolist()), math.sqrt(max(e, 0.0) / k)
+
+
+def flip_decision(q, rms: float, mirrored, estimate_q) -> bool:
+    """Is this frame a front/back flip of the tracker (left/right labels swapped)?
+
+    Yes when the mirrored labelling fits better by more than :data:`FLIP_MARGIN` (the evidence of
+    the frame alone, decisive on real data), or, when the frame is far from the estimate (more than
+    :data:`FLIP_CHECK_ANGLE`) or fits badly (rms above :data:`FLIP_CHECK_RMS`), when the mirrored
+    fit is about as good (rms <= max(1.5 rms, rms + 3 cm)) and closer to the estimate (a
+    left/right-symmetric pose, where the residuals cannot tell).
+    """
+    if mirrored is None:
+        return False
+    q_m, rms_m = mirrored
+    if rms_m + FLIP_MARGIN < rms:
+        return True
+    if estimate_q is None:
+        return False
+    ex, ey, ez, ew = estimate_q
+    if rms <= FLIP_CHECK_RMS and abs(ex * q[0] + ey * q[1] + ez * q[2] + ew * q[3]) > _COS_HALF_CHECK:
+        return False  # near the estimate and a good fit
+    return flip_by_estimate(q, rms, q_m, rms_m, estimate_q)
+
+
+def flip_by_estimate(q, rms: float, q_m, rms_m: float, estimate_q) -> bool:
+    """The estimate-based part of :func:`flip_decision`: the mirrored fit is about as good and
+    closer to the estimate."""
+    d_direct = angle_of(relative(estimate_q, q))
+    return angle_of(relative(estimate_q, q_m)) < d_direct and rms_m <= max(1.5 * rms, rms + 0.03)
 
 
 def interpolate_moving(stamps, points, t: float, max_skew: float) -> tuple[np.ndarray | None, float]:

@@ -19,6 +19,7 @@ from ._validation import as_float_array
 from .aligner import (
     _COS_HALF_CHECK,
     FLIP_CHECK_RMS,
+    FLIP_MARGIN,
     SKIP_COLLINEAR,
     SKIP_FEW_PAIRS,
     SKIP_MIRRORED,
@@ -28,11 +29,12 @@ from .aligner import (
     SKIP_REASONS,
     AlignmentStep,
     SkeletonAligner,
-    is_mirrored,
+    flip_by_estimate,
+    mirrored_fit,
 )
 from .config import AlignerConfig
 from .errors import InputError
-from .kabsch import kabsch_rotations_batch
+from .kabsch import kabsch_rms_batch, kabsch_rotations_batch
 from .rotations import matrix_from_quat_xyzw, quat_xyzw_from_matrix
 from .skeleton import Skeleton
 from .transform import Transform
@@ -274,27 +276,40 @@ def align_sequence(
     n_clusters: list[int] = []
     flipped = np.zeros(S, dtype=bool)
     code_mirror = SKIP_REASONS.index(SKIP_MIRRORED)
+    # The mirrored fit of every frame, vectorised like the direct one; the first, estimate-free test
+    # of flip_decision is vectorised too, the estimate-based one runs in the loop when needed.
+    flip_alone = np.zeros(S, dtype=bool)
+    usable = np.zeros(S, dtype=bool)
+    if mirror is not None:
+        okm = ~np.isnan(Q[:, :n]).any(axis=2) & ~np.isnan(P[:, :n][:, mirror]).any(axis=2)
+        rms_m, deg_m = kabsch_rms_batch(Q[:, :n], P[:, :n][:, mirror], okm)
+        usable = (okm.sum(axis=1) >= 3) & ~deg_m
+        flip_alone = usable & (rms_m + FLIP_MARGIN < rms)
+    usable_l, flip_alone_l = usable.tolist(), flip_alone.tolist()
+    check_rms, cos_check = FLIP_CHECK_RMS, _COS_HALF_CHECK
     Pn, Qn = P[:, :n], Q[:, :n]
     clusters = buf._clusters
     last_q, last_t = nan4, nan3
     push = buf._push_q
-    check_rms = FLIP_CHECK_RMS
-    cos_check = _COS_HALF_CHECK
     rows = zip(range(S), (skip < 0).tolist(), quats.tolist(), t.tolist(), rs.tolist(), rms.tolist())
     for i, active, q, ti, stamp, r_i in rows:
         if active:
-            if mirror is not None and clusters:
-                # is_mirrored's own pre-test, inlined: most frames are near the estimate and fit well
-                e = clusters[0]._q
-                if (r_i > check_rms or abs(e[0] * q[0] + e[1] * q[1] + e[2] * q[2] + e[3] * q[3]) <= cos_check) and (
-                    is_mirrored(Qn[i], Pn[i], mirror, e, q, r_i)
-                ):
-                    skip[i] = code_mirror
-                    flipped[i] = True
-                    out_q.append(last_q)
-                    out_t.append(last_t)
-                    n_clusters.append(len(clusters))
-                    continue
+            flip = False
+            if mirror is not None and usable_l[i]:
+                if flip_alone_l[i]:
+                    flip = True
+                elif clusters:
+                    e = clusters[0]._q
+                    if r_i > check_rms or abs(e[0] * q[0] + e[1] * q[1] + e[2] * q[2] + e[3] * q[3]) <= cos_check:
+                        fit = mirrored_fit(Qn[i], Pn[i], mirror)
+                        flip = fit is not None and flip_by_estimate(q, r_i, fit[0], fit[1], e)
+            if flip:
+                skip[i] = code_mirror
+                flipped[i] = True
+                out_q.append(last_q)
+                out_t.append(last_t)
+                n_clusters.append(len(clusters))
+                continue
             push(q, ti, stamp)
             c0 = clusters[0]
             last_q, last_t = c0._q, c0._t

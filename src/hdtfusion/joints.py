@@ -81,7 +81,8 @@ CONFIDENCE_NONE, CONFIDENCE_LOW, CONFIDENCE_MEDIUM, CONFIDENCE_HIGH = 0, 1, 2, 3
 
 _BY_NAME = {
     "kinect": {n.lower(): i for i, n in KINECT_JOINTS.items()}
-    | {n.replace("_", "").lower(): i for i, n in KINECT_JOINTS.items()},
+    | {n.replace("_", "").lower(): i for i, n in KINECT_JOINTS.items()}
+    | {"spinenaval": 1},  # the spelling some body-tracking exporters use for SPINE_NAVEL
     "xsens": {n.lower(): i for i, n in XSENS_SEGMENTS.items()} | {n.lower(): i for i, n in BVH_JOINTS.items()},
 }
 

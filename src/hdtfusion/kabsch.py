@@ -241,3 +241,26 @@ def _polar_newton(X: np.ndarray, iterations: int = 12) -> tuple[np.ndarray, np.n
     out = np.stack(x, axis=1).reshape(-1, 3, 3)
     err = np.abs(np.matmul(out.transpose(0, 2, 1), out) - np.eye(3)).max(axis=(1, 2))
     return out, err < 1e-12
+
+
+def kabsch_rms_batch(moving: np.ndarray, reference: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Residual RMS of the best proper rotation for a stack of frames, without the rotation.
+
+    :math:`\\sigma_i^2` are the eigenvalues of :math:`H^\top H` and :math:`d = \\operatorname{sign}\\det H`,
+    so :math:`E = \\sum\\lVert m_c\rVert^2 + \\sum\\lVert r_c\rVert^2 - 2(\\sigma_1 + \\sigma_2 + d\\sigma_3)`.
+    Returns ``(rms, degenerate)`` as :func:`kabsch_rotations_batch` would.
+    """
+    n = valid.sum(axis=1).astype(np.float64)
+    inv_n = 1.0 / np.where(n > 0, n, 1.0)
+    m = np.where(valid[..., None], moving, 0.0)
+    r = np.where(valid[..., None], reference, 0.0)
+    sm, sr = m.sum(axis=1), r.sum(axis=1)
+    H = np.matmul(m.transpose(0, 2, 1), r) - np.einsum("ti,tj->tij", sm, sr) * inv_n[:, None, None]
+    ss = np.einsum("tij,tij->t", m, m) + np.einsum("tij,tij->t", r, r)
+    ss -= ((sm * sm).sum(axis=1) + (sr * sr).sum(axis=1)) * inv_n
+    ev = np.linalg.eigvalsh(np.matmul(H.transpose(0, 2, 1), H))  # ascending
+    sig = np.sqrt(np.maximum(ev[:, ::-1], 0.0))
+    d = np.where(np.linalg.det(H) < 0, -1.0, 1.0)
+    rms = np.sqrt(np.maximum(ss - 2 * (sig[:, 0] + sig[:, 1] + d * sig[:, 2]), 0.0) * inv_n)
+    degenerate = ~(sig[:, 0] > 0) | (sig[:, 1] <= COLLINEAR_TOLERANCE * sig[:, 0])
+    return rms, degenerate

@@ -434,8 +434,11 @@ def simulate(config: ScenarioConfig | None = None) -> Session:
     # station 1: the bench hides the right side (predicted joints: low confidence, extra error that
     # drifts slowly, as a tracker extrapolating does)
     s1 = act_m == 1
-    slow_err = np.cumsum(rng.normal(scale=0.004, size=(M, len(right), 3)), axis=0)
-    slow_err -= np.round(slow_err / 0.08) * 0.08  # keep it bounded (~±4 cm)
+    walk = cfg.occluded_noise_m / 15.0  # the drift of a predicted joint, bounded to ~±(2/3 noise)
+    slow_err = np.cumsum(rng.normal(scale=walk, size=(M, len(right), 3)), axis=0)
+    if walk > 0:
+        span = 20.0 * walk
+        slow_err -= np.round(slow_err / span) * span
     pos[np.ix_(s1, right)] += rng.normal(scale=cfg.occluded_noise_m, size=(s1.sum(), len(right), 3)) + slow_err[s1]
     conf[np.ix_(s1, right)] = 1.0
     # station 4: the table hides the lower body: hips predicted, knees/ankles/feet out of view
