@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hdtfusion.adapters import kinect, xsens
 
 import hdtfusion as hf
-from hdtfusion.adapters import kinect, xsens
 from hdtfusion.rotations import project_to_so3, rotation_angle
 
 REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "unipd-bpe-sbj01-bend1"

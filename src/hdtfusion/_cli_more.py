@@ -72,8 +72,36 @@ def cmd_polar(args: argparse.Namespace) -> int:
     return record.run_record(args)
 
 
+def cmd_plux(args: argparse.Namespace) -> int:
+    from hdtfusion.adapters.plux import record
+
+    return record.run_record(args)
+
+
 def add_commands(sub) -> None:
     """Register the adapter commands on the CLI's sub-parser."""
+    plux = sub.add_parser(
+        "plux",
+        help="PLUX biosignalsplux hub: record EDA/ECG/analog channels",
+        description="Record a biosignalsplux hub through PLUX's own Python API (get it from "
+        "PLUX's python-samples repository and pass its folder with --plux-api).",
+    )
+    xsub = plux.add_subparsers(dest="plux_command", metavar="SUBCOMMAND", required=True)
+    xr = xsub.add_parser("record", help="record channels to MCAP (or CSV)")
+    xr.add_argument("address", help="device address, e.g. BTH00:07:80:4D:2E:76")
+    xr.add_argument(
+        "--channel",
+        action="append",
+        metavar="PORT:SENSOR",
+        help="a channel and its sensor (eda, ecg or adc), repeatable (default 1:eda)",
+    )
+    xr.add_argument("--rate", type=int, default=1000, metavar="HZ", help="sampling rate (default 1000)")
+    xr.add_argument("--resolution", type=int, default=16, choices=(8, 16), help="bits per sample (default 16)")
+    xr.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: Ctrl-C)")
+    xr.add_argument("--plux-api", metavar="DIR", help="folder holding PLUX's 'plux' module (or $HDTFUSION_PLUX_API)")
+    xr.add_argument("-o", "--output", required=True, metavar="REC.mcap", help=".mcap (with [mcap]) or CSV")
+    xr.add_argument("-q", "--quiet", action="store_true", help="no live line")
+    plux.set_defaults(func=cmd_plux)
     polar = sub.add_parser(
         "polar",
         help="Polar H10 chest strap: scan, record ECG/ACC/HR (needs the [ble] extra)",

@@ -1,0 +1,90 @@
+"""OpenSignals text recordings (``.txt``: ``#`` header lines with a JSON device description, then
+tab-separated ``nSeq DI CH1 CH2 ...`` rows)."""
+
+from __future__ import annotations
+
+import json
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from hdtfusion.errors import ProtocolError
+
+from .hub import Chunk
+from .transfer import to_physical
+
+__all__ = ["read_opensignals"]
+
+_SENSOR_TYPES = {"EDA": "eda", "ECG": "ecg"}
+
+
+def read_opensignals(path, *, vcc: float = 3.0) -> list[Chunk]:
+    """One :class:`Chunk` per device in the file, values in physical units (EDA µS, ECG mV; other
+    sensors raw). Timestamps: the header's ``date`` and ``time`` (taken as UTC) + sample index /
+    sampling rate."""
+    p = Path(path)
+    lines = p.read_text().splitlines()
+    header_json = None
+    start = None
+    for k, line in enumerate(lines):
+        if not line.startswith("#"):
+            start = k
+            break
+        body = line[1:].strip()
+        if body.startswith("{"):
+            try:
+                header_json = json.loads(body)
+            except json.JSONDecodeError as exc:
+                raise ProtocolError(f"{p}: the header's JSON line is not valid ({exc})") from exc
+    if header_json is None:
+        raise ProtocolError(f"{p}: no OpenSignals JSON header line ('# {{...}}')")
+    if start is None:
+        start = len(lines)
+    rows = [r.split() for r in lines[start:] if r.strip()]
+    try:
+        data = np.array(rows, dtype=float) if rows else np.empty((0, 0))
+    except ValueError as exc:
+        raise ProtocolError(f"{p}: a data row is not numeric ({exc})") from exc
+    chunks = []
+    col0 = 0
+    for dev_name, dev in header_json.items():
+        try:
+            columns = dev["column"]
+            rate = float(dev["sampling rate"])
+            resolution = dev["resolution"]
+            sensors = dev.get("sensor", [])
+            chans = dev.get("channels", list(range(1, len(sensors) + 1)))
+        except KeyError as exc:
+            raise ProtocolError(f"{p}: device {dev_name!r}: missing header key {exc.args[0]!r}") from exc
+        ncol = len(columns)
+        block = data[:, col0 : col0 + ncol] if data.size else np.empty((0, ncol))
+        col0 += ncol
+        if block.shape[1] != ncol:
+            raise ProtocolError(f"{p}: rows have fewer columns than the header's {ncol} for {dev_name!r}")
+        seq = block[:, columns.index("nSeq")].astype(np.int64) if "nSeq" in columns else np.arange(block.shape[0])
+        try:
+            t0 = (
+                datetime.strptime(
+                    f"{dev.get('date', '1970-01-01')} {dev.get('time', '0:0:0.0')}", "%Y-%m-%d %H:%M:%S.%f"
+                )
+                .replace(tzinfo=timezone.utc)
+                .timestamp()
+            )
+        except ValueError:
+            t0 = 0.0
+        stamps = t0 + np.arange(block.shape[0]) / rate
+        analog = [c for c in columns if c not in ("nSeq", "DI")]
+        raw, values, units, kinds = {}, {}, {}, {}
+        for k, label in enumerate(analog):
+            ch = int(chans[k]) if k < len(chans) else k + 1
+            res = int(resolution[k] if isinstance(resolution, list) else resolution)
+            kind = _SENSOR_TYPES.get(str(sensors[k]).upper(), "adc") if k < len(sensors) else "adc"
+            col = block[:, columns.index(label)].astype(np.int64)
+            raw[ch] = col
+            values[ch], units[ch] = to_physical(kind, col, res, vcc)
+            kinds[ch] = kind
+        steps = np.diff(seq)
+        gaps = int(np.sum(np.where(steps > 1, steps - 1, 0)))
+        chunks.append(Chunk(seq, stamps, raw, values, units, gaps, rate, kinds))
+    return chunks

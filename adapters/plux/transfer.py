@@ -1,0 +1,71 @@
+r"""Transfer functions of biosignalsplux sensors: raw ADC values to physical units.
+
+.. math::
+
+    \mathrm{EDA}_{\mu S} = \frac{raw}{2^n}\,\frac{V_{CC}}{0.12}, \qquad
+    \mathrm{ECG}_{mV} = \left(\frac{raw}{2^n} - \frac{1}{2}\right)\frac{V_{CC}}{1019}\,1000
+
+with :math:`n` the resolution in bits and :math:`V_{CC} = 3\,V` (PLUX's EDA and ECG sensor
+datasheets; EDA spans 0-25 µS, ECG ±1.47 mV).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hdtfusion.errors import InputError
+
+__all__ = ["SENSOR_UNITS", "ecg_millivolts", "eda_microsiemens", "to_physical"]
+
+SENSOR_UNITS = {"eda": "uS", "ecg": "mV"}
+
+
+def _raw(raw: Any, resolution_bits: int) -> tuple[np.ndarray, int]:
+    if isinstance(resolution_bits, bool) or int(resolution_bits) != resolution_bits or not 1 <= resolution_bits <= 24:
+        raise InputError(
+            f"Expected `resolution_bits` to be an integer in 1..24 (biosignalsplux: 8 or 16), got {resolution_bits!r}."
+        )
+    arr = np.asarray(raw, dtype=np.float64)
+    full = 2 ** int(resolution_bits)
+    if arr.size and (np.nanmin(arr) < 0 or np.nanmax(arr) >= full):
+        raise InputError(
+            f"Expected raw values in 0..{full - 1} for {resolution_bits}-bit data, got "
+            f"{np.nanmin(arr):g}..{np.nanmax(arr):g}."
+        )
+    return arr, full
+
+
+def eda_microsiemens(raw: Any, resolution_bits: int, vcc: float = 3.0) -> np.ndarray:
+    """Electrodermal activity in µS from raw values (vectorised).
+
+    Examples
+    --------
+    >>> eda_microsiemens([0, 32768], 16).tolist()
+    [0.0, 12.5]
+    """
+    arr, full = _raw(raw, resolution_bits)
+    return arr / full * float(vcc) / 0.12
+
+
+def ecg_millivolts(raw: Any, resolution_bits: int, vcc: float = 3.0) -> np.ndarray:
+    """ECG in mV from raw values of the biosignalsplux ECG sensor (vectorised).
+
+    Examples
+    --------
+    >>> ecg_millivolts([128], 8).tolist()
+    [0.0]
+    """
+    arr, full = _raw(raw, resolution_bits)
+    return (arr / full - 0.5) * float(vcc) / 1019.0 * 1000.0
+
+
+def to_physical(sensor: str, raw: Any, resolution_bits: int, vcc: float = 3.0) -> tuple[np.ndarray, str]:
+    """``(values, unit)`` for a sensor type; unknown types stay raw with unit ``"adc"``."""
+    if sensor == "eda":
+        return eda_microsiemens(raw, resolution_bits, vcc), "uS"
+    if sensor == "ecg":
+        return ecg_millivolts(raw, resolution_bits, vcc), "mV"
+    arr, _ = _raw(raw, resolution_bits)
+    return arr, "adc"
