@@ -17,9 +17,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from hdtfusion.adapters import kinect, xsens
 
 import hdtfusion as hf
-from hdtfusion.adapters import kinect, xsens
 from hdtfusion.rotations import project_to_so3, rotation_angle
 
 
