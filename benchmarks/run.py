@@ -43,7 +43,7 @@ def timed(name: str, fn: Callable[[int], object], n: int, unit_note: str = "") -
         gc.enable()
     us = out / 1e3
     med, p99, mx = np.median(us), np.percentile(us, 99), us.max()
-    RESULTS.append((name, "latency", med, p99, mx, f"{1e6 / med:,.0f} calls/s {unit_note}".strip()))
+    RESULTS.append((name, "latency", med, p99, mx, f"{1e6 / med:,.0f} /s {unit_note}".strip()))
     return us
 
 
@@ -150,7 +150,50 @@ def bench_sequence(n: int) -> None:
         throughput(f"{label} [{len(res):,} pairs, median of 5]", len(res), float(np.median(times)), "pairs")
 
 
-BENCHES: dict[str, Callable[[int], None]] = {"core": bench_core, "sequence": bench_sequence}
+def bench_codecs(n: int) -> None:
+    """MCAP skeleton codec and Polar PMD frame parsing (pure codecs, no I/O)."""
+    try:
+        from hdtfusion.adapters.mcap_io import messages as M
+        from hdtfusion.adapters.mcap_io.cdr import Codec
+        from hdtfusion.adapters.mcap_io.ros2msg import parse_schema
+    except ImportError:
+        note("MCAP codec", "skipped: the [mcap] extra is not installed")
+    else:
+        rng = np.random.default_rng(0)
+        pos = rng.normal(size=(32, 3))
+        conf = rng.integers(0, 4, 32).astype(float)
+        ids = np.arange(32)
+        data = M.encode_stamped_skeleton(1767254400.0, "depth_camera_link", ids, pos, conf)
+        timed(
+            "StampedSkeleton encode (32 markers)",
+            lambda i: M.encode_stamped_skeleton(1767254400.0 + i, "depth_camera_link", ids, pos, conf),
+            n,
+        )
+        timed("StampedSkeleton decode, fast path (32 markers)", lambda i: M.decode_stamped_skeleton_fast(data), n)
+        name = M.ROS_NAMES["StampedSkeleton"]
+        codec = Codec(parse_schema(name, M.schema_for(name)))
+        timed(
+            "StampedSkeleton decode, generic codec",
+            lambda i: codec.decode("hiros_skeleton_msgs/StampedSkeleton", data),
+            max(n // 10, 200),
+        )
+    from hdtfusion.adapters.polar_h10 import protocol as pmd
+
+    ecg = bytes([0]) + (10**18).to_bytes(8, "little") + bytes([0]) + bytes(range(219))
+    timed(
+        "Polar PMD ECG frame parse (73 samples)",
+        lambda i: pmd.parse_data_frame(ecg, previous_timestamp_ns=10**18 - 561_538_461),
+        n,
+    )
+    acc = bytes([2]) + (10**18).to_bytes(8, "little") + bytes([1]) + bytes(216)
+    timed(
+        "Polar PMD ACC frame parse (36 samples)",
+        lambda i: pmd.parse_data_frame(acc, previous_timestamp_ns=10**18 - 180_000_000),
+        n,
+    )
+
+
+BENCHES: dict[str, Callable[[int], None]] = {"core": bench_core, "sequence": bench_sequence, "codecs": bench_codecs}
 
 
 def print_table() -> None:

@@ -399,3 +399,41 @@ def encode_alignment_step(
     w.pack("7d", *frame_tq, align=8)
     w.pack("7d", *tq, align=8)
     return bytes(w.b)
+
+
+def encode_marker_array(markers) -> bytes:
+    """CDR of a ``visualization_msgs/MarkerArray`` (Humble definition) for markers given as tuples
+    ``(stamp, frame_id, ns, id, type, scale (3,), color (4,), lifetime_s, points (n, 3))``; the pose
+    is the identity and every other field is empty."""
+    w = _Buf()
+    w.pack("I", len(markers))
+    for stamp, frame_id, ns, mid, mtype, scale, color, lifetime, points in markers:
+        sec, nsec = stamp_to_ros(stamp)
+        w.pack("iI", sec, nsec)
+        w.string(frame_id)
+        w.string(ns)
+        w.pack("iii", mid, mtype, 0)
+        w.pack("7d", 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, align=8)
+        w.pack("3d", *scale, align=8)
+        w.pack("4f", *color)
+        ls = int(lifetime)
+        w.pack("iI", ls, round((lifetime - ls) * 1e9))
+        w.pack("?", False, align=1)
+        pts = np.ascontiguousarray(points, dtype="<f8").reshape(-1, 3)
+        w.pack("I", pts.shape[0])
+        if pts.shape[0]:
+            w.align(8)
+            w.b.extend(pts.tobytes())
+        w.pack("I", 0)  # colors
+        w.string("")  # texture_resource
+        w.pack("iI", 0, 0)  # texture.header.stamp
+        w.string("")  # texture.header.frame_id
+        w.string("")  # texture.format
+        w.pack("I", 0)  # texture.data
+        w.pack("I", 0)  # uv_coordinates
+        w.string("")  # text
+        w.string("")  # mesh_resource
+        w.string("")  # mesh_file.filename
+        w.pack("I", 0)  # mesh_file.data
+        w.pack("?", False, align=1)  # mesh_use_embedded_materials
+    return bytes(w.b)

@@ -226,33 +226,16 @@ class Recorder:
     ) -> None:
         """A ``visualization_msgs/msg/MarkerArray`` for Foxglove's and RViz's 3D views: the joints as a
         SPHERE_LIST and the bones as a LINE_LIST."""
-        sec, nsec = M.stamp_to_ros(skeleton.stamp)
-        header = {"stamp": {"sec": sec, "nanosec": nsec}, "frame_id": skeleton.frame_id}
         pos = skeleton.positions
         known = np.isfinite(pos).all(axis=1)
         row = {int(j): k for k, j in enumerate(skeleton.ids.tolist())}
         seg = [(row[a], row[b]) for a, b in bones if a in row and b in row and known[row[a]] and known[row[b]]]
         lines = pos[np.array(seg).ravel()] if seg else np.empty((0, 3))
-        life_s = int(lifetime)
-        life = {"sec": life_s, "nanosec": round((lifetime - life_s) * 1e9)}
-        ident = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
-        rgba = dict(zip("rgba", color))
-        base = {
-            "header": header,
-            "ns": ns,
-            "action": 0,
-            "pose": ident,
-            "color": rgba,
-            "lifetime": life,
-            "frame_locked": False,
-        }
-        markers = [
-            dict(base, id=0, type=7, scale={"x": 0.05, "y": 0.05, "z": 0.05}, points=pos[known]),
-            dict(base, id=1, type=5, scale={"x": 0.015, "y": 0.0, "z": 0.0}, points=lines),
-        ]
-        self.write_message(
-            topic, M.ROS_NAMES["MarkerArray"], {"markers": markers}, skeleton.stamp if log_time is None else log_time
-        )
+        data = M.encode_marker_array([
+            (skeleton.stamp, skeleton.frame_id, ns, 0, 7, (0.05, 0.05, 0.05), color, lifetime, pos[known]),
+            (skeleton.stamp, skeleton.frame_id, ns, 1, 5, (0.015, 0.0, 0.0), color, lifetime, lines),
+        ])
+        self.write(topic, M.ROS_NAMES["MarkerArray"], data, skeleton.stamp if log_time is None else log_time)
 
     def write_signal(
         self,
