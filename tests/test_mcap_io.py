@@ -451,10 +451,18 @@ def test_fast_encoders_equal_the_generic_codec(typestore):
     rng = np.random.default_rng(9)
     cases = [
         ("TFMessage", M.encode_tf_message(5.5, [("world", "xsens", (1.0, 2.0, 3.0), (0.0, 0.0, 0.6, 0.8))])),
-        ("AlignmentStep", M.encode_alignment_step(7.25, "cam", None, 0.031, 13, 2, False, 0.004,
-                                                  (0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 1.0), (math.nan,) * 7)),
-        ("MarkerArray", M.encode_marker_array([(3.0, "world", "a", 0, 7, (0.05, 0.05, 0.05), (1, 0, 0, 1), 0.25,
-                                                rng.normal(size=(23, 3)))])),
+        (
+            "AlignmentStep",
+            M.encode_alignment_step(
+                7.25, "cam", None, 0.031, 13, 2, False, 0.004, (0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 1.0), (math.nan,) * 7
+            ),
+        ),
+        (
+            "MarkerArray",
+            M.encode_marker_array(
+                [(3.0, "world", "a", 0, 7, (0.05, 0.05, 0.05), (1, 0, 0, 1), 0.25, rng.normal(size=(23, 3)))]
+            ),
+        ),
     ]
     for kind, data in cases:
         name = M.ROS_NAMES[kind]

@@ -16,28 +16,21 @@ from hdtfusion.errors import ProtocolError
 
 from .ros2msg import schema_text
 
+# hiros_skeleton_msgs/Skeleton is StampedSkeleton without its header.
+_SKELETON_FIELDS = """int32 id
+builtin_interfaces/Time src_time
+string src_frame
+uint32 max_markers
+uint32 max_links
+float64 confidence
+hiros_skeleton_msgs/Box bounding_box
+hiros_skeleton_msgs/Marker[] markers
+hiros_skeleton_msgs/Link[] links
+"""
+
 DEFINITIONS = {
-    "hiros_skeleton_msgs/StampedSkeleton": """std_msgs/Header header
-int32 id
-builtin_interfaces/Time src_time
-string src_frame
-uint32 max_markers
-uint32 max_links
-float64 confidence
-hiros_skeleton_msgs/Box bounding_box
-hiros_skeleton_msgs/Marker[] markers
-hiros_skeleton_msgs/Link[] links
-""",
-    "hiros_skeleton_msgs/Skeleton": """int32 id
-builtin_interfaces/Time src_time
-string src_frame
-uint32 max_markers
-uint32 max_links
-float64 confidence
-hiros_skeleton_msgs/Box bounding_box
-hiros_skeleton_msgs/Marker[] markers
-hiros_skeleton_msgs/Link[] links
-""",
+    "hiros_skeleton_msgs/StampedSkeleton": "std_msgs/Header header\n" + _SKELETON_FIELDS,
+    "hiros_skeleton_msgs/Skeleton": _SKELETON_FIELDS,
     "hiros_skeleton_msgs/SkeletonGroup": "std_msgs/Header header\nhiros_skeleton_msgs/Skeleton[] skeletons\n",
     "std_msgs/Header": "builtin_interfaces/Time stamp\nstring frame_id\n",
     "builtin_interfaces/Time": "int32 sec\nuint32 nanosec\n",

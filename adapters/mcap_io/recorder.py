@@ -231,10 +231,12 @@ class Recorder:
         row = {int(j): k for k, j in enumerate(skeleton.ids.tolist())}
         seg = [(row[a], row[b]) for a, b in bones if a in row and b in row and known[row[a]] and known[row[b]]]
         lines = pos[np.array(seg).ravel()] if seg else np.empty((0, 3))
-        data = M.encode_marker_array([
-            (skeleton.stamp, skeleton.frame_id, ns, 0, 7, (0.05, 0.05, 0.05), color, lifetime, pos[known]),
-            (skeleton.stamp, skeleton.frame_id, ns, 1, 5, (0.015, 0.0, 0.0), color, lifetime, lines),
-        ])
+        data = M.encode_marker_array(
+            [
+                (skeleton.stamp, skeleton.frame_id, ns, 0, 7, (0.05, 0.05, 0.05), color, lifetime, pos[known]),
+                (skeleton.stamp, skeleton.frame_id, ns, 1, 5, (0.015, 0.0, 0.0), color, lifetime, lines),
+            ]
+        )
         self.write(topic, M.ROS_NAMES["MarkerArray"], data, skeleton.stamp if log_time is None else log_time)
 
     def write_signal(

@@ -7,6 +7,7 @@ occlusions. It depends on numpy, scipy and pyyaml only; adapters to devices and 
 in :mod:`hdtfusion.adapters` and are imported only when asked for.
 """
 
+from . import live  # hf.live.Session (the live session imports no adapter)
 from .aligner import SKIP_REASONS, AlignmentStep, SkeletonAligner
 from .batch import SequenceAlignment, align_sequence
 from .cluster import Cluster, ClusterBuffer
@@ -52,6 +53,7 @@ __all__ = [
     "align_sequence",
     "estimate_time_offset",
     "kabsch",
+    "live",
     "normalized_distance",
     "root_transform",
     "rotation_distance",

@@ -78,8 +78,39 @@ def cmd_plux(args: argparse.Namespace) -> int:
     return record.run_record(args)
 
 
+def cmd_live(args: argparse.Namespace) -> int:
+    from hdtfusion import live
+
+    try:
+        session = live.run(args.config, duration=args.duration, output=args.output)
+    except KeyboardInterrupt:
+        print("stopped: every source was stopped and the recording closed")
+        return 0
+    print(
+        f"{session.steps:,} alignment steps; streams: "
+        + ", ".join(
+            f"{k} {v.count:,}" + (f" ({v.restarts} restarts)" if v.restarts else "")
+            for k, v in sorted(session.stats.items())
+            if v.count or v.restarts
+        )
+    )
+    return 0
+
+
 def add_commands(sub) -> None:
     """Register the adapter commands on the CLI's sub-parser."""
+    lv = sub.add_parser(
+        "live",
+        help="run a live session: sources, alignment and recording together",
+        description="Start the sources of a session file (simulator, MCAP replay, Polar H10, "
+        "biosignalsplux), align the two skeleton streams as they arrive, record everything into one "
+        "MCAP file and show a status line. A mistake in the file is refused before anything starts; "
+        "Ctrl-C stops every device and closes the file. See hdtfusion.live for the file layout.",
+    )
+    lv.add_argument("--config", required=True, metavar="session.yaml")
+    lv.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: the file's, or Ctrl-C)")
+    lv.add_argument("-o", "--output", metavar="OUT.mcap", help="record here (overrides session.output)")
+    lv.set_defaults(func=cmd_live)
     plux = sub.add_parser(
         "plux",
         help="PLUX biosignalsplux hub: record EDA/ECG/analog channels",

@@ -35,6 +35,8 @@ class ConfigError(HdtfusionError, ValueError):
         Dotted path of the offending key (``"rotation_ids.kinect"``), when known.
     path : str or None
         The file the configuration came from, when known.
+    message : str
+        What was wrong, without the location.
     """
 
     def __init__(self, message: str, *, key: str | None = None, path: str | None = None) -> None:
@@ -44,6 +46,7 @@ class ConfigError(HdtfusionError, ValueError):
         if key is not None:
             where.append(f"at key '{key}'")
         super().__init__(f"{message} ({', '.join(where)})" if where else message)
+        self.message = message
         self.key = key
         self.path = path
 

@@ -1,0 +1,77 @@
+"""Live-session plumbing for MCAP: replaying a recording as a source, and recording a session."""
+
+from __future__ import annotations
+
+import asyncio
+import heapq
+import logging
+import time
+
+import hdtfusion as hf
+from hdtfusion.live import Item
+
+from .reader import read_skeletons
+from .recorder import Recorder
+from .session import guess_skeleton_topics
+
+log = logging.getLogger(__name__)
+
+
+async def replay_source(options: dict):
+    """Play the two skeleton streams of a recording at ``speed`` x real time, stamps mapped to the host
+    clock (``host = recorded + offset``, logged). Options: ``path``, ``speed`` (1.0),
+    ``reference_topic``, ``moving_topic`` (guessed when absent)."""
+    path = options["path"]
+    speed = float(options.get("speed", 1.0))
+    ref_t, mov_t = guess_skeleton_topics(path, options.get("reference_topic"), options.get("moving_topic"))
+    merged = heapq.merge(
+        ((s.stamp, 1, s) for s in read_skeletons(path, ref_t)),
+        ((s.stamp, 0, s) for s in read_skeletons(path, mov_t)),
+        key=lambda e: (e[0], e[1]),
+    )
+    t0 = wall0 = offset = None
+    for stamp, kind, skel in merged:
+        if t0 is None:
+            t0, wall0 = stamp, time.monotonic()
+            offset = time.time() - stamp
+            log.info("replaying %s: host time = recorded time + %.3f s", path, offset)
+        due = (stamp - t0) / speed - (time.monotonic() - wall0)
+        if due > 0:
+            await asyncio.sleep(due)
+        host = t0 + offset + (stamp - t0) / speed
+        s = hf.Skeleton._trusted(skel.ids, skel.positions, host, skel.frame_id, skel.confidences, skel.skeleton_id)
+        yield Item("markerless" if kind else "inertial", "skeleton", host, s, "reference" if kind else "moving")
+
+
+class McapSink:
+    """Records a live session: skeletons on ``/<source>/<stream>``, signals as SignalChunk, every
+    alignment step on ``/hdtfusion/alignment`` and the estimate on ``/tf`` (markerless frame <-
+    ``inertial``)."""
+
+    def __init__(self, path) -> None:
+        self.rec = Recorder(path).__enter__()
+
+    def write_item(self, source: str, item: Item) -> None:
+        topic = f"/{source}/{item.stream}"
+        if item.kind == "skeleton":
+            self.rec.write_skeleton(topic, item.payload)
+        elif item.kind == "signal":
+            p = item.payload
+            self.rec.write_signal(
+                topic,
+                sensor=p["sensor"],
+                unit=p["unit"],
+                sample_rate=p.get("sample_rate", 0.0),
+                stamps=p["stamps"],
+                values=p["values"],
+                sensor_stamps_ns=p.get("sensor_stamps_ns"),
+                gaps=p.get("gaps", 0),
+            )
+
+    def write_step(self, step, frame_id: str) -> None:
+        self.rec.write_alignment_step("/hdtfusion/alignment", step, frame_id)
+        if step.transform is not None and step.skipped is None:
+            self.rec.write_transforms([(frame_id or "markerless", "inertial", step.transform)], step.stamp)
+
+    def close(self) -> None:
+        self.rec.__exit__(None, None, None)

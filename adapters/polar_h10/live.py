@@ -1,0 +1,40 @@
+"""The Polar H10 as a live-session source."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hdtfusion.live import Item
+
+from .client import PolarH10
+
+RATES = {"ecg": 130.0}
+
+
+async def polar_source(options: dict):
+    """Options: ``address``, ``ecg`` (true), ``acc`` (rate or null), ``hr`` (true); other keys go to
+    :class:`PolarH10` (``timeout``, ...)."""
+    opts = {k: v for k, v in options.items() if k != "name"}
+    address = opts.pop("address")
+    async with PolarH10(address, **opts) as strap:
+        async for c in strap.chunks():
+            if c.kind == "gap":
+                continue
+            payload = {
+                "sensor": f"polar_h10_{c.kind}",
+                "unit": c.unit,
+                "stamps": c.host_stamps,
+                "values": c.values,
+                "sample_rate": RATES.get(c.kind, 0.0),
+                "sensor_stamps_ns": c.sensor_stamps_ns,
+            }
+            yield Item(c.kind, "signal", float(c.host_stamps[-1]), payload)
+            if c.kind == "hr" and c.rr_s:
+                rr = {
+                    "sensor": "polar_h10_rr",
+                    "unit": "s",
+                    "stamps": np.repeat(c.host_stamps[-1], len(c.rr_s)),
+                    "values": np.array(c.rr_s),
+                    "sample_rate": 0.0,
+                }
+                yield Item("rr", "signal", float(c.host_stamps[-1]), rr)

@@ -1,0 +1,363 @@
+"""A live session: sources -> streaming aligner -> recording, with one host clock.
+
+``hdtfusion live --config session.yaml`` and ``hf.live.Session(config)`` (an async context manager)
+start the configured sources, run the streaming aligner on the two skeleton streams, record every
+item, restart a failing source with exponential backoff while the others go on, and stop every
+source and close the recording on exit or Ctrl-C.
+
+Sources and sinks are found by name. The core provides ``sim`` (a simulated session played in real
+time or faster); adapters register theirs as entry points (groups ``hdtfusion.live_sources`` and
+``hdtfusion.live_sinks`` in pyproject), so the core never imports an adapter.
+
+Configuration (YAML)::
+
+    session: {duration: 60, output: live.mcap, status: true}
+    aligner: lab_default            # or a mapping of AlignerConfig fields
+    sources:
+      - {kind: sim, speed: 4.0, duration_s: 120}
+      - {kind: mcap_replay, path: rec.mcap, speed: 1.0}
+      - {kind: polar_h10, address: "A0:9E:1A:12:34:56", ecg: true, hr: true}
+      - {kind: plux, address: "BTH00:07:80:4D:2E:76", channels: {1: eda}, rate: 1000}
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import dataclasses
+import logging
+import math
+import sys
+import time
+from collections.abc import AsyncIterator, Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .aligner import AlignmentStep, SkeletonAligner
+from .config import AlignerConfig
+from .errors import ConfigError
+from .skeleton import Skeleton
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Item", "LiveConfig", "Session", "SourceSpec", "register_source", "run"]
+
+
+@dataclass
+class Item:
+    """One timestamped thing a source delivers.
+
+    ``kind`` is ``"skeleton"`` (``payload``: a :class:`~hdtfusion.Skeleton`, ``role``: ``"reference"``
+    or ``"moving"``) or ``"signal"`` (``payload``: a dict with ``sensor``, ``unit``, ``stamps``,
+    ``values``, ``sample_rate`` and optionally ``sensor_stamps_ns``, ``gaps``).
+    """
+
+    stream: str
+    kind: str
+    stamp: float
+    payload: Any
+    role: str | None = None
+
+
+SourceFactory = Callable[[dict], AsyncIterator[Item]]
+_SOURCES: dict[str, SourceFactory] = {}
+
+
+def register_source(kind: str, factory: SourceFactory) -> None:
+    """Make a source kind available to sessions (adapters do it through entry points)."""
+    _SOURCES[kind] = factory
+
+
+def _entry_points(group: str) -> dict:
+    from importlib.metadata import entry_points
+
+    return {ep.name: ep for ep in entry_points(group=group)}
+
+
+def _source_factory(kind: str, where: str) -> SourceFactory:
+    if kind in _SOURCES:
+        return _SOURCES[kind]
+    eps = _entry_points("hdtfusion.live_sources")
+    if kind not in eps:
+        raise ConfigError(f"unknown source kind {kind!r}; known: {sorted(set(_SOURCES) | set(eps))}", key=where)
+    try:
+        factory = eps[kind].load()
+    except ImportError as exc:
+        raise ConfigError(f"source kind {kind!r} needs an optional dependency: {exc}", key=where) from exc
+    _SOURCES[kind] = factory
+    return factory
+
+
+@dataclass(frozen=True)
+class SourceSpec:
+    kind: str
+    name: str
+    options: dict
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    """A validated session configuration (see the module docstring for the layout)."""
+
+    sources: tuple[SourceSpec, ...]
+    aligner: AlignerConfig = field(default_factory=AlignerConfig.lab_default)
+    duration: float | None = None
+    output: str | None = None
+    status: bool = True
+    max_backoff: float = 30.0
+
+    @classmethod
+    def from_dict(cls, data: Any, path: str | None = None) -> LiveConfig:
+        if not isinstance(data, Mapping):
+            raise ConfigError("expected a mapping at the top level", path=path)
+        unknown = set(data) - {"session", "aligner", "sources"}
+        if unknown:
+            raise ConfigError("unknown key (expected session, aligner, sources)", key=sorted(unknown)[0], path=path)
+        sess = data.get("session") or {}
+        if not isinstance(sess, Mapping):
+            raise ConfigError("expected a mapping", key="session", path=path)
+        for k in sess:
+            if k not in ("duration", "output", "status", "max_backoff"):
+                raise ConfigError(
+                    "unknown key (expected duration, output, status, max_backoff)", key=f"session.{k}", path=path
+                )
+        duration = sess.get("duration")
+        if duration is not None and (not isinstance(duration, (int, float)) or duration <= 0):
+            raise ConfigError(f"expected seconds > 0 or null, got {duration!r}", key="session.duration", path=path)
+        aligner_data = data.get("aligner", "lab_default")
+        if aligner_data == "lab_default":
+            aligner = AlignerConfig.lab_default()
+        elif aligner_data == "original":
+            aligner = AlignerConfig.original()
+        else:
+            try:
+                aligner = AlignerConfig.from_dict(aligner_data, path=path)
+            except ConfigError as exc:
+                raise ConfigError(exc.message, key=f"aligner.{exc.key}" if exc.key else "aligner", path=path) from exc
+        raw_sources = data.get("sources")
+        if not isinstance(raw_sources, list) or not raw_sources:
+            raise ConfigError("expected a non-empty list of sources", key="sources", path=path)
+        specs = []
+        names = set()
+        for i, src in enumerate(raw_sources):
+            where = f"sources[{i}]"
+            if not isinstance(src, Mapping) or "kind" not in src:
+                raise ConfigError("expected a mapping with a 'kind'", key=where, path=path)
+            opts = {k: v for k, v in src.items() if k not in ("kind", "name")}
+            name = str(src.get("name", src["kind"]))
+            if name in names:
+                raise ConfigError(f"two sources are named {name!r}; give them distinct 'name's", key=where, path=path)
+            names.add(name)
+            _source_factory(str(src["kind"]), f"{where}.kind")  # refuse unknown kinds before anything starts
+            specs.append(SourceSpec(str(src["kind"]), name, opts))
+        return cls(
+            tuple(specs),
+            aligner,
+            None if duration is None else float(duration),
+            sess.get("output"),
+            bool(sess.get("status", True)),
+            float(sess.get("max_backoff", 30.0)),
+        )
+
+    @classmethod
+    def from_yaml(cls, path) -> LiveConfig:
+        import yaml
+
+        p = str(path)
+        try:
+            data = yaml.safe_load(Path(path).read_text())
+        except OSError as exc:
+            raise ConfigError(f"cannot read the session configuration: {exc}", path=p) from exc
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"not valid YAML: {exc}", path=p) from exc
+        return cls.from_dict(data, path=p)
+
+
+@dataclass
+class StreamStats:
+    count: int = 0
+    first: float = math.nan
+    last: float = math.nan
+    last_value: str = ""
+    gaps: int = 0
+    restarts: int = 0
+    error: str = ""
+
+    def rate(self) -> float:
+        span = self.last - self.first
+        return (self.count - 1) / span if self.count > 1 and span > 0 else math.nan
+
+
+class Session:
+    """Run a live session; see the module docstring.
+
+    Parameters
+    ----------
+    config : LiveConfig or mapping
+    sink : object, optional
+        Receives every item and step (``write_item(item)``, ``write_step(step, frame_id)``,
+        ``close()``). By default an MCAP sink when ``session.output`` is set (the ``mcap`` extra).
+    """
+
+    def __init__(self, config: LiveConfig | Mapping, sink: Any = None) -> None:
+        self.config = config if isinstance(config, LiveConfig) else LiveConfig.from_dict(config)
+        self.aligner = SkeletonAligner(self.config.aligner, on_step=self._on_step)
+        self.stats: dict[str, StreamStats] = {}
+        self.steps = 0
+        self._sink = sink
+        self._tasks: list[asyncio.Task] = []
+        self._ref_frame = ""
+        self._last_ref_host = math.nan
+        self._start = time.time()
+        self._done = asyncio.Event()
+
+    async def __aenter__(self) -> Session:
+        if self._sink is None and self.config.output:
+            eps = _entry_points("hdtfusion.live_sinks")
+            if "mcap" not in eps:
+                raise ConfigError(
+                    "recording needs the mcap extra (python -m pip install 'hdtfusion[mcap]')", key="session.output"
+                )
+            self._sink = eps["mcap"].load()(self.config.output)
+        for spec in self.config.sources:
+            self._tasks.append(asyncio.ensure_future(self._run_source(spec)))
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        for t in self._tasks:
+            t.cancel()
+        for t in self._tasks:
+            with contextlib.suppress(BaseException):
+                await t
+        self.aligner.flush()
+        if self._sink is not None:
+            self._sink.close()
+
+    async def _run_source(self, spec: SourceSpec) -> None:
+        factory = _source_factory(spec.kind, spec.name)
+        delay = 1.0
+        st = self.stats.setdefault(spec.name, StreamStats())
+        while True:
+            try:
+                async for item in factory(dict(spec.options, name=spec.name)):
+                    self._handle(spec.name, item)
+                    delay = 1.0
+                log.info("source %s ended", spec.name)
+                return
+            except asyncio.CancelledError:
+                raise
+            except Exception as exc:
+                st.restarts += 1
+                st.error = f"{type(exc).__name__}: {exc}"
+                log.warning("source %s failed (%s); restarting in %.0f s", spec.name, st.error, delay)
+                await asyncio.sleep(delay)
+                delay = min(delay * 2, self.config.max_backoff)
+
+    def _handle(self, source: str, item: Item) -> None:
+        key = f"{source}/{item.stream}"
+        st = self.stats.setdefault(key, StreamStats())
+        st.count += 1
+        if math.isnan(st.first):
+            st.first = item.stamp
+        st.last = item.stamp
+        if item.kind == "skeleton":
+            skel: Skeleton = item.payload
+            if item.role == "reference":
+                self._ref_frame = skel.frame_id
+                self._last_ref_host = time.time()
+                self.aligner.push_reference(skel)
+            elif item.role == "moving":
+                self.aligner.push_moving(skel)
+            st.last_value = f"{len(skel)} joints"
+        elif item.kind == "signal":
+            v = np.asarray(item.payload["values"])
+            st.gaps += int(item.payload.get("gaps", 0))
+            st.last_value = f"{v.reshape(v.shape[0], -1)[-1, 0]:.4g} {item.payload['unit']}" if v.size else ""
+        if self._sink is not None:
+            self._sink.write_item(source, item)
+
+    def _on_step(self, step: AlignmentStep) -> None:
+        self.steps += 1
+        if self._sink is not None:
+            self._sink.write_step(step, self._ref_frame)
+
+    def status_line(self) -> str:
+        """One line: per-stream rate and last value, alignment health."""
+        parts = []
+        for key, st in sorted(self.stats.items()):
+            if st.count:
+                parts.append(f"{key} {st.rate():5.1f} Hz {st.last_value}" + (f" gaps {st.gaps}" if st.gaps else ""))
+            if st.restarts:
+                parts.append(f"{key} restarts {st.restarts}")
+        step = self.aligner.last_step
+        since = time.time() - self._last_ref_host
+        if step is not None:
+            rms = "-" if math.isnan(step.rms) else f"{100 * step.rms:.1f} cm"
+            parts.append(f"align: rms {rms}, clusters {step.n_clusters}, markerless {since:.1f} s ago")
+        return " | ".join(parts)
+
+    async def wait(self, duration: float | None = None, status: bool = False) -> None:
+        """Run until every source has ended, ``duration`` seconds have passed, or cancellation."""
+        t0 = time.monotonic()
+        while True:
+            if all(t.done() for t in self._tasks):
+                return
+            if duration is not None and time.monotonic() - t0 >= duration:
+                return
+            if status:
+                print("\r" + self.status_line()[:200].ljust(200), end="", file=sys.stderr, flush=True)
+            await asyncio.sleep(0.25)
+
+
+# --- the simulator as a live source -------------------------------------------------------------------
+async def sim_source(options: dict) -> AsyncIterator[Item]:
+    """A simulated session played at ``speed`` x real time, stamped in host time (``start_time`` =
+    now): the markerless stream as ``reference``, the inertial one as ``moving``."""
+    from .sim import ScenarioConfig, simulate
+
+    opts = dict(options)
+    speed = float(opts.pop("speed", 1.0))
+    opts.pop("name", None)
+    fields = {f.name for f in dataclasses.fields(ScenarioConfig)}
+    unknown = set(opts) - fields
+    if unknown:
+        raise ConfigError(f"unknown simulator option(s) {sorted(unknown)}", key="sources.sim")
+    opts.setdefault("duration_s", 60.0)
+    opts["start_time"] = time.time()
+    session = simulate(ScenarioConfig(**opts))
+    events = sorted(
+        [(s.stamp, 1, s) for s in session.markerless_skeletons()]
+        + [(s.stamp, 0, s) for s in session.inertial_skeletons()],
+        key=lambda e: (e[0], e[1]),
+    )
+    t0, wall0 = events[0][0], time.monotonic()
+    for stamp, kind, skel in events:
+        due = (stamp - t0) / speed - (time.monotonic() - wall0)
+        if due > 0:
+            await asyncio.sleep(due)
+        yield Item("markerless" if kind else "inertial", "skeleton", stamp, skel, "reference" if kind else "moving")
+
+
+register_source("sim", sim_source)
+
+
+def run(config_path: str, *, duration: float | None = None, output: str | None = None) -> Session:
+    """Run a session from a YAML file until it ends, ``duration`` passes, or Ctrl-C."""
+    cfg = LiveConfig.from_yaml(config_path)
+    if output is not None:
+        cfg = dataclasses.replace(cfg, output=output)
+    dur = duration if duration is not None else cfg.duration
+
+    async def main() -> Session:
+        async with Session(cfg) as s:
+            try:
+                await s.wait(dur, status=cfg.status)
+            finally:
+                if cfg.status:
+                    print(file=sys.stderr)
+        return s
+
+    return asyncio.run(main())
