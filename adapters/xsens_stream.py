@@ -1,0 +1,219 @@
+"""The Xsens MVN real-time network stream (UDP): datagram parsing, fragment reassembly, and a
+receiver that yields :class:`hdtfusion.Skeleton` per pose sample.
+
+Everything is big-endian. A datagram is a 24-byte header (``MXTP`` + two ASCII digits of the type,
+sample counter, datagram counter with bit 7 = last fragment, item count, time code in ms, character
+id, body/prop/finger counts, payload size) and items. Type ``02`` (quaternion pose) items are
+``int32 id, 3 float32 position (m), 4 float32 quaternion (w, x, y, z)``, Z-up by default. Fragments
+are reassembled by (type, character, sample counter); incomplete frames time out; anything that does
+not start with ``MXTP`` (JSON control text, garbage) is counted and dropped.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import struct
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import hdtfusion as hf
+from hdtfusion.errors import ProtocolError
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Datagram", "MvnReceiver", "Reassembler", "parse_datagram", "pose_items", "udp_source"]
+
+DEFAULT_PORT = 9763
+_HEADER = struct.Struct(">6sIBBIBBBB2xH")
+ITEM_SIZES = {"01": 28, "02": 32, "03": 16, "05": 32, "20": 20, "21": 40, "22": 44, "24": 12}
+
+
+@dataclass(frozen=True)
+class Datagram:
+    message_type: str
+    sample_counter: int
+    fragment: int
+    last: bool
+    items: int
+    time_code_ms: int
+    character: int
+    body_count: int
+    prop_count: int
+    finger_count: int
+    payload: bytes
+
+
+def parse_datagram(data: bytes) -> Datagram:
+    """Parse one UDP datagram; :class:`~hdtfusion.ProtocolError` (with the bytes in hex) if it is not
+    an MVN datagram."""
+    data = bytes(data)
+    if len(data) < 24 or not data.startswith(b"MXTP"):
+        raise ProtocolError("not an MVN datagram (expected MXTP and a 24-byte header)", data)
+    ident, sample, dcount, items, tc, char, nbody, nprop, nfinger, size = _HEADER.unpack_from(data)
+    mtype = ident[4:6].decode("ascii", "replace")
+    payload = data[24:]
+    if size and size != len(payload):
+        raise ProtocolError(f"MVN datagram announces {size} payload bytes but has {len(payload)}", data)
+    per = ITEM_SIZES.get(mtype)
+    if per is not None and len(payload) != items * per:
+        raise ProtocolError(
+            f"MVN type {mtype} datagram: {items} items of {per} bytes do not make {len(payload)} bytes", data
+        )
+    return Datagram(mtype, sample, dcount & 0x7F, bool(dcount & 0x80), items, tc, char, nbody, nprop, nfinger, payload)
+
+
+def pose_items(payload: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Type-02 items -> ``(ids (n,), positions (n, 3) m, quaternions (n, 4) as (w, x, y, z))``."""
+    arr = np.frombuffer(payload, dtype=np.dtype([("id", ">i4"), ("p", ">f4", 3), ("q", ">f4", 4)]))
+    return arr["id"].astype(np.int64), arr["p"].astype(np.float64), arr["q"].astype(np.float64)
+
+
+@dataclass
+class _Partial:
+    first_seen: float
+    parts: dict = field(default_factory=dict)
+    last_index: int | None = None
+    header: Datagram | None = None
+
+
+class Reassembler:
+    """Collect fragments into frames: ``feed(datagram, now)`` returns the frames it completes as
+    ``(first_datagram, payload)``. Frames incomplete after ``timeout`` seconds are dropped (counted)."""
+
+    def __init__(self, timeout: float = 0.5) -> None:
+        self.timeout = timeout
+        self._partial: dict[tuple, _Partial] = {}
+        self.incomplete = 0
+
+    def feed(self, d: Datagram, now: float) -> list[tuple[Datagram, bytes]]:
+        out = []
+        if d.fragment == 0 and d.last:
+            out.append((d, d.payload))
+        else:
+            key = (d.message_type, d.character, d.sample_counter)
+            p = self._partial.setdefault(key, _Partial(now))
+            p.parts[d.fragment] = d
+            if d.last:
+                p.last_index = d.fragment
+            if d.fragment == 0:
+                p.header = d
+            if p.last_index is not None and len(p.parts) == p.last_index + 1:
+                del self._partial[key]
+                ordered = [p.parts[i] for i in range(p.last_index + 1)]
+                out.append((ordered[0], b"".join(x.payload for x in ordered)))
+        for key in [k for k, p in self._partial.items() if now - p.first_seen > self.timeout]:
+            del self._partial[key]
+            self.incomplete += 1
+        return out
+
+
+class _Protocol(asyncio.DatagramProtocol):
+    def __init__(self, receiver: MvnReceiver) -> None:
+        self.r = receiver
+
+    def datagram_received(self, data, addr) -> None:
+        self.r._on_datagram(data, time.time())
+
+
+class MvnReceiver:
+    """Receive MVN pose datagrams (type 02) on UDP and yield one Skeleton per complete sample.
+
+    Parameters
+    ----------
+    host, port : where to listen (default 127.0.0.1:9763; bind elsewhere explicitly)
+    character : the character id to keep (0 with one suit)
+    frame_id : frame of the skeletons (MVN streams Z-up by default)
+
+    Host time: ``t = t0 + time_code / 1000`` with ``t0 = min(receive time - time_code / 1000)``
+    over the samples received (refined while streaming); a falling sample counter (a new recording)
+    starts a new mapping. ``counts`` holds received, garbage, lost (counter jumps) and incomplete.
+    """
+
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = DEFAULT_PORT,
+        *,
+        character: int = 0,
+        frame_id: str = "xsens",
+        fragment_timeout: float = 0.5,
+    ) -> None:
+        self.host, self.port, self.character, self.frame_id = host, port, character, frame_id
+        self._asm = Reassembler(fragment_timeout)
+        self._queue: asyncio.Queue = asyncio.Queue()
+        self._transport = None
+        self._last_sample: int | None = None
+        self._t0: float | None = None
+        self.counts = {"datagrams": 0, "garbage": 0, "samples": 0, "lost": 0, "other_types": 0}
+
+    async def __aenter__(self) -> MvnReceiver:
+        loop = asyncio.get_running_loop()
+        self._transport, _ = await loop.create_datagram_endpoint(
+            lambda: _Protocol(self), local_addr=(self.host, self.port)
+        )
+        self.port = self._transport.get_extra_info("sockname")[1]
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        if self._transport is not None:
+            self._transport.close()
+        self._queue.put_nowait(None)
+
+    def _on_datagram(self, data: bytes, now: float) -> None:
+        self.counts["datagrams"] += 1
+        try:
+            d = parse_datagram(data)
+        except ProtocolError as exc:
+            self.counts["garbage"] += 1
+            log.debug("dropped a datagram: %s", exc)
+            return
+        if d.message_type != "02":
+            self.counts["other_types"] += 1
+            return
+        if d.character != self.character:
+            return
+        for head, payload in self._asm.feed(d, now):
+            try:
+                ids, pos, _q = pose_items(payload)
+            except ValueError as exc:
+                self.counts["garbage"] += 1
+                log.warning("dropped a malformed pose frame: %s", exc)
+                continue
+            n = head.body_count or int(np.sum((ids >= 1) & (ids <= 23)))
+            body = (ids >= 1) & (ids <= 23)
+            keep = np.flatnonzero(body)[:n]
+            if self._last_sample is not None:
+                if head.sample_counter < self._last_sample:
+                    self._t0 = None  # a new recording
+                elif head.sample_counter > self._last_sample + 1:
+                    self.counts["lost"] += head.sample_counter - self._last_sample - 1
+            self._last_sample = head.sample_counter
+            rel = head.time_code_ms / 1000.0
+            bound = now - rel
+            self._t0 = bound if self._t0 is None else min(self._t0, bound)
+            self.counts["samples"] += 1
+            self._queue.put_nowait(hf.Skeleton._trusted(ids[keep], pos[keep], self._t0 + rel, self.frame_id))
+
+    async def skeletons(self):
+        """Skeletons as they complete, until the receiver is closed."""
+        while True:
+            s = await self._queue.get()
+            if s is None:
+                return
+            yield s
+
+
+async def udp_source(options: dict):
+    """The MVN stream as a live-session source (``host``, ``port``, ``character``); the moving stream."""
+    from hdtfusion.live import Item
+
+    async with MvnReceiver(
+        options.get("host", "127.0.0.1"),
+        int(options.get("port", DEFAULT_PORT)),
+        character=int(options.get("character", 0)),
+    ) as rx:
+        async for s in rx.skeletons():
+            yield Item("inertial", "skeleton", s.stamp, s, "moving")
