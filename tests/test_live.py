@@ -146,3 +146,57 @@ def test_live_command(tmp_path):
     )
     assert main(["live", "--config", str(cfg)]) == 0
     assert {t.topic for t in mcap_io.topics(tmp_path / "o.mcap")} >= {"/sim/markerless", "/hdtfusion/alignment"}
+
+
+def test_foxglove_server_on_loopback_sends_the_streams():
+    """A WebSocket client on 127.0.0.1 sees the advertised channels and receives message data."""
+    websockets = pytest.importorskip("websockets", reason="websockets (a dev dependency) is not installed")
+    pytest.importorskip("foxglove", reason="the [foxglove] extra is not installed")
+    import json as _json
+
+    config = {
+        "session": {"status": False, "foxglove": {"host": "127.0.0.1", "port": 0}},
+        "sources": [{"kind": "sim", "speed": 5.0, "duration_s": 30.0}],
+    }
+
+    async def main():
+        async with live.Session(config) as s:
+            port = s.sinks[0].port
+            async with websockets.connect(
+                f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"]
+            ) as ws:
+                channels, data = {}, []
+                deadline = asyncio.get_running_loop().time() + 10
+                subscribed = False
+                while asyncio.get_running_loop().time() < deadline and len(data) < 5:
+                    try:
+                        msg = await asyncio.wait_for(ws.recv(), 1.0)
+                    except asyncio.TimeoutError:
+                        continue
+                    if isinstance(msg, str):
+                        body = _json.loads(msg)
+                        if body.get("op") == "advertise":
+                            channels.update({c["topic"]: c for c in body["channels"]})
+                        if not subscribed and "/sim/markerless" in channels and "/tf" in channels:
+                            subs = [
+                                {"id": k + 1, "channelId": channels[t]["id"]}
+                                for k, t in enumerate(["/sim/markerless", "/tf"])
+                            ]
+                            await ws.send(_json.dumps({"op": "subscribe", "subscriptions": subs}))
+                            subscribed = True
+                    elif msg and msg[0] == 1:  # message data: opcode, subscription id, log time, payload
+                        data.append(msg)
+        return channels, data
+
+    channels, data = asyncio.run(asyncio.wait_for(main(), 30))
+    assert channels["/sim/markerless"]["schemaName"] == "foxglove.SceneUpdate"
+    assert "/hdtfusion/alignment" in channels and "/tf" in channels
+    assert len(data) >= 5
+
+
+def test_foxglove_refuses_a_public_address_without_the_flag():
+    pytest.importorskip("foxglove", reason="the [foxglove] extra is not installed")
+    from hdtfusion.adapters.foxglove_live import FoxgloveSink
+
+    with pytest.raises(hf.ConfigError, match="allow_remote"):
+        FoxgloveSink("0.0.0.0", 0)

@@ -108,6 +108,7 @@ class LiveConfig:
     output: str | None = None
     status: bool = True
     max_backoff: float = 30.0
+    foxglove: dict | None = None
 
     @classmethod
     def from_dict(cls, data: Any, path: str | None = None) -> LiveConfig:
@@ -120,10 +121,19 @@ class LiveConfig:
         if not isinstance(sess, Mapping):
             raise ConfigError("expected a mapping", key="session", path=path)
         for k in sess:
-            if k not in ("duration", "output", "status", "max_backoff"):
+            if k not in ("duration", "output", "status", "max_backoff", "foxglove"):
                 raise ConfigError(
-                    "unknown key (expected duration, output, status, max_backoff)", key=f"session.{k}", path=path
+                    "unknown key (expected duration, output, status, max_backoff, foxglove)",
+                    key=f"session.{k}",
+                    path=path,
                 )
+        fox = sess.get("foxglove")
+        if fox is True:
+            fox = {}
+        if fox is not None and (not isinstance(fox, Mapping) or set(fox) - {"host", "port", "allow_remote"}):
+            raise ConfigError(
+                "expected true or a mapping of host, port, allow_remote", key="session.foxglove", path=path
+            )
         duration = sess.get("duration")
         if duration is not None and (not isinstance(duration, (int, float)) or duration <= 0):
             raise ConfigError(f"expected seconds > 0 or null, got {duration!r}", key="session.duration", path=path)
@@ -160,6 +170,7 @@ class LiveConfig:
             sess.get("output"),
             bool(sess.get("status", True)),
             float(sess.get("max_backoff", 30.0)),
+            None if fox is None else dict(fox),
         )
 
     @classmethod
@@ -208,6 +219,7 @@ class Session:
         self.stats: dict[str, StreamStats] = {}
         self.steps = 0
         self._sink = sink
+        self.sinks: list = []
         self._tasks: list[asyncio.Task] = []
         self._ref_frame = ""
         self._last_ref_host = math.nan
@@ -215,13 +227,22 @@ class Session:
         self._done = asyncio.Event()
 
     async def __aenter__(self) -> Session:
-        if self._sink is None and self.config.output:
-            eps = _entry_points("hdtfusion.live_sinks")
-            if "mcap" not in eps:
-                raise ConfigError(
-                    "recording needs the mcap extra (python -m pip install 'hdtfusion[mcap]')", key="session.output"
-                )
-            self._sink = eps["mcap"].load()(self.config.output)
+        sinks = [] if self._sink is None else [self._sink]
+        eps = _entry_points("hdtfusion.live_sinks")
+        wanted = []
+        if self.config.output:
+            wanted.append(("mcap", "session.output", (self.config.output,), {}))
+        if self.config.foxglove is not None:
+            wanted.append(("foxglove", "session.foxglove", (), self.config.foxglove))
+        for name, key, args, kwargs in wanted:
+            if name not in eps:
+                raise ConfigError(f"this needs the {name} extra (python -m pip install 'hdtfusion[{name}]')", key=key)
+            try:
+                sinks.append(eps[name].load()(*args, **kwargs))
+            except ImportError as exc:
+                raise ConfigError(f"this needs the {name} extra: {exc}", key=key) from exc
+        self.sinks = sinks
+        self._sink = _Fanout(sinks) if sinks else None
         for spec in self.config.sources:
             self._tasks.append(asyncio.ensure_future(self._run_source(spec)))
         return self
@@ -342,6 +363,24 @@ async def sim_source(options: dict) -> AsyncIterator[Item]:
 
 
 register_source("sim", sim_source)
+
+
+class _Fanout:
+    def __init__(self, sinks: list) -> None:
+        self.sinks = sinks
+
+    def write_item(self, source: str, item: Item) -> None:
+        for s in self.sinks:
+            s.write_item(source, item)
+
+    def write_step(self, step, frame_id: str) -> None:
+        for s in self.sinks:
+            s.write_step(step, frame_id)
+
+    def close(self) -> None:
+        for s in self.sinks:
+            with contextlib.suppress(Exception):
+                s.close()
 
 
 def run(config_path: str, *, duration: float | None = None, output: str | None = None) -> Session:

@@ -1,0 +1,144 @@
+"""A live Foxglove WebSocket server for sessions (extra ``foxglove``: the ``foxglove-sdk`` package).
+
+The server binds to 127.0.0.1 unless ``allow_remote=True`` is given explicitly. Skeletons are
+published as ``SceneUpdate`` (a sphere per joint and a line list for the bones) in their own frame,
+each alignment estimate as a ``FrameTransforms`` (markerless frame <- ``inertial``), and signals and
+step diagnostics as JSON, so a researcher opens Foxglove (``ws://127.0.0.1:8765``) and watches.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import math
+
+import numpy as np
+
+from hdtfusion.errors import ConfigError, require
+from hdtfusion.joints import KINECT_BONES, XSENS_BONES
+
+__all__ = ["FoxgloveSink"]
+
+_COLORS = {"reference": (0.2, 0.8, 0.2, 1.0), "moving": (0.9, 0.3, 0.2, 1.0)}
+
+
+def _loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+class FoxgloveSink:
+    """Publish a session's items on a Foxglove WebSocket server.
+
+    Parameters
+    ----------
+    host, port : where to listen (default 127.0.0.1:8765; port 0 picks a free port)
+    allow_remote : bool
+        Needed to bind to anything but a loopback address.
+    """
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 8765, *, allow_remote: bool = False) -> None:
+        if not _loopback(host) and not allow_remote:
+            raise ConfigError(
+                f"the Foxglove server binds to loopback unless allowed explicitly; got {host!r} "
+                "(set allow_remote: true to serve other machines)",
+                key="session.foxglove.host",
+            )
+        self.fox = require("foxglove", "foxglove", "the live Foxglove server")
+        self.m = __import__("foxglove.messages", fromlist=["SceneUpdate"])
+        self.ctx = self.fox.Context()
+        self.server = self.fox.start_server(name="hdtfusion", host=host, port=port, context=self.ctx)
+        self.port = self.server.port
+        self._channels: dict = {}
+
+    def _channel(self, topic: str, kind: str):
+        ch = self._channels.get(topic)
+        if ch is None:
+            from foxglove import channels as C
+
+            if kind == "scene":
+                ch = C.SceneUpdateChannel(topic, context=self.ctx)
+            elif kind == "tf":
+                ch = C.FrameTransformsChannel(topic, context=self.ctx)
+            else:
+                ch = self.fox.Channel(topic, message_encoding="json", context=self.ctx)
+            self._channels[topic] = ch
+        return ch
+
+    def _scene(self, skel, role: str):
+        m = self.m
+        color = m.Color(**dict(zip("rgba", _COLORS.get(role, (1, 1, 1, 1)))))
+        pos = skel.positions
+        known = np.isfinite(pos).all(axis=1)
+        ident = m.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+        spheres = [
+            m.SpherePrimitive(
+                pose=m.Pose(position=m.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])), orientation=ident),
+                size=m.Vector3(x=0.05, y=0.05, z=0.05),
+                color=color,
+            )
+            for p in pos[known]
+        ]
+        row = {int(j): k for k, j in enumerate(skel.ids.tolist())}
+        bones = KINECT_BONES if len(skel) > 23 or 0 in row else XSENS_BONES
+        pts = []
+        for a, b in bones:
+            if a in row and b in row and known[row[a]] and known[row[b]]:
+                for k in (row[a], row[b]):
+                    pts.append(m.Point3(x=float(pos[k, 0]), y=float(pos[k, 1]), z=float(pos[k, 2])))
+        lines = [m.LinePrimitive(type=m.LinePrimitiveLineType.LineList, points=pts, thickness=0.015, color=color)]
+        sec = int(skel.stamp)
+        ts = m.Timestamp(sec=sec, nsec=int((skel.stamp - sec) * 1e9))
+        entity = m.SceneEntity(
+            timestamp=ts, frame_id=skel.frame_id, id=f"{role}-{skel.skeleton_id}", spheres=spheres, lines=lines
+        )
+        return m.SceneUpdate(entities=[entity])
+
+    def write_item(self, source: str, item) -> None:
+        topic = f"/{source}/{item.stream}"
+        log_time = int(item.stamp * 1e9)
+        if item.kind == "skeleton":
+            self._channel(topic, "scene").log(self._scene(item.payload, item.role or ""), log_time=log_time)
+        elif item.kind == "signal":
+            p = item.payload
+            values = np.asarray(p["values"], dtype=float)
+            msg = {
+                "sensor": p["sensor"],
+                "unit": p["unit"],
+                "stamp": float(item.stamp),
+                "value": float(values.reshape(values.shape[0], -1)[-1, 0]) if values.size else math.nan,
+                "values": values.tolist(),
+            }
+            self._channel(topic, "json").log(msg, log_time=log_time)
+
+    def write_step(self, step, frame_id: str) -> None:
+        m = self.m
+        log_time = int(step.stamp * 1e9)
+        diag = {
+            "stamp": step.stamp,
+            "aligned": step.skipped is None,
+            "skipped": step.skipped or "",
+            "rms_m": None if math.isnan(step.rms) else step.rms,
+            "n_rotation_pairs": step.n_rotation_pairs,
+            "n_clusters": step.n_clusters,
+            "flipped": step.flipped,
+        }
+        self._channel("/hdtfusion/alignment", "json").log(diag, log_time=log_time)
+        if step.transform is not None and step.skipped is None:
+            T = step.transform
+            t, q = T.translation.tolist(), T.quat_xyzw.tolist()
+            sec = int(step.stamp)
+            tf = m.FrameTransform(
+                timestamp=m.Timestamp(sec=sec, nsec=int((step.stamp - sec) * 1e9)),
+                parent_frame_id=frame_id or "markerless",
+                child_frame_id="inertial",
+                translation=m.Vector3(x=t[0], y=t[1], z=t[2]),
+                rotation=m.Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]),
+            )
+            self._channel("/tf", "tf").log(m.FrameTransforms(transforms=[tf]), log_time=log_time)
+
+    def close(self) -> None:
+        self.server.stop()
