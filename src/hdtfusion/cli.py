@@ -100,7 +100,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
         f"batch {t['pairs_per_s']:,.0f} pairs/s; total {t['total_s']:.1f} s"
     )
     missed = [k for k, ok in m["targets"].items() if not ok]
-    print("targets: all met" if not missed else f"targets NOT met: {', '.join(missed)}")
+    default = m["scenario"]["duration_s"] >= 3840 and m["scenario"]["seed"] == 0
+    note = "" if default else " (the targets are set for the default run: seed 0, 3840 s)"
+    print(("targets: all met" if not missed else f"targets NOT met: {', '.join(missed)}") + note)
     print(f"report: {Path(args.out) / 'report.md'}")
     return 0
 

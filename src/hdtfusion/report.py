@@ -270,6 +270,8 @@ def write_report(metrics: dict, figures: list[Path], out: Path, config_text: str
         f"Batch alignment: {tm['pairs_per_s']:,.0f} frame pairs/s. Whole command: {tm.get('total_s', math.nan):.1f} s."
     )
     lines += ["", "## Targets", ""]
+    if m["scenario"]["duration_s"] < 3840 or m["scenario"]["seed"] != 0:
+        lines += ["The targets are set for the default run (seed 0, 3840 s); this run is not that one.", ""]
     for key, ok in m["targets"].items():
         lines.append(f"- {'met' if ok else '**NOT MET**'}: {TARGET_TEXT.get(key, key)}")
     missed = [k for k, ok in m["targets"].items() if not ok]
