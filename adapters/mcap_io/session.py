@@ -15,7 +15,7 @@ import hdtfusion as hf
 from hdtfusion._progress import Progress
 from hdtfusion.joints import KINECT_BONES, XSENS_BONES
 
-from .reader import RecordingError, _Decoders, _skeletons_from, iter_raw, read_frame_tree, read_skeletons, topics
+from .reader import RecordingError, _Decoders, _skeletons_from, iter_raw, read_frame_tree, topics
 from .recorder import _COLORS, Recorder
 
 log = logging.getLogger(__name__)
@@ -90,11 +90,24 @@ def guess_skeleton_topics(path, reference: str | None = None, moving: str | None
     typed = {t.topic: t.type for t in infos}
     if any("MarkerArray" not in typed[t] for t in names):
         names = [t for t in names if "MarkerArray" not in typed[t] or t in (reference, moving)]
-    for t in names:
-        if t in (reference, moving):
-            continue
-        first = next(iter(read_skeletons(path, t)), None)
-        kind = _classify(first) if first is not None else None
+    todo = [t for t in names if t not in (reference, moving)]
+    decoders = _Decoders()
+    first: dict[str, hf.Skeleton] = {}
+    if todo:  # one pass, until every candidate topic has shown one skeleton
+        for schema, ch, msg in iter_raw(path, todo):
+            if ch.topic in first:
+                continue
+            t, codec = decoders.get(schema)
+            try:
+                skels = _skeletons_from(t, codec, msg.data)
+            except (hf.ProtocolError, hf.InputError):
+                continue
+            if skels:
+                first[ch.topic] = skels[0]
+            if len(first) == len(todo):
+                break
+    for t in todo:
+        kind = _classify(first[t]) if t in first else None
         if kind:
             kinds[kind].append(t)
     ref = reference or (kinds["kinect"][0] if len(kinds["kinect"]) == 1 else None)
@@ -155,11 +168,25 @@ def align_recording(
     with Recorder(output) as rec:
         state = {"T": None, "ref_frame": None, "mov_frame": None}
 
+        roots: dict = {}  # (reference frame, moving frame) -> the static parts of SPEC §2
+
+        def root_of(step_T: hf.Transform):
+            key = (state["ref_frame"], state["mov_frame"])
+            hit = roots.get(key)
+            if hit is None:
+                ref_root, mov_root, _ = hf.root_transform(tree, hf.Transform.identity(), *key)
+                A = tree.lookup(ref_root, key[0]) if key[0] in tree else None
+                B = tree.lookup(mov_root, key[1]).inverse() if key[1] in tree else None
+                hit = roots[key] = (ref_root, mov_root, A, B)
+            ref_root, mov_root, A, B = hit
+            T = step_T if A is None else A @ step_T
+            return ref_root, mov_root, (T if B is None else T @ B)
+
         def publish(step: hf.AlignmentStep) -> None:
             rec.write_alignment_step("/hdtfusion/alignment", step, state["ref_frame"] or "")
             if step.transform is None:
                 return
-            ref_root, mov_root, T_root = hf.root_transform(tree, step.transform, state["ref_frame"], state["mov_frame"])
+            ref_root, mov_root, T_root = root_of(step.transform)
             state["T"], state["roots"] = T_root, (ref_root, mov_root)
             if step.skipped is None:
                 rec.write_transforms([(ref_root, mov_root, T_root)], step.stamp)
