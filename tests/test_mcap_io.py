@@ -470,3 +470,20 @@ def test_fast_encoders_equal_the_generic_codec(typestore):
         plain = name.replace("/msg/", "/")
         assert codec.encode(plain, codec.decode(plain, data)) == data, kind
         assert bytes(typestore.serialize_cdr(typestore.deserialize_cdr(data, name), name)) == data, kind
+
+
+def test_template_encoder_gives_the_same_bytes():
+    rng = np.random.default_rng(10)
+    enc = M.SkeletonEncoder()
+    for trial in range(120):
+        n = int(rng.integers(1, 40))
+        ids = np.arange(n) + int(rng.integers(0, 3))
+        pos = rng.normal(size=(n, 3))
+        pos[rng.uniform(size=n) < 0.2] = np.nan
+        if trial % 17 == 0:
+            pos[:] = np.nan
+        conf = rng.integers(0, 4, n).astype(float) if trial % 2 else None
+        frame = ["cam", "depth_camera_link", "x", "world_frame"][trial % 4]
+        stamp = 1767254400 + float(rng.uniform(0, 1e4))
+        expected = M.encode_stamped_skeleton(stamp, frame, ids, pos, conf, trial % 3)
+        assert enc.encode(stamp, frame, ids, pos, conf, trial % 3) == expected, trial

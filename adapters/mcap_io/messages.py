@@ -163,6 +163,7 @@ def _put_string(out: bytearray, s: bytes) -> None:
 
 
 _ARANGE = np.arange(4096, dtype=np.int64)
+_LAYOUTS: dict = {}  # (first marker offset, markers, name length) -> index arrays of the fast decoder
 _ONE_TWO_THREE = np.arange(1, 4)
 _LATER_MARKER = np.dtype(
     {
@@ -280,29 +281,37 @@ def _decode_fast(data: bytes | memoryview, grouped: bool = False):
         o = _a(o, 8) + 8 + 8 * 22  # confidence, bounding box
         (n,) = u32("<I", body, o)
         o += 4
+        c = pos_idx = np.empty(0, dtype=np.int64)
         if n == 0:
             ids = np.empty(0, dtype=np.int64)
             pos = np.empty((0, 3))
             conf = np.empty(0)
         else:
             (name_len,) = u32("<I", body, o + 4)
-            conf0 = _a(o + 8 + name_len, 8)
-            size0 = conf0 + 8 + 8 * _MARKER_TAIL_DOUBLES - o
-            stride = _a(8 + name_len, 8) + 8 + 8 * _MARKER_TAIL_DOUBLES
-            ar = _ARANGE[:n] if n <= _ARANGE.size else np.arange(n)
-            offs = ar * stride + (o + size0 - stride)  # later markers: a fixed stride
-            offs[0] = o
-            end = int(offs[-1]) + (size0 if n == 1 else stride)
+            key = (o, n, name_len)
+            hit = _LAYOUTS.get(key)
+            if hit is None:
+                conf0 = _a(o + 8 + name_len, 8)
+                size0 = conf0 + 8 + 8 * _MARKER_TAIL_DOUBLES - o
+                stride = _a(8 + name_len, 8) + 8 + 8 * _MARKER_TAIL_DOUBLES
+                ar = _ARANGE[:n] if n <= _ARANGE.size else np.arange(n)
+                offs = ar * stride + (o + size0 - stride)  # later markers: a fixed stride
+                offs[0] = o
+                end = int(offs[-1]) + (size0 if n == 1 else stride)
+                c = (offs + _a(8 + name_len, 8)) >> 3
+                c[0] = conf0 >> 3
+                hit = (offs >> 2, c, c[:, None] + _ONE_TWO_THREE, end)
+                if len(_LAYOUTS) > 256:
+                    _LAYOUTS.clear()
+                _LAYOUTS[key] = hit
+            w, c, pos_idx, end = hit
             if end > L:
                 raise ProtocolError(f"{n} markers run past the end of the message", bytes(buf[:64]))
-            w = offs >> 2
             if (u32v[w + 1] != name_len).any():
                 return None  # marker names of different lengths: not a fixed stride
-            c = (offs + _a(8 + name_len, 8)) >> 3
-            c[0] = conf0 >> 3
             ids = i32[w].astype(np.int64)
             conf = f64[c]
-            pos = f64[c[:, None] + _ONE_TWO_THREE]
+            pos = f64[pos_idx]
             o = end
         # links: skip them (hdtfusion does not use them) by walking their names
         o = _a(o, 4)
@@ -321,6 +330,8 @@ def _decode_fast(data: bytes | memoryview, grouped: bool = False):
                 pos,
                 conf,
                 stamp_from_ros(ssec, snsec),
+                c,  # the doubles' indices (body offset / 8): confidences, positions (n, 3)
+                pos_idx,
             )
         )
     return out
@@ -430,3 +441,56 @@ def encode_marker_array(markers) -> bytes:
         w.pack("I", 0)  # mesh_file.data
         w.pack("?", False, align=1)  # mesh_use_embedded_materials
     return bytes(w.b)
+
+
+class SkeletonEncoder:
+    """:func:`encode_stamped_skeleton` with the layout cached per (frame, ids, known joints,
+    skeleton id): a message then costs two stamp writes and one scatter of the doubles into a copy
+    of the template. The bytes are identical to :func:`encode_stamped_skeleton`'s."""
+
+    def __init__(self, max_layouts: int = 64) -> None:
+        self._cache: dict = {}
+        self._max = max_layouts
+
+    def encode(
+        self,
+        stamp: float,
+        frame_id: str,
+        ids: np.ndarray,
+        positions: np.ndarray,
+        confidences: np.ndarray | None,
+        skeleton_id: int = 0,
+    ) -> bytes:
+        known = np.isfinite(positions).all(axis=1)
+        key = (frame_id, ids.tobytes(), known.tobytes(), skeleton_id, confidences is None)
+        hit = self._cache.get(key)
+        if hit is None:
+            if len(self._cache) >= self._max:
+                self._cache.clear()
+            template = bytearray(
+                encode_stamped_skeleton(
+                    0.0,
+                    frame_id,
+                    ids,
+                    np.where(known[:, None], 0.0, np.nan),
+                    None if confidences is None else np.zeros(len(ids)),
+                    skeleton_id,
+                )
+            )
+            layout = _decode_fast(bytes(template))
+            if layout is None or len(layout) != 1:  # pragma: no cover - our own layout always decodes
+                return encode_stamped_skeleton(stamp, frame_id, ids, positions, confidences, skeleton_id)
+            # offsets of the stamp fields and of each marker's doubles (body offsets / 8)
+            src = 8 + ((4 + len(frame_id.encode()) + 1 + 3) & ~3) + 4  # header stamp, frame id, then id
+            hit = self._cache[key] = (template, src, layout[0][7], layout[0][8])
+        template, src, conf_idx, pos_idx = hit
+        sec, nsec = stamp_to_ros(stamp)
+        out = bytearray(template)
+        struct.pack_into("<iI", out, 4, sec, nsec)
+        struct.pack_into("<iI", out, 4 + src, sec, nsec)
+        f64 = np.frombuffer(out, dtype="<f8", count=(len(out) - 4) // 8, offset=4)
+        if pos_idx.size:
+            f64[pos_idx] = positions[known]
+            if confidences is not None:
+                f64[conf_idx] = confidences[known]
+        return bytes(out)

@@ -182,7 +182,7 @@ def _skeletons_from(t: str, codec: Codec, data: bytes, frame_default: str = "") 
         fast = M.decode_stamped_skeleton_fast(data, grouped=grouped) if _standard(codec, t) else None
         if fast is not None:
             out = []
-            for stamp, frame, sid, ids, pos, conf, src in fast:
+            for stamp, frame, sid, ids, pos, conf, src, *_ in fast:
                 use = stamp if stamp > 0 else src
                 out.append(hf.Skeleton._trusted(ids, pos, use, frame, conf, sid))
             return out

@@ -77,6 +77,7 @@ class Recorder:
         self._flush_interval = float(flush_interval)
         self._last_flush = time.monotonic()
         self._closed = False
+        self._skeleton_encoder = M.SkeletonEncoder()
         self._old_sigterm = None
         self.count = 0
 
@@ -166,7 +167,7 @@ class Recorder:
     # --- typed helpers ------------------------------------------------------------------------
     def write_skeleton(self, topic: str, skeleton: hf.Skeleton, log_time: float | None = None) -> None:
         """A ``hiros_skeleton_msgs/msg/StampedSkeleton`` (one marker per known joint)."""
-        data = M.encode_stamped_skeleton(
+        data = self._skeleton_encoder.encode(
             skeleton.stamp,
             skeleton.frame_id,
             skeleton.ids,
