@@ -272,13 +272,13 @@ class SkeletonAligner:
             R, sigma, d = _rotation_from_covariance(mc.T @ rc)
         except DegenerateAlignmentError:
             return self._skip(stamp, SKIP_COLLINEAR, n_pairs, skew)
-        e = float(np.vdot(mc, mc) + np.vdot(rc, rc)) - 2.0 * (sigma[0] + sigma[1] + d * sigma[2])
-        rms = math.sqrt(max(e, 0.0) / n_pairs)
+        ss = float(np.vdot(mc, mc) + np.vdot(rc, rc))
+        rms = math.sqrt(max(ss - 2.0 * (sigma[0] + sigma[1] + d * sigma[2]), 0.0) / n_pairs)
         rows = R.tolist()
         q = quat_from_rows(rows)
         buf = self.buffer
         if self._mirror is not None and flip_decision(
-            q, rms, mirrored_fit(Q[:n], P[:n], self._mirror), buf._clusters[0]._q if buf._clusters else None
+            q, rms, self._mirrored(mc, rc, ss, n_pairs, Q, P), buf._clusters[0]._q if buf._clusters else None
         ):
             self.counters["mirrored"] += 1
             return self._skip(stamp, SKIP_MIRRORED, n_pairs, skew, rms=rms, flipped=True)
@@ -305,6 +305,19 @@ class SkeletonAligner:
         )
         self.last_step = step
         return step
+
+    def _mirrored(self, mc, rc, ss: float, n_pairs: int, Q: np.ndarray, P: np.ndarray):
+        """The mirrored fit of this frame. With every rotation row valid the mirrored labelling uses
+        the same rows: the centred rows, their sums of squares and the centroids are shared, and only
+        the cross-covariance and its SVD are new."""
+        n = self._n_rot
+        if n_pairs != n:
+            return mirrored_fit(Q[:n], P[:n], self._mirror)
+        try:
+            Rm, sm, dm = _rotation_from_covariance(mc.T @ rc[self._mirror])
+        except DegenerateAlignmentError:
+            return None
+        return quat_from_rows(Rm.tolist()), math.sqrt(max(ss - 2.0 * (sm[0] + sm[1] + dm * sm[2]), 0.0) / n)
 
     def _skip(self, stamp, reason, n_pairs, skew, rms=math.nan, flipped=False) -> AlignmentStep:
         self.counters[reason] += 1
