@@ -36,10 +36,9 @@ def test_writes_report_metrics_and_figures(demo_dir):
     assert set(m["timing"]["align_us"]) == {"p50", "p99", "max"}
     assert m["scenario"]["duration_s"] == 120 and m["scenario"]["seed"] == 3
     assert m["frames"]["inertial"] == 7200
-    assert (
-        m["error_m"]["aligned_pelvis"]["p95"] < m["error_m"]["raw_pelvis"]["max"]
-        or m["error_m"]["raw_pelvis"]["max"] < 0.5
-    )
+    # two minutes: the drift is still small, but the alignment is already within centimetres
+    assert m["error_m"]["aligned_pelvis"]["p95"] < 0.1
+    assert m["frames"]["aligned_steps"] > 3000
     report = (demo_dir / "report.md").read_text()
     assert "![path](path.png)" in report and "## Targets" in report
 
