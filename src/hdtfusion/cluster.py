@@ -176,7 +176,8 @@ class ClusterBuffer:
         acos = math.acos
         for i, c in enumerate(clusters):
             mx, my, mz = c._t
-            dt = math.sqrt((tx - mx) ** 2 + (ty - my) ** 2 + (tz - mz) ** 2) * inv_t
+            dx, dy, dz = tx - mx, ty - my, tz - mz
+            dt = math.sqrt(dx * dx + dy * dy + dz * dz) * inv_t
             if dt >= 1.0:
                 dt = 1.0
             if dt >= best_d:
