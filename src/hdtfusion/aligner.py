@@ -28,11 +28,19 @@ from .cluster import ClusterBuffer
 from .config import AlignerConfig
 from .errors import DegenerateAlignmentError, InputError
 from .joints import JOINT_SETS
-from .kabsch import _rotation_from_covariance
+from .kabsch import _residual_rms, _rotation_from_covariance
 from .skeleton import Skeleton
 from .transform import Transform
 
-__all__ = ["SKIP_REASONS", "AlignmentStep", "SkeletonAligner", "flip_decision", "mirror_permutation", "mirrored_fit"]
+__all__ = [
+    "SKIP_REASONS",
+    "AlignmentStep",
+    "SkeletonAligner",
+    "flip_decision",
+    "mirror_permutation",
+    "mirrored_fit",
+    "needs_estimate_check",
+]
 
 #: The reasons a step can be skipped for (the ``skipped`` field holds one of these).
 SKIP_REASONS = (
@@ -209,10 +217,10 @@ class SkeletonAligner:
         return skel.position_of(ids)
 
     def _reference_points(self, ref: Skeleton) -> np.ndarray:
-        P = self._gather(ref, self._ref_ids, 0)
+        idx, complete = self._index(ref, self._ref_ids, 0)
+        P = ref.positions[idx] if complete else ref.position_of(self._ref_ids)
         mc = self.config.min_confidence
         if mc is not None and ref.confidences is not None:
-            idx, complete = self._index(ref, self._ref_ids, 0)
             conf = (
                 ref.confidences[idx] if complete else np.where(idx >= 0, ref.confidences[np.maximum(idx, 0)], -np.inf)
             )
@@ -273,14 +281,13 @@ class SkeletonAligner:
         except DegenerateAlignmentError:
             return self._skip(stamp, SKIP_COLLINEAR, n_pairs, skew)
         ss = float(np.vdot(mc, mc) + np.vdot(rc, rc))
-        rms = math.sqrt(max(ss - 2.0 * (sigma[0] + sigma[1] + d * sigma[2]), 0.0) / n_pairs)
+        rms = _residual_rms(ss, sigma, d, n_pairs)
         rows = R.tolist()
         q = quat_from_rows(rows)
         buf = self.buffer
         if self._mirror is not None and flip_decision(
             q, rms, self._mirrored(mc, rc, ss, n_pairs, Q, P), buf._clusters[0]._q if buf._clusters else None
         ):
-            self.counters["mirrored"] += 1
             return self._skip(stamp, SKIP_MIRRORED, n_pairs, skew, rms=rms, flipped=True)
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rows
         x, y, z = cqt
@@ -317,7 +324,7 @@ class SkeletonAligner:
             Rm, sm, dm = _rotation_from_covariance(mc.T @ rc[self._mirror])
         except DegenerateAlignmentError:
             return None
-        return quat_from_rows(Rm.tolist()), math.sqrt(max(ss - 2.0 * (sm[0] + sm[1] + dm * sm[2]), 0.0) / n)
+        return quat_from_rows(Rm.tolist()), _residual_rms(ss, sm, dm, n)
 
     def _skip(self, stamp, reason, n_pairs, skew, rms=math.nan, flipped=False) -> AlignmentStep:
         self.counters[reason] += 1
@@ -414,8 +421,7 @@ def mirrored_fit(moving: np.ndarray, reference: np.ndarray, mirror: np.ndarray):
         Rm, sm, dm = _rotation_from_covariance(mc.T @ rc)
     except DegenerateAlignmentError:
         return None
-    e = float(np.vdot(mc, mc) + np.vdot(rc, rc)) - 2.0 * (sm[0] + sm[1] + dm * sm[2])
-    return quat_from_rows(Rm.tolist()), math.sqrt(max(e, 0.0) / k)
+    return quat_from_rows(Rm.tolist()), _residual_rms(float(np.vdot(mc, mc) + np.vdot(rc, rc)), sm, dm, k)
 
 
 def flip_decision(q, rms: float, mirrored, estimate_q) -> bool:
@@ -432,12 +438,17 @@ def flip_decision(q, rms: float, mirrored, estimate_q) -> bool:
     q_m, rms_m = mirrored
     if rms_m + FLIP_MARGIN < rms:
         return True
-    if estimate_q is None:
+    if estimate_q is None or not needs_estimate_check(q, rms, estimate_q):
         return False
-    ex, ey, ez, ew = estimate_q
-    if rms <= FLIP_CHECK_RMS and abs(ex * q[0] + ey * q[1] + ez * q[2] + ew * q[3]) > _COS_HALF_CHECK:
-        return False  # near the estimate and a good fit
     return flip_by_estimate(q, rms, q_m, rms_m, estimate_q)
+
+
+def needs_estimate_check(q, rms: float, estimate_q) -> bool:
+    """Whether the estimate-based flip test applies: the frame is more than
+    :data:`FLIP_CHECK_ANGLE` from the estimate (|<q_est, q>| = cos(angle / 2)) or fits worse than
+    :data:`FLIP_CHECK_RMS`."""
+    ex, ey, ez, ew = estimate_q
+    return rms > FLIP_CHECK_RMS or abs(ex * q[0] + ey * q[1] + ez * q[2] + ew * q[3]) <= _COS_HALF_CHECK
 
 
 def flip_by_estimate(q, rms: float, q_m, rms_m: float, estimate_q) -> bool:

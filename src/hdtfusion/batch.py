@@ -17,8 +17,6 @@ import numpy as np
 
 from ._validation import as_float_array
 from .aligner import (
-    _COS_HALF_CHECK,
-    FLIP_CHECK_RMS,
     FLIP_MARGIN,
     SKIP_COLLINEAR,
     SKIP_FEW_PAIRS,
@@ -31,6 +29,7 @@ from .aligner import (
     SkeletonAligner,
     flip_by_estimate,
     mirrored_fit,
+    needs_estimate_check,
 )
 from .config import AlignerConfig
 from .errors import InputError
@@ -286,7 +285,6 @@ def align_sequence(
         usable = (okm.sum(axis=1) >= 3) & ~deg_m
         flip_alone = usable & (rms_m + FLIP_MARGIN < rms)
     usable_l, flip_alone_l = usable.tolist(), flip_alone.tolist()
-    check_rms, cos_check = FLIP_CHECK_RMS, _COS_HALF_CHECK
     Pn, Qn = P[:, :n], Q[:, :n]
     clusters = buf._clusters
     last_q, last_t = nan4, nan3
@@ -298,11 +296,10 @@ def align_sequence(
             if mirror is not None and usable_l[i]:
                 if flip_alone_l[i]:
                     flip = True
-                elif clusters:
-                    e = clusters[0]._q
-                    if r_i > check_rms or abs(e[0] * q[0] + e[1] * q[1] + e[2] * q[2] + e[3] * q[3]) <= cos_check:
-                        fit = mirrored_fit(Qn[i], Pn[i], mirror)
-                        flip = fit is not None and flip_by_estimate(q, r_i, fit[0], fit[1], e)
+                elif clusters and needs_estimate_check(q, r_i, clusters[0]._q):
+                    # flip_decision's second test; the mirrored rotation is only needed here
+                    fit = mirrored_fit(Qn[i], Pn[i], mirror)
+                    flip = fit is not None and flip_by_estimate(q, r_i, fit[0], fit[1], clusters[0]._q)
             if flip:
                 skip[i] = code_mirror
                 flipped[i] = True
@@ -326,7 +323,6 @@ def align_sequence(
     has = ~np.isnan(out_q[:, 0])
     rot = np.full((S, 3, 3), np.nan)
     rot[has] = matrix_from_quat_xyzw(out_q[has])
-    rms = np.where((skip < 0) | flipped, rms, np.nan)
     n_pairs_out = np.where(
         np.isin(skip, [SKIP_REASONS.index(SKIP_NO_MOVING), SKIP_REASONS.index(SKIP_OUT_OF_ORDER)]), 0, n_pairs
     )

@@ -14,10 +14,10 @@ import math
 
 import numpy as np
 
-from ._so3 import blend, quat_from_rows
+from ._so3 import quat_from_rows
 from ._validation import check_positive, check_stamp
 from .errors import InputError
-from .mean import TransformMean
+from .mean import TransformMean, _check_weight
 from .transform import Transform
 
 __all__ = ["Cluster", "ClusterBuffer"]
@@ -79,7 +79,7 @@ class ClusterBuffer:
         max_translation: float = 2.0,
         max_rotation: float = 2 * np.pi,
     ) -> None:
-        TransformMean(weight)  # validates the weight with the same message
+        _check_weight(weight)
         self._w = float(weight)
         try:
             tau = float(time_threshold)
@@ -190,16 +190,8 @@ class ClusterBuffer:
                 best, best_d = i, d
         if best_d < self._c:
             c = clusters[best]
-            # TransformMean._push_q, inlined: this runs once per frame
-            c._pow *= c._w
-            W = c._W = c._W + c._pow
-            a = 1.0 / (1.0 + W)
-            c._q = blend(c._q, q, W)
-            mx, my, mz = c._t
-            c._t = ((tx + W * mx) * a, (ty + W * my) * a, (tz + W * mz) * a)
-            c._size += 1
-            c._last = stamp
-            c._expiry = stamp + self._tau * math.sqrt(c._size) if self._tau > 0 else math.inf
+            c._push_q(q, t)
+            self._touch(c, stamp)
             # 5. stable sort by size: only the grown cluster can move, and only forwards
             while best > 0 and clusters[best - 1]._size < c._size:
                 clusters[best - 1], clusters[best] = c, clusters[best - 1]

@@ -150,6 +150,12 @@ def _rotation_from_covariance(H: np.ndarray) -> tuple[np.ndarray, list[float], f
     return R, sigma, d
 
 
+def _residual_rms(ss: float, sigma: list[float], d: float, n: int) -> float:
+    r"""Kabsch residual RMS from the centred sums of squares ``ss`` and the singular values:
+    :math:`\sqrt{(ss - 2(\sigma_1 + \sigma_2 + d\sigma_3)) / n}` (clipped at 0)."""
+    return math.sqrt(max(ss - 2.0 * (sigma[0] + sigma[1] + d * sigma[2]), 0.0) / n)
+
+
 def _det3(m: np.ndarray) -> float:
     (a, b, c), (d, e, f), (g, h, i) = m.tolist()
     return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
