@@ -56,17 +56,7 @@ class McapSink:
         if item.kind == "skeleton":
             self.rec.write_skeleton(topic, item.payload)
         elif item.kind == "signal":
-            p = item.payload
-            self.rec.write_signal(
-                topic,
-                sensor=p["sensor"],
-                unit=p["unit"],
-                sample_rate=p.get("sample_rate", 0.0),
-                stamps=p["stamps"],
-                values=p["values"],
-                sensor_stamps_ns=p.get("sensor_stamps_ns"),
-                gaps=p.get("gaps", 0),
-            )
+            self.rec.write_signal(topic, **item.payload)
 
     def write_step(self, step, frame_id: str) -> None:
         self.rec.write_alignment_step("/hdtfusion/alignment", step, frame_id)

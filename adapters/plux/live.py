@@ -4,29 +4,37 @@ from __future__ import annotations
 
 from hdtfusion.live import Item
 
-from .hub import PluxHub
+from .hub import Chunk, PluxHub
+
+
+def chunk_signals(chunk: Chunk, channels: dict) -> list[tuple[str, dict]]:
+    """The signal records of one chunk, one per channel: ``(stream, fields)`` with the fields of
+    ``hdtfusion_msgs/SignalChunk`` (what ``Recorder.write_signal`` takes)."""
+    return [
+        (
+            f"ch{port}_{channels[port]}",
+            {
+                "sensor": f"biosignalsplux_{channels[port]}",
+                "unit": chunk.units[port],
+                "stamps": chunk.timestamps,
+                "values": values,
+                "sample_rate": chunk.sampling_rate,
+                "gaps": chunk.gaps,
+            },
+        )
+        for port, values in chunk.values.items()
+    ]
 
 
 async def plux_source(options: dict):
     """Options: ``address``, ``channels`` ({port: sensor}), ``rate`` (1000), ``resolution`` (16),
     ``api_path``. One item per channel per chunk."""
     channels = {int(k): v for k, v in dict(options.get("channels", {1: "eda"})).items()}
+    rate = int(options.get("rate", 1000))
     hub = PluxHub(
-        options["address"],
-        channels,
-        int(options.get("rate", 1000)),
-        int(options.get("resolution", 16)),
-        api_path=options.get("api_path"),
+        options["address"], channels, rate, int(options.get("resolution", 16)), api_path=options.get("api_path")
     )
     with hub:
-        async for chunk in hub.achunks(max_samples=max(int(options.get("rate", 1000)) // 10, 1)):
-            for port, values in chunk.values.items():
-                payload = {
-                    "sensor": f"biosignalsplux_{channels[port]}",
-                    "unit": chunk.units[port],
-                    "stamps": chunk.timestamps,
-                    "values": values,
-                    "sample_rate": chunk.sampling_rate,
-                    "gaps": chunk.gaps,
-                }
-                yield Item(f"ch{port}_{channels[port]}", "signal", float(chunk.timestamps[-1]), payload)
+        async for chunk in hub.achunks(max_samples=max(rate // 10, 1)):
+            for stream, fields in chunk_signals(chunk, channels):
+                yield Item(stream, "signal", float(chunk.timestamps[-1]), fields)

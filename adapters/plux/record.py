@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from .hub import PluxHub
+from .live import chunk_signals
 from .vendor import PluxError
 
 
@@ -53,16 +54,8 @@ def record(
         with PluxHub(address, channels, rate, resolution, api_path=api_path) as hub:
             for chunk in hub.chunks(max_samples=max(rate // 10, 1)):
                 if rec is not None:
-                    for port, values in chunk.values.items():
-                        rec.write_signal(
-                            f"/plux/ch{port}_{channels[port]}",
-                            sensor=f"biosignalsplux_{channels[port]}",
-                            unit=chunk.units[port],
-                            sample_rate=rate,
-                            stamps=chunk.timestamps,
-                            values=values,
-                            gaps=chunk.gaps,
-                        )
+                    for stream, fields in chunk_signals(chunk, channels):
+                        rec.write_signal(f"/plux/{stream}", **fields)
                 else:
                     cols = [chunk.values[p] for p in sorted(channels)]
                     writer.writerows(zip(chunk.timestamps.round(6), chunk.sequence, *cols))

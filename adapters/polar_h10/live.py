@@ -6,9 +6,44 @@ import numpy as np
 
 from hdtfusion.live import Item
 
-from .client import PolarH10
+from .client import Chunk, PolarH10
 
 RATES = {"ecg": 130.0}
+
+
+def chunk_signals(c: Chunk) -> list[tuple[str, dict]]:
+    """The signal records of one chunk, ``(stream, fields)`` with the fields of
+    ``hdtfusion_msgs/SignalChunk`` (what ``Recorder.write_signal`` takes): ECG and ACC as they come,
+    HR with its RR intervals as a second record; nothing for a ``"gap"`` chunk."""
+    if c.kind == "gap":
+        return []
+    out = [
+        (
+            c.kind,
+            {
+                "sensor": f"polar_h10_{c.kind}",
+                "unit": c.unit,
+                "stamps": c.host_stamps,
+                "values": c.values,
+                "sample_rate": RATES.get(c.kind, 0.0),
+                "sensor_stamps_ns": c.sensor_stamps_ns,
+            },
+        )
+    ]
+    if c.kind == "hr" and c.rr_s:
+        out.append(
+            (
+                "rr",
+                {
+                    "sensor": "polar_h10_rr",
+                    "unit": "s",
+                    "stamps": np.repeat(c.host_stamps[-1], len(c.rr_s)),
+                    "values": np.array(c.rr_s),
+                    "sample_rate": 0.0,
+                },
+            )
+        )
+    return out
 
 
 async def polar_source(options: dict):
@@ -18,23 +53,5 @@ async def polar_source(options: dict):
     address = opts.pop("address")
     async with PolarH10(address, **opts) as strap:
         async for c in strap.chunks():
-            if c.kind == "gap":
-                continue
-            payload = {
-                "sensor": f"polar_h10_{c.kind}",
-                "unit": c.unit,
-                "stamps": c.host_stamps,
-                "values": c.values,
-                "sample_rate": RATES.get(c.kind, 0.0),
-                "sensor_stamps_ns": c.sensor_stamps_ns,
-            }
-            yield Item(c.kind, "signal", float(c.host_stamps[-1]), payload)
-            if c.kind == "hr" and c.rr_s:
-                rr = {
-                    "sensor": "polar_h10_rr",
-                    "unit": "s",
-                    "stamps": np.repeat(c.host_stamps[-1], len(c.rr_s)),
-                    "values": np.array(c.rr_s),
-                    "sample_rate": 0.0,
-                }
-                yield Item("rr", "signal", float(c.host_stamps[-1]), rr)
+            for stream, fields in chunk_signals(c):
+                yield Item(stream, "signal", float(fields["stamps"][-1]), fields)

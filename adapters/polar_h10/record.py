@@ -8,9 +8,8 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from .client import Chunk, PolarH10
+from .live import chunk_signals
 
 TOPICS = {"ecg": "/polar_h10/ecg", "acc": "/polar_h10/acc", "hr": "/polar_h10/hr", "rr": "/polar_h10/rr"}
 
@@ -58,31 +57,8 @@ class _McapSink:
         self.rec = Recorder(path).__enter__()
 
     def write(self, c: Chunk) -> None:
-        rate = {"ecg": 130.0}.get(c.kind, 0.0)
-        if c.kind in ("ecg", "acc"):
-            self.rec.write_signal(
-                TOPICS[c.kind],
-                sensor=f"polar_h10_{c.kind}",
-                unit=c.unit,
-                sample_rate=rate,
-                stamps=c.host_stamps,
-                values=c.values,
-                sensor_stamps_ns=c.sensor_stamps_ns,
-            )
-        elif c.kind == "hr":
-            t = float(c.host_stamps[0])
-            self.rec.write_signal(
-                TOPICS["hr"], sensor="polar_h10_hr", unit="bpm", sample_rate=0.0, stamps=[t], values=c.values
-            )
-            if c.rr_s:
-                self.rec.write_signal(
-                    TOPICS["rr"],
-                    sensor="polar_h10_rr",
-                    unit="s",
-                    sample_rate=0.0,
-                    stamps=[t] * len(c.rr_s),
-                    values=np.array(c.rr_s),
-                )
+        for stream, fields in chunk_signals(c):
+            self.rec.write_signal(TOPICS[stream], **fields)
 
     def close(self) -> None:
         self.rec.__exit__(None, None, None)
