@@ -130,22 +130,14 @@ def bench_sequence(n: int) -> None:
     from hdtfusion.sim import ScenarioConfig, simulate
 
     session = simulate(ScenarioConfig(duration_s=3840.0 if n >= 10_000 else 600.0))
-    hb = session.markerless_has_body
     for label, cfg, conf in (
-        ("align_sequence, AlignerConfig()", hf.AlignerConfig(), None),
-        ("align_sequence, demo config (flips, confidences)", demo_aligner_config(), session.markerless_confidences[hb]),
+        ("align_sequence, AlignerConfig()", hf.AlignerConfig(), False),
+        ("align_sequence, demo config (flips, confidences)", demo_aligner_config(), True),
     ):
         times = []
         for _ in range(5):
             t0 = time.perf_counter()
-            res = hf.align_sequence(
-                session.markerless_positions[hb],
-                session.inertial_positions,
-                cfg,
-                reference_stamps=session.markerless_stamps[hb],
-                moving_stamps=session.inertial_stamps,
-                reference_confidences=conf,
-            )
+            res = session.align(cfg, confidences=conf)
             times.append(time.perf_counter() - t0)
         throughput(f"{label} [{len(res):,} pairs, median of 5]", len(res), float(np.median(times)), "pairs")
 

@@ -59,16 +59,8 @@ def test_equals_streaming(streams, config):
 def test_arrays_and_skeletons_give_the_same_result(streams):
     s, refs, movs = streams
     cfg = hf.AlignerConfig.lab_default().replace(min_confidence=2)
-    hb = s.markerless_has_body
     a = hf.align_sequence(refs, movs, cfg)
-    b = hf.align_sequence(
-        s.markerless_positions[hb],
-        s.inertial_positions,
-        cfg,
-        reference_stamps=s.markerless_stamps[hb],
-        moving_stamps=s.inertial_stamps,
-        reference_confidences=s.markerless_confidences[hb],
-    )
+    b = s.align(cfg)
     np.testing.assert_array_equal(a.skip_code, b.skip_code)
     np.testing.assert_allclose(a.translation, b.translation, atol=1e-12, equal_nan=True)
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import heapq
 import logging
 import math
 from collections import Counter
@@ -32,19 +31,13 @@ def write_session(path, session, result=None, *, progress: bool = True, markers:
     ``/markerless/markers`` (MarkerArray at 10 Hz for a quick look in Foxglove). Returns the number
     of messages written.
     """
-    refs = list(session.markerless_skeletons())
-    movs = list(session.inertial_skeletons())
-    for s in refs:
-        s.frame_id = "depth_camera_link"
-    with Recorder(path) as rec, Progress(len(refs) + len(movs), f"writing {path}", enabled=progress) as bar:
+    total = int(session.markerless_has_body.sum()) + session.inertial_stamps.size
+    with Recorder(path) as rec, Progress(total, f"writing {path}", enabled=progress) as bar:
         t0 = float(min(session.markerless_stamps[0], session.inertial_stamps[0]))
         rec.write_transforms([("world", "depth_camera_link", session.T_world_camera)], t0, static=True)
-        events = heapq.merge(
-            ((s.stamp, 1, s) for s in refs), ((s.stamp, 0, s) for s in movs), key=lambda e: (e[0], e[1])
-        )
         n_ref = 0
-        for k, (_, kind, s) in enumerate(events):
-            if kind:
+        for k, (_, is_reference, s) in enumerate(session.events()):
+            if is_reference:
                 rec.write_skeleton("/markerless/skeleton", s)
                 n_ref += 1
                 if markers and n_ref % 3 == 1:  # 10 Hz

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ._progress import Progress, stage
-from .batch import SequenceAlignment, align_sequence
+from .batch import SequenceAlignment
 from .config import AlignerConfig
 from .evaluation import evaluate_session
 from .sim import ScenarioConfig, Session, simulate
@@ -39,42 +39,14 @@ def measure_latency(session, config: AlignerConfig, seconds: float = 300.0, prog
     """Stream the first ``seconds`` of the session through :class:`~hdtfusion.SkeletonAligner` (merged
     by stamp, as they would arrive) and time each call that completes a step, in microseconds."""
     from .aligner import SkeletonAligner
-    from .skeleton import Skeleton
 
-    t_end = session.inertial_stamps[0] + seconds
-    events = []
-    hb = session.markerless_has_body
-    for k in np.flatnonzero(hb & (session.markerless_stamps < t_end)):
-        events.append(
-            (
-                session.markerless_stamps[k],
-                1,
-                Skeleton(
-                    session.markerless_ids,
-                    session.markerless_positions[k],
-                    float(session.markerless_stamps[k]),
-                    "camera",
-                    session.markerless_confidences[k],
-                ),
-            )
-        )
-    for k in np.flatnonzero(session.inertial_stamps < t_end):
-        events.append(
-            (
-                session.inertial_stamps[k],
-                0,
-                Skeleton(
-                    session.inertial_ids, session.inertial_positions[k], float(session.inertial_stamps[k]), "xsens"
-                ),
-            )
-        )
-    events.sort(key=lambda e: (e[0], e[1]))
+    events = list(session.events(until=session.inertial_stamps[0] + seconds))
     aligner = SkeletonAligner(config)
     clock = time.perf_counter_ns
     out = []
     with Progress(len(events), "measuring streaming latency", enabled=progress) as bar:
-        for i, (_, kind, skel) in enumerate(events):
-            push = aligner.push_reference if kind else aligner.push_moving
+        for i, (_, is_reference, skel) in enumerate(events):
+            push = aligner.push_reference if is_reference else aligner.push_moving
             t0 = clock()
             step = push(skel)
             dt = clock() - t0
@@ -112,14 +84,7 @@ def run_demo(
         f"aligning {int(hb.sum()):,} markerless with {session.inertial_stamps.size:,} inertial frames", enabled=progress
     ):
         t0 = time.perf_counter()
-        result = align_sequence(
-            session.markerless_positions[hb],
-            session.inertial_positions,
-            config,
-            reference_stamps=session.markerless_stamps[hb],
-            moving_stamps=session.inertial_stamps,
-            reference_confidences=session.markerless_confidences[hb],
-        )
+        result = session.align(config)
         pairs_per_s = len(result) / (time.perf_counter() - t0)
     latency = measure_latency(session, config, seconds=min(300.0, scenario.duration_s), progress=progress)
     with stage("evaluating against ground truth", enabled=progress):

@@ -52,7 +52,8 @@ class Item:
 
     ``kind`` is ``"skeleton"`` (``payload``: a :class:`~hdtfusion.Skeleton`, ``role``: ``"reference"``
     or ``"moving"``) or ``"signal"`` (``payload``: a dict with ``sensor``, ``unit``, ``stamps``,
-    ``values``, ``sample_rate`` and optionally ``sensor_stamps_ns``, ``gaps``).
+    ``values``, ``sample_rate`` and optionally ``sensor_stamps_ns``, ``gaps``: the keyword arguments of a
+    recorder's ``write_signal``).
     """
 
     stream: str
@@ -349,17 +350,15 @@ async def sim_source(options: dict) -> AsyncIterator[Item]:
     opts.setdefault("duration_s", 60.0)
     opts["start_time"] = time.time()
     session = simulate(ScenarioConfig(**opts))
-    events = sorted(
-        [(s.stamp, 1, s) for s in session.markerless_skeletons()]
-        + [(s.stamp, 0, s) for s in session.inertial_skeletons()],
-        key=lambda e: (e[0], e[1]),
-    )
-    t0, wall0 = events[0][0], time.monotonic()
-    for stamp, kind, skel in events:
+    t0 = wall0 = None
+    for stamp, is_reference, skel in session.events():
+        if t0 is None:
+            t0, wall0 = stamp, time.monotonic()
         due = (stamp - t0) / speed - (time.monotonic() - wall0)
         if due > 0:
             await asyncio.sleep(due)
-        yield Item("markerless" if kind else "inertial", "skeleton", stamp, skel, "reference" if kind else "moving")
+        role = "reference" if is_reference else "moving"
+        yield Item("markerless" if is_reference else "inertial", "skeleton", stamp, skel, role)
 
 
 register_source("sim", sim_source)

@@ -186,6 +186,36 @@ class Session:
         for k in range(self.inertial_stamps.shape[0]):
             yield Skeleton(self.inertial_ids, self.inertial_positions[k], float(self.inertial_stamps[k]), "xsens")
 
+    def events(self, until: float | None = None):
+        """Both streams merged as they would arrive: ``(stamp, is_reference, skeleton)`` in stamp order
+        (an inertial sample first on equal stamps), up to the stamp ``until``."""
+        import heapq
+        import itertools
+
+        merged = heapq.merge(
+            ((s.stamp, 1, s) for s in self.markerless_skeletons()),
+            ((s.stamp, 0, s) for s in self.inertial_skeletons()),
+            key=lambda e: (e[0], e[1]),
+        )
+        if until is not None:
+            merged = itertools.takewhile(lambda e: e[0] < until, merged)
+        return ((stamp, bool(kind), skel) for stamp, kind, skel in merged)
+
+    def align(self, config=None, *, confidences: bool = True):
+        """:func:`hdtfusion.align_sequence` of the session's arrays (the markerless frames with a
+        body as reference, the inertial ones as moving; with their confidences unless told not)."""
+        from ..batch import align_sequence
+
+        hb = self.markerless_has_body
+        return align_sequence(
+            self.markerless_positions[hb],
+            self.inertial_positions,
+            config,
+            reference_stamps=self.markerless_stamps[hb],
+            moving_stamps=self.inertial_stamps,
+            reference_confidences=self.markerless_confidences[hb] if confidences else None,
+        )
+
 
 # --- schedule ---------------------------------------------------------------------------------------
 
