@@ -47,3 +47,15 @@ def test_errors():
         tree.set("b", "a", I)
     with pytest.raises(hf.InputError, match="Transform"):
         tree.set("a", "e", np.eye(4))
+
+
+def test_edges_and_skeleton_transformed():
+    tree = hf.FrameTree()
+    T = hf.Transform.from_quaternion([0, 0, 0, 1], [1.0, 0, 0])
+    tree.set("world", "camera", T)
+    assert tree.edges() == [("world", "camera", T)]
+    s = hf.Skeleton([0, 1], [[0, 0, 0], [np.nan, np.nan, np.nan]], 3.0, "camera")
+    w = s.transformed(tree.lookup("world", "camera"), "world")
+    assert w.frame_id == "world" and w.stamp == 3.0
+    np.testing.assert_array_equal(w.positions[0], [1.0, 0, 0])
+    assert np.isnan(w.positions[1]).all()

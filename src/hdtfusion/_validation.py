@@ -10,11 +10,6 @@ import numpy as np
 from .errors import InputError
 
 
-def _describe(value: Any) -> str:
-    arr = np.asarray(value) if not isinstance(value, np.ndarray) else value
-    return f"shape {arr.shape} and dtype {arr.dtype}"
-
-
 def as_float_array(value: Any, name: str) -> np.ndarray:
     """Convert to a float64 array, with a clear error for non-numeric input."""
     try:

@@ -101,7 +101,6 @@ class ClusterBuffer:
         self._inv_t = 1.0 / self._max_t
         self._inv_r = 1.0 / self._max_r
         self._clusters: list[Cluster] = []
-        self._n_pushed = 0
 
     # --- parameters -----------------------------------------------------------------------------
     @property
@@ -135,11 +134,6 @@ class ClusterBuffer:
         """Mean of the largest cluster, or None before the first push (or after all expired)."""
         return self._clusters[0].mean if self._clusters else None
 
-    @property
-    def n_pushed(self) -> int:
-        """Number of transforms accepted by :meth:`push` so far."""
-        return self._n_pushed
-
     def push(self, transform: Transform, stamp: float) -> None:
         """Add a transform observed at ``stamp`` (float seconds; the buffer's only clock)."""
         if not isinstance(transform, Transform):
@@ -152,7 +146,6 @@ class ClusterBuffer:
     def _push_q(self, q, t, stamp: float) -> None:
         """The algorithm of SPEC §6 on a unit quaternion ``q`` and a translation ``t`` (floats)."""
         clusters = self._clusters
-        self._n_pushed += 1
         # 2. time-based cleanup
         # (each cluster caches last_push + tau * sqrt(size), its expiry stamp; tau <= 0: never)
         expired = False
