@@ -34,6 +34,12 @@ def test_config_mistakes_are_refused_naming_the_key(tmp_path):
     with pytest.raises(hf.ConfigError, match="session.duration") as info:
         live.LiveConfig.from_yaml(p)
     assert str(p) in str(info.value)
+    p.write_text("sources: [{kind: sim\n")
+    with pytest.raises(hf.ConfigError, match="not valid YAML") as info:
+        live.LiveConfig.from_yaml(p)
+    assert info.value.path == str(p)
+    with pytest.raises(hf.ConfigError, match="cannot read the session configuration"):
+        live.LiveConfig.from_yaml(tmp_path / "absent.yaml")
 
 
 def test_session_runs_replay_polar_and_plux_into_one_recording(tmp_path, monkeypatch):

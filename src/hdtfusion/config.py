@@ -52,6 +52,25 @@ def _normalise_ids(value: Any, key: str, systems: tuple[str, str], path: str | N
     return out
 
 
+def load_yaml(path: str | Path, what: str) -> Any:
+    """The parsed contents of the YAML file at ``path``.
+
+    Raises :class:`ConfigError` carrying the path when the file cannot be read ("cannot read the
+    <what>") or is not valid YAML.
+    """
+    import yaml
+
+    p = str(path)
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise ConfigError(f"cannot read the {what}: {exc}", path=p) from exc
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"not valid YAML: {exc}", path=p) from exc
+
+
 @dataclasses.dataclass(frozen=True)
 class AlignerConfig:
     r"""Everything the :class:`~hdtfusion.SkeletonAligner` needs to know.
@@ -192,18 +211,7 @@ class AlignerConfig:
         ``rotation_markers`` name entries holding ``<system>_id`` keys), with or without its
         ``/**: ros__parameters:`` wrapper. Unknown keys are refused, naming the key.
         """
-        import yaml
-
-        p = str(path)
-        try:
-            text = Path(path).read_text()
-        except OSError as exc:
-            raise ConfigError(f"cannot read the configuration: {exc}", path=p) from exc
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"not valid YAML: {exc}", path=p) from exc
-        return cls.from_dict(data, path=p)
+        return cls.from_dict(load_yaml(path, "configuration"), path=str(path))
 
     @classmethod
     def from_dict(cls, data: Any, *, path: str | None = None) -> AlignerConfig:

@@ -31,13 +31,12 @@ import sys
 import time
 from collections.abc import AsyncIterator, Callable, Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .aligner import AlignmentStep, SkeletonAligner
-from .config import AlignerConfig
+from .config import AlignerConfig, load_yaml
 from .errors import ConfigError
 from .skeleton import Skeleton
 
@@ -176,16 +175,7 @@ class LiveConfig:
 
     @classmethod
     def from_yaml(cls, path) -> LiveConfig:
-        import yaml
-
-        p = str(path)
-        try:
-            data = yaml.safe_load(Path(path).read_text())
-        except OSError as exc:
-            raise ConfigError(f"cannot read the session configuration: {exc}", path=p) from exc
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"not valid YAML: {exc}", path=p) from exc
-        return cls.from_dict(data, path=p)
+        return cls.from_dict(load_yaml(path, "session configuration"), path=str(path))
 
 
 @dataclass
