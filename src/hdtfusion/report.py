@@ -25,6 +25,13 @@ def _plt():
     return plt
 
 
+def _save(plt, fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _every(n: int, target: int) -> int:
     return max(1, n // target)
 
@@ -62,11 +69,7 @@ def figure_path(session, series, out: Path) -> Path:
         h.set_alpha(1.0)
         h.set_sizes([30])
     ax.grid(alpha=0.3)
-    path = out / "path.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, out / "path.png")
 
 
 def figure_wrist_tag(session, series, out: Path) -> Path:
@@ -105,11 +108,7 @@ def figure_wrist_tag(session, series, out: Path) -> Path:
     a2.set_title(f"Detail: a touch of the tag at t = {centre:.0f} s")
     a2.legend(loc="upper right", fontsize=8)
     a2.grid(alpha=0.3, which="both")
-    fig.tight_layout()
-    path = out / "wrist_tag.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, out / "wrist_tag.png")
 
 
 def figure_drift(series, metrics, out: Path) -> Path:
@@ -141,11 +140,7 @@ def figure_drift(series, metrics, out: Path) -> Path:
         ax.grid(alpha=0.3)
     axes[0].set_title("Drift of the inertial frame: distance of the estimated world ← inertial from identity")
     axes[1].set_xlabel("time (s)")
-    fig.tight_layout()
-    path = out / "drift.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, out / "drift.png")
 
 
 def figure_latency(latency_us: np.ndarray, out: Path) -> Path:
@@ -164,11 +159,7 @@ def figure_latency(latency_us: np.ndarray, out: Path) -> Path:
     ax.set_ylabel("count")
     ax.set_title("Per-update latency (streaming aligner, this machine)")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = out / "latency.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, out / "latency.png")
 
 
 def write_figures(session, series, metrics, latency_us, out: Path) -> list[Path]:
