@@ -246,6 +246,7 @@ def test_flip_detection_rejects_a_mirrored_reference_skeleton():
         if detect:
             assert flagged == [False] * 6 + [True] * 6
             assert all(s.skipped == "mirrored reference skeleton" for s in steps[6:])
+            assert aligner.counters == {"mirrored reference skeleton": 6}
             assert steps[-1].transform.allclose(T, atol=1e-9)
         else:
             assert not any(flagged)
