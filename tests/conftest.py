@@ -19,3 +19,18 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "hardware" in item.keywords:
             item.add_marker(skip)
+
+
+@pytest.fixture(scope="session")
+def lsl():
+    """pylsl, confined to this machine: discovery goes to 127.0.0.1 only, and a session id of this
+    test run keeps other runs' streams apart. ``lsl.options`` holds the sink/source options."""
+    import os
+
+    pylsl = pytest.importorskip("pylsl", reason="the [lsl] extra is not installed")
+    from hdtfusion.adapters.lsl import configure
+
+    options = {"scope": "machine", "session_id": f"hdtfusion-tests-{os.getpid()}"}
+    configure(**options)
+    pylsl.options = options
+    return pylsl

@@ -42,6 +42,7 @@ class FakeH10:
         insufficient_auth=False,
         garbage_every=0,
         clock_start_ns=800_000_000_000_000_000,
+        period=0.002,
     ):
         self.features = features
         self.refuse = refuse or {}
@@ -58,6 +59,7 @@ class FakeH10:
         self._tasks: list[asyncio.Task] = []
         self._dropped = False
         self._clock = clock_start_ns
+        self.period = period  # seconds between frames (73 / 130 for real time)
         self._disc_cb = None
 
     # the factory interface
@@ -118,7 +120,7 @@ class FakeH10:
         rng = np.random.default_rng(mtype)
         n, rate = (73, 130.0) if mtype == 0 else (36, 200.0)
         for k in range(self.frames):
-            await asyncio.sleep(0.002)
+            await asyncio.sleep(self.period)
             self._clock += int(n * 1e9 / rate)
             if mtype == 0:
                 frame = ecg_frame(self._clock, rng.integers(-2000, 2000, n))

@@ -3,6 +3,7 @@
 import asyncio
 import json
 import textwrap
+import threading
 
 import numpy as np
 import pytest
@@ -42,7 +43,69 @@ def test_config_mistakes_are_refused_naming_the_key(tmp_path):
         live.LiveConfig.from_yaml(tmp_path / "absent.yaml")
 
 
-def test_session_runs_replay_polar_and_plux_into_one_recording(tmp_path, monkeypatch):
+async def _foxglove_client(port: int, topics: list[str], n: int, seconds: float = 10.0):
+    """Subscribe to ``topics`` on a Foxglove WebSocket server on 127.0.0.1; the advertised channels and
+    the first ``n`` message-data frames."""
+    import json as _json
+
+    import websockets
+
+    async with websockets.connect(
+        f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"]
+    ) as ws:
+        channels, data = {}, []
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + seconds
+        subscribed = False
+        while loop.time() < deadline and len(data) < n:
+            try:
+                msg = await asyncio.wait_for(ws.recv(), 1.0)
+            except asyncio.TimeoutError:
+                continue
+            if isinstance(msg, str):
+                body = _json.loads(msg)
+                if body.get("op") == "advertise":
+                    channels.update({c["topic"]: c for c in body["channels"]})
+                if not subscribed and all(t in channels for t in topics):
+                    subs = [{"id": k + 1, "channelId": channels[t]["id"]} for k, t in enumerate(topics)]
+                    await ws.send(_json.dumps({"op": "subscribe", "subscriptions": subs}))
+                    subscribed = True
+            elif msg and msg[0] == 1:  # message data: opcode, subscription id, log time, payload
+                data.append(msg)
+    return channels, data
+
+
+class _LslConsumer(threading.Thread):
+    """An LSL inlet on this machine that collects the samples of the given source ids."""
+
+    def __init__(self, pylsl, source_ids):
+        super().__init__(daemon=True)
+        self.pylsl, self.source_ids = pylsl, list(source_ids)
+        self.stop = threading.Event()
+        self.samples = {sid: [] for sid in self.source_ids}
+        self.infos = {}
+
+    def run(self):
+        inlets = {}
+        while not self.stop.is_set():
+            for sid in self.source_ids:
+                if sid not in inlets:
+                    found = self.pylsl.resolve_byprop("source_id", sid, 1, 0.2)
+                    if found:
+                        inlets[sid] = self.pylsl.StreamInlet(found[0])
+                        self.infos[sid] = inlets[sid].info(5.0)
+            for sid, inlet in inlets.items():
+                chunk, _ = inlet.pull_chunk(timeout=0.05)
+                self.samples[sid] += chunk
+        for inlet in inlets.values():
+            inlet.close_stream()
+
+
+def test_end_to_end_session_records_and_shares_every_stream(tmp_path, monkeypatch, lsl):
+    """10 s of replay + a fake Polar H10 + a fake PLUX hub: one MCAP file with every stream on one
+    monotonic host clock, the aligned skeleton and the ECG on LSL inlets, Foxglove over WebSocket."""
+    pytest.importorskip("websockets", reason="websockets (a dev dependency) is not installed")
+    pytest.importorskip("foxglove", reason="the [foxglove] extra is not installed")
     from hdtfusion.sim import ScenarioConfig, simulate
 
     sim = simulate(ScenarioConfig(duration_s=30.0, seed=3, outage_s=0))
@@ -54,32 +117,45 @@ def test_session_runs_replay_polar_and_plux_into_one_recording(tmp_path, monkeyp
     monkeypatch.setenv("FAKE_PLUX_SCRIPT", json.dumps({"samples": 100_000}))
     out = tmp_path / "live.mcap"
     config = {
-        "session": {"output": str(out), "status": False},
+        "session": {
+            "output": str(out),
+            "status": False,
+            "lsl": {"prefix": "e2e", **lsl.options},
+            "foxglove": {"host": "127.0.0.1", "port": 0},
+        },
         "sources": [
-            {"kind": "mcap_replay", "path": str(rec), "speed": 10.0},
+            {"kind": "mcap_replay", "path": str(rec), "speed": 1.0},
             {
                 "kind": "polar_h10",
                 "address": "A0:9E:1A:00:00:01",
                 "ecg": True,
                 "hr": True,
                 "timeout": 2.0,
-                "client_factory": FakeH10(frames=200),
+                "client_factory": FakeH10(frames=40, period=73 / 130),  # the strap's own pace
                 "device_finder": find,
             },
             {"kind": "plux", "address": "BTH00:07:80:4D:2E:76", "channels": {1: "eda"}, "api_path": str(api)},
         ],
     }
+    consumer = _LslConsumer(lsl, ["e2e:mcap_replay/aligned", "e2e:polar_h10/ecg", "e2e:transform"])
 
     async def main():
         async with live.Session(config) as s:
-            await s.wait(duration=2.0)
-        return s
+            consumer.start()
+            port = next(k for k in s.sinks if hasattr(k, "port")).port
+            fox = asyncio.ensure_future(_foxglove_client(port, ["/mcap_replay/markerless", "/tf"], 5))
+            await s.wait(duration=10.0)
+            channels, data = await fox
+        consumer.stop.set()
+        consumer.join(10)
+        return s, channels, data
 
-    s = asyncio.run(asyncio.wait_for(main(), 60))
-    assert s.steps > 100
-    assert s.stats["mcap_replay/markerless"].count > 100 and s.stats["polar_h10/ecg"].count > 5
+    s, channels, data = asyncio.run(asyncio.wait_for(main(), 90))
+    assert s.steps > 200
+    assert s.stats["mcap_replay/markerless"].count > 200 and s.stats["polar_h10/ecg"].count > 10
     assert s.stats["plux/ch1_eda"].count > 5
     assert s.status_line().count("Hz") >= 4
+    # the MCAP file: every stream, each on a monotonic host clock within the session
     topics = {t.topic: t for t in mcap_io.topics(out)}
     for topic in (
         "/mcap_replay/markerless",
@@ -88,20 +164,39 @@ def test_session_runs_replay_polar_and_plux_into_one_recording(tmp_path, monkeyp
         "/polar_h10/hr",
         "/plux/ch1_eda",
         "/hdtfusion/alignment",
+        "/hdtfusion/aligned_skeleton",
         "/tf",
     ):
         assert topics[topic].count > 0, topic
-    # one host clock: every stream's log times increase and lie within the session
     times = {}
     for _, ch, msg in mcap_io.iter_raw(out):
         times.setdefault(ch.topic, []).append(msg.log_time)
     for topic, ts in times.items():
         assert np.all(np.diff(ts) >= 0), topic
-    # (the fake devices deliver faster than real time, so their clock-mapped stamps run ahead;
-    # the replay is paced in host time)
-    real_time = [v for k, v in times.items() if k.startswith(("/mcap_replay", "/hdtfusion", "/tf"))]
-    span = (max(max(v) for v in real_time) - min(min(v) for v in real_time)) / 1e9
-    assert span < 10.0
+    # (the fake PLUX delivers faster than real time, so its clock-mapped stamps run ahead; the
+    # replay and the strap are paced in host time)
+    paced = [v for k, v in times.items() if k.startswith(("/mcap_replay", "/hdtfusion", "/tf", "/polar"))]
+    span = (max(max(v) for v in paced) - min(min(v) for v in paced)) / 1e9
+    assert 8.0 < span < 14.0
+    # LSL: the aligned skeleton (23 segments x 3) and the ECG (1 channel) reached an inlet
+    aligned = consumer.infos["e2e:mcap_replay/aligned"]
+    assert (aligned.type(), aligned.channel_count()) == ("MoCap", 69)
+    assert (consumer.infos["e2e:polar_h10/ecg"].type(), consumer.infos["e2e:polar_h10/ecg"].channel_count()) == (
+        "ECG",
+        1,
+    )
+    assert len(consumer.samples["e2e:mcap_replay/aligned"]) > 100
+    assert len(consumer.samples["e2e:polar_h10/ecg"]) > 73 * 5
+    assert len(consumer.samples["e2e:transform"]) > 50
+    assert all(len(x) == 69 for x in consumer.samples["e2e:mcap_replay/aligned"])
+    # the aligned skeleton on LSL lies where the markerless one does (same world frame, cm level)
+    last = np.array(consumer.samples["e2e:mcap_replay/aligned"][-1]).reshape(23, 3)
+    *_, markerless = mcap_io.read_skeletons(out, "/mcap_replay/markerless")
+    assert np.isfinite(last).all()
+    assert np.linalg.norm(last[0] - markerless.position_of([0])[0]) < 0.25  # pelvis, ~33 ms apart
+    # Foxglove: the skeleton scene and /tf were advertised and their messages arrived
+    assert channels["/mcap_replay/markerless"]["schemaName"] == "foxglove.SceneUpdate"
+    assert "/hdtfusion/alignment" in channels and len(data) >= 5
 
 
 def test_a_failing_source_is_restarted_while_the_others_go_on(tmp_path):
@@ -156,10 +251,8 @@ def test_live_command(tmp_path):
 
 def test_foxglove_server_on_loopback_sends_the_streams():
     """A WebSocket client on 127.0.0.1 sees the advertised channels and receives message data."""
-    websockets = pytest.importorskip("websockets", reason="websockets (a dev dependency) is not installed")
+    pytest.importorskip("websockets", reason="websockets (a dev dependency) is not installed")
     pytest.importorskip("foxglove", reason="the [foxglove] extra is not installed")
-    import json as _json
-
     config = {
         "session": {"status": False, "foxglove": {"host": "127.0.0.1", "port": 0}},
         "sources": [{"kind": "sim", "speed": 5.0, "duration_s": 30.0}],
@@ -167,32 +260,7 @@ def test_foxglove_server_on_loopback_sends_the_streams():
 
     async def main():
         async with live.Session(config) as s:
-            port = s.sinks[0].port
-            async with websockets.connect(
-                f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"]
-            ) as ws:
-                channels, data = {}, []
-                deadline = asyncio.get_running_loop().time() + 10
-                subscribed = False
-                while asyncio.get_running_loop().time() < deadline and len(data) < 5:
-                    try:
-                        msg = await asyncio.wait_for(ws.recv(), 1.0)
-                    except asyncio.TimeoutError:
-                        continue
-                    if isinstance(msg, str):
-                        body = _json.loads(msg)
-                        if body.get("op") == "advertise":
-                            channels.update({c["topic"]: c for c in body["channels"]})
-                        if not subscribed and "/sim/markerless" in channels and "/tf" in channels:
-                            subs = [
-                                {"id": k + 1, "channelId": channels[t]["id"]}
-                                for k, t in enumerate(["/sim/markerless", "/tf"])
-                            ]
-                            await ws.send(_json.dumps({"op": "subscribe", "subscriptions": subs}))
-                            subscribed = True
-                    elif msg and msg[0] == 1:  # message data: opcode, subscription id, log time, payload
-                        data.append(msg)
-        return channels, data
+            return await _foxglove_client(s.sinks[0].port, ["/sim/markerless", "/tf"], 5)
 
     channels, data = asyncio.run(asyncio.wait_for(main(), 30))
     assert channels["/sim/markerless"]["schemaName"] == "foxglove.SceneUpdate"

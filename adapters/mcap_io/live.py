@@ -45,8 +45,9 @@ async def replay_source(options: dict):
 
 class McapSink:
     """Records a live session: skeletons on ``/<source>/<stream>``, signals as SignalChunk, every
-    alignment step on ``/hdtfusion/alignment`` and the estimate on ``/tf`` (markerless frame <-
-    ``inertial``)."""
+    alignment step on ``/hdtfusion/alignment``, the estimate on ``/tf`` (markerless frame <-
+    ``inertial``) and each inertial skeleton through the current estimate on
+    ``/hdtfusion/aligned_skeleton``."""
 
     def __init__(self, path) -> None:
         self.rec = Recorder(path).__enter__()
@@ -57,6 +58,9 @@ class McapSink:
             self.rec.write_skeleton(topic, item.payload)
         elif item.kind == "signal":
             self.rec.write_signal(topic, **item.payload)
+
+    def write_aligned(self, source: str, skel) -> None:
+        self.rec.write_skeleton("/hdtfusion/aligned_skeleton", skel)
 
     def write_step(self, step, frame_id: str) -> None:
         self.rec.write_alignment_step("/hdtfusion/alignment", step, frame_id)

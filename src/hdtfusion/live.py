@@ -11,13 +11,24 @@ time or faster); adapters register theirs as entry points (groups ``hdtfusion.li
 
 Configuration (YAML)::
 
-    session: {duration: 60, output: live.mcap, status: true}
+    session:
+      duration: 60
+      output: live.mcap             # the MCAP recording (extra mcap)
+      status: true                  # the live terminal view
+      foxglove: {host: 127.0.0.1, port: 8765}     # extra foxglove; loopback unless allow_remote
+      lsl: {prefix: hdtfusion, scope: null}       # extra lsl; scope machine keeps it on this host
     aligner: lab_default            # or a mapping of AlignerConfig fields
     sources:
       - {kind: sim, speed: 4.0, duration_s: 120}
       - {kind: mcap_replay, path: rec.mcap, speed: 1.0}
+      - {kind: lsl_skeleton, stream_type: MoCap, system: kinect, role: reference}
+      - {kind: xsens_udp, port: 9763}
       - {kind: polar_h10, address: "A0:9E:1A:12:34:56", ecg: true, hr: true}
       - {kind: plux, address: "BTH00:07:80:4D:2E:76", channels: {1: eda}, rate: 1000}
+
+Every inertial (``moving``) skeleton that arrives once an estimate exists is mapped through it and
+handed to the sinks as the aligned skeleton (``write_aligned``: MCAP ``/hdtfusion/aligned_skeleton``,
+the LSL ``aligned`` outlet).
 """
 
 from __future__ import annotations
@@ -109,6 +120,7 @@ class LiveConfig:
     status: bool = True
     max_backoff: float = 30.0
     foxglove: dict | None = None
+    lsl: dict | None = None
 
     @classmethod
     def from_dict(cls, data: Any, path: str | None = None) -> LiveConfig:
@@ -121,9 +133,9 @@ class LiveConfig:
         if not isinstance(sess, Mapping):
             raise ConfigError("expected a mapping", key="session", path=path)
         for k in sess:
-            if k not in ("duration", "output", "status", "max_backoff", "foxglove"):
+            if k not in ("duration", "output", "status", "max_backoff", "foxglove", "lsl"):
                 raise ConfigError(
-                    "unknown key (expected duration, output, status, max_backoff, foxglove)",
+                    "unknown key (expected duration, output, status, max_backoff, foxglove, lsl)",
                     key=f"session.{k}",
                     path=path,
                 )
@@ -133,6 +145,15 @@ class LiveConfig:
         if fox is not None and (not isinstance(fox, Mapping) or set(fox) - {"host", "port", "allow_remote"}):
             raise ConfigError(
                 "expected true or a mapping of host, port, allow_remote", key="session.foxglove", path=path
+            )
+        lsl = sess.get("lsl")
+        if lsl is True:
+            lsl = {}
+        if lsl is not None and (not isinstance(lsl, Mapping) or set(lsl) - {"prefix", "scope", "session_id"}):
+            raise ConfigError("expected true or a mapping of prefix, scope, session_id", key="session.lsl", path=path)
+        if lsl is not None and lsl.get("scope") not in (None, "machine", "link", "site"):
+            raise ConfigError(
+                f"expected machine, link, site or null, got {lsl.get('scope')!r}", key="session.lsl.scope", path=path
             )
         duration = sess.get("duration")
         if duration is not None and (not isinstance(duration, (int, float)) or duration <= 0):
@@ -171,6 +192,7 @@ class LiveConfig:
             bool(sess.get("status", True)),
             float(sess.get("max_backoff", 30.0)),
             None if fox is None else dict(fox),
+            None if lsl is None else dict(lsl),
         )
 
     @classmethod
@@ -225,6 +247,8 @@ class Session:
             wanted.append(("mcap", "session.output", (self.config.output,), {}))
         if self.config.foxglove is not None:
             wanted.append(("foxglove", "session.foxglove", (), self.config.foxglove))
+        if self.config.lsl is not None:
+            wanted.append(("lsl", "session.lsl", (), self.config.lsl))
         for name, key, args, kwargs in wanted:
             if name not in eps:
                 raise ConfigError(f"this needs the {name} extra (python -m pip install 'hdtfusion[{name}]')", key=key)
@@ -283,6 +307,10 @@ class Session:
                 self.aligner.push_reference(skel)
             elif item.role == "moving":
                 self.aligner.push_moving(skel)
+                T = self.aligner.transform
+                if T is not None and self._sink is not None:
+                    # the aligned inertial skeleton: this sample through the current estimate
+                    self._sink.write_aligned(source, skel.transformed(T, self._ref_frame or "world"))
             st.last_value = f"{len(skel)} joints"
         elif item.kind == "signal":
             v = np.asarray(item.payload["values"])
@@ -365,6 +393,11 @@ class _Fanout:
     def write_step(self, step, frame_id: str) -> None:
         for s in self.sinks:
             s.write_step(step, frame_id)
+
+    def write_aligned(self, source: str, skel: Skeleton) -> None:
+        for s in self.sinks:
+            if hasattr(s, "write_aligned"):
+                s.write_aligned(source, skel)
 
     def close(self) -> None:
         for s in self.sinks:

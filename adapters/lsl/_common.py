@@ -1,0 +1,92 @@
+"""What the LSL outlets and inlets share: importing pylsl, liblsl's discovery scope, the clock map."""
+
+from __future__ import annotations
+
+import time
+
+from hdtfusion.errors import ConfigError, require
+
+__all__ = ["SCOPES", "clock_offset", "configure", "pylsl"]
+
+#: Discovery scopes: ``"machine"`` keeps every LSL packet on this host (queries go to the loopback
+#: broadcast address 127.255.255.255, which reaches every outlet of the machine and never leaves it;
+#: IPv6 off); ``"link"``/``"site"`` are liblsl's multicast scopes; ``None`` leaves liblsl's own
+#: configuration (an ``lsl_api.cfg`` file, or its defaults: site scope) untouched.
+SCOPES = (None, "machine", "link", "site")
+
+_MACHINE_CFG = """\
+[ports]
+IPv6 = disable
+[multicast]
+ResolveScope = machine
+AddressesOverride = {{127.255.255.255}}
+Interfaces = {{127.0.0.1}}
+TTLOverride = 0
+[lab]
+KnownPeers = {{127.0.0.1}}
+SessionID = {session_id}
+"""
+
+_configured: tuple | None = None
+
+
+def pylsl():
+    """The ``pylsl`` module (which bundles liblsl), or :class:`~hdtfusion.MissingExtraError`."""
+    return require("pylsl", "lsl", "Lab Streaming Layer outlets and inlets")
+
+
+def configure(scope: str | None = None, session_id: str = "default"):
+    """Set liblsl's discovery scope for this process, before its first outlet or inlet.
+
+    liblsl reads its configuration once per process, so a second call with other values raises
+    :class:`~hdtfusion.ConfigError` instead of being silently ignored.
+
+    Parameters
+    ----------
+    scope : {None, "machine", "link", "site"}
+        See :data:`SCOPES`.
+    session_id : str
+        liblsl's ``[lab] SessionID``: only outlets and inlets with the same id see each other.
+
+    Returns
+    -------
+    module
+        ``pylsl``.
+    """
+    global _configured
+    lsl = pylsl()
+    if scope not in SCOPES:
+        raise ConfigError(f"expected one of {SCOPES[1:]} or null, got {scope!r}", key="session.lsl.scope")
+    if not isinstance(session_id, str) or not session_id:
+        raise ConfigError(f"expected a non-empty string, got {session_id!r}", key="session.lsl.session_id")
+    wanted = (scope, session_id)
+    if _configured is not None:
+        if _configured != wanted:
+            raise ConfigError(
+                f"liblsl is already configured for scope {_configured[0]!r}, session {_configured[1]!r} in "
+                "this process; it reads its configuration once",
+                key="session.lsl",
+            )
+        return lsl
+    if scope == "machine":
+        lsl.set_config_content(_MACHINE_CFG.format(session_id=session_id))
+    elif scope is not None or session_id != "default":
+        lsl.set_config_content(f"[multicast]\nResolveScope = {scope or 'site'}\n[lab]\nSessionID = {session_id}\n")
+    _configured = wanted
+    return lsl
+
+
+def clock_offset(lsl) -> float:
+    """``time.time() - local_clock()``: add it to an LSL timestamp to get Unix seconds.
+
+    The smallest difference over a few back-to-back readings (the pair least disturbed by a
+    context switch between the two clock reads).
+    """
+    best, offset = float("inf"), 0.0
+    for _ in range(5):
+        a = lsl.local_clock()
+        u = time.time()
+        b = lsl.local_clock()
+        if b - a < best:
+            best, offset = b - a, u - (a + b) / 2
+    return offset

@@ -1,0 +1,189 @@
+"""Skeletons from an LSL stream: any body tracker that publishes its joints to LSL as a ``MoCap`` stream."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+import hdtfusion as hf
+from hdtfusion.errors import ConfigError, InputError
+from hdtfusion.joints import JOINT_SETS, joint_id
+from hdtfusion.live import Item
+
+from ._common import clock_offset, configure
+
+log = logging.getLogger(__name__)
+
+__all__ = ["MocapLayout", "skeleton_source"]
+
+_SCALE = {
+    "": 1.0,
+    "m": 1.0,
+    "meter": 1.0,
+    "meters": 1.0,
+    "metres": 1.0,
+    "mm": 1e-3,
+    "millimeters": 1e-3,
+    "millimetres": 1e-3,
+    "cm": 1e-2,
+    "centimeters": 1e-2,
+    "centimetres": 1e-2,
+}
+
+
+# the system's own joint names first (an MVN segment name such as "RightShoulder" is also a BVH joint
+# name for another segment; the stream's names are the ones our outlets write)
+_OWN_NAMES = {system: {n.lower(): i for i, n in names.items()} for system, names in JOINT_SETS.items()}
+
+
+def _marker_id(system: str, marker: str) -> int:
+    if marker.isdigit():
+        return joint_id(system, int(marker))
+    own = _OWN_NAMES[system].get(marker.strip().lower())
+    return own if own is not None else joint_id(system, marker)
+
+
+@dataclass(frozen=True)
+class MocapLayout:
+    """Where each joint's coordinates sit in a ``MoCap`` sample.
+
+    Attributes
+    ----------
+    ids : ndarray of int, shape (N,)
+        Joint ids, in the id space of ``system``.
+    position_channels : ndarray of int, shape (N, 3)
+        Channel index of each joint's X, Y, Z.
+    confidence_channels : ndarray of int, shape (N,) or None
+        Channel index of each joint's ``Confidence``, when every joint has one.
+    scale : ndarray, shape (N, 3)
+        Factor to metres per coordinate (from each channel's unit).
+    """
+
+    ids: np.ndarray
+    position_channels: np.ndarray
+    confidence_channels: np.ndarray | None
+    scale: np.ndarray
+
+    @classmethod
+    def from_channels(cls, channels: list[dict], system: str) -> MocapLayout:
+        """Read the XDF MoCap channel description (``marker``, ``type``, ``unit`` per channel).
+
+        Raises
+        ------
+        InputError
+            A marker that is not a joint of ``system``, a unit that is not a length, or a joint with an
+            incomplete set of ``PositionX/Y/Z`` channels.
+        """
+        pos: dict[int, dict[str, int]] = {}
+        conf: dict[int, int] = {}
+        scale: dict[int, dict[str, float]] = {}
+        order: list[int] = []
+        for k, ch in enumerate(channels):
+            kind = ch.get("type", "")
+            if not (kind.startswith("Position") or kind == "Confidence"):
+                continue
+            marker = ch.get("marker") or ch.get("label", "").rsplit("_", 1)[0]
+            j = _marker_id(system, marker)
+            if j not in pos:
+                pos[j], scale[j] = {}, {}
+                order.append(j)
+            if kind == "Confidence":
+                conf[j] = k
+                continue
+            axis = kind[-1]
+            unit = ch.get("unit", "").strip().lower()
+            if unit not in _SCALE:
+                raise InputError(f"channel {k} ({ch.get('label', '')!r}): unit {unit!r} is not a length")
+            pos[j][axis], scale[j][axis] = k, _SCALE[unit]
+        missing = [j for j in order if set(pos[j]) != {"X", "Y", "Z"}]
+        if not order or missing:
+            raise InputError(
+                "the stream does not describe PositionX/Y/Z channels for every marker"
+                + (f" (incomplete: joint ids {missing})" if missing else "")
+            )
+        ids = np.array(order, dtype=np.int64)
+        pc = np.array([[pos[j][a] for a in "XYZ"] for j in order], dtype=np.int64)
+        sc = np.array([[scale[j][a] for a in "XYZ"] for j in order])
+        cc = np.array([conf[j] for j in order], dtype=np.int64) if len(conf) == len(order) else None
+        return cls(ids, pc, cc, sc)
+
+    def skeleton(self, sample: np.ndarray, stamp: float, frame_id: str) -> hf.Skeleton:
+        """The skeleton of one sample (NaN coordinates stay NaN: unknown joints)."""
+        sample = np.asarray(sample, dtype=np.float64)
+        pos = sample[self.position_channels] * self.scale
+        conf = None if self.confidence_channels is None else sample[self.confidence_channels]
+        return hf.Skeleton(self.ids, pos, stamp, frame_id, conf)
+
+
+def _channels(info) -> list[dict]:
+    out = []
+    ch = info.desc().child("channels").child("channel")
+    while not ch.empty():
+        out.append({k: ch.child_value(k) for k in ("label", "marker", "type", "unit")})
+        ch = ch.next_sibling("channel")
+    return out
+
+
+async def skeleton_source(options: dict):
+    """A live-session source: skeletons from an LSL ``MoCap`` stream.
+
+    Options: ``stream_name`` or ``source_id`` or ``stream_type`` (default ``MoCap``) to find the stream;
+    ``system`` (``kinect`` or ``xsens``: how ``<marker>`` names map to ids; default ``kinect``);
+    ``role`` (``reference``, the default, or ``moving``); ``stream`` (the item stream name, default
+    ``markerless``); ``frame_id`` (default ``camera``); ``timeout`` (seconds to find the stream,
+    default 10); ``scope`` and ``session_id`` (liblsl's discovery, see
+    :func:`~hdtfusion.adapters.lsl.configure`).
+
+    The sender's timestamps are mapped to host Unix time with ``ts + time_correction() + offset``
+    (the correction refreshed every 5 s, ``offset = time.time() - local_clock()``).
+    """
+    where = f"sources.{options.get('name', 'lsl_skeleton')}"
+    lsl = configure(options.get("scope"), options.get("session_id", "default"))
+    role = options.get("role", "reference")
+    if role not in ("reference", "moving"):
+        raise ConfigError(f"expected reference or moving, got {role!r}", key=f"{where}.role")
+    system = options.get("system", "kinect")
+    if system not in ("kinect", "xsens"):
+        raise ConfigError(f"expected kinect or xsens, got {system!r}", key=f"{where}.system")
+    for prop in ("source_id", "stream_name", "stream_type"):
+        if prop in options:
+            value = options[prop]
+            break
+    else:
+        prop, value = "stream_type", "MoCap"
+    prop_name = {"source_id": "source_id", "stream_name": "name", "stream_type": "type"}[prop]
+    timeout = float(options.get("timeout", 10.0))
+    loop = asyncio.get_running_loop()
+    found = await loop.run_in_executor(None, lambda: lsl.resolve_byprop(prop_name, value, 1, timeout))
+    if not found:
+        raise TimeoutError(f"no LSL stream with {prop_name} = {value!r} within {timeout:g} s")
+    inlet = lsl.StreamInlet(found[0], max_buflen=10, recover=True)
+    info = await loop.run_in_executor(None, lambda: inlet.info(timeout))
+    layout = MocapLayout.from_channels(_channels(info), system)
+    log.info("LSL skeleton stream %r: %d joints", info.name(), len(layout.ids))
+    frame_id = str(options.get("frame_id", "camera"))
+    stream = str(options.get("stream", "markerless"))
+    offset = clock_offset(lsl)
+    correction, refreshed = 0.0, -math.inf
+    bad = 0
+    try:
+        while True:
+            if time.monotonic() - refreshed > 5.0:
+                correction = await loop.run_in_executor(None, lambda: inlet.time_correction(2.0))
+                refreshed = time.monotonic()
+            samples, stamps = await loop.run_in_executor(None, lambda: inlet.pull_chunk(0.02, 256))
+            for sample, ts in zip(samples, stamps):
+                try:
+                    skel = layout.skeleton(sample, ts + correction + offset, frame_id)
+                except (InputError, IndexError, ValueError) as exc:
+                    bad += 1
+                    log.warning("LSL %r: sample %d skipped (%s)", info.name(), bad, exc)
+                    continue
+                yield Item(stream, "skeleton", skel.stamp, skel, role)
+    finally:
+        inlet.close_stream()

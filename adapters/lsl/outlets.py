@@ -1,0 +1,234 @@
+"""LSL outlets for a live session: ECG, EDA, HR/RR and other signals, the aligned skeleton, the
+transform and the alignment diagnostics, with the stream types, units and channel meta-data that
+LabRecorder, pyxdf and other LSL tools read.
+
+Timestamps are on liblsl's ``local_clock()``, as LSL requires: a sample's Unix stamp ``u`` (the session's
+host clock) is pushed as ``u - offset`` with ``offset = time.time() - local_clock()`` measured when the
+sink starts and written into every stream's ``desc/hdtfusion/unix_minus_lsl_clock_s``, so a consumer
+gets Unix time back as ``timestamp + offset``. Recorders align the streams of several machines from
+these raw stamps with their own clock-offset measurements; nothing is pre-corrected.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from hdtfusion.joints import JOINT_SETS, joint_name
+
+from ._common import clock_offset, configure
+
+log = logging.getLogger(__name__)
+
+__all__ = ["LslSink", "signal_type", "skeleton_system"]
+
+#: Content type of a signal stream by its stream name (``ecg``, ``ch1_eda``, ...).
+_TYPES = {"ecg": "ECG", "eda": "EDA", "hr": "HR", "rr": "RR", "acc": "Accelerometer", "emg": "EMG"}
+#: Unit spellings in the LSL/XDF style.
+_UNITS = {"uV": "microvolts", "mV": "millivolts", "uS": "microsiemens", "bpm": "bpm", "s": "seconds", "mG": "milli-g"}
+_DIAG = ("aligned", "rms_m", "n_rotation_pairs", "n_clusters", "flipped", "skew_s")
+
+
+def signal_type(stream: str) -> str:
+    """The LSL content type of a signal stream: ``ECG``, ``EDA``, ``HR``, ``RR``, ``Accelerometer``,
+    ``EMG``, or the stream name itself."""
+    key = stream.rsplit("_", 1)[-1].lower()
+    return _TYPES.get(key, stream)
+
+
+def skeleton_system(ids) -> str:
+    """``"xsens"`` for ids inside 1..23 without 0, else ``"kinect"`` (the joint tables of
+    :mod:`hdtfusion.joints`)."""
+    ids = [int(i) for i in ids]
+    return "xsens" if ids and 0 not in ids and max(ids) <= 23 else "kinect"
+
+
+def _joint_label(system: str, j: int) -> str:
+    return joint_name(system, j) if j in JOINT_SETS[system] else f"joint{j}"
+
+
+class LslSink:
+    """Publish a live session on Lab Streaming Layer outlets (extra ``lsl``).
+
+    One outlet per signal stream (created on its first chunk), one for the aligned inertial skeleton
+    (type ``MoCap``, three ``PositionX/Y/Z`` channels in metres per segment), one for the estimated
+    transform (type ``MoCap``: ``PositionX/Y/Z`` and the quaternion as ``OrientationA..D``, A = w) and
+    one for the alignment diagnostics, plus a ``Markers`` stream with the reason of every skipped
+    step. Source ids are stable (``<prefix>:<source>/<stream>``), so inlets reconnect after a restart.
+
+    Parameters
+    ----------
+    prefix : str
+        Stream-name prefix (default ``hdtfusion``).
+    scope : {None, "machine", "link", "site"}
+        liblsl's discovery scope (see :func:`hdtfusion.adapters.lsl.configure`); ``None`` keeps
+        liblsl's configuration, which by default reaches the local network.
+    session_id : str
+        liblsl's session id.
+    """
+
+    def __init__(self, prefix: str = "hdtfusion", *, scope: str | None = None, session_id: str = "default") -> None:
+        self.lsl = configure(scope, session_id)
+        self.prefix = str(prefix)
+        self.offset = clock_offset(self.lsl)
+        self.outlets: dict[str, object] = {}
+        self._layouts: dict[str, dict[int, int]] = {}
+        self._skipped_warned: set[str] = set()
+
+    # --- stream descriptions -----------------------------------------------------------------
+    def _info(self, key: str, name: str, ctype: str, n: int, rate: float, fmt: str, channels, manufacturer: str):
+        lsl = self.lsl
+        info = lsl.StreamInfo(f"{self.prefix} {name}", ctype, n, rate, fmt, f"{self.prefix}:{key}")
+        desc = info.desc()
+        chans = desc.append_child("channels")
+        for ch in channels:
+            c = chans.append_child("channel")
+            for k, v in ch.items():
+                c.append_child_value(k, str(v))
+        acq = desc.append_child("acquisition")
+        acq.append_child_value("manufacturer", manufacturer)
+        acq.append_child_value("compensated_lag", "0")
+        own = desc.append_child("hdtfusion")
+        own.append_child_value("unix_minus_lsl_clock_s", repr(self.offset))
+        return info
+
+    def _open(self, key: str, info) -> object:
+        outlet = self.lsl.StreamOutlet(info, 0, 360)
+        self.outlets[key] = outlet
+        log.info("LSL outlet %r (%s, %d channels)", info.name(), info.type(), info.channel_count())
+        return outlet
+
+    def _signal_outlet(self, key: str, stream: str, p: dict, n_ch: int):
+        unit = str(p.get("unit", ""))
+        ctype = signal_type(stream)
+        labels = [ctype] if n_ch == 1 else [f"{ctype}_{'xyz'[k] if n_ch == 3 else k}" for k in range(n_ch)]
+        chans = [{"label": lb, "unit": _UNITS.get(unit, unit), "type": ctype} for lb in labels]
+        rate = float(p.get("sample_rate") or 0.0)
+        info = self._info(key, key.replace("/", " "), ctype, n_ch, rate, "float32", chans, str(p.get("sensor", "")))
+        return self._open(key, info)
+
+    def _skeleton_outlet(self, key: str, skel, role: str):
+        system = skeleton_system(skel.ids)
+        chans = []
+        for j in skel.ids.tolist():
+            name = _joint_label(system, j)
+            for axis in "XYZ":
+                chans.append(
+                    {
+                        "label": f"{name}_{axis.lower()}",
+                        "marker": name,
+                        "object": role,
+                        "type": f"Position{axis}",
+                        "unit": "meters",
+                    }
+                )
+        info = self._info(key, key.replace("/", " "), "MoCap", len(chans), 0.0, "float32", chans, "hdtfusion")
+        info.desc().child("hdtfusion").append_child_value("frame_id", skel.frame_id)
+        info.desc().child("hdtfusion").append_child_value("joint_system", system)
+        self._layouts[key] = {int(j): k for k, j in enumerate(skel.ids.tolist())}
+        return self._open(key, info)
+
+    # --- the sink interface ------------------------------------------------------------------
+    def write_item(self, source: str, item) -> None:
+        """Push a signal chunk (``item.kind == "signal"``); skeletons from sources are not re-published."""
+        if item.kind != "signal":
+            return
+        p = item.payload
+        values = np.asarray(p["values"], dtype=np.float32)
+        if values.size == 0:
+            return
+        values = values.reshape(values.shape[0], -1)
+        key = f"{source}/{item.stream}"
+        outlet = self.outlets.get(key) or self._signal_outlet(key, item.stream, p, values.shape[1])
+        if values.shape[1] != outlet.channel_count:
+            if key not in self._skipped_warned:
+                log.warning(
+                    "LSL %s: chunk with %d channels, the outlet has %d; skipped",
+                    key,
+                    values.shape[1],
+                    outlet.channel_count,
+                )
+                self._skipped_warned.add(key)
+            return
+        stamps = np.asarray(p["stamps"], dtype=np.float64) - self.offset
+        outlet.push_chunk(values, stamps.tolist() if stamps.size > 1 else float(stamps[0]))
+
+    def write_aligned(self, source: str, skel) -> None:
+        """Push one aligned inertial skeleton (positions in the reference frame, metres)."""
+        key = f"{source}/aligned"
+        outlet = self.outlets.get(key) or self._skeleton_outlet(key, skel, "aligned")
+        layout = self._layouts[key]
+        ids = skel.ids.tolist()
+        if len(ids) == len(layout) and all(layout.get(j) == k for k, j in enumerate(ids)):
+            row = skel.positions.astype(np.float32).ravel()
+        else:  # another id order or subset: place what fits, NaN elsewhere
+            pos = np.full((len(layout), 3), np.nan, np.float32)
+            for k, j in enumerate(ids):
+                if j in layout:
+                    pos[layout[j]] = skel.positions[k]
+            row = pos.ravel()
+        outlet.push_sample(row, skel.stamp - self.offset)
+
+    def write_step(self, step, frame_id: str) -> None:
+        """Push the step's diagnostics, its skip reason (if skipped) and the estimate (if aligned)."""
+        ts = step.stamp - self.offset
+        diag = self.outlets.get("alignment")
+        if diag is None:
+            chans = [
+                {
+                    "label": c,
+                    "unit": "meters" if c == "rms_m" else ("seconds" if c == "skew_s" else ""),
+                    "type": "Diagnostics",
+                }
+                for c in _DIAG
+            ]
+            diag = self._open(
+                "alignment",
+                self._info("alignment", "alignment", "Diagnostics", len(_DIAG), 0.0, "double64", chans, "hdtfusion"),
+            )
+            marks = self._info(
+                "skips", "alignment skips", "Markers", 1, 0.0, "string", [{"label": "reason"}], "hdtfusion"
+            )
+            self._open("skips", marks)
+        diag.push_sample(
+            [
+                float(step.skipped is None),
+                float(step.rms),
+                float(step.n_rotation_pairs),
+                float(step.n_clusters),
+                float(step.flipped),
+                float(step.skew),
+            ],
+            ts,
+        )
+        if step.skipped is not None:
+            self.outlets["skips"].push_sample([step.skipped], ts)
+        if step.transform is not None and step.skipped is None:
+            tf = self.outlets.get("transform")
+            if tf is None:
+                parent = frame_id or "markerless"
+                chans = [
+                    {
+                        "label": f"t{a}",
+                        "type": f"Position{a.upper()}",
+                        "unit": "meters",
+                        "object": f"{parent}<-inertial",
+                    }
+                    for a in "xyz"
+                ]
+                chans += [
+                    {"label": f"q{c}", "type": f"Orientation{o}", "unit": "quaternion", "object": f"{parent}<-inertial"}
+                    for c, o in zip("wxyz", "ABCD")
+                ]
+                info = self._info("transform", "transform", "MoCap", 7, 0.0, "double64", chans, "hdtfusion")
+                info.desc().child("hdtfusion").append_child_value("parent_frame", parent)
+                info.desc().child("hdtfusion").append_child_value("child_frame", "inertial")
+                tf = self._open("transform", info)
+            T = step.transform
+            x, y, z, w = T.quat_xyzw.tolist()
+            tf.push_sample([*T.translation.tolist(), w, x, y, z], ts)
+
+    def close(self) -> None:
+        """Destroy every outlet (inlets see the streams end)."""
+        self.outlets.clear()
