@@ -185,7 +185,24 @@ def bench_codecs(n: int) -> None:
     )
 
 
-BENCHES: dict[str, Callable[[int], None]] = {"core": bench_core, "sequence": bench_sequence, "codecs": bench_codecs}
+def record(name: str, us: np.ndarray, unit_note: str = "") -> None:
+    """Record latencies measured elsewhere (microseconds)."""
+    med, p99, mx = np.median(us), np.percentile(us, 99), us.max()
+    RESULTS.append((name, "latency", med, p99, mx, f"n = {len(us):,} {unit_note}".strip()))
+
+
+def bench_live(n: int) -> None:
+    from live_session import run
+
+    run(record, note, seconds=20.0 if n >= 20_000 else 8.0)
+
+
+BENCHES: dict[str, Callable[[int], None]] = {
+    "core": bench_core,
+    "sequence": bench_sequence,
+    "codecs": bench_codecs,
+    "live": bench_live,
+}
 
 
 def print_table() -> None:
