@@ -8,7 +8,7 @@ Kabsch fit is computed at once and only the cluster buffer's short recursion run
 
 from __future__ import annotations
 
-import math
+from array import array
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -17,6 +17,8 @@ import numpy as np
 
 from ._validation import as_float_array
 from .aligner import (
+    _COS_HALF_CHECK,
+    FLIP_CHECK_RMS,
     FLIP_MARGIN,
     SKIP_COLLINEAR,
     SKIP_FEW_PAIRS,
@@ -29,7 +31,6 @@ from .aligner import (
     SkeletonAligner,
     flip_by_estimate,
     mirrored_fit,
-    needs_estimate_check,
 )
 from .config import AlignerConfig
 from .errors import InputError
@@ -140,7 +141,7 @@ def _frames_to_arrays(frames, stamps, ids, conf, config: AlignerConfig, system: 
         col = {int(j): k for k, j in enumerate(ids.tolist())}
         sel = np.array([col.get(int(j), -1) for j in want_ids])
         if (sel >= 0).all():
-            pts = arr[:, sel]
+            pts = np.take(arr, sel, axis=1)  # several times faster than arr[:, sel]
         else:
             pts = np.full((arr.shape[0], want_ids.size, 3), np.nan)
             pts[:, sel >= 0] = arr[:, sel[sel >= 0]]
@@ -236,7 +237,8 @@ def align_sequence(
         if ms.size:
             run_max = np.maximum.accumulate(ms)
             keep_m[1:] = ms[1:] > run_max[:-1]
-        ms, mp = ms[keep_m], mp[keep_m]
+        if not keep_m.all():
+            ms, mp = ms[keep_m], mp[keep_m]
         # out-of-order reference stamps are skipped
         if S:
             prev_max = np.concatenate([[-np.inf], np.maximum.accumulate(rs)[:-1]])
@@ -246,7 +248,8 @@ def align_sequence(
 
     # --- per-frame Kabsch, all frames at once ---------------------------------------------------------
     P = rp
-    ok = ~(np.isnan(P).any(axis=2) | np.isnan(Q).any(axis=2))
+    okp, okq = _finite_rows(P), _finite_rows(Q)
+    ok = okp & okq
     okr, okt = ok[:, :n], ok[:, n:]
     n_pairs = okr.sum(axis=1)
     active = skip < 0
@@ -256,10 +259,10 @@ def align_sequence(
     R, degenerate, _, rms = kabsch_rotations_batch(Q[:, :n], P[:, :n], okr)
     active = skip < 0
     skip[active & degenerate] = SKIP_REASONS.index(SKIP_COLLINEAR)
-    wt = okt.astype(float)
-    cnt = np.maximum(wt.sum(axis=1, keepdims=True), 1.0)
-    cpt = np.where(okt[..., None], P[:, n:], 0.0).sum(axis=1) / cnt
-    cqt = np.where(okt[..., None], Q[:, n:], 0.0).sum(axis=1) / cnt
+    wt = okt.astype(float)[:, None, :]
+    cnt = np.maximum(wt.sum(axis=2), 1.0)
+    cpt = np.matmul(wt, np.where(okt[..., None], P[:, n:], 0.0))[:, 0] / cnt
+    cqt = np.matmul(wt, np.where(okt[..., None], Q[:, n:], 0.0))[:, 0] / cnt
     t = cpt - np.einsum("sij,sj->si", R, cqt)
     quats = quat_xyzw_from_matrix(R)
     rms = np.where(skip < 0, rms, np.nan)
@@ -269,53 +272,60 @@ def align_sequence(
 
     # --- the sequential part: the cluster buffer ------------------------------------------------------
     buf = aligner.buffer
-    nan4, nan3 = (math.nan,) * 4, (math.nan,) * 3
-    out_q: list[tuple] = []
-    out_t: list[tuple] = []
-    n_clusters: list[int] = []
     flipped = np.zeros(S, dtype=bool)
     code_mirror = SKIP_REASONS.index(SKIP_MIRRORED)
-    # The mirrored fit of every frame, vectorised like the direct one; the first, estimate-free test
-    # of flip_decision is vectorised too, the estimate-based one runs in the loop when needed.
-    flip_alone = np.zeros(S, dtype=bool)
-    usable = np.zeros(S, dtype=bool)
+    # The mirrored fit of every frame is vectorised like the direct one, and so is flip_decision's
+    # first, estimate-free test: those frames are skipped before the loop. The estimate-based test
+    # runs in the loop, only for the frames it can concern.
+    maybe = np.zeros(S, dtype=bool)
     if mirror is not None:
-        okm = ~np.isnan(Q[:, :n]).any(axis=2) & ~np.isnan(P[:, :n][:, mirror]).any(axis=2)
-        rms_m, deg_m = kabsch_rms_batch(Q[:, :n], P[:, :n][:, mirror], okm)
-        usable = (okm.sum(axis=1) >= 3) & ~deg_m
-        flip_alone = usable & (rms_m + FLIP_MARGIN < rms)
-    usable_l, flip_alone_l = usable.tolist(), flip_alone.tolist()
+        okm = okq[:, :n] & okp[:, :n][:, mirror]
+        rms_m, deg_m = kabsch_rms_batch(Q[:, :n], np.take(P[:, :n], mirror, axis=1), okm)
+        usable = (okm.sum(axis=1) >= 3) & ~deg_m & (skip < 0)
+        alone = usable & (rms_m + FLIP_MARGIN < rms)
+        skip[alone] = code_mirror
+        flipped[alone] = True
+        maybe = usable & ~alone
+    todo = np.flatnonzero(skip < 0)
+    high = rms[todo] > FLIP_CHECK_RMS  # needs_estimate_check's first condition, vectorised
     Pn, Qn = P[:, :n], Q[:, :n]
     clusters = buf._clusters
-    last_q, last_t = nan4, nan3
     push = buf._push_q
-    rows = zip(range(S), (skip < 0).tolist(), quats.tolist(), t.tolist(), rs.tolist(), rms.tolist())
-    for i, active, q, ti, stamp, r_i in rows:
-        if active:
-            flip = False
-            if mirror is not None and usable_l[i]:
-                if flip_alone_l[i]:
-                    flip = True
-                elif clusters and needs_estimate_check(q, r_i, clusters[0]._q):
-                    # flip_decision's second test; the mirrored rotation is only needed here
-                    fit = mirrored_fit(Qn[i], Pn[i], mirror)
-                    flip = fit is not None and flip_by_estimate(q, r_i, fit[0], fit[1], clusters[0]._q)
-            if flip:
-                skip[i] = code_mirror
-                flipped[i] = True
-                out_q.append(last_q)
-                out_t.append(last_t)
-                n_clusters.append(len(clusters))
-                continue
-            push(q, ti, stamp)
-            c0 = clusters[0]
-            last_q, last_t = c0._q, c0._t
-        out_q.append(last_q)
-        out_t.append(last_t)
-        n_clusters.append(len(clusters))
-    n_clusters = np.array(n_clusters, dtype=np.int64)
-    out_q = np.array(out_q, dtype=np.float64).reshape(S, 4)
-    out_t = np.array(out_t, dtype=np.float64).reshape(S, 3)
+    cos_check = _COS_HALF_CHECK
+    pushed: list[int] = []
+    sizes: list[int] = []
+    # The means after each push go into a flat float array, and the per-step inputs arrive as
+    # columns of floats: no per-row containers that the cyclic garbage collector would scan.
+    means = array("d")
+    keep = means.extend
+    cols = [c.tolist() for c in (*quats[todo].T, *t[todo].T)]
+    for i, may_flip, high_rms, qx, qy, qz, qw, tx, ty, tz, stamp, r_i in zip(
+        todo.tolist(), maybe[todo].tolist(), high.tolist(), *cols, rs[todo].tolist(), rms[todo].tolist()
+    ):
+        q = (qx, qy, qz, qw)
+        if may_flip and clusters:
+            ex, ey, ez, ew = e = clusters[0]._q
+            if high_rms or abs(ex * qx + ey * qy + ez * qz + ew * qw) <= cos_check:
+                # flip_decision's second test; the mirrored rotation is only needed here
+                fit = mirrored_fit(Qn[i], Pn[i], mirror)
+                if fit is not None and flip_by_estimate(q, r_i, fit[0], fit[1], e):
+                    skip[i] = code_mirror
+                    flipped[i] = True
+                    continue
+        push(q, (tx, ty, tz), stamp)
+        pushed.append(i)
+        c0 = clusters[0]
+        keep(c0._q)
+        keep(c0._t)
+        sizes.append(len(clusters))
+    # every step holds the state after the last push at or before it (nothing changes in between)
+    last = np.full(S, -1, dtype=np.int64)
+    last[pushed] = np.arange(len(pushed))
+    last = np.maximum.accumulate(last) if S else last
+    table = np.vstack([np.full((1, 7), np.nan), np.frombuffer(means, dtype=np.float64).reshape(-1, 7)])
+    out = table[last + 1]
+    out_q, out_t = np.ascontiguousarray(out[:, :4]), np.ascontiguousarray(out[:, 4:])
+    n_clusters = np.concatenate([[0], np.array(sizes, dtype=np.int64)])[last + 1]
 
     aligned = skip < 0
     frame_R = np.where(aligned[:, None, None], R, np.nan)
@@ -342,13 +352,16 @@ def align_sequence(
     )
 
 
+def _finite_rows(a: np.ndarray) -> np.ndarray:
+    """``~isnan(a).any(axis=-1)`` for points ``(..., 3)``, column by column (several times faster)."""
+    return ~(np.isnan(a[..., 0]) | np.isnan(a[..., 1]) | np.isnan(a[..., 2]))
+
+
 def _interpolate(ms: np.ndarray, mp: np.ndarray, rs: np.ndarray, max_skew: float):
     """Vectorised :func:`hdtfusion.aligner.interpolate_moving` for every reference stamp."""
     S, K = rs.shape[0], mp.shape[1]
-    Q = np.full((S, K, 3), np.nan)
-    skew = np.full(S, np.inf)
     if ms.size == 0 or S == 0:
-        return Q, skew, np.ones(S, dtype=bool)
+        return np.full((S, K, 3), np.nan), np.full(S, np.inf), np.ones(S, dtype=bool)
     k = np.searchsorted(ms, rs, side="left")
     has_after = k < ms.size
     has_before = k > 0
@@ -365,11 +378,14 @@ def _interpolate(ms: np.ndarray, mp: np.ndarray, rs: np.ndarray, max_skew: float
     use_before = near & (before <= after)
     use_after = (near & ~use_before) | exact
     a = np.where(both, before / np.where(both, before + after, 1.0), 0.0)
-    Q[both] = mp[kb[both]] + a[both, None, None] * (mp[ka[both]] - mp[kb[both]])
-    Q[use_before] = mp[kb[use_before]]
-    Q[use_after] = mp[ka[use_after]]
-    skew = np.where(exact, 0.0, skew)
     none = ~(both | near | exact)
+    # the earlier sample (both, use_before) or the later one (use_after, exact); then the
+    # interpolation of the bracketed ones (np.take: much faster than fancy indexing here)
+    Q = np.take(mp, np.where(use_after, ka, kb), axis=0)
+    bi = np.flatnonzero(both)
+    Q[bi] += a[bi, None, None] * (np.take(mp, ka[bi], axis=0) - Q[bi])
+    Q[none] = np.nan
+    skew = np.where(exact, 0.0, skew)
     return Q, skew, none
 
 

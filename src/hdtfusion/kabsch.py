@@ -161,6 +161,25 @@ def _det3(m: np.ndarray) -> float:
     return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
+def _batch_moments(moving: np.ndarray, reference: np.ndarray, valid: np.ndarray):
+    """Centred cross-covariances ``H (T, 3, 3)``, centred sums of squares ``ss (T,)`` and ``1 / n``
+    of the valid rows of each frame (the sums over joints as matrix products: numpy's reductions
+    over a short middle axis are several times slower)."""
+    w = valid.astype(np.float64)
+    n = w.sum(axis=1)
+    inv_n = 1.0 / np.where(n > 0, n, 1.0)
+    m = np.where(valid[..., None], moving, 0.0)
+    r = np.where(valid[..., None], reference, 0.0)
+    wr = w[:, None, :]
+    sm = np.matmul(wr, m)[:, 0]
+    sr = np.matmul(wr, r)[:, 0]
+    # Centred sums from raw moments: H = sum m r^T - n cm cr^T (no centred copies of the points).
+    H = np.matmul(m.transpose(0, 2, 1), r) - sm[:, :, None] * sr[:, None, :] * inv_n[:, None, None]
+    ss = np.einsum("tij,tij->t", m, m) + np.einsum("tij,tij->t", r, r)
+    ss -= (np.einsum("ti,ti->t", sm, sm) + np.einsum("ti,ti->t", sr, sr)) * inv_n
+    return H, ss, inv_n
+
+
 def kabsch_rotations_batch(moving: np.ndarray, reference: np.ndarray, valid: np.ndarray):
     r"""Kabsch rotations for a stack of frames at once (no validation; used by batch alignment).
 
@@ -189,16 +208,7 @@ def kabsch_rotations_batch(moving: np.ndarray, reference: np.ndarray, valid: np.
     one LAPACK SVD per frame; every other frame (reflections, ill-conditioned or collinear points)
     goes through the SVD, exactly like :func:`kabsch`.
     """
-    n = valid.sum(axis=1).astype(np.float64)
-    inv_n = 1.0 / np.where(n > 0, n, 1.0)
-    m = np.where(valid[..., None], moving, 0.0)
-    r = np.where(valid[..., None], reference, 0.0)
-    sm = m.sum(axis=1)
-    sr = r.sum(axis=1)
-    # Centred sums from raw moments: H = sum m r^T - n cm cr^T (no centred copies of the points).
-    H = np.matmul(m.transpose(0, 2, 1), r) - np.einsum("ti,tj->tij", sm, sr) * inv_n[:, None, None]
-    ss = np.einsum("tij,tij->t", m, m) + np.einsum("tij,tij->t", r, r)
-    ss -= ((sm * sm).sum(axis=1) + (sr * sr).sum(axis=1)) * inv_n
+    H, ss, inv_n = _batch_moments(moving, reference, valid)
     T = H.shape[0]
     R = np.empty((T, 3, 3))
     d = np.ones(T)
@@ -256,14 +266,7 @@ def kabsch_rms_batch(moving: np.ndarray, reference: np.ndarray, valid: np.ndarra
     so :math:`E = \\sum\\lVert m_c\rVert^2 + \\sum\\lVert r_c\rVert^2 - 2(\\sigma_1 + \\sigma_2 + d\\sigma_3)`.
     Returns ``(rms, degenerate)`` as :func:`kabsch_rotations_batch` would.
     """
-    n = valid.sum(axis=1).astype(np.float64)
-    inv_n = 1.0 / np.where(n > 0, n, 1.0)
-    m = np.where(valid[..., None], moving, 0.0)
-    r = np.where(valid[..., None], reference, 0.0)
-    sm, sr = m.sum(axis=1), r.sum(axis=1)
-    H = np.matmul(m.transpose(0, 2, 1), r) - np.einsum("ti,tj->tij", sm, sr) * inv_n[:, None, None]
-    ss = np.einsum("tij,tij->t", m, m) + np.einsum("tij,tij->t", r, r)
-    ss -= ((sm * sm).sum(axis=1) + (sr * sr).sum(axis=1)) * inv_n
+    H, ss, inv_n = _batch_moments(moving, reference, valid)
     ev = np.linalg.eigvalsh(np.matmul(H.transpose(0, 2, 1), H))  # ascending
     sig = np.sqrt(np.maximum(ev[:, ::-1], 0.0))
     d = np.where(np.linalg.det(H) < 0, -1.0, 1.0)
