@@ -57,6 +57,31 @@ def _open(path) -> tuple:
     return p, open(p, "rb")
 
 
+def _iter_chunks(f, summary, topics) -> Iterator[tuple]:
+    """The messages of an indexed file, chunk by chunk in file order: one chunk in memory at a time.
+
+    (The ``mcap`` package's own ``iter_messages(log_time_order=False)`` decompresses every chunk
+    before it yields the first message.) Chunks whose message index lists none of the wanted
+    channels are not read.
+    """
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Chunk, Message
+    from mcap.stream_reader import breakup_chunk
+
+    channels, schemas = summary.channels, summary.schemas
+    wanted = None if topics is None else {cid for cid, ch in channels.items() if ch.topic in topics}
+    for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        if wanted is not None and ci.message_index_offsets and wanted.isdisjoint(ci.message_index_offsets):
+            continue
+        f.seek(ci.chunk_start_offset + 1 + 8)  # past the record's opcode and length
+        chunk = Chunk.read(ReadDataStream(f))
+        for record in breakup_chunk(chunk):
+            if type(record) is not Message or (wanted is not None and record.channel_id not in wanted):
+                continue
+            ch = channels[record.channel_id]
+            yield (schemas.get(ch.schema_id) if ch.schema_id else None), ch, record
+
+
 def iter_raw(path, topics: list[str] | None = None, *, warn: bool = True) -> Iterator[tuple]:
     """Yield ``(schema, channel, message)`` records in file order, lazily.
 
@@ -76,9 +101,9 @@ def iter_raw(path, topics: list[str] | None = None, *, warn: bool = True) -> Ite
         except (McapError, EOFError, ValueError, OSError, Exception) as exc:
             summary = None
             log.debug("no summary in %s: %s", p, exc)
-        if summary is not None:
+        if summary is not None and summary.chunk_indexes:
             try:
-                yield from reader.iter_messages(topics=topics, log_time_order=False)
+                yield from _iter_chunks(f, summary, topics)
                 return
             except (McapError, EOFError, ValueError) as exc:
                 raise RecordingError(f"{p}: the recording is damaged ({exc})") from exc
