@@ -18,6 +18,7 @@ from . import messages as M
 from .cdr import Codec
 from .reader import _mcap
 from .ros2msg import parse_schema
+from .writer import McapWriter
 
 _COLORS = {
     "markerless": (0.2, 0.8, 0.2, 1.0),
@@ -61,14 +62,11 @@ class Recorder:
         library: str = f"hdtfusion {hf.__version__}",
     ) -> None:
         _mcap()
-        from mcap.writer import CompressionType, Writer
-
-        kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
-        if compression not in kinds:
-            raise InputError(f"Expected compression in {sorted(kinds)}, got {compression!r}.")
+        if compression not in ("zstd", "lz4", "none"):
+            raise InputError(f"Expected compression in ['lz4', 'none', 'zstd'], got {compression!r}.")
         self.path = Path(path)
         self._file = open(self.path, "wb")
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=kinds[compression])
+        self._writer = McapWriter(self._file, chunk_size=chunk_size, compression=compression)
         self._writer.start(profile="ros2", library=library)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, tuple[int, str]] = {}

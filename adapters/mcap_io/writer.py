@@ -1,0 +1,274 @@
+"""A lean MCAP writer: chunks built in a bytearray, compressed and written on a background thread.
+
+It writes what the MCAP specification (mcap.dev/spec) asks of an indexed file: the magic, a Header,
+Schema and Channel records in the data section (inside the chunk that is open when they are
+registered, so that a file cut short still has them before their messages), Chunks each followed
+by its MessageIndex records, DataEnd (data-section CRC 0: not computed, as the specification
+allows), and a summary section (schemas,
+channels, Statistics, ChunkIndex records, SummaryOffset records) closed by a Footer with the
+summary CRC. All integers are little-endian.
+
+Why not ``mcap.writer.Writer``: its per-message Python work and its compression on the calling
+thread were the largest part of ``hdtfusion align``. Here a message costs one ``struct.pack`` and
+two ``bytearray`` appends; a full chunk goes to a worker thread, which compresses it (zstandard
+and zlib release the GIL, so this runs on another core) and writes it. The worker writes every
+record in order, so a file killed mid-way is valid up to its last complete chunk.
+"""
+
+from __future__ import annotations
+
+import queue
+import struct
+import threading
+import zlib
+from array import array
+
+__all__ = ["McapWriter"]
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_SUMMARY_OFFSET, OP_DATA_END = 0x07, 0x08, 0x0B, 0x0E, 0x0F
+
+_MESSAGE = struct.Struct("<BQHIQQ")  # opcode, record length, channel id, sequence, log time, publish time
+_MESSAGE_FIXED = 2 + 4 + 8 + 8
+
+
+def _str(s: str) -> bytes:
+    b = s.encode()
+    return struct.pack("<I", len(b)) + b
+
+
+def _record(op: int, body: bytes) -> bytes:
+    return struct.pack("<BQ", op, len(body)) + body
+
+
+def _schema(sid: int, name: str, encoding: str, data: bytes) -> bytes:
+    return _record(
+        OP_SCHEMA, struct.pack("<H", sid) + _str(name) + _str(encoding) + struct.pack("<I", len(data)) + data
+    )
+
+
+def _channel(cid: int, sid: int, topic: str, encoding: str, metadata: dict) -> bytes:
+    meta = b"".join(_str(k) + _str(v) for k, v in metadata.items())
+    body = struct.pack("<HH", cid, sid) + _str(topic) + _str(encoding) + struct.pack("<I", len(meta)) + meta
+    return _record(OP_CHANNEL, body)
+
+
+def _compressor(kind: str):
+    if kind == "zstd":
+        import zstandard
+
+        return "zstd", zstandard.ZstdCompressor(level=3).compress
+    if kind == "lz4":
+        import lz4.frame
+
+        return "lz4", lz4.frame.compress
+    return "", None
+
+
+class _Chunk:
+    """A chunk being built: its records, message index and time range."""
+
+    __slots__ = ("buf", "count", "end", "index", "start")
+
+    def __init__(self) -> None:
+        self.buf = bytearray()
+        self.index: dict[int, array] = {}
+        self.start = 1 << 64
+        self.end = 0
+        self.count = 0
+
+
+class McapWriter:
+    """Write an indexed MCAP file (the subset of ``mcap.writer.Writer`` that recordings use).
+
+    Parameters
+    ----------
+    stream : binary file opened for writing
+    chunk_size : int
+        Uncompressed bytes after which a chunk is closed.
+    compression : {"zstd", "lz4", "none"}
+    """
+
+    def __init__(self, stream, *, chunk_size: int = 512 * 1024, compression: str = "zstd") -> None:
+        self._f = stream
+        self._chunk_size = int(chunk_size)
+        self._compression, self._compress = _compressor(compression)
+        self._schemas: list[bytes] = []
+        self._channels: list[bytes] = []
+        self._counts: dict[int, int] = {}
+        self._chunk = _Chunk()
+        self._message_count = 0
+        self._start, self._end = 1 << 64, 0
+        self._chunk_indexes: list[bytes] = []
+        self._offset = 0  # bytes written so far (worker thread)
+        self._error: BaseException | None = None
+        self._queue: queue.Queue = queue.Queue(maxsize=8)
+        self._worker = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
+        self._worker.start()
+
+    # --- the worker: compression and every write, in order ------------------------------------------
+    def _run(self) -> None:
+        while True:
+            job = self._queue.get()
+            if job is None:
+                return
+            if self._error is not None:
+                continue
+            try:
+                if isinstance(job, _Chunk):
+                    self._write_chunk(job)
+                else:
+                    self._write(job)
+            except BaseException as exc:  # surfaced on the next call from the writing thread
+                self._error = exc
+
+    def _write(self, data: bytes) -> None:
+        self._f.write(data)
+        self._offset += len(data)
+
+    def _write_chunk(self, c: _Chunk) -> None:
+        raw = bytes(c.buf)
+        data = self._compress(raw) if self._compress is not None else raw
+        head = struct.pack("<QQQI", c.start, c.end, len(raw), zlib.crc32(raw)) + _str(self._compression)
+        body_len = len(head) + 8 + len(data)
+        chunk_start = self._offset
+        self._write(struct.pack("<BQ", OP_CHUNK, body_len) + head + struct.pack("<Q", len(data)))
+        self._write(data)
+        chunk_length = self._offset - chunk_start
+        offsets = []
+        index_start = self._offset
+        for cid, entries in c.index.items():
+            offsets.append((cid, self._offset))
+            payload = entries.tobytes()
+            self._write(struct.pack("<BQHI", OP_MESSAGE_INDEX, 2 + 4 + len(payload), cid, len(payload)) + payload)
+        index_length = self._offset - index_start
+        self._f.flush()
+        offs = b"".join(struct.pack("<HQ", cid, off) for cid, off in offsets)
+        self._chunk_indexes.append(
+            _record(
+                OP_CHUNK_INDEX,
+                struct.pack("<QQQQ", c.start, c.end, chunk_start, chunk_length)
+                + struct.pack("<I", len(offs))
+                + offs
+                + struct.pack("<Q", index_length)
+                + _str(self._compression)
+                + struct.pack("<QQ", len(data), len(raw)),
+            )
+        )
+
+    def _put(self, job) -> None:
+        if self._error is not None:
+            raise self._error
+        self._queue.put(job)
+
+    # --- the writer's API ---------------------------------------------------------------------------
+    def start(self, profile: str = "", library: str = "") -> None:
+        """Write the magic and the Header record."""
+        self._put(MAGIC + _record(OP_HEADER, _str(profile) + _str(library)))
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        """Add a schema; returns its id (1, 2, ...)."""
+        sid = len(self._schemas) + 1
+        rec = _schema(sid, name, encoding, bytes(data))
+        self._schemas.append(rec)
+        self._add_record(rec)
+        return sid
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int, metadata: dict | None = None) -> int:
+        """Add a channel; returns its id (0, 1, ...)."""
+        cid = len(self._channels)
+        rec = _channel(cid, schema_id, topic, message_encoding, dict(metadata or {}))
+        self._channels.append(rec)
+        self._counts[cid] = 0
+        self._add_record(rec)
+        return cid
+
+    def _add_record(self, rec: bytes) -> None:
+        self._chunk.buf += rec
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
+        """Append one message to the open chunk (closing it when it is full)."""
+        c = self._chunk
+        buf = c.buf
+        idx = c.index.get(channel_id)
+        if idx is None:
+            idx = c.index[channel_id] = array("Q")
+        idx.append(log_time)
+        idx.append(len(buf))
+        buf += _MESSAGE.pack(OP_MESSAGE, _MESSAGE_FIXED + len(data), channel_id, sequence, log_time, publish_time)
+        buf += data
+        if log_time < c.start:
+            c.start = log_time
+        if log_time > c.end:
+            c.end = log_time
+        c.count += 1
+        self._counts[channel_id] += 1
+        if len(buf) >= self._chunk_size:
+            self._close_chunk()
+
+    def _close_chunk(self) -> None:
+        c = self._chunk
+        if c.count == 0:
+            return  # schema or channel records wait for the next chunk with messages
+        self._message_count += c.count
+        self._start = min(self._start, c.start)
+        self._end = max(self._end, c.end)
+        self._chunk = _Chunk()
+        self._put(c)
+
+    def flush(self) -> None:
+        """Close the open chunk; the worker compresses and writes it."""
+        self._close_chunk()
+
+    def finish(self) -> None:
+        """Close the open chunk, wait for the worker, write DataEnd, the summary and the Footer."""
+        pending = self._chunk
+        self._close_chunk()
+        if pending.count == 0 and pending.buf:
+            self._put(bytes(pending.buf))  # records registered after the last message
+        self._queue.put(None)
+        self._worker.join()
+        if self._error is not None:
+            raise self._error
+        self._write(_record(OP_DATA_END, struct.pack("<I", 0)))
+        summary_start = self._offset
+        groups = []
+        for op, records in (
+            (OP_SCHEMA, self._schemas),
+            (OP_CHANNEL, self._channels),
+            (OP_STATISTICS, [self._statistics()]),
+            (OP_CHUNK_INDEX, self._chunk_indexes),
+        ):
+            if records:
+                blob = b"".join(records)
+                groups.append((op, self._offset, len(blob)))
+                self._summary(blob)
+        offsets_start = self._offset
+        self._summary(b"".join(_record(OP_SUMMARY_OFFSET, struct.pack("<BQQ", *g)) for g in groups))
+        footer_head = struct.pack("<BQQQ", OP_FOOTER, 8 + 8 + 4, summary_start, offsets_start)
+        self._summary_crc = zlib.crc32(footer_head, self._summary_crc)
+        self._write(footer_head + struct.pack("<I", self._summary_crc) + MAGIC)
+        self._f.flush()
+
+    _summary_crc = 0
+
+    def _summary(self, blob: bytes) -> None:
+        self._summary_crc = zlib.crc32(blob, self._summary_crc)
+        self._write(blob)
+
+    def _statistics(self) -> bytes:
+        counts = b"".join(struct.pack("<HQ", cid, n) for cid, n in self._counts.items())
+        start = self._start if self._message_count else 0
+        body = struct.pack(
+            "<QHIIIIQQ",
+            self._message_count,
+            len(self._schemas),
+            len(self._channels),
+            0,
+            0,
+            len(self._chunk_indexes),
+            start,
+            self._end,
+        )
+        return _record(OP_STATISTICS, body + struct.pack("<I", len(counts)) + counts)
