@@ -113,14 +113,14 @@ class Skeleton:
     def transformed(self, transform: Any, frame_id: str | None = None) -> Skeleton:
         """A copy with positions mapped by ``transform`` (``p' = R p + t``) into ``frame_id``."""
         pos = transform.apply(self.positions)
-        return Skeleton(
-            self.ids,
-            pos,
-            self.stamp,
-            self.frame_id if frame_id is None else frame_id,
-            self.confidences,
-            self.skeleton_id,
-        )
+        if not isinstance(pos, np.ndarray) or pos.shape != self.positions.shape:
+            raise InputError(f"Expected `transform.apply` to return {self.positions.shape} points.")
+        # ids, confidences and stamp are this skeleton's, already checked: no second validation
+        obj = object.__new__(Skeleton)
+        obj.ids, obj.positions, obj.stamp = self.ids, pos, self.stamp
+        obj.frame_id = self.frame_id if frame_id is None else str(frame_id)
+        obj.confidences, obj.skeleton_id, obj._index = self.confidences, self.skeleton_id, self._index
+        return obj
 
     def __len__(self) -> int:
         return int(self.ids.shape[0])
