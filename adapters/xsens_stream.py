@@ -208,12 +208,17 @@ class MvnReceiver:
 
 async def udp_source(options: dict):
     """The MVN stream as a live-session source (``host``, ``port``, ``character``); the moving stream."""
-    from hdtfusion.live import Item
+    from hdtfusion.live import ClockWatch, Item
 
+    watch = ClockWatch("MVN time code (s)")  # host = time code / 1000 + t0
     async with MvnReceiver(
         options.get("host", "127.0.0.1"),
         int(options.get("port", DEFAULT_PORT)),
         character=int(options.get("character", 0)),
     ) as rx:
         async for s in rx.skeletons():
+            if rx._t0 is not None:
+                clock = watch.update(rx._t0, s.stamp)
+                if clock is not None:
+                    yield clock
             yield Item("inertial", "skeleton", s.stamp, s, "moving")

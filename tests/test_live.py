@@ -178,6 +178,20 @@ def test_end_to_end_session_records_and_shares_every_stream(tmp_path, monkeypatc
     paced = [v for k, v in times.items() if k.startswith(("/mcap_replay", "/hdtfusion", "/tf", "/polar"))]
     span = (max(max(v) for v in paced) - min(min(v) for v in paced)) / 1e9
     assert 8.0 < span < 14.0
+    # each source's clock mapping is recorded: host = scale * source clock + offset
+    clocks = {t: list(mcap_io.read_signals(out, f"/{t}/clock")) for t in ("mcap_replay", "polar_h10", "plux")}
+    (replay,) = clocks["mcap_replay"]
+    assert replay["values"].tolist()[0][1] == 1.0 and "recorded stamp" in replay["sensor"]
+    first_ref = next(mcap_io.read_skeletons(rec, "/markerless/skeleton"))
+    first_live = next(mcap_io.read_skeletons(out, "/mcap_replay/markerless"))
+    assert first_live.stamp == pytest.approx(first_ref.stamp + replay["values"][0][0], abs=1e-6)
+    strap = clocks["polar_h10"][-1]["values"][0]
+    ecg = list(mcap_io.read_signals(out, "/polar_h10/ecg"))[-1]
+    assert strap[1] == 1.0
+    assert ecg["stamps"] - ecg["sensor_stamps_ns"] / 1e9 == pytest.approx(np.full(73, strap[0]), abs=2e-4)
+    assert clocks["plux"][0]["values"][0][1] == pytest.approx(1 / 1000) and clocks["plux"][0]["unit"] == "s"
+    with pytest.raises(mcap_io.RecordingError, match="not a signal type"):
+        next(mcap_io.read_signals(out, "/mcap_replay/markerless"))
     # LSL: the aligned skeleton (23 segments x 3) and the ECG (1 channel) reached an inlet
     aligned = consumer.infos["e2e:mcap_replay/aligned"]
     assert (aligned.type(), aligned.channel_count()) == ("MoCap", 69)

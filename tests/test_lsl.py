@@ -225,6 +225,8 @@ def test_skeleton_source_reads_a_tracker_mocap_stream_in_host_time(lsl):
         [[v for j in range(4) for v in (100.0 * j + 1, 100.0 * j + 2, 100.0 * j + 3, 2.0)]], dtype=np.float32
     )
 
+    clocks = []
+
     async def main():
         got = []
         src = live._source_factory("lsl_skeleton", "sources[0]")
@@ -239,6 +241,9 @@ def test_skeleton_source_reads_a_tracker_mocap_stream_in_host_time(lsl):
         pusher = asyncio.ensure_future(push())
         try:
             async for item in gen:
+                if item.kind == "clock":
+                    clocks.append(item.payload)
+                    continue
                 got.append((time.time(), item))
                 if len(got) == 5:
                     break
@@ -259,6 +264,10 @@ def test_skeleton_source_reads_a_tracker_mocap_stream_in_host_time(lsl):
         assert s.confidences.tolist() == [2, 2, 2, 2]
         assert arrival - 0.5 < s.stamp <= arrival + 0.01  # the push time, mapped to Unix seconds
     assert np.all(np.diff([it.payload.positions[0, 0] for _, it in got]) > 0)
+    # the mapping of the sender's clock to host time was announced first: same machine, so it is
+    # time.time() - local_clock() (the time correction is ~0)
+    assert len(clocks) == 1 and clocks[0].scale == 1.0 and "tracker" in clocks[0].clock
+    assert clocks[0].offset_s == pytest.approx(time.time() - lsl.local_clock(), abs=0.01)
 
 
 def test_session_lsl_settings_are_checked_before_anything_starts():

@@ -13,7 +13,7 @@ import numpy as np
 import hdtfusion as hf
 from hdtfusion.errors import ConfigError, InputError
 from hdtfusion.joints import JOINT_SETS, joint_id
-from hdtfusion.live import Item
+from hdtfusion.live import ClockWatch, Item
 
 from ._common import clock_offset, configure
 
@@ -170,12 +170,16 @@ async def skeleton_source(options: dict):
     stream = str(options.get("stream", "markerless"))
     offset = clock_offset(lsl)
     correction, refreshed = 0.0, -math.inf
+    watch = ClockWatch(f"LSL clock of {info.name()!r} (s)")  # host = ts + correction + offset
     bad = 0
     try:
         while True:
             if time.monotonic() - refreshed > 5.0:
                 correction = await loop.run_in_executor(None, lambda: inlet.time_correction(2.0))
                 refreshed = time.monotonic()
+                clock = watch.update(correction + offset, time.time())
+                if clock is not None:
+                    yield clock
             samples, stamps = await loop.run_in_executor(None, lambda: inlet.pull_chunk(0.02, 256))
             for sample, ts in zip(samples, stamps):
                 try:

@@ -21,6 +21,7 @@ from .reader import (
     iter_raw,
     iter_transforms,
     read_frame_tree,
+    read_signals,
     read_skeletons,
     topics,
 )
@@ -40,6 +41,7 @@ __all__ = [
     "iter_raw",
     "iter_transforms",
     "read_frame_tree",
+    "read_signals",
     "read_skeletons",
     "schema_for",
     "topics",

@@ -8,7 +8,7 @@ import logging
 import time
 
 import hdtfusion as hf
-from hdtfusion.live import Item
+from hdtfusion.live import ClockMapping, Item
 
 from .reader import read_skeletons
 from .recorder import Recorder
@@ -35,6 +35,10 @@ async def replay_source(options: dict):
             t0, wall0 = stamp, time.monotonic()
             offset = time.time() - stamp
             log.info("replaying %s: host time = recorded time + %.3f s", path, offset)
+            # host = t0 + offset + (stamp - t0) / speed
+            yield Item(
+                "clock", "clock", t0 + offset, ClockMapping("recorded stamp", t0 + offset - t0 / speed, 1 / speed)
+            )
         due = (stamp - t0) / speed - (time.monotonic() - wall0)
         if due > 0:
             await asyncio.sleep(due)
@@ -58,6 +62,16 @@ class McapSink:
             self.rec.write_skeleton(topic, item.payload)
         elif item.kind == "signal":
             self.rec.write_signal(topic, **item.payload)
+        elif item.kind == "clock":  # host = scale * clock + offset, set at host time item.stamp
+            m = item.payload
+            self.rec.write_signal(
+                topic,
+                sensor=f"clock mapping: host = scale * {m.clock} + offset",
+                unit="s",
+                stamps=[item.stamp],
+                values=[[m.offset_s, m.scale]],
+                sample_rate=0.0,
+            )
 
     def write_aligned(self, source: str, skel) -> None:
         self.rec.write_skeleton("/hdtfusion/aligned_skeleton", skel)

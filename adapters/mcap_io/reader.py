@@ -309,6 +309,41 @@ def read_skeletons(path, topic: str, *, skeleton_id: int | None = None) -> Itera
         warnings.warn(f"{topic}: skipped {bad} messages in all", RuntimeWarning, stacklevel=2)
 
 
+def read_signals(path, topic: str) -> Iterator[dict]:
+    """Iterate the ``hdtfusion_msgs/SignalChunk`` messages of one topic, lazily.
+
+    Each is a dict with ``sensor``, ``unit``, ``sample_rate`` (Hz, 0 for events), ``stamps`` (host
+    Unix seconds, ``(n,)``), ``values`` (``(n,)``, or ``(n, channels)``), ``sensor_stamps_ns`` (the
+    device's own clock, possibly empty) and ``gaps`` (samples lost before this chunk): what
+    ``Recorder.write_signal`` was given. A message whose bytes do not match its schema is skipped
+    with a warning.
+    """
+    infos = {t.topic: t for t in topics(path, time_ranges=False)}
+    if topic not in infos:
+        raise RecordingError(f"{path} has no topic {topic!r}; it has {sorted(infos)}")
+    decoders = _Decoders()
+    for schema, _ch, msg in iter_raw(path, [topic]):
+        t, codec = decoders.get(schema)
+        if UNDERSTOOD.get(t) != "signal":
+            raise RecordingError(f"topic {topic!r} has type {schema.name}, which is not a signal type")
+        try:
+            m = codec.decode(t, msg.data)
+        except (ProtocolError, InputError) as exc:
+            warnings.warn(f"{topic}: skipped a message at log time {msg.log_time}: {exc}", RuntimeWarning, stacklevel=2)
+            continue
+        values = np.asarray(m["values"], dtype=np.float64)
+        ch = int(m["channels"])
+        yield {
+            "sensor": m["sensor"],
+            "unit": m["unit"],
+            "sample_rate": float(m["sample_rate"]),
+            "stamps": np.asarray(m["stamps"], dtype=np.float64),
+            "values": values.reshape(-1, ch) if ch > 1 else values,
+            "sensor_stamps_ns": np.asarray(m["sensor_stamps_ns"], dtype=np.int64),
+            "gaps": int(m["gaps"]),
+        }
+
+
 def _transform_from(tr: dict) -> hf.Transform:
     t, q = tr["translation"], tr["rotation"]
     return hf.Transform.from_quaternion([q["x"], q["y"], q["z"], q["w"]], [t["x"], t["y"], t["z"]])

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from hdtfusion.live import Item
+from hdtfusion.live import ClockWatch, Item
 
 from .hub import Chunk, PluxHub
 
@@ -34,7 +34,14 @@ async def plux_source(options: dict):
     hub = PluxHub(
         options["address"], channels, rate, int(options.get("resolution", 16)), api_path=options.get("api_path")
     )
+    watch = ClockWatch("biosignalsplux sample counter", scale=1.0 / rate)  # host = seq / rate + offset
     with hub:
         async for chunk in hub.achunks(max_samples=max(rate // 10, 1)):
+            if len(chunk.timestamps):
+                clock = watch.update(
+                    float(chunk.timestamps[0]) - int(chunk.sequence[0]) / rate, float(chunk.timestamps[-1])
+                )
+                if clock is not None:
+                    yield clock
             for stream, fields in chunk_signals(chunk, channels):
                 yield Item(stream, "signal", float(chunk.timestamps[-1]), fields)

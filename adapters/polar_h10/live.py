@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hdtfusion.live import Item
+from hdtfusion.live import ClockWatch, Item
 
 from .client import Chunk, PolarH10
 
@@ -51,7 +51,16 @@ async def polar_source(options: dict):
     :class:`PolarH10` (``timeout``, ...)."""
     opts = {k: v for k, v in options.items() if k != "name"}
     address = opts.pop("address")
+    # the strap's clock (ns since 2000-01-01 on the sensor) in seconds -> host seconds, per stream
+    watches = {k: ClockWatch(f"polar_h10 {k} sensor time (s since 2000-01-01)") for k in ("ecg", "acc")}
     async with PolarH10(address, **opts) as strap:
         async for c in strap.chunks():
+            w = watches.get(c.kind)
+            if w is not None and len(c.sensor_stamps_ns):
+                # host_ns = sensor_ns + offset_ns exactly; its float form, from the last sample
+                offset = float(c.host_stamps[-1]) - int(c.sensor_stamps_ns[-1]) / 1e9
+                clock = w.update(offset, float(c.host_stamps[-1]))
+                if clock is not None:
+                    yield clock
             for stream, fields in chunk_signals(c):
                 yield Item(stream, "signal", float(fields["stamps"][-1]), fields)

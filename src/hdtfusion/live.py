@@ -53,7 +53,7 @@ from .skeleton import Skeleton
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Item", "LiveConfig", "Session", "SourceSpec", "register_source", "run"]
+__all__ = ["ClockMapping", "ClockWatch", "Item", "LiveConfig", "Session", "SourceSpec", "register_source", "run"]
 
 
 @dataclass
@@ -63,7 +63,8 @@ class Item:
     ``kind`` is ``"skeleton"`` (``payload``: a :class:`~hdtfusion.Skeleton`, ``role``: ``"reference"``
     or ``"moving"``) or ``"signal"`` (``payload``: a dict with ``sensor``, ``unit``, ``stamps``,
     ``values``, ``sample_rate`` and optionally ``sensor_stamps_ns``, ``gaps``: the keyword arguments of a
-    recorder's ``write_signal``).
+    recorder's ``write_signal``) or ``"clock"`` (``payload``: a :class:`ClockMapping`, how the source's
+    own clock maps onto host time; sent when the mapping is made and whenever it changes).
     """
 
     stream: str
@@ -71,6 +72,36 @@ class Item:
     stamp: float
     payload: Any
     role: str | None = None
+
+
+@dataclass(frozen=True)
+class ClockMapping:
+    """``host = scale * source + offset_s``: how a source's own clock maps onto host Unix seconds.
+
+    ``clock`` names what the source counts (the strap's clock in seconds, a sample counter, a
+    recording's stamps); ``scale`` is 1 for a clock in seconds, ``1 / rate`` for a sample counter and
+    ``1 / speed`` for a replay.
+    """
+
+    clock: str
+    offset_s: float
+    scale: float = 1.0
+
+
+class ClockWatch:
+    """Emit a clock item when a source's mapping is new or its offset has moved by more than
+    ``tolerance_s``."""
+
+    def __init__(self, clock: str, scale: float = 1.0, tolerance_s: float = 1e-4) -> None:
+        self.clock, self.scale, self.tolerance_s = clock, float(scale), tolerance_s
+        self._last: float | None = None
+
+    def update(self, offset_s: float, stamp: float) -> Item | None:
+        """The item to yield for this offset, or None when the recorded mapping still holds."""
+        if self._last is not None and abs(offset_s - self._last) <= self.tolerance_s:
+            return None
+        self._last = float(offset_s)
+        return Item("clock", "clock", float(stamp), ClockMapping(self.clock, float(offset_s), self.scale))
 
 
 SourceFactory = Callable[[dict], AsyncIterator[Item]]
@@ -230,6 +261,7 @@ class Session:
         self.config = config if isinstance(config, LiveConfig) else LiveConfig.from_dict(config)
         self.aligner = SkeletonAligner(self.config.aligner, on_step=self._on_step)
         self.stats: dict[str, StreamStats] = {}
+        self.clocks: dict[str, ClockMapping] = {}  # each source's latest clock mapping
         self.steps = 0
         self._sink = sink
         self.sinks: list = []
@@ -293,6 +325,13 @@ class Session:
                 delay = min(delay * 2, self.config.max_backoff)
 
     def _handle(self, source: str, item: Item) -> None:
+        if item.kind == "clock":
+            self.clocks[source] = item.payload
+            m = item.payload
+            log.info("%s: host = %.9g * %s + %.6f s", source, m.scale, m.clock, m.offset_s)
+            if self._sink is not None:
+                self._sink.write_item(source, item)
+            return
         key = f"{source}/{item.stream}"
         st = self.stats.setdefault(key, StreamStats())
         st.count += 1
