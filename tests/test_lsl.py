@@ -31,9 +31,9 @@ def _pull(inlet, n: int, timeout: float = 5.0):
 
 
 def _channels(info):
-    from hdtfusion.adapters.lsl.inlet import _channels
+    from hdtfusion.adapters.lsl import channels_of
 
-    return _channels(info)
+    return channels_of(info)
 
 
 def _signal(stream, unit, rate, values, t0):

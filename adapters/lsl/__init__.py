@@ -10,13 +10,14 @@ Importing this module does not import ``pylsl``; using it without the extra rais
 """
 
 from ._common import SCOPES, clock_offset, configure
-from .inlet import MocapLayout, skeleton_source
+from .inlet import MocapLayout, channels_of, skeleton_source
 from .outlets import LslSink, signal_type, skeleton_system
 
 __all__ = [
     "SCOPES",
     "LslSink",
     "MocapLayout",
+    "channels_of",
     "clock_offset",
     "configure",
     "signal_type",

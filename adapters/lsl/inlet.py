@@ -19,7 +19,7 @@ from ._common import clock_offset, configure
 
 log = logging.getLogger(__name__)
 
-__all__ = ["MocapLayout", "skeleton_source"]
+__all__ = ["MocapLayout", "channels_of", "skeleton_source"]
 
 _SCALE = {
     "": 1.0,
@@ -120,7 +120,9 @@ class MocapLayout:
         return hf.Skeleton(self.ids, pos, stamp, frame_id, conf)
 
 
-def _channels(info) -> list[dict]:
+def channels_of(info) -> list[dict]:
+    """The ``desc/channels/channel`` entries of a ``pylsl.StreamInfo`` (``label``, ``marker``, ``type``,
+    ``unit``; empty strings where absent), in sample order."""
     out = []
     ch = info.desc().child("channels").child("channel")
     while not ch.empty():
@@ -164,7 +166,7 @@ async def skeleton_source(options: dict):
         raise TimeoutError(f"no LSL stream with {prop_name} = {value!r} within {timeout:g} s")
     inlet = lsl.StreamInlet(found[0], max_buflen=10, recover=True)
     info = await loop.run_in_executor(None, lambda: inlet.info(timeout))
-    layout = MocapLayout.from_channels(_channels(info), system)
+    layout = MocapLayout.from_channels(channels_of(info), system)
     log.info("LSL skeleton stream %r: %d joints", info.name(), len(layout.ids))
     frame_id = str(options.get("frame_id", "camera"))
     stream = str(options.get("stream", "markerless"))

@@ -102,10 +102,12 @@ def add_commands(sub) -> None:
     lv = sub.add_parser(
         "live",
         help="run a live session: sources, alignment and recording together",
-        description="Start the sources of a session file (simulator, MCAP replay, Polar H10, "
-        "biosignalsplux), align the two skeleton streams as they arrive, record everything into one "
-        "MCAP file and show a status line. A mistake in the file is refused before anything starts; "
-        "Ctrl-C stops every device and closes the file. See hdtfusion.live for the file layout.",
+        description="Start the sources of a session file (simulator, MCAP replay, Xsens MVN network "
+        "stream, a body tracker on LSL, Polar H10, biosignalsplux), align the two skeleton streams as "
+        "they arrive, record everything into one MCAP file, share the streams on LSL outlets and a "
+        "Foxglove server on 127.0.0.1 when asked, and show a status line. A mistake in the file is "
+        "refused before anything starts; Ctrl-C stops every device and closes the file. See "
+        "docs/live.md and examples/live_session.yaml for the file layout.",
     )
     lv.add_argument("--config", required=True, metavar="session.yaml")
     lv.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: the file's, or Ctrl-C)")
