@@ -211,6 +211,7 @@ def test_end_to_end_session_records_and_shares_every_stream(tmp_path, monkeypatc
     # Foxglove: the skeleton scene and /tf were advertised and their messages arrived
     assert channels["/mcap_replay/markerless"]["schemaName"] == "foxglove.SceneUpdate"
     assert "/hdtfusion/alignment" in channels and len(data) >= 5
+    assert channels["/mcap_replay/aligned"]["schemaName"] == "foxglove.SceneUpdate"
 
 
 def test_a_failing_source_is_restarted_while_the_others_go_on(tmp_path):

@@ -1,7 +1,8 @@
 """A live Foxglove WebSocket server for sessions (extra ``foxglove``: the ``foxglove-sdk`` package).
 
 The server binds to 127.0.0.1 unless ``allow_remote=True`` is given explicitly. Skeletons are
-published as ``SceneUpdate`` (a sphere per joint and a line list for the bones) in their own frame,
+published as ``SceneUpdate`` (a sphere per joint and a line list for the bones) in their own frame
+(markerless green, inertial red, the aligned inertial skeleton blue in the markerless frame),
 each alignment estimate as a ``FrameTransforms`` (markerless frame <- ``inertial``), and signals and
 step diagnostics as JSON, so a researcher opens Foxglove (``ws://127.0.0.1:8765``) and watches.
 """
@@ -18,7 +19,7 @@ from hdtfusion.joints import KINECT_BONES, XSENS_BONES
 
 __all__ = ["FoxgloveSink"]
 
-_COLORS = {"reference": (0.2, 0.8, 0.2, 1.0), "moving": (0.9, 0.3, 0.2, 1.0)}
+_COLORS = {"reference": (0.2, 0.8, 0.2, 1.0), "moving": (0.9, 0.3, 0.2, 1.0), "aligned": (0.2, 0.4, 1.0, 1.0)}
 
 
 def _loopback(host: str) -> bool:
@@ -113,6 +114,10 @@ class FoxgloveSink:
                 "values": values.tolist(),
             }
             self._channel(topic, "json").log(msg, log_time=log_time)
+
+    def write_aligned(self, source: str, skel) -> None:
+        """The inertial skeleton mapped into the markerless frame (blue), on ``/<source>/aligned``."""
+        self._channel(f"/{source}/aligned", "scene").log(self._scene(skel, "aligned"), log_time=int(skel.stamp * 1e9))
 
     def write_step(self, step, frame_id: str) -> None:
         m = self.m
