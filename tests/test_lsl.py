@@ -279,3 +279,40 @@ def test_session_lsl_settings_are_checked_before_anything_starts():
         live.LiveConfig.from_dict({**base, "session": {"lsl": {"scope": "planet"}}})
     assert info.value.key == "session.lsl.scope"
     assert live.LiveConfig.from_dict({**base, "session": {"lsl": True}}).lsl == {}
+
+
+def test_a_session_reads_an_lsl_tracker_and_stops_it_cleanly(lsl):
+    """The inlet source inside a session: skeletons arrive; cancelling it mid-pull closes the inlet."""
+    joints = list(range(32))
+    info = lsl.StreamInfo("tracker2", "MoCap", 3 * len(joints), 30.0, "float32", "test-tracker-2")
+    chs = info.desc().append_child("channels")
+    for j in joints:
+        for axis in "XYZ":
+            c = chs.append_child("channel")
+            for k, v in (("marker", KINECT_JOINTS[j]), ("type", f"Position{axis}"), ("unit", "meters")):
+                c.append_child_value(k, v)
+    outlet = lsl.StreamOutlet(info)
+    config = {
+        "session": {"status": False},
+        "sources": [{"kind": "lsl_skeleton", "name": "kinect", "source_id": "test-tracker-2", **lsl.options}],
+    }
+
+    async def main():
+        async def push():
+            row = np.ones(96, dtype=np.float32)
+            while True:
+                await asyncio.sleep(1 / 30)
+                outlet.push_sample(row)
+
+        pusher = asyncio.ensure_future(push())
+        try:
+            async with live.Session(config) as s:
+                await s.wait(duration=2.0)
+        finally:
+            pusher.cancel()
+        return s
+
+    s = asyncio.run(asyncio.wait_for(main(), 30))
+    st = s.stats["kinect/markerless"]
+    assert st.count > 20 and st.last_value == "32 joints" and s.stats["kinect"].restarts == 0
+    assert s.clocks["kinect"].scale == 1.0

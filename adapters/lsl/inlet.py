@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import math
 import time
@@ -174,15 +175,22 @@ async def skeleton_source(options: dict):
     correction, refreshed = 0.0, -math.inf
     watch = ClockWatch(f"LSL clock of {info.name()!r} (s)")  # host = ts + correction + offset
     bad = 0
+    pending: asyncio.Future | None = None  # the inlet call running in a worker thread
+
+    async def call(fn):
+        nonlocal pending
+        pending = loop.run_in_executor(None, fn)
+        return await pending
+
     try:
         while True:
             if time.monotonic() - refreshed > 5.0:
-                correction = await loop.run_in_executor(None, lambda: inlet.time_correction(2.0))
+                correction = await call(lambda: inlet.time_correction(2.0))
                 refreshed = time.monotonic()
                 clock = watch.update(correction + offset, time.time())
                 if clock is not None:
                     yield clock
-            samples, stamps = await loop.run_in_executor(None, lambda: inlet.pull_chunk(0.02, 256))
+            samples, stamps = await call(lambda: inlet.pull_chunk(0.02, 256))
             for sample, ts in zip(samples, stamps):
                 try:
                     skel = layout.skeleton(sample, ts + correction + offset, frame_id)
@@ -192,4 +200,8 @@ async def skeleton_source(options: dict):
                     continue
                 yield Item(stream, "skeleton", skel.stamp, skel, role)
     finally:
+        # an inlet is not to be closed while a worker thread is still inside one of its calls
+        if pending is not None and not pending.done():
+            with contextlib.suppress(BaseException):
+                await asyncio.wait_for(asyncio.shield(pending), 3.0)
         inlet.close_stream()
