@@ -10,6 +10,7 @@ import pytest
 pytest.importorskip("mcap", reason="the [mcap] extra is not installed")
 from hdtfusion.adapters.mcap_io.writer import McapWriter
 from mcap.data_stream import ReadDataStream
+from mcap.exceptions import EndOfFile
 from mcap.reader import make_reader
 from mcap.records import Chunk, Message, MessageIndex
 from mcap.stream_reader import StreamReader, breakup_chunk
@@ -107,3 +108,22 @@ def test_a_file_cut_short_is_readable_up_to_its_last_complete_chunk():
             if isinstance(r, Message):
                 got.append((r.channel_id, r.log_time, r.data))
     assert 0 < len(got) < len(sent) and got == [s[:3] for s in sent[: len(got)]]
+
+
+def test_recorder_flush_returns_once_the_chunk_is_on_disk(tmp_path):
+    from hdtfusion.adapters.mcap_io import Recorder
+
+    import hdtfusion as hf
+
+    path = tmp_path / "open.mcap"
+    with Recorder(path) as rec:
+        for k in range(50):
+            rec.write_skeleton("/s", hf.Skeleton([1, 2], [[0, 0, k], [0, 1, k]], stamp=1000.0 + k, frame_id="f"))
+        rec.flush()
+        # the file is still open: read what is on disk as a plain stream
+        msgs = []
+        with open(path, "rb") as f, pytest.raises(EndOfFile):  # no summary and footer yet
+            for r in StreamReader(f, validate_crcs=True).records:
+                if isinstance(r, Message):
+                    msgs.append(r)
+        assert len(msgs) == 50 and msgs[-1].log_time == 1_049_000_000_000

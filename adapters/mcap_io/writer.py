@@ -111,17 +111,19 @@ class McapWriter:
     def _run(self) -> None:
         while True:
             job = self._queue.get()
-            if job is None:
-                return
-            if self._error is not None:
-                continue
             try:
-                if isinstance(job, _Chunk):
-                    self._write_chunk(job)
-                else:
-                    self._write(job)
+                if job is None:
+                    return
+                if self._error is None:
+                    if isinstance(job, _Chunk):
+                        self._write_chunk(job)
+                    else:
+                        self._write(job)
+                        self._f.flush()
             except BaseException as exc:  # surfaced on the next call from the writing thread
                 self._error = exc
+            finally:
+                self._queue.task_done()
 
     def _write(self, data: bytes) -> None:
         self._f.write(data)
@@ -217,9 +219,14 @@ class McapWriter:
         self._chunk = _Chunk()
         self._put(c)
 
-    def flush(self) -> None:
-        """Close the open chunk; the worker compresses and writes it."""
+    def flush(self, wait: bool = False) -> None:
+        """Close the open chunk; the worker compresses and writes it. With ``wait``, return once
+        everything handed over so far is written and flushed to the operating system."""
         self._close_chunk()
+        if wait:
+            self._queue.join()
+            if self._error is not None:
+                raise self._error
 
     def finish(self) -> None:
         """Close the open chunk, wait for the worker, write DataEnd, the summary and the Footer."""
