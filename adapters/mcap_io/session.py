@@ -268,18 +268,12 @@ def _write_aligned(rec, tree, T_ref_mov, moving: hf.Skeleton, state, config, mar
         T_root, (ref_root, _) = state["T"], state["roots"]
     # T_root maps the moving root frame into the reference root; the skeleton is in its own frame.
     cache = state.setdefault("to_root", {})
-    T_mm = cache.get(moving.frame_id)
-    if T_mm is None:
-        f = moving.frame_id
-        T_mm = cache[f] = tree.lookup(tree.root(f), f) if f in tree else hf.Transform.identity()
-    aligned = hf.Skeleton._trusted(
-        moving.ids,
-        (T_root @ T_mm).apply(moving.positions),
-        moving.stamp,
-        ref_root,
-        moving.confidences,
-        moving.skeleton_id,
-    )
+    f = moving.frame_id
+    if f not in cache:  # None: the skeleton's frame is its tree's root (or in no tree)
+        T_mm = tree.lookup(tree.root(f), f) if f in tree else None
+        cache[f] = None if T_mm is None or T_mm.allclose(hf.Transform.identity(), atol=0.0) else T_mm
+    T_mm = cache[f]
+    aligned = moving.transformed(T_root if T_mm is None else T_root @ T_mm, ref_root)
     rec.write_skeleton("/hdtfusion/aligned_skeleton", aligned)
     if markers and round(moving.stamp * 10) != state.get("last_marker_decisecond"):
         state["last_marker_decisecond"] = round(moving.stamp * 10)  # 10 Hz is enough to look at
