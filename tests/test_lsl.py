@@ -281,6 +281,25 @@ def test_session_lsl_settings_are_checked_before_anything_starts():
     assert live.LiveConfig.from_dict({**base, "session": {"lsl": True}}).lsl == {}
 
 
+def test_a_bad_prefix_is_refused_before_any_source_starts(lsl):
+    started = []
+
+    async def never(options):
+        started.append(1)
+        yield  # pragma: no cover
+
+    live.register_source("never", never)
+    config = {"session": {"lsl": {"prefix": "a:b", **lsl.options}}, "sources": [{"kind": "never"}]}
+
+    async def main():
+        async with live.Session(config):
+            pass
+
+    with pytest.raises(hf.ConfigError, match="prefix") as info:
+        asyncio.run(main())
+    assert info.value.key == "session.lsl.prefix" and started == []
+
+
 def test_a_session_reads_an_lsl_tracker_and_stops_it_cleanly(lsl):
     """The inlet source inside a session: skeletons arrive; cancelling it mid-pull closes the inlet."""
     joints = list(range(32))

@@ -15,6 +15,7 @@ import logging
 
 import numpy as np
 
+from hdtfusion.errors import ConfigError
 from hdtfusion.joints import JOINT_SETS, joint_name
 
 from ._common import clock_offset, configure
@@ -69,8 +70,12 @@ class LslSink:
     """
 
     def __init__(self, prefix: str = "hdtfusion", *, scope: str | None = None, session_id: str = "default") -> None:
+        if not isinstance(prefix, str) or not prefix.strip() or ":" in prefix:
+            raise ConfigError(
+                f"expected a non-empty stream-name prefix without ':', got {prefix!r}", key="session.lsl.prefix"
+            )
         self.lsl = configure(scope, session_id)
-        self.prefix = str(prefix)
+        self.prefix = prefix
         self.offset = clock_offset(self.lsl)
         self.outlets: dict[str, object] = {}
         self._layouts: dict[str, dict[int, int]] = {}
