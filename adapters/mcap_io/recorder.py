@@ -109,13 +109,7 @@ class Recorder:
             self._file.close()
 
     def flush(self) -> None:
-        """Close the current chunk and wait until it is written and pushed to the operating system."""
-        self._writer.flush(wait=True)
-        self._last_flush = time.monotonic()
-
-    def _flush_soon(self) -> None:
-        """Close the current chunk; the writer thread writes it within milliseconds (the periodic
-        flush that keeps a killed recording readable)."""
+        """Close the current chunk and push it to the operating system."""
         self._writer.flush()
         self._last_flush = time.monotonic()
 
@@ -162,7 +156,7 @@ class Recorder:
         )
         self.count += 1
         if time.monotonic() - self._last_flush > self._flush_interval:
-            self._flush_soon()
+            self.flush()
 
     def write_message(self, topic: str, ros_type: str, value: dict, log_time: float) -> None:
         """Encode a dict with the type's definition and write it."""
@@ -306,7 +300,7 @@ class Recorder:
         )
         self.count += 1
         if time.monotonic() - self._last_flush > self._flush_interval:
-            self._flush_soon()
+            self.flush()
 
 
 def _plain(ros_type: str) -> str:

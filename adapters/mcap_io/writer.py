@@ -1,25 +1,24 @@
-"""A lean MCAP writer: chunks built in a bytearray, compressed and written on a background thread.
+"""A lean MCAP writer: chunks built in a bytearray, each written with one call when full.
 
 It writes what the MCAP specification (mcap.dev/spec) asks of an indexed file: the magic, a Header,
 Schema and Channel records in the data section (inside the chunk that is open when they are
 registered, so that a file cut short still has them before their messages), Chunks each followed
 by its MessageIndex records, DataEnd (data-section CRC 0: not computed, as the specification
-allows), and a summary section (schemas,
-channels, Statistics, ChunkIndex records, SummaryOffset records) closed by a Footer with the
-summary CRC. All integers are little-endian.
+allows), and a summary section (schemas, channels, Statistics, ChunkIndex records, SummaryOffset
+records) closed by a Footer with the summary CRC. All integers are little-endian.
 
-Why not ``mcap.writer.Writer``: its per-message Python work and its compression on the calling
-thread were the largest part of ``hdtfusion align``. Here a message costs one ``struct.pack`` and
-two ``bytearray`` appends; a full chunk goes to a worker thread, which compresses it (zstandard
-and zlib release the GIL, so this runs on another core) and writes it. The worker writes every
-record in order, so a file killed mid-way is valid up to its last complete chunk.
+Why not ``mcap.writer.Writer``: its per-message Python work was the largest part of ``hdtfusion
+align``. Here a message costs one ``struct.pack`` and two ``bytearray`` appends, and a chunk (CRC,
+zstd, its message indexes) goes to the file in one write, so a file killed mid-way is valid up to
+its last complete chunk. Compressing and writing on a worker thread was tried and measured slower
+(``hdtfusion align`` on the 64-minute recording, back to back: 48.3 s threaded, 40.7 s not): with
+the worker running, numpy calls on the writing thread took about 5x longer (a 14-joint gather,
+12 µs instead of 2.5 µs), while a 512 KiB chunk compresses in about 0.5 ms.
 """
 
 from __future__ import annotations
 
-import queue
 import struct
-import threading
 import zlib
 from array import array
 
@@ -101,51 +100,34 @@ class McapWriter:
         self._message_count = 0
         self._start, self._end = 1 << 64, 0
         self._chunk_indexes: list[bytes] = []
-        self._offset = 0  # bytes written so far (worker thread)
-        self._error: BaseException | None = None
-        self._queue: queue.Queue = queue.Queue(maxsize=8)
-        self._worker = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
-        self._worker.start()
+        self._offset = 0  # bytes written so far
 
-    # --- the worker: compression and every write, in order ------------------------------------------
-    def _run(self) -> None:
-        while True:
-            job = self._queue.get()
-            try:
-                if job is None:
-                    return
-                if self._error is None:
-                    if isinstance(job, _Chunk):
-                        self._write_chunk(job)
-                    else:
-                        self._write(job)
-                        self._f.flush()
-            except BaseException as exc:  # surfaced on the next call from the writing thread
-                self._error = exc
-            finally:
-                self._queue.task_done()
-
+    # --- writing ----------------------------------------------------------------------------------
     def _write(self, data: bytes) -> None:
         self._f.write(data)
         self._offset += len(data)
 
     def _write_chunk(self, c: _Chunk) -> None:
-        raw = bytes(c.buf)
-        data = self._compress(raw) if self._compress is not None else raw
-        head = struct.pack("<QQQI", c.start, c.end, len(raw), zlib.crc32(raw)) + _str(self._compression)
-        body_len = len(head) + 8 + len(data)
+        # the whole chunk record and its message indexes in one write
+        raw = c.buf
+        crc = zlib.crc32(raw)
+        data = self._compress(raw) if self._compress is not None else bytes(raw)
+        head = struct.pack("<QQQI", c.start, c.end, len(raw), crc) + _str(self._compression)
         chunk_start = self._offset
-        self._write(struct.pack("<BQ", OP_CHUNK, body_len) + head + struct.pack("<Q", len(data)))
-        self._write(data)
-        chunk_length = self._offset - chunk_start
+        parts = [struct.pack("<BQ", OP_CHUNK, len(head) + 8 + len(data)), head, struct.pack("<Q", len(data)), data]
+        chunk_length = sum(map(len, parts))
+        index_start = chunk_start + chunk_length
         offsets = []
-        index_start = self._offset
+        at = index_start
         for cid, entries in c.index.items():
-            offsets.append((cid, self._offset))
             payload = entries.tobytes()
-            self._write(struct.pack("<BQHI", OP_MESSAGE_INDEX, 2 + 4 + len(payload), cid, len(payload)) + payload)
-        index_length = self._offset - index_start
+            offsets.append((cid, at))
+            rec = struct.pack("<BQHI", OP_MESSAGE_INDEX, 2 + 4 + len(payload), cid, len(payload)) + payload
+            parts.append(rec)
+            at += len(rec)
+        self._write(b"".join(parts))
         self._f.flush()
+        index_length = self._offset - index_start
         offs = b"".join(struct.pack("<HQ", cid, off) for cid, off in offsets)
         self._chunk_indexes.append(
             _record(
@@ -160,9 +142,11 @@ class McapWriter:
         )
 
     def _put(self, job) -> None:
-        if self._error is not None:
-            raise self._error
-        self._queue.put(job)
+        if isinstance(job, _Chunk):
+            self._write_chunk(job)
+        else:
+            self._write(job)
+            self._f.flush()
 
     # --- the writer's API ---------------------------------------------------------------------------
     def start(self, profile: str = "", library: str = "") -> None:
@@ -219,25 +203,17 @@ class McapWriter:
         self._chunk = _Chunk()
         self._put(c)
 
-    def flush(self, wait: bool = False) -> None:
-        """Close the open chunk; the worker compresses and writes it. With ``wait``, return once
-        everything handed over so far is written and flushed to the operating system."""
+    def flush(self) -> None:
+        """Close the open chunk and write it (pushed to the operating system)."""
         self._close_chunk()
-        if wait:
-            self._queue.join()
-            if self._error is not None:
-                raise self._error
+        self._f.flush()
 
     def finish(self) -> None:
-        """Close the open chunk, wait for the worker, write DataEnd, the summary and the Footer."""
+        """Close the open chunk, write DataEnd, the summary and the Footer."""
         pending = self._chunk
         self._close_chunk()
         if pending.count == 0 and pending.buf:
             self._put(bytes(pending.buf))  # records registered after the last message
-        self._queue.put(None)
-        self._worker.join()
-        if self._error is not None:
-            raise self._error
         self._write(_record(OP_DATA_END, struct.pack("<I", 0)))
         summary_start = self._offset
         groups = []
