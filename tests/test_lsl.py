@@ -62,6 +62,18 @@ def test_a_missing_pylsl_names_the_extra(monkeypatch):
     assert info.value.extra == "lsl"
 
 
+def test_pylsl_without_liblsl_gives_a_clear_error(monkeypatch):
+    from hdtfusion.adapters.lsl import _common
+
+    def no_library(*args):
+        raise RuntimeError("LSL binary library file was not found.")
+
+    monkeypatch.setattr(_common, "require", no_library)
+    with pytest.raises(hf.MissingExtraError, match="could not load liblsl.*PYLSL_LIB") as info:
+        _common.pylsl()
+    assert info.value.extra == "lsl"
+
+
 def test_liblsl_is_configured_once_per_process(lsl):
     from hdtfusion.adapters.lsl import configure
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from hdtfusion.errors import ConfigError, require
+from hdtfusion.errors import ConfigError, MissingExtraError, require
 
 __all__ = ["SCOPES", "clock_offset", "configure", "pylsl"]
 
@@ -31,8 +31,20 @@ _configured: tuple | None = None
 
 
 def pylsl():
-    """The ``pylsl`` module (which bundles liblsl), or :class:`~hdtfusion.MissingExtraError`."""
-    return require("pylsl", "lsl", "Lab Streaming Layer outlets and inlets")
+    """The ``pylsl`` module (which bundles liblsl), or :class:`~hdtfusion.MissingExtraError`.
+
+    pylsl raises ``RuntimeError`` at import when it finds no liblsl (a platform without a binary
+    wheel); that becomes the same error, saying where pylsl looks for the library.
+    """
+    try:
+        return require("pylsl", "lsl", "Lab Streaming Layer outlets and inlets")
+    except (RuntimeError, OSError) as exc:
+        raise MissingExtraError(
+            "liblsl",
+            "lsl",
+            f"Lab Streaming Layer (pylsl is installed but could not load liblsl: {exc}; install liblsl, "
+            "or point the PYLSL_LIB environment variable at it)",
+        ) from exc
 
 
 def configure(scope: str | None = None, session_id: str = "default"):
