@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from hdtfusion.errors import ConfigError, require
-from hdtfusion.joints import KINECT_BONES, XSENS_BONES
+from hdtfusion.joints import KINECT_BONES, XSENS_BONES, joint_system
 
 __all__ = ["FoxgloveSink"]
 
@@ -84,7 +84,7 @@ class FoxgloveSink:
             for p in pos[known]
         ]
         row = {int(j): k for k, j in enumerate(skel.ids.tolist())}
-        bones = KINECT_BONES if len(skel) > 23 or 0 in row else XSENS_BONES
+        bones = XSENS_BONES if joint_system(row) == "xsens" else KINECT_BONES
         pts = []
         for a, b in bones:
             if a in row and b in row and known[row[a]] and known[row[b]]:

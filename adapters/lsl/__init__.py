@@ -11,7 +11,7 @@ Importing this module does not import ``pylsl``; using it without the extra rais
 
 from ._common import SCOPES, clock_offset, configure
 from .inlet import MocapLayout, channels_of, skeleton_source
-from .outlets import LslSink, signal_type, skeleton_system
+from .outlets import LslSink, signal_type
 
 __all__ = [
     "SCOPES",
@@ -22,5 +22,4 @@ __all__ = [
     "configure",
     "signal_type",
     "skeleton_source",
-    "skeleton_system",
 ]

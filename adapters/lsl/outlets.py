@@ -16,13 +16,13 @@ import logging
 import numpy as np
 
 from hdtfusion.errors import ConfigError
-from hdtfusion.joints import JOINT_SETS, joint_name
+from hdtfusion.joints import JOINT_SETS, joint_name, joint_system
 
 from ._common import clock_offset, configure
 
 log = logging.getLogger(__name__)
 
-__all__ = ["LslSink", "signal_type", "skeleton_system"]
+__all__ = ["LslSink", "signal_type"]
 
 #: Content type of a signal stream by its stream name (``ecg``, ``ch1_eda``, ...).
 _TYPES = {"ecg": "ECG", "eda": "EDA", "hr": "HR", "rr": "RR", "acc": "Accelerometer", "emg": "EMG"}
@@ -36,13 +36,6 @@ def signal_type(stream: str) -> str:
     ``EMG``, or the stream name itself."""
     key = stream.rsplit("_", 1)[-1].lower()
     return _TYPES.get(key, stream)
-
-
-def skeleton_system(ids) -> str:
-    """``"xsens"`` for ids inside 1..23 without 0, else ``"kinect"`` (the joint tables of
-    :mod:`hdtfusion.joints`)."""
-    ids = [int(i) for i in ids]
-    return "xsens" if ids and 0 not in ids and max(ids) <= 23 else "kinect"
 
 
 def _joint_label(system: str, j: int) -> str:
@@ -78,7 +71,7 @@ class LslSink:
         self.prefix = prefix
         self.offset = clock_offset(self.lsl)
         self.outlets: dict[str, object] = {}
-        self._layouts: dict[str, dict[int, int]] = {}
+        self._layouts: dict[str, tuple[bytes, dict[int, int]]] = {}  # outlet key -> its ids, id -> row
         self._skipped_warned: set[str] = set()
 
     # --- stream descriptions -----------------------------------------------------------------
@@ -114,7 +107,7 @@ class LslSink:
         return self._open(key, info)
 
     def _skeleton_outlet(self, key: str, skel, role: str):
-        system = skeleton_system(skel.ids)
+        system = joint_system(skel.ids.tolist()) or "kinect"
         chans = []
         for j in skel.ids.tolist():
             name = _joint_label(system, j)
@@ -131,7 +124,7 @@ class LslSink:
         info = self._info(key, key.replace("/", " "), "MoCap", len(chans), 0.0, "float32", chans, "hdtfusion")
         info.desc().child("hdtfusion").append_child_value("frame_id", skel.frame_id)
         info.desc().child("hdtfusion").append_child_value("joint_system", system)
-        self._layouts[key] = {int(j): k for k, j in enumerate(skel.ids.tolist())}
+        self._layouts[key] = (skel.ids.tobytes(), {int(j): k for k, j in enumerate(skel.ids.tolist())})
         return self._open(key, info)
 
     # --- the sink interface ------------------------------------------------------------------
@@ -163,13 +156,12 @@ class LslSink:
         """Push one aligned inertial skeleton (positions in the reference frame, metres)."""
         key = f"{source}/aligned"
         outlet = self.outlets.get(key) or self._skeleton_outlet(key, skel, "aligned")
-        layout = self._layouts[key]
-        ids = skel.ids.tolist()
-        if len(ids) == len(layout) and all(layout.get(j) == k for k, j in enumerate(ids)):
+        ids, layout = self._layouts[key]
+        if skel.ids.tobytes() == ids:
             row = skel.positions.astype(np.float32).ravel()
         else:  # another id order or subset: place what fits, NaN elsewhere
             pos = np.full((len(layout), 3), np.nan, np.float32)
-            for k, j in enumerate(ids):
+            for k, j in enumerate(skel.ids.tolist()):
                 if j in layout:
                     pos[layout[j]] = skel.positions[k]
             row = pos.ravel()

@@ -12,7 +12,7 @@ import numpy as np
 
 import hdtfusion as hf
 from hdtfusion._progress import Progress
-from hdtfusion.joints import KINECT_BONES, XSENS_BONES
+from hdtfusion.joints import KINECT_BONES, XSENS_BONES, joint_system
 
 from .reader import RecordingError, _Decoders, _skeletons_from, iter_raw, read_frame_tree, topics
 from .recorder import _COLORS, Recorder
@@ -49,15 +49,6 @@ def write_session(path, session, result=None, *, progress: bool = True, markers:
             if k % 5000 == 0:
                 bar.update(5000)
         return rec.count
-
-
-def _classify(first: hf.Skeleton) -> str | None:
-    ids = set(first.ids.tolist())
-    if 0 in ids or max(ids, default=0) > 23 or len(ids) > 23:
-        return "kinect"
-    if ids and min(ids) >= 1 and max(ids) <= 23:
-        return "xsens"
-    return None
 
 
 def guess_skeleton_topics(path, reference: str | None = None, moving: str | None = None) -> tuple[str, str]:
@@ -100,7 +91,7 @@ def guess_skeleton_topics(path, reference: str | None = None, moving: str | None
             if len(first) == len(todo):
                 break
     for t in todo:
-        kind = _classify(first[t]) if t in first else None
+        kind = joint_system(first[t].ids.tolist()) if t in first else None
         if kind:
             kinds[kind].append(t)
     ref = reference or (kinds["kinect"][0] if len(kinds["kinect"]) == 1 else None)

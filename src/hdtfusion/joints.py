@@ -23,6 +23,7 @@ __all__ = [
     "XSENS_SEGMENTS",
     "joint_id",
     "joint_name",
+    "joint_system",
 ]
 
 _KINECT = (
@@ -119,3 +120,18 @@ def joint_id(system: str, name_or_id: str | int) -> int:
 def joint_name(system: str, joint: int) -> str:
     """Name of a joint id in ``system``."""
     return JOINT_SETS[system][joint_id(system, joint)]
+
+
+def joint_system(ids) -> str | None:
+    """Which tracker a set of joint ids comes from: ``"kinect"`` when it holds 0, an id above 23 or
+    more than 23 ids; ``"xsens"`` when every id lies in 1..23; None otherwise (no ids, negative ids).
+
+    Examples
+    --------
+    >>> joint_system(range(32)), joint_system(range(1, 24)), joint_system([])
+    ('kinect', 'xsens', None)
+    """
+    ids = {int(i) for i in ids}
+    if 0 in ids or max(ids, default=0) > 23 or len(ids) > 23:
+        return "kinect"
+    return "xsens" if ids and min(ids) >= 1 else None
