@@ -274,14 +274,11 @@ def _standard(codec: Codec, t: str) -> bool:
     return cached
 
 
-def read_skeletons(path, topic: str, *, skeleton_id: int | None = None) -> Iterator[hf.Skeleton]:
-    """Iterate the skeletons of one topic, lazily and in constant memory.
-
-    ``hiros_skeleton_msgs/StampedSkeleton`` gives one skeleton per message, ``SkeletonGroup`` one
-    per contained skeleton, and the Azure Kinect driver's ``visualization_msgs/MarkerArray`` one per
-    body (marker id = body_id * 100 + joint). ``skeleton_id`` keeps only that body. A message whose
-    bytes do not match its schema is skipped with a warning.
-    """
+def _decoded(path, topic: str, kind: str, decode) -> Iterator:
+    """``decode(type, codec, data)`` of each message of one topic whose type hdtfusion reads as
+    ``kind`` (see :data:`UNDERSTOOD`). A missing topic, a topic without a schema or of another kind
+    raises :class:`RecordingError`; a message whose bytes do not match its schema is skipped with a
+    warning (the first five, then a count)."""
     infos = {t.topic: t for t in topics(path, time_ranges=False)}
     if topic not in infos:
         raise RecordingError(f"{path} has no topic {topic!r}; it has {sorted(infos)}")
@@ -291,22 +288,49 @@ def read_skeletons(path, topic: str, *, skeleton_id: int | None = None) -> Itera
         if schema is None:
             raise RecordingError(f"topic {topic!r} has no schema")
         t, codec = decoders.get(schema)
-        if UNDERSTOOD.get(t) != "skeleton":
-            raise RecordingError(f"topic {topic!r} has type {schema.name}, which is not a skeleton type")
+        if UNDERSTOOD.get(t) != kind:
+            raise RecordingError(f"topic {topic!r} has type {schema.name}, which is not a {kind} type")
         try:
-            skels = _skeletons_from(t, codec, msg.data)
+            value = decode(t, codec, msg.data)
         except (ProtocolError, InputError) as exc:
             bad += 1
             if bad <= 5:
                 warnings.warn(
-                    f"{topic}: skipped a message at log time {msg.log_time}: {exc}", RuntimeWarning, stacklevel=2
+                    f"{topic}: skipped a message at log time {msg.log_time}: {exc}", RuntimeWarning, stacklevel=3
                 )
             continue
+        yield value
+    if bad > 5:
+        warnings.warn(f"{topic}: skipped {bad} messages in all", RuntimeWarning, stacklevel=3)
+
+
+def read_skeletons(path, topic: str, *, skeleton_id: int | None = None) -> Iterator[hf.Skeleton]:
+    """Iterate the skeletons of one topic, lazily and in constant memory.
+
+    ``hiros_skeleton_msgs/StampedSkeleton`` gives one skeleton per message, ``SkeletonGroup`` one
+    per contained skeleton, and the Azure Kinect driver's ``visualization_msgs/MarkerArray`` one per
+    body (marker id = body_id * 100 + joint). ``skeleton_id`` keeps only that body. A message whose
+    bytes do not match its schema is skipped with a warning.
+    """
+    for skels in _decoded(path, topic, "skeleton", _skeletons_from):
         for s in skels:
             if skeleton_id is None or s.skeleton_id == skeleton_id:
                 yield s
-    if bad > 5:
-        warnings.warn(f"{topic}: skipped {bad} messages in all", RuntimeWarning, stacklevel=2)
+
+
+def _signal_from(t: str, codec: Codec, data: bytes) -> dict:
+    m = codec.decode(t, data)
+    values = np.asarray(m["values"], dtype=np.float64)
+    ch = int(m["channels"])
+    return {
+        "sensor": m["sensor"],
+        "unit": m["unit"],
+        "sample_rate": float(m["sample_rate"]),
+        "stamps": np.asarray(m["stamps"], dtype=np.float64),
+        "values": values.reshape(-1, ch) if ch > 1 else values,
+        "sensor_stamps_ns": np.asarray(m["sensor_stamps_ns"], dtype=np.int64),
+        "gaps": int(m["gaps"]),
+    }
 
 
 def read_signals(path, topic: str) -> Iterator[dict]:
@@ -318,30 +342,7 @@ def read_signals(path, topic: str) -> Iterator[dict]:
     ``Recorder.write_signal`` was given. A message whose bytes do not match its schema is skipped
     with a warning.
     """
-    infos = {t.topic: t for t in topics(path, time_ranges=False)}
-    if topic not in infos:
-        raise RecordingError(f"{path} has no topic {topic!r}; it has {sorted(infos)}")
-    decoders = _Decoders()
-    for schema, _ch, msg in iter_raw(path, [topic]):
-        t, codec = decoders.get(schema)
-        if UNDERSTOOD.get(t) != "signal":
-            raise RecordingError(f"topic {topic!r} has type {schema.name}, which is not a signal type")
-        try:
-            m = codec.decode(t, msg.data)
-        except (ProtocolError, InputError) as exc:
-            warnings.warn(f"{topic}: skipped a message at log time {msg.log_time}: {exc}", RuntimeWarning, stacklevel=2)
-            continue
-        values = np.asarray(m["values"], dtype=np.float64)
-        ch = int(m["channels"])
-        yield {
-            "sensor": m["sensor"],
-            "unit": m["unit"],
-            "sample_rate": float(m["sample_rate"]),
-            "stamps": np.asarray(m["stamps"], dtype=np.float64),
-            "values": values.reshape(-1, ch) if ch > 1 else values,
-            "sensor_stamps_ns": np.asarray(m["sensor_stamps_ns"], dtype=np.int64),
-            "gaps": int(m["gaps"]),
-        }
+    yield from _decoded(path, topic, "signal", _signal_from)
 
 
 def _transform_from(tr: dict) -> hf.Transform:
