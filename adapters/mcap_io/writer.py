@@ -141,24 +141,18 @@ class McapWriter:
             )
         )
 
-    def _put(self, job) -> None:
-        if isinstance(job, _Chunk):
-            self._write_chunk(job)
-        else:
-            self._write(job)
-            self._f.flush()
-
     # --- the writer's API ---------------------------------------------------------------------------
     def start(self, profile: str = "", library: str = "") -> None:
         """Write the magic and the Header record."""
-        self._put(MAGIC + _record(OP_HEADER, _str(profile) + _str(library)))
+        self._write(MAGIC + _record(OP_HEADER, _str(profile) + _str(library)))
+        self._f.flush()
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
         """Add a schema; returns its id (1, 2, ...)."""
         sid = len(self._schemas) + 1
         rec = _schema(sid, name, encoding, bytes(data))
         self._schemas.append(rec)
-        self._add_record(rec)
+        self._chunk.buf += rec
         return sid
 
     def register_channel(self, topic: str, message_encoding: str, schema_id: int, metadata: dict | None = None) -> int:
@@ -167,11 +161,8 @@ class McapWriter:
         rec = _channel(cid, schema_id, topic, message_encoding, dict(metadata or {}))
         self._channels.append(rec)
         self._counts[cid] = 0
-        self._add_record(rec)
-        return cid
-
-    def _add_record(self, rec: bytes) -> None:
         self._chunk.buf += rec
+        return cid
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
         """Append one message to the open chunk (closing it when it is full)."""
@@ -201,7 +192,7 @@ class McapWriter:
         self._start = min(self._start, c.start)
         self._end = max(self._end, c.end)
         self._chunk = _Chunk()
-        self._put(c)
+        self._write_chunk(c)
 
     def flush(self) -> None:
         """Close the open chunk and write it (pushed to the operating system)."""
@@ -213,10 +204,11 @@ class McapWriter:
         pending = self._chunk
         self._close_chunk()
         if pending.count == 0 and pending.buf:
-            self._put(bytes(pending.buf))  # records registered after the last message
+            self._write(bytes(pending.buf))  # records registered after the last message
         self._write(_record(OP_DATA_END, struct.pack("<I", 0)))
         summary_start = self._offset
-        groups = []
+        groups, blobs = [], []
+        at = summary_start
         for op, records in (
             (OP_SCHEMA, self._schemas),
             (OP_CHANNEL, self._channels),
@@ -224,21 +216,15 @@ class McapWriter:
             (OP_CHUNK_INDEX, self._chunk_indexes),
         ):
             if records:
-                blob = b"".join(records)
-                groups.append((op, self._offset, len(blob)))
-                self._summary(blob)
-        offsets_start = self._offset
-        self._summary(b"".join(_record(OP_SUMMARY_OFFSET, struct.pack("<BQQ", *g)) for g in groups))
-        footer_head = struct.pack("<BQQQ", OP_FOOTER, 8 + 8 + 4, summary_start, offsets_start)
-        self._summary_crc = zlib.crc32(footer_head, self._summary_crc)
-        self._write(footer_head + struct.pack("<I", self._summary_crc) + MAGIC)
+                blobs.append(b"".join(records))
+                groups.append((op, at, len(blobs[-1])))
+                at += len(blobs[-1])
+        blobs.append(b"".join(_record(OP_SUMMARY_OFFSET, struct.pack("<BQQ", *g)) for g in groups))
+        # the summary CRC covers the summary section and the footer up to its summary_crc field
+        blobs.append(struct.pack("<BQQQ", OP_FOOTER, 8 + 8 + 4, summary_start, at))
+        summary = b"".join(blobs)
+        self._write(summary + struct.pack("<I", zlib.crc32(summary)) + MAGIC)
         self._f.flush()
-
-    _summary_crc = 0
-
-    def _summary(self, blob: bytes) -> None:
-        self._summary_crc = zlib.crc32(blob, self._summary_crc)
-        self._write(blob)
 
     def _statistics(self) -> bytes:
         counts = b"".join(struct.pack("<HQ", cid, n) for cid, n in self._counts.items())
