@@ -346,10 +346,16 @@ class Session:
                 self.aligner.push_reference(skel)
             elif item.role == "moving":
                 self.aligner.push_moving(skel)
-                T = self.aligner.transform
-                if T is not None and self._sink is not None:
-                    # the aligned inertial skeleton: this sample through the current estimate
-                    self._sink.write_aligned(source, skel.transformed(T, self._ref_frame or "world"))
+                step = self.aligner.last_step  # its transform is the buffer's estimate now
+                if (
+                    step is not None
+                    and step.transform is not None
+                    and self._sink is not None
+                    and self._sink.aligned_sinks
+                ):
+                    # the aligned inertial skeleton: this sample through the current estimate (one
+                    # Transform per step, whose matrix is built once, not one per sample)
+                    self._sink.write_aligned(source, skel.transformed(step.transform, self._ref_frame or "world"))
             st.last_value = f"{len(skel)} joints"
         elif item.kind == "signal":
             v = np.asarray(item.payload["values"])
@@ -424,6 +430,7 @@ register_source("sim", sim_source)
 class _Fanout:
     def __init__(self, sinks: list) -> None:
         self.sinks = sinks
+        self.aligned_sinks = [s for s in sinks if hasattr(s, "write_aligned")]  # (the method is optional)
 
     def write_item(self, source: str, item: Item) -> None:
         for s in self.sinks:
@@ -434,9 +441,8 @@ class _Fanout:
             s.write_step(step, frame_id)
 
     def write_aligned(self, source: str, skel: Skeleton) -> None:
-        for s in self.sinks:
-            if hasattr(s, "write_aligned"):
-                s.write_aligned(source, skel)
+        for s in self.aligned_sinks:
+            s.write_aligned(source, skel)
 
     def close(self) -> None:
         for s in self.sinks:

@@ -85,14 +85,14 @@ class Skeleton:
         checks that the data could fail are made (unique ids, finite stamp)."""
         if len(set(ids.tolist())) != ids.shape[0]:
             raise InputError(f"Expected `ids` to be unique, got {ids.tolist()}.")
+        return cls._fields(ids, positions, check_stamp(stamp), frame_id, confidences, int(skeleton_id), None)
+
+    @classmethod
+    def _fields(cls, ids, positions, stamp, frame_id, confidences, skeleton_id, index) -> Skeleton:
+        """Set the fields as given, with no check at all."""
         obj = object.__new__(cls)
-        obj.ids = ids
-        obj.positions = positions
-        obj.stamp = check_stamp(stamp)
-        obj.frame_id = frame_id
-        obj.confidences = confidences
-        obj.skeleton_id = int(skeleton_id)
-        obj._index = None
+        obj.ids, obj.positions, obj.stamp, obj.frame_id = ids, positions, stamp, frame_id
+        obj.confidences, obj.skeleton_id, obj._index = confidences, skeleton_id, index
         return obj
 
     def index_of(self, joint_ids: Any) -> np.ndarray:
@@ -116,11 +116,8 @@ class Skeleton:
         if not isinstance(pos, np.ndarray) or pos.shape != self.positions.shape:
             raise InputError(f"Expected `transform.apply` to return {self.positions.shape} points.")
         # ids, confidences and stamp are this skeleton's, already checked: no second validation
-        obj = object.__new__(Skeleton)
-        obj.ids, obj.positions, obj.stamp = self.ids, pos, self.stamp
-        obj.frame_id = self.frame_id if frame_id is None else str(frame_id)
-        obj.confidences, obj.skeleton_id, obj._index = self.confidences, self.skeleton_id, self._index
-        return obj
+        frame = self.frame_id if frame_id is None else str(frame_id)
+        return Skeleton._fields(self.ids, pos, self.stamp, frame, self.confidences, self.skeleton_id, self._index)
 
     def __len__(self) -> int:
         return int(self.ids.shape[0])
