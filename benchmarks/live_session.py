@@ -43,21 +43,15 @@ def _consumer(options: dict, source_id: str, seconds: float, queue) -> None:
 
 
 async def _skeleton_source(options: dict):
-    """Reference and moving skeletons in real time (30 and 60 Hz), stamped on arrival (host time)."""
+    """The simulator's live source in real time, each skeleton re-stamped with its arrival (host time)."""
     from hdtfusion import live
-    from hdtfusion.sim import ScenarioConfig, simulate
 
-    sim = simulate(ScenarioConfig(duration_s=float(options.get("duration_s", 60.0)), seed=1, outage_s=0))
-    t0 = wall0 = None
-    for stamp, is_ref, skel in sim.events():
-        if t0 is None:
-            t0, wall0 = stamp, time.monotonic()
-        due = (stamp - t0) - (time.monotonic() - wall0)
-        if due > 0:
-            await asyncio.sleep(due)
+    opts = {"speed": 1.0, "duration_s": float(options.get("duration_s", 60.0)), "seed": 1, "outage_s": 0}
+    async for item in live.sim_source(opts):
         now = time.time()
-        s = type(skel)._trusted(skel.ids, skel.positions, now, skel.frame_id, skel.confidences, skel.skeleton_id)
-        yield live.Item("markerless" if is_ref else "inertial", "skeleton", now, s, "reference" if is_ref else "moving")
+        s = item.payload
+        s = type(s)._trusted(s.ids, s.positions, now, s.frame_id, s.confidences, s.skeleton_id)
+        yield live.Item(item.stream, item.kind, now, s, item.role)
 
 
 async def _eda_source(options: dict):
@@ -158,8 +152,10 @@ def run(record, note, seconds: float = 20.0) -> None:
     consumer.join(10)
     lat_us = np.array(lat) * 1e6
     push_us = np.array(push_s) * 1e6
-    record("live: arrival -> aligned skeleton on an LSL inlet", lat_us, "another process, loopback")
-    record("live: arrival -> aligned skeleton pushed to liblsl", push_us, "in the session")
+    record(
+        "live: arrival -> aligned skeleton on an LSL inlet", lat_us, f"n = {lat_us.size:,} another process, loopback"
+    )
+    record("live: arrival -> aligned skeleton pushed to liblsl", push_us, f"n = {push_us.size:,} in the session")
     counts = ", ".join(f"{k} {v.rate():.0f} Hz" for k, v in sorted(s.stats.items()) if v.count)
     note(
         "live: CPU share, 4-stream session",

@@ -42,9 +42,13 @@ def timed(name: str, fn: Callable[[int], object], n: int, unit_note: str = "") -
     finally:
         gc.enable()
     us = out / 1e3
-    med, p99, mx = np.median(us), np.percentile(us, 99), us.max()
-    RESULTS.append((name, "latency", med, p99, mx, f"{1e6 / med:,.0f} /s {unit_note}".strip()))
+    record(name, us, f"{1e6 / np.median(us):,.0f} /s {unit_note}")
     return us
+
+
+def record(name: str, us: np.ndarray, note_text: str = "") -> None:
+    """One latency row: median, p99 and max of ``us`` (microseconds)."""
+    RESULTS.append((name, "latency", np.median(us), np.percentile(us, 99), us.max(), note_text.strip()))
 
 
 def throughput(name: str, count: int, seconds: float, unit: str) -> None:
@@ -183,12 +187,6 @@ def bench_codecs(n: int) -> None:
         lambda i: pmd.parse_data_frame(acc, previous_timestamp_ns=10**18 - 180_000_000),
         n,
     )
-
-
-def record(name: str, us: np.ndarray, unit_note: str = "") -> None:
-    """Record latencies measured elsewhere (microseconds)."""
-    med, p99, mx = np.median(us), np.percentile(us, 99), us.max()
-    RESULTS.append((name, "latency", med, p99, mx, f"n = {len(us):,} {unit_note}".strip()))
 
 
 def bench_live(n: int) -> None:
