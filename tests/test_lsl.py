@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+from hdtfusion.adapters.lsl import channels_of
 
 import hdtfusion as hf
 from hdtfusion import live
@@ -28,12 +29,6 @@ def _pull(inlet, n: int, timeout: float = 5.0):
         samples += s
         stamps += t
     return np.array(samples), np.array(stamps)
-
-
-def _channels(info):
-    from hdtfusion.adapters.lsl import channels_of
-
-    return channels_of(info)
 
 
 def _signal(stream, unit, rate, values, t0):
@@ -96,7 +91,7 @@ def test_signal_outlets_carry_type_unit_rate_and_unix_mapped_stamps(lsl):
     info = inlet.info()
     assert (info.type(), info.channel_count(), info.nominal_srate()) == ("ECG", 1, 130.0)
     assert info.channel_format() == lsl.cf_float32
-    assert _channels(info) == [{"label": "ECG", "marker": "", "type": "ECG", "unit": "microvolts"}]
+    assert channels_of(info) == [{"label": "ECG", "marker": "", "type": "ECG", "unit": "microvolts"}]
     offset = float(info.desc().child("hdtfusion").child_value("unix_minus_lsl_clock_s"))
     assert offset == pytest.approx(time.time() - lsl.local_clock(), abs=0.01)
     ecg2 = _signal("ecg", "uV", 130.0, -np.arange(73) * 1.5, t0 + 73 / 130)
@@ -108,7 +103,7 @@ def test_signal_outlets_carry_type_unit_rate_and_unix_mapped_stamps(lsl):
     # EDA: its own outlet, type and unit; a chunk with the wrong channel count is skipped, not sent
     sink.write_item("plux", _signal("ch1_eda", "uS", 1000.0, np.full(100, 2.5), t0))
     eda = _inlet(lsl, "t1:plux/ch1_eda")
-    assert (eda.info().type(), _channels(eda.info())[0]["unit"]) == ("EDA", "microsiemens")
+    assert (eda.info().type(), channels_of(eda.info())[0]["unit"]) == ("EDA", "microsiemens")
     bad = _signal("ch1_eda", "uS", 1000.0, np.ones((10, 2)), t0 + 0.1)
     sink.write_item("plux", bad)
     sink.write_item("plux", _signal("ch1_eda", "uS", 1000.0, np.full(100, 3.0), t0 + 0.2))
@@ -153,7 +148,7 @@ def test_aligned_skeleton_transform_and_diagnostics_outlets(lsl):
     skips_in = _inlet(lsl, "t2:skips")
     info = skel_in.info()
     assert (info.type(), info.channel_count()) == ("MoCap", 69)
-    chans = _channels(info)
+    chans = channels_of(info)
     assert chans[0] == {"label": "Pelvis_x", "marker": "Pelvis", "type": "PositionX", "unit": "meters"}
     assert [c["marker"] for c in chans[::3]] == list(XSENS_SEGMENTS.values())
     # a skeleton with a subset of the segments in another order fills its own channels, NaN elsewhere
@@ -174,7 +169,7 @@ def test_aligned_skeleton_transform_and_diagnostics_outlets(lsl):
     assert np.isnan(second.position_of([2])).all()
     tf, _ = _pull(tf_in, 1)
     assert tf_in.info().channel_count() == 7
-    assert [c["type"] for c in _channels(tf_in.info())][3:] == [f"Orientation{c}" for c in "ABCD"]
+    assert [c["type"] for c in channels_of(tf_in.info())][3:] == [f"Orientation{c}" for c in "ABCD"]
     x, y, z, w = step.transform.quat_xyzw
     np.testing.assert_allclose(tf[0], [*step.transform.translation, w, x, y, z], atol=1e-12)
     assert hf.Transform.from_quaternion([tf[0][4], tf[0][5], tf[0][6], tf[0][3]], tf[0][:3]).allclose(T, atol=1e-6)

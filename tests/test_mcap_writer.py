@@ -10,7 +10,7 @@ import pytest
 pytest.importorskip("mcap", reason="the [mcap] extra is not installed")
 from hdtfusion.adapters.mcap_io.writer import McapWriter
 from mcap.data_stream import ReadDataStream
-from mcap.exceptions import EndOfFile
+from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import make_reader
 from mcap.records import Chunk, Message, MessageIndex
 from mcap.stream_reader import StreamReader, breakup_chunk
@@ -103,7 +103,7 @@ def test_a_file_cut_short_is_readable_up_to_its_last_complete_chunk():
     blob, sent, _ = _write("zstd", n=2000)
     cut = blob[: len(blob) // 2]
     got = []
-    with pytest.raises(Exception):  # noqa: B017 - the stream reader stops at the cut record
+    with pytest.raises(McapError):  # the stream reader stops at the record the cut went through
         for r in StreamReader(io.BytesIO(cut)).records:
             if isinstance(r, Message):
                 got.append((r.channel_id, r.log_time, r.data))
