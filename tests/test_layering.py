@@ -9,7 +9,19 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-OPTIONAL = ["matplotlib", "mcap", "zstandard", "bleak", "pylsl", "rosbags", "plux", "hdtfusion.adapters"]
+OPTIONAL = [
+    "matplotlib",
+    "mcap",
+    "zstandard",
+    "bleak",
+    "pylsl",
+    "rosbags",
+    "plux",
+    "pandas",
+    "neurokit2",
+    "sklearn",
+    "hdtfusion.adapters",
+]
 
 
 def test_import_loads_no_optional_dependency():

@@ -11,7 +11,10 @@ library (the ``hdtfusion`` command, the demo, the simulator, reports, the live r
 
 from typing import Any
 
-from . import ergonomics  # hf.ergonomics: joint angles, RULA, REBA, ISO 11226 zones
+from . import (
+    ergonomics,  # hf.ergonomics: joint angles, RULA, REBA, ISO 11226 zones
+    physio,  # hf.physio: R peaks, HRV, RR artefacts, EDA and SCRs
+)
 from .aligner import SKIP_REASONS, AlignmentStep, SkeletonAligner
 from .batch import SequenceAlignment, align_sequence
 from .cluster import Cluster, ClusterBuffer
@@ -74,6 +77,7 @@ __all__ = [
     "kabsch",
     "live",
     "normalized_distance",
+    "physio",
     "root_transform",
     "rotation_distance",
     "translation_distance",

@@ -1,0 +1,32 @@
+"""Physiological indicators: R peaks, RR artefact correction, HRV, EDA tonic/phasic and SCRs.
+
+numpy and scipy only. Offline functions work on whole recordings; :class:`HrvWindow` and
+:class:`EdaWindow` give the last window's indicators live. Definitions and defaults are in each
+module's docstring and in docs/physiology.md. These are research measures of short-term
+autonomic activity, not a diagnosis.
+"""
+
+from .ecg import r_peaks
+from .eda import EdaComponents, ScrPeaks, eda_components, scr_peaks
+from .hrv import HrvFrequency, HrvTime, hrv_frequency, hrv_time
+from .rr import KINDS, RrCleaning, clean_rr
+from .windows import EdaIndicators, EdaWindow, HrvIndicators, HrvWindow
+
+__all__ = [
+    "KINDS",
+    "EdaComponents",
+    "EdaIndicators",
+    "EdaWindow",
+    "HrvFrequency",
+    "HrvIndicators",
+    "HrvTime",
+    "HrvWindow",
+    "RrCleaning",
+    "ScrPeaks",
+    "clean_rr",
+    "eda_components",
+    "hrv_frequency",
+    "hrv_time",
+    "r_peaks",
+    "scr_peaks",
+]

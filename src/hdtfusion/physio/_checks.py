@@ -1,0 +1,46 @@
+"""Input checks shared by the physiology functions."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+
+from .._validation import as_float_array, check_finite, check_positive, check_shape
+from ..errors import InputError
+
+
+def signal(value: Any, name: str, *, min_len: int = 1) -> np.ndarray:
+    """A finite float64 1-D array with at least ``min_len`` samples."""
+    arr = check_finite(check_shape(as_float_array(value, name), (None,), name), name)
+    if len(arr) < min_len:
+        raise InputError(f"Expected `{name}` to hold at least {min_len} samples, got {len(arr)}.")
+    return arr
+
+
+def rate(value: Any, name: str = "sampling_rate_hz", *, low: float = 0.0) -> float:
+    """A sampling rate in Hz, above ``low``."""
+    fs = check_positive(value, name)
+    if fs < low:
+        raise InputError(f"Expected `{name}` to be at least {low:g} Hz, got {fs:g}.")
+    return fs
+
+
+def intervals(value: Any, name: str = "rr_s") -> np.ndarray:
+    """RR/NN intervals in seconds: finite, 1-D, each in (0, 5) s (anything else is not seconds)."""
+    arr = signal(value, name)
+    bad = np.flatnonzero((arr <= 0) | (arr >= 5.0))
+    if len(bad):
+        raise InputError(
+            f"Expected `{name}` in seconds, each in (0, 5) s; {len(bad)} value(s) are not, first "
+            f"{arr[bad[0]]!r} at index {bad[0]} (milliseconds? divide by 1000)."
+        )
+    return arr
+
+
+class AsDict:
+    """Mixin of the result records: ``as_dict()`` gives their fields as a plain dict."""
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)  # type: ignore[call-overload]

@@ -1,0 +1,260 @@
+r"""Electrodermal activity: tonic and phasic components, skin-conductance responses (SCRs).
+
+Both functions first make the signal robust and smooth, on an analysis grid of about
+:data:`ANALYSIS_HZ`:
+
+1. **Glitches out.** Samples are grouped in blocks of ``fs // 20`` (for ``fs >= 60`` Hz) and each
+   block replaced by its median, then a 3-point running median follows: a single-sample (and any
+   shorter-than-half-a-block) glitch cannot move the result.
+2. **Smoothing.** A zero-phase Butterworth low-pass (order 2) at :data:`SMOOTH_HZ` gives
+   :math:`s(t)`; an SCR rises over 1-3 s, so its shape survives.
+
+**Tonic level** :math:`s_T`: the morphological opening of :math:`s` (the running minimum, then the
+running maximum, both over :data:`TONIC_WINDOW_S`), averaged over the same window. Conductance
+responses only add to the level, so the opening removes every response shorter than the window
+and follows a linear drift exactly. The **phasic** part is the input minus the tonic level
+(interpolated back to the input's samples), so ``tonic + phasic`` is the input.
+
+**SCRs** are rises of :math:`s` by at least ``amplitude_min_uS`` that are followed by a fall of at
+least ``amplitude_min_uS`` (hysteresis on the alternating minima and maxima of :math:`s`):
+
+- ``onset_s`` is the lowest point before the rise, ``peak_s`` the highest before the fall;
+- ``amplitude_uS`` :math:`= s(t_{peak}) - s(t_{onset})` (trough to peak);
+- ``rise_time_s`` :math:`= t_{peak} - t_{onset}`;
+- ``recovery_time_s`` the time from the peak until :math:`s` is back down by half the amplitude
+  (NaN if the next response or the end of the signal comes first).
+
+A response still rising at the end of the signal is not reported. Times are seconds from the
+first sample.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+from scipy import signal as sps
+from scipy.ndimage import maximum_filter1d, median_filter, minimum_filter1d, uniform_filter1d
+
+from ._checks import rate, signal
+
+__all__ = [
+    "ANALYSIS_HZ",
+    "DRIVER_TAU_S",
+    "MAX_RISE_S",
+    "SMOOTH_HZ",
+    "TONIC_WINDOW_S",
+    "EdaComponents",
+    "ScrPeaks",
+    "eda_components",
+    "scr_peaks",
+]
+
+#: Rate of the analysis grid (Hz): inputs at 60 Hz and more are reduced to it by block medians.
+ANALYSIS_HZ = 20.0
+#: Low-pass corner of the smoothed conductance (Hz).
+SMOOTH_HZ = 1.0
+#: Window of the tonic level's opening and averaging (s).
+TONIC_WINDOW_S = 20.0
+#: Decay time constant undone in the SCR driver :math:`s + \tau\,ds/dt` (s).
+DRIVER_TAU_S = 2.0
+#: Longest rise from onset to peak (s).
+MAX_RISE_S = 10.0
+
+
+@dataclass(frozen=True)
+class EdaComponents:
+    """Tonic level and phasic part of a conductance signal (µS, same samples as the input)."""
+
+    tonic_uS: np.ndarray
+    phasic_uS: np.ndarray
+
+
+@dataclass(frozen=True)
+class ScrPeaks:
+    """Skin-conductance responses, one entry per response (times in s from the first sample)."""
+
+    onset_s: np.ndarray
+    peak_s: np.ndarray
+    amplitude_uS: np.ndarray
+    rise_time_s: np.ndarray
+    recovery_time_s: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.onset_s)
+
+    def __repr__(self) -> str:
+        if not len(self):
+            return "ScrPeaks(none)"
+        return f"ScrPeaks({len(self)} responses, median amplitude {np.median(self.amplitude_uS):.3f} µS)"
+
+
+def analysis_grid(eda_uS: Any, sampling_rate_hz: float) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """``(x, s, fa, t)``: the input, the robust smoothed signal on the analysis grid, its rate,
+    and the grid's times (s from the first input sample)."""
+    fs = rate(sampling_rate_hz, low=1.0)
+    x = signal(eda_uS, "eda_uS", min_len=3)
+    block = int(fs // ANALYSIS_HZ) if fs >= 3 * ANALYSIS_HZ else 1
+    n = len(x) // block
+    if n < 3:
+        block, n = 1, len(x)
+    blocks = np.median(x[: n * block].reshape(n, block), axis=1) if block > 1 else x
+    fa = fs / block
+    robust = median_filter(blocks, size=3, mode="nearest")
+    if fa > 2.5 * SMOOTH_HZ and n > 12:
+        smooth = sps.sosfiltfilt(_lowpass(fa), robust)
+    else:
+        smooth = robust
+    t = (np.arange(n) * block + 0.5 * (block - 1)) / fs
+    return x, smooth, fa, t
+
+
+@lru_cache(maxsize=16)
+def _lowpass(fa: float) -> np.ndarray:
+    return sps.butter(2, SMOOTH_HZ, fs=fa, output="sos")
+
+
+def tonic_level(s: np.ndarray, fa: float) -> np.ndarray:
+    w = max(1, round(TONIC_WINDOW_S * fa))
+    opened = maximum_filter1d(minimum_filter1d(s, w, mode="nearest"), w, mode="nearest")
+    return uniform_filter1d(opened, w, mode="nearest")
+
+
+def eda_components(eda_uS: Any, sampling_rate_hz: float) -> EdaComponents:
+    """Split skin conductance into its tonic level and phasic part.
+
+    Parameters
+    ----------
+    eda_uS : array_like, shape (N,)
+        Skin conductance in µS (e.g. from :func:`hdtfusion.adapters.plux.read_opensignals`);
+        finite, at least 3 samples.
+    sampling_rate_hz : float
+        Its rate, at least 1 Hz.
+
+    Returns
+    -------
+    EdaComponents
+        ``tonic_uS`` (the method is in the module docstring) and ``phasic_uS = eda - tonic``,
+        both of length ``N``.
+
+    Raises
+    ------
+    InputError
+        If the signal is not finite and 1-D, or the rate is below 1 Hz.
+    """
+    x, s, fa, t = analysis_grid(eda_uS, sampling_rate_hz)
+    tonic_grid = tonic_level(s, fa)
+    fs = float(sampling_rate_hz)
+    tonic = np.interp(np.arange(len(x)) / fs, t, tonic_grid)
+    return EdaComponents(tonic_uS=tonic, phasic_uS=x - tonic)
+
+
+def scr_peaks(eda_uS: Any, sampling_rate_hz: float, *, amplitude_min_uS: float = 0.01) -> ScrPeaks:
+    """Skin-conductance responses in a conductance signal.
+
+    Parameters
+    ----------
+    eda_uS : array_like, shape (N,)
+        Skin conductance in µS; finite, at least 3 samples.
+    sampling_rate_hz : float
+        Its rate, at least 1 Hz.
+    amplitude_min_uS : float
+        Smallest trough-to-peak rise that counts, and the fall that ends a response (µS).
+
+    Returns
+    -------
+    ScrPeaks
+        One entry per response; the definitions are in the module docstring. Single-sample
+        glitches never become responses.
+
+    Raises
+    ------
+    InputError
+        If the signal is not finite and 1-D, the rate is below 1 Hz or ``amplitude_min_uS <= 0``.
+    """
+    amin = rate(amplitude_min_uS, "amplitude_min_uS")
+    _, s, fa, t = analysis_grid(eda_uS, sampling_rate_hz)
+    return responses(s, fa, t, tonic_level(s, fa), amin)
+
+
+def responses(s: np.ndarray, fa: float, t: np.ndarray, tonic: np.ndarray, amin: float) -> ScrPeaks:
+    """The responses in the smoothed signal ``s`` (rate ``fa``, times ``t``, tonic level ``tonic``)."""
+    drive = s + DRIVER_TAU_S * np.gradient(s) * fa
+    starts, tops = _responses(drive, amin)
+    onsets: list[int] = []
+    peaks: list[int] = []
+    amps: list[float] = []
+    reach = max(2, round(MAX_RISE_S * fa))
+    back = max(1, round(fa))
+    for i, (o, top) in enumerate(zip(starts, tops)):
+        # the onset: where the driver has made a tenth of its rise
+        o = o + int(np.argmax(drive[o : top + 1] >= drive[o] + 0.1 * (drive[top] - drive[o])))
+        end = min(starts[i + 1] if i + 1 < len(starts) else len(s), o + reach)
+        rise = s[o:end] - _baseline(s, tonic, o, end, back)
+        falls = np.flatnonzero(np.diff(rise) < 0)
+        if not len(falls):
+            continue  # still rising at the end of the reach: a drift, not a response
+        p = o + int(falls[0])
+        if p > o and rise[p - o] >= amin:
+            onsets.append(int(o))
+            peaks.append(p)
+            amps.append(float(rise[p - o]))
+    on, pk = np.array(onsets, dtype=np.int64), np.array(peaks, dtype=np.int64)
+    amp = np.array(amps)
+    recovery = np.full(len(pk), np.nan)
+    for i, (p, a) in enumerate(zip(pk, amp)):
+        end = on[i + 1] if i + 1 < len(on) else len(s)
+        below = np.flatnonzero(s[p:end] <= s[p] - 0.5 * a)
+        if len(below):
+            recovery[i] = t[p + below[0]] - t[p]
+    return ScrPeaks(
+        onset_s=t[on],
+        peak_s=t[pk],
+        amplitude_uS=amp,
+        rise_time_s=t[pk] - t[on],
+        recovery_time_s=recovery,
+    )
+
+
+def _baseline(s: np.ndarray, tonic: np.ndarray, o: int, end: int, back: int) -> np.ndarray:
+    """The level ``s[o:end]`` would have had without a response at ``o``: the decay under way at
+    ``o`` (its slope over ``back`` samples) carried on exponentially towards the tonic level,
+    or ``s[o]`` held where the signal was not falling."""
+    slope = (s[o] - s[max(0, o - back)]) / back
+    excess = s[o] - tonic[o]
+    k = np.arange(end - o)
+    if slope >= 0 or excess <= 0:
+        return np.full(end - o, s[o])
+    return tonic[o:end] + excess * np.exp(slope * k / excess)
+
+
+def _responses(s: np.ndarray, amin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Onset and peak indices: hysteresis of ``amin`` on the alternating extrema of ``s``."""
+    d = np.sign(np.diff(s))
+    nz = np.flatnonzero(d)
+    if len(nz) == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    # turning points: where the (non-zero) slope changes sign, plus both ends
+    ds = d[nz]
+    turns = nz[1:][ds[1:] != ds[:-1]]
+    ext = np.unique(np.concatenate(([0], turns, [len(s) - 1])))
+    onsets: list[int] = []
+    peaks: list[int] = []
+    low = int(ext[0])
+    high = -1
+    for i in ext[1:]:
+        v = s[i]
+        if high < 0:
+            if v < s[low]:
+                low = int(i)
+            elif v >= s[low] + amin:
+                high = int(i)
+        elif v > s[high]:
+            high = int(i)
+        elif v <= s[high] - amin:
+            onsets.append(low)
+            peaks.append(high)
+            low, high = int(i), -1
+    return np.array(onsets, dtype=np.int64), np.array(peaks, dtype=np.int64)

@@ -1,0 +1,187 @@
+r"""Heart-rate variability of a series of normal-to-normal (NN) intervals.
+
+**Time domain** (:func:`hrv_time`), with :math:`NN_i` in ms, :math:`i = 1..n`, and
+:math:`\Delta_i = NN_{i+1} - NN_i`:
+
+- ``mean_nn_ms`` :math:`= \overline{NN}`; ``mean_hr_bpm`` :math:`= 60000/\overline{NN}`;
+- ``sdnn_ms`` = the standard deviation of :math:`NN` (ddof = 1);
+- ``rmssd_ms`` :math:`= \sqrt{\frac{1}{n-1}\sum \Delta_i^2}`; ``sdsd_ms`` = the standard deviation
+  of :math:`\Delta` (ddof = 1);
+- ``pnn50`` / ``pnn20`` :math:`= 100\,\#\{|\Delta_i| > 50\text{ (20) ms}\}/n` — divided by the number
+  of intervals, as neurokit2 does (some tools divide by :math:`n-1`).
+
+**Frequency domain** (:func:`hrv_frequency`): the NN series, placed at its beat times, is resampled
+evenly at :data:`RESAMPLE_HZ` (cubic spline), linearly detrended and its power spectral density
+:math:`S(f)` in ms²/Hz estimated by Welch's method (Hann, segments of up to :data:`WELCH_SEGMENT_S`,
+half overlap) or, with ``method="lombscargle"``, by the Lomb-Scargle periodogram :math:`P(f)` of the
+uneven series, :math:`S = 2P\,T/n` (:math:`T` its duration). Band powers are
+:math:`P_b = \int_b S(f)\,df` in **ms², never normalised**: VLF :data:`VLF_HZ`, LF :data:`LF_HZ`,
+HF :data:`HF_HZ`; ``lf_hf`` :math:`= P_{LF}/P_{HF}`, ``lf_nu`` :math:`= 100\,P_{LF}/(P_{LF}+P_{HF})`,
+``hf_nu`` likewise. A band whose lowest frequency does not fit twice into the series (VLF needs
+10 minutes) is NaN rather than a number that means nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import signal as sps
+from scipy.interpolate import CubicSpline
+
+from ..errors import InputError
+from ._checks import AsDict, intervals
+
+__all__ = [
+    "HF_HZ",
+    "LF_HZ",
+    "RESAMPLE_HZ",
+    "VLF_HZ",
+    "WELCH_SEGMENT_S",
+    "HrvFrequency",
+    "HrvTime",
+    "hrv_frequency",
+    "hrv_time",
+]
+
+VLF_HZ = (0.0033, 0.04)
+LF_HZ = (0.04, 0.15)
+HF_HZ = (0.15, 0.4)
+#: Rate of the evenly resampled NN series (Hz).
+RESAMPLE_HZ = 4.0
+#: Longest Welch segment (s); shorter series use one segment of their whole length.
+WELCH_SEGMENT_S = 256.0
+
+
+@dataclass(frozen=True)
+class HrvTime(AsDict):
+    """Time-domain HRV of ``n`` NN intervals (definitions in :mod:`hdtfusion.physio.hrv`)."""
+
+    mean_nn_ms: float
+    sdnn_ms: float
+    rmssd_ms: float
+    sdsd_ms: float
+    pnn50: float
+    pnn20: float
+    mean_hr_bpm: float
+    n: int
+
+
+@dataclass(frozen=True)
+class HrvFrequency(AsDict):
+    """Frequency-domain HRV: absolute band powers (ms²) and their ratios."""
+
+    vlf_ms2: float
+    lf_ms2: float
+    hf_ms2: float
+    lf_hf: float
+    lf_nu: float
+    hf_nu: float
+
+
+def hrv_time(nn_s: Any) -> HrvTime:
+    """Time-domain HRV of NN intervals.
+
+    Parameters
+    ----------
+    nn_s : array_like, shape (n,)
+        NN intervals in seconds (each in (0, 5) s), artefacts already corrected (see
+        :func:`hdtfusion.physio.clean_rr`); at least 2.
+
+    Returns
+    -------
+    HrvTime
+        The measures defined in the module docstring; equal to neurokit2's ``hrv_time`` on the
+        same series (tests/test_physio.py).
+
+    Raises
+    ------
+    InputError
+        Fewer than 2 intervals, or values that are not seconds.
+    """
+    nn = 1000.0 * intervals(nn_s, "nn_s")
+    if len(nn) < 2:
+        raise InputError(f"hrv_time needs at least 2 NN intervals, got {len(nn)}.")
+    d = np.diff(nn)
+    mean = float(nn.mean())
+    return HrvTime(
+        mean_nn_ms=mean,
+        sdnn_ms=float(nn.std(ddof=1)),
+        rmssd_ms=float(np.sqrt(np.mean(d * d))),
+        sdsd_ms=float(d.std(ddof=1)) if len(d) > 1 else float("nan"),
+        pnn50=float(100.0 * np.count_nonzero(np.abs(d) > 50.0) / len(nn)),
+        pnn20=float(100.0 * np.count_nonzero(np.abs(d) > 20.0) / len(nn)),
+        mean_hr_bpm=60000.0 / mean,
+        n=len(nn),
+    )
+
+
+def hrv_frequency(nn_s: Any, *, method: str = "welch") -> HrvFrequency:
+    """Frequency-domain HRV of NN intervals.
+
+    Parameters
+    ----------
+    nn_s : array_like, shape (n,)
+        NN intervals in seconds, artefacts corrected; at least 4 and 5 s in total.
+    method : {"welch", "lombscargle"}
+        Welch on the series resampled at 4 Hz (default), or Lomb-Scargle on the uneven series.
+
+    Returns
+    -------
+    HrvFrequency
+        Band powers in ms² (NaN for a band the series is too short to resolve) and ratios.
+
+    Raises
+    ------
+    InputError
+        Too short a series, values that are not seconds, or an unknown ``method``.
+    """
+    if method not in ("welch", "lombscargle"):
+        raise InputError(f"Unknown `method` {method!r}; expected 'welch' or 'lombscargle'.")
+    nn = 1000.0 * intervals(nn_s, "nn_s")
+    t = np.cumsum(nn) / 1000.0
+    duration = t[-1] - t[0]
+    if len(nn) < 4 or duration < 5.0:
+        raise InputError(
+            f"hrv_frequency needs at least 4 NN intervals spanning 5 s, got {len(nn)} over {duration:.1f} s."
+        )
+    freqs, psd = _welch(t, nn) if method == "welch" else _lombscargle(t, nn)
+    df = freqs[1] - freqs[0]
+
+    def band(lo_hi: tuple[float, float]) -> float:
+        lo, hi = lo_hi
+        if duration < 2.0 / lo:
+            return float("nan")
+        return float(psd[(freqs >= lo) & (freqs < hi)].sum() * df)
+
+    vlf, lf, hf = band(VLF_HZ), band(LF_HZ), band(HF_HZ)
+    total = lf + hf
+    return HrvFrequency(
+        vlf_ms2=vlf,
+        lf_ms2=lf,
+        hf_ms2=hf,
+        lf_hf=lf / hf if hf > 0 else float("nan"),
+        lf_nu=100.0 * lf / total if total > 0 else float("nan"),
+        hf_nu=100.0 * hf / total if total > 0 else float("nan"),
+    )
+
+
+def _welch(t: np.ndarray, nn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    grid = np.arange(t[0], t[-1], 1.0 / RESAMPLE_HZ)
+    even = CubicSpline(t, nn)(grid)
+    nperseg = min(len(grid), int(WELCH_SEGMENT_S * RESAMPLE_HZ))
+    # zero-padding to at least 1/128 Hz keeps the band edges from falling between coarse bins
+    nfft = max(nperseg, int(2 ** np.ceil(np.log2(128 * RESAMPLE_HZ))))
+    return sps.welch(even, fs=RESAMPLE_HZ, window="hann", nperseg=nperseg, nfft=nfft, detrend="linear")
+
+
+def _lombscargle(t: np.ndarray, nn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    y = sps.detrend(nn, type="linear")
+    duration = t[-1] - t[0]
+    # a grid 8 times finer than the 1/T resolution, so that sums over bins integrate each peak
+    df = 1.0 / (8.0 * duration)
+    freqs = np.arange(1, int(HF_HZ[1] / df) + 2) * df
+    power = sps.lombscargle(t, y, 2 * np.pi * freqs)
+    # P(f) ~ |sum y e^{-2 pi i f t}|^2 / N, so the one-sided PSD is 2 P / f_s with f_s = N / T
+    return freqs, 2.0 * power * duration / len(t)

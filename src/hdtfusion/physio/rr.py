@@ -1,0 +1,193 @@
+r"""Artefacts in RR intervals, found and corrected (after Lipponen & Tarvainen 2019).
+
+With intervals :math:`RR_n` (s) and :math:`\Delta_n = RR_n - RR_{n-1}` (:math:`\Delta_0 = 0`):
+
+- **Thresholds.** :math:`Th_1(n) = 5.2\,QD(|\Delta|)` over the :data:`THRESHOLD_BEATS` beats
+  around ``n`` (QD = half the inter-quartile range); :math:`\Delta^s = \Delta/Th_1`.
+  :math:`\tilde{RR}` = the median of :data:`MEDIAN_BEATS` beats; :math:`M_n = RR_n - \tilde{RR}_n`,
+  doubled where negative; :math:`Th_2 = 5.2\,QD(|M|)`, :math:`M^s = M/Th_2`. Both thresholds are
+  at least :data:`MIN_THRESHOLD_S`, so a perfectly regular rhythm does not flag its own jitter.
+- **Ectopic beat** (the beat between intervals ``n-1`` and ``n``): with :math:`S_{11} = \Delta^s_n`
+  and :math:`S_{12}` the larger of :math:`\Delta^s_{n\pm1}` if :math:`S_{11} > 0`, else the smaller,
+  :math:`S_{11} > 1 \wedge S_{12} < -c_1 S_{11} - c_2` or
+  :math:`S_{11} < -1 \wedge S_{12} > -c_1 S_{11} + c_2` (:math:`c_1 = 0.13`, :math:`c_2 = 0.17`):
+  a premature beat and its compensatory pause, or a late beat and the short interval after it.
+- **Long or short interval** ``n``: :math:`|M^s_n| > 3`, or :math:`S_{21} = \Delta^s_n` beyond ±1
+  with :math:`S_{22}` (the smaller of :math:`\Delta^s_{n+1}, \Delta^s_{n+2}` if :math:`S_{21} \ge 0`,
+  else the larger) beyond ∓1. A long one is a **missed** beat when
+  :math:`k = \operatorname{round}(RR_n/\tilde{RR}_n) \ge 2` and :math:`|RR_n/k - \tilde{RR}_n| < Th_2`;
+  a short one is an **extra** beat when :math:`|RR_n + RR_{n+1} - \tilde{RR}_n| < Th_2`.
+
+**Corrections keep the beats' timing** (the sum of the intervals is unchanged) wherever the
+artefact allows: an ectopic pair becomes two intervals of half its length (the beat moved onto
+the local rhythm), a missed beat's interval is split in ``k`` equal parts, an extra beat's two
+intervals are merged. A long or short interval with no explanation is replaced by the local median.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy.ndimage import median_filter
+
+from ._checks import intervals
+
+__all__ = [
+    "KINDS",
+    "MEDIAN_BEATS",
+    "MIN_THRESHOLD_S",
+    "THRESHOLD_BEATS",
+    "RrCleaning",
+    "clean_rr",
+]
+
+#: Artefact kinds, in the order of :attr:`RrCleaning.kinds`' vocabulary.
+KINDS = ("ectopic", "missed", "extra", "long", "short")
+#: Beats in the window of the quartile-deviation thresholds.
+THRESHOLD_BEATS = 91
+#: Beats in the running median :math:`\tilde{RR}`.
+MEDIAN_BEATS = 11
+#: Floor of both thresholds (s).
+MIN_THRESHOLD_S = 0.01
+_ALPHA = 5.2
+_C1, _C2 = 0.13, 0.17
+
+
+@dataclass(frozen=True)
+class RrCleaning:
+    """RR intervals with their artefacts found and corrected.
+
+    Attributes
+    ----------
+    nn_s : numpy.ndarray
+        The corrected (normal-to-normal) intervals, s. A missed beat adds intervals and an extra
+        beat removes one, so the length can differ from the input's.
+    artefacts : numpy.ndarray of int
+        Indices into the input: for an ectopic beat the interval that ends on it, otherwise the
+        interval that is missed (too long), extra (too short), long or short.
+    kinds : tuple of str
+        One of :data:`KINDS` per artefact.
+    """
+
+    nn_s: np.ndarray
+    artefacts: np.ndarray
+    kinds: tuple[str, ...]
+
+    def count(self, kind: str) -> int:
+        """How many artefacts of ``kind``."""
+        return sum(k == kind for k in self.kinds)
+
+    def __repr__(self) -> str:
+        found = ", ".join(f"{k} {self.count(k)}" for k in KINDS if self.count(k)) or "none"
+        return f"RrCleaning({len(self.nn_s)} NN intervals; artefacts: {found})"
+
+
+def _qd(x: np.ndarray) -> np.ndarray:
+    """Half the inter-quartile range of ``x`` over :data:`THRESHOLD_BEATS` centred beats."""
+    if len(x) <= THRESHOLD_BEATS:
+        q1, q3 = np.percentile(x, [25, 75])
+        return np.full(len(x), 0.5 * (q3 - q1))
+    half = THRESHOLD_BEATS // 2
+    windows = sliding_window_view(x, THRESHOLD_BEATS)
+    q1, q3 = np.percentile(windows, [25, 75], axis=1)
+    qd = 0.5 * (q3 - q1)
+    return np.concatenate((np.full(half, qd[0]), qd, np.full(half, qd[-1])))
+
+
+def _neighbour(x: np.ndarray, a: int, b: int, larger: np.ndarray) -> np.ndarray:
+    """Per ``n``: the larger (where ``larger``) or smaller of ``x[n+a]`` and ``x[n+b]`` (0 outside)."""
+    pad = np.concatenate((np.zeros(2), x, np.zeros(2)))
+    u, v = pad[2 + a : 2 + a + len(x)], pad[2 + b : 2 + b + len(x)]
+    return np.where(larger, np.maximum(u, v), np.minimum(u, v))
+
+
+def clean_rr(rr_s: Any) -> RrCleaning:
+    """Find ectopic, missed, extra, long and short beats in RR intervals and correct them.
+
+    Parameters
+    ----------
+    rr_s : array_like, shape (m,)
+        Successive RR intervals in seconds, each in (0, 5) s (from :func:`r_peaks` or the
+        strap's own RR values). Fewer than 5 are returned unchanged.
+
+    Returns
+    -------
+    RrCleaning
+        ``nn_s``, ``artefacts`` and ``kinds``; the method is in the module docstring.
+
+    Raises
+    ------
+    InputError
+        If ``rr_s`` is not a 1-D array of seconds.
+
+    Notes
+    -----
+    The thresholds adapt to the series' own variability, so a rhythm made of alternating
+    ectopic beats (bigeminy) sets them high and is left as it is: it is no artefact of the
+    recording but the rhythm. Such a series is not normal-sinus HRV, whatever the numbers say.
+    """
+    rr = intervals(rr_s, "rr_s")
+    m = len(rr)
+    if m < 5:
+        return RrCleaning(rr.copy(), np.zeros(0, dtype=np.int64), ())
+    d = np.concatenate(([0.0], np.diff(rr)))
+    th1 = np.maximum(_ALPHA * _qd(np.abs(d)), MIN_THRESHOLD_S)
+    ds = d / th1
+    med = median_filter(rr, size=MEDIAN_BEATS, mode="nearest")
+    mrr = rr - med
+    mrr[mrr < 0] *= 2.0
+    th2 = np.maximum(_ALPHA * _qd(np.abs(mrr)), MIN_THRESHOLD_S)
+    ms = mrr / th2
+    s12 = _neighbour(ds, -1, 1, ds > 0)
+    ectopic = ((ds > 1) & (s12 < -_C1 * ds - _C2)) | ((ds < -1) & (s12 > -_C1 * ds + _C2))
+    s22 = _neighbour(ds, 1, 2, ds < 0)
+    odd = (np.abs(ms) > 3) | ((ds > 1) & (s22 < -1)) | ((ds < -1) & (s22 > 1))
+
+    kind_at: dict[int, str] = {}
+    used = np.zeros(m, dtype=bool)
+    for k in np.flatnonzero(ectopic).tolist():
+        if k >= 1 and not used[k - 1 : k + 1].any():
+            kind_at[k - 1] = "ectopic"
+            used[k - 1 : k + 1] = True
+    parts: dict[int, int] = {}
+    for n in np.flatnonzero(odd).tolist():
+        if used[n]:
+            continue
+        if rr[n] > med[n]:
+            k = round(rr[n] / med[n])
+            if k >= 2 and abs(rr[n] / k - med[n]) < th2[n]:
+                kind_at[n], parts[n] = "missed", k
+            else:
+                kind_at[n] = "long"
+            used[n] = True
+        elif n + 1 < m and not used[n + 1] and abs(rr[n] + rr[n + 1] - med[n]) < th2[n]:
+            kind_at[n] = "extra"
+            used[n : n + 2] = True
+        else:
+            kind_at[n] = "short"
+            used[n] = True
+
+    out: list[float] = []
+    n = 0
+    while n < m:
+        kind = kind_at.get(n)
+        if kind == "ectopic":
+            out += [0.5 * (rr[n] + rr[n + 1])] * 2
+            n += 2
+            continue
+        if kind == "missed":
+            out += [rr[n] / parts[n]] * parts[n]
+        elif kind == "extra":
+            out.append(rr[n] + rr[n + 1])
+            n += 2
+            continue
+        elif kind in ("long", "short"):
+            out.append(float(med[n]))
+        else:
+            out.append(float(rr[n]))
+        n += 1
+    idx = np.array(sorted(kind_at), dtype=np.int64)
+    return RrCleaning(np.array(out), idx, tuple(kind_at[i] for i in idx))

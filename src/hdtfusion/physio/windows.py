@@ -1,0 +1,261 @@
+r"""Streaming windows: the last minute's HRV and EDA indicators, every few seconds.
+
+Both windows are fed as data arrive, with host stamps (s), and give, at every step boundary
+:math:`t_k = t_0 + k\,\Delta` (:math:`t_0` the first stamp), the indicators of the window
+:math:`(t_k - W, t_k]`. A push that crosses several boundaries (a gap) gives one result per
+boundary; a boundary with too little data gives NaN indicators rather than none, so the
+output keeps its cadence.
+
+- :class:`HrvWindow` takes RR intervals (s). The intervals of one notification end at its stamp,
+  the last one exactly and the earlier ones at the stamp minus the later intervals. Each step
+  cleans the window's intervals (:func:`~hdtfusion.physio.clean_rr`) and computes
+  :func:`~hdtfusion.physio.hrv_time` and, once the window spans 50 s, the LF and HF powers.
+- :class:`EdaWindow` takes conductance samples (µS). They are reduced on arrival to block medians
+  at about 20 Hz (so a glitch cannot count), and each step finds the window's SCRs
+  (:func:`~hdtfusion.physio.scr_peaks`) and tonic level.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._validation import check_positive, check_stamp
+from ..errors import InputError
+from ._checks import AsDict, intervals, rate, signal
+from .eda import ANALYSIS_HZ, analysis_grid, responses, tonic_level
+from .hrv import LF_HZ, hrv_frequency, hrv_time
+from .rr import clean_rr
+
+__all__ = ["EdaIndicators", "EdaWindow", "HrvIndicators", "HrvWindow"]
+
+_NAN = float("nan")
+
+
+@dataclass(frozen=True)
+class HrvIndicators(AsDict):
+    """The HRV of one window ending at ``stamp`` (NaN where the window has too few beats)."""
+
+    stamp: float
+    heart_rate_bpm: float
+    rmssd_ms: float
+    sdnn_ms: float
+    pnn50: float
+    mean_nn_ms: float
+    lf_ms2: float
+    hf_ms2: float
+    lf_hf: float
+    n_beats: int
+    n_artefacts: int
+
+
+@dataclass(frozen=True)
+class EdaIndicators(AsDict):
+    """The EDA of one window ending at ``stamp``."""
+
+    stamp: float
+    tonic_uS: float
+    scr_rate_per_min: float
+    scr_count: int
+    scr_amplitude_uS: float
+    n_samples: int
+
+
+class _Stepper:
+    """Step boundaries t0 + k * step, passed as stamps advance."""
+
+    def __init__(self, window_s: float, step_s: float) -> None:
+        self.window_s = check_positive(window_s, "window_s")
+        self.step_s = check_positive(step_s, "step_s")
+        if self.step_s > self.window_s:
+            raise InputError(f"Expected `step_s` <= `window_s`, got {step_s} > {window_s}.")
+        self._next: float | None = None
+        self.last_stamp = -np.inf
+
+    def due(self, stamp: float) -> list[float]:
+        if stamp < self.last_stamp:
+            raise InputError(f"Stamps must not go back in time: {stamp} after {self.last_stamp}.")
+        self.last_stamp = stamp
+        if self._next is None:
+            self._next = stamp + self.step_s
+            return []
+        out = []
+        while self._next <= stamp:
+            out.append(self._next)
+            self._next += self.step_s
+        return out
+
+
+class _Window:
+    """What both windows share: their step boundaries."""
+
+    def __init__(self, window_s: float, step_s: float) -> None:
+        self._steps = _Stepper(window_s, step_s)
+
+    @property
+    def window_s(self) -> float:
+        """Window length (s)."""
+        return self._steps.window_s
+
+    @property
+    def step_s(self) -> float:
+        """Time between results (s)."""
+        return self._steps.step_s
+
+
+class HrvWindow(_Window):
+    """Windowed HRV of a stream of RR intervals.
+
+    Parameters
+    ----------
+    window_s : float
+        Window length (s); 60 s is the short-term HRV standard used here.
+    step_s : float
+        Time between results (s).
+
+    Examples
+    --------
+    >>> w = HrvWindow(window_s=60, step_s=5)
+    >>> out = [r for k in range(200) for r in w.push(0.8, 0.8 * (k + 1))]
+    >>> round(out[-1].heart_rate_bpm, 1)
+    75.0
+    """
+
+    def __init__(self, window_s: float = 60.0, step_s: float = 5.0) -> None:
+        super().__init__(window_s, step_s)
+        self._ends: deque[float] = deque()
+        self._rr: deque[float] = deque()
+
+    def push(self, rr_s: Any, stamp_s: float) -> list[HrvIndicators]:
+        """Add the RR intervals (s) of one notification that arrived at ``stamp_s``.
+
+        Returns the results of the step boundaries up to ``stamp_s`` (usually none or one).
+        Raises InputError for intervals that are not seconds or a stamp that goes back.
+        """
+        rr = intervals(np.atleast_1d(np.asarray(rr_s, dtype=float)), "rr_s") if np.size(rr_s) else np.zeros(0)
+        stamp = check_stamp(stamp_s, "stamp_s")
+        due = self._steps.due(stamp)
+        ends = stamp - np.concatenate((np.cumsum(rr[::-1])[::-1][1:], [0.0])) if len(rr) else rr
+        # results for boundaries before this notification's beats, then add them
+        out = [self._result(t) for t in due]
+        self._ends.extend(ends.tolist())
+        self._rr.extend(rr.tolist())
+        while self._ends and self._ends[0] <= stamp - self.window_s:
+            self._ends.popleft()
+            self._rr.popleft()
+        return out
+
+    def _result(self, t: float) -> HrvIndicators:
+        ends = np.fromiter(self._ends, float, len(self._ends))
+        sel = (ends > t - self.window_s) & (ends <= t)
+        rr = np.fromiter(self._rr, float, len(self._rr))[sel]
+        if len(rr) < 3:
+            return HrvIndicators(t, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, len(rr), 0)
+        clean = clean_rr(rr)
+        ht = hrv_time(clean.nn_s)
+        lf = hf = ratio = _NAN
+        if clean.nn_s.sum() >= 2.0 / LF_HZ[0] and len(clean.nn_s) >= 4:
+            f = hrv_frequency(clean.nn_s)
+            lf, hf, ratio = f.lf_ms2, f.hf_ms2, f.lf_hf
+        return HrvIndicators(
+            t,
+            ht.mean_hr_bpm,
+            ht.rmssd_ms,
+            ht.sdnn_ms,
+            ht.pnn50,
+            ht.mean_nn_ms,
+            lf,
+            hf,
+            ratio,
+            len(rr),
+            len(clean.artefacts),
+        )
+
+
+class EdaWindow(_Window):
+    """Windowed EDA of a stream of conductance samples.
+
+    Parameters
+    ----------
+    window_s, step_s : float
+        Window length and time between results (s).
+    sampling_rate_hz : float, optional
+        The samples' rate. Needed when pushes give one stamp per chunk; with a stamp per sample
+        it is estimated from the first chunk.
+    amplitude_min_uS : float
+        Smallest SCR that counts (µS), as in :func:`~hdtfusion.physio.scr_peaks`.
+    """
+
+    def __init__(
+        self,
+        window_s: float = 60.0,
+        step_s: float = 5.0,
+        *,
+        sampling_rate_hz: float | None = None,
+        amplitude_min_uS: float = 0.01,
+    ) -> None:
+        super().__init__(window_s, step_s)
+        self.sampling_rate_hz = None if sampling_rate_hz is None else rate(sampling_rate_hz, low=1.0)
+        self.amplitude_min_uS = check_positive(amplitude_min_uS, "amplitude_min_uS")
+        self._block = 0
+        self._pending_v: list[np.ndarray] = []
+        self._pending_t: list[np.ndarray] = []
+        self._t: deque[float] = deque()
+        self._v: deque[float] = deque()
+
+    def push(self, eda_uS: Any, stamps_s: Any) -> list[EdaIndicators]:
+        """Add a chunk of conductance samples (µS) with their host stamps.
+
+        ``stamps_s`` is one stamp per sample, or a single stamp for the chunk's last sample (then
+        the window needs ``sampling_rate_hz``). Returns the results of the step boundaries up to
+        the chunk's last stamp.
+        """
+        v = signal(np.atleast_1d(np.asarray(eda_uS, dtype=float)), "eda_uS")
+        stamps = np.atleast_1d(np.asarray(stamps_s, dtype=float))
+        if stamps.shape == (1,) and len(v) > 1:
+            if self.sampling_rate_hz is None:
+                raise InputError("EdaWindow needs `sampling_rate_hz` when a chunk has one stamp.")
+            stamps = stamps[0] - np.arange(len(v))[::-1] / self.sampling_rate_hz
+        if stamps.shape != v.shape:
+            raise InputError(f"Expected one stamp per sample or one per chunk, got {stamps.shape} for {v.shape}.")
+        signal(stamps, "stamps_s")
+        if self.sampling_rate_hz is None:
+            steps = np.diff(stamps)
+            if not len(steps) or np.median(steps) <= 0:
+                raise InputError("EdaWindow cannot tell the sampling rate from one sample; pass `sampling_rate_hz`.")
+            self.sampling_rate_hz = float(1.0 / np.median(steps))
+        if not self._block:
+            fs = self.sampling_rate_hz
+            self._block = int(fs // ANALYSIS_HZ) if fs >= 3 * ANALYSIS_HZ else 1
+        due = self._steps.due(float(stamps[-1]))
+        self._pending_v.append(v)
+        self._pending_t.append(stamps)
+        pv, pt = np.concatenate(self._pending_v), np.concatenate(self._pending_t)
+        n = len(pv) // self._block
+        if n:
+            b = self._block
+            self._v.extend(np.median(pv[: n * b].reshape(n, b), axis=1).tolist())
+            self._t.extend(pt[: n * b].reshape(n, b).mean(axis=1).tolist())
+        self._pending_v, self._pending_t = [pv[n * self._block :]], [pt[n * self._block :]]
+        out = [self._result(t) for t in due]
+        while self._t and self._t[0] <= stamps[-1] - self.window_s:
+            self._t.popleft()
+            self._v.popleft()
+        return out
+
+    def _result(self, t: float) -> EdaIndicators:
+        ts = np.fromiter(self._t, float, len(self._t))
+        sel = (ts > t - self.window_s) & (ts <= t)
+        v = np.fromiter(self._v, float, len(self._v))[sel]
+        if len(v) < 3:
+            return EdaIndicators(t, _NAN, _NAN, 0, _NAN, len(v))
+        fa = float(self.sampling_rate_hz) / self._block  # type: ignore[arg-type]
+        _, s, fa, grid_t = analysis_grid(v, fa)
+        tonic = tonic_level(s, fa)
+        scr = responses(s, fa, grid_t, tonic, self.amplitude_min_uS)
+        minutes = len(v) / fa / 60.0
+        amp = float(np.mean(scr.amplitude_uS)) if len(scr) else _NAN
+        return EdaIndicators(t, float(np.median(tonic)), len(scr) / minutes, len(scr), amp, len(v))

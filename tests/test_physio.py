@@ -1,0 +1,373 @@
+"""Physiological indicators against known truth, the real recordings, and neurokit2."""
+
+import csv
+
+import neurokit2 as nk
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import hdtfusion as hf
+from hdtfusion.app.sim.physiology import SCR_PEAK_S, beat_series, ecg_from_beats, eda_signal
+from hdtfusion.physio import clean_rr, eda_components, hrv_frequency, hrv_time, r_peaks, scr_peaks
+
+from .helpers import real_data
+
+
+def _lcs_matches(a_ms: np.ndarray, b_ms: np.ndarray, tol_ms: float) -> int:
+    """How many of ``a`` pair, in order, with an element of ``b`` within ``tol_ms``."""
+    prev = np.zeros(len(b_ms) + 1, dtype=np.int64)
+    for x in a_ms:
+        ok = np.abs(b_ms - x) <= tol_ms
+        cur = np.zeros_like(prev)
+        for j in range(len(b_ms)):
+            cur[j + 1] = max(prev[j + 1], cur[j], prev[j] + 1 if ok[j] else 0)
+        prev = cur
+    return int(prev[-1])
+
+
+def _match(detected_s: np.ndarray, true_s: np.ndarray, tol_s: float) -> tuple[float, np.ndarray]:
+    """F1 of one-to-one matches within ``tol_s``, and the matched absolute errors."""
+    used = np.zeros(len(detected_s), dtype=bool)
+    errors = []
+    for t in true_s:
+        near = np.flatnonzero((np.abs(detected_s - t) <= tol_s) & ~used)
+        if len(near):
+            best = near[np.argmin(np.abs(detected_s[near] - t))]
+            used[best] = True
+            errors.append(abs(detected_s[best] - t))
+    tp = len(errors)
+    if tp == 0:
+        return 0.0, np.zeros(0)
+    precision, recall = tp / len(detected_s), tp / len(true_s)
+    return 2 * precision * recall / (precision + recall), np.array(errors)
+
+
+# ----------------------------------------------------------------------------------- R peaks
+
+
+def test_r_peaks_reproduce_the_polar_h10s_own_rr_on_a_real_recording():
+    folder = real_data("polar-h10-detectpvc")
+    data = np.loadtxt(folder / "ecg.csv", delimiter=",", skiprows=1)
+    t, ecg = data[:, 0], data[:, 1]
+    with open(folder / "hr_rr.csv") as f:
+        strap = np.array([float(r["rr_ms"]) for r in csv.DictReader(f) if r["rr_ms"]])
+    assert len(strap) == 798
+    peaks = r_peaks(ecg, 130.0)
+    share = _lcs_matches(strap, 1000 * np.diff(t[peaks]), 12.0) / len(strap)
+    print(f"strap RR reproduced within 12 ms: {100 * share:.2f} % of {len(strap)}")
+    assert share >= 0.99
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_r_peaks_on_a_noisy_synthetic_ecg_with_ectopic_beats(seed):
+    rng = np.random.default_rng(seed)
+    beats = beat_series(300, lambda t: 75 + 15 * np.sin(2 * np.pi * t / 150), rng, ectopic_per_min=4)
+    ecg = ecg_from_beats(beats, 300, rng, noise_uV=25, wander_uV=400, mains_uV=60, bursts_per_min=3, burst_uV=150)
+    peaks = r_peaks(ecg, 130.0)
+    f1, errors = _match(peaks / 130.0, beats.times_s, 0.05)
+    assert beats.ectopic.sum() >= 10
+    assert f1 >= 0.995
+    assert np.median(errors) <= 1 / 130.0
+
+
+@settings(max_examples=20, deadline=None)
+@given(scale=st.floats(0.05, 50), offset=st.floats(-5000, 5000))
+def test_r_peaks_do_not_depend_on_gain_or_offset(scale, offset):
+    rng = np.random.default_rng(7)
+    beats = beat_series(30, 70, rng)
+    ecg = ecg_from_beats(beats, 30, rng).astype(float)
+    np.testing.assert_array_equal(r_peaks(scale * ecg + offset, 130.0), r_peaks(ecg, 130.0))
+
+
+@pytest.mark.parametrize(
+    ("ecg", "rate", "match"),
+    [
+        (np.zeros((200, 2)), 130.0, "shape"),
+        (np.r_[np.zeros(100), np.nan, np.zeros(100)], 130.0, "finite"),
+        (np.zeros(200), 25.0, "at least 50 Hz"),
+        (np.zeros(50), 130.0, "at least 130 samples"),
+        (np.zeros(200), -1.0, "sampling_rate_hz"),
+    ],
+)
+def test_r_peaks_reject_bad_input(ecg, rate, match):
+    with pytest.raises(hf.InputError, match=match):
+        r_peaks(ecg, rate)
+
+
+def test_r_peaks_of_a_flat_line_are_none():
+    assert len(r_peaks(np.zeros(1300), 130.0)) == 0
+
+
+# ----------------------------------------------------------------------------------- HRV
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    st.lists(st.integers(350, 1500), min_size=3, max_size=300),
+)
+def test_hrv_time_equals_neurokit2(rr_ms):
+    rr_ms = np.array(rr_ms)
+    ours = hrv_time(rr_ms / 1000.0)
+    peaks = np.concatenate(([1000], 1000 + np.cumsum(rr_ms)))  # sample indices at 1 kHz
+    ref = nk.hrv_time(peaks, sampling_rate=1000).iloc[0]
+    for name, col in [
+        ("mean_nn_ms", "HRV_MeanNN"),
+        ("sdnn_ms", "HRV_SDNN"),
+        ("rmssd_ms", "HRV_RMSSD"),
+        ("sdsd_ms", "HRV_SDSD"),
+        ("pnn50", "HRV_pNN50"),
+        ("pnn20", "HRV_pNN20"),
+    ]:
+        assert getattr(ours, name) == pytest.approx(ref[col], rel=1e-9, abs=1e-9), name
+    assert ours.mean_hr_bpm == pytest.approx(60000 / ref["HRV_MeanNN"])
+    assert ours.n == len(rr_ms)
+
+
+def test_hrv_time_definitions_by_hand():
+    h = hrv_time([0.8, 0.9, 0.8, 0.7])
+    assert h.mean_nn_ms == pytest.approx(800)
+    assert h.rmssd_ms == pytest.approx(100)
+    assert h.pnn50 == pytest.approx(75)  # 3 differences > 50 ms over 4 intervals
+    assert h.mean_hr_bpm == pytest.approx(75)
+
+
+def _modulated(lf_ms, hf_ms, duration=300.0, mean=0.8):
+    t = [0.0]
+    while t[-1] < duration:
+        x = t[-1]
+        t.append(x + mean + 1e-3 * (lf_ms * np.sin(2 * np.pi * 0.1 * x) + hf_ms * np.sin(2 * np.pi * 0.25 * x)))
+    return np.diff(t)
+
+
+@pytest.mark.parametrize("method", ["welch", "lombscargle"])
+@pytest.mark.parametrize(("lf", "hf_"), [(30, 20), (10, 40), (40, 10)])
+def test_hrv_frequency_recovers_sinusoidal_modulations(method, lf, hf_):
+    f = hrv_frequency(_modulated(lf, hf_), method=method)
+    assert f.lf_ms2 == pytest.approx(lf**2 / 2, rel=0.15)
+    assert f.hf_ms2 == pytest.approx(hf_**2 / 2, rel=0.15)
+    assert f.lf_nu + f.hf_nu == pytest.approx(100)
+    assert f.lf_hf == pytest.approx(f.lf_ms2 / f.hf_ms2)
+    assert np.isnan(f.vlf_ms2)  # 5 minutes cannot resolve 0.0033 Hz
+
+
+def test_hrv_rejects_milliseconds_and_short_series():
+    with pytest.raises(hf.InputError, match="milliseconds"):
+        hrv_time([800, 810, 790])
+    with pytest.raises(hf.InputError, match="at least 2"):
+        hrv_time([0.8])
+    with pytest.raises(hf.InputError, match="method"):
+        hrv_frequency(np.full(100, 0.8), method="fft")
+
+
+# ----------------------------------------------------------------------------------- artefacts
+
+
+def _inject(rr, rng, n):
+    """Ectopic pairs, missed and extra beats at separated places; returns the series and marks."""
+    positions = set(rng.choice(np.arange(10, len(rr) - 10, 12), n, replace=False).tolist())
+    out, marks, j = [], [], 0
+    while j < len(rr):
+        if j in positions:
+            kind = ("ectopic", "missed", "extra")[len(marks) % 3]
+            marks.append((len(out), kind))
+            if kind == "ectopic":
+                c = rng.uniform(0.55, 0.75) * rr[j]
+                out += [c, rr[j] + rr[j + 1] - c]
+                j += 2
+            elif kind == "missed":
+                out.append(rr[j] + rr[j + 1])
+                j += 2
+            else:
+                c = rng.uniform(0.3, 0.7)
+                out += [c * rr[j], (1 - c) * rr[j]]
+                j += 1
+        else:
+            out.append(rr[j])
+            j += 1
+    return np.array(out), marks
+
+
+def test_clean_rr_finds_and_corrects_injected_artefacts():
+    found = injected = false = total = 0
+    errors = []
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        rr = beat_series(600, lambda t: 70 + 10 * np.sin(2 * np.pi * t / 200), rng).rr_s
+        series, marks = _inject(rr, rng, 15)
+        clean = clean_rr(series)
+        flagged = dict(zip(clean.artefacts.tolist(), clean.kinds))
+        hit = set()
+        for i, kind in marks:
+            near = {i, i + 1} & set(flagged)
+            found += bool(near)
+            hit |= near
+            if i in flagged:
+                assert flagged[i] == kind
+        injected += len(marks)
+        false += len(set(flagged) - hit)
+        total += len(series)
+        assert clean.nn_s.sum() == pytest.approx(series.sum(), abs=0.5)  # the beats keep their timing
+        errors.append(hrv_time(clean.nn_s).rmssd_ms / hrv_time(rr).rmssd_ms - 1)
+    print(
+        f"found {found}/{injected}, false flags {false}/{total}, RMSSD errors {np.round(100 * np.array(errors), 1)} %"
+    )
+    assert found / injected >= 0.95
+    assert false / total <= 0.01
+    assert np.max(np.abs(errors)) <= 0.10
+
+
+def test_clean_rr_leaves_a_clean_series_alone_and_short_ones_unchanged():
+    rr = beat_series(300, 65, np.random.default_rng(3)).rr_s
+    c = clean_rr(rr)
+    assert len(c.artefacts) <= 0.01 * len(rr)
+    np.testing.assert_array_equal(clean_rr([0.8, 0.9, 0.8]).nn_s, [0.8, 0.9, 0.8])
+    assert "NN intervals" in repr(c)
+
+
+def test_clean_rr_corrects_each_kind_as_documented():
+    base = np.full(40, 0.8) + 0.01 * np.sin(np.arange(40))
+    rr = base.copy()
+    rr[10], rr[11] = 0.5, 1.1  # premature beat and its compensatory pause
+    c = clean_rr(rr)
+    assert c.artefacts.tolist() == [10] and c.kinds == ("ectopic",)
+    assert c.nn_s[10] == c.nn_s[11] == pytest.approx(0.8)
+    missed = np.r_[base[:20], 1.6, base[22:]]
+    c = clean_rr(missed)
+    assert c.kinds == ("missed",) and len(c.nn_s) == len(missed) + 1
+    extra = np.r_[base[:20], 0.3, 0.5, base[21:]]
+    c = clean_rr(extra)
+    assert c.kinds == ("extra",) and len(c.nn_s) == len(extra) - 1
+
+
+# ----------------------------------------------------------------------------------- EDA
+
+
+@pytest.mark.parametrize("rate", [100, 1000])
+def test_scr_and_tonic_on_synthetic_conductance(rate):
+    f1s, amp_errors, tonic_errors = [], [], []
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        onsets = np.cumsum(rng.uniform(4, 25, 60))
+        onsets = onsets[onsets < 290]
+        amps = rng.uniform(0.05, 1.0, len(onsets))
+        eda, tonic = eda_signal(300, rate, onsets, amps, rng)
+        scr = scr_peaks(eda, rate)
+        f1, _ = _match(scr.onset_s, onsets, 1.0)
+        f1s.append(f1)
+        for k, t in enumerate(onsets):
+            j = np.argmin(np.abs(scr.onset_s - t))
+            if abs(scr.onset_s[j] - t) <= 1.0:
+                amp_errors.append(scr.amplitude_uS[j] / amps[k] - 1)
+        tonic_errors.append(np.median(np.abs(eda_components(eda, rate).tonic_uS - tonic)))
+    print(f"{rate} Hz: onset F1 {np.round(f1s, 3)}, median |amplitude error| {np.median(np.abs(amp_errors)):.3f}")
+    assert np.mean(f1s) >= 0.93
+    assert np.median(np.abs(amp_errors)) <= 0.20
+    assert np.median(tonic_errors) <= 0.2
+
+
+def test_an_isolated_scr_is_measured_exactly():
+    rng = np.random.default_rng(0)
+    eda, _ = eda_signal(60, 100, np.array([20.0]), np.array([0.5]), rng, drift_uS=0.0, noise_uS=0.0)
+    scr = scr_peaks(eda, 100)
+    assert len(scr) == 1
+    assert scr.onset_s[0] == pytest.approx(20.0, abs=0.5)
+    assert scr.peak_s[0] == pytest.approx(20.0 + SCR_PEAK_S, abs=0.3)
+    assert scr.amplitude_uS[0] == pytest.approx(0.5, rel=0.05)
+    assert 2.0 < scr.recovery_time_s[0] < 6.0
+    parts = eda_components(eda, 100)
+    np.testing.assert_allclose(parts.tonic_uS + parts.phasic_uS, eda)
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.lists(st.integers(10, 5990), min_size=1, max_size=8), st.floats(-20, 20).filter(lambda v: abs(v) > 0.5))
+def test_single_sample_glitches_never_become_scrs(where, jump):
+    rng = np.random.default_rng(1)
+    onsets = np.array([10.0, 30.0, 45.0])
+    eda, _ = eda_signal(60, 100, onsets, np.array([0.3, 0.6, 0.2]), rng)
+    glitched = eda.copy()
+    glitched[np.array(where)] += jump
+    a, b = scr_peaks(eda, 100), scr_peaks(glitched, 100)
+    np.testing.assert_allclose(b.onset_s, a.onset_s, atol=0.11)
+    np.testing.assert_allclose(b.amplitude_uS, a.amplitude_uS, atol=0.01)
+
+
+def test_the_hot_surface_response_is_found_and_no_glitch_is_one():
+    folder = real_data("plux-opensignals-eda")
+    eda = np.loadtxt(folder / "eda_hot_surface.csv", delimiter=",", skiprows=1)[:, 2]
+    scr = scr_peaks(eda, 1000)
+    big = np.flatnonzero(scr.amplitude_uS > 3.0)
+    assert len(big) == 1
+    print(f"hot surface: {scr}; the large one {scr.amplitude_uS[big[0]]:.2f} µS from {scr.onset_s[big[0]]:.2f} s")
+    assert 5.0 < scr.onset_s[big[0]] < 8.0 and 10.0 < scr.peak_s[big[0]] < 12.0
+    for row in (999, 9999, 10099, 10106):  # the four single-sample glitches
+        assert np.all(np.abs(scr.onset_s - row / 1000) > 0.5)
+        assert np.all(np.abs(scr.peak_s - row / 1000) > 0.5)
+
+
+def test_the_slow_signal_response():
+    folder = real_data("plux-opensignals-eda")
+    eda = np.loadtxt(folder / "eda_slow_signal.csv", delimiter=",", skiprows=1)[:, 2]
+    scr = scr_peaks(eda, 100, amplitude_min_uS=0.1)
+    assert len(scr) == 1  # the 0.56 µS rise from about 22 s to 24 s
+    assert scr.onset_s[0] == pytest.approx(22.0, abs=0.3) and scr.peak_s[0] == pytest.approx(24.1, abs=0.3)
+    assert scr.amplitude_uS[0] == pytest.approx(0.56, abs=0.05)
+
+
+def test_eda_rejects_bad_input():
+    with pytest.raises(hf.InputError, match="finite"):
+        scr_peaks([1.0, np.nan, 1.0, 1.0], 10)
+    with pytest.raises(hf.InputError, match="amplitude_min_uS"):
+        scr_peaks(np.ones(100), 10, amplitude_min_uS=0)
+    with pytest.raises(hf.InputError, match="sampling_rate_hz"):
+        eda_components(np.ones(100), 0.5)
+
+
+# ----------------------------------------------------------------------------------- windows
+
+
+def test_hrv_window_steps_and_values():
+    rng = np.random.default_rng(2)
+    beats = beat_series(400, 70, rng, ectopic_per_min=2)
+    w = hf.physio.HrvWindow(window_s=60, step_s=5)
+    out = []
+    for end, rr in zip(beats.times_s[1:], beats.rr_s):
+        out += w.push(rr, end)
+    stamps = np.array([r.stamp for r in out])
+    np.testing.assert_allclose(np.diff(stamps), 5.0)
+    last = out[-1]
+    inside = (beats.times_s[1:] > last.stamp - 60) & (beats.times_s[1:] <= last.stamp)
+    truth = hrv_time(clean_rr(beats.rr_s[inside]).nn_s)
+    assert last.rmssd_ms == pytest.approx(truth.rmssd_ms)
+    assert last.heart_rate_bpm == pytest.approx(truth.mean_hr_bpm)
+    assert last.n_beats == inside.sum()
+    assert np.isfinite(last.lf_ms2) and np.isfinite(last.hf_ms2)
+
+
+def test_hrv_window_notifications_with_several_intervals_and_gaps():
+    w = hf.physio.HrvWindow(window_s=30, step_s=5)
+    assert w.push([], 0.0) == []
+    out = w.push([0.8, 0.8], 4.0) + w.push([0.8] * 5, 7.9)
+    assert [r.stamp for r in out] == [5.0]
+    assert np.isnan(out[0].heart_rate_bpm)  # 2 beats in the window: too few
+    out = w.push([0.8] * 30, 60.0)  # a gap: one result per boundary passed
+    assert [r.stamp for r in out] == [10.0 + 5 * k for k in range(11)]
+    with pytest.raises(hf.InputError, match="back in time"):
+        w.push([0.8], 10.0)
+
+
+def test_eda_window_matches_the_offline_scrs():
+    rng = np.random.default_rng(4)
+    onsets = np.arange(5.0, 175.0, 12.0)
+    eda, _ = eda_signal(180, 1000, onsets, np.full(len(onsets), 0.4), rng)
+    w = hf.physio.EdaWindow(window_s=60, step_s=5, sampling_rate_hz=1000)
+    out = []
+    for k in range(0, len(eda), 100):
+        out += w.push(eda[k : k + 100], (k + min(100, len(eda) - k) - 1) / 1000)
+    last = out[-1]
+    assert last.scr_rate_per_min == pytest.approx(5.0, abs=1.01)  # one every 12 s
+    assert last.scr_amplitude_uS == pytest.approx(0.4, rel=0.2)
+    assert 3.0 < last.tonic_uS < 5.5
+    with pytest.raises(hf.InputError, match="sampling_rate_hz"):
+        hf.physio.EdaWindow().push(np.ones(10), 1.0)
