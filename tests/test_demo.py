@@ -16,6 +16,7 @@ KEYS = {
     "drift": {"translation_rate_mm_s", "rotation_rate_mrad_s", "translation_max_m", "rotation_max_rad"},
     "timing": {"align_us", "pairs_per_s"},
     "ergonomics": {"rula_agreement_fused", "rula_agreement_markerless", "reba_agreement_fused"},
+    "physiology": {"r_peak_f1", "rmssd_error_pct", "scr_f1", "stress", "rest"},
 }
 
 
@@ -35,6 +36,7 @@ def test_writes_report_metrics_and_figures(demo_dir):
         "drift.png",
         "latency.png",
         "ergonomics.png",
+        "physiology.png",
     ):
         assert (demo_dir / name).stat().st_size > 0, name
     m = json.loads((demo_dir / "metrics.json").read_text())
@@ -51,6 +53,10 @@ def test_writes_report_metrics_and_figures(demo_dir):
     report = (demo_dir / "report.md").read_text()
     assert "![path](path.png)" in report and "## Targets" in report and "## Ergonomics" in report
     assert m["ergonomics"]["trunk_flexion_error_p95_deg"] < 5.0
+    assert "## Physiology" in report
+    assert m["physiology"]["r_peak_f1"] >= 0.99 and m["targets"]["r_peak_f1_ge_0.995"] == (
+        m["physiology"]["r_peak_f1"] >= 0.995
+    )
 
 
 def test_json_and_scenario_options(tmp_path, capsys):

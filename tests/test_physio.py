@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 import hdtfusion as hf
 from hdtfusion.app.sim.physiology import SCR_PEAK_S, beat_series, ecg_from_beats, eda_signal
 from hdtfusion.physio import clean_rr, eda_components, hrv_frequency, hrv_time, r_peaks, scr_peaks
+from hdtfusion.physio.evaluation import match_events
 
 from .helpers import real_data
 
@@ -25,23 +26,6 @@ def _lcs_matches(a_ms: np.ndarray, b_ms: np.ndarray, tol_ms: float) -> int:
             cur[j + 1] = max(prev[j + 1], cur[j], prev[j] + 1 if ok[j] else 0)
         prev = cur
     return int(prev[-1])
-
-
-def _match(detected_s: np.ndarray, true_s: np.ndarray, tol_s: float) -> tuple[float, np.ndarray]:
-    """F1 of one-to-one matches within ``tol_s``, and the matched absolute errors."""
-    used = np.zeros(len(detected_s), dtype=bool)
-    errors = []
-    for t in true_s:
-        near = np.flatnonzero((np.abs(detected_s - t) <= tol_s) & ~used)
-        if len(near):
-            best = near[np.argmin(np.abs(detected_s[near] - t))]
-            used[best] = True
-            errors.append(abs(detected_s[best] - t))
-    tp = len(errors)
-    if tp == 0:
-        return 0.0, np.zeros(0)
-    precision, recall = tp / len(detected_s), tp / len(true_s)
-    return 2 * precision * recall / (precision + recall), np.array(errors)
 
 
 # ----------------------------------------------------------------------------------- R peaks
@@ -66,7 +50,7 @@ def test_r_peaks_on_a_noisy_synthetic_ecg_with_ectopic_beats(seed):
     beats = beat_series(300, lambda t: 75 + 15 * np.sin(2 * np.pi * t / 150), rng, ectopic_per_min=4)
     ecg = ecg_from_beats(beats, 300, rng, noise_uV=25, wander_uV=400, mains_uV=60, bursts_per_min=3, burst_uV=150)
     peaks = r_peaks(ecg, 130.0)
-    f1, errors = _match(peaks / 130.0, beats.times_s, 0.05)
+    f1, errors = match_events(peaks / 130.0, beats.times_s, 0.05)
     assert beats.ectopic.sum() >= 10
     assert f1 >= 0.995
     assert np.median(errors) <= 1 / 130.0
@@ -254,7 +238,7 @@ def test_scr_and_tonic_on_synthetic_conductance(rate):
         amps = rng.uniform(0.05, 1.0, len(onsets))
         eda, tonic = eda_signal(300, rate, onsets, amps, rng)
         scr = scr_peaks(eda, rate)
-        f1, _ = _match(scr.onset_s, onsets, 1.0)
+        f1, _ = match_events(scr.onset_s, onsets, 1.0)
         f1s.append(f1)
         for k, t in enumerate(onsets):
             j = np.argmin(np.abs(scr.onset_s - t))
@@ -350,7 +334,12 @@ def test_hrv_window_notifications_with_several_intervals_and_gaps():
     assert w.push([], 0.0) == []
     out = w.push([0.8, 0.8], 4.0) + w.push([0.8] * 5, 7.9)
     assert [r.stamp for r in out] == [5.0]
-    assert np.isnan(out[0].heart_rate_bpm)  # 2 beats in the window: too few
+    # the boundary at 5 s takes the beats that ended by then: 3.2 and 4.0 s, and 4.7 s of the later
+    # notification (whose last interval ends at 7.9 s)
+    assert out[0].n_beats == 3 and out[0].heart_rate_bpm == pytest.approx(75.0)
+    sparse = hf.physio.HrvWindow(window_s=30, step_s=5)
+    out = sparse.push([0.8], 1.0) + sparse.push([0.8], 6.5)
+    assert out[0].n_beats == 1 and np.isnan(out[0].heart_rate_bpm)  # too few beats: NaN, not nothing
     out = w.push([0.8] * 30, 60.0)  # a gap: one result per boundary passed
     assert [r.stamp for r in out] == [10.0 + 5 * k for k in range(11)]
     with pytest.raises(hf.InputError, match="back in time"):
@@ -371,3 +360,33 @@ def test_eda_window_matches_the_offline_scrs():
     assert 3.0 < last.tonic_uS < 5.5
     with pytest.raises(hf.InputError, match="sampling_rate_hz"):
         hf.physio.EdaWindow().push(np.ones(10), 1.0)
+
+
+# ----------------------------------------------------------------------------------- the simulated worker
+
+
+def test_the_simulated_worker_meets_the_demo_targets():
+    from hdtfusion.app.sim.physiology import simulate_physiology
+    from hdtfusion.physio.evaluation import evaluate_physiology
+
+    t = np.arange(0.0, 700.0, 0.5)
+    activity = ((t // 50) % 6).astype(int)
+    ph = simulate_physiology(700.0, 640.0, t, activity, np.random.default_rng(11), eda_hz=100.0)
+    assert len(ph.stress_s) == 1 and ph.beats.ectopic.sum() >= 5
+    m, series = evaluate_physiology(ph)
+    print({k: v for k, v in m.items() if not isinstance(v, dict)})
+    assert m["r_peak_f1"] >= 0.995
+    assert abs(m["rmssd_error_pct"]) <= 5.0
+    assert m["scr_f1"] >= 0.9
+    assert m["stress"]["heart_rate_bpm"] > m["rest"]["heart_rate_bpm"] + 5
+    assert m["stress"]["rmssd_ms"] < m["rest"]["rmssd_ms"]
+    assert m["stress"]["scr_rate_per_min"] > m["rest"]["scr_rate_per_min"]
+    assert len(series["hrv_t"]) == len(series["rmssd_ms"]) > 100
+
+
+def test_match_events():
+    f1, err = match_events([1.0, 2.02, 5.0], [1.01, 2.0, 3.0], 0.05)
+    assert f1 == pytest.approx(2 / 3) and np.allclose(sorted(err), [0.01, 0.02])
+    assert match_events([], [1.0], 0.1)[0] == 0.0
+    with pytest.raises(hf.InputError, match="tolerance"):
+        match_events([1.0], [1.0], 0.0)

@@ -14,6 +14,7 @@ import numpy as np
 from ..batch import SequenceAlignment
 from ..config import AlignerConfig
 from ..evaluation import evaluate_ergonomics, evaluate_session
+from ..physio.evaluation import evaluate_physiology
 from ..progress import Progress, stage
 from .sim import ScenarioConfig, SimulatedSession, simulate
 
@@ -102,6 +103,25 @@ def run_demo(
                 "trunk_flexion_error_p95_le_5deg": bool(ergo["trunk_flexion_error_p95_deg"] <= 5.0),
             }
         )
+    if session.physiology is not None:
+        with stage("physiology: R peaks, HRV and SCRs against ground truth", enabled=progress):
+            phys, phys_series = evaluate_physiology(session.physiology)
+            series["physiology"] = phys_series
+            metrics["physiology"] = phys
+            metrics["targets"].update(
+                {
+                    "r_peak_f1_ge_0.995": bool(phys["r_peak_f1"] >= 0.995),
+                    "rmssd_error_within_5pct": bool(abs(phys["rmssd_error_pct"]) <= 5.0),
+                    "scr_f1_ge_0.9": bool(phys["scr_f1"] >= 0.9),
+                }
+            )
+            if len(session.physiology.stress_s):
+                st, rest = phys["stress"], phys["rest"]
+                metrics["targets"]["stress_raises_hr_and_scr_lowers_rmssd"] = bool(
+                    st["heart_rate_bpm"] > rest["heart_rate_bpm"]
+                    and st["rmssd_ms"] < rest["rmssd_ms"]
+                    and st["scr_rate_per_min"] > rest["scr_rate_per_min"]
+                )
     figures = []
     if plots:
         with stage("drawing figures", enabled=progress):

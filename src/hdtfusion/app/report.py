@@ -190,6 +190,42 @@ def figure_ergonomics(session, series, out: Path, window_s: float = 10.0) -> Pat
     return _save(plt, fig, out / "ergonomics.png")
 
 
+def _stress_and_stations(ax, physiology, session, start: float = 0.0) -> None:
+    """Shade the stress episodes on every axis of ``ax`` (minutes)."""
+    for a in ax:
+        for lo, hi in physiology.stress_s:
+            a.axvspan((lo - start) / 60.0, (hi - start) / 60.0, color="tab:red", alpha=0.12, lw=0)
+
+
+def figure_physiology(session, series, out: Path) -> Path:
+    """Heart rate and RMSSD (60 s windows every 5 s, from the strap's RR) and skin conductance
+    (with its tonic level and the SCRs found), stress episodes shaded, the activity under them."""
+    plt = _plt()
+    ph, p = session.physiology, series["physiology"]
+    fig, ax = plt.subplots(4, 1, figsize=(10, 7.5), sharex=True, gridspec_kw={"height_ratios": [2, 2, 2, 1]})
+    ax[0].plot(p["hrv_t"] / 60.0, p["heart_rate_bpm"], color="tab:red", lw=1.0)
+    ax[0].set_ylabel("heart rate\n(bpm)")
+    ax[1].plot(p["hrv_t"] / 60.0, p["rmssd_true_ms"], color="k", lw=1.2, label="truth (sinus rhythm)")
+    ax[1].plot(p["hrv_t"] / 60.0, p["rmssd_ms"], color="tab:blue", lw=0.8, label="from the strap's RR, cleaned")
+    ax[1].set_ylabel("RMSSD (ms)")
+    ax[1].legend(loc="upper right", fontsize=8)
+    k = _every(ph.eda_uS.size, 8000)
+    t_eda = np.arange(0, ph.eda_uS.size, k) / ph.eda_hz / 60.0
+    ax[2].plot(t_eda, ph.eda_uS[::k], color="tab:green", lw=0.7, label="conductance")
+    ax[2].plot(p["eda_t"] / 60.0, p["tonic_uS"], color="k", lw=1.0, label="tonic (60 s window)")
+    ax[2].plot(p["scr_onsets_s"] / 60.0, np.full(len(p["scr_onsets_s"]), np.nanmin(ph.eda_uS)), "|", color="tab:green")
+    ax[2].set_ylabel("EDA (µS)")
+    ax[2].legend(loc="upper right", fontsize=8)
+    ka = _every(session.activity.size, 6000)
+    ta = (session.inertial_stamps[::ka] - session.inertial_stamps[0]) / 60.0
+    ax[3].step(ta, session.activity[::ka], where="post", color="tab:gray", lw=0.8)
+    names = session.ACTIVITIES
+    ax[3].set_yticks(list(names), [n.replace("station ", "S") for n in names.values()], fontsize=7)
+    ax[3].set_xlabel("minutes (stress episodes shaded)")
+    _stress_and_stations(ax, ph, session)
+    return _save(plt, fig, out / "physiology.png")
+
+
 def write_figures(session, series, metrics, latency_us, out: Path) -> list[Path]:
     """Draw the figures of the lab study (docs/validation.md) into ``out``; returns their paths."""
     figures = [
@@ -200,6 +236,8 @@ def write_figures(session, series, metrics, latency_us, out: Path) -> list[Path]
     ]
     if "rula_truth" in series:
         figures.append(figure_ergonomics(session, series, out))
+    if "physiology" in series:
+        figures.append(figure_physiology(session, series, out))
     return figures
 
 
@@ -233,6 +271,10 @@ TARGET_TEXT = {
     "rula_agreement_fused_ge_0.95": "RULA grand score of the fused skeleton equals the truth's in ≥ 95 % of frames",
     "rula_agreement_markerless_lower": "the markerless skeleton alone agrees less often than the fused one",
     "trunk_flexion_error_p95_le_5deg": "trunk flexion of the fused skeleton within 5° of the truth (p95)",
+    "r_peak_f1_ge_0.995": "R peaks of the simulated ECG found with F1 ≥ 0.995 (±50 ms)",
+    "rmssd_error_within_5pct": "windowed RMSSD from the strap's RR within ±5 % of the truth (median)",
+    "scr_f1_ge_0.9": "SCR onsets found with F1 ≥ 0.9 (±1 s)",
+    "stress_raises_hr_and_scr_lowers_rmssd": "under stress: heart rate and SCR rate up, RMSSD down",
 }
 
 
@@ -297,6 +339,8 @@ def write_report(metrics: dict, figures: list[Path], out: Path, config_text: str
     )
     if "ergonomics" in m:
         lines += _ergonomics_lines(m["ergonomics"])
+    if "physiology" in m:
+        lines += _physiology_lines(m["physiology"])
     lines += ["", "## Targets", ""]
     if m["scenario"]["duration_s"] < 3840 or m["scenario"]["seed"] != 0:
         lines += ["The targets are set for the default run (seed 0, 3840 s); this run is not that one.", ""]
@@ -314,6 +358,10 @@ def write_report(metrics: dict, figures: list[Path], out: Path, config_text: str
             "latency.png": "Per-update latency of the streaming aligner.",
             "ergonomics.png": (
                 "RULA grand score, the worst of every 10 s (truth and fused), on the action-level bands; the activity."
+            ),
+            "physiology.png": (
+                "Heart rate, RMSSD (truth and estimate) and skin conductance with its tonic level and SCR onsets; "
+                "stress episodes shaded; the activity."
             ),
         }
         for f in figures:
@@ -353,3 +401,27 @@ def _ergonomics_lines(g: dict) -> list[str]:
         cells = [f"{both['truth'].get(lvl, 0.0):.0f} / {both['fused'].get(lvl, 0.0):.0f}" for lvl in (1, 2, 3, 4)]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return lines
+
+
+def _physiology_lines(p: dict) -> list[str]:
+    def f(x: float, fmt: str = ".1f") -> str:
+        return "-" if x is None or not math.isfinite(x) else format(x, fmt)
+
+    st, rest = p["stress"], p["rest"]
+    return [
+        "",
+        "## Physiology",
+        "",
+        f"{p['beats']:,} simulated heartbeats ({p['ectopic_beats']} premature) and {p['scrs']} SCRs. R peaks of the "
+        f"130 Hz ECG: F1 {p['r_peak_f1']:.4f}, median timing error {f(p['r_peak_timing_error_median_ms'], '.2f')} ms. "
+        f"RMSSD of 60 s windows from the strap's RR (artefacts corrected) against the true sinus rhythm: median "
+        f"error {f(p['rmssd_error_pct'], '+.2f')} %, |error| p95 {f(p['rmssd_error_abs_p95_pct'])} %. SCR onsets: "
+        f"F1 {p['scr_f1']:.3f}; amplitude error median {f(p['scr_amplitude_error_median_pct'])} %.",
+        "",
+        "| 60 s windows | heart rate (bpm) | RMSSD (ms) | SCRs per minute |",
+        "|---|---|---|---|",
+        *(
+            f"| {label} | {f(g['heart_rate_bpm'])} | {f(g['rmssd_ms'])} | {f(g['scr_rate_per_min'])} |"
+            for label, g in (("inside a stress episode", st), ("at rest (no stress)", rest))
+        ),
+    ]

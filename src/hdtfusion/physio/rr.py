@@ -1,13 +1,15 @@
 r"""Artefacts in RR intervals, found and corrected (after Lipponen & Tarvainen 2019).
 
-With intervals :math:`RR_n` (s) and :math:`\Delta_n = RR_n - RR_{n-1}` (:math:`\Delta_0 = 0`):
+With intervals :math:`RR_n` (s) and :math:`\Delta_n = RR_n - RR_{n-1}` (none for the first;
+at either end of the series a criterion uses the neighbours that exist):
 
 - **Thresholds.** :math:`Th_1(n) = 5.2\,QD(|\Delta|)` over the :data:`THRESHOLD_BEATS` beats
   around ``n`` (QD = half the inter-quartile range); :math:`\Delta^s = \Delta/Th_1`.
   :math:`\tilde{RR}` = the median of :data:`MEDIAN_BEATS` beats; :math:`M_n = RR_n - \tilde{RR}_n`,
   doubled where negative; :math:`Th_2 = 5.2\,QD(|M|)`, :math:`M^s = M/Th_2`. Both thresholds are
   at least :data:`MIN_THRESHOLD_S`, so a perfectly regular rhythm does not flag its own jitter.
-- **Ectopic beat** (the beat between intervals ``n-1`` and ``n``): with :math:`S_{11} = \Delta^s_n`
+- **Ectopic beat** (the beat between intervals ``n-1`` and ``n``, or ``n`` and ``n+1``, whichever
+  pair sums nearer to :math:`2\tilde{RR}_n`): with :math:`S_{11} = \Delta^s_n`
   and :math:`S_{12}` the larger of :math:`\Delta^s_{n\pm1}` if :math:`S_{11} > 0`, else the smaller,
   :math:`S_{11} > 1 \wedge S_{12} < -c_1 S_{11} - c_2` or
   :math:`S_{11} < -1 \wedge S_{12} > -c_1 S_{11} + c_2` (:math:`c_1 = 0.13`, :math:`c_2 = 0.17`):
@@ -98,10 +100,11 @@ def _qd(x: np.ndarray) -> np.ndarray:
 
 
 def _neighbour(x: np.ndarray, a: int, b: int, larger: np.ndarray) -> np.ndarray:
-    """Per ``n``: the larger (where ``larger``) or smaller of ``x[n+a]`` and ``x[n+b]`` (0 outside)."""
-    pad = np.concatenate((np.zeros(2), x, np.zeros(2)))
+    """Per ``n``: the larger (where ``larger``) or smaller of ``x[n+a]`` and ``x[n+b]``; past
+    either end of the series only the one inside counts (NaN where neither is)."""
+    pad = np.concatenate((np.full(2, np.nan), x, np.full(2, np.nan)))
     u, v = pad[2 + a : 2 + a + len(x)], pad[2 + b : 2 + b + len(x)]
-    return np.where(larger, np.maximum(u, v), np.minimum(u, v))
+    return np.where(larger, np.fmax(u, v), np.fmin(u, v))
 
 
 def clean_rr(rr_s: Any) -> RrCleaning:
@@ -133,9 +136,9 @@ def clean_rr(rr_s: Any) -> RrCleaning:
     m = len(rr)
     if m < 5:
         return RrCleaning(rr.copy(), np.zeros(0, dtype=np.int64), ())
-    d = np.concatenate(([0.0], np.diff(rr)))
+    d = np.diff(rr)
     th1 = np.maximum(_ALPHA * _qd(np.abs(d)), MIN_THRESHOLD_S)
-    ds = d / th1
+    ds = np.concatenate(([np.nan], d / th1))  # no difference before the first interval
     med = median_filter(rr, size=MEDIAN_BEATS, mode="nearest")
     mrr = rr - med
     mrr[mrr < 0] *= 2.0
@@ -149,9 +152,13 @@ def clean_rr(rr_s: Any) -> RrCleaning:
     kind_at: dict[int, str] = {}
     used = np.zeros(m, dtype=bool)
     for k in np.flatnonzero(ectopic).tolist():
-        if k >= 1 and not used[k - 1 : k + 1].any():
-            kind_at[k - 1] = "ectopic"
-            used[k - 1 : k + 1] = True
+        # the beat between intervals k-1 and k, or (when k is the early interval itself, as its
+        # neighbours can make it look) between k and k+1: the pair whose sum is nearer two beats
+        pairs = [a for a in (k - 1, k) if a >= 0 and a + 1 < m and not used[a : a + 2].any()]
+        if pairs:
+            a = min(pairs, key=lambda a: abs(rr[a] + rr[a + 1] - 2.0 * med[k]))
+            kind_at[a] = "ectopic"
+            used[a : a + 2] = True
     parts: dict[int, int] = {}
     for n in np.flatnonzero(odd).tolist():
         if used[n]:

@@ -8,11 +8,13 @@ output keeps its cadence.
 
 - :class:`HrvWindow` takes RR intervals (s). The intervals of one notification end at its stamp,
   the last one exactly and the earlier ones at the stamp minus the later intervals. Each step
-  cleans the window's intervals (:func:`~hdtfusion.physio.clean_rr`) and computes
+  cleans the window's intervals with :data:`MARGIN_S` of history before it
+  (:func:`~hdtfusion.physio.clean_rr`), keeps the corrected intervals ending inside, and computes
   :func:`~hdtfusion.physio.hrv_time` and, once the window spans 50 s, the LF and HF powers.
 - :class:`EdaWindow` takes conductance samples (µS). They are reduced on arrival to block medians
   at about 20 Hz (so a glitch cannot count), and each step finds the window's SCRs
-  (:func:`~hdtfusion.physio.scr_peaks`) and tonic level.
+  (:func:`~hdtfusion.physio.scr_peaks`; the rate counts those with their onset in the window) and
+  the tonic level of the window's last step.
 """
 
 from __future__ import annotations
@@ -33,6 +35,8 @@ from .rr import clean_rr
 __all__ = ["EdaIndicators", "EdaWindow", "HrvIndicators", "HrvWindow"]
 
 _NAN = float("nan")
+#: History kept before an HRV window, so that the cleaning sees an artefact across its start (s).
+MARGIN_S = 15.0
 
 
 @dataclass(frozen=True)
@@ -139,40 +143,37 @@ class HrvWindow(_Window):
         stamp = check_stamp(stamp_s, "stamp_s")
         due = self._steps.due(stamp)
         ends = stamp - np.concatenate((np.cumsum(rr[::-1])[::-1][1:], [0.0])) if len(rr) else rr
-        # results for boundaries before this notification's beats, then add them
-        out = [self._result(t) for t in due]
         self._ends.extend(ends.tolist())
         self._rr.extend(rr.tolist())
-        while self._ends and self._ends[0] <= stamp - self.window_s:
+        out = [self._result(t) for t in due]  # each takes the beats that ended by its boundary
+        while self._ends and self._ends[0] <= stamp - self.window_s - MARGIN_S:
             self._ends.popleft()
             self._rr.popleft()
         return out
 
     def _result(self, t: float) -> HrvIndicators:
         ends = np.fromiter(self._ends, float, len(self._ends))
-        sel = (ends > t - self.window_s) & (ends <= t)
-        rr = np.fromiter(self._rr, float, len(self._rr))[sel]
-        if len(rr) < 3:
-            return HrvIndicators(t, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, len(rr), 0)
+        rr_all = np.fromiter(self._rr, float, len(self._rr))
+        hist = (ends > t - self.window_s - MARGIN_S) & (ends <= t)
+        inside = ends[hist] > t - self.window_s
+        n = int(inside.sum())
+        if n < 3:
+            return HrvIndicators(t, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, n, 0)
+        # clean with the margin before the window, so that an artefact across its start is seen whole
+        rr = rr_all[hist]
         clean = clean_rr(rr)
-        ht = hrv_time(clean.nn_s)
+        nn_end = ends[hist][0] - rr[0] + np.cumsum(clean.nn_s)
+        nn = clean.nn_s[nn_end > t - self.window_s + 1e-9]
+        if len(nn) < 3:
+            return HrvIndicators(t, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, n, 0)
+        n_art = int(np.count_nonzero(clean.artefacts >= int(np.argmax(inside))))
+        ht = hrv_time(nn)
         lf = hf = ratio = _NAN
-        if clean.nn_s.sum() >= 2.0 / LF_HZ[0] and len(clean.nn_s) >= 4:
-            f = hrv_frequency(clean.nn_s)
+        if nn.sum() >= 2.0 / LF_HZ[0] and len(nn) >= 4:
+            f = hrv_frequency(nn)
             lf, hf, ratio = f.lf_ms2, f.hf_ms2, f.lf_hf
-        return HrvIndicators(
-            t,
-            ht.mean_hr_bpm,
-            ht.rmssd_ms,
-            ht.sdnn_ms,
-            ht.pnn50,
-            ht.mean_nn_ms,
-            lf,
-            hf,
-            ratio,
-            len(rr),
-            len(clean.artefacts),
-        )
+        values = (ht.mean_hr_bpm, ht.rmssd_ms, ht.sdnn_ms, ht.pnn50, ht.mean_nn_ms, lf, hf, ratio)
+        return HrvIndicators(t, *values, n, n_art)
 
 
 class EdaWindow(_Window):
@@ -258,4 +259,5 @@ class EdaWindow(_Window):
         scr = responses(s, fa, grid_t, tonic, self.amplitude_min_uS)
         minutes = len(v) / fa / 60.0
         amp = float(np.mean(scr.amplitude_uS)) if len(scr) else _NAN
-        return EdaIndicators(t, float(np.median(tonic)), len(scr) / minutes, len(scr), amp, len(v))
+        recent = tonic[-max(1, round(min(self.step_s, 10.0) * fa)) :]  # the level now, not 30 s ago
+        return EdaIndicators(t, float(np.median(recent)), len(scr) / minutes, len(scr), amp, len(v))

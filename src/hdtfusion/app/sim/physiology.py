@@ -18,7 +18,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["SCR_DECAY_S", "SCR_PEAK_S", "SCR_RISE_S", "Beats", "beat_series", "ecg_from_beats", "eda_signal"]
+__all__ = [
+    "SCR_DECAY_S",
+    "SCR_PEAK_S",
+    "SCR_RISE_S",
+    "STRESS_PHASE",
+    "Beats",
+    "SimulatedPhysiology",
+    "beat_series",
+    "ecg_from_beats",
+    "eda_signal",
+    "simulate_physiology",
+    "stress_episodes",
+]
 
 #: Rise and decay time constants of a synthetic SCR (s).
 SCR_RISE_S = 0.75
@@ -47,10 +59,19 @@ class Beats:
         R-peak times (s).
     ectopic : numpy.ndarray of bool, shape (B,)
         True for a premature ventricular beat.
+    sinus_s : numpy.ndarray, shape (B,)
+        The sinus rhythm's beat times: equal to ``times_s`` except at ectopic beats.
     """
 
     times_s: np.ndarray
     ectopic: np.ndarray
+    sinus_s: np.ndarray
+
+    @property
+    def nn_s(self) -> np.ndarray:
+        """The true normal-to-normal intervals: between the sinus beats, an ectopic beat put back
+        where the sinus beat it replaced would have been (s)."""
+        return np.diff(self.sinus_s)
 
     @property
     def rr_s(self) -> np.ndarray:
@@ -63,8 +84,8 @@ def beat_series(
     heart_rate_bpm: Callable[[np.ndarray], np.ndarray] | float,
     rng: np.random.Generator,
     *,
-    lf_ms: float = 25.0,
-    hf_ms: float = 20.0,
+    lf_ms: Callable[[float], float] | float = 25.0,
+    hf_ms: Callable[[float], float] | float = 20.0,
     breathing_hz: float = 0.25,
     jitter_ms: float = 8.0,
     ectopic_per_min: float = 0.0,
@@ -84,25 +105,34 @@ def beat_series(
         def hr(t: np.ndarray) -> np.ndarray:
             return np.full_like(t, constant)
 
-    times, ectopic = [0.5 + rng.uniform(0, 0.5)], [False]
+    lf, hf = _as_function(lf_ms), _as_function(hf_ms)
+    times, sinus, ectopic = [0.5 + rng.uniform(0, 0.5)], [], [False]
+    sinus.append(times[0])
     p_ectopic = ectopic_per_min / 60.0
     while times[-1] < duration_s:
-        t = times[-1]
-        tt = np.array([t])
-        rr = 60.0 / float(hr(tt)[0])
-        rr += 1e-3 * (lf_ms * np.sin(2 * np.pi * 0.1 * t) + hf_ms * np.sin(2 * np.pi * breathing_hz * t))
+        t = sinus[-1]
+        rr = 60.0 / float(hr(np.array([t]))[0])
+        rr += 1e-3 * (lf(t) * np.sin(2 * np.pi * 0.1 * t) + hf(t) * np.sin(2 * np.pi * breathing_hz * t))
         rr += 1e-3 * jitter_ms * rng.standard_normal()
         rr = max(rr, 0.3)
         if not ectopic[-1] and rng.uniform() < p_ectopic * rr:
-            coupling = rr * rng.uniform(0.6, 0.7)
-            times += [t + coupling, t + 2 * rr]
-            ectopic += [True, False]
+            times.append(t + rr * rng.uniform(0.6, 0.7))  # premature; the sinus beat it replaces
+            sinus.append(t + rr)
+            ectopic.append(True)
         else:
             times.append(t + rr)
+            sinus.append(t + rr)
             ectopic.append(False)
     ts = np.array(times)
     keep = ts < duration_s
-    return Beats(ts[keep], np.array(ectopic)[keep])
+    return Beats(ts[keep], np.array(ectopic)[keep], np.array(sinus)[keep])
+
+
+def _as_function(value: Callable[[float], float] | float) -> Callable[[float], float]:
+    if callable(value):
+        return value
+    constant = float(value)
+    return lambda _t: constant
 
 
 def ecg_from_beats(
@@ -146,18 +176,150 @@ def eda_signal(
     tonic_uS: float = 4.0,
     drift_uS: float = 0.8,
     noise_uS: float = 0.003,
+    tonic_extra_uS: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Skin conductance (µS) at ``rate_hz`` with SCRs at ``onsets_s``; returns ``(eda, tonic)``."""
+    """Skin conductance (µS) at ``rate_hz`` with SCRs at ``onsets_s``; returns ``(eda, tonic)``.
+
+    The tonic level is ``tonic_uS`` plus a slow drift of about ``drift_uS`` (plus
+    ``tonic_extra_uS``, one value per sample, when given)."""
     t = np.arange(int(duration_s * rate_hz)) / rate_hz
     phase = rng.uniform(0, 2 * np.pi, 2)
     tonic = tonic_uS + drift_uS * (
         0.7 * np.sin(2 * np.pi * t / max(duration_s, 1.0) + phase[0]) + 0.3 * np.sin(2 * np.pi * t / 97.0 + phase[1])
     )
     peak = np.exp(-SCR_PEAK_S / SCR_DECAY_S) - np.exp(-SCR_PEAK_S / SCR_RISE_S)
+    if tonic_extra_uS is not None:
+        tonic = tonic + tonic_extra_uS
     x = tonic.copy()
+    reach = int(15 * SCR_DECAY_S * rate_hz)  # e^-15 of the peak: nothing left
     for onset, amp in zip(onsets_s, amplitudes_uS):
         lo = np.searchsorted(t, onset)
-        d = t[lo:] - onset
-        x[lo:] += amp * (np.exp(-d / SCR_DECAY_S) - np.exp(-d / SCR_RISE_S)) / peak
+        d = t[lo : lo + reach] - onset
+        x[lo : lo + reach] += amp * (np.exp(-d / SCR_DECAY_S) - np.exp(-d / SCR_RISE_S)) / peak
     x += noise_uS * rng.standard_normal(len(t))
     return x, tonic
+
+
+#: Where in each assembly cycle the simulated worker is under time pressure (fractions of the cycle).
+STRESS_PHASE = (0.45, 0.62)
+#: Heart rate at rest and its rise with each activity (bpm; the codes of SimulatedSession.ACTIVITIES).
+REST_HR_BPM = 68.0
+ACTIVITY_HR_BPM = {0: 12.0, 1: 6.0, 2: 7.0, 3: 8.0, 4: 2.0, 5: 4.0}
+STRESS_HR_BPM = 14.0
+#: SCRs per minute at rest and under stress.
+SCR_PER_MIN = (2.0, 8.0)
+
+
+@dataclass(frozen=True)
+class SimulatedPhysiology:
+    """The simulated worker's physiology and its truth; times in s from the session's start.
+
+    Attributes
+    ----------
+    beats : Beats
+        The heartbeats (with their sinus rhythm, the truth of HRV).
+    ecg_uV, ecg_hz : the Polar H10's ECG stream (sample ``k`` at ``k / ecg_hz``).
+    rr_s, rr_notified_s : the strap's RR values (s, in 1/1024 s steps) and when each one's
+        notification came (one notification a second, with the beats of that second).
+    eda_uS, eda_hz, eda_tonic_uS : skin conductance as the PLUX sends it, and its true tonic level.
+    scr_onsets_s, scr_amplitudes_uS : the true SCRs.
+    stress_s : (E, 2) start and end of each stress episode.
+    """
+
+    beats: Beats
+    ecg_uV: np.ndarray
+    ecg_hz: float
+    rr_s: np.ndarray
+    rr_notified_s: np.ndarray
+    eda_uS: np.ndarray
+    eda_hz: float
+    eda_tonic_uS: np.ndarray
+    scr_onsets_s: np.ndarray
+    scr_amplitudes_uS: np.ndarray
+    stress_s: np.ndarray
+
+    def in_stress(self, t: np.ndarray) -> np.ndarray:
+        """Per time (s from the start): inside a stress episode?"""
+        t = np.asarray(t, dtype=float)
+        out = np.zeros(t.shape, dtype=bool)
+        for a, b in self.stress_s:
+            out |= (t >= a) & (t < b)
+        return out
+
+
+def stress_episodes(duration_s: float, cycle_s: float) -> np.ndarray:
+    """(E, 2) episodes: :data:`STRESS_PHASE` of every cycle that fits in the session."""
+    lo, hi = STRESS_PHASE
+    starts = np.arange(0.0, duration_s, cycle_s)
+    ep = np.stack([starts + lo * cycle_s, np.minimum(starts + hi * cycle_s, duration_s)], axis=1)
+    return ep[ep[:, 0] < ep[:, 1]]
+
+
+def simulate_physiology(
+    duration_s: float,
+    cycle_s: float,
+    activity_t: np.ndarray,
+    activity: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    eda_hz: float = 1000.0,
+) -> SimulatedPhysiology:
+    """Heart and skin of a worker doing ``activity`` (codes over ``activity_t``, s), with stress
+    episodes in every cycle: heart rate follows the workload and stress with a 20 s lag, the
+    respiratory (HF) modulation shrinks under stress, premature beats come about once a minute,
+    and SCRs come as a Poisson process of :data:`SCR_PER_MIN` with the tonic level raised by stress."""
+    stress = stress_episodes(duration_s, cycle_s)
+    grid = np.arange(0.0, duration_s + 2.0, 1.0)
+    codes = np.round(np.interp(grid, activity_t, activity)).astype(int)
+    load = np.array([ACTIVITY_HR_BPM.get(int(c), 0.0) for c in codes])
+    under = np.zeros(grid.shape, dtype=bool)
+    for a, b in stress:
+        under |= (grid >= a) & (grid < b)
+    target = REST_HR_BPM + load + STRESS_HR_BPM * under
+    hr = np.empty_like(target)
+    hr[0] = target[0]
+    alpha = 1.0 - np.exp(-1.0 / 20.0)
+    for k in range(1, len(target)):
+        hr[k] = hr[k - 1] + alpha * (target[k] - hr[k - 1])
+    calm = 1.0 - 0.55 * np.convolve(under.astype(float), np.ones(15) / 15, mode="same")
+
+    beats = beat_series(
+        duration_s,
+        lambda t: np.interp(t, grid, hr),
+        rng,
+        lf_ms=lambda t: 22.0 * float(np.interp(t, grid, calm)),
+        hf_ms=lambda t: 24.0 * float(np.interp(t, grid, calm)),
+        ectopic_per_min=1.0,
+    )
+    ecg = ecg_from_beats(beats, duration_s, rng)
+    # the strap: one notification a second, with the RR of the beats of that second (1/1024 s)
+    ends = beats.times_s[1:]
+    rr = np.round(np.diff(beats.times_s) * 1024.0) / 1024.0
+    notified = np.ceil(ends)
+    keep = notified < duration_s
+    # SCRs: more under stress; amplitudes log-normal around 0.25 µS, within 0.05-1 µS
+    onsets: list[float] = []
+    t = rng.exponential(60.0 / SCR_PER_MIN[0])
+    while t < duration_s - 5.0:
+        onsets.append(t)
+        rate = SCR_PER_MIN[1] if any(a <= t < b for a, b in stress) else SCR_PER_MIN[0]
+        t += max(3.0, rng.exponential(60.0 / rate))
+    on = np.array(onsets)
+    amps = np.clip(rng.lognormal(np.log(0.25), 0.6, len(on)), 0.05, 1.0)
+    n_eda = int(duration_s * eda_hz)
+    t_eda = np.arange(n_eda) / eda_hz
+    raised = np.interp(t_eda, grid, np.convolve(under.astype(float), np.ones(30) / 30, mode="same"))
+    eda, tonic = eda_signal(duration_s, eda_hz, on, amps, rng, tonic_extra_uS=0.8 * raised)
+    return SimulatedPhysiology(
+        beats=beats,
+        ecg_uV=ecg,
+        ecg_hz=130.0,
+        rr_s=rr[keep],
+        rr_notified_s=notified[keep],
+        eda_uS=eda,
+        eda_hz=float(eda_hz),
+        eda_tonic_uS=tonic,
+        scr_onsets_s=on,
+        scr_amplitudes_uS=amps,
+        stress_s=stress,
+    )

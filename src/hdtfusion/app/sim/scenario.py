@@ -22,6 +22,7 @@ from ...fit import mirror_permutation
 from ...transform import Transform
 from . import body
 from .body import KINECT_POINTS, XSENS_POINTS, Pose
+from .physiology import SimulatedPhysiology, simulate_physiology
 
 if TYPE_CHECKING:
     from ...skeleton import Skeleton
@@ -81,6 +82,9 @@ class ScenarioConfig:
         One long full markerless outage (no frames at all) in the second cycle; 0 disables it.
     cycle_s : float
         Nominal cycle time; station work times scale with it.
+    eda_hz : float
+        Rate of the simulated skin conductance (the biosignalsplux's default 1000 Hz); the ECG is
+        the Polar H10's 130 Hz.
     """
 
     duration_s: float = 3840.0
@@ -104,6 +108,7 @@ class ScenarioConfig:
     flip_duration_s: tuple[float, float] = (0.3, 3.0)
     outage_s: float = 90.0
     cycle_s: float = 640.0
+    eda_hz: float = 1000.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -112,7 +117,7 @@ class ScenarioConfig:
             for x in vals:
                 if not isinstance(x, (int, float)) or isinstance(x, bool) or not math.isfinite(x) or x < 0:
                     raise ConfigError(f"expected a finite number >= 0, got {v!r}", key=f.name)
-        for key in ("duration_s", "markerless_hz", "inertial_hz", "cycle_s"):
+        for key in ("duration_s", "markerless_hz", "inertial_hz", "cycle_s", "eda_hz"):
             if getattr(self, key) <= 0:
                 raise ConfigError(f"expected a number > 0, got {getattr(self, key)!r}", key=key)
         if self.dropout_rate > 0.5 or self.outlier_rate > 0.5:
@@ -148,6 +153,9 @@ class SimulatedSession:
     tag_position : (3,) world
     activity : (I,) int, per inertial sample: 0 walking, 1-4 working at station k, 5 touching the tag
     markerless_occluded : (I,) bool, per inertial sample: the camera does not see the pelvis then
+    physiology : SimulatedPhysiology
+        The worker's ECG, RR and EDA with their truth (times in s from the start; see
+        :mod:`hdtfusion.app.sim.physiology`).
     """
 
     config: ScenarioConfig
@@ -167,6 +175,7 @@ class SimulatedSession:
     tag_position: np.ndarray
     activity: np.ndarray
     markerless_occluded: np.ndarray
+    physiology: SimulatedPhysiology | None = None
 
     markerless_ids = np.arange(32)
     inertial_ids = np.arange(1, 24)
@@ -550,6 +559,9 @@ def simulate(config: ScenarioConfig | None = None) -> SimulatedSession:
 
     return SimulatedSession(
         config=cfg,
+        physiology=simulate_physiology(
+            cfg.duration_s, cfg.cycle_s, grid, act_grid, np.random.default_rng([cfg.seed, 7]), eda_hz=cfg.eda_hz
+        ),
         markerless_stamps=tm + cfg.start_time,
         markerless_positions=pos,
         markerless_confidences=conf,
