@@ -179,7 +179,13 @@ def test_end_to_end_session_records_and_shares_every_stream(tmp_path, monkeypatc
         assert np.all(np.diff(ts) >= 0), topic
     # (the fake PLUX delivers faster than real time, so its clock-mapped stamps run ahead; the
     # replay and the strap are paced in host time)
-    paced = [v for k, v in times.items() if k.startswith(("/mcap_replay", "/hdtfusion", "/tf", "/polar"))]
+    # (and so do the EDA windows computed from it)
+    paced = [
+        v
+        for k, v in times.items()
+        if k.startswith(("/mcap_replay", "/hdtfusion", "/tf", "/polar")) and k != "/hdtfusion/eda"
+    ]
+    assert topics["/hdtfusion/eda"].count > 0  # the EDA windows of the PLUX stream
     span = (max(max(v) for v in paced) - min(min(v) for v in paced)) / 1e9
     assert 8.0 / SPEED < span < 14.0 / SPEED
     # each source's clock mapping is recorded: host = scale * source clock + offset
@@ -386,3 +392,36 @@ def test_a_session_records_its_ergonomics_and_can_turn_them_off(tmp_path):
     with pytest.raises(hf.ConfigError) as info:
         live.LiveConfig.from_dict({"session": {"wellbeing": {"step_s": 0}}, "sources": [{"kind": "sim"}]})
     assert info.value.key == "session.wellbeing.step_s"
+
+
+def test_a_simulated_session_publishes_hrv_and_eda(tmp_path):
+    out = tmp_path / "physio.mcap"
+    cfg = {
+        "session": {"output": str(out), "status": False, "wellbeing": {"physio_window_s": 20, "physio_step_s": 2}},
+        "sources": [{"kind": "sim", "speed": 20.0, "duration_s": 120.0}],
+    }
+
+    async def main():
+        async with live.Session(cfg) as s:
+            await s.wait(duration=2.5)
+        return s
+
+    s = asyncio.run(main())
+    assert s.stats["sim/ecg"].count > 20 and s.stats["sim/rr"].count > 20 and s.stats["sim/ch1_eda"].count > 200
+    hrv = mcap_io.read_indicators(out, "/hdtfusion/hrv")
+    eda = mcap_io.read_indicators(out, "/hdtfusion/eda")
+    assert {"heart_rate_bpm", "rmssd_ms", "sdnn_ms"} <= set(hrv) and {"tonic_uS", "scr_rate_per_min"} <= set(eda)
+    assert hrv["stamp"].size >= 10 and np.all(np.diff(hrv["stamp"]) == pytest.approx(2.0))
+    late = hrv["stamp"] > hrv["stamp"][0] + 20  # full windows
+    assert np.all((hrv["heart_rate_bpm"][late] > 60) & (hrv["heart_rate_bpm"][late] < 100))
+    assert np.all((hrv["rmssd_ms"][late] > 5) & (hrv["rmssd_ms"][late] < 80))
+    assert np.all((eda["tonic_uS"] > 2) & (eda["tonic_uS"] < 7))
+    assert "hrv: HR" in s.status_line() and "eda: tonic" in s.status_line()
+    # without physiology from the simulator, no windows
+    cfg["sources"][0]["physiology"] = False
+    cfg["session"]["output"] = str(tmp_path / "none.mcap")
+    s = asyncio.run(main())
+    assert "/hdtfusion/hrv" not in {t.topic for t in mcap_io.topics(tmp_path / "none.mcap")}
+    with pytest.raises(hf.ConfigError) as info:
+        live.LiveConfig.from_dict({"session": {"wellbeing": {"physio_step_s": 90}}, "sources": [{"kind": "sim"}]})
+    assert info.value.key == "session.wellbeing.physio_step_s"

@@ -380,3 +380,28 @@ def test_machine_scope_says_what_it_cannot_confine(lsl):
         sink.close()
     other = LslSink.check_options({"scope": None})
     assert other == {"scope": None}
+
+
+def test_hrv_and_eda_indicator_outlets_carry_their_type_and_units(lsl):
+    from hdtfusion.adapters.lsl import LslSink
+
+    from hdtfusion.app.indicators import EDA_NAMES, HRV_NAMES
+    from hdtfusion.streams import Item
+
+    sink = LslSink(prefix="t9", **lsl.options)
+    t0 = time.time()
+    values = [72.0, 25.0, 30.0, 4.0, 833.0, 400.0, 300.0, 1.33, 70.0, 1.0]
+    sink.write_item("hdtfusion", Item("hrv", "indicators", t0, {"names": list(HRV_NAMES), "values": values}))
+    eda_values = [4.2, 3.0, 3.0, 0.3, 1200.0]
+    sink.write_item("hdtfusion", Item("eda", "indicators", t0, {"names": list(EDA_NAMES), "values": eda_values}))
+    hrv, eda = _inlet(lsl, "t9:hdtfusion/hrv"), _inlet(lsl, "t9:hdtfusion/eda")
+    assert (hrv.info().name(), hrv.info().type(), hrv.info().channel_count()) == ("t9 hrv", "HRV", len(HRV_NAMES))
+    units = {c["label"]: c["unit"] for c in channels_of(hrv.info())}
+    assert units["heart_rate_bpm"] == "bpm" and units["rmssd_ms"] == "ms" and units["lf_ms2"] == "ms^2"
+    assert (eda.info().type(), {c["label"]: c["unit"] for c in channels_of(eda.info())}["tonic_uS"]) == ("EDA", "uS")
+    sink.write_item("hdtfusion", Item("hrv", "indicators", t0 + 5, {"names": list(HRV_NAMES), "values": values}))
+    got, _ = _pull(hrv, 1)
+    np.testing.assert_allclose(got[0], values)
+    hrv.close_stream()
+    eda.close_stream()
+    sink.close()

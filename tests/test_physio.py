@@ -390,3 +390,13 @@ def test_match_events():
     assert match_events([], [1.0], 0.1)[0] == 0.0
     with pytest.raises(hf.InputError, match="tolerance"):
         match_events([1.0], [1.0], 0.0)
+
+
+@pytest.mark.parametrize("duration", [1.0, 5.0, 30.0])
+def test_short_simulated_sessions_have_physiology_of_their_length(duration):
+    from hdtfusion.app.sim.physiology import simulate_physiology
+
+    t = np.arange(0.0, duration, 0.5)
+    ph = simulate_physiology(duration, 640.0, t, np.zeros(len(t), dtype=int), np.random.default_rng(0), eda_hz=100.0)
+    assert len(ph.ecg_uV) == int(duration * 130) and len(ph.eda_uS) == int(duration * 100)
+    assert np.all(ph.rr_notified_s < duration) and len(ph.stress_s) == 0

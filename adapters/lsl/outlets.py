@@ -43,6 +43,33 @@ def _joint_label(system: str, j: int) -> str:
     return joint_name(system, j) if j in JOINT_SETS[system] else f"joint{j}"
 
 
+#: The LSL content type of each indicator stream.
+INDICATOR_TYPES = {"ergonomics": "Ergonomics", "hrv": "HRV", "eda": "EDA"}
+_INDICATOR_UNITS = (
+    ("_bpm", "bpm"),
+    ("_ms2", "ms^2"),
+    ("_ms", "ms"),
+    ("_uS", "uS"),
+    ("_per_min", "1/min"),
+    ("_hf", "ratio"),
+)
+
+
+def indicator_unit(name: str) -> str:
+    """The unit of an indicator column, from its name (``rmssd_ms`` -> ``ms``; RULA/REBA scores,
+    joint angles in degrees, counts and percentages)."""
+    if name.startswith(("rula", "reba")):
+        return "score"
+    if name.startswith(("n_", "scr_count")):
+        return "count"
+    if name.startswith("pnn"):
+        return "percent"
+    for suffix, unit in _INDICATOR_UNITS:
+        if name.endswith(suffix):
+            return unit
+    return "degrees"
+
+
 class LslSink:
     """Publish a live session on Lab Streaming Layer outlets (extra ``lsl``).
 
@@ -181,8 +208,10 @@ class LslSink:
         names, values = list(item.payload["names"]), item.payload["values"]
         outlet = self.outlets.get(key)
         if outlet is None:
-            chans = [{"label": n, "unit": "score" if n.startswith(("rula", "reba")) else "degrees"} for n in names]
-            info = self._info(key, key.split("/")[-1], "Ergonomics", len(names), 0.0, "double64", chans, "hdtfusion")
+            stream = key.split("/")[-1]
+            chans = [{"label": n, "unit": indicator_unit(n)} for n in names]
+            ctype = INDICATOR_TYPES.get(stream, stream)
+            info = self._info(key, stream, ctype, len(names), 0.0, "double64", chans, "hdtfusion")
             outlet = self._open(key, info)
             self._layouts[key] = (",".join(names).encode(), {})
         if self._layouts[key][0] != ",".join(names).encode():

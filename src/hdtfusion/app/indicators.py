@@ -1,4 +1,6 @@
-"""Live well-being indicators: the ergonomics of the inertial skeleton, every ``step_s`` seconds.
+"""Live well-being indicators: the ergonomics of the inertial skeleton, every ``step_s`` seconds,
+and the heart-rate variability and electrodermal activity of the physiological streams
+(:class:`PhysioMonitor`, 60 s windows every 5 s).
 
 :class:`ErgonomicsMonitor` collects the inertial (Xsens MVN) skeletons a live session receives and,
 once a step is complete, scores its frames (:mod:`hdtfusion.ergonomics`) and gives an ``Item`` of
@@ -17,12 +19,14 @@ import math
 import numpy as np
 
 from .. import ergonomics as E
+from ..errors import InputError
 from ..joints import joint_system
+from ..physio import EdaWindow, HrvWindow
 from ..skeleton import Skeleton
 from ..streams import Item
 from .wellbeing import ANGLES, step_table
 
-__all__ = ["ALERT_REBA", "ALERT_RULA", "ErgonomicsMonitor"]
+__all__ = ["ALERT_REBA", "ALERT_RULA", "EDA_NAMES", "HRV_NAMES", "ErgonomicsMonitor", "PhysioMonitor"]
 
 log = logging.getLogger(__name__)
 
@@ -94,3 +98,84 @@ class ErgonomicsMonitor:
                     Item("alerts", "marker", stamp, {"text": text, "rula_grand": values[0], "reba_final": values[2]})
                 )
         return items
+
+
+#: The columns of the live HRV and EDA indicators (``/hdtfusion/hrv``, ``/hdtfusion/eda``).
+HRV_NAMES = (
+    "heart_rate_bpm",
+    "rmssd_ms",
+    "sdnn_ms",
+    "pnn50",
+    "mean_nn_ms",
+    "lf_ms2",
+    "hf_ms2",
+    "lf_hf",
+    "n_beats",
+    "n_artefacts",
+)
+EDA_NAMES = ("tonic_uS", "scr_rate_per_min", "scr_count", "scr_amplitude_uS", "n_samples")
+
+
+class PhysioMonitor:
+    """Windowed HRV and EDA of a live session's physiological streams.
+
+    RR intervals (a signal stream ``rr`` in seconds: the Polar H10's, or the simulator's) go to an
+    :class:`~hdtfusion.physio.HrvWindow`, skin conductance (any signal in ``uS``: the PLUX EDA
+    channel) to an :class:`~hdtfusion.physio.EdaWindow`, one window per source stream. Every
+    ``step_s`` they give an ``Item`` of kind ``"indicators"`` on stream ``hrv`` (columns
+    :data:`HRV_NAMES`) or ``eda`` (:data:`EDA_NAMES`), whose ``source`` names the stream it came from.
+
+    Parameters
+    ----------
+    window_s, step_s : float
+        Window length and step (default 60 s every 5 s).
+    """
+
+    def __init__(self, window_s: float = 60.0, step_s: float = 5.0) -> None:
+        self.window_s, self.step_s = float(window_s), float(step_s)
+        self._hrv: dict[str, HrvWindow] = {}
+        self._eda: dict[str, EdaWindow] = {}
+        #: The last values by stream (``"hrv"``, ``"eda"``) and name.
+        self.last: dict[str, dict[str, float]] = {}
+
+    def push(self, source: str, item: Item) -> list[Item]:
+        """Take one signal item; returns the indicator items of the steps it completes."""
+        if item.kind != "signal":
+            return []
+        p = item.payload
+        key = f"{source}/{item.stream}"
+        values = np.asarray(p["values"], dtype=float).reshape(-1)
+        if not values.size:
+            return []
+        try:
+            if item.stream == "rr" and p.get("unit") == "s":
+                w = self._hrv.setdefault(key, HrvWindow(self.window_s, self.step_s))
+                return self._items("hrv", HRV_NAMES, w.push(values, float(np.max(p["stamps"]))), key)
+            if p.get("unit") == "uS":
+                rate = float(p.get("sample_rate") or 0.0) or None
+                e = self._eda.setdefault(key, EdaWindow(self.window_s, self.step_s, sampling_rate_hz=rate))
+                return self._items("eda", EDA_NAMES, e.push(values, p["stamps"]), key)
+        except InputError as exc:  # one bad chunk: said once per chunk, the stream goes on
+            log.warning("%s: %s; chunk skipped", key, exc)
+        return []
+
+    def _items(self, stream: str, names: tuple[str, ...], results: list, key: str) -> list[Item]:
+        out = []
+        for r in results:
+            d = r.as_dict()
+            values = [float(d[n]) for n in names]
+            self.last[stream] = dict(zip(names, values))
+            out.append(
+                Item(stream, "indicators", float(d["stamp"]), {"names": list(names), "values": values, "source": key})
+            )
+        return out
+
+    def status(self) -> str:
+        """``hrv: HR 74 bpm, RMSSD 24 ms | eda: tonic 4.1 µS, 2.0 SCR/min`` (what is known so far)."""
+        parts = []
+        h, e = self.last.get("hrv"), self.last.get("eda")
+        if h:
+            parts.append(f"hrv: HR {h['heart_rate_bpm']:.0f} bpm, RMSSD {h['rmssd_ms']:.0f} ms")
+        if e:
+            parts.append(f"eda: tonic {e['tonic_uS']:.2f} µS, {e['scr_rate_per_min']:.1f} SCR/min")
+        return " | ".join(parts)

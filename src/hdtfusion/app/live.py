@@ -36,6 +36,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import heapq
 import inspect
 import logging
 import math
@@ -56,7 +57,7 @@ from ..errors import ConfigError
 from ..outputs import SafeOutput, ended_normally
 from ..skeleton import Skeleton
 from ..streams import ClockMapping, ClockWatch, Item
-from .indicators import ErgonomicsMonitor
+from .indicators import ErgonomicsMonitor, PhysioMonitor
 
 log = logging.getLogger(__name__)
 
@@ -122,7 +123,8 @@ class LiveConfig:
     max_backoff: float = 30.0
     foxglove: dict | None = None
     lsl: dict | None = None
-    #: ergonomics of the inertial skeleton (``step_s``, ``alert_after_s``); None: off
+    #: the live well-being indicators: ergonomics of the inertial skeleton (``step_s``,
+    #: ``alert_after_s``) and HRV / EDA windows (``physio_window_s``, ``physio_step_s``); None: off
     wellbeing: dict | None = field(default_factory=dict)
 
     @classmethod
@@ -173,8 +175,15 @@ class LiveConfig:
         if wb is True:
             wb = {}
         if wb is not False and wb is not None:
-            spec = {"step_s": S.positive, "alert_after_s": S.positive}
+            spec = {
+                "step_s": S.positive,
+                "alert_after_s": S.positive,
+                "physio_window_s": S.positive,
+                "physio_step_s": S.positive,
+            }
             wb = S.check_options(wb, spec, "session.wellbeing")
+            if wb.get("physio_step_s", 5.0) > wb.get("physio_window_s", 60.0):
+                raise ConfigError("expected physio_step_s <= physio_window_s", key="session.wellbeing.physio_step_s")
         else:
             wb = None
         aligner_data = data.get("aligner", "lab_default")
@@ -280,8 +289,11 @@ class Session:
         #: The recording's :class:`~hdtfusion.outputs.SafeOutput` when :func:`run` made the session.
         self.recording: SafeOutput | None = None
         wb = self.config.wellbeing
-        #: The live ergonomics (None when ``session.wellbeing`` is false).
-        self.ergonomics = None if wb is None else ErgonomicsMonitor(**wb)
+        #: The live ergonomics and physiology (None when ``session.wellbeing`` is false).
+        self.ergonomics = self.physiology = None
+        if wb is not None:
+            self.ergonomics = ErgonomicsMonitor(**{k: v for k, v in wb.items() if not k.startswith("physio_")})
+            self.physiology = PhysioMonitor(wb.get("physio_window_s", 60.0), wb.get("physio_step_s", 5.0))
         #: How the session ended ("complete", "stopped by the user", "interrupted", "failed: …"), once it has.
         self.ended: str | None = None
 
@@ -398,6 +410,9 @@ class Session:
             st.last_value = f"{v.reshape(v.shape[0], -1)[-1, 0]:.4g} {item.payload['unit']}" if v.size else ""
         if self._sink is not None:
             self._sink.write_item(source, item)
+        if item.kind == "signal" and self.physiology is not None:  # after the raw chunk is recorded
+            for out in self.physiology.push(source, item):
+                self._handle("hdtfusion", out)
 
     def _on_step(self, step: AlignmentStep) -> None:
         self.steps += 1
@@ -417,6 +432,9 @@ class Session:
         if ergo:
             alert = f", ALERTS {self.ergonomics.alerts}" if self.ergonomics and self.ergonomics.alerts else ""
             parts.append(f"ergonomics: RULA {ergo['rula_grand']:.0f}, REBA {ergo['reba_final']:.0f}{alert}")
+        physio = self.physiology.status() if self.physiology is not None else ""
+        if physio:
+            parts.append(physio)
         step = self.aligner.last_step
         since = time.time() - self._last_ref_host
         if step is not None:
@@ -441,11 +459,14 @@ class Session:
 # --- the simulator as a live source -------------------------------------------------------------------
 async def sim_source(options: dict) -> AsyncIterator[Item]:
     """A simulated session played at ``speed`` x real time, stamped in host time (``start_time`` =
-    now): the markerless stream as ``reference``, the inertial one as ``moving``."""
+    now): the markerless stream as ``reference``, the inertial one as ``moving``, and (unless
+    ``physiology: false``) the worker's ECG and RR as a Polar H10 gives them (streams ``ecg``,
+    ``rr``) and EDA as the PLUX does (``ch1_eda``)."""
     from .sim import ScenarioConfig, simulate
 
     opts = dict(options)
     speed = float(opts.pop("speed", 1.0))
+    physiology_on = bool(opts.pop("physiology", True))
     opts.pop("name", None)
     fields = {f.name for f in dataclasses.fields(ScenarioConfig)}
     unknown = set(opts) - fields
@@ -455,16 +476,47 @@ async def sim_source(options: dict) -> AsyncIterator[Item]:
     opts["start_time"] = time.time()
     # simulating takes a while: off the event loop, which goes on meanwhile
     session = await asyncio.get_running_loop().run_in_executor(None, simulate, ScenarioConfig(**opts))
+    skeletons = (
+        (stamp, "markerless" if ref else "inertial", "skeleton", skel, "reference" if ref else "moving")
+        for stamp, ref, skel in session.events()
+    )
+    physiology = _physiology_events(session.physiology, opts["start_time"]) if physiology_on else iter(())
     t0 = wall0 = math.nan
-    for stamp, is_reference, skel in session.events():
+    for stamp, stream, kind, payload, role in heapq.merge(skeletons, physiology, key=lambda e: e[0]):
         if math.isnan(t0):
             t0, wall0 = stamp, time.monotonic()
         due = (stamp - t0) / speed - (time.monotonic() - wall0)
         # behind schedule (overload): still yield to the loop, so the sinks, the status line and
         # Ctrl-C go on; the lag shows on the status line
         await asyncio.sleep(due if due > 0 else 0)
-        role = "reference" if is_reference else "moving"
-        yield Item("markerless" if is_reference else "inertial", "skeleton", stamp, skel, role, max(-due, 0.0))
+        yield Item(stream, kind, stamp, payload, role, max(-due, 0.0))
+
+
+def _physiology_events(ph, start: float):
+    """The simulated worker's Polar H10 ECG (chunks of 73 samples) and RR notifications and the
+    PLUX EDA (chunks of 0.1 s), as ``(stamp, stream, kind, fields, role)`` in stamp order, with the
+    fields the real adapters give."""
+    if ph is None:
+        return iter(())
+    out = []
+    n = 73
+    for k in range(0, len(ph.ecg_uV) - n + 1, n):
+        stamps = start + np.arange(k, k + n) / ph.ecg_hz
+        fields = {"sensor": "polar_h10_ecg", "unit": "uV", "stamps": stamps, "values": ph.ecg_uV[k : k + n]}
+        out.append((float(stamps[-1]), "ecg", "signal", dict(fields, sample_rate=ph.ecg_hz), None))
+    notified, first = np.unique(ph.rr_notified_s, return_index=True)
+    bounds = np.r_[first, len(ph.rr_s)]
+    for i, t in enumerate(notified):
+        rr = ph.rr_s[bounds[i] : bounds[i + 1]]
+        fields = {"sensor": "polar_h10_rr", "unit": "s", "stamps": np.full(len(rr), start + t), "values": rr}
+        out.append((float(start + t), "rr", "signal", dict(fields, sample_rate=0.0), None))
+    m = max(1, int(ph.eda_hz // 10))
+    for k in range(0, len(ph.eda_uS) - m + 1, m):
+        stamps = start + np.arange(k, k + m) / ph.eda_hz
+        fields = {"sensor": "biosignalsplux_eda", "unit": "uS", "stamps": stamps, "values": ph.eda_uS[k : k + m]}
+        out.append((float(stamps[-1]), "ch1_eda", "signal", dict(fields, sample_rate=ph.eda_hz, gaps=0), None))
+    out.sort(key=lambda e: e[0])
+    return iter(out)
 
 
 def _check_sim(options: dict, key: str) -> dict:
@@ -472,9 +524,10 @@ def _check_sim(options: dict, key: str) -> dict:
 
     spec: dict = {f.name: S.anything for f in dataclasses.fields(ScenarioConfig) if f.name != "start_time"}
     spec["speed"] = S.positive
+    spec["physiology"] = S.boolean
     opts = S.check_options(options, spec, key)
     try:
-        ScenarioConfig(**{k: v for k, v in opts.items() if k != "speed"})
+        ScenarioConfig(**{k: v for k, v in opts.items() if k not in ("speed", "physiology")})
     except ConfigError as exc:
         raise ConfigError(exc.message, key=f"{key}.{exc.key}" if exc.key else key) from exc
     except TypeError as exc:

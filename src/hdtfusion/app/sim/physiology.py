@@ -17,6 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import uniform_filter1d
 
 __all__ = [
     "SCR_DECAY_S",
@@ -281,7 +282,7 @@ def simulate_physiology(
     alpha = 1.0 - np.exp(-1.0 / 20.0)
     for k in range(1, len(target)):
         hr[k] = hr[k - 1] + alpha * (target[k] - hr[k - 1])
-    calm = 1.0 - 0.55 * np.convolve(under.astype(float), np.ones(15) / 15, mode="same")
+    calm = 1.0 - 0.55 * uniform_filter1d(under.astype(float), 15, mode="nearest")
 
     beats = beat_series(
         duration_s,
@@ -308,7 +309,7 @@ def simulate_physiology(
     amps = np.clip(rng.lognormal(np.log(0.25), 0.6, len(on)), 0.05, 1.0)
     n_eda = int(duration_s * eda_hz)
     t_eda = np.arange(n_eda) / eda_hz
-    raised = np.interp(t_eda, grid, np.convolve(under.astype(float), np.ones(30) / 30, mode="same"))
+    raised = np.interp(t_eda, grid, uniform_filter1d(under.astype(float), 30, mode="nearest"))
     eda, tonic = eda_signal(duration_s, eda_hz, on, amps, rng, tonic_extra_uS=0.8 * raised)
     return SimulatedPhysiology(
         beats=beats,
