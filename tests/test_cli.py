@@ -342,8 +342,32 @@ def test_wellbeing_writes_the_ergonomics_report_and_table(recording, tmp_path, c
     assert all(b - a == pytest.approx(2.0, abs=0.05) for a, b in itertools.pairwise(stamps))
     grand = [int(line.split(",")[1]) for line in lines[1:]]
     assert all(1 <= g <= 7 for g in grand)
+    # the recording's Polar H10 RR and PLUX EDA: HRV and EDA sections and their window tables
+    assert "HRV: mean HR" in text and "EDA:" in text
+    assert "## Heart-rate variability" in report and "## Electrodermal activity" in report
+    hrv = np.genfromtxt(out / "hrv.csv", delimiter=",", names=True)
+    assert {"heart_rate_bpm", "rmssd_ms", "sdnn_ms"} <= set(hrv.dtype.names)
+    assert np.all(np.diff(hrv["stamp"]) == pytest.approx(5.0)) and 60 < np.nanmedian(hrv["heart_rate_bpm"]) < 100
+    eda = np.genfromtxt(out / "eda.csv", delimiter=",", names=True)
+    assert {"tonic_uS", "scr_rate_per_min"} <= set(eda.dtype.names)
     assert main(["wellbeing", str(recording), "-o", str(out), "-q", "--no-plots"]) == 2  # never over a report
     assert "pass --force" in capsys.readouterr().err
+
+
+def test_wellbeing_of_a_recording_with_physiology_only(tmp_path, capsys):
+    sim = simulate(ScenarioConfig(duration_s=90.0, seed=2, outage_s=0))
+    path = tmp_path / "physio.mcap"
+    with mcap_io.Recorder(path) as rec:
+        for _, stream, fields in sim.physiology.chunks(sim.config.start_time):
+            if stream != "rr":  # HRV from R peaks of the ECG
+                rec.write_signal(mcap_io.PHYSIOLOGY_TOPICS[stream], **fields)
+    out = tmp_path / "wb"
+    assert main(["wellbeing", str(path), "-o", str(out), "-q"]) == 0
+    captured = capsys.readouterr()
+    assert "no ergonomics" in captured.err and "HRV: mean HR" in captured.out
+    report = (out / "report.md").read_text()
+    assert "R peaks found in the ECG" in report and "## Ergonomics" not in report
+    assert (out / "physiology.png").stat().st_size > 0 and not (out / "indicators.csv").exists()
 
 
 def test_wellbeing_refuses_a_stream_that_is_not_inertial(recording, tmp_path, capsys):

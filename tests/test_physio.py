@@ -273,7 +273,7 @@ def test_single_sample_glitches_never_become_scrs(where, jump):
     glitched = eda.copy()
     glitched[np.array(where)] += jump
     a, b = scr_peaks(eda, 100), scr_peaks(glitched, 100)
-    np.testing.assert_allclose(b.onset_s, a.onset_s, atol=0.11)
+    np.testing.assert_allclose(b.onset_s, a.onset_s, atol=0.25)  # a block median may pick a neighbour
     np.testing.assert_allclose(b.amplitude_uS, a.amplitude_uS, atol=0.01)
 
 
@@ -400,3 +400,28 @@ def test_short_simulated_sessions_have_physiology_of_their_length(duration):
     ph = simulate_physiology(duration, 640.0, t, np.zeros(len(t), dtype=int), np.random.default_rng(0), eda_hz=100.0)
     assert len(ph.ecg_uV) == int(duration * 130) and len(ph.eda_uS) == int(duration * 100)
     assert np.all(ph.rr_notified_s < duration) and len(ph.stress_s) == 0
+
+
+@settings(max_examples=25, deadline=None)
+@given(n=st.integers(8, 3000), seed=st.integers(0, 10_000))
+def test_welch_psd_equals_scipys_welch(n, seed):
+    from scipy import signal as sps
+
+    from hdtfusion.physio.hrv import welch_psd
+
+    y = np.random.default_rng(seed).normal(size=n)
+    nperseg = min(n, 1024)
+    nfft = max(nperseg, 512)
+    f, p = welch_psd(y, 4.0, nperseg, nfft)
+    f_ref, p_ref = sps.welch(y, fs=4.0, window="hann", nperseg=nperseg, nfft=nfft, detrend="linear")
+    np.testing.assert_allclose(f, f_ref)
+    np.testing.assert_allclose(p, p_ref, rtol=1e-9, atol=1e-12 * p_ref.max())
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.floats(0.3, 2.0), min_size=5, max_size=60))
+def test_an_artefact_at_either_end_is_judged_against_the_beats_that_exist(values):
+    base = np.array(values) * 0 + 0.8 + 0.01 * np.sin(np.arange(len(values)))
+    for series, where in ((np.r_[base, 0.45], -1), (np.r_[0.45, base], 0)):
+        c = clean_rr(series)
+        assert (len(series) + where) % len(series) in c.artefacts.tolist()

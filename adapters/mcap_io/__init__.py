@@ -28,10 +28,11 @@ from .reader import (
     topics,
 )
 from .recorder import Recorder
-from .session import AlignSummary, align_recording, guess_skeleton_topics, recover, write_session
+from .session import PHYSIOLOGY_TOPICS, AlignSummary, align_recording, guess_skeleton_topics, recover, write_session
 
 __all__ = [
     "DEFINITIONS",
+    "PHYSIOLOGY_TOPICS",
     "ROS_NAMES",
     "UNDERSTOOD",
     "AlignSummary",

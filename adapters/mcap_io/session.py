@@ -25,13 +25,18 @@ log = logging.getLogger(__name__)
 OUTPUT_PREFIX = "/hdtfusion/"
 
 
+#: Where a simulated session's physiological streams are written.
+PHYSIOLOGY_TOPICS = {"ecg": "/polar_h10/ecg", "rr": "/polar_h10/rr", "ch1_eda": "/plux/ch1_eda"}
+
+
 def write_session(path, session, result=None, *, progress: bool = True, markers: bool = True) -> int:
     """Write a simulated :class:`hdtfusion.app.sim.SimulatedSession` as a ROS 2 recording.
 
     Topics: ``/markerless/skeleton`` (StampedSkeleton in ``depth_camera_link``), ``/xsens/skeleton``
     (in ``xsens``), ``/tf_static`` (``world`` ← ``depth_camera_link``), and with ``markers``
-    ``/markerless/markers`` (MarkerArray at 10 Hz for a quick look in Foxglove). Returns the number
-    of messages written.
+    ``/markerless/markers`` (MarkerArray at 10 Hz for a quick look in Foxglove), and the worker's
+    physiology as the devices' adapters record it (``/polar_h10/ecg``, ``/polar_h10/rr``,
+    ``/plux/ch1_eda``). Returns the number of messages written.
     """
     total = int(session.markerless_has_body.sum()) + session.inertial_stamps.size
     with Recorder(path) as rec, Progress(total, f"writing {path}", enabled=progress) as bar:
@@ -50,6 +55,10 @@ def write_session(path, session, result=None, *, progress: bool = True, markers:
                 rec.write_skeleton("/xsens/skeleton", s)
             if k % 5000 == 0:
                 bar.update(5000)
+        physiology = getattr(session, "physiology", None)
+        if physiology is not None:
+            for _, stream, fields in physiology.chunks(session.config.start_time):
+                rec.write_signal(PHYSIOLOGY_TOPICS[stream], **fields)
         return rec.count
 
 

@@ -7,6 +7,7 @@ import math
 import sys
 from datetime import datetime, timezone
 
+from ..errors import HdtfusionError
 from ..outputs import ended_normally
 
 
@@ -145,23 +146,38 @@ def cmd_recover(args: argparse.Namespace) -> int:
 def cmd_wellbeing(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from .physiology_report import physiology_of_recording
     from .wellbeing import ergonomics_of_recording, write_wellbeing
 
     out = Path(args.output)
     if (out / "report.md").exists() and not args.force:
         raise mcap_error(f"{out / 'report.md'} exists; pass --force to replace it")
-    result = ergonomics_of_recording(
-        args.recording, moving_topic=args.moving_topic, step_s=args.step, progress=not args.quiet
-    )
-    files = write_wellbeing(result, out, source=str(args.recording), plots=not args.no_plots)
+    physiology = physiology_of_recording(args.recording, progress=not args.quiet)
+    try:
+        result = ergonomics_of_recording(
+            args.recording, moving_topic=args.moving_topic, step_s=args.step, progress=not args.quiet
+        )
+    except HdtfusionError as exc:
+        if not physiology or args.moving_topic is not None:
+            raise
+        print(f"no ergonomics: {exc}", file=sys.stderr)
+        result = None
+    files = write_wellbeing(result, out, source=str(args.recording), plots=not args.no_plots, physiology=physiology)
     from .. import ergonomics
 
-    share = ergonomics.time_in_levels(result.rula.action_level, result.stamps)
-    high = 100 * sum(share.get(k, (0.0, 0.0))[1] for k in (3, 4))
-    print(
-        f"{len(result.stamps):,} frames of {result.topic}: RULA action level 3 or 4 {high:.1f} % of the time; "
-        "wrote " + ", ".join(str(f) for f in files)
-    )
+    said = []
+    if result is not None:
+        share = ergonomics.time_in_levels(result.rula.action_level, result.stamps)
+        high = 100 * sum(share.get(k, (0.0, 0.0))[1] for k in (3, 4))
+        said.append(
+            f"{len(result.stamps):,} frames of {result.topic}: RULA action level 3 or 4 {high:.1f} % of the time"
+        )
+    if physiology.hrv is not None and "time" in physiology.hrv_whole:
+        t = physiology.hrv_whole["time"]
+        said.append(f"HRV: mean HR {t.mean_hr_bpm:.0f} bpm, RMSSD {t.rmssd_ms:.0f} ms")
+    if physiology.eda is not None:
+        said.append(f"EDA: {physiology.eda_whole['scr_count']} SCRs")
+    print("; ".join(said) + "; wrote " + ", ".join(str(f) for f in files))
     return 0
 
 
@@ -290,11 +306,13 @@ def add_commands(sub) -> None:
 
     wb = sub.add_parser(
         "wellbeing",
-        help="ergonomic indicators of a recording: RULA, REBA, ISO 11226 zones, a report",
+        help="well-being indicators of a recording: RULA, REBA, ISO 11226 zones, HRV, EDA, a report",
         description="Compute joint angles, RULA and REBA scores and ISO 11226 posture zones for every inertial "
         "(Xsens MVN) skeleton of REC.mcap, and write DIR/report.md (time in each level, zones, angles, figures) "
-        "and DIR/indicators.csv (one row per step: the worst scores and the median angles). See "
-        "docs/ergonomics.md for the definitions and what is assumed.",
+        "and DIR/indicators.csv (one row per step: the worst scores and the median angles). When the recording "
+        "has RR intervals, an ECG or skin conductance (Polar H10, PLUX), the report also gives heart-rate "
+        "variability and electrodermal activity, with DIR/hrv.csv and DIR/eda.csv (60 s windows every 5 s). "
+        "See docs/ergonomics.md and docs/physiology.md for the definitions and what is assumed.",
     )
     wb.add_argument("recording", metavar="REC.mcap")
     wb.add_argument("-o", "--output", required=True, metavar="DIR")

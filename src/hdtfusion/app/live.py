@@ -493,30 +493,10 @@ async def sim_source(options: dict) -> AsyncIterator[Item]:
 
 
 def _physiology_events(ph, start: float):
-    """The simulated worker's Polar H10 ECG (chunks of 73 samples) and RR notifications and the
-    PLUX EDA (chunks of 0.1 s), as ``(stamp, stream, kind, fields, role)`` in stamp order, with the
-    fields the real adapters give."""
+    """The simulated worker's signal chunks as ``(stamp, stream, kind, fields, role)``."""
     if ph is None:
         return iter(())
-    out = []
-    n = 73
-    for k in range(0, len(ph.ecg_uV) - n + 1, n):
-        stamps = start + np.arange(k, k + n) / ph.ecg_hz
-        fields = {"sensor": "polar_h10_ecg", "unit": "uV", "stamps": stamps, "values": ph.ecg_uV[k : k + n]}
-        out.append((float(stamps[-1]), "ecg", "signal", dict(fields, sample_rate=ph.ecg_hz), None))
-    notified, first = np.unique(ph.rr_notified_s, return_index=True)
-    bounds = np.r_[first, len(ph.rr_s)]
-    for i, t in enumerate(notified):
-        rr = ph.rr_s[bounds[i] : bounds[i + 1]]
-        fields = {"sensor": "polar_h10_rr", "unit": "s", "stamps": np.full(len(rr), start + t), "values": rr}
-        out.append((float(start + t), "rr", "signal", dict(fields, sample_rate=0.0), None))
-    m = max(1, int(ph.eda_hz // 10))
-    for k in range(0, len(ph.eda_uS) - m + 1, m):
-        stamps = start + np.arange(k, k + m) / ph.eda_hz
-        fields = {"sensor": "biosignalsplux_eda", "unit": "uS", "stamps": stamps, "values": ph.eda_uS[k : k + m]}
-        out.append((float(stamps[-1]), "ch1_eda", "signal", dict(fields, sample_rate=ph.eda_hz, gaps=0), None))
-    out.sort(key=lambda e: e[0])
-    return iter(out)
+    return ((stamp, stream, "signal", fields, None) for stamp, stream, fields in ph.chunks(start))
 
 
 def _check_sim(options: dict, key: str) -> dict:

@@ -1,4 +1,7 @@
-"""``hdtfusion wellbeing``: the ergonomic indicators of a whole recording, as a table and a report.
+"""``hdtfusion wellbeing``: the well-being indicators of a whole recording, as tables and a report.
+
+The ergonomics are here; the heart-rate variability and electrodermal activity of the
+recording's physiological streams are in :mod:`hdtfusion.app.physiology_report`.
 
 The indicators come from the recording's inertial (Xsens MVN) skeleton stream. Its frame is
 gravity-aligned (z up) even while it drifts, and the joint angles do not depend on where the
@@ -11,7 +14,7 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,6 +22,9 @@ from .. import ergonomics as E
 from ..errors import HdtfusionError
 from ..joints import joint_system
 from ..progress import stage
+
+if TYPE_CHECKING:
+    from .physiology_report import PhysiologyResult
 
 __all__ = [
     "ANGLES",
@@ -119,12 +125,38 @@ RULA_BANDS = ((0.5, 2.5, "#c8e6c9"), (2.5, 4.5, "#fff9c4"), (4.5, 6.5, "#ffe0b2"
 _REBA_LEVELS = {0: "negligible", 1: "low", 2: "medium", 3: "high", 4: "very high"}
 
 
-def write_wellbeing(result: WellbeingResult, out: Path, *, source: str = "", plots: bool = True) -> list[Path]:
-    """Write ``indicators.csv`` (the per-step table), ``report.md`` and, with matplotlib, the figures
-    ``ergonomics_timeline.png`` and ``ergonomics_angles.png`` into ``out``; returns the files."""
+def write_wellbeing(
+    result: WellbeingResult | None,
+    out: Path,
+    *,
+    source: str = "",
+    plots: bool = True,
+    physiology: PhysiologyResult | None = None,
+) -> list[Path]:
+    """Write ``report.md`` into ``out`` with the ergonomics of ``result`` (``indicators.csv``, the
+    per-step table, and with matplotlib ``ergonomics_timeline.png`` and ``ergonomics_angles.png``)
+    and the HRV and EDA of ``physiology`` (``hrv.csv``, ``eda.csv``, ``physiology.png``), each when
+    given; returns the files."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    files = []
+    files: list[Path] = []
+    lines = ["# Well-being report", "", f"Recording: `{source}`."]
+    if result is not None:
+        lines += _ergonomics(result, out, plots, files)
+    if physiology:
+        from .physiology_report import physiology_lines, write_physiology
+
+        written = write_physiology(physiology, out, plots=plots)
+        files += written
+        lines += physiology_lines(physiology)
+        lines += ["", *[f"![{p.stem}]({p.name})" for p in written if p.suffix == ".png"]]
+    report = out / "report.md"
+    report.write_text("\n".join(lines) + "\n")
+    files.append(report)
+    return files
+
+
+def _ergonomics(result: WellbeingResult, out: Path, plots: bool, files: list[Path]) -> list[str]:
     names = list(result.table)
     csv = out / "indicators.csv"
     with open(csv, "w") as f:
@@ -136,22 +168,23 @@ def write_wellbeing(result: WellbeingResult, out: Path, *, source: str = "", plo
     files += figs
     t = result.stamps
     lines = [
-        "# Well-being report: ergonomics",
         "",
-        f"Recording: `{source}`; skeleton stream `{result.topic}` ({t.size:,} frames over {t[-1] - t[0]:.1f} s).",
+        "## Ergonomics",
+        "",
+        f"Skeleton stream `{result.topic}` ({t.size:,} frames over {t[-1] - t[0]:.1f} s). "
         "RULA (McAtamney & Corlett 1993) and REBA (Hignett & McAtamney 2000) per frame, from the joint angles "
         "of the inertial skeleton; the parts positions cannot tell (load, coupling, arm support) at their "
         "defaults (docs/ergonomics.md).",
         "",
-        "## Time in each RULA action level",
+        "### Time in each RULA action level",
         "",
         _level_table(E.time_in_levels(result.rula.action_level, t), RULA_LEVELS),
         "",
-        "## Time in each REBA risk level",
+        "### Time in each REBA risk level",
         "",
         _level_table(E.time_in_levels(result.reba.risk_level, t), _REBA_LEVELS),
         "",
-        "## ISO 11226 posture zones (share of the time)",
+        "### ISO 11226 posture zones (share of the time)",
         "",
         "| body part | acceptable | conditional | not recommended |",
         "|---|---|---|---|",
@@ -160,7 +193,7 @@ def write_wellbeing(result: WellbeingResult, out: Path, *, source: str = "", plo
         shares = E.time_in_levels(z, t)
         cells = [f"{100 * shares.get(k, (0.0, 0.0))[1]:.1f} %" for k in (1, 2, 3)]
         lines.append(f"| {part.replace('_', ' ')} | " + " | ".join(cells) + " |")
-    lines += ["", "## Angles (median, 95th percentile)", "", "| angle | median | p95 |", "|---|---|---|"]
+    lines += ["", "### Angles (median, 95th percentile)", "", "| angle | median | p95 |", "|---|---|---|"]
     for name in ANGLES:
         v = getattr(result.angles, name)
         v = v[np.isfinite(v)]
@@ -169,10 +202,7 @@ def write_wellbeing(result: WellbeingResult, out: Path, *, source: str = "", plo
     if figs:
         lines += ["", *[f"![{p.stem}]({p.name})" for p in figs]]
     lines += ["", f"The per-step table is `{csv.name}` (worst scores and median angles per step)."]
-    report = out / "report.md"
-    report.write_text("\n".join(lines) + "\n")
-    files.append(report)
-    return files
+    return lines
 
 
 def _plain(v: Any) -> Any:

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 from scipy import signal as sps
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import make_interp_spline
 
 from ..errors import InputError
 from ._checks import AsDict, intervals
@@ -169,11 +169,31 @@ def hrv_frequency(nn_s: Any, *, method: str = "welch") -> HrvFrequency:
 
 def _welch(t: np.ndarray, nn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     grid = np.arange(t[0], t[-1], 1.0 / RESAMPLE_HZ)
-    even = CubicSpline(t, nn)(grid)
+    even = make_interp_spline(t, nn, k=3)(grid)  # the not-a-knot cubic spline
     nperseg = min(len(grid), int(WELCH_SEGMENT_S * RESAMPLE_HZ))
     # zero-padding to at least 1/128 Hz keeps the band edges from falling between coarse bins
     nfft = max(nperseg, int(2 ** np.ceil(np.log2(128 * RESAMPLE_HZ))))
-    return sps.welch(even, fs=RESAMPLE_HZ, window="hann", nperseg=nperseg, nfft=nfft, detrend="linear")
+    return welch_psd(even, RESAMPLE_HZ, nperseg, nfft)
+
+
+def welch_psd(y: np.ndarray, fs: float, nperseg: int, nfft: int) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided PSD by Welch's method: periodic Hann segments of ``nperseg`` with half overlap,
+    each linearly detrended, zero-padded to ``nfft``, averaged (what ``scipy.signal.welch`` gives
+    with those settings, without its overhead on the short series of a live window)."""
+    n = np.arange(nperseg)
+    w = 0.5 - 0.5 * np.cos(2 * np.pi * n / nperseg)
+    xc = n - 0.5 * (nperseg - 1)
+    sxx = float(xc @ xc)
+    step = max(1, nperseg // 2)
+    starts = range(0, len(y) - nperseg + 1, step)
+    acc = np.zeros(nfft // 2 + 1)
+    for s0 in starts:
+        seg = y[s0 : s0 + nperseg]
+        seg = seg - seg.mean() - (xc @ seg / sxx if sxx else 0.0) * xc
+        acc += np.abs(np.fft.rfft(seg * w, nfft)) ** 2
+    psd = acc / (len(starts) * fs * float(w @ w))
+    psd[1 : None if nfft % 2 else -1] *= 2.0
+    return np.fft.rfftfreq(nfft, 1.0 / fs), psd
 
 
 def _lombscargle(t: np.ndarray, nn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -33,7 +33,6 @@ from typing import Any
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
-from scipy.ndimage import median_filter
 
 from ._checks import intervals
 
@@ -99,6 +98,17 @@ def _qd(x: np.ndarray) -> np.ndarray:
     return np.concatenate((np.full(half, qd[0]), qd, np.full(half, qd[-1])))
 
 
+def _running_median(x: np.ndarray) -> np.ndarray:
+    """Median of the :data:`MEDIAN_BEATS` beats centred on each, fewer at the ends (padding with
+    the end value would make an artefact at the end its own reference)."""
+    half = MEDIAN_BEATS // 2
+    pad = np.concatenate((np.full(half, np.nan), x, np.full(half, np.nan)))
+    ordered = np.sort(sliding_window_view(pad, MEDIAN_BEATS), axis=1)  # NaN sort last
+    k = np.count_nonzero(np.isfinite(ordered), axis=1)
+    rows = np.arange(len(x))
+    return 0.5 * (ordered[rows, (k - 1) // 2] + ordered[rows, k // 2])
+
+
 def _neighbour(x: np.ndarray, a: int, b: int, larger: np.ndarray) -> np.ndarray:
     """Per ``n``: the larger (where ``larger``) or smaller of ``x[n+a]`` and ``x[n+b]``; past
     either end of the series only the one inside counts (NaN where neither is)."""
@@ -139,7 +149,7 @@ def clean_rr(rr_s: Any) -> RrCleaning:
     d = np.diff(rr)
     th1 = np.maximum(_ALPHA * _qd(np.abs(d)), MIN_THRESHOLD_S)
     ds = np.concatenate(([np.nan], d / th1))  # no difference before the first interval
-    med = median_filter(rr, size=MEDIAN_BEATS, mode="nearest")
+    med = _running_median(rr)
     mrr = rr - med
     mrr[mrr < 0] *= 2.0
     th2 = np.maximum(_ALPHA * _qd(np.abs(mrr)), MIN_THRESHOLD_S)

@@ -186,7 +186,7 @@ def eda_signal(
     t = np.arange(int(duration_s * rate_hz)) / rate_hz
     phase = rng.uniform(0, 2 * np.pi, 2)
     tonic = tonic_uS + drift_uS * (
-        0.7 * np.sin(2 * np.pi * t / max(duration_s, 1.0) + phase[0]) + 0.3 * np.sin(2 * np.pi * t / 97.0 + phase[1])
+        0.7 * np.sin(2 * np.pi * t / 900.0 + phase[0]) + 0.3 * np.sin(2 * np.pi * t / 97.0 + phase[1])
     )
     peak = np.exp(-SCR_PEAK_S / SCR_DECAY_S) - np.exp(-SCR_PEAK_S / SCR_RISE_S)
     if tonic_extra_uS is not None:
@@ -238,6 +238,31 @@ class SimulatedPhysiology:
     scr_onsets_s: np.ndarray
     scr_amplitudes_uS: np.ndarray
     stress_s: np.ndarray
+
+    def chunks(self, start: float) -> list[tuple[float, str, dict]]:
+        """The signals as the devices deliver them, stamped from ``start`` (Unix s): the Polar H10's
+        ECG in chunks of 73 samples (stream ``ecg``) and its RR notifications (``rr``), the PLUX EDA
+        in chunks of 0.1 s (``ch1_eda``); ``(stamp of the last sample, stream, fields)`` in stamp
+        order, the fields those of the adapters' signal items."""
+        out = []
+        n = 73
+        for k in range(0, len(self.ecg_uV) - n + 1, n):
+            stamps = start + np.arange(k, k + n) / self.ecg_hz
+            fields = {"sensor": "polar_h10_ecg", "unit": "uV", "stamps": stamps, "values": self.ecg_uV[k : k + n]}
+            out.append((float(stamps[-1]), "ecg", dict(fields, sample_rate=self.ecg_hz)))
+        notified, first = np.unique(self.rr_notified_s, return_index=True)
+        bounds = np.r_[first, len(self.rr_s)]
+        for i, t in enumerate(notified):
+            rr = self.rr_s[bounds[i] : bounds[i + 1]]
+            fields = {"sensor": "polar_h10_rr", "unit": "s", "stamps": np.full(len(rr), start + t), "values": rr}
+            out.append((float(start + t), "rr", dict(fields, sample_rate=0.0)))
+        m = max(1, int(self.eda_hz // 10))
+        for k in range(0, len(self.eda_uS) - m + 1, m):
+            stamps = start + np.arange(k, k + m) / self.eda_hz
+            fields = {"sensor": "biosignalsplux_eda", "unit": "uS", "stamps": stamps, "values": self.eda_uS[k : k + m]}
+            out.append((float(stamps[-1]), "ch1_eda", dict(fields, sample_rate=self.eda_hz, gaps=0)))
+        out.sort(key=lambda e: e[0])
+        return out
 
     def in_stress(self, t: np.ndarray) -> np.ndarray:
         """Per time (s from the start): inside a stress episode?"""

@@ -1,0 +1,251 @@
+"""The physiological part of ``hdtfusion wellbeing``: HRV and EDA of a whole recording.
+
+The recording's signal streams are found by unit: RR intervals in seconds on a topic ending in
+``rr`` (the Polar H10's own), an ECG in µV or mV (its R peaks are found when there is no RR
+stream), and skin conductance in µS (the PLUX EDA channel). They are windowed as a live session
+windows them (:class:`~hdtfusion.physio.HrvWindow`, :class:`~hdtfusion.physio.EdaWindow`) and,
+for the whole recording, cleaned and summarised once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import physio
+from ..errors import InputError
+from ..progress import stage
+from .indicators import EDA_NAMES, HRV_NAMES
+
+__all__ = ["PhysiologyResult", "physiology_lines", "physiology_of_recording", "write_physiology"]
+
+
+@dataclass
+class PhysiologyResult:
+    """What a recording's physiological streams tell (any part None when its stream is absent)."""
+
+    window_s: float = 60.0
+    hrv_topic: str = ""
+    hrv_from: str = ""  # "rr" (the strap's) or "ecg" (R peaks found here)
+    hrv: dict[str, np.ndarray] | None = None  # per window: stamp and HRV_NAMES
+    hrv_whole: dict[str, Any] = field(default_factory=dict)
+    eda_topic: str = ""
+    eda: dict[str, np.ndarray] | None = None  # per window: stamp and EDA_NAMES
+    eda_whole: dict[str, Any] = field(default_factory=dict)
+    eda_series: tuple[np.ndarray, np.ndarray] | None = None  # (stamps, µS), decimated for figures
+    scr_onsets: np.ndarray | None = None  # host stamps
+
+    def __bool__(self) -> bool:
+        return self.hrv is not None or self.eda is not None
+
+
+def _streams(path: Any) -> dict[str, str]:
+    from hdtfusion.adapters import mcap_io
+
+    found: dict[str, str] = {}
+    for t in mcap_io.topics(path, time_ranges=False):
+        if t.understood != "signal" or t.count == 0:
+            continue
+        first = next(iter(mcap_io.read_signals(path, t.topic)), None)
+        if first is None:
+            continue
+        unit = first["unit"]
+        if unit == "s" and t.topic.endswith("rr"):
+            found.setdefault("rr", t.topic)
+        elif unit in ("uV", "mV") and "ecg" in (t.topic + first["sensor"]).lower():
+            found.setdefault("ecg", t.topic)
+        elif unit == "uS":
+            found.setdefault("eda", t.topic)
+    return found
+
+
+def _table(results: list, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    rows = [r.as_dict() for r in results]
+    return {n: np.array([r[n] for r in rows], dtype=float) for n in ("stamp", *names)}
+
+
+def physiology_of_recording(
+    path: Any, *, window_s: float = 60.0, step_s: float = 5.0, progress: bool = True
+) -> PhysiologyResult:
+    """HRV and EDA of a recording, windowed and whole; empty (false) when it has no such stream."""
+    from hdtfusion.adapters import mcap_io
+
+    res = PhysiologyResult(window_s=float(window_s))
+    found = _streams(path)
+    if "rr" in found or "ecg" in found:
+        hrv = physio.HrvWindow(window_s, step_s)
+        out: list[physio.HrvIndicators] = []
+        all_rr = []
+        if "rr" in found:
+            res.hrv_topic, res.hrv_from = found["rr"], "rr"
+            with stage(f"HRV from {found['rr']}", enabled=progress):
+                for c in mcap_io.read_signals(path, found["rr"]):
+                    rr = np.asarray(c["values"], dtype=float).reshape(-1)
+                    if rr.size:
+                        all_rr.append(rr)
+                        out += hrv.push(rr, float(np.max(c["stamps"])))
+        else:
+            res.hrv_topic, res.hrv_from = found["ecg"], "ecg"
+            with stage(f"R peaks of {found['ecg']}", enabled=progress):
+                chunks = list(mcap_io.read_signals(path, found["ecg"]))
+                stamps = np.concatenate([np.asarray(c["stamps"], dtype=float) for c in chunks])
+                ecg = np.concatenate([np.asarray(c["values"], dtype=float).reshape(-1) for c in chunks])
+                rate: float = float(chunks[0]["sample_rate"]) or 1.0 / float(np.median(np.diff(stamps)))
+                beats = stamps[physio.r_peaks(ecg, rate)]
+                rr = np.diff(beats)
+                ok = (rr > 0.25) & (rr < 3.0)  # across a gap in the stream there is no interval
+                all_rr.append(rr[ok])
+                for r, end in zip(rr[ok], beats[1:][ok]):
+                    out += hrv.push(r, float(end))
+                res.hrv_whole["r_peaks"] = len(beats)
+        res.hrv = _table(out, HRV_NAMES)
+        rr_all = np.concatenate(all_rr) if all_rr else np.zeros(0)
+        if rr_all.size >= 3:
+            clean = physio.clean_rr(rr_all)
+            res.hrv_whole["cleaning"] = clean
+            res.hrv_whole["time"] = physio.hrv_time(clean.nn_s)
+            try:
+                res.hrv_whole["frequency"] = physio.hrv_frequency(clean.nn_s)
+            except InputError:
+                pass
+    if "eda" in found:
+        res.eda_topic = found["eda"]
+        with stage(f"EDA of {found['eda']}", enabled=progress):
+            chunks = list(mcap_io.read_signals(path, found["eda"]))
+            window = physio.EdaWindow(window_s, step_s, sampling_rate_hz=float(chunks[0]["sample_rate"]) or None)
+            eda_out: list[physio.EdaIndicators] = []
+            for c in chunks:
+                v = np.asarray(c["values"], dtype=float).reshape(-1)
+                if v.size:
+                    eda_out += window.push(v, np.asarray(c["stamps"], dtype=float))
+            res.eda = _table(eda_out, EDA_NAMES)
+            stamps = np.concatenate([np.asarray(c["stamps"], dtype=float) for c in chunks])
+            eda = np.concatenate([np.asarray(c["values"], dtype=float).reshape(-1) for c in chunks])
+            fs = window.sampling_rate_hz or 1.0
+            scr = physio.scr_peaks(eda, fs)
+            res.scr_onsets = stamps[0] + scr.onset_s
+            minutes = (stamps[-1] - stamps[0]) / 60.0
+            res.eda_whole = {
+                "scr_count": len(scr),
+                "scr_rate_per_min": len(scr) / minutes if minutes > 0 else float("nan"),
+                "scr_amplitude_median_uS": float(np.median(scr.amplitude_uS)) if len(scr) else float("nan"),
+                "tonic_median_uS": float(np.median(physio.eda_components(eda, fs).tonic_uS)),
+                "rate_hz": fs,
+                "minutes": minutes,
+            }
+            k = max(1, eda.size // 8000)
+            res.eda_series = (stamps[::k], eda[::k])
+    return res
+
+
+def _f(x: Any, fmt: str = ".1f") -> str:
+    return "-" if x is None or not np.isfinite(x) else format(x, fmt)
+
+
+def physiology_lines(res: PhysiologyResult) -> list[str]:
+    """The report's sections on HRV and EDA (Markdown lines)."""
+    lines: list[str] = []
+    if res.hrv is not None:
+        w = res.hrv
+        where = "the strap's RR values" if res.hrv_from == "rr" else "R peaks found in the ECG"
+        lines += ["", "## Heart-rate variability", "", f"From {where} (`{res.hrv_topic}`)."]
+        if "time" in res.hrv_whole:
+            t, clean = res.hrv_whole["time"], res.hrv_whole["cleaning"]
+            kinds = ", ".join(f"{k} {clean.count(k)}" for k in physio.KINDS if clean.count(k)) or "none"
+            lines += [
+                f"{t.n:,} NN intervals after correcting the artefacts ({kinds}).",
+                "",
+                "| whole recording | value |",
+                "|---|---|",
+                f"| mean heart rate | {t.mean_hr_bpm:.1f} bpm |",
+                f"| SDNN | {t.sdnn_ms:.1f} ms |",
+                f"| RMSSD | {t.rmssd_ms:.1f} ms |",
+                f"| pNN50 | {t.pnn50:.1f} % |",
+            ]
+            f = res.hrv_whole.get("frequency")
+            if f is not None:
+                lines += [
+                    f"| LF power (0.04-0.15 Hz) | {_f(f.lf_ms2, '.0f')} ms² |",
+                    f"| HF power (0.15-0.4 Hz) | {_f(f.hf_ms2, '.0f')} ms² |",
+                    f"| LF/HF | {_f(f.lf_hf, '.2f')} |",
+                ]
+        hr, rm = w["heart_rate_bpm"], w["rmssd_ms"]
+        if np.isfinite(hr).any():
+            lines += [
+                "",
+                f"Over {len(hr)} windows of {res.window_s:g} s: heart rate {np.nanmedian(hr):.0f} bpm (5-95 %: "
+                f"{np.nanpercentile(hr, 5):.0f}-{np.nanpercentile(hr, 95):.0f}), RMSSD {np.nanmedian(rm):.0f} ms "
+                f"({np.nanpercentile(rm, 5):.0f}-{np.nanpercentile(rm, 95):.0f}). Short-term HRV of one minute "
+                "describes that minute's autonomic state; it is no diagnosis.",
+            ]
+    if res.eda is not None:
+        e = res.eda_whole
+        lines += [
+            "",
+            "## Electrodermal activity",
+            "",
+            f"From `{res.eda_topic}` ({e['rate_hz']:g} Hz, {e['minutes']:.1f} min): {e['scr_count']} skin-conductance "
+            f"responses ({_f(e['scr_rate_per_min'], '.2f')} per minute, median amplitude "
+            f"{_f(e['scr_amplitude_median_uS'], '.3f')} µS); tonic level median {e['tonic_median_uS']:.2f} µS. "
+            "Conductance levels differ widely between people: compare a person with themselves.",
+        ]
+    return lines
+
+
+def write_physiology(res: PhysiologyResult, out: Path, *, plots: bool = True) -> list[Path]:
+    """``hrv.csv`` and ``eda.csv`` (the windows) and, with matplotlib, ``physiology.png``."""
+    files = []
+    for name, table in (("hrv", res.hrv), ("eda", res.eda)):
+        if table is None:
+            continue
+        path = out / f"{name}.csv"
+        cols = list(table)
+        with open(path, "w") as f:
+            f.write(",".join(cols) + "\n")
+            for row in zip(*(table[c] for c in cols)):
+                f.write(",".join(f"{v:.6f}" for v in row) + "\n")
+        files.append(path)
+    if plots:
+        fig = _figure(res, out)
+        if fig is not None:
+            files.append(fig)
+    return files
+
+
+def _figure(res: PhysiologyResult, out: Path) -> Path | None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    panels = (2 if res.hrv is not None else 0) + (1 if res.eda is not None else 0)
+    fig, axes = plt.subplots(panels, 1, figsize=(10, 2.4 * panels), sharex=True, squeeze=False)
+    ax = list(axes[:, 0])
+    starts = [t["stamp"][0] for t in (res.hrv, res.eda) if t is not None and t["stamp"].size]
+    t0 = min(starts) if starts else 0.0
+    if res.hrv is not None:
+        a, b = ax.pop(0), ax.pop(0)
+        a.plot((res.hrv["stamp"] - t0) / 60, res.hrv["heart_rate_bpm"], color="tab:red", lw=1)
+        a.set_ylabel("heart rate (bpm)")
+        b.plot((res.hrv["stamp"] - t0) / 60, res.hrv["rmssd_ms"], color="tab:blue", lw=1)
+        b.set_ylabel("RMSSD (ms)")
+    if res.eda is not None and res.eda_series is not None:
+        c = ax.pop(0)
+        ts, v = res.eda_series
+        c.plot((ts - t0) / 60, v, color="tab:green", lw=0.7, label="conductance")
+        c.plot((res.eda["stamp"] - t0) / 60, res.eda["tonic_uS"], color="k", lw=1, label="tonic")
+        if res.scr_onsets is not None:
+            c.plot((res.scr_onsets - t0) / 60, np.full(len(res.scr_onsets), np.nanmin(v)), "|", color="tab:green")
+        c.set_ylabel("EDA (µS)")
+        c.legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel(f"minutes ({res.window_s:g} s windows)")
+    fig.tight_layout()
+    path = out / "physiology.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
