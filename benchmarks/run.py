@@ -226,11 +226,66 @@ def bench_ergonomics(n: int) -> None:
     timed("joint_angles + rula + reba, one frame", one, min(n, 5_000), "frames")
 
 
+def bench_physio(n: int) -> None:
+    """R peaks, RR cleaning, HRV and SCRs on ten simulated minutes; the live windows' steps."""
+    from hdtfusion import physio
+    from hdtfusion.app.sim.physiology import beat_series, ecg_from_beats, eda_signal
+
+    rng = np.random.default_rng(0)
+    beats = beat_series(600.0, 72.0, rng, ectopic_per_min=2.0)
+    ecg = ecg_from_beats(beats, 600.0, rng)
+    onsets = np.arange(5.0, 595.0, 12.0)
+    eda, _ = eda_signal(600.0, 1000.0, onsets, np.full(onsets.size, 0.3), rng)
+    reps = 20 if n >= 10_000 else 5
+    for label, fn, count, unit in (
+        ("r_peaks, 10 min of 130 Hz ECG", lambda: physio.r_peaks(ecg, 130.0), ecg.size, "samples"),
+        ("scr_peaks, 10 min of 1000 Hz EDA", lambda: physio.scr_peaks(eda, 1000.0), eda.size, "samples"),
+        ("eda_components, 10 min of 1000 Hz EDA", lambda: physio.eda_components(eda, 1000.0), eda.size, "samples"),
+    ):
+        times = []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t0)
+        t = float(np.median(times))
+        note(label, f"{count / t:,.0f} {unit}/s: {1e3 * t:.1f} ms, {600.0 / t:,.0f} x real time")
+    try:
+        import neurokit2 as nk
+
+        t0 = time.perf_counter()
+        nk.ecg_peaks(ecg, sampling_rate=130)
+        note("neurokit2.ecg_peaks, the same ECG (reference)", f"{1e3 * (time.perf_counter() - t0):.1f} ms")
+    except ImportError:
+        note("neurokit2.ecg_peaks (reference)", "neurokit2 not installed")
+    rr = beats.rr_s
+    m = min(n, 2_000)
+    timed(f"clean_rr, 10 min [{rr.size} intervals]", lambda i: physio.clean_rr(rr), m // 4)
+    timed("clean_rr + hrv_time, one 60 s window", lambda i: physio.hrv_time(physio.clean_rr(rr[:75]).nn_s), m)
+    timed("hrv_frequency (Welch), 5 min", lambda i: physio.hrv_frequency(rr[:375]), m)
+    timed("hrv_frequency (Lomb-Scargle), 5 min", lambda i: physio.hrv_frequency(rr[:375], method="lombscargle"), m // 4)
+    for label, make, feed in (
+        ("HrvWindow step (60 s, every 5 s)", physio.HrvWindow, zip(beats.rr_s, beats.times_s[1:])),
+        (
+            "EdaWindow step (60 s, every 5 s, 1000 Hz)",
+            lambda: physio.EdaWindow(sampling_rate_hz=1000.0),
+            ((eda[k : k + 100], (k + 99) / 1000.0) for k in range(0, eda.size, 100)),
+        ),
+    ):
+        window = make()
+        steps = []
+        for value, stamp in feed:
+            t0 = time.perf_counter_ns()
+            if window.push(value, stamp):
+                steps.append((time.perf_counter_ns() - t0) / 1e3)
+        record(label, np.array(steps), f"{len(steps)} steps")
+
+
 BENCHES: dict[str, Callable[[int], None]] = {
     "core": bench_core,
     "sequence": bench_sequence,
     "codecs": bench_codecs,
     "ergonomics": bench_ergonomics,
+    "physio": bench_physio,
     "live": bench_live,
 }
 
