@@ -18,6 +18,7 @@ OPTIONAL = [
     "rosbags",
     "plux",
     "pandas",
+    "pyxdf",
     "neurokit2",
     "sklearn",
     "hdtfusion.adapters",
@@ -90,6 +91,14 @@ def test_wheel_contains_the_adapters_under_hdtfusion(tmp_path):
     names = zipfile.ZipFile(wheel).namelist()
     assert "hdtfusion/adapters/__init__.py" in names
     assert "hdtfusion/py.typed" in names
+    # every package of the tree is in the wheel (the list in pyproject.toml is explicit)
+    packages = [p.parent.relative_to(ROOT / "src").as_posix() for p in (ROOT / "src").rglob("__init__.py")]
+    packages += [
+        "hdtfusion/adapters/" + p.parent.relative_to(ROOT / "adapters").as_posix()
+        for p in (ROOT / "adapters").rglob("__init__.py")
+    ]
+    missing = [p for p in packages if f"{p.rstrip('/.')}/__init__.py".replace("/./", "/") not in names]
+    assert not missing, f"packages missing from the wheel: {missing}"
     assert not any(n.startswith("adapters/") for n in names)
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)

@@ -128,18 +128,51 @@ def cmd_align(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_recover(args: argparse.Namespace) -> int:
-    from hdtfusion.adapters import mcap_io
-
+def _into_output(args: argparse.Namespace, job, kept: str):
+    """Run ``job(partial_path)`` into ``args.output`` (written under the partial name, renamed when
+    complete): ``(result, None)``, or ``(None, 130)`` after Ctrl-C, saying what was kept."""
     from ..outputs import SafeOutput
 
     out = SafeOutput(args.output, force=args.force)
     try:
         with out:
-            n = mcap_io.recover(args.recording, out.partial, progress=not args.quiet)
+            return job(out.partial), None
     except KeyboardInterrupt:
-        return interrupted_exit(args.output, out, "the part copied")
+        return None, interrupted_exit(args.output, out, kept)
+
+
+def cmd_recover(args: argparse.Namespace) -> int:
+    from hdtfusion.adapters import mcap_io
+
+    n, code = _into_output(
+        args, lambda p: mcap_io.recover(args.recording, p, progress=not args.quiet), "the part copied"
+    )
+    if code is not None:
+        return code
     print(f"recovered {n:,} messages into {args.output}")
+    return 0
+
+
+def cmd_convert(args: argparse.Namespace) -> int:
+    from hdtfusion.adapters import xdf
+
+    recording = xdf.read_xdf(args.recording)  # a bad file is refused before any output exists
+    job = lambda p: xdf.convert(args.recording, p, progress=not args.quiet)  # noqa: E731
+    counts, code = _into_output(args, job, "the streams converted")
+    if code is not None:
+        return code
+    clock = (
+        f"stamps in Unix time (recorder clock + {recording.unix_offset_s:.3f} s)"
+        if recording.unix_offset_s is not None
+        else "stamps on the recorder's LSL clock (no stream says how it maps to Unix time)"
+    )
+    skipped = [s.name for s in recording.streams if not s.is_numeric]
+    print(f"{len(recording.streams)} streams; {clock}")
+    for topic, n in counts.items():
+        print(f"  {topic}: {n:,} messages")
+    if skipped:
+        print(f"  not converted (strings): {', '.join(skipped)}")
+    print(f"wrote {args.output}")
     return 0
 
 
@@ -323,6 +356,18 @@ def add_commands(sub) -> None:
     wb.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     wb.set_defaults(func=cmd_wellbeing)
 
+    cv = sub.add_parser(
+        "convert",
+        help="convert a LabRecorder XDF file into an MCAP recording",
+        description="Read IN.xdf (pyxdf: clocks synchronised, regular streams de-jittered) and write OUT.mcap: MoCap "
+        "streams with PositionX/Y/Z channels of Azure Kinect or Xsens MVN joints (units m, cm or mm) as skeleton "
+        "topics, other numeric streams as SignalChunk topics (hdtfusion's own LSL streams back on their topics, "
+        "/polar_h10/ecg, ...; others on /xdf/<name>). When a stream carries hdtfusion's unix_minus_lsl_clock_s, "
+        "every stamp is mapped to Unix time. The result goes through `hdtfusion align` and `hdtfusion wellbeing`. "
+        "Extras: xdf, mcap.",
+    )
+    _file_to_file(cv, "IN.xdf", cmd_convert)
+
     rc = sub.add_parser(
         "recover",
         help="rewrite a recording that was not closed (killed) as a whole MCAP file",
@@ -330,11 +375,7 @@ def add_commands(sub) -> None:
         "record; chunks with a bad CRC are skipped with a warning) into OUT.mcap, with a summary, indexes and a "
         "footer, so that every MCAP tool opens it. Its metadata says it was recovered.",
     )
-    rc.add_argument("recording", metavar="IN.mcap")
-    rc.add_argument("-o", "--output", required=True, metavar="OUT.mcap")
-    rc.add_argument("--force", action="store_true", help="replace an existing OUT.mcap")
-    rc.add_argument("-q", "--quiet", action="store_true", help="no progress output")
-    rc.set_defaults(func=cmd_recover)
+    _file_to_file(rc, "IN.mcap", cmd_recover)
 
     align = sub.add_parser(
         "align",
@@ -366,3 +407,12 @@ def add_commands(sub) -> None:
         "that REC.mcap holds",
     )
     align.set_defaults(func=cmd_align)
+
+
+def _file_to_file(parser: argparse.ArgumentParser, source: str, func) -> None:
+    """The arguments of a command that reads one file and writes one recording."""
+    parser.add_argument("recording", metavar=source)
+    parser.add_argument("-o", "--output", required=True, metavar="OUT.mcap")
+    parser.add_argument("--force", action="store_true", help="replace an existing OUT.mcap")
+    parser.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    parser.set_defaults(func=func)

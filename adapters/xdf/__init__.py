@@ -1,0 +1,278 @@
+"""LabRecorder's XDF files in (extra ``xdf``: ``pyxdf``).
+
+- :func:`read_xdf` loads every stream, with pyxdf's clock synchronisation (each stream's
+  ClockOffset chunks map its sender's LSL clock onto the recorder's) and its de-jittering of
+  regular streams. When a stream carries hdtfusion's ``unix_minus_lsl_clock_s`` (every outlet of a
+  live session does), the recorder's clock is mapped onto Unix time through it, and so are the other
+  streams: the whole file then shares the host clock of hdtfusion's recordings.
+- :meth:`XdfStream.skeletons`: a ``MoCap`` stream whose channels describe ``PositionX/Y/Z`` of the
+  joints of a tracker hdtfusion knows (Azure Kinect or Xsens MVN names, units m, cm or mm) gives
+  :class:`~hdtfusion.Skeleton` objects.
+- :func:`convert` writes an MCAP recording that ``hdtfusion align`` and ``hdtfusion wellbeing``
+  read: skeleton topics for the MoCap streams and ``SignalChunk`` topics for the other numeric
+  streams (string streams are listed, not converted).
+
+Importing this module does not import pyxdf; using it without the extra raises
+:class:`~hdtfusion.MissingExtraError` naming ``hdtfusion[xdf]``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import heapq
+import io
+import logging
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import hdtfusion as hf
+import hdtfusion.progress
+from hdtfusion.errors import InputError, require
+
+from ..lsl.inlet import MocapLayout
+
+__all__ = ["XdfRecording", "XdfStream", "convert", "read_xdf"]
+
+log = logging.getLogger(__name__)
+
+#: The units of hdtfusion's LSL channel descriptions, back to the units of its recordings.
+_UNITS_BACK = {"microvolts": "uV", "millivolts": "mV", "microsiemens": "uS", "seconds": "s", "milli-g": "mG"}
+
+
+def _first(d: Any, key: str, default: Any = "") -> Any:
+    """pyxdf keeps every XML child as a list; the first one's value."""
+    if not d or key not in d or not d[key]:
+        return default
+    return d[key][0]
+
+
+def _flat(d: Any) -> dict[str, Any]:
+    """A pyxdf XML node as a plain dict of first values (``None`` for an empty node)."""
+    if not d:
+        return {}
+    return {k: (v[0] if isinstance(v[0], str) else _flat(v[0])) for k, v in d.items() if v}
+
+
+@dataclass
+class XdfStream:
+    """One stream of an XDF file.
+
+    Attributes
+    ----------
+    name, type, source_id, channel_format : str
+    nominal_srate : float
+        Hz; 0 for an irregular stream.
+    channels : list of dict
+        The channel descriptions (``label``, ``type``, ``unit``, ``marker``, ...), possibly empty.
+    stamps : ndarray, shape (N,)
+        Seconds: Unix time when :attr:`unix`, else the recorder's LSL clock.
+    values : ndarray, shape (N, C), or list of lists of str for a string stream
+    unix : bool
+        Whether :attr:`stamps` are Unix seconds.
+    hdtfusion : dict
+        The ``<hdtfusion>`` part of the description (``frame_id``, ``joint_system``, ...), if any.
+    """
+
+    name: str
+    type: str
+    source_id: str
+    channel_format: str
+    nominal_srate: float
+    channels: list[dict]
+    stamps: np.ndarray
+    values: Any
+    unix: bool = False
+    hdtfusion: dict = field(default_factory=dict)
+
+    @property
+    def is_skeleton(self) -> bool:
+        return self.type.lower() == "mocap" and any(
+            str(c.get("type", "")).startswith("Position") for c in self.channels
+        )
+
+    @property
+    def is_numeric(self) -> bool:
+        return self.channel_format != "string"
+
+    def system(self) -> str:
+        """The joint system of a MoCap stream: the one it names, or the one its markers fit."""
+        named = self.hdtfusion.get("joint_system")
+        if named in ("kinect", "xsens"):
+            return named
+        for system in ("xsens", "kinect"):
+            try:
+                MocapLayout.from_channels(self.channels, system)
+                return system
+            except (InputError, KeyError, ValueError):
+                continue
+        raise InputError(f"XDF stream {self.name!r}: its markers are neither Azure Kinect nor Xsens MVN joints")
+
+    def skeletons(self) -> list[hf.Skeleton]:
+        """Every sample of a MoCap stream as a skeleton (metres; frame ``frame_id`` of the stream's
+        hdtfusion description, else the stream's name)."""
+        if not self.is_skeleton:
+            raise InputError(f"XDF stream {self.name!r} ({self.type}) is not a MoCap stream with positions")
+        layout = MocapLayout.from_channels(self.channels, self.system())
+        frame = str(self.hdtfusion.get("frame_id") or self.name)
+        values = np.asarray(self.values, dtype=np.float64)
+        return [layout.skeleton(v, float(t), frame) for t, v in zip(self.stamps, values)]
+
+    @property
+    def unit(self) -> str:
+        """The unit of a numeric stream (its first channel's, in hdtfusion's spelling)."""
+        unit = str(self.channels[0].get("unit", "")) if self.channels else ""
+        return _UNITS_BACK.get(unit, unit)
+
+    @property
+    def topic(self) -> str:
+        """The MCAP topic: the key of hdtfusion's own streams (``/polar_h10/ecg``), else ``/xdf/<name>``."""
+        key = self.source_id.partition(":")[2]
+        if key and "/" in key and self.hdtfusion:
+            return "/" + key
+        return "/xdf/" + (re.sub(r"[^A-Za-z0-9_]+", "_", self.name).strip("_") or "stream")
+
+
+@dataclass
+class XdfRecording:
+    """The streams of an XDF file and what :func:`read_xdf` did with their clocks."""
+
+    path: str
+    streams: list[XdfStream]
+    unix_offset_s: float | None  # recorder's LSL clock -> Unix, when a stream told it
+
+    def __repr__(self) -> str:
+        kinds = ", ".join(f"{s.name} ({s.type}, {len(s.stamps)})" for s in self.streams)
+        return f"XdfRecording({self.path}: {kinds})"
+
+
+def read_xdf(path: Any, *, synchronize_clocks: bool = True, dejitter_timestamps: bool = True) -> XdfRecording:
+    """Read every stream of an XDF file (see the module docstring for the clocks).
+
+    Raises
+    ------
+    MissingExtraError
+        Without pyxdf (``pip install hdtfusion[xdf]``).
+    InputError
+        A file that is missing or is not XDF.
+    """
+    pyxdf = require("pyxdf", "xdf", "reading XDF files")
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"No such XDF file: {p}")
+    with open(p, "rb") as f:
+        magic = f.read(4)
+    if magic != b"XDF:":
+        raise InputError(f"{p} is not an XDF file (it starts with {magic.hex(' ')}, not 'XDF:')")
+    quiet = logging.getLogger("pyxdf")
+    level = quiet.level
+    quiet.setLevel(logging.ERROR)  # its notes on streams without clock offsets are not the user's concern
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            raw, _ = pyxdf.load_xdf(
+                str(p), synchronize_clocks=synchronize_clocks, dejitter_timestamps=dejitter_timestamps, verbose=False
+            )
+    except Exception as exc:  # pyxdf raises what its parser meets
+        raise InputError(f"{p}: cannot read the XDF file ({type(exc).__name__}: {exc})") from exc
+    finally:
+        quiet.setLevel(level)
+    streams, unix_offset = [], None
+    for s in raw:
+        info = s["info"]
+        desc = (info.get("desc") or [None])[0] or {}
+        chans = []
+        ch_node = _first(desc, "channels", None)
+        if ch_node:
+            chans = [_flat(c) for c in ch_node.get("channel", [])]
+        own = _flat(_first(desc, "hdtfusion", None) or {})
+        stamps = np.asarray(s["time_stamps"], dtype=np.float64)
+        fmt = _first(info, "channel_format")
+        values = s["time_series"] if fmt == "string" else np.asarray(s["time_series"], dtype=np.float64)
+        stream = XdfStream(
+            name=_first(info, "name"),
+            type=_first(info, "type"),
+            source_id=_first(info, "source_id"),
+            channel_format=fmt,
+            nominal_srate=float(_first(info, "nominal_srate", "0") or 0),
+            channels=chans,
+            stamps=stamps,
+            values=values,
+            hdtfusion=own,
+        )
+        if unix_offset is None and "unix_minus_lsl_clock_s" in own:
+            # the sender's LSL clock -> Unix, minus the sender -> recorder offset pyxdf applied
+            clock = np.asarray(s.get("clock_values") or [0.0], dtype=np.float64)
+            unix_offset = float(own["unix_minus_lsl_clock_s"]) - (
+                float(np.median(clock)) if synchronize_clocks else 0.0
+            )
+        streams.append(stream)
+    if unix_offset is not None:
+        for stream in streams:
+            stream.stamps = stream.stamps + unix_offset
+            stream.unix = True
+    return XdfRecording(str(p), streams, unix_offset)
+
+
+def convert(path: Any, out: Any, *, chunk_s: float = 1.0, progress: bool = True) -> dict[str, int]:
+    """Write the streams of an XDF file as an MCAP recording; returns messages per topic.
+
+    MoCap streams become ``StampedSkeleton`` topics, other numeric streams ``SignalChunk`` topics in
+    chunks of ``chunk_s`` seconds (one message per sample for an irregular stream), all written in
+    stamp order as a live recording has them; string streams are not converted (a log line says
+    so). Requires the extras ``xdf`` and ``mcap``.
+    """
+    from ..mcap_io import Recorder
+
+    rec_in = read_xdf(path)
+    counts: dict[str, int] = {}
+    feeds = []
+    for s in rec_in.streams:
+        if not len(s.stamps):
+            continue
+        if s.is_skeleton:
+            feeds.append(_skeleton_items(s))
+            counts[s.topic] = len(s.stamps)
+        elif s.is_numeric:
+            feeds.append(_signal_chunks(s, chunk_s))
+            counts[s.topic] = math.ceil(len(s.stamps) / _chunk_len(s, chunk_s))
+        else:
+            log.info("XDF stream %r (%s strings) not converted", s.name, s.type)
+    with Recorder(out) as rec, hf.progress.Progress(sum(counts.values()), f"writing {out}", enabled=progress) as bar:
+        for k, (_, topic, payload) in enumerate(heapq.merge(*feeds, key=lambda e: e[0])):
+            if isinstance(payload, hf.Skeleton):
+                rec.write_skeleton(topic, payload)
+            else:
+                rec.write_signal(topic, **payload)
+            if k % 1000 == 999:
+                bar.update(1000)
+    return counts
+
+
+def _skeleton_items(s: XdfStream):
+    topic = s.topic
+    for skel in s.skeletons():
+        yield skel.stamp, topic, skel
+
+
+def _signal_chunks(s: XdfStream, chunk_s: float):
+    n = _chunk_len(s, chunk_s)
+    values = np.asarray(s.values, dtype=np.float64)
+    values = values[:, 0] if values.ndim == 2 and values.shape[1] == 1 else values
+    for k in range(0, len(s.stamps), n):
+        st = s.stamps[k : k + n]
+        fields = {
+            "sensor": s.name,
+            "unit": s.unit,
+            "sample_rate": s.nominal_srate,
+            "stamps": st,
+            "values": values[k : k + n],
+        }
+        yield float(st[-1]), s.topic, fields
+
+
+def _chunk_len(s: XdfStream, chunk_s: float) -> int:
+    return max(1, round(chunk_s * s.nominal_srate)) if s.nominal_srate > 0 else 1

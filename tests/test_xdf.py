@@ -1,0 +1,217 @@
+"""XDF in: files written from the format's specification, read with pyxdf, converted to MCAP."""
+
+import numpy as np
+import pytest
+from hdtfusion.adapters import mcap_io
+
+import hdtfusion as hf
+from hdtfusion.app.cli import main
+from hdtfusion.app.sim import ScenarioConfig, simulate
+from hdtfusion.joints import joint_name
+
+from .xdf_writer import XdfWriter
+
+xdf = pytest.importorskip("hdtfusion.adapters.xdf")
+pytest.importorskip("pyxdf", reason="the [xdf] extra is not installed")
+
+SENDER_TO_RECORDER = 3.25  # the ClockOffset chunks: recorder clock = sender clock + this
+UNIX_MINUS_LSL = 1.7e9  # what the sender's hdtfusion outlets say
+
+
+def _mocap_channels(system, ids, unit):
+    return [
+        {
+            "label": f"{joint_name(system, j)}_{a}",
+            "marker": joint_name(system, j),
+            "type": f"Position{a.upper()}",
+            "unit": unit,
+        }
+        for j in ids
+        for a in "xyz"
+    ]
+
+
+@pytest.fixture(scope="module")
+def session_xdf(tmp_path_factory):
+    """70 s of the simulated lab as LabRecorder would have it: the Kinect and MVN skeletons as MoCap
+    streams (mm and m), the strap's ECG and RR and the PLUX EDA as numeric streams, markers as strings."""
+    sim = simulate(ScenarioConfig(duration_s=70.0, seed=4, outage_s=0, start_time=UNIX_MINUS_LSL + 500.0))
+    w = XdfWriter()
+    own = {"unix_minus_lsl_clock_s": repr(UNIX_MINUS_LSL)}
+    to_lsl = -UNIX_MINUS_LSL  # sender's LSL clock = Unix - UNIX_MINUS_LSL
+    hb = sim.markerless_has_body
+    kin = sim.markerless_positions[hb]
+    w.add_stream(
+        1,
+        "Azure Kinect body",
+        "MoCap",
+        96,
+        30.0,
+        "float32",
+        {
+            "channels": {"channel": _mocap_channels("kinect", range(32), "mm")},
+            "hdtfusion": dict(own, frame_id="depth_camera_link"),
+        },
+    )
+    w.samples(1, sim.markerless_stamps[hb] + to_lsl, 1000.0 * kin.reshape(len(kin), -1))
+    w.add_stream(
+        2,
+        "Xsens MVN",
+        "MoCap",
+        69,
+        60.0,
+        "float32",
+        {"channels": {"channel": _mocap_channels("xsens", range(1, 24), "m")}},
+    )
+    w.samples(2, sim.inertial_stamps + to_lsl, sim.inertial_positions.reshape(len(sim.inertial_stamps), -1))
+    ph = sim.physiology
+    start = sim.config.start_time
+    ecg_t = start + np.arange(len(ph.ecg_uV)) / 130.0
+    w.add_stream(
+        3,
+        "strap ecg",
+        "ECG",
+        1,
+        130.0,
+        "float32",
+        {"channels": {"channel": [{"label": "ECG", "unit": "microvolts", "type": "ECG"}]}},
+    )
+    w.samples(3, ecg_t + to_lsl, ph.ecg_uV[:, None])
+    w.add_stream(
+        4, "strap rr", "RR", 1, 0.0, "double64", {"channels": {"channel": [{"label": "RR", "unit": "seconds"}]}}
+    )
+    w.samples(4, start + ph.rr_notified_s + to_lsl, ph.rr_s[:, None])
+    eda_t = start + np.arange(len(ph.eda_uS)) / ph.eda_hz
+    w.add_stream(
+        5,
+        "plux eda",
+        "EDA",
+        1,
+        ph.eda_hz,
+        "float32",
+        {"channels": {"channel": [{"label": "EDA", "unit": "microsiemens"}]}},
+    )
+    w.samples(5, eda_t + to_lsl, ph.eda_uS[:, None])
+    w.add_stream(6, "events", "Markers", 1, 0.0, "string")
+    w.samples(6, [start + 10.0 + to_lsl], [["task start"]])
+    for sid in range(1, 7):
+        for t in (0.0, 35.0, 70.0):
+            w.clock_offset(sid, start + t + to_lsl + SENDER_TO_RECORDER, SENDER_TO_RECORDER)
+    path = tmp_path_factory.mktemp("xdf") / "session.xdf"
+    w.save(path)
+    return path, sim
+
+
+def test_read_xdf_maps_every_stream_to_unix_time_through_the_clock_offsets(session_xdf):
+    path, sim = session_xdf
+    rec = xdf.read_xdf(path)
+    by_name = {s.name: s for s in rec.streams}
+    assert rec.unix_offset_s == pytest.approx(UNIX_MINUS_LSL - SENDER_TO_RECORDER)
+    kin = by_name["Azure Kinect body"]
+    assert kin.unix and kin.is_skeleton and kin.system() == "kinect"
+    np.testing.assert_allclose(kin.stamps, sim.markerless_stamps[sim.markerless_has_body], atol=1e-5)
+    skels = kin.skeletons()
+    assert skels[0].frame_id == "depth_camera_link"
+    np.testing.assert_allclose(
+        skels[5].positions, sim.markerless_positions[sim.markerless_has_body][5], atol=1e-6, equal_nan=True
+    )
+    mvn = by_name["Xsens MVN"]
+    assert mvn.system() == "xsens" and mvn.skeletons()[0].frame_id == "Xsens MVN"
+    np.testing.assert_allclose(mvn.stamps, sim.inertial_stamps, atol=1e-5)
+    ecg = by_name["strap ecg"]
+    assert ecg.unit == "uV" and not ecg.is_skeleton and ecg.topic == "/xdf/strap_ecg"
+    np.testing.assert_allclose(ecg.values[:, 0], sim.physiology.ecg_uV)
+    assert not by_name["events"].is_numeric and by_name["events"].values == [["task start"]]
+    assert "Azure Kinect body (MoCap" in repr(rec)
+
+
+def test_convert_gives_a_recording_that_align_and_wellbeing_read(session_xdf, tmp_path, capsys):
+    path, sim = session_xdf
+    out = tmp_path / "session.mcap"
+    assert main(["convert", str(path), "-o", str(out), "-q"]) == 0
+    said = capsys.readouterr().out
+    assert "stamps in Unix time" in said and "not converted (strings): events" in said
+    topics = {t.topic: t for t in mcap_io.topics(out)}
+    assert topics["/xdf/Azure_Kinect_body"].count == int(sim.markerless_has_body.sum())
+    assert topics["/xdf/Xsens_MVN"].count == len(sim.inertial_stamps)
+    rr = np.concatenate([c["values"] for c in mcap_io.read_signals(out, "/xdf/strap_rr")])
+    np.testing.assert_allclose(rr, sim.physiology.rr_s)
+    aligned = tmp_path / "aligned.mcap"
+    assert main(["align", str(out), "-o", str(aligned), "-q"]) == 0
+    assert mcap_io.topics(aligned)  # and the estimate is where the truth is:
+    *_, last = mcap_io.read_skeletons(aligned, "/hdtfusion/aligned_skeleton")
+    truth = sim.truth_inertial_world[-1]
+    world = sim.T_world_camera.apply(last.positions)
+    assert np.linalg.norm(world[0] - truth[0]) < 0.1
+    wb = tmp_path / "wb"
+    assert main(["wellbeing", str(out), "-o", str(wb), "-q", "--no-plots"]) == 0
+    report = (wb / "report.md").read_text()
+    assert "## Ergonomics" in report and "## Heart-rate variability" in report and "## Electrodermal activity" in report
+    assert main(["convert", str(path), "-o", str(out), "-q"]) == 2  # never over an existing file
+
+
+def test_hdtfusions_own_lsl_streams_round_trip(lsl, tmp_path):
+    """What a live session's LslSink publishes, recorded as LabRecorder does (the outlets' own
+    stream headers, their samples on the LSL clock), comes back on the session's topics."""
+    from hdtfusion.adapters.lsl import LslSink
+
+    from hdtfusion.streams import Item
+
+    sim = simulate(ScenarioConfig(duration_s=6.0, seed=5, outage_s=0))
+    sink = LslSink(prefix="rt", **lsl.options)
+    chunks = [(t, s, f) for t, s, f in sim.physiology.chunks(1.79e9) if s == "ecg"][:3]
+    for _, stream, fields in chunks:
+        sink.write_item("polar_h10", Item(stream, "signal", float(fields["stamps"][-1]), fields))
+    skel = next(sim.inertial_skeletons())
+    skel = hf.Skeleton(skel.ids, skel.positions, 1.79e9 + 0.5, "depth_camera_link")
+    sink.write_aligned("sim", skel)
+    w = XdfWriter()
+    w.add_stream_xml(1, sink.outlets["polar_h10/ecg"].get_info().as_xml(), "float32")
+    stamps = np.concatenate([f["stamps"] for _, _, f in chunks])
+    values = np.concatenate([f["values"] for _, _, f in chunks])
+    w.samples(1, stamps - sink.offset, values[:, None])
+    w.add_stream_xml(2, sink.outlets["sim/aligned"].get_info().as_xml(), "float32")
+    w.samples(2, [skel.stamp - sink.offset], [skel.positions.reshape(-1)])
+    for sid in (1, 2):  # LabRecorder measures each stream's clock offset (here: the same host)
+        w.clock_offset(sid, float(stamps[0] - sink.offset), 0.0)
+    sink.close()
+    path = tmp_path / "own.xdf"
+    w.save(path)
+    out = tmp_path / "own.mcap"
+    xdf.convert(path, out, progress=False)
+    chunks_back = list(mcap_io.read_signals(out, "/polar_h10/ecg"))
+    assert {c["unit"] for c in chunks_back} == {"uV"} and {c["sample_rate"] for c in chunks_back} == {130.0}
+    np.testing.assert_allclose(np.concatenate([c["values"] for c in chunks_back]), values)
+    np.testing.assert_allclose(np.concatenate([c["stamps"] for c in chunks_back]), stamps, atol=1e-4)
+    (back,) = list(mcap_io.read_skeletons(out, "/sim/aligned"))
+    assert back.frame_id == "depth_camera_link" and back.stamp == pytest.approx(skel.stamp, abs=1e-6)
+    np.testing.assert_allclose(back.positions, skel.positions, rtol=1e-6)
+
+
+def test_bad_xdf_input_is_refused(tmp_path):
+    with pytest.raises(hf.InputError, match="No such XDF file"):
+        xdf.read_xdf(tmp_path / "none.xdf")
+    bad = tmp_path / "bad.xdf"
+    bad.write_bytes(b"MCAP0000")
+    with pytest.raises(hf.InputError, match="not an XDF file"):
+        xdf.read_xdf(bad)
+    cut = tmp_path / "cut.xdf"
+    w = XdfWriter()
+    w.add_stream(1, "x", "EEG", 2, 100.0, "float32")
+    w.samples(1, [1.0, 1.01], [[1, 2], [3, 4]])
+    w.save(cut)
+    cut.write_bytes(cut.read_bytes()[:-5])
+    try:
+        rec = xdf.read_xdf(cut)  # pyxdf reads what is whole; at worst an InputError, never another error
+    except hf.InputError:
+        return
+    assert all(len(s.stamps) <= 2 for s in rec.streams)
+    mocap = XdfWriter()
+    mocap.add_stream(
+        1, "odd", "MoCap", 3, 0.0, "float32", {"channels": {"channel": _mocap_channels("kinect", [0], "furlong")}}
+    )
+    mocap.samples(1, [1.0], [[1, 2, 3]])
+    mocap.save(tmp_path / "odd.xdf")
+    (stream,) = xdf.read_xdf(tmp_path / "odd.xdf").streams
+    with pytest.raises(hf.InputError, match="neither Azure Kinect nor Xsens MVN|not a length"):
+        stream.skeletons()
