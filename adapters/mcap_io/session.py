@@ -183,6 +183,8 @@ class AlignSummary:
     messages_written: int = 0
     counters: dict = field(default_factory=dict)
     drift: hf.DriftEstimate | None = None
+    #: Median RMS residual of the aligned steps (m).
+    residual_median_m: float = math.nan
 
 
 def align_recording(
@@ -269,10 +271,14 @@ def align_recording(
 
         skipped: Counter = Counter()
 
+        residuals: list[float] = []
+
         def on_step(step):
             summary.steps += 1
             if step.skipped:
                 skipped[step.skipped] += 1
+            elif math.isfinite(step.rms):
+                residuals.append(step.rms)
             publish(step)
 
         aligner = hf.SkeletonAligner(config, on_step=on_step)
@@ -329,6 +335,7 @@ def align_recording(
             summary.counters = dict(aligner.counters)
         summary.skipped = dict(skipped)
         summary.messages_written = rec.count
+        summary.residual_median_m = float(np.median(residuals)) if residuals else math.nan
     if not stamps:
         raise RecordingError(
             f"no frame of {source} could be aligned ({summary.steps:,} steps of {ref_topic} against {mov_topic}"

@@ -17,6 +17,17 @@ def _fmt_time(t: float) -> str:
     return datetime.fromtimestamp(t, tz=timezone.utc).strftime("%Y-%m-%d %H:%M:%S.%f")[:-3]
 
 
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
+
+
 def positive_seconds(text: str) -> float:
     """An argparse type: a number of seconds > 0."""
     try:
@@ -174,6 +185,40 @@ def cmd_convert(args: argparse.Namespace) -> int:
         print(f"  not converted (strings): {', '.join(skipped)}")
     print(f"wrote {args.output}")
     return 0
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import hdtfusion as hf
+
+    from .batch_runner import run_batch
+
+    out = Path(args.output)
+    if (out / "summary.parquet").exists() and not args.force:
+        raise HdtfusionError(f"{out / 'summary.parquet'} exists; pass --force to replace it")
+    config = hf.AlignerConfig.from_yaml(args.config).to_dict() if args.config else None
+    rows = run_batch(
+        args.folder,
+        out,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        config=config,
+        wellbeing=not args.no_wellbeing,
+        progress=not args.quiet,
+    )
+    for r in rows:
+        if r["ok"]:
+            print(
+                f"{Path(r['path']).name}: {r['aligned_steps']:,} of {r['steps']:,} steps aligned, residual "
+                f"{100 * r['residual_median_m']:.1f} cm, drift {r['drift_translation_mm_s']:.3f} mm/s "
+                f"{r['drift_rotation_mrad_s']:.4f} mrad/s"
+            )
+        else:
+            print(f"{Path(r['path']).name}: FAILED: {r['error']}")
+    failed = sum(not r["ok"] for r in rows)
+    print(f"{len(rows) - failed} of {len(rows)} recordings done; summary: {out / 'summary.parquet'}")
+    return 1 if failed == len(rows) else 0
 
 
 def cmd_wellbeing(args: argparse.Namespace) -> int:
@@ -355,6 +400,26 @@ def add_commands(sub) -> None:
     wb.add_argument("--force", action="store_true", help="replace an existing report in DIR")
     wb.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     wb.set_defaults(func=cmd_wellbeing)
+
+    bt = sub.add_parser(
+        "batch",
+        help="align (and score) every recording of a folder on Dask; a Parquet summary",
+        description="Align every *.mcap of FOLDER (each as `hdtfusion align` would, into OUT/<name>/aligned.mcap) "
+        "and, unless --no-wellbeing, write its well-being report (OUT/<name>/wellbeing/), on a dask.distributed "
+        "cluster: a local one of --workers processes on 127.0.0.1, or the scheduler at --scheduler. "
+        "OUT/summary.parquet has one row per recording: path, duration, steps, skipped by reason, flips, "
+        "median residual, drift (the numbers `hdtfusion align` prints) and the indicator summaries. A recording "
+        "that fails is reported in its row and does not stop the others. Extras: batch, mcap.",
+    )
+    bt.add_argument("folder", metavar="FOLDER")
+    bt.add_argument("-o", "--output", required=True, metavar="OUT")
+    bt.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (tcp://host:8786)")
+    bt.add_argument("--workers", type=positive_int, default=2, metavar="N", help="local worker processes (2)")
+    bt.add_argument("--config", metavar="YAML", help="aligner configuration (the lab default when not given)")
+    bt.add_argument("--no-wellbeing", action="store_true", help="align only")
+    bt.add_argument("--force", action="store_true", help="replace an existing OUT/summary.parquet")
+    bt.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    bt.set_defaults(func=cmd_batch)
 
     cv = sub.add_parser(
         "convert",

@@ -1,0 +1,188 @@
+"""``hdtfusion batch``: every recording of a folder aligned (and scored) on Dask.
+
+Each recording is one task (:func:`process_recording`) on a ``dask.distributed`` cluster: a
+:class:`~distributed.LocalCluster` of worker processes on 127.0.0.1 by default, or the scheduler
+given. A task writes the recording's outputs into ``OUT/<name>/`` and returns one summary row; a
+recording that fails gives a row with its error and does not stop the others. The rows go to
+``OUT/summary.parquet`` (pyarrow). Extras: ``batch`` (dask.distributed, pyarrow) and ``mcap``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+from ..errors import HdtfusionError, require
+from ..progress import Progress
+
+__all__ = ["COLUMNS", "process_recording", "run_batch", "write_summary"]
+
+#: The summary's columns, in order (the indicator columns are NaN when a recording has none).
+COLUMNS = (
+    "path",
+    "ok",
+    "error",
+    "duration_s",
+    "steps",
+    "aligned_steps",
+    "skipped",
+    "skipped_by_reason",
+    "flips",
+    "residual_median_m",
+    "drift_translation_mm_s",
+    "drift_rotation_mrad_s",
+    "rula_high_share",
+    "reba_high_share",
+    "heart_rate_bpm",
+    "rmssd_ms",
+    "scr_rate_per_min",
+    "seconds",
+)
+
+
+def _empty_row(path: str) -> dict[str, Any]:
+    row: dict[str, Any] = dict.fromkeys(COLUMNS, math.nan)
+    row.update(path=path, ok=False, error="", steps=0, aligned_steps=0, skipped=0, skipped_by_reason="", flips=0)
+    return row
+
+
+def process_recording(path: str, out_dir: str, config: dict | None = None, wellbeing: bool = True) -> dict:
+    """Align one recording into ``out_dir/aligned.mcap`` (and, with ``wellbeing``, write its
+    well-being report into ``out_dir/wellbeing/``); returns its summary row (see :data:`COLUMNS`).
+    Never raises: a failure is the row's ``error``."""
+    import hdtfusion as hf
+    from hdtfusion.adapters import mcap_io
+    from hdtfusion.fit import SKIP_MIRRORED
+
+    t0 = time.perf_counter()
+    row = _empty_row(str(path))
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        cfg = hf.AlignerConfig.from_dict(config) if config else hf.AlignerConfig()
+        infos = mcap_io.topics(path)
+        starts = [t.start for t in infos if t.count and math.isfinite(t.start)]
+        ends = [t.end for t in infos if t.count and math.isfinite(t.end)]
+        row["duration_s"] = max(ends) - min(starts) if starts else math.nan
+        partial = out / "aligned.partial.mcap"
+        summary = mcap_io.align_recording(path, partial, cfg, progress=False, replace=True)
+        partial.replace(out / "aligned.mcap")
+        skipped = sum(summary.skipped.values())
+        row.update(
+            steps=summary.steps,
+            aligned_steps=summary.steps - skipped,
+            skipped=skipped,
+            skipped_by_reason="; ".join(f"{k}: {v}" for k, v in sorted(summary.skipped.items())),
+            flips=int(summary.skipped.get(SKIP_MIRRORED, 0)),
+            residual_median_m=summary.residual_median_m,
+            drift_translation_mm_s=summary.drift_translation_mm_s,
+            drift_rotation_mrad_s=summary.drift_rotation_mrad_s,
+        )
+        if wellbeing:
+            _wellbeing(path, out / "wellbeing", row)
+        row["ok"] = True
+    except Exception as exc:  # a bad recording is a row, not the end of the batch
+        row["error"] = f"{type(exc).__name__}: {exc}"
+        if not isinstance(exc, HdtfusionError):
+            row["error"] += " | " + traceback.format_exc(limit=3).strip().splitlines()[-1]
+    row["seconds"] = time.perf_counter() - t0
+    return row
+
+
+def _wellbeing(path: str, out: Path, row: dict) -> None:
+    from .. import ergonomics as E
+    from .physiology_report import physiology_of_recording
+    from .wellbeing import ergonomics_of_recording, write_wellbeing
+
+    physiology = physiology_of_recording(path, progress=False)
+    try:
+        result = ergonomics_of_recording(path, progress=False)
+    except HdtfusionError:
+        result = None
+    if result is None and not physiology:
+        return
+    write_wellbeing(result, out, source=str(path), plots=False, physiology=physiology)
+    if result is not None:
+        rula = E.time_in_levels(result.rula.action_level, result.stamps)
+        reba = E.time_in_levels(result.reba.risk_level, result.stamps)
+        row["rula_high_share"] = sum(rula.get(k, (0.0, 0.0))[1] for k in (3, 4))
+        row["reba_high_share"] = sum(reba.get(k, (0.0, 0.0))[1] for k in (3, 4))
+    t = physiology.hrv_whole.get("time")
+    if t is not None:
+        row["heart_rate_bpm"], row["rmssd_ms"] = t.mean_hr_bpm, t.rmssd_ms
+    if physiology.eda is not None:
+        row["scr_rate_per_min"] = physiology.eda_whole["scr_rate_per_min"]
+
+
+def _recordings(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.glob("*.mcap") if not p.name.endswith(".partial.mcap"))
+
+
+def run_batch(
+    folder: Any,
+    out: Any,
+    *,
+    scheduler: str | None = None,
+    workers: int = 2,
+    config: dict | None = None,
+    wellbeing: bool = True,
+    progress: bool = True,
+) -> list[dict]:
+    """Process every ``*.mcap`` of ``folder`` on Dask; write ``out/summary.parquet``; return the rows
+    in the order of the file names."""
+    distributed = require("distributed", "batch", "hdtfusion batch")
+    folder, out = Path(folder), Path(out)
+    paths = _recordings(folder)
+    if not paths:
+        raise HdtfusionError(f"{folder} holds no .mcap recording")
+    out.mkdir(parents=True, exist_ok=True)
+    logging.getLogger("distributed").setLevel(logging.WARNING)  # its start-up chatter is not ours
+    if scheduler:
+        client = distributed.Client(scheduler)
+        cluster = None
+    else:
+        cluster = distributed.LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        )
+        client = distributed.Client(cluster)
+    try:
+        futures = [
+            client.submit(process_recording, str(p), str(out / p.stem), config, wellbeing, pure=False, key=f"rec-{k}")
+            for k, p in enumerate(paths)
+        ]
+        rows: dict[str, dict] = {}
+        with Progress(
+            len(futures),
+            f"{len(paths)} recordings on {len(client.scheduler_info()['workers'])} workers",
+            enabled=progress,
+        ) as bar:
+            for fut in distributed.as_completed(futures):
+                try:
+                    row = fut.result()
+                except Exception as exc:  # the worker itself died
+                    row = _empty_row("?")
+                    row["error"] = f"{type(exc).__name__}: {exc}"
+                rows[row["path"]] = row
+                bar.update(1)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    ordered = [rows.get(str(p)) or dict(_empty_row(str(p)), error="lost") for p in paths]
+    write_summary(ordered, out / "summary.parquet")
+    return ordered
+
+
+def write_summary(rows: list[dict], path: Path) -> None:
+    """The rows as a Parquet table, one column per :data:`COLUMNS` entry."""
+    pa = require("pyarrow", "batch", "the Parquet summary")
+    import pyarrow.parquet as pq
+
+    table = pa.table({c: [r[c] for r in rows] for c in COLUMNS})
+    partial = path.with_suffix(".partial.parquet")
+    pq.write_table(table, partial)
+    partial.replace(path)

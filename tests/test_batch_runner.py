@@ -1,0 +1,70 @@
+"""hdtfusion batch: a folder of recordings on a local Dask cluster (127.0.0.1)."""
+
+import math
+
+import pytest
+from hdtfusion.adapters import mcap_io
+
+from hdtfusion.app.cli import main
+from hdtfusion.app.sim import ScenarioConfig, simulate
+
+distributed = pytest.importorskip("distributed", reason="the [batch] extra is not installed")
+pq = pytest.importorskip("pyarrow.parquet", reason="the [batch] extra is not installed")
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    d = tmp_path_factory.mktemp("study")
+    for k in range(2):
+        sim = simulate(ScenarioConfig(duration_s=45.0, seed=10 + k, outage_s=0))
+        mcap_io.write_session(d / f"s{k}.mcap", sim, progress=False, markers=False)
+    (d / "broken.mcap").write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 40)  # the magic, then nothing
+    (d / "notes.txt").write_text("not a recording")
+    return d
+
+
+def test_batch_aligns_scores_and_summarises_every_recording(folder, tmp_path, capsys):
+    from hdtfusion.app.batch_runner import COLUMNS
+
+    out = tmp_path / "out"
+    assert main(["batch", str(folder), "-o", str(out), "--workers", "2", "-q"]) == 0
+    said = capsys.readouterr().out
+    assert "2 of 3 recordings done" in said and "broken.mcap: FAILED" in said
+    table = pq.read_table(out / "summary.parquet")
+    assert tuple(table.column_names) == COLUMNS
+    rows = {r["path"].rsplit("/", 1)[-1]: r for r in table.to_pylist()}
+    assert set(rows) == {"broken.mcap", "s0.mcap", "s1.mcap"}
+    assert not rows["broken.mcap"]["ok"] and rows["broken.mcap"]["error"]
+    for name in ("s0.mcap", "s1.mcap"):
+        r = rows[name]
+        assert r["ok"] and r["error"] == ""
+        # the same numbers `hdtfusion align` gives for the same recording
+        direct = mcap_io.align_recording(folder / name, tmp_path / f"direct-{name}", progress=False)
+        assert r["steps"] == direct.steps and r["skipped"] == sum(direct.skipped.values())
+        assert r["drift_translation_mm_s"] == direct.drift_translation_mm_s
+        assert r["drift_rotation_mrad_s"] == direct.drift_rotation_mrad_s
+        assert r["residual_median_m"] == direct.residual_median_m < 0.15
+        assert 40 < r["duration_s"] < 50
+        assert 60 < r["heart_rate_bpm"] < 100 and math.isfinite(r["rmssd_ms"]) and 0 <= r["rula_high_share"] <= 1
+        stem = name.removesuffix(".mcap")
+        assert (out / stem / "aligned.mcap").is_file() and (out / stem / "wellbeing" / "report.md").is_file()
+    assert main(["batch", str(folder), "-o", str(out), "-q"]) == 2  # never over a summary
+    assert "pass --force" in capsys.readouterr().err
+
+
+def test_batch_on_an_existing_scheduler(folder, tmp_path):
+    from hdtfusion.app.batch_runner import run_batch
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, host="127.0.0.1", dashboard_address=None) as c:
+        rows = run_batch(folder, tmp_path / "o", scheduler=c.scheduler_address, wellbeing=False, progress=False)
+    assert [r["ok"] for r in rows] == [False, True, True]  # broken.mcap, s0, s1: in name order
+    assert math.isnan(rows[1]["heart_rate_bpm"])  # scoring was turned off
+    assert not (tmp_path / "o" / "s0" / "wellbeing").exists()
+
+
+def test_batch_refuses_an_empty_folder(tmp_path, capsys):
+    assert main(["batch", str(tmp_path), "-o", str(tmp_path / "o"), "-q"]) == 2
+    assert "holds no .mcap recording" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as info:
+        main(["batch", str(tmp_path), "-o", str(tmp_path / "o"), "--workers", "0"])
+    assert info.value.code == 2 and "whole number >= 1" in capsys.readouterr().err
