@@ -139,10 +139,19 @@ class MvnReceiver:
 
     Parameters
     ----------
-    host, port : where to listen (default 127.0.0.1:9763; bind elsewhere explicitly)
-    character : the character id to keep (0 with one suit)
-    frame_id : frame of the skeletons (MVN streams Z-up by default)
+    host : str
+        Where to listen (default 127.0.0.1; bind elsewhere explicitly).
+    port : int
+        The UDP port (default 9763).
+    character : int
+        The character id to keep (0 with one suit).
+    frame_id : str
+        Frame of the skeletons (MVN streams Z-up by default).
+    fragment_timeout : float
+        Seconds after which an incomplete fragmented datagram is dropped.
 
+    Notes
+    -----
     Host time: ``t = t0 + time_code / 1000`` with ``t0 = min(receive time - time_code / 1000)``
     over the samples received (refined while streaming); a falling sample counter (a new recording)
     starts a new mapping, as does a jump of more than :data:`MAX_COUNTER_JUMP`. ``counts`` holds

@@ -34,6 +34,8 @@ class Skeleton:
         decoded itself: ``ids`` must already be int64 ``(N,)`` and ``positions`` float64 ``(N, 3)``;
         only what decoded data can still get wrong is checked (repeated ids, a non-finite stamp).
 
+    Notes
+    -----
     A skeleton is a value: its fields cannot be reassigned (build a new one, e.g. with
     :meth:`transformed`), and its arrays are not to be modified in place.
 

@@ -1,0 +1,29 @@
+"""The documentation site builds with no warning: the guide pages, the API reference of every
+public module (mkdocstrings, numpy docstrings) and the executed notebooks (mkdocs-jupyter)."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_site_builds_strictly(tmp_path):
+    pytest.importorskip("mkdocs", reason="mkdocs is a dev dependency")
+    out = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(ROOT / "mkdocs.yml"), "-d", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, NO_MKDOCS_2_WARNING="1"),
+        cwd=ROOT,
+    )
+    assert out.returncode == 0, out.stderr[-4000:]
+    physio = (tmp_path / "api" / "physio" / "index.html").read_text()
+    for name in ("r_peaks", "clean_rr", "hrv_time", "hrv_frequency", "scr_peaks", "HrvWindow", "EdaWindow"):
+        assert name in physio, name
+    assert "read_xdf" in (tmp_path / "api" / "adapters" / "index.html").read_text()
+    notebook = (tmp_path / "notebooks" / "drift_analysis" / "index.html").read_text()
+    assert "DriftEstimate(" in notebook and "<img" in notebook  # executed: its outputs and figures
