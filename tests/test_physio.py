@@ -425,3 +425,37 @@ def test_an_artefact_at_either_end_is_judged_against_the_beats_that_exist(values
     for series, where in ((np.r_[base, 0.45], -1), (np.r_[0.45, base], 0)):
         c = clean_rr(series)
         assert (len(series) + where) % len(series) in c.artefacts.tolist()
+
+
+def test_the_live_monitor_logs_a_bad_chunk_and_goes_on(caplog):
+    from hdtfusion.app.indicators import PhysioMonitor
+    from hdtfusion.streams import Item
+
+    mon = PhysioMonitor(window_s=10, step_s=2)
+
+    def rr(stamp, values):
+        fields = {"sensor": "polar_h10_rr", "unit": "s", "stamps": [stamp] * len(values), "values": values}
+        return Item("rr", "signal", stamp, dict(fields, sample_rate=0.0))
+
+    out = []
+    for k in range(30):
+        out += mon.push("polar", rr(100.0 + 0.8 * k, [0.8]))
+    bad = mon.push("polar", rr(124.5, [800.0]))  # milliseconds where seconds belong
+    assert bad == [] and "chunk skipped" in caplog.text and "milliseconds" in caplog.text
+    for k in range(31, 40):
+        out += mon.push("polar", rr(100.0 + 0.8 * k, [0.8]))
+    assert [o.stream for o in out] == ["hrv"] * len(out) and len(out) >= 12
+    assert out[-1].payload["values"][0] == pytest.approx(75.0)  # heart rate, after the bad chunk
+    assert mon.push("polar", Item("ecg", "signal", 1.0, {"unit": "uV", "stamps": [], "values": []})) == []
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(0.3, 2.0), min_size=5, max_size=200))
+def test_clean_rr_keeps_the_beats_timing_except_for_long_or_short_intervals(values):
+    rr = np.array(values)
+    c = clean_rr(rr)
+    assert len(c.artefacts) == len(c.kinds) and set(c.kinds) <= set(hf.physio.KINDS)
+    assert np.all(np.diff(c.artefacts) > 0) and np.all((c.artefacts >= 0) & (c.artefacts < len(rr)))
+    assert np.all(c.nn_s > 0)
+    if not {"long", "short"} & set(c.kinds):
+        assert c.nn_s.sum() == pytest.approx(rr.sum())
