@@ -115,8 +115,8 @@ def run_demo(
                     "scr_f1_ge_0.9": bool(phys["scr_f1"] >= 0.9),
                 }
             )
-            if len(session.physiology.stress_s):
-                st, rest = phys["stress"], phys["rest"]
+            st, rest = phys["stress"], phys["rest"]
+            if all(np.isfinite(list(st.values()))) and all(np.isfinite(list(rest.values()))):  # both seen
                 metrics["targets"]["stress_raises_hr_and_scr_lowers_rmssd"] = bool(
                     st["heart_rate_bpm"] > rest["heart_rate_bpm"]
                     and st["rmssd_ms"] < rest["rmssd_ms"]
