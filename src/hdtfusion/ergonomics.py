@@ -190,11 +190,16 @@ def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0
         wanted += list(J[n]) if isinstance(J[n], tuple) else [J[n]]
     # every wanted joint's coordinates, NaN for absent joints; each joint a (3, T) view
     idx = np.array([col.get(j, -1) for j in wanted])
-    G = np.take(P, np.maximum(idx, 0), axis=1)  # (T, K, 3), one contiguous gather
-    if np.isinf(G).any():
+    if T > 64:  # a long series: one strided copy per joint beats a gather and a transpose
+        Gt = np.empty((len(idx), 3, T))
+        for k, c in enumerate(idx.tolist()):
+            Gt[k] = P[:, c, :].T if c >= 0 else np.nan
+    else:
+        G = np.take(P, np.maximum(idx, 0), axis=1)  # (T, K, 3), one contiguous gather
+        G[:, idx < 0] = np.nan
+        Gt = np.ascontiguousarray(G.transpose(1, 2, 0))  # (K, 3, T): each joint's components contiguous
+    if np.isinf(Gt).any():
         raise InputError("Expected finite positions (NaN marks a missing joint), got inf.")
-    G[:, idx < 0] = np.nan
-    Gt = np.ascontiguousarray(G.transpose(1, 2, 0))  # (K, 3, T): each joint's components contiguous
     rows = {j: Gt[k] for k, j in enumerate(wanted)}  # (3, T) views
 
     def at(name: str, side: int | None = None) -> np.ndarray:
@@ -266,11 +271,18 @@ def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0
 
 # component-wise vector kernels: a vector is a (3, T) array (a view of the gathered joints, or a result)
 def _cdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    return np.einsum("ij,ij->j", a, b)  # one pass, no temporaries (3x the three products on long series)
 
 
 def _ccross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    np.multiply(a[1], b[2], out=out[0])
+    out[0] -= a[2] * b[1]
+    np.multiply(a[2], b[0], out=out[1])
+    out[1] -= a[0] * b[2]
+    np.multiply(a[0], b[1], out=out[2])
+    out[2] -= a[1] * b[0]
+    return out
 
 
 def _cunit(a: np.ndarray) -> np.ndarray:
