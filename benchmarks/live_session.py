@@ -47,6 +47,7 @@ async def _skeleton_source(options: dict):
     from hdtfusion import live
 
     opts = {"speed": 1.0, "duration_s": float(options.get("duration_s", 60.0)), "seed": 1, "outage_s": 0}
+    opts["physiology"] = False  # the session has its own strap and EDA sources
     async for item in live.sim_source(opts):
         now = time.time()
         s = item.payload
