@@ -87,6 +87,9 @@ def test_r_peaks_of_a_flat_line_are_none():
 # ----------------------------------------------------------------------------------- HRV
 
 
+@pytest.mark.filterwarnings(
+    "ignore:invalid value encountered in scalar divide:RuntimeWarning"
+)  # neurokit2's SDNN/RMSSD
 @settings(max_examples=30, deadline=None)
 @given(
     st.lists(st.integers(350, 1500), min_size=3, max_size=300),
