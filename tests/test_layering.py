@@ -24,6 +24,7 @@ OPTIONAL = [
     "pyarrow",
     "neurokit2",
     "sklearn",
+    "scipy.signal",  # 0.6 s to load: the physio functions import it when called
     "hdtfusion.adapters",
 ]
 

@@ -23,8 +23,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from scipy import signal as sps
-from scipy.ndimage import maximum_filter1d
 
 from ._checks import rate, signal
 
@@ -81,6 +79,9 @@ def r_peaks(ecg: Any, sampling_rate_hz: float) -> np.ndarray:
     The steps and their constants are in the module docstring. Cost is linear in ``N``:
     about 15 ms for ten minutes at 130 Hz.
     """
+    from scipy import signal as sps  # here, not at import: scipy.signal takes 0.6 s to load
+    from scipy.ndimage import maximum_filter1d
+
     fs = rate(sampling_rate_hz, low=50.0)
     x = signal(ecg, "ecg", min_len=int(np.ceil(fs)))
     low, high = QRS_BAND_HZ[0], min(QRS_BAND_HZ[1], 0.4 * fs)

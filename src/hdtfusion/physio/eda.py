@@ -35,8 +35,6 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
-from scipy import signal as sps
-from scipy.ndimage import maximum_filter1d, median_filter, minimum_filter1d, uniform_filter1d
 
 from ._checks import rate, signal
 
@@ -102,9 +100,12 @@ def analysis_grid(eda_uS: Any, sampling_rate_hz: float) -> tuple[np.ndarray, np.
         block, n = 1, len(x)
     blocks = np.median(x[: n * block].reshape(n, block), axis=1) if block > 1 else x
     fa = fs / block
+    from scipy.ndimage import median_filter
+    from scipy.signal import sosfiltfilt  # here, not at import: scipy.signal takes 0.6 s to load
+
     robust = median_filter(blocks, size=3, mode="nearest")
     if fa > 2.5 * SMOOTH_HZ and n > 12:
-        smooth = sps.sosfiltfilt(_lowpass(fa), robust)
+        smooth = sosfiltfilt(_lowpass(fa), robust)
     else:
         smooth = robust
     t = (np.arange(n) * block + 0.5 * (block - 1)) / fs
@@ -113,10 +114,14 @@ def analysis_grid(eda_uS: Any, sampling_rate_hz: float) -> tuple[np.ndarray, np.
 
 @lru_cache(maxsize=16)
 def _lowpass(fa: float) -> np.ndarray:
-    return sps.butter(2, SMOOTH_HZ, fs=fa, output="sos")
+    from scipy.signal import butter
+
+    return butter(2, SMOOTH_HZ, fs=fa, output="sos")
 
 
 def tonic_level(s: np.ndarray, fa: float) -> np.ndarray:
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d, uniform_filter1d
+
     w = max(1, round(TONIC_WINDOW_S * fa))
     opened = maximum_filter1d(minimum_filter1d(s, w, mode="nearest"), w, mode="nearest")
     return uniform_filter1d(opened, w, mode="nearest")

@@ -27,8 +27,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import signal as sps
-from scipy.interpolate import make_interp_spline
 
 from ..errors import InputError
 from ._checks import AsDict, intervals
@@ -168,6 +166,8 @@ def hrv_frequency(nn_s: Any, *, method: str = "welch") -> HrvFrequency:
 
 
 def _welch(t: np.ndarray, nn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    from scipy.interpolate import make_interp_spline
+
     grid = np.arange(t[0], t[-1], 1.0 / RESAMPLE_HZ)
     even = make_interp_spline(t, nn, k=3)(grid)  # the not-a-knot cubic spline
     nperseg = min(len(grid), int(WELCH_SEGMENT_S * RESAMPLE_HZ))
@@ -197,6 +197,8 @@ def welch_psd(y: np.ndarray, fs: float, nperseg: int, nfft: int) -> tuple[np.nda
 
 
 def _lombscargle(t: np.ndarray, nn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    from scipy import signal as sps  # here, not at import: scipy.signal takes 0.6 s to load
+
     y = sps.detrend(nn, type="linear")
     duration = t[-1] - t[0]
     # a grid 8 times finer than the 1/T resolution, so that sums over bins integrate each peak
