@@ -132,6 +132,11 @@ class PhysioMonitor:
     """
 
     def __init__(self, window_s: float = 60.0, step_s: float = 5.0) -> None:
+        # what the windows' steps use, loaded now (0.6 s) rather than at the first step mid-stream
+        import scipy.interpolate
+        import scipy.ndimage
+        import scipy.signal  # noqa: F401
+
         self.window_s, self.step_s = float(window_s), float(step_s)
         self._hrv: dict[str, HrvWindow] = {}
         self._eda: dict[str, EdaWindow] = {}
