@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 from hdtfusion.adapters import mcap_io
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import hdtfusion as hf
 from hdtfusion.app.cli import main
@@ -215,3 +217,15 @@ def test_bad_xdf_input_is_refused(tmp_path):
     (stream,) = xdf.read_xdf(tmp_path / "odd.xdf").streams
     with pytest.raises(hf.InputError, match="neither Azure Kinect nor Xsens MVN|not a length"):
         stream.skeletons()
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.binary(max_size=300))
+def test_garbage_after_the_magic_gives_an_input_error_or_streams(tmp_path_factory, data):
+    path = tmp_path_factory.mktemp("fuzz") / "x.xdf"
+    path.write_bytes(b"XDF:" + data)
+    try:
+        rec = xdf.read_xdf(path)
+    except hf.InputError:
+        return
+    assert isinstance(rec.streams, list)
