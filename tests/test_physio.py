@@ -422,9 +422,9 @@ def test_welch_psd_equals_scipys_welch(n, seed):
 
 
 @settings(max_examples=25, deadline=None)
-@given(st.lists(st.floats(0.3, 2.0), min_size=5, max_size=60))
-def test_an_artefact_at_either_end_is_judged_against_the_beats_that_exist(values):
-    base = np.array(values) * 0 + 0.8 + 0.01 * np.sin(np.arange(len(values)))
+@given(st.integers(5, 60))
+def test_an_artefact_at_either_end_is_judged_against_the_beats_that_exist(n):
+    base = 0.8 + 0.01 * np.sin(np.arange(n))
     for series, where in ((np.r_[base, 0.45], -1), (np.r_[0.45, base], 0)):
         c = clean_rr(series)
         assert (len(series) + where) % len(series) in c.artefacts.tolist()

@@ -206,8 +206,9 @@ def test_bad_xdf_input_is_refused(tmp_path):
     try:
         rec = xdf.read_xdf(cut)  # pyxdf reads what is whole; at worst an InputError, never another error
     except hf.InputError:
-        return
-    assert all(len(s.stamps) <= 2 for s in rec.streams)
+        pass
+    else:
+        assert all(len(s.stamps) <= 2 for s in rec.streams)
     mocap = XdfWriter()
     mocap.add_stream(
         1, "odd", "MoCap", 3, 0.0, "float32", {"channels": {"channel": _mocap_channels("kinect", [0], "furlong")}}

@@ -31,8 +31,8 @@ from typing import Any
 import numpy as np
 
 import hdtfusion as hf
-import hdtfusion.progress
 from hdtfusion.errors import InputError, require
+from hdtfusion.progress import Progress
 
 from ..lsl.inlet import MocapLayout
 
@@ -217,8 +217,9 @@ def read_xdf(path: Any, *, synchronize_clocks: bool = True, dejitter_timestamps:
     return XdfRecording(str(p), streams, unix_offset)
 
 
-def convert(path: Any, out: Any, *, chunk_s: float = 1.0, progress: bool = True) -> dict[str, int]:
-    """Write the streams of an XDF file as an MCAP recording; returns messages per topic.
+def convert(source: Any, out: Any, *, chunk_s: float = 1.0, progress: bool = True) -> dict[str, int]:
+    """Write the streams of an XDF file (a path, or what :func:`read_xdf` gave for it) as an MCAP
+    recording; returns messages per topic.
 
     MoCap streams become ``StampedSkeleton`` topics, other numeric streams ``SignalChunk`` topics in
     chunks of ``chunk_s`` seconds (one message per sample for an irregular stream), all written in
@@ -227,7 +228,7 @@ def convert(path: Any, out: Any, *, chunk_s: float = 1.0, progress: bool = True)
     """
     from ..mcap_io import Recorder
 
-    rec_in = read_xdf(path)
+    rec_in = source if isinstance(source, XdfRecording) else read_xdf(source)
     counts: dict[str, int] = {}
     feeds = []
     for s in rec_in.streams:
@@ -241,7 +242,7 @@ def convert(path: Any, out: Any, *, chunk_s: float = 1.0, progress: bool = True)
             counts[s.topic] = math.ceil(len(s.stamps) / _chunk_len(s, chunk_s))
         else:
             log.info("XDF stream %r (%s strings) not converted", s.name, s.type)
-    with Recorder(out) as rec, hf.progress.Progress(sum(counts.values()), f"writing {out}", enabled=progress) as bar:
+    with Recorder(out) as rec, Progress(sum(counts.values()), f"writing {out}", enabled=progress) as bar:
         for k, (_, topic, payload) in enumerate(heapq.merge(*feeds, key=lambda e: e[0])):
             if isinstance(payload, hf.Skeleton):
                 rec.write_skeleton(topic, payload)

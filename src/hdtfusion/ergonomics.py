@@ -190,14 +190,11 @@ def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0
         wanted += list(J[n]) if isinstance(J[n], tuple) else [J[n]]
     # every wanted joint's coordinates, NaN for absent joints; each joint a (3, T) view
     idx = np.array([col.get(j, -1) for j in wanted])
-    if T > 64:  # a long series: one strided copy per joint beats a gather and a transpose
-        Gt = np.empty((len(idx), 3, T))
-        for k, c in enumerate(idx.tolist()):
-            Gt[k] = P[:, c, :].T if c >= 0 else np.nan
-    else:
-        G = np.take(P, np.maximum(idx, 0), axis=1)  # (T, K, 3), one contiguous gather
-        G[:, idx < 0] = np.nan
-        Gt = np.ascontiguousarray(G.transpose(1, 2, 0))  # (K, 3, T): each joint's components contiguous
+    # (K, 3, T): each joint's components contiguous, one strided copy per joint (faster on long
+    # series than a gather and a transpose)
+    Gt = np.empty((len(idx), 3, T))
+    for k, c in enumerate(idx.tolist()):
+        Gt[k] = P[:, c, :].T if c >= 0 else np.nan
     if np.isinf(Gt).any():
         raise InputError("Expected finite positions (NaN marks a missing joint), got inf.")
     rows = {j: Gt[k] for k, j in enumerate(wanted)}  # (3, T) views
@@ -473,10 +470,11 @@ def _ok(*arrays: np.ndarray) -> np.ndarray:
     return ok
 
 
-def _rula_upper_arm(flex: np.ndarray, abd: np.ndarray, shoulder_raised: bool, supported: bool) -> np.ndarray:
+def _upper_arm(flex: np.ndarray, abd: np.ndarray, shoulder_raised: bool, supported: bool) -> np.ndarray:
+    """The upper-arm score, the same bands and adjustments in RULA and REBA, within 1..6."""
     s = np.where(flex > 90, 4, np.where(flex > 45, 3, np.where((flex > 20) | (flex < -20), 2, 1)))
     s = s + (np.nan_to_num(abd) > ABDUCTION_DEG) + int(shoulder_raised) - int(supported)
-    return np.maximum(s, 1)
+    return np.clip(s, 1, 6)
 
 
 def _lower_arm(elbow: np.ndarray) -> np.ndarray:
@@ -659,8 +657,8 @@ def rula(
         raise InputError(f"Expected wrist_twist 1 or 2, got {wrist_twist!r}.")
     band = 0 if load_kg < 2 else (1 if load_kg <= 10 else 2)
     force_score = _RULA_FORCE[force][band]
-    ua_l = _rula_upper_arm(a.upper_arm_flexion_left, a.upper_arm_abduction_left, shoulder_raised, arm_supported)
-    ua_r = _rula_upper_arm(a.upper_arm_flexion_right, a.upper_arm_abduction_right, shoulder_raised, arm_supported)
+    ua_l = _upper_arm(a.upper_arm_flexion_left, a.upper_arm_abduction_left, shoulder_raised, arm_supported)
+    ua_r = _upper_arm(a.upper_arm_flexion_right, a.upper_arm_abduction_right, shoulder_raised, arm_supported)
     la_l, la_r = _lower_arm(a.elbow_flexion_left), _lower_arm(a.elbow_flexion_right)
     w_l = a.wrist_flexion_left if wrist is None else as_float_array(wrist, "wrist") * np.ones(T)
     w_r = a.wrist_flexion_right if wrist is None else as_float_array(wrist, "wrist") * np.ones(T)
@@ -719,12 +717,6 @@ def rula(
     )
 
 
-def _reba_upper_arm(flex: np.ndarray, abd: np.ndarray, shoulder_raised: bool, supported: bool) -> np.ndarray:
-    s = np.where(flex > 90, 4, np.where(flex > 45, 3, np.where((flex > 20) | (flex < -20), 2, 1)))
-    s = s + (np.nan_to_num(abd) > ABDUCTION_DEG) + int(shoulder_raised) - int(supported)
-    return np.clip(s, 1, 6)
-
-
 def reba(
     angles: JointAngles,
     *,
@@ -767,8 +759,8 @@ def reba(
     neck = neck + ((np.abs(np.nan_to_num(a.neck_twist)) > TWIST_DEG) | (np.abs(a.neck_lateral_bend) > TWIST_DEG))
     knee = np.fmax(a.knee_flexion_left, a.knee_flexion_right)
     legs = 1 + np.where(knee > 60, 2, np.where(knee > 30, 1, 0))
-    ua_l = _reba_upper_arm(a.upper_arm_flexion_left, a.upper_arm_abduction_left, False, arm_supported)
-    ua_r = _reba_upper_arm(a.upper_arm_flexion_right, a.upper_arm_abduction_right, False, arm_supported)
+    ua_l = _upper_arm(a.upper_arm_flexion_left, a.upper_arm_abduction_left, False, arm_supported)
+    ua_r = _upper_arm(a.upper_arm_flexion_right, a.upper_arm_abduction_right, False, arm_supported)
     la_l, la_r = _lower_arm(a.elbow_flexion_left), _lower_arm(a.elbow_flexion_right)
     w_l = np.where(np.nan_to_num(a.wrist_flexion_left) > 15, 2, 1)
     w_r = np.where(np.nan_to_num(a.wrist_flexion_right) > 15, 2, 1)

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import HdtfusionError, require
+from ..outputs import SafeOutput
 from ..progress import Progress
 
 __all__ = ["COLUMNS", "process_recording", "run_batch", "write_summary"]
@@ -68,9 +69,8 @@ def process_recording(path: str, out_dir: str, config: dict | None = None, wellb
         starts = [t.start for t in infos if t.count and math.isfinite(t.start)]
         ends = [t.end for t in infos if t.count and math.isfinite(t.end)]
         row["duration_s"] = max(ends) - min(starts) if starts else math.nan
-        partial = out / "aligned.partial.mcap"
-        summary = mcap_io.align_recording(path, partial, cfg, progress=False, replace=True)
-        partial.replace(out / "aligned.mcap")
+        with SafeOutput(out / "aligned.mcap", force=True) as target:  # discarded if the alignment fails
+            summary = mcap_io.align_recording(path, target.partial, cfg, progress=False, replace=True)
         skipped = sum(summary.skipped.values())
         row.update(
             steps=summary.steps,
@@ -94,23 +94,16 @@ def process_recording(path: str, out_dir: str, config: dict | None = None, wellb
 
 
 def _wellbeing(path: str, out: Path, row: dict) -> None:
-    from .. import ergonomics as E
-    from .physiology_report import physiology_of_recording
-    from .wellbeing import ergonomics_of_recording, write_wellbeing
+    from .wellbeing import high_share, score_recording, write_wellbeing
 
-    physiology = physiology_of_recording(path, progress=False)
     try:
-        result = ergonomics_of_recording(path, progress=False)
-    except HdtfusionError:
-        result = None
-    if result is None and not physiology:
+        result, physiology, _ = score_recording(path, progress=False)
+    except HdtfusionError:  # nothing to score: the row keeps its indicator columns NaN
         return
     write_wellbeing(result, out, source=str(path), plots=False, physiology=physiology)
     if result is not None:
-        rula = E.time_in_levels(result.rula.action_level, result.stamps)
-        reba = E.time_in_levels(result.reba.risk_level, result.stamps)
-        row["rula_high_share"] = sum(rula.get(k, (0.0, 0.0))[1] for k in (3, 4))
-        row["reba_high_share"] = sum(reba.get(k, (0.0, 0.0))[1] for k in (3, 4))
+        row["rula_high_share"] = high_share(result.rula.action_level, result.stamps)
+        row["reba_high_share"] = high_share(result.reba.risk_level, result.stamps)
     t = physiology.hrv_whole.get("time")
     if t is not None:
         row["heart_rate_bpm"], row["rmssd_ms"] = t.mean_hr_bpm, t.rmssd_ms
@@ -183,6 +176,5 @@ def write_summary(rows: list[dict], path: Path) -> None:
     import pyarrow.parquet as pq
 
     table = pa.table({c: [r[c] for r in rows] for c in COLUMNS})
-    partial = path.with_suffix(".partial.parquet")
-    pq.write_table(table, partial)
-    partial.replace(path)
+    with SafeOutput(path, force=True) as target:
+        pq.write_table(table, target.partial)

@@ -100,29 +100,28 @@ def cmd_align(args: argparse.Namespace) -> int:
     import hdtfusion as hf
     from hdtfusion.adapters import mcap_io
 
-    from ..outputs import SafeOutput
-
     config = hf.AlignerConfig.from_yaml(args.config) if args.config else hf.AlignerConfig()
     if Path(args.recording).resolve() == Path(args.output).resolve():
         raise mcap_io.RecordingError("the output must be a different file from the recording")
-    out = SafeOutput(args.output, force=args.force)
-    print(f"aligner: {config.describe()}")
-    try:
-        with out:
-            summary = mcap_io.align_recording(
-                args.recording,
-                out.partial,
-                config,
-                reference_topic=args.reference_topic,
-                moving_topic=args.moving_topic,
-                batch=args.batch,
-                progress=not args.quiet,
-                markers=not args.no_markers,
-                replace=args.force,
-                strict=args.strict,
-            )
-    except KeyboardInterrupt:
-        return interrupted_exit(args.output, out, "the part aligned so far")
+
+    def job(partial):
+        print(f"aligner: {config.describe()}")  # once the output is known to be free
+        return mcap_io.align_recording(
+            args.recording,
+            partial,
+            config,
+            reference_topic=args.reference_topic,
+            moving_topic=args.moving_topic,
+            batch=args.batch,
+            progress=not args.quiet,
+            markers=not args.no_markers,
+            replace=args.force,
+            strict=args.strict,
+        )
+
+    summary, code = _into_output(args, job, "the part aligned so far")
+    if code is not None:
+        return code
     print(f"aligned {summary.moving_topic} to {summary.reference_topic}: {summary.steps:,} steps")
     for reason, n in sorted(summary.skipped.items(), key=lambda kv: -kv[1]):
         print(f"  skipped {n:,}: {reason}")
@@ -168,7 +167,7 @@ def cmd_convert(args: argparse.Namespace) -> int:
     from hdtfusion.adapters import xdf
 
     recording = xdf.read_xdf(args.recording)  # a bad file is refused before any output exists
-    job = lambda p: xdf.convert(args.recording, p, progress=not args.quiet)  # noqa: E731
+    job = lambda p: xdf.convert(recording, p, progress=not args.quiet)  # noqa: E731
     counts, code = _into_output(args, job, "the streams converted")
     if code is not None:
         return code
@@ -224,29 +223,20 @@ def cmd_batch(args: argparse.Namespace) -> int:
 def cmd_wellbeing(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from .physiology_report import physiology_of_recording
-    from .wellbeing import ergonomics_of_recording, write_wellbeing
+    from .wellbeing import high_share, score_recording, write_wellbeing
 
     out = Path(args.output)
     if (out / "report.md").exists() and not args.force:
         raise mcap_error(f"{out / 'report.md'} exists; pass --force to replace it")
-    physiology = physiology_of_recording(args.recording, progress=not args.quiet)
-    try:
-        result = ergonomics_of_recording(
-            args.recording, moving_topic=args.moving_topic, step_s=args.step, progress=not args.quiet
-        )
-    except HdtfusionError as exc:
-        if not physiology or args.moving_topic is not None:
-            raise
-        print(f"no ergonomics: {exc}", file=sys.stderr)
-        result = None
+    result, physiology, why = score_recording(
+        args.recording, moving_topic=args.moving_topic, step_s=args.step, progress=not args.quiet
+    )
+    if result is None:
+        print(f"no ergonomics: {why}", file=sys.stderr)
     files = write_wellbeing(result, out, source=str(args.recording), plots=not args.no_plots, physiology=physiology)
-    from .. import ergonomics
-
     said = []
     if result is not None:
-        share = ergonomics.time_in_levels(result.rula.action_level, result.stamps)
-        high = 100 * sum(share.get(k, (0.0, 0.0))[1] for k in (3, 4))
+        high = 100 * high_share(result.rula.action_level, result.stamps)
         said.append(
             f"{len(result.stamps):,} frames of {result.topic}: RULA action level 3 or 4 {high:.1f} % of the time"
         )

@@ -197,17 +197,13 @@ def physiology_lines(res: PhysiologyResult) -> list[str]:
 
 def write_physiology(res: PhysiologyResult, out: Path, *, plots: bool = True) -> list[Path]:
     """``hrv.csv`` and ``eda.csv`` (the windows) and, with matplotlib, ``physiology.png``."""
-    files = []
-    for name, table in (("hrv", res.hrv), ("eda", res.eda)):
-        if table is None:
-            continue
-        path = out / f"{name}.csv"
-        cols = list(table)
-        with open(path, "w") as f:
-            f.write(",".join(cols) + "\n")
-            for row in zip(*(table[c] for c in cols)):
-                f.write(",".join(f"{v:.6f}" for v in row) + "\n")
-        files.append(path)
+    from .wellbeing import write_table
+
+    files = [
+        write_table(table, out / f"{name}.csv")
+        for name, table in (("hrv", res.hrv), ("eda", res.eda))
+        if table is not None
+    ]
     if plots:
         fig = _figure(res, out)
         if fig is not None:

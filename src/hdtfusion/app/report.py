@@ -190,13 +190,6 @@ def figure_ergonomics(session, series, out: Path, window_s: float = 10.0) -> Pat
     return _save(plt, fig, out / "ergonomics.png")
 
 
-def _stress_and_stations(ax, physiology, session, start: float = 0.0) -> None:
-    """Shade the stress episodes on every axis of ``ax`` (minutes)."""
-    for a in ax:
-        for lo, hi in physiology.stress_s:
-            a.axvspan((lo - start) / 60.0, (hi - start) / 60.0, color="tab:red", alpha=0.12, lw=0)
-
-
 def figure_physiology(session, series, out: Path) -> Path:
     """Heart rate and RMSSD (60 s windows every 5 s, from the strap's RR) and skin conductance
     (with its tonic level and the SCRs found), stress episodes shaded, the activity under them."""
@@ -222,7 +215,9 @@ def figure_physiology(session, series, out: Path) -> Path:
     names = session.ACTIVITIES
     ax[3].set_yticks(list(names), [n.replace("station ", "S") for n in names.values()], fontsize=7)
     ax[3].set_xlabel("minutes (stress episodes shaded)")
-    _stress_and_stations(ax, ph, session)
+    for a in ax:  # the stress episodes, shaded (minutes)
+        for lo, hi in ph.stress_s:
+            a.axvspan(lo / 60.0, hi / 60.0, color="tab:red", alpha=0.12, lw=0)
     return _save(plt, fig, out / "physiology.png")
 
 

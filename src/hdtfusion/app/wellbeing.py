@@ -32,7 +32,10 @@ __all__ = [
     "RULA_LEVELS",
     "WellbeingResult",
     "ergonomics_of_recording",
+    "high_share",
+    "score_recording",
     "step_table",
+    "write_table",
     "write_wellbeing",
 ]
 
@@ -99,6 +102,31 @@ def ergonomics_of_recording(path: Any, *, moving_topic: str | None = None, step_
     return WellbeingResult(moving_topic, stamps, angles, rula, reba, zones, table)
 
 
+def score_recording(
+    path: Any, *, moving_topic: str | None = None, step_s: float = 1.0, progress: bool = True
+) -> tuple[WellbeingResult | None, PhysiologyResult, str]:
+    """The ergonomics and the physiology of a recording: ``(ergonomics, physiology, why)``. The
+    ergonomics are None, with ``why`` saying why, when the recording has physiological streams but
+    no inertial skeleton; with neither, or when a ``moving_topic`` given cannot be scored, the
+    ergonomics' error is raised."""
+    from .physiology_report import physiology_of_recording
+
+    physiology = physiology_of_recording(path, progress=progress)
+    try:
+        result = ergonomics_of_recording(path, moving_topic=moving_topic, step_s=step_s, progress=progress)
+    except HdtfusionError as exc:
+        if not physiology or moving_topic is not None:
+            raise
+        return None, physiology, str(exc)
+    return result, physiology, ""
+
+
+def high_share(levels: np.ndarray, stamps: np.ndarray) -> float:
+    """Share of the time in action or risk levels 3 and 4."""
+    shares = E.time_in_levels(levels, stamps)
+    return sum(shares.get(k, (0.0, 0.0))[1] for k in (3, 4))
+
+
 def step_table(
     stamps: np.ndarray, angles: E.JointAngles, rula: E.RulaScores, reba: E.RebaScores, starts: np.ndarray
 ) -> dict[str, np.ndarray]:
@@ -157,12 +185,7 @@ def write_wellbeing(
 
 
 def _ergonomics(result: WellbeingResult, out: Path, plots: bool, files: list[Path]) -> list[str]:
-    names = list(result.table)
-    csv = out / "indicators.csv"
-    with open(csv, "w") as f:
-        f.write(",".join(names) + "\n")
-        for row in zip(*(result.table[n] for n in names)):
-            f.write(",".join(f"{v:.6f}" if isinstance(v, float) else str(v) for v in map(_plain, row)) + "\n")
+    csv = write_table(result.table, out / "indicators.csv")
     files.append(csv)
     figs = _figures(result, out) if plots else []
     files += figs
@@ -203,6 +226,16 @@ def _ergonomics(result: WellbeingResult, out: Path, plots: bool, files: list[Pat
         lines += ["", *[f"![{p.stem}]({p.name})" for p in figs]]
     lines += ["", f"The per-step table is `{csv.name}` (worst scores and median angles per step)."]
     return lines
+
+
+def write_table(table: dict[str, np.ndarray], path: Path) -> Path:
+    """A table of equal-length columns as CSV: a header of the names, floats with 6 decimals."""
+    names = list(table)
+    with open(path, "w") as f:
+        f.write(",".join(names) + "\n")
+        for row in zip(*(table[n] for n in names)):
+            f.write(",".join(f"{v:.6f}" if isinstance(v, float) else str(v) for v in map(_plain, row)) + "\n")
+    return path
 
 
 def _plain(v: Any) -> Any:

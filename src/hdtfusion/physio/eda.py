@@ -15,11 +15,17 @@ responses only add to the level, so the opening removes every response shorter t
 and follows a linear drift exactly. The **phasic** part is the input minus the tonic level
 (interpolated back to the input's samples), so ``tonic + phasic`` is the input.
 
-**SCRs** are rises of :math:`s` by at least ``amplitude_min_uS`` that are followed by a fall of at
-least ``amplitude_min_uS`` (hysteresis on the alternating minima and maxima of :math:`s`):
+**SCRs** are found on the driver :math:`d = s + \tau\,ds/dt` (:math:`\tau` =
+:data:`DRIVER_TAU_S`), which partly undoes each response's slow decay, so that one riding on the
+tail of another still stands out:
 
-- ``onset_s`` is the lowest point before the rise, ``peak_s`` the highest before the fall;
-- ``amplitude_uS`` :math:`= s(t_{peak}) - s(t_{onset})` (trough to peak);
+- a rise of :math:`d` by ``amplitude_min_uS`` followed by a fall of as much (hysteresis on its
+  turning points) starts a response; ``onset_s`` is where :math:`d` has made a tenth of that rise;
+- ``amplitude_uS`` is the rise of :math:`s` above the level it was decaying to at the onset (the
+  decay under way, carried on exponentially towards the tonic level; the onset's level where
+  :math:`s` was not falling), taken at ``peak_s``, the first maximum of that rise within
+  :data:`MAX_RISE_S` (a rise that does not stop within it is a drift, not a response); for an
+  isolated response this is the trough-to-peak amplitude;
 - ``rise_time_s`` :math:`= t_{peak} - t_{onset}`;
 - ``recovery_time_s`` the time from the peak until :math:`s` is back down by half the amplitude
   (NaN if the next response or the end of the signal comes first).
@@ -187,7 +193,7 @@ def scr_peaks(eda_uS: Any, sampling_rate_hz: float, *, amplitude_min_uS: float =
 def responses(s: np.ndarray, fa: float, t: np.ndarray, tonic: np.ndarray, amin: float) -> ScrPeaks:
     """The responses in the smoothed signal ``s`` (rate ``fa``, times ``t``, tonic level ``tonic``)."""
     drive = s + DRIVER_TAU_S * np.gradient(s) * fa
-    starts, tops = _responses(drive, amin)
+    starts, tops = _rises(drive, amin)
     onsets: list[int] = []
     peaks: list[int] = []
     amps: list[float] = []
@@ -235,7 +241,7 @@ def _baseline(s: np.ndarray, tonic: np.ndarray, o: int, end: int, back: int) -> 
     return tonic[o:end] + excess * np.exp(slope * k / excess)
 
 
-def _responses(s: np.ndarray, amin: float) -> tuple[np.ndarray, np.ndarray]:
+def _rises(s: np.ndarray, amin: float) -> tuple[np.ndarray, np.ndarray]:
     """Onset and peak indices: hysteresis of ``amin`` on the alternating extrema of ``s``."""
     d = np.sign(np.diff(s))
     nz = np.flatnonzero(d)

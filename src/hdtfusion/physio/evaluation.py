@@ -40,7 +40,7 @@ def match_events(detected: Any, truth: Any, tolerance: float) -> tuple[float, np
     used = np.zeros(len(det), dtype=bool)
     errors = []
     for t in tru:
-        lo, hi = np.searchsorted(det, [t - tol, t + tol], side="left")[0], np.searchsorted(det, t + tol, "right")
+        lo, hi = np.searchsorted(det, t - tol, "left"), np.searchsorted(det, t + tol, "right")
         cand = [k for k in range(lo, hi) if not used[k]]
         if cand:
             best = min(cand, key=lambda k: abs(det[k] - t))
@@ -78,10 +78,8 @@ def evaluate_physiology(physiology: Any, window_s: float = 60.0, step_s: float =
 
     hrv = HrvWindow(window_s, step_s)
     out = []
-    stamps, first = np.unique(ph.rr_notified_s, return_index=True)
-    bounds = np.r_[first, len(ph.rr_s)]
-    for k, stamp in enumerate(stamps):
-        out += hrv.push(ph.rr_s[bounds[k] : bounds[k + 1]], float(stamp))
+    for stamp, rr in ph.notifications():
+        out += hrv.push(rr, stamp)
     hrv_t = np.array([r.stamp for r in out])
     rmssd = np.array([r.rmssd_ms for r in out])
     sinus = ph.beats.sinus_s

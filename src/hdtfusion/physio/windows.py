@@ -202,8 +202,9 @@ class EdaWindow(_Window):
         self.sampling_rate_hz = None if sampling_rate_hz is None else rate(sampling_rate_hz, low=1.0)
         self.amplitude_min_uS = check_positive(amplitude_min_uS, "amplitude_min_uS")
         self._block = 0
-        self._pending_v: list[np.ndarray] = []
-        self._pending_t: list[np.ndarray] = []
+        # samples not yet in a full block, and their stamps
+        self._pending_v = np.zeros(0)
+        self._pending_t = np.zeros(0)
         self._t: deque[float] = deque()
         self._v: deque[float] = deque()
 
@@ -232,15 +233,13 @@ class EdaWindow(_Window):
             fs = self.sampling_rate_hz
             self._block = int(fs // ANALYSIS_HZ) if fs >= 3 * ANALYSIS_HZ else 1
         due = self._steps.due(float(stamps[-1]))
-        self._pending_v.append(v)
-        self._pending_t.append(stamps)
-        pv, pt = np.concatenate(self._pending_v), np.concatenate(self._pending_t)
+        pv, pt = np.concatenate((self._pending_v, v)), np.concatenate((self._pending_t, stamps))
         n = len(pv) // self._block
         if n:
             b = self._block
             self._v.extend(np.median(pv[: n * b].reshape(n, b), axis=1).tolist())
             self._t.extend(pt[: n * b].reshape(n, b).mean(axis=1).tolist())
-        self._pending_v, self._pending_t = [pv[n * self._block :]], [pt[n * self._block :]]
+        self._pending_v, self._pending_t = pv[n * self._block :], pt[n * self._block :]
         out = [self._result(t) for t in due]
         while self._t and self._t[0] <= stamps[-1] - self.window_s:
             self._t.popleft()

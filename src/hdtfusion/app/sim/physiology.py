@@ -239,6 +239,12 @@ class SimulatedPhysiology:
     scr_amplitudes_uS: np.ndarray
     stress_s: np.ndarray
 
+    def notifications(self) -> list[tuple[float, np.ndarray]]:
+        """The strap's Heart Rate notifications: ``(time, RR values in s)``, in time order."""
+        notified, first = np.unique(self.rr_notified_s, return_index=True)
+        bounds = np.r_[first, len(self.rr_s)]
+        return [(float(t), self.rr_s[bounds[i] : bounds[i + 1]]) for i, t in enumerate(notified)]
+
     def chunks(self, start: float) -> list[tuple[float, str, dict]]:
         """The signals as the devices deliver them, stamped from ``start`` (Unix s): the Polar H10's
         ECG in chunks of 73 samples (stream ``ecg``) and its RR notifications (``rr``), the PLUX EDA
@@ -250,12 +256,9 @@ class SimulatedPhysiology:
             stamps = start + np.arange(k, k + n) / self.ecg_hz
             fields = {"sensor": "polar_h10_ecg", "unit": "uV", "stamps": stamps, "values": self.ecg_uV[k : k + n]}
             out.append((float(stamps[-1]), "ecg", dict(fields, sample_rate=self.ecg_hz)))
-        notified, first = np.unique(self.rr_notified_s, return_index=True)
-        bounds = np.r_[first, len(self.rr_s)]
-        for i, t in enumerate(notified):
-            rr = self.rr_s[bounds[i] : bounds[i + 1]]
+        for t, rr in self.notifications():
             fields = {"sensor": "polar_h10_rr", "unit": "s", "stamps": np.full(len(rr), start + t), "values": rr}
-            out.append((float(start + t), "rr", dict(fields, sample_rate=0.0)))
+            out.append((start + t, "rr", dict(fields, sample_rate=0.0)))
         m = max(1, int(self.eda_hz // 10))
         for k in range(0, len(self.eda_uS) - m + 1, m):
             stamps = start + np.arange(k, k + m) / self.eda_hz
