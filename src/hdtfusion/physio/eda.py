@@ -65,7 +65,7 @@ TONIC_WINDOW_S = 20.0
 #: Decay time constant undone in the SCR driver :math:`s + \tau\,ds/dt` (s).
 DRIVER_TAU_S = 2.0
 #: Longest rise from onset to peak (s).
-MAX_RISE_S = 10.0
+MAX_RISE_S = 6.0
 
 
 @dataclass(frozen=True)
