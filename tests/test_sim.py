@@ -8,6 +8,7 @@ import pytest
 import hdtfusion as hf
 from hdtfusion.app.sim import ScenarioConfig, simulate
 from hdtfusion.app.sim.body import STATURE
+from hdtfusion.app.sim.scenario import BEND_DEG
 
 
 @pytest.fixture(scope="module")
@@ -128,7 +129,13 @@ def test_the_stations_ask_for_the_postures_ergonomics_is_about(session):
 
     a = E.joint_angles(session.truth_inertial_world, "xsens")
     act = session.activity
-    assert np.nanmax(a.trunk_flexion[act == 1]) == pytest.approx(60.0, abs=1.0)
+    # each bend reaches its own depth within BEND_DEG: the peaks of the bends (over 45 degrees)
+    bend = (act == 1) & (a.trunk_flexion > 45.0)
+    edges = np.flatnonzero(np.diff(np.r_[0, bend.astype(np.int8), 0]))
+    peaks = np.array([np.nanmax(a.trunk_flexion[i:j]) for i, j in zip(edges[::2], edges[1::2])])
+    assert peaks.size >= 3
+    assert np.all((peaks > BEND_DEG[0] - 1.0) & (peaks < BEND_DEG[1] + 1.0)), peaks
+    assert np.ptp(peaks) > 10.0  # not one depth
     assert np.nanmax(a.trunk_flexion[act != 1]) < 45.0
     assert np.nanmax(a.upper_arm_flexion_right[act == 2]) > 90.0
     assert np.nanmax(a.trunk_twist[act == 3]) == pytest.approx(30.0, abs=1.0)

@@ -139,8 +139,8 @@ def evaluate_session(
     err_wrist = position_error(aligned[:, wl], truth[:, wl])
     occl = session.markerless_occluded
     # Heading error of the aligned skeleton: the yaw of R_est R_true^T, the rotation about the
-    # vertical by which the aligned skeleton is turned from the truth. (The yaw of the hip line is
-    # also reported; with 5 mm suit noise on an 18 cm baseline it is noise-limited at ~2 degrees.)
+    # vertical by which the aligned skeleton is turned from the truth. (The yaw of the hip line, an
+    # 18 cm baseline of two noisy joints, is also reported.)
     R_err = np.matmul(R_w, session.T_world_inertial_rotation.transpose(0, 2, 1))
     head_err = np.degrees(np.abs(np.arctan2(R_err[:, 1, 0] - R_err[:, 0, 1], R_err[:, 0, 0] + R_err[:, 1, 1])))
     hl, hr = seg["LeftUpperLeg"], seg["RightUpperLeg"]
@@ -263,11 +263,9 @@ def evaluate_ergonomics(
     and the markerless one alone (the camera's joints mapped to world by the camera calibration, as
     the tracker gave them: joints missing in occlusions, labels swapped in flips). The markerless
     scores are compared with the truth at the nearest inertial sample. The fused and markerless
-    positions are first smoothed over ``smooth_s`` seconds (:func:`smooth_positions`): the
-    simulated suit adds independent 5 mm noise to every joint in every frame, which on the 8 cm
-    neck segment alone is about 5 degrees of angle noise, far more than a real suit's joint
-    positions (forward kinematics of filtered segment orientations) carry. The per-frame figures
-    without smoothing are reported too (``*_unsmoothed``).
+    positions are first smoothed over ``smooth_s`` seconds (:func:`smooth_positions`), as a live
+    system would filter them (the markerless joints carry 2 cm of noise). The fused figure without
+    smoothing is reported too (``*_unsmoothed``).
 
     Agreement is the share of frames whose score equals the truth's,
 

@@ -308,8 +308,7 @@ def write_report(metrics: dict, figures: list[Path], out: Path, config_text: str
     h = m["heading_error_deg"]
     lines.append(f"| heading of the aligned skeleton (°) | {h['aligned']['p50']:.2f} | {h['aligned']['p95']:.2f} | |")
     lines.append(
-        f"| heading from the hip line (°, limited by 5 mm suit noise) | {h['aligned_hip_line']['p50']:.2f} | "
-        f"{h['aligned_hip_line']['p95']:.2f} | |"
+        f"| heading from the hip line (°) | {h['aligned_hip_line']['p50']:.2f} | {h['aligned_hip_line']['p95']:.2f} | |"
     )
     d = m["drift"]
     lines += [
@@ -383,8 +382,8 @@ def _ergonomics_lines(g: dict) -> list[str]:
         f"| trunk flexion error p95 (°) | {g['trunk_flexion_error_p95_deg']:.2f} | "
         f"{g['trunk_flexion_error_p95_deg_markerless']:.2f} |",
         "",
-        f"Without smoothing the fused RULA agrees in {100 * g['rula_agreement_fused_unsmoothed']:.1f} % of frames "
-        f"(the simulated suit noise is white per joint); the markerless skeleton cannot be scored at all in "
+        f"Without smoothing the fused RULA agrees in {100 * g['rula_agreement_fused_unsmoothed']:.1f} % of frames; "
+        f"the markerless skeleton cannot be scored at all in "
         f"{100 * g['markerless_unscored_share']:.1f} % of its frames.",
         "",
         "Time in each RULA action level (seconds, truth / fused):",

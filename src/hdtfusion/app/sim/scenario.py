@@ -66,7 +66,11 @@ class ScenarioConfig:
     occluded_noise_m : float
         Extra noise of joints the tracker predicts under occlusion (confidence LOW).
     inertial_noise_m : float
-        Noise of the inertial joint positions (5 mm).
+        Frame-to-frame noise of the inertial joint positions (0.5 mm). A suit's joint positions are
+        forward kinematics of filtered segment orientations, smooth from frame to frame: on the
+        UNIPD-BPE take (MVN at 60 Hz) the white part of every joint's motion, estimated from its
+        second differences, is 0.003-0.08 mm (an upper bound: it includes the motion). 0.5 mm
+        keeps a wide margin.
     drift_translation_mm_s, drift_yaw_mrad_s, drift_tilt_mrad_s : float
         Trend of the inertial frame's drift (lab: ~1.5 mm/s and ~0.3 mrad/s on average).
     drift_walk_mm_sqrt_s, drift_yaw_walk_mrad_sqrt_s : float
@@ -96,7 +100,7 @@ class ScenarioConfig:
     markerless_noise_m: float = 0.02
     joint_bias_m: tuple[float, float] = (0.01, 0.03)
     occluded_noise_m: float = 0.06
-    inertial_noise_m: float = 0.005
+    inertial_noise_m: float = 0.0005
     drift_translation_mm_s: float = 1.5
     drift_yaw_mrad_s: float = 0.3
     drift_tilt_mrad_s: float = 0.01
@@ -302,10 +306,12 @@ def _smoothstep(u):
 
 
 #: The postures the stations' tasks ask for, as episodes (period s, duration s): bending to a low
-#: bin at station 1 (trunk flexion 60 degrees), reaching above the shoulder at station 2 (right
-#: upper arm 110 degrees), a held twist towards the cobot at station 3 (30 degrees); station 4 is
-#: seated.
+#: bin at station 1 (trunk flexion within BEND_DEG, a different depth each time), reaching above
+#: the shoulder at station 2 (right upper arm 110 degrees), a held twist towards the cobot at
+#: station 3 (30 degrees); station 4 is seated.
 TASK_EPISODES = {1: (45.0, 5.0), 2: (40.0, 4.0), 3: (60.0, 12.0)}
+#: Range of the trunk flexion of a bend to the low bin (degrees), drawn uniformly for each bend.
+BEND_DEG = (50.0, 80.0)
 
 
 def _episode(since_start: np.ndarray, period: float, duration: float, ramp: float = 0.8) -> np.ndarray:
@@ -316,6 +322,8 @@ def _episode(since_start: np.ndarray, period: float, duration: float, ramp: floa
 
 def _pose_on_grid(cfg: ScenarioConfig, rng: np.random.Generator, segs: list[_Segment], t: np.ndarray):
     n = t.shape[0]
+    # the depth of each bend: a generator of its own, so that the rest of the session is the same
+    bend_rng = np.random.default_rng([cfg.seed, 1])
     P = {k: np.zeros(n) for k in Pose.__dataclass_fields__}
     P["pelvis_height"][:] = body.STANDING_PELVIS_HEIGHT
     activity = np.zeros(n, dtype=np.int8)
@@ -394,7 +402,10 @@ def _pose_on_grid(cfg: ScenarioConfig, rng: np.random.Generator, segs: list[_Seg
                 if s.station in TASK_EPISODES:
                     e = _episode(tt - s.t0, *TASK_EPISODES[s.station])
                     if s.station == 1:  # bend to the low bin, both hands down to it
-                        P["lean"][sl] += (math.radians(60.0) - P["lean"][sl]) * e
+                        period = TASK_EPISODES[1][0]
+                        rep = ((tt - s.t0) // period).astype(np.int64)  # 0 between two bends (e = 0)
+                        depth = np.radians(bend_rng.uniform(*BEND_DEG, size=int(rep.max(initial=0)) + 1))
+                        P["lean"][sl] += (depth[rep] - P["lean"][sl]) * e
                         for side in ("r", "l"):
                             P[f"shoulder_flex_{side}"][sl] += (math.radians(70.0) - P[f"shoulder_flex_{side}"][sl]) * e
                     elif s.station == 2:  # reach above the shoulder with the right arm
