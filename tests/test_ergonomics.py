@@ -123,6 +123,108 @@ def test_bad_input_is_refused():
         E.joint_angles(standing(), "xsens", ids=[1, 2])
     with pytest.raises(hf.InputError, match="up"):
         E.joint_angles(standing(), "xsens", up=(0, 0, 0))
+    with pytest.raises(hf.InputError, match="up"):
+        E.joint_angles(standing(), "xsens", up=(0, 1))
+    inf = standing()
+    inf[PELVIS, 0] = np.inf
+    for frames in (inf, np.stack([inf, inf])):  # one frame and a series
+        with pytest.raises(hf.InputError, match="inf"):
+            E.joint_angles(frames, "xsens")
+    a = E.joint_angles(standing(), "xsens")
+    with pytest.raises(hf.InputError, match="muscle_use"):
+        E.rula(a, muscle_use=2)
+    with pytest.raises(hf.InputError, match="activity"):
+        E.reba(a, activity=[1, 2])  # one frame, two values
+
+
+def test_coincident_joints_give_undefined_angles_not_arbitrary_ones():
+    """A zero-length segment has no direction: its angles are NaN (one frame and a series alike)."""
+    p = posture(trunk=20.0, arm=30.0)
+    p[L_EL] = p[L_SH]  # upper arm of length zero
+    p[HEAD] = p[NECK]
+    for frames in (p, np.stack([p, p])):
+        a = E.joint_angles(frames, "xsens")
+        for name in ("upper_arm_flexion_left", "upper_arm_abduction_left", "elbow_flexion_left", "neck_flexion"):
+            assert np.isnan(getattr(a, name)).all(), name
+        assert a.trunk_flexion[0] == pytest.approx(20.0) and a.upper_arm_flexion_right[0] == pytest.approx(30.0)
+
+
+# --- one frame: the float path equals the vectorised one ---------------------------------------------------
+def _wrapped_equal(x: np.ndarray, y: np.ndarray, tol: float) -> bool:
+    """Equal angles (degrees), both NaN, or equal up to a turn (atan2 at its cut, +-0 rounding apart)."""
+    if np.isnan(x) or np.isnan(y):
+        return bool(np.isnan(x) and np.isnan(y))
+    return abs((x - y + 180.0) % 360.0 - 180.0) < tol
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    system=st.sampled_from(["xsens", "kinect"]),
+    data=st.data(),
+    up=st.sampled_from([(0.0, 0.0, 1.0), (0.0, -1.0, 0.0), (0.3, -0.2, 0.9)]),
+)
+def test_one_frame_angles_equal_the_vectorised_ones(system, data, up):
+    """A single frame is computed on floats (the live path); a series with numpy. Any skeleton,
+    with any joints missing or coincident, gets the same angles from both."""
+    from hypothesis.extra.numpy import arrays
+
+    n = 23 if system == "xsens" else 32
+    p = data.draw(arrays(np.float64, (n, 3), elements=st.floats(-1.0, 1.0, width=32)))
+    p[data.draw(arrays(np.bool_, n))] = np.nan
+    one = E.joint_angles(p, system, up=up).as_dict()
+    series = E.joint_angles(np.stack([p, p]), system, up=up).as_dict()
+    for name, v in one.items():
+        assert v.shape == (1,)
+        assert _wrapped_equal(v[0], series[name][0], 1e-7), (name, v[0], series[name][0])
+
+
+_EDGES = [-20.0, -10.0, -5.0, 5.0, 10.0, 15.0, 20.0, 30.0, 45.0, 60.0, 90.0, 100.0]
+_ANGLE = st.one_of(
+    st.just(np.nan), st.sampled_from(_EDGES), st.sampled_from(_EDGES).map(lambda e: e + 1e-9), st.floats(-180, 180)
+)
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    values=st.lists(_ANGLE, min_size=16, max_size=16),
+    load_kg=st.sampled_from([0.0, 1.9, 2.0, 5.0, 10.0, 10.5, 20.0]),
+    force=st.sampled_from(["intermittent", "static", "repeated", "shock"]),
+    flags=st.tuples(st.booleans(), st.booleans(), st.booleans(), st.booleans(), st.booleans()),
+    wrist=st.one_of(st.none(), _ANGLE),
+    wrist_twist=st.sampled_from([1, 2]),
+    muscle_use=st.sampled_from([None, 0, 1]),
+    coupling=st.sampled_from([0, 1, 2, 3]),
+    activity=st.sampled_from([None, 0, 1, 2, 3]),
+)
+def test_one_frame_scores_equal_the_vectorised_ones(
+    values, load_kg, force, flags, wrist, wrist_twist, muscle_use, coupling, activity
+):
+    """RULA and REBA of one frame (floats) equal those of the same frame in a series (numpy), for
+    every field, at band edges, with angles missing, for every parameter."""
+    one = E.JointAngles(*(np.array([v]) for v in values))
+    two = E.JointAngles(*(np.array([v, v]) for v in values))
+    arm_supported, shoulder_raised, legs_supported, shock, stamped = flags
+    kw = dict(
+        load_kg=load_kg,
+        force=force,
+        arm_supported=arm_supported,
+        shoulder_raised=shoulder_raised,
+        legs_supported=legs_supported,
+        wrist=wrist,
+        wrist_twist=wrist_twist,
+        muscle_use=muscle_use,
+    )
+    # the first frame of a series has no time-based score either
+    s1, s2 = ([0.0], [0.0, 1 / 60]) if stamped else (None, None)
+    r1, r2 = E.rula(one, stamps=s1, **kw), E.rula(two, stamps=s2, **kw)
+    for name, v in E.scores_to_dict(r1).items():
+        assert v.shape == (1,) and v.dtype == np.int64
+        assert v[0] == getattr(r2, name)[0], name
+    kb = dict(load_kg=load_kg, shock=shock, coupling=coupling, activity=activity, arm_supported=arm_supported)
+    b1, b2 = E.reba(one, stamps=s1, **kb), E.reba(two, stamps=s2, **kb)
+    for name, v in E.scores_to_dict(b1).items():
+        assert v.shape == (1,) and v.dtype == np.int64
+        assert v[0] == getattr(b2, name)[0], name
 
 
 def test_missing_joints_give_nan_and_scores_zero():

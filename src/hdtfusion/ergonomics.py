@@ -38,12 +38,23 @@ defaults, never guessed. See docs/ergonomics.md.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 
+from ._ergo_frame import angles as _frame_angles
+from ._ergo_frame import reba as _frame_reba
+from ._ergo_frame import rula as _frame_rula
+from ._ergo_tables import ABDUCTION_DEG, NEUTRAL_DEG, TWIST_DEG
+from ._ergo_tables import REBA_A as _REBA_A
+from ._ergo_tables import REBA_B as _REBA_B
+from ._ergo_tables import REBA_C as _REBA_C
+from ._ergo_tables import RULA_A as _RULA_A
+from ._ergo_tables import RULA_B as _RULA_B
+from ._ergo_tables import RULA_C as _RULA_C
 from ._validation import as_float_array
 from .errors import InputError
 
@@ -66,13 +77,6 @@ __all__ = [
     "rula_table_c",
     "time_in_levels",
 ]
-
-#: A band whose lower edge is 0° (upright, neutral) covers this much either way (degrees).
-NEUTRAL_DEG = 5.0
-#: Twist and side-bend adjustments apply above this (degrees).
-TWIST_DEG = 10.0
-#: The upper arm counts as abducted above this (degrees).
-ABDUCTION_DEG = 20.0
 
 # joint ids of each system: pelvis, neck base, head, shoulders, elbows, wrists, hips, knees, ankles,
 # (hand tips, ears) as (left, right)
@@ -103,6 +107,16 @@ _JOINTS: dict[str, dict[str, Any]] = {
     },
 }
 _DEFAULT_IDS = {"xsens": np.arange(1, 24), "kinect": np.arange(32)}
+_DEFAULT_COL = {s: {j: k for k, j in enumerate(ids.tolist())} for s, ids in _DEFAULT_IDS.items()}
+# one frame: (name, joint id) of every joint used, sided ones as name_l / name_r
+_FRAME_JOINTS = {
+    s: [
+        (key, jj)
+        for name, j in J.items()
+        for key, jj in (((f"{name}_l", j[0]), (f"{name}_r", j[1])) if isinstance(j, tuple) else ((name, j),))
+    ]
+    for s, J in _JOINTS.items()
+}
 
 
 @dataclass(frozen=True)
@@ -177,12 +191,16 @@ def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0
     col_ids = _DEFAULT_IDS[system] if ids is None else np.asarray(ids)
     if col_ids.shape != (P.shape[1],):
         raise InputError(f"Expected {P.shape[1]} joint ids, got shape {col_ids.shape}.")
-    col = {int(j): k for k, j in enumerate(col_ids.tolist())}
-    u = _unit(as_float_array(up, "up").reshape(3))
-    if np.isnan(u).any():
-        raise InputError(f"Expected a non-zero `up` vector, got {up!r}.")
+    col = _DEFAULT_COL[system] if ids is None else {int(j): k for k, j in enumerate(col_ids.tolist())}
+    up_v = as_float_array(up, "up")
+    norm = math.sqrt(sum(c * c for c in up_v.ravel().tolist())) if up_v.size == 3 else 0.0
+    if up_v.shape != (3,) or not norm > 1e-12 or not math.isfinite(norm):
+        raise InputError(f"Expected a finite, non-zero `up` vector of 3 components, got {up!r}.")
+    u = up_v / norm
     T = P.shape[0]
     J = _JOINTS[system]
+    if T == 1:
+        return _one_frame_angles(P[0], col, u, system)
     names = ["pelvis", "neck", "head", "shoulder", "elbow", "wrist", "hip", "knee", "ankle"]
     names += [n for n in ("handtip", "ear") if n in J]
     wanted: list[int] = []
@@ -213,8 +231,7 @@ def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0
     fwd = _ccross(lat, np.broadcast_to(uc, lat.shape))
     trunk = neck - pelvis
     tu, tf, tl = _cdot(trunk, uc), _cdot(trunk, fwd), _cdot(trunk, lat)
-    trunk_flex = np.degrees(np.arctan2(tf, tu))
-    trunk_side = np.degrees(np.arctan2(tl, np.hypot(tf, tu)))
+    trunk_flex, trunk_side = _in_and_out(tf, tu, tl)
     ut = _cunit(trunk)
     shoulder_line = sl - sr
     trunk_twist = _csigned_about(hip_line, shoulder_line, ut)
@@ -223,8 +240,7 @@ def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0
     lt = _ccross(ut, ft)
     head_axis = head - neck
     hf_, hu_, hl_ = _cdot(head_axis, ft), _cdot(head_axis, ut), _cdot(head_axis, lt)
-    neck_flex = np.degrees(np.arctan2(hf_, hu_))
-    neck_side = np.degrees(np.arctan2(hl_, np.hypot(hf_, hu_)))
+    neck_flex, neck_side = _in_and_out(hf_, hu_, hl_)
     if "ear" in J:
         neck_twist = _csigned_about(shoulder_line, at("ear", 0) - at("ear", 1), _cunit(head_axis))
     else:
@@ -233,7 +249,7 @@ def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0
     def arm(shoulder: np.ndarray, elbow: np.ndarray, side: float) -> tuple[np.ndarray, np.ndarray]:
         v = elbow - shoulder
         vf, vu, vl = _cdot(v, ft), _cdot(v, ut), _cdot(v, lt)
-        return np.degrees(np.arctan2(vf, -vu)), np.degrees(np.arctan2(side * vl, np.hypot(vf, vu)))
+        return _in_and_out(vf, -vu, side * vl)
 
     uaf_l, uaa_l = arm(sl, el, 1.0)
     uaf_r, uaa_r = arm(sr, er, -1.0)
@@ -266,6 +282,17 @@ def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0
     )
 
 
+def _one_frame_angles(P: np.ndarray, col: dict[int, int], u: np.ndarray, system: str) -> JointAngles:
+    """:func:`joint_angles` of one frame (``P`` (N, 3)) on floats: ``hdtfusion._ergo_frame.angles``."""
+    rows = P.tolist()
+    missing = [math.nan] * 3
+    pts = {key: rows[col[j]] if j in col else missing for key, j in _FRAME_JOINTS[system]}
+    if any(math.isinf(c) for v in pts.values() for c in v):
+        raise InputError("Expected finite positions (NaN marks a missing joint), got inf.")
+    values = _frame_angles(pts, u.tolist(), system == "kinect")
+    return JointAngles(*np.array(values, dtype=np.float64)[:, None])
+
+
 # component-wise vector kernels: a vector is a (3, T) array (a view of the gathered joints, or a result)
 def _cdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->j", a, b)  # one pass, no temporaries (3x the three products on long series)
@@ -288,92 +315,40 @@ def _cunit(a: np.ndarray) -> np.ndarray:
         return a / np.where(n > 1e-12, n, np.nan)
 
 
+#: Below this squared length (m², or m⁴ for a product of two) a vector counts as zero: the angle
+#: it takes part in is undefined (NaN), as for coincident joints.
+_TINY = 1e-24
+
+
+def _defined(angle: np.ndarray, sq: np.ndarray) -> np.ndarray:
+    """``angle`` (radians, a new array: changed in place) in degrees where ``sq`` (the squared
+    length behind it) is not zero, else NaN."""
+    np.degrees(angle, out=angle)
+    angle[sq <= _TINY] = np.nan
+    return angle
+
+
+def _in_and_out(f: np.ndarray, u: np.ndarray, side: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vectors' (f, u, side) components: the angle from ``u`` towards ``f`` in the (u, f) plane and
+    the angle out of that plane (degrees, 0 for a vector square to the plane); NaN for a zero vector."""
+    sq = f * f + u * u + side * side
+    # + 0.0 makes a -0.0 +0.0: a vector square to the plane gets 0 in the plane, never 180 by a sign
+    return _defined(np.arctan2(f + 0.0, u + 0.0), sq), _defined(np.arctan2(side, np.hypot(f, u)), sq)
+
+
 def _cangle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Unsigned angle (deg) between ``a`` and ``b``; ``|a|²|b|² = |a×b|² + (a·b)²`` tells a zero vector."""
     c = _ccross(a, b)
-    return np.degrees(np.arctan2(np.sqrt(_cdot(c, c)), _cdot(a, b)))
+    c2, d = _cdot(c, c), _cdot(a, b)
+    return _defined(np.arctan2(np.sqrt(c2), d), c2 + d * d)
 
 
 def _csigned_about(a: np.ndarray, b: np.ndarray, axis: np.ndarray) -> np.ndarray:
     """Signed angle (deg) from ``a`` to ``b`` about the unit ``axis``, both projected off the axis."""
     pa = a - _cdot(a, axis) * axis
     pb = b - _cdot(b, axis) * axis
-    return np.degrees(np.arctan2(_cdot(_ccross(pa, pb), axis), _cdot(pa, pb)))
-
-
-# --- the tables (exact, as published) ---------------------------------------------------------------
-# RULA Table A: [upper arm 1-6][lower arm 1-3][wrist 1-4][wrist twist 1-2]
-_RULA_A = np.array(
-    [
-        [[1, 2, 2, 2, 2, 3, 3, 3], [2, 2, 2, 2, 3, 3, 3, 3], [2, 3, 3, 3, 3, 3, 4, 4]],
-        [[2, 3, 3, 3, 3, 4, 4, 4], [3, 3, 3, 3, 3, 4, 4, 4], [3, 4, 4, 4, 4, 4, 5, 5]],
-        [[3, 3, 4, 4, 4, 4, 5, 5], [3, 4, 4, 4, 4, 4, 5, 5], [4, 4, 4, 4, 4, 5, 5, 5]],
-        [[4, 4, 4, 4, 4, 5, 5, 5], [4, 4, 4, 4, 4, 5, 5, 5], [4, 4, 4, 5, 5, 5, 6, 6]],
-        [[5, 5, 5, 5, 5, 6, 6, 7], [5, 6, 6, 6, 6, 7, 7, 7], [6, 6, 6, 7, 7, 7, 7, 8]],
-        [[7, 7, 7, 7, 7, 8, 8, 9], [8, 8, 8, 8, 8, 9, 9, 9], [9, 9, 9, 9, 9, 9, 9, 9]],
-    ]
-).reshape(6, 3, 4, 2)
-# RULA Table B: [neck 1-6][trunk 1-6][legs 1-2]
-_RULA_B = np.array(
-    [
-        [1, 3, 2, 3, 3, 4, 5, 5, 6, 6, 7, 7],
-        [2, 3, 2, 3, 4, 5, 5, 5, 6, 7, 7, 7],
-        [3, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7, 7],
-        [5, 5, 5, 6, 6, 7, 7, 7, 7, 7, 8, 8],
-        [7, 7, 7, 7, 7, 8, 8, 8, 8, 8, 8, 8],
-        [8, 8, 8, 8, 8, 8, 8, 9, 9, 9, 9, 9],
-    ]
-).reshape(6, 6, 2)
-# RULA Table C: [score C 1-8+][score D 1-7+]
-_RULA_C = np.array(
-    [
-        [1, 2, 3, 3, 4, 5, 5],
-        [2, 2, 3, 4, 4, 5, 5],
-        [3, 3, 3, 4, 4, 5, 6],
-        [3, 3, 3, 4, 5, 6, 6],
-        [4, 4, 4, 5, 6, 7, 7],
-        [4, 4, 5, 6, 6, 7, 7],
-        [5, 5, 6, 6, 7, 7, 7],
-        [5, 5, 6, 7, 7, 7, 7],
-    ]
-)
-# REBA Table A: [trunk 1-5][neck 1-3][legs 1-4]
-_REBA_A = np.array(
-    [
-        [[1, 2, 3, 4], [1, 2, 3, 4], [3, 3, 5, 6]],
-        [[2, 3, 4, 5], [3, 4, 5, 6], [4, 5, 6, 7]],
-        [[2, 4, 5, 6], [4, 5, 6, 7], [5, 6, 7, 8]],
-        [[3, 5, 6, 7], [5, 6, 7, 8], [6, 7, 8, 9]],
-        [[4, 6, 7, 8], [6, 7, 8, 9], [7, 8, 9, 9]],
-    ]
-)
-# REBA Table B: [upper arm 1-6][lower arm 1-2][wrist 1-3]
-_REBA_B = np.array(
-    [
-        [[1, 2, 2], [1, 2, 3]],
-        [[1, 2, 3], [2, 3, 4]],
-        [[3, 4, 5], [4, 5, 5]],
-        [[4, 5, 5], [5, 6, 7]],
-        [[6, 7, 8], [7, 8, 8]],
-        [[7, 8, 8], [8, 9, 9]],
-    ]
-)
-# REBA Table C: [score A 1-12][score B 1-12]
-_REBA_C = np.array(
-    [
-        [1, 1, 1, 2, 3, 3, 4, 5, 6, 7, 7, 7],
-        [1, 2, 2, 3, 4, 4, 5, 6, 6, 7, 7, 8],
-        [2, 3, 3, 3, 4, 5, 6, 7, 7, 8, 8, 8],
-        [3, 4, 4, 4, 5, 6, 7, 8, 8, 9, 9, 9],
-        [4, 4, 4, 5, 6, 7, 8, 8, 9, 9, 9, 9],
-        [6, 6, 6, 7, 8, 8, 9, 9, 10, 10, 10, 10],
-        [7, 7, 7, 8, 9, 9, 9, 10, 10, 11, 11, 11],
-        [8, 8, 8, 9, 10, 10, 10, 10, 10, 11, 11, 11],
-        [9, 9, 9, 10, 10, 10, 11, 11, 11, 12, 12, 12],
-        [10, 10, 10, 11, 11, 11, 11, 12, 12, 12, 12, 12],
-        [11, 11, 11, 11, 12, 12, 12, 12, 12, 12, 12, 12],
-        [12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12],
-    ]
-)
+    y, x = _cdot(_ccross(pa, pb), axis), _cdot(pa, pb)  # y² + x² = |pa|²|pb|² (both are off the axis)
+    return _defined(np.arctan2(y, x), y * y + x * x)
 
 
 def _index(value: Any, name: str, high: int, *, clip: bool = False) -> np.ndarray:
@@ -602,6 +577,22 @@ def _held_or_repeated(
     return out
 
 
+def _override(value: Any, name: str, T: int, high: int) -> np.ndarray:
+    """A time-based score given by the caller: integers 0..high, one or one per frame."""
+    v = as_float_array(value, name)
+    if v.shape not in ((), (T,)) or not np.all((v == np.round(v)) & (v >= 0) & (v <= high)):
+        raise InputError(f"Expected `{name}` of integers 0-{high}, one or {T}, got {np.ravel(v)[:5].tolist()}.")
+    return np.broadcast_to(v.astype(np.int64), (T,))
+
+
+_ANGLE_FIELDS = tuple(f.name for f in fields(JointAngles))
+
+
+def _one_frame_values(a: JointAngles) -> list[float]:
+    """The angles of a one-frame :class:`JointAngles` as floats, in field order."""
+    return np.concatenate([getattr(a, n) for n in _ANGLE_FIELDS]).tolist()
+
+
 def _scored(x: np.ndarray, ok: np.ndarray) -> np.ndarray:
     """``x`` as int64 scores, 0 where it could not be computed (``ok`` false)."""
     return np.where(ok, x, 0).astype(np.int64)
@@ -657,11 +648,25 @@ def rula(
         raise InputError(f"Expected wrist_twist 1 or 2, got {wrist_twist!r}.")
     band = 0 if load_kg < 2 else (1 if load_kg <= 10 else 2)
     force_score = _RULA_FORCE[force][band]
+    w_over = None if wrist is None else as_float_array(wrist, "wrist") * np.ones(T)
+    mu_over = None if muscle_use is None else _override(muscle_use, "muscle_use", T, 1)
+    if T == 1:  # one frame on floats (the same scores; a stamp gives no muscle use on its own)
+        scores = _frame_rula(
+            _one_frame_values(a),
+            None if w_over is None else (float(w_over[0]), float(w_over[0])),
+            force_score=force_score,
+            arm_supported=arm_supported,
+            shoulder_raised=shoulder_raised,
+            legs_supported=legs_supported,
+            wrist_twist=wrist_twist,
+            muscle_use=0 if mu_over is None else int(mu_over[0]),
+        )
+        return RulaScores(*np.array(scores, dtype=np.int64)[:, None])
     ua_l = _upper_arm(a.upper_arm_flexion_left, a.upper_arm_abduction_left, shoulder_raised, arm_supported)
     ua_r = _upper_arm(a.upper_arm_flexion_right, a.upper_arm_abduction_right, shoulder_raised, arm_supported)
     la_l, la_r = _lower_arm(a.elbow_flexion_left), _lower_arm(a.elbow_flexion_right)
-    w_l = a.wrist_flexion_left if wrist is None else as_float_array(wrist, "wrist") * np.ones(T)
-    w_r = a.wrist_flexion_right if wrist is None else as_float_array(wrist, "wrist") * np.ones(T)
+    w_l = a.wrist_flexion_left if w_over is None else w_over
+    w_r = a.wrist_flexion_right if w_over is None else w_over
     wr_l = np.where(np.isfinite(w_l), _rula_wrist(np.nan_to_num(w_l)), 1)
     wr_r = np.where(np.isfinite(w_r), _rula_wrist(np.nan_to_num(w_r)), 1)
     neck = _rula_neck(a.neck_flexion, a.neck_lateral_bend, a.neck_twist)
@@ -682,8 +687,8 @@ def rula(
     sa = np.where(worse_right, sa_r, sa_l)
     ok_a = ok_l | ok_r
     sb = rula_table_b(neck_c, trunk_c, legs)
-    if muscle_use is not None:
-        mu = np.asarray(muscle_use, dtype=np.int64) * np.ones(T, dtype=np.int64)
+    if mu_over is not None:
+        mu = mu_over
     elif st is not None:
         code = ((sa * 16 + sb) * 16 + np.where(worse_right, ua_r, ua_l)) * 16 + trunk_c
         mu = _held_or_repeated(np.where(ok_a & ok_b, code, -1), st).astype(np.int64)
@@ -751,6 +756,16 @@ def reba(
     if coupling not in (0, 1, 2, 3):
         raise InputError(f"Expected coupling 0-3, got {coupling!r}.")
     load = (0 if load_kg < 5 else (1 if load_kg <= 10 else 2)) + int(bool(shock))
+    act_over = None if activity is None else _override(activity, "activity", T, 3)
+    if T == 1:  # one frame on floats (the same scores; a stamp gives no activity on its own)
+        scores = _frame_reba(
+            _one_frame_values(a),
+            load=load,
+            coupling=coupling,
+            arm_supported=arm_supported,
+            activity=0 if act_over is None else int(act_over[0]),
+        )
+        return RebaScores(*np.array(scores, dtype=np.int64)[:, None])
     tf = a.trunk_flexion
     trunk = np.where(tf > 60, 4, np.where(tf > 20, 3, np.where(tf < -20, 3, np.where(np.abs(tf) > NEUTRAL_DEG, 2, 1))))
     trunk = trunk + ((np.abs(a.trunk_twist) > TWIST_DEG) | (np.abs(a.trunk_lateral_bend) > TWIST_DEG))
@@ -777,8 +792,8 @@ def reba(
     sa = np.minimum(pa + load, 12)
     sb = np.minimum(pb + coupling, 12)
     sc = reba_table_c(sa, sb)
-    if activity is not None:
-        act = np.asarray(activity, dtype=np.int64) * np.ones(T, dtype=np.int64)
+    if act_over is not None:
+        act = act_over
     elif st is not None:
         code = (pa * 16 + pb) * 16 + trunk_c
         act = _held_or_repeated(np.where(ok_a & ok_b, code, -1), st).astype(np.int64)
