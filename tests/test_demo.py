@@ -36,6 +36,7 @@ def test_writes_report_metrics_and_figures(demo_dir):
         "drift.png",
         "latency.png",
         "ergonomics.png",
+        "ergonomics_angles.png",
         "physiology.png",
     ):
         assert (demo_dir / name).stat().st_size > 0, name

@@ -448,7 +448,7 @@ def _ok(*arrays: np.ndarray) -> np.ndarray:
 def _upper_arm(flex: np.ndarray, abd: np.ndarray, shoulder_raised: bool, supported: bool) -> np.ndarray:
     """The upper-arm score, the same bands and adjustments in RULA and REBA, within 1..6."""
     s = np.where(flex > 90, 4, np.where(flex > 45, 3, np.where((flex > 20) | (flex < -20), 2, 1)))
-    s = s + (np.nan_to_num(abd) > ABDUCTION_DEG) + int(shoulder_raised) - int(supported)
+    s = s + (abd > ABDUCTION_DEG) + int(shoulder_raised) - int(supported)  # NaN compares false
     return np.clip(s, 1, 6)
 
 
@@ -463,7 +463,7 @@ def _rula_wrist(wrist: np.ndarray) -> np.ndarray:
 
 def _rula_neck(flex: np.ndarray, side: np.ndarray, twist: np.ndarray) -> np.ndarray:
     s = np.where(flex < -NEUTRAL_DEG, 4, np.where(flex > 20, 3, np.where(flex > 10, 2, 1)))
-    return s + (np.abs(np.nan_to_num(twist)) > TWIST_DEG) + (np.abs(side) > TWIST_DEG)
+    return s + (np.abs(twist) > TWIST_DEG) + (np.abs(side) > TWIST_DEG)
 
 
 def _trunk_band(flex: np.ndarray) -> np.ndarray:
@@ -595,7 +595,7 @@ def _one_frame_values(a: JointAngles) -> list[float]:
 
 def _scored(x: np.ndarray, ok: np.ndarray) -> np.ndarray:
     """``x`` as int64 scores, 0 where it could not be computed (``ok`` false)."""
-    return np.where(ok, x, 0).astype(np.int64)
+    return np.multiply(x, ok, dtype=np.int64)
 
 
 _RULA_FORCE = {"intermittent": (0, 1, 3), "static": (0, 2, 3), "repeated": (0, 2, 3), "shock": (3, 3, 3)}
@@ -667,8 +667,7 @@ def rula(
     la_l, la_r = _lower_arm(a.elbow_flexion_left), _lower_arm(a.elbow_flexion_right)
     w_l = a.wrist_flexion_left if w_over is None else w_over
     w_r = a.wrist_flexion_right if w_over is None else w_over
-    wr_l = np.where(np.isfinite(w_l), _rula_wrist(np.nan_to_num(w_l)), 1)
-    wr_r = np.where(np.isfinite(w_r), _rula_wrist(np.nan_to_num(w_r)), 1)
+    wr_l, wr_r = _rula_wrist(w_l), _rula_wrist(w_r)  # 1 for NaN: no wrist angle is a neutral wrist
     neck = _rula_neck(a.neck_flexion, a.neck_lateral_bend, a.neck_twist)
     trunk = (
         _trunk_band(a.trunk_flexion) + (np.abs(a.trunk_twist) > TWIST_DEG) + (np.abs(a.trunk_lateral_bend) > TWIST_DEG)
@@ -681,12 +680,13 @@ def rula(
     ua_l, la_l = np.where(ok_l, np.minimum(ua_l, 6), 1), np.where(ok_l, np.minimum(la_l, 3), 1)
     ua_r, la_r = np.where(ok_r, np.minimum(ua_r, 6), 1), np.where(ok_r, np.minimum(la_r, 3), 1)
     neck_c, trunk_c = np.where(ok_b, np.minimum(neck, 6), 1), np.where(ok_b, np.minimum(trunk, 6), 1)
-    sa_l = rula_table_a(ua_l, la_l, np.minimum(wr_l, 4), twist)
-    sa_r = rula_table_a(ua_r, la_r, np.minimum(wr_r, 4), twist)
+    # the scores are in the tables' ranges by construction: look them up unchecked
+    sa_l = _RULA_A[ua_l - 1, la_l - 1, np.minimum(wr_l, 4) - 1, twist - 1]
+    sa_r = _RULA_A[ua_r - 1, la_r - 1, np.minimum(wr_r, 4) - 1, twist - 1]
     worse_right = np.where(ok_l & ok_r, sa_r > sa_l, ok_r)
     sa = np.where(worse_right, sa_r, sa_l)
     ok_a = ok_l | ok_r
-    sb = rula_table_b(neck_c, trunk_c, legs)
+    sb = _RULA_B[neck_c - 1, trunk_c - 1, legs - 1]
     if mu_over is not None:
         mu = mu_over
     elif st is not None:
@@ -695,7 +695,7 @@ def rula(
     else:
         mu = np.zeros(T, dtype=np.int64)
     sc, sd = sa + mu + force_score, sb + mu + force_score
-    grand = rula_table_c(sc, sd)
+    grand = _RULA_C[np.minimum(sc, 8) - 1, np.minimum(sd, 7) - 1]
     level = np.where(grand >= 7, 4, np.where(grand >= 5, 3, np.where(grand >= 3, 2, 1)))
     okall = ok_a & ok_b
 
@@ -771,27 +771,28 @@ def reba(
     trunk = trunk + ((np.abs(a.trunk_twist) > TWIST_DEG) | (np.abs(a.trunk_lateral_bend) > TWIST_DEG))
     nf = a.neck_flexion
     neck = np.where((nf > 20) | (nf < -NEUTRAL_DEG), 2, 1)
-    neck = neck + ((np.abs(np.nan_to_num(a.neck_twist)) > TWIST_DEG) | (np.abs(a.neck_lateral_bend) > TWIST_DEG))
+    neck = neck + ((np.abs(a.neck_twist) > TWIST_DEG) | (np.abs(a.neck_lateral_bend) > TWIST_DEG))
     knee = np.fmax(a.knee_flexion_left, a.knee_flexion_right)
     legs = 1 + np.where(knee > 60, 2, np.where(knee > 30, 1, 0))
     ua_l = _upper_arm(a.upper_arm_flexion_left, a.upper_arm_abduction_left, False, arm_supported)
     ua_r = _upper_arm(a.upper_arm_flexion_right, a.upper_arm_abduction_right, False, arm_supported)
     la_l, la_r = _lower_arm(a.elbow_flexion_left), _lower_arm(a.elbow_flexion_right)
-    w_l = np.where(np.nan_to_num(a.wrist_flexion_left) > 15, 2, 1)
-    w_r = np.where(np.nan_to_num(a.wrist_flexion_right) > 15, 2, 1)
+    w_l = np.where(a.wrist_flexion_left > 15, 2, 1)  # NaN compares false: 1
+    w_r = np.where(a.wrist_flexion_right > 15, 2, 1)
     ok_a = _ok(tf, a.trunk_twist, a.trunk_lateral_bend, nf, a.neck_lateral_bend) & np.isfinite(knee)
     ok_l = _ok(a.upper_arm_flexion_left, a.elbow_flexion_left)
     ok_r = _ok(a.upper_arm_flexion_right, a.elbow_flexion_right)
     trunk_c, neck_c, legs_c = (np.where(ok_a, np.minimum(x, hi), 1) for x, hi in ((trunk, 5), (neck, 3), (legs, 4)))
-    pa = reba_table_a(trunk_c, neck_c, legs_c)
-    pb_l = reba_table_b(np.where(ok_l, ua_l, 1), np.where(ok_l, la_l, 1), w_l)
-    pb_r = reba_table_b(np.where(ok_r, ua_r, 1), np.where(ok_r, la_r, 1), w_r)
+    # the scores are in the tables' ranges by construction: look them up unchecked
+    pa = _REBA_A[trunk_c - 1, neck_c - 1, legs_c - 1]
+    pb_l = _REBA_B[np.where(ok_l, ua_l, 1) - 1, np.where(ok_l, la_l, 1) - 1, w_l - 1]
+    pb_r = _REBA_B[np.where(ok_r, ua_r, 1) - 1, np.where(ok_r, la_r, 1) - 1, w_r - 1]
     worse_right = np.where(ok_l & ok_r, pb_r > pb_l, ok_r)
     pb = np.where(worse_right, pb_r, pb_l)
     ok_b = ok_l | ok_r
     sa = np.minimum(pa + load, 12)
     sb = np.minimum(pb + coupling, 12)
-    sc = reba_table_c(sa, sb)
+    sc = _REBA_C[sa - 1, sb - 1]
     if act_over is not None:
         act = act_over
     elif st is not None:

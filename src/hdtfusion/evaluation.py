@@ -284,7 +284,8 @@ def evaluate_ergonomics(
         skeleton; walking, stations 1-4, the tag).
     series : dict
         Per-inertial-sample arrays: ``rula_truth``, ``rula_fused``, ``reba_truth``, ``reba_fused``,
-        ``trunk_flexion_truth``, ``trunk_flexion_fused``.
+        and ``<angle>_truth``, ``<angle>_fused`` for ``trunk_flexion``, ``neck_flexion``,
+        ``upper_arm_flexion_right`` and ``upper_arm_abduction_right``.
     """
     from . import ergonomics as E
 
@@ -336,5 +337,11 @@ def evaluate_ergonomics(
         "reba_fused": bf.final,
         "trunk_flexion_truth": truth_a.trunk_flexion,
         "trunk_flexion_fused": fused_a.trunk_flexion,
+        "neck_flexion_truth": truth_a.neck_flexion,
+        "neck_flexion_fused": fused_a.neck_flexion,
+        "upper_arm_flexion_right_truth": truth_a.upper_arm_flexion_right,
+        "upper_arm_flexion_right_fused": fused_a.upper_arm_flexion_right,
+        "upper_arm_abduction_right_truth": truth_a.upper_arm_abduction_right,
+        "upper_arm_abduction_right_fused": fused_a.upper_arm_abduction_right,
     }
     return metrics, out

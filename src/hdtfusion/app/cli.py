@@ -137,7 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulate a walking-worker session, align it and write a report (no hardware)",
         description="Simulate the lab experiment (a worker along four stations, a markerless camera, a drifting "
         "inertial suit), align the inertial skeleton to the camera with the streaming method, compare with the "
-        "ground truth, and write metrics.json, report.md and four figures.",
+        "ground truth, and write metrics.json, report.md and the figures.",
     )
     demo.add_argument(
         "--duration",

@@ -221,6 +221,36 @@ def figure_physiology(session, series, out: Path) -> Path:
     return _save(plt, fig, out / "physiology.png")
 
 
+#: The angles of the demo's distribution figure: (series key, label, RULA band edges in degrees).
+ERGONOMIC_ANGLES = (
+    ("trunk_flexion", "trunk flexion", (-5, 5, 20, 60)),
+    ("neck_flexion", "neck flexion", (-5, 10, 20)),
+    ("upper_arm_flexion_right", "right upper arm flexion", (-20, 20, 45, 90)),
+    ("upper_arm_abduction_right", "right upper arm abduction", (20,)),
+)
+
+
+def figure_ergonomic_angles(series, out: Path) -> Path:
+    """Distributions of the angles RULA scores, truth and fused, with RULA's band edges: how much
+    of the session sits near an edge, where a degree of error changes a score."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(ERGONOMIC_ANGLES), figsize=(12, 3.4))
+    for ax, (key, label, edges) in zip(axes, ERGONOMIC_ANGLES):
+        truth, fused = series[f"{key}_truth"], series[f"{key}_fused"]
+        v = truth[np.isfinite(truth)]
+        bins = np.linspace(np.percentile(v, 0.5) - 5, np.percentile(v, 99.5) + 5, 90) if v.size else 10
+        ax.hist(v, bins=bins, histtype="step", color="k", lw=1.2, label="ground truth")
+        ax.hist(fused[np.isfinite(fused)], bins=bins, histtype="step", color="tab:blue", lw=0.8, label="fused")
+        for e in edges:
+            ax.axvline(e, color="tab:red", ls="--", lw=0.7)
+        ax.set_yscale("log")
+        ax.set_xlabel(f"{label} (°)")
+    axes[0].set_ylabel("frames")
+    axes[0].legend(fontsize=7, loc="upper right")
+    fig.suptitle("Angles RULA scores (dashed: its band edges)", fontsize=10)
+    return _save(plt, fig, out / "ergonomics_angles.png")
+
+
 def write_figures(session, series, metrics, latency_us, out: Path) -> list[Path]:
     """Draw the figures of the lab study (docs/validation.md) into ``out``; returns their paths."""
     figures = [
@@ -231,6 +261,7 @@ def write_figures(session, series, metrics, latency_us, out: Path) -> list[Path]
     ]
     if "rula_truth" in series:
         figures.append(figure_ergonomics(session, series, out))
+        figures.append(figure_ergonomic_angles(series, out))
     if "physiology" in series:
         figures.append(figure_physiology(session, series, out))
     return figures
@@ -353,6 +384,7 @@ def write_report(metrics: dict, figures: list[Path], out: Path, config_text: str
             "ergonomics.png": (
                 "RULA grand score, the worst of every 10 s (truth and fused), on the action-level bands; the activity."
             ),
+            "ergonomics_angles.png": "Distributions of the angles RULA scores, truth and fused, with its band edges.",
             "physiology.png": (
                 "Heart rate, RMSSD (truth and estimate) and skin conductance with its tonic level and SCR onsets; "
                 "stress episodes shaded; the activity."
