@@ -4,6 +4,7 @@ import asyncio
 import json
 import textwrap
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -144,17 +145,21 @@ def test_end_to_end_session_records_and_shares_every_stream(tmp_path, monkeypatc
     consumer = _LslConsumer(lsl, ["e2e:mcap_replay/aligned", "e2e:polar_h10/ecg", "e2e:transform"])
 
     async def main():
+        opened = time.time_ns()
         async with live.Session(config) as s:
             consumer.start()
             port = next(k for k in s.sinks if hasattr(k, "port")).port
             fox = asyncio.ensure_future(_foxglove_client(port, ["/mcap_replay/markerless", "/tf"], 5))
             await s.wait(duration=10.0 / SPEED)
+            # (the session goes on until the Foxglove client has its messages: on a busy machine,
+            # longer than the 2.5 s)
             channels, data = await fox
+        closed = time.time_ns()
         consumer.stop.set()
         consumer.join(10)
-        return s, channels, data
+        return s, channels, data, opened, closed
 
-    s, channels, data = asyncio.run(asyncio.wait_for(main(), 90))
+    s, channels, data, opened, closed = asyncio.run(asyncio.wait_for(main(), 90))
     assert s.steps > 200
     assert s.stats["mcap_replay/markerless"].count > 200 and s.stats["polar_h10/ecg"].count > 10
     assert s.stats["plux/ch1_eda"].count > 5
@@ -186,8 +191,9 @@ def test_end_to_end_session_records_and_shares_every_stream(tmp_path, monkeypatc
         if k.startswith(("/mcap_replay", "/hdtfusion", "/tf", "/polar")) and k != "/hdtfusion/eda"
     ]
     assert topics["/hdtfusion/eda"].count > 0  # the EDA windows of the PLUX stream
-    span = (max(max(v) for v in paced) - min(min(v) for v in paced)) / 1e9
-    assert 8.0 / SPEED < span < 14.0 / SPEED
+    first, last = min(min(v) for v in paced), max(max(v) for v in paced)
+    assert (last - first) / 1e9 > 8.0 / SPEED  # the whole 2.5 s, at least
+    assert opened - 0.5e9 < first and last < closed + 0.5e9  # host time, within the session
     # each source's clock mapping is recorded: host = scale * source clock + offset
     clocks = {t: list(mcap_io.read_signals(out, f"/{t}/clock")) for t in ("mcap_replay", "polar_h10", "plux")}
     (replay,) = clocks["mcap_replay"]
