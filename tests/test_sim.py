@@ -141,3 +141,7 @@ def test_the_stations_ask_for_the_postures_ergonomics_is_about(session):
     assert np.nanmax(a.trunk_twist[act == 3]) == pytest.approx(30.0, abs=1.0)
     assert np.nanmax(np.abs(a.trunk_twist[act != 3])) < 1.0
     assert np.nanmin(a.knee_flexion_left[act == 4]) > 80.0  # seated
+    # the head: tilted back to look up at the station-2 reach, looking down at the work elsewhere
+    assert np.nanmin(a.neck_flexion[act == 2]) == pytest.approx(-15.0, abs=1.0)
+    work = np.isin(act, (1, 3, 4))
+    assert 8.0 < np.nanmedian(a.neck_flexion[work]) < 25.0 and np.nanmin(a.neck_flexion[work]) > -1.0

@@ -55,6 +55,7 @@ class Pose:
     elbow_flex_r: np.ndarray
     elbow_flex_l: np.ndarray
     twist: np.ndarray  # upper body (shoulders, arms, head) turned about the trunk axis, + to the left
+    neck_flex: np.ndarray  # head bent forward about the neck in the trunk's sagittal plane (- back)
 
 
 def _limb(origin, d1, l1, d2, l2):
@@ -81,12 +82,17 @@ def points_body(p: Pose) -> dict[str, np.ndarray]:
     c, sn = np.cos(p.twist)[:, None], np.sin(p.twist)[:, None]
     lat, fwd = c * lat0 - sn * fwd, c * fwd + sn * lat0
     for name, h in SPINE.items():
-        pts[name.lower()] = pelvis + h * up
+        if name != "HEAD":
+            pts[name.lower()] = pelvis + h * up
     neck = pts["neck"]
-    pts["nose"] = pts["head"] + 0.05 * up + 0.11 * fwd
+    # the head: bent about the neck by neck_flex, towards the (twisted) forward
+    cn, sn_ = np.cos(p.neck_flex)[:, None], np.sin(p.neck_flex)[:, None]
+    head_up, head_fwd = cn * up + sn_ * fwd, cn * fwd - sn_ * up
+    pts["head"] = neck + (SPINE["HEAD"] - SPINE["NECK"]) * head_up
+    pts["nose"] = pts["head"] + 0.05 * head_up + 0.11 * head_fwd
     for side, s in (("r", -1.0), ("l", 1.0)):
-        pts[f"eye_{side}"] = pts["head"] + 0.08 * up + 0.09 * fwd + s * 0.035 * lat
-        pts[f"ear_{side}"] = pts["head"] + 0.07 * up + 0.0 * fwd + s * 0.075 * lat
+        pts[f"eye_{side}"] = pts["head"] + 0.08 * head_up + 0.09 * head_fwd + s * 0.035 * lat
+        pts[f"ear_{side}"] = pts["head"] + 0.07 * head_up + s * 0.075 * lat
         pts[f"clavicle_{side}"] = neck - 0.03 * up + s * CLAVICLE_HALF_WIDTH * lat + 0.03 * fwd
         shoulder = neck - SHOULDER_BELOW_NECK * up + s * SHOULDER_HALF_WIDTH * lat
         pts[f"shoulder_{side}"] = shoulder

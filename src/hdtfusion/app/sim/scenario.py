@@ -307,8 +307,9 @@ def _smoothstep(u):
 
 #: The postures the stations' tasks ask for, as episodes (period s, duration s): bending to a low
 #: bin at station 1 (trunk flexion within BEND_DEG, a different depth each time), reaching above
-#: the shoulder at station 2 (right upper arm 110 degrees), a held twist towards the cobot at
-#: station 3 (30 degrees); station 4 is seated.
+#: the shoulder at station 2 (right upper arm 110 degrees, the head tilted back 15 degrees to look
+#: up), a held twist towards the cobot at station 3 (30 degrees); station 4 is seated. Between
+#: them the head looks down at the work (neck flexion about 14 degrees, moving; 7 more seated).
 TASK_EPISODES = {1: (45.0, 5.0), 2: (40.0, 4.0), 3: (60.0, 12.0)}
 #: Range of the trunk flexion of a bend to the low bin (degrees), drawn uniformly for each bend.
 BEND_DEG = (50.0, 80.0)
@@ -322,18 +323,19 @@ def _episode(since_start: np.ndarray, period: float, duration: float, ramp: floa
 
 def _pose_on_grid(cfg: ScenarioConfig, rng: np.random.Generator, segs: list[_Segment], t: np.ndarray):
     n = t.shape[0]
-    # the depth of each bend: a generator of its own, so that the rest of the session is the same
+    # the depth of each bend and the head's posture: a generator of their own, so that the rest of
+    # the session is the same
     bend_rng = np.random.default_rng([cfg.seed, 1])
     P = {k: np.zeros(n) for k in Pose.__dataclass_fields__}
     P["pelvis_height"][:] = body.STANDING_PELVIS_HEIGHT
     activity = np.zeros(n, dtype=np.int8)
 
     # slow random signals for working motion (sums of sines with seeded frequencies and phases)
-    def slow(amplitude, period_lo, period_hi, k=3):
+    def slow(amplitude, period_lo, period_hi, k=3, gen=rng):
         out = np.zeros(n)
         for _ in range(k):
-            f = 1.0 / rng.uniform(period_lo, period_hi)
-            out += np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi)) / k
+            f = 1.0 / gen.uniform(period_lo, period_hi)
+            out += np.sin(2 * np.pi * f * t + gen.uniform(0, 2 * np.pi)) / k
         return amplitude * out
 
     sway_x, sway_y = slow(0.03, 5, 20), slow(0.03, 5, 20)
@@ -343,6 +345,8 @@ def _pose_on_grid(cfg: ScenarioConfig, rng: np.random.Generator, segs: list[_Seg
         side: (0.9 + slow(0.45, 1.5, 6), 0.2 + np.abs(slow(0.25, 2, 8)), 1.1 + slow(0.45, 1.5, 5))
         for side in ("r", "l")
     }
+    # the head looks down at the work (about 14 degrees, moving), more so seated
+    look = 0.25 + slow(0.15, 3, 12, gen=bend_rng)
     idx = np.searchsorted(t, [s.t0 for s in segs] + [segs[-1].t1])
     for k, s in enumerate(segs):
         sl = slice(idx[k], idx[k + 1])
@@ -368,6 +372,7 @@ def _pose_on_grid(cfg: ScenarioConfig, rng: np.random.Generator, segs: list[_Seg
             P["shoulder_abd_l"][sl] = 0.08
             P["pelvis_height"][sl] = body.STANDING_PELVIS_HEIGHT - 0.02 * (1 - np.cos(2 * phase)) / 2 * ramp
             P["lean"][sl] = 0.05
+            P["neck_flex"][sl] = 0.1  # looking ahead and a little down
         else:
             P["x"][sl] = s.start[0]
             P["y"][sl] = s.start[1]
@@ -378,6 +383,7 @@ def _pose_on_grid(cfg: ScenarioConfig, rng: np.random.Generator, segs: list[_Seg
                 P["shoulder_flex_l"][sl] = (np.pi / 2) * _smoothstep(reach)
                 P["shoulder_abd_r"][sl] = 0.08
                 P["elbow_flex_r"][sl] = 0.3
+                P["neck_flex"][sl] = 0.1
                 activity[sl] = 5
                 continue
             seated = s.kind in ("sit", "stand") or (s.kind == "work" and STATIONS[s.station - 1][2])
@@ -394,6 +400,7 @@ def _pose_on_grid(cfg: ScenarioConfig, rng: np.random.Generator, segs: list[_Seg
                 P["y"][sl] += sway_y[sl] * (0.3 if seated else 1.0)
                 P["heading"][sl] += face_jitter[sl]
                 P["lean"][sl] = lean_w[sl] * (0.6 if seated else 1.0)
+                P["neck_flex"][sl] = look[sl] + (0.12 if seated else 0.0)
                 for side in ("r", "l"):
                     fl, ab, el = arm[side]
                     P[f"shoulder_flex_{side}"][sl] = fl[sl]
@@ -408,9 +415,10 @@ def _pose_on_grid(cfg: ScenarioConfig, rng: np.random.Generator, segs: list[_Seg
                         P["lean"][sl] += (depth[rep] - P["lean"][sl]) * e
                         for side in ("r", "l"):
                             P[f"shoulder_flex_{side}"][sl] += (math.radians(70.0) - P[f"shoulder_flex_{side}"][sl]) * e
-                    elif s.station == 2:  # reach above the shoulder with the right arm
+                    elif s.station == 2:  # reach above the shoulder with the right arm, looking up
                         P["shoulder_flex_r"][sl] += (math.radians(110.0) - P["shoulder_flex_r"][sl]) * e
                         P["elbow_flex_r"][sl] += (0.2 - P["elbow_flex_r"][sl]) * e
+                        P["neck_flex"][sl] += (math.radians(-15.0) - P["neck_flex"][sl]) * e
                     else:  # turn towards the cobot and hold
                         P["twist"][sl] = math.radians(30.0) * e
                 activity[sl] = s.station
