@@ -149,6 +149,36 @@ def test_coincident_joints_give_undefined_angles_not_arbitrary_ones():
         assert a.trunk_flexion[0] == pytest.approx(20.0) and a.upper_arm_flexion_right[0] == pytest.approx(30.0)
 
 
+@pytest.mark.parametrize("block", [333, 4096])
+def test_long_series_give_the_same_scores_whatever_the_block(monkeypatch, block):
+    """Long series are computed in blocks of frames; the angles and scores (muscle use and activity,
+    which look across blocks, included) do not depend on the block size."""
+    rng = np.random.default_rng(5)
+    held = []
+    for _ in range(30):  # postures held for 0.5-40 s at 60 Hz, some over a minute in total
+        p = posture(
+            trunk=rng.uniform(-10, 70), neck=rng.uniform(-10, 30), arm=rng.uniform(0, 120), elbow=rng.uniform(0, 120)
+        )
+        held.append(np.repeat(p[None], int(rng.integers(30, 2400)), axis=0))
+    frames = np.concatenate(held)
+    frames = frames + rng.normal(scale=0.002, size=frames.shape)
+    frames[rng.random(frames.shape[0]) < 0.01, L_EL] = np.nan  # a missing joint now and then
+    stamps = np.arange(frames.shape[0]) / 60.0
+    assert frames.shape[0] > 2 * 4096
+
+    def everything():
+        a = E.joint_angles(frames, "xsens")
+        return a.as_dict(), E.scores_to_dict(E.rula(a, stamps=stamps)), E.scores_to_dict(E.reba(a, stamps=stamps))
+
+    monkeypatch.setattr(E, "_BLOCK", 10**9)  # one block
+    whole = everything()
+    monkeypatch.setattr(E, "_BLOCK", block)
+    for ref, got in zip(whole, everything()):
+        for name in ref:
+            np.testing.assert_array_equal(got[name], ref[name], err_msg=name)
+    assert whole[1]["grand"].max() >= 5 and np.any(whole[1]["score_c"] > whole[1]["score_a"])  # muscle use
+
+
 # --- one frame: the float path equals the vectorised one ---------------------------------------------------
 def _wrapped_equal(x: np.ndarray, y: np.ndarray, tol: float) -> bool:
     """Equal angles (degrees), both NaN, or equal up to a turn (atan2 at its cut, +-0 rounding apart)."""
