@@ -245,7 +245,11 @@ def test_a_stopped_live_session_keeps_its_recording_and_says_how_it_ended(tmp_pa
     partial = tmp_path / "live.partial.mcap"
     while not partial.exists() and time.monotonic() < deadline:
         time.sleep(0.1)
-    time.sleep(1.5)
+    # the simulator first computes its session (about 1.5 s), then streams: wait for flushed data
+    start = partial.stat().st_size
+    while partial.stat().st_size < start + 20_000 and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(0.5)
     proc.send_signal(getattr(signal, sig))
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == rc, err[-2000:]
