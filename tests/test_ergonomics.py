@@ -135,6 +135,11 @@ def test_bad_input_is_refused():
         E.rula(a, muscle_use=2)
     with pytest.raises(hf.InputError, match="activity"):
         E.reba(a, activity=[1, 2])  # one frame, two values
+    fields = a.as_dict()
+    fields["neck_flexion"] = np.zeros(3)  # one field of another length
+    for score in (E.rula, E.reba, E.posture_zones):
+        with pytest.raises(hf.InputError, match="neck_flexion"):
+            score(E.JointAngles(**fields))
 
 
 def test_coincident_joints_give_undefined_angles_not_arbitrary_ones():

@@ -543,6 +543,12 @@ class RebaScores:
 def _check_angles(angles: Any) -> JointAngles:
     if not isinstance(angles, JointAngles):
         raise InputError(f"Expected hdtfusion.ergonomics.JointAngles, got {type(angles).__name__}.")
+    shape = np.shape(angles.trunk_flexion)
+    for name in _ANGLE_FIELDS:
+        v = getattr(angles, name)
+        if not isinstance(v, np.ndarray) or v.ndim != 1 or v.shape != shape or v.dtype.kind != "f":
+            got = f"{type(v).__name__} of shape {np.shape(v)}"
+            raise InputError(f"Expected JointAngles.{name} as a float array of shape {shape}, got {got}.")
     return angles
 
 
