@@ -133,6 +133,8 @@ def test_bad_input_is_refused():
     a = E.joint_angles(standing(), "xsens")
     with pytest.raises(hf.InputError, match="muscle_use"):
         E.rula(a, muscle_use=2)
+    with pytest.raises(hf.InputError, match="wrist"):
+        E.rula(a, wrist=np.inf)
     with pytest.raises(hf.InputError, match="activity"):
         E.reba(a, activity=[1, 2])  # one frame, two values
     fields = a.as_dict()

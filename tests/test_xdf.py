@@ -229,4 +229,5 @@ def test_garbage_after_the_magic_gives_an_input_error_or_streams(tmp_path_factor
         rec = xdf.read_xdf(path)
     except hf.InputError:
         return
-    assert isinstance(rec.streams, list)
+    for s in rec.streams:  # whatever was read is whole: one row of values per stamp
+        assert len(s.values) == len(s.stamps), s.name

@@ -110,14 +110,14 @@ def _finite(*xs: float) -> bool:
     return all(math.isfinite(x) for x in xs)
 
 
-def _nz(x: float) -> float:
-    """``numpy.nan_to_num`` of a finite-or-NaN float."""
-    return 0.0 if math.isnan(x) else x
+def _sided(right: bool, ok: bool, ok_l: bool, ok_r: bool, left_part: int, right_part: int) -> list[int]:
+    """A sided part as its fields are ordered: the worse side's, left, right (0 where not computable)."""
+    return [(right_part if right else left_part) if ok else 0, left_part if ok_l else 0, right_part if ok_r else 0]
 
 
 def upper_arm(flex: float, abd: float, shoulder_raised: bool, supported: bool) -> int:
     s = 4 if flex > 90 else (3 if flex > 45 else (2 if (flex > 20 or flex < -20) else 1))
-    s += (_nz(abd) > ABDUCTION_DEG) + int(shoulder_raised) - int(supported)
+    s += (abd > ABDUCTION_DEG) + int(shoulder_raised) - int(supported)
     return min(max(s, 1), 6)
 
 
@@ -143,10 +143,10 @@ def rula(
     ua_l = upper_arm(ufl, ual, shoulder_raised, arm_supported)
     ua_r = upper_arm(ufr, uar, shoulder_raised, arm_supported)
     la_l, la_r = lower_arm(el), lower_arm(er)
-    wr_l = (3 if w_l > 15 else (2 if w_l > NEUTRAL_DEG else 1)) if math.isfinite(w_l) else 1
-    wr_r = (3 if w_r > 15 else (2 if w_r > NEUTRAL_DEG else 1)) if math.isfinite(w_r) else 1
+    wr_l = 3 if w_l > 15 else (2 if w_l > NEUTRAL_DEG else 1)  # 1 for NaN: comparisons with NaN are false
+    wr_r = 3 if w_r > 15 else (2 if w_r > NEUTRAL_DEG else 1)
     neck = 4 if nf < -NEUTRAL_DEG else (3 if nf > 20 else (2 if nf > 10 else 1))
-    neck += (abs(_nz(nt)) > TWIST_DEG) + (abs(ns) > TWIST_DEG)
+    neck += (abs(nt) > TWIST_DEG) + (abs(ns) > TWIST_DEG)
     trunk = 4 if tf > 60 else (3 if tf > 20 else (2 if abs(tf) > NEUTRAL_DEG else 1))
     trunk += (abs(tt) > TWIST_DEG) + (abs(ts) > TWIST_DEG)
     legs = 1 if legs_supported else 2
@@ -165,17 +165,10 @@ def rula(
     grand = _RC[min(sc, 8) - 1][min(sd, 7) - 1]
     level = 4 if grand >= 7 else (3 if grand >= 5 else (2 if grand >= 3 else 1))
     ok = ok_a and ok_b
-    ua, la, wr = (ua_r, la_r, wr_r) if right else (ua_l, la_l, wr_l)
     return [
-        ua if ok_a else 0,
-        ua_l if ok_l else 0,
-        ua_r if ok_r else 0,
-        la if ok_a else 0,
-        la_l if ok_l else 0,
-        la_r if ok_r else 0,
-        wr if ok_a else 0,
-        wr_l if ok_l else 0,
-        wr_r if ok_r else 0,
+        *_sided(right, ok_a, ok_l, ok_r, ua_l, ua_r),
+        *_sided(right, ok_a, ok_l, ok_r, la_l, la_r),
+        *_sided(right, ok_a, ok_l, ok_r, wr_l, wr_r),
         wrist_twist if ok_a else 0,
         *((neck_c, trunk_c, legs) if ok_b else (0, 0, 0)),
         sa if ok_a else 0,
@@ -190,13 +183,13 @@ def reba(a: Sequence[float], *, load: int, coupling: int, arm_supported: bool, a
     trunk = 4 if tf > 60 else (3 if (tf > 20 or tf < -20) else (2 if abs(tf) > NEUTRAL_DEG else 1))
     trunk += abs(tt) > TWIST_DEG or abs(ts) > TWIST_DEG
     neck = 2 if (nf > 20 or nf < -NEUTRAL_DEG) else 1
-    neck += abs(_nz(nt)) > TWIST_DEG or abs(ns) > TWIST_DEG
+    neck += abs(nt) > TWIST_DEG or abs(ns) > TWIST_DEG
     knee = kr if math.isnan(kl) else (kl if math.isnan(kr) else max(kl, kr))
     legs = 1 + (2 if knee > 60 else (1 if knee > 30 else 0))
     ua_l = upper_arm(ufl, ual, False, arm_supported)
     ua_r = upper_arm(ufr, uar, False, arm_supported)
     la_l, la_r = lower_arm(el), lower_arm(er)
-    w_l, w_r = 2 if _nz(wl) > 15 else 1, 2 if _nz(wr) > 15 else 1
+    w_l, w_r = 2 if wl > 15 else 1, 2 if wr > 15 else 1
     ok_a = _finite(tf, tt, ts, nf, ns, knee)
     ok_l, ok_r = _finite(ufl, el), _finite(ufr, er)
     trunk_c, neck_c, legs_c = (min(trunk, 5), min(neck, 3), min(legs, 4)) if ok_a else (1, 1, 1)
@@ -211,18 +204,11 @@ def reba(a: Sequence[float], *, load: int, coupling: int, arm_supported: bool, a
     final = sc + activity
     risk = 4 if final >= 11 else (3 if final >= 8 else (2 if final >= 4 else (1 if final >= 2 else 0)))
     ok = ok_a and ok_b
-    ua, la, w = (ua_r, la_r, w_r) if right else (ua_l, la_l, w_l)
     return [
         *((trunk_c, neck_c, legs_c) if ok_a else (0, 0, 0)),
-        ua if ok_b else 0,
-        ua_l if ok_l else 0,
-        ua_r if ok_r else 0,
-        la if ok_b else 0,
-        la_l if ok_l else 0,
-        la_r if ok_r else 0,
-        w if ok_b else 0,
-        w_l if ok_l else 0,
-        w_r if ok_r else 0,
+        *_sided(right, ok_b, ok_l, ok_r, ua_l, ua_r),
+        *_sided(right, ok_b, ok_l, ok_r, la_l, la_r),
+        *_sided(right, ok_b, ok_l, ok_r, w_l, w_r),
         sa if ok_a else 0,
         sb if ok_b else 0,
         *((sc, final, risk) if ok else (0, 0, 0)),

@@ -151,12 +151,6 @@ class JointAngles:
 _ANGLE_FIELDS = tuple(f.name for f in fields(JointAngles))
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return v / np.where(n > 1e-12, n, np.nan)
-
-
 def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0, 0.0, 1.0)) -> JointAngles:
     """Joint angles of a skeleton series (see the module for the definitions).
 
@@ -201,16 +195,18 @@ def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0
         raise InputError(f"Expected a finite, non-zero `up` vector of 3 components, got {up!r}.")
     u = up_v / norm
     T = P.shape[0]
-    J = _JOINTS[system]
     if T == 1:
         return _one_frame_angles(P[0], col, u, system)
+    J = _JOINTS[system]
+    cols = {j: col.get(j, -1) for _, j in _FRAME_JOINTS[system]}  # joint id -> column (-1: absent)
     if T <= _BLOCK:
-        return JointAngles(*_angles_block(P, col, u, J))
-    # long series in blocks that stay in the processor's cache (about 30 % faster than one pass)
+        return JointAngles(*_angles_block(P, cols, u, J))
+    # a long series in blocks that stay in the processor's cache (88-125 ms for the demo's 230,400
+    # frames, against 156-166 ms in one pass)
     out = [np.empty(T) for _ in _ANGLE_FIELDS]
-    for i in range(0, T, _BLOCK):
-        for row, v in zip(out, _angles_block(P[i : i + _BLOCK], col, u, J)):
-            row[i : i + _BLOCK] = v
+    for i, j in _blocks(T):
+        for row, v in zip(out, _angles_block(P[i:j], cols, u, J)):
+            row[i:j] = v
     return JointAngles(*out)
 
 
@@ -218,24 +214,18 @@ def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0
 _BLOCK = 8192
 
 
-def _angles_block(P: np.ndarray, col: dict[int, int], u: np.ndarray, J: dict[str, Any]) -> tuple[np.ndarray, ...]:
-    """The 16 angles (field order of :class:`JointAngles`) of the frames ``P`` (T, N, 3)."""
+def _angles_block(P: np.ndarray, cols: dict[int, int], u: np.ndarray, J: dict[str, Any]) -> tuple[np.ndarray, ...]:
+    """The 16 angles (field order of :class:`JointAngles`) of the frames ``P`` (T, N, 3); ``cols``
+    gives the column of each joint id the angles use (-1 where absent)."""
     T = P.shape[0]
-    names = ["pelvis", "neck", "head", "shoulder", "elbow", "wrist", "hip", "knee", "ankle"]
-    names += [n for n in ("handtip", "ear") if n in J]
-    wanted: list[int] = []
-    for n in names:
-        wanted += list(J[n]) if isinstance(J[n], tuple) else [J[n]]
-    # every wanted joint's coordinates, NaN for absent joints; each joint a (3, T) view
-    idx = np.array([col.get(j, -1) for j in wanted])
     # (K, 3, T): each joint's components contiguous, one strided copy per joint (faster on long
-    # series than a gather and a transpose)
-    Gt = np.empty((len(idx), 3, T))
-    for k, c in enumerate(idx.tolist()):
+    # series than a gather and a transpose); NaN for absent joints
+    Gt = np.empty((len(cols), 3, T))
+    for k, c in enumerate(cols.values()):
         Gt[k] = P[:, c, :].T if c >= 0 else np.nan
     if np.isinf(Gt).any():
         raise InputError("Expected finite positions (NaN marks a missing joint), got inf.")
-    rows = {j: Gt[k] for k, j in enumerate(wanted)}  # (3, T) views
+    rows = {j: Gt[k] for k, j in enumerate(cols)}  # (3, T) views
 
     def at(name: str, side: int | None = None) -> np.ndarray:
         j = J[name] if side is None else J[name][side]
@@ -611,6 +601,14 @@ def _override(value: Any, name: str, T: int, high: int) -> np.ndarray:
     return np.broadcast_to(v.astype(np.int64), (T,))
 
 
+def _wrist_override(value: Any, T: int) -> np.ndarray:
+    """The caller's wrist angles (degrees): one or one per frame, NaN for none, never infinite."""
+    v = as_float_array(value, "wrist")
+    if v.shape not in ((), (T,)) or np.isinf(v).any():
+        raise InputError(f"Expected `wrist` in degrees (NaN for none), one or {T}, got {np.ravel(v)[:5].tolist()}.")
+    return np.broadcast_to(v, (T,))
+
+
 def _one_frame_values(a: JointAngles) -> list[float]:
     """The angles of a one-frame :class:`JointAngles` as floats, in field order."""
     return np.concatenate([getattr(a, n) for n in _ANGLE_FIELDS]).tolist()
@@ -666,7 +664,7 @@ def rula(
         raise InputError(f"Expected wrist_twist 1 or 2, got {wrist_twist!r}.")
     band = 0 if load_kg < 2 else (1 if load_kg <= 10 else 2)
     force_score = _RULA_FORCE[force][band]
-    w_over = None if wrist is None else as_float_array(wrist, "wrist") * np.ones(T)
+    w_over = None if wrist is None else _wrist_override(wrist, T)
     mu_over = None if muscle_use is None else _override(muscle_use, "muscle_use", T, 1)
     if T == 1:  # one frame on floats (the same scores; a stamp gives no muscle use on its own)
         scores = _frame_rula(
@@ -699,8 +697,7 @@ def rula(
         sc, sd = sa + mu[i:j] + force_score, sb + mu[i:j] + force_score
         grand = _RULA_C[np.minimum(sc, 8) - 1, np.minimum(sd, 7) - 1]
         level = np.where(grand >= 7, 4, np.where(grand >= 5, 3, np.where(grand >= 3, 2, 1)))
-        for k, x in zip(range(15, 19), (sc, sd, grand, level)):
-            np.multiply(x, ok, out=out[k, i:j])
+        _write_scored(out[15:19, i:j], (sc, sd, grand, level), (ok,) * 4)
     return RulaScores(*out)
 
 
@@ -837,8 +834,7 @@ def reba(
         sc = out[14, i:j]  # 0 where not computable, else >= 1
         final = sc + act[i:j]
         risk = np.where(final >= 11, 4, np.where(final >= 8, 3, np.where(final >= 4, 2, np.where(final >= 2, 1, 0))))
-        np.multiply(final, sc > 0, out=out[15, i:j])
-        np.multiply(risk, sc > 0, out=out[16, i:j])
+        _write_scored(out[15:17, i:j], (final, risk), (sc > 0,) * 2)
     return RebaScores(*out)
 
 

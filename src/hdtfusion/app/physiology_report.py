@@ -62,6 +62,12 @@ def _streams(path: Any) -> dict[str, str]:
     return found
 
 
+def _whole(chunks: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """The stamps and the samples of a one-channel signal topic's chunks, end to end."""
+    stamps = np.concatenate([np.asarray(c["stamps"], dtype=float) for c in chunks])
+    return stamps, np.concatenate([np.asarray(c["values"], dtype=float).reshape(-1) for c in chunks])
+
+
 def _table(results: list, names: tuple[str, ...]) -> dict[str, np.ndarray]:
     rows = [r.as_dict() for r in results]
     return {n: np.array([r[n] for r in rows], dtype=float) for n in ("stamp", *names)}
@@ -91,8 +97,7 @@ def physiology_of_recording(
             res.hrv_topic, res.hrv_from = found["ecg"], "ecg"
             with stage(f"R peaks of {found['ecg']}", enabled=progress):
                 chunks = list(mcap_io.read_signals(path, found["ecg"]))
-                stamps = np.concatenate([np.asarray(c["stamps"], dtype=float) for c in chunks])
-                ecg = np.concatenate([np.asarray(c["values"], dtype=float).reshape(-1) for c in chunks])
+                stamps, ecg = _whole(chunks)
                 rate: float = float(chunks[0]["sample_rate"]) or 1.0 / float(np.median(np.diff(stamps)))
                 beats = stamps[physio.r_peaks(ecg, rate)]
                 rr = np.diff(beats)
@@ -122,8 +127,7 @@ def physiology_of_recording(
                 if v.size:
                     eda_out += window.push(v, np.asarray(c["stamps"], dtype=float))
             res.eda = _table(eda_out, EDA_NAMES)
-            stamps = np.concatenate([np.asarray(c["stamps"], dtype=float) for c in chunks])
-            eda = np.concatenate([np.asarray(c["values"], dtype=float).reshape(-1) for c in chunks])
+            stamps, eda = _whole(chunks)
             fs = window.sampling_rate_hz or 1.0
             scr = physio.scr_peaks(eda, fs)
             res.scr_onsets = stamps[0] + scr.onset_s

@@ -157,15 +157,16 @@ class HrvWindow(_Window):
         hist = (ends > t - self.window_s - MARGIN_S) & (ends <= t)
         inside = ends[hist] > t - self.window_s
         n = int(inside.sum())
+        too_few = HrvIndicators(t, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, n, 0)
         if n < 3:
-            return HrvIndicators(t, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, n, 0)
+            return too_few
         # clean with the margin before the window, so that an artefact across its start is seen whole
         rr = rr_all[hist]
         clean = clean_rr(rr)
         nn_end = ends[hist][0] - rr[0] + np.cumsum(clean.nn_s)
         nn = clean.nn_s[nn_end > t - self.window_s + 1e-9]
         if len(nn) < 3:
-            return HrvIndicators(t, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, n, 0)
+            return too_few
         n_art = int(np.count_nonzero(clean.artefacts >= int(np.argmax(inside))))
         ht = hrv_time(nn)
         lf = hf = ratio = _NAN
