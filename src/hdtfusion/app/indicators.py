@@ -24,7 +24,7 @@ from ..joints import joint_system
 from ..physio import EdaWindow, HrvWindow
 from ..skeleton import Skeleton
 from ..streams import Item
-from .wellbeing import ANGLES, step_table
+from .tables import ANGLES, EDA_NAMES, HRV_NAMES, step_table
 
 __all__ = ["ALERT_REBA", "ALERT_RULA", "EDA_NAMES", "HRV_NAMES", "ErgonomicsMonitor", "PhysioMonitor"]
 
@@ -98,22 +98,6 @@ class ErgonomicsMonitor:
                     Item("alerts", "marker", stamp, {"text": text, "rula_grand": values[0], "reba_final": values[2]})
                 )
         return items
-
-
-#: The columns of the live HRV and EDA indicators (``/hdtfusion/hrv``, ``/hdtfusion/eda``).
-HRV_NAMES = (
-    "heart_rate_bpm",
-    "rmssd_ms",
-    "sdnn_ms",
-    "pnn50",
-    "mean_nn_ms",
-    "lf_ms2",
-    "hf_ms2",
-    "lf_hf",
-    "n_beats",
-    "n_artefacts",
-)
-EDA_NAMES = ("tonic_uS", "scr_rate_per_min", "scr_count", "scr_amplitude_uS", "n_samples")
 
 
 class PhysioMonitor:

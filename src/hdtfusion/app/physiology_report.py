@@ -18,7 +18,7 @@ import numpy as np
 from .. import physio
 from ..errors import InputError
 from ..progress import stage
-from .indicators import EDA_NAMES, HRV_NAMES
+from .tables import EDA_NAMES, HRV_NAMES, write_table
 
 __all__ = ["PhysiologyResult", "physiology_lines", "physiology_of_recording", "write_physiology"]
 
@@ -201,8 +201,6 @@ def physiology_lines(res: PhysiologyResult) -> list[str]:
 
 def write_physiology(res: PhysiologyResult, out: Path, *, plots: bool = True) -> list[Path]:
     """``hrv.csv`` and ``eda.csv`` (the windows) and, with matplotlib, ``physiology.png``."""
-    from .wellbeing import write_table
-
     files = [
         write_table(table, out / f"{name}.csv")
         for name, table in (("hrv", res.hrv), ("eda", res.eda))

@@ -11,7 +11,6 @@ it) changes none of them: the inertial stream is read as it is.
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -22,38 +21,20 @@ from .. import ergonomics as E
 from ..errors import HdtfusionError
 from ..joints import joint_system
 from ..progress import stage
+from .tables import ANGLES, step_table, write_table
 
 if TYPE_CHECKING:
     from .physiology_report import PhysiologyResult
 
 __all__ = [
-    "ANGLES",
     "RULA_BANDS",
     "RULA_LEVELS",
     "WellbeingResult",
     "ergonomics_of_recording",
     "high_share",
     "score_recording",
-    "step_table",
-    "write_table",
     "write_wellbeing",
 ]
-
-#: Angles written per step (their medians over the step).
-ANGLES = (
-    "trunk_flexion",
-    "trunk_lateral_bend",
-    "trunk_twist",
-    "neck_flexion",
-    "upper_arm_flexion_left",
-    "upper_arm_flexion_right",
-    "upper_arm_abduction_left",
-    "upper_arm_abduction_right",
-    "elbow_flexion_left",
-    "elbow_flexion_right",
-    "knee_flexion_left",
-    "knee_flexion_right",
-)
 
 
 @dataclass
@@ -125,26 +106,6 @@ def high_share(levels: np.ndarray, stamps: np.ndarray) -> float:
     """Share of the time in action or risk levels 3 and 4."""
     shares = E.time_in_levels(levels, stamps)
     return sum(shares.get(k, (0.0, 0.0))[1] for k in (3, 4))
-
-
-def step_table(
-    stamps: np.ndarray, angles: E.JointAngles, rula: E.RulaScores, reba: E.RebaScores, starts: np.ndarray
-) -> dict[str, np.ndarray]:
-    """One row per step, the steps beginning at the frame indices ``starts``: its first stamp, the
-    worst RULA grand score and action level, the worst REBA final score and risk level, and the
-    median of each of :data:`ANGLES` (NaN where the step has no finite value)."""
-    table: dict[str, np.ndarray] = {"stamp": stamps[starts]}
-    table["rula_grand"] = np.maximum.reduceat(rula.grand, starts)
-    table["rula_action_level"] = np.maximum.reduceat(rula.action_level, starts)
-    table["reba_final"] = np.maximum.reduceat(reba.final, starts)
-    table["reba_risk_level"] = np.maximum.reduceat(reba.risk_level, starts)
-    bounds = np.r_[starts, stamps.size]
-    for name in ANGLES:
-        v = getattr(angles, name)
-        table[name] = np.array(
-            [np.nanmedian(v[a:b]) if np.isfinite(v[a:b]).any() else np.nan for a, b in itertools.pairwise(bounds)]
-        )
-    return table
 
 
 RULA_LEVELS = {1: "1 acceptable", 2: "2 investigate", 3: "3 change soon", 4: "4 change now"}
@@ -226,20 +187,6 @@ def _ergonomics(result: WellbeingResult, out: Path, plots: bool, files: list[Pat
         lines += ["", *[f"![{p.stem}]({p.name})" for p in figs]]
     lines += ["", f"The per-step table is `{csv.name}` (worst scores and median angles per step)."]
     return lines
-
-
-def write_table(table: dict[str, np.ndarray], path: Path) -> Path:
-    """A table of equal-length columns as CSV: a header of the names, floats with 6 decimals."""
-    names = list(table)
-    with open(path, "w") as f:
-        f.write(",".join(names) + "\n")
-        for row in zip(*(table[n] for n in names)):
-            f.write(",".join(f"{v:.6f}" if isinstance(v, float) else str(v) for v in map(_plain, row)) + "\n")
-    return path
-
-
-def _plain(v: Any) -> Any:
-    return float(v) if isinstance(v, (float, np.floating)) else int(v)
 
 
 def _level_table(levels: dict[int, tuple[float, float]], labels: dict[int, str]) -> str:
