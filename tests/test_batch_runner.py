@@ -3,10 +3,11 @@
 import math
 
 import pytest
-from hdtfusion.adapters import mcap_io
 
+from hdtfusion.app.align_job import align_recording
 from hdtfusion.app.cli import main
 from hdtfusion.app.sim import ScenarioConfig, simulate
+from hdtfusion.app.sim.record import write_session
 
 distributed = pytest.importorskip("distributed", reason="the [batch] extra is not installed")
 pq = pytest.importorskip("pyarrow.parquet", reason="the [batch] extra is not installed")
@@ -17,7 +18,7 @@ def folder(tmp_path_factory):
     d = tmp_path_factory.mktemp("study")
     for k in range(2):
         sim = simulate(ScenarioConfig(duration_s=45.0, seed=10 + k, outage_s=0))
-        mcap_io.write_session(d / f"s{k}.mcap", sim, progress=False, markers=False)
+        write_session(d / f"s{k}.mcap", sim, progress=False, markers=False)
     (d / "broken.mcap").write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 40)  # the magic, then nothing
     (d / "notes.txt").write_text("not a recording")
     return d
@@ -39,7 +40,7 @@ def test_batch_aligns_scores_and_summarises_every_recording(folder, tmp_path, ca
         r = rows[name]
         assert r["ok"] and r["error"] == ""
         # the same numbers `hdtfusion align` gives for the same recording
-        direct = mcap_io.align_recording(folder / name, tmp_path / f"direct-{name}", progress=False)
+        direct = align_recording(folder / name, tmp_path / f"direct-{name}", progress=False)
         assert r["steps"] == direct.steps and r["skipped"] == sum(direct.skipped.values())
         assert r["drift_translation_mm_s"] == direct.drift_translation_mm_s
         assert r["drift_rotation_mrad_s"] == direct.drift_rotation_mrad_s

@@ -11,10 +11,12 @@ import pytest
 
 import hdtfusion as hf
 
-mcap_io = pytest.importorskip("hdtfusion.adapters.mcap_io", reason="the [mcap] extra is not installed")
+pytest.importorskip("zstandard", reason="the [mcap] extra is not installed")
+from hdtfusion.adapters import mcap_io
 
-from hdtfusion.app.cli import main  # noqa: E402
-from hdtfusion.app.sim import ScenarioConfig, simulate  # noqa: E402
+from hdtfusion.app.cli import main
+from hdtfusion.app.sim import ScenarioConfig, simulate
+from hdtfusion.app.sim.record import PHYSIOLOGY_TOPICS, write_session
 
 
 def _digest(path) -> str:
@@ -25,7 +27,7 @@ def _digest(path) -> str:
 def recording(tmp_path_factory):
     """A 60 s simulated session as an MCAP recording (read-only for the tests)."""
     path = tmp_path_factory.mktemp("rec") / "session.mcap"
-    mcap_io.write_session(path, simulate(ScenarioConfig(duration_s=60.0, seed=1, outage_s=0)), progress=False)
+    write_session(path, simulate(ScenarioConfig(duration_s=60.0, seed=1, outage_s=0)), progress=False)
     return path
 
 
@@ -364,7 +366,7 @@ def test_wellbeing_of_a_recording_with_physiology_only(tmp_path, capsys):
     with mcap_io.Recorder(path) as rec:
         for _, stream, fields in sim.physiology.chunks(sim.config.start_time):
             if stream != "rr":  # HRV from R peaks of the ECG
-                rec.write_signal(mcap_io.PHYSIOLOGY_TOPICS[stream], **fields)
+                rec.write_signal(PHYSIOLOGY_TOPICS[stream], **fields)
     out = tmp_path / "wb"
     assert main(["wellbeing", str(path), "-o", str(out), "-q"]) == 0
     captured = capsys.readouterr()

@@ -53,12 +53,13 @@ def test_aligned_positions_apply_the_estimate_in_force():
 
 
 def test_ergonomics_of_a_simulated_session_against_its_truth():
+    from hdtfusion.app import evaluation as app_ev
     from hdtfusion.app.demo import demo_aligner_config
     from hdtfusion.app.sim import ScenarioConfig, simulate
 
     session = simulate(ScenarioConfig(duration_s=240.0, seed=2))
-    _, series = ev.evaluate_session(session, session.align(demo_aligner_config()))
-    m, out = ev.evaluate_ergonomics(session, series)
+    _, series = app_ev.evaluate_session(session, session.align(demo_aligner_config()))
+    m, out = app_ev.evaluate_ergonomics(session, series)
     assert m["rula_agreement_fused"] > 0.9 > m["rula_agreement_markerless"]
     assert m["trunk_flexion_error_p95_deg"] < min(3.0, m["trunk_flexion_error_p95_deg_markerless"])
     assert out["rula_fused"].shape == session.inertial_stamps.shape
@@ -68,7 +69,7 @@ def test_ergonomics_of_a_simulated_session_against_its_truth():
     c, s = math.cos(math.radians(20.0)), math.sin(math.radians(20.0))
     tilt = hf.Transform(np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]), [0.0, 0.0, 0.0])
     bad = dict(series, aligned=tilt.apply(series["aligned"].reshape(-1, 3)).reshape(series["aligned"].shape))
-    worse, _ = ev.evaluate_ergonomics(session, bad)
+    worse, _ = app_ev.evaluate_ergonomics(session, bad)
     assert worse["trunk_flexion_error_p95_deg"] > 15.0
     assert worse["reba_agreement_fused"] < m["reba_agreement_fused"] - 0.2
 

@@ -15,7 +15,8 @@ from hdtfusion import live
 from .fake_polar import FakeH10, find
 from .test_plux import FAKE_PLUX
 
-mcap_io = pytest.importorskip("hdtfusion.adapters.mcap_io", reason="the [mcap] extra is not installed")
+pytest.importorskip("zstandard", reason="the [mcap] extra is not installed")
+from hdtfusion.adapters import mcap_io
 
 
 def test_config_mistakes_are_refused_naming_the_key(tmp_path):
@@ -112,10 +113,11 @@ def test_end_to_end_session_records_and_shares_every_stream(tmp_path, monkeypatc
     pytest.importorskip("websockets", reason="websockets (a dev dependency) is not installed")
     pytest.importorskip("foxglove", reason="the [foxglove] extra is not installed")
     from hdtfusion.app.sim import ScenarioConfig, simulate
+    from hdtfusion.app.sim.record import write_session
 
     sim = simulate(ScenarioConfig(duration_s=30.0, seed=3, outage_s=0))
     rec = tmp_path / "rec.mcap"
-    mcap_io.write_session(rec, sim, progress=False, markers=False)
+    write_session(rec, sim, progress=False, markers=False)
     api = tmp_path / "plux-api"
     api.mkdir()
     (api / "plux.py").write_text(FAKE_PLUX)

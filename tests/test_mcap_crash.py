@@ -15,11 +15,12 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-mcap_io = pytest.importorskip("hdtfusion.adapters.mcap_io", reason="the [mcap] extra is not installed")
-from mcap.data_stream import ReadDataStream  # noqa: E402
-from mcap.reader import make_reader  # noqa: E402
-from mcap.records import Chunk, MessageIndex  # noqa: E402
-from mcap.stream_reader import breakup_chunk  # noqa: E402
+pytest.importorskip("zstandard", reason="the [mcap] extra is not installed")
+from hdtfusion.adapters import mcap_io
+from mcap.data_stream import ReadDataStream
+from mcap.reader import make_reader
+from mcap.records import Chunk, MessageIndex
+from mcap.stream_reader import breakup_chunk
 
 WRITER = textwrap.dedent("""
     import sys, numpy as np, hdtfusion as hf

@@ -13,13 +13,17 @@ import pytest
 
 import hdtfusion as hf
 
-mcap_io = pytest.importorskip("hdtfusion.adapters.mcap_io", reason="the [mcap] extra is not installed")
+pytest.importorskip("zstandard", reason="the [mcap] extra is not installed")
+from hdtfusion.adapters import mcap_io
+
 rosbags_typesys = pytest.importorskip("rosbags.typesys", reason="rosbags (a dev dependency) is not installed")
 from hdtfusion.adapters.mcap_io import messages as M  # noqa: E402
 from hdtfusion.adapters.mcap_io.cdr import Codec  # noqa: E402
 from hdtfusion.adapters.mcap_io.ros2msg import parse_schema  # noqa: E402
 
+from hdtfusion.app.align_job import align_recording  # noqa: E402
 from hdtfusion.app.sim import ScenarioConfig, simulate  # noqa: E402
+from hdtfusion.app.sim.record import write_session  # noqa: E402
 
 SKEL = M.ROS_NAMES["StampedSkeleton"]
 
@@ -413,7 +417,7 @@ def test_align_command_end_to_end(tmp_path, capsys):
 
     session = simulate(ScenarioConfig(duration_s=40.0, seed=2, outage_s=0))
     src, out = tmp_path / "in.mcap", tmp_path / "out.mcap"
-    mcap_io.write_session(src, session, progress=False)
+    write_session(src, session, progress=False)
     assert main(["info", str(src)]) == 0
     assert "/xsens/skeleton" in capsys.readouterr().out
     assert main(["align", str(src), "-o", str(out), "-q"]) == 0
@@ -438,8 +442,8 @@ def test_align_command_end_to_end(tmp_path, capsys):
     assert np.median(err) < 0.05
     # batch gives the same final transform
     out2 = tmp_path / "out2.mcap"
-    s1 = mcap_io.align_recording(src, out, progress=False)
-    s2 = mcap_io.align_recording(src, out2, progress=False, batch=True)
+    s1 = align_recording(src, out, progress=False)
+    s2 = align_recording(src, out2, progress=False, batch=True)
     assert s1.final_transform.allclose(s2.final_transform, atol=1e-9)
     assert s1.skipped == s2.skipped
 

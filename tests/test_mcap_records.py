@@ -9,9 +9,10 @@ import pytest
 
 import hdtfusion as hf
 
-mcap_io = pytest.importorskip("hdtfusion.adapters.mcap_io", reason="the [mcap] extra is not installed")
-from hdtfusion.adapters.mcap_io import messages as M  # noqa: E402
-from mcap.writer import CompressionType, IndexType, Writer  # noqa: E402
+pytest.importorskip("zstandard", reason="the [mcap] extra is not installed")
+from hdtfusion.adapters import mcap_io
+from hdtfusion.adapters.mcap_io import messages as M
+from mcap.writer import CompressionType, IndexType, Writer
 
 SKEL = M.ROS_NAMES["StampedSkeleton"]
 N = 120

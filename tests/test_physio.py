@@ -369,8 +369,8 @@ def test_eda_window_matches_the_offline_scrs():
 
 
 def test_the_simulated_worker_meets_the_demo_targets():
+    from hdtfusion.app.evaluation import evaluate_physiology
     from hdtfusion.app.sim.physiology import simulate_physiology
-    from hdtfusion.physio.evaluation import evaluate_physiology
 
     t = np.arange(0.0, 700.0, 0.5)
     activity = ((t // 50) % 6).astype(int)

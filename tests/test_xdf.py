@@ -13,8 +13,8 @@ from hdtfusion.joints import joint_name
 
 from .xdf_writer import XdfWriter
 
-xdf = pytest.importorskip("hdtfusion.adapters.xdf")
 pytest.importorskip("pyxdf", reason="the [xdf] extra is not installed")
+from hdtfusion.adapters import xdf
 
 SENDER_TO_RECORDER = 3.25  # the ClockOffset chunks: recorder clock = sender clock + this
 UNIX_MINUS_LSL = 1.7e9  # what the sender's hdtfusion outlets say

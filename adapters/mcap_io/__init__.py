@@ -15,9 +15,12 @@ Examples
 
 from .messages import DEFINITIONS, ROS_NAMES, schema_for
 from .reader import (
+    OUTPUT_PREFIX,
     UNDERSTOOD,
     RecordingError,
     TopicInfo,
+    first_skeletons,
+    guess_skeleton_topics,
     iter_raw,
     iter_transforms,
     read_frame_tree,
@@ -27,19 +30,19 @@ from .reader import (
     recording_status,
     topics,
 )
-from .recorder import Recorder
-from .session import PHYSIOLOGY_TOPICS, AlignSummary, align_recording, guess_skeleton_topics, recover, write_session
+from .recorder import COLORS, Recorder
+from .recovery import recover
 
 __all__ = [
+    "COLORS",
     "DEFINITIONS",
-    "PHYSIOLOGY_TOPICS",
+    "OUTPUT_PREFIX",
     "ROS_NAMES",
     "UNDERSTOOD",
-    "AlignSummary",
     "Recorder",
     "RecordingError",
     "TopicInfo",
-    "align_recording",
+    "first_skeletons",
     "guess_skeleton_topics",
     "iter_raw",
     "iter_transforms",
@@ -51,5 +54,4 @@ __all__ = [
     "recover",
     "schema_for",
     "topics",
-    "write_session",
 ]

@@ -11,9 +11,8 @@ import time
 import hdtfusion as hf
 from hdtfusion.streams import ClockMapping, Item
 
-from .reader import read_skeletons
+from .reader import guess_skeleton_topics, read_skeletons
 from .recorder import Recorder
-from .session import guess_skeleton_topics
 
 log = logging.getLogger(__name__)
 

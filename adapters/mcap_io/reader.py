@@ -13,6 +13,7 @@ import numpy as np
 
 import hdtfusion as hf
 from hdtfusion.errors import HdtfusionError, InputError, ProtocolError
+from hdtfusion.joints import joint_system
 
 from . import messages as M
 from .cdr import Codec
@@ -20,6 +21,9 @@ from .records import Cursor, FileSummary, McapFormatError, read_file, read_summa
 from .ros2msg import normalize, parse_schema
 
 log = logging.getLogger(__name__)
+
+#: Topics hdtfusion writes; never taken as input skeleton streams.
+OUTPUT_PREFIX = "/hdtfusion/"
 
 #: Normalised type names hdtfusion understands, and what it reads them as.
 UNDERSTOOD = {
@@ -441,3 +445,63 @@ def read_frame_tree(path, *, include_dynamic: bool = False) -> hf.FrameTree:
         if child not in static:
             tree.set(parent, child, T)
     return tree
+
+
+def guess_skeleton_topics(path, reference: str | None = None, moving: str | None = None) -> tuple[str, str]:
+    """The reference (markerless) and moving (inertial) skeleton topics of a recording.
+
+    Given topics are checked; missing ones are guessed from the joints of the first skeleton
+    (Azure Kinect ids 0-31 vs Xsens MVN 1-23). Raises :class:`RecordingError` listing the
+    candidates when the guess is ambiguous.
+    """
+    infos = [
+        t
+        for t in topics(path, time_ranges=False)
+        if t.understood == "skeleton" and not t.topic.startswith(OUTPUT_PREFIX) and t.count > 0
+    ]
+    names = [t.topic for t in infos]
+    for given, role in ((reference, "reference"), (moving, "moving")):
+        if given is not None and given not in names:
+            raise RecordingError(f"{path}: no skeleton topic {given!r} for the {role} stream; skeleton topics: {names}")
+    if reference and moving:
+        return reference, moving
+    kinds: dict[str, list[str]] = {"kinect": [], "xsens": []}
+    # Prefer skeleton messages over visualization markers of the same body.
+    typed = {t.topic: t.type for t in infos}
+    if any("MarkerArray" not in typed[t] for t in names):
+        names = [t for t in names if "MarkerArray" not in typed[t] or t in (reference, moving)]
+    todo = [t for t in names if t not in (reference, moving)]
+    first = first_skeletons(path, todo)
+    for t in todo:
+        kind = joint_system(first[t].ids.tolist()) if t in first else None
+        if kind:
+            kinds[kind].append(t)
+    ref = reference or (kinds["kinect"][0] if len(kinds["kinect"]) == 1 else None)
+    mov = moving or (kinds["xsens"][0] if len(kinds["xsens"]) == 1 else None)
+    if ref is None or mov is None:
+        raise RecordingError(
+            f"{path}: cannot tell which skeleton topics to align (markerless candidates {kinds['kinect']}, "
+            f"inertial candidates {kinds['xsens']}); name the reference and the moving topic"
+        )
+    return ref, mov
+
+
+def first_skeletons(path, wanted: list[str]) -> dict[str, hf.Skeleton]:
+    """The first decodable skeleton of each topic in ``wanted`` (one pass, stopping when all are seen)."""
+    decoders = Decoders()
+    first: dict[str, hf.Skeleton] = {}
+    if not wanted:
+        return first
+    for schema, ch, msg in iter_raw(path, wanted):
+        if ch.topic in first:
+            continue
+        t, codec = decoders.get(schema)
+        try:
+            skels = skeletons_from(t, codec, msg.data)
+        except (hf.ProtocolError, hf.InputError):
+            continue
+        if skels:
+            first[ch.topic] = skels[0]
+        if len(first) == len(wanted):
+            break
+    return first

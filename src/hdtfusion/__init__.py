@@ -41,7 +41,8 @@ __version__ = "0.1.0"
 
 def __getattr__(name: str) -> Any:
     # hf.live (the live runtime, asyncio) is loaded on first use, so that `import hdtfusion` loads
-    # the library only; the application (CLI, demo, simulator, reports) is in hdtfusion.app.
+    # the library only; the application (CLI, demo, simulator, reports) is in hdtfusion.app. It is
+    # not in __all__: `from hdtfusion import *` loads the library only.
     if name == "live":
         import importlib
 
@@ -75,7 +76,6 @@ __all__ = [
     "estimate_drift",
     "estimate_time_offset",
     "kabsch",
-    "live",
     "normalized_distance",
     "physio",
     "root_transform",

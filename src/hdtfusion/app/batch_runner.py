@@ -59,6 +59,8 @@ def process_recording(path: str, out_dir: str, config: dict | None = None, wellb
     from hdtfusion.adapters import mcap_io
     from hdtfusion.fit import SKIP_MIRRORED
 
+    from .align_job import align_recording
+
     t0 = time.perf_counter()
     row = _empty_row(str(path))
     out = Path(out_dir)
@@ -70,7 +72,7 @@ def process_recording(path: str, out_dir: str, config: dict | None = None, wellb
         ends = [t.end for t in infos if t.count and math.isfinite(t.end)]
         row["duration_s"] = max(ends) - min(starts) if starts else math.nan
         with SafeOutput(out / "aligned.mcap", force=True) as target:  # discarded if the alignment fails
-            summary = mcap_io.align_recording(path, target.partial, cfg, progress=False, replace=True)
+            summary = align_recording(path, target.partial, cfg, progress=False, replace=True)
         skipped = sum(summary.skipped.values())
         row.update(
             steps=summary.steps,

@@ -70,9 +70,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
     quiet = args.json
     target = None
     if args.mcap:
-        from hdtfusion.adapters import mcap_io  # the extra is checked before the long part starts
+        from hdtfusion.adapters import mcap_io  # noqa: F401  (the extra is checked before the long part starts)
 
         from ..outputs import SafeOutput
+        from .sim.record import write_session
 
         target = SafeOutput(args.mcap, force=args.force)
     if not quiet:
@@ -81,7 +82,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if target is not None:
         try:
             with target:
-                mcap_io.write_session(target.partial, run.session, run.result, progress=not quiet)
+                write_session(target.partial, run.session, progress=not quiet)
         except KeyboardInterrupt:
             return commands.interrupted_exit(args.mcap, target, "the part written")
         if not quiet:

@@ -100,13 +100,15 @@ def cmd_align(args: argparse.Namespace) -> int:
     import hdtfusion as hf
     from hdtfusion.adapters import mcap_io
 
+    from .align_job import align_recording
+
     config = hf.AlignerConfig.from_yaml(args.config) if args.config else hf.AlignerConfig()
     if Path(args.recording).resolve() == Path(args.output).resolve():
         raise mcap_io.RecordingError("the output must be a different file from the recording")
 
     def job(partial):
         print(f"aligner: {config.describe()}")  # once the output is known to be free
-        return mcap_io.align_recording(
+        return align_recording(
             args.recording,
             partial,
             config,

@@ -13,9 +13,8 @@ import numpy as np
 
 from ..batch import SequenceAlignment
 from ..config import AlignerConfig
-from ..evaluation import evaluate_ergonomics, evaluate_session
-from ..physio.evaluation import evaluate_physiology
 from ..progress import Progress, stage
+from .evaluation import evaluate_ergonomics, evaluate_physiology, evaluate_session
 from .sim import ScenarioConfig, SimulatedSession, simulate
 
 __all__ = ["DemoRun", "demo_aligner_config", "measure_latency", "run_demo"]

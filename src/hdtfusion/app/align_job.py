@@ -1,0 +1,343 @@
+"""``hdtfusion align``: align the two skeleton streams of a recording into a new recording.
+
+The job reads the source once (:func:`hdtfusion.adapters.mcap_io.iter_raw`), copies every
+message, feeds the two skeleton streams to the aligner in recorded order (or collects them for
+:func:`hdtfusion.align_sequence` with ``batch``), and writes the estimate and the aligned skeleton
+through the crash-safe :class:`~hdtfusion.adapters.mcap_io.Recorder`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import hdtfusion as hf
+
+from ..joints import XSENS_BONES, joint_system
+from ..progress import Progress
+
+log = logging.getLogger(__name__)
+
+__all__ = ["ALIGNMENT_TOPICS", "AlignSummary", "align_recording"]
+
+#: The topics an alignment writes (with its ``/tf`` transforms); ``--force`` replaces these only.
+ALIGNMENT_TOPICS = ("/hdtfusion/alignment", "/hdtfusion/aligned_skeleton", "/hdtfusion/aligned_markers")
+_SYSTEM_NAMES = {"kinect": "Azure Kinect", "xsens": "Xsens MVN"}
+
+
+@dataclass
+class AlignSummary:
+    """What :func:`align_recording` did."""
+
+    reference_topic: str
+    moving_topic: str
+    steps: int = 0
+    skipped: dict = field(default_factory=dict)
+    final_transform: hf.Transform | None = None
+    reference_root: str = ""
+    moving_root: str = ""
+    drift_translation_mm_s: float = math.nan
+    drift_rotation_mrad_s: float = math.nan
+    messages_written: int = 0
+    counters: dict = field(default_factory=dict)
+    drift: hf.DriftEstimate | None = None
+    #: Median RMS residual of the aligned steps (m).
+    residual_median_m: float = math.nan
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """What was checked about the source before the output is opened."""
+
+    source: Path
+    reference_topic: str
+    moving_topic: str
+    tree: hf.FrameTree
+    total: int
+    #: The earlier alignment's topics, dropped from the copy (``replace``), and its /tf pair.
+    replaced: tuple[str, ...]
+    drop_tf: tuple[str, str] | None
+
+
+def align_recording(
+    source,
+    output,
+    config: hf.AlignerConfig | None = None,
+    *,
+    reference_topic: str | None = None,
+    moving_topic: str | None = None,
+    batch: bool = False,
+    progress: bool = True,
+    markers: bool = True,
+    replace: bool = False,
+    strict: bool = False,
+) -> AlignSummary:
+    """Align the two skeleton streams of ``source`` and write ``output``.
+
+    ``output`` holds every message of ``source`` and adds ``/tf`` (reference root ← moving root,
+    docs/conventions.md, at every aligned step), ``/hdtfusion/aligned_skeleton`` (each moving
+    skeleton mapped into the reference root frame with the estimate in force),
+    ``/hdtfusion/alignment`` (per-step diagnostics) and, with ``markers``,
+    ``/hdtfusion/aligned_markers`` (MarkerArray).
+
+    Everything is checked before ``output`` is opened: ``source`` must be an MCAP file, the topics
+    must carry skeletons of the configuration's reference and moving systems (swapped topics are
+    refused, saying so), and a ``source`` that already holds an alignment (:data:`ALIGNMENT_TOPICS`)
+    is refused unless ``replace``, which drops those topics and the earlier alignment's own ``/tf``
+    transforms (reference root ← moving root) from the copy, so that estimates never stack; every
+    other topic (a live session's indicators among them) is copied as it is. A recording in which
+    no frame could be aligned raises :class:`~hdtfusion.adapters.mcap_io.RecordingError` after the
+    fact. A chunk of ``source`` whose CRC does not match is skipped with a warning that names it,
+    or, with ``strict``, raises that error.
+    """
+    from hdtfusion.adapters import mcap_io
+
+    source, output = Path(source), Path(output)
+    if source.resolve() == output.resolve():
+        raise mcap_io.RecordingError("the output must be a different file from the source")
+    config = config or hf.AlignerConfig()
+    plan = _plan(source, config, reference_topic, moving_topic, replace)
+    with mcap_io.Recorder(output) as rec:
+        job = _AlignJob(rec, plan, config, markers=markers, batch=batch)
+        job.copy_and_feed(strict=strict, progress=progress)
+        if batch:
+            job.align_collected(progress=progress)
+        else:
+            job.aligner.flush()
+            job.summary.counters = dict(job.aligner.counters)
+        job.summary.messages_written = rec.count
+    return job.finish()
+
+
+def _plan(
+    source: Path, config: hf.AlignerConfig, reference_topic: str | None, moving_topic: str | None, replace: bool
+) -> _Plan:
+    """Check the source (topics, their joint systems, an earlier alignment) before anything is written."""
+    from hdtfusion.adapters import mcap_io
+
+    ref_topic, mov_topic = mcap_io.guess_skeleton_topics(source, reference_topic, moving_topic)
+    first = mcap_io.first_skeletons(source, [ref_topic, mov_topic])
+    _check_roles(source, ref_topic, mov_topic, config, first)
+    tree = mcap_io.read_frame_tree(source)
+    counts = {t.topic: t.count for t in mcap_io.topics(source, time_ranges=False)}
+    earlier = tuple(sorted(t for t in counts if t in ALIGNMENT_TOPICS))
+    if earlier and not replace:
+        raise mcap_io.RecordingError(
+            f"{source} already holds an alignment ({', '.join(earlier)}); pass --force to replace it "
+            "(every other topic is kept)"
+        )
+    drop_tf = None  # with replace: the (parent, child) of the /tf transform an earlier run wrote
+    if earlier and ref_topic in first and mov_topic in first:
+        ref_root, mov_root, _ = hf.root_transform(
+            tree, hf.Transform.identity(), first[ref_topic].frame_id, first[mov_topic].frame_id
+        )
+        drop_tf = (ref_root, mov_root)
+    return _Plan(source, ref_topic, mov_topic, tree, sum(counts.values()), earlier, drop_tf)
+
+
+def _check_roles(path, ref_topic: str, mov_topic: str, config: hf.AlignerConfig, first: dict) -> None:
+    """Refuse topics whose joints are not of the aligner's reference and moving systems."""
+    from hdtfusion.adapters.mcap_io import RecordingError
+
+    for topic, role, expected in ((ref_topic, "reference", config.reference), (mov_topic, "moving", config.moving)):
+        if expected not in _SYSTEM_NAMES or topic not in first:
+            continue  # a system hdtfusion does not know, or a topic with no decodable skeleton (checked later)
+        found = joint_system(first[topic].ids.tolist())
+        if found is not None and found != expected:
+            hint = (
+                "; the topics look swapped: exchange --reference-topic and --moving-topic"
+                if {found, expected} == {"kinect", "xsens"}
+                else ""
+            )
+            raise RecordingError(
+                f"{path}: the {role} topic {topic} carries {_SYSTEM_NAMES[found]} joints, but the aligner's "
+                f"{role} system is {expected} ({_SYSTEM_NAMES[expected]}){hint}"
+            )
+
+
+class _AlignJob:
+    """One run of :func:`align_recording`: the recorder, the aligner and what they have produced."""
+
+    def __init__(self, rec: Any, plan: _Plan, config: hf.AlignerConfig, *, markers: bool, batch: bool) -> None:
+        self.rec, self.plan, self.config = rec, plan, config
+        self.markers, self.batch = markers, batch
+        self.summary = AlignSummary(plan.reference_topic, plan.moving_topic)
+        self.skipped: Counter = Counter()
+        self.residuals: list[float] = []
+        self.stamps: list[float] = []
+        self.translations: list[np.ndarray] = []
+        self.rotations: list[np.ndarray] = []
+        self.ref_frame = self.mov_frame = ""
+        #: The estimate in force in the root frames, and those frames (reference root, moving root).
+        self.T_root: hf.Transform | None = None
+        self.roots: tuple[str, str] = ("", "")
+        self._root_parts: dict[tuple[str, str], tuple] = {}
+        self._to_root: dict[str, hf.Transform | None] = {}
+        self._last_marker: int | None = None
+        self.collected: tuple[list[hf.Skeleton], list[hf.Skeleton]] = ([], [])
+        self.aligner = hf.SkeletonAligner(config, on_step=self.on_step)
+
+    # --- reading ------------------------------------------------------------------------------------
+    def copy_and_feed(self, *, strict: bool, progress: bool) -> None:
+        """One pass over the source: copy every message, and hand the two skeleton streams on in the
+        order they were recorded (the order a live aligner would have seen)."""
+        from hdtfusion.adapters import mcap_io
+        from hdtfusion.adapters.mcap_io.reader import Decoders, skeletons_from
+
+        plan, decoders = self.plan, Decoders()
+        wanted = (plan.reference_topic, plan.moving_topic)
+        label = "copying and reading" if self.batch else "copying and aligning"
+        with Progress(plan.total, label, enabled=progress) as bar:
+            for k, (schema, ch, msg) in enumerate(mcap_io.iter_raw(plan.source, strict=strict)):
+                if plan.replaced and (ch.topic in plan.replaced or (ch.topic == "/tf" and _ours_tf(msg, plan.drop_tf))):
+                    continue  # replaced by this run's outputs
+                self.rec.copy(schema, ch, msg)
+                if k % 5000 == 0:
+                    bar.update(5000)
+                if ch.topic not in wanted:
+                    continue
+                t, codec = decoders.get(schema)
+                try:
+                    skels = skeletons_from(t, codec, msg.data)
+                except (hf.ProtocolError, hf.InputError) as exc:
+                    self.skipped["undecodable message"] += 1
+                    log.warning("%s: skipped a message at log time %d: %s", ch.topic, msg.log_time, exc)
+                    continue
+                for skel in skels:
+                    self.take(skel, reference=ch.topic == plan.reference_topic)
+
+    def take(self, skel: hf.Skeleton, *, reference: bool) -> None:
+        """A decoded skeleton: to the aligner (streaming) or to the lists (batch)."""
+        if reference:
+            self.ref_frame = skel.frame_id
+            if self.batch:
+                self.collected[0].append(skel)
+            else:
+                self.aligner.push_reference(skel)
+            return
+        self.mov_frame = skel.frame_id
+        if self.batch:
+            self.collected[1].append(skel)
+            return
+        self.aligner.push_moving(skel)
+        if self.T_root is not None:
+            self.write_aligned(skel, None)
+
+    def align_collected(self, *, progress: bool) -> None:
+        """The batch path: :func:`hdtfusion.align_sequence` over the collected streams, then its steps and
+        the aligned skeleton written as the streaming path writes them."""
+        from hdtfusion.adapters.mcap_io import RecordingError
+
+        refs, movs = self.collected
+        if not refs or not movs:
+            raise RecordingError("one of the skeleton streams is empty")
+        res = hf.align_sequence(refs, movs, self.config)
+        with Progress(len(res), "writing the alignment", enabled=progress) as bar:
+            for i in range(len(res)):
+                self.on_step(res.step(i))
+                if i % 5000 == 0:
+                    bar.update(5000)
+        R_in, t_in = res.transform_at([m.stamp for m in movs])
+        for m, R, tt in zip(movs, R_in, t_in):
+            if not np.isnan(tt[0]):
+                self.write_aligned(m, hf.Transform(R, tt, check=False))
+
+    # --- writing ------------------------------------------------------------------------------------
+    def on_step(self, step: hf.AlignmentStep) -> None:
+        """Count a step and write its diagnostics and, when fitted, its transform on ``/tf``."""
+        self.summary.steps += 1
+        if step.skipped:
+            self.skipped[step.skipped] += 1
+        elif math.isfinite(step.rms):
+            self.residuals.append(step.rms)
+        self.rec.write_alignment_step("/hdtfusion/alignment", step, self.ref_frame)
+        if step.transform is None:
+            return
+        ref_root, mov_root, T_root = self.root_of(step.transform)
+        self.T_root, self.roots = T_root, (ref_root, mov_root)
+        if step.skipped is None:
+            self.rec.write_transforms([(ref_root, mov_root, T_root)], step.stamp)
+            self.stamps.append(step.stamp)
+            self.translations.append(T_root.translation)
+            self.rotations.append(T_root.rotation)
+
+    def root_of(self, step_T: hf.Transform) -> tuple[str, str, hf.Transform]:
+        """A step's ``reference frame <- moving frame`` estimate as ``reference root <- moving root``
+        through the recording's static calibrations (their parts cached per pair of frames)."""
+        key = (self.ref_frame, self.mov_frame)
+        hit = self._root_parts.get(key)
+        if hit is None:
+            tree = self.plan.tree
+            ref_root, mov_root, _ = hf.root_transform(tree, hf.Transform.identity(), *key)
+            A = tree.lookup(ref_root, key[0]) if key[0] in tree else None
+            B = tree.lookup(mov_root, key[1]).inverse() if key[1] in tree else None
+            hit = self._root_parts[key] = (ref_root, mov_root, A, B)
+        ref_root, mov_root, A, B = hit
+        T = step_T if A is None else A @ step_T
+        return ref_root, mov_root, (T if B is None else T @ B)
+
+    def write_aligned(self, moving: hf.Skeleton, T_ref_mov: hf.Transform | None) -> None:
+        """The moving skeleton in the reference root frame, with ``T_ref_mov`` or the estimate in force."""
+        tree = self.plan.tree
+        if T_ref_mov is not None:
+            ref_root, _, T_root = hf.root_transform(tree, T_ref_mov, self.ref_frame, self.mov_frame)
+        else:
+            assert self.T_root is not None  # (called once an estimate exists)
+            T_root, ref_root = self.T_root, self.roots[0]
+        # T_root maps the moving root frame into the reference root; the skeleton is in its own frame.
+        f = moving.frame_id
+        if f not in self._to_root:  # None: the skeleton's frame is its tree's root (or in no tree)
+            T_mm = tree.lookup(tree.root(f), f) if f in tree else None
+            self._to_root[f] = None if T_mm is None or T_mm.allclose(hf.Transform.identity(), atol=0.0) else T_mm
+        T_mm = self._to_root[f]
+        aligned = moving.transformed(T_root if T_mm is None else T_root @ T_mm, ref_root)
+        self.rec.write_skeleton("/hdtfusion/aligned_skeleton", aligned)
+        decisecond = round(moving.stamp * 10)
+        if self.markers and decisecond != self._last_marker:
+            from hdtfusion.adapters.mcap_io import COLORS
+
+            self._last_marker = decisecond  # 10 Hz is enough to look at
+            self.rec.write_skeleton_markers(
+                "/hdtfusion/aligned_markers", aligned, XSENS_BONES, ns="aligned", color=COLORS["aligned"]
+            )
+
+    def finish(self) -> AlignSummary:
+        """The summary, with the drift of the estimates; refuses a run that aligned no frame."""
+        from hdtfusion.adapters.mcap_io import RecordingError
+
+        s, plan = self.summary, self.plan
+        s.skipped = dict(self.skipped)
+        s.residual_median_m = float(np.median(self.residuals)) if self.residuals else math.nan
+        if not self.stamps:
+            reasons = ", ".join(f"{n:,} {r}" for r, n in sorted(self.skipped.items(), key=lambda kv: -kv[1]))
+            raise RecordingError(
+                f"no frame of {plan.source} could be aligned ({s.steps:,} steps of {plan.reference_topic} against "
+                f"{plan.moving_topic}, skipped: {reasons}); check the topics and the configuration"
+            )
+        if self.T_root is not None:
+            s.final_transform = self.T_root
+            s.reference_root, s.moving_root = self.roots
+        s.drift = hf.estimate_drift(np.asarray(self.stamps), np.asarray(self.rotations), np.asarray(self.translations))
+        s.drift_translation_mm_s = s.drift.translation_mm_s
+        s.drift_rotation_mrad_s = s.drift.rotation_mrad_s
+        return s
+
+
+def _ours_tf(msg, pair) -> bool:
+    """Whether a ``/tf`` message holds only the transform ``pair`` (parent, child) that an earlier
+    alignment wrote."""
+    from hdtfusion.adapters.mcap_io import messages
+
+    if pair is None:
+        return False
+    try:
+        frames = messages.tf_frames(msg.data)
+    except hf.ProtocolError:
+        return False  # not ours to judge: copied as it is
+    return bool(frames) and all(f == pair for f in frames)

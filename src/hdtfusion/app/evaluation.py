@@ -1,0 +1,358 @@
+r"""The demo's evaluation: a simulated session's alignment, ergonomics and physiology against the
+simulator's ground truth (``hdtfusion demo``).
+
+These functions read the simulator's records (:class:`~hdtfusion.app.sim.SimulatedSession`,
+:class:`~hdtfusion.app.sim.physiology.SimulatedPhysiology`); the measures they put together are the
+library's functions on plain arrays (:mod:`hdtfusion.evaluation`,
+:func:`hdtfusion.physio.evaluation.match_events`).
+
+**Physiology.**
+
+- **R peaks**: :func:`~hdtfusion.physio.r_peaks` on the simulated 130 Hz ECG, matched one to one
+  with the true beats within 50 ms (:func:`~hdtfusion.physio.evaluation.match_events`): F1 and the
+  median timing error.
+- **HRV**: the strap's RR notifications fed to :class:`~hdtfusion.physio.HrvWindow` (60 s, every
+  5 s) as a live session does; each window's RMSSD against the RMSSD of the true sinus intervals
+  ending in the same window: :math:`e = 100\,(\mathrm{RMSSD}/\mathrm{RMSSD}^\star - 1)` %.
+- **EDA**: :func:`~hdtfusion.physio.scr_peaks` on the whole conductance signal, onsets matched with
+  the true ones within 1 s; :class:`~hdtfusion.physio.EdaWindow` for the SCR rate and tonic level.
+- **Stress against rest**: the medians of heart rate, RMSSD and SCR rate over the windows that lie
+  entirely inside a stress episode and over those that touch none.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..evaluation import (
+    aligned_positions,
+    angle_difference,
+    distance_from_identity,
+    heading,
+    linear_rate,
+    position_error,
+    smooth_positions,
+    summary,
+)
+from ..physio import EdaWindow, HrvWindow, hrv_time, r_peaks, scr_peaks
+from ..physio.evaluation import match_events
+
+if TYPE_CHECKING:
+    from ..batch import SequenceAlignment
+    from .sim import SimulatedSession
+    from .sim.physiology import SimulatedPhysiology
+
+__all__ = ["evaluate_ergonomics", "evaluate_physiology", "evaluate_session"]
+
+
+def evaluate_session(
+    session: SimulatedSession,
+    result: SequenceAlignment,
+    latency_us: np.ndarray | None = None,
+    pairs_per_s: float | None = None,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Metrics of an alignment of a simulated :class:`~hdtfusion.app.sim.SimulatedSession` (``hdtfusion demo``)."""
+    from ..drift import estimate_drift
+    from ..joints import XSENS_SEGMENTS
+
+    cfg = session.config
+    seg = {name: i - 1 for i, name in XSENS_SEGMENTS.items()}
+    pel, wl = seg["Pelvis"], seg["LeftHand"]  # the LeftHand segment origin is the wrist
+    truth = session.truth_inertial_world
+    raw = session.inertial_positions  # read as if the inertial frame were still world
+    aligned, R_w, t_w = aligned_positions(result, session.inertial_stamps, raw, session.T_world_camera)
+    err_raw = position_error(raw[:, pel], truth[:, pel])
+    err_pel = position_error(aligned[:, pel], truth[:, pel])
+    err_wrist = position_error(aligned[:, wl], truth[:, wl])
+    occl = session.markerless_occluded
+    # Heading error of the aligned skeleton: the yaw of R_est R_true^T, the rotation about the
+    # vertical by which the aligned skeleton is turned from the truth. (The yaw of the hip line, an
+    # 18 cm baseline of two noisy joints, is also reported.)
+    R_err = np.matmul(R_w, session.T_world_inertial_rotation.transpose(0, 2, 1))
+    head_err = np.degrees(np.abs(np.arctan2(R_err[:, 1, 0] - R_err[:, 0, 1], R_err[:, 0, 0] + R_err[:, 1, 1])))
+    hl, hr = seg["LeftUpperLeg"], seg["RightUpperLeg"]
+    hip_err = np.degrees(
+        np.abs(angle_difference(heading(aligned[:, hl], aligned[:, hr]), heading(truth[:, hl], truth[:, hr])))
+    )
+    # drift: the estimated T_world_inertial vs the simulated one, both as distance from identity
+    t_rel = session.inertial_stamps - session.inertial_stamps[0]
+    est_tr, est_rot = distance_from_identity(R_w, t_w)
+    true_tr, true_rot = distance_from_identity(session.T_world_inertial_rotation, session.T_world_inertial_translation)
+    # the estimate's rates: the robust fit `hdtfusion align` prints (one bad estimate cannot move it)
+    drift = estimate_drift(session.inertial_stamps, R_w, t_w)
+    est_rate_t, est_rate_r = drift.translation_mm_s * 1e-3, drift.rotation_mrad_s * 1e-3
+    true_rate_t = linear_rate(t_rel, true_tr)[0]
+    true_rate_r = linear_rate(t_rel, true_rot)[0]
+    skipped = int((result.skip_code >= 0).sum())
+    metrics: dict[str, Any] = {
+        "scenario": {
+            "duration_s": cfg.duration_s,
+            "seed": cfg.seed,
+            "markerless_hz": cfg.markerless_hz,
+            "inertial_hz": cfg.inertial_hz,
+        },
+        "frames": {
+            "markerless": int(session.markerless_has_body.sum()),
+            "inertial": int(session.inertial_stamps.size),
+            "aligned_steps": int(len(result) - skipped),
+            "skipped": skipped,
+            "skipped_by_reason": result.skip_counts(),
+            "simulated_flipped": int(session.markerless_flipped.sum()),
+            "flagged_flipped": int(result.flipped.sum()),
+            "flagged_flipped_correctly": int(
+                (result.flipped & session.markerless_flipped[session.markerless_has_body]).sum()
+            )
+            if len(result) == int(session.markerless_has_body.sum())
+            else None,
+        },
+        "error_m": {
+            "raw_pelvis": summary(err_raw),
+            "aligned_pelvis": summary(err_pel),
+            "aligned_pelvis_occluded": summary(err_pel[occl]),
+            "aligned_wrist_left": summary(err_wrist),
+        },
+        "heading_error_deg": {
+            "aligned": {k: v for k, v in summary(head_err).items() if k != "max"},
+            "aligned_hip_line": {k: v for k, v in summary(hip_err).items() if k != "max"},
+        },
+        "drift": {
+            "translation_rate_mm_s": est_rate_t * 1e3,
+            "rotation_rate_mrad_s": est_rate_r * 1e3,
+            "translation_max_m": float(np.nanmax(est_tr)),
+            "rotation_max_rad": float(np.nanmax(est_rot)),
+            "simulated_translation_rate_mm_s": true_rate_t * 1e3,
+            "simulated_rotation_rate_mrad_s": true_rate_r * 1e3,
+            "simulated_translation_max_m": float(true_tr.max()),
+            "simulated_rotation_max_rad": float(true_rot.max()),
+        },
+        "timing": {
+            "align_us": summary(latency_us if latency_us is not None else [], percentiles=(50, 99)),
+            "pairs_per_s": float(pairs_per_s) if pairs_per_s is not None else math.nan,
+        },
+    }
+    e, d = metrics["error_m"], metrics["drift"]
+
+    def within(x: float, ref: float, tol: float = 0.5) -> bool:
+        return bool(math.isfinite(x) and abs(x - ref) <= tol * abs(ref))
+
+    metrics["targets"] = {
+        "raw_pelvis_max_above_1m": bool(e["raw_pelvis"]["max"] > 1.0),
+        "aligned_pelvis_p95_le_0.05m": bool(e["aligned_pelvis"]["p95"] <= 0.05),
+        "aligned_pelvis_occluded_p95_le_0.15m": bool(e["aligned_pelvis_occluded"]["p95"] <= 0.15),
+        "aligned_wrist_left_p95_le_0.08m": bool(e["aligned_wrist_left"]["p95"] <= 0.08),
+        "heading_p95_le_3deg": bool(metrics["heading_error_deg"]["aligned"]["p95"] <= 3.0),
+        "drift_translation_rate_within_50pct": within(d["translation_rate_mm_s"], d["simulated_translation_rate_mm_s"]),
+        "drift_rotation_rate_within_50pct": within(d["rotation_rate_mrad_s"], d["simulated_rotation_rate_mrad_s"]),
+    }
+    series = {
+        "t": t_rel,
+        "err_raw_pelvis": err_raw,
+        "err_aligned_pelvis": err_pel,
+        "err_aligned_wrist": err_wrist,
+        "heading_error_deg": head_err,
+        "est_translation": est_tr,
+        "est_rotation": est_rot,
+        "true_translation": true_tr,
+        "true_rotation": true_rot,
+        "aligned": aligned,
+        "raw": raw,
+        "truth": truth,
+    }
+    return metrics, series
+
+
+def evaluate_ergonomics(
+    session: SimulatedSession, series: dict[str, Any], *, smooth_s: float = 0.25
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    r"""Ergonomic scores of a simulated session against its ground truth (``hdtfusion demo``).
+
+    Three skeletons are scored with :func:`hdtfusion.ergonomics.rula` and
+    :func:`~hdtfusion.ergonomics.reba` (no load, defaults for what positions cannot give): the
+    ground truth (the body model's inertial joints in world, without noise), the fused one (the
+    inertial skeleton mapped to world by the estimate in force at each sample, ``series["aligned"]``)
+    and the markerless one alone (the camera's joints mapped to world by the camera calibration, as
+    the tracker gave them: joints missing in occlusions, labels swapped in flips). The markerless
+    scores are compared with the truth at the nearest inertial sample. The fused and markerless
+    positions are first smoothed over ``smooth_s`` seconds (:func:`smooth_positions`), as a live
+    system would filter them (the markerless joints carry 2 cm of noise). The fused figure without
+    smoothing is reported too (``*_unsmoothed``).
+
+    Agreement is the share of frames whose score equals the truth's,
+
+    .. math:: a = \frac{1}{K} \sum_k [\,s_k = s^\star_k\,],
+
+    counting a frame that cannot be scored (score 0: before the first estimate, no body, a needed
+    joint missing) as a disagreement.
+
+    Returns
+    -------
+    metrics : dict
+        ``rula_agreement_fused``, ``rula_agreement_markerless``, ``reba_agreement_fused``,
+        ``reba_agreement_markerless``, ``trunk_flexion_error_p95_deg`` (fused against truth) and
+        ``trunk_flexion_error_p95_deg_markerless``, time in each RULA action level per station
+        (``rula_levels_by_activity``: seconds in each level 1-4, from the truth and from the fused
+        skeleton; walking, stations 1-4, the tag).
+    series : dict
+        Per-inertial-sample arrays: ``rula_truth``, ``rula_fused``, ``reba_truth``, ``reba_fused``,
+        and ``<angle>_truth``, ``<angle>_fused`` for ``trunk_flexion``, ``neck_flexion``,
+        ``upper_arm_flexion_right`` and ``upper_arm_abduction_right``.
+    """
+    from .. import ergonomics as E
+
+    truth_a = E.joint_angles(series["truth"], "xsens")
+    raw_a = E.joint_angles(series["aligned"], "xsens")
+    fused_a = E.joint_angles(smooth_positions(series["aligned"], session.inertial_stamps, smooth_s), "xsens")
+    rt, rf = E.rula(truth_a, stamps=session.inertial_stamps), E.rula(fused_a, stamps=session.inertial_stamps)
+    bt, bf = E.reba(truth_a, stamps=session.inertial_stamps), E.reba(fused_a, stamps=session.inertial_stamps)
+    cam = session.T_world_camera
+    M = session.markerless_stamps.size
+    ml_world = cam.apply(session.markerless_positions.reshape(-1, 3)).reshape(M, -1, 3)
+    ml_world = smooth_positions(ml_world, session.markerless_stamps, smooth_s)
+    ml_a = E.joint_angles(ml_world, "kinect")
+    rm, bm = E.rula(ml_a, stamps=session.markerless_stamps), E.reba(ml_a, stamps=session.markerless_stamps)
+    si = session.inertial_stamps
+    near = np.clip(np.searchsorted(si, session.markerless_stamps), 1, si.size - 1)
+    near -= (session.markerless_stamps - si[near - 1]) < (si[near] - session.markerless_stamps)
+    tf_err = np.abs(fused_a.trunk_flexion - truth_a.trunk_flexion)
+    tf_err_m = np.abs(ml_a.trunk_flexion - truth_a.trunk_flexion[near])
+    dt = 1.0 / float(session.config.inertial_hz)
+    by_activity: dict[str, dict[str, dict[int, float]]] = {}
+    for code, name in session.ACTIVITIES.items():
+        sel = session.activity == code
+        if not sel.any():
+            continue
+        by_activity[name] = {
+            which: {int(lvl): float(n * dt) for lvl, n in enumerate(np.bincount(s.action_level[sel])) if n and lvl}
+            for which, s in (("truth", rt), ("fused", rf))
+        }
+
+    metrics = {
+        "rula_agreement_fused": float(np.mean(rf.grand == rt.grand)),
+        "rula_agreement_markerless": float(np.mean(rm.grand == rt.grand[near])),
+        "reba_agreement_fused": float(np.mean(bf.final == bt.final)),
+        "rula_agreement_fused_unsmoothed": float(
+            np.mean(E.rula(raw_a, stamps=session.inertial_stamps).grand == rt.grand)
+        ),
+        "smooth_s": float(smooth_s),
+        "reba_agreement_markerless": float(np.mean(bm.final == bt.final[near])),
+        "trunk_flexion_error_p95_deg": summary(tf_err, (95,))["p95"],
+        "trunk_flexion_error_p95_deg_markerless": summary(tf_err_m, (95,))["p95"],
+        "markerless_unscored_share": float(np.mean(rm.grand == 0)),
+        "rula_levels_by_activity": by_activity,
+    }
+    out = {
+        "rula_truth": rt.grand,
+        "rula_fused": rf.grand,
+        "reba_truth": bt.final,
+        "reba_fused": bf.final,
+        "trunk_flexion_truth": truth_a.trunk_flexion,
+        "trunk_flexion_fused": fused_a.trunk_flexion,
+        "neck_flexion_truth": truth_a.neck_flexion,
+        "neck_flexion_fused": fused_a.neck_flexion,
+        "upper_arm_flexion_right_truth": truth_a.upper_arm_flexion_right,
+        "upper_arm_flexion_right_fused": fused_a.upper_arm_flexion_right,
+        "upper_arm_abduction_right_truth": truth_a.upper_arm_abduction_right,
+        "upper_arm_abduction_right_fused": fused_a.upper_arm_abduction_right,
+    }
+    return metrics, out
+
+
+def _median(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.median(x)) if len(x) else float("nan")
+
+
+def evaluate_physiology(
+    physiology: SimulatedPhysiology, window_s: float = 60.0, step_s: float = 5.0
+) -> tuple[dict, dict]:
+    """Score the indicators of a :class:`~hdtfusion.app.sim.physiology.SimulatedPhysiology`.
+
+    Returns
+    -------
+    metrics : dict
+        ``r_peak_f1``, ``r_peak_timing_error_median_ms``, ``rmssd_error_pct`` (median over
+        windows) and ``rmssd_error_abs_p95_pct``, ``scr_f1``, ``scr_amplitude_error_median_pct``,
+        and ``stress`` / ``rest``: median ``heart_rate_bpm``, ``rmssd_ms``, ``scr_rate_per_min``
+        (NaN when the session has no stress episode).
+    series : dict
+        Per HRV window ``hrv_t`` (s), ``heart_rate_bpm``, ``rmssd_ms``, ``rmssd_true_ms``; per EDA
+        window ``eda_t``, ``tonic_uS``, ``scr_rate_per_min``; ``scr_onsets_s``.
+    """
+    ph = physiology
+    peaks = r_peaks(ph.ecg_uV, ph.ecg_hz)
+    f1_r, err_r = match_events(peaks / ph.ecg_hz, ph.beats.times_s, 0.05)
+
+    hrv = HrvWindow(window_s, step_s)
+    out = []
+    for stamp, rr in ph.notifications():
+        out += hrv.push(rr, stamp)
+    hrv_t = np.array([r.stamp for r in out])
+    rmssd = np.array([r.rmssd_ms for r in out])
+    sinus = ph.beats.sinus_s
+    nn_end, nn = sinus[1:], np.diff(sinus)
+    true = np.full(len(out), np.nan)
+    for i, t in enumerate(hrv_t):
+        sel = (nn_end > t - window_s) & (nn_end <= t)
+        if sel.sum() >= 3:
+            true[i] = hrv_time(nn[sel]).rmssd_ms
+    err = 100.0 * (rmssd / true - 1.0)
+
+    scr = scr_peaks(ph.eda_uS, ph.eda_hz)
+    f1_s, _ = match_events(scr.onset_s, ph.scr_onsets_s, 1.0)
+    amp_err = []
+    for t, a in zip(ph.scr_onsets_s, ph.scr_amplitudes_uS):
+        if len(scr):
+            j = int(np.argmin(np.abs(scr.onset_s - t)))
+            if abs(scr.onset_s[j] - t) <= 1.0:
+                amp_err.append(100.0 * (scr.amplitude_uS[j] / a - 1.0))
+    eda = EdaWindow(window_s, step_s, sampling_rate_hz=ph.eda_hz)
+    chunk = int(ph.eda_hz)
+    eout = []
+    for k in range(0, len(ph.eda_uS), chunk):
+        v = ph.eda_uS[k : k + chunk]
+        eout += eda.push(v, (k + len(v) - 1) / ph.eda_hz)
+    eda_t = np.array([r.stamp for r in eout])
+    rate = np.array([r.scr_rate_per_min for r in eout])
+
+    def where(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        inside = np.zeros(t.shape, dtype=bool)
+        touch = np.zeros(t.shape, dtype=bool)
+        for a, b in ph.stress_s:
+            inside |= (t - window_s >= a) & (t <= b)
+            touch |= (t > a) & (t - window_s < b)
+        return inside, ~touch
+
+    hs, hr_rest = where(hrv_t)
+    es, er = where(eda_t)
+    hr = np.array([r.heart_rate_bpm for r in out])
+
+    def group(h: np.ndarray, e: np.ndarray) -> dict[str, float]:
+        return {"heart_rate_bpm": _median(hr[h]), "rmssd_ms": _median(rmssd[h]), "scr_rate_per_min": _median(rate[e])}
+
+    metrics = {
+        "r_peak_f1": f1_r,
+        "r_peak_timing_error_median_ms": 1000.0 * float(np.median(err_r)) if len(err_r) else float("nan"),
+        "rmssd_error_pct": _median(err),
+        "rmssd_error_abs_p95_pct": float(np.nanpercentile(np.abs(err), 95)) if np.isfinite(err).any() else float("nan"),
+        "scr_f1": f1_s,
+        "scr_amplitude_error_median_pct": _median(np.abs(np.array(amp_err))),
+        "beats": len(ph.beats.times_s),
+        "ectopic_beats": int(ph.beats.ectopic.sum()),
+        "scrs": len(ph.scr_onsets_s),
+        "stress": group(hs, es),
+        "rest": group(hr_rest, er),
+    }
+    series = {
+        "hrv_t": hrv_t,
+        "heart_rate_bpm": hr,
+        "rmssd_ms": rmssd,
+        "rmssd_true_ms": true,
+        "eda_t": eda_t,
+        "tonic_uS": np.array([r.tonic_uS for r in eout]),
+        "scr_rate_per_min": rate,
+        "scr_onsets_s": scr.onset_s,
+    }
+    return metrics, series
