@@ -198,7 +198,8 @@ def bench_live(n: int) -> None:
 
 
 def bench_ergonomics(n: int) -> None:
-    """Joint angles + RULA + REBA: a whole recording in batch, and one frame at a time (live)."""
+    """Joint angles + RULA + REBA: a whole recording in batch, and one live step (60 frames, 1 s of
+    MVN, with stamps) at a time, as the live monitor scores it."""
     from hdtfusion import ergonomics as E
     from hdtfusion.app.sim import ScenarioConfig, simulate
 
@@ -216,14 +217,16 @@ def bench_ergonomics(n: int) -> None:
         throughput(
             f"joint_angles + rula + reba, batch{label} [{len(P):,} frames]", len(P), float(np.median(times)), "frames"
         )
-    frames = P[: min(n, len(P))]
+    step = 60
+    steps = (len(P) - step) // step
 
     def one(i: int) -> None:
-        a = E.joint_angles(frames[i % len(frames)], "xsens")
-        E.rula(a)
-        E.reba(a)
+        k = (i % steps) * step
+        a = E.joint_angles(P[k : k + step], "xsens")
+        E.rula(a, stamps=stamps[k : k + step])
+        E.reba(a, stamps=stamps[k : k + step])
 
-    timed("joint_angles + rula + reba, one frame", one, min(n, 5_000), "frames")
+    timed("joint_angles + rula + reba, one live step (60 frames)", one, min(n, 2_000), "steps")
 
 
 def bench_physio(n: int) -> None:

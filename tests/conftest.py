@@ -1,4 +1,7 @@
-"""Test options: ``--hardware`` runs the tests that need real devices (never in CI)."""
+"""Test options: ``--hardware`` runs the tests that need real devices (never in CI); ``--slow``
+keeps the long sweeps and builds (marked ``slow``), which a plain ``python -m pytest`` leaves out
+(deselected, and counted as such in its last line). ``.ci/run`` runs both: the plain suite, then
+``python -m pytest --slow -m slow``."""
 
 import pytest
 
@@ -10,9 +13,20 @@ def pytest_addoption(parser):
         default=False,
         help="run tests against real devices (set HDTFUSION_POLAR_ADDRESS, HDTFUSION_PLUX_ADDRESS)",
     )
+    parser.addoption(
+        "--slow",
+        action="store_true",
+        default=False,
+        help="also run the long sweeps and builds marked slow (the docs site, the crash sweep, ...)",
+    )
 
 
 def pytest_collection_modifyitems(config, items):
+    if not config.getoption("--slow"):
+        slow = [item for item in items if "slow" in item.keywords]
+        if slow:
+            config.hook.pytest_deselected(items=slow)
+            items[:] = [item for item in items if "slow" not in item.keywords]
     if config.getoption("--hardware"):
         return
     skip = pytest.mark.skip(reason="needs a real device: run with --hardware")

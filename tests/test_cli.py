@@ -65,9 +65,7 @@ def test_align_with_force_replaces_the_output_only_when_complete(recording, tmp_
 
 
 def test_interrupted_align_keeps_a_partial_file_that_says_so(recording, tmp_path, capsys, monkeypatch):
-    from hdtfusion.adapters.mcap_io import session
-
-    real = session.iter_raw
+    real = mcap_io.iter_raw
 
     def interrupted(path, *args, **kwargs):
         for k, record in enumerate(real(path, *args, **kwargs)):
@@ -75,7 +73,7 @@ def test_interrupted_align_keeps_a_partial_file_that_says_so(recording, tmp_path
                 raise KeyboardInterrupt
             yield record
 
-    monkeypatch.setattr(session, "iter_raw", interrupted)
+    monkeypatch.setattr(mcap_io, "iter_raw", interrupted)
     out = tmp_path / "out.mcap"
     assert main(["align", str(recording), "-o", str(out), "-q"]) == 130
     partial = tmp_path / "out.partial.mcap"
@@ -83,11 +81,11 @@ def test_interrupted_align_keeps_a_partial_file_that_says_so(recording, tmp_path
     assert not out.exists()
     assert mcap_io.recording_status(partial)["ended"] == "interrupted"
     assert 0 < _counts(partial)["/xsens/skeleton"] < _counts(recording)["/xsens/skeleton"]
-    monkeypatch.setattr(session, "iter_raw", real)
+    monkeypatch.setattr(mcap_io, "iter_raw", real)
     assert main(["info", str(partial)]) == 0
     assert "holds only part of its session: it ended interrupted" in capsys.readouterr().out
     # a second interrupted run never overwrites the first partial file
-    monkeypatch.setattr(session, "iter_raw", interrupted)
+    monkeypatch.setattr(mcap_io, "iter_raw", interrupted)
     assert main(["align", str(recording), "-o", str(out), "-q"]) == 130
     assert (tmp_path / "out.partial-2.mcap").exists() and mcap_io.recording_status(partial)["ended"] == "interrupted"
 
@@ -95,13 +93,32 @@ def test_interrupted_align_keeps_a_partial_file_that_says_so(recording, tmp_path
 def test_aligning_an_aligned_file_refuses_or_replaces_never_stacks(aligned, tmp_path, capsys):
     again = tmp_path / "again.mcap"
     assert main(["align", str(aligned), "-o", str(again), "-q"]) == 2
-    assert "already holds hdtfusion's alignment outputs" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "already holds an alignment (/hdtfusion/aligned_markers, /hdtfusion/aligned_skeleton" in err
+    assert "pass --force to replace it" in err and "replace=True" not in err  # the command's words, not the API's
     assert not again.exists()
     assert main(["align", str(aligned), "-o", str(again), "-q", "--force"]) == 0
     first, second = _counts(aligned), _counts(again)
     assert second == first  # the same topics with the same counts: /tf and /hdtfusion/* replaced, not added
     steps = list(mcap_io.iter_transforms(again, ("/tf",)))
     assert len(steps) == first["/tf"]
+
+
+def test_align_with_force_keeps_a_live_sessions_indicators(aligned, tmp_path):
+    """A live recording holds the session's indicators beside its alignment: --force replaces the
+    alignment and copies the indicators as they are (before, they were dropped)."""
+    live = tmp_path / "live.mcap"
+    with mcap_io.Recorder(live) as rec:
+        for schema, ch, msg in mcap_io.iter_raw(aligned):
+            rec.copy(schema, ch, msg)
+        for k in range(5):
+            rec.write_indicators("/hdtfusion/ergonomics", 1.0 + k, ["rula_grand"], [3.0])
+            rec.write_indicators("/hdtfusion/hrv", 1.0 + k, ["rmssd_ms"], [40.0])
+    out = tmp_path / "again.mcap"
+    assert main(["align", str(live), "-o", str(out), "-q", "--force"]) == 0
+    counts = _counts(out)
+    assert counts["/hdtfusion/ergonomics"] == 5 and counts["/hdtfusion/hrv"] == 5
+    assert counts["/hdtfusion/alignment"] == _counts(aligned)["/hdtfusion/alignment"]  # replaced, not stacked
 
 
 def test_swapped_topics_are_refused_before_the_output_is_opened(recording, tmp_path, capsys):
@@ -202,7 +219,7 @@ def test_the_demo_prints_its_configuration(tmp_path, capsys):
     assert "aligner: lab default with min_confidence=2.0" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("seed", [0, 3, 4])
+@pytest.mark.parametrize("seed", [0, pytest.param(3, marks=pytest.mark.slow), pytest.param(4, marks=pytest.mark.slow)])
 def test_drift_line_is_robust_and_near_the_simulated_drift(tmp_path, capsys, seed):
     """The README's example: `demo --duration 300 --mcap`, then `align`; the first estimates (one
     is far off) must not carry the drift estimate away."""
@@ -299,7 +316,9 @@ def test_sigterm_stops_a_session_without_a_recording_through_its_normal_end(tmp_
     import signal
     import subprocess
     import sys
-    import time
+    import threading
+
+    from hdtfusion.app.live import STARTED
 
     cfg = tmp_path / "s.yaml"
     cfg.write_text("session: {status: false}\nsources:\n  - {kind: sim, speed: 2, duration_s: 600}\n")
@@ -309,11 +328,46 @@ def test_sigterm_stops_a_session_without_a_recording_through_its_normal_end(tmp_
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(3.0)
-    proc.send_signal(signal.SIGTERM)
-    out, err = proc.communicate(timeout=30)
-    assert proc.returncode == 0, err[-1000:]
+    watchdog = threading.Timer(120.0, proc.kill)  # a hung session fails the test instead of hanging it
+    watchdog.start()
+    try:
+        err = []
+        for line in proc.stderr:  # the session says when it runs with its handlers in place
+            err.append(line)
+            if STARTED in line:
+                break
+        proc.send_signal(signal.SIGTERM)
+        out, rest = proc.communicate()
+    finally:
+        watchdog.cancel()
+    assert proc.returncode == 0, "".join(err) + rest[-1000:]
     assert "alignment steps" in out  # the session's summary: the sources were stopped, not killed
+
+
+def test_a_signal_while_the_session_starts_stops_it_cleanly(tmp_path):
+    """SIGTERM before the event loop runs (here: while the session file is read) is kept, and stops
+    the session once it has started: the recording is closed and says how it ended."""
+    import subprocess
+    import sys
+
+    cfg = tmp_path / "s.yaml"
+    rec = tmp_path / "r.mcap"
+    cfg.write_text(f"session: {{status: false, output: {rec}}}\nsources:\n  - {{kind: sim, duration_s: 600}}\n")
+    code = (
+        "import os, signal, sys\n"
+        "from hdtfusion.app import live\n"
+        "read = live.LiveConfig.from_yaml\n"
+        "def reading(path):\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "    return read(path)\n"
+        "live.LiveConfig.from_yaml = staticmethod(reading)\n"
+        f"s = live.run({str(cfg)!r}, announce=False)\n"
+        "print(s.ended)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-1000:]
+    assert out.stdout.strip() == "stopped by SIGTERM"
+    assert rec.exists() and mcap_io.recording_status(rec)["ended"] == "stopped by SIGTERM"
 
 
 def test_align_warns_about_a_corrupted_chunk_or_fails_with_strict(recording, tmp_path, capsys):

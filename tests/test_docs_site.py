@@ -11,8 +11,14 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_the_site_builds_strictly(tmp_path):
+    import shutil
+
     pytest.importorskip("mkdocs", reason="mkdocs is a dev dependency")
+    # mkdocs-jupyter keeps executed notebooks here, keyed by the notebook's text alone: a cache would
+    # show the results of older code, so the notebooks run afresh
+    shutil.rmtree(ROOT / ".cache" / "mkdocs-jupyter", ignore_errors=True)
     out = subprocess.run(
         [sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(ROOT / "mkdocs.yml"), "-d", str(tmp_path)],
         capture_output=True,

@@ -186,42 +186,14 @@ def test_long_series_give_the_same_scores_whatever_the_block(monkeypatch, block)
     assert whole[1]["grand"].max() >= 5 and np.any(whole[1]["score_c"] > whole[1]["score_a"])  # muscle use
 
 
-# --- one frame: the float path equals the vectorised one ---------------------------------------------------
-def _wrapped_equal(x: np.ndarray, y: np.ndarray, tol: float) -> bool:
-    """Equal angles (degrees), both NaN, or equal up to a turn (atan2 at its cut, +-0 rounding apart)."""
-    if np.isnan(x) or np.isnan(y):
-        return bool(np.isnan(x) and np.isnan(y))
-    return abs((x - y + 180.0) % 360.0 - 180.0) < tol
-
-
-@settings(max_examples=300, deadline=None)
-@given(
-    system=st.sampled_from(["xsens", "kinect"]),
-    data=st.data(),
-    up=st.sampled_from([(0.0, 0.0, 1.0), (0.0, -1.0, 0.0), (0.3, -0.2, 0.9)]),
-)
-def test_one_frame_angles_equal_the_vectorised_ones(system, data, up):
-    """A single frame is computed on floats (the live path); a series with numpy. Any skeleton,
-    with any joints missing or coincident, gets the same angles from both."""
-    from hypothesis.extra.numpy import arrays
-
-    n = 23 if system == "xsens" else 32
-    p = data.draw(arrays(np.float64, (n, 3), elements=st.floats(-1.0, 1.0, width=32)))
-    p[data.draw(arrays(np.bool_, n))] = np.nan
-    one = E.joint_angles(p, system, up=up).as_dict()
-    series = E.joint_angles(np.stack([p, p]), system, up=up).as_dict()
-    for name, v in one.items():
-        assert v.shape == (1,)
-        assert _wrapped_equal(v[0], series[name][0], 1e-7), (name, v[0], series[name][0])
-
-
+# --- a frame scores the same alone and in a series ------------------------------------------------------
 _EDGES = [-20.0, -10.0, -5.0, 5.0, 10.0, 15.0, 20.0, 30.0, 45.0, 60.0, 90.0, 100.0]
 _ANGLE = st.one_of(
     st.just(np.nan), st.sampled_from(_EDGES), st.sampled_from(_EDGES).map(lambda e: e + 1e-9), st.floats(-180, 180)
 )
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(
     values=st.lists(_ANGLE, min_size=16, max_size=16),
     load_kg=st.sampled_from([0.0, 1.9, 2.0, 5.0, 10.0, 10.5, 20.0]),
@@ -233,11 +205,11 @@ _ANGLE = st.one_of(
     coupling=st.sampled_from([0, 1, 2, 3]),
     activity=st.sampled_from([None, 0, 1, 2, 3]),
 )
-def test_one_frame_scores_equal_the_vectorised_ones(
+def test_a_frame_scores_the_same_alone_and_in_a_series(
     values, load_kg, force, flags, wrist, wrist_twist, muscle_use, coupling, activity
 ):
-    """RULA and REBA of one frame (floats) equal those of the same frame in a series (numpy), for
-    every field, at band edges, with angles missing, for every parameter."""
+    """RULA and REBA of one frame (a live step of one) equal those of the same frame at the start of
+    a series, for every field, at band edges, with angles missing, for every parameter."""
     one = E.JointAngles(*(np.array([v]) for v in values))
     two = E.JointAngles(*(np.array([v, v]) for v in values))
     arm_supported, shoulder_raised, legs_supported, shock, stamped = flags

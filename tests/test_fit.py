@@ -1,12 +1,10 @@
-"""The per-frame fit: the scalar path (streaming) and the batched path (whole recordings) agree,
-and the closed-form mirrored test agrees with the SVD."""
+"""The per-frame fit: frame by frame (streaming) and all frames at once (whole recordings) give
+the same fits, the rotation kernel handles reflections and degenerate points."""
 
 import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 import hdtfusion as hf
 from hdtfusion import fit as F
@@ -73,41 +71,29 @@ def test_the_fit_recovers_an_exact_motion_and_its_residual():
     assert fit.rms == pytest.approx(direct.rms, rel=1e-9)
 
 
-def test_rotation_from_covariance_reflection_and_degenerate_cases():
+def test_rotations_from_covariances_reflection_and_degenerate_cases():
     rng = np.random.default_rng(1)
     m = rng.normal(size=(8, 3))
     mirrored = m * [1.0, 1.0, -1.0]  # a reflection: the best proper rotation has d = -1
     H = (m - m.mean(0)).T @ (mirrored - mirrored.mean(0))
-    R, sigma, d = F.rotation_from_covariance(H)
-    assert d == -1.0 and np.linalg.det(R) == pytest.approx(1.0) and np.allclose(R.T @ R, np.eye(3))
-    assert F.singular_sum(H) == pytest.approx(sigma[0] + sigma[1] - sigma[2])
     line = np.outer(np.arange(5.0), [1.0, 2.0, 3.0])
-    with pytest.raises(hf.DegenerateAlignmentError, match="collinear"):
-        F.rotation_from_covariance(line.T @ line)
-    with pytest.raises(hf.DegenerateAlignmentError):
-        F.singular_sum(np.zeros((3, 3)))
+    good = (m - m.mean(0)).T @ (m - m.mean(0))  # the identity is the answer (Newton's path)
+    R, degenerate, d, singular_sum = F.rotations_from_covariances(np.stack([H, line.T @ line, good, np.zeros((3, 3))]))
+    sigma = np.linalg.svd(H, compute_uv=False)
+    assert d[0] == -1.0 and np.linalg.det(R[0]) == pytest.approx(1.0) and np.allclose(R[0].T @ R[0], np.eye(3))
+    assert singular_sum[0] == pytest.approx(sigma[0] + sigma[1] - sigma[2])
+    assert degenerate.tolist() == [False, True, False, True]
+    np.testing.assert_allclose(R[2], np.eye(3), atol=1e-12)
 
 
-@settings(max_examples=300, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.floats(0.5, 1.5))
-def test_the_closed_form_mirrored_test_agrees_with_the_svd(seed, ratio):
+@pytest.mark.parametrize("seed", range(5))
+def test_a_mirrored_fit_finds_the_swapped_labels(seed):
     rng = np.random.default_rng(seed)
-    H = rng.normal(size=(3, 3)) * rng.uniform(0.01, 3.0, size=(1, 3))
-    s = F.singular_sum(H)
-    x0 = s * ratio
-    verdict = F.mirrored_beats(H, x0)
-    if verdict is not None:
-        assert verdict == (s > x0)
-
-
-def test_the_closed_form_test_leaves_hard_cases_to_the_svd():
-    rng = np.random.default_rng(2)
-    H = rng.normal(size=(3, 3))
-    s = F.singular_sum(H)
-    assert F.mirrored_beats(H, s) is None  # on the boundary
-    assert F.mirrored_beats(H, 0.01) is None  # below sqrt(a): the quartic's second root may be above
-    line = np.outer([1.0, 2.0, 3.0], [0.5, 0.1, 0.2])
-    assert F.mirrored_beats(line, 10.0) is None  # collinear
+    P, Q, mirror = _frames(rng, 1, nan_share=0.0, flip_share=0.0)
+    swapped = P[0, :13][mirror]
+    fit = F.mirrored_fit(Q[0, :13], swapped, mirror)
+    assert fit is not None and fit[1] < 0.05  # unswapping the labels gives the true motion back
+    assert F.mirrored_fit(Q[0, :13], np.full((13, 3), np.nan), mirror) is None
 
 
 def test_mirror_permutation_swaps_left_and_right():

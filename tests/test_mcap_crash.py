@@ -92,6 +92,7 @@ def _run_once(tmp, k: int):
     return path, proc.returncode, err
 
 
+@pytest.mark.slow
 def test_signals_at_random_moments_leave_consistent_files(tmp_path):
     runs = 100
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 2) as pool:

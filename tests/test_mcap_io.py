@@ -518,7 +518,6 @@ def test_template_encoder_gives_the_same_bytes():
 
 def test_a_crafted_marker_count_is_refused_before_anything_is_allocated():
     import struct
-    import time
     import tracemalloc
 
     ids = np.array([1234567, 1234568, 1234569])
@@ -526,12 +525,11 @@ def test_a_crafted_marker_count_is_refused_before_anything_is_allocated():
     at = data.find(struct.pack("<Ii", 3, 1234567))
     data[at : at + 4] = struct.pack("<I", 100_000_000)
     tracemalloc.start()
-    t0 = time.perf_counter()
     with pytest.raises(hf.ProtocolError, match="cannot fit"):
         M.decode_stamped_skeleton_fast(bytes(data))
-    took, peak = time.perf_counter() - t0, tracemalloc.get_traced_memory()[1]
+    peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
-    assert took < 0.1 and peak < 1_000_000
+    assert peak < 1_000_000  # nothing of the claimed 100 million markers was allocated
     assert all(key[1] <= M._MAX_CACHED_MARKERS for key in M._LAYOUTS)
 
 

@@ -406,22 +406,6 @@ def test_short_simulated_sessions_have_physiology_of_their_length(duration):
 
 
 @settings(max_examples=25, deadline=None)
-@given(n=st.integers(8, 3000), seed=st.integers(0, 10_000))
-def test_welch_psd_equals_scipys_welch(n, seed):
-    from scipy import signal as sps
-
-    from hdtfusion.physio.hrv import welch_psd
-
-    y = np.random.default_rng(seed).normal(size=n)
-    nperseg = min(n, 1024)
-    nfft = max(nperseg, 512)
-    f, p = welch_psd(y, 4.0, nperseg, nfft)
-    f_ref, p_ref = sps.welch(y, fs=4.0, window="hann", nperseg=nperseg, nfft=nfft, detrend="linear")
-    np.testing.assert_allclose(f, f_ref)
-    np.testing.assert_allclose(p, p_ref, rtol=1e-9, atol=1e-12 * p_ref.max())
-
-
-@settings(max_examples=25, deadline=None)
 @given(st.integers(5, 60))
 def test_an_artefact_at_either_end_is_judged_against_the_beats_that_exist(n):
     base = 0.8 + 0.01 * np.sin(np.arange(n))

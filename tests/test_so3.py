@@ -1,4 +1,4 @@
-"""The scalar quaternion kernels behind the cluster buffer."""
+"""The quaternion kernels: the scalar ones behind the cluster buffer, and the array conversions."""
 
 import math
 
@@ -28,12 +28,15 @@ def test_blend_is_the_svd_projection_of_the_weighted_average(p, q, W, log_scale)
 
 
 @given(unit_quaternions())
-def test_quaternion_conversions_agree_with_the_array_kernels(q):
-    rows = matrix_from_quat_xyzw(q).tolist()
-    mine = np.array(_so3.quat_from_rows(rows))
+def test_quaternion_conversions_round_trip_and_agree_with_scipy(q):
+    from scipy.spatial.transform import Rotation
+
+    R = matrix_from_quat_xyzw(q)
+    mine = quat_xyzw_from_matrix(R)
     assert mine[3] >= 0
-    np.testing.assert_allclose(mine, quat_xyzw_from_matrix(np.array(rows)), atol=1e-12)
-    np.testing.assert_allclose(_so3.rows_from_quat(tuple(mine)), rows, atol=1e-12)
+    ref = Rotation.from_matrix(R).as_quat()
+    np.testing.assert_allclose(mine, ref if ref[3] >= 0 else -ref, atol=1e-12)
+    np.testing.assert_allclose(matrix_from_quat_xyzw(mine), R, atol=1e-12)
 
 
 @given(unit_quaternions(), unit_quaternions())

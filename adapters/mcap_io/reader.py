@@ -17,7 +17,7 @@ from hdtfusion.joints import joint_system
 
 from . import messages as M
 from .cdr import Codec
-from .records import Cursor, FileSummary, McapFormatError, read_file, read_summary
+from .records import MAGIC, Cursor, FileSummary, McapFormatError, read_file, read_summary
 from .ros2msg import normalize, parse_schema
 
 log = logging.getLogger(__name__)
@@ -51,9 +51,6 @@ class TopicInfo:
 
 class RecordingError(HdtfusionError, ValueError):
     """A recording cannot be read as asked (missing topic, unknown type, broken file)."""
-
-
-MAGIC = b"\x89MCAP0\r\n"
 
 
 def open_recording(path) -> tuple:

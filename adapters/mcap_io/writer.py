@@ -19,15 +19,29 @@ the worker running, numpy calls on the writing thread took about 5x longer (a 14
 from __future__ import annotations
 
 import struct
+import sys
 import zlib
 from array import array
 
+from .records import (
+    MAGIC,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_CHUNK_INDEX,
+    OP_DATA_END,
+    OP_FOOTER,
+    OP_HEADER,
+    OP_MESSAGE,
+    OP_MESSAGE_INDEX,
+    OP_METADATA,
+    OP_METADATA_INDEX,
+    OP_SCHEMA,
+    OP_STATISTICS,
+    OP_SUMMARY_OFFSET,
+)
+
 __all__ = ["McapWriter"]
 
-MAGIC = b"\x89MCAP0\r\n"
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
-OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_SUMMARY_OFFSET, OP_DATA_END = 0x07, 0x08, 0x0B, 0x0E, 0x0F
-OP_METADATA, OP_METADATA_INDEX = 0x0C, 0x0D
 
 _MESSAGE = struct.Struct("<BQHIQQ")  # opcode, record length, channel id, sequence, log time, publish time
 _MESSAGE_FIXED = 2 + 4 + 8 + 8
@@ -130,6 +144,9 @@ class McapWriter:
         offsets = []
         at = index_start
         for cid, entries in c.index.items():
+            if sys.byteorder != "little":  # MCAP is little-endian; array('Q') is in the machine's order
+                entries = array("Q", entries)
+                entries.byteswap()
             payload = entries.tobytes()
             offsets.append((cid, at))
             rec = struct.pack("<BQHI", OP_MESSAGE_INDEX, 2 + 4 + len(payload), cid, len(payload)) + payload

@@ -48,7 +48,7 @@ def record(
     """
     out = Path(out)
     if out.suffix == ".mcap":
-        require("mcap", "mcap", "recording to MCAP (or give a .csv output)")
+        require("zstandard", "mcap", "recording to MCAP (or give a .csv output)")
         target = SafeOutput(out, force=force)
     else:
         target = SafeOutput(out.with_suffix(".csv"), force=force)

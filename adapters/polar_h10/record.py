@@ -74,7 +74,7 @@ class _McapSink:
 def _outputs(out: Path, force: bool) -> dict[str, SafeOutput]:
     """The files a recording into ``out`` writes: one MCAP, or a CSV per stream."""
     if out.suffix == ".mcap":
-        require("mcap", "mcap", "recording to MCAP (or give a .csv output)")
+        require("zstandard", "mcap", "recording to MCAP (or give a .csv output)")
         return {"mcap": SafeOutput(out, force=force)}
     base = out.with_suffix("")
     return {k: SafeOutput(f"{base}_{k}.csv", force=force) for k in CSV_KINDS}

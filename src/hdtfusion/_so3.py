@@ -21,39 +21,6 @@ import math
 Quat = tuple[float, float, float, float]
 
 
-def quat_from_rows(rows: list[list[float]]) -> Quat:
-    """Unit quaternion (x, y, z, w), w >= 0, of a rotation matrix given as nested lists (Shepperd)."""
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = rows
-    tr = m00 + m11 + m22
-    if tr >= m00 and tr >= m11 and tr >= m22:
-        s = 2.0 * math.sqrt(max(1.0 + tr, 0.0))
-        q = ((m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s)
-    elif m00 >= m11 and m00 >= m22:
-        s = 2.0 * math.sqrt(max(1.0 + 2.0 * m00 - tr, 0.0))
-        q = (0.25 * s, (m10 + m01) / s, (m02 + m20) / s, (m21 - m12) / s)
-    elif m11 >= m22:
-        s = 2.0 * math.sqrt(max(1.0 + 2.0 * m11 - tr, 0.0))
-        q = ((m10 + m01) / s, 0.25 * s, (m21 + m12) / s, (m02 - m20) / s)
-    else:
-        s = 2.0 * math.sqrt(max(1.0 + 2.0 * m22 - tr, 0.0))
-        q = ((m02 + m20) / s, (m21 + m12) / s, 0.25 * s, (m10 - m01) / s)
-    x, y, z, w = q
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    if w < 0:
-        n = -n
-    return (x / n, y / n, z / n, w / n)
-
-
-def rows_from_quat(q: Quat) -> list[list[float]]:
-    """Rotation matrix (nested lists) of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = q
-    return [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ]
-
-
 def relative(a: Quat, b: Quat) -> Quat:
     """conj(a) * b with w >= 0: the rotation taking a to b, expressed in a's frame."""
     ax, ay, az, aw = a

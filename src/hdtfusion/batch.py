@@ -21,15 +21,7 @@ from .aligner import SKIP_REASONS, AlignmentStep, SkeletonAligner
 from .config import AlignerConfig
 from .drift import DriftEstimate, estimate_drift
 from .errors import InputError
-from .fit import (
-    FLIP_CHECK_ANGLE,
-    FLIP_CHECK_RMS,
-    FrameFitter,
-    JointRows,
-    fit_frames,
-    flip_by_estimate,
-    mirrored_fit,
-)
+from .fit import FrameFitter, JointRows, estimate_flip, fit_frames
 from .pairing import interpolate_moving_batch, pair_latest_batch
 from .rotations import matrix_from_quat_xyzw
 from .skeleton import Skeleton
@@ -335,8 +327,6 @@ def align_sequence(
     buf = aligner.buffer
     code_mirror = code("mirrored reference skeleton")
     todo = np.flatnonzero(skip < 0)
-    high = rms[todo] > FLIP_CHECK_RMS  # needs_estimate_check's first condition, vectorised
-    Pn, Qn = P[:, :n], Q[:, :n]
     push = buf.push_quat
     pushed: list[int] = []
     sizes: list[int] = []
@@ -345,34 +335,19 @@ def align_sequence(
     means = array("d")
     keep = means.extend
     cols = [c.tolist() for c in (*fits.quat_xyzw[todo].T, *fits.translation[todo].T)]
-    mirrored_q, mirrored_rms = fits.mirrored_quat_xyzw, fits.mirrored_rms
     estimate = None
-    ex = ey = ez = ew = 0.0
-    cos_check = math.cos(FLIP_CHECK_ANGLE / 2)
-    for i, may_flip, high_rms, qx, qy, qz, qw, tx, ty, tz, stamp, r_i in zip(
-        todo.tolist(), fits.maybe_flipped[todo].tolist(), high.tolist(), *cols, rs[todo].tolist(), rms[todo].tolist()
-    ):
+    for i, qx, qy, qz, qw, tx, ty, tz, stamp, r_i in zip(todo.tolist(), *cols, rs[todo].tolist(), rms[todo].tolist()):
         q = (qx, qy, qz, qw)
-        # needs_estimate_check, inline (this loop runs once per step): far from the estimate or a bad fit
-        if may_flip and estimate is not None and (high_rms or abs(ex * qx + ey * qy + ez * qz + ew * qw) <= cos_check):
-            assert mirror is not None  # (maybe_flipped is only set with flip detection)
-            fit: tuple[tuple[float, float, float, float], float] | None
-            if high_rms:  # computed ahead, with the other badly fitting frames
-                qm = mirrored_q[i].tolist()
-                fit = ((qm[0], qm[1], qm[2], qm[3]), float(mirrored_rms[i]))
-            else:  # the mirrored rotation is only needed here
-                fit = mirrored_fit(Qn[i], Pn[i], mirror)
-            if fit is not None and flip_by_estimate(q, r_i, fit[0], fit[1], estimate[0]):
-                skip[i] = code_mirror
-                flipped[i] = True
-                continue
+        if estimate is not None and mirror is not None and estimate_flip(fits, i, q, r_i, P, Q, mirror, estimate[0]):
+            skip[i] = code_mirror
+            flipped[i] = True
+            continue
         push(q, (tx, ty, tz), stamp)
         pushed.append(i)
         estimate = buf.estimate
         assert estimate is not None  # (a push always leaves a cluster)
-        (ex, ey, ez, ew), t_est = estimate
         keep(estimate[0])
-        keep(t_est)
+        keep(estimate[1])
         sizes.append(len(buf))
     # every step holds the state after the last push at or before it (nothing changes in between)
     last = np.full(S, -1, dtype=np.int64)

@@ -1,6 +1,7 @@
 r"""Ergonomics from a skeleton: joint angles, RULA and REBA scores, ISO 11226 posture zones.
 
-Every function works on whole series at once (numpy arrays over frames ``T``) and on one frame.
+Every function works on whole series at once (numpy arrays over frames ``T``); one frame is a
+series of one.
 
 **Joint angles** (degrees, NaN where a needed joint is missing), from positions in metres:
 
@@ -45,9 +46,6 @@ from typing import Any
 
 import numpy as np
 
-from ._ergo_frame import angles as _frame_angles
-from ._ergo_frame import reba as _frame_reba
-from ._ergo_frame import rula as _frame_rula
 from ._ergo_tables import ABDUCTION_DEG, NEUTRAL_DEG, TWIST_DEG
 from ._ergo_tables import REBA_A as _REBA_A
 from ._ergo_tables import REBA_B as _REBA_B
@@ -108,7 +106,7 @@ _JOINTS: dict[str, dict[str, Any]] = {
 }
 _DEFAULT_IDS = {"xsens": np.arange(1, 24), "kinect": np.arange(32)}
 _DEFAULT_COL = {s: {j: k for k, j in enumerate(ids.tolist())} for s, ids in _DEFAULT_IDS.items()}
-# one frame: (name, joint id) of every joint used, sided ones as name_l / name_r
+# (name, joint id) of every joint the angles use, sided ones as name_l / name_r
 _FRAME_JOINTS = {
     s: [
         (key, jj)
@@ -195,8 +193,6 @@ def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0
         raise InputError(f"Expected a finite, non-zero `up` vector of 3 components, got {up!r}.")
     u = up_v / norm
     T = P.shape[0]
-    if T == 1:
-        return _one_frame_angles(P[0], col, u, system)
     J = _JOINTS[system]
     cols = {j: col.get(j, -1) for _, j in _FRAME_JOINTS[system]}  # joint id -> column (-1: absent)
     if T <= _BLOCK:
@@ -290,17 +286,6 @@ def _angles_block(P: np.ndarray, cols: dict[int, int], u: np.ndarray, J: dict[st
         wrist_l,
         wrist_r,
     )
-
-
-def _one_frame_angles(P: np.ndarray, col: dict[int, int], u: np.ndarray, system: str) -> JointAngles:
-    """:func:`joint_angles` of one frame (``P`` (N, 3)) on floats: ``hdtfusion._ergo_frame.angles``."""
-    rows = P.tolist()
-    missing = [math.nan] * 3
-    pts = {key: rows[col[j]] if j in col else missing for key, j in _FRAME_JOINTS[system]}
-    if any(math.isinf(c) for v in pts.values() for c in v):
-        raise InputError("Expected finite positions (NaN marks a missing joint), got inf.")
-    values = _frame_angles(pts, u.tolist(), system == "kinect")
-    return JointAngles(*np.array(values, dtype=np.float64)[:, None])
 
 
 # component-wise vector kernels: a vector is a (3, T) array (a view of the gathered joints, or a result)
@@ -609,11 +594,6 @@ def _wrist_override(value: Any, T: int) -> np.ndarray:
     return np.broadcast_to(v, (T,))
 
 
-def _one_frame_values(a: JointAngles) -> list[float]:
-    """The angles of a one-frame :class:`JointAngles` as floats, in field order."""
-    return np.concatenate([getattr(a, n) for n in _ANGLE_FIELDS]).tolist()
-
-
 _RULA_FORCE = {"intermittent": (0, 1, 3), "static": (0, 2, 3), "repeated": (0, 2, 3), "shock": (3, 3, 3)}
 
 
@@ -666,18 +646,6 @@ def rula(
     force_score = _RULA_FORCE[force][band]
     w_over = None if wrist is None else _wrist_override(wrist, T)
     mu_over = None if muscle_use is None else _override(muscle_use, "muscle_use", T, 1)
-    if T == 1:  # one frame on floats (the same scores; a stamp gives no muscle use on its own)
-        scores = _frame_rula(
-            _one_frame_values(a),
-            None if w_over is None else (float(w_over[0]), float(w_over[0])),
-            force_score=force_score,
-            arm_supported=arm_supported,
-            shoulder_raised=shoulder_raised,
-            legs_supported=legs_supported,
-            wrist_twist=wrist_twist,
-            muscle_use=0 if mu_over is None else int(mu_over[0]),
-        )
-        return RulaScores(*np.array(scores, dtype=np.int64)[:, None])
     out = np.empty((len(fields(RulaScores)), T), dtype=np.int64)
     code = np.empty(T, dtype=np.int64)
     for i, j in _blocks(T):
@@ -802,15 +770,6 @@ def reba(
         raise InputError(f"Expected coupling 0-3, got {coupling!r}.")
     load = (0 if load_kg < 5 else (1 if load_kg <= 10 else 2)) + int(bool(shock))
     act_over = None if activity is None else _override(activity, "activity", T, 3)
-    if T == 1:  # one frame on floats (the same scores; a stamp gives no activity on its own)
-        scores = _frame_reba(
-            _one_frame_values(a),
-            load=load,
-            coupling=coupling,
-            arm_supported=arm_supported,
-            activity=0 if act_over is None else int(act_over[0]),
-        )
-        return RebaScores(*np.array(scores, dtype=np.int64)[:, None])
     out = np.empty((len(fields(RebaScores)), T), dtype=np.int64)
     code = np.empty(T, dtype=np.int64)
     for i, j in _blocks(T):

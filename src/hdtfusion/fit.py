@@ -1,5 +1,5 @@
-r"""The per-frame fit, in one place: a scalar path for streaming and a batched path for whole
-recordings, side by side (tested equal).
+r"""The per-frame fit, in one place: one batched kernel per rule, which the whole-recording path
+calls on every frame at once and the streaming path on a batch of one.
 
 One frame gives the reference points :math:`P` (markerless) and the moving points :math:`Q`
 (inertial) of the configured joints: ``n`` rotation rows, then the translation rows. The fit
@@ -22,24 +22,25 @@ One frame gives the reference points :math:`P` (markerless) and the moving point
    needs only the singular values of :math:`H_m` and the sign of :math:`\det H_m`; its rotation is
    computed only when the estimate-based test (:func:`flip_decision`) needs it.
 
-:class:`FrameFitter` is the scalar path (one frame, Python floats where numpy's per-call overhead
-would dominate); :func:`fit_frames` the batched one (every frame of a recording in a few array
-operations, rotations by a scaled Newton polar iteration with an SVD fallback).
+:func:`fit_frames` fits every frame of a recording in a few array operations (rotations by a scaled
+Newton polar iteration, an SVD for the frames it cannot take); :class:`FrameFitter` is the
+streaming path: :func:`fit_frames` on one frame, then the estimate-based flip test
+(:func:`estimate_flip`), which both paths share. :func:`hdtfusion.kabsch` uses the same rotation
+kernel (:func:`rotations_from_covariances`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
-from scipy.linalg import lapack
 
-from ._so3 import angle_of, quat_from_rows, relative
-from .errors import DegenerateAlignmentError
+from ._so3 import angle_of, relative
 from .joints import JOINT_SETS
+from .rotations import quat_xyzw_from_matrix
 
 if TYPE_CHECKING:
     from .skeleton import Skeleton
@@ -56,6 +57,7 @@ __all__ = [
     "FrameFits",
     "FrameFitter",
     "JointRows",
+    "estimate_flip",
     "finite_rows",
     "fit_frames",
     "flip_by_estimate",
@@ -63,12 +65,9 @@ __all__ = [
     "kabsch_rms_batch",
     "kabsch_rotations_batch",
     "mirror_permutation",
-    "mirrored_beats",
     "mirrored_fit",
     "needs_estimate_check",
-    "residual_rms",
-    "rotation_from_covariance",
-    "singular_sum",
+    "rotations_from_covariances",
 ]
 
 #: Points are treated as collinear when the second singular value of the cross-covariance is
@@ -91,51 +90,7 @@ SKIP_COLLINEAR = "collinear rotation joints"
 SKIP_MIRRORED = "mirrored reference skeleton"
 
 
-# --- scalar kernels ---------------------------------------------------------------------------------
-def _collinear_error(sigma: Sequence[float]) -> DegenerateAlignmentError:
-    return DegenerateAlignmentError(
-        "the points are coincident or (near-)collinear: the rotation about their line is undetermined "
-        f"(singular values of the cross-covariance {list(sigma)})."
-    )
-
-
-def rotation_from_covariance(H: np.ndarray) -> tuple[np.ndarray, list[float], float]:
-    """Kabsch rotation ``R`` of a finite 3x3 cross-covariance ``H``, its singular values and the
-    reflection sign ``d``; raises :class:`~hdtfusion.DegenerateAlignmentError` on (near-)collinear
-    input."""
-    u, s, vt, info = lapack.dgesvd(H)
-    sigma = s.tolist()
-    if info != 0 or not sigma[0] > 0.0 or sigma[1] <= COLLINEAR_TOLERANCE * sigma[0]:
-        raise _collinear_error(sigma)
-    R = vt.T @ u.T
-    if _det3(R.tolist()) >= 0:
-        return R, sigma, 1.0
-    vt[2] = -vt[2]
-    return vt.T @ u.T, sigma, -1.0
-
-
-def singular_sum(H: np.ndarray) -> float:
-    r""":math:`\sigma_1 + \sigma_2 + d\sigma_3` of a 3x3 cross-covariance, :math:`d = \operatorname{sign}\det H`,
-    without the rotation (singular values only); raises like :func:`rotation_from_covariance`."""
-    _, s, _, info = lapack.dgesvd(H, compute_uv=0)
-    s1, s2, s3 = s.tolist()
-    if info != 0 or not s1 > 0.0 or s2 <= COLLINEAR_TOLERANCE * s1:
-        raise _collinear_error([s1, s2, s3])
-    return s1 + s2 + (s3 if _det3(H.tolist()) >= 0 else -s3)
-
-
-def residual_rms(ss: float, singular: float, n: int) -> float:
-    r"""Kabsch residual RMS from the centred sums of squares ``ss`` and
-    ``singular`` :math:`= \sigma_1 + \sigma_2 + d\sigma_3`:
-    :math:`\sqrt{(ss - 2\,\mathrm{singular}) / n}` (clipped at 0)."""
-    return math.sqrt(max(ss - 2.0 * singular, 0.0) / n)
-
-
-def _det3(rows: list[list[float]]) -> float:
-    (a, b, c), (d, e, f), (g, h, i) = rows
-    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
-
-
+# --- the rules of the flip test (on quaternions of the fits) ----------------------------------------
 def mirror_permutation(system: str, ids: tuple[int, ...]) -> tuple[int, ...] | None:
     """Positions ``k`` such that ``ids[k]`` is the left/right mirror of ``ids[i]``; None if the id set
     is not closed under mirroring or the system is unknown."""
@@ -162,29 +117,6 @@ def mirror_permutation(system: str, ids: tuple[int, ...]) -> tuple[int, ...] | N
     return tuple(perm)
 
 
-def mirrored_fit(moving: np.ndarray, reference: np.ndarray, mirror: np.ndarray) -> tuple[Quat, float] | None:
-    """Kabsch fit of the rotation rows with the reference's left/right labels swapped.
-
-    Returns ``(quaternion, rms)`` or None when fewer than 3 mirrored pairs exist or they are
-    degenerate. ``moving``, ``reference``: ``(n, 3)`` rows (NaN = missing); ``mirror``: the row
-    permutation that swaps left and right.
-    """
-    rm = reference[mirror]
-    ok = ~(np.isnan(moving).any(axis=1) | np.isnan(rm).any(axis=1))
-    k = int(ok.sum())
-    if k < 3:
-        return None
-    m, r = moving[ok], rm[ok]
-    mc = m - m.sum(axis=0) / k
-    rc = r - r.sum(axis=0) / k
-    try:
-        Rm, sm, dm = rotation_from_covariance(mc.T @ rc)
-    except DegenerateAlignmentError:
-        return None
-    ss = float(np.vdot(mc, mc) + np.vdot(rc, rc))
-    return quat_from_rows(Rm.tolist()), residual_rms(ss, sm[0] + sm[1] + dm * sm[2], k)
-
-
 def flip_decision(q: Quat, rms: float, mirrored: tuple[Quat, float] | None, estimate_q: Quat | None) -> bool:
     """Is this frame a front/back flip of the tracker (left/right labels swapped)?
 
@@ -192,7 +124,8 @@ def flip_decision(q: Quat, rms: float, mirrored: tuple[Quat, float] | None, esti
     the frame alone, decisive on real data), or, when the frame is far from the estimate (more than
     :data:`FLIP_CHECK_ANGLE`) or fits badly (rms above :data:`FLIP_CHECK_RMS`), when the mirrored
     fit is about as good (rms <= max(1.5 rms, rms + 3 cm)) and closer to the estimate (a
-    left/right-symmetric pose, where the residuals cannot tell).
+    left/right-symmetric pose, where the residuals cannot tell). :func:`fit_frames` applies the
+    first test to every frame, :func:`estimate_flip` the second.
     """
     if mirrored is None:
         return False
@@ -219,191 +152,7 @@ def flip_by_estimate(q: Quat, rms: float, q_m: Quat, rms_m: float, estimate_q: Q
     return angle_of(relative(estimate_q, q_m)) < d_direct and rms_m <= max(1.5 * rms, rms + 0.03)
 
 
-# --- the scalar path ----------------------------------------------------------------------------------
-class FrameFit(NamedTuple):
-    """One frame's fit (scalar path; a named tuple, cheap to make once per frame).
-
-    ``skipped`` is None or the reason the frame gives no transform (then ``quat_xyzw`` and
-    ``translation`` are None, and ``rms`` may be NaN). ``quat_xyzw`` (``w >= 0``) and
-    ``translation`` are Python floats; ``flipped`` says the frame was taken for a left/right flip.
-    """
-
-    skipped: str | None
-    n_pairs: int
-    rms: float
-    quat_xyzw: tuple[float, float, float, float] | None = None
-    translation: tuple[float, float, float] | None = None
-    flipped: bool = False
-
-
-class FrameFitter:
-    """The per-frame fit of one joint mapping: ``n_rotation`` rotation rows then ``n_translation``
-    translation rows, with flip detection when ``mirror`` (the left/right row permutation of the
-    rotation rows) is given.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> rng = np.random.default_rng(0)
-    >>> Q = rng.normal(size=(5, 3))
-    >>> P = Q @ np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]).T + [1.0, 2.0, 3.0]  # 90 deg about z
-    >>> fit = FrameFitter(4, 1).fit(P, Q)
-    >>> fit.skipped, fit.n_pairs, np.round(fit.translation, 9).tolist()
-    (None, 4, [1.0, 2.0, 3.0])
-    """
-
-    def __init__(self, n_rotation: int, n_translation: int, mirror: np.ndarray | None = None) -> None:
-        self.n_rotation, self.n_translation = int(n_rotation), int(n_translation)
-        n = self.n_rotation
-        #: The left/right permutation of the rotation rows (None: no flip detection).
-        self.mirror = None if mirror is None else np.asarray(mirror, dtype=np.int64)
-        # rows: centroid of the rotation joints, centroid of the translation joints
-        self._sel = np.zeros((2, n + self.n_translation))
-        self._sel[0, :n] = 1.0 / n
-        self._sel[1, n:] = 1.0 / self.n_translation
-        if self.mirror is not None:  # [rc; M rc] in one product: the direct and mirrored covariances
-            K = np.zeros((2 * n, n))
-            K[np.arange(n), np.arange(n)] = 1.0
-            K[n + np.arange(n), self.mirror] = 1.0
-            self._stack = K
-
-    def fit(self, P: np.ndarray, Q: np.ndarray, estimate_q: Quat | None = None) -> FrameFit:
-        """Fit one frame: ``P`` reference rows and ``Q`` moving rows, ``(n_rotation + n_translation, 3)``
-        (NaN = missing). ``estimate_q``: the current estimate's quaternion, for the flip test."""
-        n = self.n_rotation
-        # Centroids of the rotation rows and of the translation rows in one product each; a NaN
-        # anywhere shows up in them, which sends the frame to the (rarer) masked path.
-        CP = self._sel @ P
-        CQ = self._sel @ Q
-        cp, cpt = CP.tolist()
-        cq, cqt = CQ.tolist()
-        full = not math.isnan(sum(cp) + sum(cpt) + sum(cq) + sum(cqt))
-        if full:
-            n_pairs = n
-            mc = Q[:n] - CQ[0]
-            rc = P[:n] - CP[0]
-        else:
-            rowsum = P.sum(axis=1) + Q.sum(axis=1)  # NaN where either row has a NaN coordinate
-            ok = rowsum == rowsum
-            okr = ok[:n]
-            n_pairs = int(np.count_nonzero(okr))
-            if n_pairs < 3:
-                return FrameFit(SKIP_FEW_PAIRS, n_pairs, math.nan)
-            okt = ok[n:]
-            k_t = int(np.count_nonzero(okt))
-            if k_t == 0:
-                return FrameFit(SKIP_NO_TRANSLATION, n_pairs, math.nan)
-            m, r = Q[:n][okr], P[:n][okr]
-            mc = m - m.sum(axis=0) * (1.0 / n_pairs)
-            rc = r - r.sum(axis=0) * (1.0 / n_pairs)
-            if k_t == 1 and okt.size == 1:  # the usual single translation joint (the pelvis)
-                cqt, cpt = Q[n].tolist(), P[n].tolist()
-            elif k_t == okt.size:
-                cqt = (Q[n:].sum(axis=0) * (1.0 / k_t)).tolist()
-                cpt = (P[n:].sum(axis=0) * (1.0 / k_t)).tolist()
-            else:
-                cqt = (Q[n:][okt].sum(axis=0) * (1.0 / k_t)).tolist()
-                cpt = (P[n:][okt].sum(axis=0) * (1.0 / k_t)).tolist()
-        mirror = self.mirror
-        Hm = None
-        if mirror is not None and full:
-            Hs = np.matmul(mc.T, (self._stack @ rc).reshape(2, n, 3))
-            H, Hm = Hs[0], Hs[1]
-        else:
-            H = mc.T @ rc
-        try:
-            R, sigma, d = rotation_from_covariance(H)
-        except DegenerateAlignmentError:
-            return FrameFit(SKIP_COLLINEAR, n_pairs, math.nan)
-        ss = float(np.vdot(mc, mc) + np.vdot(rc, rc))
-        rms = residual_rms(ss, sigma[0] + sigma[1] + d * sigma[2], n_pairs)
-        rows = R.tolist()
-        q = quat_from_rows(rows)
-        if mirror is not None and self._flipped(q, rms, Hm, ss, P, Q, estimate_q):
-            return FrameFit(SKIP_MIRRORED, n_pairs, rms, flipped=True)
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rows
-        x, y, z = cqt
-        t = (
-            cpt[0] - (r00 * x + r01 * y + r02 * z),
-            cpt[1] - (r10 * x + r11 * y + r12 * z),
-            cpt[2] - (r20 * x + r21 * y + r22 * z),
-        )
-        return FrameFit(None, n_pairs, rms, q, t)
-
-    def _flipped(
-        self,
-        q: Quat,
-        rms: float,
-        Hm: np.ndarray | None,
-        ss: float,
-        P: np.ndarray,
-        Q: np.ndarray,
-        estimate_q: Quat | None,
-    ) -> bool:
-        """:func:`flip_decision` for this frame, computing the mirrored rotation only if needed."""
-        n = self.n_rotation
-        if Hm is None:  # rows missing: the mirrored rows are another subset, fitted on their own
-            assert self.mirror is not None  # (only called with flip detection)
-            return flip_decision(q, rms, mirrored_fit(Q[:n], P[:n], self.mirror), estimate_q)
-        check = estimate_q is not None and needs_estimate_check(q, rms, estimate_q)
-        if not check and rms <= FLIP_MARGIN:
-            return False  # no fit can beat this one by FLIP_MARGIN, and the estimate test does not apply
-        if not check:
-            # Only the estimate-free test can apply: is the mirrored fit better by FLIP_MARGIN, that
-            # is, is its singular sum above x0? Usually decided without an SVD (mirrored_beats).
-            x0 = 0.5 * (ss - n * (rms - FLIP_MARGIN) ** 2)
-            verdict = mirrored_beats(Hm, x0)
-            if verdict is not None:
-                return verdict
-        try:
-            rms_m = residual_rms(ss, singular_sum(Hm), n)
-        except DegenerateAlignmentError:
-            return False
-        if rms_m + FLIP_MARGIN < rms:
-            return True
-        if not check or estimate_q is None:
-            return False
-        Rm = rotation_from_covariance(Hm)[0]
-        return flip_by_estimate(q, rms, quat_from_rows(Rm.tolist()), rms_m, estimate_q)
-
-
-def mirrored_beats(H: np.ndarray, x0: float) -> bool | None:
-    r"""Whether :math:`\sigma_1 + \sigma_2 + d\sigma_3 > x_0` for a 3x3 ``H``, without an SVD, or
-    None when this test cannot tell.
-
-    With :math:`a = \lVert H\rVert_F^2`, :math:`b = \sum_{i<j}\sigma_i^2\sigma_j^2
-    = (a^2 - \lVert H^\top H\rVert_F^2)/2` and :math:`D = \det H = d\,\sigma_1\sigma_2\sigma_3`,
-    the monic quartic :math:`f(x) = (x^2 - a)^2 - 8Dx - 4b` has the roots
-    :math:`\sigma_1 + \sigma_2 + \sigma_3'`, :math:`\sigma_1 - \sigma_2 - \sigma_3'`,
-    :math:`-\sigma_1 + \sigma_2 - \sigma_3'`, :math:`-\sigma_1 - \sigma_2 + \sigma_3'`
-    (:math:`\sigma_3' = d\sigma_3`), in decreasing order. The second is at most
-    :math:`\sigma_1 \le \sqrt a`, so for :math:`x_0 > \sqrt a` the largest root exceeds
-    :math:`x_0` exactly when :math:`f(x_0) < 0`. (Collinear points, which the SVD path refuses, are
-    left to it: None when :math:`b` is tiny.)
-    """
-    (h00, h01, h02), (h10, h11, h12), (h20, h21, h22) = H.tolist()
-    s00 = h00 * h00 + h10 * h10 + h20 * h20
-    s11 = h01 * h01 + h11 * h11 + h21 * h21
-    s22 = h02 * h02 + h12 * h12 + h22 * h22
-    s01 = h00 * h01 + h10 * h11 + h20 * h21
-    s02 = h00 * h02 + h10 * h12 + h20 * h22
-    s12 = h01 * h02 + h11 * h12 + h21 * h22
-    a = s00 + s11 + s22
-    if not x0 * x0 > a:
-        return None
-    b = 0.5 * (a * a - (s00 * s00 + s11 * s11 + s22 * s22 + 2.0 * (s01 * s01 + s02 * s02 + s12 * s12)))
-    if not b > 1e-12 * a * a:  # (near-)collinear: sigma_2 ~ 0
-        return None
-    D = h00 * (h11 * h22 - h12 * h21) - h01 * (h10 * h22 - h12 * h20) + h02 * (h10 * h21 - h11 * h20)
-    u = x0 * x0 - a
-    f = u * u - 8.0 * D * x0 - 4.0 * b
-    tol = 1e-9 * (u * u + 8.0 * abs(D * x0) + 4.0 * b)
-    if abs(f) <= tol:  # too close to call in floating point: the SVD decides
-        return None
-    return f < 0.0
-
-
-# --- the batched path ---------------------------------------------------------------------------------
+# --- the kernels ------------------------------------------------------------------------------------
 def _batch_moments(
     moving: np.ndarray, reference: np.ndarray, valid: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -425,26 +174,25 @@ def _batch_moments(
     return H, ss, inv_n
 
 
-def kabsch_rotations_batch(
-    moving: np.ndarray, reference: np.ndarray, valid: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    r"""Kabsch rotations for a stack of frames at once (no validation; the batched path).
+#: From this many frames on, the well-conditioned ones go through the Newton iteration.
+_NEWTON_FROM = 64
 
-    Parameters
-    ----------
-    moving, reference : ndarray, shape (T, N, 3)
-        Points; rows where ``valid`` is False are ignored (their values may be anything).
-    valid : ndarray of bool, shape (T, N)
+
+def rotations_from_covariances(H: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    r"""Kabsch rotations of cross-covariances ``H (T, 3, 3)`` (no validation).
 
     Returns
     -------
     rotations : ndarray, shape (T, 3, 3)
+        :math:`R = V \operatorname{diag}(1, 1, d) U^\top` for :math:`H = U \Sigma V^\top` (Kabsch
+        1976), the proper rotation that maximises :math:`\operatorname{tr}(H R)`.
     degenerate : ndarray of bool, shape (T,)
-        Coincident or (near-)collinear points (as :func:`rotation_from_covariance` rejects them).
+        Coincident or (near-)collinear points: :math:`\sigma_2 \le` :data:`COLLINEAR_TOLERANCE`
+        :math:`\sigma_1` (the rotation about their line is undetermined).
     d : ndarray, shape (T,)
-        The reflection sign used.
-    rms : ndarray, shape (T,)
-        Residual RMS with the centroid-optimal translation.
+        The reflection sign :math:`\operatorname{sign}\det(V U^\top)`.
+    singular_sum : ndarray, shape (T,)
+        :math:`\sigma_1 + \sigma_2 + d\sigma_3 = \operatorname{tr}(H R)`.
 
     Notes
     -----
@@ -453,21 +201,23 @@ def kabsch_rotations_batch(
     (:math:`\lvert\det H\rvert / \lVert H\rVert_F^3 > 10^{-6}`, which bounds
     :math:`\sigma_3/\sigma_1` from below) it is found by the scaled Newton iteration
     :math:`X \leftarrow (\gamma X + \gamma^{-1} X^{-\top})/2` on element arrays, much faster than
-    one LAPACK SVD per frame; every other frame (reflections, ill-conditioned or collinear points)
-    goes through the SVD, as the scalar path does.
+    one LAPACK SVD per frame; every other frame (reflections, ill-conditioned or collinear points),
+    and every frame of a stack of fewer than 64, goes through the SVD.
     """
-    H, ss, inv_n = _batch_moments(moving, reference, valid)
     T = H.shape[0]
     R = np.empty((T, 3, 3))
     d = np.ones(T)
     degenerate = np.zeros(T, dtype=bool)
     fro = np.sqrt(np.einsum("tij,tij->t", H, H))
     det = np.linalg.det(H)
-    good = det > 1e-6 * fro**3
-    X, ok = _polar_newton(np.ascontiguousarray(H[good].transpose(0, 2, 1)))
-    idx = np.flatnonzero(good)
-    R[idx[ok]] = X[ok]
-    rest = np.concatenate([np.flatnonzero(~good), idx[~ok]])
+    # a few frames (a live step): the SVD of each costs less than Newton's fixed number of array steps
+    good = det > 1e-6 * fro**3 if T >= _NEWTON_FROM else np.zeros(T, dtype=bool)
+    rest = np.flatnonzero(~good)
+    if good.any():
+        X, ok = _polar_newton(np.ascontiguousarray(H[good].transpose(0, 2, 1)))
+        idx = np.flatnonzero(good)
+        R[idx[ok]] = X[ok]
+        rest = np.concatenate([rest, idx[~ok]])
     if rest.size:
         u, sv, vt = np.linalg.svd(H[rest])
         dd = np.where(np.linalg.det(u) * np.linalg.det(vt) < 0, -1.0, 1.0)
@@ -475,9 +225,37 @@ def kabsch_rotations_batch(
         R[rest] = np.matmul(vt.transpose(0, 2, 1), u.transpose(0, 2, 1))
         d[rest] = dd
         degenerate[rest] = ~(sv[:, 0] > 0) | (sv[:, 1] <= COLLINEAR_TOLERANCE * sv[:, 0])
-    trace = np.einsum("tij,tji->t", H, R)  # sigma1 + sigma2 + d * sigma3 = tr(H R)
-    rms = np.sqrt(np.maximum(ss - 2 * trace, 0.0) * inv_n)
-    return R, degenerate, d, rms
+    return R, degenerate, d, np.einsum("tij,tji->t", H, R)
+
+
+def kabsch_rotations_batch(
+    moving: np.ndarray, reference: np.ndarray, valid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    r"""Kabsch rotations for a stack of frames at once (no validation).
+
+    Parameters
+    ----------
+    moving, reference : ndarray, shape (T, N, 3)
+        Points; rows where ``valid`` is False are ignored (their values may be anything).
+    valid : ndarray of bool, shape (T, N)
+        The rows to fit, per frame.
+
+    Returns
+    -------
+    rotations : ndarray, shape (T, 3, 3)
+        The rotation of each frame (:func:`rotations_from_covariances`).
+    degenerate : ndarray of bool, shape (T,)
+        Coincident or (near-)collinear points.
+    d : ndarray, shape (T,)
+        The reflection sign used.
+    rms : ndarray, shape (T,)
+        Residual RMS with the centroid-optimal translation, without computing it point by point:
+        :math:`\mathrm{rms}^2 = (\sum\lVert m_i\rVert^2 + \sum\lVert r_i\rVert^2
+        - 2(\sigma_1 + \sigma_2 + d\sigma_3)) / n` of the centred rows (clipped at 0).
+    """
+    H, ss, inv_n = _batch_moments(moving, reference, valid)
+    R, degenerate, d, trace = rotations_from_covariances(H)
+    return R, degenerate, d, np.sqrt(np.maximum(ss - 2 * trace, 0.0) * inv_n)
 
 
 def _polar_newton(X: np.ndarray, iterations: int = 12) -> tuple[np.ndarray, np.ndarray]:
@@ -511,7 +289,8 @@ def kabsch_rms_batch(moving: np.ndarray, reference: np.ndarray, valid: np.ndarra
 
     :math:`\sigma_i^2` are the eigenvalues of :math:`H^\top H` and :math:`d = \operatorname{sign}\det H`,
     so :math:`E = \sum\lVert m_c\rVert^2 + \sum\lVert r_c\rVert^2 - 2(\sigma_1 + \sigma_2 + d\sigma_3)`.
-    Returns ``(rms, degenerate)`` as :func:`kabsch_rotations_batch` would.
+    Returns ``(rms, degenerate)`` as :func:`kabsch_rotations_batch` would: the mirrored test of
+    every frame needs only this.
     """
     H, ss, inv_n = _batch_moments(moving, reference, valid)
     ev = np.linalg.eigvalsh(np.matmul(H.transpose(0, 2, 1), H))  # ascending
@@ -527,14 +306,33 @@ def finite_rows(a: np.ndarray) -> np.ndarray:
     return ~(np.isnan(a[..., 0]) | np.isnan(a[..., 1]) | np.isnan(a[..., 2]))
 
 
+def mirrored_fit(moving: np.ndarray, reference: np.ndarray, mirror: np.ndarray) -> tuple[Quat, float] | None:
+    """Kabsch fit of one frame's rotation rows with the reference's left/right labels swapped.
+
+    Returns ``(quaternion, rms)`` or None when fewer than 3 mirrored pairs exist or they are
+    degenerate. ``moving``, ``reference``: ``(n, 3)`` rows (NaN = missing); ``mirror``: the row
+    permutation that swaps left and right.
+    """
+    rm = reference[mirror]
+    ok = finite_rows(moving) & finite_rows(rm)
+    if int(ok.sum()) < 3:
+        return None
+    R, degenerate, _, rms = kabsch_rotations_batch(moving[None], rm[None], ok[None])
+    if degenerate[0]:
+        return None
+    x, y, z, w = quat_xyzw_from_matrix(R[0]).tolist()
+    return (x, y, z, w), float(rms[0])
+
+
+# --- every frame at once ----------------------------------------------------------------------------
 @dataclass(frozen=True)
 class FrameFits:
-    """Every frame's fit (batched path), arrays over the frames ``S``.
+    """Every frame's fit, arrays over the frames ``S``.
 
     ``skip`` holds the index into :data:`SKIP_REASONS` of each skipped frame, -1 where fitted.
     ``flipped`` marks the frames the mirrored fit alone found flipped (skipped as mirrored);
     ``maybe_flipped`` the fitted frames whose mirrored fit is usable but not decisive on its own
-    (the estimate-based test needs the estimate in force: the sequential part runs it).
+    (the estimate-based test needs the estimate in force: :func:`estimate_flip`).
     """
 
     rotation: np.ndarray  # (S, 3, 3)
@@ -563,20 +361,24 @@ SKIP_REASONS = (
 
 
 def fit_frames(P: np.ndarray, Q: np.ndarray, n_rotation: int, mirror: np.ndarray | None, skip: np.ndarray) -> FrameFits:
-    """Every frame's :meth:`FrameFitter.fit` at once.
+    """Every frame's fit at once (the steps 1-6 of the module's description).
 
     Parameters
     ----------
     P, Q : ndarray, shape (S, n_rotation + n_translation, 3)
         Reference and moving rows of every frame (NaN = missing).
     n_rotation : int
+        The number of rotation rows (the translation rows follow them).
     mirror : ndarray or None
         The left/right permutation of the rotation rows (flip detection), or None.
     skip : ndarray of int8, shape (S,)
         Frames already skipped (an index into :data:`SKIP_REASONS`) or -1; not modified.
-    """
-    from .rotations import quat_xyzw_from_matrix
 
+    Returns
+    -------
+    FrameFits
+        The fits, with the estimate-free flip test applied.
+    """
     n = n_rotation
     code = SKIP_REASONS.index
     skip = skip.copy()
@@ -616,6 +418,86 @@ def fit_frames(P: np.ndarray, Q: np.ndarray, n_rotation: int, mirror: np.ndarray
             q_m[ahead] = quat_xyzw_from_matrix(Rm)
             rms_out[ahead] = rms_a
     return FrameFits(R, t, quat_xyzw_from_matrix(R), rms, n_pairs, skip, flipped, maybe, q_m, rms_out)
+
+
+def estimate_flip(
+    fits: FrameFits, i: int, q: Quat, rms: float, P: np.ndarray, Q: np.ndarray, mirror: np.ndarray, estimate_q: Quat
+) -> bool:
+    """The estimate-based flip test (:func:`flip_decision`'s second part) of frame ``i`` of ``fits``,
+    fitted as ``q`` with ``rms``, against the estimate in force ``estimate_q``; ``P``, ``Q`` hold the
+    frame's rows (``(S, n + n_t, 3)``). Only the frames ``fits.maybe_flipped`` marks can be flipped
+    this way; the mirrored rotation is taken from ``fits`` when it was computed ahead, else fitted."""
+    if not fits.maybe_flipped[i] or not needs_estimate_check(q, rms, estimate_q):
+        return False
+    if fits.mirrored_rms[i] == fits.mirrored_rms[i]:  # computed ahead, with the other badly fitting frames
+        x, y, z, w = fits.mirrored_quat_xyzw[i].tolist()
+        mirrored: tuple[Quat, float] | None = ((x, y, z, w), float(fits.mirrored_rms[i]))
+    else:  # the mirrored rotation is only needed here
+        n = mirror.shape[0]
+        mirrored = mirrored_fit(Q[i, :n], P[i, :n], mirror)
+    return mirrored is not None and flip_by_estimate(q, rms, mirrored[0], mirrored[1], estimate_q)
+
+
+# --- one frame at a time (streaming) ------------------------------------------------------------------
+class FrameFit(NamedTuple):
+    """One frame's fit (streaming).
+
+    ``skipped`` is None or the reason the frame gives no transform (then ``quat_xyzw`` and
+    ``translation`` are None, and ``rms`` may be NaN). ``quat_xyzw`` (``w >= 0``) and
+    ``translation`` are Python floats; ``flipped`` says the frame was taken for a left/right flip.
+    """
+
+    skipped: str | None
+    n_pairs: int
+    rms: float
+    quat_xyzw: tuple[float, float, float, float] | None = None
+    translation: tuple[float, float, float] | None = None
+    flipped: bool = False
+
+
+_NOT_SKIPPED = np.full(1, -1, dtype=np.int8)
+
+
+class FrameFitter:
+    """The per-frame fit of one joint mapping: ``n_rotation`` rotation rows then ``n_translation``
+    translation rows, with flip detection when ``mirror`` (the left/right row permutation of the
+    rotation rows) is given. A frame is :func:`fit_frames` of a batch of one, then
+    :func:`estimate_flip` against the estimate in force.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> Q = rng.normal(size=(5, 3))
+    >>> P = Q @ np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]).T + [1.0, 2.0, 3.0]  # 90 deg about z
+    >>> fit = FrameFitter(4, 1).fit(P, Q)
+    >>> fit.skipped, fit.n_pairs, np.round(fit.translation, 9).tolist()
+    (None, 4, [1.0, 2.0, 3.0])
+    """
+
+    def __init__(self, n_rotation: int, n_translation: int, mirror: np.ndarray | None = None) -> None:
+        self.n_rotation, self.n_translation = int(n_rotation), int(n_translation)
+        #: The left/right permutation of the rotation rows (None: no flip detection).
+        self.mirror = None if mirror is None else np.asarray(mirror, dtype=np.int64)
+
+    def fit(self, P: np.ndarray, Q: np.ndarray, estimate_q: Quat | None = None) -> FrameFit:
+        """Fit one frame: ``P`` reference rows and ``Q`` moving rows, ``(n_rotation + n_translation, 3)``
+        (NaN = missing). ``estimate_q``: the current estimate's quaternion, for the flip test."""
+        P1, Q1 = P[None], Q[None]
+        fits = fit_frames(P1, Q1, self.n_rotation, self.mirror, _NOT_SKIPPED)
+        n_pairs, rms, code = int(fits.n_pairs[0]), float(fits.rms[0]), int(fits.skip[0])
+        if code >= 0:
+            return FrameFit(SKIP_REASONS[code], n_pairs, rms, flipped=bool(fits.flipped[0]))
+        x, y, z, w = fits.quat_xyzw[0].tolist()
+        q = (x, y, z, w)
+        if (
+            self.mirror is not None
+            and estimate_q is not None
+            and estimate_flip(fits, 0, q, rms, P1, Q1, self.mirror, estimate_q)
+        ):
+            return FrameFit(SKIP_MIRRORED, n_pairs, rms, flipped=True)
+        tx, ty, tz = fits.translation[0].tolist()
+        return FrameFit(None, n_pairs, rms, q, (tx, ty, tz))
 
 
 class JointRows:

@@ -29,7 +29,7 @@ import numpy as np
 
 from ._validation import as_float_array, check_points, check_shape
 from .errors import DegenerateAlignmentError, InputError
-from .fit import COLLINEAR_TOLERANCE, rotation_from_covariance
+from .fit import COLLINEAR_TOLERANCE, rotations_from_covariances
 from .transform import Transform
 
 __all__ = ["COLLINEAR_TOLERANCE", "RigidAlignment", "kabsch"]
@@ -117,11 +117,17 @@ def kabsch(moving: Any, reference: Any, weights: Any = None, with_scale: bool = 
     mc = m - cm
     rc = r - cr
     H = (mc * w[:, None]).T @ rc
-    R, sigma, d = rotation_from_covariance(H)
+    Rs, degenerate, _, singular_sum = rotations_from_covariances(H[None])
+    if degenerate[0]:
+        raise DegenerateAlignmentError(
+            "the points are coincident or (near-)collinear: the rotation about their line is undetermined "
+            f"(singular values of the cross-covariance {np.linalg.svd(H, compute_uv=False).tolist()})."
+        )
+    R = Rs[0]
     scale = 1.0
     if with_scale:
         var = float(w @ (mc * mc).sum(axis=1))
-        scale = (sigma[0] + sigma[1] + d * sigma[2]) / var
+        scale = float(singular_sum[0]) / var
     t = cr - scale * (R @ cm)
     resid = r - (scale * (m @ R.T) + t)
     rms = math.sqrt(float(w @ (resid * resid).sum(axis=1)) / wsum)

@@ -20,29 +20,50 @@ def quat_xyzw_from_matrix(rotation: np.ndarray) -> np.ndarray:
 
     Uses Shepperd's method: of the four candidates
     :math:`4q_w^2 = 1 + \operatorname{tr} R` and :math:`4q_i^2 = 1 + 2R_{ii} - \operatorname{tr} R`
-    it takes the largest, so the division is always by a number :math:`\geq 1/2`.
+    it takes the largest, so the division is always by a number :math:`\geq 1/2`. Each candidate
+    row :math:`4 q_k q` is a linear function of the nine entries of :math:`R` (one matrix product
+    for all four).
     """
     R = np.asarray(rotation, dtype=np.float64)
-    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
-    tr = m00 + m11 + m22
-    cand = np.stack([1 + 2 * m00 - tr, 1 + 2 * m11 - tr, 1 + 2 * m22 - tr, 1 + tr], axis=-1)
-    k = np.argmax(cand, axis=-1)
-    s21, s12 = R[..., 2, 1], R[..., 1, 2]
-    s02, s20 = R[..., 0, 2], R[..., 2, 0]
-    s10, s01 = R[..., 1, 0], R[..., 0, 1]
-    # Rows: (x, y, z, w) scaled by 4*q_k for each choice of the largest component k.
-    choices = np.stack(
-        [
-            np.stack([cand[..., 0], s10 + s01, s02 + s20, s21 - s12], -1),
-            np.stack([s10 + s01, cand[..., 1], s21 + s12, s02 - s20], -1),
-            np.stack([s02 + s20, s21 + s12, cand[..., 2], s10 - s01], -1),
-            np.stack([s21 - s12, s02 - s20, s10 - s01, cand[..., 3]], -1),
-        ],
-        axis=-2,
-    )
-    q = np.take_along_axis(choices, k[..., None, None], axis=-2)[..., 0, :]
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    return np.where(q[..., 3:4] < 0, -q, q)
+    lead = R.shape[:-2]
+    m = R.reshape(-1, 9)
+    rows = (m @ _SHEPPERD + _SHEPPERD_ONE).reshape(-1, 4, 4)  # row k: 4 q_k (x, y, z, w)
+    k = np.argmax(rows[:, _DIAGONAL[:, 0], _DIAGONAL[:, 1]], axis=1)
+    q = rows[np.arange(rows.shape[0]), k]
+    q /= np.sqrt(np.einsum("ij,ij->i", q, q))[:, None]
+    q *= np.where(q[:, 3:4] < 0, -1.0, 1.0)
+    return q.reshape(*lead, 4)
+
+
+def _shepperd_map() -> tuple[np.ndarray, np.ndarray]:
+    """The linear map from the entries ``m[3 i + j] = R_ij`` to the four rows of 4 q_k q (x, y, z, w)."""
+    A = np.zeros((9, 4, 4))
+    one = np.zeros((4, 4))
+    e = {(i, j): 3 * i + j for i in range(3) for j in range(3)}
+    # the diagonal: 4 q_k^2 = 1 + 2 R_kk - tr R (k = x, y, z), 1 + tr R (k = w)
+    for k in range(3):
+        one[k, k] = 1.0
+        for i in range(3):
+            A[e[i, i], k, k] = 1.0 if i == k else -1.0
+    one[3, 3] = 1.0
+    for i in range(3):
+        A[e[i, i], 3, 3] = 1.0
+    # the rest: 4 q_x q_y = R10 + R01, 4 q_x q_z = R02 + R20, 4 q_y q_z = R21 + R12,
+    # 4 q_w q_x = R21 - R12, 4 q_w q_y = R02 - R20, 4 q_w q_z = R10 - R01
+    sym = {(0, 1): ((1, 0), (0, 1)), (0, 2): ((0, 2), (2, 0)), (1, 2): ((2, 1), (1, 2))}
+    for (a, b), (p1, p2) in sym.items():
+        for r, c in ((a, b), (b, a)):
+            A[e[p1], r, c] = A[e[p2], r, c] = 1.0
+    skew = {0: ((2, 1), (1, 2)), 1: ((0, 2), (2, 0)), 2: ((1, 0), (0, 1))}
+    for a, (plus, minus) in skew.items():
+        for r, c in ((a, 3), (3, a)):
+            A[e[plus], r, c] = 1.0
+            A[e[minus], r, c] = -1.0
+    return A.reshape(9, 16), one.reshape(16)
+
+
+_SHEPPERD, _SHEPPERD_ONE = _shepperd_map()
+_DIAGONAL = np.array([[0, 0], [1, 1], [2, 2], [3, 3]])
 
 
 def matrix_from_quat_xyzw(quat_xyzw: np.ndarray) -> np.ndarray:

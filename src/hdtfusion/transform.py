@@ -10,10 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from ._so3 import quat_from_rows, rows_from_quat
 from ._validation import as_float_array, check_finite, check_shape, check_vector3
 from .errors import InputError
-from .rotations import matrix_from_quat_xyzw, project_to_so3
+from .rotations import matrix_from_quat_xyzw, project_to_so3, quat_xyzw_from_matrix
 
 __all__ = ["Transform"]
 
@@ -125,7 +124,7 @@ class Transform:
         R = self._rot
         if R is None:
             assert self._q is not None  # a transform holds a matrix or a quaternion
-            R = _readonly(np.array(rows_from_quat(self._q), dtype=np.float64))
+            R = _readonly(matrix_from_quat_xyzw(np.array(self._q)))
             object.__setattr__(self, "_rot", R)
         return R
 
@@ -191,7 +190,8 @@ class Transform:
         no array is made)."""
         q = self._q
         if q is None:
-            q = quat_from_rows(self._rotation.tolist())
+            x, y, z, w = quat_xyzw_from_matrix(self._rotation).tolist()
+            q = (x, y, z, w)
             object.__setattr__(self, "_q", q)
         return q
 

@@ -42,6 +42,7 @@ import logging
 import math
 import signal
 import sys
+import threading
 import time
 from collections import deque
 from collections.abc import AsyncIterator, Callable, Mapping
@@ -61,7 +62,20 @@ from .indicators import ErgonomicsMonitor, PhysioMonitor
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ClockMapping", "ClockWatch", "Item", "LiveConfig", "Session", "SourceSpec", "register_source", "run"]
+__all__ = [
+    "STARTED",
+    "ClockMapping",
+    "ClockWatch",
+    "Item",
+    "LiveConfig",
+    "Session",
+    "SourceSpec",
+    "register_source",
+    "run",
+]
+
+#: The line :func:`run` prints (with ``announce``) once the session runs and its signal handlers are in place.
+STARTED = "session started: Ctrl-C, SIGTERM or SIGHUP ends it"
 
 
 SourceFactory = Callable[[dict], AsyncIterator[Item]]
@@ -567,6 +581,36 @@ def run(
     Returns the :class:`Session`; ``session.ended`` says how it ended and ``session.recording`` is
     the :class:`~hdtfusion.outputs.SafeOutput` (None without a recording).
     """
+    early = _EarlySignals()  # a SIGTERM or SIGHUP from now on stops the session, even before it starts
+    try:
+        return _run(config_path, duration, output, force, announce, early)
+    finally:
+        early.restore()
+
+
+class _EarlySignals:
+    """SIGTERM and SIGHUP handlers for the moments before the event loop runs: a signal that arrives
+    while the session file is read and the session is built is kept, and stops the session as soon as
+    it has started (so the recording is closed, never left half-written)."""
+
+    SIGNALS = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+    def __init__(self) -> None:
+        self.received: signal.Signals | None = None
+        self._previous: dict = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self._previous[sig] = signal.signal(sig, self._keep)
+
+    def _keep(self, signum: int, frame: object) -> None:
+        self.received = self.received or signal.Signals(signum)
+
+    def restore(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
+def _run(config_path, duration, output, force: bool, announce: bool, early: _EarlySignals) -> Session:
     cfg = LiveConfig.from_yaml(config_path)
     if output is not None:
         cfg = dataclasses.replace(cfg, output=str(S.string(output, "--output")))
@@ -584,6 +628,8 @@ def run(
             with contextlib.suppress(NotImplementedError, RuntimeError, ValueError, AttributeError):
                 loop.add_signal_handler(sig, session._stop_on_signal, sig, task)
         async with session as s:
+            if early.received is not None:
+                session._stop_on_signal(early.received, task)
             if announce:
                 if target is not None:
                     print(
@@ -594,6 +640,7 @@ def run(
                         print(f"Foxglove: open {sink.url}", file=sys.stderr)
                     if getattr(sink, "notice", None):
                         print(sink.notice, file=sys.stderr)
+                print(STARTED, file=sys.stderr, flush=True)
             try:
                 await s.wait(dur, status=cfg.status)
             finally:

@@ -12,8 +12,9 @@ r"""Heart-rate variability of a series of normal-to-normal (NN) intervals.
 
 **Frequency domain** (:func:`hrv_frequency`): the NN series, placed at its beat times, is resampled
 evenly at :data:`RESAMPLE_HZ` (cubic spline), linearly detrended and its power spectral density
-:math:`S(f)` in ms²/Hz estimated by Welch's method (Hann, segments of up to :data:`WELCH_SEGMENT_S`,
-half overlap) or, with ``method="lombscargle"``, by the Lomb-Scargle periodogram :math:`P(f)` of the
+:math:`S(f)` in ms²/Hz estimated by Welch's method (``scipy.signal.welch``: periodic Hann segments
+of up to :data:`WELCH_SEGMENT_S`, half overlap, each linearly detrended) or, with
+``method="lombscargle"``, by the Lomb-Scargle periodogram :math:`P(f)` of the
 uneven series, :math:`S = 2P\,T/n` (:math:`T` its duration). Band powers are
 :math:`P_b = \int_b S(f)\,df` in **ms², never normalised**: VLF :data:`VLF_HZ`, LF :data:`LF_HZ`,
 HF :data:`HF_HZ`; ``lf_hf`` :math:`= P_{LF}/P_{HF}`, ``lf_nu`` :math:`= 100\,P_{LF}/(P_{LF}+P_{HF})`,
@@ -166,6 +167,10 @@ def hrv_frequency(nn_s: Any, *, method: str = "welch") -> HrvFrequency:
 
 
 def _welch(t: np.ndarray, nn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The NN series on an even grid and its PSD by ``scipy.signal.welch``: periodic Hann segments of
+    ``min(n, WELCH_SEGMENT_S * RESAMPLE_HZ)`` samples with half overlap, each linearly detrended,
+    zero-padded to at least 1/128 Hz resolution, one-sided density in ms²/Hz, averaged by the mean."""
+    from scipy import signal as sps  # here, not at import: scipy.signal takes 0.6 s to load
     from scipy.interpolate import make_interp_spline
 
     grid = np.arange(t[0], t[-1], 1.0 / RESAMPLE_HZ)
@@ -173,27 +178,9 @@ def _welch(t: np.ndarray, nn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     nperseg = min(len(grid), int(WELCH_SEGMENT_S * RESAMPLE_HZ))
     # zero-padding to at least 1/128 Hz keeps the band edges from falling between coarse bins
     nfft = max(nperseg, int(2 ** np.ceil(np.log2(128 * RESAMPLE_HZ))))
-    return welch_psd(even, RESAMPLE_HZ, nperseg, nfft)
-
-
-def welch_psd(y: np.ndarray, fs: float, nperseg: int, nfft: int) -> tuple[np.ndarray, np.ndarray]:
-    """One-sided PSD by Welch's method: periodic Hann segments of ``nperseg`` with half overlap,
-    each linearly detrended, zero-padded to ``nfft``, averaged (what ``scipy.signal.welch`` gives
-    with those settings, without its overhead on the short series of a live window)."""
-    n = np.arange(nperseg)
-    w = 0.5 - 0.5 * np.cos(2 * np.pi * n / nperseg)
-    xc = n - 0.5 * (nperseg - 1)
-    sxx = float(xc @ xc)
-    step = max(1, nperseg // 2)
-    starts = range(0, len(y) - nperseg + 1, step)
-    acc = np.zeros(nfft // 2 + 1)
-    for s0 in starts:
-        seg = y[s0 : s0 + nperseg]
-        seg = seg - seg.mean() - (xc @ seg / sxx if sxx else 0.0) * xc
-        acc += np.abs(np.fft.rfft(seg * w, nfft)) ** 2
-    psd = acc / (len(starts) * fs * float(w @ w))
-    psd[1 : None if nfft % 2 else -1] *= 2.0
-    return np.fft.rfftfreq(nfft, 1.0 / fs), psd
+    return sps.welch(
+        even, RESAMPLE_HZ, window="hann", nperseg=nperseg, noverlap=nperseg // 2, nfft=nfft, detrend="linear"
+    )
 
 
 def _lombscargle(t: np.ndarray, nn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
