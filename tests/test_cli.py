@@ -414,6 +414,72 @@ def test_wellbeing_writes_the_ergonomics_report_and_table(recording, tmp_path, c
     assert "pass --force" in capsys.readouterr().err
 
 
+def test_every_time_table_of_wellbeing_adds_up_to_the_recording(recording, tmp_path):
+    """Each level table's seconds, the "not scored" row included, add up to the skeleton stream's
+    duration (within one frame), and REBA's "negligible" level (final score 1) is counted as a
+    level: before, it always read 0.0 s and inflated every other share."""
+    import re
+
+    out = tmp_path / "wb"
+    assert main(["wellbeing", str(recording), "-o", str(out), "-q", "--no-plots"]) == 0
+    report = (out / "report.md").read_text()
+    m = re.search(r"over ([0-9.]+) s\)", report)
+    duration, frame = float(m.group(1)), 1.0 / 60.0
+    for heading in ("### Time in each RULA action level", "### Time in each REBA risk level"):
+        table = report.split(heading)[1].split("###")[0]
+        rows = [r.split("|")[1:-1] for r in table.strip().splitlines()[2:]]
+        seconds = [float(r[1]) for r in rows]
+        assert sum(seconds) == pytest.approx(duration, abs=frame + 0.05 * len(rows)), heading  # 1 decimal each
+        shares = [float(r[2].strip(" %")) for r in rows if r[2].strip()]
+        assert sum(shares) == pytest.approx(100.0, abs=0.1 * len(shares)), heading
+
+
+def test_rebas_negligible_level_counts_in_the_time_and_the_high_share():
+    """REBA's risk level 0 ("negligible", final score 1) is a level, not "not computable"."""
+    from hdtfusion import ergonomics as E
+    from hdtfusion.app.wellbeing import high_share
+
+    upright = {f: np.zeros(4) for f in E.JointAngles.__dataclass_fields__}
+    upright["elbow_flexion_left"] = upright["elbow_flexion_right"] = np.full(4, 80.0)  # lower arm score 1
+    bent = dict(upright, trunk_flexion=np.array([0.0, 0.0, 70.0, np.nan]))
+    r = E.reba(E.JointAngles(**bent))
+    assert r.final[:2].tolist() == [1, 1] and r.risk_level[:2].tolist() == [0, 0] and r.final[3] == 0
+    stamps = np.arange(4.0)
+    levels = E.time_in_levels(r.risk_level, stamps, scored=r.final > 0)
+    assert (
+        levels[0] == (2.0, pytest.approx(2 / 3)) and E.unscored_seconds(r.risk_level, stamps, scored=r.final > 0) == 1.0
+    )
+    assert high_share(r.risk_level, stamps, r.final > 0) == pytest.approx(
+        levels.get(3, (0, 0))[1] + levels.get(4, (0, 0))[1]
+    )
+    assert sum(share for _, share in levels.values()) == pytest.approx(1.0)
+
+
+def test_a_lost_frame_inside_a_held_bend_adds_no_rapid_change():
+    """REBA's activity point for a rapid large change follows the stamps and leaves a missing trunk
+    angle out: one lost frame inside a steady 50-degree bend added the point to 60 of 600 frames."""
+    from hdtfusion import ergonomics as E
+
+    T = 600
+    stamps = np.arange(T) / 60.0
+    angles = {f: np.full(T, 10.0) for f in E.JointAngles.__dataclass_fields__}
+    angles["trunk_flexion"] = np.full(T, 50.0)
+    steady = E.JointAngles(**angles)
+    lost = dict(angles, trunk_flexion=angles["trunk_flexion"].copy())
+    lost["trunk_flexion"][300] = np.nan
+    dropped = E.JointAngles(**lost)
+    base = E.reba(steady, stamps=stamps).final
+    got = E.reba(dropped, stamps=stamps).final
+    np.testing.assert_array_equal(np.delete(got, 300), np.delete(base, 300))
+    # a gap in the stamps is not a rapid change either: 2 s apart, the trunk 60 degrees further
+    gap = np.r_[stamps[:300], stamps[300:] + 2.0]
+    far = dict(angles, trunk_flexion=np.r_[np.full(300, 0.0), np.full(300, 60.0)])
+    moved = E.reba(E.JointAngles(**far), stamps=gap)
+    near = E.reba(E.JointAngles(**far), stamps=stamps)
+    activity = lambda r: r.final - r.score_c  # noqa: E731
+    assert activity(moved)[300:].max() < activity(near)[300:].max()
+
+
 def test_wellbeing_of_a_recording_with_physiology_only(tmp_path, capsys):
     sim = simulate(ScenarioConfig(duration_s=90.0, seed=2, outage_s=0))
     path = tmp_path / "physio.mcap"

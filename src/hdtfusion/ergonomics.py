@@ -74,6 +74,8 @@ __all__ = [
     "rula_table_b",
     "rula_table_c",
     "time_in_levels",
+    "trailing_span",
+    "unscored_seconds",
 ]
 
 # joint ids of each system: pelvis, neck base, head, shoulders, elbows, wrists, hips, knees, ankles,
@@ -578,6 +580,68 @@ def _held_or_repeated(
     return out
 
 
+#: REBA's rapid large change: the trunk flexion spans more than this (degrees) within ...
+RAPID_CHANGE_DEG = 45.0
+#: ... this many seconds before a frame (the frame included).
+RAPID_CHANGE_S = 1.0
+
+
+def trailing_span(values: Any, stamps: Any, window_s: float) -> np.ndarray:
+    r"""Per frame, the range of the finite values within the trailing window of ``window_s`` seconds.
+
+    .. math:: s_i = \max_{j \in W_i} v_j - \min_{j \in W_i} v_j,
+        \quad W_i = \{ j \le i : t_i - t_j \le \text{window\_s},\ v_j \text{ finite} \}
+
+    (0 where :math:`W_i` is empty). The window follows the stamps, so a gap in them or a missing value
+    never invents a change. Cost :math:`O(T \log w)` with :math:`w` the most frames in one window
+    (a sparse table of maxima and minima over runs of :math:`2^k` frames).
+
+    Parameters
+    ----------
+    values : array_like, shape (T,)
+        The series (NaN = missing).
+    stamps : array_like, shape (T,)
+        Seconds, finite and non-decreasing.
+    window_s : float
+        The window's length in seconds, >= 0.
+
+    Examples
+    --------
+    >>> trailing_span([0.0, 50.0, np.nan, 10.0], [0.0, 0.5, 1.0, 2.0], 1.0).tolist()
+    [0.0, 50.0, 50.0, 0.0]
+    """
+    v = as_float_array(values, "values").ravel()
+    st = _stamps(stamps, v.size)
+    if st is None or not (window_s >= 0 and math.isfinite(window_s)):
+        raise InputError(f"Expected stamps and a finite window_s >= 0, got window_s={window_s!r}.")
+    T = v.size
+    if T == 0:
+        return np.zeros(0)
+    first = np.searchsorted(st, st - window_s, side="left")  # the first frame of each window
+    length = np.arange(T) - first + 1
+    hi, lo = np.where(np.isnan(v), -np.inf, v), np.where(np.isnan(v), np.inf, v)
+    k = np.floor(np.log2(length)).astype(np.int64)
+    span_hi, span_lo = hi.copy(), lo.copy()  # level 0: runs of one frame
+    out_hi, out_lo = np.full(T, -np.inf), np.full(T, np.inf)
+    idx = np.arange(T)
+    level, run = 0, 1
+    while True:
+        at = k == level  # windows whose length is in [2^level, 2^(level+1)): two runs of 2^level cover them
+        if at.any():
+            i = idx[at]
+            out_hi[at] = np.maximum(span_hi[first[at]], span_hi[i - run + 1])
+            out_lo[at] = np.minimum(span_lo[first[at]], span_lo[i - run + 1])
+        if run * 2 > length.max():
+            break
+        span_hi = np.maximum(span_hi[:-run], span_hi[run:])  # runs of 2 run frames, starting at each frame
+        span_lo = np.minimum(span_lo[:-run], span_lo[run:])
+        span_hi = np.r_[span_hi, np.full(run, -np.inf)]
+        span_lo = np.r_[span_lo, np.full(run, np.inf)]
+        level, run = level + 1, run * 2
+    span = out_hi - out_lo
+    return np.where(np.isfinite(span), span, 0.0)
+
+
 def _override(value: Any, name: str, T: int, high: int) -> np.ndarray:
     """A time-based score given by the caller: integers 0..high, one or one per frame."""
     v = as_float_array(value, name)
@@ -753,7 +817,8 @@ def reba(
     stamps : array_like, shape (T,), optional
         Seconds; with them, the activity score adds 1 where a posture has been held for more than a
         minute or recurs 4 or more times within the last minute, and 1 where the trunk moved more
-        than 45° within the last second (rapid large change). Without them it is 0 (or ``activity``).
+        than 45° within the last second (rapid large change: :func:`trailing_span` of the trunk
+        flexion, frames with no trunk angle left out). Without them it is 0 (or ``activity``).
     load_kg, shock : float, bool
         Load under 5 kg 0, 5-10 kg 1, over 10 kg 2; +1 for shock or rapid build-up of force.
     coupling : {0, 1, 2, 3}
@@ -778,15 +843,7 @@ def reba(
         act = act_over
     elif st is not None:
         act = _held_or_repeated(code, st).astype(np.int64)
-        # rapid large change: the trunk's flexion spans more than 45 deg within the last second
-        from scipy.ndimage import maximum_filter1d, minimum_filter1d
-
-        dt = float(np.median(np.diff(st))) if T > 1 else 1.0
-        w = max(round(1.0 / dt) + 1, 1) if dt > 0 else 1
-        tf0 = np.nan_to_num(a.trunk_flexion)
-        origin = (w - 1) // 2  # a trailing window: the last w frames
-        span = maximum_filter1d(tf0, w, origin=origin) - minimum_filter1d(tf0, w, origin=origin)
-        act = act + (span > 45.0)
+        act = act + (trailing_span(a.trunk_flexion, st, RAPID_CHANGE_S) > RAPID_CHANGE_DEG)
     else:
         act = np.zeros(T, dtype=np.int64)
     for i, j in _blocks(T):
@@ -868,35 +925,70 @@ def posture_zones(angles: JointAngles) -> dict[str, np.ndarray]:
     }
 
 
-def time_in_levels(levels: Any, stamps: Any) -> dict[int, tuple[float, float]]:
-    """Seconds and share of the time spent at each level of a per-frame series.
+def time_in_levels(levels: Any, stamps: Any, *, scored: Any = None) -> dict[int, tuple[float, float]]:
+    """Seconds and share of the scored time spent at each level of a per-frame series.
 
-    Each frame counts until the next one's stamp (the last frame for the median frame interval);
-    frames at level 0 (not computable) are left out of the shares.
+    Parameters
+    ----------
+    levels : array_like of int, shape (T,)
+        A level per frame.
+    stamps : array_like, shape (T,)
+        Seconds, finite and non-decreasing. Each frame counts until the next one's stamp (the last
+        frame for the median frame interval), so the seconds of all frames add up to the recording's
+        duration plus one frame.
+    scored : array_like of bool, shape (T,), optional
+        The frames that could be scored. Default ``levels != 0``: RULA's action levels and the ISO
+        11226 zones use 0 for "not computable". REBA's risk level 0 is a real level ("negligible",
+        final score 1): pass ``scored=reba.final > 0``.
+
+    Returns
+    -------
+    dict
+        ``{level: (seconds, share)}`` over the scored frames, the shares of the scored time (they
+        add up to 1). The time of the frames not scored is the rest of the duration
+        (:func:`unscored_seconds`).
 
     Examples
     --------
     >>> time_in_levels([1, 1, 2, 2], [0.0, 1.0, 2.0, 3.0])
     {1: (2.0, 0.5), 2: (2.0, 0.5)}
+    >>> time_in_levels([0, 0, 2, 2], [0.0, 1.0, 2.0, 3.0], scored=[False, True, True, True])
+    {0: (1.0, 0.3333333333333333), 2: (2.0, 0.6666666666666666)}
     """
+    lv, dur, counted = _frame_seconds(levels, stamps, scored)
+    total = float(dur[counted].sum())
+    out: dict[int, tuple[float, float]] = {}
+    for level in np.unique(lv[counted]).tolist():
+        sec = float(dur[counted & (lv == level)].sum())
+        out[int(level)] = (sec, sec / total if total > 0 else float("nan"))
+    return out
+
+
+def unscored_seconds(levels: Any, stamps: Any, *, scored: Any = None) -> float:
+    """The seconds of the frames that :func:`time_in_levels` leaves out (same arguments)."""
+    _, dur, counted = _frame_seconds(levels, stamps, scored)
+    return float(dur[~counted].sum())
+
+
+def _frame_seconds(levels: Any, stamps: Any, scored: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The levels, each frame's seconds and the scored mask, checked."""
     lv = np.asarray(levels).ravel()
     st = as_float_array(stamps, "stamps").ravel()
     if lv.shape != st.shape:
         raise InputError(f"Expected levels and stamps of the same length, got {lv.shape} and {st.shape}.")
-    if st.size == 0:
-        return {}
-    if not np.all(np.isfinite(st)) or np.any(np.diff(st) < 0):
+    if st.size and (not np.all(np.isfinite(st)) or np.any(np.diff(st) < 0)):
         raise InputError("Expected finite, non-decreasing stamps.")
+    if scored is None:
+        counted = lv != 0
+    else:
+        counted = np.asarray(scored)
+        if counted.dtype != np.bool_ or counted.shape != lv.shape:
+            raise InputError(
+                f"Expected `scored` as {lv.shape[0]} booleans, got {counted.dtype} of shape {counted.shape}."
+            )
     dt = np.diff(st)
     last = float(np.median(dt)) if dt.size else 0.0
-    dur = np.r_[dt, last]
-    counted = lv != 0
-    total = float(dur[counted].sum())
-    out: dict[int, tuple[float, float]] = {}
-    for level in np.unique(lv[counted]).tolist():
-        sec = float(dur[lv == level].sum())
-        out[int(level)] = (sec, sec / total if total > 0 else float("nan"))
-    return out
+    return lv, np.r_[dt, last] if st.size else st, counted
 
 
 def scores_to_dict(scores: RulaScores | RebaScores) -> Mapping[str, np.ndarray]:

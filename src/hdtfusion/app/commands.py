@@ -240,7 +240,7 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
     if result is not None:
         high = 100 * high_share(result.rula.action_level, result.stamps)
         said.append(
-            f"{len(result.stamps):,} frames of {result.topic}: RULA action level 3 or 4 {high:.1f} % of the time"
+            f"{len(result.stamps):,} frames of {result.topic}: RULA action level 3 or 4 {high:.1f} % of the scored time"
         )
     if physiology.hrv is not None and "time" in physiology.hrv_whole:
         t = physiology.hrv_whole["time"]

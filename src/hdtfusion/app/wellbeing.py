@@ -102,9 +102,10 @@ def score_recording(
     return result, physiology, ""
 
 
-def high_share(levels: np.ndarray, stamps: np.ndarray) -> float:
-    """Share of the time in action or risk levels 3 and 4."""
-    shares = E.time_in_levels(levels, stamps)
+def high_share(levels: np.ndarray, stamps: np.ndarray, scored: np.ndarray | None = None) -> float:
+    """Share of the scored time in action or risk levels 3 and 4 (``scored`` as for
+    :func:`hdtfusion.ergonomics.time_in_levels`: pass ``reba.final > 0`` for REBA's risk levels)."""
+    shares = E.time_in_levels(levels, stamps, scored=scored)
     return sum(shares.get(k, (0.0, 0.0))[1] for k in (3, 4))
 
 
@@ -162,11 +163,11 @@ def _ergonomics(result: WellbeingResult, out: Path, plots: bool, files: list[Pat
         "",
         "### Time in each RULA action level",
         "",
-        _level_table(E.time_in_levels(result.rula.action_level, t), RULA_LEVELS),
+        _level_table(result.rula.action_level, t, RULA_LEVELS),
         "",
         "### Time in each REBA risk level",
         "",
-        _level_table(E.time_in_levels(result.reba.risk_level, t), _REBA_LEVELS),
+        _level_table(result.reba.risk_level, t, _REBA_LEVELS, scored=result.reba.final > 0),
         "",
         "### ISO 11226 posture zones (share of the time)",
         "",
@@ -189,11 +190,15 @@ def _ergonomics(result: WellbeingResult, out: Path, plots: bool, files: list[Pat
     return lines
 
 
-def _level_table(levels: dict[int, tuple[float, float]], labels: dict[int, str]) -> str:
-    rows = ["| level | seconds | share |", "|---|---|---|"]
+def _level_table(levels: np.ndarray, stamps: np.ndarray, labels: dict[int, str], scored=None) -> str:
+    """The time in each level (shares of the scored time) and the time not scored: the seconds add
+    up to the recording's duration (plus one frame)."""
+    shares = E.time_in_levels(levels, stamps, scored=scored)
+    rows = ["| level | seconds | share of the scored time |", "|---|---|---|"]
     for k in sorted(labels):
-        sec, share = levels.get(k, (0.0, 0.0))
+        sec, share = shares.get(k, (0.0, 0.0))
         rows.append(f"| {labels[k]} | {sec:.1f} | {100 * share:.1f} % |")
+    rows.append(f"| not scored (a joint missing) | {E.unscored_seconds(levels, stamps, scored=scored):.1f} | |")
     return "\n".join(rows)
 
 
