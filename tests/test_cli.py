@@ -496,6 +496,28 @@ def test_wellbeing_of_a_recording_with_physiology_only(tmp_path, capsys):
     assert (out / "physiology.png").stat().st_size > 0 and not (out / "indicators.csv").exists()
 
 
+def test_wellbeing_leaves_out_an_rr_chunk_stamped_ten_years_ahead(tmp_path, capsys):
+    """One RR notification stamped ten years ahead (a clock that jumped) made the windows loop
+    through every 5 s of the ten years; now the chunk is left out, counted and said, and the rest of
+    the recording is reported."""
+    sim = simulate(ScenarioConfig(duration_s=120.0, seed=2, outage_s=0))
+    path = tmp_path / "jump.mcap"
+    k = 0
+    with mcap_io.Recorder(path) as rec:
+        for _, stream, fields in sim.physiology.chunks(sim.config.start_time):
+            if stream == "rr":
+                k += 1
+                if k == 40:
+                    fields = dict(fields, stamps=np.asarray(fields["stamps"]) + 10 * 365.25 * 86400)
+            rec.write_signal(PHYSIOLOGY_TOPICS[stream], **fields)
+    out = tmp_path / "wb"
+    assert main(["wellbeing", str(path), "-o", str(out), "-q", "--no-plots"]) == 0
+    report = (out / "report.md").read_text()
+    assert "1 chunk of `/polar_h10/rr` were left out" in report
+    hrv = np.genfromtxt(out / "hrv.csv", delimiter=",", names=True)
+    assert len(hrv) <= 120 / 5 + 1 and np.nanmax(hrv["stamp"]) < sim.config.start_time + 200
+
+
 def test_wellbeing_refuses_a_stream_that_is_not_inertial(recording, tmp_path, capsys):
     argv = ["wellbeing", str(recording), "-o", str(tmp_path / "wb"), "-q", "--moving-topic", "/markerless/skeleton"]
     assert main(argv) == 2

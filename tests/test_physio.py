@@ -1,6 +1,7 @@
 """Physiological indicators against known truth, the real recordings, and neurokit2."""
 
 import csv
+import math
 
 import neurokit2 as nk
 import numpy as np
@@ -446,3 +447,55 @@ def test_clean_rr_keeps_the_beats_timing_except_for_long_or_short_intervals(valu
     assert np.all(c.nn_s > 0)
     if not {"long", "short"} & set(c.kinds):
         assert c.nn_s.sum() == pytest.approx(rr.sum())
+
+
+# ----------------------------------------------------------------------------------- bounded windows
+
+
+@pytest.mark.parametrize("make", [lambda: hf.physio.HrvWindow(), lambda: hf.physio.EdaWindow(sampling_rate_hz=10.0)])
+def test_a_stamp_that_jumps_or_is_not_seconds_is_refused_and_the_window_goes_on(make):
+    """A device clock that jumps (1970, then network time) or stamps in milliseconds or nanoseconds
+    made the windows step through every 5 s in between, or never return (t + 5 == t at 1e18)."""
+    w = make()
+
+    def push(stamp):
+        return w.push(0.8, stamp) if isinstance(w, hf.physio.HrvWindow) else w.push(np.full(10, 2.0), stamp)
+
+    push(100.0)
+    for bad, says in ((1.7e9, "max_jump_s"), (1.7e12, "milliseconds"), (1.7e18, "nanoseconds"), (math.nan, "finite")):
+        with pytest.raises(hf.InputError, match=says):
+            push(bad)
+    out = push(101.0)  # the window was left as it was
+    assert out == [] or all(not r.gap for r in out)
+
+
+@settings(max_examples=30, deadline=None)
+@given(gap=st.floats(61.0, 86_000.0), step=st.sampled_from([1.0, 5.0]))
+def test_after_a_gap_longer_than_the_window_one_result_says_so_and_the_steps_go_on(gap, step):
+    """The windows of a long gap hold nothing: one result (gap, NaN) says so, and the steps go on
+    at their cadence from the new data, whatever the length of the gap."""
+    w = hf.physio.HrvWindow(60.0, step)
+    out = [r for k in range(100) for r in w.push(0.8, 0.8 * (k + 1))]
+    t = 80.0 + gap
+    after = w.push(0.8, t)
+    assert len(after) <= 60.0 / step + 2  # what the data before the gap still covers, and one gap
+    assert [r.gap for r in after].count(True) == 1 and after[-1].gap and math.isnan(after[-1].rmssd_ms)
+    nxt = [r for k in range(1, 20) for r in w.push(0.8, t + 0.8 * k)]
+    assert nxt and t < nxt[0].stamp <= t + step and not any(r.gap for r in nxt)
+    assert all((r.stamp - 0.8) / step == pytest.approx(round((r.stamp - 0.8) / step)) for r in nxt)  # t0 = 0.8
+    assert out and not any(r.gap for r in out)
+
+
+def test_the_live_monitor_logs_and_skips_an_rr_item_ten_years_ahead(caplog):
+    from hdtfusion.app.indicators import PhysioMonitor
+    from hdtfusion.streams import Item
+
+    mon = PhysioMonitor()
+    t0 = 1.7e9
+    items = []
+    for k in range(100):
+        stamp = t0 + 0.8 * k + (3.2e8 if k == 50 else 0.0)
+        items += mon.push("polar_h10", Item("rr", "signal", stamp, {"values": [0.8], "stamps": [stamp], "unit": "s"}))
+    assert 10 <= len(items) <= 80 / 5 + 1
+    assert all(i.stamp < t0 + 100 for i in items)
+    assert "chunk skipped" in caplog.text and "max_jump_s" in caplog.text

@@ -9,6 +9,7 @@ for the whole recording, cleaned and summarised once.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,8 @@ from .. import physio
 from ..errors import InputError
 from ..progress import stage
 from .tables import EDA_NAMES, HRV_NAMES, write_table
+
+log = logging.getLogger(__name__)
 
 __all__ = ["PhysiologyResult", "physiology_lines", "physiology_of_recording", "write_physiology"]
 
@@ -37,6 +40,8 @@ class PhysiologyResult:
     eda_whole: dict[str, Any] = field(default_factory=dict)
     eda_series: tuple[np.ndarray, np.ndarray] | None = None  # (stamps, µS), decimated for figures
     scr_onsets: np.ndarray | None = None  # host stamps
+    #: Chunks left out of the windows, by topic: their stamps were not seconds, went back or jumped.
+    skipped: dict[str, int] = field(default_factory=dict)
 
     def __bool__(self) -> bool:
         return self.hrv is not None or self.eda is not None
@@ -90,9 +95,8 @@ def physiology_of_recording(
             with stage(f"HRV from {found['rr']}", enabled=progress):
                 for c in mcap_io.read_signals(path, found["rr"]):
                     rr = np.asarray(c["values"], dtype=float).reshape(-1)
-                    if rr.size:
+                    if rr.size and _pushed(res, found["rr"], out, hrv.push, rr, float(np.max(c["stamps"]))):
                         all_rr.append(rr)
-                        out += hrv.push(rr, float(np.max(c["stamps"])))
         else:
             res.hrv_topic, res.hrv_from = found["ecg"], "ecg"
             with stage(f"R peaks of {found['ecg']}", enabled=progress):
@@ -122,12 +126,13 @@ def physiology_of_recording(
             chunks = list(mcap_io.read_signals(path, found["eda"]))
             window = physio.EdaWindow(window_s, step_s, sampling_rate_hz=float(chunks[0]["sample_rate"]) or None)
             eda_out: list[physio.EdaIndicators] = []
+            kept = []
             for c in chunks:
                 v = np.asarray(c["values"], dtype=float).reshape(-1)
-                if v.size:
-                    eda_out += window.push(v, np.asarray(c["stamps"], dtype=float))
+                if v.size and _pushed(res, found["eda"], eda_out, window.push, v, np.asarray(c["stamps"], dtype=float)):
+                    kept.append(c)
             res.eda = _table(eda_out, EDA_NAMES)
-            stamps, eda = _whole(chunks)
+            stamps, eda = _whole(kept)
             fs = window.sampling_rate_hz or 1.0
             scr = physio.scr_peaks(eda, fs)
             res.scr_onsets = stamps[0] + scr.onset_s
@@ -145,6 +150,19 @@ def physiology_of_recording(
     return res
 
 
+def _pushed(res: PhysiologyResult, topic: str, out: list, push: Any, values: np.ndarray, stamps: Any) -> bool:
+    """One chunk into a window (its results onto ``out``); a chunk the window refuses (a stamp that is
+    not seconds, goes back or jumps, values out of range) is counted in ``res.skipped``, logged, and
+    left out, as a live session does."""
+    try:
+        out += push(values, stamps)
+    except InputError as exc:
+        res.skipped[topic] = res.skipped.get(topic, 0) + 1
+        log.warning("%s: a chunk was left out: %s", topic, exc)
+        return False
+    return True
+
+
 def _f(x: Any, fmt: str = ".1f") -> str:
     return "-" if x is None or not np.isfinite(x) else format(x, fmt)
 
@@ -152,6 +170,12 @@ def _f(x: Any, fmt: str = ".1f") -> str:
 def physiology_lines(res: PhysiologyResult) -> list[str]:
     """The report's sections on HRV and EDA (Markdown lines)."""
     lines: list[str] = []
+    for topic, n in res.skipped.items():
+        lines += [
+            "",
+            f"{n:,} chunk{'s' if n > 1 else ''} of `{topic}` were left out: their stamps were not "
+            "seconds, went back in time or jumped by more than a day (see the log).",
+        ]
     if res.hrv is not None:
         w = res.hrv
         where = "the strap's RR values" if res.hrv_from == "rr" else "R peaks found in the ECG"

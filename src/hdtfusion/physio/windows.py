@@ -2,9 +2,14 @@ r"""Streaming windows: the last minute's HRV and EDA indicators, every few secon
 
 Both windows are fed as data arrive, with host stamps (s), and give, at every step boundary
 :math:`t_k = t_0 + k\,\Delta` (:math:`t_0` the first stamp), the indicators of the window
-:math:`(t_k - W, t_k]`. A push that crosses several boundaries (a gap) gives one result per
-boundary; a boundary with too little data gives NaN indicators rather than none, so the
-output keeps its cadence.
+:math:`(t_k - W, t_k]`. A push that crosses several boundaries gives one result per boundary
+whose window still holds data; a boundary with too little data gives NaN indicators rather than
+none, so the output keeps its cadence. After a gap longer than the window the boundaries restart
+at the new stamp, and one result (NaN, ``gap`` true) says so: one push costs what its samples do,
+whatever its stamp. Stamps are seconds: a stamp above :data:`MAX_STAMP_S` (milliseconds or
+nanoseconds), one that is not finite, one that goes back, or one more than ``max_jump_s``
+(default :data:`MAX_JUMP_S`, a day) after the last is an :class:`~hdtfusion.InputError`, and the
+window is left as it was (a live session logs the item and goes on).
 
 - :class:`HrvWindow` takes RR intervals (s). The intervals of one notification end at its stamp,
   the last one exactly and the earlier ones at the stamp minus the later intervals. Each step
@@ -19,6 +24,7 @@ output keeps its cadence.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 from typing import Any
@@ -37,6 +43,11 @@ __all__ = ["EdaIndicators", "EdaWindow", "HrvIndicators", "HrvWindow"]
 _NAN = float("nan")
 #: History kept before an HRV window, so that the cleaning sees an artefact across its start (s).
 MARGIN_S = 15.0
+#: The largest stamp taken for seconds (the year 5138): larger ones are milliseconds or finer.
+MAX_STAMP_S = 1e11
+#: The default of ``max_jump_s``: a stamp further than this after the last one is a clock that
+#: jumped (a device that booted at 1970, then got network time), not a gap in the data.
+MAX_JUMP_S = 86400.0
 
 
 @dataclass(frozen=True)
@@ -54,6 +65,8 @@ class HrvIndicators(AsDict):
     lf_hf: float
     n_beats: int
     n_artefacts: int
+    #: The first boundary after a gap longer than the window (the boundaries restart after it).
+    gap: bool = False
 
 
 @dataclass(frozen=True)
@@ -66,38 +79,71 @@ class EdaIndicators(AsDict):
     scr_count: int
     scr_amplitude_uS: float
     n_samples: int
+    #: The first boundary after a gap longer than the window (the boundaries restart after it).
+    gap: bool = False
 
 
 class _Stepper:
-    """Step boundaries t0 + k * step, passed as stamps advance."""
+    """Step boundaries t0 + k * step, passed as stamps advance (restarting after a gap)."""
 
-    def __init__(self, window_s: float, step_s: float) -> None:
+    def __init__(self, window_s: float, step_s: float, max_jump_s: float) -> None:
         self.window_s = check_positive(window_s, "window_s")
         self.step_s = check_positive(step_s, "step_s")
+        self.max_jump_s = check_positive(max_jump_s, "max_jump_s")
         if self.step_s > self.window_s:
             raise InputError(f"Expected `step_s` <= `window_s`, got {step_s} > {window_s}.")
         self._next: float | None = None
+        self._t0 = 0.0
         self.last_stamp = -np.inf
 
-    def due(self, stamp: float) -> list[float]:
+    def check(self, stamp: float, name: str) -> float:
+        """``stamp`` if it can follow the last one (seconds, not back in time, no jump), else InputError."""
+        stamp = check_stamp(stamp, name)
+        if abs(stamp) > MAX_STAMP_S:
+            raise InputError(
+                f"Expected `{name}` in seconds, got {stamp!r}: over {MAX_STAMP_S:.0e} s, that is milliseconds, "
+                "microseconds or nanoseconds."
+            )
         if stamp < self.last_stamp:
             raise InputError(f"Stamps must not go back in time: {stamp} after {self.last_stamp}.")
-        self.last_stamp = stamp
+        if self._next is not None and stamp - self.last_stamp > self.max_jump_s:
+            raise InputError(
+                f"`{name}` {stamp} is {stamp - self.last_stamp:.0f} s after the last one ({self.last_stamp}): more "
+                f"than max_jump_s = {self.max_jump_s:g} s, a clock that jumped rather than a gap in the data."
+            )
+        return stamp
+
+    def due(self, stamp: float, first: float) -> tuple[list[float], float | None]:
+        """The boundaries up to ``stamp`` (checked with :meth:`check`) whose window holds data: those
+        the data before still reaches, and those from ``first`` (the push's earliest sample) on; and
+        the first boundary between them, whose window is empty, when there is one (a gap longer than
+        the window; None without one). The boundaries keep their cadence ``t0 + k * step``, so one
+        push costs at most ``window_s / step_s`` boundaries plus those its own data span."""
+        prev, self.last_stamp = self.last_stamp, stamp
         if self._next is None:
+            self._t0 = stamp
             self._next = stamp + self.step_s
-            return []
+            return [], None
         out = []
+        while self._next <= min(stamp, prev + self.window_s):
+            out.append(self._next)
+            self._next += self.step_s
+        gap = None
+        if self._next < min(first, stamp + self.step_s):  # windows that hold nothing: said once, skipped
+            gap = self._next
+            k = math.ceil((max(first, self._next) - self._t0) / self.step_s)
+            self._next = max(self._t0 + k * self.step_s, self._next + self.step_s)
         while self._next <= stamp:
             out.append(self._next)
             self._next += self.step_s
-        return out
+        return out, gap
 
 
 class _Window:
     """What both windows share: their step boundaries."""
 
-    def __init__(self, window_s: float, step_s: float) -> None:
-        self._steps = _Stepper(window_s, step_s)
+    def __init__(self, window_s: float, step_s: float, max_jump_s: float) -> None:
+        self._steps = _Stepper(window_s, step_s, max_jump_s)
 
     @property
     def window_s(self) -> float:
@@ -119,6 +165,8 @@ class HrvWindow(_Window):
         Window length (s); 60 s is the short-term HRV standard used here.
     step_s : float
         Time between results (s).
+    max_jump_s : float
+        The largest step from one stamp to the next (s) taken for a gap in the data (default a day).
 
     Examples
     --------
@@ -128,8 +176,8 @@ class HrvWindow(_Window):
     75.0
     """
 
-    def __init__(self, window_s: float = 60.0, step_s: float = 5.0) -> None:
-        super().__init__(window_s, step_s)
+    def __init__(self, window_s: float = 60.0, step_s: float = 5.0, *, max_jump_s: float = MAX_JUMP_S) -> None:
+        super().__init__(window_s, step_s, max_jump_s)
         self._ends: deque[float] = deque()
         self._rr: deque[float] = deque()
 
@@ -137,15 +185,19 @@ class HrvWindow(_Window):
         """Add the RR intervals (s) of one notification that arrived at ``stamp_s``.
 
         Returns the results of the step boundaries up to ``stamp_s`` (usually none or one).
-        Raises InputError for intervals that are not seconds or a stamp that goes back.
+        Raises InputError for intervals that are not seconds and for a stamp that is not seconds,
+        goes back or jumps (the window is then left as it was).
         """
         rr = intervals(np.atleast_1d(np.asarray(rr_s, dtype=float)), "rr_s") if np.size(rr_s) else np.zeros(0)
-        stamp = check_stamp(stamp_s, "stamp_s")
-        due = self._steps.due(stamp)
+        stamp = self._steps.check(stamp_s, "stamp_s")
         ends = stamp - np.concatenate((np.cumsum(rr[::-1])[::-1][1:], [0.0])) if len(rr) else rr
+        due, gap = self._steps.due(stamp, float(ends[0]) if len(ends) else stamp)
         self._ends.extend(ends.tolist())
         self._rr.extend(rr.tolist())
         out = [self._result(t) for t in due]  # each takes the beats that ended by its boundary
+        if gap is not None:
+            out.append(HrvIndicators(gap, *(_NAN,) * 8, 0, 0, gap=True))
+            out.sort(key=lambda r: r.stamp)
         while self._ends and self._ends[0] <= stamp - self.window_s - MARGIN_S:
             self._ends.popleft()
             self._rr.popleft()
@@ -189,6 +241,8 @@ class EdaWindow(_Window):
         it is estimated from the first chunk.
     amplitude_min_uS : float
         Smallest SCR that counts (µS), as in :func:`~hdtfusion.physio.scr_peaks`.
+    max_jump_s : float
+        The largest step from one chunk's last stamp to the next's (s) taken for a gap in the data.
     """
 
     def __init__(
@@ -198,8 +252,9 @@ class EdaWindow(_Window):
         *,
         sampling_rate_hz: float | None = None,
         amplitude_min_uS: float = 0.01,
+        max_jump_s: float = MAX_JUMP_S,
     ) -> None:
-        super().__init__(window_s, step_s)
+        super().__init__(window_s, step_s, max_jump_s)
         self.sampling_rate_hz = None if sampling_rate_hz is None else rate(sampling_rate_hz, low=1.0)
         self.amplitude_min_uS = check_positive(amplitude_min_uS, "amplitude_min_uS")
         self._block = 0
@@ -225,6 +280,10 @@ class EdaWindow(_Window):
         if stamps.shape != v.shape:
             raise InputError(f"Expected one stamp per sample or one per chunk, got {stamps.shape} for {v.shape}.")
         signal(stamps, "stamps_s")
+        if np.any(np.diff(stamps) < 0):
+            raise InputError("Expected the stamps of a chunk in order, got stamps that go back.")
+        self._steps.check(float(stamps[0]), "stamps_s")  # the whole chunk follows the last one
+        last = self._steps.check(float(stamps[-1]), "stamps_s")
         if self.sampling_rate_hz is None:
             steps = np.diff(stamps)
             if not len(steps) or np.median(steps) <= 0:
@@ -233,7 +292,7 @@ class EdaWindow(_Window):
         if not self._block:
             fs = self.sampling_rate_hz
             self._block = int(fs // ANALYSIS_HZ) if fs >= 3 * ANALYSIS_HZ else 1
-        due = self._steps.due(float(stamps[-1]))
+        due, gap = self._steps.due(last, float(stamps[0]))
         pv, pt = np.concatenate((self._pending_v, v)), np.concatenate((self._pending_t, stamps))
         n = len(pv) // self._block
         if n:
@@ -242,6 +301,9 @@ class EdaWindow(_Window):
             self._t.extend(pt[: n * b].reshape(n, b).mean(axis=1).tolist())
         self._pending_v, self._pending_t = pv[n * self._block :], pt[n * self._block :]
         out = [self._result(t) for t in due]
+        if gap is not None:
+            out.append(EdaIndicators(gap, _NAN, _NAN, 0, _NAN, 0, gap=True))
+            out.sort(key=lambda r: r.stamp)
         while self._t and self._t[0] <= stamps[-1] - self.window_s:
             self._t.popleft()
             self._v.popleft()
