@@ -42,6 +42,9 @@ def test_batch_aligns_scores_and_summarises_every_recording(folder, tmp_path, ca
         # the same numbers `hdtfusion align` gives for the same recording
         direct = align_recording(folder / name, tmp_path / f"direct-{name}", progress=False)
         assert r["steps"] == direct.steps and r["skipped"] == sum(direct.skipped.values())
+        by_reason = {k: v for k, v in r.items() if k.startswith("skipped_")}
+        assert sum(by_reason.values()) == r["skipped"] and all(isinstance(v, int) for v in by_reason.values())
+        assert by_reason["skipped_mirrored_reference_skeleton"] == r["flips"]
         assert r["drift_translation_mm_s"] == direct.drift_translation_mm_s
         assert r["drift_rotation_mrad_s"] == direct.drift_rotation_mrad_s
         assert r["residual_median_m"] == direct.residual_median_m < 0.15

@@ -408,6 +408,9 @@ def test_wellbeing_writes_the_ergonomics_report_and_table(recording, tmp_path, c
     hrv = np.genfromtxt(out / "hrv.csv", delimiter=",", names=True)
     assert {"heart_rate_bpm", "rmssd_ms", "sdnn_ms"} <= set(hrv.dtype.names)
     assert np.all(np.diff(hrv["stamp"]) == pytest.approx(5.0)) and 60 < np.nanmedian(hrv["heart_rate_bpm"]) < 100
+    rows = (out / "hrv.csv").read_text().splitlines()
+    n_beats = rows[0].split(",").index("n_beats")
+    assert all(r.split(",")[n_beats].isdigit() for r in rows[1:])  # counts as integers, not "7.000000"
     eda = np.genfromtxt(out / "eda.csv", delimiter=",", names=True)
     assert {"tonic_uS", "scr_rate_per_min"} <= set(eda.dtype.names)
     assert main(["wellbeing", str(recording), "-o", str(out), "-q", "--no-plots"]) == 2  # never over a report

@@ -106,6 +106,21 @@ class _LslConsumer(threading.Thread):
 SPEED = 4.0  # the end-to-end session runs its sources this much faster than real time
 
 
+def _count(session, key: str) -> int:
+    st = session.stats.get(key)
+    return st.count if st is not None else 0
+
+
+async def until(condition, timeout: float = 120.0, describe=lambda: "") -> None:
+    """Wait for ``condition()`` (an event of the session), failing the test after ``timeout`` seconds
+    instead of hanging it; no assertion on how long it took."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"the session did not get there in {timeout} s: {describe()}")
+        await asyncio.sleep(0.05)
+
+
 def test_end_to_end_session_records_and_shares_every_stream(tmp_path, monkeypatch, lsl):
     """10 s of replay at 4x + a fake Polar H10 at 4x its pace + a fake PLUX hub, in 2.5 s of wall
     clock: one MCAP file with every stream on one monotonic host clock, the aligned skeleton and the
@@ -152,9 +167,8 @@ def test_end_to_end_session_records_and_shares_every_stream(tmp_path, monkeypatc
             consumer.start()
             port = next(k for k in s.sinks if hasattr(k, "port")).port
             fox = asyncio.ensure_future(_foxglove_client(port, ["/mcap_replay/markerless", "/tf"], 5))
-            await s.wait(duration=10.0 / SPEED)
-            # (the session goes on until the Foxglove client has its messages: on a busy machine,
-            # longer than the 2.5 s)
+            # until every stream has come, whatever the machine's load (the replay lasts 7.5 s)
+            await until(lambda: s.steps > 200 and _count(s, "polar_h10/ecg") > 10 and _count(s, "plux/ch1_eda") > 5)
             channels, data = await fox
         closed = time.time_ns()
         consumer.stop.set()
@@ -318,12 +332,13 @@ def test_an_overloaded_source_leaves_the_loop_live():
 
     async def run_for(duration):
         async with live.Session(cfg) as s:
+            await until(lambda: _count(s, "sim/inertial") > 100)  # the simulator has computed its session
             await s.wait(duration=duration)
-            return s, [t.done() for t in s._tasks]
+            return s, [t.done() for t in s._tasks], s.status_line()
 
-    s, done = asyncio.run(run_for(3.0))
+    s, done, status = asyncio.run(run_for(3.0))
     assert done == [False]  # the duration ended it: the source still had 20 simulated minutes to give
-    assert "lag" in s.status_line() and s.stats["sim/inertial"].count > 100
+    assert "lag" in status and s.stats["sim/inertial"].count > 100
 
     async def cancelled():
         task = asyncio.ensure_future(run_for(60.0))
@@ -406,8 +421,8 @@ def test_a_simulated_session_publishes_hrv_and_eda(tmp_path):
     }
 
     async def main():
-        async with live.Session(cfg) as s:
-            await s.wait(duration=2.5)
+        async with live.Session(cfg) as s:  # until 50 simulated seconds of every stream have come
+            await until(lambda: min(_count(s, k) for k in ("sim/ecg", "sim/rr", "sim/ch1_eda")) > 50)
         return s
 
     s = asyncio.run(main())
@@ -419,7 +434,9 @@ def test_a_simulated_session_publishes_hrv_and_eda(tmp_path):
     late = hrv["stamp"] > hrv["stamp"][0] + 20  # full windows
     assert np.all((hrv["heart_rate_bpm"][late] > 60) & (hrv["heart_rate_bpm"][late] < 100))
     assert np.all((hrv["rmssd_ms"][late] > 5) & (hrv["rmssd_ms"][late] < 80))
-    assert np.all((eda["tonic_uS"] > 2) & (eda["tonic_uS"] < 7))
+    early = eda["stamp"] < eda["stamp"][0] + 0.9 * 20 - 2  # the first windows, not yet 90 % covered: NaN
+    assert np.isnan(eda["tonic_uS"][early]).all()
+    assert np.all((eda["tonic_uS"][~early] > 2) & (eda["tonic_uS"][~early] < 7))
     assert "hrv: HR" in s.status_line() and "eda: tonic" in s.status_line()
     # without physiology from the simulator, no windows
     cfg["sources"][0]["physiology"] = False

@@ -440,12 +440,16 @@ def test_align_command_end_to_end(tmp_path, capsys):
     k = np.searchsorted(session.inertial_stamps, [s.stamp for s in aligned])
     err = np.linalg.norm(np.stack([s.positions[0] for s in aligned]) - session.truth_inertial_world[k, 0], axis=1)
     assert np.median(err) < 0.05
-    # batch gives the same final transform
+    # streaming gives the same steps as the whole recording at once (the default), step by step
     out2 = tmp_path / "out2.mcap"
     s1 = align_recording(src, out, progress=False)
-    s2 = align_recording(src, out2, progress=False, batch=True)
+    s2 = align_recording(src, out2, progress=False, batch=False)
     assert s1.final_transform.allclose(s2.final_transform, atol=1e-9)
-    assert s1.skipped == s2.skipped
+    assert s1.skipped == s2.skipped and s1.steps == s2.steps
+    tf1, tf2 = list(mcap_io.iter_transforms(out, ("/tf",))), list(mcap_io.iter_transforms(out2, ("/tf",)))
+    assert len(tf1) == len(tf2) > 100
+    for a, b in zip(tf1, tf2):
+        assert a[:3] == b[:3] and a[3].allclose(b[3], atol=1e-9)
 
 
 def test_ambiguous_topics_are_listed(tmp_path):

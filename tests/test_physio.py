@@ -339,8 +339,8 @@ def test_hrv_window_notifications_with_several_intervals_and_gaps():
     out = w.push([0.8, 0.8], 4.0) + w.push([0.8] * 5, 7.9)
     assert [r.stamp for r in out] == [5.0]
     # the boundary at 5 s takes the beats that ended by then: 3.2 and 4.0 s, and 4.7 s of the later
-    # notification (whose last interval ends at 7.9 s)
-    assert out[0].n_beats == 3 and out[0].heart_rate_bpm == pytest.approx(75.0)
+    # notification (whose last interval ends at 7.9 s); 5 s of data in a 30 s window give no indicator
+    assert out[0].n_beats == 3 and np.isnan(out[0].heart_rate_bpm)
     sparse = hf.physio.HrvWindow(window_s=30, step_s=5)
     out = sparse.push([0.8], 1.0) + sparse.push([0.8], 6.5)
     assert out[0].n_beats == 1 and np.isnan(out[0].heart_rate_bpm)  # too few beats: NaN, not nothing
@@ -499,3 +499,21 @@ def test_the_live_monitor_logs_and_skips_an_rr_item_ten_years_ahead(caplog):
     assert 10 <= len(items) <= 80 / 5 + 1
     assert all(i.stamp < t0 + 100 for i in items)
     assert "chunk skipped" in caplog.text and "max_jump_s" in caplog.text
+
+
+def test_no_indicator_comes_from_a_window_the_data_do_not_yet_cover():
+    """The first row of hrv.csv held 7 beats (RMSSD 254 ms against about 24): a window gives
+    indicators once its data span MIN_COVERAGE of it, NaN before."""
+    from hdtfusion.physio.windows import MIN_COVERAGE
+
+    w = hf.physio.HrvWindow(60.0, 5.0)
+    rr = 0.8 + 0.02 * np.sin(np.arange(400))
+    out = [r for k, x in enumerate(rr) for r in w.push(x, float(np.sum(rr[: k + 1])))]
+    covered = np.array([r.stamp - 0.0 >= MIN_COVERAGE * 60.0 for r in out])
+    hr = np.array([r.heart_rate_bpm for r in out])
+    assert np.isnan(hr[~covered]).all() and np.isfinite(hr[covered]).all() and covered.sum() >= 20
+    e = hf.physio.EdaWindow(60.0, 5.0, sampling_rate_hz=20.0)
+    eout = [r for k in range(200) for r in e.push(np.full(20, 3.0), float(k + 1))]
+    tonic = np.array([r.tonic_uS for r in eout])
+    early = np.array([r.stamp - 0.05 < MIN_COVERAGE * 60.0 for r in eout])
+    assert np.isnan(tonic[early]).all() and np.allclose(tonic[~early], 3.0)

@@ -72,7 +72,7 @@ def align_recording(
     *,
     reference_topic: str | None = None,
     moving_topic: str | None = None,
-    batch: bool = False,
+    batch: bool = True,
     progress: bool = True,
     markers: bool = True,
     replace: bool = False,
@@ -84,7 +84,9 @@ def align_recording(
     docs/conventions.md, at every aligned step), ``/hdtfusion/aligned_skeleton`` (each moving
     skeleton mapped into the reference root frame with the estimate in force),
     ``/hdtfusion/alignment`` (per-step diagnostics) and, with ``markers``,
-    ``/hdtfusion/aligned_markers`` (MarkerArray).
+    ``/hdtfusion/aligned_markers`` (MarkerArray). With ``batch`` (the default) the whole recording
+    is aligned at once (:func:`hdtfusion.align_sequence`); ``batch=False`` feeds the streaming
+    aligner frame by frame in recorded order, as a live session does: the steps are the same.
 
     Everything is checked before ``output`` is opened: ``source`` must be an MCAP file, the topics
     must carry skeletons of the configuration's reference and moving systems (swapped topics are

@@ -11,16 +11,27 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 import time
 import traceback
 from pathlib import Path
 from typing import Any
 
 from ..errors import HdtfusionError, require
+from ..fit import SKIP_REASONS
 from ..outputs import SafeOutput
 from ..progress import Progress
 
 __all__ = ["COLUMNS", "process_recording", "run_batch", "write_summary"]
+
+
+def _skip_column(reason: str) -> str:
+    """``skipped_<reason>``: the column of the steps skipped for ``reason``, in snake case."""
+    return "skipped_" + "_".join(re.findall(r"[a-z0-9]+", reason.lower()))
+
+
+#: The skip reasons that have a column of their own (every reason a step can have).
+SKIP_COLUMNS = {r: _skip_column(r) for r in (*SKIP_REASONS, "undecodable message")}
 
 #: The summary's columns, in order (the indicator columns are NaN when a recording has none).
 COLUMNS = (
@@ -31,7 +42,7 @@ COLUMNS = (
     "steps",
     "aligned_steps",
     "skipped",
-    "skipped_by_reason",
+    *SKIP_COLUMNS.values(),
     "flips",
     "residual_median_m",
     "drift_translation_mm_s",
@@ -47,7 +58,8 @@ COLUMNS = (
 
 def _empty_row(path: str) -> dict[str, Any]:
     row: dict[str, Any] = dict.fromkeys(COLUMNS, math.nan)
-    row.update(path=path, ok=False, error="", steps=0, aligned_steps=0, skipped=0, skipped_by_reason="", flips=0)
+    row.update(path=path, ok=False, error="", steps=0, aligned_steps=0, skipped=0, flips=0)
+    row.update(dict.fromkeys(SKIP_COLUMNS.values(), 0))
     return row
 
 
@@ -78,7 +90,7 @@ def process_recording(path: str, out_dir: str, config: dict | None = None, wellb
             steps=summary.steps,
             aligned_steps=summary.steps - skipped,
             skipped=skipped,
-            skipped_by_reason="; ".join(f"{k}: {v}" for k, v in sorted(summary.skipped.items())),
+            **{SKIP_COLUMNS[k]: int(v) for k, v in summary.skipped.items() if k in SKIP_COLUMNS},
             flips=int(summary.skipped.get(SKIP_MIRRORED, 0)),
             residual_median_m=summary.residual_median_m,
             drift_translation_mm_s=summary.drift_translation_mm_s,

@@ -114,7 +114,7 @@ def cmd_align(args: argparse.Namespace) -> int:
             config,
             reference_topic=args.reference_topic,
             moving_topic=args.moving_topic,
-            batch=args.batch,
+            batch=not args.streaming,
             progress=not args.quiet,
             markers=not args.no_markers,
             replace=args.force,
@@ -449,7 +449,13 @@ def add_commands(sub) -> None:
     )
     align.add_argument("--reference-topic", metavar="T", help="markerless skeleton topic")
     align.add_argument("--moving-topic", metavar="T", help="inertial skeleton topic")
-    align.add_argument("--batch", action="store_true", help="align the whole recording at once (same result)")
+    align.add_argument(
+        "--streaming",
+        action="store_true",
+        help="feed the aligner frame by frame, as a live session does (default: the whole recording at once, "
+        "the same steps, faster)",
+    )
+    align.add_argument("--batch", action="store_true", help=argparse.SUPPRESS)  # the default since 0.2
     align.add_argument("--no-markers", action="store_true", help="do not write the MarkerArray topic")
     align.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     align.add_argument(

@@ -74,8 +74,13 @@ def _whole(chunks: list[dict]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _table(results: list, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """One column per name: integers for the counts (``n_beats``, ``scr_count``, ...), floats else."""
     rows = [r.as_dict() for r in results]
-    return {n: np.array([r[n] for r in rows], dtype=float) for n in ("stamp", *names)}
+    return {n: np.array([r[n] for r in rows], dtype=_KIND.get(n, float)) for n in ("stamp", *names)}
+
+
+#: The integer columns of the window tables (the rest are floats).
+_KIND = {"n_beats": np.int64, "n_artefacts": np.int64, "scr_count": np.int64, "n_samples": np.int64}
 
 
 def physiology_of_recording(

@@ -3,8 +3,9 @@ r"""Streaming windows: the last minute's HRV and EDA indicators, every few secon
 Both windows are fed as data arrive, with host stamps (s), and give, at every step boundary
 :math:`t_k = t_0 + k\,\Delta` (:math:`t_0` the first stamp), the indicators of the window
 :math:`(t_k - W, t_k]`. A push that crosses several boundaries gives one result per boundary
-whose window still holds data; a boundary with too little data gives NaN indicators rather than
-none, so the output keeps its cadence. After a gap longer than the window the boundaries restart
+whose window still holds data; a boundary with too little data, or whose window the data do not
+yet cover for :data:`MIN_COVERAGE` of its length (the first windows of a stream), gives NaN
+indicators rather than none, so the output keeps its cadence. After a gap longer than the window the boundaries restart
 at the new stamp, and one result (NaN, ``gap`` true) says so: one push costs what its samples do,
 whatever its stamp. Stamps are seconds: a stamp above :data:`MAX_STAMP_S` (milliseconds or
 nanoseconds), one that is not finite, one that goes back, or one more than ``max_jump_s``
@@ -45,6 +46,9 @@ _NAN = float("nan")
 MARGIN_S = 15.0
 #: The largest stamp taken for seconds (the year 5138): larger ones are milliseconds or finer.
 MAX_STAMP_S = 1e11
+#: A window gives indicators once its data span this share of its length (NaN before: the first
+#: windows of a stream, and those after a gap, would otherwise hold a few seconds of beats).
+MIN_COVERAGE = 0.9
 #: The default of ``max_jump_s``: a stamp further than this after the last one is a clock that
 #: jumped (a device that booted at 1970, then got network time), not a gap in the data.
 MAX_JUMP_S = 86400.0
@@ -94,6 +98,8 @@ class _Stepper:
             raise InputError(f"Expected `step_s` <= `window_s`, got {step_s} > {window_s}.")
         self._next: float | None = None
         self._t0 = 0.0
+        #: Since when the data run without a gap longer than the window (the earliest sample).
+        self.since = np.inf
         self.last_stamp = -np.inf
 
     def check(self, stamp: float, name: str) -> float:
@@ -121,7 +127,7 @@ class _Stepper:
         push costs at most ``window_s / step_s`` boundaries plus those its own data span."""
         prev, self.last_stamp = self.last_stamp, stamp
         if self._next is None:
-            self._t0 = stamp
+            self._t0, self.since = stamp, min(first, stamp)
             self._next = stamp + self.step_s
             return [], None
         out = []
@@ -130,7 +136,7 @@ class _Stepper:
             self._next += self.step_s
         gap = None
         if self._next < min(first, stamp + self.step_s):  # windows that hold nothing: said once, skipped
-            gap = self._next
+            gap, self.since = self._next, first
             k = math.ceil((max(first, self._next) - self._t0) / self.step_s)
             self._next = max(self._t0 + k * self.step_s, self._next + self.step_s)
         while self._next <= stamp:
@@ -154,6 +160,10 @@ class _Window:
     def step_s(self) -> float:
         """Time between results (s)."""
         return self._steps.step_s
+
+    def _covered(self, t: float) -> bool:
+        """Whether the data reach back :data:`MIN_COVERAGE` of the window from the boundary ``t``."""
+        return t - self._steps.since >= MIN_COVERAGE * self.window_s
 
 
 class HrvWindow(_Window):
@@ -210,7 +220,7 @@ class HrvWindow(_Window):
         inside = ends[hist] > t - self.window_s
         n = int(inside.sum())
         too_few = HrvIndicators(t, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, _NAN, n, 0)
-        if n < 3:
+        if n < 3 or not self._covered(t):
             return too_few
         # clean with the margin before the window, so that an artefact across its start is seen whole
         rr = rr_all[hist]
@@ -313,7 +323,7 @@ class EdaWindow(_Window):
         ts = np.fromiter(self._t, float, len(self._t))
         sel = (ts > t - self.window_s) & (ts <= t)
         v = np.fromiter(self._v, float, len(self._v))[sel]
-        if len(v) < 3:
+        if len(v) < 3 or not self._covered(t):
             return EdaIndicators(t, _NAN, _NAN, 0, _NAN, len(v))
         fa = float(self.sampling_rate_hz) / self._block  # type: ignore[arg-type]
         _, s, fa, grid_t = analysis_grid(v, fa)
