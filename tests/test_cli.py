@@ -521,6 +521,45 @@ def test_wellbeing_leaves_out_an_rr_chunk_stamped_ten_years_ahead(tmp_path, caps
     assert len(hrv) <= 120 / 5 + 1 and np.nanmax(hrv["stamp"]) < sim.config.start_time + 200
 
 
+def test_wellbeing_reports_a_recording_with_bad_samples(tmp_path, capsys):
+    """One NaN in the ECG refused the whole report ("Expected `ecg` to be finite"), ergonomics
+    included, and a SignalChunk whose values do not make whole samples crashed it: now the bad samples
+    are left out or filled in, counted and said, and the malformed message skipped with a warning."""
+    from hdtfusion.adapters.mcap_io import messages as M
+
+    sim = simulate(ScenarioConfig(duration_s=90.0, seed=2, outage_s=0))
+    path = tmp_path / "bad.mcap"
+    n_rr = 0
+    with mcap_io.Recorder(path) as rec:
+        for _, s in ((e[0], e[2]) for e in sim.events()):
+            rec.write_skeleton("/xsens/skeleton" if s.frame_id == "xsens" else "/markerless/skeleton", s)
+        for _, stream, fields in sim.physiology.chunks(sim.config.start_time):
+            values = np.array(fields["values"], dtype=float)
+            if stream == "ecg" and not np.isnan(values).any():
+                values[len(values) // 2] = np.nan
+            if stream == "rr":
+                n_rr += 1
+                if n_rr in (10, 20, 30):
+                    values[0] = (np.nan, 0.0, 812.0)[n_rr // 10 - 1]  # not finite, zero, milliseconds
+            if stream == "ch1_eda" and n_rr == 40:
+                values[:3] = np.nan
+            rec.write_signal(PHYSIOLOGY_TOPICS[stream], **dict(fields, values=values))
+        value = {  # three values for two channels
+            "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
+            "sensor": "plux", "unit": "uS", "sample_rate": 100.0, "channels": 2,
+            "stamps": np.array([sim.config.start_time + 50.0]), "values": np.array([1.0, 2.0, 3.0]),
+            "sensor_stamps_ns": np.zeros(0, dtype=np.int64), "gaps": 0,
+        }  # fmt: skip
+        rec.write_message(PHYSIOLOGY_TOPICS["ch1_eda"], M.ROS_NAMES["SignalChunk"], value, sim.config.start_time + 50)
+    out = tmp_path / "wb"
+    assert main(["wellbeing", str(path), "-o", str(out), "-q", "--no-plots"]) == 0
+    assert "do not make whole samples" in capsys.readouterr().err
+    report = (out / "report.md").read_text()
+    assert "## Ergonomics" in report and "## Heart-rate variability" in report and "## Electrodermal" in report
+    assert "3 samples of `/polar_h10/rr` were not seconds and were left out" in report
+    assert "samples of `/plux/ch1_eda` were not finite and were filled in" in report
+
+
 def test_wellbeing_refuses_a_stream_that_is_not_inertial(recording, tmp_path, capsys):
     argv = ["wellbeing", str(recording), "-o", str(tmp_path / "wb"), "-q", "--moving-topic", "/markerless/skeleton"]
     assert main(argv) == 2

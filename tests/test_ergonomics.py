@@ -407,3 +407,18 @@ def test_trunk_flexion_of_the_real_take_agrees_between_the_two_trackers():
     assert r > 0.98 and p95 < 32.0  # measured: r 0.991, p95 30.0 deg (the camera's tilt, 31 deg)
     r, p95, med = figures["aligned vertical"]
     assert r > 0.98 and p95 < 17.0 and abs(med) < 8.0  # measured: r 0.991, p95 15.7 deg, median -6.8 deg
+
+
+@pytest.mark.parametrize("load", [float("nan"), -1.0, float("inf"), "5", True, None])
+def test_a_load_that_is_not_kilograms_is_refused(load):
+    """NaN scored the heaviest band, a negative load none, "5" raised a TypeError."""
+    a = E.joint_angles(standing(), "xsens")
+    with pytest.raises(hf.InputError, match="load_kg"):
+        E.rula(a, load_kg=load)
+    with pytest.raises(hf.InputError, match="load_kg"):
+        E.reba(a, load_kg=load)
+
+
+def test_joint_ids_that_are_not_integers_are_refused():
+    with pytest.raises(hf.InputError, match="integer joint ids"):
+        E.joint_angles(np.zeros((3, 3)), "xsens", ids=["x", "y", "z"])

@@ -333,11 +333,16 @@ def _signal_from(t: str, codec: Codec, data: bytes) -> dict:
         raise ProtocolError(f"{t}: the message lacks the fields {sorted(missing)}", data)
     values = np.asarray(m["values"], dtype=np.float64)
     ch = int(m["channels"])
+    stamps = np.asarray(m["stamps"], dtype=np.float64)
+    if ch < 1 or values.size % ch or (ch > 1 and values.size // ch != stamps.size):
+        raise ProtocolError(
+            f"{t}: {values.size} values do not make whole samples of {ch} channels for {stamps.size} stamps", data
+        )
     return {
         "sensor": m["sensor"],
         "unit": m["unit"],
         "sample_rate": float(m["sample_rate"]),
-        "stamps": np.asarray(m["stamps"], dtype=np.float64),
+        "stamps": stamps,
         "values": values.reshape(-1, ch) if ch > 1 else values,
         "sensor_stamps_ns": np.asarray(m["sensor_stamps_ns"], dtype=np.int64),
         "gaps": int(m["gaps"]),

@@ -188,6 +188,8 @@ def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0
     col_ids = _DEFAULT_IDS[system] if ids is None else np.asarray(ids)
     if col_ids.shape != (P.shape[1],):
         raise InputError(f"Expected {P.shape[1]} joint ids, got shape {col_ids.shape}.")
+    if col_ids.size and not np.issubdtype(col_ids.dtype, np.integer):
+        raise InputError(f"Expected integer joint ids, got {col_ids.dtype} ({col_ids[:3].tolist()}...).")
     col = _DEFAULT_COL[system] if ids is None else {int(j): k for k, j in enumerate(col_ids.tolist())}
     up_v = as_float_array(up, "up")
     norm = math.sqrt(sum(c * c for c in up_v.ravel().tolist())) if up_v.size == 3 else 0.0
@@ -658,6 +660,16 @@ def _wrist_override(value: Any, T: int) -> np.ndarray:
     return np.broadcast_to(v, (T,))
 
 
+def _load(value: Any) -> float:
+    """A load in kilograms: a finite real number >= 0 (NaN scored the heaviest band before, a negative
+    load none)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InputError(f"Expected `load_kg` as a number of kilograms, got {value!r}.")
+    if not (math.isfinite(value) and value >= 0):
+        raise InputError(f"Expected a finite `load_kg` >= 0, got {value!r}.")
+    return float(value)
+
+
 _RULA_FORCE = {"intermittent": (0, 1, 3), "static": (0, 2, 3), "repeated": (0, 2, 3), "shock": (3, 3, 3)}
 
 
@@ -706,6 +718,7 @@ def rula(
         raise InputError(f"Expected force in {sorted(_RULA_FORCE)}, got {force!r}.")
     if wrist_twist not in (1, 2):
         raise InputError(f"Expected wrist_twist 1 or 2, got {wrist_twist!r}.")
+    load_kg = _load(load_kg)
     band = 0 if load_kg < 2 else (1 if load_kg <= 10 else 2)
     force_score = _RULA_FORCE[force][band]
     w_over = None if wrist is None else _wrist_override(wrist, T)
@@ -833,6 +846,7 @@ def reba(
     st = _stamps(stamps, T)
     if coupling not in (0, 1, 2, 3):
         raise InputError(f"Expected coupling 0-3, got {coupling!r}.")
+    load_kg = _load(load_kg)
     load = (0 if load_kg < 5 else (1 if load_kg <= 10 else 2)) + int(bool(shock))
     act_over = None if activity is None else _override(activity, "activity", T, 3)
     out = np.empty((len(fields(RebaScores)), T), dtype=np.int64)

@@ -42,6 +42,9 @@ class PhysiologyResult:
     scr_onsets: np.ndarray | None = None  # host stamps
     #: Chunks left out of the windows, by topic: their stamps were not seconds, went back or jumped.
     skipped: dict[str, int] = field(default_factory=dict)
+    #: Samples left out (RR values that are not seconds) or filled in from their neighbours (ECG and
+    #: EDA samples that are not finite), by topic.
+    masked: dict[str, int] = field(default_factory=dict)
 
     def __bool__(self) -> bool:
         return self.hrv is not None or self.eda is not None
@@ -86,37 +89,26 @@ _KIND = {"n_beats": np.int64, "n_artefacts": np.int64, "scr_count": np.int64, "n
 def physiology_of_recording(
     path: Any, *, window_s: float = 60.0, step_s: float = 5.0, progress: bool = True
 ) -> PhysiologyResult:
-    """HRV and EDA of a recording, windowed and whole; empty (false) when it has no such stream."""
-    from hdtfusion.adapters import mcap_io
+    """HRV and EDA of a recording, windowed and whole; empty (false) when it has no such stream.
 
+    Bad samples are handled as a live session handles them: RR values that are not seconds are left
+    out, non-finite ECG and EDA samples filled in from their neighbours, chunks whose stamps a window
+    refuses left out; each is counted (``masked``, ``skipped``) and said in the report.
+    """
     res = PhysiologyResult(window_s=float(window_s))
     found = _streams(path)
     if "rr" in found or "ecg" in found:
         hrv = physio.HrvWindow(window_s, step_s)
         out: list[physio.HrvIndicators] = []
-        all_rr = []
         if "rr" in found:
             res.hrv_topic, res.hrv_from = found["rr"], "rr"
             with stage(f"HRV from {found['rr']}", enabled=progress):
-                for c in mcap_io.read_signals(path, found["rr"]):
-                    rr = np.asarray(c["values"], dtype=float).reshape(-1)
-                    if rr.size and _pushed(res, found["rr"], out, hrv.push, rr, float(np.max(c["stamps"]))):
-                        all_rr.append(rr)
+                rr_all = _rr_windows(path, found["rr"], res, hrv, out)
         else:
             res.hrv_topic, res.hrv_from = found["ecg"], "ecg"
             with stage(f"R peaks of {found['ecg']}", enabled=progress):
-                chunks = list(mcap_io.read_signals(path, found["ecg"]))
-                stamps, ecg = _whole(chunks)
-                rate: float = float(chunks[0]["sample_rate"]) or 1.0 / float(np.median(np.diff(stamps)))
-                beats = stamps[physio.r_peaks(ecg, rate)]
-                rr = np.diff(beats)
-                ok = (rr > 0.25) & (rr < 3.0)  # across a gap in the stream there is no interval
-                all_rr.append(rr[ok])
-                for r, end in zip(rr[ok], beats[1:][ok]):
-                    out += hrv.push(r, float(end))
-                res.hrv_whole["r_peaks"] = len(beats)
+                rr_all = _ecg_windows(path, found["ecg"], res, hrv, out)
         res.hrv = _table(out, HRV_NAMES)
-        rr_all = np.concatenate(all_rr) if all_rr else np.zeros(0)
         if rr_all.size >= 3:
             clean = physio.clean_rr(rr_all)
             res.hrv_whole["cleaning"] = clean
@@ -128,31 +120,93 @@ def physiology_of_recording(
     if "eda" in found:
         res.eda_topic = found["eda"]
         with stage(f"EDA of {found['eda']}", enabled=progress):
-            chunks = list(mcap_io.read_signals(path, found["eda"]))
-            window = physio.EdaWindow(window_s, step_s, sampling_rate_hz=float(chunks[0]["sample_rate"]) or None)
-            eda_out: list[physio.EdaIndicators] = []
-            kept = []
-            for c in chunks:
-                v = np.asarray(c["values"], dtype=float).reshape(-1)
-                if v.size and _pushed(res, found["eda"], eda_out, window.push, v, np.asarray(c["stamps"], dtype=float)):
-                    kept.append(c)
-            res.eda = _table(eda_out, EDA_NAMES)
-            stamps, eda = _whole(kept)
-            fs = window.sampling_rate_hz or 1.0
-            scr = physio.scr_peaks(eda, fs)
-            res.scr_onsets = stamps[0] + scr.onset_s
-            minutes = (stamps[-1] - stamps[0]) / 60.0
-            res.eda_whole = {
-                "scr_count": len(scr),
-                "scr_rate_per_min": len(scr) / minutes if minutes > 0 else float("nan"),
-                "scr_amplitude_median_uS": float(np.median(scr.amplitude_uS)) if len(scr) else float("nan"),
-                "tonic_median_uS": float(np.median(physio.eda_components(eda, fs).tonic_uS)),
-                "rate_hz": fs,
-                "minutes": minutes,
-            }
-            k = max(1, eda.size // 8000)
-            res.eda_series = (stamps[::k], eda[::k])
+            _eda(path, found["eda"], res, window_s, step_s)
     return res
+
+
+def _rr_windows(path: Any, topic: str, res: PhysiologyResult, hrv: physio.HrvWindow, out: list) -> np.ndarray:
+    """The strap's RR values through the window; all the values taken, end to end."""
+    from hdtfusion.adapters import mcap_io
+
+    taken = []
+    for c in mcap_io.read_signals(path, topic):
+        rr = _valid_rr(res, topic, np.asarray(c["values"], dtype=float).reshape(-1))
+        if rr.size and _pushed(res, topic, out, hrv.push, rr, float(np.max(c["stamps"]))):
+            taken.append(rr)
+    return np.concatenate(taken) if taken else np.zeros(0)
+
+
+def _ecg_windows(path: Any, topic: str, res: PhysiologyResult, hrv: physio.HrvWindow, out: list) -> np.ndarray:
+    """R peaks of the whole ECG, their intervals through the window; the intervals, end to end."""
+    from hdtfusion.adapters import mcap_io
+
+    chunks = list(mcap_io.read_signals(path, topic))
+    stamps, ecg = _whole(chunks)
+    ecg = _filled(res, topic, ecg)
+    if ecg.size < 3:
+        res.hrv_whole["r_peaks"] = 0
+        return np.zeros(0)
+    rate: float = float(chunks[0]["sample_rate"]) or 1.0 / float(np.median(np.diff(stamps)))
+    beats = stamps[physio.r_peaks(ecg, rate)]
+    rr = np.diff(beats)
+    ok = (rr > 0.25) & (rr < 3.0)  # across a gap in the stream there is no interval
+    for r, end in zip(rr[ok], beats[1:][ok]):
+        _pushed(res, topic, out, hrv.push, r, float(end))
+    res.hrv_whole["r_peaks"] = len(beats)
+    return rr[ok]
+
+
+def _eda(path: Any, topic: str, res: PhysiologyResult, window_s: float, step_s: float) -> None:
+    """The EDA windows, and the SCRs and tonic level of the whole signal."""
+    from hdtfusion.adapters import mcap_io
+
+    chunks = list(mcap_io.read_signals(path, topic))
+    window = physio.EdaWindow(window_s, step_s, sampling_rate_hz=float(chunks[0]["sample_rate"]) or None)
+    eda_out: list[physio.EdaIndicators] = []
+    kept = []
+    for c in chunks:
+        v = _filled(res, topic, np.asarray(c["values"], dtype=float).reshape(-1))
+        if v.size and _pushed(res, topic, eda_out, window.push, v, np.asarray(c["stamps"], dtype=float)):
+            kept.append(dict(c, values=v))
+    res.eda = _table(eda_out, EDA_NAMES)
+    if not kept:
+        return
+    stamps, eda = _whole(kept)
+    fs = window.sampling_rate_hz or 1.0
+    scr = physio.scr_peaks(eda, fs)
+    res.scr_onsets = stamps[0] + scr.onset_s
+    minutes = (stamps[-1] - stamps[0]) / 60.0
+    res.eda_whole = {
+        "scr_count": len(scr),
+        "scr_rate_per_min": len(scr) / minutes if minutes > 0 else float("nan"),
+        "scr_amplitude_median_uS": float(np.median(scr.amplitude_uS)) if len(scr) else float("nan"),
+        "tonic_median_uS": float(np.median(physio.eda_components(eda, fs).tonic_uS)),
+        "rate_hz": fs,
+        "minutes": minutes,
+    }
+    k = max(1, eda.size // 8000)
+    res.eda_series = (stamps[::k], eda[::k])
+
+
+def _valid_rr(res: PhysiologyResult, topic: str, rr: np.ndarray) -> np.ndarray:
+    """The RR values that are seconds (finite, in (0, 5) s); the others are counted in ``res.masked``."""
+    ok = np.isfinite(rr) & (rr > 0) & (rr < 5.0)
+    if not ok.all():
+        res.masked[topic] = res.masked.get(topic, 0) + int((~ok).sum())
+    return rr[ok]
+
+
+def _filled(res: PhysiologyResult, topic: str, x: np.ndarray) -> np.ndarray:
+    """``x`` with its non-finite samples filled in linearly from their finite neighbours (counted in
+    ``res.masked``); empty when no sample is finite."""
+    ok = np.isfinite(x)
+    if ok.all():
+        return x
+    res.masked[topic] = res.masked.get(topic, 0) + int((~ok).sum())
+    if not ok.any():
+        return x[:0]
+    idx = np.arange(x.size)
+    return np.interp(idx, idx[ok], x[ok])
 
 
 def _pushed(res: PhysiologyResult, topic: str, out: list, push: Any, values: np.ndarray, stamps: Any) -> bool:
@@ -175,6 +229,13 @@ def _f(x: Any, fmt: str = ".1f") -> str:
 def physiology_lines(res: PhysiologyResult) -> list[str]:
     """The report's sections on HRV and EDA (Markdown lines)."""
     lines: list[str] = []
+    for topic, n in res.masked.items():
+        what = (
+            "were not seconds and were left out"
+            if topic == res.hrv_topic and res.hrv_from == "rr"
+            else ("were not finite and were filled in from their neighbours")
+        )
+        lines += ["", f"{n:,} sample{'s' if n > 1 else ''} of `{topic}` {what}."]
     for topic, n in res.skipped.items():
         lines += [
             "",
