@@ -560,6 +560,46 @@ def test_wellbeing_reports_a_recording_with_bad_samples(tmp_path, capsys):
     assert "samples of `/plux/ch1_eda` were not finite and were filled in" in report
 
 
+def test_wellbeing_writes_its_folder_whole(recording, tmp_path, capsys, monkeypatch):
+    """A folder that holds anything is refused without --force (before, only report.md was checked and
+    an indicators.csv beside no report was replaced); an interrupted --force leaves the old folder as
+    it was, with the new part in DIR.partial/; a complete run removes the partial folders earlier
+    runs left."""
+    from hdtfusion.app import wellbeing
+
+    out = tmp_path / "wb"
+    out.mkdir()
+    (out / "indicators.csv").write_text("mine\n")
+    argv = ["wellbeing", str(recording), "-o", str(out), "-q", "--no-plots"]
+    assert main(argv) == 2
+    assert "exists and is not empty; pass --force" in capsys.readouterr().err
+    assert (out / "indicators.csv").read_text() == "mine\n"
+    real = wellbeing.write_wellbeing
+
+    def interrupted(*args, **kwargs):
+        real(*args, **kwargs)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(wellbeing, "write_wellbeing", interrupted)
+    assert main([*argv, "--force"]) == 130
+    assert "what was done is in" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["indicators.csv"]  # the old folder, as it was
+    assert (tmp_path / "wb.partial" / "report.md").exists()
+    monkeypatch.setattr(wellbeing, "write_wellbeing", real)
+    assert main([*argv, "--force"]) == 0
+    assert (out / "report.md").exists() and (out / "indicators.csv").read_text() != "mine\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["wb"]  # the stale wb.partial/ is gone
+
+
+def test_a_complete_output_removes_the_partial_files_earlier_runs_left(recording, tmp_path):
+    out = tmp_path / "a.mcap"
+    for stale in ("a.partial.mcap", "a.partial-3.mcap"):
+        (tmp_path / stale).write_bytes(b"cut short")
+    (tmp_path / "a.partial.notes").write_text("not ours")
+    assert main(["align", str(recording), "-o", str(out), "-q"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.mcap", "a.partial.notes"]
+
+
 def test_wellbeing_refuses_a_stream_that_is_not_inertial(recording, tmp_path, capsys):
     argv = ["wellbeing", str(recording), "-o", str(tmp_path / "wb"), "-q", "--moving-topic", "/markerless/skeleton"]
     assert main(argv) == 2

@@ -13,17 +13,25 @@ Every hdtfusion command that writes a file goes through :class:`SafeOutput`:
   before it wrote anything worth keeping).
 
 Used as a context manager, it does the three: commit at a normal end, keep the partial file on
-Ctrl-C, discard it on an error.
+Ctrl-C, discard it on an error. A committed output also removes the partial files earlier,
+interrupted runs left beside it (they are superseded).
+
+Commands that write a folder (``wellbeing``, ``batch``, ``demo``) go through :class:`SafeFolder`
+the same way: the folder is written whole under ``DIR.partial/`` and renamed when complete, so an
+interrupted run never leaves new files beside old ones.
 """
 
 from __future__ import annotations
 
 import os
+import re
+import shutil
+from collections.abc import Iterator
 from pathlib import Path
 
 from .errors import HdtfusionError
 
-__all__ = ["OutputExistsError", "SafeOutput", "ended_normally", "locations", "partial_path"]
+__all__ = ["OutputExistsError", "SafeFolder", "SafeOutput", "ended_normally", "locations", "partial_path"]
 
 
 class OutputExistsError(HdtfusionError, FileExistsError):
@@ -39,12 +47,32 @@ def partial_path(path: str | Path) -> Path:
     'session.partial.mcap'
     """
     p = Path(path)
-    for k in range(1, 10_000):
-        tag = ".partial" if k == 1 else f".partial-{k}"
-        candidate = p.with_name(f"{p.stem}{tag}{p.suffix}")
+    for candidate in _partial_names(p):
         if not candidate.exists():
             return candidate
     raise OutputExistsError(f"no free partial name beside {p}: clean up its .partial files")
+
+
+def _partial_names(p: Path) -> Iterator[Path]:
+    """``<stem>.partial<suffix>``, ``<stem>.partial-2<suffix>``, … beside ``p``."""
+    for k in range(1, 10_000):
+        yield p.with_name(f"{p.stem}{'.partial' if k == 1 else f'.partial-{k}'}{p.suffix}")
+
+
+def _stale_partials(p: Path, own: Path, suffix: str | None = None) -> list[Path]:
+    """The partial names of ``p`` (those :func:`_partial_names` or :func:`_folder_partials` give)
+    that exist beside it, other than ``own``."""
+    stem, suffix = (p.stem, p.suffix) if suffix is None else (p.name, suffix)
+    pattern = re.compile(rf"{re.escape(stem)}\.partial(-[0-9]+)?{re.escape(suffix)}")
+    return [q for q in p.parent.glob(f"{stem}.partial*{suffix}") if q != own and pattern.fullmatch(q.name)]
+
+
+def _check_writable(folder: Path, what: Path) -> None:
+    """Refuse before any work when ``folder`` (where ``what`` goes) is missing or not writable."""
+    if not folder.is_dir():
+        raise HdtfusionError(f"cannot write {what}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise HdtfusionError(f"cannot write {what}: the folder {folder} is not writable")
 
 
 class SafeOutput:
@@ -64,8 +92,7 @@ class SafeOutput:
             raise OutputExistsError(f"{self.path} is a folder; give a file name for the output")
         if self.path.exists() and not force:
             raise OutputExistsError(f"{self.path} exists; pass --force to replace it")
-        if not self.path.parent.is_dir():
-            raise HdtfusionError(f"cannot write {self.path}: the folder {self.path.parent} does not exist")
+        _check_writable(self.path.parent, self.path)
         self.partial = partial_path(self.path)
         self.state = "open"
 
@@ -91,9 +118,12 @@ class SafeOutput:
             self.discard()
 
     def commit(self) -> Path:
-        """Rename the partial file to the output; returns the output's path."""
+        """Rename the partial file to the output, and remove the partial files earlier runs left
+        beside it; returns the output's path."""
         os.replace(self.partial, self.path)
         self.state = "committed"
+        for stale in _stale_partials(self.path, self.partial):
+            stale.unlink(missing_ok=True)
         return self.path
 
     def finish(self, complete: bool) -> Path | None:
@@ -113,6 +143,75 @@ class SafeOutput:
         """Remove the partial file (the output, if any, is untouched)."""
         self.state = "discarded"
         self.partial.unlink(missing_ok=True)
+
+
+class SafeFolder:
+    """One output folder of a command, written whole under ``DIR.partial/`` and renamed when complete.
+
+    Parameters
+    ----------
+    path : str or Path
+        Where the finished folder goes; its parent must exist and be writable.
+    force : bool
+        Replace an existing non-empty folder (only once the job is complete) instead of refusing.
+
+    Notes
+    -----
+    An existing non-empty folder is refused without ``force`` (whatever it holds); an empty one is
+    used. As a context manager it commits at a normal end, keeps ``DIR.partial/`` on Ctrl-C (and
+    says so through :attr:`partial`) and removes it on an error. A committed folder removes the
+    ``DIR.partial*/`` folders earlier, interrupted runs left.
+    """
+
+    def __init__(self, path: str | Path, *, force: bool = False) -> None:
+        self.path = Path(path)
+        if self.path.exists() and not self.path.is_dir():
+            raise OutputExistsError(f"{self.path} is a file; give a folder for the output")
+        if self.path.is_dir() and any(self.path.iterdir()) and not force:
+            raise OutputExistsError(f"{self.path} exists and is not empty; pass --force to replace it")
+        _check_writable(self.path.parent, self.path)
+        self.partial = next(q for q in _folder_partials(self.path) if not q.exists())
+        self.partial.mkdir()
+        self.state = "open"
+
+    def __enter__(self) -> SafeFolder:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: object, tb: object) -> None:
+        """Commit when the block ends normally; keep the partial folder on Ctrl-C; remove it when
+        the job failed."""
+        if exc_type is None:
+            self.commit()
+        elif issubclass(exc_type, KeyboardInterrupt):
+            self.state = "partial"
+        else:
+            self.discard()
+
+    def commit(self) -> Path:
+        """Put the partial folder in the output's place (the old one, if any, is removed only then)."""
+        old = None
+        if self.path.exists():
+            old = self.path.with_name(f".{self.path.name}.replaced-{os.getpid()}")
+            os.replace(self.path, old)
+        os.replace(self.partial, self.path)
+        self.state = "committed"
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        for stale in _stale_partials(self.path, self.partial, suffix=""):
+            if stale.is_dir():
+                shutil.rmtree(stale, ignore_errors=True)
+        return self.path
+
+    def discard(self) -> None:
+        """Remove the partial folder (the output, if any, is untouched)."""
+        self.state = "discarded"
+        shutil.rmtree(self.partial, ignore_errors=True)
+
+
+def _folder_partials(path: Path) -> Iterator[Path]:
+    """``DIR.partial``, ``DIR.partial-2``, … beside the folder ``DIR``."""
+    for k in range(1, 10_000):
+        yield path.with_name(f"{path.name}.partial" + ("" if k == 1 else f"-{k}"))
 
 
 def locations(outputs: list[SafeOutput]) -> str:

@@ -76,9 +76,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
         from .sim.record import write_session
 
         target = SafeOutput(args.mcap, force=args.force)
+    from ..outputs import SafeFolder
+
+    folder = SafeFolder(args.out, force=args.force)  # checked before the work, written whole, renamed when complete
     if not quiet:
         print(f"aligner: {config.describe()}", file=sys.stderr)
-    run = run_demo(scenario, config, args.out, plots=not args.no_plots, progress=not quiet)
+    try:
+        with folder:
+            run = run_demo(scenario, config, folder.partial, plots=not args.no_plots, progress=not quiet)
+    except KeyboardInterrupt:
+        return commands.folder_interrupted(folder)
     if target is not None:
         try:
             with target:
@@ -164,7 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="set a simulator parameter, e.g. --scenario drift_translation_mm_s=3 (repeatable; "
         "see hdtfusion.app.sim.ScenarioConfig for all)",
     )
-    demo.add_argument("--force", action="store_true", help="replace an existing --mcap file")
+    demo.add_argument(
+        "--force", action="store_true", help="replace an existing --out folder and --mcap file (once complete)"
+    )
     demo.add_argument(
         "--config",
         metavar="YAML",

@@ -7,7 +7,6 @@ import math
 import sys
 from datetime import datetime, timezone
 
-from ..errors import HdtfusionError
 from ..outputs import ended_normally
 
 
@@ -65,6 +64,15 @@ def interrupted_exit(output, out, what: str) -> int:
     print(
         f"interrupted: {output} was not written"
         + (f"; {what} is in {kept} (its metadata says it was interrupted)" if kept else ""),
+        file=sys.stderr,
+    )
+    return 130
+
+
+def folder_interrupted(folder) -> int:
+    """Say where an interrupted job's partial folder is; the exit code 130."""
+    print(
+        f"interrupted: {folder.path} was not written; what was done is in {folder.partial}",
         file=sys.stderr,
     )
     return 130
@@ -193,21 +201,25 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
     import hdtfusion as hf
 
+    from ..outputs import SafeFolder
     from .batch_runner import run_batch
 
     out = Path(args.output)
-    if (out / "summary.parquet").exists() and not args.force:
-        raise HdtfusionError(f"{out / 'summary.parquet'} exists; pass --force to replace it")
     config = hf.AlignerConfig.from_yaml(args.config).to_dict() if args.config else None
-    rows = run_batch(
-        args.folder,
-        out,
-        scheduler=args.scheduler,
-        workers=args.workers,
-        config=config,
-        wellbeing=not args.no_wellbeing,
-        progress=not args.quiet,
-    )
+    folder = SafeFolder(out, force=args.force)  # written whole under OUT.partial/, renamed when complete
+    try:
+        with folder:
+            rows = run_batch(
+                args.folder,
+                folder.partial.resolve(),
+                scheduler=args.scheduler,
+                workers=args.workers,
+                config=config,
+                wellbeing=not args.no_wellbeing,
+                progress=not args.quiet,
+            )
+    except KeyboardInterrupt:
+        return folder_interrupted(folder)
     for r in rows:
         if r["ok"]:
             print(
@@ -225,17 +237,24 @@ def cmd_batch(args: argparse.Namespace) -> int:
 def cmd_wellbeing(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from ..outputs import SafeFolder
     from .wellbeing import high_share, score_recording, write_wellbeing
 
     out = Path(args.output)
-    if (out / "report.md").exists() and not args.force:
-        raise mcap_error(f"{out / 'report.md'} exists; pass --force to replace it")
-    result, physiology, why = score_recording(
-        args.recording, moving_topic=args.moving_topic, step_s=args.step, progress=not args.quiet
-    )
-    if result is None:
-        print(f"no ergonomics: {why}", file=sys.stderr)
-    files = write_wellbeing(result, out, source=str(args.recording), plots=not args.no_plots, physiology=physiology)
+    folder = SafeFolder(out, force=args.force)  # checked before the work, written whole, renamed when complete
+    try:
+        with folder:
+            result, physiology, why = score_recording(
+                args.recording, moving_topic=args.moving_topic, step_s=args.step, progress=not args.quiet
+            )
+            if result is None:
+                print(f"no ergonomics: {why}", file=sys.stderr)
+            written = write_wellbeing(
+                result, folder.partial, source=str(args.recording), plots=not args.no_plots, physiology=physiology
+            )
+    except KeyboardInterrupt:
+        return folder_interrupted(folder)
+    files = [out / f.relative_to(folder.partial) for f in written]
     said = []
     if result is not None:
         high = 100 * high_share(result.rula.action_level, result.stamps)
@@ -389,7 +408,9 @@ def add_commands(sub) -> None:
     wb.add_argument("--moving-topic", metavar="T", help="the inertial skeleton topic (guessed when not given)")
     wb.add_argument("--step", type=positive_seconds, default=1.0, metavar="S", help="seconds per table row (1)")
     wb.add_argument("--no-plots", action="store_true", help="skip the figures")
-    wb.add_argument("--force", action="store_true", help="replace an existing report in DIR")
+    wb.add_argument(
+        "--force", action="store_true", help="replace an existing, non-empty DIR (once the new one is complete)"
+    )
     wb.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     wb.set_defaults(func=cmd_wellbeing)
 
@@ -409,7 +430,9 @@ def add_commands(sub) -> None:
     bt.add_argument("--workers", type=positive_int, default=2, metavar="N", help="local worker processes (2)")
     bt.add_argument("--config", metavar="YAML", help="aligner configuration (the lab default when not given)")
     bt.add_argument("--no-wellbeing", action="store_true", help="align only")
-    bt.add_argument("--force", action="store_true", help="replace an existing OUT/summary.parquet")
+    bt.add_argument(
+        "--force", action="store_true", help="replace an existing, non-empty OUT (once the new one is complete)"
+    )
     bt.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     bt.set_defaults(func=cmd_batch)
 
