@@ -8,6 +8,8 @@ from hypothesis import strategies as st
 
 import hdtfusion as hf
 from hdtfusion import ergonomics as E
+from hdtfusion.ergonomics import _common
+from hdtfusion.ergonomics import _tables as T
 
 # MVN segment ids (1-based) -> row
 PELVIS, NECK, HEAD = 0, 5, 6
@@ -177,9 +179,9 @@ def test_long_series_give_the_same_scores_whatever_the_block(monkeypatch, block)
         a = E.joint_angles(frames, "xsens")
         return a.as_dict(), E.scores_to_dict(E.rula(a, stamps=stamps)), E.scores_to_dict(E.reba(a, stamps=stamps))
 
-    monkeypatch.setattr(E, "_BLOCK", 10**9)  # one block
+    monkeypatch.setattr(_common, "BLOCK", 10**9)  # one block
     whole = everything()
-    monkeypatch.setattr(E, "_BLOCK", block)
+    monkeypatch.setattr(_common, "BLOCK", block)
     for ref, got in zip(whole, everything()):
         for name in ref:
             np.testing.assert_array_equal(got[name], ref[name], err_msg=name)
@@ -269,7 +271,7 @@ def test_published_cells():
 
 @pytest.mark.parametrize(
     ("table", "shape"),
-    [(E._RULA_A, (6, 3, 4, 2)), (E._RULA_B, (6, 6, 2)), (E._REBA_A, (5, 3, 4)), (E._REBA_B, (6, 2, 3))],
+    [(T.RULA_A, (6, 3, 4, 2)), (T.RULA_B, (6, 6, 2)), (T.REBA_A, (5, 3, 4)), (T.REBA_B, (6, 2, 3))],
 )
 def test_tables_never_decrease_along_any_axis(table, shape):
     assert table.shape == shape
@@ -278,7 +280,7 @@ def test_tables_never_decrease_along_any_axis(table, shape):
 
 
 def test_tables_c_never_decrease():
-    for t in (E._RULA_C, E._REBA_C):
+    for t in (T.RULA_C, T.REBA_C):
         assert (np.diff(t, axis=0) >= 0).all() and (np.diff(t, axis=1) >= 0).all()
 
 

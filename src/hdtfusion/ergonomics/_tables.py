@@ -1,4 +1,4 @@
-"""The published RULA and REBA tables and hdtfusion's angle thresholds (see ``hdtfusion.ergonomics``)."""
+"""The published RULA and REBA tables and hdtfusion's angle thresholds (see :mod:`hdtfusion.ergonomics`)."""
 
 from __future__ import annotations
 

@@ -1,0 +1,208 @@
+"""What RULA, REBA and the zones share: band rules of the parts both score, the checks of their
+inputs, the time-based rules, and working in blocks."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .._validation import as_float_array
+from ..errors import InputError
+from ._tables import ABDUCTION_DEG
+
+__all__ = ["MIN_POSTURE_S", "RAPID_CHANGE_DEG", "RAPID_CHANGE_S", "trailing_span"]
+
+
+def table_index(value: Any, name: str, high: int, *, clip: bool = False) -> np.ndarray:
+    """0-based table index of integer scores in 1..high (with ``clip``, higher scores use the last)."""
+    v = np.asarray(value)
+    if v.size and not np.issubdtype(v.dtype, np.integer):
+        if not np.all(np.isfinite(v)) or not np.all(v == np.round(v)):
+            raise InputError(f"Expected integer `{name}` scores, got {np.asarray(value).ravel()[:5].tolist()}.")
+        v = v.astype(np.int64)
+    if v.size and (v.min() < 1 or (not clip and v.max() > high)):
+        bad = v[(v < 1) | ((v > high) & (not clip))].ravel()[:5].tolist()
+        raise InputError(f"Expected `{name}` in 1..{high}{'+' if clip else ''}, got {bad}.")
+    return np.minimum(v, high) - 1
+
+
+# --- part scores from angles ----------------------------------------------------------------------------
+def all_finite(*arrays: np.ndarray) -> np.ndarray:
+    ok = np.ones(np.shape(arrays[0]), dtype=bool)
+    for a in arrays:
+        ok &= np.isfinite(a)
+    return ok
+
+
+def upper_arm_score(flex: np.ndarray, abd: np.ndarray, shoulder_raised: bool, supported: bool) -> np.ndarray:
+    """The upper-arm score, the same bands and adjustments in RULA and REBA, within 1..6."""
+    s = np.where(flex > 90, 4, np.where(flex > 45, 3, np.where((flex > 20) | (flex < -20), 2, 1)))
+    s = s + (abd > ABDUCTION_DEG) + int(shoulder_raised) - int(supported)  # NaN compares false
+    return np.clip(s, 1, 6)
+
+
+def lower_arm_score(elbow: np.ndarray) -> np.ndarray:
+    # the lower arm's flexion from the upper arm is the elbow's: 60-100 degrees is the best band
+    return np.where((elbow >= 60) & (elbow <= 100), 1, 2)
+
+
+def check_stamps(stamps: Any, n: int) -> np.ndarray | None:
+    if stamps is None:
+        return None
+    s = as_float_array(stamps, "stamps").ravel()
+    if s.shape != (n,) or not np.all(np.isfinite(s)) or np.any(np.diff(s) < 0):
+        raise InputError(f"Expected {n} finite, non-decreasing stamps, got shape {s.shape}.")
+    return s
+
+
+#: A posture counts as taken only when it lasts this long (seconds); shorter changes are merged into
+#: the posture before them (a tracker's noise at a band edge is not a repeated action).
+MIN_POSTURE_S = 0.5
+
+
+def _debounce(key: np.ndarray, stamps: np.ndarray, min_s: float) -> np.ndarray:
+    """``key`` with every run shorter than ``min_s`` seconds replaced by the last longer run before it."""
+    T = key.size
+    change = np.r_[True, key[1:] != key[:-1]]
+    starts = np.flatnonzero(change)
+    ends = np.r_[starts[1:], T]
+    stable = stamps[np.minimum(ends, T - 1)] - stamps[starts] >= min_s
+    stable[0] = True
+    last_stable = np.maximum.accumulate(np.where(stable, np.arange(starts.size), 0))
+    return np.repeat(key[starts][last_stable], ends - starts)
+
+
+def held_or_repeated(
+    key: np.ndarray, stamps: np.ndarray, *, held_s: float = 60.0, per_min: int = 4, min_s: float = MIN_POSTURE_S
+) -> np.ndarray:
+    """Per frame: the posture ``key`` (an int code per frame) has been held for more than ``held_s``
+    seconds without a change, or has started ``per_min`` or more times within the last minute
+    (postures lasting less than ``min_s`` seconds are not counted as changes)."""
+    T = key.size
+    out = np.zeros(T, dtype=bool)
+    if T == 0:
+        return out
+    key = _debounce(key, stamps, min_s)
+    change = np.r_[True, key[1:] != key[:-1]]
+    starts = np.flatnonzero(change)
+    run_start = stamps[starts][np.cumsum(change) - 1]
+    out |= stamps - run_start > held_s
+    # starts of the same posture within the last 60 s (counted at each frame)
+    for code in np.unique(key[starts]):
+        t = stamps[starts[key[starts] == code]]
+        here = key == code
+        lo = np.searchsorted(t, stamps[here] - 60.0, side="left")
+        hi = np.searchsorted(t, stamps[here], side="right")
+        out[here] |= hi - lo >= per_min
+    return out
+
+
+#: REBA's rapid large change: the trunk flexion spans more than this (degrees) within ...
+RAPID_CHANGE_DEG = 45.0
+#: ... this many seconds before a frame (the frame included).
+RAPID_CHANGE_S = 1.0
+
+
+def trailing_span(values: Any, stamps: Any, window_s: float) -> np.ndarray:
+    r"""Per frame, the range of the finite values within the trailing window of ``window_s`` seconds.
+
+    .. math:: s_i = \max_{j \in W_i} v_j - \min_{j \in W_i} v_j,
+        \quad W_i = \{ j \le i : t_i - t_j \le \text{window\_s},\ v_j \text{ finite} \}
+
+    (0 where :math:`W_i` is empty). The window follows the stamps, so a gap in them or a missing value
+    never invents a change. Cost :math:`O(T \log w)` with :math:`w` the most frames in one window
+    (a sparse table of maxima and minima over runs of :math:`2^k` frames).
+
+    Parameters
+    ----------
+    values : array_like, shape (T,)
+        The series (NaN = missing).
+    stamps : array_like, shape (T,)
+        Seconds, finite and non-decreasing.
+    window_s : float
+        The window's length in seconds, >= 0.
+
+    Examples
+    --------
+    >>> trailing_span([0.0, 50.0, np.nan, 10.0], [0.0, 0.5, 1.0, 2.0], 1.0).tolist()
+    [0.0, 50.0, 50.0, 0.0]
+    """
+    v = as_float_array(values, "values").ravel()
+    st = check_stamps(stamps, v.size)
+    if st is None or not (window_s >= 0 and math.isfinite(window_s)):
+        raise InputError(f"Expected stamps and a finite window_s >= 0, got window_s={window_s!r}.")
+    T = v.size
+    if T == 0:
+        return np.zeros(0)
+    first = np.searchsorted(st, st - window_s, side="left")  # the first frame of each window
+    length = np.arange(T) - first + 1
+    hi, lo = np.where(np.isnan(v), -np.inf, v), np.where(np.isnan(v), np.inf, v)
+    k = np.floor(np.log2(length)).astype(np.int64)
+    span_hi, span_lo = hi.copy(), lo.copy()  # level 0: runs of one frame
+    out_hi, out_lo = np.full(T, -np.inf), np.full(T, np.inf)
+    idx = np.arange(T)
+    level, run = 0, 1
+    while True:
+        at = k == level  # windows whose length is in [2^level, 2^(level+1)): two runs of 2^level cover them
+        if at.any():
+            i = idx[at]
+            out_hi[at] = np.maximum(span_hi[first[at]], span_hi[i - run + 1])
+            out_lo[at] = np.minimum(span_lo[first[at]], span_lo[i - run + 1])
+        if run * 2 > length.max():
+            break
+        span_hi = np.maximum(span_hi[:-run], span_hi[run:])  # runs of 2 run frames, starting at each frame
+        span_lo = np.minimum(span_lo[:-run], span_lo[run:])
+        span_hi = np.r_[span_hi, np.full(run, -np.inf)]
+        span_lo = np.r_[span_lo, np.full(run, np.inf)]
+        level, run = level + 1, run * 2
+    span = out_hi - out_lo
+    return np.where(np.isfinite(span), span, 0.0)
+
+
+def check_override(value: Any, name: str, T: int, high: int) -> np.ndarray:
+    """A time-based score given by the caller: integers 0..high, one or one per frame."""
+    v = as_float_array(value, name)
+    if v.shape not in ((), (T,)) or not np.all((v == np.round(v)) & (v >= 0) & (v <= high)):
+        raise InputError(f"Expected `{name}` of integers 0-{high}, one or {T}, got {np.ravel(v)[:5].tolist()}.")
+    return np.broadcast_to(v.astype(np.int64), (T,))
+
+
+def check_wrist(value: Any, T: int) -> np.ndarray:
+    """The caller's wrist angles (degrees): one or one per frame, NaN for none, never infinite."""
+    v = as_float_array(value, "wrist")
+    if v.shape not in ((), (T,)) or np.isinf(v).any():
+        raise InputError(f"Expected `wrist` in degrees (NaN for none), one or {T}, got {np.ravel(v)[:5].tolist()}.")
+    return np.broadcast_to(v, (T,))
+
+
+def check_load(value: Any) -> float:
+    """A load in kilograms: a finite real number >= 0 (NaN scored the heaviest band before, a negative
+    load none)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InputError(f"Expected `load_kg` as a number of kilograms, got {value!r}.")
+    if not (math.isfinite(value) and value >= 0):
+        raise InputError(f"Expected a finite `load_kg` >= 0, got {value!r}.")
+    return float(value)
+
+
+#: Frames per block of a long series.
+BLOCK = 8192
+
+
+def blocks(T: int) -> list[tuple[int, int]]:
+    """``(start, stop)`` of the blocks of :data:`BLOCK` frames that cover ``T`` frames. Working in
+    blocks keeps the temporaries in the processor's cache and out of fresh memory pages."""
+    return [(i, min(i + BLOCK, T)) for i in range(0, T, BLOCK)] or [(0, 0)]
+
+
+def sided(right: np.ndarray, left_part: np.ndarray, right_part: np.ndarray) -> tuple[np.ndarray, ...]:
+    """A sided part as its fields are ordered: the worse side's (``right`` true: the right), left, right."""
+    return np.where(right, right_part, left_part), left_part, right_part
+
+
+def write_scored(out: np.ndarray, parts: tuple[np.ndarray, ...], oks: tuple[np.ndarray, ...]) -> None:
+    """Each part into its row of ``out``, 0 where it could not be computed (its ``ok`` false)."""
+    for row, x, ok in zip(out, parts, oks, strict=True):
+        np.multiply(x, ok, out=row)
