@@ -417,15 +417,15 @@ def test_a_simulated_session_publishes_hrv_and_eda(tmp_path):
     out = tmp_path / "physio.mcap"
     cfg = {
         "session": {"output": str(out), "status": False, "wellbeing": {"physio_window_s": 20, "physio_step_s": 2}},
-        "sources": [{"kind": "sim", "speed": 20.0, "duration_s": 120.0}],
+        "sources": [{"kind": "sim", "speed": 20.0, "duration_s": 60.0}],
     }
 
     async def main():
-        async with live.Session(cfg) as s:  # until 50 simulated seconds of every stream have come
-            await until(lambda: min(_count(s, k) for k in ("sim/ecg", "sim/rr", "sim/ch1_eda")) > 50)
+        async with live.Session(cfg) as s:  # until the simulated session (60 s at 20x) has ended
+            await s.wait()
         return s
 
-    s = asyncio.run(main())
+    s = asyncio.run(asyncio.wait_for(main(), 120))
     assert s.stats["sim/ecg"].count > 20 and s.stats["sim/rr"].count > 20 and s.stats["sim/ch1_eda"].count > 200
     hrv = mcap_io.read_indicators(out, "/hdtfusion/hrv")
     eda = mcap_io.read_indicators(out, "/hdtfusion/eda")
