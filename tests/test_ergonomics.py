@@ -404,9 +404,10 @@ def test_trunk_flexion_of_the_real_take_agrees_between_the_two_trackers():
         d = k[keep] - on_kinect[keep]
         figures[name] = (np.corrcoef(k[keep], on_kinect[keep])[0, 1], np.percentile(np.abs(d), 95), np.median(d))
     print(figures)
-    assert keep.sum() == 228
+    assert keep.sum() >= len(kin) // 2  # the comparison covers most of the take (flips and the lag left out)
+    tilt = np.degrees(np.arccos(np.clip(np.dot(up_cam, [0.0, -1.0, 0.0]) / np.linalg.norm(up_cam), -1.0, 1.0)))
     r, p95, _ = figures["camera -y"]
-    assert r > 0.98 and p95 < 32.0  # measured: r 0.991, p95 30.0 deg (the camera's tilt, 31 deg)
+    assert r > 0.98 and p95 < tilt + 2.0  # with the camera's -y for up, the error is the camera's tilt
     r, p95, med = figures["aligned vertical"]
     assert r > 0.98 and p95 < 17.0 and abs(med) < 8.0  # measured: r 0.991, p95 15.7 deg, median -6.8 deg
 

@@ -517,3 +517,28 @@ def test_no_indicator_comes_from_a_window_the_data_do_not_yet_cover():
     tonic = np.array([r.tonic_uS for r in eout])
     early = np.array([r.stamp - 0.05 < MIN_COVERAGE * 60.0 for r in eout])
     assert np.isnan(tonic[early]).all() and np.allclose(tonic[~early], 3.0)
+
+
+# ------------------------------------------------------- signals from an independent source (neurokit2)
+
+
+@pytest.mark.parametrize(("heart_rate", "seed"), [(60, 1), (75, 2), (95, 3)])
+def test_r_peaks_on_neurokit2s_simulated_ecg(heart_rate, seed):
+    """ECGSYN (McSharry et al. 2003) as neurokit2 simulates it, at the strap's 130 Hz: the beats
+    hdtfusion finds are neurokit2's own beats on the clean signal, and give the simulated rate."""
+    ecg = nk.ecg_simulate(duration=120, sampling_rate=130, heart_rate=heart_rate, noise=0.02, random_state=seed)
+    mine = r_peaks(ecg, 130.0)
+    _, info = nk.ecg_peaks(nk.ecg_clean(ecg, sampling_rate=130), sampling_rate=130)
+    theirs = np.asarray(info["ECG_R_Peaks"])
+    f1, _ = match_events(mine / 130.0, theirs / 130.0, 0.05)
+    assert f1 >= 0.99
+    assert 60.0 / np.median(np.diff(mine) / 130.0) == pytest.approx(heart_rate, rel=0.03)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_scr_peaks_on_neurokit2s_simulated_eda(seed):
+    """neurokit2's EDA simulator (Bach et al. 2010 response shapes) with a known number of
+    responses over a drifting level: each one is found, and nothing else."""
+    eda = nk.eda_simulate(duration=60, sampling_rate=100, scr_number=3, drift=-0.01, noise=0.0, random_state=seed)
+    scr = scr_peaks(eda, 100.0)
+    assert len(scr) == 3

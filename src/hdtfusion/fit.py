@@ -208,10 +208,12 @@ def rotations_from_covariances(H: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
     R = np.empty((T, 3, 3))
     d = np.ones(T)
     degenerate = np.zeros(T, dtype=bool)
-    fro = np.sqrt(np.einsum("tij,tij->t", H, H))
-    det = np.linalg.det(H)
     # a few frames (a live step): the SVD of each costs less than Newton's fixed number of array steps
-    good = det > 1e-6 * fro**3 if T >= _NEWTON_FROM else np.zeros(T, dtype=bool)
+    if T >= _NEWTON_FROM:
+        fro = np.sqrt(np.einsum("tij,tij->t", H, H))
+        good = np.linalg.det(H) > 1e-6 * fro**3
+    else:
+        good = np.zeros(T, dtype=bool)
     rest = np.flatnonzero(~good)
     if good.any():
         X, ok = _polar_newton(np.ascontiguousarray(H[good].transpose(0, 2, 1)))
