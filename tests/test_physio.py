@@ -542,3 +542,41 @@ def test_scr_peaks_on_neurokit2s_simulated_eda(seed):
     eda = nk.eda_simulate(duration=60, sampling_rate=100, scr_number=3, drift=-0.01, noise=0.0, random_state=seed)
     scr = scr_peaks(eda, 100.0)
     assert len(scr) == 3
+
+
+# ------------------------------------------------------------------------------------- bounded cost
+
+
+@settings(max_examples=150, deadline=None, derandomize=True)
+@given(data=st.data())
+def test_the_physiology_functions_raise_only_their_own_errors(data):
+    """Any array and any rate: a result or an hdtfusion error, never a foreign exception (47 of 5,000
+    cases were OverflowError, LinAlgError or MemoryError), and a rate over 100 kHz is refused before
+    anything is allocated (fs = 1e7 took 27 s and 1.6 GB for 6,000 samples)."""
+    from hypothesis.extra.numpy import arrays
+
+    name = data.draw(
+        st.sampled_from(["r_peaks", "scr_peaks", "eda_components", "clean_rr", "hrv_time", "hrv_frequency"])
+    )
+    n = data.draw(st.integers(0, 2000))
+    finite = st.floats(-1e6, 1e6, allow_nan=False)
+    x = data.draw(arrays(np.float64, n, elements=st.one_of(finite, st.sampled_from([np.nan, np.inf, 0.8, 1e300]))))
+    fs = data.draw(st.sampled_from([130.0, 1000.0, 1e5, 1e5 + 1, 1e7, 1e300, 0.0, -1.0, np.nan, np.inf, 20.0]))
+    calls = {
+        "r_peaks": lambda: r_peaks(x, fs),
+        "scr_peaks": lambda: scr_peaks(np.abs(x) % 20, fs),
+        "eda_components": lambda: eda_components(np.abs(x) % 20, fs),
+        "clean_rr": lambda: clean_rr(np.abs(x) % 2),
+        "hrv_time": lambda: hrv_time(np.abs(x) % 2),
+        "hrv_frequency": lambda: hrv_frequency(
+            np.abs(x) % 2 + 0.3, method=data.draw(st.sampled_from(["welch", "lombscargle"]))
+        ),
+    }
+    try:
+        with np.errstate(invalid="ignore"):  # the test's own % of an infinite value
+            calls[name]()
+    except hf.HdtfusionError:
+        pass
+    if 1e5 < fs < np.inf and name in ("r_peaks", "scr_peaks", "eda_components"):
+        with pytest.raises(hf.InputError, match="at most"), np.errstate(invalid="ignore"):
+            calls[name]()

@@ -19,11 +19,18 @@ def signal(value: Any, name: str, *, min_len: int = 1) -> np.ndarray:
     return arr
 
 
-def rate(value: Any, name: str = "sampling_rate_hz", *, low: float = 0.0) -> float:
-    """A sampling rate in Hz, above ``low``."""
+#: The highest sampling rate the physiology functions take (Hz): their cost follows the rate (filter
+#: lengths, analysis grids), so a rate is checked before anything is allocated.
+MAX_RATE_HZ = 100_000.0
+
+
+def rate(value: Any, name: str = "sampling_rate_hz", *, low: float = 0.0, high: float = MAX_RATE_HZ) -> float:
+    """A sampling rate in Hz, in ``[low, high]``."""
     fs = check_positive(value, name)
     if fs < low:
         raise InputError(f"Expected `{name}` to be at least {low:g} Hz, got {fs:g}.")
+    if fs > high:
+        raise InputError(f"Expected `{name}` to be at most {high:g} Hz, got {fs:g}.")
     return fs
 
 

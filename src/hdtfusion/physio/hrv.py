@@ -35,6 +35,7 @@ from ._checks import AsDict, intervals
 __all__ = [
     "HF_HZ",
     "LF_HZ",
+    "LOMBSCARGLE_MAX",
     "RESAMPLE_HZ",
     "VLF_HZ",
     "WELCH_SEGMENT_S",
@@ -49,6 +50,8 @@ LF_HZ = (0.04, 0.15)
 HF_HZ = (0.15, 0.4)
 #: Rate of the evenly resampled NN series (Hz).
 RESAMPLE_HZ = 4.0
+#: The most NN intervals Lomb-Scargle takes (about 25 minutes of beats): its cost is O(n²).
+LOMBSCARGLE_MAX = 2_000
 #: Longest Welch segment (s); shorter series use one segment of their whole length.
 WELCH_SEGMENT_S = 256.0
 
@@ -124,7 +127,8 @@ def hrv_frequency(nn_s: Any, *, method: str = "welch") -> HrvFrequency:
     nn_s : array_like, shape (n,)
         NN intervals in seconds, artefacts corrected; at least 4 and 5 s in total.
     method : {"welch", "lombscargle"}
-        Welch on the series resampled at 4 Hz (default), or Lomb-Scargle on the uneven series.
+        Welch on the series resampled at 4 Hz (default), or Lomb-Scargle on the uneven series (at
+        most :data:`LOMBSCARGLE_MAX` intervals).
 
     Returns
     -------
@@ -144,6 +148,11 @@ def hrv_frequency(nn_s: Any, *, method: str = "welch") -> HrvFrequency:
     if len(nn) < 4 or duration < 5.0:
         raise InputError(
             f"hrv_frequency needs at least 4 NN intervals spanning 5 s, got {len(nn)} over {duration:.1f} s."
+        )
+    if method == "lombscargle" and len(nn) > LOMBSCARGLE_MAX:
+        raise InputError(
+            f"Lomb-Scargle takes at most {LOMBSCARGLE_MAX:,} NN intervals (its cost grows with the square of "
+            f"their number), got {len(nn):,}: use method='welch', or windows"
         )
     freqs, psd = _welch(t, nn) if method == "welch" else _lombscargle(t, nn)
     df = freqs[1] - freqs[0]
@@ -191,6 +200,8 @@ def _lombscargle(t: np.ndarray, nn: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     # a grid 8 times finer than the 1/T resolution, so that sums over bins integrate each peak
     df = 1.0 / (8.0 * duration)
     freqs = np.arange(1, int(HF_HZ[1] / df) + 2) * df
-    power = sps.lombscargle(t, y, 2 * np.pi * freqs)
+    # in blocks of frequencies: the same values, with memory of one block at a time
+    w = 2 * np.pi * freqs
+    power = np.concatenate([sps.lombscargle(t, y, w[k : k + 256]) for k in range(0, len(w), 256)])
     # P(f) ~ |sum y e^{-2 pi i f t}|^2 / N, so the one-sided PSD is 2 P / f_s with f_s = N / T
     return freqs, 2.0 * power * duration / len(t)
