@@ -22,6 +22,9 @@ def pytest_addoption(parser):
 
 
 def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if str(item.fspath).endswith(".ipynb"):  # the notebooks: the docs site executes them as well
+            item.add_marker(pytest.mark.slow)
     if not config.getoption("--slow"):
         slow = [item for item in items if "slow" in item.keywords]
         if slow:

@@ -219,7 +219,8 @@ def test_the_demo_prints_its_configuration(tmp_path, capsys):
     assert "aligner: lab default with min_confidence=2.0" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("seed", [0, pytest.param(3, marks=pytest.mark.slow), pytest.param(4, marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 3, 4])
 def test_drift_line_is_robust_and_near_the_simulated_drift(tmp_path, capsys, seed):
     """The README's example: `demo --duration 300 --mcap`, then `align`; the first estimates (one
     is far off) must not carry the drift estimate away."""

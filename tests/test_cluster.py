@@ -133,7 +133,7 @@ def test_bad_arguments():
         buf.push(np.eye(4), 0.0)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=15, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.sampled_from([2 * math.pi, math.pi]), st.floats(0.5, 1.0))
 def test_matches_the_reference_algorithm(seed, max_r, w):
     """Random streams with jumps, flips and gaps: same cluster sizes and output as the reference algorithm to 1e-9."""

@@ -86,7 +86,7 @@ def run_demo(
         t0 = time.perf_counter()
         result = session.align(config)
         pairs_per_s = len(result) / (time.perf_counter() - t0)
-    latency = measure_latency(session, config, seconds=min(300.0, scenario.duration_s), progress=progress)
+    latency = measure_latency(session, config, seconds=min(60.0, scenario.duration_s), progress=progress)
     with stage("evaluating against ground truth", enabled=progress):
         metrics, series = evaluate_session(session, result, latency, pairs_per_s)
     with stage("scoring ergonomics (RULA, REBA) against ground truth", enabled=progress):
