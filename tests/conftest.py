@@ -4,6 +4,12 @@ keeps the long sweeps and builds (marked ``slow``), which a plain ``python -m py
 ``python -m pytest --slow -m slow``."""
 
 import pytest
+from hypothesis import settings
+
+# No deadline: a property test checks values, never how long an example took (a busy machine, or the
+# first example's imports, would fail it).
+settings.register_profile("hdtfusion", deadline=None)
+settings.load_profile("hdtfusion")
 
 
 def pytest_addoption(parser):

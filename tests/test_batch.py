@@ -9,7 +9,7 @@ from hdtfusion.app.sim import ScenarioConfig, simulate
 
 @pytest.fixture(scope="module")
 def streams():
-    s = simulate(ScenarioConfig(duration_s=150.0, seed=4, flips_per_min=4.0, outlier_rate=0.01))
+    s = simulate(ScenarioConfig(duration_s=60.0, seed=4, flips_per_min=10.0, outlier_rate=0.02))
     return s, list(s.markerless_skeletons()), list(s.inertial_skeletons())
 
 

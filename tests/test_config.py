@@ -99,3 +99,11 @@ def test_bad_files_name_the_key_and_the_file(tmp_path, text, match):
 def test_missing_file():
     with pytest.raises(hf.ConfigError, match="cannot read"):
         hf.AlignerConfig.from_yaml("/nonexistent/x.yaml")
+
+
+def test_an_empty_config_file_says_it_is_empty(tmp_path):
+    path = tmp_path / "empty.yaml"
+    path.write_text("")
+    with pytest.raises(hf.ConfigError, match="got an empty file") as info:
+        hf.AlignerConfig.from_yaml(path)
+    assert "NoneType" not in str(info.value)

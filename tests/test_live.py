@@ -438,6 +438,12 @@ def test_a_simulated_session_publishes_hrv_and_eda(tmp_path):
     assert np.isnan(eda["tonic_uS"][early]).all()
     assert np.all((eda["tonic_uS"][~early] > 2) & (eda["tonic_uS"][~early] < 7))
     assert "hrv: HR" in s.status_line() and "eda: tonic" in s.status_line()
+    # a 100-column terminal shows every indicator (stream rates go first; before, the line was cut at
+    # 200 characters and padded to 200, and the scores fell off)
+    line = s.status_line(width=99)
+    assert len(line) <= 99 and len(s.status_line()) > 99
+    for shown in ("ergonomics: RULA", "REBA", "hrv: HR", "RMSSD", "eda: tonic", "align: rms"):
+        assert shown in line, (shown, line)
     # without physiology from the simulator, no windows
     cfg["sources"][0]["physiology"] = False
     cfg["session"]["output"] = str(tmp_path / "none.mcap")

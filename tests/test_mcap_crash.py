@@ -147,3 +147,18 @@ def test_recover_rewrites_a_killed_recording_that_every_mcap_tool_opens(tmp_path
     status = mcap_io.recording_status(out)
     assert status["ended"].startswith("recovered") and status["messages"] == "350"
     assert main(["recover", str(path), "-o", str(out)]) == 2  # never over an existing file
+
+
+def test_recovering_a_whole_recording_keeps_how_it_ended_and_when_it_started(tmp_path):
+    """`recover` on a complete file wrote one that `info` called partial, started at the recovery."""
+    from hdtfusion.app.cli import main
+
+    src = tmp_path / "whole.mcap"
+    with mcap_io.Recorder(src) as rec:
+        rec.write_signal("/s", sensor="x", unit="s", sample_rate=0.0, stamps=[1.0], values=[0.8])
+    before = mcap_io.recording_status(src)
+    out = tmp_path / "again.mcap"
+    assert main(["recover", str(src), "-o", str(out), "-q"]) == 0
+    after = mcap_io.recording_status(out)
+    assert after["ended"] == "complete" == before["ended"] and after["started_at"] == before["started_at"]
+    assert main(["info", str(out)]) == 0

@@ -24,7 +24,8 @@ def test_blend_is_the_svd_projection_of_the_weighted_average(p, q, W, log_scale)
     got = matrix_from_quat_xyzw(np.array(_so3.blend(tuple(p), tuple(q), W)))
     if abs(float(np.dot(p, q))) < 1e-6 and W == 1.0:
         return  # exactly opposite half-way blend: the projection is not unique
-    np.testing.assert_allclose(got, expected, atol=1e-9)
+    # 1e-8: a component of a few 1e-9 (a rotation a few nrad from a 90-degree one) is lost to rounding
+    np.testing.assert_allclose(got, expected, atol=1e-8)
 
 
 @given(unit_quaternions())

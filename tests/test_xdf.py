@@ -118,7 +118,8 @@ def test_read_xdf_maps_every_stream_to_unix_time_through_the_clock_offsets(sessi
         skels[5].positions, sim.markerless_positions[sim.markerless_has_body][5], atol=1e-6, equal_nan=True
     )
     mvn = by_name["Xsens MVN"]
-    assert mvn.system() == "xsens" and mvn.skeletons()[0].frame_id == "Xsens MVN"
+    # the stream's name as a valid tf2 frame id (it was "Xsens MVN", with the space, on /tf)
+    assert mvn.system() == "xsens" and mvn.skeletons()[0].frame_id == "Xsens_MVN"
     np.testing.assert_allclose(mvn.stamps, sim.inertial_stamps, atol=1e-5)
     ecg = by_name["strap ecg"]
     assert ecg.unit == "uV" and not ecg.is_skeleton and ecg.topic == "/xdf/strap_ecg"

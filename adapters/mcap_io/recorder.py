@@ -156,9 +156,11 @@ class Recorder:
             ended = f"failed: {exc_type.__name__}: {exc}"
         self.close(ended=ended)
 
-    def close(self, ended: str = "complete") -> None:
+    def close(self, ended: str = "complete", *, started_at: str | None = None) -> None:
         """Write how the recording ended (see the class), the summary, and close the file
-        (idempotent: only the first call writes). Restores the signal handlers ``with`` replaced."""
+        (idempotent: only the first call writes). Restores the signal handlers ``with`` replaced.
+        ``started_at`` (ISO 8601, UTC) replaces the time the recorder was opened: a copy says when
+        its source started."""
         self._busy = True  # a signal now waits until the file is closed
         try:
             self._stop.set()
@@ -170,7 +172,7 @@ class Recorder:
                             RECORDING_METADATA,
                             {
                                 "ended": str(ended),
-                                "started_at": self._started,
+                                "started_at": started_at or self._started,
                                 "ended_at": _utc_now(),
                                 "messages": str(self.count),
                                 "library": self._library,

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from datetime import datetime, timezone
 from pathlib import Path
 
 from hdtfusion.progress import Progress
 
-from .reader import RecordingError, iter_raw
+from .reader import RecordingError, iter_raw, recording_status
 from .recorder import Recorder
+from .records import McapFormatError
 
 __all__ = ["recover"]
 
@@ -18,19 +20,34 @@ def recover(source, output, *, progress: bool = True) -> int:
     Every message ``source`` still holds (up to its last complete record, chunks with a bad CRC
     skipped with a warning) is copied with its schema, channel and times into ``output``, which
     gets a summary, indexes and a footer, so every MCAP tool opens it. Its metadata says it was
-    recovered (``ended``: ``"recovered from <name>: <n> messages"``). Returns the number of
-    messages.
+    recovered (``ended``: ``"recovered from <name>: <n> messages"``, ``started_at`` the first
+    message's time). A source that was whole already keeps how it ended and when it started.
+    Returns the number of messages.
     """
     source, output = Path(source), Path(output)
     if source.resolve() == output.resolve():
         raise RecordingError("the output must be a different file from the recording")
-    n = 0
+    try:
+        whole = recording_status(source)  # None: no summary (killed), or not hdtfusion's
+    except (RecordingError, McapFormatError):
+        whole = None
+    n, first_ns = 0, None
     with Recorder(output) as rec:
         with Progress(max(source.stat().st_size, 1), f"recovering {source.name}", enabled=progress) as bar:
             for schema, ch, msg in iter_raw(source, warn=False):
                 rec.copy(schema, ch, msg)
+                first_ns = msg.log_time if first_ns is None else min(first_ns, msg.log_time)
                 n += 1
                 if n % 5000 == 0:
                     bar.update(5000 * max(len(msg.data), 1))
-        rec.close(ended=f"recovered from {source.name}: {n} messages")
+        if whole is not None:
+            rec.close(ended=whole.get("ended", "complete"), started_at=whole.get("started_at"))
+        else:
+            started = None if first_ns is None else _iso(first_ns)
+            rec.close(ended=f"recovered from {source.name}: {n} messages", started_at=started)
     return n
+
+
+def _iso(ns: int) -> str:
+    """Unix nanoseconds as ISO 8601 in UTC, to the millisecond (as the recorder writes times)."""
+    return datetime.fromtimestamp(ns / 1e9, timezone.utc).isoformat(timespec="milliseconds")

@@ -114,11 +114,12 @@ class XdfStream:
 
     def skeletons(self) -> list[hf.Skeleton]:
         """Every sample of a MoCap stream as a skeleton (metres; frame ``frame_id`` of the stream's
-        hdtfusion description, else the stream's name)."""
+        hdtfusion description, else the stream's name made a valid tf2 frame id: letters, digits and
+        ``_``, as :attr:`topic` makes its name)."""
         if not self.is_skeleton:
             raise InputError(f"XDF stream {self.name!r} ({self.type}) is not a MoCap stream with positions")
         layout = MocapLayout.from_channels(self.channels, self.system())
-        frame = str(self.hdtfusion.get("frame_id") or self.name)
+        frame = str(self.hdtfusion.get("frame_id") or _plain_name(self.name, "frame"))
         values = np.asarray(self.values, dtype=np.float64)
         return [layout.skeleton(v, float(t), frame) for t, v in zip(self.stamps, values)]
 
@@ -134,7 +135,13 @@ class XdfStream:
         key = self.source_id.partition(":")[2]
         if key and "/" in key and self.hdtfusion:
             return "/" + key
-        return "/xdf/" + (re.sub(r"[^A-Za-z0-9_]+", "_", self.name).strip("_") or "stream")
+        return "/xdf/" + _plain_name(self.name, "stream")
+
+
+def _plain_name(name: str, default: str) -> str:
+    """``name`` with every run of characters other than letters, digits and ``_`` made one ``_``
+    (``"Xsens MVN"`` -> ``"Xsens_MVN"``): a valid ROS topic part and tf2 frame id."""
+    return re.sub(r"[^A-Za-z0-9_]+", "_", name).strip("_") or default
 
 
 @dataclass

@@ -254,7 +254,8 @@ class AlignerConfig:
     def from_dict(cls, data: Any, *, path: str | None = None) -> AlignerConfig:
         """Build from plain data in either YAML layout (see :meth:`from_yaml`)."""
         if not isinstance(data, Mapping):
-            raise ConfigError(f"expected a mapping at the top level, got {type(data).__name__}", path=path)
+            got = "an empty file" if data is None else type(data).__name__
+            raise ConfigError(f"expected a mapping at the top level, got {got}", path=path)
         prefix = ""
         if len(data) == 1:
             ((node, inner),) = data.items()

@@ -40,12 +40,13 @@ import heapq
 import inspect
 import logging
 import math
+import shutil
 import signal
 import sys
 import threading
 import time
 from collections import deque
-from collections.abc import AsyncIterator, Callable, Mapping
+from collections.abc import AsyncIterator, Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -433,28 +434,49 @@ class Session:
         if self._sink is not None:
             self._sink.write_step(step, self._ref_frame)
 
-    def status_line(self) -> str:
-        """One line: per-stream rate and last value, alignment health."""
-        parts = []
-        for key, st in sorted(self.stats.items()):
-            if st.count:
-                extra = (f" gaps {st.gaps}" if st.gaps else "") + (f" lag {st.lag:.1f} s" if st.lag > 0.5 else "")
-                parts.append(f"{key} {st.pace()} {st.last_value}{extra}")
-            if st.restarts:
-                parts.append(f"{key} restarts {st.restarts}")
+    def status_line(self, width: int | None = None) -> str:
+        """One line: the indicators (RULA and REBA, HRV and EDA, the alignment's health), never cut,
+        and the streams' rates and last values, as many of those as ``width`` (characters) leaves
+        room for: first without their last values, then as a count, then none."""
+        keep = []
         ergo = self.ergonomics.last if self.ergonomics is not None else {}
         if ergo:
             alert = f", ALERTS {self.ergonomics.alerts}" if self.ergonomics and self.ergonomics.alerts else ""
-            parts.append(f"ergonomics: RULA {ergo['rula_grand']:.0f}, REBA {ergo['reba_final']:.0f}{alert}")
+            keep.append(f"ergonomics: RULA {ergo['rula_grand']:.0f}, REBA {ergo['reba_final']:.0f}{alert}")
         physio = self.physiology.status() if self.physiology is not None else ""
         if physio:
-            parts.append(physio)
+            keep.append(physio)
         step = self.aligner.last_step
-        since = time.time() - self._last_ref_host
         if step is not None:
+            since = time.time() - self._last_ref_host
             rms = "-" if math.isnan(step.rms) else f"{100 * step.rms:.1f} cm"
-            parts.append(f"align: rms {rms}, clusters {step.n_clusters}, markerless {since:.1f} s ago")
-        return " | ".join(parts)
+            keep.append(f"align: rms {rms}, clusters {step.n_clusters}, markerless {since:.1f} s ago")
+        line = ""
+        for streams in self._stream_parts():
+            line = " | ".join([*streams, *keep])
+            if width is None or len(line) <= width:
+                return line
+        return line if width is None else line[:width]
+
+    def _stream_parts(self) -> Iterator[list[str]]:
+        """The streams' part of the status line, from the most detailed to none."""
+        live = [(k, st) for k, st in sorted(self.stats.items()) if st.count or st.restarts]
+
+        def extra(st: StreamStats) -> str:
+            return (f" gaps {st.gaps}" if st.gaps else "") + (f" lag {st.lag:.1f} s" if st.lag > 0.5 else "")
+
+        def restarts(key: str, st: StreamStats) -> list[str]:
+            return [f"{key} restarts {st.restarts}"] if st.restarts else []
+
+        yield [
+            p
+            for k, st in live
+            for p in ([f"{k} {st.pace()} {st.last_value}{extra(st)}"] if st.count else []) + restarts(k, st)
+        ]
+        yield [p for k, st in live for p in ([f"{k} {st.pace()}{extra(st)}"] if st.count else []) + restarts(k, st)]
+        lag = max((st.lag for _, st in live), default=0.0)
+        yield [f"{len(live)} streams" + (f", lag {lag:.1f} s" if lag > 0.5 else "")] if live else []
+        yield []
 
     async def wait(self, duration: float | None = None, status: bool = False) -> None:
         """Run until every source has ended, ``duration`` seconds have passed, or cancellation."""
@@ -465,8 +487,9 @@ class Session:
                 return
             if duration is not None and time.monotonic() - t0 >= duration:
                 return
-            if status:
-                print("\r" + self.status_line()[:200].ljust(200), end="", file=sys.stderr, flush=True)
+            if status:  # one row of the terminal, rewritten in place (never wrapped onto a second row)
+                width = shutil.get_terminal_size((100, 24)).columns - 1
+                print("\r\x1b[K" + self.status_line(width), end="", file=sys.stderr, flush=True)
             await asyncio.sleep(0.25)
 
 
