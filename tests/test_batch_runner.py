@@ -72,3 +72,33 @@ def test_batch_refuses_an_empty_folder(tmp_path, capsys):
     with pytest.raises(SystemExit) as info:
         main(["batch", str(tmp_path), "-o", str(tmp_path / "o"), "--workers", "0"])
     assert info.value.code == 2 and "whole number >= 1" in capsys.readouterr().err
+
+
+def test_the_local_cluster_refuses_a_client_without_its_credentials():
+    """With `hdtfusion batch` running, a client started as another local user ran a function on the
+    workers and the scheduler as the batch's user: the cluster now speaks TLS with credentials made
+    for this process alone, and has no dashboard."""
+    from hdtfusion.app.batch_runner import local_cluster
+
+    cluster, client = local_cluster(1)
+    try:
+        address = cluster.scheduler_address
+        assert address.startswith("tls://127.0.0.1:")
+        assert client.submit(sum, [1, 2]).result(timeout=60) == 3  # its own client works
+        with pytest.raises((OSError, TimeoutError)):
+            distributed.Client(address.replace("tls://", "tcp://"), timeout=3)  # no credentials, no TLS
+        from distributed.security import Security
+
+        with pytest.raises((OSError, TimeoutError)):  # TLS with credentials of its own: not trusted
+            distributed.Client(address, security=Security.temporary(), timeout=3)
+        import urllib.error
+        import urllib.request
+
+        port = cluster.scheduler.http_server.port
+        assert port != 8787
+        for route in ("/json/identity.json", "/status", "/health"):
+            with pytest.raises(urllib.error.HTTPError, match="404"):
+                urllib.request.urlopen(f"http://127.0.0.1:{port}{route}", timeout=10)
+    finally:
+        client.close()
+        cluster.close()

@@ -605,3 +605,21 @@ def test_wellbeing_refuses_a_stream_that_is_not_inertial(recording, tmp_path, ca
     argv = ["wellbeing", str(recording), "-o", str(tmp_path / "wb"), "-q", "--moving-topic", "/markerless/skeleton"]
     assert main(argv) == 2
     assert "not an Xsens MVN skeleton stream" in capsys.readouterr().err
+
+
+def test_progress_says_done_only_for_work_that_was_done():
+    """`align` after Ctrl-C printed "[####] done in 7.1 s" and then "interrupted"."""
+    import io
+
+    from hdtfusion.progress import Progress
+
+    for exc, says in ((None, "done in"), (KeyboardInterrupt, "interrupted after"), (ValueError, "stopped by an error")):
+        out = io.StringIO()
+        try:
+            with Progress(10, "aligning", stream=out) as bar:
+                bar.update(3)
+                if exc is not None:
+                    raise exc
+        except (KeyboardInterrupt, ValueError):
+            pass
+        assert says in out.getvalue() and ("done" in out.getvalue()) == (exc is None)

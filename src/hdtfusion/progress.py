@@ -40,14 +40,22 @@ class Progress:
         rate = self.n / max(now - self._t0, 1e-9)
         print(f"\r{self.desc:<28} [{bar:<30}] {100 * frac:5.1f}% {rate:,.0f}/s", end="", file=self.stream, flush=True)
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
         if not self.enabled:
             return
         dt = time.perf_counter() - self._t0
-        if self.tty:
-            print(f"\r{self.desc:<28} [{'#' * 30}] done in {dt:.1f} s" + " " * 12, file=self.stream, flush=True)
+        # "done" only for work that was done: an interruption or an error says so instead
+        if exc_type is None:
+            end = f"done in {dt:.1f} s"
+        elif issubclass(exc_type, KeyboardInterrupt):
+            end = f"interrupted after {dt:.1f} s"
         else:
-            print(f"{self.desc} done in {dt:.1f} s", file=self.stream, flush=True)
+            end = f"stopped by an error after {dt:.1f} s"
+        if self.tty:
+            frac = min(self.n / self.total, 1.0) if exc_type is not None else 1.0
+            print(f"\r{self.desc:<28} [{'#' * int(30 * frac):<30}] {end}" + " " * 12, file=self.stream, flush=True)
+        else:
+            print(f"{self.desc} {end}", file=self.stream, flush=True)
 
 
 @contextmanager

@@ -25,6 +25,9 @@ from ..progress import Progress
 __all__ = ["COLUMNS", "process_recording", "run_batch", "write_summary"]
 
 
+log = logging.getLogger(__name__)
+
+
 def _skip_column(reason: str) -> str:
     """``skipped_<reason>``: the column of the steps skipped for ``reason``, in snake case."""
     return "skipped_" + "_".join(re.findall(r"[a-z0-9]+", reason.lower()))
@@ -149,13 +152,16 @@ def run_batch(
     out.mkdir(parents=True, exist_ok=True)
     logging.getLogger("distributed").setLevel(logging.WARNING)  # its start-up chatter is not ours
     if scheduler:
+        if not str(scheduler).startswith("tls://"):
+            log.warning(
+                "connecting to %s without TLS: anyone who can reach that address can run code on its workers "
+                "(give a tls:// address, with Dask's own TLS configuration)",
+                scheduler,
+            )
         client = distributed.Client(scheduler)
         cluster = None
     else:
-        cluster = distributed.LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-        )
-        client = distributed.Client(cluster)
+        cluster, client = local_cluster(workers)
     try:
         futures = [
             client.submit(process_recording, str(p), str(out / p.stem), config, wellbeing, pure=False, key=f"rec-{k}")
@@ -182,6 +188,34 @@ def run_batch(
     ordered = [rows.get(str(p)) or dict(_empty_row(str(p)), error="lost") for p in paths]
     write_summary(ordered, out / "summary.parquet")
     return ordered
+
+
+def local_cluster(workers: int) -> tuple[Any, Any]:
+    """A Dask cluster of ``workers`` processes on 127.0.0.1 that only this process can use: TLS with
+    credentials made for it alone (``Security.temporary()``: a throw-away CA and certificate, never
+    written to disk), so no other process, another user's included, can join it or submit work; and
+    no dashboard: the HTTP server Dask's scheduler always starts listens on a free port of
+    127.0.0.1 and serves no route (before, ``/json/identity.json`` on 127.0.0.1:8787 told anyone
+    the addresses, memory and workers). Returns ``(cluster, client)``."""
+    distributed = require("distributed", "batch", "hdtfusion batch")
+    require("cryptography", "batch", "the batch cluster's TLS credentials")
+    import dask
+    from distributed.security import Security
+
+    security = Security.temporary()
+    no_routes = {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
+    with dask.config.set(no_routes):
+        cluster = distributed.LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            protocol="tls://",
+            security=security,
+            dashboard_address="127.0.0.1:0",
+            scheduler_kwargs={"dashboard": False},
+        )
+    return cluster, distributed.Client(cluster, security=security)
 
 
 def write_summary(rows: list[dict], path: Path) -> None:
