@@ -623,3 +623,17 @@ def test_progress_says_done_only_for_work_that_was_done():
         except (KeyboardInterrupt, ValueError):
             pass
         assert says in out.getvalue() and ("done" in out.getvalue()) == (exc is None)
+
+
+def test_info_shows_the_file_and_its_rates_and_says_it_as_json(recording, capsys):
+    """What `mcap info` and `ros2 bag info` show: size, chunks, compression, per-topic rate, the
+    recording's metadata; and all of it as JSON."""
+    assert main(["info", str(recording)]) == 0
+    text = capsys.readouterr().out
+    assert "chunks (" in text and "zstd" in text and " Hz" in text and "recorded by hdtfusion" in text
+    assert main(["info", str(recording), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["size_bytes"] == recording.stat().st_size and info["chunks"] > 0 and info["summary"]
+    assert set(info["compression"]) == {"zstd"} and info["recording"]["ended"] == "complete"
+    rates = {t["topic"]: t["rate_hz"] for t in info["topics"]}
+    assert rates["/xsens/skeleton"] == pytest.approx(60.0, rel=0.02)

@@ -99,6 +99,31 @@ def _summary(path) -> FileSummary:
         return read_summary(f, f.tell(), str(p))
 
 
+def file_info(path) -> dict:
+    """What ``mcap info`` and ``ros2 bag info`` show of a file beyond its topics: ``size_bytes``,
+    ``chunks``, ``compression`` (chunks per compression), ``compressed_bytes`` and
+    ``uncompressed_bytes`` of the chunks, ``summary`` (whether the file was closed), and
+    ``recording`` (hdtfusion's metadata: how it ended, when it started; None for a foreign or
+    killed file)."""
+    p, f = open_recording(path)
+    with f:
+        f.seek(0, 2)
+        size = f.tell()
+        summary = read_summary(f, size, str(p))
+    compression: dict[str, int] = {}
+    for kind, _, _ in summary.chunk_sizes:
+        compression[kind] = compression.get(kind, 0) + 1
+    return {
+        "size_bytes": size,
+        "summary": summary.present,
+        "chunks": len(summary.chunks),
+        "compression": compression,
+        "compressed_bytes": sum(c for _, c, _ in summary.chunk_sizes),
+        "uncompressed_bytes": sum(u for _, _, u in summary.chunk_sizes),
+        "recording": recording_status(path) if summary.present else None,
+    }
+
+
 def has_summary(path) -> bool:
     """Whether a recording ends with a readable summary and footer (a cleanly closed file)."""
     return _summary(path).present

@@ -54,6 +54,7 @@ OP_METADATA, OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 0x0C, 0x0D, 0x0
 
 #: The largest chunk hdtfusion decompresses (its uncompressed size, as the chunk states it).
 MAX_CHUNK_BYTES = 1 << 30
+_SIZES = struct.Struct("<QQ")
 #: How many chunks with a bad CRC are named one by one before they are only counted.
 _WARN_LIMIT = 5
 
@@ -97,6 +98,8 @@ class FileSummary:
     counts: dict[int, int] | None = None
     #: metadata name -> (offset, length) of its Metadata record
     metadata: dict[str, tuple[int, int]] = field(default_factory=dict)
+    #: per chunk (in the order of ``chunks``' index records): compression, compressed and uncompressed size
+    chunk_sizes: list[tuple[str, int, int]] = field(default_factory=list)
     present: bool = False
 
 
@@ -263,6 +266,10 @@ def read_summary(f: BinaryIO, size: int, path: str) -> FileSummary:
                     ids.add(c.unpack(_U16)[0])
                     c.unpack(_U64)  # the offset of that channel's MessageIndex record
                 indexed.append((chunk_at, chunk_len, frozenset(ids) if n else None))
+                c.unpack(_U64)  # the length of the chunk's MessageIndex records
+                compression = c.string()
+                packed, unpacked = c.unpack(_SIZES)
+                out.chunk_sizes.append((compression or "none", packed, unpacked))
             elif op == OP_STATISTICS:
                 c = Cursor(body, where)
                 c.unpack(struct.Struct("<QHIIIIQQ"))

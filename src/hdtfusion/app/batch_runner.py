@@ -203,7 +203,7 @@ def local_cluster(workers: int) -> tuple[Any, Any]:
     from distributed.security import Security
 
     security = Security.temporary()
-    no_routes = {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
+    no_routes: dict[str, list[str]] = {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
     with dask.config.set(no_routes):
         cluster = distributed.LocalCluster(
             n_workers=workers,

@@ -79,27 +79,57 @@ def folder_interrupted(folder) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
+    import json
+
     from hdtfusion.adapters import mcap_io
 
-    infos = mcap_io.topics(args.recording)
+    infos = sorted(mcap_io.topics(args.recording), key=lambda x: x.topic)
+    info = mcap_io.file_info(args.recording)
+    if getattr(args, "json", False):
+        rows = [
+            {"topic": t.topic, "type": t.type, "messages": t.count, "first": t.start, "last": t.end,
+             "rate_hz": _rate(t), "hdtfusion": t.understood}
+            for t in infos
+        ]  # fmt: skip
+        print(json.dumps({"file": str(args.recording), **info, "topics": rows}, indent=2, default=str))
+        return 0
     width = max([len(t.topic) for t in infos] + [5])
     twidth = max([len(t.type) for t in infos] + [4])
     print(
-        f"{'topic':<{width}}  {'type':<{twidth}}  {'messages':>9}  {'first (UTC)':<23}  {'last (UTC)':<23}  hdtfusion"
+        f"{'topic':<{width}}  {'type':<{twidth}}  {'messages':>9}  {'rate':>9}  {'first (UTC)':<23}  "
+        f"{'last (UTC)':<23}  hdtfusion"
     )
-    for t in sorted(infos, key=lambda x: x.topic):
+    for t in infos:
+        rate = _rate(t)
         print(
-            f"{t.topic:<{width}}  {t.type:<{twidth}}  {t.count:>9,}  {_fmt_time(t.start):<23}  "
+            f"{t.topic:<{width}}  {t.type:<{twidth}}  {t.count:>9,}  "
+            f"{(f'{rate:.1f} Hz' if math.isfinite(rate) else '-'):>9}  {_fmt_time(t.start):<23}  "
             f"{_fmt_time(t.end):<23}  {t.understood or '-'}"
         )
     starts = [t.start for t in infos if math.isfinite(t.start)]
     ends = [t.end for t in infos if math.isfinite(t.end)]
     if starts:
         print(f"\n{sum(t.count for t in infos):,} messages over {max(ends) - min(starts):.1f} s")
+    kinds = ", ".join(f"{n} {k}" for k, n in sorted(info["compression"].items())) or "none"
+    print(
+        f"file: {info['size_bytes'] / 1e6:,.1f} MB, {info['chunks']:,} chunks ({kinds}), "
+        f"{info['uncompressed_bytes'] / 1e6:,.1f} MB of messages"
+        + ("" if info["summary"] else "; no summary (killed or still being written)")
+    )
+    rec = info["recording"]
+    if rec:
+        print(f"recorded by hdtfusion {rec.get('library', '?')}: started {rec.get('started_at', '?')}, "
+              f"ended {rec.get('ended_at', '?')} ({rec.get('ended', '?')})")  # fmt: skip
     line = _end_line(args.recording)
     if line:
         print(line)
     return 0
+
+
+def _rate(t) -> float:
+    """A topic's mean message rate (Hz), NaN when its time range is unknown or empty."""
+    span = t.end - t.start
+    return (t.count - 1) / span if t.count > 1 and math.isfinite(span) and span > 0 else math.nan
 
 
 def cmd_align(args: argparse.Namespace) -> int:
@@ -387,10 +417,12 @@ def add_commands(sub) -> None:
     info = sub.add_parser(
         "info",
         help="list the topics of an MCAP recording and what hdtfusion reads",
-        description="Topics, message types, counts and time ranges of an MCAP recording with "
-        "ROS 2 messages, and which of them hdtfusion understands (needs the [mcap] extra).",
+        description="Topics, message types, counts, rates and time ranges of an MCAP recording with "
+        "ROS 2 messages, which of them hdtfusion understands, the file's size, chunks and compression, "
+        "and how hdtfusion's recording ended (needs the [mcap] extra).",
     )
     info.add_argument("recording", metavar="REC.mcap")
+    info.add_argument("--json", action="store_true", help="print it all as one JSON object")
     info.set_defaults(func=cmd_info)
 
     wb = sub.add_parser(
