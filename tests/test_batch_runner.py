@@ -28,7 +28,7 @@ def test_batch_aligns_scores_and_summarises_every_recording(folder, tmp_path, ca
     from hdtfusion.app.batch_runner import COLUMNS
 
     out = tmp_path / "out"
-    assert main(["batch", str(folder), "-o", str(out), "--workers", "2", "-q"]) == 0
+    assert main(["batch", str(folder), "-o", str(out), "--workers", "2", "-q"]) == 1  # one failed: not a success
     said = capsys.readouterr().out
     assert "2 of 3 recordings done" in said and "broken.mcap: FAILED" in said
     table = pq.read_table(out / "summary.parquet")
@@ -72,6 +72,14 @@ def test_batch_refuses_an_empty_folder(tmp_path, capsys):
     with pytest.raises(SystemExit) as info:
         main(["batch", str(tmp_path), "-o", str(tmp_path / "o"), "--workers", "0"])
     assert info.value.code == 2 and "whole number >= 1" in capsys.readouterr().err
+
+
+def test_batch_says_what_its_input_is_when_it_is_not_a_folder_of_recordings(tmp_path, capsys):
+    """A missing folder and a file both got "holds no .mcap recording"."""
+    (tmp_path / "one.mcap").write_bytes(b"")
+    for given, says in ((tmp_path / "nothing", "does not exist"), (tmp_path / "one.mcap", "is a file")):
+        assert main(["batch", str(given), "-o", str(tmp_path / "out"), "-q"]) == 2
+        assert says in capsys.readouterr().err
 
 
 def test_the_local_cluster_refuses_a_client_without_its_credentials():

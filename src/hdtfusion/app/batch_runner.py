@@ -129,7 +129,16 @@ def _wellbeing(path: str, out: Path, row: dict) -> None:
 
 
 def _recordings(folder: Path) -> list[Path]:
-    return sorted(p for p in folder.glob("*.mcap") if not p.name.endswith(".partial.mcap"))
+    """The recordings of ``folder`` (not the partial files of an interrupted run), or an error that
+    says what ``folder`` is instead."""
+    if not folder.exists():
+        raise HdtfusionError(f"{folder} does not exist")
+    if not folder.is_dir():
+        raise HdtfusionError(f"{folder} is a file, not a folder of recordings (for one recording: hdtfusion align)")
+    return sorted(p for p in folder.glob("*.mcap") if not _PARTIAL.search(p.name))
+
+
+_PARTIAL = re.compile(r"\.partial(-[0-9]+)?\.mcap$")
 
 
 def run_batch(

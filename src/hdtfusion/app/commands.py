@@ -261,7 +261,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
             print(f"{Path(r['path']).name}: FAILED: {r['error']}")
     failed = sum(not r["ok"] for r in rows)
     print(f"{len(rows) - failed} of {len(rows)} recordings done; summary: {out / 'summary.parquet'}")
-    return 1 if failed == len(rows) else 0
+    return 1 if failed else 0  # a recording that failed is a failure of the batch, said in its row
 
 
 def cmd_wellbeing(args: argparse.Namespace) -> int:
