@@ -24,6 +24,7 @@ def folder(tmp_path_factory):
     return d
 
 
+@pytest.mark.slow  # a Dask cluster's start-up
 def test_batch_aligns_scores_and_summarises_every_recording(folder, tmp_path, capsys):
     from hdtfusion.app.batch_runner import COLUMNS
 
@@ -56,6 +57,7 @@ def test_batch_aligns_scores_and_summarises_every_recording(folder, tmp_path, ca
     assert "pass --force" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # a Dask cluster's start-up
 def test_batch_on_an_existing_scheduler(folder, tmp_path):
     from hdtfusion.app.batch_runner import run_batch
 
@@ -82,6 +84,7 @@ def test_batch_says_what_its_input_is_when_it_is_not_a_folder_of_recordings(tmp_
         assert says in capsys.readouterr().err
 
 
+@pytest.mark.slow  # a Dask cluster's start-up
 def test_the_local_cluster_refuses_a_client_without_its_credentials():
     """With `hdtfusion batch` running, a client started as another local user ran a function on the
     workers and the scheduler as the batch's user: the cluster now speaks TLS with credentials made

@@ -442,7 +442,7 @@ def test_a_simulated_session_publishes_hrv_and_eda(tmp_path):
     # 200 characters and padded to 200, and the scores fell off)
     line = s.status_line(width=99)
     assert len(line) <= 99 and len(s.status_line()) > 99
-    for shown in ("ergonomics: RULA", "REBA", "hrv: HR", "RMSSD", "eda: tonic", "align: rms"):
+    for shown in ("RULA", "REBA", "HR", "RMSSD", "µS", "/min", "align", " cm"):
         assert shown in line, (shown, line)
     # without physiology from the simulator, no windows
     cfg["sources"][0]["physiology"] = False

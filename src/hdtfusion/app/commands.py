@@ -343,7 +343,20 @@ def cmd_live(args: argparse.Namespace) -> int:
 
 
 def add_commands(sub) -> None:
-    """Register the adapter commands on the CLI's sub-parser."""
+    """Register the adapter commands on the CLI's sub-parser, one function each."""
+    _add_live(sub)
+    _add_plux(sub)
+    _add_polar(sub)
+    _add_info(sub)
+    _add_wellbeing(sub)
+    _add_batch(sub)
+    _add_convert(sub)
+    _add_recover(sub)
+    _add_align(sub)
+
+
+def _add_live(sub) -> None:
+    """``hdtfusion live``: its parser."""
     lv = sub.add_parser(
         "live",
         help="run a live session: sources, alignment and recording together",
@@ -361,6 +374,10 @@ def add_commands(sub) -> None:
     lv.add_argument("-o", "--output", metavar="OUT.mcap", help="record here (overrides session.output)")
     lv.add_argument("--force", action="store_true", help="replace an existing recording when the session ends")
     lv.set_defaults(func=cmd_live)
+
+
+def _add_plux(sub) -> None:
+    """``hdtfusion plux``: its parser."""
     plux = sub.add_parser(
         "plux",
         help="PLUX biosignalsplux hub: record EDA/ECG/analog channels",
@@ -384,6 +401,10 @@ def add_commands(sub) -> None:
     xr.add_argument("-o", "--output", required=True, metavar="REC.mcap", help=".mcap (with [mcap]) or CSV")
     xr.add_argument("-q", "--quiet", action="store_true", help="no live line")
     plux.set_defaults(func=cmd_plux)
+
+
+def _add_polar(sub) -> None:
+    """``hdtfusion polar``: its parser."""
     polar = sub.add_parser(
         "polar",
         help="Polar H10 chest strap: scan, record ECG/ACC/HR (needs the [ble] extra)",
@@ -414,6 +435,9 @@ def add_commands(sub) -> None:
     )
     polar.set_defaults(func=cmd_polar)
 
+
+def _add_info(sub) -> None:
+    """``hdtfusion info``: its parser."""
     info = sub.add_parser(
         "info",
         help="list the topics of an MCAP recording and what hdtfusion reads",
@@ -425,6 +449,9 @@ def add_commands(sub) -> None:
     info.add_argument("--json", action="store_true", help="print it all as one JSON object")
     info.set_defaults(func=cmd_info)
 
+
+def _add_wellbeing(sub) -> None:
+    """``hdtfusion wellbeing``: its parser."""
     wb = sub.add_parser(
         "wellbeing",
         help="well-being indicators of a recording: RULA, REBA, ISO 11226 zones, HRV, EDA, a report",
@@ -446,6 +473,9 @@ def add_commands(sub) -> None:
     wb.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     wb.set_defaults(func=cmd_wellbeing)
 
+
+def _add_batch(sub) -> None:
+    """``hdtfusion batch``: its parser."""
     bt = sub.add_parser(
         "batch",
         help="align (and score) every recording of a folder on Dask; a Parquet summary",
@@ -468,6 +498,9 @@ def add_commands(sub) -> None:
     bt.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     bt.set_defaults(func=cmd_batch)
 
+
+def _add_convert(sub) -> None:
+    """``hdtfusion convert``: its parser."""
     cv = sub.add_parser(
         "convert",
         help="convert a LabRecorder XDF file into an MCAP recording",
@@ -480,6 +513,9 @@ def add_commands(sub) -> None:
     )
     _file_to_file(cv, "IN.xdf", cmd_convert)
 
+
+def _add_recover(sub) -> None:
+    """``hdtfusion recover``: its parser."""
     rc = sub.add_parser(
         "recover",
         help="rewrite a recording that was not closed (killed) as a whole MCAP file",
@@ -489,6 +525,9 @@ def add_commands(sub) -> None:
     )
     _file_to_file(rc, "IN.mcap", cmd_recover)
 
+
+def _add_align(sub) -> None:
+    """``hdtfusion align``: its parser."""
     align = sub.add_parser(
         "align",
         help="align the inertial skeleton of a recording to the markerless one",

@@ -159,12 +159,15 @@ class PhysioMonitor:
             )
         return out
 
-    def status(self) -> str:
-        """``hrv: HR 74 bpm, RMSSD 24 ms | eda: tonic 4.1 µS, 2.0 SCR/min`` (what is known so far)."""
+    def status(self, *, short: bool = False) -> str:
+        """``hrv: HR 74 bpm, RMSSD 24 ms | eda: tonic 4.1 µS, 2.0 SCR/min`` (what is known so far), or
+        with ``short`` ``HR 74 RMSSD 24 ms | EDA 4.1 µS 2.0/min``."""
         parts = []
         h, e = self.last.get("hrv"), self.last.get("eda")
         if h:
-            parts.append(f"hrv: HR {h['heart_rate_bpm']:.0f} bpm, RMSSD {h['rmssd_ms']:.0f} ms")
+            hr, rmssd = f"HR {h['heart_rate_bpm']:.0f}", f"RMSSD {h['rmssd_ms']:.0f} ms"
+            parts.append(f"{hr} {rmssd}" if short else f"hrv: {hr} bpm, {rmssd}")
         if e:
-            parts.append(f"eda: tonic {e['tonic_uS']:.2f} µS, {e['scr_rate_per_min']:.1f} SCR/min")
+            tonic, rate = f"{e['tonic_uS']:.2f} µS", f"{e['scr_rate_per_min']:.1f}"
+            parts.append(f"EDA {tonic} {rate}/min" if short else f"eda: tonic {tonic}, {rate} SCR/min")
         return " | ".join(parts)

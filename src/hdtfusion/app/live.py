@@ -435,28 +435,39 @@ class Session:
             self._sink.write_step(step, self._ref_frame)
 
     def status_line(self, width: int | None = None) -> str:
-        """One line: the indicators (RULA and REBA, HRV and EDA, the alignment's health), never cut,
-        and the streams' rates and last values, as many of those as ``width`` (characters) leaves
-        room for: first without their last values, then as a count, then none."""
+        """One line: the indicators (RULA and REBA, HRV and EDA, the alignment's health), never left
+        out, and the streams' rates and last values, as many of those as ``width`` (characters)
+        leaves room for: first without their last values, then as a count, then none, and then the
+        indicators in their short form (``RULA 3 REBA 4 | HR 74 RMSSD 23 ms | ...``)."""
+        line = ""
+        for short in (False, True):
+            keep = self._indicator_parts(short)
+            for streams in self._stream_parts():
+                line = " | ".join([*streams, *keep])
+                if width is None or len(line) <= width:
+                    return line
+        return line if width is None else line[:width]
+
+    def _indicator_parts(self, short: bool) -> list[str]:
+        """The indicators' part of the status line, in full or in short."""
         keep = []
         ergo = self.ergonomics.last if self.ergonomics is not None else {}
         if ergo:
-            alert = f", ALERTS {self.ergonomics.alerts}" if self.ergonomics and self.ergonomics.alerts else ""
-            keep.append(f"ergonomics: RULA {ergo['rula_grand']:.0f}, REBA {ergo['reba_final']:.0f}{alert}")
-        physio = self.physiology.status() if self.physiology is not None else ""
+            alerts = self.ergonomics.alerts if self.ergonomics is not None else 0
+            scores = f"RULA {ergo['rula_grand']:.0f}" + (" " if short else ", ") + f"REBA {ergo['reba_final']:.0f}"
+            keep.append(("" if short else "ergonomics: ") + scores + (f", ALERTS {alerts}" if alerts else ""))
+        physio = self.physiology.status(short=short) if self.physiology is not None else ""
         if physio:
             keep.append(physio)
         step = self.aligner.last_step
         if step is not None:
             since = time.time() - self._last_ref_host
             rms = "-" if math.isnan(step.rms) else f"{100 * step.rms:.1f} cm"
-            keep.append(f"align: rms {rms}, clusters {step.n_clusters}, markerless {since:.1f} s ago")
-        line = ""
-        for streams in self._stream_parts():
-            line = " | ".join([*streams, *keep])
-            if width is None or len(line) <= width:
-                return line
-        return line if width is None else line[:width]
+            if short:
+                keep.append(f"align {rms}, {step.n_clusters} cl, camera {since:.1f} s ago")
+            else:
+                keep.append(f"align: rms {rms}, clusters {step.n_clusters}, markerless {since:.1f} s ago")
+        return keep
 
     def _stream_parts(self) -> Iterator[list[str]]:
         """The streams' part of the status line, from the most detailed to none."""
