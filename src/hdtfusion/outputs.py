@@ -28,6 +28,7 @@ import re
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TypeVar
 
 from .errors import HdtfusionError
 
@@ -75,7 +76,35 @@ def _check_writable(folder: Path, what: Path) -> None:
         raise HdtfusionError(f"cannot write {what}: the folder {folder} is not writable")
 
 
-class SafeOutput:
+_P = TypeVar("_P", bound="_Staged")
+
+
+class _Staged:
+    """What both kinds of output share as context managers: commit when the block ends normally,
+    keep the partial output on Ctrl-C, discard it when the job failed."""
+
+    def commit(self) -> Path:
+        raise NotImplementedError
+
+    def keep_partial(self) -> Path | None:
+        raise NotImplementedError
+
+    def discard(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self: _P) -> _P:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: object, tb: object) -> None:
+        if exc_type is None:
+            self.commit()
+        elif issubclass(exc_type, KeyboardInterrupt):
+            self.keep_partial()
+        else:
+            self.discard()
+
+
+class SafeOutput(_Staged):
     """One output file of a command, written under a partial name and renamed when complete.
 
     Parameters
@@ -103,19 +132,6 @@ class SafeOutput:
         if self.state == "committed":
             return self.path
         return None if self.state == "discarded" else self.partial
-
-    def __enter__(self) -> SafeOutput:
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: object, tb: object) -> None:
-        """Commit when the block ends normally; keep the partial file on Ctrl-C; discard it when
-        the job failed."""
-        if exc_type is None:
-            self.commit()
-        elif issubclass(exc_type, KeyboardInterrupt):
-            self.keep_partial()
-        else:
-            self.discard()
 
     def commit(self) -> Path:
         """Rename the partial file to the output, and remove the partial files earlier runs left
@@ -145,7 +161,7 @@ class SafeOutput:
         self.partial.unlink(missing_ok=True)
 
 
-class SafeFolder:
+class SafeFolder(_Staged):
     """One output folder of a command, written whole under ``DIR.partial/`` and renamed when complete.
 
     Parameters
@@ -174,18 +190,10 @@ class SafeFolder:
         self.partial.mkdir()
         self.state = "open"
 
-    def __enter__(self) -> SafeFolder:
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: object, tb: object) -> None:
-        """Commit when the block ends normally; keep the partial folder on Ctrl-C; remove it when
-        the job failed."""
-        if exc_type is None:
-            self.commit()
-        elif issubclass(exc_type, KeyboardInterrupt):
-            self.state = "partial"
-        else:
-            self.discard()
+    def keep_partial(self) -> Path | None:
+        """Leave the partial folder where it is (an interrupted job); its path."""
+        self.state = "partial"
+        return self.partial
 
     def commit(self) -> Path:
         """Put the partial folder in the output's place (the old one, if any, is removed only then)."""
