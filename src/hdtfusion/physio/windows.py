@@ -87,6 +87,17 @@ class EdaIndicators(AsDict):
     gap: bool = False
 
 
+def seconds(stamp: Any, name: str) -> float:
+    """``stamp`` as finite float seconds of at most :data:`MAX_STAMP_S`, else InputError."""
+    x = check_stamp(stamp, name)
+    if abs(x) > MAX_STAMP_S:
+        raise InputError(
+            f"Expected `{name}` in seconds, got {x!r}: over {MAX_STAMP_S:.0e} s, that is milliseconds, "
+            "microseconds or nanoseconds."
+        )
+    return x
+
+
 class _Stepper:
     """Step boundaries t0 + k * step, passed as stamps advance (restarting after a gap)."""
 
@@ -104,12 +115,7 @@ class _Stepper:
 
     def check(self, stamp: float, name: str) -> float:
         """``stamp`` if it can follow the last one (seconds, not back in time, no jump), else InputError."""
-        stamp = check_stamp(stamp, name)
-        if abs(stamp) > MAX_STAMP_S:
-            raise InputError(
-                f"Expected `{name}` in seconds, got {stamp!r}: over {MAX_STAMP_S:.0e} s, that is milliseconds, "
-                "microseconds or nanoseconds."
-            )
+        stamp = seconds(stamp, name)
         if stamp < self.last_stamp:
             raise InputError(f"Stamps must not go back in time: {stamp} after {self.last_stamp}.")
         if self._next is not None and stamp - self.last_stamp > self.max_jump_s:
@@ -290,9 +296,7 @@ class EdaWindow(_Window):
         if stamps.shape != v.shape:
             raise InputError(f"Expected one stamp per sample or one per chunk, got {stamps.shape} for {v.shape}.")
         signal(stamps, "stamps_s")
-        if np.any(np.diff(stamps) < 0):
-            raise InputError("Expected the stamps of a chunk in order, got stamps that go back.")
-        self._steps.check(float(stamps[0]), "stamps_s")  # the whole chunk follows the last one
+        seconds(float(stamps[np.argmax(np.abs(stamps))]), "stamps_s")  # every stamp of the chunk is seconds
         last = self._steps.check(float(stamps[-1]), "stamps_s")
         if self.sampling_rate_hz is None:
             steps = np.diff(stamps)
