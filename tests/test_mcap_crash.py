@@ -28,13 +28,14 @@ WRITER = textwrap.dedent("""
     rng = np.random.default_rng(int(sys.argv[2]))
     pos = rng.normal(size=(23, 3))
     with mcap_io.Recorder(sys.argv[1], chunk_size=int(sys.argv[3]), flush_interval=0.01) as rec:
-        print("ready", flush=True)
         k = 0
         while True:  # as fast as it goes: chunks close and flush all the time
             rec.write_skeleton("/s", hf.Skeleton(np.arange(23), pos, 1000.0 + k * 0.001, "x", check=True))
             if k % 3 == 0:
                 t = [1000.0 + k * 0.001]
                 rec.write_signal("/e", sensor="eda", unit="uS", sample_rate=100.0, stamps=t, values=[k])
+            if k == 0:
+                print("ready", flush=True)  # once a message is written: the file has something to keep
             k += 1
 """)
 
