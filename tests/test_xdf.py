@@ -232,3 +232,50 @@ def test_garbage_after_the_magic_gives_an_input_error_or_streams(tmp_path_factor
         return
     for s in rec.streams:  # whatever was read is whole: one row of values per stamp
         assert len(s.values) == len(s.stamps), s.name
+
+
+def _one_stream_xdf(path, *, srate=100.0, stamps=(1.0, 1.01, 1.02), desc=None, xml=None):
+    w = XdfWriter()
+    if xml is not None:
+        w.add_stream_xml(1, xml, "float32")
+    else:
+        w.add_stream(1, "EDA", "EDA", 1, srate, "float32", desc=desc)
+    w.samples(1, list(stamps), [[4.0]] * len(stamps))
+    w.save(path)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("make", "says"),
+    [
+        (lambda p: _one_stream_xdf(p, stamps=(1.0, float("nan"), 1.02)), "time stamps are not finite seconds"),
+        (lambda p: _one_stream_xdf(p, stamps=(1.0, 1e300, 1e300)), "time stamps are not finite seconds"),
+        (lambda p: _one_stream_xdf(p, srate=float("inf")), "nominal_srate"),
+        (lambda p: _one_stream_xdf(p, desc={"hdtfusion": {"unix_minus_lsl_clock_s": "abc"}}), "header value"),
+        (
+            lambda p: _one_stream_xdf(
+                p,
+                xml="<?xml version='1.0'?><info><name>EDA</name><type>EDA</type><channel_count>1</channel_count>"
+                "<nominal_srate>100</nominal_srate><channel_format>float32</channel_format>"
+                "<desc>just text</desc></info>",
+            ),
+            "",
+        ),
+    ],
+    ids=["nan-stamp", "huge-stamps", "inf-srate", "bad-offset", "desc-as-text"],
+)
+def test_convert_checks_the_xdf_before_writing(tmp_path, capsys, make, says):
+    """297 of 2,231 mutated XDF files ended in a traceback (struct.error, OverflowError, ValueError,
+    AttributeError) while convert was writing: now each is refused with one line before any output,
+    or converted."""
+    from hdtfusion.app.cli import main
+
+    src = make(tmp_path / "bad.xdf")
+    out = tmp_path / "out.mcap"
+    rc = main(["convert", str(src), "-o", str(out), "-q"])
+    err = capsys.readouterr().err
+    if says:
+        assert rc == 2 and says in err and "Traceback" not in err, err
+        assert not out.exists() and not list(tmp_path.glob("out.partial*"))
+    else:
+        assert rc in (0, 2) and "Traceback" not in err, err

@@ -157,6 +157,50 @@ class XdfRecording:
         return f"XdfRecording({self.path}: {kinds})"
 
 
+def _stream_of(s: dict, synchronize_clocks: bool) -> tuple[XdfStream, float | None]:
+    """One stream pyxdf read, and the Unix offset its hdtfusion description gives (or None); a
+    header value of the wrong kind raises what Python raises, turned into an InputError by the caller."""
+    info = s["info"]
+    desc = (info.get("desc") or [None])[0] or {}
+    chans = []
+    ch_node = _first(desc, "channels", None)
+    if ch_node:
+        chans = [_flat(c) for c in ch_node.get("channel", [])]
+    own = _flat(_first(desc, "hdtfusion", None) or {})
+    stamps = np.asarray(s["time_stamps"], dtype=np.float64)
+    fmt = _first(info, "channel_format")
+    values = s["time_series"] if fmt == "string" else np.asarray(s["time_series"], dtype=np.float64)
+    stream = XdfStream(
+        name=_first(info, "name"),
+        type=_first(info, "type"),
+        source_id=_first(info, "source_id"),
+        channel_format=fmt,
+        nominal_srate=float(_first(info, "nominal_srate", "0") or 0),
+        channels=chans,
+        stamps=stamps,
+        values=values,
+        hdtfusion=own,
+    )
+    if not (math.isfinite(stream.nominal_srate) and stream.nominal_srate >= 0):
+        raise ValueError(f"nominal_srate {stream.nominal_srate!r} is not a rate in Hz")
+    own_offset = None
+    if "unix_minus_lsl_clock_s" in own:
+        # the sender's LSL clock -> Unix, minus the sender -> recorder offset pyxdf applied
+        clock = np.asarray(s.get("clock_values") or [0.0], dtype=np.float64)
+        own_offset = float(own["unix_minus_lsl_clock_s"]) - (float(np.median(clock)) if synchronize_clocks else 0.0)
+        if not math.isfinite(own_offset):
+            raise ValueError(f"unix_minus_lsl_clock_s gives the offset {own_offset!r}")
+    return stream, own_offset
+
+
+def _safe_name(s: Any, k: int) -> str:
+    """The stream's name for a message, whatever its header holds."""
+    try:
+        return repr(str(_first(s["info"], "name")))
+    except Exception:  # the header is what is broken
+        return f"#{k + 1}"
+
+
 def read_xdf(path: Any, *, synchronize_clocks: bool = True, dejitter_timestamps: bool = True) -> XdfRecording:
     """Read every stream of an XDF file (see the module docstring for the clocks).
 
@@ -188,34 +232,16 @@ def read_xdf(path: Any, *, synchronize_clocks: bool = True, dejitter_timestamps:
     finally:
         quiet.setLevel(level)
     streams, unix_offset = [], None
-    for s in raw:
-        info = s["info"]
-        desc = (info.get("desc") or [None])[0] or {}
-        chans = []
-        ch_node = _first(desc, "channels", None)
-        if ch_node:
-            chans = [_flat(c) for c in ch_node.get("channel", [])]
-        own = _flat(_first(desc, "hdtfusion", None) or {})
-        stamps = np.asarray(s["time_stamps"], dtype=np.float64)
-        fmt = _first(info, "channel_format")
-        values = s["time_series"] if fmt == "string" else np.asarray(s["time_series"], dtype=np.float64)
-        stream = XdfStream(
-            name=_first(info, "name"),
-            type=_first(info, "type"),
-            source_id=_first(info, "source_id"),
-            channel_format=fmt,
-            nominal_srate=float(_first(info, "nominal_srate", "0") or 0),
-            channels=chans,
-            stamps=stamps,
-            values=values,
-            hdtfusion=own,
-        )
-        if unix_offset is None and "unix_minus_lsl_clock_s" in own:
-            # the sender's LSL clock -> Unix, minus the sender -> recorder offset pyxdf applied
-            clock = np.asarray(s.get("clock_values") or [0.0], dtype=np.float64)
-            unix_offset = float(own["unix_minus_lsl_clock_s"]) - (
-                float(np.median(clock)) if synchronize_clocks else 0.0
-            )
+    for k, s in enumerate(raw):
+        try:
+            stream, own_offset = _stream_of(s, synchronize_clocks)
+        except (AttributeError, TypeError, ValueError, KeyError, IndexError, OverflowError) as exc:
+            name = _safe_name(s, k)
+            raise InputError(
+                f"{p}: XDF stream {name}: a header value is not of its kind ({type(exc).__name__}: {exc})"
+            ) from None
+        if unix_offset is None and own_offset is not None:
+            unix_offset = own_offset
         streams.append(stream)
     if unix_offset is not None:
         for stream in streams:
@@ -236,6 +262,8 @@ def convert(source: Any, out: Any, *, chunk_s: float = 1.0, progress: bool = Tru
     from ..mcap_io import Recorder
 
     rec_in = source if isinstance(source, XdfRecording) else read_xdf(source)
+    for s in rec_in.streams:  # checked before the output is opened
+        _check_stamps(s, rec_in.path)
     counts: dict[str, int] = {}
     feeds = []
     for s in rec_in.streams:
@@ -258,6 +286,21 @@ def convert(source: Any, out: Any, *, chunk_s: float = 1.0, progress: bool = Tru
             if k % 1000 == 999:
                 bar.update(1000)
     return counts
+
+
+#: The largest stamp taken for seconds (the year 5138), as for every stream hdtfusion reads.
+_MAX_STAMP_S = 1e11
+
+
+def _check_stamps(s: XdfStream, path: str) -> None:
+    """Refuse a stream whose time stamps are not finite seconds (NaN, inf, 1e300)."""
+    bad = ~np.isfinite(s.stamps) | (np.abs(s.stamps) > _MAX_STAMP_S)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise InputError(
+            f"{path}: XDF stream {s.name!r}: {int(bad.sum()):,} time stamps are not finite seconds "
+            f"(the first, #{k + 1}, is {s.stamps[k]!r})"
+        )
 
 
 def _skeleton_items(s: XdfStream):
