@@ -314,12 +314,16 @@ def _figure(res: PhysiologyResult, out: Path) -> Path | None:
     panels = (2 if res.hrv is not None else 0) + (1 if res.eda is not None else 0)
     fig, axes = plt.subplots(panels, 1, figsize=(10, 2.4 * panels), sharex=True, squeeze=False)
     ax = list(axes[:, 0])
+    # time 0 is the first sample of the streams shown (the EDA trace starts at 0, not at -0.1 min)
     starts = [t["stamp"][0] for t in (res.hrv, res.eda) if t is not None and t["stamp"].size]
+    if res.eda_series is not None and res.eda_series[0].size:
+        starts.append(float(res.eda_series[0][0]))
     t0 = min(starts) if starts else 0.0
     if res.hrv is not None:
         a, b = ax.pop(0), ax.pop(0)
         a.plot((res.hrv["stamp"] - t0) / 60, res.hrv["heart_rate_bpm"], color="tab:red", lw=1)
         a.set_ylabel("heart rate (bpm)")
+        a.set_title(f"Heart rate, HRV and electrodermal activity ({res.window_s:g} s windows)")
         b.plot((res.hrv["stamp"] - t0) / 60, res.hrv["rmssd_ms"], color="tab:blue", lw=1)
         b.set_ylabel("RMSSD (ms)")
     if res.eda is not None and res.eda_series is not None:
@@ -328,7 +332,13 @@ def _figure(res: PhysiologyResult, out: Path) -> Path | None:
         c.plot((ts - t0) / 60, v, color="tab:green", lw=0.7, label="conductance")
         c.plot((res.eda["stamp"] - t0) / 60, res.eda["tonic_uS"], color="k", lw=1, label="tonic")
         if res.scr_onsets is not None:
-            c.plot((res.scr_onsets - t0) / 60, np.full(len(res.scr_onsets), np.nanmin(v)), "|", color="tab:green")
+            c.plot(
+                (res.scr_onsets - t0) / 60,
+                np.full(len(res.scr_onsets), np.nanmin(v)),
+                "|",
+                color="tab:green",
+                label=f"SCR onsets ({len(res.scr_onsets)})",
+            )
         c.set_ylabel("EDA (µS)")
         c.legend(loc="upper right", fontsize=8)
     axes[-1, 0].set_xlabel(f"minutes ({res.window_s:g} s windows)")

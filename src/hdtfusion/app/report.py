@@ -196,8 +196,12 @@ def figure_physiology(session, series, out: Path) -> Path:
     plt = _plt()
     ph, p = session.physiology, series["physiology"]
     fig, ax = plt.subplots(4, 1, figsize=(10, 7.5), sharex=True, gridspec_kw={"height_ratios": [2, 2, 2, 1]})
-    ax[0].plot(p["hrv_t"] / 60.0, p["heart_rate_bpm"], color="tab:red", lw=1.0)
+    ax[0].plot(
+        p["hrv_t"] / 60.0, p["heart_rate_bpm"], color="tab:red", lw=1.0, label="from the strap's RR (60 s windows)"
+    )
     ax[0].set_ylabel("heart rate\n(bpm)")
+    ax[0].legend(loc="upper right", fontsize=8)
+    ax[0].set_title("The simulated worker's physiology, stress episodes shaded")
     ax[1].plot(p["hrv_t"] / 60.0, p["rmssd_true_ms"], color="k", lw=1.2, label="truth (sinus rhythm)")
     ax[1].plot(p["hrv_t"] / 60.0, p["rmssd_ms"], color="tab:blue", lw=0.8, label="from the strap's RR, cleaned")
     ax[1].set_ylabel("RMSSD (ms)")
@@ -206,7 +210,10 @@ def figure_physiology(session, series, out: Path) -> Path:
     t_eda = np.arange(0, ph.eda_uS.size, k) / ph.eda_hz / 60.0
     ax[2].plot(t_eda, ph.eda_uS[::k], color="tab:green", lw=0.7, label="conductance")
     ax[2].plot(p["eda_t"] / 60.0, p["tonic_uS"], color="k", lw=1.0, label="tonic (60 s window)")
-    ax[2].plot(p["scr_onsets_s"] / 60.0, np.full(len(p["scr_onsets_s"]), np.nanmin(ph.eda_uS)), "|", color="tab:green")
+    onsets = p["scr_onsets_s"]
+    ax[2].plot(
+        onsets / 60.0, np.full(len(onsets), np.nanmin(ph.eda_uS)), "|", color="tab:green", label="SCR onsets found"
+    )
     ax[2].set_ylabel("EDA (µS)")
     ax[2].legend(loc="upper right", fontsize=8)
     ka = _every(session.activity.size, 6000)

@@ -210,16 +210,27 @@ def _figures(result: WellbeingResult, out: Path) -> list[Path]:
         import matplotlib.pyplot as plt
     except ImportError:
         return []
+    from matplotlib.patches import Patch
+
     t = (result.table["stamp"] - result.table["stamp"][0]) / 60.0
-    fig, ax = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
+    fig, ax = plt.subplots(2, 1, figsize=(10, 5.6), sharex=True)
     reba_bands = [(0, 1.5, "#c8e6c9"), (1.5, 3.5, "#f0f4c3"), (3.5, 7.5, "#fff9c4"), (7.5, 10.5, "#ffe0b2")]
     reba_bands.append((10.5, 15.5, "#ffcdd2"))
-    for a, key, bands, top in ((ax[0], "rula_grand", RULA_BANDS, 7.5), (ax[1], "reba_final", reba_bands, 15.5)):
+    panels = (
+        (ax[0], "rula_grand", RULA_BANDS, 7.5, "RULA grand score", [RULA_LEVELS[k] for k in sorted(RULA_LEVELS)]),
+        (ax[1], "reba_final", reba_bands, 15.5, "REBA final score", [_REBA_LEVELS[k] for k in sorted(_REBA_LEVELS)]),
+    )
+    for a, key, bands, top, label, names in panels:
         for lo, hi, color in bands:
             a.axhspan(lo, hi, color=color, zorder=0)
         a.step(t, result.table[key], where="post", color="k", lw=0.8)
         a.set_ylim(0.5, top)
-        a.set_ylabel(key.replace("_", " "))
+        a.set_ylabel(label)
+        kind = "action level" if key.startswith("rula") else "risk level"
+        handles = [Patch(color=c, label=n) for (_, _, c), n in zip(bands, names)]
+        a.legend(handles=handles, title=kind, fontsize=7, title_fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    ax[0].set_title(f"Worst score of each step of {result.table['stamp'][1] - result.table['stamp'][0]:.0f} s"
+                    f" on {result.topic}" if len(t) > 1 else f"Scores on {result.topic}")  # fmt: skip
     ax[1].set_xlabel("minutes")
     fig.tight_layout()
     timeline = out / "ergonomics_timeline.png"
