@@ -495,6 +495,7 @@ def test_wellbeing_of_a_recording_with_physiology_only(tmp_path, capsys):
     assert main(["wellbeing", str(path), "-o", str(out), "-q"]) == 0
     captured = capsys.readouterr()
     assert "no ergonomics" in captured.err and "HRV: mean HR" in captured.out
+    assert "--reference-topic" not in captured.err  # wellbeing has no such option (it advised it)
     report = (out / "report.md").read_text()
     assert "R peaks found in the ECG" in report and "## Ergonomics" not in report
     assert (out / "physiology.png").stat().st_size > 0 and not (out / "indicators.csv").exists()
