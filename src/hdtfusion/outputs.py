@@ -32,7 +32,15 @@ from typing import TypeVar
 
 from .errors import HdtfusionError
 
-__all__ = ["OutputExistsError", "SafeFolder", "SafeOutput", "ended_normally", "locations", "partial_path"]
+__all__ = [
+    "OutputExistsError",
+    "SafeFolder",
+    "SafeOutput",
+    "ended_normally",
+    "is_partial",
+    "locations",
+    "partial_path",
+]
 
 
 class OutputExistsError(HdtfusionError, FileExistsError):
@@ -54,17 +62,38 @@ def partial_path(path: str | Path) -> Path:
     raise OutputExistsError(f"no free partial name beside {p}: clean up its .partial files")
 
 
+def _tag(k: int) -> str:
+    """The k-th partial tag: ``.partial``, ``.partial-2``, …"""
+    return ".partial" if k == 1 else f".partial-{k}"
+
+
+#: What a partial tag looks like (the names :func:`_tag` gives).
+_TAG = r"\.partial(-[0-9]+)?"
+
+
+def is_partial(name: str, suffix: str = "") -> bool:
+    """Whether the file or folder ``name`` is a partial output: ``X.partial.mcap`` or
+    ``X.partial-2.mcap`` for ``suffix=".mcap"``, ``DIR.partial`` for a folder (``suffix=""``).
+
+    Examples
+    --------
+    >>> is_partial("s.partial-3.mcap", ".mcap"), is_partial("s.mcap", ".mcap"), is_partial("wb.partial")
+    (True, False, True)
+    """
+    return re.search(_TAG + re.escape(suffix) + "$", name) is not None
+
+
 def _partial_names(p: Path) -> Iterator[Path]:
-    """``<stem>.partial<suffix>``, ``<stem>.partial-2<suffix>``, … beside ``p``."""
+    """``<stem>.partial<suffix>``, ``<stem>.partial-2<suffix>``, … beside the file ``p``."""
     for k in range(1, 10_000):
-        yield p.with_name(f"{p.stem}{'.partial' if k == 1 else f'.partial-{k}'}{p.suffix}")
+        yield p.with_name(f"{p.stem}{_tag(k)}{p.suffix}")
 
 
 def _stale_partials(p: Path, own: Path, suffix: str | None = None) -> list[Path]:
     """The partial names of ``p`` (those :func:`_partial_names` or :func:`_folder_partials` give)
     that exist beside it, other than ``own``."""
     stem, suffix = (p.stem, p.suffix) if suffix is None else (p.name, suffix)
-    pattern = re.compile(rf"{re.escape(stem)}\.partial(-[0-9]+)?{re.escape(suffix)}")
+    pattern = re.compile(re.escape(stem) + _TAG + re.escape(suffix))
     return [q for q in p.parent.glob(f"{stem}.partial*{suffix}") if q != own and pattern.fullmatch(q.name)]
 
 
@@ -219,7 +248,7 @@ class SafeFolder(_Staged):
 def _folder_partials(path: Path) -> Iterator[Path]:
     """``DIR.partial``, ``DIR.partial-2``, … beside the folder ``DIR``."""
     for k in range(1, 10_000):
-        yield path.with_name(f"{path.name}.partial" + ("" if k == 1 else f"-{k}"))
+        yield path.with_name(f"{path.name}{_tag(k)}")
 
 
 def locations(outputs: list[SafeOutput]) -> str:

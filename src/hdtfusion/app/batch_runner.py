@@ -19,7 +19,7 @@ from typing import Any
 
 from ..errors import HdtfusionError, require
 from ..fit import SKIP_REASONS
-from ..outputs import SafeOutput
+from ..outputs import SafeOutput, is_partial
 from ..progress import Progress
 
 __all__ = ["COLUMNS", "process_recording", "run_batch", "write_summary"]
@@ -135,10 +135,7 @@ def _recordings(folder: Path) -> list[Path]:
         raise HdtfusionError(f"{folder} does not exist")
     if not folder.is_dir():
         raise HdtfusionError(f"{folder} is a file, not a folder of recordings (for one recording: hdtfusion align)")
-    return sorted(p for p in folder.glob("*.mcap") if not _PARTIAL.search(p.name))
-
-
-_PARTIAL = re.compile(r"\.partial(-[0-9]+)?\.mcap$")
+    return sorted(p for p in folder.glob("*.mcap") if not is_partial(p.name, ".mcap"))
 
 
 def run_batch(

@@ -10,6 +10,7 @@ for the whole recording, cleaned and summarised once.
 from __future__ import annotations
 
 import logging
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,7 @@ import numpy as np
 
 from .. import physio
 from ..errors import InputError
+from ..physio._checks import are_seconds
 from ..progress import stage
 from .tables import EDA_NAMES, HRV_NAMES, write_table
 
@@ -41,10 +43,10 @@ class PhysiologyResult:
     eda_series: tuple[np.ndarray, np.ndarray] | None = None  # (stamps, µS), decimated for figures
     scr_onsets: np.ndarray | None = None  # host stamps
     #: Chunks left out of the windows, by topic: their stamps were not seconds, went back or jumped.
-    skipped: dict[str, int] = field(default_factory=dict)
+    skipped: Counter[str] = field(default_factory=Counter)
     #: Samples left out (RR values that are not seconds) or filled in from their neighbours (ECG and
     #: EDA samples that are not finite), by topic.
-    masked: dict[str, int] = field(default_factory=dict)
+    masked: Counter[str] = field(default_factory=Counter)
 
     def __bool__(self) -> bool:
         return self.hrv is not None or self.eda is not None
@@ -189,10 +191,11 @@ def _eda(path: Any, topic: str, res: PhysiologyResult, window_s: float, step_s: 
 
 
 def _valid_rr(res: PhysiologyResult, topic: str, rr: np.ndarray) -> np.ndarray:
-    """The RR values that are seconds (finite, in (0, 5) s); the others are counted in ``res.masked``."""
-    ok = np.isfinite(rr) & (rr > 0) & (rr < 5.0)
+    """The RR values that are seconds (:func:`hdtfusion.physio._checks.are_seconds`, the rule every
+    physiology function applies); the others are counted in ``res.masked``."""
+    ok = are_seconds(rr)
     if not ok.all():
-        res.masked[topic] = res.masked.get(topic, 0) + int((~ok).sum())
+        res.masked[topic] += int((~ok).sum())
     return rr[ok]
 
 
@@ -202,7 +205,7 @@ def _filled(res: PhysiologyResult, topic: str, x: np.ndarray) -> np.ndarray:
     ok = np.isfinite(x)
     if ok.all():
         return x
-    res.masked[topic] = res.masked.get(topic, 0) + int((~ok).sum())
+    res.masked[topic] += int((~ok).sum())
     if not ok.any():
         return x[:0]
     idx = np.arange(x.size)
@@ -216,7 +219,7 @@ def _pushed(res: PhysiologyResult, topic: str, out: list, push: Any, values: np.
     try:
         out += push(values, stamps)
     except InputError as exc:
-        res.skipped[topic] = res.skipped.get(topic, 0) + 1
+        res.skipped[topic] += 1
         log.warning("%s: a chunk was left out: %s", topic, exc)
         return False
     return True

@@ -34,10 +34,20 @@ def rate(value: Any, name: str = "sampling_rate_hz", *, low: float = 0.0, high: 
     return fs
 
 
+#: The longest interval between beats taken for seconds (s); 0 and below are no interval either.
+MAX_INTERVAL_S = 5.0
+
+
+def are_seconds(rr: np.ndarray) -> np.ndarray:
+    """Which of the intervals ``rr`` are beat intervals in seconds: finite and in (0, 5) s."""
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(rr) & (rr > 0) & (rr < MAX_INTERVAL_S)
+
+
 def intervals(value: Any, name: str = "rr_s") -> np.ndarray:
     """RR/NN intervals in seconds: finite, 1-D, each in (0, 5) s (anything else is not seconds)."""
     arr = signal(value, name)
-    bad = np.flatnonzero((arr <= 0) | (arr >= 5.0))
+    bad = np.flatnonzero(~are_seconds(arr))
     if len(bad):
         raise InputError(
             f"Expected `{name}` in seconds, each in (0, 5) s; {len(bad)} value(s) are not, first "

@@ -5,8 +5,9 @@ Both windows are fed as data arrive, with host stamps (s), and give, at every st
 :math:`(t_k - W, t_k]`. A push that crosses several boundaries gives one result per boundary
 whose window still holds data; a boundary with too little data, or whose window the data do not
 yet cover for :data:`MIN_COVERAGE` of its length (the first windows of a stream), gives NaN
-indicators rather than none, so the output keeps its cadence. After a gap longer than the window the boundaries restart
-at the new stamp, and one result (NaN, ``gap`` true) says so: one push costs what its samples do,
+indicators rather than none, so the output keeps its cadence. The boundaries of a gap longer
+than the window hold nothing: one result (NaN, ``gap`` true) says so, the others are skipped, and
+the steps go on at their cadence from the new data, so one push costs what its data span,
 whatever its stamp. Stamps are seconds: a stamp above :data:`MAX_STAMP_S` (milliseconds or
 nanoseconds), one that is not finite, one that goes back, or one more than ``max_jump_s``
 (default :data:`MAX_JUMP_S`, a day) after the last is an :class:`~hdtfusion.InputError`, and the
@@ -69,7 +70,7 @@ class HrvIndicators(AsDict):
     lf_hf: float
     n_beats: int
     n_artefacts: int
-    #: The first boundary after a gap longer than the window (the boundaries restart after it).
+    #: The first boundary of a gap longer than the window (the boundaries after it are skipped).
     gap: bool = False
 
 
@@ -83,7 +84,7 @@ class EdaIndicators(AsDict):
     scr_count: int
     scr_amplitude_uS: float
     n_samples: int
-    #: The first boundary after a gap longer than the window (the boundaries restart after it).
+    #: The first boundary of a gap longer than the window (the boundaries after it are skipped).
     gap: bool = False
 
 
@@ -99,7 +100,7 @@ def seconds(stamp: Any, name: str) -> float:
 
 
 class _Stepper:
-    """Step boundaries t0 + k * step, passed as stamps advance (restarting after a gap)."""
+    """Step boundaries t0 + k * step, passed as stamps advance (those of a long gap skipped)."""
 
     def __init__(self, window_s: float, step_s: float, max_jump_s: float) -> None:
         self.window_s = check_positive(window_s, "window_s")
@@ -125,30 +126,31 @@ class _Stepper:
             )
         return stamp
 
-    def due(self, stamp: float, first: float) -> tuple[list[float], float | None]:
-        """The boundaries up to ``stamp`` (checked with :meth:`check`) whose window holds data: those
-        the data before still reaches, and those from ``first`` (the push's earliest sample) on; and
-        the first boundary between them, whose window is empty, when there is one (a gap longer than
-        the window; None without one). The boundaries keep their cadence ``t0 + k * step``, so one
-        push costs at most ``window_s / step_s`` boundaries plus those its own data span."""
+    def due(self, stamp: float, first: float) -> list[tuple[float, bool]]:
+        """The boundaries up to ``stamp`` (checked with :meth:`check`), in order, as ``(t, gap)``:
+        those whose window holds data (the data before still reach them, or they come from
+        ``first``, the push's earliest sample, on) with ``gap`` false, and the first boundary of a gap
+        longer than the window, whose window is empty, with ``gap`` true (the rest of the gap is
+        skipped). The boundaries keep their cadence ``t0 + k * step``, so one push costs at most
+        ``window_s / step_s`` boundaries plus those its own data span."""
         prev, self.last_stamp = self.last_stamp, stamp
         if self._next is None:
             self._t0, self.since = stamp, min(first, stamp)
             self._next = stamp + self.step_s
-            return [], None
+            return []
         out = []
         while self._next <= min(stamp, prev + self.window_s):
-            out.append(self._next)
+            out.append((self._next, False))
             self._next += self.step_s
-        gap = None
         if self._next < min(first, stamp + self.step_s):  # windows that hold nothing: said once, skipped
-            gap, self.since = self._next, first
+            out.append((self._next, True))
+            self.since = first
             k = math.ceil((max(first, self._next) - self._t0) / self.step_s)
             self._next = max(self._t0 + k * self.step_s, self._next + self.step_s)
         while self._next <= stamp:
-            out.append(self._next)
+            out.append((self._next, False))
             self._next += self.step_s
-        return out, gap
+        return out
 
 
 class _Window:
@@ -207,13 +209,11 @@ class HrvWindow(_Window):
         rr = intervals(np.atleast_1d(np.asarray(rr_s, dtype=float)), "rr_s") if np.size(rr_s) else np.zeros(0)
         stamp = self._steps.check(stamp_s, "stamp_s")
         ends = stamp - np.concatenate((np.cumsum(rr[::-1])[::-1][1:], [0.0])) if len(rr) else rr
-        due, gap = self._steps.due(stamp, float(ends[0]) if len(ends) else stamp)
+        due = self._steps.due(stamp, float(ends[0]) if len(ends) else stamp)
         self._ends.extend(ends.tolist())
         self._rr.extend(rr.tolist())
-        out = [self._result(t) for t in due]  # each takes the beats that ended by its boundary
-        if gap is not None:
-            out.append(HrvIndicators(gap, *(_NAN,) * 8, 0, 0, gap=True))
-            out.sort(key=lambda r: r.stamp)
+        # each takes the beats that ended by its boundary
+        out = [HrvIndicators(t, *(_NAN,) * 8, 0, 0, gap=True) if gap else self._result(t) for t, gap in due]
         while self._ends and self._ends[0] <= stamp - self.window_s - MARGIN_S:
             self._ends.popleft()
             self._rr.popleft()
@@ -306,7 +306,7 @@ class EdaWindow(_Window):
         if not self._block:
             fs = self.sampling_rate_hz
             self._block = int(fs // ANALYSIS_HZ) if fs >= 3 * ANALYSIS_HZ else 1
-        due, gap = self._steps.due(last, float(stamps[0]))
+        due = self._steps.due(last, float(stamps[0]))
         pv, pt = np.concatenate((self._pending_v, v)), np.concatenate((self._pending_t, stamps))
         n = len(pv) // self._block
         if n:
@@ -314,10 +314,7 @@ class EdaWindow(_Window):
             self._v.extend(np.median(pv[: n * b].reshape(n, b), axis=1).tolist())
             self._t.extend(pt[: n * b].reshape(n, b).mean(axis=1).tolist())
         self._pending_v, self._pending_t = pv[n * self._block :], pt[n * self._block :]
-        out = [self._result(t) for t in due]
-        if gap is not None:
-            out.append(EdaIndicators(gap, _NAN, _NAN, 0, _NAN, 0, gap=True))
-            out.sort(key=lambda r: r.stamp)
+        out = [EdaIndicators(t, _NAN, _NAN, 0, _NAN, 0, gap=True) if gap else self._result(t) for t, gap in due]
         while self._t and self._t[0] <= stamps[-1] - self.window_s:
             self._t.popleft()
             self._v.popleft()
