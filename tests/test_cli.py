@@ -638,3 +638,56 @@ def test_info_shows_the_file_and_its_rates_and_says_it_as_json(recording, capsys
     assert set(info["compression"]) == {"zstd"} and info["recording"]["ended"] == "complete"
     rates = {t["topic"]: t["rate_hz"] for t in info["topics"]}
     assert rates["/xsens/skeleton"] == pytest.approx(60.0, rel=0.02)
+
+
+def _demo_cell(tmp_path):
+    import yaml
+
+    from hdtfusion.app.sim import demo_workcell
+
+    path = tmp_path / "cell.yaml"
+    path.write_text(yaml.safe_dump({"workcell": demo_workcell().to_dict()}))
+    return path
+
+
+def test_wellbeing_with_a_workcell_aligns_first_and_writes_the_zones(recording, tmp_path, capsys):
+    out = tmp_path / "wb"
+    assert main(["wellbeing", str(recording), "-o", str(out), "-q", "--workcell", str(_demo_cell(tmp_path))]) == 0
+    cap = capsys.readouterr()
+    assert "holds no /hdtfusion/aligned_skeleton: aligning it first into aligned.mcap" in cap.err
+    assert "visits to 6 zones" in cap.out
+    assert (out / "aligned.mcap").exists() and (out / "floor_plan.png").stat().st_size > 0
+    zones = (out / "zones.csv").read_text().splitlines()
+    assert zones[0].split(",")[:5] == ["zone", "kind", "time_s", "visits", "intrusions"]
+    rows = {r.split(",")[0]: r.split(",") for r in zones[1:]}
+    assert set(rows) == {"station 1", "station 2", "station 3", "cobot", "station 4", "aisle", "outside"}
+    total = sum(float(r[2]) for r in rows.values())
+    aligned = list(mcap_io.read_skeletons(out / "aligned.mcap", "/hdtfusion/aligned_skeleton"))
+    span = aligned[-1].stamp - aligned[0].stamp
+    assert total == pytest.approx(span, abs=0.1)  # the zones' times add up to the aligned series
+    assert float(rows["station 1"][2]) > 50  # the first minute is spent at station 1
+    visits = (out / "visits.csv").read_text().splitlines()
+    assert visits[0] == "zone,start_s,end_s,duration_s,walked_m" and visits[1].startswith("station 1,")
+    assert (out / "intrusions.csv").read_text().startswith("zone,start_s,end_s,min_distance_m")
+    report = (out / "report.md").read_text()
+    assert "## Workcell" in report and "| station 1 | station |" in report and "floor extent" in report
+
+
+def test_wellbeing_uses_the_alignment_a_recording_holds(aligned, tmp_path, capsys):
+    out = tmp_path / "wb"
+    assert (
+        main(["wellbeing", str(aligned), "-o", str(out), "-q", "--no-plots", "--workcell", str(_demo_cell(tmp_path))])
+        == 0
+    )
+    assert "aligning it first" not in capsys.readouterr().err
+    assert not (out / "aligned.mcap").exists() and (out / "zones.csv").exists()
+
+
+def test_wellbeing_refuses_a_bad_workcell_before_the_work(recording, tmp_path, capsys):
+    cell = tmp_path / "cell.yaml"
+    cell.write_text("workcell:\n  zones:\n    - {name: a, kind: station, polygon: [[0, 0], [1, 0]]}\n")
+    out = tmp_path / "wb"
+    assert main(["wellbeing", str(recording), "-o", str(out), "--workcell", str(cell)]) == 2
+    err = capsys.readouterr().err
+    assert "workcell.zones[0].polygon" in err and "at least 3 points" in err
+    assert not out.exists()

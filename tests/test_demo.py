@@ -17,6 +17,7 @@ KEYS = {
     "timing": {"align_us", "pairs_per_s"},
     "ergonomics": {"rula_agreement_fused", "rula_agreement_markerless", "reba_agreement_fused"},
     "physiology": {"r_peak_f1", "rmssd_error_pct", "scr_f1", "stress", "rest"},
+    "workcell": {"station_accuracy_fused", "station_accuracy_inertial_only", "station_accuracy_markerless"},
 }
 
 
@@ -38,6 +39,7 @@ def test_writes_report_metrics_and_figures(demo_dir):
         "ergonomics.png",
         "ergonomics_angles.png",
         "physiology.png",
+        "floor_plan.png",
     ):
         assert (demo_dir / name).stat().st_size > 0, name
     m = json.loads((demo_dir / "metrics.json").read_text())
@@ -55,6 +57,11 @@ def test_writes_report_metrics_and_figures(demo_dir):
     assert "![path](path.png)" in report and "## Targets" in report and "## Ergonomics" in report
     assert m["ergonomics"]["trunk_flexion_error_p95_deg"] < 5.0
     assert "## Physiology" in report
+    assert "## Workcell: where the worker was" in report and "![floor_plan](floor_plan.png)" in report
+    w = m["workcell"]
+    assert w["zones"] == ["station 1", "station 2", "station 3", "cobot", "station 4", "aisle"]
+    assert w["station_accuracy_fused"] >= 0.99  # two minutes at station 1 and the walk to station 2
+    assert m["ergonomics"]["rula_agreement_inertial_only"] > 0.9  # posture does not need the alignment
     assert m["physiology"]["r_peak_f1"] >= 0.99 and m["targets"]["r_peak_f1_ge_0.995"] == (
         m["physiology"]["r_peak_f1"] >= 0.995
     )
@@ -92,3 +99,35 @@ def test_bad_option_is_a_clear_error(tmp_path, capsys):
 def test_help_explains():
     out = subprocess.run([sys.executable, "-m", "hdtfusion", "demo", "--help"], capture_output=True, text=True)
     assert out.returncode == 0 and "--duration" in out.stdout and "simulator parameter" in out.stdout
+
+
+def test_a_workcell_file_replaces_the_built_in_one(tmp_path, capsys):
+    cell = tmp_path / "cell.yaml"
+    cell.write_text(
+        "workcell:\n  frame: world\n  up: [0, 0, 1]\n  zones:\n"
+        "    - {name: bench, kind: station, polygon: [[-1, -1], [1, -1], [1, 1], [-1, 1]]}\n"
+    )
+    out = tmp_path / "demo"
+    assert main(["demo", "--duration", "30", "--out", str(out), "--no-plots", "--workcell", str(cell)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["workcell"]["zones"] == ["bench"] and m["workcell"]["station_accuracy_fused"] >= 0.99
+    assert "in the true zone: fused" in capsys.readouterr().out
+    cell.write_text("workcell:\n  zones:\n    - {name: bench, kind: bench, polygon: [[0, 0], [1, 0], [0, 1]]}\n")
+    assert main(["demo", "--duration", "30", "--out", str(tmp_path / "again"), "--workcell", str(cell)]) == 2
+    err = capsys.readouterr().err
+    assert "workcell.zones[0].kind" in err and str(cell) in err
+    assert not (tmp_path / "again").exists()  # refused before any work
+
+
+@pytest.mark.slow
+def test_the_default_demo_meets_every_target(tmp_path):
+    """The README's first command, as it runs: every target of metrics.json met."""
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--no-plots"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    missed = [k for k, ok in m["targets"].items() if not ok and k != "runtime_le_60s"]  # the time: benchmarks
+    assert not missed
+    w = m["workcell"]
+    assert w["station_accuracy_fused"] >= 0.99
+    assert w["station_accuracy_fused"] > max(w["station_accuracy_inertial_only"], w["station_accuracy_markerless"])
+    assert w["rula_high_share_error_max_pp"] <= 2.0

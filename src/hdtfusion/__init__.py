@@ -14,6 +14,7 @@ from typing import Any
 from . import (
     ergonomics,  # hf.ergonomics: joint angles, RULA, REBA, ISO 11226 zones
     physio,  # hf.physio: R peaks, HRV, RR artefacts, EDA and SCRs
+    workcell,  # hf.workcell: zones, occupancy, intrusions, indicators per zone
 )
 from .aligner import SKIP_REASONS, AlignmentStep, SkeletonAligner
 from .batch import SequenceAlignment, align_sequence
@@ -81,4 +82,5 @@ __all__ = [
     "root_transform",
     "rotation_distance",
     "translation_distance",
+    "workcell",
 ]

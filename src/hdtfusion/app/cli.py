@@ -67,6 +67,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     scenario = _scenario_from_args(args)
     config = _aligner_config(args)
+    workcell = None
+    if args.workcell:
+        from ..workcell import Workcell
+
+        workcell = Workcell.from_yaml(Path(args.workcell))
     quiet = args.json
     target = None
     if args.mcap:
@@ -83,7 +88,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
         print(f"aligner: {config.describe()}", file=sys.stderr)
     try:
         with folder:
-            run = run_demo(scenario, config, folder.partial, plots=not args.no_plots, progress=not quiet)
+            run = run_demo(
+                scenario, config, folder.partial, plots=not args.no_plots, progress=not quiet, workcell=workcell
+            )
     except KeyboardInterrupt:
         return commands.folder_interrupted(folder)
     if target is not None:
@@ -116,6 +123,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print(
         f"drift rate: {d['translation_rate_mm_s']:.3f} mm/s (simulated {d['simulated_translation_rate_mm_s']:.3f}), "
         f"{d['rotation_rate_mrad_s']:.4f} mrad/s (simulated {d['simulated_rotation_rate_mrad_s']:.4f})"
+    )
+    w = m["workcell"]
+    print(
+        f"in the true zone: fused {100 * w['station_accuracy_fused']:.2f} % of frames, the suit registered once "
+        f"{100 * w['station_accuracy_inertial_only']:.1f} %, "
+        f"the camera alone {100 * w['station_accuracy_markerless']:.1f} %"
     )
     t = m["timing"]
     print(
@@ -173,6 +186,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument(
         "--force", action="store_true", help="replace an existing --out folder and --mcap file (once complete)"
+    )
+    demo.add_argument(
+        "--workcell",
+        metavar="YAML",
+        help="the workcell's zones in world coordinates, z up (a 'workcell:' mapping, docs/workcell.md); "
+        "default: the simulated line's four stations, the cobot's cell and the aisle",
     )
     demo.add_argument(
         "--config",

@@ -271,6 +271,11 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
     from .wellbeing import high_share, score_recording, write_wellbeing
 
     out = Path(args.output)
+    cell = None
+    if args.workcell:
+        from ..workcell import Workcell
+
+        cell = Workcell.from_yaml(Path(args.workcell))  # a mistake in the file is told before the work
     folder = SafeFolder(out, force=args.force)  # checked before the work, written whole, renamed when complete
     try:
         with folder:
@@ -279,8 +284,25 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
             )
             if result is None:
                 print(f"no ergonomics: {why}", file=sys.stderr)
+            zones = None
+            if cell is not None:
+                from .workcell_report import workcell_of_recording
+
+                zones = workcell_of_recording(
+                    args.recording,
+                    cell,
+                    work_dir=folder.partial,
+                    ergonomics=result,
+                    physiology=physiology,
+                    progress=not args.quiet,
+                )
             written = write_wellbeing(
-                result, folder.partial, source=str(args.recording), plots=not args.no_plots, physiology=physiology
+                result,
+                folder.partial,
+                source=str(args.recording),
+                plots=not args.no_plots,
+                physiology=physiology,
+                workcell=zones,
             )
     except KeyboardInterrupt:
         return folder_interrupted(folder)
@@ -296,6 +318,9 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
         said.append(f"HRV: mean HR {t.mean_hr_bpm:.0f} bpm, RMSSD {t.rmssd_ms:.0f} ms")
     if physiology.eda is not None:
         said.append(f"EDA: {physiology.eda_whole['scr_count']} SCRs")
+    if zones is not None:
+        occ = zones.occupancy
+        said.append(f"{len(occ.visits)} visits to {len(zones.workcell.zones)} zones, {len(occ.intrusions)} intrusions")
     print("; ".join(said) + "; wrote " + ", ".join(str(f) for f in files))
     return 0
 
@@ -467,6 +492,13 @@ def _add_wellbeing(sub) -> None:
     wb.add_argument("--moving-topic", metavar="T", help="the inertial skeleton topic (guessed when not given)")
     wb.add_argument("--step", type=positive_seconds, default=1.0, metavar="S", help="seconds per table row (1)")
     wb.add_argument("--no-plots", action="store_true", help="skip the figures")
+    wb.add_argument(
+        "--workcell",
+        metavar="YAML",
+        help="the workcell's zones (a 'workcell:' mapping or a session file holding one, docs/workcell.md): adds "
+        "the indicators per zone (zones.csv), the visits, the intrusions and a floor plan; needs the aligned "
+        "skeleton of `hdtfusion align` (a recording without one is aligned first, into DIR/aligned.mcap)",
+    )
     wb.add_argument(
         "--force", action="store_true", help="replace an existing, non-empty DIR (once the new one is complete)"
     )

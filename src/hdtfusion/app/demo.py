@@ -14,8 +14,9 @@ import numpy as np
 from ..batch import SequenceAlignment
 from ..config import AlignerConfig
 from ..progress import Progress, stage
-from .evaluation import evaluate_ergonomics, evaluate_physiology, evaluate_session
-from .sim import ScenarioConfig, SimulatedSession, simulate
+from ..workcell import Workcell
+from .evaluation import evaluate_ergonomics, evaluate_physiology, evaluate_session, evaluate_workcell
+from .sim import ScenarioConfig, SimulatedSession, demo_workcell, simulate
 
 __all__ = ["DemoRun", "demo_aligner_config", "measure_latency", "run_demo"]
 
@@ -64,8 +65,12 @@ def run_demo(
     *,
     plots: bool = True,
     progress: bool = True,
+    workcell: Workcell | None = None,
 ) -> DemoRun:
     """Simulate, align, evaluate; write ``metrics.json``, ``report.md`` and the figures into ``out``.
+
+    ``workcell`` (in world coordinates, z up) replaces the simulated line's own
+    (:func:`~hdtfusion.app.sim.demo_workcell`).
 
     Returns a :class:`DemoRun` with the metrics (the content of ``metrics.json``), the simulated
     session and the alignment.
@@ -100,6 +105,22 @@ def run_demo(
                     ergo["rula_agreement_markerless"] < ergo["rula_agreement_fused"]
                 ),
                 "trunk_flexion_error_p95_le_5deg": bool(ergo["trunk_flexion_error_p95_deg"] <= 5.0),
+            }
+        )
+    with stage("locating the worker in the workcell's zones", enabled=progress):
+        cell = workcell or demo_workcell()
+        wc, wc_series = evaluate_workcell(session, series, cell)
+        series.update(wc_series)
+        series["workcell"] = cell
+        metrics["workcell"] = wc
+        metrics["targets"].update(
+            {
+                "station_accuracy_fused_ge_0.99": bool(wc["station_accuracy_fused"] >= 0.99),
+                "station_accuracy_fused_beats_baselines": bool(
+                    wc["station_accuracy_fused"]
+                    > max(wc["station_accuracy_inertial_only"], wc["station_accuracy_markerless"])
+                ),
+                "station_rula_high_share_within_2pp": bool(wc["rula_high_share_error_max_pp"] <= 2.0),
             }
         )
     if session.physiology is not None:

@@ -39,13 +39,14 @@ from ..evaluation import (
 )
 from ..physio import EdaWindow, HrvWindow, hrv_time, r_peaks, scr_peaks
 from ..physio.evaluation import match_events
+from ..workcell import ZONE_UNKNOWN, PostureSeries, Workcell, occupancy, per_zone
 
 if TYPE_CHECKING:
     from ..batch import SequenceAlignment
     from .sim import SimulatedSession
     from .sim.physiology import SimulatedPhysiology
 
-__all__ = ["evaluate_ergonomics", "evaluate_physiology", "evaluate_session"]
+__all__ = ["evaluate_ergonomics", "evaluate_physiology", "evaluate_session", "evaluate_workcell", "inertial_only"]
 
 
 def evaluate_session(
@@ -149,6 +150,7 @@ def evaluate_session(
     }
     series = {
         "t": t_rel,
+        "inertial_only": inertial_only(session, R_w, t_w),
         "err_raw_pelvis": err_raw,
         "err_aligned_pelvis": err_pel,
         "err_aligned_wrist": err_wrist,
@@ -162,6 +164,16 @@ def evaluate_session(
         "truth": truth,
     }
     return metrics, series
+
+
+def inertial_only(session: SimulatedSession, R_w: np.ndarray, t_w: np.ndarray, after_s: float = 60.0) -> np.ndarray:
+    """The inertial skeleton as a lab without continuous alignment sees it: registered to world once,
+    by the estimate in force ``after_s`` seconds into the session, and never again."""
+    k = int(np.searchsorted(session.inertial_stamps, session.inertial_stamps[0] + after_s))
+    ok = np.flatnonzero(np.isfinite(t_w[:, 0]))
+    k = int(ok[np.searchsorted(ok, min(k, ok[-1]))]) if ok.size else 0
+    P = session.inertial_positions
+    return P @ R_w[k].T + t_w[k]
 
 
 def evaluate_ergonomics(
@@ -213,6 +225,8 @@ def evaluate_ergonomics(
     ml_world = smooth_positions(ml_world, session.markerless_stamps, smooth_s)
     ml_a = E.joint_angles(ml_world, "kinect")
     rm, bm = E.rula(ml_a, stamps=session.markerless_stamps), E.reba(ml_a, stamps=session.markerless_stamps)
+    io_a = E.joint_angles(smooth_positions(series["inertial_only"], session.inertial_stamps, smooth_s), "xsens")
+    ri = E.rula(io_a, stamps=session.inertial_stamps)
     si = session.inertial_stamps
     near = np.clip(np.searchsorted(si, session.markerless_stamps), 1, si.size - 1)
     near -= (session.markerless_stamps - si[near - 1]) < (si[near] - session.markerless_stamps)
@@ -232,6 +246,8 @@ def evaluate_ergonomics(
     metrics = {
         "rula_agreement_fused": float(np.mean(rf.grand == rt.grand)),
         "rula_agreement_markerless": float(np.mean(rm.grand == rt.grand[near])),
+        "rula_agreement_inertial_only": float(np.mean(ri.grand == rt.grand)),
+        "rula_disagreement_markerless_no_body": float(np.mean(~session.markerless_has_body)),
         "reba_agreement_fused": float(np.mean(bf.final == bt.final)),
         "rula_agreement_fused_unsmoothed": float(
             np.mean(E.rula(raw_a, stamps=session.inertial_stamps).grand == rt.grand)
@@ -244,6 +260,8 @@ def evaluate_ergonomics(
         "rula_levels_by_activity": by_activity,
     }
     out = {
+        "scored_truth": PostureSeries(session.inertial_stamps, truth_a, rt, bt),
+        "scored_fused": PostureSeries(session.inertial_stamps, fused_a, rf, bf),
         "rula_truth": rt.grand,
         "rula_fused": rf.grand,
         "reba_truth": bt.final,
@@ -356,3 +374,70 @@ def evaluate_physiology(
         "scr_onsets_s": scr.onset_s,
     }
     return metrics, series
+
+
+def evaluate_workcell(
+    session: SimulatedSession, series: dict[str, Any], workcell: Workcell, *, dwell_s: float = 0.5
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    r"""Where the worker was, from each skeleton, against the truth (``hdtfusion demo``).
+
+    The true zone per inertial sample is :func:`~hdtfusion.workcell.occupancy` of the true
+    skeleton; the same rule is applied to the fused skeleton (``series["aligned"]``), to the
+    inertial skeleton registered once after the first minute (``series["inertial_only"]``) and to
+    the markerless skeleton alone (mapped to world by the camera calibration; compared at the
+    nearest inertial sample, a frame without a body counting as wrong). Accuracy is the share of
+    frames whose zone equals the true one. Per station, the share of time in RULA action level 3-4
+    is compared between the fused zones with the fused scores and the true zones with the true
+    scores (``series["scored_truth"]``, ``series["scored_fused"]`` from :func:`evaluate_ergonomics`).
+
+    Returns
+    -------
+    metrics : dict
+        ``station_accuracy_fused``, ``station_accuracy_inertial_only``,
+        ``station_accuracy_markerless``, ``markerless_no_body_share``, per station
+        ``rula_high_share`` (truth, fused), ``rula_high_share_error_max_pp``, ``visits``,
+        ``intrusions`` (true, fused).
+    series : dict
+        ``occupancy_truth``, ``occupancy_fused``, ``occupancy_inertial_only``, ``zones_fused`` (the
+        :func:`~hdtfusion.workcell.per_zone` table).
+    """
+    si = session.inertial_stamps
+    occ = {
+        name: occupancy(P, si, workcell, system="xsens", dwell_s=dwell_s)
+        for name, P in (
+            ("truth", session.truth_inertial_world),
+            ("fused", series["aligned"]),
+            ("inertial_only", series["inertial_only"]),
+        )
+    }
+    M = session.markerless_stamps.size
+    ml_world = session.T_world_camera.apply(session.markerless_positions.reshape(-1, 3)).reshape(M, -1, 3)
+    occ_ml = occupancy(ml_world, session.markerless_stamps, workcell, system="kinect", dwell_s=dwell_s)
+    truth = occ["truth"].zone
+    truth_at_ml = occ["truth"].zone_at(session.markerless_stamps)
+    ml_right = (occ_ml.zone == truth_at_ml) & session.markerless_has_body & (occ_ml.zone != ZONE_UNKNOWN)
+    table_t = per_zone(occ["truth"], ergonomics=series["scored_truth"])
+    table_f = per_zone(occ["fused"], ergonomics=series["scored_fused"])
+    stations = [i for i, z in enumerate(workcell.zones) if z.kind == "station"]
+    high = {
+        workcell.zones[i].name: {
+            "truth": float(table_t["rula_high_share"][i]),
+            "fused": float(table_f["rula_high_share"][i]),
+        }
+        for i in stations
+    }
+    err = [100.0 * abs(v["fused"] - v["truth"]) for v in high.values() if math.isfinite(v["truth"])]
+    metrics = {
+        "zones": [z.name for z in workcell.zones],
+        "dwell_s": float(dwell_s),
+        "station_accuracy_fused": float(np.mean(occ["fused"].zone == truth)),
+        "station_accuracy_inertial_only": float(np.mean(occ["inertial_only"].zone == truth)),
+        "station_accuracy_markerless": float(np.mean(ml_right)),
+        "markerless_no_body_share": float(np.mean(~session.markerless_has_body)),
+        "rula_high_share": high,
+        "rula_high_share_error_max_pp": float(max(err)) if err else math.nan,
+        "visits": {"truth": len(occ["truth"].visits), "fused": len(occ["fused"].visits)},
+        "intrusions": {"truth": len(occ["truth"].intrusions), "fused": len(occ["fused"].intrusions)},
+    }
+    out = {f"occupancy_{k}": v for k, v in occ.items()} | {"zones_fused": table_f}
+    return metrics, out

@@ -271,6 +271,21 @@ def write_figures(session, series, metrics, latency_us, out: Path) -> list[Path]
         figures.append(figure_ergonomic_angles(series, out))
     if "physiology" in series:
         figures.append(figure_physiology(session, series, out))
+    if "occupancy_fused" in series:
+        from .floorplan import figure_floor_plan
+        from .sim.scenario import CAMERA
+
+        figures.append(
+            figure_floor_plan(
+                series["workcell"],
+                series["occupancy_fused"],
+                out,
+                levels=series["scored_fused"].rula.action_level,
+                drifting=series["occupancy_inertial_only"],
+                camera_xy=CAMERA[0][:2],
+                title="Where the worker was: fused pelvis by RULA action level, and the suit alone",
+            )
+        )
     return figures
 
 
@@ -308,6 +323,9 @@ TARGET_TEXT = {
     "rmssd_error_within_5pct": "windowed RMSSD from the strap's RR within ±5 % of the truth (median)",
     "scr_f1_ge_0.9": "SCR onsets found with F1 ≥ 0.9 (±1 s)",
     "stress_raises_hr_and_scr_lowers_rmssd": "under stress: heart rate and SCR rate up, RMSSD down",
+    "station_accuracy_fused_ge_0.99": "the fused skeleton is in the true zone in ≥ 99 % of frames",
+    "station_accuracy_fused_beats_baselines": "the fused zones beat the suit registered once and the camera alone",
+    "station_rula_high_share_within_2pp": "per station, the share of time in RULA 3-4 within 2 points of the truth",
 }
 
 
@@ -371,6 +389,8 @@ def write_report(metrics: dict, figures: list[Path], out: Path, config_text: str
     )
     if "ergonomics" in m:
         lines += _ergonomics_lines(m["ergonomics"])
+    if "workcell" in m:
+        lines += _workcell_lines(m["workcell"])
     if "physiology" in m:
         lines += _physiology_lines(m["physiology"])
     lines += ["", "## Targets", ""]
@@ -392,6 +412,10 @@ def write_report(metrics: dict, figures: list[Path], out: Path, config_text: str
                 "RULA grand score, the worst of every 10 s (truth and fused), on the action-level bands; the activity."
             ),
             "ergonomics_angles.png": "Distributions of the angles RULA scores, truth and fused, with its band edges.",
+            "floor_plan.png": (
+                "The workcell's zones and the camera; the fused pelvis coloured by RULA action level; in grey the suit "
+                "registered to world once after the first minute, drifting away."
+            ),
             "physiology.png": (
                 "Heart rate, RMSSD (truth and estimate) and skin conductance with its tonic level and SCR onsets; "
                 "stress episodes shaded; the activity."
@@ -412,14 +436,20 @@ def _ergonomics_lines(g: dict) -> list[str]:
         f"RULA and REBA per frame (no load; positions smoothed over {g['smooth_s']:g} s before scoring), "
         "compared with the ground truth's scores:",
         "",
-        "| | fused (aligned inertial) | markerless alone |",
-        "|---|---|---|",
+        "| | fused (aligned inertial) | suit registered once | markerless alone |",
+        "|---|---|---|---|",
         f"| RULA grand score agrees | {100 * g['rula_agreement_fused']:.1f} % | "
-        f"{100 * g['rula_agreement_markerless']:.1f} % |",
-        f"| REBA final score agrees | {100 * g['reba_agreement_fused']:.1f} % | "
+        f"{100 * g['rula_agreement_inertial_only']:.1f} % | {100 * g['rula_agreement_markerless']:.1f} % |",
+        f"| REBA final score agrees | {100 * g['reba_agreement_fused']:.1f} % | | "
         f"{100 * g['reba_agreement_markerless']:.1f} % |",
-        f"| trunk flexion error p95 (°) | {g['trunk_flexion_error_p95_deg']:.2f} | "
+        f"| trunk flexion error p95 (°) | {g['trunk_flexion_error_p95_deg']:.2f} | | "
         f"{g['trunk_flexion_error_p95_deg_markerless']:.2f} |",
+        "",
+        "Posture scores come from the suit: joint angles do not change under a rigid transform, so the suit "
+        "registered once scores as well as the fused skeleton. What needs the fusion is where the posture "
+        "happened (next section). "
+        f"The markerless comparison counts its {100 * g['rula_disagreement_markerless_no_body']:.1f} % of frames "
+        "without a body as disagreements.",
         "",
         f"Without smoothing the fused RULA agrees in {100 * g['rula_agreement_fused_unsmoothed']:.1f} % of frames; "
         f"the markerless skeleton cannot be scored at all in "
@@ -433,6 +463,34 @@ def _ergonomics_lines(g: dict) -> list[str]:
     for name, both in g["rula_levels_by_activity"].items():
         cells = [f"{both['truth'].get(lvl, 0.0):.0f} / {both['fused'].get(lvl, 0.0):.0f}" for lvl in (1, 2, 3, 4)]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _workcell_lines(w: dict) -> list[str]:
+    lines = [
+        "",
+        "## Workcell: where the worker was",
+        "",
+        f"The zone of the body (pelvis on the floor, {w['dwell_s']:g} s hysteresis) per inertial sample, compared "
+        "with the zone of the true skeleton:",
+        "",
+        "| skeleton | frames in the true zone |",
+        "|---|---|",
+        f"| fused (aligned inertial) | {100 * w['station_accuracy_fused']:.2f} % |",
+        f"| suit registered once after the first minute | {100 * w['station_accuracy_inertial_only']:.2f} % |",
+        f"| markerless alone (frames without a body count as wrong: "
+        f"{100 * w['markerless_no_body_share']:.1f} %) | {100 * w['station_accuracy_markerless']:.2f} % |",
+        "",
+        f"Visits: {w['visits']['fused']} (truth {w['visits']['truth']}); intrusions of a hand or the head into "
+        f"robot zones: {w['intrusions']['fused']} (truth {w['intrusions']['truth']}).",
+        "",
+        "Share of time in RULA action level 3-4 per station:",
+        "",
+        "| station | truth | fused |",
+        "|---|---|---|",
+    ]
+    for name, v in w["rula_high_share"].items():
+        lines.append(f"| {name} | {100 * v['truth']:.1f} % | {100 * v['fused']:.1f} % |")
     return lines
 
 

@@ -67,7 +67,8 @@ def step_table(
 
 
 def write_table(table: dict[str, np.ndarray], path: Path) -> Path:
-    """A table of equal-length columns as CSV: a header of the names, floats with 6 decimals."""
+    """A table of equal-length columns as CSV: a header of the names, floats with 6 decimals, text as
+    it is (quoted when it holds a comma)."""
     names = list(table)
     with open(path, "w") as f:
         f.write(",".join(names) + "\n")
@@ -77,4 +78,6 @@ def write_table(table: dict[str, np.ndarray], path: Path) -> Path:
 
 
 def _plain(v: Any) -> Any:
+    if isinstance(v, str):
+        return f'"{v}"' if ("," in v or '"' in v) else v
     return float(v) if isinstance(v, (float, np.floating)) else int(v)

@@ -25,6 +25,7 @@ from .tables import ANGLES, step_table, write_table
 
 if TYPE_CHECKING:
     from .physiology_report import PhysiologyResult
+    from .workcell_report import WorkcellResult
 
 __all__ = [
     "RULA_BANDS",
@@ -122,11 +123,13 @@ def write_wellbeing(
     source: str = "",
     plots: bool = True,
     physiology: PhysiologyResult | None = None,
+    workcell: WorkcellResult | None = None,
 ) -> list[Path]:
     """Write ``report.md`` into ``out`` with the ergonomics of ``result`` (``indicators.csv``, the
     per-step table, and with matplotlib ``ergonomics_timeline.png`` and ``ergonomics_angles.png``)
     and the HRV and EDA of ``physiology`` (``hrv.csv``, ``eda.csv``, ``physiology.png``), each when
-    given; returns the files."""
+    given, and the zones of ``workcell`` (``zones.csv``, ``visits.csv``, ``intrusions.csv``,
+    ``floor_plan.png``); returns the files."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     files: list[Path] = []
@@ -140,6 +143,12 @@ def write_wellbeing(
         files += written
         lines += physiology_lines(physiology)
         lines += ["", *[f"![{p.stem}]({p.name})" for p in written if p.suffix == ".png"]]
+    if workcell is not None:
+        from .workcell_report import write_workcell
+
+        more, written = write_workcell(workcell, out, plots=plots)
+        lines += more
+        files += written
     report = out / "report.md"
     report.write_text("\n".join(lines) + "\n")
     files.append(report)

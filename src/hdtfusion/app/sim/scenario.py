@@ -27,7 +27,7 @@ from .physiology import SimulatedPhysiology, simulate_physiology
 if TYPE_CHECKING:
     from ...skeleton import Skeleton
 
-__all__ = ["CAMERA", "STATIONS", "ScenarioConfig", "SimulatedSession", "simulate"]
+__all__ = ["CAMERA", "STATIONS", "ScenarioConfig", "SimulatedSession", "demo_workcell", "simulate"]
 
 #: Station k: (x, y) where the worker stands, the heading it faces (rad), seated or not.
 STATIONS = (
@@ -598,3 +598,20 @@ def simulate(config: ScenarioConfig | None = None) -> SimulatedSession:
         activity=act_i,
         markerless_occluded=occluded_i,
     )
+
+
+def demo_workcell():
+    """The simulated line's workcell in world coordinates (z up, floor at 0): a 1 m square around
+    where the worker stands at each station, the cobot's cell beside station 3 (to 2 m high), and
+    the aisle along the L that joins the stations (listed last: the stations win where they overlap).
+    """
+    from ...workcell import Workcell, Zone
+
+    def square(x: float, y: float, half: float = 0.5) -> list[list[float]]:
+        return [[x - half, y - half], [x + half, y - half], [x + half, y + half], [x - half, y + half]]
+
+    zones = [Zone(f"station {k + 1}", "station", square(*xy)) for k, (xy, _, _) in enumerate(STATIONS)]
+    zones.insert(3, Zone("cobot", "robot", [[5.2, 0.62], [6.1, 0.62], [6.1, 1.4], [5.2, 1.4]], height=(0.0, 2.0)))
+    aisle = [[-0.5, -0.7], [7.4, -0.7], [7.4, 1.3], [6.3, 1.3], [6.3, 0.5], [-0.5, 0.5]]
+    zones.append(Zone("aisle", "walkway", aisle))
+    return Workcell(tuple(zones), frame="world", up=(0.0, 0.0, 1.0), floor=0.0)

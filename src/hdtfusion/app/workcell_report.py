@@ -1,0 +1,192 @@
+"""``hdtfusion wellbeing --workcell``: where the operator was in a recording, and the indicators per zone.
+
+The zones need the fused skeleton: the recording's ``/hdtfusion/aligned_skeleton`` (written by
+``hdtfusion align``). A recording without one is aligned first, into ``DIR/aligned.mcap``, and the
+command says so. The posture scores are those of the inertial stream (the alignment does not change
+them); each frame's zone is that of the aligned skeleton at the same stamp.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..errors import ConfigError, HdtfusionError
+from ..progress import stage
+from ..workcell import Occupancy, Workcell, occupancy, per_zone
+from .tables import write_table
+
+if TYPE_CHECKING:
+    from .physiology_report import PhysiologyResult
+
+__all__ = ["ALIGNED_TOPIC", "WorkcellResult", "workcell_of_recording", "write_workcell"]
+
+#: Where ``hdtfusion align`` writes the fused skeleton.
+ALIGNED_TOPIC = "/hdtfusion/aligned_skeleton"
+
+
+@dataclass
+class WorkcellResult:
+    """The occupancy of a recording and its per-zone table."""
+
+    workcell: Workcell
+    occupancy: Occupancy
+    table: dict[str, np.ndarray]
+    source: str  # the recording the aligned skeleton came from
+    frame: str  # the aligned skeleton's frame
+    levels: np.ndarray | None  # RULA action level per occupancy frame (for the figure)
+
+
+def workcell_of_recording(
+    path: Any,
+    workcell: Workcell,
+    *,
+    work_dir: Path,
+    ergonomics: Any = None,
+    physiology: PhysiologyResult | None = None,
+    progress: bool = True,
+) -> WorkcellResult:
+    """Occupancy and per-zone indicators of a recording (aligning it into ``work_dir`` first when
+    it holds no aligned skeleton). ``ergonomics`` holds per-frame scores with ``stamps``, ``angles``,
+    ``rula``, ``reba`` (a :class:`~hdtfusion.app.wellbeing.WellbeingResult` or a
+    :class:`~hdtfusion.workcell.PostureSeries`)."""
+    from hdtfusion.adapters import mcap_io
+
+    source = Path(path)
+    shown = str(source)
+    if ALIGNED_TOPIC not in {t.topic for t in mcap_io.topics(source, time_ranges=False)}:
+        from .align_job import align_recording
+
+        aligned = Path(work_dir) / "aligned.mcap"
+        print(f"{source} holds no {ALIGNED_TOPIC}: aligning it first into {aligned.name}", file=sys.stderr)
+        align_recording(source, aligned, progress=progress)
+        source, shown = aligned, f"{aligned.name} (aligned here from {path})"
+    with stage(f"reading {ALIGNED_TOPIC}", enabled=progress):
+        skels = list(mcap_io.read_skeletons(source, ALIGNED_TOPIC))
+    if not skels:
+        raise HdtfusionError(f"{source}: {ALIGNED_TOPIC} holds no skeleton")
+    frame = skels[0].frame_id
+    ids = np.arange(1, 24)
+    P = np.stack([s.position_of(ids) for s in skels])
+    stamps = np.array([s.stamp for s in skels])
+    order = np.argsort(stamps, kind="stable")
+    P, stamps = P[order], stamps[order]
+    P = _into_workcell_frame(P, frame, workcell, source)
+    up = workcell.up if workcell.up is not None else _estimated_up(source, frame, workcell)
+    occ = occupancy(P, stamps, workcell, system="xsens", up=up)
+    table = per_zone(
+        occ,
+        ergonomics=ergonomics,
+        hrv=physiology.hrv if physiology else None,
+        eda=physiology.eda if physiology else None,
+        window_s=physiology.window_s if physiology else 60.0,
+    )
+    levels = None
+    if ergonomics is not None:
+        j = np.clip(np.searchsorted(ergonomics.stamps, stamps), 0, len(ergonomics.stamps) - 1)
+        levels = np.asarray(ergonomics.rula.action_level)[j]
+    return WorkcellResult(workcell, occ, table, shown, frame, levels)
+
+
+def _into_workcell_frame(P: np.ndarray, frame: str, workcell: Workcell, source: Path) -> np.ndarray:
+    if workcell.frame in ("camera", frame):
+        return P
+    from hdtfusion.adapters import mcap_io
+
+    tree = mcap_io.read_frame_tree(source)
+    try:
+        T = tree.lookup(workcell.frame, frame)
+    except HdtfusionError as exc:
+        raise ConfigError(
+            f"the frame {workcell.frame!r} is not joined to the aligned skeleton's frame {frame!r} by /tf_static "
+            f"({exc}); use 'camera' for the skeleton's own frame",
+            key="workcell.frame",
+        ) from None
+    return T.apply(P.reshape(-1, 3)).reshape(P.shape)
+
+
+def _estimated_up(source: Path, frame: str, workcell: Workcell) -> np.ndarray:
+    """The inertial suit's z axis (gravity-aligned) in the aligned skeleton's frame: the normalised
+    median of the third column of the ``/tf`` rotations from that frame to the suit's root."""
+    from hdtfusion.adapters import mcap_io
+
+    by_child: dict[str, list[np.ndarray]] = {}
+    for _, parent, child, T, _topic in mcap_io.iter_transforms(source, ("/tf",)):
+        if parent == frame:
+            by_child.setdefault(child, []).append(T.rotation[:, 2])
+    if not by_child:
+        raise ConfigError(
+            f"the vertical is not known: {source} has no /tf from {frame!r} (the alignment's); set workcell.up",
+            key="workcell.up",
+        )
+    child = Counter({c: len(v) for c, v in by_child.items()}).most_common(1)[0][0]
+    z = np.median(np.stack(by_child[child]), axis=0)
+    z = z / np.linalg.norm(z)
+    if workcell.frame not in ("camera", frame):
+        z = mcap_io.read_frame_tree(source).lookup(workcell.frame, frame).rotation @ z
+    return z
+
+
+def write_workcell(result: WorkcellResult, out: Path, *, plots: bool = True) -> tuple[list[str], list[Path]]:
+    """``zones.csv``, ``visits.csv``, ``intrusions.csv`` and ``floor_plan.png`` into ``out``; returns
+    the report's lines and the files."""
+    from .floorplan import zone_lines
+
+    occ, cell = result.occupancy, result.workcell
+    files = [write_table(result.table, out / "zones.csv")]
+    files.append(
+        write_table(
+            {
+                "zone": np.array([cell.zones[v.zone].name for v in occ.visits], dtype=object),
+                "start_s": np.array([v.start_s for v in occ.visits]),
+                "end_s": np.array([v.end_s for v in occ.visits]),
+                "duration_s": np.array([v.duration_s for v in occ.visits]),
+                "walked_m": np.array([v.walked_m for v in occ.visits]),
+            },
+            out / "visits.csv",
+        )
+    )
+    files.append(
+        write_table(
+            {
+                "zone": np.array([cell.zones[x.zone].name for x in occ.intrusions], dtype=object),
+                "start_s": np.array([x.start_s for x in occ.intrusions]),
+                "end_s": np.array([x.end_s for x in occ.intrusions]),
+                "min_distance_m": np.array([x.min_distance_m for x in occ.intrusions]),
+            },
+            out / "intrusions.csv",
+        )
+    )
+    xy = occ.floor_xy[np.isfinite(occ.floor_xy).all(axis=1)]
+    extent = (
+        f"a {xy[:, 0].min():.2f} to {xy[:, 0].max():.2f} m, b {xy[:, 1].min():.2f} to {xy[:, 1].max():.2f} m"
+        if len(xy)
+        else "no frame with a pelvis"
+    )
+    lines = [
+        "",
+        "## Workcell",
+        "",
+        f"Zones from the aligned skeleton of `{result.source}` (frame `{result.frame}`, workcell frame "
+        f"`{cell.frame}`, vertical {np.round(occ.up, 3).tolist()}); the floor extent of the pelvis track is "
+        f"{extent}. Posture scores come from the inertial suit and do not depend on the alignment; the zones do.",
+        "",
+        *zone_lines(result.table),
+        "",
+        f"{len(occ.visits)} visits (`visits.csv`), {len(occ.intrusions)} intrusions of a hand or the head into "
+        "robot or restricted zones (`intrusions.csv`).",
+    ]
+    if plots:
+        from .floorplan import figure_floor_plan
+
+        fig = figure_floor_plan(
+            cell, occ, out, levels=result.levels, title="Where the operator was (pelvis by RULA action level)"
+        )
+        files.append(fig)
+        lines += ["", f"![{fig.stem}]({fig.name})"]
+    return lines, files

@@ -1,0 +1,360 @@
+r"""Where the operator is: the zone per frame, visits, intrusions and robot distances.
+
+**Zone per frame.** The body's floor point is the pelvis projected on the floor
+(:mod:`hdtfusion.workcell.zones`); its raw zone is the first listed zone whose polygon holds it,
+:data:`ZONE_NONE` when none does, :data:`ZONE_UNKNOWN` when the pelvis is missing.
+
+**Hysteresis.** The raw labels form runs of equal labels; a run that lasts at least ``dwell_s``
+(from its first frame to the first frame after it) is *confirmed*, a shorter one is not. Each
+frame takes the label of the confirmed run it belongs to, or of the last confirmed run before it
+(before the first confirmed run: the first confirmed one). So the operator enters a zone after
+``dwell_s`` inside it and leaves after ``dwell_s`` outside it: a hand-width excursion over a
+polygon's edge, or a short dropout of the skeleton, changes nothing. This is the offline rule:
+a change is dated at the first frame of the run that confirmed it, not ``dwell_s`` later as a
+live monitor must date it. ``dwell_s = 0`` turns it off.
+
+**Visits** are the maximal runs of frames with the same zone (>= 0). A visit lasts from its first
+frame's stamp to the stamp of the first frame after it (the last frame of the series counts one
+median frame interval), so the visits' durations add up with the time outside to the length of
+the series. ``walked_m`` is the path length of the floor point from the end of the previous visit
+to a zone that is not a ``walkway`` to the start of this one (NaN for the first): the walk from
+station to station, through the aisle.
+
+**Intrusions** are the maximal runs of frames in which a hand or the head lies inside the prism
+of a ``robot`` or ``restricted`` zone (signed distance <= 0); a single frame is an intrusion
+too, lasting to the next frame's stamp. ``min_distance_m`` is the smallest signed distance over
+the run (negative: how deep the part went in). ``robot_distance_m[:, r]`` is the signed distance
+of the nearer hand to the ``r``-th robot zone per frame (NaN when neither hand is known).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .._validation import as_float_array
+from ..errors import ConfigError, InputError
+from ..joints import JOINT_SETS, joint_id
+from .zones import Workcell, floor_basis, in_polygon, prism_distance, unit_up
+
+__all__ = ["ZONE_NONE", "ZONE_UNKNOWN", "Intrusion", "Occupancy", "Visit", "occupancy"]
+
+#: Zone code of a frame whose floor point lies in no zone.
+ZONE_NONE = -1
+#: Zone code of a frame without a pelvis (no body, the joint missing).
+ZONE_UNKNOWN = -2
+
+#: The joints each role uses, by system: the floor point, the parts that can intrude, the feet
+#: that find the floor. (Xsens MVN's hand segment origin is the wrist.)
+PARTS = {
+    "xsens": {"pelvis": ("Pelvis",), "hands": ("LeftHand", "RightHand"), "head": ("Head",),
+              "feet": ("LeftFoot", "RightFoot", "LeftToe", "RightToe")},
+    "kinect": {"pelvis": ("PELVIS",), "hands": ("HAND_LEFT", "HAND_RIGHT"), "head": ("HEAD",),
+               "feet": ("ANKLE_LEFT", "ANKLE_RIGHT", "FOOT_LEFT", "FOOT_RIGHT")},
+}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Visit:
+    """A stay in one zone: ``zone`` indexes ``workcell.zones``; times in the stamps' seconds."""
+
+    zone: int
+    start_s: float
+    end_s: float
+    walked_m: float = math.nan
+
+    @property
+    def duration_s(self) -> float:
+        return self.end_s - self.start_s
+
+
+@dataclass(frozen=True)
+class Intrusion:
+    """A hand or the head inside a ``robot`` or ``restricted`` zone, from ``start_s`` to ``end_s``."""
+
+    zone: int
+    start_s: float
+    end_s: float
+    min_distance_m: float
+
+    @property
+    def duration_s(self) -> float:
+        return self.end_s - self.start_s
+
+
+@dataclass
+class Occupancy:
+    """The result of :func:`occupancy` (see the module for the definitions).
+
+    Attributes
+    ----------
+    workcell : Workcell
+    stamps : (T,) seconds
+    zone : (T,) int
+        Index into ``workcell.zones`` after hysteresis; :data:`ZONE_NONE`, :data:`ZONE_UNKNOWN`.
+    raw_zone : (T,) int
+        The same before hysteresis.
+    floor_xy : (T, 2) metres
+        The pelvis on the floor plane (NaN where missing).
+    visits : list of Visit
+    intrusions : list of Intrusion
+    robot_distance_m : (T, R)
+        Signed distance of the nearer hand to each robot zone (``workcell.robots``).
+    frame_s : (T,) seconds
+        How long each frame stands for (to the next frame; the last: the median interval).
+    up : (3,) the vertical used; floor : float, the floor's height along it.
+    """
+
+    workcell: Workcell
+    stamps: np.ndarray
+    zone: np.ndarray
+    raw_zone: np.ndarray
+    floor_xy: np.ndarray
+    visits: list[Visit]
+    intrusions: list[Intrusion]
+    robot_distance_m: np.ndarray
+    frame_s: np.ndarray
+    up: np.ndarray
+    floor: float
+    names: list[str] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.names = [z.name for z in self.workcell.zones]
+
+    def __len__(self) -> int:
+        return int(self.stamps.size)
+
+    def time_in(self, zone: int | str) -> float:
+        """Seconds spent in a zone (by index or name; ``-1``: outside every zone)."""
+        k = self.workcell.index(zone) if isinstance(zone, str) else int(zone)
+        return float(self.frame_s[self.zone == k].sum())
+
+    def zone_at(self, stamps: Any, *, tolerance_s: float = 0.5) -> np.ndarray:
+        """The zone at other stamps: that of the nearest frame, :data:`ZONE_UNKNOWN` when the
+        nearest frame is more than ``tolerance_s`` away."""
+        t = as_float_array(stamps, "stamps")
+        if not len(self):
+            return np.full(t.shape, ZONE_UNKNOWN)
+        j = np.clip(np.searchsorted(self.stamps, t), 1, max(len(self) - 1, 1))
+        j = np.minimum(j, len(self) - 1)
+        prev = np.maximum(j - 1, 0)
+        j = np.where(np.abs(t - self.stamps[prev]) <= np.abs(self.stamps[j] - t), prev, j)
+        out = self.zone[j].copy()
+        out[~(np.abs(self.stamps[j] - t) <= tolerance_s)] = ZONE_UNKNOWN
+        return out
+
+
+def occupancy(
+    positions: Any,
+    stamps: Any,
+    workcell: Workcell,
+    *,
+    system: str,
+    ids: Any = None,
+    dwell_s: float = 0.5,
+    up: Any = None,
+) -> Occupancy:
+    """The zone of the body per frame, its visits, intrusions and robot distances.
+
+    Parameters
+    ----------
+    positions : array_like, shape (T, J, 3)
+        A skeleton series in the workcell's frame, metres (NaN: joint missing).
+    stamps : array_like, shape (T,)
+        Non-decreasing seconds.
+    workcell : Workcell
+    system : {"xsens", "kinect"}
+        Whose joint ids the columns are.
+    ids : array_like of int, shape (J,), optional
+        The joint id of each column (default: all the system's ids in order).
+    dwell_s : float
+        Hysteresis (see the module); 0 turns it off.
+    up : (3,) array_like, optional
+        The vertical in the workcell's frame; default ``workcell.up``. One of the two is needed: for
+        an aligned skeleton it is the inertial suit's z axis in the reference frame.
+
+    Returns
+    -------
+    Occupancy
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hdtfusion.workcell import Workcell, Zone, occupancy
+    >>> cell = Workcell((Zone("bench", "station", [[0, 0], [1, 0], [1, 1], [0, 1]]),), up=[0, 0, 1])
+    >>> p = np.zeros((3, 23, 3)); p[:, 0] = [[0.5, 0.5, 1.0], [0.5, 0.6, 1.0], [2.0, 2.0, 1.0]]
+    >>> occupancy(p, [0.0, 1.0, 2.0], cell, system="xsens", dwell_s=0).zone.tolist()
+    [0, 0, -1]
+    """
+    if not isinstance(workcell, Workcell):
+        raise InputError(f"Expected a Workcell, got {type(workcell).__name__}.")
+    P, t, cols = _check_series(positions, stamps, system, ids)
+    try:
+        dwell = float(dwell_s)
+    except (TypeError, ValueError):
+        raise InputError(f"Expected `dwell_s` to be a number of seconds, got {dwell_s!r}.") from None
+    if not (math.isfinite(dwell) and dwell >= 0):
+        raise InputError(f"Expected `dwell_s` to be a finite number >= 0, got {dwell_s!r}.")
+    if up is None and workcell.up is None:
+        raise ConfigError("the vertical is not known: set workcell.up or pass up= (the aligned suit's z axis)")
+    u = unit_up(workcell.up if up is None else up)
+    basis = floor_basis(u)
+    guarded = [i for i, z in enumerate(workcell.zones) if z.guarded]
+    needs_height = any(z.height is not None for z in workcell.zones)
+    need = ("pelvis", "hands", "head") if guarded or workcell.robots else ("pelvis",)
+    part_cols = {role: _columns(cols, system, role) for role in need}
+    floor = workcell.floor if workcell.floor is not None else (_floor(P, cols, system, u) if needs_height else 0.0)
+
+    frame_s = _frame_seconds(t)
+    pelvis = P[:, part_cols["pelvis"][0]] @ basis[:2].T
+    raw = _raw_zones(pelvis, workcell)
+    zone = _hysteresis(raw, t, frame_s, dwell)
+    visits = _visits(zone, t, frame_s, pelvis, [z.kind for z in workcell.zones])
+
+    intrusions: list[Intrusion] = []
+    robot_d = np.full((len(t), len(workcell.robots)), np.nan)
+    if need != ("pelvis",):
+        idx = list(part_cols["hands"]) + list(part_cols["head"])
+        Q = P[:, idx] @ basis.T  # (T, 3 parts, [a, b, height + floor])
+        xy, h = Q[..., :2], Q[..., 2] - floor
+        n_hands = len(part_cols["hands"])
+        for i, z in enumerate(workcell.zones):
+            if not (z.guarded or z.kind == "robot"):
+                continue
+            d = prism_distance(xy, h, z)
+            if z.kind == "robot":
+                robot_d[:, workcell.robots.index(i)] = _nanmin(d[:, :n_hands])
+            if z.guarded:
+                intrusions += _intrusions(i, _nanmin(d), t, frame_s)
+        intrusions.sort(key=lambda x: (x.start_s, x.zone))
+    return Occupancy(workcell, t, zone, raw, pelvis, visits, intrusions, robot_d, frame_s, u, float(floor))
+
+
+# --- steps ----------------------------------------------------------------------------------------
+def _check_series(positions: Any, stamps: Any, system: str, ids: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    if system not in JOINT_SETS:
+        raise InputError(f"Unknown joint system {system!r}; expected one of {sorted(JOINT_SETS)}.")
+    P = as_float_array(positions, "positions")
+    if P.ndim != 3 or P.shape[2] != 3:
+        raise InputError(f"Expected `positions` of shape (T, J, 3), got {P.shape}.")
+    if np.isinf(P).any():
+        raise InputError("Expected `positions` to hold finite values or NaN (missing), found infinity.")
+    t = as_float_array(stamps, "stamps")
+    if t.shape != (P.shape[0],):
+        raise InputError(f"Expected `stamps` of shape ({P.shape[0]},) to match the positions, got {t.shape}.")
+    if not np.isfinite(t).all():
+        raise InputError(f"Expected finite `stamps`, found {int((~np.isfinite(t)).sum())} non-finite.")
+    if t.size > 1 and (np.diff(t) < 0).any():
+        k = int(np.flatnonzero(np.diff(t) < 0)[0])
+        raise InputError(f"Expected non-decreasing `stamps`; stamp {k + 1} ({t[k + 1]!r}) is before stamp {k}.")
+    default = np.array(sorted(JOINT_SETS[system]))
+    cols = default if ids is None else np.asarray(ids)
+    if cols.shape != (P.shape[1],):
+        raise InputError(f"Expected {P.shape[1]} joint ids, got shape {cols.shape}.")
+    return P, t, cols
+
+
+def _columns(cols: np.ndarray, system: str, role: str) -> tuple[int, ...]:
+    out = []
+    for name in PARTS[system][role]:
+        hit = np.flatnonzero(cols == joint_id(system, name))
+        if not hit.size:
+            raise InputError(
+                f"The skeleton has no {system} joint {name} (id {joint_id(system, name)}), needed for the {role}."
+            )
+        out.append(int(hit[0]))
+    return tuple(out)
+
+
+def _floor(P: np.ndarray, cols: np.ndarray, system: str, u: np.ndarray) -> float:
+    """The floor's height along ``u``: the 2nd percentile over frames of the lowest foot joint."""
+    try:
+        feet = _columns(cols, system, "feet")
+    except InputError:
+        feet = ()
+    h = P[:, list(feet)] @ u if feet else np.empty((0, 1))
+    low = _nanmin(h) if h.size else h
+    if not np.isfinite(low).any():
+        raise InputError("Cannot find the floor: no foot joint is known; set workcell.floor.")
+    return float(np.nanpercentile(low, 2))
+
+
+def _frame_seconds(t: np.ndarray) -> np.ndarray:
+    if t.size == 0:
+        return np.zeros(0)
+    d = np.diff(t)
+    last = float(np.median(d)) if d.size else 0.0
+    return np.r_[d, last]
+
+
+def _raw_zones(xy: np.ndarray, workcell: Workcell) -> np.ndarray:
+    raw = np.full(len(xy), ZONE_NONE, dtype=np.int64)
+    free = np.ones(len(xy), dtype=bool)
+    for i, z in enumerate(workcell.zones):
+        hit = free & in_polygon(xy, z.polygon)
+        raw[hit] = i
+        free &= ~hit
+    raw[np.isnan(xy).any(axis=1)] = ZONE_UNKNOWN
+    return raw
+
+
+def _runs(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end (exclusive) index of each run of equal labels."""
+    if labels.size == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    starts = np.flatnonzero(np.r_[True, labels[1:] != labels[:-1]])
+    return starts, np.r_[starts[1:], labels.size]
+
+
+def _hysteresis(raw: np.ndarray, t: np.ndarray, frame_s: np.ndarray, dwell_s: float) -> np.ndarray:
+    starts, ends = _runs(raw)
+    if not starts.size:
+        return raw.copy()
+    lasting = t[ends - 1] + frame_s[ends - 1] - t[starts]
+    confirmed = lasting >= dwell_s
+    if not confirmed.any():
+        return raw.copy()
+    k = np.where(confirmed, np.arange(starts.size), -1)
+    k = np.maximum.accumulate(k)
+    k[k < 0] = int(np.flatnonzero(confirmed)[0])
+    return np.repeat(raw[starts][k], ends - starts)
+
+
+def _visits(zone: np.ndarray, t: np.ndarray, frame_s: np.ndarray, xy: np.ndarray, kinds: list[str]) -> list[Visit]:
+    starts, ends = _runs(zone)
+    step = np.hypot(*np.diff(xy, axis=0).T) if len(xy) > 1 else np.zeros(0)
+    path = np.r_[0.0, np.cumsum(np.nan_to_num(step))]
+    out: list[Visit] = []
+    prev_end = -1  # the last frame of the last visit to a zone that is not a walkway
+    for a, b in zip(starts.tolist(), ends.tolist()):
+        z = int(zone[a])
+        if z < 0:
+            continue
+        walked = float(path[a] - path[prev_end]) if prev_end >= 0 else math.nan
+        out.append(Visit(z, float(t[a]), float(t[b - 1] + frame_s[b - 1]), walked))
+        if kinds[z] != "walkway":
+            prev_end = b - 1
+    return out
+
+
+def _intrusions(zone: int, d: np.ndarray, t: np.ndarray, frame_s: np.ndarray) -> list[Intrusion]:
+    inside = d <= 0
+    if not inside.any():
+        return []
+    starts, ends = _runs(inside)
+    keep = inside[starts]
+    starts, ends = starts[keep], ends[keep]
+    depth = np.minimum.reduceat(np.where(inside, d, np.inf), starts)
+    return [
+        Intrusion(zone, float(t[a]), float(t[b - 1] + frame_s[b - 1]), float(m))
+        for a, b, m in zip(starts.tolist(), ends.tolist(), depth.tolist())
+    ]
+
+
+def _nanmin(d: np.ndarray) -> np.ndarray:
+    """Minimum over the last axis, NaN where every value is NaN (without numpy's warning)."""
+    filled = np.where(np.isnan(d), np.inf, d).min(axis=-1)
+    return np.where(np.isinf(filled) & np.isnan(d).all(axis=-1), np.nan, filled)

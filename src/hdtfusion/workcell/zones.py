@@ -1,0 +1,368 @@
+r"""Zones of a workcell and their geometry on the floor plane.
+
+A zone is a simple polygon on the floor (metres), optionally bounded in height: its **prism** is
+the set of points whose floor projection lies in the polygon and whose height above the floor lies
+in ``height`` (unbounded when ``height`` is None).
+
+**The floor plane.** The workcell's frame is that of the skeleton it is applied to (the
+markerless camera's, or a frame ``/tf_static`` defines). With the unit vertical :math:`\hat u`
+(``up``), a point :math:`p` has floor coordinates and height
+
+.. math::
+
+    a = p \cdot \hat e_1, \qquad b = p \cdot \hat e_2, \qquad h = p \cdot \hat u - f,
+
+where :math:`\hat e_1` is the first axis of the frame (in the order x, y, z) other than the one
+most aligned with :math:`\hat u`, made orthogonal to :math:`\hat u` and normalised,
+:math:`\hat e_2 = \hat u \times \hat e_1`, and :math:`f` the height of the floor along
+:math:`\hat u` (``floor``). For ``up = [0, 0, 1]`` the floor coordinates are (x, y); for the Azure
+Kinect camera frame (``up = [0, -1, 0]``) they are (x, z).
+
+**Distances.** The signed distance of a floor point to a polygon is the Euclidean distance to its
+nearest edge, negative inside. For a prism, with :math:`d_h` the signed floor distance and
+:math:`d_v = \max(h_0 - h, h - h_1)` the signed distance to the height range, the signed distance
+is :math:`\sqrt{\max(d_h,0)^2 + \max(d_v,0)^2}` outside and :math:`\max(d_h, d_v) \le 0` (minus the
+depth to the nearest face) inside: the exact distance to a product of two sets.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError, InputError
+
+__all__ = [
+    "ZONE_KINDS",
+    "Workcell",
+    "Zone",
+    "floor_basis",
+    "in_polygon",
+    "polygon_distance",
+    "prism_distance",
+    "unit_up",
+]
+
+#: The kinds of zone. Intrusions are reported for ``robot`` and ``restricted`` zones.
+ZONE_KINDS = ("station", "robot", "restricted", "walkway")
+
+
+@dataclass(frozen=True)
+class Zone:
+    """A zone of the workcell.
+
+    Parameters
+    ----------
+    name : str
+        How reports name it (unique in a workcell).
+    kind : {"station", "robot", "restricted", "walkway"}
+    polygon : array_like, shape (K, 3 <= K)
+        Its outline on the floor plane, floor coordinates in metres (see the module), in order
+        around the zone; a simple polygon (no edge crosses another), of non-zero area.
+    height : (low, high) or None
+        The heights above the floor (m) the zone's prism spans; None: all heights.
+    """
+
+    name: str
+    kind: str
+    polygon: np.ndarray
+    height: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise ConfigError(f"expected a non-empty name, got {self.name!r}", key="name")
+        if self.kind not in ZONE_KINDS:
+            raise ConfigError(f"unknown zone kind {self.kind!r}; expected one of {list(ZONE_KINDS)}", key="kind")
+        object.__setattr__(self, "polygon", _check_polygon(self.polygon))
+        if self.height is not None:
+            h = _numbers(self.height, "height", 2)
+            if not h[0] < h[1]:
+                raise ConfigError(f"expected [low, high] with low < high, got {list(self.height)}", key="height")
+            object.__setattr__(self, "height", (float(h[0]), float(h[1])))
+
+    @property
+    def guarded(self) -> bool:
+        """Whether a hand or the head inside the zone is an intrusion (``robot`` and ``restricted``)."""
+        return self.kind in ("robot", "restricted")
+
+    @property
+    def area_m2(self) -> float:
+        """The polygon's area (shoelace formula)."""
+        x, y = self.polygon[:, 0], self.polygon[:, 1]
+        return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form, as in a workcell YAML file."""
+        d: dict[str, Any] = {"name": self.name, "kind": self.kind, "polygon": self.polygon.tolist()}
+        if self.height is not None:
+            d["height"] = list(self.height)
+        return d
+
+
+@dataclass(frozen=True)
+class Workcell:
+    """The zones of a workcell, in the frame of the skeleton they apply to.
+
+    Parameters
+    ----------
+    zones : sequence of Zone
+        At least one; where zones overlap, the first listed wins.
+    frame : str
+        The frame the polygons are measured in (``"camera"``: the reference skeleton's frame).
+    up : (3,) array_like or None
+        The vertical in that frame; None: the vertical the alignment estimates (the inertial
+        suit's z axis mapped into the frame), which the caller passes to
+        :func:`~hdtfusion.workcell.occupancy`.
+    floor : float or None
+        Height of the floor along ``up`` in the frame (m); None: estimated from the feet of the
+        skeleton series (:func:`~hdtfusion.workcell.occupancy`).
+    """
+
+    zones: tuple[Zone, ...]
+    frame: str = "camera"
+    up: np.ndarray | None = None
+    floor: float | None = None
+
+    def __post_init__(self) -> None:
+        zones = tuple(self.zones)
+        if not zones:
+            raise ConfigError("expected at least one zone", key="zones")
+        for i, z in enumerate(zones):
+            if not isinstance(z, Zone):
+                raise ConfigError(f"expected a Zone, got {type(z).__name__}", key=f"zones[{i}]")
+        names = [z.name for z in zones]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ConfigError(f"zone names must be unique; repeated: {dup}", key="zones")
+        object.__setattr__(self, "zones", zones)
+        if not isinstance(self.frame, str) or not self.frame:
+            raise ConfigError(f"expected a frame name, got {self.frame!r}", key="frame")
+        if self.up is not None:
+            object.__setattr__(self, "up", unit_up(self.up, key="up"))
+        if self.floor is not None:
+            object.__setattr__(self, "floor", float(_numbers([self.floor], "floor", 1)[0]))
+
+    @property
+    def robots(self) -> tuple[int, ...]:
+        """Indices of the ``robot`` zones (the columns of ``Occupancy.robot_distance_m``)."""
+        return tuple(i for i, z in enumerate(self.zones) if z.kind == "robot")
+
+    def index(self, name: str) -> int:
+        """The index of the zone called ``name``."""
+        for i, z in enumerate(self.zones):
+            if z.name == name:
+                return i
+        raise InputError(f"no zone called {name!r}; the workcell has {[z.name for z in self.zones]}")
+
+    # --- files ----------------------------------------------------------------------------------
+    @classmethod
+    def from_yaml(cls, source: str | Path) -> Workcell:
+        """Read a workcell from a YAML file, or from YAML text (a string holding a newline or a ``:``).
+
+        The text is either the workcell mapping itself or a document with a ``workcell:`` key
+        (a session file). Every mistake is a :class:`~hdtfusion.ConfigError` naming the key path
+        (``workcell.zones[2].polygon``) and the file.
+        """
+        import yaml
+
+        from ..config import load_yaml
+
+        path: str | None = None
+        if isinstance(source, Path) or ("\n" not in source and (":" not in source or Path(source).exists())):
+            path = str(source)
+            data = load_yaml(source, "workcell file")
+        else:
+            try:
+                data = yaml.safe_load(source)
+            except yaml.YAMLError as exc:
+                raise ConfigError(f"not valid YAML: {exc}") from exc
+        if isinstance(data, Mapping) and "workcell" in data:
+            return cls.from_dict(data["workcell"], path=path)
+        return cls.from_dict(data, path=path, prefix="workcell")
+
+    @classmethod
+    def from_dict(cls, data: Any, *, path: str | None = None, prefix: str = "workcell") -> Workcell:
+        """Build from plain data (the ``workcell:`` mapping); errors name ``prefix.<key>``."""
+        if not isinstance(data, Mapping):
+            got = "nothing" if data is None else type(data).__name__
+            raise ConfigError(f"expected a mapping with 'zones', got {got}", key=prefix, path=path)
+        known = {"frame", "up", "floor", "zones"}
+        for key in data:
+            if key not in known:
+                raise ConfigError(f"unknown key (expected some of {sorted(known)})", key=f"{prefix}.{key}", path=path)
+        raw = data.get("zones")
+        if not isinstance(raw, Sequence) or isinstance(raw, str) or not raw:
+            raise ConfigError("expected a list of at least one zone", key=f"{prefix}.zones", path=path)
+        zones = [_zone_from(z, f"{prefix}.zones[{i}]", path) for i, z in enumerate(raw)]
+        try:
+            return cls(tuple(zones), frame=data.get("frame", "camera"), up=data.get("up"), floor=data.get("floor"))
+        except ConfigError as exc:
+            raise ConfigError(exc.message, key=f"{prefix}.{exc.key}", path=path) from None
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form (the ``workcell:`` mapping)."""
+        d: dict[str, Any] = {"frame": self.frame}
+        if self.up is not None:
+            d["up"] = self.up.tolist()
+        if self.floor is not None:
+            d["floor"] = self.floor
+        d["zones"] = [z.to_dict() for z in self.zones]
+        return d
+
+
+def _zone_from(raw: Any, key: str, path: str | None) -> Zone:
+    if not isinstance(raw, Mapping):
+        raise ConfigError(
+            f"expected a mapping with name, kind and polygon, got {type(raw).__name__}", key=key, path=path
+        )
+    known = {"name", "kind", "polygon", "height"}
+    for k in raw:
+        if k not in known:
+            raise ConfigError(f"unknown key (expected some of {sorted(known)})", key=f"{key}.{k}", path=path)
+    for k in ("name", "kind", "polygon"):
+        if k not in raw:
+            raise ConfigError("missing key", key=f"{key}.{k}", path=path)
+    try:
+        return Zone(raw["name"], raw["kind"], raw["polygon"], raw.get("height"))
+    except ConfigError as exc:
+        raise ConfigError(exc.message, key=f"{key}.{exc.key}", path=path) from None
+
+
+def _numbers(value: Any, key: str, n: int | None = None) -> np.ndarray:
+    """``value`` as a 1-D float array of finite numbers (of length ``n`` when given)."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise ConfigError(f"expected a list of numbers, got {value!r}", key=key)
+    vals = list(value)
+    if any(isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) for v in vals):
+        raise ConfigError(f"expected numbers, got {vals!r}", key=key)
+    arr = np.asarray(vals, dtype=np.float64)
+    if (n is not None and arr.shape != (n,)) or not np.isfinite(arr).all():
+        want = f"{n} finite numbers" if n is not None else "finite numbers"
+        raise ConfigError(f"expected {want}, got {vals!r}", key=key)
+    return arr
+
+
+def unit_up(value: Any, *, key: str = "up") -> np.ndarray:
+    """``value`` as a unit 3-vector (a :class:`~hdtfusion.ConfigError` for a zero or malformed one)."""
+    v = _numbers(value, key, 3)
+    norm = float(np.linalg.norm(v))
+    if not norm > 1e-9:
+        raise ConfigError(f"expected a non-zero vector, got {list(value)}", key=key)
+    return v / norm
+
+
+def _check_polygon(value: Any) -> np.ndarray:
+    if isinstance(value, np.ndarray):
+        rows = value.tolist()
+    elif isinstance(value, Sequence) and not isinstance(value, str):
+        rows = list(value)
+    else:
+        raise ConfigError(f"expected a list of [x, y] points, got {value!r}", key="polygon")
+    pts = []
+    for i, p in enumerate(rows):
+        pts.append(_numbers(p, f"polygon[{i}]", 2))
+    P = np.array(pts, dtype=np.float64).reshape(-1, 2)
+    if len(P) >= 2 and np.array_equal(P[0], P[-1]):
+        P = P[:-1]  # a closed ring repeats its first point
+    if len(P) < 3:
+        raise ConfigError(f"expected at least 3 points, got {len(P)}", key="polygon")
+    x, y = P[:, 0], P[:, 1]
+    area = 0.5 * (float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+    if not abs(area) > 1e-9:
+        raise ConfigError("the polygon has no area (its points are on a line or repeated)", key="polygon")
+    crossing = _first_crossing(P)
+    if crossing is not None:
+        i, j = crossing
+        raise ConfigError(f"the polygon is not simple: edge {i} crosses edge {j}", key="polygon")
+    return P
+
+
+def _first_crossing(P: np.ndarray) -> tuple[int, int] | None:
+    """The first pair of non-adjacent edges that intersect (edge i joins points i and i+1)."""
+    K = len(P)
+    A, B = P, np.roll(P, -1, axis=0)
+    for i in range(K):
+        for j in range(i + 2, K):
+            if i == 0 and j == K - 1:
+                continue  # adjacent through the closing edge
+            if _segments_meet(A[i], B[i], A[j], B[j]):
+                return i, j
+    return None
+
+
+def _segments_meet(p: np.ndarray, q: np.ndarray, r: np.ndarray, s: np.ndarray) -> bool:
+    def orient(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
+        return float((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+
+    def on(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> bool:
+        return min(a[0], b[0]) <= c[0] <= max(a[0], b[0]) and min(a[1], b[1]) <= c[1] <= max(a[1], b[1])
+
+    d1, d2, d3, d4 = orient(r, s, p), orient(r, s, q), orient(p, q, r), orient(p, q, s)
+    if ((d1 > 0) != (d2 > 0)) and ((d3 > 0) != (d4 > 0)) and d1 and d2 and d3 and d4:
+        return True
+    return (
+        (d1 == 0 and on(r, s, p)) or (d2 == 0 and on(r, s, q)) or (d3 == 0 and on(p, q, r)) or (d4 == 0 and on(p, q, s))
+    )
+
+
+# --- geometry -------------------------------------------------------------------------------------
+def floor_basis(up: Any) -> np.ndarray:
+    r"""The rows :math:`\hat e_1, \hat e_2, \hat u` of the floor frame for the vertical ``up`` (see the module).
+
+    Examples
+    --------
+    >>> (floor_basis([0, -1, 0]).round(6) + 0.0).tolist()
+    [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]
+    """
+    u = unit_up(up)
+    drop = int(np.argmax(np.abs(u)))
+    axis = np.eye(3)[0 if drop != 0 else 1]
+    e1 = axis - np.dot(axis, u) * u
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(u, e1)
+    return np.stack([e1, e2, u])
+
+
+def in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Whether each floor point ``(..., 2)`` lies inside ``polygon`` ``(K, 2)`` (crossing number;
+    NaN points are outside)."""
+    x, y = points[..., 0], points[..., 1]
+    inside = np.zeros(x.shape, dtype=bool)
+    xi, yi = polygon[:, 0], polygon[:, 1]
+    xj, yj = np.roll(xi, 1), np.roll(yi, 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for k in range(len(polygon)):
+            straddles = (yi[k] > y) != (yj[k] > y)
+            if yi[k] == yj[k]:
+                continue
+            x_cross = xi[k] + (y - yi[k]) * ((xj[k] - xi[k]) / (yj[k] - yi[k]))
+            inside ^= straddles & (x < x_cross)
+    return inside
+
+
+def polygon_distance(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Signed distance (m) of floor points ``(..., 2)`` to ``polygon``: negative inside, NaN for NaN."""
+    best = np.full(points.shape[:-1], np.inf)
+    A, B = polygon, np.roll(polygon, -1, axis=0)
+    for a, b in zip(A, B):
+        ab = b - a
+        t = np.clip(((points - a) @ ab) / float(ab @ ab), 0.0, 1.0)
+        d = points - (a + t[..., None] * ab)
+        np.minimum(best, np.hypot(d[..., 0], d[..., 1]), out=best)
+    best[np.isnan(points).any(axis=-1)] = np.nan
+    return np.where(in_polygon(points, polygon), -best, best)
+
+
+def prism_distance(floor_xy: np.ndarray, height: np.ndarray, zone: Zone) -> np.ndarray:
+    """Signed distance (m) of points to ``zone``'s prism (see the module): negative inside."""
+    dh = polygon_distance(floor_xy, zone.polygon)
+    if zone.height is None:
+        return dh
+    lo, hi = zone.height
+    dv = np.maximum(lo - height, height - hi)
+    outside = np.sqrt(np.maximum(dh, 0.0) ** 2 + np.maximum(dv, 0.0) ** 2)
+    return np.where((dh <= 0) & (dv <= 0), np.maximum(dh, dv), outside)

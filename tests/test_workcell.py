@@ -1,0 +1,326 @@
+"""The workcell: zones from YAML with errors that name their key path, the geometry, occupancy with
+hysteresis, visits, intrusions, robot distances and the indicators per zone."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import hdtfusion as hf
+from hdtfusion.workcell import (
+    ZONE_NONE,
+    ZONE_UNKNOWN,
+    PostureSeries,
+    Workcell,
+    Zone,
+    floor_basis,
+    in_polygon,
+    occupancy,
+    per_zone,
+    polygon_distance,
+    prism_distance,
+)
+
+SQUARE = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
+TRI = "[[0, 0], [1, 0], [0, 1]]"
+POLY = "workcell.zones[0].polygon"
+PELVIS, LHAND, RHAND, HEAD = 0, 14, 10, 6  # columns of the Xsens segments 1, 15, 11, 7
+
+
+def _cell(*zones, up=(0, 0, 1), floor=0.0):
+    return Workcell(tuple(zones), frame="world", up=up, floor=floor)
+
+
+def _series(pelvis_xy, *, hands_z=1.0, hand_xy=None, hz=10.0):
+    """(T, 23, 3) with the pelvis at pelvis_xy (z 1 m), hands beside it at hands_z, the head above."""
+    xy = np.asarray(pelvis_xy, dtype=float)
+    T = len(xy)
+    P = np.zeros((T, 23, 3))
+    P[:, :, :2] = xy[:, None, :]
+    P[:, :, 2] = 1.0
+    P[:, HEAD, 2] = 1.7
+    P[:, [LHAND, RHAND], 2] = hands_z
+    if hand_xy is not None:
+        P[:, RHAND, :2] = hand_xy
+    return P, np.arange(T) / hz
+
+
+# --- the file -----------------------------------------------------------------------------------
+def test_the_issue_layout_reads_and_round_trips(tmp_path):
+    text = """
+workcell:
+  frame: camera
+  up: [0, -1, 0]
+  zones:
+    - {name: station 1, kind: station, polygon: [[-0.6, -0.5], [0.6, -0.5], [0.6, 0.8], [-0.6, 0.8]]}
+    - {name: cobot, kind: robot, polygon: [[1, 1], [2, 1], [2, 2], [1, 2]], height: [0.0, 2.0]}
+    - {name: aisle, kind: walkway, polygon: [[-3, -3], [3, -3], [3, 3]]}
+"""
+    path = tmp_path / "cell.yaml"
+    path.write_text(text)
+    cell = Workcell.from_yaml(path)
+    assert [z.name for z in cell.zones] == ["station 1", "cobot", "aisle"]
+    assert cell.frame == "camera" and cell.up.tolist() == [0.0, -1.0, 0.0]
+    assert cell.zones[1].height == (0.0, 2.0) and cell.robots == (1,)
+    assert cell.zones[0].area_m2 == pytest.approx(1.2 * 1.3)
+    again = Workcell.from_dict(cell.to_dict())
+    assert again.to_dict() == cell.to_dict()
+    assert Workcell.from_yaml(text).to_dict() == cell.to_dict()  # text as well as a path
+
+
+@pytest.mark.parametrize(
+    ("zones", "key", "says"),
+    [
+        ("[{name: a, kind: station, polygon: [[0, 0], [1, 0]]}]", "workcell.zones[0].polygon", "at least 3"),
+        (
+            "[{name: a, kind: station, polygon: [[0, 0], [2, 2], [2, 0], [0, 1]]}]",
+            "workcell.zones[0].polygon",
+            "not simple",
+        ),
+        ("[{name: a, kind: station, polygon: [[0, 0], [1, 0], [2, 0]]}]", "workcell.zones[0].polygon", "no area"),
+        ("[{name: a, kind: station, polygon: [[0, 0], [1, .nan], [0, 1]]}]", "workcell.zones[0].polygon[1]", "finite"),
+        ("[{name: a, kind: station, polygon: [[0, 0], [1, 0], [0, x]]}]", "workcell.zones[0].polygon[2]", "numbers"),
+        (f"[{{name: a, kind: lab, polygon: {TRI}}}]", "workcell.zones[0].kind", "unknown zone kind"),
+        (
+            f"[{{name: a, kind: robot, polygon: {TRI}, height: [2, 1]}}]",
+            "workcell.zones[0].height",
+            "low < high",
+        ),
+        ("[{name: a, kind: station}]", "workcell.zones[0].polygon", "missing"),
+        (
+            f"[{{name: a, kind: station, polygon: {TRI}, colour: red}}]",
+            "workcell.zones[0].colour",
+            "unknown key",
+        ),
+        ("[]", "workcell.zones", "at least one"),
+        (
+            f"[{{name: a, kind: station, polygon: {TRI}}}, {{name: a, kind: station, polygon: {TRI}}}]",
+            "workcell.zones",
+            "unique",
+        ),
+    ],
+)
+def test_every_mistake_names_its_key_path_and_file(tmp_path, zones, key, says):
+    path = tmp_path / "cell.yaml"
+    path.write_text(f"workcell:\n  frame: camera\n  zones: {zones}\n")
+    with pytest.raises(hf.ConfigError) as err:
+        Workcell.from_yaml(path)
+    assert err.value.key == key and says in err.value.message and err.value.path == str(path)
+
+
+def test_a_zero_vertical_and_unknown_keys_are_refused():
+    with pytest.raises(hf.ConfigError, match="non-zero") as err:
+        Workcell.from_dict({"up": [0, 0, 0], "zones": [{"name": "a", "kind": "station", "polygon": SQUARE}]})
+    assert err.value.key == "workcell.up"
+    with pytest.raises(hf.ConfigError) as err:
+        Workcell.from_dict({"zone": []})
+    assert err.value.key == "workcell.zone"
+
+
+# --- geometry -----------------------------------------------------------------------------------
+@given(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1))
+def test_the_floor_basis_is_orthonormal_and_right_handed(x, y, z):
+    if math.hypot(x, y, z) < 1e-3:
+        return
+    B = floor_basis([x, y, z])
+    np.testing.assert_allclose(B @ B.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(B) == pytest.approx(1.0)
+    np.testing.assert_allclose(B[2], np.array([x, y, z]) / math.hypot(x, y, z))
+
+
+def test_the_camera_frame_floor_is_x_and_z():
+    np.testing.assert_allclose(floor_basis([0, -1, 0]), [[1, 0, 0], [0, 0, 1], [0, -1, 0]], atol=1e-15)
+    np.testing.assert_allclose(floor_basis([0, 0, 1]), np.eye(3), atol=1e-15)
+
+
+def test_distances_to_a_square_and_its_prism():
+    sq = np.array(SQUARE)
+    pts = np.array([[0.5, 0.5], [2.0, 0.5], [2.0, 2.0], [0.1, 0.5], [np.nan, 0.0]])
+    d = polygon_distance(pts, sq)
+    np.testing.assert_allclose(d[:4], [-0.5, 1.0, math.sqrt(2), -0.1])
+    assert np.isnan(d[4])
+    assert in_polygon(pts, sq).tolist() == [True, False, False, True, False]
+    zone = Zone("cell", "robot", sq, height=(0.0, 2.0))
+    h = np.array([1.0, 1.0, 3.0, 1.9, 1.0])
+    np.testing.assert_allclose(prism_distance(pts, h, zone)[:4], [-0.5, 1.0, math.sqrt(3), -0.1])
+    # above the prism, over its inside: the vertical distance
+    assert prism_distance(np.array([[0.5, 0.5]]), np.array([2.5]), zone)[0] == pytest.approx(0.5)
+
+
+# --- occupancy ----------------------------------------------------------------------------------
+track_points = st.lists(st.tuples(st.floats(0.05, 0.95), st.floats(0.05, 0.95)), min_size=2, max_size=60)
+
+
+@given(track_points)
+def test_a_track_that_stays_inside_a_zone_has_one_visit(pts):
+    P, t = _series(pts)
+    occ = occupancy(P, t, _cell(Zone("bench", "station", SQUARE)), system="xsens")
+    assert len(occ.visits) == 1 and occ.visits[0].zone == 0
+    assert occ.visits[0].start_s == t[0] and occ.visits[0].duration_s == pytest.approx(len(t) / 10.0)
+    assert (occ.zone == 0).all()
+
+
+@given(
+    st.lists(st.tuples(st.floats(-3, 3), st.floats(-3, 3)), min_size=2, max_size=80),
+    st.tuples(st.floats(-50, 50), st.floats(-50, 50)),
+    st.floats(0, 2 * math.pi),
+)
+def test_moving_the_track_and_the_zones_together_changes_nothing(pts, shift, yaw):
+    c, s = math.cos(yaw), math.sin(yaw)
+    R2 = np.array([[c, -s], [s, c]])
+
+    def moved(xy):
+        return (np.asarray(xy) @ R2.T + shift).tolist()
+
+    zones = [
+        Zone("a", "station", [[-1, -1], [0.5, -1], [0.5, 0.5], [-1, 0.5]]),
+        Zone("robot", "robot", [[0.6, 0.6], [2, 0.6], [2, 2], [0.6, 2]], height=(0.0, 2.0)),
+    ]
+    moved_zones = [Zone(z.name, z.kind, moved(z.polygon), z.height) for z in zones]
+    P, t = _series(pts, hand_xy=np.asarray(pts) + 0.4)
+    Q = P.copy()
+    Q[..., :2] = P[..., :2] @ R2.T + shift
+    a = occupancy(P, t, _cell(*zones), system="xsens")
+    b = occupancy(Q, t, _cell(*moved_zones), system="xsens")
+    near_edge = np.min(np.abs([polygon_distance(P[:, PELVIS, :2], z.polygon) for z in zones]), axis=0) < 1e-9
+    assert (a.raw_zone == b.raw_zone)[~near_edge].all()
+    if not near_edge.any():
+        assert a.zone.tolist() == b.zone.tolist()
+        assert [(v.zone, v.start_s, v.end_s) for v in a.visits] == [(v.zone, v.start_s, v.end_s) for v in b.visits]
+        np.testing.assert_allclose([v.walked_m for v in a.visits], [v.walked_m for v in b.visits], atol=1e-9)
+        assert [x.start_s for x in a.intrusions] == [x.start_s for x in b.intrusions]
+    np.testing.assert_allclose(a.robot_distance_m, b.robot_distance_m, atol=1e-9)
+
+
+def test_hysteresis_holds_the_zone_through_short_excursions_and_gaps():
+    xy = np.full((100, 2), 0.5)  # 10 s inside at 10 Hz
+    xy[30:33] = [2.0, 0.5]  # 0.3 s outside: held
+    xy[50:53] = np.nan  # 0.3 s without a pelvis: held
+    xy[70:] = [3.0, 3.0]  # 3 s outside: left, dated at its first frame
+    P, t = _series(xy)
+    P[50:53, PELVIS] = np.nan
+    occ = occupancy(P, t, _cell(Zone("bench", "station", SQUARE)), system="xsens", dwell_s=0.5)
+    assert occ.raw_zone[30] == ZONE_NONE and occ.raw_zone[50] == ZONE_UNKNOWN
+    assert (occ.zone[:70] == 0).all() and (occ.zone[70:] == ZONE_NONE).all()
+    assert len(occ.visits) == 1 and occ.visits[0].end_s == pytest.approx(7.0)
+    assert occ.time_in("bench") == pytest.approx(7.0) and occ.time_in(-1) == pytest.approx(3.0)
+    # without hysteresis every excursion is its own change
+    raw = occupancy(P, t, _cell(Zone("bench", "station", SQUARE)), system="xsens", dwell_s=0)
+    assert len(raw.visits) == 3
+
+
+def test_overlapping_zones_go_to_the_first_listed_and_walks_skip_the_aisle():
+    a = Zone("s1", "station", SQUARE)
+    b = Zone("s2", "station", [[3, 0], [4, 0], [4, 1], [3, 1]])
+    aisle = Zone("aisle", "walkway", [[-1, -1], [5, -1], [5, 2], [-1, 2]])
+    xy = np.r_[np.full((20, 2), 0.5), np.c_[np.linspace(0.5, 3.5, 30), np.full(30, 0.5)], np.full((20, 2), [3.5, 0.5])]
+    P, t = _series(xy)
+    occ = occupancy(P, t, _cell(a, b, aisle), system="xsens")
+    assert [occ.names[v.zone] for v in occ.visits] == ["s1", "aisle", "s2"]
+    s2 = occ.visits[2]
+    # s1's last frame to s2's first: the walk through the aisle
+    first = int(np.searchsorted(t, s2.start_s))
+    last = int(np.searchsorted(t, occ.visits[0].end_s)) - 1
+    assert s2.walked_m == pytest.approx(xy[first, 0] - xy[last, 0])
+    assert math.isnan(occ.visits[0].walked_m)
+
+
+def test_an_intrusion_shorter_than_a_frame_is_still_reported():
+    robot = Zone("cobot", "robot", [[2, 0], [3, 0], [3, 1], [2, 1]], height=(0.0, 2.0))
+    xy = np.full((30, 2), 0.5)
+    hand = np.full((30, 2), 0.7)
+    hand[12] = [2.1, 0.5]  # one frame, 0.1 m inside
+    P, t = _series(xy, hand_xy=hand)
+    occ = occupancy(P, t, _cell(Zone("s", "station", SQUARE), robot), system="xsens")
+    assert len(occ.intrusions) == 1
+    x = occ.intrusions[0]
+    assert x.zone == 1 and x.start_s == t[12] and x.end_s == pytest.approx(t[13])
+    assert x.min_distance_m == pytest.approx(-0.1)
+    assert occ.robot_distance_m.shape == (30, 1)
+    assert occ.robot_distance_m[12, 0] == pytest.approx(-0.1) and occ.robot_distance_m[0, 0] == pytest.approx(1.3)
+    # the same hand above the prism is no intrusion
+    P2, _ = _series(xy, hand_xy=hand, hands_z=2.5)
+    assert not occupancy(P2, t, _cell(robot), system="xsens").intrusions
+
+
+def test_the_floor_comes_from_the_feet_when_not_given():
+    P, t = _series(np.full((20, 2), 0.5))
+    P += [0, 0, 5.0]  # everything 5 m up: the floor moves with the feet
+    P[:, [17, 18, 21, 22], 2] = 5.0  # feet and toes on the floor
+    robot = Zone("cobot", "robot", SQUARE, height=(0.0, 2.0))
+    occ = occupancy(P, t, Workcell((robot,), up=(0, 0, 1)), system="xsens")
+    assert occ.floor == pytest.approx(5.0) and len(occ.intrusions) == 1
+
+
+def test_kinect_skeletons_in_the_camera_frame():
+    cell = Workcell((Zone("bench", "station", [[-0.5, 1.5], [0.5, 1.5], [0.5, 2.5], [-0.5, 2.5]]),), up=(0, -1, 0))
+    P = np.full((5, 32, 3), np.nan)
+    P[:, 0] = [0.0, 0.3, 2.0]  # pelvis 2 m in front of the camera, below its centre (y down)
+    P[:, [8, 15, 26]] = [0.0, -0.2, 2.0]
+    occ = occupancy(P, np.arange(5.0), cell, system="kinect")
+    assert (occ.zone == 0).all()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "says"),
+    [
+        ({"positions": np.zeros((3, 23))}, "shape"),
+        ({"stamps": [0.0, 2.0, 1.0]}, "non-decreasing"),
+        ({"stamps": [0.0, np.nan, 1.0]}, "finite"),
+        ({"stamps": [0.0, 1.0]}, "match"),
+        ({"system": "vicon"}, "Unknown joint system"),
+        ({"ids": np.arange(2, 25)}, "Pelvis"),
+        ({"dwell_s": -1}, "dwell_s"),
+        ({"positions": np.full((3, 23, 3), np.inf)}, "infinity"),
+    ],
+)
+def test_bad_input_is_named(kwargs, says):
+    args = {"positions": np.zeros((3, 23, 3)), "stamps": [0.0, 1.0, 2.0], "system": "xsens"}
+    args.update(kwargs)
+    with pytest.raises(hf.InputError, match=says):
+        occupancy(args.pop("positions"), args.pop("stamps"), _cell(Zone("s", "station", SQUARE)), **args)
+
+
+def test_the_vertical_must_be_known():
+    P, t = _series(np.full((3, 2), 0.5))
+    with pytest.raises(hf.ConfigError, match="vertical"):
+        occupancy(P, t, Workcell((Zone("s", "station", SQUARE),)), system="xsens")
+    assert occupancy(P, t, Workcell((Zone("s", "station", SQUARE),)), system="xsens", up=(0, 0, 1)).zone[0] == 0
+
+
+# --- per zone -----------------------------------------------------------------------------------
+def test_per_zone_weights_frames_by_time_and_windows_by_overlap():
+    a, b = Zone("a", "station", SQUARE), Zone("b", "station", [[3, 0], [4, 0], [4, 1], [3, 1]])
+    xy = np.r_[np.full((600, 2), 0.5), np.full((600, 2), [3.5, 0.5])]  # 60 s in a, then 60 s in b (10 Hz)
+    P, t = _series(xy)
+    occ = occupancy(P, t, _cell(a, b), system="xsens")
+    angles = hf.ergonomics.joint_angles(P, "xsens")
+    rula = hf.ergonomics.rula(angles, stamps=t)
+    reba = hf.ergonomics.reba(angles, stamps=t)
+    level = np.where(np.arange(1200) < 300, 4, 1)  # the first half of the time in a: level 4
+    rula = dataclasses.replace(rula, action_level=level, grand=np.where(level == 4, 7, 1))
+    hrv = {"stamp": np.array([60.0, 120.0]), "heart_rate_bpm": np.array([70.0, 90.0]), "rmssd_ms": [40.0, 20.0]}
+    eda = {"stamp": np.array([90.0]), "scr_rate_per_min": np.array([3.0])}  # half in a, half in b
+    table = per_zone(occ, ergonomics=PostureSeries(t, angles, rula, reba), hrv=hrv, eda=eda)
+    assert table["zone"].tolist() == ["a", "b", "outside"]
+    np.testing.assert_allclose(table["time_s"], [60.0, 60.0, 0.0])
+    assert table["visits"].tolist() == [1, 1, 0]
+    np.testing.assert_allclose(table["rula_high_share"][:2], [0.5, 0.0])
+    np.testing.assert_allclose(table["heart_rate_bpm"][:2], [70.0, 90.0])
+    np.testing.assert_allclose(table["rmssd_ms"][:2], [40.0, 20.0])
+    np.testing.assert_allclose(table["scr_rate_per_min"][:2], [3.0, 3.0])
+    assert math.isnan(table["heart_rate_bpm"][2])
+
+
+def test_per_zone_refuses_what_it_cannot_read():
+    P, t = _series(np.full((3, 2), 0.5))
+    occ = occupancy(P, t, _cell(Zone("s", "station", SQUARE)), system="xsens")
+    with pytest.raises(hf.InputError, match="ergonomics"):
+        per_zone(occ, ergonomics=object())
+    with pytest.raises(hf.InputError, match="hrv"):
+        per_zone(occ, hrv={"stamp": [1.0]})
+    with pytest.raises(hf.InputError, match="Occupancy"):
+        per_zone("occupancy")
