@@ -16,6 +16,7 @@ nav:
       - Messages: messages.md
       - Method: method.md
       - Ergonomics: ergonomics.md
+      - Workcell: workcell.md
       - Physiology: physiology.md
       - Live sessions: live.md
       - Sensors: sensors.md
@@ -28,6 +29,7 @@ nav:
       - hdtfusion: api/core.md
       - hdtfusion.physio: api/physio.md
       - hdtfusion.ergonomics: api/ergonomics.md
+      - hdtfusion.workcell: api/workcell.md
       - hdtfusion.evaluation: api/evaluation.md
       - Engine modules: api/engine.md
       - Adapters: api/adapters.md

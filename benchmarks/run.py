@@ -283,12 +283,43 @@ def bench_physio(n: int) -> None:
         record(label, np.array(steps), f"{len(steps)} steps")
 
 
+def bench_workcell(n: int) -> None:
+    """Occupancy (zone per frame with hysteresis, visits, intrusions, robot distances) and the
+    per-zone table on the demo's fused-length series, with the demo's workcell."""
+    from hdtfusion.app.sim import ScenarioConfig, demo_workcell, simulate
+    from hdtfusion.workcell import occupancy, per_zone
+
+    session = simulate(ScenarioConfig(duration_s=3840.0 if n >= 10_000 else 600.0))
+    P, stamps, cell = session.truth_inertial_world, session.inertial_stamps, demo_workcell()
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        occ = occupancy(P, stamps, cell, system="xsens")
+        times.append(time.perf_counter() - t0)
+    throughput(f"occupancy, 6 zones [{len(P):,} frames]", len(P), float(np.median(times)), "frames")
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        per_zone(occ)
+        times.append(time.perf_counter() - t0)
+    note("per_zone (time, visits, intrusions)", f"{1e3 * float(np.median(times)):.1f} ms")
+    step = 60
+    steps = (len(P) - step) // step
+    timed(
+        "occupancy, one live step (60 frames)",
+        lambda i: occupancy(P[(i % steps) * step : (i % steps + 1) * step], stamps[:step], cell, system="xsens"),
+        min(n, 2_000),
+        "steps",
+    )
+
+
 BENCHES: dict[str, Callable[[int], None]] = {
     "core": bench_core,
     "sequence": bench_sequence,
     "codecs": bench_codecs,
     "ergonomics": bench_ergonomics,
     "physio": bench_physio,
+    "workcell": bench_workcell,
     "live": bench_live,
 }
 

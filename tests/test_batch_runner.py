@@ -29,9 +29,14 @@ def test_batch_aligns_scores_and_summarises_every_recording(folder, tmp_path, ca
     from hdtfusion.app.batch_runner import COLUMNS
 
     out = tmp_path / "out"
-    assert main(["batch", str(folder), "-o", str(out), "--workers", "2", "-q"]) == 1  # one failed: not a success
+    cell = _cell_file(tmp_path)
+    argv = ["batch", str(folder), "-o", str(out), "--workers", "2", "-q", "--workcell", str(cell)]
+    assert main(argv) == 1  # one failed: not a success
     said = capsys.readouterr().out
-    assert "2 of 3 recordings done" in said and "broken.mcap: FAILED" in said
+    assert "2 of 3 recordings done" in said and "broken.mcap: FAILED" in said and "zones.parquet" in said
+    zones = pq.read_table(out / "zones.parquet").to_pylist()
+    assert sorted({z["path"].rsplit("/", 1)[-1] for z in zones}) == ["s0.mcap", "s1.mcap"]
+    assert len(zones) == 2 * 7  # six zones and the time outside them, per recording
     table = pq.read_table(out / "summary.parquet")
     assert tuple(table.column_names) == COLUMNS
     rows = {r["path"].rsplit("/", 1)[-1]: r for r in table.to_pylist()}
@@ -55,6 +60,33 @@ def test_batch_aligns_scores_and_summarises_every_recording(folder, tmp_path, ca
         assert (out / stem / "aligned.mcap").is_file() and (out / stem / "wellbeing" / "report.md").is_file()
     assert main(["batch", str(folder), "-o", str(out), "-q"]) == 2  # never over a summary
     assert "pass --force" in capsys.readouterr().err
+
+
+def _cell_file(tmp_path):
+    import yaml
+
+    from hdtfusion.app.sim import demo_workcell
+
+    path = tmp_path / "cell.yaml"
+    path.write_text(yaml.safe_dump({"workcell": demo_workcell().to_dict()}))
+    return path
+
+
+def test_a_recording_with_a_workcell_gives_one_row_per_zone(folder, tmp_path):
+    from hdtfusion.app.batch_runner import process_recording, write_zones
+    from hdtfusion.app.sim import demo_workcell
+    from hdtfusion.workcell import ZONE_COLUMNS
+
+    row = process_recording(str(folder / "s0.mcap"), str(tmp_path / "s0"), workcell=demo_workcell().to_dict())
+    assert row["ok"], row["error"]
+    zones = {z["zone"]: z for z in row["zones"]}
+    assert list(zones) == ["station 1", "station 2", "station 3", "cobot", "station 4", "aisle", "outside"]
+    assert zones["station 1"]["time_s"] > 40 and zones["station 1"]["visits"] == 1  # 45 s at the first station
+    assert sum(z["time_s"] for z in zones.values()) == pytest.approx(row["duration_s"], abs=1.0)
+    assert (tmp_path / "s0" / "wellbeing" / "zones.csv").is_file()
+    write_zones([row, {"ok": False}], tmp_path / "zones.parquet")
+    table = pq.read_table(tmp_path / "zones.parquet")
+    assert tuple(table.column_names) == ("path", *ZONE_COLUMNS) and table.num_rows == 7
 
 
 @pytest.mark.slow  # a Dask cluster's start-up

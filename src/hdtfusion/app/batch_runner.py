@@ -4,7 +4,8 @@ Each recording is one task (:func:`process_recording`) on a ``dask.distributed``
 :class:`~distributed.LocalCluster` of worker processes on 127.0.0.1 by default, or the scheduler
 given. A task writes the recording's outputs into ``OUT/<name>/`` and returns one summary row; a
 recording that fails gives a row with its error and does not stop the others. The rows go to
-``OUT/summary.parquet`` (pyarrow). Extras: ``batch`` (dask.distributed, pyarrow) and ``mcap``.
+``OUT/summary.parquet`` (pyarrow); with a workcell, the indicators per recording and zone go to
+``OUT/zones.parquet``. Extras: ``batch`` (dask.distributed, pyarrow) and ``mcap``.
 """
 
 from __future__ import annotations
@@ -17,12 +18,15 @@ import traceback
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..errors import HdtfusionError, require
 from ..fit import SKIP_REASONS
 from ..outputs import SafeOutput, is_partial
 from ..progress import Progress
+from ..workcell import ZONE_COLUMNS
 
-__all__ = ["COLUMNS", "process_recording", "run_batch", "write_summary"]
+__all__ = ["COLUMNS", "process_recording", "run_batch", "write_summary", "write_zones"]
 
 
 log = logging.getLogger(__name__)
@@ -66,10 +70,14 @@ def _empty_row(path: str) -> dict[str, Any]:
     return row
 
 
-def process_recording(path: str, out_dir: str, config: dict | None = None, wellbeing: bool = True) -> dict:
+def process_recording(
+    path: str, out_dir: str, config: dict | None = None, wellbeing: bool = True, workcell: dict | None = None
+) -> dict:
     """Align one recording into ``out_dir/aligned.mcap`` (and, with ``wellbeing``, write its
-    well-being report into ``out_dir/wellbeing/``); returns its summary row (see :data:`COLUMNS`).
-    Never raises: a failure is the row's ``error``."""
+    well-being report into ``out_dir/wellbeing/``, with the zones of ``workcell``, the plain data of
+    a :class:`~hdtfusion.workcell.Workcell`); returns its summary row (see :data:`COLUMNS`), and
+    with a workcell its per-zone rows under ``"zones"``. Never raises: a failure is the row's
+    ``error``."""
     import hdtfusion as hf
     from hdtfusion.adapters import mcap_io
     from hdtfusion.fit import SKIP_MIRRORED
@@ -100,7 +108,7 @@ def process_recording(path: str, out_dir: str, config: dict | None = None, wellb
             drift_rotation_mrad_s=summary.drift_rotation_mrad_s,
         )
         if wellbeing:
-            _wellbeing(path, out / "wellbeing", row)
+            _wellbeing(path, out / "wellbeing", row, workcell, out / "aligned.mcap")
         row["ok"] = True
     except Exception as exc:  # a bad recording is a row, not the end of the batch
         row["error"] = f"{type(exc).__name__}: {exc}"
@@ -110,14 +118,27 @@ def process_recording(path: str, out_dir: str, config: dict | None = None, wellb
     return row
 
 
-def _wellbeing(path: str, out: Path, row: dict) -> None:
+def _wellbeing(path: str, out: Path, row: dict, workcell: dict | None, aligned: Path) -> None:
     from .wellbeing import high_share, score_recording, write_wellbeing
 
     try:
         result, physiology, _ = score_recording(path, progress=False)
     except HdtfusionError:  # nothing to score: the row keeps its indicator columns NaN
         return
-    write_wellbeing(result, out, source=str(path), plots=False, physiology=physiology)
+    zones = None
+    if workcell is not None:
+        from ..workcell import Workcell
+        from .workcell_report import workcell_of_recording
+
+        cell = Workcell.from_dict(workcell)
+        zones = workcell_of_recording(
+            aligned, cell, work_dir=out, ergonomics=result, physiology=physiology, progress=False
+        )
+        table = zones.table
+        row["zones"] = [
+            {"path": str(path), **{c: _plain(table[c][i]) for c in ZONE_COLUMNS}} for i in range(len(table["zone"]))
+        ]
+    write_wellbeing(result, out, source=str(path), plots=False, physiology=physiology, workcell=zones)
     if result is not None:
         row["rula_high_share"] = high_share(result.rula.action_level, result.stamps)
         row["reba_high_share"] = high_share(result.reba.risk_level, result.stamps, result.reba.final > 0)
@@ -147,15 +168,18 @@ def run_batch(
     config: dict | None = None,
     wellbeing: bool = True,
     progress: bool = True,
+    workcell: Any = None,
 ) -> list[dict]:
-    """Process every ``*.mcap`` of ``folder`` on Dask; write ``out/summary.parquet``; return the rows
-    in the order of the file names."""
+    """Process every ``*.mcap`` of ``folder`` on Dask; write ``out/summary.parquet`` (and, with a
+    :class:`~hdtfusion.workcell.Workcell`, ``out/zones.parquet``); return the rows in the order of
+    the file names."""
     distributed = require("distributed", "batch", "hdtfusion batch")
     folder, out = Path(folder), Path(out)
     paths = _recordings(folder)
     if not paths:
         raise HdtfusionError(f"{folder} holds no .mcap recording")
     out.mkdir(parents=True, exist_ok=True)
+    cell = workcell.to_dict() if workcell is not None else None  # plain data travels to the workers
     logging.getLogger("distributed").setLevel(logging.WARNING)  # its start-up chatter is not ours
     if scheduler:
         if not str(scheduler).startswith("tls://"):
@@ -170,7 +194,16 @@ def run_batch(
         cluster, client = local_cluster(workers)
     try:
         futures = [
-            client.submit(process_recording, str(p), str(out / p.stem), config, wellbeing, pure=False, key=f"rec-{k}")
+            client.submit(
+                process_recording,
+                str(p),
+                str(out / p.stem),
+                config,
+                wellbeing,
+                cell,
+                pure=False,
+                key=f"rec-{k}",
+            )
             for k, p in enumerate(paths)
         ]
         rows: dict[str, dict] = {}
@@ -193,6 +226,8 @@ def run_batch(
             cluster.close()
     ordered = [rows.get(str(p)) or dict(_empty_row(str(p)), error="lost") for p in paths]
     write_summary(ordered, out / "summary.parquet")
+    if cell is not None:
+        write_zones(ordered, out / "zones.parquet")
     return ordered
 
 
@@ -222,6 +257,22 @@ def local_cluster(workers: int) -> tuple[Any, Any]:
             scheduler_kwargs={"dashboard": False},
         )
     return cluster, distributed.Client(cluster, security=security)
+
+
+def _plain(v: Any) -> Any:
+    return v.item() if isinstance(v, np.generic) else v
+
+
+def write_zones(rows: list[dict], path: Path) -> None:
+    """``zones.parquet``: one row per recording and zone (``path`` and :data:`ZONE_COLUMNS`)."""
+    pa = require("pyarrow", "batch", "the Parquet zone table")
+    import pyarrow.parquet as pq
+
+    zone_rows = [z for r in rows for z in r.get("zones", [])]
+    names = ("path", *ZONE_COLUMNS)
+    table = pa.table({c: [z[c] for z in zone_rows] for c in names})
+    with SafeOutput(path, force=True) as target:
+        pq.write_table(table, target.partial)
 
 
 def write_summary(rows: list[dict], path: Path) -> None:

@@ -236,6 +236,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
     out = Path(args.output)
     config = hf.AlignerConfig.from_yaml(args.config).to_dict() if args.config else None
+    cell = hf.workcell.Workcell.from_yaml(Path(args.workcell)) if args.workcell else None
     folder = SafeFolder(out, force=args.force)  # written whole under OUT.partial/, renamed when complete
     try:
         with folder:
@@ -247,6 +248,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
                 config=config,
                 wellbeing=not args.no_wellbeing,
                 progress=not args.quiet,
+                workcell=cell,
             )
     except KeyboardInterrupt:
         return folder_interrupted(folder)
@@ -260,7 +262,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
         else:
             print(f"{Path(r['path']).name}: FAILED: {r['error']}")
     failed = sum(not r["ok"] for r in rows)
-    print(f"{len(rows) - failed} of {len(rows)} recordings done; summary: {out / 'summary.parquet'}")
+    zones = f", zones: {out / 'zones.parquet'}" if cell is not None else ""
+    print(f"{len(rows) - failed} of {len(rows)} recordings done; summary: {out / 'summary.parquet'}{zones}")
     return 1 if failed else 0  # a recording that failed is a failure of the batch, said in its row
 
 
@@ -524,6 +527,12 @@ def _add_batch(sub) -> None:
     bt.add_argument("--workers", type=positive_int, default=2, metavar="N", help="local worker processes (2)")
     bt.add_argument("--config", metavar="YAML", help="aligner configuration (the lab default when not given)")
     bt.add_argument("--no-wellbeing", action="store_true", help="align only")
+    bt.add_argument(
+        "--workcell",
+        metavar="YAML",
+        help="the workcell's zones (docs/workcell.md): each report gets its zones, and OUT/zones.parquet one row "
+        "per recording and zone",
+    )
     bt.add_argument(
         "--force", action="store_true", help="replace an existing, non-empty OUT (once the new one is complete)"
     )

@@ -42,7 +42,7 @@ def figure_floor_plan(
     from matplotlib.patches import Patch, Polygon
 
     fig, ax = plt.subplots(figsize=(8, 6.5))
-    for z in workcell.zones:
+    for z in reversed(workcell.zones):  # the first listed wins where zones overlap: drawn on top
         ax.add_patch(Polygon(z.polygon, closed=True, fc=ZONE_COLOURS[z.kind], ec="#616161", lw=0.8, alpha=0.8))
         cx, cy = z.polygon.mean(axis=0)
         ax.annotate(z.name, (cx, cy), ha="center", va="center", fontsize=8, color="#424242")
@@ -60,11 +60,17 @@ def figure_floor_plan(
     if camera_xy is not None:
         ax.plot(*camera_xy, "^", color="tab:purple", ms=10)
         handles.append(Line2D([], [], ls="", marker="^", color="tab:purple", label="camera"))
-    handles += [Patch(fc=c, ec="#616161", label=kind) for kind, c in ZONE_COLOURS.items()]
+    kinds = {z.kind for z in workcell.zones}
+    handles += [Patch(fc=c, ec="#616161", label=kind) for kind, c in ZONE_COLOURS.items() if kind in kinds]
     ax.legend(handles=handles, fontsize=7, loc="best")
     ax.set_aspect("equal", adjustable="box")
-    finite = track.floor_xy[np.isfinite(track.floor_xy).all(axis=1)]
-    pts = np.vstack([finite, *(z.polygon for z in workcell.zones)])
+    shown = [track.floor_xy, *(z.polygon for z in workcell.zones)]
+    if drifting is not None:
+        shown.append(drifting.floor_xy)
+    if camera_xy is not None:
+        shown.append(np.array([camera_xy], dtype=float))
+    pts = np.vstack(shown)
+    pts = pts[np.isfinite(pts).all(axis=1)]
     lo, hi = pts.min(axis=0) - 0.5, pts.max(axis=0) + 0.5
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])

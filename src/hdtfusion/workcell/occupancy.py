@@ -38,7 +38,7 @@ import numpy as np
 from .._validation import as_float_array
 from ..errors import ConfigError, InputError
 from ..joints import JOINT_SETS, joint_id
-from .zones import Workcell, floor_basis, in_polygon, prism_distance, unit_up
+from .zones import Workcell, Zone, floor_basis, in_height, inside_xy, prism_distance_xyh, unit_up
 
 __all__ = ["ZONE_NONE", "ZONE_UNKNOWN", "Intrusion", "Occupancy", "Visit", "occupancy"]
 
@@ -208,27 +208,24 @@ def occupancy(
     part_cols = {role: _columns(cols, system, role) for role in need}
     floor = workcell.floor if workcell.floor is not None else (_floor(P, cols, system, u) if needs_height else 0.0)
 
+    roles = [(role, c) for role in need for c in part_cols[role]]
+    pts = _points(P, [c for _, c in roles], basis)  # per joint: contiguous (a, b, height along up)
     frame_s = _frame_seconds(t)
-    pelvis = P[:, part_cols["pelvis"][0]] @ basis[:2].T
-    raw = _raw_zones(pelvis, workcell)
+    a, b, _ = pts[0]
+    pelvis = np.stack([a, b], axis=1)
+    raw = _raw_zones(a, b, workcell)
     zone = _hysteresis(raw, t, frame_s, dwell)
     visits = _visits(zone, t, frame_s, pelvis, [z.kind for z in workcell.zones])
 
     intrusions: list[Intrusion] = []
     robot_d = np.full((len(t), len(workcell.robots)), np.nan)
     if need != ("pelvis",):
-        idx = list(part_cols["hands"]) + list(part_cols["head"])
-        Q = P[:, idx] @ basis.T  # (T, 3 parts, [a, b, height + floor])
-        xy, h = Q[..., :2], Q[..., 2] - floor
-        n_hands = len(part_cols["hands"])
+        hands = [(x, y, h - floor) for (role, _), (x, y, h) in zip(roles, pts) if role == "hands"]
+        head = [(x, y, h - floor) for (role, _), (x, y, h) in zip(roles, pts) if role == "head"]
         for i, z in enumerate(workcell.zones):
-            if not (z.guarded or z.kind == "robot"):
-                continue
-            d = prism_distance(xy, h, z)
-            if z.kind == "robot":
-                robot_d[:, workcell.robots.index(i)] = _nanmin(d[:, :n_hands])
-            if z.guarded:
-                intrusions += _intrusions(i, _nanmin(d), t, frame_s)
+            if z.guarded or z.kind == "robot":
+                robot = workcell.robots.index(i) if z.kind == "robot" else None
+                intrusions += _guard(i, z, hands, head, t, frame_s, robot_d, robot)
         intrusions.sort(key=lambda x: (x.start_s, x.zone))
     return Occupancy(workcell, t, zone, raw, pelvis, visits, intrusions, robot_d, frame_s, u, float(floor))
 
@@ -240,8 +237,6 @@ def _check_series(positions: Any, stamps: Any, system: str, ids: Any) -> tuple[n
     P = as_float_array(positions, "positions")
     if P.ndim != 3 or P.shape[2] != 3:
         raise InputError(f"Expected `positions` of shape (T, J, 3), got {P.shape}.")
-    if np.isinf(P).any():
-        raise InputError("Expected `positions` to hold finite values or NaN (missing), found infinity.")
     t = as_float_array(stamps, "stamps")
     if t.shape != (P.shape[0],):
         raise InputError(f"Expected `stamps` of shape ({P.shape[0]},) to match the positions, got {t.shape}.")
@@ -255,6 +250,54 @@ def _check_series(positions: Any, stamps: Any, system: str, ids: Any) -> tuple[n
     if cols.shape != (P.shape[1],):
         raise InputError(f"Expected {P.shape[1]} joint ids, got shape {cols.shape}.")
     return P, t, cols
+
+
+def _points(P: np.ndarray, cols: list[int], basis: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The joints ``cols`` of ``P`` in floor coordinates and height, each as three contiguous arrays.
+
+    The joints are gathered once (one ``take`` over the frames) and each is turned into the floor
+    frame by one matrix product whose result is component-major, so the geometry that follows reads
+    contiguous memory. An infinite coordinate is refused here.
+    """
+    T = P.shape[0]
+    flat = [3 * c + k for c in cols for k in range(3)]
+    Q = np.take(P.reshape(T, -1), flat, axis=1)
+    if np.isinf(Q).any():
+        j = cols[int(np.flatnonzero(np.isinf(Q).any(axis=0))[0]) // 3]
+        raise InputError(f"Expected `positions` to hold finite values or NaN (missing), found infinity in column {j}.")
+    out = []
+    for p in range(len(cols)):
+        abh = basis @ Q[:, 3 * p : 3 * p + 3].T  # (3, T), C-contiguous rows
+        out.append((abh[0], abh[1], abh[2]))
+    return out
+
+
+def _guard(
+    i: int,
+    zone: Zone,
+    hands: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    head: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    t: np.ndarray,
+    frame_s: np.ndarray,
+    robot_d: np.ndarray,
+    robot: int | None,
+) -> list[Intrusion]:
+    """The intrusions into zone ``i`` (when it is guarded), and the nearer hand's signed distance to
+    it into ``robot_d[:, robot]`` (when it is a robot zone)."""
+    floor_in = [inside_xy(x, y, zone.polygon) for x, y, _ in hands + head]
+    inside = [f & in_height(h, zone) for f, (_, _, h) in zip(floor_in, hands + head)]
+    if robot is not None:
+        d = [prism_distance_xyh(x, y, h, zone, f) for (x, y, h), f in zip(hands, floor_in)]
+        robot_d[:, robot] = _nanmin(np.stack(d, axis=-1))
+    if not zone.guarded:
+        return []
+    any_in = np.logical_or.reduce(inside)
+    if not any_in.any():
+        return []
+    k = np.flatnonzero(any_in)
+    depth = np.full(t.size, np.inf)
+    depth[k] = _nanmin(np.stack([prism_distance_xyh(x[k], y[k], h[k], zone) for x, y, h in hands + head], axis=-1))
+    return _intrusions(i, depth, t, frame_s)
 
 
 def _columns(cols: np.ndarray, system: str, role: str) -> tuple[int, ...]:
@@ -290,14 +333,12 @@ def _frame_seconds(t: np.ndarray) -> np.ndarray:
     return np.r_[d, last]
 
 
-def _raw_zones(xy: np.ndarray, workcell: Workcell) -> np.ndarray:
-    raw = np.full(len(xy), ZONE_NONE, dtype=np.int64)
-    free = np.ones(len(xy), dtype=bool)
-    for i, z in enumerate(workcell.zones):
-        hit = free & in_polygon(xy, z.polygon)
-        raw[hit] = i
-        free &= ~hit
-    raw[np.isnan(xy).any(axis=1)] = ZONE_UNKNOWN
+def _raw_zones(a: np.ndarray, b: np.ndarray, workcell: Workcell) -> np.ndarray:
+    """The first listed zone holding each floor point, :data:`ZONE_NONE`, or :data:`ZONE_UNKNOWN`."""
+    raw = np.full(a.size, ZONE_NONE, dtype=np.int64)
+    for i in reversed(range(len(workcell.zones))):  # the first listed is written last: it wins
+        raw[inside_xy(a, b, workcell.zones[i].polygon)] = i
+    raw[np.isnan(a) | np.isnan(b)] = ZONE_UNKNOWN
     return raw
 
 

@@ -330,39 +330,86 @@ def floor_basis(up: Any) -> np.ndarray:
 def in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     """Whether each floor point ``(..., 2)`` lies inside ``polygon`` ``(K, 2)`` (crossing number;
     NaN points are outside)."""
-    x, y = points[..., 0], points[..., 1]
-    inside = np.zeros(x.shape, dtype=bool)
-    xi, yi = polygon[:, 0], polygon[:, 1]
-    xj, yj = np.roll(xi, 1), np.roll(yi, 1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        for k in range(len(polygon)):
-            straddles = (yi[k] > y) != (yj[k] > y)
-            if yi[k] == yj[k]:
-                continue
-            x_cross = xi[k] + (y - yi[k]) * ((xj[k] - xi[k]) / (yj[k] - yi[k]))
-            inside ^= straddles & (x < x_cross)
-    return inside
+    x, y = _components(points)
+    return inside_xy(x, y, polygon)
 
 
 def polygon_distance(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     """Signed distance (m) of floor points ``(..., 2)`` to ``polygon``: negative inside, NaN for NaN."""
-    best = np.full(points.shape[:-1], np.inf)
-    A, B = polygon, np.roll(polygon, -1, axis=0)
-    for a, b in zip(A, B):
-        ab = b - a
-        t = np.clip(((points - a) @ ab) / float(ab @ ab), 0.0, 1.0)
-        d = points - (a + t[..., None] * ab)
-        np.minimum(best, np.hypot(d[..., 0], d[..., 1]), out=best)
-    best[np.isnan(points).any(axis=-1)] = np.nan
-    return np.where(in_polygon(points, polygon), -best, best)
+    x, y = _components(points)
+    return distance_xy(x, y, polygon)
 
 
 def prism_distance(floor_xy: np.ndarray, height: np.ndarray, zone: Zone) -> np.ndarray:
-    """Signed distance (m) of points to ``zone``'s prism (see the module): negative inside."""
-    dh = polygon_distance(floor_xy, zone.polygon)
+    """Signed distance (m) of points (floor coordinates ``(..., 2)``, heights ``(...)``) to
+    ``zone``'s prism (see the module): negative inside."""
+    x, y = _components(floor_xy)
+    return prism_distance_xyh(x, y, np.asarray(height, dtype=np.float64), zone)
+
+
+# --- the kernels, on contiguous component arrays ---------------------------------------------------
+def _components(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    P = np.asarray(points, dtype=np.float64)
+    return np.ascontiguousarray(P[..., 0]), np.ascontiguousarray(P[..., 1])
+
+
+def inside_xy(x: np.ndarray, y: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """:func:`in_polygon` of points given by their coordinate arrays (the crossing-number rule: a
+    rightward ray from the point crosses the outline an odd number of times). Only the points in
+    the polygon's bounding box are tested."""
+    lo, hi = polygon.min(axis=0), polygon.max(axis=0)
+    inside = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
+    k = np.flatnonzero(inside)
+    if not k.size:
+        return inside
+    xs, ys = x[k], y[k]
+    odd = np.zeros(k.size, dtype=bool)
+    prev = np.roll(polygon, 1, axis=0)
+    for (xi, yi), (xj, yj) in zip(polygon.tolist(), prev.tolist()):
+        if yi == yj:
+            continue  # a horizontal edge is never crossed by the rightward ray
+        straddles = (ys < yi) != (ys < yj)
+        odd ^= straddles & (xs < xi + (ys - yi) * ((xj - xi) / (yj - yi)))
+    inside[k] = odd
+    return inside
+
+
+def distance_xy(x: np.ndarray, y: np.ndarray, polygon: np.ndarray, inside: np.ndarray | None = None) -> np.ndarray:
+    """:func:`polygon_distance` of points given by their coordinate arrays (``inside``: their
+    :func:`inside_xy`, when known): the distance to the nearest edge, negative inside."""
+    best = np.full(x.shape, np.inf)
+    A, B = polygon, np.roll(polygon, -1, axis=0)
+    for (ax, ay), (bx, by) in zip(A.tolist(), B.tolist()):
+        dx, dy = bx - ax, by - ay
+        rx, ry = x - ax, y - ay
+        t = (rx * dx + ry * dy) * (1.0 / (dx * dx + dy * dy))
+        np.clip(t, 0.0, 1.0, out=t)
+        rx -= t * dx
+        ry -= t * dy
+        np.minimum(best, rx * rx + ry * ry, out=best)
+    d = np.sqrt(best, out=best)
+    d[np.isnan(x) | np.isnan(y)] = np.nan
+    if inside is None:
+        inside = inside_xy(x, y, polygon)
+    return np.where(inside, -d, d)
+
+
+def prism_distance_xyh(
+    x: np.ndarray, y: np.ndarray, h: np.ndarray, zone: Zone, inside_floor: np.ndarray | None = None
+) -> np.ndarray:
+    """:func:`prism_distance` on coordinate arrays (``inside_floor``: :func:`inside_xy` of the
+    points and the zone's polygon, when known)."""
+    dh = distance_xy(x, y, zone.polygon, inside_floor)
     if zone.height is None:
         return dh
     lo, hi = zone.height
-    dv = np.maximum(lo - height, height - hi)
+    dv = np.maximum(lo - h, h - hi)
     outside = np.sqrt(np.maximum(dh, 0.0) ** 2 + np.maximum(dv, 0.0) ** 2)
     return np.where((dh <= 0) & (dv <= 0), np.maximum(dh, dv), outside)
+
+
+def in_height(h: np.ndarray, zone: Zone) -> np.ndarray | bool:
+    """Whether heights lie within the zone's height range (True when it has none)."""
+    if zone.height is None:
+        return True
+    return (h >= zone.height[0]) & (h <= zone.height[1])
