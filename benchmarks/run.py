@@ -303,14 +303,25 @@ def bench_workcell(n: int) -> None:
         per_zone(occ)
         times.append(time.perf_counter() - t0)
     note("per_zone (time, visits, intrusions)", f"{1e3 * float(np.median(times)):.1f} ms")
-    step = 60
-    steps = (len(P) - step) // step
-    timed(
-        "occupancy, one live step (60 frames)",
-        lambda i: occupancy(P[(i % steps) * step : (i % steps + 1) * step], stamps[:step], cell, system="xsens"),
-        min(n, 2_000),
-        "steps",
-    )
+    # live: every aligned frame through the monitor, as a session calls it on arrival; the frames
+    # that begin an intrusion give their alert (the LSL marker) in that same call
+    from hdtfusion.app.workcell_live import WorkcellMonitor
+
+    monitor = WorkcellMonitor(cell)
+    ids = np.arange(1, 24)
+    frames = min(len(P), 60 * 600)
+    every, alerts = [], []
+    for k in range(frames):
+        skel = hf.Skeleton(ids, P[k], float(stamps[k]), "world")
+        t0 = time.perf_counter_ns()
+        out = monitor.push(skel, rula_level=1)
+        dt = (time.perf_counter_ns() - t0) / 1e3
+        every.append(dt)
+        if any(item.kind == "marker" for item in out):
+            alerts.append(dt)
+    record(f"WorkcellMonitor.push, one aligned frame [{frames:,}]", np.array(every))
+    if alerts:
+        record(f"  frame that begins an intrusion: to its alert [{len(alerts)}]", np.array(alerts))
 
 
 BENCHES: dict[str, Callable[[int], None]] = {

@@ -452,3 +452,76 @@ def test_a_simulated_session_publishes_hrv_and_eda(tmp_path):
     with pytest.raises(hf.ConfigError) as info:
         live.LiveConfig.from_dict({"session": {"wellbeing": {"physio_step_s": 90}}, "sources": [{"kind": "sim"}]})
     assert info.value.key == "session.wellbeing.physio_step_s"
+
+
+def _camera_cell():
+    from hdtfusion.app.sim import demo_workcell, workcell_in_camera
+    from hdtfusion.workcell import Workcell, Zone
+
+    world = demo_workcell("world")
+    bench = Zone("bench 1", "restricted", [[-0.4, 0.45], [0.5, 0.45], [0.5, 1.0], [-0.4, 1.0]], height=(0.8, 2.0))
+    return workcell_in_camera(Workcell((bench, *world.zones), frame="world", up=(0, 0, 1), floor=0.0))
+
+
+def test_live_with_a_workcell_publishes_the_zone_and_alerts_on_intrusions(tmp_path, caplog):
+    """Through the command line: a session file with a workcell (in the camera's frame, where the
+    simulated worker reaches into a restricted zone at station 1) records /hdtfusion/workcell and
+    an alert at the first frame of each intrusion."""
+    import yaml
+
+    from hdtfusion.app.cli import main
+
+    out = tmp_path / "w.mcap"
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text(
+        yaml.safe_dump(
+            {
+                "session": {"duration": 4.0, "output": str(out), "status": False},
+                "sources": [{"kind": "sim", "speed": 20, "duration_s": 120}],
+                "workcell": _camera_cell().to_dict(),
+            }
+        )
+    )
+    assert main(["live", "--config", str(cfg)]) == 0
+    cols = mcap_io.read_indicators(out, "/hdtfusion/workcell")
+    assert {"zone", "dwell_s", "robot_distance_m", "intrusion", "zone_rula_high_share"} <= set(cols)
+    zones = cols["zone"][cols["zone"] >= 0]
+    assert zones.size >= 5 and set(zones.tolist()) == {1.0}  # station 1, the second zone listed
+    assert np.all(np.diff(cols["dwell_s"][cols["zone"] == 1]) >= 0)  # the stay grows
+    assert np.all(cols["robot_distance_m"][np.isfinite(cols["robot_distance_m"])] > 3)  # the cobot is 6 m away
+    assert cols["intrusion"].max() == 1.0
+    alerts = mcap_io.read_indicators(out, "/hdtfusion/alerts")
+    assert alerts["stamp"].size >= 1 and set(alerts["zone"].tolist()) == {0.0}  # bench 1
+    assert "workcell alert: intrusion into bench 1 (restricted)" in caplog.text
+
+
+def test_a_workcell_mistake_in_a_session_file_names_its_key():
+    with pytest.raises(hf.ConfigError) as info:
+        live.LiveConfig.from_dict(
+            {
+                "sources": [{"kind": "sim"}],
+                "workcell": {"zones": [{"name": "a", "kind": "station", "polygon": [[0, 0]]}]},
+            }
+        )
+    assert info.value.key == "workcell.zones[0].polygon"
+
+
+def test_the_foxglove_sink_draws_the_zones():
+    pytest.importorskip("foxglove", reason="the [foxglove] extra is not installed")
+    from hdtfusion.adapters.foxglove_live import FoxgloveSink
+
+    from hdtfusion.app.workcell_live import WorkcellMonitor
+    from hdtfusion.streams import Item
+
+    monitor = WorkcellMonitor(_camera_cell())
+    sink = FoxgloveSink("127.0.0.1", 0)
+    try:
+        scene = sink._zones(Item("zones", "scene", 1.0, {"frame_id": "depth_camera_link", "zones": monitor.prisms()}))
+    finally:
+        sink.close()
+    data = scene.encode()
+    assert all(f"zone-{z.name}".encode() in data for z in monitor.workcell.zones) and b"depth_camera_link" in data
+    prisms = monitor.prisms()
+    bench = prisms[0]
+    height = (bench["top"] - bench["bottom"]) @ monitor.workcell.up
+    np.testing.assert_allclose(height, 1.2)  # 0.8 to 2.0 m above the floor, along the camera's vertical

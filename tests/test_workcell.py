@@ -16,6 +16,7 @@ from hdtfusion.workcell import (
     PostureSeries,
     Workcell,
     Zone,
+    ZoneTracker,
     floor_basis,
     in_polygon,
     occupancy,
@@ -324,3 +325,55 @@ def test_per_zone_refuses_what_it_cannot_read():
         per_zone(occ, hrv={"stamp": [1.0]})
     with pytest.raises(hf.InputError, match="Occupancy"):
         per_zone("occupancy")
+
+
+# --- live -----------------------------------------------------------------------------------------
+@given(
+    st.tuples(st.integers(0, 2), st.integers(6, 12)),
+    st.lists(st.tuples(st.integers(0, 2), st.integers(1, 12)), max_size=25),
+)
+def test_the_live_tracker_confirms_the_same_visits_dwell_later(first, rest):
+    """Runs of frames (10 Hz) in zone a, zone b or outside, the first long enough to be confirmed:
+    the tracker confirms the visits the offline rule finds, in the same order, each at most dwell_s
+    after it began (offline dates a change at the run's first frame, live when it has lasted)."""
+    runs = [first, *rest]
+    where = {0: [0.5, 0.5], 1: [3.5, 0.5], 2: [2.0, 3.0]}
+    xy = np.concatenate([np.tile(where[k], (n, 1)) for k, n in runs])
+    P, t = _series(xy)
+    cell = _cell(Zone("a", "station", SQUARE), Zone("b", "station", [[3, 0], [4, 0], [4, 1], [3, 1]]))
+    offline = occupancy(P, t, cell, system="xsens", dwell_s=0.45)  # between frame multiples: no ties
+    tracker = ZoneTracker(cell, dwell_s=0.45)
+    states = [tracker.push(P[k], t[k]) for k in range(len(t))]
+    live = np.array([s.zone for s in states])
+    changes = [k for k in range(len(t)) if live[k] != (live[k - 1] if k else ZONE_UNKNOWN)]
+    live_zones = [int(live[k]) for k in changes]
+    off_starts = np.flatnonzero(np.r_[True, offline.zone[1:] != offline.zone[:-1]])
+    assert live_zones == [int(offline.zone[k]) for k in off_starts]
+    for k_live, k_off in zip(changes, off_starts):
+        assert 0 <= t[k_live] - t[k_off] <= 0.45
+
+
+def test_the_live_tracker_reports_an_intrusion_on_its_first_frame():
+    robot = Zone("cobot", "robot", [[2, 0], [3, 0], [3, 1], [2, 1]], height=(0.0, 2.0))
+    hand = np.full((20, 2), 0.7)
+    hand[8:11] = [2.2, 0.5]
+    P, t = _series(np.full((20, 2), 0.5), hand_xy=hand)
+    tracker = ZoneTracker(_cell(Zone("s", "station", SQUARE), robot))
+    states = [tracker.push(P[k], t[k]) for k in range(20)]
+    assert [k for k, s in enumerate(states) if s.entered] == [8]
+    assert [k for k, s in enumerate(states) if s.inside] == [8, 9, 10]
+    tracker2 = ZoneTracker(_cell(Zone("s", "station", SQUARE), robot))
+    tracker2.push(P[0], t[0])
+    assert tracker2.robot_distance_m() == pytest.approx(1.3)
+    tracker2.push(P[8], t[8])
+    assert tracker2.robot_distance_m() == pytest.approx(-0.2)
+    assert states[-1].zone == 0 and states[-1].dwell_s == pytest.approx(1.9)
+
+
+def test_the_live_tracker_refuses_bad_frames():
+    tracker = ZoneTracker(_cell(Zone("s", "station", SQUARE)))
+    with pytest.raises(hf.InputError, match="shape"):
+        tracker.push(np.zeros((22, 3)), 0.0)
+    tracker.push(np.zeros((23, 3)), 1.0)
+    with pytest.raises(hf.InputError, match="non-decreasing"):
+        tracker.push(np.zeros((23, 3)), 0.5)

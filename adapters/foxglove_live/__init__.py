@@ -4,7 +4,9 @@ The server binds to 127.0.0.1 unless ``allow_remote=True`` is given explicitly. 
 published as ``SceneUpdate`` (a sphere per joint and a line list for the bones) in their own frame
 (markerless green, inertial red, the aligned inertial skeleton blue in the markerless frame),
 each alignment estimate as a ``FrameTransforms`` (markerless frame <- ``inertial``), and signals and
-step diagnostics as JSON, so a researcher opens Foxglove (``ws://127.0.0.1:8765``) and watches.
+step diagnostics as JSON, and the workcell's zones (items of kind ``"scene"``) as a ``SceneUpdate``
+of prism outlines coloured from green to red by each zone's share of time in RULA action level 3-4,
+so a researcher opens Foxglove (``ws://127.0.0.1:8765``) and watches.
 """
 
 from __future__ import annotations
@@ -144,6 +146,32 @@ class FoxgloveSink:
             self._channel(topic, "json").log(dict(zip(p["names"], p["values"])), log_time=log_time)
         elif item.kind == "marker":
             self._channel(topic, "json").log(dict(item.payload), log_time=log_time)
+        elif item.kind == "scene":
+            self._channel(topic, "scene").log(self._zones(item), log_time=log_time)
+
+    def _zones(self, item):
+        """The zones' prisms: each a line list of its bottom and top outlines and its vertical edges."""
+        m = self.m
+        sec = int(item.stamp)
+        ts = m.Timestamp(sec=sec, nsec=int((item.stamp - sec) * 1e9))
+        entities = []
+        for z in item.payload["zones"]:
+            share = z["rula_high_share"]
+            r = 0.5 if not math.isfinite(share) else min(1.0, 2.0 * share)  # 0 %: green; 50 % and more: red
+            color = m.Color(r=r, g=1.0 - r if math.isfinite(share) else 0.5, b=0.3, a=1.0)
+            bottom, top = np.asarray(z["bottom"], dtype=float), np.asarray(z["top"], dtype=float)
+            segments = []
+            for ring in (bottom, top):
+                for a, b in zip(ring, np.roll(ring, -1, axis=0)):
+                    segments += [a, b]
+            for a, b in zip(bottom, top):
+                segments += [a, b]
+            pts = [m.Point3(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in segments]
+            line = m.LinePrimitive(type=m.LinePrimitiveLineType.LineList, points=pts, thickness=0.02, color=color)
+            entities.append(
+                m.SceneEntity(timestamp=ts, frame_id=item.payload["frame_id"], id=f"zone-{z['name']}", lines=[line])
+            )
+        return m.SceneUpdate(entities=entities)
 
     def write_aligned(self, source: str, skel) -> None:
         """The inertial skeleton mapped into the markerless frame (blue), on ``/<source>/aligned``."""

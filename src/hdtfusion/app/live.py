@@ -141,6 +141,8 @@ class LiveConfig:
     #: the live well-being indicators: ergonomics of the inertial skeleton (``step_s``,
     #: ``alert_after_s``) and HRV / EDA windows (``physio_window_s``, ``physio_step_s``); None: off
     wellbeing: dict | None = field(default_factory=dict)
+    #: The workcell's zones (the top-level ``workcell:`` section), followed on the aligned skeleton.
+    workcell: Any = None
 
     @classmethod
     def from_dict(cls, data: Any, path: str | None = None) -> LiveConfig:
@@ -158,9 +160,16 @@ class LiveConfig:
     def _from_dict(cls, data: Any) -> LiveConfig:
         if not isinstance(data, Mapping):
             raise ConfigError("expected a mapping at the top level")
-        unknown = set(data) - {"session", "aligner", "sources"}
+        unknown = set(data) - {"session", "aligner", "sources", "workcell"}
         if unknown:
-            raise ConfigError("unknown key (expected session, aligner, sources)", key=str(sorted(map(str, unknown))[0]))
+            raise ConfigError(
+                "unknown key (expected session, aligner, sources, workcell)", key=str(sorted(map(str, unknown))[0])
+            )
+        workcell = None
+        if data.get("workcell") is not None:
+            from ..workcell import Workcell
+
+            workcell = Workcell.from_dict(data["workcell"])
         sess = data.get("session") or {}
         spec = {
             "duration": S.optional(S.positive),
@@ -240,6 +249,7 @@ class LiveConfig:
             sinks.get("foxglove"),
             sinks.get("lsl"),
             wb,
+            workcell,
         )
 
     @classmethod
@@ -309,6 +319,12 @@ class Session:
         if wb is not None:
             self.ergonomics = ErgonomicsMonitor(**{k: v for k, v in wb.items() if not k.startswith("physio_")})
             self.physiology = PhysioMonitor(wb.get("physio_window_s", 60.0), wb.get("physio_step_s", 5.0))
+        #: The operator in the workcell's zones (None without a ``workcell:`` section).
+        self.workcell = None
+        if self.config.workcell is not None:
+            from .workcell_live import WorkcellMonitor
+
+            self.workcell = WorkcellMonitor(self.config.workcell, step_s=(wb or {}).get("step_s", 1.0))
         #: How the session ended ("complete", "stopped by the user", "interrupted", "failed: …"), once it has.
         self.ended: str | None = None
 
@@ -404,15 +420,8 @@ class Session:
             elif item.role == "moving":
                 self.aligner.push_moving(skel)
                 step = self.aligner.last_step  # its transform is the buffer's estimate now
-                if (
-                    step is not None
-                    and step.transform is not None
-                    and self._sink is not None
-                    and self._sink.aligned_sinks
-                ):
-                    # the aligned inertial skeleton: this sample through the current estimate (one
-                    # Transform per step, whose matrix is built once, not one per sample)
-                    self._sink.write_aligned(source, skel.transformed(step.transform, self._ref_frame or "world"))
+                if step is not None and step.transform is not None:
+                    self._aligned(source, skel, step.transform)
                 if self.ergonomics is not None:  # after the aligned skeleton: a completed step costs ~0.6 ms
                     for out in self.ergonomics.push(skel):
                         self._handle("hdtfusion", out)
@@ -427,6 +436,21 @@ class Session:
             self._sink.write_item(source, item)
         if item.kind == "signal" and self.physiology is not None:  # after the raw chunk is recorded
             for out in self.physiology.push(source, item):
+                self._handle("hdtfusion", out)
+
+    def _aligned(self, source: str, skel: Skeleton, T: Any) -> None:
+        """The aligned inertial skeleton (this sample through the current estimate: one Transform per
+        step, whose matrix is built once) to the sinks and the workcell."""
+        wants = self._sink is not None and self._sink.aligned_sinks
+        if not wants and self.workcell is None:
+            return
+        aligned = skel.transformed(T, self._ref_frame or "world")
+        if wants:
+            self._sink.write_aligned(source, aligned)
+        if self.workcell is not None:
+            up = None if self.workcell.workcell.up is not None else T.rotation[:, 2]  # the suit's z: the vertical
+            level = self.ergonomics.last.get("rula_action_level") if self.ergonomics is not None else None
+            for out in self.workcell.push(aligned, up=up, rula_level=level):
                 self._handle("hdtfusion", out)
 
     def _on_step(self, step: AlignmentStep) -> None:
@@ -456,6 +480,9 @@ class Session:
             alerts = self.ergonomics.alerts if self.ergonomics is not None else 0
             scores = f"RULA {ergo['rula_grand']:.0f}" + (" " if short else ", ") + f"REBA {ergo['reba_final']:.0f}"
             keep.append(("" if short else "ergonomics: ") + scores + (f", ALERTS {alerts}" if alerts else ""))
+        zone = self.workcell.status() if self.workcell is not None else ""
+        if zone:
+            keep.append(zone)
         physio = self.physiology.status(short=short) if self.physiology is not None else ""
         if physio:
             keep.append(physio)

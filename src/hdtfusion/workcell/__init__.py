@@ -22,7 +22,17 @@ Examples
 
 from .indicators import ZONE_COLUMNS, PostureSeries, per_zone
 from .occupancy import ZONE_NONE, ZONE_UNKNOWN, Intrusion, Occupancy, Visit, occupancy
-from .zones import ZONE_KINDS, Workcell, Zone, floor_basis, in_polygon, polygon_distance, prism_distance
+from .tracker import TrackerState, ZoneTracker
+from .zones import (
+    ZONE_KINDS,
+    Workcell,
+    Zone,
+    floor_basis,
+    in_polygon,
+    polygon_distance,
+    prism_distance,
+    unit_up,
+)
 
 __all__ = [
     "ZONE_COLUMNS",
@@ -32,13 +42,16 @@ __all__ = [
     "Intrusion",
     "Occupancy",
     "PostureSeries",
+    "TrackerState",
     "Visit",
     "Workcell",
     "Zone",
+    "ZoneTracker",
     "floor_basis",
     "in_polygon",
     "occupancy",
     "per_zone",
     "polygon_distance",
     "prism_distance",
+    "unit_up",
 ]

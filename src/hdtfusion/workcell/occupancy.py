@@ -205,15 +205,15 @@ def occupancy(
     guarded = [i for i, z in enumerate(workcell.zones) if z.guarded]
     needs_height = any(z.height is not None for z in workcell.zones)
     need = ("pelvis", "hands", "head") if guarded or workcell.robots else ("pelvis",)
-    part_cols = {role: _columns(cols, system, role) for role in need}
+    part_cols = {role: joint_columns(cols, system, role) for role in need}
     floor = workcell.floor if workcell.floor is not None else (_floor(P, cols, system, u) if needs_height else 0.0)
 
     roles = [(role, c) for role in need for c in part_cols[role]]
-    pts = _points(P, [c for _, c in roles], basis)  # per joint: contiguous (a, b, height along up)
+    pts = joint_points(P, [c for _, c in roles], basis)  # per joint: contiguous (a, b, height along up)
     frame_s = _frame_seconds(t)
     a, b, _ = pts[0]
     pelvis = np.stack([a, b], axis=1)
-    raw = _raw_zones(a, b, workcell)
+    raw = raw_zones(a, b, workcell)
     zone = _hysteresis(raw, t, frame_s, dwell)
     visits = _visits(zone, t, frame_s, pelvis, [z.kind for z in workcell.zones])
 
@@ -252,7 +252,7 @@ def _check_series(positions: Any, stamps: Any, system: str, ids: Any) -> tuple[n
     return P, t, cols
 
 
-def _points(P: np.ndarray, cols: list[int], basis: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+def joint_points(P: np.ndarray, cols: list[int], basis: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """The joints ``cols`` of ``P`` in floor coordinates and height, each as three contiguous arrays.
 
     The joints are gathered once (one ``take`` over the frames) and each is turned into the floor
@@ -284,11 +284,9 @@ def _guard(
 ) -> list[Intrusion]:
     """The intrusions into zone ``i`` (when it is guarded), and the nearer hand's signed distance to
     it into ``robot_d[:, robot]`` (when it is a robot zone)."""
-    floor_in = [inside_xy(x, y, zone.polygon) for x, y, _ in hands + head]
-    inside = [f & in_height(h, zone) for f, (_, _, h) in zip(floor_in, hands + head)]
+    floor_in, inside = inside_parts(zone, hands + head)
     if robot is not None:
-        d = [prism_distance_xyh(x, y, h, zone, f) for (x, y, h), f in zip(hands, floor_in)]
-        robot_d[:, robot] = _nanmin(np.stack(d, axis=-1))
+        robot_d[:, robot] = hand_distance(zone, hands, floor_in[: len(hands)])
     if not zone.guarded:
         return []
     any_in = np.logical_or.reduce(inside)
@@ -296,11 +294,35 @@ def _guard(
         return []
     k = np.flatnonzero(any_in)
     depth = np.full(t.size, np.inf)
-    depth[k] = _nanmin(np.stack([prism_distance_xyh(x[k], y[k], h[k], zone) for x, y, h in hands + head], axis=-1))
+    depth[k] = nanmin_last(np.stack([prism_distance_xyh(x[k], y[k], h[k], zone) for x, y, h in hands + head], axis=-1))
     return _intrusions(i, depth, t, frame_s)
 
 
-def _columns(cols: np.ndarray, system: str, role: str) -> tuple[int, ...]:
+def inside_parts(
+    zone: Zone, parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Per body part (floor coordinates and height): inside the zone's polygon, and inside its prism."""
+    floor_in = [inside_xy(x, y, zone) for x, y, _ in parts]
+    return floor_in, [f & in_height(h, zone) for f, (_, _, h) in zip(floor_in, parts)]
+
+
+def hand_distance(
+    zone: Zone, hands: list[tuple[np.ndarray, np.ndarray, np.ndarray]], floor_in: list[np.ndarray]
+) -> np.ndarray:
+    """The signed distance of the nearer hand to the zone's prism (NaN when no hand is known)."""
+    d = [prism_distance_xyh(x, y, h, zone, f) for (x, y, h), f in zip(hands, floor_in)]
+    return nanmin_last(np.stack(d, axis=-1))
+
+
+def floor_height(lowest_foot: np.ndarray) -> float:
+    """The floor's height along the vertical: the 2nd percentile of the lowest foot joint's height
+    over the frames (robust to the few frames in which both feet are off the floor)."""
+    if not np.isfinite(lowest_foot).any():
+        raise InputError("Cannot find the floor: no foot joint is known; set workcell.floor.")
+    return float(np.nanpercentile(lowest_foot, 2))
+
+
+def joint_columns(cols: np.ndarray, system: str, role: str) -> tuple[int, ...]:
     out = []
     for name in PARTS[system][role]:
         hit = np.flatnonzero(cols == joint_id(system, name))
@@ -315,14 +337,11 @@ def _columns(cols: np.ndarray, system: str, role: str) -> tuple[int, ...]:
 def _floor(P: np.ndarray, cols: np.ndarray, system: str, u: np.ndarray) -> float:
     """The floor's height along ``u``: the 2nd percentile over frames of the lowest foot joint."""
     try:
-        feet = _columns(cols, system, "feet")
+        feet = joint_columns(cols, system, "feet")
     except InputError:
         feet = ()
-    h = P[:, list(feet)] @ u if feet else np.empty((0, 1))
-    low = _nanmin(h) if h.size else h
-    if not np.isfinite(low).any():
-        raise InputError("Cannot find the floor: no foot joint is known; set workcell.floor.")
-    return float(np.nanpercentile(low, 2))
+    h = P[:, list(feet)] @ u if feet else np.full((1, 1), np.nan)
+    return floor_height(nanmin_last(h))
 
 
 def _frame_seconds(t: np.ndarray) -> np.ndarray:
@@ -333,11 +352,11 @@ def _frame_seconds(t: np.ndarray) -> np.ndarray:
     return np.r_[d, last]
 
 
-def _raw_zones(a: np.ndarray, b: np.ndarray, workcell: Workcell) -> np.ndarray:
+def raw_zones(a: np.ndarray, b: np.ndarray, workcell: Workcell) -> np.ndarray:
     """The first listed zone holding each floor point, :data:`ZONE_NONE`, or :data:`ZONE_UNKNOWN`."""
     raw = np.full(a.size, ZONE_NONE, dtype=np.int64)
     for i in reversed(range(len(workcell.zones))):  # the first listed is written last: it wins
-        raw[inside_xy(a, b, workcell.zones[i].polygon)] = i
+        raw[inside_xy(a, b, workcell.zones[i])] = i
     raw[np.isnan(a) | np.isnan(b)] = ZONE_UNKNOWN
     return raw
 
@@ -395,7 +414,7 @@ def _intrusions(zone: int, d: np.ndarray, t: np.ndarray, frame_s: np.ndarray) ->
     ]
 
 
-def _nanmin(d: np.ndarray) -> np.ndarray:
+def nanmin_last(d: np.ndarray) -> np.ndarray:
     """Minimum over the last axis, NaN where every value is NaN (without numpy's warning)."""
     filled = np.where(np.isnan(d), np.inf, d).min(axis=-1)
     return np.where(np.isinf(filled) & np.isnan(d).all(axis=-1), np.nan, filled)

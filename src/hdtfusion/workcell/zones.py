@@ -28,7 +28,7 @@ depth to the nearest face) inside: the exact distance to a product of two sets.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -69,8 +69,12 @@ class Zone:
 
     name: str
     kind: str
-    polygon: np.ndarray
+    polygon: Any  # array_like in, (K, 2) float ndarray after construction
     height: tuple[float, float] | None = None
+    #: (min a, min b, max a, max b) of the polygon.
+    bounds: tuple[float, ...] = field(init=False, repr=False, compare=False)
+    #: The edges ((a0, b0), (a1, b1)), from each point to the next.
+    edges: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -78,6 +82,10 @@ class Zone:
         if self.kind not in ZONE_KINDS:
             raise ConfigError(f"unknown zone kind {self.kind!r}; expected one of {list(ZONE_KINDS)}", key="kind")
         object.__setattr__(self, "polygon", _check_polygon(self.polygon))
+        P = self.polygon
+        # the geometry kernels' constants, computed once: the bounding box and the edges as floats
+        object.__setattr__(self, "bounds", (*P.min(axis=0).tolist(), *P.max(axis=0).tolist()))
+        object.__setattr__(self, "edges", tuple(zip(P.tolist(), np.roll(P, -1, axis=0).tolist())))
         if self.height is not None:
             h = _numbers(self.height, "height", 2)
             if not h[0] < h[1]:
@@ -124,7 +132,7 @@ class Workcell:
 
     zones: tuple[Zone, ...]
     frame: str = "camera"
-    up: np.ndarray | None = None
+    up: Any = None  # array_like in, a unit (3,) ndarray or None after construction
     floor: float | None = None
 
     def __post_init__(self) -> None:
@@ -353,19 +361,23 @@ def _components(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(P[..., 0]), np.ascontiguousarray(P[..., 1])
 
 
-def inside_xy(x: np.ndarray, y: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+def _shape(polygon: np.ndarray | Zone) -> Zone:
+    return polygon if isinstance(polygon, Zone) else Zone("polygon", "station", polygon)
+
+
+def inside_xy(x: np.ndarray, y: np.ndarray, polygon: np.ndarray | Zone) -> np.ndarray:
     """:func:`in_polygon` of points given by their coordinate arrays (the crossing-number rule: a
     rightward ray from the point crosses the outline an odd number of times). Only the points in
     the polygon's bounding box are tested."""
-    lo, hi = polygon.min(axis=0), polygon.max(axis=0)
-    inside = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
+    z = _shape(polygon)
+    x0, y0, x1, y1 = z.bounds
+    inside = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
     k = np.flatnonzero(inside)
     if not k.size:
         return inside
     xs, ys = x[k], y[k]
     odd = np.zeros(k.size, dtype=bool)
-    prev = np.roll(polygon, 1, axis=0)
-    for (xi, yi), (xj, yj) in zip(polygon.tolist(), prev.tolist()):
+    for (xi, yi), (xj, yj) in z.edges:
         if yi == yj:
             continue  # a horizontal edge is never crossed by the rightward ray
         straddles = (ys < yi) != (ys < yj)
@@ -374,23 +386,25 @@ def inside_xy(x: np.ndarray, y: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     return inside
 
 
-def distance_xy(x: np.ndarray, y: np.ndarray, polygon: np.ndarray, inside: np.ndarray | None = None) -> np.ndarray:
+def distance_xy(
+    x: np.ndarray, y: np.ndarray, polygon: np.ndarray | Zone, inside: np.ndarray | None = None
+) -> np.ndarray:
     """:func:`polygon_distance` of points given by their coordinate arrays (``inside``: their
     :func:`inside_xy`, when known): the distance to the nearest edge, negative inside."""
+    z = _shape(polygon)
     best = np.full(x.shape, np.inf)
-    A, B = polygon, np.roll(polygon, -1, axis=0)
-    for (ax, ay), (bx, by) in zip(A.tolist(), B.tolist()):
+    for (ax, ay), (bx, by) in z.edges:
         dx, dy = bx - ax, by - ay
         rx, ry = x - ax, y - ay
         t = (rx * dx + ry * dy) * (1.0 / (dx * dx + dy * dy))
-        np.clip(t, 0.0, 1.0, out=t)
+        np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)
         rx -= t * dx
         ry -= t * dy
         np.minimum(best, rx * rx + ry * ry, out=best)
     d = np.sqrt(best, out=best)
     d[np.isnan(x) | np.isnan(y)] = np.nan
     if inside is None:
-        inside = inside_xy(x, y, polygon)
+        inside = inside_xy(x, y, z)
     return np.where(inside, -d, d)
 
 
@@ -399,7 +413,7 @@ def prism_distance_xyh(
 ) -> np.ndarray:
     """:func:`prism_distance` on coordinate arrays (``inside_floor``: :func:`inside_xy` of the
     points and the zone's polygon, when known)."""
-    dh = distance_xy(x, y, zone.polygon, inside_floor)
+    dh = distance_xy(x, y, zone, inside_floor)
     if zone.height is None:
         return dh
     lo, hi = zone.height

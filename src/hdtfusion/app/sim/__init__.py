@@ -1,6 +1,14 @@
 """Simulated sessions for demos and tests: a walking worker, a markerless camera and a drifting
 inertial suit (see :mod:`hdtfusion.app.sim.scenario`)."""
 
-from .scenario import CAMERA, STATIONS, ScenarioConfig, SimulatedSession, demo_workcell, simulate
+from .scenario import CAMERA, STATIONS, ScenarioConfig, SimulatedSession, demo_workcell, simulate, workcell_in_camera
 
-__all__ = ["CAMERA", "STATIONS", "ScenarioConfig", "SimulatedSession", "demo_workcell", "simulate"]
+__all__ = [
+    "CAMERA",
+    "STATIONS",
+    "ScenarioConfig",
+    "SimulatedSession",
+    "demo_workcell",
+    "simulate",
+    "workcell_in_camera",
+]

@@ -27,7 +27,15 @@ from .physiology import SimulatedPhysiology, simulate_physiology
 if TYPE_CHECKING:
     from ...skeleton import Skeleton
 
-__all__ = ["CAMERA", "STATIONS", "ScenarioConfig", "SimulatedSession", "demo_workcell", "simulate"]
+__all__ = [
+    "CAMERA",
+    "STATIONS",
+    "ScenarioConfig",
+    "SimulatedSession",
+    "demo_workcell",
+    "simulate",
+    "workcell_in_camera",
+]
 
 #: Station k: (x, y) where the worker stands, the heading it faces (rad), seated or not.
 STATIONS = (
@@ -600,12 +608,21 @@ def simulate(config: ScenarioConfig | None = None) -> SimulatedSession:
     )
 
 
-def demo_workcell():
-    """The simulated line's workcell in world coordinates (z up, floor at 0): a 1 m square around
-    where the worker stands at each station, the cobot's cell beside station 3 (to 2 m high), and
-    the aisle along the L that joins the stations (listed last: the stations win where they overlap).
+def demo_workcell(frame: str = "world"):
+    """The simulated line's workcell: a 1 m square around where the worker stands at each station,
+    the cobot's cell beside station 3 (to 2 m high), and the aisle along the L that joins the
+    stations (listed last: the stations win where they overlap).
+
+    ``frame="world"`` gives it in world coordinates (z up, floor at 0); ``frame="camera"`` in the
+    simulated camera's frame (``depth_camera_link``, y down and tilted), as a lab would measure it
+    for a live session, whose zones are in the reference skeleton's frame.
     """
     from ...workcell import Workcell, Zone
+
+    if frame == "camera":
+        return workcell_in_camera(demo_workcell("world"))
+    if frame != "world":
+        raise ConfigError(f"expected frame 'world' or 'camera', got {frame!r}", key="frame")
 
     def square(x: float, y: float, half: float = 0.5) -> list[list[float]]:
         return [[x - half, y - half], [x + half, y - half], [x + half, y + half], [x - half, y + half]]
@@ -615,3 +632,20 @@ def demo_workcell():
     aisle = [[-0.5, -0.7], [7.4, -0.7], [7.4, 1.3], [6.3, 1.3], [6.3, 0.5], [-0.5, 0.5]]
     zones.append(Zone("aisle", "walkway", aisle))
     return Workcell(tuple(zones), frame="world", up=(0.0, 0.0, 1.0), floor=0.0)
+
+
+def workcell_in_camera(world):
+    """A workcell given in world coordinates (z up, floor at z = 0) in the simulated camera's frame."""
+    from ...workcell import Workcell, Zone, floor_basis
+
+    T_cw = _camera().inverse()
+    up = T_cw.rotation @ np.array([0.0, 0.0, 1.0])
+    B = floor_basis(up)
+
+    def to_camera(poly: np.ndarray) -> list[list[float]]:
+        P = np.c_[poly, np.zeros(len(poly))]
+        return (T_cw.apply(P) @ B[:2].T).tolist()
+
+    zones = tuple(Zone(z.name, z.kind, to_camera(z.polygon), z.height) for z in world.zones)
+    floor = float(B[2] @ T_cw.translation)  # the world origin lies on the floor
+    return Workcell(zones, frame="camera", up=up, floor=floor)
