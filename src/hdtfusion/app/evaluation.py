@@ -248,6 +248,9 @@ def evaluate_ergonomics(
         "rula_agreement_markerless": float(np.mean(rm.grand == rt.grand[near])),
         "rula_agreement_inertial_only": float(np.mean(ri.grand == rt.grand)),
         "rula_disagreement_markerless_no_body": float(np.mean(~session.markerless_has_body)),
+        "rula_agreement_markerless_with_body": float(
+            np.mean((rm.grand == rt.grand[near])[session.markerless_has_body])
+        ),
         "reba_agreement_fused": float(np.mean(bf.final == bt.final)),
         "rula_agreement_fused_unsmoothed": float(
             np.mean(E.rula(raw_a, stamps=session.inertial_stamps).grand == rt.grand)

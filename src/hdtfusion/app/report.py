@@ -448,8 +448,9 @@ def _ergonomics_lines(g: dict) -> list[str]:
         "Posture scores come from the suit: joint angles do not change under a rigid transform, so the suit "
         "registered once scores as well as the fused skeleton. What needs the fusion is where the posture "
         "happened (next section). "
-        f"The markerless comparison counts its {100 * g['rula_disagreement_markerless_no_body']:.1f} % of frames "
-        "without a body as disagreements.",
+        f"The markerless skeleton has no body in {100 * g['rula_disagreement_markerless_no_body']:.1f} % of its "
+        "frames; they count as disagreements above, and over the frames with a body its RULA agrees in "
+        f"{100 * g['rula_agreement_markerless_with_body']:.1f} %.",
         "",
         f"Without smoothing the fused RULA agrees in {100 * g['rula_agreement_fused_unsmoothed']:.1f} % of frames; "
         f"the markerless skeleton cannot be scored at all in "
