@@ -580,3 +580,64 @@ def test_the_physiology_functions_raise_only_their_own_errors(data):
     if 1e5 < fs < np.inf and name in ("r_peaks", "scr_peaks", "eda_components"):
         with pytest.raises(hf.InputError, match="at most"), np.errstate(invalid="ignore"):
             calls[name]()
+
+
+# ------------------------------------------------------- nonlinear HRV, gaps (neurokit2 as the reference)
+
+
+def _series_with_a_gap(seed: int):
+    rng = np.random.default_rng(seed)
+    rr = 0.8 + 0.04 * np.sin(np.arange(300) / 6) + rng.normal(0, 0.03, 300)
+    keep = np.ones(rr.size, dtype=bool)
+    keep[120:135] = False  # fifteen intervals lost: the recording has a gap there
+    breaks = np.zeros(keep.sum(), dtype=bool)
+    breaks[120] = True
+    return rr[keep], np.cumsum(rr)[keep], breaks
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.parametrize("seed", range(3))
+def test_hrv_nonlinear_equals_neurokit2(seed):
+    rr, _, _ = _series_with_a_gap(seed)
+    ms = np.round(rr * 1000).astype(int)
+    ours = hf.physio.hrv_nonlinear(ms / 1000.0)
+    peaks = np.concatenate(([1000], 1000 + np.cumsum(ms)))
+    ref = nk.hrv_nonlinear(peaks, sampling_rate=1000, dfa_windows=[(4, 16), (17, None)]).iloc[0]
+    for name, col in [
+        ("sd1_ms", "HRV_SD1"),
+        ("sd2_ms", "HRV_SD2"),
+        ("sd1_sd2", "HRV_SD1SD2"),
+        ("dfa_alpha1", "HRV_DFA_alpha1"),
+        ("sample_entropy", "HRV_SampEn"),
+    ]:
+        assert getattr(ours, name) == pytest.approx(ref[col], rel=1e-6), name
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_successive_differences_never_cross_a_gap():
+    """Fifteen intervals lost mid-series: with the gap marked, RMSSD, SDSD, pNN50, SD1 and SD2 take
+    differences only within the two runs, as neurokit2 does given the intervals' times."""
+    rr, t, breaks = _series_with_a_gap(0)
+    ours, ours_nl = hrv_time(rr, breaks=breaks), hf.physio.hrv_nonlinear(rr, breaks=breaks)
+    ref = nk.hrv_time({"RRI": rr * 1000, "RRI_Time": t}).iloc[0]
+    ref_nl = nk.hrv_nonlinear({"RRI": rr * 1000, "RRI_Time": t}).iloc[0]
+    for mine, col in [(ours.rmssd_ms, "HRV_RMSSD"), (ours.sdsd_ms, "HRV_SDSD"), (ours.pnn50, "HRV_pNN50")]:
+        assert mine == pytest.approx(ref[col], rel=1e-9), col
+    assert ours_nl.sd1_ms == pytest.approx(ref_nl["HRV_SD1"], rel=1e-9)
+    assert ours_nl.sd2_ms == pytest.approx(ref_nl["HRV_SD2"], rel=1e-9)
+    d = np.r_[np.diff(rr[:120]), np.diff(rr[120:])] * 1000  # by hand: the two runs' differences
+    assert ours.rmssd_ms == pytest.approx(np.sqrt(np.mean(d**2)))
+    assert hrv_time(rr).rmssd_ms != pytest.approx(ours.rmssd_ms, rel=1e-6)  # across the gap: another number
+    assert hrv_time(clean_rr(rr)).n == clean_rr(rr).nn_s.size  # the cleaning's result goes in as it is
+
+
+def test_hrv_nonlinear_by_hand_and_bad_input():
+    h = hf.physio.hrv_nonlinear([0.8, 0.9, 0.8, 0.9, 0.8])
+    # pairs (800, 900), (900, 800), ...: across the identity line +-70.7 ms, along it 1202.1 ms each
+    assert h.sd1_ms == pytest.approx(np.std([-100, 100, -100, 100] / np.sqrt(2), ddof=1))
+    assert h.sd2_ms == pytest.approx(0.0, abs=1e-9) and math.isnan(h.sd1_sd2)
+    assert math.isnan(h.dfa_alpha1)  # fewer than 32 intervals
+    with pytest.raises(hf.InputError, match="at least 3"):
+        hf.physio.hrv_nonlinear([0.8, 0.9])
+    with pytest.raises(hf.InputError, match="breaks"):
+        hf.physio.hrv_nonlinear([0.8, 0.9, 0.8], breaks=[0, 1, 0])

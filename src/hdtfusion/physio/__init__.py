@@ -9,6 +9,7 @@ autonomic activity, not a diagnosis.
 from .ecg import r_peaks
 from .eda import EdaComponents, ScrPeaks, eda_components, scr_peaks
 from .hrv import HrvFrequency, HrvTime, hrv_frequency, hrv_time
+from .nonlinear import HrvNonlinear, hrv_nonlinear
 from .rr import KINDS, RrCleaning, clean_rr
 from .windows import EdaIndicators, EdaWindow, HrvIndicators, HrvWindow
 
@@ -19,6 +20,7 @@ __all__ = [
     "EdaWindow",
     "HrvFrequency",
     "HrvIndicators",
+    "HrvNonlinear",
     "HrvTime",
     "HrvWindow",
     "RrCleaning",
@@ -26,6 +28,7 @@ __all__ = [
     "clean_rr",
     "eda_components",
     "hrv_frequency",
+    "hrv_nonlinear",
     "hrv_time",
     "r_peaks",
     "scr_peaks",

@@ -1,21 +1,33 @@
-r"""R peaks in a single-lead ECG.
+r"""R peaks in a single-lead ECG, at any rate from 50 Hz and in any unit.
 
-The detector is tuned for the Polar H10's 130 Hz µV stream, and works at any rate of 50 Hz and more:
+The detector follows the structure of Pan and Tompkins (1985) and Hamilton and Tompkins (1986),
+with their published constants:
 
 1. **QRS energy.** The ECG is band-passed to :data:`QRS_BAND_HZ` (Butterworth, order 3, zero
    phase), differentiated, squared, and averaged over :data:`INTEGRATION_S`:
-   :math:`e[n] = \frac{1}{W}\sum_{|k|<W/2} \big(\dot{x}_{bp}[n+k]\big)^2`.
-2. **Adaptive threshold.** A sample belongs to a QRS complex where :math:`e[n]` exceeds
-   :data:`THRESHOLD` times the largest :math:`e` within :data:`REFERENCE_S` around it; runs shorter
-   than :data:`MIN_QRS_S` are dropped.
-3. **Fiducial point.** The R peak of a run is its largest sample of the ECG high-passed at
-   :data:`BASELINE_HZ` (the positive R wave; for an inverted lead pass ``-ecg``).
-4. **Refractory period.** Of runs whose peaks are closer than :data:`REFRACTORY_S` (a rate of
-   200 bpm), the one with the most QRS energy wins: muscle noise near a beat cannot split it.
+   :math:`e[n] = \frac{1}{W}\sum_{|k|<W/2} \big(\dot{x}_{bp}[n+k]\big)^2`. Its local maxima at
+   least :data:`REFRACTORY_S` apart are the candidates.
+2. **Signal and noise levels.** Each candidate is a beat when its energy :math:`p` exceeds
+   :math:`T_1 = N + 0.25\,(S - N)`, where the running signal level :math:`S \leftarrow 0.125\,p +
+   0.875\,S` follows the accepted beats and the noise level :math:`N` the rejected candidates
+   alike. (Both start from the first :data:`LEARN_S` seconds: :math:`S` at half the 98th
+   percentile of the candidates there, :math:`N` at their median.)
+3. **Search-back.** When no beat has come for :data:`SEARCHBACK_FACTOR` times the mean of the last
+   eight RR intervals, the largest candidate of that stretch above :math:`T_2 = 0.5\,T_1` is taken
+   as the missed beat (:math:`S \leftarrow 0.25\,p + 0.75\,S`). This finds the small and wide
+   complexes beside tall ones (paced beats, low-slope ventricular beats) that a fixed fraction of
+   the largest QRS leaves just under it.
+4. **T waves.** A candidate within :data:`TWAVE_S` of the last beat is a T wave, not a beat, when
+   the steepest slope of the band-passed ECG around it is under half that of the last beat. A beat
+   :data:`REFRACTORY_S` (200 ms) or more after the last one can thus be a premature ventricular beat.
+5. **Fiducial point, polarity.** The R peak of a beat is the extremum of the ECG high-passed at
+   :data:`BASELINE_HZ` within :data:`FIDUCIAL_S` of the candidate, on the side of the dominant
+   deflection. With ``polarity="auto"`` the side is chosen once per recording: negative when the
+   median over the beats of the largest negative excursion exceeds that of the largest positive
+   one (a few odd beats cannot change it); ``"positive"`` and ``"negative"`` force it.
 
-On the real 10-minute Polar H10 recording full of premature ventricular beats in the validation
-data, the intervals between these peaks reproduce 99.2 % of the strap's own RR values within 12 ms
-(docs/validation.md).
+The figures on the MIT-BIH records of the shared data and on the real 10-minute Polar H10
+recording are in docs/validation.md (section 5). No constant is tuned to a test record.
 """
 
 from __future__ import annotations
@@ -24,16 +36,20 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ._checks import rate, signal
 
 __all__ = [
     "BASELINE_HZ",
+    "FIDUCIAL_S",
     "INTEGRATION_S",
-    "MIN_QRS_S",
+    "LEARN_S",
+    "POLARITIES",
     "QRS_BAND_HZ",
-    "REFERENCE_S",
     "REFRACTORY_S",
-    "THRESHOLD",
+    "SEARCHBACK_FACTOR",
+    "TWAVE_S",
+    "detect",
     "r_peaks",
 ]
 
@@ -41,65 +57,138 @@ __all__ = [
 QRS_BAND_HZ = (5.0, 25.0)
 #: Length of the moving average of the squared derivative (s).
 INTEGRATION_S = 0.1
-#: Fraction of the local maximum energy that starts a QRS run.
-THRESHOLD = 0.15
-#: Window of the local maximum energy (s).
-REFERENCE_S = 4.0
-#: Shortest run that counts as a QRS complex (s).
-MIN_QRS_S = 0.03
-#: Two R peaks are at least this far apart (s).
-REFRACTORY_S = 0.3
+#: Two R peaks are at least this far apart (s): the physiological refractory period.
+REFRACTORY_S = 0.2
+#: A candidate this soon after a beat may be its T wave (s).
+TWAVE_S = 0.36
+#: A gap of this many mean RR intervals without a beat is searched again at the lower threshold.
+SEARCHBACK_FACTOR = 1.66
+#: Seconds at the start from which the signal and noise levels begin.
+LEARN_S = 2.0
+#: The fiducial point is searched within this distance of the energy's peak (s).
+FIDUCIAL_S = 0.08
 #: High-pass corner removing baseline wander before the fiducial point is taken (Hz).
 BASELINE_HZ = 0.5
+#: The values of ``polarity``.
+POLARITIES = ("auto", "positive", "negative")
 
 
-def r_peaks(ecg: Any, sampling_rate_hz: float) -> np.ndarray:
+def r_peaks(ecg: Any, sampling_rate_hz: float, *, polarity: str = "auto") -> np.ndarray:
     """Sample indices of the R peaks in a single-lead ECG.
 
     Parameters
     ----------
     ecg : array_like, shape (N,)
-        The ECG, any unit (the Polar H10 sends µV); finite, at least one second long.
+        The ECG, any unit (the Polar H10 sends µV, PLUX mV); finite, at least one second long.
     sampling_rate_hz : float
-        Its sampling rate, at least 50 Hz (the H10's nominal 130 Hz is fine; its true rate of
-        about 130.16 Hz changes nothing here).
+        Its sampling rate, at least 50 Hz.
+    polarity : {"auto", "positive", "negative"}
+        Which deflection of the QRS is the fiducial point (see the module); ``"auto"`` decides
+        from the recording.
 
     Returns
     -------
     numpy.ndarray of int64, shape (B,)
-        Increasing indices into ``ecg``, one per detected beat.
+        Increasing indices into ``ecg``, one per detected beat, at least :data:`REFRACTORY_S` apart.
 
     Raises
     ------
     InputError
-        If ``ecg`` is not a finite 1-D array of at least one second, or the rate is below 50 Hz.
+        If ``ecg`` is not a finite 1-D array of at least one second, the rate is below 50 Hz, or
+        ``polarity`` is not one of :data:`POLARITIES`.
 
     Notes
     -----
-    The steps and their constants are in the module docstring. Cost is linear in ``N``:
-    about 10 ms for ten minutes at 130 Hz (9-12 ms measured).
+    The steps and their constants are in the module docstring. Cost is linear in ``N`` plus a
+    short loop over the candidates (a few per second).
     """
-    from scipy import signal as sps  # here, not at import: scipy.signal takes 0.6 s to load
-    from scipy.ndimage import maximum_filter1d
+    return detect(ecg, sampling_rate_hz, polarity=polarity)[0]
 
+
+def detect(ecg: Any, sampling_rate_hz: float, *, polarity: str = "auto") -> tuple[np.ndarray, str, np.ndarray]:
+    """:func:`r_peaks` with what it found on the way: ``(peaks, polarity used, high-passed ECG)``."""
+    from scipy import signal as sps  # here, not at import: scipy.signal takes 0.6 s to load
+
+    if polarity not in POLARITIES:
+        raise InputError(f"Expected `polarity` to be one of {list(POLARITIES)}, got {polarity!r}.")
     fs = rate(sampling_rate_hz, low=50.0)
     x = signal(ecg, "ecg", min_len=int(np.ceil(fs)))
     low, high = QRS_BAND_HZ[0], min(QRS_BAND_HZ[1], 0.4 * fs)
     band = sps.sosfiltfilt(sps.butter(3, [low, high], btype="band", fs=fs, output="sos"), x)
+    slope = np.abs(np.gradient(band))
     width = max(1, round(INTEGRATION_S * fs))
-    energy = np.convolve(np.gradient(band) ** 2, np.ones(width) / width, mode="same")
-    reference = maximum_filter1d(energy, size=max(1, round(REFERENCE_S * fs)))
-    above = np.concatenate(([0], (energy > THRESHOLD * reference).astype(np.int8), [0]))
-    edges = np.diff(above)
-    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-    keep = (ends - starts) >= max(1, round(MIN_QRS_S * fs))
-    starts, ends = starts[keep], ends[keep]
-    if len(starts) == 0:
-        return np.zeros(0, dtype=np.int64)
+    energy = np.convolve(slope**2, np.ones(width) / width, mode="same")
     hp = sps.sosfiltfilt(sps.butter(2, BASELINE_HZ, btype="high", fs=fs, output="sos"), x)
-    peaks = np.array([s + int(np.argmax(hp[s:e])) for s, e in zip(starts, ends)], dtype=np.int64)
-    strength = np.maximum.reduceat(energy, starts)
-    return _refractory(peaks, strength, round(REFRACTORY_S * fs))
+    refractory = max(1, round(REFRACTORY_S * fs))
+    none = np.zeros(0, dtype=np.int64), "positive" if polarity == "auto" else polarity, hp
+    cand, _ = sps.find_peaks(energy, distance=refractory)
+    cand = cand[energy[cand] > 1e-12 * max(float(energy.max()), 1e-300)]
+    if cand.size == 0:
+        return none
+    half = max(1, round(FIDUCIAL_S * fs))
+    steep = _window_max(slope, cand, half)
+    beats = _classify(cand, energy[cand], steep, fs)
+    if beats.size == 0:
+        return none
+    lo, hi = np.maximum(beats - half, 0), np.minimum(beats + half + 1, x.size)
+    if polarity == "auto":
+        up, down = _window_max(hp, beats, half), _window_max(-hp, beats, half)
+        polarity = "negative" if np.median(down) > np.median(up) else "positive"
+    pick = np.argmin if polarity == "negative" else np.argmax
+    peaks = np.array([a + int(pick(hp[a:b])) for a, b in zip(lo.tolist(), hi.tolist())], dtype=np.int64)
+    return _refractory(peaks, energy[beats], refractory), polarity, hp
+
+
+def _window_max(x: np.ndarray, centres: np.ndarray, half: int) -> np.ndarray:
+    """The largest value of ``x`` within ``half`` samples of each centre."""
+    from scipy.ndimage import maximum_filter1d
+
+    return maximum_filter1d(x, size=2 * half + 1, mode="nearest")[centres]
+
+
+def _classify(cand: np.ndarray, height: np.ndarray, steep: np.ndarray, fs: float) -> np.ndarray:
+    """Steps 2-4 of the module: which candidates are beats (a loop over the candidates, a few per
+    second, on Python floats)."""
+    learn = cand < LEARN_S * fs
+    first = height[learn] if learn.sum() >= 2 else height[: max(2, min(height.size, 4))]
+    spk, npk = 0.5 * float(np.percentile(first, 98)), float(np.median(first))
+    if npk >= spk:
+        npk = 0.5 * spk
+    twave, refractory = TWAVE_S * fs, REFRACTORY_S * fs
+    at, h, sl = cand.tolist(), height.tolist(), steep.tolist()
+    beats: list[int] = []  # indices into cand
+    rr: list[float] = []
+    last = -1
+    k = 0
+    while k < len(at):
+        th1 = npk + 0.25 * (spk - npk)
+        recent = rr[-8:]
+        if last >= 0 and len(rr) >= 2 and at[k] - at[last] > SEARCHBACK_FACTOR * sum(recent) / len(recent):
+            # the stretch since the last beat: its largest candidate above the lower threshold
+            best = -1
+            for j in range(last + 1, k):
+                if at[j] - at[last] >= refractory and h[j] > 0.5 * th1 and (best < 0 or h[j] > h[best]):
+                    best = j
+            if best >= 0:
+                beats.append(best)
+                rr.append(at[best] - at[last])
+                spk = 0.25 * h[best] + 0.75 * spk
+                last = best
+                k = best + 1  # the candidates after it are judged again, from it
+                continue
+        is_beat = h[k] > th1 and (last < 0 or at[k] - at[last] >= refractory)
+        if is_beat and last >= 0 and at[k] - at[last] < twave and sl[k] < 0.5 * sl[last]:
+            is_beat = False  # a T wave: as steep as a QRS it is not
+        if is_beat:
+            if last >= 0:
+                rr.append(at[k] - at[last])
+            beats.append(k)
+            spk = 0.125 * h[k] + 0.875 * spk
+            last = k
+        else:
+            npk = 0.125 * h[k] + 0.875 * npk
+        k += 1
+    return cand[np.array(beats, dtype=np.int64)]
 
 
 def _refractory(peaks: np.ndarray, strength: np.ndarray, gap: int) -> np.ndarray:

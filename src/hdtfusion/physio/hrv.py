@@ -10,6 +10,10 @@ r"""Heart-rate variability of a series of normal-to-normal (NN) intervals.
 - ``pnn50`` / ``pnn20`` :math:`= 100\,\#\{|\Delta_i| > 50\text{ (20) ms}\}/n` — divided by the number
   of intervals, as neurokit2 does (some tools divide by :math:`n-1`).
 
+With ``breaks`` (a gap before an interval), :math:`\Delta_i` is taken only between contiguous
+intervals: a difference across a gap is not a beat-to-beat change, and the pNN denominators are
+the number of differences plus one (neurokit2's, which is :math:`n` without a gap).
+
 **Frequency domain** (:func:`hrv_frequency`): the NN series, placed at its beat times, is resampled
 evenly at :data:`RESAMPLE_HZ` (cubic spline), linearly detrended and its power spectral density
 :math:`S(f)` in ms²/Hz estimated by Welch's method (``scipy.signal.welch``: periodic Hann segments
@@ -82,14 +86,18 @@ class HrvFrequency(AsDict):
     hf_nu: float
 
 
-def hrv_time(nn_s: Any) -> HrvTime:
+def hrv_time(nn_s: Any, *, breaks: Any = None) -> HrvTime:
     """Time-domain HRV of NN intervals.
 
     Parameters
     ----------
-    nn_s : array_like, shape (n,)
+    nn_s : array_like, shape (n,), or RrCleaning
         NN intervals in seconds (each in (0, 5) s), artefacts already corrected (see
-        :func:`hdtfusion.physio.clean_rr`); at least 2.
+        :func:`hdtfusion.physio.clean_rr`, whose result can be passed as it is); at least 2.
+    breaks : array_like of bool, shape (n,), optional
+        True where an interval does not follow the one before it (a gap in the recording,
+        intervals left out rather than corrected): the successive differences (RMSSD, SDSD,
+        pNN50, pNN20) are taken only within runs of contiguous intervals, never across a gap.
 
     Returns
     -------
@@ -102,18 +110,24 @@ def hrv_time(nn_s: Any) -> HrvTime:
     InputError
         Fewer than 2 intervals, or values that are not seconds.
     """
+    from .nonlinear import successive_pairs
+    from .rr import RrCleaning
+
+    if isinstance(nn_s, RrCleaning):
+        nn_s = nn_s.nn_s
     nn = 1000.0 * intervals(nn_s, "nn_s")
     if len(nn) < 2:
         raise InputError(f"hrv_time needs at least 2 NN intervals, got {len(nn)}.")
-    d = np.diff(nn)
+    a, b = successive_pairs(nn, breaks)
+    d = b - a
     mean = float(nn.mean())
     return HrvTime(
         mean_nn_ms=mean,
         sdnn_ms=float(nn.std(ddof=1)),
-        rmssd_ms=float(np.sqrt(np.mean(d * d))),
+        rmssd_ms=float(np.sqrt(np.mean(d * d))) if len(d) else float("nan"),
         sdsd_ms=float(d.std(ddof=1)) if len(d) > 1 else float("nan"),
-        pnn50=float(100.0 * np.count_nonzero(np.abs(d) > 50.0) / len(nn)),
-        pnn20=float(100.0 * np.count_nonzero(np.abs(d) > 20.0) / len(nn)),
+        pnn50=float(100.0 * np.count_nonzero(np.abs(d) > 50.0) / (len(d) + 1)),
+        pnn20=float(100.0 * np.count_nonzero(np.abs(d) > 20.0) / (len(d) + 1)),
         mean_hr_bpm=60000.0 / mean,
         n=len(nn),
     )

@@ -1,0 +1,151 @@
+r"""Nonlinear heart-rate variability of NN intervals (:func:`hrv_nonlinear`).
+
+With :math:`NN_i` in ms, :math:`i = 1..n`:
+
+- **Poincaré plot** (Brennan et al. 2001): the pairs :math:`(NN_i, NN_{i+1})` turned by 45°,
+  :math:`x_i = (NN_i - NN_{i+1})/\sqrt2`, :math:`y_i = (NN_i + NN_{i+1})/\sqrt2`;
+  ``sd1_ms`` :math:`= \mathrm{sd}(x)` and ``sd2_ms`` :math:`= \mathrm{sd}(y)` (ddof = 1), the spread
+  across and along the line of identity; ``sd1_sd2`` their ratio. Only pairs of contiguous
+  intervals count (``breaks``).
+- **DFA** :math:`\alpha_1` (Peng et al. 1995): the integrated series
+  :math:`Y_k = \sum_{i \le k} (NN_i - \overline{NN})` is cut, for each box size
+  :math:`s \in` :data:`DFA_SCALES` (4-16 beats), into boxes of :math:`s` samples starting every
+  :math:`\lfloor s/2 \rfloor` (half overlap, the last start before :math:`n - s`); a straight line
+  is fitted by least squares in each box and :math:`F(s) = \sqrt{\overline{\mathrm{var}(Y -
+  \hat Y)}}` over the boxes (boxes of numerically zero variance, under :math:`10^{-8}` of the
+  largest, left out); :math:`\alpha_1` is the slope of :math:`\log_2 F(s)` against
+  :math:`\log_2 s`. These are neurokit2's conventions (``hrv_nonlinear`` with
+  ``dfa_windows=[(4, 16), ...]``), which the tests hold it to.
+- **Sample entropy** (Richman and Moorman 2000), :math:`m = 2`, :math:`r = 0.2\,\mathrm{sd}(NN)`
+  (ddof = 1): over the :math:`n - m` templates of length :math:`m` and the same number of length
+  :math:`m + 1`, with :math:`B` and :math:`A` their pairs :math:`i \ne j` within :math:`r`
+  (Chebyshev distance, :math:`\le r`), :math:`\mathrm{SampEn} = -\ln(A/B)`; infinite when no pair of
+  length :math:`m+1` matches, NaN when none of length :math:`m` does.
+
+DFA and sample entropy are computed on the series as given: ``breaks`` do not split them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError
+from ._checks import AsDict, intervals
+
+__all__ = ["DFA_SCALES", "SAMPEN_M", "SAMPEN_R", "HrvNonlinear", "hrv_nonlinear", "successive_pairs"]
+
+#: Box sizes of DFA alpha1 (beats).
+DFA_SCALES = tuple(range(4, 17))
+#: Template length of the sample entropy.
+SAMPEN_M = 2
+#: Tolerance of the sample entropy, in standard deviations of the series.
+SAMPEN_R = 0.2
+
+
+@dataclass(frozen=True)
+class HrvNonlinear(AsDict):
+    """Nonlinear HRV of ``n`` NN intervals (definitions in :mod:`hdtfusion.physio.nonlinear`)."""
+
+    sd1_ms: float
+    sd2_ms: float
+    sd1_sd2: float
+    dfa_alpha1: float
+    sample_entropy: float
+    n: int
+
+
+def successive_pairs(nn: np.ndarray, breaks: Any = None) -> tuple[np.ndarray, np.ndarray]:
+    """The pairs ``(NN_i, NN_{i+1})`` of contiguous intervals: all of them, or, with ``breaks``
+    (bool, one per interval, True where the interval does not follow the one before it: a gap,
+    intervals left out), those that do not cross a break."""
+    a, b = nn[:-1], nn[1:]
+    if breaks is None:
+        return a, b
+    m = np.asarray(breaks)
+    if m.shape != nn.shape or m.dtype != bool:
+        raise InputError(f"Expected `breaks` as {len(nn)} booleans (one per interval), got {m.dtype} {m.shape}.")
+    keep = ~m[1:]
+    return a[keep], b[keep]
+
+
+def hrv_nonlinear(nn_s: Any, *, breaks: Any = None) -> HrvNonlinear:
+    """Poincaré SD1 and SD2, DFA alpha1 and sample entropy of NN intervals.
+
+    Parameters
+    ----------
+    nn_s : array_like, shape (n,)
+        NN intervals in seconds, artefacts corrected (:func:`hdtfusion.physio.clean_rr`); at least
+        3. DFA needs at least ``2 * 16`` intervals and is NaN below.
+    breaks : array_like of bool, shape (n,), optional
+        True where an interval does not follow the one before it (see :func:`successive_pairs`).
+
+    Returns
+    -------
+    HrvNonlinear
+        The measures of the module docstring; equal to neurokit2's ``hrv_nonlinear`` on the same
+        series within 1e-6 relative (tests/test_physio.py).
+    """
+    nn = 1000.0 * intervals(nn_s, "nn_s")
+    if len(nn) < 3:
+        raise InputError(f"hrv_nonlinear needs at least 3 NN intervals, got {len(nn)}.")
+    a, b = successive_pairs(nn, breaks)
+    if len(a) >= 2:
+        sd1 = float(np.std((a - b) / math.sqrt(2.0), ddof=1))
+        sd2 = float(np.std((a + b) / math.sqrt(2.0), ddof=1))
+    else:
+        sd1 = sd2 = math.nan
+    return HrvNonlinear(
+        sd1_ms=sd1,
+        sd2_ms=sd2,
+        sd1_sd2=sd1 / sd2 if sd2 > 0 else math.nan,
+        dfa_alpha1=dfa(nn, DFA_SCALES),
+        sample_entropy=sample_entropy(nn, SAMPEN_M, SAMPEN_R * float(np.std(nn, ddof=1))),
+        n=len(nn),
+    )
+
+
+def dfa(x: np.ndarray, scales: tuple[int, ...]) -> float:
+    """The DFA exponent of ``x`` over box sizes ``scales`` (see the module); NaN when the series is
+    shorter than twice the largest box."""
+    if len(x) < 2 * max(scales):
+        return math.nan
+    y = np.cumsum(x - x.mean())
+    F = []
+    for s in scales:
+        starts = np.arange(0, len(y) - s, s // 2)
+        boxes = y[starts[:, None] + np.arange(s)]
+        t = np.arange(s, dtype=np.float64) - (s - 1) / 2.0  # centred: the least-squares line is direct
+        slope = boxes @ t / float(t @ t)
+        resid = boxes - boxes.mean(axis=1, keepdims=True) - slope[:, None] * t
+        var = np.mean(resid * resid, axis=1)
+        var = var[var > 1e-8 * var.max()] if var.max() > 0 else var[:0]
+        if not var.size:
+            return math.nan
+        F.append(math.sqrt(float(var.mean())))
+    ls, lf = np.log2(np.asarray(scales, dtype=np.float64)), np.log2(np.asarray(F))
+    ls = ls - ls.mean()
+    return float(ls @ (lf - lf.mean()) / (ls @ ls))
+
+
+def sample_entropy(x: np.ndarray, m: int, r: float) -> float:
+    """Sample entropy of ``x`` with template length ``m`` and tolerance ``r`` (see the module)."""
+    n = len(x) - m  # templates of each length
+    if n < 2 or not r > 0:
+        return math.nan
+    Em = np.stack([x[i : i + n] for i in range(m)], axis=1)  # the first n templates of length m
+    last = x[m : m + n]  # the (m+1)-th element of each
+    B = A = 0
+    for i0 in range(0, n, 512):  # blocks of rows: memory O(512 n)
+        i1 = min(n, i0 + 512)
+        d = np.abs(Em[i0:i1, None, :] - Em[None, :, :]).max(axis=2)
+        close = d <= r
+        close[np.arange(i1 - i0), np.arange(i0, i1)] = False  # not with itself
+        B += int(close.sum())
+        A += int((close & (np.abs(last[i0:i1, None] - last[None, :]) <= r)).sum())
+    if B == 0:
+        return math.nan
+    return math.inf if A == 0 else -math.log(A / B)
