@@ -260,6 +260,7 @@ def bench_physio(n: int) -> None:
         note("neurokit2.ecg_peaks, the same ECG (reference)", f"{1e3 * (time.perf_counter() - t0):.1f} ms")
     except ImportError:
         note("neurokit2.ecg_peaks (reference)", "neurokit2 not installed")
+    _ecg_process_against_neurokit2(beats)
     rr = beats.rr_s
     m = min(n, 2_000)
     timed(f"clean_rr, 10 min [{rr.size} intervals]", lambda i: physio.clean_rr(rr), m // 4)
@@ -322,6 +323,42 @@ def bench_workcell(n: int) -> None:
     record(f"WorkcellMonitor.push, one aligned frame [{frames:,}]", np.array(every))
     if alerts:
         record(f"  frame that begins an intrusion: to its alert [{len(alerts)}]", np.array(alerts))
+
+
+def _ecg_process_against_neurokit2(beats) -> None:
+    """``physio.ecg_process`` and neurokit2's ``ecg_process`` on the same 30 minutes at 360 Hz (a
+    MIT-BIH record from the shared data when present, else the simulated ECG resampled), in turn."""
+    from scipy.signal import resample_poly
+
+    from hdtfusion import physio
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from wfdb_records import read_signal
+
+    record = Path(__file__).resolve().parents[2] / "shared" / "data" / "mitbih-arrhythmia-3" / "106"
+    if record.with_suffix(".dat").exists():
+        ecg, fs, what = *read_signal(record), "MIT-BIH 106"
+    else:
+        from hdtfusion.app.sim.physiology import beat_series, ecg_from_beats
+
+        rng = np.random.default_rng(1)
+        ecg = resample_poly(ecg_from_beats(beat_series(1800.0, 72.0, rng), 1800.0, rng), 36, 13)
+        fs, what = 360.0, "simulated"
+    t0 = time.perf_counter()
+    physio.ecg_process(ecg, fs)
+    ours = time.perf_counter() - t0
+    try:
+        import neurokit2 as nk
+    except ImportError:
+        note(f"ecg_process, 30 min at 360 Hz ({what})", f"{1e3 * ours:.0f} ms; neurokit2 not installed")
+        return
+    t0 = time.perf_counter()
+    nk.ecg_process(ecg, sampling_rate=int(fs))
+    theirs = time.perf_counter() - t0
+    note(
+        f"ecg_process, 30 min at 360 Hz ({what})",
+        f"{1e3 * ours:.0f} ms; neurokit2.ecg_process {1e3 * theirs:.0f} ms; ratio {ours / theirs:.3f}",
+    )
 
 
 BENCHES: dict[str, Callable[[int], None]] = {

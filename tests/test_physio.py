@@ -641,3 +641,80 @@ def test_hrv_nonlinear_by_hand_and_bad_input():
         hf.physio.hrv_nonlinear([0.8, 0.9])
     with pytest.raises(hf.InputError, match="breaks"):
         hf.physio.hrv_nonlinear([0.8, 0.9, 0.8], breaks=[0, 1, 0])
+
+
+# ------------------------------------------------------- signal quality and the one-call pipelines
+
+
+def _clean_ecg(seconds: float = 120.0, seed: int = 4):
+    rng = np.random.default_rng(seed)
+    beats = beat_series(seconds, 70, rng)
+    return ecg_from_beats(beats, seconds, rng, noise_uV=10).astype(float), beats
+
+
+def test_ecg_quality_is_high_on_clean_beats_and_low_where_noise_replaced_them():
+    ecg, _ = _clean_ecg()
+    peaks = r_peaks(ecg, 130.0)
+    clean = hf.physio.ecg_quality(ecg, 130.0, peaks)
+    assert np.nanmedian(clean.quality) >= 0.95 and clean.share_good() >= 0.98
+    noisy = ecg.copy()
+    k = slice(40 * 130, 50 * 130)  # ten seconds of electrode noise, as loud as the QRS
+    noisy[k] = np.random.default_rng(0).normal(0, np.std(ecg) * 2, k.stop - k.start)
+    q = hf.physio.ecg_quality(noisy, 130.0, peaks)
+    inside = (peaks >= k.start + 40) & (peaks < k.stop - 40)
+    assert np.nanmax(q.quality[inside]) < hf.physio.quality.GOOD
+    far = peaks < k.start - 20 * 130  # beats whose 30-beat templates hold no noisy beat
+    np.testing.assert_allclose(q.quality[far], clean.quality[far], atol=1e-3)
+    starts, shares = q.windows(10.0)
+    assert shares[4] < 0.2 and shares[0] == 1.0
+    assert np.isnan(q.quality[0]) or peaks[0] >= round(0.25 * 130)  # a segment off the start: NaN
+
+
+def test_ecg_quality_refuses_peaks_it_cannot_use():
+    ecg, _ = _clean_ecg(10)
+    with pytest.raises(hf.InputError, match="increasing"):
+        hf.physio.ecg_quality(ecg, 130.0, np.array([200, 100]))
+    with pytest.raises(hf.InputError, match="sample indices"):
+        hf.physio.ecg_quality(ecg, 130.0, np.array([0.5, 10.0]))
+
+
+def test_ecg_process_puts_the_steps_together():
+    ecg, beats = _clean_ecg()
+    res = hf.physio.ecg_process(ecg, 130.0)
+    assert res.polarity == "positive"
+    np.testing.assert_array_equal(res.peaks, r_peaks(ecg, 130.0))
+    np.testing.assert_allclose(res.rr_s, np.diff(res.peaks) / 130.0)
+    np.testing.assert_allclose(res.nn_s, clean_rr(res.rr_s).nn_s)
+    assert res.time == hrv_time(res.nn_s) and res.nonlinear == hf.physio.hrv_nonlinear(res.nn_s)
+    np.testing.assert_equal(res.frequency.as_dict(), hrv_frequency(res.nn_s).as_dict())  # NaN VLF: 2 min
+    assert res.heart_rate_per_sample_bpm.shape == ecg.shape
+    assert res.heart_rate_per_sample_bpm[res.peaks[5]] == pytest.approx(res.heart_rate_bpm[5])
+    assert 65 < np.median(res.heart_rate_bpm[1:]) < 75
+    inverted = hf.physio.ecg_process(-ecg, 130.0)
+    assert inverted.polarity == "negative" and np.abs(inverted.peaks - res.peaks).max() <= 2
+
+
+def test_ecg_process_agrees_with_neurokit2s_on_the_same_beats():
+    """neurokit2's ecg_process on the same ECG: the same beats within 50 ms, and its heart rate."""
+    ecg = nk.ecg_simulate(duration=120, sampling_rate=250, heart_rate=72, noise=0.02, random_state=5)
+    ours = hf.physio.ecg_process(ecg, 250.0)
+    signals, info = nk.ecg_process(ecg, sampling_rate=250)
+    f1, _ = match_events(ours.peaks / 250.0, np.asarray(info["ECG_R_Peaks"]) / 250.0, 0.05)
+    assert f1 >= 0.99
+    assert np.median(ours.heart_rate_per_sample_bpm) == pytest.approx(np.median(signals["ECG_Rate"]), rel=0.02)
+
+
+def test_eda_process_and_the_plots(tmp_path):
+    pytest.importorskip("matplotlib", reason="the [plots] extra is not installed")
+    rng = np.random.default_rng(3)
+    onsets = np.array([5.0, 20.0, 41.0])
+    eda, _ = eda_signal(60.0, 100.0, onsets, np.full(3, 0.3), rng)
+    res = hf.physio.eda_process(eda, 100.0)
+    np.testing.assert_array_equal(res.scr.onset_s, scr_peaks(eda, 100.0).onset_s)
+    assert all(np.min(np.abs(res.scr.onset_s - t)) < 1.0 for t in onsets)  # the three injected
+    assert res.scr_rate_per_min == pytest.approx(len(res.scr))  # a minute of signal
+    np.testing.assert_allclose(res.tonic_uS + res.phasic_uS, eda)
+    res.plot(tmp_path / "eda.png")
+    ecg, _ = _clean_ecg(30)
+    hf.physio.ecg_process(ecg, 130.0).plot(tmp_path / "ecg.png")
+    assert (tmp_path / "eda.png").stat().st_size > 10_000 and (tmp_path / "ecg.png").stat().st_size > 10_000

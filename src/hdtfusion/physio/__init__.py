@@ -1,7 +1,8 @@
 """Physiological indicators: R peaks, RR artefact correction, HRV, EDA tonic/phasic and SCRs.
 
-numpy and scipy only. Offline functions work on whole recordings; :class:`HrvWindow` and
-:class:`EdaWindow` give the last window's indicators live. Definitions and defaults are in each
+numpy and scipy only (matplotlib, from the ``plots`` extra, for ``result.plot()``). Offline
+functions work on whole recordings; :class:`HrvWindow` and :class:`EdaWindow` give the last
+window's indicators live. Definitions and defaults are in each
 module's docstring and in docs/physiology.md. These are research measures of short-term
 autonomic activity, not a diagnosis.
 """
@@ -10,13 +11,18 @@ from .ecg import r_peaks
 from .eda import EdaComponents, ScrPeaks, eda_components, scr_peaks
 from .hrv import HrvFrequency, HrvTime, hrv_frequency, hrv_time
 from .nonlinear import HrvNonlinear, hrv_nonlinear
+from .pipelines import EcgResult, EdaResult, ecg_process, eda_process
+from .quality import EcgQuality, ecg_quality
 from .rr import KINDS, RrCleaning, clean_rr
 from .windows import EdaIndicators, EdaWindow, HrvIndicators, HrvWindow
 
 __all__ = [
     "KINDS",
+    "EcgQuality",
+    "EcgResult",
     "EdaComponents",
     "EdaIndicators",
+    "EdaResult",
     "EdaWindow",
     "HrvFrequency",
     "HrvIndicators",
@@ -26,7 +32,10 @@ __all__ = [
     "RrCleaning",
     "ScrPeaks",
     "clean_rr",
+    "ecg_process",
+    "ecg_quality",
     "eda_components",
+    "eda_process",
     "hrv_frequency",
     "hrv_nonlinear",
     "hrv_time",
