@@ -499,6 +499,9 @@ def test_wellbeing_of_a_recording_with_physiology_only(tmp_path, capsys):
     report = (out / "report.md").read_text()
     assert "R peaks found in the ECG" in report and "## Ergonomics" not in report
     assert (out / "physiology.png").stat().st_size > 0 and not (out / "indicators.csv").exists()
+    # the one ECG pipeline (physio.ecg_process): its quality and polarity, and the nonlinear HRV
+    assert "| ECG beats of good quality (template correlation ≥ 0.66) |" in report
+    assert "| QRS polarity used | positive |" in report and "| DFA α1 (4-16 beats) |" in report
 
 
 def test_wellbeing_leaves_out_an_rr_chunk_stamped_ten_years_ahead(tmp_path, capsys):

@@ -8,7 +8,7 @@ library's functions on plain arrays (:mod:`hdtfusion.evaluation`,
 
 **Physiology.**
 
-- **R peaks**: :func:`~hdtfusion.physio.r_peaks` on the simulated 130 Hz ECG, matched one to one
+- **R peaks**: :func:`~hdtfusion.physio.ecg_process` on the simulated 130 Hz ECG, matched one to one
   with the true beats within 50 ms (:func:`~hdtfusion.physio.evaluation.match_events`): F1 and the
   median timing error.
 - **HRV**: the strap's RR notifications fed to :class:`~hdtfusion.physio.HrvWindow` (60 s, every
@@ -37,7 +37,7 @@ from ..evaluation import (
     smooth_positions,
     summary,
 )
-from ..physio import EdaWindow, HrvWindow, hrv_time, r_peaks, scr_peaks
+from ..physio import EdaWindow, HrvWindow, ecg_process, hrv_time, scr_peaks
 from ..physio.evaluation import match_events
 from ..workcell import ZONE_UNKNOWN, PostureSeries, Workcell, occupancy, per_zone
 
@@ -303,7 +303,8 @@ def evaluate_physiology(
         window ``eda_t``, ``tonic_uS``, ``scr_rate_per_min``; ``scr_onsets_s``.
     """
     ph = physiology
-    peaks = r_peaks(ph.ecg_uV, ph.ecg_hz)
+    ecg = ecg_process(ph.ecg_uV, ph.ecg_hz)  # the pipeline wellbeing runs on an ECG
+    peaks = ecg.peaks
     f1_r, err_r = match_events(peaks / ph.ecg_hz, ph.beats.times_s, 0.05)
 
     hrv = HrvWindow(window_s, step_s)
@@ -356,6 +357,7 @@ def evaluate_physiology(
     metrics = {
         "r_peak_f1": f1_r,
         "r_peak_timing_error_median_ms": 1000.0 * float(np.median(err_r)) if len(err_r) else float("nan"),
+        "ecg_quality_good_share": ecg.quality.share_good(),
         "rmssd_error_pct": _median(err),
         "rmssd_error_abs_p95_pct": float(np.nanpercentile(np.abs(err), 95)) if np.isfinite(err).any() else float("nan"),
         "scr_f1": f1_s,

@@ -119,6 +119,7 @@ def physiology_of_recording(
                 res.hrv_whole["frequency"] = physio.hrv_frequency(clean.nn_s)
             except InputError:
                 pass
+            res.hrv_whole["nonlinear"] = physio.hrv_nonlinear(clean.nn_s)
     if "eda" in found:
         res.eda_topic = found["eda"]
         with stage(f"EDA of {found['eda']}", enabled=progress):
@@ -149,7 +150,10 @@ def _ecg_windows(path: Any, topic: str, res: PhysiologyResult, hrv: physio.HrvWi
         res.hrv_whole["r_peaks"] = 0
         return np.zeros(0)
     rate: float = float(chunks[0]["sample_rate"]) or 1.0 / float(np.median(np.diff(stamps)))
-    beats = stamps[physio.r_peaks(ecg, rate)]
+    processed = physio.ecg_process(ecg, rate)  # the one pipeline: peaks, polarity, per-beat quality
+    beats = stamps[processed.peaks]
+    res.hrv_whole["ecg_quality"] = processed.quality
+    res.hrv_whole["polarity"] = processed.polarity
     rr = np.diff(beats)
     ok = (rr > 0.25) & (rr < 3.0)  # across a gap in the stream there is no interval
     for r, end in zip(rr[ok], beats[1:][ok]):
@@ -268,6 +272,20 @@ def physiology_lines(res: PhysiologyResult) -> list[str]:
                     f"| LF power (0.04-0.15 Hz) | {_f(f.lf_ms2, '.0f')} ms² |",
                     f"| HF power (0.15-0.4 Hz) | {_f(f.hf_ms2, '.0f')} ms² |",
                     f"| LF/HF | {_f(f.lf_hf, '.2f')} |",
+                ]
+            nl = res.hrv_whole.get("nonlinear")
+            if nl is not None:
+                lines += [
+                    f"| Poincaré SD1 / SD2 | {_f(nl.sd1_ms, '.1f')} / {_f(nl.sd2_ms, '.1f')} ms |",
+                    f"| DFA α1 (4-16 beats) | {_f(nl.dfa_alpha1, '.2f')} |",
+                    f"| sample entropy (m 2, r 0.2 SD) | {_f(nl.sample_entropy, '.2f')} |",
+                ]
+            q = res.hrv_whole.get("ecg_quality")
+            if q is not None:
+                lines += [
+                    f"| ECG beats of good quality (template correlation ≥ {physio.quality.GOOD}) | "
+                    f"{_f(100 * q.share_good(), '.1f')} % |",
+                    f"| QRS polarity used | {res.hrv_whole['polarity']} |",
                 ]
         hr, rm = w["heart_rate_bpm"], w["rmssd_ms"]
         if np.isfinite(hr).any():
