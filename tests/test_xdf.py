@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from hdtfusion.adapters import mcap_io
+from hdtfusion.adapters.xdf.writer import XdfWriter
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -10,8 +11,6 @@ import hdtfusion as hf
 from hdtfusion.app.cli import main
 from hdtfusion.app.sim import ScenarioConfig, simulate
 from hdtfusion.joints import joint_name
-
-from .xdf_writer import XdfWriter
 
 pytest.importorskip("pyxdf", reason="the [xdf] extra is not installed")
 from hdtfusion.adapters import xdf
@@ -279,3 +278,25 @@ def test_convert_checks_the_xdf_before_writing(tmp_path, capsys, make, says):
         assert not out.exists() and not list(tmp_path.glob("out.partial*"))
     else:
         assert rc in (0, 2) and "Traceback" not in err, err
+
+
+def test_demo_xdf_closes_the_loop_through_convert_and_align(tmp_path, capsys):
+    """``hdtfusion demo --xdf`` writes the simulated session as LabRecorder would record hdtfusion's
+    LSL streams; ``convert`` puts every stream back on its topic in Unix time; ``align`` aligns it."""
+    x, out = tmp_path / "s.xdf", tmp_path / "s.mcap"
+    demo = ["demo", "--duration", "40", "--seed", "2", "--no-plots", "--out", str(tmp_path / "d")]
+    assert main([*demo, "--xdf", str(x)]) == 0
+    assert "hdtfusion convert" in capsys.readouterr().err
+    assert main(["convert", str(x), "-o", str(out)]) == 0
+    counts = {t.topic: t for t in mcap_io.topics(out)}
+    assert {"/markerless/skeleton", "/xsens/skeleton", "/polar_h10/ecg", "/polar_h10/rr", "/plux/ch1_eda"} <= set(
+        counts
+    )
+    sim = simulate(ScenarioConfig(duration_s=40.0, seed=2))
+    assert counts["/xsens/skeleton"].start == pytest.approx(sim.inertial_stamps[0], abs=1e-6)  # Unix time back
+    skel = next(mcap_io.read_skeletons(out, "/markerless/skeleton"))
+    assert skel.frame_id == "depth_camera_link" and len(skel) == 32
+    assert main(["align", str(out), "-o", str(tmp_path / "a.mcap"), "-q"]) == 0
+    again = ["demo", "--duration", "40", "--no-plots", "--out", str(tmp_path / "d2"), "--xdf", str(x)]
+    assert main(again) == 2 and "pass --force" in capsys.readouterr().err  # never over an existing file
+    assert not (tmp_path / "d2").exists()  # refused before the work

@@ -11,7 +11,7 @@ Importing this module does not import ``pylsl``; using it without the extra rais
 
 from ._common import SCOPES, clock_offset, configure
 from .inlet import MocapLayout, channels_of, skeleton_source
-from .outlets import LslSink, signal_type
+from .outlets import LslSink, signal_header, signal_type, skeleton_header, stream_header
 
 __all__ = [
     "SCOPES",
@@ -20,6 +20,9 @@ __all__ = [
     "channels_of",
     "clock_offset",
     "configure",
+    "signal_header",
     "signal_type",
+    "skeleton_header",
     "skeleton_source",
+    "stream_header",
 ]

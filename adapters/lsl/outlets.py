@@ -23,7 +23,7 @@ from ._common import MACHINE_SCOPE_NOTICE, SCOPES, clock_offset, configure
 
 log = logging.getLogger(__name__)
 
-__all__ = ["LslSink", "signal_type"]
+__all__ = ["LslSink", "signal_header", "signal_type", "skeleton_header", "stream_header"]
 
 #: Content type of a signal stream by its stream name (``ecg``, ``ch1_eda``, ...).
 _TYPES = {"ecg": "ECG", "eda": "EDA", "hr": "HR", "rr": "RR", "acc": "Accelerometer", "emg": "EMG"}
@@ -41,6 +41,69 @@ def signal_type(stream: str) -> str:
 
 def _joint_label(system: str, j: int) -> str:
     return joint_name(system, j) if j in JOINT_SETS[system] else f"joint{j}"
+
+
+def stream_header(
+    prefix: str,
+    key: str,
+    name: str,
+    ctype: str,
+    n: int,
+    rate: float,
+    fmt: str,
+    channels: list[dict],
+    manufacturer: str,
+    unix_minus_lsl_clock_s: float,
+    **own: str,
+) -> dict:
+    """How an hdtfusion stream describes itself on LSL, as plain data (the XML a recorder stores):
+    ``name`` ("<prefix> <name>"), ``type``, ``channel_count``, ``nominal_srate``,
+    ``channel_format``, ``source_id`` ("<prefix>:<key>", from which ``convert`` takes the topic back)
+    and ``desc`` (the channels, the acquisition, and hdtfusion's own part: the clock offset and
+    ``own``). One description serves the live outlets and the XDF files ``hdtfusion demo --xdf``
+    writes."""
+    desc = {
+        "channels": {"channel": [{k: str(v) for k, v in ch.items()} for ch in channels]},
+        "acquisition": {"manufacturer": manufacturer, "compensated_lag": "0"},
+        "hdtfusion": {"unix_minus_lsl_clock_s": repr(float(unix_minus_lsl_clock_s)), **own},
+    }
+    return {
+        "name": f"{prefix} {name}",
+        "type": ctype,
+        "channel_count": int(n),
+        "nominal_srate": float(rate),
+        "channel_format": fmt,
+        "source_id": f"{prefix}:{key}",
+        "desc": desc,
+    }
+
+
+def signal_header(prefix: str, key: str, stream: str, payload: dict, n_ch: int, offset: float) -> dict:
+    """:func:`stream_header` of a signal stream (``payload``: a SignalChunk's fields)."""
+    unit = str(payload.get("unit", ""))
+    ctype = signal_type(stream)
+    labels = [ctype] if n_ch == 1 else [f"{ctype}_{'xyz'[k] if n_ch == 3 else k}" for k in range(n_ch)]
+    chans = [{"label": lb, "unit": _UNITS.get(unit, unit), "type": ctype} for lb in labels]
+    rate = float(payload.get("sample_rate") or 0.0)
+    sensor = str(payload.get("sensor", ""))
+    return stream_header(prefix, key, key.replace("/", " "), ctype, n_ch, rate, "float32", chans, sensor, offset)
+
+
+def skeleton_header(prefix: str, key: str, skel: Any, role: str, offset: float) -> dict:
+    """:func:`stream_header` of a skeleton stream: ``PositionX/Y/Z`` channels in metres per joint."""
+    system = joint_system(skel.ids.tolist()) or "kinect"
+    chans = []
+    for j in skel.ids.tolist():
+        name = _joint_label(system, j)
+        for axis in "XYZ":
+            chans.append(
+                {"label": f"{name}_{axis.lower()}", "marker": name, "object": role, "type": f"Position{axis}",
+                 "unit": "meters"}
+            )  # fmt: skip
+    return stream_header(
+        prefix, key, key.replace("/", " "), "MoCap", len(chans), 0.0, "float32", chans, "hdtfusion", offset,
+        frame_id=skel.frame_id, joint_system=system,
+    )  # fmt: skip
 
 
 #: The LSL content type of each indicator stream.
@@ -117,19 +180,27 @@ class LslSink:
 
     # --- stream descriptions -----------------------------------------------------------------
     def _info(self, key: str, name: str, ctype: str, n: int, rate: float, fmt: str, channels, manufacturer: str):
-        lsl = self.lsl
-        info = lsl.StreamInfo(f"{self.prefix} {name}", ctype, n, rate, fmt, f"{self.prefix}:{key}")
-        desc = info.desc()
-        chans = desc.append_child("channels")
-        for ch in channels:
-            c = chans.append_child("channel")
-            for k, v in ch.items():
-                c.append_child_value(k, str(v))
-        acq = desc.append_child("acquisition")
-        acq.append_child_value("manufacturer", manufacturer)
-        acq.append_child_value("compensated_lag", "0")
-        own = desc.append_child("hdtfusion")
-        own.append_child_value("unix_minus_lsl_clock_s", repr(self.offset))
+        header = stream_header(self.prefix, key, name, ctype, n, rate, fmt, channels, manufacturer, self.offset)
+        return self._stream_info(header)
+
+    def _stream_info(self, h: dict) -> Any:
+        """A pylsl StreamInfo from a :func:`stream_header`."""
+        info = self.lsl.StreamInfo(
+            h["name"], h["type"], h["channel_count"], h["nominal_srate"], h["channel_format"], h["source_id"]
+        )
+
+        def fill(node: Any, d: dict) -> None:
+            for k, v in d.items():
+                if isinstance(v, dict) and list(v) == ["channel"]:
+                    holder = node.append_child(k)
+                    for ch in v["channel"]:
+                        fill(holder.append_child("channel"), ch)
+                elif isinstance(v, dict):
+                    fill(node.append_child(k), v)
+                else:
+                    node.append_child_value(k, str(v))
+
+        fill(info.desc(), h["desc"])
         return info
 
     def _open(self, key: str, info: Any) -> Any:
@@ -139,32 +210,10 @@ class LslSink:
         return outlet
 
     def _signal_outlet(self, key: str, stream: str, p: dict, n_ch: int):
-        unit = str(p.get("unit", ""))
-        ctype = signal_type(stream)
-        labels = [ctype] if n_ch == 1 else [f"{ctype}_{'xyz'[k] if n_ch == 3 else k}" for k in range(n_ch)]
-        chans = [{"label": lb, "unit": _UNITS.get(unit, unit), "type": ctype} for lb in labels]
-        rate = float(p.get("sample_rate") or 0.0)
-        info = self._info(key, key.replace("/", " "), ctype, n_ch, rate, "float32", chans, str(p.get("sensor", "")))
-        return self._open(key, info)
+        return self._open(key, self._stream_info(signal_header(self.prefix, key, stream, p, n_ch, self.offset)))
 
     def _skeleton_outlet(self, key: str, skel, role: str):
-        system = joint_system(skel.ids.tolist()) or "kinect"
-        chans = []
-        for j in skel.ids.tolist():
-            name = _joint_label(system, j)
-            for axis in "XYZ":
-                chans.append(
-                    {
-                        "label": f"{name}_{axis.lower()}",
-                        "marker": name,
-                        "object": role,
-                        "type": f"Position{axis}",
-                        "unit": "meters",
-                    }
-                )
-        info = self._info(key, key.replace("/", " "), "MoCap", len(chans), 0.0, "float32", chans, "hdtfusion")
-        info.desc().child("hdtfusion").append_child_value("frame_id", skel.frame_id)
-        info.desc().child("hdtfusion").append_child_value("joint_system", system)
+        info = self._stream_info(skeleton_header(self.prefix, key, skel, role, self.offset))
         self._layouts[key] = (skel.ids.tobytes(), {int(j): k for k, j in enumerate(skel.ids.tolist())})
         return self._open(key, info)
 

@@ -81,6 +81,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
         from .sim.record import write_session
 
         target = SafeOutput(args.mcap, force=args.force)
+    xdf_target = None
+    if args.xdf:
+        from ..outputs import SafeOutput
+
+        xdf_target = SafeOutput(args.xdf, force=args.force)  # an existing file is refused before the work
     from ..outputs import SafeFolder
 
     folder = SafeFolder(args.out, force=args.force)  # checked before the work, written whole, renamed when complete
@@ -101,6 +106,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
             return commands.interrupted_exit(args.mcap, target, "the part written")
         if not quiet:
             print(f"wrote {args.mcap} (try: hdtfusion info {args.mcap})", file=sys.stderr)
+    if xdf_target is not None:
+        from .sim.record import write_session_xdf
+
+        try:
+            with xdf_target:
+                write_session_xdf(xdf_target.partial, run.session)
+        except KeyboardInterrupt:
+            return commands.interrupted_exit(args.xdf, xdf_target, "the part written")
+        if not quiet:
+            print(f"wrote {args.xdf} (try: hdtfusion convert {args.xdf} -o session.mcap)", file=sys.stderr)
     m = run.metrics
     if args.json:
         from .report import jsonable
@@ -176,6 +191,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help="also write the simulated session and the alignment as an MCAP "
         "recording with ROS 2 messages (needs the [mcap] extra)",
+    )
+    demo.add_argument(
+        "--xdf",
+        metavar="FILE",
+        help="also write the simulated session as LabRecorder would record hdtfusion's LSL streams of it "
+        "(try: hdtfusion convert FILE -o session.mcap)",
     )
     demo.add_argument(
         "--scenario",

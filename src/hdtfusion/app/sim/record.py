@@ -10,7 +10,7 @@ from ...progress import Progress
 if TYPE_CHECKING:
     from .scenario import SimulatedSession
 
-__all__ = ["PHYSIOLOGY_TOPICS", "write_session"]
+__all__ = ["PHYSIOLOGY_TOPICS", "XDF_LSL_EPOCH", "write_session", "write_session_xdf"]
 
 #: Where a simulated session's physiological streams are written.
 PHYSIOLOGY_TOPICS = {"ecg": "/polar_h10/ecg", "rr": "/polar_h10/rr", "ch1_eda": "/plux/ch1_eda"}
@@ -49,3 +49,57 @@ def write_session(path, session: SimulatedSession, *, progress: bool = True, mar
             for _, stream, fields in physiology.chunks(session.config.start_time):
                 rec.write_signal(PHYSIOLOGY_TOPICS[stream], **fields)
         return rec.count
+
+
+#: The Unix time of the simulated recorder's LSL clock zero (LSL clocks count from the host's boot).
+XDF_LSL_EPOCH = 1767200000.0
+
+
+def write_session_xdf(path, session: SimulatedSession, *, prefix: str = "hdtfusion") -> int:
+    """Write a simulated session as LabRecorder would record hdtfusion's LSL streams of it: the two
+    skeletons as MoCap streams (``<prefix>:markerless/skeleton``, ``<prefix>:xsens/skeleton``, metres,
+    NaN for joints out of view) and the physiology as numeric streams (``<prefix>:polar_h10/ecg``,
+    ...), described by the live outlets' own descriptions
+    (:func:`hdtfusion.adapters.lsl.stream_header`: ``hdtfusion convert`` puts each back on its topic
+    and maps the LSL clock to Unix time), with a clock offset every 5 s. Returns the samples written.
+    """
+    import numpy as np
+
+    from hdtfusion.adapters.lsl import signal_header, skeleton_header
+    from hdtfusion.adapters.xdf.writer import XdfWriter
+
+    from ...skeleton import Skeleton
+
+    w = XdfWriter()
+    offset = XDF_LSL_EPOCH  # Unix - LSL clock
+    total = 0
+    hb = session.markerless_has_body
+    first = next(session.markerless_skeletons())
+    streams = [
+        ("markerless/skeleton", "reference", session.markerless_stamps[hb], session.markerless_positions[hb], first),
+        ("xsens/skeleton", "moving", session.inertial_stamps, session.inertial_positions, None),
+    ]
+    for sid, (key, role, stamps, P, skel) in enumerate(streams, start=1):
+        if skel is None:
+            skel = Skeleton(session.inertial_ids, P[0], float(stamps[0]), "xsens")
+        w.add_stream_header(sid, skeleton_header(prefix, key, skel, role, offset))
+        w.samples(sid, stamps - offset, P.reshape(len(P), -1))
+        total += len(stamps)
+    physiology = getattr(session, "physiology", None)
+    if physiology is not None:
+        by_stream: dict[str, list[dict]] = {}
+        for _, stream, fields in physiology.chunks(session.config.start_time):
+            by_stream.setdefault(stream, []).append(fields)
+        for sid, (stream, chunks) in enumerate(by_stream.items(), start=len(streams) + 1):
+            key = PHYSIOLOGY_TOPICS[stream].lstrip("/")
+            values = np.concatenate([np.asarray(c["values"], dtype=float).reshape(-1) for c in chunks])
+            stamps = np.concatenate([np.asarray(c["stamps"], dtype=float).reshape(-1) for c in chunks])
+            w.add_stream_header(sid, signal_header(prefix, key, stream, chunks[0], 1, offset))
+            w.samples(sid, stamps - offset, values[:, None])
+            total += len(stamps)
+    t0, t1 = float(session.inertial_stamps[0]), float(session.inertial_stamps[-1])
+    for sid in sorted(w.formats):
+        for t in np.arange(t0, t1 + 5.0, 5.0):
+            w.clock_offset(sid, t - offset, 0.0)  # the streams came from this host: no offset
+    w.save(path)
+    return total

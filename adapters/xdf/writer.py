@@ -1,4 +1,7 @@
-"""A minimal XDF 1.0 writer, from the format's specification, for the tests' fixtures.
+"""A minimal XDF 1.0 writer, from the format's specification (no dependency: it needs no ``xdf`` extra).
+
+It writes what LabRecorder writes, so that ``hdtfusion demo --xdf`` can give ``hdtfusion convert`` a
+file to read, and the tests can build the files they need.
 
 File: the magic ``XDF:``, then chunks ``[NumLengthBytes][Length][Tag u16][content]``, the length
 counting the tag and the content. Tags: 1 FileHeader (XML), 2 StreamHeader (u32 stream id + XML),
@@ -11,6 +14,7 @@ varlen byte count followed by the UTF-8 bytes.
 from __future__ import annotations
 
 import struct
+from typing import Any
 from xml.sax.saxutils import escape
 
 import numpy as np
@@ -31,7 +35,7 @@ def _chunk(tag: int, content: bytes) -> bytes:
 
 
 def _xml(tag: str, fields: dict) -> str:
-    def body(d) -> str:
+    def body(d: dict) -> str:
         out = []
         for k, v in d.items():
             if isinstance(v, list):  # repeated children
@@ -45,14 +49,20 @@ def _xml(tag: str, fields: dict) -> str:
     return f'<?xml version="1.0"?><{tag}>{body(fields)}</{tag}>'
 
 
+__all__ = ["XdfWriter"]
+
+
 class XdfWriter:
-    """Build an XDF file in memory: ``add_stream``, ``samples``, ``clock_offset``, ``save``."""
+    """Build an XDF file in memory: ``add_stream`` (or ``add_stream_header``, ``add_stream_xml``),
+    ``samples``, ``clock_offset``, ``footer``, ``save``."""
 
     def __init__(self) -> None:
         self.parts = [b"XDF:", _chunk(1, _xml("info", {"version": "1.0"}).encode())]
         self.formats: dict[int, str] = {}
 
-    def add_stream(self, sid: int, name: str, type_: str, channel_count: int, srate: float, fmt: str, desc=None):
+    def add_stream(
+        self, sid: int, name: str, type_: str, channel_count: int, srate: float, fmt: str, desc: Any = None
+    ) -> None:
         info = {
             "name": name,
             "type": type_,
@@ -66,12 +76,19 @@ class XdfWriter:
         self.formats[sid] = fmt
         self.parts.append(_chunk(2, struct.pack("<I", sid) + _xml("info", info).encode()))
 
+    def add_stream_header(self, sid: int, header: dict) -> None:
+        """A stream header from :func:`hdtfusion.adapters.lsl.stream_header` (as an outlet describes
+        itself, plus the recorder's ``created_at``)."""
+        self.formats[sid] = header["channel_format"]
+        info = {k: v for k, v in header.items() if k != "desc"} | {"created_at": 0.0, "desc": header["desc"]}
+        self.parts.append(_chunk(2, struct.pack("<I", sid) + _xml("info", info).encode()))
+
     def add_stream_xml(self, sid: int, xml: str, fmt: str) -> None:
         """A stream header as given (the XML a liblsl outlet describes itself with)."""
         self.formats[sid] = fmt
         self.parts.append(_chunk(2, struct.pack("<I", sid) + xml.encode()))
 
-    def samples(self, sid: int, stamps, values) -> None:
+    def samples(self, sid: int, stamps: Any, values: Any) -> None:
         fmt = self.formats[sid]
         out = [struct.pack("<I", sid), _varlen(len(stamps))]
         for t, row in zip(stamps, values):
@@ -91,6 +108,6 @@ class XdfWriter:
         info = {"first_timestamp": first, "last_timestamp": last, "sample_count": count}
         self.parts.append(_chunk(6, struct.pack("<I", sid) + _xml("info", info).encode()))
 
-    def save(self, path) -> None:
+    def save(self, path: Any) -> None:
         with open(path, "wb") as f:
             f.write(b"".join(self.parts))
