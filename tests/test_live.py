@@ -434,6 +434,7 @@ def test_a_simulated_session_publishes_hrv_and_eda(tmp_path):
     late = hrv["stamp"] > hrv["stamp"][0] + 20  # full windows
     assert np.all((hrv["heart_rate_bpm"][late] > 60) & (hrv["heart_rate_bpm"][late] < 100))
     assert np.all((hrv["rmssd_ms"][late] > 5) & (hrv["rmssd_ms"][late] < 80))
+    assert np.all(hrv["quality"][late] >= 0.8)  # graded by the simulated strap's own ECG
     early = eda["stamp"] < eda["stamp"][0] + 0.9 * 20 - 2  # the first windows, not yet 90 % covered: NaN
     assert np.isnan(eda["tonic_uS"][early]).all()
     assert np.all((eda["tonic_uS"][~early] > 2) & (eda["tonic_uS"][~early] < 7))

@@ -718,3 +718,77 @@ def test_eda_process_and_the_plots(tmp_path):
     ecg, _ = _clean_ecg(30)
     hf.physio.ecg_process(ecg, 130.0).plot(tmp_path / "ecg.png")
     assert (tmp_path / "eda.png").stat().st_size > 10_000 and (tmp_path / "ecg.png").stat().st_size > 10_000
+
+
+def test_hrv_windows_give_no_hrv_where_the_beats_are_not_clean():
+    """Intervals with their ECG quality: the share of good ones is published, and under
+    MIN_GOOD_SHARE the window's indicators are NaN (the beats still counted)."""
+    from hdtfusion.physio.windows import MIN_GOOD_SHARE
+
+    def run(bad_share: float):
+        w = hf.physio.HrvWindow(60, 5)
+        rng = np.random.default_rng(0)
+        out = []
+        for k in range(150):
+            q = 0.3 if rng.random() < bad_share else 0.95
+            out += w.push(0.8, 0.8 * (k + 1), quality=[q])
+        return out[-1]
+
+    clean, noisy = run(0.0), run(0.4)
+    assert clean.quality == 1.0 and math.isfinite(clean.rmssd_ms)
+    assert noisy.quality < MIN_GOOD_SHARE and math.isnan(noisy.rmssd_ms) and math.isnan(noisy.heart_rate_bpm)
+    assert noisy.n_beats == clean.n_beats
+    plain = hf.physio.HrvWindow(60, 5)
+    last = [r for k in range(150) for r in plain.push(0.8, 0.8 * (k + 1))][-1]
+    assert math.isnan(last.quality) and math.isfinite(last.rmssd_ms)  # the strap's RR: no quality known
+    with pytest.raises(hf.InputError, match="quality"):
+        plain.push([0.8, 0.8], 200.0, quality=[1.0])
+
+
+def test_the_live_monitor_grades_the_straps_hrv_with_its_ecg():
+    """A live session's HRV from the strap's RR takes the share of good beats of the same strap's
+    ECG over the window: clean ECG, numbers; ECG buried in noise, NaN."""
+    from hdtfusion.app.indicators import PhysioMonitor
+    from hdtfusion.streams import Item
+
+    rng = np.random.default_rng(1)
+    beats = beat_series(120.0, 70, rng)
+    ecg = ecg_from_beats(beats, 120.0, rng, noise_uV=10).astype(float)
+
+    def session(ecg_uV):
+        m = PhysioMonitor(60.0, 5.0)
+        out = []
+        t0 = 1000.0
+        for k in range(0, ecg_uV.size, 130):
+            v = ecg_uV[k : k + 130]
+            stamps = t0 + (k + np.arange(v.size)) / 130.0
+            m.push(
+                "strap",
+                Item(
+                    "ecg",
+                    "signal",
+                    stamps[-1],
+                    {"values": v, "stamps": stamps, "unit": "uV", "sample_rate": 130.0, "sensor": "H10"},
+                ),
+            )
+            done = beats.times_s[(beats.times_s > k / 130.0) & (beats.times_s <= (k + v.size) / 130.0)]
+            for b in done:
+                i = int(np.searchsorted(beats.times_s, b))
+                if i:
+                    rr = beats.times_s[i] - beats.times_s[i - 1]
+                    out += m.push(
+                        "strap",
+                        Item(
+                            "rr",
+                            "signal",
+                            t0 + b,
+                            {"values": [rr], "stamps": [t0 + b], "unit": "s", "sample_rate": 0.0},
+                        ),
+                    )
+        return [dict(zip(o.payload["names"], o.payload["values"])) for o in out]
+
+    clean = session(ecg)[-1]
+    assert clean["quality"] >= 0.9 and np.isfinite(clean["rmssd_ms"])
+    noisy_ecg = ecg + rng.normal(0, 5 * ecg.std(), ecg.size)
+    noisy = session(noisy_ecg)[-1]
+    assert noisy["quality"] < 0.8 and np.isnan(noisy["rmssd_ms"])

@@ -15,13 +15,16 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import deque
+from typing import Any
 
 import numpy as np
 
 from .. import ergonomics as E
 from ..errors import InputError
 from ..joints import joint_system
-from ..physio import EdaWindow, HrvWindow
+from ..physio import EdaWindow, HrvWindow, ecg_quality, r_peaks
+from ..physio.windows import with_quality
 from ..skeleton import Skeleton
 from ..streams import Item
 from .tables import ANGLES, EDA_NAMES, HRV_NAMES, step_table
@@ -124,6 +127,7 @@ class PhysioMonitor:
         self.window_s, self.step_s = float(window_s), float(step_s)
         self._hrv: dict[str, HrvWindow] = {}
         self._eda: dict[str, EdaWindow] = {}
+        self._ecg: dict[str, deque] = {}  # by source: its last ECG chunks (stamps, values, rate)
         #: The last values by stream (``"hrv"``, ``"eda"``) and name.
         self.last: dict[str, dict[str, float]] = {}
 
@@ -137,9 +141,13 @@ class PhysioMonitor:
         if not values.size:
             return []
         try:
+            if item.stream == "ecg" and p.get("unit") in ("uV", "mV"):
+                self._keep_ecg(source, np.asarray(p["stamps"], dtype=float).reshape(-1), values, p)
+                return []
             if item.stream == "rr" and p.get("unit") == "s":
                 w = self._hrv.setdefault(key, HrvWindow(self.window_s, self.step_s))
-                return self._items("hrv", HRV_NAMES, w.push(values, float(np.max(p["stamps"]))), key)
+                results = [self._graded(source, r) for r in w.push(values, float(np.max(p["stamps"])))]
+                return self._items("hrv", HRV_NAMES, results, key)
             if p.get("unit") == "uS":
                 rate = float(p.get("sample_rate") or 0.0) or None
                 e = self._eda.setdefault(key, EdaWindow(self.window_s, self.step_s, sampling_rate_hz=rate))
@@ -147,6 +155,35 @@ class PhysioMonitor:
         except InputError as exc:  # one bad chunk: said once per chunk, the stream goes on
             log.warning("%s: %s; chunk skipped", key, exc)
         return []
+
+    def _keep_ecg(self, source: str, stamps: np.ndarray, values: np.ndarray, p: dict) -> None:
+        """The source's ECG of the last window (and 5 s more), for the quality of its beats."""
+        if stamps.size != values.size:
+            stamps = float(np.max(p["stamps"])) - (values.size - 1 - np.arange(values.size)) / float(p["sample_rate"])
+        kept = self._ecg.setdefault(source, deque())
+        kept.append((stamps, values, float(p.get("sample_rate") or 0.0)))
+        while kept and kept[0][0][-1] < stamps[-1] - self.window_s - 5.0:
+            kept.popleft()
+
+    def _graded(self, source: str, result: Any) -> Any:
+        """An HRV result with the share of good beats of the same source's ECG over its window
+        (:func:`hdtfusion.physio.with_quality`): NaN indicators when the ECG says the beats are
+        not clean. Without an ECG from that source, the result as it is."""
+        kept = self._ecg.get(source)
+        if not kept or result.gap:
+            return result
+        t = np.concatenate([c[0] for c in kept])
+        x = np.concatenate([c[1] for c in kept])
+        fs = kept[-1][2] or 1.0 / float(np.median(np.diff(t)))
+        sel = (t > result.stamp - self.window_s) & (t <= result.stamp)
+        if sel.sum() < 2 * fs:
+            return result
+        try:
+            peaks = r_peaks(x[sel], fs)
+            share = ecg_quality(x[sel], fs, peaks).share_good() if peaks.size >= 3 else float("nan")
+        except InputError:
+            return result
+        return with_quality(result, share)
 
     def _items(self, stream: str, names: tuple[str, ...], results: list, key: str) -> list[Item]:
         out = []

@@ -155,9 +155,11 @@ def _ecg_windows(path: Any, topic: str, res: PhysiologyResult, hrv: physio.HrvWi
     res.hrv_whole["ecg_quality"] = processed.quality
     res.hrv_whole["polarity"] = processed.polarity
     rr = np.diff(beats)
+    q = processed.quality.quality
+    q_rr = np.fmin(q[:-1], q[1:])  # an interval is as good as the worse of its two beats
     ok = (rr > 0.25) & (rr < 3.0)  # across a gap in the stream there is no interval
-    for r, end in zip(rr[ok], beats[1:][ok]):
-        _pushed(res, topic, out, hrv.push, r, float(end))
+    for r, end, qi in zip(rr[ok], beats[1:][ok], q_rr[ok]):
+        _pushed(res, topic, out, lambda v, s, qi=qi: hrv.push(v, s, quality=[qi]), r, float(end))
     res.hrv_whole["r_peaks"] = len(beats)
     return rr[ok]
 

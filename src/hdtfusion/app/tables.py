@@ -42,6 +42,7 @@ HRV_NAMES = (
     "lf_hf",
     "n_beats",
     "n_artefacts",
+    "quality",
 )
 EDA_NAMES = ("tonic_uS", "scr_rate_per_min", "scr_count", "scr_amplitude_uS", "n_samples")
 

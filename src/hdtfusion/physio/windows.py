@@ -38,9 +38,10 @@ from ..errors import InputError
 from ._checks import AsDict, intervals, rate, signal
 from .eda import ANALYSIS_HZ, analysis_grid, responses, tonic_level
 from .hrv import LF_HZ, hrv_frequency, hrv_time
+from .quality import GOOD
 from .rr import clean_rr
 
-__all__ = ["EdaIndicators", "EdaWindow", "HrvIndicators", "HrvWindow"]
+__all__ = ["MIN_GOOD_SHARE", "EdaIndicators", "EdaWindow", "HrvIndicators", "HrvWindow", "with_quality"]
 
 _NAN = float("nan")
 #: History kept before an HRV window, so that the cleaning sees an artefact across its start (s).
@@ -72,6 +73,26 @@ class HrvIndicators(AsDict):
     n_artefacts: int
     #: The first boundary of a gap longer than the window (the boundaries after it are skipped).
     gap: bool = False
+    #: The share of the window's beats of good ECG quality (NaN when the beats came without one).
+    quality: float = _NAN
+
+
+#: A window whose share of good-quality beats is under this gives NaN indicators: with more than a
+#: fifth of its beats deformed, the intervals between them are not the heart's.
+MIN_GOOD_SHARE = 0.8
+_VALUES = ("heart_rate_bpm", "rmssd_ms", "sdnn_ms", "pnn50", "mean_nn_ms", "lf_ms2", "hf_ms2", "lf_hf")
+
+
+def with_quality(result: HrvIndicators, share: float) -> HrvIndicators:
+    """``result`` with its ``quality`` set to ``share`` (the share of good beats, see
+    :func:`hdtfusion.physio.ecg_quality`) and, under :data:`MIN_GOOD_SHARE`, its indicators NaN
+    (the beat count kept): the one rule by which a window of noise gives no HRV."""
+    import dataclasses
+
+    if math.isfinite(share) and share < MIN_GOOD_SHARE:
+        blank: dict[str, Any] = dict.fromkeys(_VALUES, _NAN)
+        return dataclasses.replace(result, quality=share, **blank)
+    return dataclasses.replace(result, quality=share)
 
 
 @dataclass(frozen=True)
@@ -198,25 +219,36 @@ class HrvWindow(_Window):
         super().__init__(window_s, step_s, max_jump_s)
         self._ends: deque[float] = deque()
         self._rr: deque[float] = deque()
+        self._q: deque[float] = deque()
 
-    def push(self, rr_s: Any, stamp_s: float) -> list[HrvIndicators]:
+    def push(self, rr_s: Any, stamp_s: float, *, quality: Any = None) -> list[HrvIndicators]:
         """Add the RR intervals (s) of one notification that arrived at ``stamp_s``.
+
+        ``quality`` (one value in [0, 1] per interval, optional) is the ECG quality of the interval's
+        beats (the lower of its two beats' :func:`~hdtfusion.physio.ecg_quality`); with it, each
+        result gives the share of good intervals and NaN indicators under :data:`MIN_GOOD_SHARE`
+        (:func:`with_quality`).
 
         Returns the results of the step boundaries up to ``stamp_s`` (usually none or one).
         Raises InputError for intervals that are not seconds and for a stamp that is not seconds,
         goes back or jumps (the window is then left as it was).
         """
         rr = intervals(np.atleast_1d(np.asarray(rr_s, dtype=float)), "rr_s") if np.size(rr_s) else np.zeros(0)
+        q = np.full(rr.size, np.nan) if quality is None else np.atleast_1d(np.asarray(quality, dtype=float))
+        if q.shape != rr.shape:
+            raise InputError(f"Expected one `quality` per interval ({rr.size}), got {q.size}.")
         stamp = self._steps.check(stamp_s, "stamp_s")
         ends = stamp - np.concatenate((np.cumsum(rr[::-1])[::-1][1:], [0.0])) if len(rr) else rr
         due = self._steps.due(stamp, float(ends[0]) if len(ends) else stamp)
         self._ends.extend(ends.tolist())
         self._rr.extend(rr.tolist())
+        self._q.extend(q.tolist())
         # each takes the beats that ended by its boundary
         out = [HrvIndicators(t, *(_NAN,) * 8, 0, 0, gap=True) if gap else self._result(t) for t, gap in due]
         while self._ends and self._ends[0] <= stamp - self.window_s - MARGIN_S:
             self._ends.popleft()
             self._rr.popleft()
+            self._q.popleft()
         return out
 
     def _result(self, t: float) -> HrvIndicators:
@@ -242,7 +274,10 @@ class HrvWindow(_Window):
             f = hrv_frequency(nn)
             lf, hf, ratio = f.lf_ms2, f.hf_ms2, f.lf_hf
         values = (ht.mean_hr_bpm, ht.rmssd_ms, ht.sdnn_ms, ht.pnn50, ht.mean_nn_ms, lf, hf, ratio)
-        return HrvIndicators(t, *values, n, n_art)
+        q = np.fromiter(self._q, float, len(self._q))[hist][inside]
+        known = q[np.isfinite(q)]
+        share = float(np.mean(known >= GOOD)) if known.size else _NAN
+        return with_quality(HrvIndicators(t, *values, n, n_art), share)
 
 
 class EdaWindow(_Window):
