@@ -316,6 +316,52 @@ def test_foxglove_server_on_loopback_sends_the_streams():
     assert len(data) >= 5
 
 
+def test_the_shipped_foxglove_layout_names_the_topics_a_session_publishes():
+    """The layout opens panels on topics a session with a workcell advertises; the JSON channels
+    carry hdtfusion's schema names."""
+    pytest.importorskip("websockets", reason="websockets (a dev dependency) is not installed")
+    pytest.importorskip("foxglove", reason="the [foxglove] extra is not installed")
+    import json as _json
+    import re
+
+    from hdtfusion.adapters.foxglove_live import LAYOUT, SCHEMAS
+
+    config = {
+        "session": {"status": False, "foxglove": {"host": "127.0.0.1", "port": 0}},
+        "sources": [{"kind": "sim", "speed": 20.0, "duration_s": 120.0}],
+        "workcell": _camera_cell().to_dict(),
+    }
+
+    async def main():
+        async with live.Session(config) as s:
+            return await _foxglove_client(s.sinks[0].port, ["/no/such/topic"], 1, seconds=12.0)
+
+    channels, _ = asyncio.run(asyncio.wait_for(main(), 60))
+    layout = _json.loads(LAYOUT.read_text())
+    text = _json.dumps(layout["configById"])
+    named = set(re.findall(r'"(/[a-z0-9_]+/[a-z0-9_]+)', text))
+    assert named >= {"/hdtfusion/zones", "/hdtfusion/hrv", "/hdtfusion/workcell"}
+    assert not named - set(channels), f"the layout names topics no session publishes: {named - set(channels)}"
+    assert channels["/hdtfusion/ergonomics"]["schemaName"] == SCHEMAS["indicators"]
+    assert channels["/hdtfusion/alignment"]["schemaName"] == SCHEMAS["diagnostics"]
+    assert channels["/sim/ecg"]["schemaName"] == SCHEMAS["signal"]
+
+
+def test_an_ordinary_disconnect_is_not_an_error(caplog):
+    pytest.importorskip("foxglove", reason="the [foxglove] extra is not installed")
+    import logging
+
+    from hdtfusion.adapters.foxglove_live import OrdinaryDisconnects
+
+    lg = logging.getLogger("foxglove.websocket.server")
+    lg.addFilter(OrdinaryDisconnects())
+    with caplog.at_level(logging.INFO, logger="foxglove"):
+        lg.error("Dropping client 127.0.0.1:50123: connection reset without closing handshake")
+        lg.error("Failed to bind the port")
+    levels = {r.getMessage()[:15]: r.levelname for r in caplog.records}
+    assert levels == {"Dropping client": "INFO", "Failed to bind ": "ERROR"}
+
+
 def test_foxglove_refuses_a_public_address_without_the_flag():
     pytest.importorskip("foxglove", reason="the [foxglove] extra is not installed")
     from hdtfusion.adapters.foxglove_live import FoxgloveSink

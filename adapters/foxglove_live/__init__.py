@@ -12,8 +12,11 @@ so a researcher opens Foxglove (``ws://127.0.0.1:8765``) and watches.
 from __future__ import annotations
 
 import ipaddress
+import json
+import logging
 import math
 import socket
+from pathlib import Path
 
 import numpy as np
 
@@ -21,7 +24,32 @@ from hdtfusion import streams as S
 from hdtfusion.errors import ConfigError, require
 from hdtfusion.joints import KINECT_BONES, XSENS_BONES, joint_system
 
-__all__ = ["FoxgloveSink"]
+__all__ = ["LAYOUT", "SCHEMAS", "FoxgloveSink", "OrdinaryDisconnects"]
+
+#: The layout that opens a session's panels in Foxglove (Layouts > Import from file).
+LAYOUT = Path(__file__).with_name("hdtfusion_layout.json")
+
+#: The JSON channels' schema names (Foxglove shows them, and its panels pick topics by them).
+SCHEMAS = {
+    "signal": "hdtfusion.Signal",
+    "indicators": "hdtfusion.Indicators",
+    "marker": "hdtfusion.Alert",
+    "diagnostics": "hdtfusion.AlignmentDiagnostics",
+}
+
+
+class OrdinaryDisconnects(logging.Filter):
+    """The SDK logs a client that goes away without a closing handshake (a closed browser tab) as
+    an error ("Dropping client ..."): an ordinary event of a live session, so it is logged at INFO."""
+
+    WORDS = ("Dropping client", "Connection reset", "connection closed", "Broken pipe")
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.levelno > logging.INFO and any(w in record.getMessage() for w in self.WORDS):
+            record.levelno, record.levelname = logging.INFO, "INFO"
+            return logging.getLogger(record.name).isEnabledFor(logging.INFO)
+        return True
+
 
 _COLORS = {"reference": (0.2, 0.8, 0.2, 1.0), "moving": (0.9, 0.3, 0.2, 1.0), "aligned": (0.2, 0.4, 1.0, 1.0)}
 
@@ -81,6 +109,10 @@ class FoxgloveSink:
             ) from exc
         self.host, self.port = host, self.server.port
         self._channels: dict = {}
+        for name in ("foxglove", "foxglove.websocket", "foxglove.websocket.server"):
+            lg = logging.getLogger(name)
+            if not any(isinstance(f, OrdinaryDisconnects) for f in lg.filters):
+                lg.addFilter(OrdinaryDisconnects())
 
     def _channel(self, topic: str, kind: str):
         ch = self._channels.get(topic)
@@ -92,7 +124,10 @@ class FoxgloveSink:
             elif kind == "tf":
                 ch = C.FrameTransformsChannel(topic, context=self.ctx)
             else:
-                ch = self.fox.Channel(topic, message_encoding="json", context=self.ctx)
+                schema = self.fox.Schema(
+                    name=SCHEMAS[kind], encoding="jsonschema", data=json.dumps({"type": "object"}).encode()
+                )
+                ch = self.fox.Channel(topic, schema=schema, message_encoding="json", context=self.ctx)
             self._channels[topic] = ch
         return ch
 
@@ -140,12 +175,12 @@ class FoxgloveSink:
                 "value": float(values.reshape(values.shape[0], -1)[-1, 0]) if values.size else math.nan,
                 "values": values.tolist(),
             }
-            self._channel(topic, "json").log(msg, log_time=log_time)
+            self._channel(topic, "signal").log(msg, log_time=log_time)
         elif item.kind == "indicators":
             p = item.payload
-            self._channel(topic, "json").log(dict(zip(p["names"], p["values"])), log_time=log_time)
+            self._channel(topic, "indicators").log(dict(zip(p["names"], p["values"])), log_time=log_time)
         elif item.kind == "marker":
-            self._channel(topic, "json").log(dict(item.payload), log_time=log_time)
+            self._channel(topic, "marker").log(dict(item.payload), log_time=log_time)
         elif item.kind == "scene":
             self._channel(topic, "scene").log(self._zones(item), log_time=log_time)
 
@@ -189,7 +224,7 @@ class FoxgloveSink:
             "n_clusters": step.n_clusters,
             "flipped": step.flipped,
         }
-        self._channel("/hdtfusion/alignment", "json").log(diag, log_time=log_time)
+        self._channel("/hdtfusion/alignment", "diagnostics").log(diag, log_time=log_time)
         if step.transform is not None and step.skipped is None:
             T = step.transform
             t, q = T.translation.tolist(), T.quat_xyzw.tolist()
