@@ -361,6 +361,63 @@ def _ecg_process_against_neurokit2(beats) -> None:
     )
 
 
+def bench_offline(n: int) -> None:
+    """Offline jobs against a plain read of the same file with the ``mcap`` package (every message,
+    each payload touched), in turn, on a simulated recording (10 min; 2 min with --quick): reading a
+    skeleton topic per message and as arrays, ``align`` and ``wellbeing``. Medians of three runs
+    (one with --quick)."""
+    import tempfile
+
+    from hdtfusion.adapters import mcap_io
+
+    from hdtfusion.app.align_job import align_recording
+    from hdtfusion.app.sim import ScenarioConfig, simulate
+    from hdtfusion.app.sim.record import write_session
+    from hdtfusion.app.wellbeing import score_recording
+
+    minutes = 10.0 if n >= 10_000 else 2.0
+    runs = 3 if n >= 10_000 else 1
+    with tempfile.TemporaryDirectory() as d:
+        rec = Path(d) / "session.mcap"
+        write_session(rec, simulate(ScenarioConfig(duration_s=60 * minutes)), progress=False)
+
+        def plain() -> None:
+            from mcap.reader import make_reader
+
+            with open(rec, "rb") as f:
+                for _s, _c, m in make_reader(f).iter_messages():
+                    len(m.data)
+
+        def median_s(fn) -> float:
+            out = []
+            for _ in range(runs):
+                t0 = time.perf_counter()
+                fn()
+                out.append(time.perf_counter() - t0)
+            return float(np.median(out))
+
+        base = median_s(plain)
+        note(f"plain read, mcap package [{minutes:.0f} min recording]", f"{base:.2f} s (the unit below)")
+        jobs = [
+            (
+                "read_skeletons /xsens/skeleton (objects)",
+                lambda: sum(1 for _ in mcap_io.read_skeletons(rec, "/xsens/skeleton")),
+            ),
+            (
+                "read_skeleton_series /xsens/skeleton (arrays)",
+                lambda: mcap_io.read_skeleton_series(rec, "/xsens/skeleton"),
+            ),
+            (
+                "align (batch, the default)",
+                lambda: align_recording(rec, Path(d) / "a.mcap", progress=False, replace=True),
+            ),
+            ("wellbeing (ergonomics and physiology)", lambda: score_recording(rec, progress=False)),
+        ]
+        for label, fn in jobs:
+            t = median_s(fn)
+            note(label, f"{t:.2f} s, {t / base:.1f}x the plain read")
+
+
 BENCHES: dict[str, Callable[[int], None]] = {
     "core": bench_core,
     "sequence": bench_sequence,
@@ -368,6 +425,7 @@ BENCHES: dict[str, Callable[[int], None]] = {
     "ergonomics": bench_ergonomics,
     "physio": bench_physio,
     "workcell": bench_workcell,
+    "offline": bench_offline,
     "live": bench_live,
 }
 

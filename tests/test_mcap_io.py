@@ -10,6 +10,8 @@ import warnings
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import hdtfusion as hf
 
@@ -544,3 +546,43 @@ def test_a_bvh_that_declares_millions_of_frames_without_channels_is_refused(tmp_
     p.write_text("HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n}\nMOTION\nFrames: 5000000\nFrame Time: 0.01\n")
     with pytest.raises(hf.ProtocolError, match="channels"):
         xsens.read_bvh(p)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.integers(0, 3),  # which of four joint sets (a layout each)
+            st.sampled_from(["xsens", "cam", "a_much_longer_frame_name"]),
+            st.booleans(),  # a confidence or none
+        ),
+        min_size=1,
+        max_size=40,
+    ),
+    st.integers(0, 2**31 - 1),
+)
+def test_the_columnar_series_equals_the_per_message_skeletons(tmp_path_factory, frames, seed):
+    """Messages of random layouts (joint sets, frame ids, with and without confidences) in one topic:
+    read_skeleton_series gives what read_skeletons gives, joint by joint, stamp by stamp."""
+    rng = np.random.default_rng(seed)
+    sets = [np.arange(1, 24), np.arange(1, 12), np.array([1, 5, 9, 23]), np.arange(2, 24, 2)]
+    path = tmp_path_factory.mktemp("series") / "s.mcap"
+    with mcap_io.Recorder(path) as rec:
+        for k, (which, frame, conf) in enumerate(frames):
+            ids = sets[which]
+            pos = rng.normal(size=(ids.size, 3))
+            c = rng.uniform(0, 3, ids.size) if conf else None
+            rec.write_skeleton("/s", hf.Skeleton(ids, pos, 100.0 + 0.01 * k, frame, c))
+    series = mcap_io.read_skeleton_series(path, "/s")
+    skels = sorted(mcap_io.read_skeletons(path, "/s"), key=lambda s: s.stamp)
+    assert len(series) == len(skels)
+    np.testing.assert_array_equal(series.stamps, [s.stamp for s in skels])
+    assert series.frame_id == skels[0].frame_id
+    for k, s in enumerate(skels):
+        np.testing.assert_array_equal(series.positions[k][np.searchsorted(series.ids, s.ids)], s.positions)
+        missing = np.setdiff1d(series.ids, s.ids)
+        assert np.isnan(series.positions[k][np.searchsorted(series.ids, missing)]).all()
+        if s.confidences is not None:
+            np.testing.assert_array_equal(series.confidence[k][np.searchsorted(series.ids, s.ids)], s.confidences)
+        back = series.skeleton(k)
+        np.testing.assert_array_equal(back.ids, s.ids)

@@ -33,6 +33,7 @@ from .reader import (
 )
 from .recorder import COLORS, Recorder
 from .recovery import recover
+from .series import SkeletonSeries, read_skeleton_series
 
 __all__ = [
     "COLORS",
@@ -42,6 +43,7 @@ __all__ = [
     "UNDERSTOOD",
     "Recorder",
     "RecordingError",
+    "SkeletonSeries",
     "TopicInfo",
     "file_info",
     "first_skeletons",
@@ -51,6 +53,7 @@ __all__ = [
     "read_frame_tree",
     "read_indicators",
     "read_signals",
+    "read_skeleton_series",
     "read_skeletons",
     "recording_status",
     "recover",

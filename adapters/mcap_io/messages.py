@@ -285,13 +285,14 @@ def _decode_fast(data: bytes | memoryview, grouped: bool = False):
     out = []
     for _ in range(count):
         o = _a(o, 4)
+        src_at = o + 4  # body offset of the skeleton's src_time (sec, nanosec)
         sid, ssec, snsec = u32("<iiI", body, o)
         src_frame, o = string(o + 12)
         o = _a(o, 4) + 8  # max_markers, max_links
         o = _a(o, 8) + 8 + 8 * 22  # confidence, bounding box
         (n,) = u32("<I", body, o)
         o += 4
-        c = pos_idx = np.empty(0, dtype=np.int64)
+        c = pos_idx = w = np.empty(0, dtype=np.int64)
         if n == 0:
             ids = np.empty(0, dtype=np.int64)
             pos = np.empty((0, 3))
@@ -347,6 +348,8 @@ def _decode_fast(data: bytes | memoryview, grouped: bool = False):
                 stamp_from_ros(ssec, snsec),
                 c,  # the doubles' indices (body offset / 8): confidences, positions (n, 3)
                 pos_idx,
+                w,  # the words' indices (body offset / 4) of the marker ids (each name length follows)
+                src_at,
             )
         )
     return out

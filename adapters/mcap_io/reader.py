@@ -237,7 +237,7 @@ def skeletons_from(t: str, codec: Codec, data: bytes, frame_default: str = "") -
 def _skeletons_of(t: str, codec: Codec, data: bytes, frame_default: str) -> list[hf.Skeleton]:
     if t in ("hiros_skeleton_msgs/StampedSkeleton", "hiros_skeleton_msgs/SkeletonGroup"):
         grouped = t.endswith("SkeletonGroup")
-        fast = M.decode_stamped_skeleton_fast(data, grouped=grouped) if _standard(codec, t) else None
+        fast = M.decode_stamped_skeleton_fast(data, grouped=grouped) if standard_layout(codec, t) else None
         if fast is not None:
             out = []
             for stamp, frame, sid, ids, pos, conf, src, *_ in fast:
@@ -285,7 +285,7 @@ def _skeletons_of(t: str, codec: Codec, data: bytes, frame_default: str) -> list
     raise RecordingError(f"messages of type {t} are not skeletons")
 
 
-def _standard(codec: Codec, t: str) -> bool:
+def standard_layout(codec: Codec, t: str) -> bool:
     """True when the embedded definitions match the layout the fast decoder assumes."""
     cached = getattr(codec, "_hdt_standard", None)
     if cached is None:
@@ -316,7 +316,7 @@ def _decoded(path, topic: str, kind: str, decode) -> Iterator:
     if topic not in infos:
         raise RecordingError(f"{path} has no topic {topic!r}; it has {sorted(infos)}")
     decoders = Decoders()
-    bad = 0
+    skips = Skips(topic)
     for schema, _ch, msg in iter_raw(path, [topic]):
         if schema is None:
             raise RecordingError(f"topic {topic!r} has no schema")
@@ -326,15 +326,29 @@ def _decoded(path, topic: str, kind: str, decode) -> Iterator:
         try:
             value = decode(t, codec, msg.data)
         except (ProtocolError, InputError) as exc:
-            bad += 1
-            if bad <= 5:
-                warnings.warn(
-                    f"{topic}: skipped a message at log time {msg.log_time}: {exc}", RuntimeWarning, stacklevel=3
-                )
+            skips.add(msg.log_time, exc)
             continue
         yield value
-    if bad > 5:
-        warnings.warn(f"{topic}: skipped {bad} messages in all", RuntimeWarning, stacklevel=3)
+    skips.close()
+
+
+class Skips:
+    """The messages a reader skips because their bytes do not match their schema: the first five
+    are warned about one by one, then :meth:`close` gives the count."""
+
+    def __init__(self, topic: str) -> None:
+        self.topic, self.count = topic, 0
+
+    def add(self, log_time: int, exc: Exception) -> None:
+        self.count += 1
+        if self.count <= 5:
+            warnings.warn(
+                f"{self.topic}: skipped a message at log time {log_time}: {exc}", RuntimeWarning, stacklevel=4
+            )
+
+    def close(self) -> None:
+        if self.count > 5:
+            warnings.warn(f"{self.topic}: skipped {self.count} messages in all", RuntimeWarning, stacklevel=4)
 
 
 def read_skeletons(path, topic: str, *, skeleton_id: int | None = None) -> Iterator[hf.Skeleton]:

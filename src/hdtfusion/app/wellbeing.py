@@ -19,7 +19,6 @@ import numpy as np
 
 from .. import ergonomics as E
 from ..errors import HdtfusionError
-from ..joints import joint_system
 from ..progress import stage
 from .tables import ANGLES, step_table, write_table
 
@@ -61,18 +60,14 @@ def ergonomics_of_recording(path: Any, *, moving_topic: str | None = None, step_
     if moving_topic is None:
         _, moving_topic = mcap_io.guess_skeleton_topics(path)
     with stage(f"reading {moving_topic}", enabled=progress):
-        skels = list(mcap_io.read_skeletons(path, moving_topic))
-    if not skels:
-        raise HdtfusionError(f"{path}: {moving_topic} holds no skeleton")
-    if joint_system(skels[0].ids.tolist()) != "xsens":
+        series = mcap_io.read_skeleton_series(path, moving_topic)  # arrays, no object per frame
+    if series.system != "xsens":
         raise HdtfusionError(f"{moving_topic} is not an Xsens MVN skeleton stream (segment ids 1-23)")
     ids = np.arange(1, 24)
-    P = np.full((len(skels), 23, 3), np.nan)
-    for k, s in enumerate(skels):
-        P[k] = s.position_of(ids)
-    stamps = np.array([s.stamp for s in skels])
-    order = np.argsort(stamps, kind="stable")
-    stamps, P = stamps[order], P[order]
+    P = np.full((len(series), 23, 3), np.nan)
+    cols = np.searchsorted(ids, series.ids)
+    P[:, cols] = series.positions
+    stamps = series.stamps
     with stage("scoring", enabled=progress):
         angles = E.joint_angles(P, "xsens")
         rula = E.rula(angles, stamps=stamps)

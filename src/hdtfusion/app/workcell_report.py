@@ -67,15 +67,12 @@ def workcell_of_recording(
         align_recording(source, aligned, progress=progress)
         source, shown = aligned, f"{aligned.name} (aligned here from {path})"
     with stage(f"reading {ALIGNED_TOPIC}", enabled=progress):
-        skels = list(mcap_io.read_skeletons(source, ALIGNED_TOPIC))
-    if not skels:
-        raise HdtfusionError(f"{source}: {ALIGNED_TOPIC} holds no skeleton")
-    frame = skels[0].frame_id
+        series = mcap_io.read_skeleton_series(source, ALIGNED_TOPIC)
+    frame = series.frame_id
     ids = np.arange(1, 24)
-    P = np.stack([s.position_of(ids) for s in skels])
-    stamps = np.array([s.stamp for s in skels])
-    order = np.argsort(stamps, kind="stable")
-    P, stamps = P[order], stamps[order]
+    P = np.full((len(series), 23, 3), np.nan)
+    P[:, np.searchsorted(ids, series.ids)] = series.positions
+    stamps = series.stamps
     P = _into_workcell_frame(P, frame, workcell, source)
     up = workcell.up if workcell.up is not None else _estimated_up(source, frame, workcell)
     occ = occupancy(P, stamps, workcell, system="xsens", up=up)

@@ -1,0 +1,197 @@
+"""A whole skeleton topic as arrays: :func:`read_skeleton_series`.
+
+``read_skeletons`` gives one :class:`~hdtfusion.Skeleton` per message; an offline job that wants
+arrays pays for a Python object per frame. :func:`read_skeleton_series` reads the topic into
+``stamps (T,)``, ``positions (T, J, 3)`` and ``confidence (T, J)`` directly. Consecutive
+``StampedSkeleton`` messages with the same layout (the same byte length, frame id, marker count and
+marker-name lengths: every message of a recording hdtfusion writes, as long as the same joints are
+known) are decoded together: their bytes are stacked into one array and each field is read with
+one numpy index over the whole batch, at the offsets the fast decoder finds in the first message
+of the batch. Messages of another layout, or of another type (``SkeletonGroup``, the Azure Kinect
+``MarkerArray``), go through :func:`read_skeletons`' decoder one by one. Both paths give the same
+arrays (tests/test_mcap_io.py holds them equal over random layouts).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+import hdtfusion as hf
+from hdtfusion.errors import InputError, ProtocolError
+from hdtfusion.joints import joint_system
+
+from . import messages as M
+from .reader import UNDERSTOOD, Decoders, RecordingError, Skips, iter_raw, skeletons_from, standard_layout, topics
+
+__all__ = ["SkeletonSeries", "read_skeleton_series"]
+
+#: Messages decoded together at most (bounds the memory of a batch to about this many messages).
+BATCH = 4096
+
+
+@dataclass
+class SkeletonSeries:
+    """A skeleton topic as arrays, one row per message (in file order, then sorted by stamp).
+
+    Attributes
+    ----------
+    stamps : (T,) seconds
+    ids : (J,) int, the joint ids seen anywhere in the topic, increasing
+    positions : (T, J, 3) metres, NaN where a frame lacks the joint
+    confidence : (T, J), NaN where a frame lacks the joint or gives none
+    frame_id : str, the frame of the first message
+    system : {"kinect", "xsens"} or None, from the ids
+    """
+
+    stamps: np.ndarray
+    ids: np.ndarray
+    positions: np.ndarray
+    confidence: np.ndarray
+    frame_id: str
+    system: str | None
+
+    def __len__(self) -> int:
+        return int(self.stamps.size)
+
+    def skeleton(self, k: int) -> hf.Skeleton:
+        """Row ``k`` as a :class:`~hdtfusion.Skeleton` (the joints it holds)."""
+        known = np.isfinite(self.positions[k]).all(axis=1)
+        return hf.Skeleton(
+            self.ids[known], self.positions[k][known], float(self.stamps[k]), self.frame_id, self.confidence[k][known]
+        )
+
+
+def read_skeleton_series(path: Any, topic: str) -> SkeletonSeries:
+    """Every skeleton of one topic as arrays (see the module).
+
+    Raises :class:`RecordingError` for a missing topic or one that holds no skeletons; a message whose
+    bytes do not match its schema is skipped with a warning, as :func:`read_skeletons` does.
+    """
+    infos = {t.topic: t for t in topics(path, time_ranges=False)}
+    if topic not in infos:
+        raise RecordingError(f"{path} has no topic {topic!r}; it has {sorted(infos)}")
+    decoders = Decoders()
+    parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # (stamps, ids (M, n), pos, conf)
+    frames: list[str] = []
+    batch: list[bytes] = []
+    key: tuple | None = None
+    skips = Skips(topic)
+
+    def flush() -> None:
+        if batch:
+            parts.append(_batch(batch, frames))
+            batch.clear()
+
+    for schema, _ch, msg in iter_raw(path, [topic]):
+        if schema is None:
+            raise RecordingError(f"topic {topic!r} has no schema")
+        t, codec = decoders.get(schema)
+        if UNDERSTOOD.get(t) != "skeleton":
+            raise RecordingError(f"topic {topic!r} has type {schema.name}, which is not a skeleton type")
+        data = bytes(msg.data)
+        if t == "hiros_skeleton_msgs/StampedSkeleton" and standard_layout(codec, t):
+            k = _layout_key(data)
+            if k is not None:
+                if k != key or len(batch) >= BATCH:
+                    flush()
+                    key = k
+                batch.append(data)
+                continue
+        flush()
+        key = None
+        try:
+            skels = skeletons_from(t, codec, data)
+        except (ProtocolError, InputError) as exc:
+            skips.add(msg.log_time, exc)
+            continue
+        for s in skels:
+            parts.append(_rows([s]))
+            frames.append(s.frame_id)
+    flush()
+    skips.close()
+    if not parts:
+        raise RecordingError(f"{path}: {topic} holds no skeleton")
+    return _assemble(parts, frames[0] if frames else "")
+
+
+def _layout_key(data: bytes) -> tuple | None:
+    """What two messages of one layout share for sure: their length and frame id. The rest of the
+    structure (the source frame's length, the marker count, the marker-name lengths) is checked
+    over the whole batch when it is decoded."""
+    if len(data) < 16:
+        return None
+    n = int.from_bytes(data[12:16], "little")  # the frame id's length
+    return (len(data), data[12 : 16 + n])
+
+
+def _batch(datas: list[bytes], frames: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Decode messages of one layout together (falling back to one by one if they differ)."""
+    first = M.decode_stamped_skeleton_fast(datas[0])
+    if first is None or len(first) != 1:
+        return _rows([s for d in datas for s in _one(d)], frames)
+    _, frame, _, _, _, _, _, c, pos_idx, w, src_at = first[0]
+    L = len(datas[0])
+    B = np.frombuffer(b"".join(datas), dtype=np.uint8).reshape(len(datas), L)[:, 4:]
+    words = np.ascontiguousarray(B[:, : (L - 4) // 4 * 4]).view("<i4")
+    doubles = np.ascontiguousarray(B[:, : (L - 4) // 8 * 8]).view("<f8")
+    structure = [src_at // 4 + 2]  # the source frame's length
+    if w.size:
+        structure += [int(w[0]) - 1, *(w + 1).tolist()]  # the marker count, each marker name's length
+    if (words[:, structure] != words[:1, structure]).any():  # another layout in the batch: one by one
+        return _rows([s for d in datas for s in _one(d)], frames)
+    sec, nsec = words[:, 0].astype(np.float64), words[:, 1].view("<u4").astype(np.float64)
+    s_sec = words[:, src_at // 4].astype(np.float64)
+    s_nsec = words[:, src_at // 4 + 1].view("<u4").astype(np.float64)
+    stamps = sec + nsec * 1e-9
+    stamps = np.where(stamps > 0, stamps, s_sec + s_nsec * 1e-9)  # as read_skeletons: the header's, else src
+    frames.extend([frame] * len(datas))
+    return stamps, words[:, w].astype(np.int64), doubles[:, pos_idx], doubles[:, c]
+
+
+def _one(data: bytes) -> list[hf.Skeleton]:
+    fast = M.decode_stamped_skeleton_fast(data)
+    return [
+        hf.Skeleton(ids, pos, st if st > 0 else src, frame, conf, sid, check=False)
+        for st, frame, sid, ids, pos, conf, src, *_ in fast or []
+    ]
+
+
+def _rows(skels: list[hf.Skeleton], frames: list[str] | None = None) -> tuple:
+    """Skeletons as a part (one row each; joints of every row padded to the widest with id -1)."""
+    n = max((len(s) for s in skels), default=0)
+    ids = np.full((len(skels), n), -1, dtype=np.int64)
+    pos = np.full((len(skels), n, 3), np.nan)
+    conf = np.full((len(skels), n), np.nan)
+    for k, s in enumerate(skels):
+        ids[k, : len(s)] = s.ids
+        pos[k, : len(s)] = s.positions
+        if s.confidences is not None:
+            conf[k, : len(s)] = s.confidences
+        if frames is not None:
+            frames.append(s.frame_id)
+    return np.array([s.stamp for s in skels], dtype=np.float64), ids, pos, conf
+
+
+def _assemble(parts: list[tuple], frame_id: str) -> SkeletonSeries:
+    union = np.unique(np.concatenate([p[1][p[1] >= 0] for p in parts]))
+    T = sum(p[0].size for p in parts)
+    stamps = np.empty(T)
+    positions = np.full((T, union.size, 3), np.nan)
+    confidence = np.full((T, union.size), np.nan)
+    row = 0
+    for st, ids, pos, conf in parts:
+        m = st.size
+        stamps[row : row + m] = st
+        valid = ids >= 0
+        cols = np.searchsorted(union, np.where(valid, ids, union[0]))
+        r = np.broadcast_to(np.arange(row, row + m)[:, None], ids.shape)
+        positions[r[valid], cols[valid]] = pos[valid]
+        confidence[r[valid], cols[valid]] = conf[valid]
+        row += m
+    order = np.argsort(stamps, kind="stable")
+    return SkeletonSeries(
+        stamps[order], union, positions[order], confidence[order], frame_id, joint_system(union.tolist())
+    )
