@@ -658,6 +658,7 @@ def test_wellbeing_with_a_workcell_aligns_first_and_writes_the_zones(recording, 
     assert main(["wellbeing", str(recording), "-o", str(out), "-q", "--workcell", str(_demo_cell(tmp_path))]) == 0
     cap = capsys.readouterr()
     assert "holds no /hdtfusion/aligned_skeleton: aligning it first into aligned.mcap" in cap.err
+    assert "floor extent of the pelvis track: a " in cap.err  # what a user measures the polygons against
     assert "visits to 6 zones" in cap.out
     assert (out / "aligned.mcap").exists() and (out / "floor_plan.png").stat().st_size > 0
     zones = (out / "zones.csv").read_text().splitlines()

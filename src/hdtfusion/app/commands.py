@@ -324,6 +324,7 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
     if zones is not None:
         occ = zones.occupancy
         said.append(f"{len(occ.visits)} visits to {len(zones.workcell.zones)} zones, {len(occ.intrusions)} intrusions")
+        print(f"floor extent of the pelvis track: {zones.extent}", file=sys.stderr)  # to measure the polygons
     print("; ".join(said) + "; wrote " + ", ".join(str(f) for f in files))
     return 0
 

@@ -41,6 +41,14 @@ class WorkcellResult:
     frame: str  # the aligned skeleton's frame
     levels: np.ndarray | None  # RULA action level per occupancy frame (for the figure)
 
+    @property
+    def extent(self) -> str:
+        """The floor extent of the pelvis track, in the workcell's floor coordinates."""
+        xy = self.occupancy.floor_xy[np.isfinite(self.occupancy.floor_xy).all(axis=1)]
+        if not len(xy):
+            return "no frame with a pelvis"
+        return f"a {xy[:, 0].min():.2f} to {xy[:, 0].max():.2f} m, b {xy[:, 1].min():.2f} to {xy[:, 1].max():.2f} m"
+
 
 def workcell_of_recording(
     path: Any,
@@ -159,12 +167,7 @@ def write_workcell(result: WorkcellResult, out: Path, *, plots: bool = True) -> 
             out / "intrusions.csv",
         )
     )
-    xy = occ.floor_xy[np.isfinite(occ.floor_xy).all(axis=1)]
-    extent = (
-        f"a {xy[:, 0].min():.2f} to {xy[:, 0].max():.2f} m, b {xy[:, 1].min():.2f} to {xy[:, 1].max():.2f} m"
-        if len(xy)
-        else "no frame with a pelvis"
-    )
+    extent = result.extent
     lines = [
         "",
         "## Workcell",
