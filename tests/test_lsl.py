@@ -390,7 +390,7 @@ def test_hrv_and_eda_indicator_outlets_carry_their_type_and_units(lsl):
 
     sink = LslSink(prefix="t9", **lsl.options)
     t0 = time.time()
-    values = [72.0, 25.0, 30.0, 4.0, 833.0, 400.0, 300.0, 1.33, 70.0, 1.0]
+    values = [72.0, 25.0, 30.0, 4.0, 833.0, 400.0, 300.0, 1.33, 70.0, 1.0, 0.98]
     sink.write_item("hdtfusion", Item("hrv", "indicators", t0, {"names": list(HRV_NAMES), "values": values}))
     eda_values = [4.2, 3.0, 3.0, 0.3, 1200.0]
     sink.write_item("hdtfusion", Item("eda", "indicators", t0, {"names": list(EDA_NAMES), "values": eda_values}))
@@ -398,6 +398,7 @@ def test_hrv_and_eda_indicator_outlets_carry_their_type_and_units(lsl):
     assert (hrv.info().name(), hrv.info().type(), hrv.info().channel_count()) == ("t9 hrv", "HRV", len(HRV_NAMES))
     units = {c["label"]: c["unit"] for c in channels_of(hrv.info())}
     assert units["heart_rate_bpm"] == "bpm" and units["rmssd_ms"] == "ms" and units["lf_ms2"] == "ms^2"
+    assert units["quality"] == "share"
     assert (eda.info().type(), {c["label"]: c["unit"] for c in channels_of(eda.info())}["tonic_uS"]) == ("EDA", "uS")
     sink.write_item("hdtfusion", Item("hrv", "indicators", t0 + 5, {"names": list(HRV_NAMES), "values": values}))
     got, _ = _pull(hrv, 1)
@@ -405,3 +406,15 @@ def test_hrv_and_eda_indicator_outlets_carry_their_type_and_units(lsl):
     hrv.close_stream()
     eda.close_stream()
     sink.close()
+
+
+def test_every_indicator_column_has_its_unit():
+    """The units the indicator outlets give their channels, for each stream's columns (the workcell's
+    too: a zone index, seconds, metres, a flag and a share, not degrees)."""
+    from hdtfusion.adapters.lsl.outlets import indicator_unit
+
+    from hdtfusion.app.workcell_live import NAMES as WORKCELL
+
+    assert [indicator_unit(n) for n in WORKCELL] == ["index", "s", "m", "flag", "share"]
+    assert indicator_unit("quality") == "share" and indicator_unit("trunk_flexion") == "degrees"
+    assert indicator_unit("rmssd_ms") == "ms" and indicator_unit("lf_hf") == "ratio"

@@ -115,18 +115,26 @@ _INDICATOR_UNITS = (
     ("_uS", "uS"),
     ("_per_min", "1/min"),
     ("_hf", "ratio"),
+    ("_share", "share"),
+    ("_s", "s"),
+    ("_m", "m"),
 )
+#: Indicator columns whose unit is not in their name.
+_NAMED_UNITS = {"quality": "share", "zone": "index", "intrusion": "flag"}
 
 
 def indicator_unit(name: str) -> str:
-    """The unit of an indicator column, from its name (``rmssd_ms`` -> ``ms``; RULA/REBA scores,
-    joint angles in degrees, counts and percentages)."""
+    """The unit of an indicator column, from its name (``rmssd_ms`` -> ``ms``, ``dwell_s`` -> ``s``,
+    ``robot_distance_m`` -> ``m``; RULA/REBA scores, counts, percentages, shares (``quality``), the
+    workcell's zone index and intrusion flag; joint angles in degrees)."""
     if name.startswith(("rula", "reba")):
         return "score"
     if name.startswith(("n_", "scr_count")):
         return "count"
     if name.startswith("pnn"):
         return "percent"
+    if name in _NAMED_UNITS:
+        return _NAMED_UNITS[name]
     for suffix, unit in _INDICATOR_UNITS:
         if name.endswith(suffix):
             return unit
