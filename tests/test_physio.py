@@ -792,3 +792,15 @@ def test_the_live_monitor_grades_the_straps_hrv_with_its_ecg():
     noisy_ecg = ecg + rng.normal(0, 5 * ecg.std(), ecg.size)
     noisy = session(noisy_ecg)[-1]
     assert noisy["quality"] < 0.8 and np.isnan(noisy["rmssd_ms"])
+
+
+def test_scr_peaks_give_each_responses_prominence():
+    rng = np.random.default_rng(0)
+    onsets = np.array([5.0, 25.0, 45.0])  # far apart: each decays before the next
+    eda, _ = eda_signal(60.0, 100.0, onsets, np.array([0.1, 0.3, 0.6]), rng)
+    scr = scr_peaks(eda, 100.0)
+    assert len(scr.prominence_uS) == len(scr) == 3
+    assert np.all(scr.prominence_uS > 0) and np.all(scr.prominence_uS <= 1.05 * scr.amplitude_uS)
+    assert np.all(scr.prominence_uS >= 0.75 * scr.amplitude_uS)  # an isolated response: about its rise
+    clear = scr.prominence_uS >= 0.05  # how a user keeps the clear ones
+    assert clear.all()

@@ -28,7 +28,18 @@ tail of another still stands out:
   isolated response this is the trough-to-peak amplitude;
 - ``rise_time_s`` :math:`= t_{peak} - t_{onset}`;
 - ``recovery_time_s`` the time from the peak until :math:`s` is back down by half the amplitude
-  (NaN if the next response or the end of the signal comes first).
+  (NaN if the next response or the end of the signal comes first);
+- ``prominence_uS`` the prominence in :math:`s` of the response's highest point up to a second
+  after ``peak_s`` (its height above the higher of its two bases; 0 where that point is not a
+  local maximum, on a rising drift), a context-light measure to filter responses by.
+
+**The default minimum amplitude** is 0.01 µS, the smallest of the criteria common in the
+literature (0.01-0.05 µS; Boucsein et al. 2012, the Society for Psychophysiological Research's
+recommendations for electrodermal measurement). It is the most sensitive, above the
+biosignalsplux's resolution and the smoothing's residual noise, so that no response a study might
+count is lost at detection; a study that counts only clear responses sets 0.05 µS, or filters by
+``amplitude_uS`` or ``prominence_uS``. Responses near the threshold depend on the signal around
+them (docs/physiology.md).
 
 A response still rising at the end of the signal is not reported. Times are seconds from the
 first sample.
@@ -36,7 +47,7 @@ first sample.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
 
@@ -85,6 +96,11 @@ class ScrPeaks:
     amplitude_uS: np.ndarray
     rise_time_s: np.ndarray
     recovery_time_s: np.ndarray
+    #: Each response's prominence in the smoothed signal (µS): the height of its top above the
+    #: higher of the two lowest points between it and a higher peak on either side
+    #: (``scipy.signal.peak_prominences``). A user who wants only clear responses keeps those of
+    #: 0.05 µS or more.
+    prominence_uS: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __len__(self) -> int:
         return len(self.onset_s)
@@ -226,7 +242,24 @@ def responses(s: np.ndarray, fa: float, t: np.ndarray, tonic: np.ndarray, amin: 
         amplitude_uS=amp,
         rise_time_s=t[pk] - t[on],
         recovery_time_s=recovery,
+        prominence_uS=_prominences(s, on, pk, fa),
     )
+
+
+def _prominences(s: np.ndarray, on: np.ndarray, pk: np.ndarray, fa: float) -> np.ndarray:
+    """The prominence in ``s`` of each response's highest point from its onset to a second after its
+    peak (0 where that point is not a local maximum: a response on a rising drift)."""
+    import warnings
+
+    from scipy.signal import peak_prominences
+
+    if not pk.size:
+        return np.zeros(0)
+    reach = max(1, round(fa))
+    top = np.array([o + int(np.argmax(s[o : min(s.size, p + reach + 1)])) for o, p in zip(on.tolist(), pk.tolist())])
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="some peaks have a prominence of 0")
+        return peak_prominences(s, top)[0]
 
 
 def _baseline(s: np.ndarray, tonic: np.ndarray, o: int, end: int, back: int) -> np.ndarray:
