@@ -572,3 +572,32 @@ def test_the_foxglove_sink_draws_the_zones():
     bench = prisms[0]
     height = (bench["top"] - bench["bottom"]) @ monitor.workcell.up
     np.testing.assert_allclose(height, 1.2)  # 0.8 to 2.0 m above the floor, along the camera's vertical
+
+
+def test_the_live_ergonomics_equal_the_reports_step_for_step(tmp_path):
+    """The monitor a live session runs on each arriving inertial skeleton gives, step for step, the
+    rows of `hdtfusion wellbeing` on the same recording: the same steps, RULA and REBA scored with
+    the stamps (muscle use, activity), the same medians; longer than its history, so that the
+    trimming is exercised."""
+    from hdtfusion.app.indicators import HISTORY_S, NAMES, ErgonomicsMonitor
+    from hdtfusion.app.sim import ScenarioConfig, simulate
+    from hdtfusion.app.sim.record import write_session
+    from hdtfusion.app.wellbeing import ergonomics_of_recording
+
+    duration = HISTORY_S + 45.0
+    path = tmp_path / "s.mcap"
+    write_session(
+        path, simulate(ScenarioConfig(duration_s=duration, seed=5, outage_s=0)), progress=False, markers=False
+    )
+    table = ergonomics_of_recording(path, progress=False).table
+    mon = ErgonomicsMonitor(step_s=1.0)
+    items = []
+    for s in sorted(mcap_io.read_skeletons(path, "/xsens/skeleton"), key=lambda s: s.stamp):
+        items += mon.push(s)
+    live = [i for i in items if i.kind == "indicators"]
+    assert len(live) == table["stamp"].size - 1  # every step but the last, which no next frame closes
+    for k, item in enumerate(live):
+        row = dict(zip(item.payload["names"], item.payload["values"]))
+        assert item.stamp == table["stamp"][k]
+        for name in NAMES:
+            assert row[name] == pytest.approx(float(table[name][k]), abs=1e-9, nan_ok=True), (k, name)

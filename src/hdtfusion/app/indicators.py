@@ -5,7 +5,8 @@ and the heart-rate variability and electrodermal activity of the physiological s
 :class:`ErgonomicsMonitor` collects the inertial (Xsens MVN) skeletons a live session receives and,
 once a step is complete, scores its frames (:mod:`hdtfusion.ergonomics`) and gives an ``Item`` of
 kind ``"indicators"`` on stream ``ergonomics``: the step's worst RULA grand score and REBA final
-score with their levels, and the median joint angles. When RULA >= 5 or REBA >= 8 has held for
+score with their levels, and the median joint angles, scored as ``hdtfusion wellbeing`` scores them
+(the same steps, with the frames' stamps). When RULA >= 5 or REBA >= 8 has held for
 ``alert_after_s`` seconds it also gives one ``"marker"`` item on stream ``alerts`` (and again only
 after the condition has cleared). The inertial frame is gravity-aligned, and the angles do not
 depend on heading or position, so the skeletons are scored as they come (see docs/ergonomics.md).
@@ -29,18 +30,28 @@ from ..skeleton import Skeleton
 from ..streams import Item
 from .tables import ANGLES, EDA_NAMES, HRV_NAMES, step_table
 
-__all__ = ["ALERT_REBA", "ALERT_RULA", "EDA_NAMES", "HRV_NAMES", "ErgonomicsMonitor", "PhysioMonitor"]
+__all__ = ["ALERT_REBA", "ALERT_RULA", "EDA_NAMES", "HISTORY_S", "HRV_NAMES", "ErgonomicsMonitor", "PhysioMonitor"]
 
 log = logging.getLogger(__name__)
 
 #: The scores from which a held posture raises an alert.
 ALERT_RULA, ALERT_REBA = 5, 8
+#: Seconds of frames each step is scored with: RULA's muscle-use point looks back a minute (a
+#: posture held or repeated), plus a step and a margin.
+HISTORY_S = 75.0
 _IDS = np.arange(1, 24)
 NAMES = ("rula_grand", "rula_action_level", "reba_final", "reba_risk_level", *ANGLES)
 
 
 class ErgonomicsMonitor:
-    """Score the inertial skeletons of a live session in steps of ``step_s`` seconds.
+    r"""Score the inertial skeletons of a live session in steps of ``step_s`` seconds.
+
+    The steps are those of ``hdtfusion wellbeing``: frame ``i`` belongs to step
+    :math:`\lfloor (t_i - t_0)/\Delta \rfloor`, :math:`t_0` the first frame's stamp; a step is
+    published when the first frame of the next one arrives. Each step is scored with the frames'
+    stamps over the last :data:`HISTORY_S` seconds (RULA's muscle-use point and REBA's activity
+    point look back a minute), so the live values equal the report's on the same recording
+    (tests/test_live.py).
 
     Parameters
     ----------
@@ -52,9 +63,13 @@ class ErgonomicsMonitor:
 
     def __init__(self, step_s: float = 1.0, alert_after_s: float = 10.0) -> None:
         self.step_s, self.alert_after_s = float(step_s), float(alert_after_s)
-        self._stamps: list[float] = []
-        self._frames: list[np.ndarray] = []
-        self._start = math.nan
+        self._stamps: deque[float] = deque()
+        self._frames: deque[np.ndarray] = deque()
+        self._base = 0  # the history's first frame, counted from the session's first
+        self._n = 0  # frames taken
+        self._t0 = math.nan
+        self._open: list | None = None  # the step being filled: [k, first frame, last stamp]
+        self._due: deque[tuple[int, int, float]] = deque()  # closed steps: (first frame, end, last stamp)
         self._risky_since = math.nan
         self._alerted = False
         #: The last step's values by name (empty before the first step).
@@ -62,26 +77,45 @@ class ErgonomicsMonitor:
         self.alerts = 0
 
     def push(self, skeleton: Skeleton) -> list[Item]:
-        """Take one inertial skeleton; returns the items of a step it completes (often none)."""
+        """Take one inertial skeleton; returns the items of the steps it lets publish (often none):
+        a step is published once a frame :data:`~hdtfusion.ergonomics.MIN_POSTURE_S` after its
+        last one has come, since whether a posture lasted that long decides its scores."""
         if joint_system(skeleton.ids.tolist()) != "xsens":
             return []
-        if math.isnan(self._start):
-            self._start = skeleton.stamp
-        out: list[Item] = []
-        if skeleton.stamp - self._start >= self.step_s and self._frames:
-            out = self._step()
-            self._start = skeleton.stamp
-        self._stamps.append(skeleton.stamp)
+        t = skeleton.stamp
+        if math.isnan(self._t0):
+            self._t0 = t
+        k = math.floor((t - self._t0) / self.step_s)
+        if self._open is not None and k != self._open[0]:
+            self._due.append((self._open[1], self._n, self._open[2]))
+            self._open = None
+        if self._open is None:
+            self._open = [k, self._n, t]
+        self._open[2] = t
+        self._stamps.append(t)
         self._frames.append(skeleton.position_of(_IDS))
+        self._n += 1
+        out: list[Item] = []
+        while self._due and t >= self._due[0][2] + E.MIN_POSTURE_S:
+            out += self._step(*self._due.popleft())
         return out
 
-    def _step(self) -> list[Item]:
-        stamps, frames = np.array(self._stamps), np.stack(self._frames)
-        self._stamps, self._frames = [], []
+    def _step(self, first_frame: int, end_frame: int, _last: float) -> list[Item]:
+        stamps, frames = np.fromiter(self._stamps, float, len(self._stamps)), np.stack(self._frames)
         angles = E.joint_angles(frames, "xsens")
-        row = step_table(stamps, angles, E.rula(angles), E.reba(angles), np.zeros(1, dtype=np.int64))
+        first, end = first_frame - self._base, end_frame - self._base
+        rula, reba = E.rula(angles, stamps=stamps), E.reba(angles, stamps=stamps)
+        starts = np.array([first, end] if end < len(stamps) else [first], dtype=np.int64)
+        row = step_table(stamps, angles, rula, reba, starts)
+        # keep the history the next step's scores look back over, and no more
+        keep_from = stamps[end - 1] - HISTORY_S
+        while self._stamps and self._stamps[0] < keep_from:
+            self._stamps.popleft()
+            self._frames.popleft()
+            self._base += 1
+        stamps = stamps[first:end]
         values = [float(row[name][0]) for name in NAMES]
-        stamp = float(stamps[-1])
+        stamp = float(stamps[0])  # a step is stamped with its first frame, as the report's rows are
         self.last = dict(zip(NAMES, values))
         items = [Item("ergonomics", "indicators", stamp, {"names": list(NAMES), "values": values, "source": "xsens"})]
         risky = values[0] >= ALERT_RULA or values[2] >= ALERT_REBA
