@@ -145,3 +145,28 @@ def test_the_local_cluster_refuses_a_client_without_its_credentials():
     finally:
         client.close()
         cluster.close()
+
+
+@pytest.mark.slow  # a Dask cluster's start-up
+def test_ctrl_c_keeps_what_was_done_and_says_what_is_unfinished(folder, tmp_path, capfd, monkeypatch):
+    """Ctrl-C after the first recording: exit 130, a summary of what was done (the others
+    'interrupted') in the partial folder, the unfinished files named, and none of Dask's log lines
+    about the tasks and workers it stopped."""
+    real = distributed.as_completed
+
+    def first_then_ctrl_c(futures):
+        for k, fut in enumerate(real(futures)):
+            if k == 1:
+                raise KeyboardInterrupt
+            yield fut
+
+    monkeypatch.setattr(distributed, "as_completed", first_then_ctrl_c)
+    out = tmp_path / "out"
+    assert main(["batch", str(folder), "-o", str(out), "--workers", "2", "-q", "--no-wellbeing"]) == 130
+    err = capfd.readouterr().err
+    assert "interrupted:" in err and "out.partial" in err
+    for noise in ("CancelledError", "still alive after", "killing", "Traceback"):
+        assert noise not in err, noise
+    rows = pq.read_table(tmp_path / "out.partial" / "summary.parquet").to_pylist()
+    assert len(rows) == 3 and sum(r["error"] == "interrupted" for r in rows) == 2
+    assert not out.exists()

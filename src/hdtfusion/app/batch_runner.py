@@ -207,19 +207,26 @@ def run_batch(
             for k, p in enumerate(paths)
         ]
         rows: dict[str, dict] = {}
-        with Progress(
-            len(futures),
-            f"{len(paths)} recordings on {len(client.scheduler_info()['workers'])} workers",
-            enabled=progress,
-        ) as bar:
-            for fut in distributed.as_completed(futures):
-                try:
-                    row = fut.result()
-                except Exception as exc:  # the worker itself died
-                    row = _empty_row("?")
-                    row["error"] = f"{type(exc).__name__}: {exc}"
-                rows[row["path"]] = row
-                bar.update(1)
+        try:
+            with Progress(
+                len(futures),
+                f"{len(paths)} recordings on {len(client.scheduler_info()['workers'])} workers",
+                enabled=progress,
+            ) as bar:
+                for fut in distributed.as_completed(futures):
+                    try:
+                        row = fut.result()
+                    except Exception as exc:  # the worker itself died
+                        row = _empty_row("?")
+                        row["error"] = f"{type(exc).__name__}: {exc}"
+                    rows[row["path"]] = row
+                    bar.update(1)
+        except KeyboardInterrupt:
+            _quiet_dask()  # cancelling tasks and stopping workers is what the user asked for: not news
+            client.cancel(futures)
+            interrupted = [rows.get(str(p)) or dict(_empty_row(str(p)), error="interrupted") for p in paths]
+            write_summary(interrupted, out / "summary.parquet")  # what was done, kept
+            raise
     finally:
         client.close()
         if cluster is not None:
@@ -229,6 +236,14 @@ def run_batch(
     if cell is not None:
         write_zones(ordered, out / "zones.parquet")
     return ordered
+
+
+def _quiet_dask() -> None:
+    """Silence dask.distributed's log lines about the tasks and workers a Ctrl-C stops ("Async
+    instruction ... CancelledError", "Worker process still alive after 4.0 seconds, killing")."""
+    names = [n for n in logging.root.manager.loggerDict if n.startswith(("distributed", "tornado"))]
+    for name in ["distributed", "tornado", *names]:
+        logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
 def local_cluster(workers: int) -> tuple[Any, Any]:
@@ -255,6 +270,9 @@ def local_cluster(workers: int) -> tuple[Any, Any]:
             security=security,
             dashboard_address="127.0.0.1:0",
             scheduler_kwargs={"dashboard": False},
+            # Dask's own errors only: its warnings are about its machinery (a Ctrl-C's cancelled
+            # tasks and killed workers among them); a recording's problems are in its row
+            silence_logs=logging.ERROR,
         )
     return cluster, distributed.Client(cluster, security=security)
 

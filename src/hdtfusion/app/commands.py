@@ -70,11 +70,20 @@ def interrupted_exit(output, out, what: str) -> int:
 
 
 def folder_interrupted(folder) -> int:
-    """Say where an interrupted job's partial folder is; the exit code 130."""
+    """Say where an interrupted job's partial folder is, and the partial files in it (a recording
+    that was being written); the exit code 130."""
     print(
         f"interrupted: {folder.path} was not written; what was done is in {folder.partial}",
         file=sys.stderr,
     )
+    from ..outputs import is_partial
+
+    try:
+        left = sorted(p for p in folder.partial.rglob("*") if p.is_file() and is_partial(p.name, p.suffix))
+    except OSError:
+        left = []
+    for p in left:
+        print(f"  unfinished: {p} (hdtfusion recover reads an .mcap one)", file=sys.stderr)
     return 130
 
 
