@@ -695,3 +695,32 @@ def test_wellbeing_refuses_a_bad_workcell_before_the_work(recording, tmp_path, c
     err = capsys.readouterr().err
     assert "workcell.zones[0].polygon" in err and "at least 3 points" in err
     assert not out.exists()
+
+
+def test_every_figure_of_wellbeing_says_what_it_shows(recording, tmp_path, monkeypatch):
+    """Each figure has a title (the figure's or its top panel's) and a legend wherever a panel holds
+    more than one labelled series (they had neither before)."""
+    pytest.importorskip("matplotlib", reason="the [plots] extra is not installed")
+    from matplotlib.figure import Figure
+
+    saved = {}
+    real = Figure.savefig
+
+    def keep(self, fname, *args, **kwargs):
+        saved[str(fname).rsplit("/", 1)[-1]] = self
+        return real(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", keep)
+    cell = _demo_cell(tmp_path)
+    assert main(["wellbeing", str(recording), "-o", str(tmp_path / "wb"), "-q", "--workcell", str(cell)]) == 0
+    assert {"ergonomics_timeline.png", "ergonomics_angles.png", "physiology.png", "floor_plan.png"} <= set(saved)
+    for name, fig in saved.items():
+        axes = [a for a in fig.axes if a.get_visible()]
+        titled = bool(fig._suptitle and fig._suptitle.get_text()) or any(a.get_title() for a in axes)
+        assert titled, f"{name} has no title"
+        for a in axes:
+            labelled = [h for h in a.get_lines() + a.collections if not h.get_label().startswith("_")]
+            if len(labelled) > 1:
+                assert a.get_legend() is not None or fig.legends, (
+                    f"{name}: a panel of {len(labelled)} series has no legend"
+                )
