@@ -601,3 +601,35 @@ def test_the_live_ergonomics_equal_the_reports_step_for_step(tmp_path):
         assert item.stamp == table["stamp"][k]
         for name in NAMES:
             assert row[name] == pytest.approx(float(table[name][k]), abs=1e-9, nan_ok=True), (k, name)
+
+
+@pytest.mark.slow  # a replay at its own pace: 24 s
+def test_a_replayed_recording_gives_the_reports_ergonomics(tmp_path):
+    """The same recording through `hdtfusion live` (mcap_replay at 1x, its stamps mapped to the host
+    clock) and through `wellbeing`: every column both publish is equal, step for step."""
+    from hdtfusion.app.cli import main
+    from hdtfusion.app.indicators import NAMES
+    from hdtfusion.app.sim import ScenarioConfig, simulate
+    from hdtfusion.app.sim.record import write_session
+    from hdtfusion.app.wellbeing import ergonomics_of_recording
+
+    rec, out = tmp_path / "s.mcap", tmp_path / "live.mcap"
+    write_session(rec, simulate(ScenarioConfig(duration_s=20.0, seed=6, outage_s=0)), progress=False, markers=False)
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text(
+        textwrap.dedent(f"""
+        session: {{duration: 23.0, output: {out}, status: false}}
+        sources:
+          - {{kind: mcap_replay, path: {rec}, speed: 1.0}}
+    """)
+    )
+    assert main(["live", "--config", str(cfg)]) == 0
+    live_cols = mcap_io.read_indicators(out, "/hdtfusion/ergonomics")
+    table = ergonomics_of_recording(rec, progress=False).table
+    n = live_cols["stamp"].size
+    assert n >= table["stamp"].size - 2  # all but the steps no later frame closes
+    np.testing.assert_allclose(
+        live_cols["stamp"] - live_cols["stamp"][0], table["stamp"][:n] - table["stamp"][0], atol=1e-6
+    )
+    for name in NAMES:
+        np.testing.assert_allclose(live_cols[name], table[name][:n], atol=1e-9, err_msg=name)
