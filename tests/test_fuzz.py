@@ -71,6 +71,7 @@ def _targets(tmp: Path) -> dict:
     aligner_yaml = b"weight: 0.9\nrotation_ids:\n  kinect: [0, 12, 13, 14]\n  xsens: [1, 9, 10, 11]\nmax_skew: 0.05\n"
     live_yaml = b"session: {duration: 5, status: false}\nsources:\n  - {kind: sim, speed: 2.0, duration_s: 30}\n"
     return {
+        "XDF": (_file_parser(tmp, _read_xdf, ".xdf"), [_xdf_seed(tmp, rng)]),
         "BVH": (_file_parser(tmp, xsens.read_bvh, ".bvh"), [bvh]),
         "MVNX": (_file_parser(tmp, xsens.read_mvnx, ".mvnx"), [mvnx]),
         "Kinect CSV": (_file_parser(tmp, kinect.read_csv, ".csv"), [kcsv]),
@@ -88,6 +89,37 @@ def _targets(tmp: Path) -> dict:
     }
 
 
+def _read_xdf(path):
+    pytest.importorskip("pyxdf", reason="the [xdf] extra is not installed")
+    from hdtfusion.adapters import xdf
+
+    rec = xdf.read_xdf(path)
+    for s in rec.streams:
+        if s.is_skeleton:
+            s.skeletons()
+
+
+def _xdf_seed(tmp: Path, rng) -> bytes:
+    """A small XDF: a MoCap stream of two joints and a numeric and a string stream, clock offsets."""
+    from hdtfusion.adapters.xdf.writer import XdfWriter
+
+    w = XdfWriter()
+    chans = [{"label": f"Pelvis_{a}", "marker": "Pelvis", "type": f"Position{a.upper()}", "unit": "m"} for a in "xyz"]
+    w.add_stream(1, "mocap", "MoCap", 3, 60.0, "float32", {"channels": {"channel": chans}})
+    w.samples(1, 100.0 + np.arange(6) / 60, rng.normal(size=(6, 3)))
+    w.add_stream(
+        2, "ecg", "ECG", 1, 130.0, "float32", {"channels": {"channel": [{"label": "ECG", "unit": "microvolts"}]}}
+    )
+    w.samples(2, 100.0 + np.arange(8) / 130, rng.normal(size=(8, 1)))
+    w.add_stream(3, "marks", "Markers", 1, 0.0, "string")
+    w.samples(3, [100.5], [["go"]])
+    for sid in (1, 2, 3):
+        w.clock_offset(sid, 100.0, 0.25)
+    path = tmp / "seed.xdf"
+    w.save(path)
+    return path.read_bytes()
+
+
 def _mvn_datagram(rng) -> bytes:
     from .test_xsens_stream import datagram
 
@@ -102,6 +134,7 @@ def targets(tmp_path_factory):
 @pytest.mark.parametrize(
     "name",
     [
+        "XDF",
         "BVH",
         "MVNX",
         "Kinect CSV",

@@ -300,3 +300,32 @@ def test_demo_xdf_closes_the_loop_through_convert_and_align(tmp_path, capsys):
     again = ["demo", "--duration", "40", "--no-plots", "--out", str(tmp_path / "d2"), "--xdf", str(x)]
     assert main(again) == 2 and "pass --force" in capsys.readouterr().err  # never over an existing file
     assert not (tmp_path / "d2").exists()  # refused before the work
+
+
+def test_a_sample_count_the_bytes_cannot_hold_is_refused_before_pyxdf_allocates(tmp_path):
+    """A Samples chunk that says 10^12 samples of 96 channels (what a flipped byte can make) while its
+    bytes hold two is refused by our walk of the chunks, naming it, before pyxdf reads anything."""
+    import struct
+
+    w = XdfWriter()
+    w.add_stream(1, "mocap", "MoCap", 96, 30.0, "float32")
+    two = b"".join(b"\x08" + struct.pack("<d", t) + np.zeros(96, "<f4").tobytes() for t in (1.0, 2.0))
+    content = struct.pack("<I", 1) + b"\x08" + struct.pack("<Q", 10**12) + two
+    chunk = b"\x04" + struct.pack("<I", len(content) + 2) + struct.pack("<H", 3) + content
+    path = tmp_path / "huge.xdf"
+    w.save(path)
+    path.write_bytes(path.read_bytes() + chunk)
+    with pytest.raises(hf.InputError, match="declares 1,000,000,000,000 samples"):
+        xdf.read_xdf(path)
+
+
+def test_the_chunk_walk_refuses_impossible_headers_and_lengths(tmp_path):
+    w = XdfWriter()
+    w.add_stream(1, "wide", "EEG", 10**12, 100.0, "float32")
+    path = tmp_path / "wide.xdf"
+    w.save(path)
+    with pytest.raises(hf.InputError, match="channels"):
+        xdf.check_chunks(path)
+    path.write_bytes(b"XDF:" + b"\x08" + (10**15).to_bytes(8, "little") + b"\x01\x00")
+    with pytest.raises(hf.InputError, match="says"):
+        xdf.check_chunks(path)

@@ -36,7 +36,7 @@ from hdtfusion.progress import Progress
 
 from ..lsl.inlet import MocapLayout
 
-__all__ = ["XdfRecording", "XdfStream", "convert", "read_xdf"]
+__all__ = ["XdfRecording", "XdfStream", "check_chunks", "convert", "read_xdf"]
 
 log = logging.getLogger(__name__)
 
@@ -193,6 +193,61 @@ def _stream_of(s: dict, synchronize_clocks: bool) -> tuple[XdfStream, float | No
     return stream, own_offset
 
 
+_ITEM_BYTES = {"float32": 4, "double64": 8, "int8": 1, "int16": 2, "int32": 4, "int64": 8, "string": 2}
+
+
+def check_chunks(path: Any) -> None:
+    """Walk an XDF file's chunks and refuse, with an :class:`~hdtfusion.InputError` naming the chunk's
+    offset, one whose length runs past the end of the file, a stream header whose channel count or
+    format cannot be, and a Samples chunk that declares more samples than its bytes can hold (each
+    sample takes at least one byte for its time stamp and ``channel_count`` values of its format; a
+    string at least two). So a count or a length a corrupted file gives never becomes an allocation.
+    """
+    import re
+
+    data = Path(path).read_bytes()
+    n, o = len(data), 4
+    streams: dict[int, tuple[int, int]] = {}  # stream id -> (channels, least bytes per value)
+
+    def varlen(at: int) -> tuple[int, int]:
+        if at >= n or data[at] not in (1, 4, 8):
+            raise InputError(f"{path}: a length at byte {at} has no valid size byte")
+        size = data[at]
+        if at + 1 + size > n:
+            raise InputError(f"{path}: a length at byte {at} runs past the end of the file")
+        return int.from_bytes(data[at + 1 : at + 1 + size], "little"), at + 1 + size
+
+    while o < n:
+        length, body = varlen(o)
+        if length < 2 or body + length > n:
+            raise InputError(f"{path}: the chunk at byte {o} says {length:,} bytes, the file has {n - body:,} left")
+        tag = int.from_bytes(data[body : body + 2], "little")
+        content = data[body + 2 : body + length]
+        if tag in (2, 3) and len(content) < 4:
+            raise InputError(f"{path}: the chunk at byte {o} is too short for its stream id")
+        if tag == 2:
+            text = content[4:].decode("utf-8", "replace")
+            declared = re.search(r"<channel_count>\s*(\d+)\s*</channel_count>", text)
+            fmt = re.search(r"<channel_format>\s*(\w+)\s*</channel_format>", text)
+            channels = int(declared.group(1)) if declared else 0
+            item = _ITEM_BYTES.get(fmt.group(1) if fmt else "", 0)
+            if not 0 < channels <= n or not item:
+                raise InputError(f"{path}: the stream header at byte {o} gives {channels:,} channels of format "
+                                 f"{fmt.group(1) if fmt else '?'!r}")  # fmt: skip
+            streams[int.from_bytes(content[:4], "little")] = (channels, item)
+        elif tag == 3:
+            sid = int.from_bytes(content[:4], "little")
+            count, first = varlen(body + 2 + 4)
+            channels, item = streams.get(sid, (1, 1))
+            least = count * (1 + channels * item)
+            if least > body + length - first:
+                raise InputError(
+                    f"{path}: the Samples chunk at byte {o} of stream {sid} declares {count:,} samples, "
+                    f"which need at least {least:,} bytes; it has {body + length - first:,}"
+                )
+        o = body + length
+
+
 def _safe_name(s: Any, k: int) -> str:
     """The stream's name for a message, whatever its header holds."""
     try:
@@ -219,6 +274,7 @@ def read_xdf(path: Any, *, synchronize_clocks: bool = True, dejitter_timestamps:
         magic = f.read(4)
     if magic != b"XDF:":
         raise InputError(f"{p} is not an XDF file (it starts with {magic.hex(' ')}, not 'XDF:')")
+    check_chunks(p)  # what pyxdf would allocate, against the bytes there are, before it does
     quiet = logging.getLogger("pyxdf")
     level = quiet.level
     quiet.setLevel(logging.ERROR)  # its notes on streams without clock offsets are not the user's concern
