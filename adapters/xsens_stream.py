@@ -73,7 +73,8 @@ def parse_datagram(data: bytes) -> Datagram:
 def pose_items(payload: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Type-02 items -> ``(ids (n,), positions (n, 3) m, quaternions (n, 4) as (w, x, y, z))``."""
     arr = np.frombuffer(payload, dtype=np.dtype([("id", ">i4"), ("p", ">f4", 3), ("q", ">f4", 4)]))
-    return arr["id"].astype(np.int64), arr["p"].astype(np.float64), arr["q"].astype(np.float64)
+    with np.errstate(invalid="ignore"):  # a signalling NaN on the wire becomes a NaN, said by no warning
+        return arr["id"].astype(np.int64), arr["p"].astype(np.float64), arr["q"].astype(np.float64)
 
 
 @dataclass
