@@ -667,7 +667,8 @@ def test_ecg_quality_is_high_on_clean_beats_and_low_where_noise_replaced_them():
     np.testing.assert_allclose(q.quality[far], clean.quality[far], atol=1e-3)
     starts, shares = q.windows(10.0)
     assert shares[4] < 0.2 and shares[0] == 1.0
-    assert np.isnan(q.quality[0]) or peaks[0] >= round(0.25 * 130)  # a segment off the start: NaN
+    off = (peaks < round(0.25 * 130)) | (peaks + round(0.40 * 130) >= ecg.size)  # segments off either end
+    assert np.isnan(q.quality[off]).all() and np.isfinite(q.quality[~off]).all()
 
 
 def test_ecg_quality_refuses_peaks_it_cannot_use():

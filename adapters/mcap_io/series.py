@@ -56,6 +56,16 @@ class SkeletonSeries:
     def __len__(self) -> int:
         return int(self.stamps.size)
 
+    def position_of(self, ids: Any) -> np.ndarray:
+        """Positions ``(T, len(ids), 3)`` of the joints ``ids`` in that order (NaN for a joint the topic
+        never has), as :meth:`hdtfusion.Skeleton.position_of` gives them for one frame."""
+        want = np.asarray(ids)
+        out = np.full((len(self), want.size, 3), np.nan)
+        col = np.searchsorted(self.ids, want)
+        have = (col < self.ids.size) & (self.ids[np.minimum(col, self.ids.size - 1)] == want)
+        out[:, have] = self.positions[:, col[have]]
+        return out
+
     def skeleton(self, k: int) -> hf.Skeleton:
         """Row ``k`` as a :class:`~hdtfusion.Skeleton` (the joints it holds)."""
         known = np.isfinite(self.positions[k]).all(axis=1)

@@ -14,6 +14,7 @@ depend on heading or position, so the skeletons are scored as they come (see doc
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections import deque
@@ -40,6 +41,7 @@ ALERT_RULA, ALERT_REBA = 5, 8
 #: posture held or repeated), plus a step and a margin.
 HISTORY_S = 75.0
 _IDS = np.arange(1, 24)
+_ANGLE_NAMES = tuple(f.name for f in dataclasses.fields(E.JointAngles))
 NAMES = ("rula_grand", "rula_action_level", "reba_final", "reba_risk_level", *ANGLES)
 
 
@@ -64,7 +66,8 @@ class ErgonomicsMonitor:
     def __init__(self, step_s: float = 1.0, alert_after_s: float = 10.0) -> None:
         self.step_s, self.alert_after_s = float(step_s), float(alert_after_s)
         self._stamps: deque[float] = deque()
-        self._frames: deque[np.ndarray] = deque()
+        self._frames: list[np.ndarray] = []  # frames whose angles are not computed yet
+        self._angles = np.empty((0, len(_ANGLE_NAMES)))  # one row per frame of the history
         self._base = 0  # the history's first frame, counted from the session's first
         self._n = 0  # frames taken
         self._t0 = math.nan
@@ -101,18 +104,24 @@ class ErgonomicsMonitor:
         return out
 
     def _step(self, first_frame: int, end_frame: int, _last: float) -> list[Item]:
-        stamps, frames = np.fromiter(self._stamps, float, len(self._stamps)), np.stack(self._frames)
-        angles = E.joint_angles(frames, "xsens")
+        stamps = np.fromiter(self._stamps, float, len(self._stamps))
+        if self._frames:  # a frame's angles are its own: computed once, kept with the history
+            new = E.joint_angles(np.stack(self._frames), "xsens").as_dict()
+            self._angles = np.vstack([self._angles, np.column_stack([new[n] for n in _ANGLE_NAMES])])
+            self._frames.clear()
+        angles = E.JointAngles(*self._angles.T)
         first, end = first_frame - self._base, end_frame - self._base
         rula, reba = E.rula(angles, stamps=stamps), E.reba(angles, stamps=stamps)
         starts = np.array([first, end] if end < len(stamps) else [first], dtype=np.int64)
         row = step_table(stamps, angles, rula, reba, starts)
         # keep the history the next step's scores look back over, and no more
         keep_from = stamps[end - 1] - HISTORY_S
+        dropped = 0
         while self._stamps and self._stamps[0] < keep_from:
             self._stamps.popleft()
-            self._frames.popleft()
-            self._base += 1
+            dropped += 1
+        self._angles = self._angles[dropped:]
+        self._base += dropped
         stamps = stamps[first:end]
         values = [float(row[name][0]) for name in NAMES]
         stamp = float(stamps[0])  # a step is stamped with its first frame, as the report's rows are

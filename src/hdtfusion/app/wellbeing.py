@@ -63,11 +63,7 @@ def ergonomics_of_recording(path: Any, *, moving_topic: str | None = None, step_
         series = mcap_io.read_skeleton_series(path, moving_topic)  # arrays, no object per frame
     if series.system != "xsens":
         raise HdtfusionError(f"{moving_topic} is not an Xsens MVN skeleton stream (segment ids 1-23)")
-    ids = np.arange(1, 24)
-    P = np.full((len(series), 23, 3), np.nan)
-    cols = np.searchsorted(ids, series.ids)
-    P[:, cols] = series.positions
-    stamps = series.stamps
+    P, stamps = series.position_of(np.arange(1, 24)), series.stamps
     with stage("scoring", enabled=progress):
         angles = E.joint_angles(P, "xsens")
         rula = E.rula(angles, stamps=stamps)

@@ -19,6 +19,7 @@ import numpy as np
 from ..errors import ConfigError, HdtfusionError
 from ..progress import stage
 from ..workcell import Occupancy, Workcell, occupancy, per_zone
+from ..workcell.occupancy import nearest
 from .tables import write_table
 
 if TYPE_CHECKING:
@@ -76,13 +77,15 @@ def workcell_of_recording(
         source, shown = aligned, f"{aligned.name} (aligned here from {path})"
     with stage(f"reading {ALIGNED_TOPIC}", enabled=progress):
         series = mcap_io.read_skeleton_series(source, ALIGNED_TOPIC)
-    frame = series.frame_id
-    ids = np.arange(1, 24)
-    P = np.full((len(series), 23, 3), np.nan)
-    P[:, np.searchsorted(ids, series.ids)] = series.positions
-    stamps = series.stamps
-    P = _into_workcell_frame(P, frame, workcell, source)
-    up = workcell.up if workcell.up is not None else _estimated_up(source, frame, workcell)
+    frame, stamps = series.frame_id, series.stamps
+    P = series.position_of(np.arange(1, 24))
+    T_cell = _to_workcell_frame(frame, workcell, source)  # None: the skeleton's own frame
+    if T_cell is not None:
+        P = T_cell.apply(P.reshape(-1, 3)).reshape(P.shape)
+    up = workcell.up
+    if up is None:
+        up = _estimated_up(source, frame)
+        up = up if T_cell is None else T_cell.rotation @ up
     occ = occupancy(P, stamps, workcell, system="xsens", up=up)
     table = per_zone(
         occ,
@@ -92,30 +95,29 @@ def workcell_of_recording(
         window_s=physiology.window_s if physiology else 60.0,
     )
     levels = None
-    if ergonomics is not None:
-        j = np.clip(np.searchsorted(ergonomics.stamps, stamps), 0, len(ergonomics.stamps) - 1)
-        levels = np.asarray(ergonomics.rula.action_level)[j]
+    if ergonomics is not None:  # each frame's RULA level: that of the nearest scored frame
+        levels = np.asarray(ergonomics.rula.action_level)[nearest(np.asarray(ergonomics.stamps), stamps)]
     return WorkcellResult(workcell, occ, table, shown, frame, levels)
 
 
-def _into_workcell_frame(P: np.ndarray, frame: str, workcell: Workcell, source: Path) -> np.ndarray:
+def _to_workcell_frame(frame: str, workcell: Workcell, source: Path) -> Any:
+    """``T_workcell_skeleton`` from the recording's ``/tf_static``, or None when the workcell is in
+    the skeleton's own frame."""
     if workcell.frame in ("camera", frame):
-        return P
+        return None
     from hdtfusion.adapters import mcap_io
 
-    tree = mcap_io.read_frame_tree(source)
     try:
-        T = tree.lookup(workcell.frame, frame)
+        return mcap_io.read_frame_tree(source).lookup(workcell.frame, frame)
     except HdtfusionError as exc:
         raise ConfigError(
             f"the frame {workcell.frame!r} is not joined to the aligned skeleton's frame {frame!r} by /tf_static "
             f"({exc}); use 'camera' for the skeleton's own frame",
             key="workcell.frame",
         ) from None
-    return T.apply(P.reshape(-1, 3)).reshape(P.shape)
 
 
-def _estimated_up(source: Path, frame: str, workcell: Workcell) -> np.ndarray:
+def _estimated_up(source: Path, frame: str) -> np.ndarray:
     """The inertial suit's z axis (gravity-aligned) in the aligned skeleton's frame: the normalised
     median of the third column of the ``/tf`` rotations from that frame to the suit's root."""
     from hdtfusion.adapters import mcap_io
@@ -131,10 +133,14 @@ def _estimated_up(source: Path, frame: str, workcell: Workcell) -> np.ndarray:
         )
     child = Counter({c: len(v) for c, v in by_child.items()}).most_common(1)[0][0]
     z = np.median(np.stack(by_child[child]), axis=0)
-    z = z / np.linalg.norm(z)
-    if workcell.frame not in ("camera", frame):
-        z = mcap_io.read_frame_tree(source).lookup(workcell.frame, frame).rotation @ z
-    return z
+    return z / np.linalg.norm(z)
+
+
+def _events(events: list, fields: tuple[str, ...], names: list[str], path: Path) -> Path:
+    """Visits or intrusions as a CSV table: the zone's name, then ``fields`` of each."""
+    table = {"zone": np.array([names[e.zone] for e in events], dtype=object)}
+    table |= {f: np.array([getattr(e, f) for e in events], dtype=float) for f in fields}
+    return write_table(table, path)
 
 
 def write_workcell(result: WorkcellResult, out: Path, *, plots: bool = True) -> tuple[list[str], list[Path]]:
@@ -144,29 +150,9 @@ def write_workcell(result: WorkcellResult, out: Path, *, plots: bool = True) -> 
 
     occ, cell = result.occupancy, result.workcell
     files = [write_table(result.table, out / "zones.csv")]
-    files.append(
-        write_table(
-            {
-                "zone": np.array([cell.zones[v.zone].name for v in occ.visits], dtype=object),
-                "start_s": np.array([v.start_s for v in occ.visits]),
-                "end_s": np.array([v.end_s for v in occ.visits]),
-                "duration_s": np.array([v.duration_s for v in occ.visits]),
-                "walked_m": np.array([v.walked_m for v in occ.visits]),
-            },
-            out / "visits.csv",
-        )
-    )
-    files.append(
-        write_table(
-            {
-                "zone": np.array([cell.zones[x.zone].name for x in occ.intrusions], dtype=object),
-                "start_s": np.array([x.start_s for x in occ.intrusions]),
-                "end_s": np.array([x.end_s for x in occ.intrusions]),
-                "min_distance_m": np.array([x.min_distance_m for x in occ.intrusions]),
-            },
-            out / "intrusions.csv",
-        )
-    )
+    names = [z.name for z in cell.zones]
+    files.append(_events(occ.visits, ("start_s", "end_s", "duration_s", "walked_m"), names, out / "visits.csv"))
+    files.append(_events(occ.intrusions, ("start_s", "end_s", "min_distance_m"), names, out / "intrusions.csv"))
     extent = result.extent
     lines = [
         "",

@@ -26,7 +26,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..errors import InputError
-from .occupancy import ZONE_NONE, Occupancy
+from .occupancy import ZONE_NONE, Occupancy, frame_seconds
 
 __all__ = ["ZONE_COLUMNS", "PostureSeries", "per_zone"]
 
@@ -141,7 +141,7 @@ def _posture(table: dict[str, np.ndarray], occ: Occupancy, ergo: Any, codes: lis
             np.isnan(arms).all(axis=0), np.nan, np.nanmax(np.where(np.isnan(arms), -np.inf, arms), axis=0)
         )
     zone = occ.zone_at(stamps)
-    w = np.r_[np.diff(stamps), np.median(np.diff(stamps)) if stamps.size > 1 else 0.0] if stamps.size else stamps
+    w = frame_seconds(stamps)
     for r, c in enumerate(codes):
         here = zone == c
         table["rula_high_share"][r] = _share(w, here & (grand > 0), action >= 3)

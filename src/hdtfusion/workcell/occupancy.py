@@ -138,13 +138,16 @@ class Occupancy:
         t = as_float_array(stamps, "stamps")
         if not len(self):
             return np.full(t.shape, ZONE_UNKNOWN)
-        j = np.clip(np.searchsorted(self.stamps, t), 1, max(len(self) - 1, 1))
-        j = np.minimum(j, len(self) - 1)
-        prev = np.maximum(j - 1, 0)
-        j = np.where(np.abs(t - self.stamps[prev]) <= np.abs(self.stamps[j] - t), prev, j)
-        out = self.zone[j].copy()
-        out[~(np.abs(self.stamps[j] - t) <= tolerance_s)] = ZONE_UNKNOWN
-        return out
+        j = nearest(self.stamps, t)
+        return np.where(np.abs(self.stamps[j] - t) <= tolerance_s, self.zone[j], ZONE_UNKNOWN)
+
+
+def nearest(sorted_stamps: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Index of the nearest of ``sorted_stamps`` (non-empty, non-decreasing) to each of ``t``."""
+    j = np.clip(np.searchsorted(sorted_stamps, t), 1, max(sorted_stamps.size - 1, 1))
+    j = np.minimum(j, sorted_stamps.size - 1)
+    prev = np.maximum(j - 1, 0)
+    return np.where(np.abs(t - sorted_stamps[prev]) <= np.abs(sorted_stamps[j] - t), prev, j)
 
 
 def occupancy(
@@ -210,7 +213,7 @@ def occupancy(
 
     roles = [(role, c) for role in need for c in part_cols[role]]
     pts = joint_points(P, [c for _, c in roles], basis)  # per joint: contiguous (a, b, height along up)
-    frame_s = _frame_seconds(t)
+    frame_s = frame_seconds(t)
     a, b, _ = pts[0]
     pelvis = np.stack([a, b], axis=1)
     raw = raw_zones(a, b, workcell)
@@ -344,7 +347,8 @@ def _floor(P: np.ndarray, cols: np.ndarray, system: str, u: np.ndarray) -> float
     return floor_height(nanmin_last(h))
 
 
-def _frame_seconds(t: np.ndarray) -> np.ndarray:
+def frame_seconds(t: np.ndarray) -> np.ndarray:
+    """How long each frame stands for: to the next frame's stamp; the last, the median interval."""
     if t.size == 0:
         return np.zeros(0)
     d = np.diff(t)
