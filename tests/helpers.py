@@ -47,3 +47,19 @@ def real_data(name: str):
         print(f"skipping: {msg}", file=sys.stderr)
         pytest.skip(msg)
     return folder
+
+
+def rosbags_typestore():
+    """rosbags' Humble typestore with the Hi-ROS and hdtfusion types registered from hdtfusion's .msg
+    text: the independent CDR implementation the codecs are checked against."""
+    from hdtfusion.adapters.mcap_io import messages as M
+    from rosbags import typesys
+
+    store = typesys.get_typestore(typesys.Stores.ROS2_HUMBLE)
+    types = {}
+    for name, text in M.DEFINITIONS.items():
+        pkg, t = name.split("/")
+        if pkg in ("hiros_skeleton_msgs", "hdtfusion_msgs"):
+            types.update(typesys.get_types_from_msg(text, f"{pkg}/msg/{t}"))
+    store.register(types)
+    return store

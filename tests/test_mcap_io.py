@@ -27,20 +27,14 @@ from hdtfusion.app.align_job import align_recording  # noqa: E402
 from hdtfusion.app.sim import ScenarioConfig, simulate  # noqa: E402
 from hdtfusion.app.sim.record import write_session  # noqa: E402
 
+from .helpers import rosbags_typestore  # noqa: E402
+
 SKEL = M.ROS_NAMES["StampedSkeleton"]
 
 
 @pytest.fixture(scope="module")
 def typestore():
-    """rosbags' Humble typestore with the Hi-ROS and hdtfusion types registered from their .msg text."""
-    store = rosbags_typesys.get_typestore(rosbags_typesys.Stores.ROS2_HUMBLE)
-    types = {}
-    for name, text in M.DEFINITIONS.items():
-        pkg, t = name.split("/")
-        if pkg in ("hiros_skeleton_msgs", "hdtfusion_msgs"):
-            types.update(rosbags_typesys.get_types_from_msg(text, f"{pkg}/msg/{t}"))
-    store.register(types)
-    return store
+    return rosbags_typestore()
 
 
 def _skeleton(rng, n=32, nan=(5, 17), stamp=1767254400.5, frame="depth_camera_link"):

@@ -66,16 +66,26 @@ def _check_replay(options: dict, key: str) -> dict:
 replay_source.check_options = _check_replay  # type: ignore[attr-defined]
 
 
-class McapSink:
-    """Records a live session: skeletons on ``/<source>/<stream>``, signals as SignalChunk, every
-    alignment step on ``/hdtfusion/alignment``, the estimate on ``/tf`` (markerless frame <-
-    ``inertial``) and each inertial skeleton through the current estimate on
-    ``/hdtfusion/aligned_skeleton``."""
+class MessageSink:
+    """A live session's sink over a :class:`~.typed.MessageWriter`: skeletons on ``/<source>/<stream>``,
+    signals as SignalChunk, every alignment step on ``/hdtfusion/alignment``, the estimate on ``/tf``
+    (markerless frame <- ``inertial``) and each inertial skeleton through the current estimate on
+    ``/hdtfusion/aligned_skeleton``.
 
-    def __init__(self, path) -> None:
-        self.rec = Recorder(path)
+    ``categories`` keeps only some of them (None: all): ``inputs`` (the sources' items),
+    ``indicators`` (what hdtfusion computes: ergonomics, HRV, EDA, workcell, alerts), ``alignment``,
+    ``tf`` and ``aligned_skeleton``.
+    """
+
+    CATEGORIES = ("inputs", "indicators", "alignment", "tf", "aligned_skeleton")
+
+    def __init__(self, rec, categories=None) -> None:
+        self.rec = rec
+        self.categories = frozenset(self.CATEGORIES if categories is None else categories)
 
     def write_item(self, source: str, item: Item) -> None:
+        if ("indicators" if source == "hdtfusion" else "inputs") not in self.categories:
+            return
         topic = f"/{source}/{item.stream}"
         if item.kind == "skeleton":
             self.rec.write_skeleton(topic, item.payload)
@@ -100,12 +110,23 @@ class McapSink:
             )
 
     def write_aligned(self, source: str, skel) -> None:
-        self.rec.write_skeleton("/hdtfusion/aligned_skeleton", skel)
+        if "aligned_skeleton" in self.categories:
+            self.rec.write_skeleton("/hdtfusion/aligned_skeleton", skel)
 
     def write_step(self, step, frame_id: str) -> None:
-        self.rec.write_alignment_step("/hdtfusion/alignment", step, frame_id)
-        if step.transform is not None and step.skipped is None:
+        if "alignment" in self.categories:
+            self.rec.write_alignment_step("/hdtfusion/alignment", step, frame_id)
+        if "tf" in self.categories and step.transform is not None and step.skipped is None:
             self.rec.write_transforms([(frame_id or "markerless", "inertial", step.transform)], step.stamp)
 
     def close(self, ended: str = "complete") -> None:
-        self.rec.close(ended=ended)
+        close = getattr(self.rec, "close", None)
+        if close is not None:
+            close(ended=ended)
+
+
+class McapSink(MessageSink):
+    """Records a live session (everything :class:`MessageSink` writes) to an MCAP file."""
+
+    def __init__(self, path) -> None:
+        super().__init__(Recorder(path))

@@ -94,6 +94,18 @@ visualization_msgs/MeshFile mesh_file
 bool mesh_use_embedded_materials
 """,
     "visualization_msgs/MarkerArray": "visualization_msgs/Marker[] markers\n",
+    "diagnostic_msgs/KeyValue": "string key\nstring value\n",
+    "diagnostic_msgs/DiagnosticStatus": """byte OK=0
+byte WARN=1
+byte ERROR=2
+byte STALE=3
+byte level
+string name
+string message
+string hardware_id
+diagnostic_msgs/KeyValue[] values
+""",
+    "diagnostic_msgs/DiagnosticArray": "std_msgs/Header header\ndiagnostic_msgs/DiagnosticStatus[] status\n",
     "hdtfusion_msgs/AlignmentStep": """# One step of the hdtfusion skeleton aligner.
 # header.stamp: the reference skeleton's stamp.
 std_msgs/Header header
@@ -134,6 +146,7 @@ ROS_NAMES = {
     "AlignmentStep": "hdtfusion_msgs/msg/AlignmentStep",
     "SignalChunk": "hdtfusion_msgs/msg/SignalChunk",
     "Indicators": "hdtfusion_msgs/msg/Indicators",
+    "DiagnosticArray": "diagnostic_msgs/msg/DiagnosticArray",
 }
 
 

@@ -365,7 +365,8 @@ def read_skeletons(path, topic: str, *, skeleton_id: int | None = None) -> Itera
                 yield s
 
 
-def _signal_from(t: str, codec: Codec, data: bytes) -> dict:
+def signal_from(t: str, codec: Codec, data: bytes) -> dict:
+    """The fields of one ``SignalChunk`` message (see :func:`read_signals`), checked."""
     m = codec.decode(t, data)
     missing = {"values", "channels", "sensor", "unit", "sample_rate", "stamps", "sensor_stamps_ns", "gaps"} - set(m)
     if missing:
@@ -397,7 +398,7 @@ def read_signals(path, topic: str) -> Iterator[dict]:
     ``Recorder.write_signal`` was given. A message whose bytes do not match its schema is skipped
     with a warning.
     """
-    yield from _decoded(path, topic, "signal", _signal_from)
+    yield from _decoded(path, topic, "signal", signal_from)
 
 
 def read_indicators(path, topic: str) -> dict[str, np.ndarray]:

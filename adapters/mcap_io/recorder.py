@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import signal
 import threading
 import time
@@ -11,14 +10,11 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 import hdtfusion as hf
 from hdtfusion.errors import InputError
 
 from . import messages as M
-from .cdr import Codec
-from .ros2msg import parse_schema
+from .typed import MessageWriter
 from .writer import McapWriter
 
 #: RGBA colours of the markers hdtfusion writes, by stream.
@@ -41,7 +37,7 @@ def _ns(stamp: float) -> int:
     return round(stamp * 1e9)
 
 
-class Recorder:
+class Recorder(MessageWriter):
     """Write an MCAP file with ROS 2 (``ros2msg`` + CDR) messages that ``ros2 bag`` and Foxglove read.
 
     Use as a context manager. The file stays readable if the process dies: zstd chunks are closed
@@ -81,14 +77,13 @@ class Recorder:
         except BaseException:
             self._file.close()  # no handle left open when the writer cannot be built
             raise
+        super().__init__()
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, tuple[int, str]] = {}
-        self._codecs: dict[str, Codec] = {}
         self._seq: dict[int, int] = {}
         self._flush_interval = float(flush_interval)
         self._last_flush = time.monotonic()
         self._closed = False
-        self._skeleton_encoder = M.SkeletonEncoder()
         self._old_handlers: dict[int, Any] = {}
         self._lock = threading.Lock()
         self._busy = False  # inside a write: a signal waits for its end
@@ -216,12 +211,6 @@ class Recorder:
         self._seq[cid] = 0
         return cid
 
-    def codec(self, ros_type: str) -> Codec:
-        c = self._codecs.get(ros_type)
-        if c is None:
-            c = self._codecs[ros_type] = Codec(parse_schema(ros_type, M.schema_for(ros_type)))
-        return c
-
     def write(
         self,
         topic: str,
@@ -259,136 +248,6 @@ class Recorder:
         if self._signal is not None:
             self._check_signal()
 
-    def write_message(self, topic: str, ros_type: str, value: dict, log_time: float) -> None:
-        """Encode a dict with the type's definition and write it."""
-        self.write(topic, ros_type, self.codec(ros_type).encode(_plain(ros_type), value), log_time)
-
-    # --- typed helpers ------------------------------------------------------------------------
-    def write_skeleton(self, topic: str, skeleton: hf.Skeleton, log_time: float | None = None) -> None:
-        """A ``hiros_skeleton_msgs/msg/StampedSkeleton`` (one marker per known joint)."""
-        data = self._skeleton_encoder.encode(
-            skeleton.stamp,
-            skeleton.frame_id,
-            skeleton.ids,
-            skeleton.positions,
-            skeleton.confidences,
-            skeleton.skeleton_id,
-        )
-        self.write(topic, M.ROS_NAMES["StampedSkeleton"], data, skeleton.stamp if log_time is None else log_time)
-
-    def write_transforms(
-        self,
-        transforms: list[tuple[str, str, hf.Transform]],
-        stamp: float,
-        *,
-        static: bool = False,
-        log_time: float | None = None,
-    ) -> None:
-        """A ``tf2_msgs/msg/TFMessage`` on ``/tf`` (or ``/tf_static``): ``(parent, child, T_parent_child)``."""
-        items = [(p, c, T.translation.tolist(), T.as_quat_tuple()) for p, c, T in transforms]
-        self.write(
-            "/tf_static" if static else "/tf",
-            M.ROS_NAMES["TFMessage"],
-            M.encode_tf_message(stamp, items),
-            stamp if log_time is None else log_time,
-        )
-
-    def write_alignment_step(self, topic: str, step: Any, frame_id: str, log_time: float | None = None) -> None:
-        """An ``hdtfusion_msgs/msg/AlignmentStep`` with a step's diagnostics (NaN transforms when absent)."""
-
-        def tq(T):
-            return (math.nan,) * 7 if T is None else (*T.translation.tolist(), *T.as_quat_tuple())
-
-        data = M.encode_alignment_step(
-            step.stamp,
-            frame_id,
-            step.skipped,
-            float(step.rms),
-            int(step.n_rotation_pairs),
-            int(step.n_clusters),
-            bool(step.flipped),
-            float(step.skew),
-            tq(step.frame_transform),
-            tq(step.transform),
-        )
-        self.write(topic, M.ROS_NAMES["AlignmentStep"], data, step.stamp if log_time is None else log_time)
-
-    def write_skeleton_markers(
-        self,
-        topic: str,
-        skeleton: hf.Skeleton,
-        bones,
-        *,
-        ns: str,
-        color=(1, 1, 1, 1),
-        log_time: float | None = None,
-        lifetime: float = 0.25,
-    ) -> None:
-        """A ``visualization_msgs/msg/MarkerArray`` for Foxglove's and RViz's 3D views: the joints as a
-        SPHERE_LIST and the bones as a LINE_LIST."""
-        pos = skeleton.positions
-        known = np.isfinite(pos).all(axis=1)
-        row = {int(j): k for k, j in enumerate(skeleton.ids.tolist())}
-        seg = [(row[a], row[b]) for a, b in bones if a in row and b in row and known[row[a]] and known[row[b]]]
-        lines = pos[np.array(seg).ravel()] if seg else np.empty((0, 3))
-        data = M.encode_marker_array(
-            [
-                (skeleton.stamp, skeleton.frame_id, ns, 0, 7, (0.05, 0.05, 0.05), color, lifetime, pos[known]),
-                (skeleton.stamp, skeleton.frame_id, ns, 1, 5, (0.015, 0.0, 0.0), color, lifetime, lines),
-            ]
-        )
-        self.write(topic, M.ROS_NAMES["MarkerArray"], data, skeleton.stamp if log_time is None else log_time)
-
-    def write_signal(
-        self,
-        topic: str,
-        *,
-        sensor: str,
-        unit: str,
-        sample_rate: float,
-        stamps,
-        values,
-        sensor_stamps_ns=None,
-        gaps: int = 0,
-        frame_id: str = "",
-        log_time: float | None = None,
-    ) -> None:
-        """An ``hdtfusion_msgs/msg/SignalChunk``: samples ``values`` (n,) or (n, channels) at host ``stamps``."""
-        st = np.asarray(stamps, dtype=float)
-        vals = np.asarray(values, dtype=float)
-        channels = 1 if vals.ndim == 1 else vals.shape[1]
-        first = float(st[0]) if st.size else time.time()
-        sec, nsec = M.stamp_to_ros(first)
-        value = {
-            "header": {"stamp": {"sec": sec, "nanosec": nsec}, "frame_id": frame_id},
-            "sensor": sensor,
-            "unit": unit,
-            "sample_rate": float(sample_rate),
-            "channels": channels,
-            "stamps": st,
-            "values": vals.ravel(),
-            "sensor_stamps_ns": np.asarray(sensor_stamps_ns if sensor_stamps_ns is not None else [], dtype=np.int64),
-            "gaps": int(gaps),
-        }
-        self.write_message(topic, M.ROS_NAMES["SignalChunk"], value, first if log_time is None else log_time)
-
-    def write_indicators(
-        self, topic: str, stamp: float, names, values, *, source: str = "", frame_id: str = ""
-    ) -> None:
-        """An ``hdtfusion_msgs/Indicators``: named values (floats, NaN allowed) at host time ``stamp``."""
-        names = [str(n) for n in names]
-        vals = np.asarray(values, dtype=float).ravel()
-        if vals.size != len(names):
-            raise InputError(f"Expected one value per name ({len(names)}), got {vals.size}.")
-        sec, nsec = M.stamp_to_ros(stamp)
-        value = {
-            "header": {"stamp": {"sec": sec, "nanosec": nsec}, "frame_id": frame_id},
-            "source": source,
-            "names": names,
-            "values": vals,
-        }
-        self.write_message(topic, M.ROS_NAMES["Indicators"], value, stamp)
-
     def copy(self, schema, channel, message) -> None:
         """Copy a message read from another recording, with its own schema and times."""
 
@@ -413,11 +272,6 @@ class Recorder:
         self._channels[channel.topic] = (cid, name)
         self._seq[cid] = 0
         return cid
-
-
-def _plain(ros_type: str) -> str:
-    pkg, _, t = ros_type.partition("/msg/")
-    return f"{pkg}/{t}" if t else ros_type
 
 
 __all__ = ["Recorder"]

@@ -18,6 +18,7 @@ from .. import __version__
 from ..errors import HdtfusionError
 from . import commands, logs
 from .commands import positive_seconds
+from .ros2_commands import add_ros2
 
 
 def _scenario_from_args(args: argparse.Namespace):
@@ -230,6 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.set_defaults(func=cmd_demo)
 
     commands.add_commands(sub)
+    add_ros2(sub)
     return parser
 
 

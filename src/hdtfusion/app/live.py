@@ -17,6 +17,7 @@ Configuration (YAML)::
       status: true                  # the live terminal view
       foxglove: {host: 127.0.0.1, port: 8765}     # extra foxglove; loopback unless allow_remote
       lsl: {prefix: hdtfusion, scope: null}       # extra lsl; scope machine keeps it on this host
+      ros2: {domain_id: 0, scope: machine}        # extra ros2: /tf, indicators, ... on a ROS 2 graph
     aligner: lab_default            # or a mapping of AlignerConfig fields
     sources:
       - {kind: sim, speed: 4.0, duration_s: 120}
@@ -25,6 +26,7 @@ Configuration (YAML)::
       - {kind: xsens_udp, port: 9763}
       - {kind: polar_h10, address: "A0:9E:1A:12:34:56", ecg: true, hr: true}
       - {kind: plux, address: "BTH00:07:80:4D:2E:76", channels: {1: eda}, rate: 1000}
+      - {kind: ros2, topic: /xsens/skeleton, type: hiros_skeleton_msgs/msg/StampedSkeleton, role: moving}
 
 Every inertial (``moving``) skeleton that arrives once an estimate exists is mapped through it and
 handed to the sinks as the aligned skeleton (``write_aligned``: MCAP ``/hdtfusion/aligned_skeleton``,
@@ -143,6 +145,8 @@ class LiveConfig:
     wellbeing: dict | None = field(default_factory=dict)
     #: The workcell's zones (the top-level ``workcell:`` section), followed on the aligned skeleton.
     workcell: Any = None
+    #: the ROS 2 sink's options (``session.ros2``: domain_id, scope, publish), None: off
+    ros2: dict | None = None
 
     @classmethod
     def from_dict(cls, data: Any, path: str | None = None) -> LiveConfig:
@@ -178,13 +182,14 @@ class LiveConfig:
             "max_backoff": S.positive,
             "foxglove": S.anything,
             "lsl": S.anything,
+            "ros2": S.anything,
             "wellbeing": S.anything,
         }
         sess = S.check_options(sess, spec, "session") if isinstance(sess, Mapping) else sess
         if not isinstance(sess, Mapping):
             raise ConfigError("expected a mapping", key="session")
         sinks = {}
-        for name in ("foxglove", "lsl"):
+        for name in ("foxglove", "lsl", "ros2"):
             opts = sess.get(name)
             if opts is True:
                 opts = {}
@@ -230,11 +235,15 @@ class LiveConfig:
             if not isinstance(src, Mapping) or "kind" not in src:
                 raise ConfigError("expected a mapping with a 'kind'", key=where)
             opts = {k: v for k, v in src.items() if k not in ("kind", "name")}
-            name = str(src.get("name", src["kind"]))
+            factory = _source_factory(str(src["kind"]), f"{where}.kind")  # unknown kinds are refused here
+            default_name = getattr(factory, "default_name", None)  # e.g. a ros2 source: after its topic
+            name = str(src.get("name") or (default_name(opts) if default_name else src["kind"]))
             if name in names:
                 raise ConfigError(f"two sources are named {name!r}; give them distinct 'name's", key=where)
             names.add(name)
-            factory = _source_factory(str(src["kind"]), f"{where}.kind")  # unknown kinds are refused here
+            shared = getattr(factory, "session_options", None)  # e.g. a ros2 source: session.ros2's domain
+            if shared is not None and isinstance(sess.get(shared[0]), Mapping):
+                opts = {**{k: sess[shared[0]][k] for k in shared[1] if k in sess[shared[0]]}, **opts}
             check = getattr(factory, "check_options", None)
             if check is not None:
                 check(opts, where)
@@ -250,6 +259,7 @@ class LiveConfig:
             sinks.get("lsl"),
             wb,
             workcell,
+            sinks.get("ros2"),
         )
 
     @classmethod
@@ -335,6 +345,8 @@ class Session:
             wanted.append(("foxglove", "session.foxglove", (), self.config.foxglove))
         if self.config.lsl is not None:
             wanted.append(("lsl", "session.lsl", (), self.config.lsl))
+        if self.config.ros2 is not None:
+            wanted.append(("ros2", "session.ros2", (), self.config.ros2))
         if self.config.output:  # last: no file is opened unless every other sink started
             wanted.append(("mcap", "session.output", (self.config.output,), {}))
         try:

@@ -1,0 +1,47 @@
+"""``hdtfusion ros2 topics | echo | play | record``: the command-line side of :mod:`.tools`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from .live import exposure_notice, shared_graph
+from .tools import discover, echo, play, record, topic_type
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run one ``hdtfusion ros2`` subcommand (its arguments parsed by the application)."""
+    graph = shared_graph(args.domain, args.scope)
+    print(f"ROS 2 domain {graph.domain_id}: {graph.configuration}", file=sys.stderr)
+    notice = exposure_notice(graph)
+    if notice:
+        print(notice, file=sys.stderr)
+    cmd = args.ros2_command
+    if cmd == "topics":
+        rows = discover(graph, args.wait)
+        if args.json:
+            print(json.dumps([{"topic": t, "type": ty, "publishers": p, "subscribers": s} for t, ty, p, s in rows]))
+        elif not rows:
+            print(f"no ROS 2 topic seen within {args.wait:g} s on domain {graph.domain_id}", file=sys.stderr)
+        for t, ty, p, s in [] if args.json else rows:
+            print(f"{t}  [{ty}]  {p} publisher(s), {s} subscriber(s)")
+        return 0
+    if cmd == "echo":
+        ros_type = args.type or topic_type(graph, args.topic, args.wait)
+        n = echo(graph, args.topic, ros_type, print, count=args.count, timeout_s=args.timeout)
+        if args.count is not None and n < args.count:
+            print(f"{n} of {args.count} message(s) before the timeout ({args.timeout:g} s)", file=sys.stderr)
+            return 1
+        return 0
+    if cmd == "play":
+        n = play(args.recording, graph, rate=args.rate, loop=args.loop, topics_=args.topic or None, wait_s=args.wait)
+        print(f"{n:,} messages published from {args.recording}")
+        return 0
+    wanted = [(t, args.type or topic_type(graph, t, args.wait)) for t in args.topics]
+    n = record(graph, args.output, wanted, duration_s=args.duration, force=args.force)
+    print(f"{n:,} messages recorded to {args.output}")
+    return 0
+
+
+__all__ = ["run"]

@@ -1,0 +1,405 @@
+"""``hdtfusion live`` on a ROS 2 graph: the ``ros2`` source and sink, sharing one participant.
+
+The sink publishes what an MCAP recording of the session holds (through the same encoders), the
+source reads the trackers' and sensors' topics; both use the session's ``session.ros2`` domain and
+scope, so one process is one participant on the graph.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import threading
+import time
+from collections import deque
+from collections.abc import Mapping
+
+import numpy as np
+from hdtfusion.adapters.mcap_io import messages as M
+from hdtfusion.adapters.mcap_io.cdr import Codec
+from hdtfusion.adapters.mcap_io.live import MessageSink
+from hdtfusion.adapters.mcap_io.reader import signal_from, skeletons_from
+from hdtfusion.adapters.mcap_io.ros2msg import parse_schema
+from hdtfusion.adapters.mcap_io.typed import MessageWriter
+
+import hdtfusion as hf
+from hdtfusion import streams as S
+from hdtfusion.errors import ConfigError, HdtfusionError
+from hdtfusion.streams import Item
+
+from .graph import SCOPES, Graph, Writer
+from .names import QosProfile, dds_topic, qos_for
+
+log = logging.getLogger(__name__)
+
+#: What a ``ros2`` sink can publish (``session.ros2.publish``), and its default.
+PUBLISH = ("tf", "aligned_skeleton", "indicators", "diagnostics", "alignment", "inputs")
+DEFAULT_PUBLISH = ("tf", "aligned_skeleton", "indicators", "diagnostics")
+#: The message types a ``ros2`` source reads.
+SOURCE_TYPES = (
+    "hiros_skeleton_msgs/msg/StampedSkeleton",
+    "visualization_msgs/msg/MarkerArray",
+    "hdtfusion_msgs/msg/SignalChunk",
+)
+
+_GRAPHS: dict[int, Graph] = {}
+_GRAPH_LOCK = threading.Lock()
+
+
+def shared_graph(domain_id: int = 0, scope: str = "machine") -> Graph:
+    """The process's participant on a ROS domain: made on first use, then shared by every source
+    and sink of the session (one participant per domain and process)."""
+    with _GRAPH_LOCK:
+        hit = _GRAPHS.get(domain_id)
+        if hit is None:
+            hit = _GRAPHS[domain_id] = Graph(domain_id, scope)
+            log.info("ROS 2 domain %d, %s scope: %s", domain_id, scope, hit.configuration)
+        elif hit.scope != scope:
+            raise ConfigError(
+                f"domain {domain_id} is already joined with scope {hit.scope!r} in this process, not {scope!r}",
+                key="scope",
+            )
+        return hit
+
+
+def exposure_notice(graph: Graph) -> str | None:
+    """What a session prints at start about who can reach it: the ``network`` scope, or, under
+    ``machine``, the UDP ports Cyclone DDS binds on every interface whatever its configuration."""
+    if graph.scope == "network":
+        return (
+            f"ROS 2: domain {graph.domain_id} on this host's network interfaces ({graph.configuration}); "
+            "any host of the network can join the graph"
+        )
+    ports = graph.wildcard_ports()
+    if not ports:
+        return None
+    return (
+        f"ROS 2: {graph.configuration}, but Cyclone DDS binds UDP port(s) {', '.join(map(str, ports))} on every "
+        "interface (0.0.0.0); a host of the network can send to them (see docs/ros2.md to block it)"
+    )
+
+
+class Publisher(MessageWriter):
+    """hdtfusion's messages on a ROS 2 graph: one DDS writer per topic, made on first use with
+    :func:`~.names.qos_for` (``qos`` overrides it per topic), each message stamped with its time."""
+
+    def __init__(self, graph: Graph, qos: Mapping[str, QosProfile] | None = None) -> None:
+        super().__init__()
+        self.graph = graph
+        self._qos = dict(qos or {})
+        self._writers: dict[str, Writer] = {}
+        self.count = 0
+
+    def writer(self, topic: str, ros_type: str) -> Writer:
+        w = self._writers.get(topic)
+        if w is None:
+            dds_topic(topic)  # a bad name is refused before anything is made
+            w = self._writers[topic] = self.graph.writer(topic, ros_type, self._qos.get(topic) or qos_for(topic))
+        return w
+
+    def write(self, topic: str, ros_type: str, data: bytes, log_time: float) -> None:
+        self.writer(topic, ros_type).write(data, round(log_time * 1e9))
+        self.count += 1
+
+
+class Ros2Sink(MessageSink):
+    """Publishes a live session on a ROS 2 graph (``session.ros2``; extra ``ros2``).
+
+    Parameters
+    ----------
+    domain_id : int
+        The ROS domain, default 0.
+    scope : {"machine", "network"}
+        ``machine`` (default) keeps it on this host.
+    publish : list of str
+        Any of ``tf`` (``/tf``, the estimate per step, and ``/tf_static``), ``aligned_skeleton``,
+        ``indicators`` (``/hdtfusion/ergonomics|hrv|eda|workcell`` and alerts), ``diagnostics``
+        (``/diagnostics``: the alignment's health and the streams' rates, once a second),
+        ``alignment`` (every step's ``AlignmentStep``) and ``inputs`` (the sources' items,
+        re-published on ``/<source>/<stream>``). Default: the first four.
+    static_transforms : list of mappings
+        ``{parent, child, translation: [x, y, z], rotation: [x, y, z, w]}``, published once on
+        ``/tf_static`` (transient local: late joiners get them too).
+    """
+
+    def __init__(
+        self,
+        domain_id: int = 0,
+        scope: str = "machine",
+        publish=DEFAULT_PUBLISH,
+        static_transforms=(),
+    ) -> None:
+        self.graph = shared_graph(domain_id, scope)
+        pub = Publisher(self.graph)
+        cats = {"tf", "aligned_skeleton", "indicators", "alignment", "inputs"} & set(publish)
+        super().__init__(pub, cats)
+        self.publisher = pub
+        self.diagnostics = "diagnostics" in publish
+        self._rates: dict[str, deque] = {}
+        self._counts: dict[str, int] = {}
+        self._last_step = None
+        self._steps = 0
+        self._next_diag = 0.0
+        self.notice = exposure_notice(self.graph)
+        self.graph.announced = True
+        static = _static_list(list(static_transforms), "static_transforms")
+        if static and "tf" in publish:
+            items = [(s["parent"], s["child"], s["transform"]) for s in static]
+            pub.write_transforms(items, time.time(), static=True)
+
+    @staticmethod
+    def check_options(options: dict, key: str) -> dict:
+        spec = {
+            "domain_id": _domain_id,
+            "scope": S.one_of(*SCOPES),
+            "publish": _publish_list,
+            "static_transforms": lambda v, k: (_static_list(v, k), v)[1],  # converted when the sink starts
+        }
+        return S.check_options(options, spec, key)
+
+    def write_item(self, source: str, item: Item) -> None:
+        super().write_item(source, item)
+        key = f"{source}/{item.stream}"
+        self._counts[key] = self._counts.get(key, 0) + 1
+        self._rates.setdefault(key, deque(maxlen=64)).append(time.monotonic())
+        self._diagnose(item.stamp)
+
+    def write_step(self, step, frame_id: str) -> None:
+        super().write_step(step, frame_id)
+        self._last_step, self._steps = step, self._steps + 1
+        self._diagnose(step.stamp)
+
+    def _diagnose(self, stamp: float) -> None:
+        now = time.monotonic()
+        if not self.diagnostics or now < self._next_diag:
+            return
+        self._next_diag = now + 1.0
+        self.publisher.write_diagnostics("/diagnostics", stamp, self.statuses())
+
+    def statuses(self) -> list[tuple[int, str, str, dict]]:
+        """The ``/diagnostics`` entries now: the alignment (OK aligned, WARN skipped or none yet) and
+        each stream's rate over its last 64 items."""
+        st = self._last_step
+        out: list[tuple[int, str, str, dict]]
+        if st is None:
+            out = [(1, "hdtfusion: alignment", "no alignment step yet", {"steps": 0})]
+        else:
+            ok = st.transform is not None and st.skipped is None
+            values: dict[str, object] = {
+                "steps": self._steps,
+                "rms_m": f"{st.rms:.4f}",
+                "clusters": st.n_clusters,
+                "rotation_pairs": st.n_rotation_pairs,
+                "skipped": st.skipped or "",
+            }
+            out = [(0 if ok else 1, "hdtfusion: alignment", "aligned" if ok else f"skipped: {st.skipped}", values)]
+        for key, arrivals in sorted(self._rates.items()):
+            span = arrivals[-1] - arrivals[0] if len(arrivals) > 1 else 0.0
+            rate = (len(arrivals) - 1) / span if span > 0 else math.nan
+            stale = time.monotonic() - arrivals[-1] > 5.0
+            out.append(
+                (3 if stale else 0, f"hdtfusion: {key}", "stale" if stale else f"{rate:.1f} Hz",
+                 {"rate_hz": f"{rate:.2f}", "count": self._counts[key]})
+            )  # fmt: skip
+        return out
+
+    def close(self, ended: str = "complete") -> None:
+        if self.diagnostics:
+            self._next_diag = 0.0
+            self._diagnose(time.time())
+
+
+def _domain_id(value, key: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 232:
+        raise ConfigError(f"expected a ROS domain id in 0-232, got {value!r}", key=key)
+    return value
+
+
+def _publish_list(value, key: str) -> list[str]:
+    if isinstance(value, str) or not isinstance(value, (list, tuple)) or not value:
+        raise ConfigError(f"expected a list of {list(PUBLISH)}", key=key)
+    for k, v in enumerate(value):
+        if v not in PUBLISH:
+            raise ConfigError(f"expected one of {list(PUBLISH)}, got {v!r}", key=f"{key}[{k}]")
+    return list(value)
+
+
+def _static_list(value, key: str) -> list[dict]:
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError("expected a list of {parent, child, translation, rotation}", key=key)
+    out = []
+    for k, item in enumerate(value):
+        where = f"{key}[{k}]"
+        if not isinstance(item, Mapping) or set(item) != {"parent", "child", "translation", "rotation"}:
+            raise ConfigError("expected the keys parent, child, translation, rotation", key=where)
+        try:
+            t = hf.Transform.from_quaternion(item["rotation"], item["translation"])
+        except (HdtfusionError, TypeError, ValueError) as exc:
+            raise ConfigError(f"not a transform: {exc}", key=where) from exc
+        out.append({"parent": str(item["parent"]), "child": str(item["child"]), "transform": t})
+    return out
+
+
+# --- the source -----------------------------------------------------------------------------------
+_CODECS: dict[str, Codec] = {}
+
+
+def codec_for(ros_type: str) -> Codec:
+    """The codec of one of hdtfusion's message types (built once)."""
+    hit = _CODECS.get(ros_type)
+    if hit is None:
+        hit = _CODECS[ros_type] = Codec(parse_schema(ros_type, M.schema_for(ros_type)))
+    return hit
+
+
+def nearest_body(skeletons: list[hf.Skeleton]) -> hf.Skeleton:
+    """The body whose joints' centroid is nearest to the camera (the frame's origin)."""
+
+    def distance(s: hf.Skeleton) -> float:
+        p = s.positions[np.isfinite(s.positions).all(axis=1)]
+        return float(np.linalg.norm(p.mean(axis=0))) if len(p) else math.inf
+
+    return min(skeletons, key=distance)
+
+
+def decode_items(ros_type: str, data: bytes, options: dict) -> list[Item]:
+    """The items of one message of a ``ros2`` source: a skeleton (the picked body of a MarkerArray)
+    or a signal chunk. Raises :class:`~hdtfusion.ProtocolError` for bytes that are not the type."""
+    plain = ros_type.replace("/msg/", "/")
+    codec = codec_for(ros_type)
+    if plain == "hdtfusion_msgs/SignalChunk":
+        fields = signal_from(plain, codec, data)
+        stamp = float(fields["stamps"][-1]) if fields["stamps"].size else time.time()
+        return [Item(options["stream"], "signal", stamp, fields)]
+    bodies = skeletons_from(plain, codec, data, options.get("frame_id", ""))
+    body = options.get("body", "nearest")
+    if body != "nearest":
+        bodies = [s for s in bodies if s.skeleton_id == body]
+    if not bodies:
+        return []
+    skel = bodies[0] if len(bodies) == 1 else nearest_body(bodies)
+    return [Item(options["stream"], "skeleton", skel.stamp, skel, options["role"])]
+
+
+async def ros2_source(options: dict):
+    """A live-session source: one ROS 2 topic.
+
+    Options: ``topic``; ``type`` (``hiros_skeleton_msgs/msg/StampedSkeleton``,
+    ``visualization_msgs/msg/MarkerArray`` in the Azure Kinect driver's body-tracking layout, or
+    ``hdtfusion_msgs/msg/SignalChunk``); ``system`` (``kinect`` or ``xsens``; default by type) and
+    ``role`` (``reference`` for kinect, ``moving`` for xsens) for skeletons; ``body`` (a body id,
+    or ``nearest``, the default: the body nearest to the camera); ``stream`` (the item stream,
+    default ``markerless``/``inertial`` for skeletons, the topic's last part for signals);
+    ``reliability`` (``reliable``, the default, or ``best_effort``); ``domain_id`` and ``scope``
+    (the session's ``session.ros2``). Stamps are the messages' header stamps (ROS time: Unix
+    seconds); a message that cannot be decoded is logged with its first bytes, and the stream goes on.
+    """
+    opts = _source_defaults(options)
+    graph = shared_graph(opts.get("domain_id", 0), opts.get("scope", "machine"))
+    loop = asyncio.get_running_loop()
+    queue: asyncio.Queue = asyncio.Queue(maxsize=4096)
+    dropped = 0
+
+    def put(entry) -> None:
+        nonlocal dropped
+        if queue.full():
+            dropped += 1
+            if dropped in (1, 10, 100) or dropped % 1000 == 0:
+                log.warning("ros2 %s: %d message(s) dropped, the session is behind", opts["topic"], dropped)
+            return
+        queue.put_nowait(entry)
+
+    def on_data(data: bytes, stamp_ns: int) -> None:
+        loop.call_soon_threadsafe(put, data)
+
+    reader = graph.reader(opts["topic"], opts["type"], qos_for(opts["topic"], opts.get("reliability")), on_data)
+    log.info("ros2 source %s: %s (%s)", opts["topic"], opts["type"], graph.configuration)
+    if not graph.announced:  # no ros2 sink printed it
+        graph.announced = True
+        notice = exposure_notice(graph)
+        if notice:
+            log.warning(notice)
+    bad = 0
+    try:
+        while True:
+            data = await queue.get()
+            try:
+                items = decode_items(opts["type"], data, opts)
+            except HdtfusionError as exc:
+                bad += 1
+                log.warning("ros2 %s: message skipped (%s; first bytes %s)", opts["topic"], exc, data[:32].hex())
+                continue
+            for item in items:
+                yield item
+    finally:
+        reader.close()
+
+
+def _source_defaults(options: dict) -> dict:
+    opts = dict(options)
+    t = opts["type"] = _full_type(opts.get("type", ""))
+    if t == "hdtfusion_msgs/msg/SignalChunk":
+        opts.setdefault("stream", opts["topic"].rstrip("/").rsplit("/", 1)[-1])
+        return opts
+    system = opts.setdefault("system", "kinect" if t.endswith("MarkerArray") else "xsens")
+    opts.setdefault("role", "reference" if system == "kinect" else "moving")
+    opts.setdefault("stream", "markerless" if system == "kinect" else "inertial")
+    return opts
+
+
+def _full_type(t: str) -> str:
+    return t if "/msg/" in t or t.count("/") != 1 else t.replace("/", "/msg/")
+
+
+def _check_source(options: dict, key: str) -> dict:
+    def topic(value, where):
+        try:
+            dds_topic(value)
+        except ConfigError as exc:
+            raise ConfigError(exc.message, key=where) from exc
+        return value
+
+    def body(value, where):
+        if value == "nearest" or (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
+            return value
+        raise ConfigError(f"expected nearest or a body id, got {value!r}", key=where)
+
+    spec = {
+        "topic": topic,
+        "type": S.one_of(*SOURCE_TYPES, *(t.replace("/msg/", "/") for t in SOURCE_TYPES)),
+        "system": S.one_of("kinect", "xsens"),
+        "role": S.one_of("reference", "moving"),
+        "body": body,
+        "stream": S.string,
+        "frame_id": S.string,
+        "reliability": S.one_of("reliable", "best_effort"),
+        "domain_id": _domain_id,
+        "scope": S.one_of(*SCOPES),
+    }
+    opts = S.check_options(options, spec, key)
+    for needed in ("topic", "type"):
+        if needed not in opts:
+            raise ConfigError(f"a ros2 source needs a {needed}", key=f"{key}.{needed}")
+    return opts
+
+
+ros2_source.check_options = _check_source  # type: ignore[attr-defined]
+#: A source without a ``name`` is named after its topic (``/xsens/skeleton`` -> ``xsens_skeleton``).
+ros2_source.default_name = lambda opts: str(opts.get("topic", "ros2")).strip("/").replace("/", "_") or "ros2"  # type: ignore[attr-defined]
+#: The session options (``session.ros2``) a ``ros2`` source takes as its defaults.
+ros2_source.session_options = ("ros2", ("domain_id", "scope"))  # type: ignore[attr-defined]
+
+__all__ = [
+    "DEFAULT_PUBLISH",
+    "PUBLISH",
+    "SOURCE_TYPES",
+    "Publisher",
+    "Ros2Sink",
+    "codec_for",
+    "decode_items",
+    "exposure_notice",
+    "nearest_body",
+    "ros2_source",
+    "shared_graph",
+]

@@ -1,0 +1,239 @@
+"""What a ROS user reaches for, without ROS: list the graph's topics, echo one, play a recording
+onto the graph, record topics to MCAP (``hdtfusion ros2 topics | echo | play | record``)."""
+
+from __future__ import annotations
+
+import heapq
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+from hdtfusion.adapters.mcap_io import messages as M
+from hdtfusion.adapters.mcap_io.reader import iter_raw, topics
+from hdtfusion.adapters.mcap_io.recorder import Recorder
+from hdtfusion.adapters.mcap_io.ros2msg import normalize, parse_schema
+
+from hdtfusion.errors import ConfigError, HdtfusionError, InputError
+
+from .graph import Graph, idl_type
+from .live import codec_for, shared_graph
+from .names import QosProfile, qos_for
+
+log = logging.getLogger(__name__)
+
+
+def discover(graph: Graph, wait_s: float = 2.0) -> list[tuple[str, str, int, int]]:
+    """``(topic, type, publishers, subscribers)`` of every ROS 2 topic seen on the graph within
+    ``wait_s`` seconds (DDS built-in discovery), sorted by topic."""
+    time.sleep(wait_s)
+    table: dict[tuple[str, str], list[int]] = {}
+    for ep in graph.endpoints():
+        row = table.setdefault((ep.topic, ep.type), [0, 0])
+        row[0 if ep.kind == "publisher" else 1] += 1
+    return [(t, ty, p, s) for (t, ty), (p, s) in sorted(table.items())]
+
+
+def topic_type(graph: Graph, topic: str, wait_s: float = 5.0) -> str:
+    """The type of ``topic`` as its publishers announce it, waiting up to ``wait_s`` seconds."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        types = {ep.type for ep in graph.endpoints() if ep.topic == topic and ep.kind == "publisher"}
+        if types:
+            if len(types) > 1:
+                raise InputError(f"{topic} is published with several types: {sorted(types)}; pass --type")
+            return types.pop()
+        if time.monotonic() > deadline:
+            raise InputError(f"no publisher of {topic} seen within {wait_s:g} s; pass --type to subscribe anyway")
+        time.sleep(0.1)
+
+
+def summary_line(ros_type: str, data: bytes) -> str:
+    """One line that says what a message holds (its stamp, frame and sizes), for ``echo``."""
+    value = codec_for(ros_type).decode(ros_type.replace("/msg/", "/"), data)
+    return _short(value)
+
+
+def _short(value, depth: int = 0) -> str:
+    if isinstance(value, dict):
+        if set(value) == {"sec", "nanosec"}:
+            return f"{value['sec'] + value['nanosec'] * 1e-9:.9f}"
+        parts = [f"{k}={_short(v, depth + 1)}" for k, v in value.items()]
+        return "{" + ", ".join(parts) + "}"
+    if isinstance(value, np.ndarray):
+        if value.size <= 6:
+            return "[" + ", ".join(f"{x:.6g}" for x in value.tolist()) + "]"
+        return f"[{value.size} values: {value.flat[0]:.6g} ... {value.flat[-1]:.6g}]"
+    if isinstance(value, list):
+        if len(value) > 3 and depth > 0:
+            return f"[{len(value)} x {_short(value[0], depth + 1)}]"
+        return "[" + ", ".join(_short(v, depth + 1) for v in value) + "]"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return repr(value) if isinstance(value, str) else str(value)
+
+
+def echo(
+    graph: Graph,
+    topic: str,
+    ros_type: str,
+    emit: Callable[[str], None],
+    *,
+    count: int | None = None,
+    timeout_s: float | None = None,
+    qos: QosProfile | None = None,
+) -> int:
+    """Print one line per message of ``topic`` until ``count`` messages or ``timeout_s`` seconds;
+    returns the number printed. A message that does not decode is shown with its first bytes."""
+    done = threading.Event()
+    seen = 0
+    lock = threading.Lock()
+
+    def on_data(data: bytes, stamp_ns: int) -> None:
+        nonlocal seen
+        with lock:
+            if done.is_set():
+                return
+            try:
+                line = summary_line(ros_type, data)
+            except HdtfusionError as exc:
+                line = f"(not a {ros_type}: {exc}; first bytes {data[:32].hex()})"
+            emit(line)
+            seen += 1
+            if count is not None and seen >= count:
+                done.set()
+
+    reader = graph.reader(topic, ros_type, qos or qos_for(topic), on_data)
+    try:
+        done.wait(timeout_s)
+    finally:
+        done.set()
+        reader.close()
+    return seen
+
+
+def _types_of(path) -> dict[str, tuple[str, dict]]:
+    """``topic -> (pkg/msg/Type, definitions)`` of a recording's CDR topics, from its schemas."""
+    out: dict[str, tuple[str, dict]] = {}
+    seen_schema: dict[str, dict] = {}
+    for info in topics(path, time_ranges=False):
+        if info.type in seen_schema:
+            out[info.topic] = (info.type, seen_schema[info.type])
+    for schema, channel, _ in iter_raw(path, warn=False):
+        if channel.topic in out or schema is None or channel.message_encoding != "cdr":
+            continue
+        defs = parse_schema(schema.name, schema.data)
+        name = normalize(schema.name).replace("/", "/msg/")
+        out[channel.topic] = (name, defs)
+        if len(out) == len({i.topic for i in topics(path, time_ranges=False)}):
+            break
+    return out
+
+
+def play(
+    path,
+    graph: Graph,
+    *,
+    rate: float = 1.0,
+    loop: bool = False,
+    topics_: list[str] | None = None,
+    stop: threading.Event | None = None,
+    on_message: Callable[[str, float], None] | None = None,
+    wait_s: float = 2.0,
+) -> int:
+    """Publish a recording's messages on the graph at their recorded pace (``rate`` x), each topic
+    with its type and the bytes as recorded; ``/tf_static`` latched. Returns the messages sent.
+    The first message waits until every topic has a subscriber, or ``wait_s`` seconds.
+
+    The messages of all topics go out in log-time order; their header stamps are the recording's
+    (as ``ros2 bag play`` does), so a session fed by it aligns exactly what ``hdtfusion align`` does.
+    """
+    if not rate > 0 or not math.isfinite(rate):
+        raise InputError(f"Expected a positive --rate, got {rate!r}.")
+    types = _types_of(path)
+    wanted = sorted(types) if topics_ is None else topics_
+    missing = [t for t in wanted if t not in types]
+    if missing:
+        raise InputError(f"{path} has no CDR topic {missing[0]!r}; it has {sorted(types)}")
+    writers = {}
+    for t in wanted:
+        ros_type, defs = types[t]
+        try:
+            writers[t] = graph.writer(t, ros_type, qos_for(t), definitions=defs)
+        except ConfigError as exc:
+            log.warning("%s: not played (%s)", t, exc)
+    deadline = time.monotonic() + wait_s  # let discovery match the session's readers first
+    while time.monotonic() < deadline and not all(w.matched() for w in writers.values()):
+        time.sleep(0.05)
+    sent = 0
+    stop = stop or threading.Event()
+    while True:
+        wall0 = t0 = math.nan
+        for log_ns, topic, data in _merged(path, list(writers)):
+            if stop.is_set():
+                return sent
+            stamp = log_ns * 1e-9
+            if math.isnan(t0):
+                t0, wall0 = stamp, time.monotonic()
+            due = (stamp - t0) / rate - (time.monotonic() - wall0)
+            if due > 0:
+                stop.wait(due)
+            writers[topic].write(data)
+            sent += 1
+            if on_message is not None:
+                on_message(topic, stamp)
+        if not loop or stop.is_set():
+            return sent
+
+
+def _merged(path, wanted: list[str]) -> Iterator[tuple[int, str, bytes]]:
+    """The messages of ``wanted`` topics in log-time order: one lazy reader per topic, merged."""
+
+    def one(topic: str):
+        for _, channel, message in iter_raw(path, [topic]):
+            yield message.log_time, channel.topic, bytes(message.data)
+
+    return heapq.merge(*(one(t) for t in wanted), key=lambda m: m[0])
+
+
+def record(
+    graph: Graph,
+    out,
+    wanted: list[tuple[str, str]],
+    *,
+    duration_s: float | None = None,
+    stop: threading.Event | None = None,
+    force: bool = False,
+) -> int:
+    """Record ``(topic, type)`` pairs to an MCAP file through the crash-consistent recorder (a file
+    interrupted by Ctrl-C or a crash stays readable); returns the messages recorded."""
+    out = Path(out)
+    if out.exists() and not force:
+        raise InputError(f"{out} exists; pass --force to replace it")
+    stop = stop or threading.Event()
+    readers = []
+    with Recorder(out) as rec:
+
+        def writer_for(topic: str, ros_type: str):
+            schema = M.schema_for(ros_type)
+
+            def on_data(data: bytes, stamp_ns: int) -> None:
+                rec.write(topic, ros_type, data, time.time(), publish_time=stamp_ns * 1e-9 or None, schema=schema)
+
+            return on_data
+
+        try:
+            for topic, ros_type in wanted:
+                idl_type(ros_type)  # a type hdtfusion has no definition of is refused before recording
+                readers.append(graph.reader(topic, ros_type, qos_for(topic), writer_for(topic, ros_type)))
+            stop.wait(duration_s)
+        finally:
+            for r in readers:
+                r.close()
+        return rec.count
+
+
+__all__ = ["discover", "echo", "play", "record", "shared_graph", "summary_line", "topic_type"]
