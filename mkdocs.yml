@@ -19,6 +19,7 @@ nav:
       - Workcell: workcell.md
       - Physiology: physiology.md
       - Live sessions: live.md
+      - ROS 2 without ROS: ros2.md
       - Sensors: sensors.md
       - Validation: validation.md
       - Performance: performance.md

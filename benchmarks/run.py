@@ -197,6 +197,12 @@ def bench_live(n: int) -> None:
     run(record, note, seconds=20.0 if n >= 20_000 else 8.0)
 
 
+def bench_ros2(n: int) -> None:
+    from ros2_session import run
+
+    run(record, note, seconds=30.0 if n >= 20_000 else 10.0)
+
+
 def bench_ergonomics(n: int) -> None:
     """Joint angles + RULA + REBA: a whole recording in batch, and one live step (60 frames, 1 s of
     MVN, with stamps) at a time, as the live monitor scores it."""
@@ -427,6 +433,7 @@ BENCHES: dict[str, Callable[[int], None]] = {
     "workcell": bench_workcell,
     "offline": bench_offline,
     "live": bench_live,
+    "ros2": bench_ros2,
 }
 
 

@@ -633,3 +633,37 @@ def test_a_replayed_recording_gives_the_reports_ergonomics(tmp_path):
     )
     for name in NAMES:
         np.testing.assert_allclose(live_cols[name], table[name][:n], atol=1e-9, err_msg=name)
+
+
+def test_a_looping_replay_restarts_the_aligner_and_the_ergonomics_instead_of_failing():
+    """Stamps that go back (a replay that loops, a tracker restarted) start the alignment and the
+    ergonomics history again, and the session goes on; a frame a little out of order is dropped."""
+    from hdtfusion.app.indicators import ErgonomicsMonitor
+    from hdtfusion.app.sim import ScenarioConfig, simulate
+
+    session = simulate(ScenarioConfig(duration_s=6.0, seed=4, outage_s=0))
+    events = list(session.events())
+
+    async def twice(options):
+        for _ in range(2):  # the same recording again: its stamps start over
+            for _, is_ref, s in events:
+                yield live.Item("markerless" if is_ref else "inertial", "skeleton", s.stamp, s,
+                                "reference" if is_ref else "moving")  # fmt: skip
+                await asyncio.sleep(0)
+
+    live.register_source("twice", twice)
+
+    async def main():
+        async with live.Session({"session": {"status": False}, "sources": [{"kind": "twice"}]}) as s:
+            await s.wait(duration=20.0)
+        return s
+
+    s = asyncio.run(asyncio.wait_for(main(), 60))
+    n_ref = sum(1 for _, is_ref, _ in events if is_ref)
+    assert s.restarts == 1 and s.steps == 2 * n_ref and s.stats["twice"].restarts == 0
+    assert s.ergonomics.restarts == 1
+    mon = ErgonomicsMonitor()
+    inertial = [sk for _, is_ref, sk in events if not is_ref]
+    for sk in inertial[:30]:
+        mon.push(sk)
+    assert mon.push(inertial[10]) == [] and mon.out_of_order == 1 and mon.restarts == 0

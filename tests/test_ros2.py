@@ -575,3 +575,69 @@ def test_ros2_commands_refuse_bad_arguments(tmp_path):
         proc = _cli(*args, "--domain", str(_domain(20)))
         _, err = proc.communicate(timeout=60)
         assert proc.returncode == 2 and say in err, (args, err)
+
+
+# --- end to end: three processes on one graph ------------------------------------------------------------
+@pytest.mark.slow  # three processes at the recorded pace: about 25 s
+def test_a_live_session_on_the_graph_publishes_what_align_computes(tmp_path):
+    """``ros2 play`` of a recording in one process, ``hdtfusion live`` with ros2 sources and sink in
+    a second, ``ros2 record /tf`` in a third: every transform the third receives, composed with the
+    recording's /tf_static (world <- camera), equals what ``hdtfusion align`` writes for the same
+    recording, to 1e-9, step for step."""
+    from hdtfusion.adapters.mcap_io import iter_transforms
+
+    from hdtfusion.app.align_job import align_recording
+
+    rec, aligned, got = tmp_path / "s.mcap", tmp_path / "aligned.mcap", tmp_path / "tf.mcap"
+    _small_recording(rec, seconds=10.0)
+    align_recording(rec, aligned, progress=False, markers=False)
+    want = list(iter_transforms(aligned, ("/tf",)))
+    ((_, _, camera, T_world_camera, _),) = list(iter_transforms(rec, ("/tf_static",)))
+    domain = _domain(11)
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text(
+        textwrap.dedent(f"""
+        session: {{status: false, ros2: {{domain_id: {domain}, publish: [tf, diagnostics]}}}}
+        sources:
+          - {{kind: ros2, topic: /markerless/skeleton, type: hiros_skeleton_msgs/msg/StampedSkeleton,
+              system: kinect, role: reference}}
+          - {{kind: ros2, topic: /xsens/skeleton, type: hiros_skeleton_msgs/msg/StampedSkeleton, role: moving}}
+        """)
+    )
+    recorder = _cli("record", "/tf", "-o", str(got), "--domain", str(domain), "--type", "tf2_msgs/msg/TFMessage")
+    live = subprocess.Popen(
+        [sys.executable, "-m", "hdtfusion", "live", "--config", str(cfg), "--duration", "120"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        play = _cli("play", str(rec), "--domain", str(domain), "--wait", "60",
+                    "--topic", "/markerless/skeleton", "--topic", "/xsens/skeleton")  # fmt: skip
+        out, err = play.communicate(timeout=120)
+        assert play.returncode == 0, err
+        live.send_signal(signal.SIGINT)  # the session resolves its last steps and publishes them
+        live_out, live_err = live.communicate(timeout=60)
+        time.sleep(1.0)
+    finally:
+        for p in (live, recorder):
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        recorder.communicate(timeout=60)
+    assert f"{len(want)} alignment steps" in live_out, live_err
+    received = list(iter_transforms(got, ("/tf",)))
+    assert len(received) == len(want)
+    assert {(r[1], r[2]) for r in received} == {(camera, "inertial")}
+    for (t_live, _, _, T_live, _), (t_align, _, _, T_align, _) in zip(received, want):
+        assert t_live == pytest.approx(t_align, abs=1e-6)  # stamps: nanoseconds in float Unix seconds
+        np.testing.assert_allclose((T_world_camera @ T_live).matrix, T_align.matrix, rtol=0, atol=1e-9)
+
+
+def test_the_example_session_file_is_valid():
+    from pathlib import Path
+
+    from hdtfusion.app.live import LiveConfig
+
+    cfg = LiveConfig.from_yaml(Path(__file__).parent.parent / "examples" / "ros2_session.yaml")
+    assert cfg.ros2["publish"] == ["tf", "aligned_skeleton", "indicators", "diagnostics"]
+    assert [s.options["role"] for s in cfg.sources] == ["reference", "moving"]

@@ -45,6 +45,10 @@ def config_xml(scope: str) -> str | None:
         "<CycloneDDS><Domain Id='any'>"
         "<General><Interfaces><NetworkInterface name='lo'/></Interfaces>"
         "<AllowMulticast>false</AllowMulticast></General>"
+        # one receive thread, and data handed to the readers by it rather than by a delivery-queue
+        # thread: fewer thread hops per message on a small machine (benchmarks/ros2_session.py)
+        "<Internal><MultipleReceiveThreads>false</MultipleReceiveThreads>"
+        "<SynchronousDeliveryPriorityThreshold>0</SynchronousDeliveryPriorityThreshold></Internal>"
         "<Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>20</MaxAutoParticipantIndex>"
         "<Peers><Peer Address='127.0.0.1'/></Peers></Discovery>"
         "</Domain></CycloneDDS>"
@@ -147,6 +151,16 @@ class Writer:
         ret = ddspy_write(self._dds._ref, data) if stamp_ns is None else ddspy_write_ts(self._dds._ref, data, stamp_ns)
         if ret < 0:
             raise HdtfusionError(f"DDS write on {self.topic} failed (return code {ret})")
+
+    def flush(self, timeout_s: float = 1.0) -> bool:
+        """Wait until every matched reliable reader has acknowledged what was written (or
+        ``timeout_s``); True when all did."""
+        from cyclonedds.util import duration
+
+        try:
+            return bool(self._dds.wait_for_acks(duration(seconds=timeout_s)))
+        except Exception:  # a timeout is reported as an exception by some versions
+            return False
 
     def matched(self) -> int:
         """How many readers on the graph this writer reaches."""

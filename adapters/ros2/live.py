@@ -102,6 +102,11 @@ class Publisher(MessageWriter):
         self.writer(topic, ros_type).write(data, round(log_time * 1e9))
         self.count += 1
 
+    def flush(self, timeout_s: float = 2.0) -> bool:
+        """Wait for the subscribers to acknowledge what every writer sent, ``timeout_s`` in all."""
+        deadline = time.monotonic() + timeout_s
+        return all(w.flush(max(deadline - time.monotonic(), 0.0)) for w in list(self._writers.values()))
+
 
 class Ros2Sink(MessageSink):
     """Publishes a live session on a ROS 2 graph (``session.ros2``; extra ``ros2``).
@@ -143,6 +148,8 @@ class Ros2Sink(MessageSink):
         self._next_diag = 0.0
         self.notice = exposure_notice(self.graph)
         self.graph.announced = True
+        for topic, ros_type in _topics_of(set(publish)):  # discovered at start, not at the first message
+            pub.writer(topic, ros_type)
         static = _static_list(list(static_transforms), "static_transforms")
         if static and "tf" in publish:
             items = [(s["parent"], s["child"], s["transform"]) for s in static]
@@ -205,9 +212,26 @@ class Ros2Sink(MessageSink):
         return out
 
     def close(self, ended: str = "complete") -> None:
+        """Publish the last diagnostics and wait (up to 2 s in all) for the subscribers to
+        acknowledge what was sent, the end-of-session steps included."""
         if self.diagnostics:
             self._next_diag = 0.0
             self._diagnose(time.time())
+        self.publisher.flush(2.0)
+
+
+#: The topics each category publishes, made when the sink starts.
+_TOPICS = {
+    "tf": [("/tf", "TFMessage"), ("/tf_static", "TFMessage")],
+    "aligned_skeleton": [("/hdtfusion/aligned_skeleton", "StampedSkeleton")],
+    "indicators": [(f"/hdtfusion/{s}", "Indicators") for s in ("ergonomics", "hrv", "eda", "workcell", "alerts")],
+    "diagnostics": [("/diagnostics", "DiagnosticArray")],
+    "alignment": [("/hdtfusion/alignment", "AlignmentStep")],
+}
+
+
+def _topics_of(categories: set[str]) -> list[tuple[str, str]]:
+    return [(t, M.ROS_NAMES[ty]) for c in sorted(categories) for t, ty in _TOPICS.get(c, [])]
 
 
 def _domain_id(value, key: str) -> int:

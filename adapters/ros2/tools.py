@@ -186,6 +186,8 @@ def play(
             if on_message is not None:
                 on_message(topic, stamp)
         if not loop or stop.is_set():
+            for w in writers.values():  # the last messages reach their subscribers before we go
+                w.flush(2.0)
             return sent
 
 

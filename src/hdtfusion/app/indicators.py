@@ -63,8 +63,20 @@ class ErgonomicsMonitor:
         Seconds RULA >= 5 or REBA >= 8 must hold before an alert (default 10).
     """
 
+    #: A skeleton this many seconds older than the last one starts the history again (a replay that
+    #: loops, a suit restarted); a smaller step back is an out-of-order frame, dropped and counted.
+    RESTART_S = 1.0
+
     def __init__(self, step_s: float = 1.0, alert_after_s: float = 10.0) -> None:
         self.step_s, self.alert_after_s = float(step_s), float(alert_after_s)
+        self._reset()
+        #: Frames dropped for a stamp not after the last one's; histories restarted by a jump back.
+        self.out_of_order = self.restarts = 0
+        #: The last step's values by name (empty before the first step).
+        self.last: dict[str, float] = {}
+        self.alerts = 0
+
+    def _reset(self) -> None:
         self._stamps: deque[float] = deque()
         self._frames: list[np.ndarray] = []  # frames whose angles are not computed yet
         self._angles = np.empty((0, len(_ANGLE_NAMES)))  # one row per frame of the history
@@ -75,9 +87,6 @@ class ErgonomicsMonitor:
         self._due: deque[tuple[int, int, float]] = deque()  # closed steps: (first frame, end, last stamp)
         self._risky_since = math.nan
         self._alerted = False
-        #: The last step's values by name (empty before the first step).
-        self.last: dict[str, float] = {}
-        self.alerts = 0
 
     def push(self, skeleton: Skeleton) -> list[Item]:
         """Take one inertial skeleton; returns the items of the steps it lets publish (often none):
@@ -86,6 +95,14 @@ class ErgonomicsMonitor:
         if joint_system(skeleton.ids.tolist()) != "xsens":
             return []
         t = skeleton.stamp
+        if self._stamps and t <= self._stamps[-1]:
+            if self._stamps[-1] - t <= self.RESTART_S:
+                self.out_of_order += 1
+                return []
+            log.warning("ergonomics: the inertial stamps went back %.1f s; starting the history again",
+                        self._stamps[-1] - t)  # fmt: skip
+            self.restarts += 1
+            self._reset()
         if math.isnan(self._t0):
             self._t0 = t
         k = math.floor((t - self._t0) / self.step_s)

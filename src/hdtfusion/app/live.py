@@ -318,6 +318,9 @@ class Session:
         self._tasks: list[asyncio.Task] = []
         self._ref_frame = ""
         self._last_ref_host = math.nan
+        self._last_ref_stamp = -math.inf
+        #: How often the aligner started again because the reference stamps went back.
+        self.restarts = 0
         self._start = time.time()
         self._duration: float | None = None
         self._signal: str | None = None
@@ -428,6 +431,7 @@ class Session:
             if item.role == "reference":
                 self._ref_frame = skel.frame_id
                 self._last_ref_host = time.time()
+                self._restart_if_back(skel.stamp)
                 self.aligner.push_reference(skel)
             elif item.role == "moving":
                 self.aligner.push_moving(skel)
@@ -449,6 +453,19 @@ class Session:
         if item.kind == "signal" and self.physiology is not None:  # after the raw chunk is recorded
             for out in self.physiology.push(source, item):
                 self._handle("hdtfusion", out)
+
+    #: A reference skeleton this many seconds older than the last one restarts the aligner (a replay
+    #: that loops, a tracker restarted): without it, every later frame would be out of order.
+    RESTART_S = 1.0
+
+    def _restart_if_back(self, stamp: float) -> None:
+        last = self._last_ref_stamp
+        self._last_ref_stamp = stamp
+        if stamp < last - self.RESTART_S:
+            log.warning("the reference stamps went back %.1f s: the aligner starts again", last - stamp)
+            self.aligner.flush()
+            self.aligner = SkeletonAligner(self.config.aligner, on_step=self._on_step)
+            self.restarts += 1
 
     def _aligned(self, source: str, skel: Skeleton, T: Any) -> None:
         """The aligned inertial skeleton (this sample through the current estimate: one Transform per
