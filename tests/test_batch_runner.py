@@ -152,15 +152,17 @@ def test_ctrl_c_keeps_what_was_done_and_says_what_is_unfinished(folder, tmp_path
     """Ctrl-C after the first recording: exit 130, a summary of what was done (the others
     'interrupted') in the partial folder, the unfinished files named, and none of Dask's log lines
     about the tasks and workers it stopped."""
-    real = distributed.as_completed
+    real = distributed.wait
+    finished = []
 
-    def first_then_ctrl_c(futures):
-        for k, fut in enumerate(real(futures)):
-            if k == 1:
-                raise KeyboardInterrupt
-            yield fut
+    def first_then_ctrl_c(futures, **kwargs):
+        if finished:  # a recording is done: the user presses Ctrl-C
+            raise KeyboardInterrupt
+        result = real(futures[:1], **{**kwargs, "timeout": 120})  # the first recording alone, to its end
+        finished.extend(result.done)
+        return result
 
-    monkeypatch.setattr(distributed, "as_completed", first_then_ctrl_c)
+    monkeypatch.setattr(distributed, "wait", first_then_ctrl_c)
     out = tmp_path / "out"
     assert main(["batch", str(folder), "-o", str(out), "--workers", "2", "-q", "--no-wellbeing"]) == 130
     err = capfd.readouterr().err
@@ -170,3 +172,91 @@ def test_ctrl_c_keeps_what_was_done_and_says_what_is_unfinished(folder, tmp_path
     rows = pq.read_table(tmp_path / "out.partial" / "summary.parquet").to_pylist()
     assert len(rows) == 3 and sum(r["error"] == "interrupted" for r in rows) == 2
     assert not out.exists()
+
+
+@pytest.mark.slow  # a Dask cluster's start-up and a worker's restart
+def test_a_recording_over_its_time_limit_is_stopped_and_the_others_go_on(folder, tmp_path):
+    """One recording's job never ends (as one RR stamp ten years ahead once made it): past its
+    limit it is cancelled, its worker restarted, and its row says so; the next recording runs on
+    the restarted worker."""
+    from hdtfusion.app.batch_runner import process_recording, run_batch
+
+    def task(path, out_dir, config, wellbeing, workcell):
+        import time
+
+        while path.endswith("s0.mcap"):
+            time.sleep(0.1)
+        return process_recording(path, out_dir, config, False, workcell)
+
+    rows = run_batch(folder, tmp_path / "o", workers=1, wellbeing=False, progress=False, timeout_s=4.0, task=task)
+    by_name = {r["path"].rsplit("/", 1)[-1]: r for r in rows}
+    assert by_name["s0.mcap"]["error"] == "timed out after 4 s (--timeout)" and not by_name["s0.mcap"]["ok"]
+    assert by_name["s1.mcap"]["ok"] and by_name["s1.mcap"]["steps"] > 0
+    assert "timed out" not in by_name["broken.mcap"]["error"]
+    table = pq.read_table(tmp_path / "o" / "summary.parquet").to_pydict()
+    assert table["error"][table["path"].index(by_name["s0.mcap"]["path"])].startswith("timed out")
+
+
+def test_the_default_time_limit_follows_the_recordings_duration(folder):
+    from hdtfusion.adapters import mcap_io
+
+    from hdtfusion.app.batch_runner import default_timeout
+
+    infos = [t for t in mcap_io.topics(folder / "s0.mcap") if t.count]
+    duration = max(t.end for t in infos) - min(t.start for t in infos)
+    assert 44.0 < duration < 46.0
+    assert default_timeout(folder / "s0.mcap") == pytest.approx(60.0 + 0.5 * duration)
+    assert default_timeout(folder / "broken.mcap") == 60.0  # no message: its job fails at once, saying why
+    assert default_timeout(folder / "notes.txt") == 600.0  # not a recording at all: ten minutes
+
+
+def _security_file(tmp_path, security, **change):
+    paths = {}
+    for key in ("tls_ca_file", "tls_client_cert", "tls_client_key"):
+        p = tmp_path / f"{key}.pem"
+        p.write_text(getattr(security, key))
+        paths[key] = str(p)
+    paths.update(change)
+    f = tmp_path / "security.yaml"
+    f.write_text("".join(f"{k}: {v}\n" for k, v in paths.items() if v is not None))
+    return f
+
+
+@pytest.mark.slow  # a Dask cluster's start-up
+def test_an_existing_tls_scheduler_is_used_with_a_security_file(folder, tmp_path):
+    import hdtfusion as hf
+    from hdtfusion.app.batch_runner import load_security, local_cluster, run_batch
+
+    cluster, client = local_cluster(1)
+    try:
+        address = cluster.scheduler_address
+        sec_file = _security_file(tmp_path, client.security)
+        rows = run_batch(
+            folder, tmp_path / "o", scheduler=address, security=load_security(sec_file), wellbeing=False, progress=False
+        )
+        assert [r["ok"] for r in rows] == [False, True, True]
+        with pytest.raises(hf.HdtfusionError, match="cannot connect to the Dask scheduler"):
+            run_batch(folder, tmp_path / "o2", scheduler=address, wellbeing=False, progress=False)
+    finally:
+        client.close()
+        cluster.close()
+
+
+def test_a_security_file_is_checked_before_connecting(tmp_path, capsys):
+    import hdtfusion as hf
+    from hdtfusion.app.batch_runner import load_security
+
+    class Fake:
+        tls_ca_file = tls_client_cert = tls_client_key = "-----BEGIN CERTIFICATE-----\nabc\n"
+
+    for change, key in [
+        ({"tls_ca_file": None}, "tls_ca_file"),
+        ({"tls_client_cert": str(tmp_path / "missing.pem")}, "tls_client_cert"),
+        ({"tls_password": "x"}, "tls_password"),
+    ]:
+        with pytest.raises(hf.ConfigError) as info:
+            load_security(_security_file(tmp_path, Fake, **change))
+        assert info.value.key == key and "security.yaml" in str(info.value), info.value
+    f = _security_file(tmp_path, Fake)
+    assert main(["batch", str(tmp_path), "-o", str(tmp_path / "o"), "--security", str(f), "-q"]) == 2
+    assert "--security is for --scheduler" in capsys.readouterr().err

@@ -425,3 +425,49 @@ def test_a_load_that_is_not_kilograms_is_refused(load):
 def test_joint_ids_that_are_not_integers_are_refused():
     with pytest.raises(hf.InputError, match="integer joint ids"):
         E.joint_angles(np.zeros((3, 3)), "xsens", ids=["x", "y", "z"])
+
+
+# ----------------------------------------------------------------------------------------- bounded cost
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(data=st.data())
+def test_the_ergonomics_functions_raise_only_their_own_errors(data):
+    """Any positions (NaN, infinities, 1e300, wrong shapes), any stamps (unsorted, repeated, NaN,
+    ten years apart, nanoseconds), any ids, loads and overrides: a result or an hdtfusion error,
+    never a foreign exception, and the time-based scores cost what the frames cost (a window of a
+    minute over stamps a decade apart allocates nothing per second)."""
+    from hypothesis.extra.numpy import arrays
+
+    system = data.draw(st.sampled_from(["xsens", "kinect", "xsens", "other"]))
+    n_j = {"xsens": 23, "kinect": 32, "other": 5}[system]
+    T = data.draw(st.integers(0, 120))
+    el = st.one_of(st.floats(-3, 3, allow_nan=False), st.sampled_from([np.nan, np.inf, -np.inf, 1e300, 0.0]))
+    shape = data.draw(st.sampled_from([(T, n_j, 3), (n_j, 3), (T, n_j, 2), (T, n_j + 1, 3)]))
+    P = data.draw(arrays(np.float64, shape, elements=el))
+    ids = data.draw(st.sampled_from([None, None, list(range(1, n_j + 1)), ["x"] * n_j, [1] * n_j, list(range(n_j))]))
+    up = data.draw(st.sampled_from([(0.0, 0.0, 1.0), (0.0, -1.0, 0.0), (0.0, 0.0, 0.0), (np.nan, 0, 1), (1, 2)]))
+    kind = data.draw(st.sampled_from(["sorted", "unsorted", "nan", "decade", "ns", "none", "short"]))
+    base = np.arange(T) / 60.0
+    stamps = {
+        "sorted": base,
+        "unsorted": base[::-1],
+        "nan": np.where(np.arange(T) == T // 2, np.nan, base),
+        "decade": base + np.where(np.arange(T) > T // 2, 3.2e8, 0.0),
+        "ns": 1.7e18 + base * 1e9,
+        "none": None,
+        "short": base[: max(T - 1, 0)],
+    }[kind]
+    load = data.draw(st.sampled_from([0.0, 7.5, 20.0, np.nan, -1.0, "5", 1e300, np.inf]))
+    try:
+        angles = E.joint_angles(P, system, ids=ids, up=up)
+    except hf.HdtfusionError:
+        return
+    for score in (E.rula, E.reba):
+        try:
+            s = score(angles, stamps=stamps, load_kg=load)
+            E.time_in_levels(s.action_level if score is E.rula else s.risk_level, base[: len(angles)])
+        except hf.HdtfusionError:
+            pass
+    E.posture_zones(angles)
+    if isinstance(load, str) or not (np.isfinite(load) and load >= 0):
+        with pytest.raises(hf.InputError, match="load"):
+            E.rula(angles, load_kg=load)

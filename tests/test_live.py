@@ -667,3 +667,59 @@ def test_a_looping_replay_restarts_the_aligner_and_the_ergonomics_instead_of_fai
     for sk in inertial[:30]:
         mon.push(sk)
     assert mon.push(inertial[10]) == [] and mon.out_of_order == 1 and mon.restarts == 0
+
+
+def test_a_lagging_inertial_stream_gives_the_steps_of_the_whole_recording():
+    """Two topics, two queues: the inertial items may arrive a few hundred ms after the markerless
+    ones of the same instant. The session holds each reference until the inertial stream reaches
+    its stamp, so every step equals the one the aligner makes with the streams merged by stamp."""
+    from hdtfusion.app.sim import ScenarioConfig, simulate
+
+    session = simulate(ScenarioConfig(duration_s=8.0, seed=7, outage_s=0))
+    events = list(session.events())
+    refs = [s for _, is_ref, s in events if is_ref]
+    movs = [s for _, is_ref, s in events if not is_ref]
+    lag = 0.4  # seconds of stamps: the inertial stream that far behind
+
+    async def lagging(options):
+        k = 0
+        for r in refs:
+            while k < len(movs) and movs[k].stamp <= r.stamp - lag:
+                yield live.Item("inertial", "skeleton", movs[k].stamp, movs[k], "moving")
+                k += 1
+            yield live.Item("markerless", "skeleton", r.stamp, r, "reference")
+            await asyncio.sleep(0)
+        for m in movs[k:]:
+            yield live.Item("inertial", "skeleton", m.stamp, m, "moving")
+
+    live.register_source("lagging", lagging)
+
+    class Steps:
+        def __init__(self):
+            self.steps = []
+
+        def write_item(self, source, item):
+            pass
+
+        def write_step(self, step, frame_id):
+            self.steps.append(step)
+
+        def close(self, ended="complete"):
+            pass
+
+    got = Steps()
+
+    async def main():
+        async with live.Session({"session": {"status": False}, "sources": [{"kind": "lagging"}]}, sink=got) as s:
+            await s.wait(duration=20.0)
+
+    asyncio.run(asyncio.wait_for(main(), 60))
+    want = []
+    merged = hf.SkeletonAligner(hf.AlignerConfig(), on_step=want.append)
+    for _, is_ref, s in sorted(events, key=lambda e: (e[2].stamp, not e[1])):
+        (merged.push_reference if is_ref else merged.push_moving)(s)
+    merged.flush()
+    assert len(got.steps) == len(want) == len(refs)
+    for a, b in zip(got.steps, want):
+        assert a.stamp == b.stamp and a.skipped == b.skipped
+        np.testing.assert_allclose(a.transform.matrix, b.transform.matrix, atol=1e-12)

@@ -15,6 +15,7 @@ import math
 import re
 import time
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +27,15 @@ from ..outputs import SafeOutput, is_partial
 from ..progress import Progress
 from ..workcell import ZONE_COLUMNS
 
-__all__ = ["COLUMNS", "process_recording", "run_batch", "write_summary", "write_zones"]
+__all__ = [
+    "COLUMNS",
+    "default_timeout",
+    "load_security",
+    "process_recording",
+    "run_batch",
+    "write_summary",
+    "write_zones",
+]
 
 
 log = logging.getLogger(__name__)
@@ -159,6 +168,65 @@ def _recordings(folder: Path) -> list[Path]:
     return sorted(p for p in folder.glob("*.mcap") if not is_partial(p.name, ".mcap"))
 
 
+#: The keys a ``--security`` file may hold (Dask's client-side TLS settings), and those it must.
+SECURITY_KEYS = ("tls_ca_file", "tls_client_cert", "tls_client_key", "tls_min_version", "tls_ciphers")
+SECURITY_REQUIRED = ("tls_ca_file", "tls_client_cert")
+
+
+def load_security(path: Any) -> Any:
+    """A ``distributed.security.Security`` from a YAML file of Dask's client TLS settings::
+
+        tls_ca_file: /etc/dask/ca.pem          # the CA that signed the scheduler's certificate
+        tls_client_cert: /etc/dask/client.pem  # this client's certificate (and key, if in one file)
+        tls_client_key: /etc/dask/client.key   # optional
+
+    Each value is a path or the PEM text itself. A missing or unknown key, or a path that does
+    not exist, is a :class:`~hdtfusion.ConfigError` naming the key and the file; encryption is
+    required."""
+    from ..config import load_yaml
+    from ..errors import ConfigError
+
+    require("distributed", "batch", "hdtfusion batch")
+    from distributed.security import Security
+
+    data = load_yaml(path, "Dask security settings")
+    where = str(path)
+    if not isinstance(data, dict):
+        raise ConfigError("expected a mapping of Dask TLS settings", path=where)
+    for key in data:
+        if key not in SECURITY_KEYS:
+            raise ConfigError(f"unknown key (expected some of {list(SECURITY_KEYS)})", key=str(key), path=where)
+    for key in SECURITY_REQUIRED:
+        if key not in data:
+            raise ConfigError(
+                "missing: a --security file needs the CA and the client's certificate", key=key, path=where
+            )
+    for key, value in data.items():
+        if not isinstance(value, str) or not value:
+            raise ConfigError(f"expected a path or PEM text, got {value!r}", key=key, path=where)
+        if key.endswith(("_file", "_cert", "_key")) and "\n" not in value and not Path(value).is_file():
+            raise ConfigError(f"no such file: {value}", key=key, path=where)
+    try:
+        return Security(require_encryption=True, **data)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(str(exc), path=where) from exc
+
+
+def default_timeout(path: Any) -> float:
+    """A recording's time limit when ``--timeout`` is not given: a minute plus half its duration (the
+    span of its messages' log times, from its summary; a minute for a file without messages), at
+    most a day; ten minutes when the file cannot be read as a recording. Jobs take about a tenth of
+    a recording's duration here."""
+    from hdtfusion.adapters import mcap_io
+
+    try:
+        infos = [t for t in mcap_io.topics(path) if t.count and math.isfinite(t.start) and math.isfinite(t.end)]
+        duration = max(t.end for t in infos) - min(t.start for t in infos) if infos else 0.0
+    except (HdtfusionError, OSError):
+        return 600.0
+    return float(min(60.0 + 0.5 * max(duration, 0.0), 86400.0))
+
+
 def run_batch(
     folder: Any,
     out: Any,
@@ -169,43 +237,50 @@ def run_batch(
     wellbeing: bool = True,
     progress: bool = True,
     workcell: Any = None,
+    timeout_s: float | None = None,
+    security: Any = None,
+    task: Callable[..., dict] = process_recording,
 ) -> list[dict]:
     """Process every ``*.mcap`` of ``folder`` on Dask; write ``out/summary.parquet`` (and, with a
     :class:`~hdtfusion.workcell.Workcell`, ``out/zones.parquet``); return the rows in the order of
-    the file names."""
+    the file names.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        An existing scheduler's address (``tls://host:8786``); default a local cluster of
+        ``workers`` processes that only this process can use (see :func:`local_cluster`).
+    security : distributed.security.Security, optional
+        The TLS settings for ``scheduler`` (:func:`load_security`); without them, a warning says
+        that anyone who can reach the scheduler can run code on its workers.
+    timeout_s : float, optional
+        Each recording's time limit, counted from when a worker starts it (default
+        :func:`default_timeout`). A recording over it is cancelled, its worker restarted (which
+        stops the runaway job), and its row says so; the others go on.
+    task : callable
+        What runs per recording: ``task(path, out_dir, config, wellbeing, workcell) -> row``
+        (default :func:`process_recording`).
+    """
     distributed = require("distributed", "batch", "hdtfusion batch")
     folder, out = Path(folder), Path(out)
     paths = _recordings(folder)
     if not paths:
         raise HdtfusionError(f"{folder} holds no .mcap recording")
+    if timeout_s is not None and not (timeout_s > 0 and math.isfinite(timeout_s)):
+        raise HdtfusionError(f"Expected a positive time limit, got {timeout_s!r}.")
     out.mkdir(parents=True, exist_ok=True)
     cell = workcell.to_dict() if workcell is not None else None  # plain data travels to the workers
     logging.getLogger("distributed").setLevel(logging.WARNING)  # its start-up chatter is not ours
-    if scheduler:
-        if not str(scheduler).startswith("tls://"):
-            log.warning(
-                "connecting to %s without TLS: anyone who can reach that address can run code on its workers "
-                "(give a tls:// address, with Dask's own TLS configuration)",
-                scheduler,
-            )
-        client = distributed.Client(scheduler)
-        cluster = None
-    else:
-        cluster, client = local_cluster(workers)
+    cluster, client = _connect(distributed, scheduler, security, workers)
+    limits = {str(p): timeout_s if timeout_s is not None else default_timeout(p) for p in paths}
     try:
-        futures = [
-            client.submit(
-                process_recording,
+        futures = {
+            f"rec-{k}": (
+                client.submit(task, str(p), str(out / p.stem), config, wellbeing, cell, pure=False, key=f"rec-{k}"),
                 str(p),
-                str(out / p.stem),
-                config,
-                wellbeing,
-                cell,
-                pure=False,
-                key=f"rec-{k}",
             )
             for k, p in enumerate(paths)
-        ]
+        }
         rows: dict[str, dict] = {}
         try:
             with Progress(
@@ -213,17 +288,10 @@ def run_batch(
                 f"{len(paths)} recordings on {len(client.scheduler_info()['workers'])} workers",
                 enabled=progress,
             ) as bar:
-                for fut in distributed.as_completed(futures):
-                    try:
-                        row = fut.result()
-                    except Exception as exc:  # the worker itself died
-                        row = _empty_row("?")
-                        row["error"] = f"{type(exc).__name__}: {exc}"
-                    rows[row["path"]] = row
-                    bar.update(1)
+                _collect(distributed, client, futures, limits, rows, bar)
         except KeyboardInterrupt:
             _quiet_dask()  # cancelling tasks and stopping workers is what the user asked for: not news
-            client.cancel(futures)
+            client.cancel([f for f, _ in futures.values()])
             interrupted = [rows.get(str(p)) or dict(_empty_row(str(p)), error="interrupted") for p in paths]
             write_summary(interrupted, out / "summary.parquet")  # what was done, kept
             raise
@@ -236,6 +304,69 @@ def run_batch(
     if cell is not None:
         write_zones(ordered, out / "zones.parquet")
     return ordered
+
+
+def _connect(distributed: Any, scheduler: str | None, security: Any, workers: int) -> tuple[Any, Any]:
+    """``(cluster, client)``: a local cluster, or a client of ``scheduler`` (cluster None)."""
+    if not scheduler:
+        return local_cluster(workers)
+    if security is None or not str(scheduler).startswith("tls://"):
+        log.warning(
+            "connecting to %s without TLS: anyone who can reach that address can run code on its workers "
+            "(give a tls:// address and --security FILE with Dask's TLS settings)",
+            scheduler,
+        )
+    try:
+        return None, distributed.Client(scheduler, security=security, timeout=20)
+    except (OSError, TypeError, ValueError) as exc:
+        raise HdtfusionError(f"cannot connect to the Dask scheduler {scheduler}: {type(exc).__name__}: {exc}") from exc
+
+
+def _collect(distributed: Any, client: Any, futures: dict, limits: dict, rows: dict, bar: Any) -> None:
+    """Take each recording's row as it completes; cancel a recording that has run past its limit
+    since a worker started it (the limit counts from when a worker first reports it executing,
+    not queued), restart that worker to stop it, and give it a row that says so."""
+    pending = dict(futures)
+    started: dict[str, tuple[float, str]] = {}
+    while pending:
+        try:
+            done = distributed.wait([f for f, _ in pending.values()], timeout=0.5, return_when="FIRST_COMPLETED").done
+        except (TimeoutError, distributed.TimeoutError):
+            done = set()
+        for key in [k for k, (f, _) in pending.items() if f in done]:
+            fut, path = pending.pop(key)
+            try:
+                row = fut.result()
+            except Exception as exc:  # the worker itself died
+                row = dict(_empty_row(path), error=f"{type(exc).__name__}: {exc}")
+            rows[row["path"]] = row
+            bar.update(1)
+        now = time.monotonic()
+        try:
+            executing = client.run(_executing)  # the scheduler's "processing" includes queued tasks
+        except Exception as exc:  # a worker restarting: ask again at the next turn
+            log.debug("could not ask the workers what they execute: %s", exc)
+            executing = {}
+        for worker, keys in executing.items():
+            for key in keys:
+                started.setdefault(str(key), (now, worker))
+        for key, (t0, worker) in list(started.items()):
+            if key in pending and now - t0 > limits[pending[key][1]]:
+                fut, path = pending.pop(key)
+                client.cancel(fut)
+                limit = limits[path]
+                rows[path] = dict(_empty_row(path), error=f"timed out after {limit:g} s (--timeout)", seconds=limit)
+                log.warning("%s: timed out after %g s; its worker is restarted", Path(path).name, limit)
+                try:
+                    client.restart_workers([worker], timeout=60)
+                except Exception as exc:  # the worker may be gone already
+                    log.warning("could not restart the worker %s: %s", worker, exc)
+                bar.update(1)
+
+
+def _executing(dask_worker: Any) -> list[str]:
+    """The keys of the tasks a worker is running now (run on each worker by ``Client.run``)."""
+    return [str(ts.key) for ts in dask_worker.state.executing]
 
 
 def _quiet_dask() -> None:

@@ -241,9 +241,12 @@ def cmd_batch(args: argparse.Namespace) -> int:
     import hdtfusion as hf
 
     from ..outputs import SafeFolder
-    from .batch_runner import run_batch
+    from .batch_runner import load_security, run_batch
 
     out = Path(args.output)
+    if args.security and not args.scheduler:
+        raise hf.ConfigError("--security is for --scheduler; the local cluster makes its own credentials")
+    security = load_security(args.security) if args.security else None
     config = hf.AlignerConfig.from_yaml(args.config).to_dict() if args.config else None
     cell = hf.workcell.Workcell.from_yaml(Path(args.workcell)) if args.workcell else None
     folder = SafeFolder(out, force=args.force)  # written whole under OUT.partial/, renamed when complete
@@ -258,6 +261,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
                 wellbeing=not args.no_wellbeing,
                 progress=not args.quiet,
                 workcell=cell,
+                timeout_s=args.timeout,
+                security=security,
             )
     except KeyboardInterrupt:
         return folder_interrupted(folder)
@@ -533,7 +538,19 @@ def _add_batch(sub) -> None:
     )
     bt.add_argument("folder", metavar="FOLDER")
     bt.add_argument("-o", "--output", required=True, metavar="OUT")
-    bt.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (tcp://host:8786)")
+    bt.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (tls://host:8786)")
+    bt.add_argument(
+        "--security",
+        metavar="FILE",
+        help="Dask's TLS settings for --scheduler (YAML: tls_ca_file, tls_client_cert, tls_client_key)",
+    )
+    bt.add_argument(
+        "--timeout",
+        type=positive_seconds,
+        metavar="S",
+        help="each recording's time limit once a worker starts it (default: 60 s plus half its duration); "
+        "a recording over it is stopped and reported in its row",
+    )
     bt.add_argument("--workers", type=positive_int, default=2, metavar="N", help="local worker processes (2)")
     bt.add_argument("--config", metavar="YAML", help="aligner configuration (the lab default when not given)")
     bt.add_argument("--no-wellbeing", action="store_true", help="align only")

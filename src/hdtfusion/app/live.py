@@ -319,6 +319,8 @@ class Session:
         self._ref_frame = ""
         self._last_ref_host = math.nan
         self._last_ref_stamp = -math.inf
+        self._last_moving_stamp = -math.inf
+        self._held: deque[tuple[Skeleton, float]] = deque()  # references waiting for the inertial stream
         #: How often the aligner started again because the reference stamps went back.
         self.restarts = 0
         self._start = time.time()
@@ -380,6 +382,7 @@ class Session:
         for t in self._tasks:
             with contextlib.suppress(BaseException):
                 await t
+        self._release_references(everything=True)
         self.aligner.flush()
         if self._sink is not None:
             self._sink.close(ended)
@@ -432,9 +435,12 @@ class Session:
                 self._ref_frame = skel.frame_id
                 self._last_ref_host = time.time()
                 self._restart_if_back(skel.stamp)
-                self.aligner.push_reference(skel)
+                self._held.append((skel, time.monotonic()))
+                self._release_references()
             elif item.role == "moving":
                 self.aligner.push_moving(skel)
+                self._last_moving_stamp = max(self._last_moving_stamp, skel.stamp)
+                self._release_references()
                 step = self.aligner.last_step  # its transform is the buffer's estimate now
                 if step is not None and step.transform is not None:
                     self._aligned(source, skel, step.transform)
@@ -458,13 +464,30 @@ class Session:
     #: that loops, a tracker restarted): without it, every later frame would be out of order.
     RESTART_S = 1.0
 
+    #: Seconds a reference skeleton waits for the inertial stream to reach its stamp before it is
+    #: aligned with what has come (the inertial stream stalled or ended).
+    HOLD_S = 1.0
+
+    def _release_references(self, everything: bool = False) -> None:
+        """Hand the held reference skeletons to the aligner once the inertial stream has reached
+        their stamps, so that each is paired as the whole recording would pair it, whatever the
+        order in which the two streams' items arrive (two topics, two queues, one lagging); one
+        held longer than :attr:`HOLD_S`, or all at the end, goes with what there is."""
+        held = self._held
+        now = time.monotonic()
+        everything = everything or self.config.aligner.pairing == "latest"  # it pairs what came last
+        while held and (everything or held[0][0].stamp <= self._last_moving_stamp or now - held[0][1] > self.HOLD_S):
+            self.aligner.push_reference(held.popleft()[0])
+
     def _restart_if_back(self, stamp: float) -> None:
         last = self._last_ref_stamp
         self._last_ref_stamp = stamp
         if stamp < last - self.RESTART_S:
             log.warning("the reference stamps went back %.1f s: the aligner starts again", last - stamp)
+            self._release_references(everything=True)
             self.aligner.flush()
             self.aligner = SkeletonAligner(self.config.aligner, on_step=self._on_step)
+            self._last_moving_stamp = -math.inf
             self.restarts += 1
 
     def _aligned(self, source: str, skel: Skeleton, T: Any) -> None:
