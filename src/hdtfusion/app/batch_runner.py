@@ -15,6 +15,7 @@ import math
 import re
 import time
 import traceback
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -220,7 +221,9 @@ def default_timeout(path: Any) -> float:
     from hdtfusion.adapters import mcap_io
 
     try:
-        infos = [t for t in mcap_io.topics(path) if t.count and math.isfinite(t.start) and math.isfinite(t.end)]
+        with warnings.catch_warnings():  # a damaged file: its own job says so, in its row
+            warnings.simplefilter("ignore")
+            infos = [t for t in mcap_io.topics(path) if t.count and math.isfinite(t.start) and math.isfinite(t.end)]
         duration = max(t.end for t in infos) - min(t.start for t in infos) if infos else 0.0
     except (HdtfusionError, OSError):
         return 600.0
