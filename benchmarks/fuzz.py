@@ -1,7 +1,9 @@
 """The long fuzz run: every parser's seeded mutator with many more inputs than the test suite's.
 
 ``python benchmarks/fuzz.py [N]`` prints, per target, the inputs tried, the foreign exceptions (the
-goal is 0), the slowest input and the process's peak memory.
+goal is 0), the slowest input and the process's peak memory. ``python benchmarks/fuzz.py --sweeps
+[N]`` runs the indicator functions' hypothesis sweeps with N cases each (default 5,000), every case
+held to 5 s.
 """
 
 from __future__ import annotations
@@ -19,9 +21,40 @@ sys.path.insert(0, str(ROOT))
 from tests.fuzzing import fuzz  # noqa: E402
 from tests.test_fuzz import _targets  # noqa: E402
 
+#: The seeded hypothesis sweeps of the indicator functions (any array, rate, stamps, load).
+SWEEPS = (
+    "tests/test_physio.py::test_the_physiology_functions_raise_only_their_own_errors",
+    "tests/test_ergonomics.py::test_the_ergonomics_functions_raise_only_their_own_errors",
+)
+
+
+def sweeps(n: int) -> int:
+    """The indicator sweeps with ``n`` cases each, every case held to 5 s (hypothesis' deadline), in
+    a child process whose peak memory is printed; the exit code is pytest's."""
+    import os
+    import subprocess
+
+    env = {**os.environ, "HDTFUSION_SWEEP_EXAMPLES": str(n), "HDTFUSION_SWEEP_DEADLINE_MS": "5000"}
+    code = 0
+    for test in SWEEPS:
+        t0 = time.perf_counter()
+        done = subprocess.run(
+            [sys.executable, "-m", "pytest", "-q", "-n0", "-p", "no:warnings", test],
+            cwd=ROOT, env=env, capture_output=True, text=True,
+        )  # fmt: skip
+        took = time.perf_counter() - t0
+        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+        tail = (done.stdout.strip().splitlines() or ["?"])[-1]
+        print(f"{test.split('::')[1]}: {n:,} cases, {took:.0f} s, peak memory {peak:.0f} MiB: {tail}")
+        code = code or done.returncode
+    return code
+
 
 def main(argv: list[str] | None = None) -> int:
-    n = int((argv or sys.argv[1:] or ["20000"])[0])
+    args = list(sys.argv[1:] if argv is None else argv)
+    if args and args[0] == "--sweeps":
+        return sweeps(int((args[1:] or ["5000"])[0]))
+    n = int((args or ["20000"])[0])
     warnings.simplefilter("ignore")
     import logging
 

@@ -63,3 +63,18 @@ def rosbags_typestore():
             types.update(typesys.get_types_from_msg(text, f"{pkg}/msg/{t}"))
     store.register(types)
     return store
+
+
+def sweep_settings(examples: int) -> dict:
+    """Hypothesis settings of a seeded sweep: ``examples`` cases in the suite, or as many as
+    ``HDTFUSION_SWEEP_EXAMPLES`` says with every case held to ``HDTFUSION_SWEEP_DEADLINE_MS``
+    (``benchmarks/fuzz.py --sweeps``: the long run)."""
+    import os
+
+    long_run = os.environ.get("HDTFUSION_SWEEP_EXAMPLES")
+    deadline = os.environ.get("HDTFUSION_SWEEP_DEADLINE_MS")
+    return {
+        "max_examples": int(long_run) if long_run else examples,
+        "deadline": float(deadline) if deadline else None,
+        "derandomize": True,
+    }

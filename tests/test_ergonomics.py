@@ -11,6 +11,8 @@ from hdtfusion import ergonomics as E
 from hdtfusion.ergonomics import _common
 from hdtfusion.ergonomics import _tables as T
 
+from .helpers import sweep_settings
+
 # MVN segment ids (1-based) -> row
 PELVIS, NECK, HEAD = 0, 5, 6
 R_SH, R_EL, R_WR, L_SH, L_EL, L_WR = 8, 9, 10, 12, 13, 14
@@ -428,7 +430,7 @@ def test_joint_ids_that_are_not_integers_are_refused():
 
 
 # ----------------------------------------------------------------------------------------- bounded cost
-@settings(max_examples=200, deadline=None, derandomize=True)
+@settings(**sweep_settings(200))
 @given(data=st.data())
 def test_the_ergonomics_functions_raise_only_their_own_errors(data):
     """Any positions (NaN, infinities, 1e300, wrong shapes), any stamps (unsorted, repeated, NaN,

@@ -14,7 +14,7 @@ from hdtfusion.app.sim.physiology import SCR_PEAK_S, beat_series, ecg_from_beats
 from hdtfusion.physio import clean_rr, eda_components, hrv_frequency, hrv_time, r_peaks, scr_peaks
 from hdtfusion.physio.evaluation import match_events
 
-from .helpers import real_data
+from .helpers import real_data, sweep_settings
 
 
 def _lcs_matches(a_ms: np.ndarray, b_ms: np.ndarray, tol_ms: float) -> int:
@@ -547,7 +547,7 @@ def test_scr_peaks_on_neurokit2s_simulated_eda(seed):
 # ------------------------------------------------------------------------------------- bounded cost
 
 
-@settings(max_examples=150, deadline=None, derandomize=True)
+@settings(**sweep_settings(150))
 @given(data=st.data())
 def test_the_physiology_functions_raise_only_their_own_errors(data):
     """Any array and any rate: a result or an hdtfusion error, never a foreign exception (47 of 5,000
@@ -805,3 +805,19 @@ def test_scr_peaks_give_each_responses_prominence():
     assert np.all(scr.prominence_uS >= 0.75 * scr.amplitude_uS)  # an isolated response: about its rise
     clear = scr.prominence_uS >= 0.05  # how a user keeps the clear ones
     assert clear.all()
+
+
+def test_what_the_long_sweep_found_stays_fixed():
+    """``benchmarks/fuzz.py --sweeps 3000`` found two foreign exceptions the suite's 150 cases had not:
+    intervals of 2.5e-16 s beside one of 1 s made a "missed beat" split into 4e15 parts
+    (MemoryError), and a Lomb-Scargle grid of 257 frequencies left a last block of one, which
+    scipy returns 0-d (ValueError)."""
+    from hdtfusion.physio.rr import MAX_MISSED
+
+    c = clean_rr([1.0, 2.5e-16, 2.5e-16, 2.5e-16, 2.5e-16])
+    assert c.nn_s.size <= 5 * (MAX_MISSED + 1)
+    k = np.arange(101)
+    rr = 0.8 + 0.02 * np.sin(k / 3.0)
+    rr *= 80.0 / rr[1:].sum()  # 80 s between the first beat and the last: 257 frequencies
+    f = hrv_frequency(rr, method="lombscargle")
+    assert np.isfinite(f.hf_ms2) and f.hf_ms2 > 0

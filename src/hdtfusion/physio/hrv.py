@@ -216,6 +216,7 @@ def _lombscargle(t: np.ndarray, nn: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     freqs = np.arange(1, int(HF_HZ[1] / df) + 2) * df
     # in blocks of frequencies: the same values, with memory of one block at a time
     w = 2 * np.pi * freqs
-    power = np.concatenate([sps.lombscargle(t, y, w[k : k + 256]) for k in range(0, len(w), 256)])
+    # (a block of one frequency comes back 0-d from scipy: atleast_1d)
+    power = np.concatenate([np.atleast_1d(sps.lombscargle(t, y, w[k : k + 256])) for k in range(0, len(w), 256)])
     # P(f) ~ |sum y e^{-2 pi i f t}|^2 / N, so the one-sided PSD is 2 P / f_s with f_s = N / T
     return freqs, 2.0 * power * duration / len(t)

@@ -17,7 +17,9 @@ at either end of the series a criterion uses the neighbours that exist):
 - **Long or short interval** ``n``: :math:`|M^s_n| > 3`, or :math:`S_{21} = \Delta^s_n` beyond ±1
   with :math:`S_{22}` (the smaller of :math:`\Delta^s_{n+1}, \Delta^s_{n+2}` if :math:`S_{21} \ge 0`,
   else the larger) beyond ∓1. A long one is a **missed** beat when
-  :math:`k = \operatorname{round}(RR_n/\tilde{RR}_n) \ge 2` and :math:`|RR_n/k - \tilde{RR}_n| < Th_2`;
+  :math:`k = \operatorname{round}(RR_n/\tilde{RR}_n) \ge 2` and :math:`|RR_n/k - \tilde{RR}_n| < Th_2`,
+  with at most :data:`MAX_MISSED` beats missed in a row (:math:`k \le 5`; a longer interval is a
+  gap in the detection, not missed beats, and stays a long one);
   a short one is an **extra** beat when :math:`|RR_n + RR_{n+1} - \tilde{RR}_n| < Th_2`.
 
 **Corrections keep the beats' timing** (the sum of the intervals is unchanged) wherever the
@@ -51,6 +53,9 @@ KINDS = ("ectopic", "missed", "extra", "long", "short")
 THRESHOLD_BEATS = 91
 #: Beats in the running median :math:`\tilde{RR}`.
 MEDIAN_BEATS = 11
+#: Beats a "missed" interval may hide at most: a longer run is a gap in the detection (the split
+#: would make ``k`` intervals, so this also bounds the output's length, whatever the values).
+MAX_MISSED = 4
 #: Floor of both thresholds (s).
 MIN_THRESHOLD_S = 0.01
 _ALPHA = 5.2
@@ -175,7 +180,7 @@ def clean_rr(rr_s: Any) -> RrCleaning:
             continue
         if rr[n] > med[n]:
             k = round(rr[n] / med[n])
-            if k >= 2 and abs(rr[n] / k - med[n]) < th2[n]:
+            if 2 <= k <= MAX_MISSED + 1 and abs(rr[n] / k - med[n]) < th2[n]:
                 kind_at[n], parts[n] = "missed", k
             else:
                 kind_at[n] = "long"
