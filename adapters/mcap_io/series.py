@@ -26,7 +26,7 @@ from hdtfusion.joints import joint_system
 from . import messages as M
 from .reader import UNDERSTOOD, Decoders, RecordingError, Skips, iter_raw, skeletons_from, standard_layout, topics
 
-__all__ = ["SkeletonSeries", "read_skeleton_series"]
+__all__ = ["SeriesBuilder", "SkeletonSeries", "read_skeleton_series"]
 
 #: Messages decoded together at most (bounds the memory of a batch to about this many messages).
 BATCH = 4096
@@ -84,47 +84,70 @@ def read_skeleton_series(path: Any, topic: str) -> SkeletonSeries:
     if topic not in infos:
         raise RecordingError(f"{path} has no topic {topic!r}; it has {sorted(infos)}")
     decoders = Decoders()
-    parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # (stamps, ids (M, n), pos, conf)
-    frames: list[str] = []
-    batch: list[bytes] = []
-    key: tuple | None = None
-    skips = Skips(topic)
-
-    def flush() -> None:
-        if batch:
-            parts.append(_batch(batch, frames))
-            batch.clear()
-
+    builder = SeriesBuilder(topic)
     for schema, _ch, msg in iter_raw(path, [topic]):
         if schema is None:
             raise RecordingError(f"topic {topic!r} has no schema")
         t, codec = decoders.get(schema)
         if UNDERSTOOD.get(t) != "skeleton":
             raise RecordingError(f"topic {topic!r} has type {schema.name}, which is not a skeleton type")
-        data = bytes(msg.data)
+        builder.add(t, codec, bytes(msg.data), msg.log_time)
+    return builder.series(path)
+
+
+class SeriesBuilder:
+    """Collects one skeleton topic's messages, in file order, into a :class:`SkeletonSeries`:
+    consecutive messages of one layout decoded together, the others one by one (the module says
+    how). :func:`read_skeleton_series` and the ``align`` job (which copies every message in the
+    same pass) both build with it."""
+
+    def __init__(self, topic: str) -> None:
+        self.topic = topic
+        self._parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # (stamps, ids, pos, conf)
+        self._frames: list[str] = []
+        self._batch: list[bytes] = []
+        self._key: tuple | None = None
+        self._skips = Skips(topic)
+
+    def add(self, t: str, codec: Any, data: bytes, log_time: int) -> None:
+        """One message of normalised type ``t`` (decoded with ``codec`` when it is not of the
+        batched layout); one whose bytes do not match is counted and warned about at the end."""
         if t == "hiros_skeleton_msgs/StampedSkeleton" and standard_layout(codec, t):
             k = _layout_key(data)
             if k is not None:
-                if k != key or len(batch) >= BATCH:
-                    flush()
-                    key = k
-                batch.append(data)
-                continue
-        flush()
-        key = None
+                if k != self._key or len(self._batch) >= BATCH:
+                    self._flush()
+                    self._key = k
+                self._batch.append(data)
+                return
+        self._flush()
+        self._key = None
         try:
             skels = skeletons_from(t, codec, data)
         except (ProtocolError, InputError) as exc:
-            skips.add(msg.log_time, exc)
-            continue
+            self._skips.add(log_time, exc)
+            return
         for s in skels:
-            parts.append(_rows([s]))
-            frames.append(s.frame_id)
-    flush()
-    skips.close()
-    if not parts:
-        raise RecordingError(f"{path}: {topic} holds no skeleton")
-    return _assemble(parts, frames[0] if frames else "")
+            self._parts.append(_rows([s]))
+            self._frames.append(s.frame_id)
+
+    def _flush(self) -> None:
+        if self._batch:
+            self._parts.append(_batch(self._batch, self._frames))
+            self._batch.clear()
+
+    def series(self, path: Any = "") -> SkeletonSeries:
+        """The series of what was added; :class:`RecordingError` when it holds no skeleton."""
+        self._flush()
+        self._skips.close()
+        if not self._parts:
+            raise RecordingError(f"{path}: {self.topic} holds no skeleton")
+        return _assemble(self._parts, self._frames[0] if self._frames else "")
+
+    @property
+    def skipped(self) -> int:
+        """Messages left out because their bytes did not match their schema."""
+        return self._skips.count
 
 
 def _layout_key(data: bytes) -> tuple | None:

@@ -191,9 +191,11 @@ class _AlignJob:
         order they were recorded (the order a live aligner would have seen)."""
         from hdtfusion.adapters import mcap_io
         from hdtfusion.adapters.mcap_io.reader import Decoders, skeletons_from
+        from hdtfusion.adapters.mcap_io.series import SeriesBuilder
 
         plan, decoders = self.plan, Decoders()
         wanted = (plan.reference_topic, plan.moving_topic)
+        builders = {t: SeriesBuilder(t) for t in wanted} if self.batch else {}
         label = "copying and reading" if self.batch else "copying and aligning"
         with Progress(plan.total, label, enabled=progress) as bar:
             for k, (schema, ch, msg) in enumerate(mcap_io.iter_raw(plan.source, strict=strict)):
@@ -205,6 +207,9 @@ class _AlignJob:
                 if ch.topic not in wanted:
                     continue
                 t, codec = decoders.get(schema)
+                if self.batch:  # columns: decoded together after the pass
+                    builders[ch.topic].add(t, codec, bytes(msg.data), msg.log_time)
+                    continue
                 try:
                     skels = skeletons_from(t, codec, msg.data)
                 except (hf.ProtocolError, hf.InputError) as exc:
@@ -213,6 +218,7 @@ class _AlignJob:
                     continue
                 for skel in skels:
                     self.take(skel, reference=ch.topic == plan.reference_topic)
+        self.builders = builders
 
     def take(self, skel: hf.Skeleton, *, reference: bool) -> None:
         """A decoded skeleton: to the aligner (streaming) or to the lists (batch)."""
@@ -232,23 +238,136 @@ class _AlignJob:
             self.write_aligned(skel, None)
 
     def align_collected(self, *, progress: bool) -> None:
-        """The batch path: :func:`hdtfusion.align_sequence` over the collected streams, then its steps and
-        the aligned skeleton written as the streaming path writes them."""
+        """The batch path: :func:`hdtfusion.align_sequence` over the two topics as arrays, then the
+        steps, ``/tf`` and the aligned skeleton written from the result's arrays: the messages the
+        streaming path writes one by one."""
         from hdtfusion.adapters.mcap_io import RecordingError
 
-        refs, movs = self.collected
-        if not refs or not movs:
-            raise RecordingError("one of the skeleton streams is empty")
-        res = hf.align_sequence(refs, movs, self.config)
-        with Progress(len(res), "writing the alignment", enabled=progress) as bar:
-            for i in range(len(res)):
-                self.on_step(res.step(i))
-                if i % 5000 == 0:
-                    bar.update(5000)
-        R_in, t_in = res.transform_at([m.stamp for m in movs])
-        for m, R, tt in zip(movs, R_in, t_in):
-            if not np.isnan(tt[0]):
-                self.write_aligned(m, hf.Transform(R, tt, check=False))
+        plan = self.plan
+        try:
+            ref = self.builders[plan.reference_topic].series(plan.source)
+            mov = self.builders[plan.moving_topic].series(plan.source)
+        except RecordingError:
+            raise RecordingError("one of the skeleton streams is empty") from None
+        for b in self.builders.values():
+            if b.skipped:
+                self.skipped["undecodable message"] += b.skipped
+        self.ref_frame, self.mov_frame = ref.frame_id, mov.frame_id
+        conf = ref.confidence if np.isfinite(ref.confidence).any() else None
+        res = hf.align_sequence(
+            ref.positions,
+            mov.positions,
+            self.config,
+            reference_stamps=ref.stamps,
+            moving_stamps=mov.stamps,
+            reference_ids=ref.ids,
+            moving_ids=mov.ids,
+            reference_confidences=conf,
+        )
+        with Progress(2, "writing the alignment", enabled=progress) as bar:
+            self.write_steps(res)
+            bar.update(1)
+            self.write_aligned_series(mov, res)
+            bar.update(1)
+
+    def write_steps(self, res: Any) -> None:
+        """Every step's diagnostics on ``/hdtfusion/alignment`` and, where aligned, its estimate in the
+        root frames on ``/tf``: as :meth:`on_step` writes them, from the result's arrays."""
+        from hdtfusion.adapters.mcap_io import messages as M
+        from hdtfusion.rotations import quat_xyzw_from_matrix
+
+        from ..fit import SKIP_REASONS
+
+        S = len(res)
+        self.summary.steps += S
+        codes = res.skip_code
+        for c, n in zip(*np.unique(codes[codes >= 0], return_counts=True)):
+            self.skipped[SKIP_REASONS[int(c)]] += int(n)
+        ok = codes < 0
+        self.residuals.extend(res.rms[ok & np.isfinite(res.rms)].tolist())
+
+        def tq(R: np.ndarray, t: np.ndarray) -> np.ndarray:  # (S, 7): translation, quaternion; NaN when absent
+            out = np.full((S, 7), np.nan)
+            have = ~np.isnan(t[:, 0])
+            out[have, :3] = t[have]
+            out[have, 3:] = quat_xyzw_from_matrix(R[have])
+            return out
+
+        frame_tq, est_tq = tq(res.frame_rotation, res.frame_translation), tq(res.rotation, res.translation)
+        step_type, tf_type = M.ROS_NAMES["AlignmentStep"], M.ROS_NAMES["TFMessage"]
+        rows = zip(
+            res.stamps.tolist(),
+            codes.tolist(),
+            res.rms.tolist(),
+            res.n_rotation_pairs.tolist(),
+            res.n_clusters.tolist(),
+            res.flipped.tolist(),
+            res.skew.tolist(),
+            frame_tq.tolist(),
+            est_tq.tolist(),
+        )
+        for stamp, code, rms, pairs, clusters, flipped, skew, ftq, etq in rows:
+            reason = None if code < 0 else SKIP_REASONS[code]
+            data = M.encode_alignment_step(stamp, self.ref_frame, reason, rms, pairs, clusters, flipped, skew, ftq, etq)
+            self.rec.write("/hdtfusion/alignment", step_type, data, stamp)
+        have = ~np.isnan(res.translation[:, 0])
+        if not have.any():
+            return
+        ref_root, mov_root, R_root, t_root = self.roots_of(res.rotation[have], res.translation[have])
+        q_root = quat_xyzw_from_matrix(R_root)
+        self.T_root = hf.Transform(R_root[-1], t_root[-1], check=False)  # the last estimate, as on_step keeps it
+        self.roots = (ref_root, mov_root)
+        aligned = ok[have]
+        stamps = res.stamps[have][aligned]
+        for stamp, t, q in zip(stamps.tolist(), t_root[aligned].tolist(), q_root[aligned].tolist()):
+            self.rec.write("/tf", tf_type, M.encode_tf_message(stamp, [(ref_root, mov_root, t, q)]), stamp)
+        self.stamps.extend(stamps.tolist())
+        self.translations.extend(t_root[aligned])
+        self.rotations.extend(R_root[aligned])
+
+    def roots_of(self, R: np.ndarray, t: np.ndarray) -> tuple[str, str, np.ndarray, np.ndarray]:
+        """:meth:`root_of` for arrays of estimates ``(K, 3, 3)``, ``(K, 3)``: ``A T B`` composed as
+        :class:`~hdtfusion.Transform` composes (rotation ``A_R T_R``, then ``B``)."""
+        key = (self.ref_frame, self.mov_frame)
+        if key not in self._root_parts:
+            self.root_of(hf.Transform.identity())  # caches the parts
+        ref_root, mov_root, A, B = self._root_parts[key]
+        if A is not None:
+            R, t = A.rotation @ R, t @ A.rotation.T + A.translation
+        if B is not None:
+            R, t = R @ B.rotation, np.einsum("kij,j->ki", R, B.translation) + t
+        return ref_root, mov_root, R, t
+
+    def write_aligned_series(self, mov: Any, res: Any) -> None:
+        """Each moving frame in the reference root frame with the estimate in force at its stamp
+        (``/hdtfusion/aligned_skeleton``; markers at 10 Hz), computed for all frames at once."""
+        R_in, t_in = res.transform_at(mov.stamps)
+        have = ~np.isnan(t_in[:, 0])
+        if not have.any():
+            return
+        tree = self.plan.tree
+        ref_root, _, R, t = self.roots_of(R_in[have], t_in[have])
+        f = mov.frame_id
+        T_mm = tree.lookup(tree.root(f), f) if f in tree else None
+        if T_mm is not None and not T_mm.allclose(hf.Transform.identity(), atol=0.0):
+            R, t = R @ T_mm.rotation, np.einsum("kij,j->ki", R, T_mm.translation) + t
+        P = mov.positions[have]
+        aligned = P @ R.transpose(0, 2, 1) + t[:, None, :]  # p R^T + t, as Transform.apply maps points
+        stamps = mov.stamps[have].tolist()
+        conf = mov.confidence[have]
+        last_marker = None
+        for k, stamp in enumerate(stamps):
+            known = np.isfinite(P[k]).all(axis=1)
+            skel = hf.Skeleton(mov.ids[known], aligned[k][known], stamp, ref_root, conf[k][known], check=False)
+            self.rec.write_skeleton("/hdtfusion/aligned_skeleton", skel)
+            decisecond = round(stamp * 10)
+            if self.markers and decisecond != last_marker:
+                from hdtfusion.adapters.mcap_io import COLORS
+
+                last_marker = decisecond  # 10 Hz is enough to look at
+                self.rec.write_skeleton_markers(
+                    "/hdtfusion/aligned_markers", skel, XSENS_BONES, ns="aligned", color=COLORS["aligned"]
+                )
 
     # --- writing ------------------------------------------------------------------------------------
     def on_step(self, step: hf.AlignmentStep) -> None:
