@@ -580,3 +580,29 @@ def test_the_columnar_series_equals_the_per_message_skeletons(tmp_path_factory, 
             np.testing.assert_array_equal(series.confidence[k][np.searchsorted(series.ids, s.ids)], s.confidences)
         back = series.skeleton(k)
         np.testing.assert_array_equal(back.ids, s.ids)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.integers(0, 40),
+    st.integers(1, 32),
+    st.floats(0.0, 0.6),
+    st.booleans(),
+    st.sampled_from(["world", "depth_camera_link", ""]),
+    st.integers(0, 2**31 - 1),
+)
+def test_skeletons_encoded_together_are_the_bytes_of_each_encoded_alone(T, J, missing, with_conf, frame, seed):
+    """``SkeletonEncoder.encode_many`` (the aligned skeleton of ``align``, written in columns) gives,
+    row for row, the bytes of ``encode``: any count of frames and joints, any joints missing (rows
+    of the same layout written together), with or without confidences, stamps that round to the
+    nanosecond either way."""
+    rng = np.random.default_rng(seed)
+    pos = rng.normal(size=(T, J, 3))
+    pos[rng.random((T, J)) < missing] = np.nan
+    conf = rng.random((T, J)) if with_conf else None
+    stamps = 1767254400.0 + np.cumsum(rng.random(T) / 30) + rng.integers(0, 2, T) * 0.4999999995e-9
+    ids = np.sort(rng.choice(100, J, replace=False))
+    many = M.SkeletonEncoder().encode_many(stamps, frame, ids, pos, conf)
+    for k in range(T):
+        c = None if conf is None else conf[k]
+        assert many[k] == M.SkeletonEncoder().encode(float(stamps[k]), frame, ids, pos[k], c), k

@@ -554,3 +554,49 @@ class SkeletonEncoder:
             if confidences is not None:
                 f64[conf_idx] = confidences[known]
         return bytes(out)
+
+    def encode_many(
+        self,
+        stamps: np.ndarray,
+        frame_id: str,
+        ids: np.ndarray,
+        positions: np.ndarray,
+        confidences: np.ndarray | None,
+        skeleton_id: int = 0,
+    ) -> list[bytes]:
+        """:meth:`encode` of every row of ``positions (T, J, 3)`` (``confidences (T, J)``) at
+        ``stamps (T,)``, the rows of one layout (the same known joints) written together into copies
+        of its template with numpy; the bytes are :meth:`encode`'s, row for row."""
+        T = len(stamps)
+        out: list[bytes | None] = [None] * T
+        known = np.isfinite(positions).all(axis=2)
+        keys, group = np.unique(known, axis=0, return_inverse=True) if T else (known, np.zeros(0, int))
+        ns = np.round(np.asarray(stamps, dtype=np.float64) * 1e9).astype(np.int64)
+        sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000
+        for g, mask in enumerate(keys):
+            rows = np.flatnonzero(group.ravel() == g)
+            r0 = int(rows[0])
+            c0 = None if confidences is None else confidences[r0]
+            self.encode(float(stamps[r0]), frame_id, ids, positions[r0], c0, skeleton_id)  # caches the layout
+            key = (frame_id, ids.tobytes(), mask.tobytes(), skeleton_id, confidences is None)
+            hit = self._cache.get(key)
+            if hit is None:  # pragma: no cover - a layout encode() could not cache: one by one
+                for r in rows.tolist():
+                    c = None if confidences is None else confidences[r]
+                    out[r] = self.encode(float(stamps[r]), frame_id, ids, positions[r], c, skeleton_id)
+                continue
+            template, src, conf_idx, pos_idx = hit
+            L = len(template)
+            buf = np.tile(np.frombuffer(bytes(template), dtype=np.uint8), (rows.size, 1))
+            words = buf[:, 4 : 4 + (L - 4) // 4 * 4].view("<u4")
+            for at in (0, src // 4):  # the header's stamp, then the skeleton's source time
+                words[:, at] = sec[rows].astype(np.int32).view(np.uint32)
+                words[:, at + 1] = nsec[rows].astype(np.uint32)
+            if pos_idx.size:
+                f64 = buf[:, 4 : 4 + (L - 4) // 8 * 8].view("<f8")
+                f64[:, pos_idx] = positions[rows][:, mask]
+                if confidences is not None:
+                    f64[:, conf_idx] = confidences[rows][:, mask]
+            for r, row in zip(rows.tolist(), buf):
+                out[r] = row.tobytes()
+        return out  # type: ignore[return-value]

@@ -225,6 +225,12 @@ class Recorder(MessageWriter):
         pt = _ns(publish_time) if publish_time else lt
         self._add(lambda: self._channel(topic, ros_type, schema), lt, data, pt, None)
 
+    def write_many(self, topic: str, ros_type: str, datas: list[bytes], log_times: list[float]) -> None:
+        """:meth:`write` of each message, the channel looked up once (the same records)."""
+        for data, t in zip(datas, log_times):
+            lt = _ns(t)
+            self._add(lambda: self._channel(topic, ros_type), lt, data, lt, None)
+
     def _add(self, channel: Callable[[], int], log_time: int, data: bytes, publish_time: int, sequence: int | None):
         """Append one message (its channel id from ``channel()``, registered on first use) while a
         signal waits (see :meth:`__enter__`), and flush when ``flush_interval`` has passed."""

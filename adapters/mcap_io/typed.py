@@ -33,6 +33,19 @@ class MessageWriter:
         """Send one serialized message (CDR with its encapsulation header); ``log_time`` in Unix seconds."""
         raise NotImplementedError
 
+    def write_many(self, topic: str, ros_type: str, datas: list[bytes], log_times: list[float]) -> None:
+        """:meth:`write` of each message in turn (a transport may do it faster)."""
+        for data, t in zip(datas, log_times):
+            self.write(topic, ros_type, data, t)
+
+    def write_skeletons(
+        self, topic: str, stamps: np.ndarray, frame_id: str, ids: np.ndarray, positions: np.ndarray, confidences=None
+    ) -> None:
+        """:meth:`write_skeleton` of every row of ``positions (T, J, 3)`` (NaN: a joint the frame does
+        not have), logged at its stamp: the same messages, encoded together."""
+        datas = self._skeleton_encoder.encode_many(stamps, frame_id, ids, positions, confidences)
+        self.write_many(topic, M.ROS_NAMES["StampedSkeleton"], datas, np.asarray(stamps, dtype=float).tolist())
+
     def codec(self, ros_type: str) -> Codec:
         c = self._codecs.get(ros_type)
         if c is None:

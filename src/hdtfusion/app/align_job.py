@@ -353,21 +353,23 @@ class _AlignJob:
             R, t = R @ T_mm.rotation, np.einsum("kij,j->ki", R, T_mm.translation) + t
         P = mov.positions[have]
         aligned = P @ R.transpose(0, 2, 1) + t[:, None, :]  # p R^T + t, as Transform.apply maps points
-        stamps = mov.stamps[have].tolist()
-        conf = mov.confidence[have]
-        last_marker = None
-        for k, stamp in enumerate(stamps):
-            known = np.isfinite(P[k]).all(axis=1)
-            skel = hf.Skeleton(mov.ids[known], aligned[k][known], stamp, ref_root, conf[k][known], check=False)
-            self.rec.write_skeleton("/hdtfusion/aligned_skeleton", skel)
-            decisecond = round(stamp * 10)
-            if self.markers and decisecond != last_marker:
-                from hdtfusion.adapters.mcap_io import COLORS
+        stamps, conf = mov.stamps[have], mov.confidence[have]
+        aligned[~np.isfinite(P).all(axis=2)] = np.nan  # a joint the frame lacks stays out
+        self.rec.write_skeletons("/hdtfusion/aligned_skeleton", stamps, ref_root, mov.ids, aligned, conf)
+        if not self.markers:
+            return
+        from hdtfusion.adapters.mcap_io import COLORS
 
-                last_marker = decisecond  # 10 Hz is enough to look at
-                self.rec.write_skeleton_markers(
-                    "/hdtfusion/aligned_markers", skel, XSENS_BONES, ns="aligned", color=COLORS["aligned"]
-                )
+        deciseconds = np.round(stamps * 10)
+        first = np.flatnonzero(np.r_[True, deciseconds[1:] != deciseconds[:-1]])  # 10 Hz is enough to look at
+        for k in first.tolist():
+            known = np.isfinite(aligned[k]).all(axis=1)
+            skel = hf.Skeleton(
+                mov.ids[known], aligned[k][known], float(stamps[k]), ref_root, conf[k][known], check=False
+            )
+            self.rec.write_skeleton_markers(
+                "/hdtfusion/aligned_markers", skel, XSENS_BONES, ns="aligned", color=COLORS["aligned"]
+            )
 
     # --- writing ------------------------------------------------------------------------------------
     def on_step(self, step: hf.AlignmentStep) -> None:
