@@ -602,7 +602,9 @@ def test_skeletons_encoded_together_are_the_bytes_of_each_encoded_alone(T, J, mi
     conf = rng.random((T, J)) if with_conf else None
     stamps = 1767254400.0 + np.cumsum(rng.random(T) / 30) + rng.integers(0, 2, T) * 0.4999999995e-9
     ids = np.sort(rng.choice(100, J, replace=False))
-    many = M.SkeletonEncoder().encode_many(stamps, frame, ids, pos, conf)
+    enc = M.SkeletonEncoder()
+    enc.BLOCK = 7  # blocks end inside runs of one layout too
+    many = enc.encode_many(stamps, frame, ids, pos, conf)
     for k in range(T):
         c = None if conf is None else conf[k]
         assert many[k] == M.SkeletonEncoder().encode(float(stamps[k]), frame, ids, pos[k], c), k

@@ -465,15 +465,47 @@ def encode_alignment_step(
     return bytes(w.b)
 
 
+_MARKER_LAYOUTS: dict = {}  # layout key -> (template, [(stamp offset, points offset, n points)])
+_MAX_MARKER_LAYOUTS = 64
+
+
 def encode_marker_array(markers) -> bytes:
     """CDR of a ``visualization_msgs/MarkerArray`` (Humble definition) for markers given as tuples
     ``(stamp, frame_id, ns, id, type, scale (3,), color (4,), lifetime_s, points (n, 3))``; the pose
-    is the identity and every other field is empty."""
+    is the identity and every other field is empty.
+
+    The bytes of a layout (everything but the stamps and the points' values) are encoded once and
+    kept; a message of a known layout is that template with its stamps and points written in.
+    """
+    pts = [np.ascontiguousarray(m[8], dtype="<f8").reshape(-1, 3) for m in markers]
+    key = tuple(
+        (frame_id, ns, mid, mtype, tuple(scale), tuple(color), lifetime, p.shape[0])
+        for (_, frame_id, ns, mid, mtype, scale, color, lifetime, _), p in zip(markers, pts)
+    )
+    hit = _MARKER_LAYOUTS.get(key)
+    if hit is None:
+        hit = _marker_layout(markers, pts)
+        if len(_MARKER_LAYOUTS) >= _MAX_MARKER_LAYOUTS:
+            _MARKER_LAYOUTS.clear()
+        _MARKER_LAYOUTS[key] = hit
+    template, places = hit
+    out = bytearray(template)
+    for (stamp, *_), p, (at_stamp, at_points, _n) in zip(markers, pts, places):
+        struct.pack_into("<iI", out, at_stamp, *stamp_to_ros(stamp))
+        if p.shape[0]:
+            out[at_points : at_points + p.nbytes] = p.tobytes()
+    return bytes(out)
+
+
+def _marker_layout(markers, pts) -> tuple[bytes, list[tuple[int, int, int]]]:
+    """A layout's bytes (stamps 0, points 0) and where each marker's stamp and points go."""
     w = _Buf()
     w.pack("I", len(markers))
-    for stamp, frame_id, ns, mid, mtype, scale, color, lifetime, points in markers:
-        sec, nsec = stamp_to_ros(stamp)
-        w.pack("iI", sec, nsec)
+    places = []
+    for (_, frame_id, ns, mid, mtype, scale, color, lifetime, _), p in zip(markers, pts):
+        w.align(4)
+        at_stamp = len(w.b)
+        w.pack("iI", 0, 0)
         w.string(frame_id)
         w.string(ns)
         w.pack("iii", mid, mtype, 0)
@@ -483,11 +515,13 @@ def encode_marker_array(markers) -> bytes:
         ls = int(lifetime)
         w.pack("iI", ls, round((lifetime - ls) * 1e9))
         w.pack("?", False, align=1)
-        pts = np.ascontiguousarray(points, dtype="<f8").reshape(-1, 3)
-        w.pack("I", pts.shape[0])
-        if pts.shape[0]:
+        w.pack("I", p.shape[0])
+        at_points = len(w.b)
+        if p.shape[0]:
             w.align(8)
-            w.b.extend(pts.tobytes())
+            at_points = len(w.b)
+            w.b.extend(bytes(p.nbytes))
+        places.append((at_stamp, at_points, p.shape[0]))
         w.pack("I", 0)  # colors
         w.string("")  # texture_resource
         w.pack("iI", 0, 0)  # texture.header.stamp
@@ -500,13 +534,16 @@ def encode_marker_array(markers) -> bytes:
         w.string("")  # mesh_file.filename
         w.pack("I", 0)  # mesh_file.data
         w.pack("?", False, align=1)  # mesh_use_embedded_materials
-    return bytes(w.b)
+    return bytes(w.b), places
 
 
 class SkeletonEncoder:
     """:func:`encode_stamped_skeleton` with the layout cached per (frame, ids, known joints,
     skeleton id): a message then costs two stamp writes and one scatter of the doubles into a copy
     of the template. The bytes are identical to :func:`encode_stamped_skeleton`'s."""
+
+    #: Frames written together at most by :meth:`encode_many` (bounds its memory to a block).
+    BLOCK = 4096
 
     def __init__(self, max_layouts: int = 64) -> None:
         self._cache: dict = {}
@@ -568,35 +605,38 @@ class SkeletonEncoder:
         ``stamps (T,)``, the rows of one layout (the same known joints) written together into copies
         of its template with numpy; the bytes are :meth:`encode`'s, row for row."""
         T = len(stamps)
-        out: list[bytes | None] = [None] * T
+        out: list[bytes] = []
         known = np.isfinite(positions).all(axis=2)
-        keys, group = np.unique(known, axis=0, return_inverse=True) if T else (known, np.zeros(0, int))
         ns = np.round(np.asarray(stamps, dtype=np.float64) * 1e9).astype(np.int64)
-        sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000
-        for g, mask in enumerate(keys):
-            rows = np.flatnonzero(group.ravel() == g)
-            r0 = int(rows[0])
-            c0 = None if confidences is None else confidences[r0]
-            self.encode(float(stamps[r0]), frame_id, ids, positions[r0], c0, skeleton_id)  # caches the layout
-            key = (frame_id, ids.tobytes(), mask.tobytes(), skeleton_id, confidences is None)
-            hit = self._cache.get(key)
+        sec = (ns // 1_000_000_000).astype(np.int32).view(np.uint32)
+        nsec = (ns % 1_000_000_000).astype(np.uint32)
+        # runs of frames with the same known joints (one layout), in blocks of at most BLOCK rows
+        starts = np.flatnonzero(np.r_[True, (known[1:] != known[:-1]).any(axis=1)]) if T else np.zeros(0, int)
+        bounds = [(int(a), int(b)) for a, b in zip(starts, np.r_[starts[1:], T])]
+        for a, b in bounds:
+            mask = known[a]
+            c0 = None if confidences is None else confidences[a]
+            self.encode(float(stamps[a]), frame_id, ids, positions[a], c0, skeleton_id)  # caches the layout
+            hit = self._cache.get((frame_id, ids.tobytes(), mask.tobytes(), skeleton_id, confidences is None))
             if hit is None:  # pragma: no cover - a layout encode() could not cache: one by one
-                for r in rows.tolist():
+                for r in range(a, b):
                     c = None if confidences is None else confidences[r]
-                    out[r] = self.encode(float(stamps[r]), frame_id, ids, positions[r], c, skeleton_id)
+                    out.append(self.encode(float(stamps[r]), frame_id, ids, positions[r], c, skeleton_id))
                 continue
             template, src, conf_idx, pos_idx = hit
             L = len(template)
-            buf = np.tile(np.frombuffer(bytes(template), dtype=np.uint8), (rows.size, 1))
-            words = buf[:, 4 : 4 + (L - 4) // 4 * 4].view("<u4")
-            for at in (0, src // 4):  # the header's stamp, then the skeleton's source time
-                words[:, at] = sec[rows].astype(np.int32).view(np.uint32)
-                words[:, at + 1] = nsec[rows].astype(np.uint32)
-            if pos_idx.size:
-                f64 = buf[:, 4 : 4 + (L - 4) // 8 * 8].view("<f8")
-                f64[:, pos_idx] = positions[rows][:, mask]
-                if confidences is not None:
-                    f64[:, conf_idx] = confidences[rows][:, mask]
-            for r, row in zip(rows.tolist(), buf):
-                out[r] = row.tobytes()
-        return out  # type: ignore[return-value]
+            base = np.frombuffer(bytes(template), dtype=np.uint8)
+            for i in range(a, b, self.BLOCK):
+                rows = slice(i, min(i + self.BLOCK, b))
+                n = rows.stop - rows.start
+                buf = np.tile(base, (n, 1))
+                words = buf[:, 4 : 4 + (L - 4) // 4 * 4].view("<u4")
+                for at in (0, src // 4):  # the header's stamp, then the skeleton's source time
+                    words[:, at], words[:, at + 1] = sec[rows], nsec[rows]
+                if pos_idx.size:
+                    f64 = buf[:, 4 : 4 + (L - 4) // 8 * 8].view("<f8")
+                    f64[:, pos_idx] = positions[rows][:, mask]
+                    if confidences is not None:
+                        f64[:, conf_idx] = confidences[rows][:, mask]
+                out.extend(row.tobytes() for row in buf)
+        return out

@@ -225,11 +225,34 @@ class Recorder(MessageWriter):
         pt = _ns(publish_time) if publish_time else lt
         self._add(lambda: self._channel(topic, ros_type, schema), lt, data, pt, None)
 
+    #: Messages :meth:`write_many` appends under one hold of the lock (a signal waits that long).
+    MANY = 512
+
     def write_many(self, topic: str, ros_type: str, datas: list[bytes], log_times: list[float]) -> None:
-        """:meth:`write` of each message, the channel looked up once (the same records)."""
-        for data, t in zip(datas, log_times):
-            lt = _ns(t)
-            self._add(lambda: self._channel(topic, ros_type), lt, data, lt, None)
+        """:meth:`write` of each message (the same records), the channel looked up once and the
+        lock taken once per :attr:`MANY` messages."""
+        if self._closed:
+            raise InputError(f"the recorder for {self.path} is closed")
+        add = self._writer.add_message
+        for k in range(0, len(datas), self.MANY):
+            self._busy = True
+            try:
+                with self._lock:
+                    cid = self._channel(topic, ros_type)
+                    seq = self._seq[cid]
+                    for data, t in zip(datas[k : k + self.MANY], log_times[k : k + self.MANY]):
+                        lt = round(t * 1e9)
+                        seq += 1
+                        add(cid, lt, data, lt, seq)
+                    self.count += seq - self._seq[cid]
+                    self._seq[cid] = seq
+                    if time.monotonic() - self._last_flush > self._flush_interval:
+                        self._writer.flush()
+                        self._last_flush = time.monotonic()
+            finally:
+                self._busy = False
+            if self._signal is not None:
+                self._check_signal()
 
     def _add(self, channel: Callable[[], int], log_time: int, data: bytes, publish_time: int, sequence: int | None):
         """Append one message (its channel id from ``channel()``, registered on first use) while a

@@ -43,8 +43,13 @@ class MessageWriter:
     ) -> None:
         """:meth:`write_skeleton` of every row of ``positions (T, J, 3)`` (NaN: a joint the frame does
         not have), logged at its stamp: the same messages, encoded together."""
-        datas = self._skeleton_encoder.encode_many(stamps, frame_id, ids, positions, confidences)
-        self.write_many(topic, M.ROS_NAMES["StampedSkeleton"], datas, np.asarray(stamps, dtype=float).tolist())
+        enc, step = self._skeleton_encoder, self._skeleton_encoder.BLOCK
+        st = np.asarray(stamps, dtype=float)
+        for k in range(0, len(st), step):  # a block at a time: the messages of one block in memory
+            rows = slice(k, k + step)
+            c = None if confidences is None else confidences[rows]
+            datas = enc.encode_many(st[rows], frame_id, ids, positions[rows], c)
+            self.write_many(topic, M.ROS_NAMES["StampedSkeleton"], datas, st[rows].tolist())
 
     def codec(self, ros_type: str) -> Codec:
         c = self._codecs.get(ros_type)

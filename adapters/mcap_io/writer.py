@@ -22,6 +22,7 @@ import struct
 import sys
 import zlib
 from array import array
+from typing import Any
 
 from .records import (
     MAGIC,
@@ -125,17 +126,22 @@ class McapWriter:
         self._chunk_indexes: list[bytes] = []
         self._metadata_indexes: list[bytes] = []
         self._offset = 0  # bytes written so far
+        self._pool: Any = None  # the worker thread that compresses closed chunks, made with the first
+        self._pending: tuple | None = None  # (chunk, future of (crc, compressed bytes)) not written yet
 
     # --- writing ----------------------------------------------------------------------------------
     def _write(self, data: bytes) -> None:
         self._f.write(data)
         self._offset += len(data)
 
-    def _write_chunk(self, c: _Chunk) -> None:
+    def _pack(self, raw: bytearray) -> tuple[int, bytes]:
+        """A chunk's CRC and compressed bytes (run in the writer's worker thread: zlib and zstd
+        release the GIL, so the main thread goes on building the next chunk meanwhile)."""
+        return zlib.crc32(raw), (self._compress(raw) if self._compress is not None else bytes(raw))
+
+    def _write_chunk(self, c: _Chunk, crc: int, data: bytes) -> None:
         # the whole chunk record and its message indexes in one write
         raw = c.buf
-        crc = zlib.crc32(raw)
-        data = self._compress(raw) if self._compress is not None else bytes(raw)
         head = struct.pack("<QQQI", c.start, c.end, len(raw), crc) + _str(self._compression)
         chunk_start = self._offset
         parts = [struct.pack("<BQ", OP_CHUNK, len(head) + 8 + len(data)), head, struct.pack("<Q", len(data)), data]
@@ -212,12 +218,14 @@ class McapWriter:
 
     @property
     def pending(self) -> int:
-        """Messages in the open chunk, not yet written."""
-        return self._chunk.count
+        """Messages not in the file yet: the open chunk's and a closed one's that waits for its
+        compression."""
+        return self._chunk.count + (self._pending[0].count if self._pending is not None else 0)
 
     def add_metadata(self, name: str, metadata: dict[str, str]) -> None:
         """Write a Metadata record (a name and string pairs) between chunks, indexed in the summary."""
         self._close_chunk()
+        self._drain()
         body = _str(name) + _map(metadata)
         rec = _record(OP_METADATA, body)
         self._metadata_indexes.append(
@@ -226,11 +234,27 @@ class McapWriter:
         self._write(rec)
 
     def _close_chunk(self) -> None:
+        """Close the open chunk: its compression starts in the worker thread and the chunk closed
+        before it (whose compression has had that long) is written. At most one closed chunk waits
+        in memory; :meth:`flush` writes it too."""
         c = self._chunk
         if c.count == 0:
             return  # schema or channel records wait for the next chunk with messages
         self._chunk = _Chunk()
-        self._write_chunk(c)
+        self._drain()
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunks")
+        self._pending = (c, self._pool.submit(self._pack, c.buf))
+
+    def _drain(self) -> None:
+        """Write the closed chunk that waits for its compression, if any."""
+        if self._pending is None:
+            return
+        c, packed = self._pending
+        self._pending = None
+        self._write_chunk(c, *packed.result())
         # the totals change only once the chunk's bytes are in the file
         self._message_count += c.count
         for cid, entries in c.index.items():
@@ -239,14 +263,19 @@ class McapWriter:
         self._end = max(self._end, c.end)
 
     def flush(self) -> None:
-        """Close the open chunk and write it (pushed to the operating system)."""
+        """Close the open chunk and write every closed one (pushed to the operating system)."""
         self._close_chunk()
+        self._drain()
         self._f.flush()
 
     def finish(self) -> None:
         """Close the open chunk, write DataEnd, the summary and the Footer."""
         pending = self._chunk
         self._close_chunk()
+        self._drain()
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
         if pending.count == 0 and pending.buf:
             self._write(bytes(pending.buf))  # records registered after the last message
         self._write(_record(OP_DATA_END, struct.pack("<I", 0)))

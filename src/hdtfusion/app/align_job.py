@@ -306,10 +306,14 @@ class _AlignJob:
             frame_tq.tolist(),
             est_tq.tolist(),
         )
-        for stamp, code, rms, pairs, clusters, flipped, skew, ftq, etq in rows:
-            reason = None if code < 0 else SKIP_REASONS[code]
-            data = M.encode_alignment_step(stamp, self.ref_frame, reason, rms, pairs, clusters, flipped, skew, ftq, etq)
-            self.rec.write("/hdtfusion/alignment", step_type, data, stamp)
+        datas = [
+            M.encode_alignment_step(
+                stamp, self.ref_frame, None if code < 0 else SKIP_REASONS[code], rms, pairs, clusters, flipped, skew,
+                ftq, etq,
+            )
+            for stamp, code, rms, pairs, clusters, flipped, skew, ftq, etq in rows
+        ]  # fmt: skip
+        self.rec.write_many("/hdtfusion/alignment", step_type, datas, res.stamps.tolist())
         have = ~np.isnan(res.translation[:, 0])
         if not have.any():
             return
@@ -319,8 +323,11 @@ class _AlignJob:
         self.roots = (ref_root, mov_root)
         aligned = ok[have]
         stamps = res.stamps[have][aligned]
-        for stamp, t, q in zip(stamps.tolist(), t_root[aligned].tolist(), q_root[aligned].tolist()):
-            self.rec.write("/tf", tf_type, M.encode_tf_message(stamp, [(ref_root, mov_root, t, q)]), stamp)
+        tfs = [
+            M.encode_tf_message(stamp, [(ref_root, mov_root, t, q)])
+            for stamp, t, q in zip(stamps.tolist(), t_root[aligned].tolist(), q_root[aligned].tolist())
+        ]
+        self.rec.write_many("/tf", tf_type, tfs, stamps.tolist())
         self.stamps.extend(stamps.tolist())
         self.translations.extend(t_root[aligned])
         self.rotations.extend(R_root[aligned])
@@ -338,38 +345,45 @@ class _AlignJob:
             R, t = R @ B.rotation, np.einsum("kij,j->ki", R, B.translation) + t
         return ref_root, mov_root, R, t
 
+    #: Moving frames mapped and written together (bounds the memory of the aligned skeleton's arrays).
+    BLOCK = 4096
+
     def write_aligned_series(self, mov: Any, res: Any) -> None:
         """Each moving frame in the reference root frame with the estimate in force at its stamp
-        (``/hdtfusion/aligned_skeleton``; markers at 10 Hz), computed for all frames at once."""
-        R_in, t_in = res.transform_at(mov.stamps)
-        have = ~np.isnan(t_in[:, 0])
-        if not have.any():
-            return
-        tree = self.plan.tree
-        ref_root, _, R, t = self.roots_of(R_in[have], t_in[have])
-        f = mov.frame_id
-        T_mm = tree.lookup(tree.root(f), f) if f in tree else None
-        if T_mm is not None and not T_mm.allclose(hf.Transform.identity(), atol=0.0):
-            R, t = R @ T_mm.rotation, np.einsum("kij,j->ki", R, T_mm.translation) + t
-        P = mov.positions[have]
-        aligned = P @ R.transpose(0, 2, 1) + t[:, None, :]  # p R^T + t, as Transform.apply maps points
-        stamps, conf = mov.stamps[have], mov.confidence[have]
-        aligned[~np.isfinite(P).all(axis=2)] = np.nan  # a joint the frame lacks stays out
-        self.rec.write_skeletons("/hdtfusion/aligned_skeleton", stamps, ref_root, mov.ids, aligned, conf)
-        if not self.markers:
-            return
+        (``/hdtfusion/aligned_skeleton``; markers at 10 Hz), computed :attr:`BLOCK` frames at a time."""
         from hdtfusion.adapters.mcap_io import COLORS
 
-        deciseconds = np.round(stamps * 10)
-        first = np.flatnonzero(np.r_[True, deciseconds[1:] != deciseconds[:-1]])  # 10 Hz is enough to look at
-        for k in first.tolist():
-            known = np.isfinite(aligned[k]).all(axis=1)
-            skel = hf.Skeleton(
-                mov.ids[known], aligned[k][known], float(stamps[k]), ref_root, conf[k][known], check=False
-            )
-            self.rec.write_skeleton_markers(
-                "/hdtfusion/aligned_markers", skel, XSENS_BONES, ns="aligned", color=COLORS["aligned"]
-            )
+        R_in, t_in = res.transform_at(mov.stamps)
+        frames = np.flatnonzero(~np.isnan(t_in[:, 0]))
+        tree = self.plan.tree
+        f = mov.frame_id
+        T_mm = tree.lookup(tree.root(f), f) if f in tree else None
+        if T_mm is not None and T_mm.allclose(hf.Transform.identity(), atol=0.0):
+            T_mm = None
+        last = math.nan  # the decisecond of the last marker written (10 Hz is enough to look at)
+        for b in range(0, frames.size, self.BLOCK):
+            k = frames[b : b + self.BLOCK]
+            ref_root, _, R, t = self.roots_of(R_in[k], t_in[k])
+            if T_mm is not None:
+                R, t = R @ T_mm.rotation, np.einsum("kij,j->ki", R, T_mm.translation) + t
+            P = mov.positions[k]
+            aligned = P @ R.transpose(0, 2, 1) + t[:, None, :]  # p R^T + t, as Transform.apply maps points
+            stamps, conf = mov.stamps[k], mov.confidence[k]
+            aligned[~np.isfinite(P).all(axis=2)] = np.nan  # a joint the frame lacks stays out
+            self.rec.write_skeletons("/hdtfusion/aligned_skeleton", stamps, ref_root, mov.ids, aligned, conf)
+            if not self.markers:
+                continue
+            deciseconds = np.round(stamps * 10)
+            new = np.flatnonzero(deciseconds != np.r_[last, deciseconds[:-1]])
+            last = deciseconds[-1]
+            for r in new.tolist():
+                known = np.isfinite(aligned[r]).all(axis=1)
+                skel = hf.Skeleton(
+                    mov.ids[known], aligned[r][known], float(stamps[r]), ref_root, conf[r][known], check=False
+                )
+                self.rec.write_skeleton_markers(
+                    "/hdtfusion/aligned_markers", skel, XSENS_BONES, ns="aligned", color=COLORS["aligned"]
+                )
 
     # --- writing ------------------------------------------------------------------------------------
     def on_step(self, step: hf.AlignmentStep) -> None:
