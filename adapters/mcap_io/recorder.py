@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -231,44 +232,37 @@ class Recorder(MessageWriter):
     def write_many(self, topic: str, ros_type: str, datas: list[bytes], log_times: list[float]) -> None:
         """:meth:`write` of each message (the same records), the channel looked up once and the
         lock taken once per :attr:`MANY` messages."""
-        if self._closed:
-            raise InputError(f"the recorder for {self.path} is closed")
         add = self._writer.add_message
         for k in range(0, len(datas), self.MANY):
-            self._busy = True
-            try:
-                with self._lock:
-                    cid = self._channel(topic, ros_type)
-                    seq = self._seq[cid]
-                    for data, t in zip(datas[k : k + self.MANY], log_times[k : k + self.MANY]):
-                        lt = round(t * 1e9)
-                        seq += 1
-                        add(cid, lt, data, lt, seq)
-                    self.count += seq - self._seq[cid]
-                    self._seq[cid] = seq
-                    if time.monotonic() - self._last_flush > self._flush_interval:
-                        self._writer.flush()
-                        self._last_flush = time.monotonic()
-            finally:
-                self._busy = False
-            if self._signal is not None:
-                self._check_signal()
+            with self._appending():
+                cid = self._channel(topic, ros_type)
+                seq = self._seq[cid]
+                for data, t in zip(datas[k : k + self.MANY], log_times[k : k + self.MANY]):
+                    lt = round(t * 1e9)
+                    seq += 1
+                    add(cid, lt, data, lt, seq)
+                self.count += seq - self._seq[cid]
+                self._seq[cid] = seq
 
     def _add(self, channel: Callable[[], int], log_time: int, data: bytes, publish_time: int, sequence: int | None):
-        """Append one message (its channel id from ``channel()``, registered on first use) while a
-        signal waits (see :meth:`__enter__`), and flush when ``flush_interval`` has passed."""
+        """Append one message (its channel id from ``channel()``, registered on first use)."""
+        with self._appending():
+            cid = channel()
+            if sequence is None:
+                sequence = self._seq[cid] = self._seq[cid] + 1
+            self._writer.add_message(cid, log_time=log_time, data=data, publish_time=publish_time, sequence=sequence)
+            self.count += 1
+
+    @contextlib.contextmanager
+    def _appending(self) -> Iterator[None]:
+        """Hold the lock while messages are appended, a signal waiting for the end (see
+        :meth:`__enter__`); then flush when ``flush_interval`` has passed, and act on the signal."""
         if self._closed:
             raise InputError(f"the recorder for {self.path} is closed")
         self._busy = True
         try:
             with self._lock:
-                cid = channel()
-                if sequence is None:
-                    sequence = self._seq[cid] = self._seq[cid] + 1
-                self._writer.add_message(
-                    cid, log_time=log_time, data=data, publish_time=publish_time, sequence=sequence
-                )
-                self.count += 1
+                yield
                 if time.monotonic() - self._last_flush > self._flush_interval:
                     self._writer.flush()
                     self._last_flush = time.monotonic()
