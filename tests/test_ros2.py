@@ -287,8 +287,8 @@ def test_machine_scope_binds_loopback_and_names_the_wildcard_ports():
         assert named == wildcard
         assert "see docs/ros2.md" in got["notice"]
     else:
-        assert got["notice"] is None
-    assert "loopback only" in got["configuration"]
+        assert got["notice"] == f"ROS 2: domain {_domain(7)}, {got['configuration']}"
+    assert "loopback only" in got["configuration"] and got["configuration"] in got["notice"]
 
 
 def test_the_users_cyclonedds_uri_wins_and_is_named(tmp_path):

@@ -13,10 +13,7 @@ from .tools import discover, echo, play, record, topic_type
 def run(args: argparse.Namespace) -> int:
     """Run one ``hdtfusion ros2`` subcommand (its arguments parsed by the application)."""
     graph = shared_graph(args.domain, args.scope)
-    print(f"ROS 2 domain {graph.domain_id}: {graph.configuration}", file=sys.stderr)
-    notice = exposure_notice(graph)
-    if notice:
-        print(notice, file=sys.stderr)
+    print(exposure_notice(graph), file=sys.stderr)  # the configuration, and who can reach it
     cmd = args.ros2_command
     if cmd == "topics":
         rows = discover(graph, args.wait)

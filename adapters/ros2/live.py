@@ -63,9 +63,10 @@ def shared_graph(domain_id: int = 0, scope: str = "machine") -> Graph:
         return hit
 
 
-def exposure_notice(graph: Graph) -> str | None:
-    """What a session prints at start about who can reach it: the ``network`` scope, or, under
-    ``machine``, the UDP ports Cyclone DDS binds on every interface whatever its configuration."""
+def exposure_notice(graph: Graph) -> str:
+    """What a session prints at start: which configuration the participant uses and who can reach
+    it: the ``network`` scope, or, under ``machine``, the UDP ports Cyclone DDS binds on every
+    interface whatever its configuration."""
     if graph.scope == "network":
         return (
             f"ROS 2: domain {graph.domain_id} on this host's network interfaces ({graph.configuration}); "
@@ -73,7 +74,7 @@ def exposure_notice(graph: Graph) -> str | None:
         )
     ports = graph.wildcard_ports()
     if not ports:
-        return None
+        return f"ROS 2: domain {graph.domain_id}, {graph.configuration}"
     return (
         f"ROS 2: {graph.configuration}, but Cyclone DDS binds UDP port(s) {', '.join(map(str, ports))} on every "
         "interface (0.0.0.0); a host of the network can send to them (see docs/ros2.md to block it)"
@@ -342,8 +343,8 @@ async def ros2_source(options: dict):
     if not graph.announced:  # no ros2 sink printed it
         graph.announced = True
         notice = exposure_notice(graph)
-        if notice:
-            log.warning(notice)
+        exposed = graph.scope == "network" or "every interface" in notice
+        log.log(logging.WARNING if exposed else logging.INFO, notice)
     bad = 0
     try:
         while True:
