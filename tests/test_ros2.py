@@ -137,11 +137,10 @@ class _Inbox:
             return [d for d, _ in self.items]
 
 
-def _wait_matched(writer, timeout=10.0):
-    deadline = time.monotonic() + timeout
-    while not writer.matched():
-        assert time.monotonic() < deadline, f"no reader matched {writer.topic}"
-        time.sleep(0.02)
+def _wait_matched(writer, timeout=60.0):
+    """Until Cyclone says a reader is matched (its publication-matched event); the bound only keeps
+    a broken graph from hanging the suite."""
+    assert writer.wait_matched(timeout), f"no reader matched {writer.topic}"
 
 
 def _publish_all(pub: MessageWriter) -> None:
@@ -223,7 +222,7 @@ def test_writers_use_ros2s_qos_and_tf_static_reaches_late_joiners(graph):
     tf_q = pub.writer("/tf", M.ROS_NAMES["TFMessage"])._dds.get_qos()
     assert Policy.Durability.TransientLocal in static_q and Policy.History.KeepLast(1) in static_q
     assert Policy.Durability.Volatile in tf_q and Policy.History.KeepLast(10) in tf_q
-    assert any(isinstance(p, type(Policy.Reliability.Reliable(0))) for p in (static_q[Policy.Reliability],))
+    assert isinstance(static_q[Policy.Reliability], type(Policy.Reliability.Reliable(0)))
     late, late_tf = _Inbox(), _Inbox()
     r1 = graph.reader("/tf_static", M.ROS_NAMES["TFMessage"], N.STATIC, late)  # joins after the write
     r2 = graph.reader("/tf", M.ROS_NAMES["TFMessage"], N.DEFAULT, late_tf)
@@ -458,7 +457,7 @@ def test_the_sink_publishes_per_category_with_diagnostics(graph):
     assert {kv["key"] for kv in last["hdtfusion: xsens/inertial"]["values"]} == {"rate_hz", "count"}
     time.sleep(0.2)
     assert got["/hdtfusion/alignment"].items == []  # not asked for
-    assert not hasattr(sink, "_aligned") and sink.categories == {"tf", "indicators"}
+    assert sink.categories == {"tf", "indicators"}
     for r in readers:
         r.close()
 

@@ -559,27 +559,9 @@ class SkeletonEncoder:
         skeleton_id: int = 0,
     ) -> bytes:
         known = np.isfinite(positions).all(axis=1)
-        key = (frame_id, ids.tobytes(), known.tobytes(), skeleton_id, confidences is None)
-        hit = self._cache.get(key)
-        if hit is None:
-            if len(self._cache) >= self._max:
-                self._cache.clear()
-            template = bytearray(
-                encode_stamped_skeleton(
-                    0.0,
-                    frame_id,
-                    ids,
-                    np.where(known[:, None], 0.0, np.nan),
-                    None if confidences is None else np.zeros(len(ids)),
-                    skeleton_id,
-                )
-            )
-            layout = _decode_fast(bytes(template))
-            if layout is None or len(layout) != 1:  # pragma: no cover - our own layout always decodes
-                return encode_stamped_skeleton(stamp, frame_id, ids, positions, confidences, skeleton_id)
-            # offsets of the stamp fields and of each marker's doubles (body offsets / 8)
-            src = 8 + ((4 + len(frame_id.encode()) + 1 + 3) & ~3) + 4  # header stamp, frame id, then id
-            hit = self._cache[key] = (template, src, layout[0][7], layout[0][8])
+        hit = self._template(frame_id, ids, known, confidences is None, skeleton_id)
+        if hit is None:  # pragma: no cover - our own layout always decodes
+            return encode_stamped_skeleton(stamp, frame_id, ids, positions, confidences, skeleton_id)
         template, src, conf_idx, pos_idx = hit
         sec, nsec = stamp_to_ros(stamp)
         out = bytearray(template)
@@ -591,6 +573,28 @@ class SkeletonEncoder:
             if confidences is not None:
                 f64[conf_idx] = confidences[known]
         return bytes(out)
+
+    def _template(self, frame_id: str, ids: np.ndarray, known: np.ndarray, no_conf: bool, skeleton_id: int):
+        """``(template, source-time offset, confidence and position indexes)`` of one layout, made
+        once (None if the fast decoder cannot find the fields of the template)."""
+        key = (frame_id, ids.tobytes(), known.tobytes(), skeleton_id, no_conf)
+        hit = self._cache.get(key)
+        if hit is None:
+            if len(self._cache) >= self._max:
+                self._cache.clear()
+            template = bytearray(
+                encode_stamped_skeleton(
+                    0.0, frame_id, ids, np.where(known[:, None], 0.0, np.nan), None if no_conf else np.zeros(len(ids)),
+                    skeleton_id,
+                )
+            )  # fmt: skip
+            layout = _decode_fast(bytes(template))
+            if layout is None or len(layout) != 1:  # pragma: no cover - our own layout always decodes
+                return None
+            # offsets of the stamp fields and of each marker's doubles (body offsets / 8)
+            src = 8 + ((4 + len(frame_id.encode()) + 1 + 3) & ~3) + 4  # header stamp, frame id, then id
+            hit = self._cache[key] = (template, src, layout[0][7], layout[0][8])
+        return hit
 
     def encode_many(
         self,
@@ -615,9 +619,7 @@ class SkeletonEncoder:
         bounds = [(int(a), int(b)) for a, b in zip(starts, np.r_[starts[1:], T])]
         for a, b in bounds:
             mask = known[a]
-            c0 = None if confidences is None else confidences[a]
-            self.encode(float(stamps[a]), frame_id, ids, positions[a], c0, skeleton_id)  # caches the layout
-            hit = self._cache.get((frame_id, ids.tobytes(), mask.tobytes(), skeleton_id, confidences is None))
+            hit = self._template(frame_id, ids, mask, confidences is None, skeleton_id)
             if hit is None:  # pragma: no cover - a layout encode() could not cache: one by one
                 for r in range(a, b):
                     c = None if confidences is None else confidences[r]

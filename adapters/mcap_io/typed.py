@@ -21,12 +21,22 @@ from . import messages as M
 from .cdr import Codec
 from .ros2msg import parse_schema
 
+_CODECS: dict[str, Codec] = {}
+
+
+def codec_for(ros_type: str) -> Codec:
+    """The codec of one of hdtfusion's message types (``pkg/msg/Type``), built once per process
+    from its definition."""
+    hit = _CODECS.get(ros_type)
+    if hit is None:
+        hit = _CODECS[ros_type] = Codec(parse_schema(ros_type, M.schema_for(ros_type)))
+    return hit
+
 
 class MessageWriter:
     """Encode hdtfusion's messages and hand each to :meth:`write` with its topic and ROS 2 type."""
 
     def __init__(self) -> None:
-        self._codecs: dict[str, Codec] = {}
         self._skeleton_encoder = M.SkeletonEncoder()
 
     def write(self, topic: str, ros_type: str, data: bytes, log_time: float) -> None:
@@ -52,10 +62,8 @@ class MessageWriter:
             self.write_many(topic, M.ROS_NAMES["StampedSkeleton"], datas, st[rows].tolist())
 
     def codec(self, ros_type: str) -> Codec:
-        c = self._codecs.get(ros_type)
-        if c is None:
-            c = self._codecs[ros_type] = Codec(parse_schema(ros_type, M.schema_for(ros_type)))
-        return c
+        """The codec of one of hdtfusion's message types (:func:`codec_for`)."""
+        return codec_for(ros_type)
 
     def write_message(self, topic: str, ros_type: str, value: dict, log_time: float) -> None:
         """Encode a dict with the type's definition and write it."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import os
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -53,6 +54,13 @@ def config_xml(scope: str) -> str | None:
         "<Peers><Peer Address='127.0.0.1'/></Peers></Discovery>"
         "</Domain></CycloneDDS>"
     )
+
+
+def check_domain_id(value: Any, key: str) -> int:
+    """A ROS domain id (``ROS_DOMAIN_ID``): an integer in 0-232, else a ConfigError at ``key``."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 232:
+        raise ConfigError(f"expected a ROS domain id in 0-232, got {value!r}", key=key)
+    return value
 
 
 _PRIMITIVE_IDL: dict[str, Any] = {}
@@ -98,9 +106,9 @@ def idl_type(type_name: str, definitions: dict | None = None) -> type:
     else:
         raise ConfigError(f"hdtfusion has no definition of the message type {type_name!r}; known: {known_types()}")
     fields: dict[str, Any] = {}
+    seq, arr = T.sequence, T.array  # generic at run time (Cyclone's IDL annotations)
     for f in fields_of:
         base = _PRIMITIVE_IDL.get(f.type) or idl_type(f.type, definitions)
-        seq, arr = T.sequence, T.array  # generic at run time (Cyclone's IDL annotations)
         fields[f.name] = base if f.array is None else seq[base] if f.array < 0 else arr[base, f.array]  # type: ignore[misc]
     cls = make_idl_struct(plain.split("/")[1] + "_", dds_type(plain), fields)
     _IDL_TYPES[plain] = cls
@@ -141,6 +149,7 @@ class Writer:
         from cyclonedds.pub import DataWriter
 
         self.topic, self.type, self.qos = topic, type_name, qos
+        self._participant = graph.participant
         self._dds = DataWriter(graph.participant, graph.topic(topic, type_name, definitions), _qos(qos))
 
     def write(self, data: bytes, stamp_ns: int | None = None) -> None:
@@ -162,9 +171,29 @@ class Writer:
         except Exception:  # a timeout is reported as an exception by some versions
             return False
 
-    def matched(self) -> int:
-        """How many readers on the graph this writer reaches."""
-        return len(self._dds.get_matched_subscriptions())
+    def wait_matched(self, timeout_s: float = 10.0) -> bool:
+        """Wait until the writer reaches at least one reader on the graph, at most ``timeout_s``;
+        True when it does. A blocking wait on the writer's publication-matched status (a DDS
+        waitset), woken by Cyclone when a reader is matched."""
+        from cyclonedds.core import DDSStatus, WaitSet
+        from cyclonedds.util import duration
+
+        if self._dds.get_matched_subscriptions():
+            return True
+        self._dds.set_status_mask(DDSStatus.PublicationMatched)
+        ws = WaitSet(self._participant)
+        ws.attach(self._dds)
+        end = time.monotonic() + timeout_s
+        try:
+            while not self._dds.get_matched_subscriptions():
+                left = end - time.monotonic()
+                if left <= 0:
+                    return False
+                ws.wait(duration(seconds=left))
+                self._dds.take_status(DDSStatus.PublicationMatched)
+            return True
+        finally:
+            ws.detach(self._dds)
 
 
 class Reader:
@@ -232,8 +261,7 @@ class Graph:
         cyclonedds()
         from cyclonedds.domain import Domain, DomainParticipant
 
-        if not isinstance(domain_id, int) or isinstance(domain_id, bool) or not 0 <= domain_id <= 232:
-            raise ConfigError(f"expected a ROS domain id in 0-232, got {domain_id!r}", key="domain_id")
+        check_domain_id(domain_id, "domain_id")
         xml = config_xml(scope)
         self.domain_id, self.scope = domain_id, scope
         user = os.environ.get("CYCLONEDDS_URI")
@@ -345,4 +373,15 @@ def _address(hex_addr: str, v6: bool) -> str:
     return str(ipaddress.IPv6Address(words))
 
 
-__all__ = ["SCOPES", "Endpoint", "Graph", "Reader", "Writer", "bound_udp", "config_xml", "idl_type", "known_types"]
+__all__ = [
+    "SCOPES",
+    "Endpoint",
+    "Graph",
+    "Reader",
+    "Writer",
+    "bound_udp",
+    "check_domain_id",
+    "config_xml",
+    "idl_type",
+    "known_types",
+]

@@ -17,19 +17,17 @@ from collections.abc import Mapping
 
 import numpy as np
 from hdtfusion.adapters.mcap_io import messages as M
-from hdtfusion.adapters.mcap_io.cdr import Codec
 from hdtfusion.adapters.mcap_io.live import MessageSink
 from hdtfusion.adapters.mcap_io.reader import signal_from, skeletons_from
-from hdtfusion.adapters.mcap_io.ros2msg import parse_schema
-from hdtfusion.adapters.mcap_io.typed import MessageWriter
+from hdtfusion.adapters.mcap_io.typed import MessageWriter, codec_for
 
 import hdtfusion as hf
 from hdtfusion import streams as S
 from hdtfusion.errors import ConfigError, HdtfusionError
 from hdtfusion.streams import Item
 
-from .graph import SCOPES, Graph, Writer
-from .names import QosProfile, dds_topic, qos_for
+from .graph import SCOPES, Graph, Writer, check_domain_id
+from .names import dds_topic, qos_for
 
 log = logging.getLogger(__name__)
 
@@ -83,12 +81,11 @@ def exposure_notice(graph: Graph) -> str:
 
 class Publisher(MessageWriter):
     """hdtfusion's messages on a ROS 2 graph: one DDS writer per topic, made on first use with
-    :func:`~.names.qos_for` (``qos`` overrides it per topic), each message stamped with its time."""
+    :func:`~.names.qos_for`, each message stamped with its time."""
 
-    def __init__(self, graph: Graph, qos: Mapping[str, QosProfile] | None = None) -> None:
+    def __init__(self, graph: Graph) -> None:
         super().__init__()
         self.graph = graph
-        self._qos = dict(qos or {})
         self._writers: dict[str, Writer] = {}
         self.count = 0
 
@@ -96,7 +93,7 @@ class Publisher(MessageWriter):
         w = self._writers.get(topic)
         if w is None:
             dds_topic(topic)  # a bad name is refused before anything is made
-            w = self._writers[topic] = self.graph.writer(topic, ros_type, self._qos.get(topic) or qos_for(topic))
+            w = self._writers[topic] = self.graph.writer(topic, ros_type, qos_for(topic))
         return w
 
     def write(self, topic: str, ros_type: str, data: bytes, log_time: float) -> None:
@@ -159,7 +156,7 @@ class Ros2Sink(MessageSink):
     @staticmethod
     def check_options(options: dict, key: str) -> dict:
         spec = {
-            "domain_id": _domain_id,
+            "domain_id": check_domain_id,
             "scope": S.one_of(*SCOPES),
             "publish": _publish_list,
             "static_transforms": lambda v, k: (_static_list(v, k), v)[1],  # converted when the sink starts
@@ -203,8 +200,7 @@ class Ros2Sink(MessageSink):
             }
             out = [(0 if ok else 1, "hdtfusion: alignment", "aligned" if ok else f"skipped: {st.skipped}", values)]
         for key, arrivals in sorted(self._rates.items()):
-            span = arrivals[-1] - arrivals[0] if len(arrivals) > 1 else 0.0
-            rate = (len(arrivals) - 1) / span if span > 0 else math.nan
+            rate = S.arrival_rate(arrivals)
             stale = time.monotonic() - arrivals[-1] > 5.0
             out.append(
                 (3 if stale else 0, f"hdtfusion: {key}", "stale" if stale else f"{rate:.1f} Hz",
@@ -235,12 +231,6 @@ def _topics_of(categories: set[str]) -> list[tuple[str, str]]:
     return [(t, M.ROS_NAMES[ty]) for c in sorted(categories) for t, ty in _TOPICS.get(c, [])]
 
 
-def _domain_id(value, key: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 232:
-        raise ConfigError(f"expected a ROS domain id in 0-232, got {value!r}", key=key)
-    return value
-
-
 def _publish_list(value, key: str) -> list[str]:
     if isinstance(value, str) or not isinstance(value, (list, tuple)) or not value:
         raise ConfigError(f"expected a list of {list(PUBLISH)}", key=key)
@@ -267,17 +257,6 @@ def _static_list(value, key: str) -> list[dict]:
 
 
 # --- the source -----------------------------------------------------------------------------------
-_CODECS: dict[str, Codec] = {}
-
-
-def codec_for(ros_type: str) -> Codec:
-    """The codec of one of hdtfusion's message types (built once)."""
-    hit = _CODECS.get(ros_type)
-    if hit is None:
-        hit = _CODECS[ros_type] = Codec(parse_schema(ros_type, M.schema_for(ros_type)))
-    return hit
-
-
 def nearest_body(skeletons: list[hf.Skeleton]) -> hf.Skeleton:
     """The body whose joints' centroid is nearest to the camera (the frame's origin)."""
 
@@ -342,17 +321,14 @@ async def ros2_source(options: dict):
     log.info("ros2 source %s: %s (%s)", opts["topic"], opts["type"], graph.configuration)
     if not graph.announced:  # no ros2 sink printed it
         graph.announced = True
-        notice = exposure_notice(graph)
-        exposed = graph.scope == "network" or "every interface" in notice
-        log.log(logging.WARNING if exposed else logging.INFO, notice)
-    bad = 0
+        exposed = graph.scope == "network" or bool(graph.wildcard_ports())
+        log.log(logging.WARNING if exposed else logging.INFO, exposure_notice(graph))
     try:
         while True:
             data = await queue.get()
             try:
                 items = decode_items(opts["type"], data, opts)
             except HdtfusionError as exc:
-                bad += 1
                 log.warning("ros2 %s: message skipped (%s; first bytes %s)", opts["topic"], exc, data[:32].hex())
                 continue
             for item in items:
@@ -399,7 +375,7 @@ def _check_source(options: dict, key: str) -> dict:
         "stream": S.string,
         "frame_id": S.string,
         "reliability": S.one_of("reliable", "best_effort"),
-        "domain_id": _domain_id,
+        "domain_id": check_domain_id,
         "scope": S.one_of(*SCOPES),
     }
     opts = S.check_options(options, spec, key)

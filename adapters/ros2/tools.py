@@ -118,17 +118,15 @@ def echo(
 def _types_of(path) -> dict[str, tuple[str, dict]]:
     """``topic -> (pkg/msg/Type, definitions)`` of a recording's CDR topics, from its schemas."""
     out: dict[str, tuple[str, dict]] = {}
-    seen_schema: dict[str, dict] = {}
-    for info in topics(path, time_ranges=False):
-        if info.type in seen_schema:
-            out[info.topic] = (info.type, seen_schema[info.type])
-    for schema, channel, _ in iter_raw(path, warn=False):
-        if channel.topic in out or schema is None or channel.message_encoding != "cdr":
+    seen: set[str] = set()
+    total = len({i.topic for i in topics(path, time_ranges=False)})
+    for schema, channel, _ in iter_raw(path, warn=False):  # until every topic's first message
+        if channel.topic in seen:
             continue
-        defs = parse_schema(schema.name, schema.data)
-        name = normalize(schema.name).replace("/", "/msg/")
-        out[channel.topic] = (name, defs)
-        if len(out) == len({i.topic for i in topics(path, time_ranges=False)}):
+        seen.add(channel.topic)
+        if schema is not None and channel.message_encoding == "cdr":
+            out[channel.topic] = (normalize(schema.name).replace("/", "/msg/"), parse_schema(schema.name, schema.data))
+        if len(seen) == total:
             break
     return out
 
@@ -166,8 +164,8 @@ def play(
         except ConfigError as exc:
             log.warning("%s: not played (%s)", t, exc)
     deadline = time.monotonic() + wait_s  # let discovery match the session's readers first
-    while time.monotonic() < deadline and not all(w.matched() for w in writers.values()):
-        time.sleep(0.05)
+    for w in writers.values():
+        w.wait_matched(max(deadline - time.monotonic(), 0.0))
     sent = 0
     stop = stop or threading.Event()
     while True:

@@ -14,11 +14,11 @@ This module is part of the core: it imports no asyncio and no adapter.
 from __future__ import annotations
 
 import math
-from collections.abc import AsyncIterator, Callable, Mapping
+from collections.abc import AsyncIterator, Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, NoReturn, Protocol, runtime_checkable
 
-__all__ = ["ClockMapping", "ClockWatch", "Item", "Sink", "Source", "check_options"]
+__all__ = ["RESTART_S", "ClockMapping", "ClockWatch", "Item", "Sink", "Source", "arrival_rate", "check_options"]
 
 
 @dataclass
@@ -104,6 +104,18 @@ class Sink(Protocol):
 
 # --- option checks shared by the sources and sinks ------------------------------------------------
 Check = Callable[[Any, str], Any]
+
+
+def arrival_rate(arrivals: Sequence[float]) -> float:
+    """Items per second from their arrival times (seconds, oldest first): ``(n - 1) / span``, NaN
+    before two items or over no time."""
+    span = arrivals[-1] - arrivals[0] if len(arrivals) > 1 else 0.0
+    return (len(arrivals) - 1) / span if span > 0 else math.nan
+
+
+#: Seconds a stream's stamps must go back to count as a restart (a replay that loops, a device
+#: restarted), not as a frame out of order: the live aligner and ergonomics then start again.
+RESTART_S = 1.0
 
 
 def check_options(options: Mapping, spec: Mapping[str, Check], key: str) -> dict:

@@ -235,7 +235,7 @@ class _AlignJob:
             return
         self.aligner.push_moving(skel)
         if self.T_root is not None:
-            self.write_aligned(skel, None)
+            self.write_aligned(skel)
 
     def align_collected(self, *, progress: bool) -> None:
         """The batch path: :func:`hdtfusion.align_sequence` over the two topics as arrays, then the
@@ -335,10 +335,7 @@ class _AlignJob:
     def roots_of(self, R: np.ndarray, t: np.ndarray) -> tuple[str, str, np.ndarray, np.ndarray]:
         """:meth:`root_of` for arrays of estimates ``(K, 3, 3)``, ``(K, 3)``: ``A T B`` composed as
         :class:`~hdtfusion.Transform` composes (rotation ``A_R T_R``, then ``B``)."""
-        key = (self.ref_frame, self.mov_frame)
-        if key not in self._root_parts:
-            self.root_of(hf.Transform.identity())  # caches the parts
-        ref_root, mov_root, A, B = self._root_parts[key]
+        ref_root, mov_root, A, B = self.root_parts()
         if A is not None:
             R, t = A.rotation @ R, t @ A.rotation.T + A.translation
         if B is not None:
@@ -355,11 +352,7 @@ class _AlignJob:
 
         R_in, t_in = res.transform_at(mov.stamps)
         frames = np.flatnonzero(~np.isnan(t_in[:, 0]))
-        tree = self.plan.tree
-        f = mov.frame_id
-        T_mm = tree.lookup(tree.root(f), f) if f in tree else None
-        if T_mm is not None and T_mm.allclose(hf.Transform.identity(), atol=0.0):
-            T_mm = None
+        T_mm = self.skeleton_to_root(mov.frame_id)
         last = math.nan  # the decisecond of the last marker written (10 Hz is enough to look at)
         for b in range(0, frames.size, self.BLOCK):
             k = frames[b : b + self.BLOCK]
@@ -404,9 +397,10 @@ class _AlignJob:
             self.translations.append(T_root.translation)
             self.rotations.append(T_root.rotation)
 
-    def root_of(self, step_T: hf.Transform) -> tuple[str, str, hf.Transform]:
-        """A step's ``reference frame <- moving frame`` estimate as ``reference root <- moving root``
-        through the recording's static calibrations (their parts cached per pair of frames)."""
+    def root_parts(self) -> tuple[str, str, hf.Transform | None, hf.Transform | None]:
+        """``(reference root, moving root, A, B)`` with ``T_root = A T B`` for the skeletons' frames:
+        ``A`` the reference frame in its root, ``B`` the moving root in the moving frame (None for
+        identity), from the recording's static calibrations, cached per pair of frames."""
         key = (self.ref_frame, self.mov_frame)
         hit = self._root_parts.get(key)
         if hit is None:
@@ -415,24 +409,29 @@ class _AlignJob:
             A = tree.lookup(ref_root, key[0]) if key[0] in tree else None
             B = tree.lookup(mov_root, key[1]).inverse() if key[1] in tree else None
             hit = self._root_parts[key] = (ref_root, mov_root, A, B)
-        ref_root, mov_root, A, B = hit
+        return hit
+
+    def root_of(self, step_T: hf.Transform) -> tuple[str, str, hf.Transform]:
+        """A step's ``reference frame <- moving frame`` estimate as ``reference root <- moving root``
+        through the recording's static calibrations (:meth:`root_parts`)."""
+        ref_root, mov_root, A, B = self.root_parts()
         T = step_T if A is None else A @ step_T
         return ref_root, mov_root, (T if B is None else T @ B)
 
-    def write_aligned(self, moving: hf.Skeleton, T_ref_mov: hf.Transform | None) -> None:
-        """The moving skeleton in the reference root frame, with ``T_ref_mov`` or the estimate in force."""
-        tree = self.plan.tree
-        if T_ref_mov is not None:
-            ref_root, _, T_root = hf.root_transform(tree, T_ref_mov, self.ref_frame, self.mov_frame)
-        else:
-            assert self.T_root is not None  # (called once an estimate exists)
-            T_root, ref_root = self.T_root, self.roots[0]
+    def skeleton_to_root(self, frame: str) -> hf.Transform | None:
+        """A moving skeleton's frame in its tree's root (None when it is the root, or in no tree)."""
+        if frame not in self._to_root:
+            tree = self.plan.tree
+            T_mm = tree.lookup(tree.root(frame), frame) if frame in tree else None
+            self._to_root[frame] = None if T_mm is None or T_mm.allclose(hf.Transform.identity(), atol=0.0) else T_mm
+        return self._to_root[frame]
+
+    def write_aligned(self, moving: hf.Skeleton) -> None:
+        """The moving skeleton in the reference root frame, with the estimate in force (streaming)."""
+        assert self.T_root is not None  # (called once an estimate exists)
+        T_root, ref_root = self.T_root, self.roots[0]
         # T_root maps the moving root frame into the reference root; the skeleton is in its own frame.
-        f = moving.frame_id
-        if f not in self._to_root:  # None: the skeleton's frame is its tree's root (or in no tree)
-            T_mm = tree.lookup(tree.root(f), f) if f in tree else None
-            self._to_root[f] = None if T_mm is None or T_mm.allclose(hf.Transform.identity(), atol=0.0) else T_mm
-        T_mm = self._to_root[f]
+        T_mm = self.skeleton_to_root(moving.frame_id)
         aligned = moving.transformed(T_root if T_mm is None else T_root @ T_mm, ref_root)
         self.rec.write_skeleton("/hdtfusion/aligned_skeleton", aligned)
         decisecond = round(moving.stamp * 10)

@@ -28,7 +28,7 @@ from ..joints import joint_system
 from ..physio import EdaWindow, HrvWindow, ecg_quality, r_peaks
 from ..physio.windows import with_quality
 from ..skeleton import Skeleton
-from ..streams import Item
+from ..streams import RESTART_S, Item
 from .tables import ANGLES, EDA_NAMES, HRV_NAMES, step_table
 
 __all__ = ["ALERT_REBA", "ALERT_RULA", "EDA_NAMES", "HISTORY_S", "HRV_NAMES", "ErgonomicsMonitor", "PhysioMonitor"]
@@ -65,7 +65,7 @@ class ErgonomicsMonitor:
 
     #: A skeleton this many seconds older than the last one starts the history again (a replay that
     #: loops, a suit restarted); a smaller step back is an out-of-order frame, dropped and counted.
-    RESTART_S = 1.0
+    RESTART_S = RESTART_S
 
     def __init__(self, step_s: float = 1.0, alert_after_s: float = 10.0) -> None:
         self.step_s, self.alert_after_s = float(step_s), float(alert_after_s)

@@ -283,9 +283,7 @@ class StreamStats:
 
     def rate(self) -> float:
         """Items per second as they arrived (the last 256), NaN before two."""
-        a = self.arrivals
-        span = a[-1] - a[0] if len(a) > 1 else 0.0
-        return (len(a) - 1) / span if span > 0 else math.nan
+        return S.arrival_rate(self.arrivals)
 
     def pace(self) -> str:
         """The rate as text, or the count while there are too few items to tell a rate."""
@@ -462,7 +460,7 @@ class Session:
 
     #: A reference skeleton this many seconds older than the last one restarts the aligner (a replay
     #: that loops, a tracker restarted): without it, every later frame would be out of order.
-    RESTART_S = 1.0
+    RESTART_S = S.RESTART_S
 
     #: Seconds a reference skeleton waits for the inertial stream to reach its stamp before it is
     #: aligned with what has come (the inertial stream stalled or ended).
