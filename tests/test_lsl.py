@@ -236,7 +236,7 @@ def test_skeleton_source_reads_a_tracker_mocap_stream_in_host_time(lsl):
 
     async def main():
         got = []
-        src = live._source_factory("lsl_skeleton", "sources[0]")
+        src = live.source_factory("lsl_skeleton", "sources[0]")
         gen = src({"name": "tracker", "source_id": "test-tracker-1", "timeout": 5.0, **lsl.options})
 
         async def push():
