@@ -94,50 +94,9 @@ class Codec:
     def _field_decoder(self, f: Field, e: str) -> Callable:
         t = f.type
         if t in PRIMITIVES:
-            code, size = PRIMITIVES[t]
-            st = struct.Struct(e + code)
-            if f.array is None:
-
-                def prim(b, o, st=st, size=size):
-                    o = _align(o, size)
-                    return st.unpack_from(b, o)[0], o + size
-
-                return prim
-            dtype = np.dtype(_NP[code]).newbyteorder(e)  # type: ignore[arg-type]
-
-            def prim_array(b, o, n_fixed=f.array, size=size, dtype=dtype):
-                if n_fixed == -1:
-                    o = _align(o, 4)
-                    (n,) = struct.unpack_from(e + "I", b, o)
-                    o += 4
-                else:
-                    n = n_fixed
-                if n:
-                    o = _align(o, size)
-                end = o + n * size
-                if end > len(b):
-                    raise ValueError(f"array of {n} runs past the end")
-                return np.frombuffer(b, dtype=dtype, count=n, offset=o).copy(), end
-
-            return prim_array
-        if t in STRINGS:
-
-            def one_string(b, o):
-                o = _align(o, 4)
-                (n,) = struct.unpack_from(e + "I", b, o)
-                o += 4
-                if o + n > len(b):
-                    raise ValueError("string runs past the end")
-                s = bytes(b[o : o + n]).rstrip(b"\0").decode("utf-8")
-                return s, o + n
-
-            if f.array is None:
-                return one_string
-            return self._seq(one_string, f.array, e)
-        sub = self._decoder(t, e)
-        if f.array is None:
-            return sub
-        return self._seq(sub, f.array, e)
+            return _primitive_decoder(f, e)
+        item = _string_decoder(e) if t in STRINGS else self._decoder(t, e)
+        return item if f.array is None else self._seq(item, f.array, e)
 
     @staticmethod
     def _seq(item: Callable, n_fixed: int, e: str) -> Callable:
@@ -193,74 +152,120 @@ class Codec:
 
     def _field_encoder(self, f: Field) -> Callable:
         t = f.type
-
-        def pad(out, a):
-            n = (-(len(out) - 4)) % a
-            if n:
-                out.extend(b"\0" * n)
-
         if t in PRIMITIVES:
-            code, size = PRIMITIVES[t]
-            st = struct.Struct("<" + code)
-            zero = False if code == "?" else 0
-            if f.array is None:
-
-                def prim(out, v):
-                    pad(out, size)
-                    out.extend(st.pack(zero if v is None else v))
-
-                return prim
-            dtype = np.dtype(_NP[code]).newbyteorder("<")
-
-            def prim_array(out, v):
-                arr = np.asarray([] if v is None else v, dtype=dtype)
-                if f.array == -1:
-                    pad(out, 4)
-                    out.extend(struct.pack("<I", arr.size))
-                elif arr.size != f.array:
-                    raise ProtocolError(f"field {f.name}: expected {f.array} values, got {arr.size}")
-                if arr.size:
-                    pad(out, size)
-                    out.extend(arr.tobytes())
-
-            return prim_array
-        if t in STRINGS:
-
-            def one_string(out, v):
-                raw = ("" if v is None else str(v)).encode("utf-8") + b"\0"
-                pad(out, 4)
-                out.extend(struct.pack("<I", len(raw)))
-                out.extend(raw)
-
-            item = one_string
-        else:
-            sub = self._encoder(t)
-            item = sub
+            return _primitive_encoder(f)
+        item = _encode_string if t in STRINGS else self._encoder(t)
         if f.array is None:
             return item
-        flat = self._flat_format(t) if t not in STRINGS else None
+        return _sequence_encoder(f, item, self._flat_format(t) if t not in STRINGS else None)
 
-        def seq(out, v):
-            if flat is not None and isinstance(v, np.ndarray):
-                # a sequence of all-float structs (Point, ColorRGBA, ...) given as an (n, k) array
-                code, k, size = flat
-                arr = np.ascontiguousarray(v, dtype=np.dtype(code).newbyteorder("<")).reshape(-1, k)
-                if f.array == -1:
-                    pad(out, 4)
-                    out.extend(struct.pack("<I", arr.shape[0]))
-                elif arr.shape[0] != f.array:
-                    raise ProtocolError(f"field {f.name}: expected {f.array} items, got {arr.shape[0]}")
-                if arr.size:
-                    pad(out, size)
-                    out.extend(arr.tobytes())
-                return
-            v = [] if v is None else list(v)
-            if f.array == -1:
-                pad(out, 4)
-                out.extend(struct.pack("<I", len(v)))
-            elif len(v) != f.array:
-                raise ProtocolError(f"field {f.name}: expected {f.array} items, got {len(v)}")
-            for x in v:
-                item(out, x)
 
-        return seq
+# --- one field's decoder and encoder ------------------------------------------------------------------
+def _primitive_decoder(f: Field, e: str) -> Callable:
+    """A primitive field's decoder, one value or an array (fixed, or a sequence with its count)."""
+    code, size = PRIMITIVES[f.type]
+    st = struct.Struct(e + code)
+    if f.array is None:
+
+        def prim(b, o):
+            o = _align(o, size)
+            return st.unpack_from(b, o)[0], o + size
+
+        return prim
+    dtype = np.dtype(_NP[code]).newbyteorder(e)  # type: ignore[arg-type]
+    n_fixed = f.array
+
+    def prim_array(b, o):
+        if n_fixed == -1:
+            o = _align(o, 4)
+            (n,) = struct.unpack_from(e + "I", b, o)
+            o += 4
+        else:
+            n = n_fixed
+        if n:
+            o = _align(o, size)
+        end = o + n * size
+        if end > len(b):
+            raise ValueError(f"array of {n} runs past the end")
+        return np.frombuffer(b, dtype=dtype, count=n, offset=o).copy(), end
+
+    return prim_array
+
+
+def _string_decoder(e: str) -> Callable:
+    def one_string(b, o):
+        o = _align(o, 4)
+        (n,) = struct.unpack_from(e + "I", b, o)
+        o += 4
+        if o + n > len(b):
+            raise ValueError("string runs past the end")
+        return bytes(b[o : o + n]).rstrip(b"\0").decode("utf-8"), o + n
+
+    return one_string
+
+
+def _pad(out: bytearray, a: int) -> None:
+    """Zero bytes up to the next multiple of ``a`` from the end of the 4-byte encapsulation header."""
+    n = (-(len(out) - 4)) % a
+    if n:
+        out.extend(b"\0" * n)
+
+
+def _count(out: bytearray, f: Field, n: int, what: str) -> None:
+    """A sequence's count (``uint32``), or the check that a fixed array has its length."""
+    if f.array == -1:
+        _pad(out, 4)
+        out.extend(struct.pack("<I", n))
+    elif n != f.array:
+        raise ProtocolError(f"field {f.name}: expected {f.array} {what}, got {n}")
+
+
+def _primitive_encoder(f: Field) -> Callable:
+    code, size = PRIMITIVES[f.type]
+    if f.array is None:
+        st = struct.Struct("<" + code)
+        zero = False if code == "?" else 0
+
+        def prim(out, v):
+            _pad(out, size)
+            out.extend(st.pack(zero if v is None else v))
+
+        return prim
+    dtype = np.dtype(_NP[code]).newbyteorder("<")
+
+    def prim_array(out, v):
+        arr = np.asarray([] if v is None else v, dtype=dtype)
+        _count(out, f, arr.size, "values")
+        if arr.size:
+            _pad(out, size)
+            out.extend(arr.tobytes())
+
+    return prim_array
+
+
+def _encode_string(out: bytearray, v: object) -> None:
+    raw = ("" if v is None else str(v)).encode("utf-8") + b"\0"
+    _pad(out, 4)
+    out.extend(struct.pack("<I", len(raw)))
+    out.extend(raw)
+
+
+def _sequence_encoder(f: Field, item: Callable, flat: tuple | None) -> Callable:
+    """A sequence or array of strings or structs; all-float structs (Point, ColorRGBA, ...) may come
+    as an ``(n, k)`` array (``flat``: their numpy code, field count and size)."""
+
+    def seq(out, v):
+        if flat is not None and isinstance(v, np.ndarray):
+            code, k, size = flat
+            arr = np.ascontiguousarray(v, dtype=np.dtype(code).newbyteorder("<")).reshape(-1, k)
+            _count(out, f, arr.shape[0], "items")
+            if arr.size:
+                _pad(out, size)
+                out.extend(arr.tobytes())
+            return
+        v = [] if v is None else list(v)
+        _count(out, f, len(v), "items")
+        for x in v:
+            item(out, x)
+
+    return seq

@@ -264,9 +264,9 @@ def decode_stamped_skeleton_fast(data: bytes | memoryview, grouped: bool = False
 
 def _decode_fast(data: bytes | memoryview, grouped: bool = False):
     """Decode the fields hdtfusion needs from a little-endian ``StampedSkeleton`` (or each skeleton of
-    a ``SkeletonGroup``) without a generic decoder. Returns a list of
-    ``(stamp, frame_id, skeleton_id, ids, positions (n, 3), confidences)``, or None when the message
-    does not have the standard layout (the caller then uses the generic decoder)."""
+    a ``SkeletonGroup``) without a generic decoder. Returns a list of ``(stamp, frame_id,
+    skeleton_id, ids, positions (n, 3), confidences, src_stamp, ...)`` and the layout's indices, or
+    None when the message does not have the standard layout (the caller then uses the generic one)."""
     buf = memoryview(data)
     if len(buf) < 8 or buf[0] != 0 or buf[1] != 1:
         return None
@@ -305,67 +305,63 @@ def _decode_fast(data: bytes | memoryview, grouped: bool = False):
         o = _a(o, 8) + 8 + 8 * 22  # confidence, bounding box
         (n,) = u32("<I", body, o)
         o += 4
-        c = pos_idx = w = np.empty(0, dtype=np.int64)
         if n == 0:
-            ids = np.empty(0, dtype=np.int64)
-            pos = np.empty((0, 3))
-            conf = np.empty(0)
+            c = pos_idx = w = ids = np.empty(0, dtype=np.int64)
+            pos, conf = np.empty((0, 3)), np.empty(0)
         else:
             (name_len,) = u32("<I", body, o + 4)
             # a marker takes at least its id, name and 20 doubles: refuse a count the bytes cannot hold
             # before anything of that size is made
             if n * (8 + name_len + 8 * (1 + _MARKER_TAIL_DOUBLES)) > L - o:
                 raise ProtocolError(f"{n:,} markers cannot fit in the {L - o:,} bytes left", bytes(buf[:64]))
-            key = (o, n, name_len)
-            hit = _LAYOUTS.get(key)
-            if hit is None:
-                conf0 = _a(o + 8 + name_len, 8)
-                size0 = conf0 + 8 + 8 * _MARKER_TAIL_DOUBLES - o
-                stride = _a(8 + name_len, 8) + 8 + 8 * _MARKER_TAIL_DOUBLES
-                ar = _ARANGE[:n] if n <= _ARANGE.size else np.arange(n)
-                offs = ar * stride + (o + size0 - stride)  # later markers: a fixed stride
-                offs[0] = o
-                end = int(offs[-1]) + (size0 if n == 1 else stride)
-                c = (offs + _a(8 + name_len, 8)) >> 3
-                c[0] = conf0 >> 3
-                hit = (offs >> 2, c, c[:, None] + _ONE_TWO_THREE, end)
-                if n <= _MAX_CACHED_MARKERS:  # the cache holds a bounded number of small layouts
-                    if len(_LAYOUTS) >= 256:
-                        _LAYOUTS.clear()
-                    _LAYOUTS[key] = hit
-            w, c, pos_idx, end = hit
-            if end > L:
+            w, c, pos_idx, o = _skeleton_marker_offsets(o, n, name_len)
+            if o > L:
                 raise ProtocolError(f"{n} markers run past the end of the message", bytes(buf[:64]))
             if (u32v[w + 1] != name_len).any():
                 return None  # marker names of different lengths: not a fixed stride
-            ids = i32[w].astype(np.int64)
-            conf = f64[c]
-            pos = f64[pos_idx]
-            o = end
+            ids, conf, pos = i32[w].astype(np.int64), f64[c], f64[pos_idx]
         # links: skip them (hdtfusion does not use them) by walking their names
         o = _a(o, 4)
         (nl,) = u32("<I", body, o)
         o += 4
         for _ in range(nl):
-            _, o = string(o + 4)
-            o = _a(o, 4) + 8
+            o = _a(string(o + 4)[1], 4) + 8
             o = _a(o, 8) + 8 + 8 * _MARKER_TAIL_DOUBLES
-        out.append(
-            (
-                stamp_from_ros(ssec, snsec) if grouped else stamp,
-                frame if not grouped else (src_frame or frame),
-                sid,
-                ids,
-                pos,
-                conf,
-                stamp_from_ros(ssec, snsec),
-                c,  # the doubles' indices (body offset / 8): confidences, positions (n, 3)
-                pos_idx,
-                w,  # the words' indices (body offset / 4) of the marker ids (each name length follows)
-                src_at,
-            )
-        )
+        src_stamp = stamp_from_ros(ssec, snsec)
+        # then the indices of the confidences' and the positions' doubles (body offset / 8), of the ids'
+        # words (body offset / 4; each name's length follows), and the src_time's offset
+        frame_id = (src_frame or frame) if grouped else frame
+        out.append((src_stamp if grouped else stamp, frame_id, sid, ids, pos, conf, src_stamp, c, pos_idx, w, src_at))
     return out
+
+
+def _skeleton_marker_offsets(o: int, n: int, name_len: int) -> tuple:
+    """Where ``n`` markers whose names all take ``name_len`` bytes lie, from body offset ``o``.
+
+    Returns the words' indices of the ids (body offset / 4), the doubles' indices of the
+    confidences and of the positions ``(n, 3)`` (body offset / 8), and the offset after the last
+    marker. The first marker's confidence is aligned on its own; the later ones follow at a fixed
+    stride. Small layouts are cached (a bounded number).
+    """
+    key = (o, n, name_len)
+    hit = _LAYOUTS.get(key)
+    if hit is not None:
+        return hit
+    conf0 = _a(o + 8 + name_len, 8)
+    size0 = conf0 + 8 + 8 * _MARKER_TAIL_DOUBLES - o
+    stride = _a(8 + name_len, 8) + 8 + 8 * _MARKER_TAIL_DOUBLES
+    ar = _ARANGE[:n] if n <= _ARANGE.size else np.arange(n)
+    offs = ar * stride + (o + size0 - stride)  # later markers: a fixed stride
+    offs[0] = o
+    end = int(offs[-1]) + (size0 if n == 1 else stride)
+    c = (offs + _a(8 + name_len, 8)) >> 3
+    c[0] = conf0 >> 3
+    hit = (offs >> 2, c, c[:, None] + _ONE_TWO_THREE, end)
+    if n <= _MAX_CACHED_MARKERS:  # the cache holds a bounded number of small layouts
+        if len(_LAYOUTS) >= 256:
+            _LAYOUTS.clear()
+        _LAYOUTS[key] = hit
+    return hit
 
 
 class _Buf:

@@ -27,7 +27,7 @@ import logging
 import struct
 import warnings
 import zlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import BinaryIO, NamedTuple
 
@@ -224,8 +224,20 @@ def _records(buf: bytes | memoryview, where: str) -> Iterator[tuple[int, int, me
 
 
 def read_summary(f: BinaryIO, size: int, path: str) -> FileSummary:
-    """The summary section, when the file ends with a valid Footer and magic and the summary CRC
-    (when set) holds; an empty :class:`FileSummary` otherwise (never an error)."""
+    """The summary section of an MCAP file, or an empty summary when it cannot be trusted.
+
+    It is read when the file ends with a valid Footer and magic and the summary CRC (when set)
+    holds; a damaged summary is logged and gives an empty :class:`FileSummary` (never an error).
+
+    Parameters
+    ----------
+    f : binary file
+        The open file, seekable.
+    size : int
+        Its size in bytes.
+    path : str
+        Its name, for the log.
+    """
     out = FileSummary()
     if size < 2 * len(MAGIC) + 9 + 20:
         return out
@@ -248,48 +260,52 @@ def read_summary(f: BinaryIO, size: int, path: str) -> FileSummary:
     try:
         indexed: list[tuple[int, int, frozenset[int] | None]] = []
         for op, at, body in _records(section, f"{path}, summary"):
-            where = f"{path}, summary at byte {start + at}"
-            if op == OP_SCHEMA:
-                s = _schema(body, where)
-                out.schemas[s.id] = s
-            elif op == OP_CHANNEL:
-                ch = _channel(body, where)
-                out.channels[ch.id] = ch
-            elif op == OP_CHUNK_INDEX:
-                c = Cursor(body, where)
-                _s, _e, chunk_at, chunk_len = c.unpack(struct.Struct("<QQQQ"))
-                (n,) = c.unpack(_U32)
-                if n % 10:
-                    raise McapFormatError(f"{where}: a chunk index's offsets take {n} bytes")
-                ids = set()
-                for _ in range(n // 10):
-                    ids.add(c.unpack(_U16)[0])
-                    c.unpack(_U64)  # the offset of that channel's MessageIndex record
-                indexed.append((chunk_at, chunk_len, frozenset(ids) if n else None))
-                c.unpack(_U64)  # the length of the chunk's MessageIndex records
-                compression = c.string()
-                packed, unpacked = c.unpack(_SIZES)
-                out.chunk_sizes.append((compression or "none", packed, unpacked))
-            elif op == OP_STATISTICS:
-                c = Cursor(body, where)
-                c.unpack(struct.Struct("<QHIIIIQQ"))
-                (n,) = c.unpack(_U32)
-                counts = {}
-                for _ in range(n // 10):
-                    (cid,) = c.unpack(_U16)
-                    (k,) = c.unpack(_U64)
-                    counts[cid] = k
-                out.counts = counts
-            elif op == OP_METADATA_INDEX:
-                c = Cursor(body, where)
-                m_at, m_len = c.unpack(struct.Struct("<QQ"))
-                out.metadata[c.string()] = (m_at, m_len)
+            _summary_record(out, indexed, op, body, f"{path}, summary at byte {start + at}")
         out.chunks = sorted(indexed)
         out.present = True
     except McapFormatError as exc:
         log.warning("%s: the summary is damaged (%s); reading the data section alone", path, exc)
         return FileSummary()
     return out
+
+
+def _summary_record(out: FileSummary, indexed: list, op: int, body: memoryview, where: str) -> None:
+    """One record of the summary section into ``out`` (chunk indexes into ``indexed``)."""
+    if op == OP_SCHEMA:
+        s = _schema(body, where)
+        out.schemas[s.id] = s
+    elif op == OP_CHANNEL:
+        ch = _channel(body, where)
+        out.channels[ch.id] = ch
+    elif op == OP_CHUNK_INDEX:
+        c = Cursor(body, where)
+        _s, _e, chunk_at, chunk_len = c.unpack(struct.Struct("<QQQQ"))
+        (n,) = c.unpack(_U32)
+        if n % 10:
+            raise McapFormatError(f"{where}: a chunk index's offsets take {n} bytes")
+        ids = set()
+        for _ in range(n // 10):
+            ids.add(c.unpack(_U16)[0])
+            c.unpack(_U64)  # the offset of that channel's MessageIndex record
+        indexed.append((chunk_at, chunk_len, frozenset(ids) if n else None))
+        c.unpack(_U64)  # the length of the chunk's MessageIndex records
+        compression = c.string()
+        packed, unpacked = c.unpack(_SIZES)
+        out.chunk_sizes.append((compression or "none", packed, unpacked))
+    elif op == OP_STATISTICS:
+        c = Cursor(body, where)
+        c.unpack(struct.Struct("<QHIIIIQQ"))
+        (n,) = c.unpack(_U32)
+        counts = {}
+        for _ in range(n // 10):
+            (cid,) = c.unpack(_U16)
+            (k,) = c.unpack(_U64)
+            counts[cid] = k
+        out.counts = counts
+    elif op == OP_METADATA_INDEX:
+        c = Cursor(body, where)
+        m_at, m_len = c.unpack(struct.Struct("<QQ"))
+        out.metadata[c.string()] = (m_at, m_len)
 
 
 def read_file(
@@ -299,138 +315,180 @@ def read_file(
     topics: set[str] | None = None,
     strict: bool = False,
     warn: bool = True,
-    on_metadata=None,
+    on_metadata: Callable[[str, dict], object] | None = None,
 ) -> Iterator[tuple[Schema | None, Channel, Message]]:
     """The messages of an MCAP file in file order, as ``(schema or None, channel, message)``.
 
-    ``topics`` keeps only those topics (chunks that hold none of them are skipped when the summary
-    says so). A file cut short is read up to its last complete record, with a warning. A chunk whose
-    CRC does not match is skipped with a warning naming it, or raises with ``strict``. Malformed
-    records raise :class:`McapFormatError`. ``on_metadata(name, mapping)`` is called for each
-    Metadata record.
+    A file cut short is read up to its last complete record, with a warning. A chunk whose CRC does
+    not match is skipped with a warning naming it, or raises with ``strict``.
+
+    Parameters
+    ----------
+    f : binary file
+        The open file, seekable.
+    path : str
+        Its name, for errors and warnings.
+    topics : set of str, optional
+        Keep only these topics (chunks that hold none of them are skipped when the summary says so).
+    strict : bool
+        Raise on a damaged chunk instead of skipping it.
+    warn : bool
+        Warn of skipped chunks and of a file cut short.
+    on_metadata : callable, optional
+        ``on_metadata(name, mapping)``, called for each Metadata record.
+
+    Raises
+    ------
+    McapFormatError
+        For a file without the magic and for malformed records.
     """
     f.seek(0, 2)
     size = f.tell()
     f.seek(0)
     if f.read(len(MAGIC)) != MAGIC:
         raise McapFormatError(f"{path}: not an MCAP file (no magic)")
-    summary = read_summary(f, size, path)
-    schemas: dict[int, Schema] = dict(summary.schemas)
-    channels: dict[int, Channel] = dict(summary.channels)
-    # chunk offset -> its channels, when the summary names them all (so a skipped chunk hides no
-    # channel definition that is not in the summary already)
-    skippable: dict[int, frozenset[int]] = {}
-    if topics is not None:
-        for at, _n, ids in summary.chunks:
-            if ids is not None and ids <= channels.keys():
-                skippable[at] = ids
-    wanted_ids = None if topics is None else {cid for cid, ch in channels.items() if ch.topic in topics}
-    at = len(MAGIC)
-    f.seek(at)
-    bad_crc = 0
-    complete = False
-    n_messages = 0
-
-    def keep(cid: int) -> Channel | None:
-        ch = channels.get(cid)
-        if ch is None:
-            raise McapFormatError(f"{path}: a message at byte {at} refers to channel {cid}, which is not defined")
-        if topics is not None and ch.topic not in topics:
-            return None
-        return ch
-
-    while True:
-        head = f.read(9)
-        if len(head) < 9:
-            break  # cut short (or no DataEnd/Footer)
-        op, n = _HEAD.unpack(head)
-        if op == OP_FOOTER or (op == OP_DATA_END and n <= size - at - 9):
-            complete = True
-            break
-        if n > size - at - 9:
-            break  # a record cut short: the file ends inside it
-        if op == OP_CHUNK and at in skippable and wanted_ids is not None and not (skippable[at] & wanted_ids):
-            f.seek(at + 9 + n)
-            at += 9 + n
-            continue
-        body = f.read(n)
-        where = f"{path}, record at byte {at}"
-        if op == OP_SCHEMA:
-            s = _schema(body, where)
-            schemas[s.id] = s
-        elif op == OP_CHANNEL:
-            ch = _channel(body, where)
-            channels[ch.id] = ch
-            if wanted_ids is not None and ch.topic in topics:  # type: ignore[operator]
-                wanted_ids.add(ch.id)
-        elif op == OP_MESSAGE:
-            m = _message(body, where)
-            kept = keep(m.channel_id)
-            if kept is not None:
-                n_messages += 1
-                yield (schemas.get(kept.schema_id) if kept.schema_id else None), kept, m
-        elif op == OP_CHUNK:
-            c = Cursor(body, where)
-            _start, _end, raw_size, crc = c.unpack(_CHUNK)
-            kind = c.string()
-            (clen,) = c.unpack(_U64)
-            data = c.raw(clen)
-            try:
-                raw = _decompress(kind, data, raw_size, where)
-                if crc != 0 and zlib.crc32(raw) != crc:
-                    got = zlib.crc32(raw)
-                    raise _CrcError(f"{where}: the chunk's CRC does not match (stored {crc:08x}, computed {got:08x})")
-            except _CrcError as exc:
-                if strict:
-                    raise McapFormatError(str(exc)) from None
-                bad_crc += 1
-                if warn and bad_crc <= _WARN_LIMIT:
-                    warnings.warn(f"{exc}; the chunk is skipped", RuntimeWarning, stacklevel=2)
-                at += 9 + n
-                continue
-            # the chunk's records, messages parsed in place (the hot loop of every reader)
-            r_at, r_end = 0, len(raw)
-            unpack_head, unpack_msg = _HEAD.unpack_from, _MESSAGE.unpack_from
-            while r_at < r_end:
-                if r_at + 9 > r_end:
-                    raise McapFormatError(f"{where}: a record header is cut at chunk byte {r_at}")
-                rop, rn = unpack_head(raw, r_at)
-                body_at = r_at + 9
-                if rn > r_end - body_at:
-                    raise McapFormatError(f"{where}: a record at chunk byte {r_at} runs past the chunk")
-                if rop == OP_MESSAGE:
-                    if rn < _MESSAGE.size:
-                        raise McapFormatError(f"{where}: a Message record at chunk byte {r_at} is too short")
-                    cid, seq, lt, pt = unpack_msg(raw, body_at)
-                    known = channels.get(cid)
-                    if known is None:
-                        raise McapFormatError(f"{where}: a message refers to channel {cid}, which is not defined")
-                    if topics is None or known.topic in topics:
-                        n_messages += 1
-                        m = Message(cid, seq, lt, pt, raw[body_at + _MESSAGE.size : body_at + rn])
-                        yield (schemas.get(known.schema_id) if known.schema_id else None), known, m
-                elif rop == OP_SCHEMA:
-                    sc = _schema(raw[body_at : body_at + rn], f"{where}, chunk byte {r_at}")
-                    schemas[sc.id] = sc
-                elif rop == OP_CHANNEL:
-                    ch = _channel(raw[body_at : body_at + rn], f"{where}, chunk byte {r_at}")
-                    channels[ch.id] = ch
-                    if wanted_ids is not None and ch.topic in topics:  # type: ignore[operator]
-                        wanted_ids.add(ch.id)
-                r_at = body_at + rn
-        elif op == OP_METADATA and on_metadata is not None:
-            c = Cursor(body, where)
-            on_metadata(c.string(), c.map())
-        at += 9 + n
-    if bad_crc > _WARN_LIMIT and warn:
-        warnings.warn(f"{path}: {bad_crc} chunks in all had a bad CRC and were skipped", RuntimeWarning, stacklevel=2)
-    if not complete and warn:
+    reader = _FileReader(path, read_summary(f, size, path), topics, strict, warn, on_metadata)
+    yield from reader.messages(f, size)
+    if reader.bad_crc > _WARN_LIMIT and warn:
         warnings.warn(
-            f"{path} is truncated or damaged (killed while it was written?): read {n_messages} messages up to "
-            "its last complete record",
+            f"{path}: {reader.bad_crc} chunks in all had a bad CRC and were skipped", RuntimeWarning, stacklevel=2
+        )
+    if not reader.complete and warn:
+        warnings.warn(
+            f"{path} is truncated or damaged (killed while it was written?): read {reader.n_messages} messages up "
+            "to its last complete record",
             RuntimeWarning,
             stacklevel=2,
         )
+
+
+class _FileReader:
+    """The state of one pass over an MCAP file: the definitions seen so far and the topics kept."""
+
+    def __init__(
+        self, path: str, summary: FileSummary, topics: set[str] | None, strict: bool, warn: bool, on_metadata
+    ) -> None:
+        self.path = path
+        self.warn = warn
+        self.schemas: dict[int, Schema] = dict(summary.schemas)
+        self.channels: dict[int, Channel] = dict(summary.channels)
+        self.topics = topics
+        self.strict = strict
+        self.on_metadata = on_metadata
+        # chunk offset -> its channels, when the summary names them all (so a skipped chunk hides no
+        # channel definition that is not in the summary already)
+        self.skippable: dict[int, frozenset[int]] = {}
+        self.wanted: set[int] | None = None
+        if topics is not None:
+            self.wanted = {cid for cid, ch in self.channels.items() if ch.topic in topics}
+            for at, _n, ids in summary.chunks:
+                if ids is not None and ids <= self.channels.keys():
+                    self.skippable[at] = ids
+        self.bad_crc = 0
+        self.n_messages = 0
+        self.complete = False
+
+    def messages(self, f: BinaryIO, size: int) -> Iterator[tuple[Schema | None, Channel, Message]]:
+        """The data section's records in file order, up to the DataEnd, the Footer or the cut."""
+        at = len(MAGIC)
+        f.seek(at)
+        while True:
+            head = f.read(9)
+            if len(head) < 9:
+                return  # cut short (or no DataEnd/Footer)
+            op, n = _HEAD.unpack(head)
+            if op == OP_FOOTER or (op == OP_DATA_END and n <= size - at - 9):
+                self.complete = True
+                return
+            if n > size - at - 9:
+                return  # a record cut short: the file ends inside it
+            if op == OP_CHUNK and self._skips(at):
+                f.seek(at + 9 + n)
+            else:
+                yield from self._record(op, f.read(n), f"{self.path}, record at byte {at}")
+            at += 9 + n
+
+    def _skips(self, at: int) -> bool:
+        """Whether the chunk at ``at`` holds none of the kept topics, by the summary."""
+        return at in self.skippable and self.wanted is not None and not (self.skippable[at] & self.wanted)
+
+    def _define(self, op: int, body: bytes | memoryview, where: str) -> None:
+        """A Schema or Channel record."""
+        if op == OP_SCHEMA:
+            s = _schema(body, where)
+            self.schemas[s.id] = s
+            return
+        ch = _channel(body, where)
+        self.channels[ch.id] = ch
+        if self.wanted is not None and ch.topic in self.topics:  # type: ignore[operator]
+            self.wanted.add(ch.id)
+
+    def _record(self, op: int, body: bytes, where: str) -> Iterator[tuple[Schema | None, Channel, Message]]:
+        if op in (OP_SCHEMA, OP_CHANNEL):
+            self._define(op, body, where)
+        elif op == OP_MESSAGE:
+            m = _message(body, where)
+            ch = self.channels.get(m.channel_id)
+            if ch is None:
+                raise McapFormatError(f"{where}: a message refers to channel {m.channel_id}, which is not defined")
+            if self.topics is None or ch.topic in self.topics:
+                self.n_messages += 1
+                yield (self.schemas.get(ch.schema_id) if ch.schema_id else None), ch, m
+        elif op == OP_CHUNK:
+            raw = self._chunk(body, where)
+            if raw is not None:
+                yield from self._chunk_messages(raw, where)
+        elif op == OP_METADATA and self.on_metadata is not None:
+            c = Cursor(body, where)
+            self.on_metadata(c.string(), c.map())
+
+    def _chunk(self, body: bytes, where: str) -> bytes | None:
+        """A chunk's records, decompressed and checked; None for a damaged chunk that is skipped."""
+        c = Cursor(body, where)
+        _start, _end, raw_size, crc = c.unpack(_CHUNK)
+        kind = c.string()
+        (clen,) = c.unpack(_U64)
+        data = c.raw(clen)
+        try:
+            raw = _decompress(kind, data, raw_size, where)
+            if crc != 0 and zlib.crc32(raw) != crc:
+                got = zlib.crc32(raw)
+                raise _CrcError(f"{where}: the chunk's CRC does not match (stored {crc:08x}, computed {got:08x})")
+        except _CrcError as exc:
+            if self.strict:
+                raise McapFormatError(str(exc)) from None
+            self.bad_crc += 1
+            if self.warn and self.bad_crc <= _WARN_LIMIT:
+                warnings.warn(f"{exc}; the chunk is skipped", RuntimeWarning, stacklevel=4)
+            return None
+        return raw
+
+    def _chunk_messages(self, raw: bytes, where: str) -> Iterator[tuple[Schema | None, Channel, Message]]:
+        """The messages of a chunk, parsed in place (the hot loop of every reader)."""
+        r_at, r_end = 0, len(raw)
+        unpack_head, unpack_msg = _HEAD.unpack_from, _MESSAGE.unpack_from
+        channels, schemas, topics = self.channels, self.schemas, self.topics
+        while r_at < r_end:
+            if r_at + 9 > r_end:
+                raise McapFormatError(f"{where}: a record header is cut at chunk byte {r_at}")
+            rop, rn = unpack_head(raw, r_at)
+            body_at = r_at + 9
+            if rn > r_end - body_at:
+                raise McapFormatError(f"{where}: a record at chunk byte {r_at} runs past the chunk")
+            if rop == OP_MESSAGE:
+                if rn < _MESSAGE.size:
+                    raise McapFormatError(f"{where}: a Message record at chunk byte {r_at} is too short")
+                cid, seq, lt, pt = unpack_msg(raw, body_at)
+                known = channels.get(cid)
+                if known is None:
+                    raise McapFormatError(f"{where}: a message refers to channel {cid}, which is not defined")
+                if topics is None or known.topic in topics:
+                    self.n_messages += 1
+                    m = Message(cid, seq, lt, pt, raw[body_at + _MESSAGE.size : body_at + rn])
+                    yield (schemas.get(known.schema_id) if known.schema_id else None), known, m
+            elif rop in (OP_SCHEMA, OP_CHANNEL):
+                self._define(rop, raw[body_at : body_at + rn], f"{where}, chunk byte {r_at}")
+            r_at = body_at + rn
 
 
 class _CrcError(Exception):
