@@ -274,7 +274,21 @@ class PolarH10:
         return dev
 
     async def _connect_and_start(self) -> None:
-        device = await self._find_device()
+        await self._connect(await self._find_device())
+        try:
+            await self._subscribe()
+        except PolarError:
+            raise
+        except ProtocolError as exc:
+            raise PolarError(f"the strap answered something unexpected: {exc}") from exc
+        except Exception as exc:
+            err = _bluetooth_error(exc)
+            if err:
+                raise err from exc
+            raise
+
+    async def _connect(self, device: Any) -> None:
+        """Connect to the device (within the timeout), with the disconnect callback in place."""
         if self._factory is not None:
             client = self._factory(device)
         else:
@@ -296,38 +310,31 @@ class PolarH10:
         self.mtu = getattr(client, "mtu_size", None)
         if self.mtu is not None and self.mtu < 232:
             log.warning("negotiated ATT MTU %s < 232: ECG frames (229 bytes) may not fit", self.mtu)
-        try:
-            self.features = pmd.parse_features(await client.read_gatt_char(pmd.PMD_CONTROL_POINT))
-            for want, name in ((self.want_ecg, "ecg"), (self.want_acc is not None, "acc")):
-                if want and name not in self.features:
-                    raise PolarError(f"this device offers {sorted(self.features)}, not {name}")
-            # Indications on the control point and notifications on data come before any command.
-            await client.start_notify(pmd.PMD_CONTROL_POINT, self._on_cp)
-            await client.start_notify(pmd.PMD_DATA, self._on_data)
-            if self.want_hr:
-                await client.start_notify(hrs.HEART_RATE_MEASUREMENT, self._on_hr)
-            if self.want_ecg:
-                offered = (await self._command(pmd.get_settings_command("ecg"))).settings
-                rate = 130 if 130 in offered.get("sample_rate", (130,)) else offered["sample_rate"][0]
-                settings = {"sample_rate": rate, "resolution": 14}
-                await self._start(0, "ecg", settings, rate)
-            if self.want_acc is not None:
-                offered = (await self._command(pmd.get_settings_command("acc"))).settings
-                for key, value in (("sample_rate", self.want_acc), ("range", self.acc_range)):
-                    if key in offered and value not in offered[key]:
-                        raise PolarError(f"the strap offers accelerometer {key} {offered[key]}, not {value}")
-                res = offered.get("resolution", (16,))[0]
-                settings = {"range": self.acc_range, "sample_rate": self.want_acc, "resolution": res}
-                await self._start(2, "acc", settings, float(self.want_acc))
-        except PolarError:
-            raise
-        except ProtocolError as exc:
-            raise PolarError(f"the strap answered something unexpected: {exc}") from exc
-        except Exception as exc:
-            err = _bluetooth_error(exc)
-            if err:
-                raise err from exc
-            raise
+
+    async def _subscribe(self) -> None:
+        """Read the features, turn on the indications and notifications, and start the streams asked for."""
+        client = self._client
+        self.features = pmd.parse_features(await client.read_gatt_char(pmd.PMD_CONTROL_POINT))
+        for want, name in ((self.want_ecg, "ecg"), (self.want_acc is not None, "acc")):
+            if want and name not in self.features:
+                raise PolarError(f"this device offers {sorted(self.features)}, not {name}")
+        # Indications on the control point and notifications on data come before any command.
+        await client.start_notify(pmd.PMD_CONTROL_POINT, self._on_cp)
+        await client.start_notify(pmd.PMD_DATA, self._on_data)
+        if self.want_hr:
+            await client.start_notify(hrs.HEART_RATE_MEASUREMENT, self._on_hr)
+        if self.want_ecg:
+            offered = (await self._command(pmd.get_settings_command("ecg"))).settings
+            rate = 130 if 130 in offered.get("sample_rate", (130,)) else offered["sample_rate"][0]
+            await self._start(0, "ecg", {"sample_rate": rate, "resolution": 14}, rate)
+        if self.want_acc is not None:
+            offered = (await self._command(pmd.get_settings_command("acc"))).settings
+            for key, value in (("sample_rate", self.want_acc), ("range", self.acc_range)):
+                if key in offered and value not in offered[key]:
+                    raise PolarError(f"the strap offers accelerometer {key} {offered[key]}, not {value}")
+            res = offered.get("resolution", (16,))[0]
+            settings = {"range": self.acc_range, "sample_rate": self.want_acc, "resolution": res}
+            await self._start(2, "acc", settings, float(self.want_acc))
 
     async def _start(self, mtype: int, kind: str, settings: dict, rate: float) -> None:
         reply = await self._command(pmd.start_command(mtype, settings))

@@ -415,46 +415,13 @@ def parse_data_frame(
         raise ProtocolError("PMD data frame shorter than its 10-byte header", data)
     mtype = data[0] & 0x3F
     ts = int.from_bytes(data[1:9], "little")
-    ft_byte = data[9]
-    compressed = bool(ft_byte & 0x80)
-    ftype = ft_byte & 0x7F
-    payload = data[10:]
+    compressed = bool(data[9] & 0x80)
+    ftype = data[9] & 0x7F
     rate = sample_rate_hz if sample_rate_hz else DEFAULT_RATES.get(mtype)
-    if mtype == 0:  # ECG
-        if compressed:
-            raise ProtocolError("compressed ECG frames are not supported (the H10 never sends them)", data)
-        if ftype == 0:
-            if len(payload) % 3:
-                raise ProtocolError(
-                    f"ECG payload of {len(payload)} bytes is not a whole number of 3-byte samples", data
-                )
-            samples = _le_ints(payload, 3).astype(np.float64)
-        elif ftype == 1:
-            if len(payload) % 3:
-                raise ProtocolError("ECG type-1 payload is not a whole number of 3-byte samples", data)
-            a = np.frombuffer(payload, dtype=np.uint8).reshape(-1, 3).astype(np.int64)
-            samples = _signed(a[:, 0] | ((a[:, 1] & 0x3F) << 8), 14).astype(np.float64)
-        else:
-            raise ProtocolError(f"ECG frame type {ftype} is not supported", data)
-    elif mtype == 2:  # ACC
-        ch = channels or 3
-        if compressed:
-            if ftype not in (0, 1):
-                raise ProtocolError(f"compressed ACC frame type {ftype} is not supported", data)
-            raw = _delta_decode(payload, ch, resolution_bits or 16, data).astype(np.float64)
-            if ftype == 0:  # raw x factor = g; mG as the SDK gives it (float32, truncated)
-                samples = np.trunc(raw.astype(np.float32) * np.float32(factor) * np.float32(1000.0)).astype(np.float64)
-            else:
-                samples = raw * factor if factor != 1.0 else raw
-        else:
-            width = {0: 1, 1: 2, 2: 3}.get(ftype)
-            if width is None:
-                raise ProtocolError(f"ACC frame type {ftype} is not supported", data)
-            if len(payload) % (width * ch):
-                raise ProtocolError(
-                    f"ACC payload of {len(payload)} bytes is not whole samples of {ch} x {width} bytes", data
-                )
-            samples = _le_ints(payload, width).reshape(-1, ch).astype(np.float64)
+    if mtype == 0:
+        samples = _ecg_samples(data, ftype, compressed)
+    elif mtype == 2:
+        samples = _acc_samples(data, ftype, compressed, channels or 3, resolution_bits or 16, factor)
     else:
         raise ProtocolError(
             f"measurement type {mtype} ({MEASUREMENT_TYPES.get(mtype, 'unknown')}) frames are not decoded by hdtfusion",
@@ -462,3 +429,38 @@ def parse_data_frame(
         )
     stamps = sample_timestamps(ts, samples.shape[0], previous_timestamp_ns, rate, data)
     return PmdFrame(mtype, ts, ftype, compressed, samples, stamps)
+
+
+def _ecg_samples(data: bytes, ftype: int, compressed: bool) -> np.ndarray:
+    """An ECG frame's samples in uV: 3-byte signed integers (type 0), or 14 bits of 3 bytes (type 1)."""
+    payload = data[10:]
+    if compressed:
+        raise ProtocolError("compressed ECG frames are not supported (the H10 never sends them)", data)
+    if ftype not in (0, 1):
+        raise ProtocolError(f"ECG frame type {ftype} is not supported", data)
+    if len(payload) % 3:
+        raise ProtocolError(
+            f"ECG type-{ftype} payload of {len(payload)} bytes is not a whole number of 3-byte samples", data
+        )
+    if ftype == 0:
+        return _le_ints(payload, 3).astype(np.float64)
+    a = np.frombuffer(payload, dtype=np.uint8).reshape(-1, 3).astype(np.int64)
+    return _signed(a[:, 0] | ((a[:, 1] & 0x3F) << 8), 14).astype(np.float64)
+
+
+def _acc_samples(data: bytes, ftype: int, compressed: bool, ch: int, bits: int, factor: float) -> np.ndarray:
+    """An accelerometer frame's samples ``(n, ch)``: delta-compressed, or 1-3 byte integers (mG)."""
+    payload = data[10:]
+    if compressed:
+        if ftype not in (0, 1):
+            raise ProtocolError(f"compressed ACC frame type {ftype} is not supported", data)
+        raw = _delta_decode(payload, ch, bits, data).astype(np.float64)
+        if ftype == 0:  # raw x factor = g; mG as the SDK gives it (float32, truncated)
+            return np.trunc(raw.astype(np.float32) * np.float32(factor) * np.float32(1000.0)).astype(np.float64)
+        return raw * factor if factor != 1.0 else raw
+    width = {0: 1, 1: 2, 2: 3}.get(ftype)
+    if width is None:
+        raise ProtocolError(f"ACC frame type {ftype} is not supported", data)
+    if len(payload) % (width * ch):
+        raise ProtocolError(f"ACC payload of {len(payload)} bytes is not whole samples of {ch} x {width} bytes", data)
+    return _le_ints(payload, width).reshape(-1, ch).astype(np.float64)
