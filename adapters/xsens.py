@@ -43,70 +43,100 @@ class BvhJoint:
 
 @refuse_foreign("BVH")
 def parse_bvh(text: str, source: str = "<bvh>") -> tuple[list[BvhJoint], float, np.ndarray]:
-    """Parse a BVH file: ``(joints without End Sites, frame time in s, motion (frames, channels))``."""
+    """Parse a BVH file: ``(joints without End Sites, frame time in s, motion (frames, channels))``.
+
+    Parameters
+    ----------
+    text : str
+        The file's text.
+    source : str
+        Its name, for errors.
+
+    Raises
+    ------
+    ProtocolError
+        For a malformed hierarchy or a motion section that does not match it.
+    """
     tokens = text.split()
-    joints: list[BvhJoint] = []
-    stack: list[int] = []
-    i = 0
-    n_channels = 0
-    in_end = 0
-
-    def err(msg):
-        return ProtocolError(f"{source}: {msg}")
-
     if not tokens or tokens[0] != "HIERARCHY":
-        raise err("does not start with HIERARCHY")
-    i = 1
-    pending_end = False
-    while i < len(tokens) and tokens[i] != "MOTION":
-        tok = tokens[i]
-        if tok in ("ROOT", "JOINT"):
-            joints.append(BvhJoint(tokens[i + 1], stack[-1] if stack else -1, np.zeros(3)))
-            i += 2
-        elif tok == "End":
-            pending_end = True
-            i += 2
-        elif tok == "{":
-            if pending_end:
-                in_end += 1
-                pending_end = False
-                stack.append(-2)
-            else:
-                stack.append(len(joints) - 1)
-            i += 1
-        elif tok == "}":
-            if not stack:
-                raise err("unbalanced braces in HIERARCHY")
-            if stack.pop() == -2:
-                in_end -= 1
-            i += 1
-        elif tok == "OFFSET":
-            vals = np.array([float(v) for v in tokens[i + 1 : i + 4]])
-            if not in_end:
-                joints[-1].offset = vals
-            i += 4
-        elif tok == "CHANNELS":
-            k = int(tokens[i + 1])
-            joints[-1].channels = tokens[i + 2 : i + 2 + k]
-            joints[-1].first_channel = n_channels
-            n_channels += k
-            i += 2 + k
-        else:
-            raise err(f"unexpected token {tok!r} in HIERARCHY")
+        raise ProtocolError(f"{source}: does not start with HIERARCHY")
+    hierarchy = _BvhHierarchy(tokens, source)
+    i = hierarchy.parse()
+    n_channels = hierarchy.n_channels
     if i >= len(tokens):
-        raise err("no MOTION section")
+        raise ProtocolError(f"{source}: no MOTION section")
     try:
         n_frames = int(tokens[i + 2])
         frame_time = float(tokens[i + 5])
     except (IndexError, ValueError) as exc:
-        raise err("MOTION header must be 'Frames: N' and 'Frame Time: dt'") from exc
+        raise ProtocolError(f"{source}: MOTION header must be 'Frames: N' and 'Frame Time: dt'") from exc
     values = tokens[i + 6 :]
     if n_channels <= 0 or n_frames < 0:
-        raise err(f"MOTION needs channels and a frame count >= 0 (channels {n_channels}, frames {n_frames})")
+        raise ProtocolError(
+            f"{source}: MOTION needs channels and a frame count >= 0 (channels {n_channels}, frames {n_frames})"
+        )
     if len(values) != n_frames * n_channels:
-        raise err(f"MOTION holds {len(values)} values, expected {n_frames} frames x {n_channels} channels")
+        raise ProtocolError(
+            f"{source}: MOTION holds {len(values)} values, expected {n_frames} frames x {n_channels} channels"
+        )
     motion = np.array(values, dtype=float).reshape(n_frames, n_channels)
-    return joints, frame_time, motion
+    return hierarchy.joints, frame_time, motion
+
+
+class _BvhHierarchy:
+    """The HIERARCHY section, token by token: the joints, their offsets and channels (End Sites skipped)."""
+
+    _END_SITE = -2  # the stack's mark of an End Site's braces
+
+    def __init__(self, tokens: list[str], source: str) -> None:
+        self.tokens = tokens
+        self.source = source
+        self.joints: list[BvhJoint] = []
+        self.stack: list[int] = []  # the open braces: a joint's index, or _END_SITE
+        self.n_channels = 0
+        self.in_end = 0
+        self.pending_end = False
+
+    def parse(self) -> int:
+        """Read up to MOTION; returns its token's index (the end of the tokens when there is none)."""
+        i = 1
+        while i < len(self.tokens) and self.tokens[i] != "MOTION":
+            i = self._token(i)
+        return i
+
+    def _token(self, i: int) -> int:
+        tok, tokens = self.tokens[i], self.tokens
+        if tok in ("ROOT", "JOINT"):
+            self.joints.append(BvhJoint(tokens[i + 1], self.stack[-1] if self.stack else -1, np.zeros(3)))
+            return i + 2
+        if tok == "End":
+            self.pending_end = True
+            return i + 2
+        if tok in ("{", "}"):
+            self._brace(tok)
+            return i + 1
+        if tok == "OFFSET":
+            vals = np.array([float(v) for v in tokens[i + 1 : i + 4]])
+            if not self.in_end:
+                self.joints[-1].offset = vals
+            return i + 4
+        if tok == "CHANNELS":
+            k = int(tokens[i + 1])
+            self.joints[-1].channels = tokens[i + 2 : i + 2 + k]
+            self.joints[-1].first_channel = self.n_channels
+            self.n_channels += k
+            return i + 2 + k
+        raise ProtocolError(f"{self.source}: unexpected token {tok!r} in HIERARCHY")
+
+    def _brace(self, tok: str) -> None:
+        if tok == "{":
+            self.in_end += self.pending_end
+            self.stack.append(self._END_SITE if self.pending_end else len(self.joints) - 1)
+            self.pending_end = False
+        elif not self.stack:
+            raise ProtocolError(f"{self.source}: unbalanced braces in HIERARCHY")
+        elif self.stack.pop() == self._END_SITE:
+            self.in_end -= 1
 
 
 def _forward_kinematics(joints: list[BvhJoint], motion: np.ndarray) -> np.ndarray:
