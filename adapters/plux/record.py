@@ -6,6 +6,7 @@ import csv
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from hdtfusion.errors import require
 from hdtfusion.outputs import SafeOutput, ended_normally, locations
@@ -54,39 +55,19 @@ def record(
         target = SafeOutput(out.with_suffix(".csv"), force=force)
     if outputs is not None:
         outputs.append(target)
-    rec = None
-    writer = None
-    csv_file = None
+    sink = None
     t0 = time.monotonic()
     last = 0.0
     ended = "complete"
     try:
         with PluxHub(address, channels, rate, resolution, api_path=api_path) as hub:
-            if out.suffix == ".mcap":
-                from hdtfusion.adapters.mcap_io import Recorder
-
-                rec = Recorder(target.partial).__enter__()  # SIGTERM ends it like Ctrl-C
-            else:
-                csv_file = open(target.partial, "w", newline="")
-                writer = csv.writer(csv_file)
-                writer.writerow(["host_time_s", "sequence"] + [f"ch{p}_{s}" for p, s in sorted(channels.items())])
+            sink = _ChunkSink(target.partial, out.suffix == ".mcap", channels)
             for chunk in hub.chunks(max_samples=max(rate // 10, 1)):
-                if rec is not None:
-                    for stream, fields in chunk_signals(chunk, channels):
-                        rec.write_signal(f"/plux/{stream}", **fields)
-                elif writer is not None:
-                    cols = [chunk.values[p] for p in sorted(channels)]
-                    writer.writerows(zip(chunk.timestamps.round(6), chunk.sequence, *cols))
+                sink.write(chunk)
                 now = time.monotonic()
                 if live and now - last > 0.5:
                     last = now
-                    vals = "  ".join(f"ch{p} {chunk.values[p][-1]:9.4f} {chunk.units[p]}" for p in sorted(channels))
-                    print(
-                        f"\r{now - t0:7.1f} s  {vals}  samples {hub.total_samples:,}  lost {hub.total_gaps}",
-                        end="",
-                        file=sys.stderr,
-                        flush=True,
-                    )
+                    _show(chunk, channels, now - t0, hub)
                 if duration is not None and now - t0 >= duration:
                     break
             counts = {"samples": hub.total_samples, "gaps": hub.total_gaps}
@@ -97,14 +78,55 @@ def record(
         ended = f"failed: {type(exc).__name__}: {exc}"
         raise
     finally:
-        if rec is not None:
-            rec.close(ended=ended)
-        if csv_file is not None:
-            csv_file.close()
+        if sink is not None:
+            sink.close(ended)
         target.finish(ended_normally(ended))
         if live:
             print(file=sys.stderr)
     return counts
+
+
+class _ChunkSink:
+    """Where the chunks go: an MCAP recording (``/plux/<stream>`` signals) or one CSV file."""
+
+    def __init__(self, path: Path, mcap: bool, channels: dict) -> None:
+        self.channels = channels
+        self.rec: Any = None
+        self.csv_file: Any = None
+        self.writer: Any = None
+        if mcap:
+            from hdtfusion.adapters.mcap_io import Recorder
+
+            self.rec = Recorder(path).__enter__()  # SIGTERM ends it like Ctrl-C
+        else:
+            self.csv_file = open(path, "w", newline="")
+            self.writer = csv.writer(self.csv_file)
+            self.writer.writerow(["host_time_s", "sequence"] + [f"ch{p}_{s}" for p, s in sorted(channels.items())])
+
+    def write(self, chunk) -> None:
+        if self.rec is not None:
+            for stream, fields in chunk_signals(chunk, self.channels):
+                self.rec.write_signal(f"/plux/{stream}", **fields)
+        else:
+            cols = [chunk.values[p] for p in sorted(self.channels)]
+            self.writer.writerows(zip(chunk.timestamps.round(6), chunk.sequence, *cols))
+
+    def close(self, ended: str) -> None:
+        if self.rec is not None:
+            self.rec.close(ended=ended)
+        if self.csv_file is not None:
+            self.csv_file.close()
+
+
+def _show(chunk, channels: dict, elapsed: float, hub) -> None:
+    """The recording's progress on one terminal row: each channel's last value, samples and losses."""
+    vals = "  ".join(f"ch{p} {chunk.values[p][-1]:9.4f} {chunk.units[p]}" for p in sorted(channels))
+    print(
+        f"\r{elapsed:7.1f} s  {vals}  samples {hub.total_samples:,}  lost {hub.total_gaps}",
+        end="",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 def run_record(args) -> int:
