@@ -42,22 +42,7 @@ def read_csv(path, *, time_unit: float = 1e-3, frame_id: str = "depth_camera_lin
     cols = {name.strip(): k for k, name in enumerate(header)}
     if "time" not in cols:
         raise ProtocolError(f"{p}: no 'time' column (columns: {header[:6]}...)")
-    joints: dict[int, tuple[int, int, int]] = {}
-    conf_cols: dict[int, int] = {}
-    for name in cols:
-        if name.endswith("PosX"):
-            base = name[:-4]
-            try:
-                j = joint_id("kinect", base)
-            except InputError as exc:
-                raise ProtocolError(f"{p}: column {name!r}: {exc}") from exc
-            try:
-                joints[j] = (cols[base + "PosX"], cols[base + "PosY"], cols[base + "PosZ"])
-            except KeyError as exc:
-                raise ProtocolError(f"{p}: joint {base!r} lacks column {exc.args[0]!r}") from exc
-            for suffix in ("Conf", "Confidence"):
-                if base + suffix in cols:
-                    conf_cols[j] = cols[base + suffix]
+    joints, conf_cols = _joint_columns(p, cols)
     if not joints:
         raise ProtocolError(f"{p}: no <Joint>PosX/Y/Z columns")
     ids = np.array(sorted(joints), dtype=np.int64)
@@ -77,6 +62,28 @@ def read_csv(path, *, time_unit: float = 1e-3, frame_id: str = "depth_camera_lin
         conf = np.array([row[conf_cols[j]] for j in ids]) if conf_cols else None
         out.append(hf.Skeleton(ids, pos, row[cols["time"]] * time_unit, frame_id, conf))
     return out
+
+
+def _joint_columns(p: Path, cols: dict[str, int]) -> tuple[dict[int, tuple[int, int, int]], dict[int, int]]:
+    """Each joint's position columns (x, y, z) and confidence column, by joint id."""
+    joints: dict[int, tuple[int, int, int]] = {}
+    conf_cols: dict[int, int] = {}
+    for name in cols:
+        if not name.endswith("PosX"):
+            continue
+        base = name[:-4]
+        try:
+            j = joint_id("kinect", base)
+        except InputError as exc:
+            raise ProtocolError(f"{p}: column {name!r}: {exc}") from exc
+        try:
+            joints[j] = (cols[base + "PosX"], cols[base + "PosY"], cols[base + "PosZ"])
+        except KeyError as exc:
+            raise ProtocolError(f"{p}: joint {base!r} lacks column {exc.args[0]!r}") from exc
+        for suffix in ("Conf", "Confidence"):
+            if base + suffix in cols:
+                conf_cols[j] = cols[base + suffix]
+    return joints, conf_cols
 
 
 @refuse_foreign("Azure Kinect JSON")

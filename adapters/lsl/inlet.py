@@ -153,19 +153,9 @@ async def skeleton_source(options: dict):
     system = options.get("system", "kinect")
     if system not in ("kinect", "xsens"):
         raise ConfigError(f"expected kinect or xsens, got {system!r}", key=f"{where}.system")
-    for prop in ("source_id", "stream_name", "stream_type"):
-        if prop in options:
-            value = options[prop]
-            break
-    else:
-        prop, value = "stream_type", "MoCap"
-    prop_name = {"source_id": "source_id", "stream_name": "name", "stream_type": "type"}[prop]
     timeout = float(options.get("timeout", 10.0))
     loop = asyncio.get_running_loop()
-    found = await loop.run_in_executor(None, lambda: lsl.resolve_byprop(prop_name, value, 1, timeout))
-    if not found:
-        raise TimeoutError(f"no LSL stream with {prop_name} = {value!r} within {timeout:g} s")
-    inlet = lsl.StreamInlet(found[0], max_buflen=10, recover=True)
+    inlet = lsl.StreamInlet(await _resolve(lsl, options, timeout), max_buflen=10, recover=True)
     info = await loop.run_in_executor(None, lambda: inlet.info(timeout))
     layout = MocapLayout.from_channels(channels_of(info), system)
     log.info("LSL skeleton stream %r: %d joints", info.name(), len(layout.ids))
@@ -205,6 +195,23 @@ async def skeleton_source(options: dict):
             with contextlib.suppress(BaseException):
                 await asyncio.wait_for(asyncio.shield(pending), 3.0)
         inlet.close_stream()
+
+
+async def _resolve(lsl, options: dict, timeout: float):
+    """The first stream with the ``source_id``, ``stream_name`` or ``stream_type`` asked for (in that
+    order of preference; default type ``MoCap``), found in a worker thread within ``timeout``."""
+    for prop in ("source_id", "stream_name", "stream_type"):
+        if prop in options:
+            value = options[prop]
+            break
+    else:
+        prop, value = "stream_type", "MoCap"
+    prop_name = {"source_id": "source_id", "stream_name": "name", "stream_type": "type"}[prop]
+    loop = asyncio.get_running_loop()
+    found = await loop.run_in_executor(None, lambda: lsl.resolve_byprop(prop_name, value, 1, timeout))
+    if not found:
+        raise TimeoutError(f"no LSL stream with {prop_name} = {value!r} within {timeout:g} s")
+    return found[0]
 
 
 def _check_skeleton_source(options: dict, key: str) -> dict:

@@ -151,6 +151,23 @@ def play(
     """
     if not rate > 0 or not math.isfinite(rate):
         raise InputError(f"Expected a positive --rate, got {rate!r}.")
+    writers = _play_writers(path, graph, topics_)
+    deadline = time.monotonic() + wait_s  # let discovery match the session's readers first
+    for w in writers.values():
+        w.wait_matched(max(deadline - time.monotonic(), 0.0))
+    sent = 0
+    stop = stop or threading.Event()
+    while not stop.is_set():
+        sent += _play_once(path, writers, rate, stop, on_message)
+        if not loop:
+            break
+    for w in writers.values():  # the last messages reach their subscribers before we go
+        w.flush(2.0)
+    return sent
+
+
+def _play_writers(path, graph: Graph, topics_: list[str] | None) -> dict:
+    """A writer per topic played, with the recorded type; a topic whose type DDS refuses is left out."""
     types = _types_of(path)
     wanted = sorted(types) if topics_ is None else topics_
     missing = [t for t in wanted if t not in types]
@@ -163,30 +180,27 @@ def play(
             writers[t] = graph.writer(t, ros_type, qos_for(t), definitions=defs)
         except ConfigError as exc:
             log.warning("%s: not played (%s)", t, exc)
-    deadline = time.monotonic() + wait_s  # let discovery match the session's readers first
-    for w in writers.values():
-        w.wait_matched(max(deadline - time.monotonic(), 0.0))
+    return writers
+
+
+def _play_once(path, writers: dict, rate: float, stop: threading.Event, on_message) -> int:
+    """One pass over the recording at ``rate`` x its pace; returns the messages sent."""
     sent = 0
-    stop = stop or threading.Event()
-    while True:
-        wall0 = t0 = math.nan
-        for log_ns, topic, data in _merged(path, list(writers)):
-            if stop.is_set():
-                return sent
-            stamp = log_ns * 1e-9
-            if math.isnan(t0):
-                t0, wall0 = stamp, time.monotonic()
-            due = (stamp - t0) / rate - (time.monotonic() - wall0)
-            if due > 0:
-                stop.wait(due)
-            writers[topic].write(data)
-            sent += 1
-            if on_message is not None:
-                on_message(topic, stamp)
-        if not loop or stop.is_set():
-            for w in writers.values():  # the last messages reach their subscribers before we go
-                w.flush(2.0)
-            return sent
+    wall0 = t0 = math.nan
+    for log_ns, topic, data in _merged(path, list(writers)):
+        if stop.is_set():
+            break
+        stamp = log_ns * 1e-9
+        if math.isnan(t0):
+            t0, wall0 = stamp, time.monotonic()
+        due = (stamp - t0) / rate - (time.monotonic() - wall0)
+        if due > 0:
+            stop.wait(due)
+        writers[topic].write(data)
+        sent += 1
+        if on_message is not None:
+            on_message(topic, stamp)
+    return sent
 
 
 def _merged(path, wanted: list[str]) -> Iterator[tuple[int, str, bytes]]:
