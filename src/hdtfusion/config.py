@@ -19,6 +19,74 @@ __all__ = ["PAIRING_MODES", "AlignerConfig"]
 PAIRING_MODES = ("nearest", "latest")
 
 
+#: The number fields and their ranges: (key, low, high, whether low itself is refused); time_threshold
+#: and clustering_threshold take any number (the original's defect needs a negative one to be kept).
+_RANGES = (
+    ("weight", 0.0, 1.0, True),
+    ("max_translation", 0.0, math.inf, True),
+    ("max_rotation", 0.0, math.inf, True),
+    ("max_skew", 0.0, math.inf, False),
+    ("time_threshold", -math.inf, math.inf, False),
+    ("clustering_threshold", -math.inf, math.inf, False),
+)
+
+#: The fields a reference node's ``marker_ids.yaml`` may set beside its marker entries.
+_REFERENCE_LAYOUT_KEYS = frozenset(
+    {
+        "weight",
+        "time_threshold",
+        "clustering_threshold",
+        "max_translation",
+        "max_rotation",
+        "pairing",
+        "max_skew",
+        "min_confidence",
+        "detect_flips",
+        "reference",
+        "moving",
+    }
+)
+
+
+def _number_in(v: Any, key: str, lo: float, hi: float, lo_open: bool, path: str | None) -> float:
+    """``v`` as a float within ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``); never a bool or NaN."""
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise ConfigError(f"expected a number, got {v!r}", key=key, path=path) from None
+    if isinstance(v, bool) or math.isnan(x):
+        raise ConfigError(f"expected a number, got {v!r}", key=key, path=path)
+    if x > hi or x < lo or (lo_open and x == lo):
+        rng = f"({lo}, {hi}]" if key == "weight" else (f"> {lo}" if lo_open else f">= {lo}")
+        raise ConfigError(f"expected a number {rng}, got {v!r}", key=key, path=path)
+    return x
+
+
+def _marker_entries(data: Mapping, group: str, prefix: str, path: str | None, systems: list[str]) -> dict:
+    """The ids of a reference-layout group (``rotation_markers``: a list of entry names, each entry a
+    mapping of ``<system>_id`` keys) per system; new systems are appended to ``systems``."""
+    if group not in data:
+        raise ConfigError("missing key", key=prefix + group, path=path)
+    names = data[group]
+    if not isinstance(names, Sequence) or isinstance(names, str):
+        raise ConfigError(f"expected a list of marker entry names, got {names!r}", key=prefix + group, path=path)
+    per: dict[str, list[int]] = {}
+    for name in names:
+        if name not in data:
+            raise ConfigError(f"entry '{name}' is listed in {group} but not defined", key=prefix + str(name), path=path)
+        entry = data[name]
+        if not isinstance(entry, Mapping):
+            raise ConfigError("expected a mapping of <system>_id keys", key=prefix + str(name), path=path)
+        for k, v in entry.items():
+            if not str(k).endswith("_id"):
+                raise ConfigError("expected keys named <system>_id", key=f"{prefix}{name}.{k}", path=path)
+            system = str(k)[:-3]
+            if system not in systems:
+                systems.append(system)
+            per.setdefault(system, []).append(v)
+    return per
+
+
 def _normalise_ids(value: Any, key: str, systems: tuple[str, str], path: str | None) -> dict[str, tuple[int, ...]]:
     if not isinstance(value, Mapping):
         raise ConfigError(
@@ -149,30 +217,8 @@ class AlignerConfig:
             raise ConfigError("at least 3 rotation pairs are needed", key="rotation_ids", path=path)
         if len(self.translation_ids[self.reference]) < 1:
             raise ConfigError("at least 1 translation pair is needed", key="translation_ids", path=path)
-        for key, lo, hi, lo_open in (
-            ("weight", 0.0, 1.0, True),
-            ("max_translation", 0.0, math.inf, True),
-            ("max_rotation", 0.0, math.inf, True),
-            ("max_skew", 0.0, math.inf, False),
-        ):
-            v = getattr(self, key)
-            try:
-                x = float(v)
-            except (TypeError, ValueError):
-                raise ConfigError(f"expected a number, got {v!r}", key=key, path=path) from None
-            if isinstance(v, bool) or math.isnan(x) or x > hi or x < lo or (lo_open and x == lo):
-                rng = f"({lo}, {hi}]" if key == "weight" else (f"> {lo}" if lo_open else f">= {lo}")
-                raise ConfigError(f"expected a number {rng}, got {v!r}", key=key, path=path)
-            set_(self, key, x)
-        for key in ("time_threshold", "clustering_threshold"):
-            v = getattr(self, key)
-            try:
-                x = float(v)
-            except (TypeError, ValueError):
-                raise ConfigError(f"expected a number, got {v!r}", key=key, path=path) from None
-            if math.isnan(x) or isinstance(v, bool):
-                raise ConfigError(f"expected a number, got {v!r}", key=key, path=path)
-            set_(self, key, x)
+        for key, lo, hi, lo_open in _RANGES:
+            set_(self, key, _number_in(getattr(self, key), key, lo, hi, lo_open, path))
         if self.pairing not in PAIRING_MODES:
             raise ConfigError(f"expected one of {PAIRING_MODES}, got {self.pairing!r}", key="pairing", path=path)
         if self.min_confidence is not None:
@@ -278,46 +324,10 @@ class AlignerConfig:
 
     @classmethod
     def _from_reference_layout(cls, data: Mapping, prefix: str, path: str | None) -> AlignerConfig:
-        extra = {}
         systems: list[str] = []
-        ids: dict[str, dict[str, list[int]]] = {}
-        for group, out_key in (("rotation_markers", "rotation_ids"), ("translation_markers", "translation_ids")):
-            if group not in data:
-                raise ConfigError("missing key", key=prefix + group, path=path)
-            names = data[group]
-            if not isinstance(names, Sequence) or isinstance(names, str):
-                raise ConfigError(
-                    f"expected a list of marker entry names, got {names!r}", key=prefix + group, path=path
-                )
-            per: dict[str, list[int]] = {}
-            for name in names:
-                if name not in data:
-                    raise ConfigError(
-                        f"entry '{name}' is listed in {group} but not defined", key=prefix + str(name), path=path
-                    )
-                entry = data[name]
-                if not isinstance(entry, Mapping):
-                    raise ConfigError("expected a mapping of <system>_id keys", key=prefix + str(name), path=path)
-                for k, v in entry.items():
-                    if not str(k).endswith("_id"):
-                        raise ConfigError("expected keys named <system>_id", key=f"{prefix}{name}.{k}", path=path)
-                    system = str(k)[:-3]
-                    if system not in systems:
-                        systems.append(system)
-                    per.setdefault(system, []).append(v)
-            ids[out_key] = per
-        known = {
-            "weight",
-            "time_threshold",
-            "clustering_threshold",
-            "max_translation",
-            "max_rotation",
-            "pairing",
-            "max_skew",
-            "min_confidence",
-            "detect_flips",
-            "reference",
-            "moving",
+        ids = {
+            out_key: _marker_entries(data, group, prefix, path, systems)
+            for group, out_key in (("rotation_markers", "rotation_ids"), ("translation_markers", "translation_ids"))
         }
         skip = {
             "rotation_markers",
@@ -325,10 +335,11 @@ class AlignerConfig:
             *data.get("rotation_markers", []),
             *data.get("translation_markers", []),
         }
+        extra = {}
         for key, value in data.items():
             if key in skip:
                 continue
-            if key not in known:
+            if key not in _REFERENCE_LAYOUT_KEYS:
                 raise ConfigError("unknown key", key=prefix + str(key), path=path)
             extra[key] = value
         if len(systems) != 2:
