@@ -151,6 +151,20 @@ def clean_rr(rr_s: Any) -> RrCleaning:
     m = len(rr)
     if m < 5:
         return RrCleaning(rr.copy(), np.zeros(0, dtype=np.int64), ())
+    med, th2, ectopic, odd = _detect(rr)
+    kind_at: dict[int, str] = {}
+    parts: dict[int, int] = {}
+    used = np.zeros(m, dtype=bool)
+    _classify_ectopic(rr, med, ectopic, kind_at, used)
+    _classify_odd(rr, med, th2, odd, kind_at, parts, used)
+    out = _corrected(rr, med, kind_at, parts)
+    idx = np.array(sorted(kind_at), dtype=np.int64)
+    return RrCleaning(np.array(out), idx, tuple(kind_at[i] for i in idx))
+
+
+def _detect(rr: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The running median, the second threshold, and the candidates: ectopic beats (by the
+    successive differences and their neighbours) and odd intervals (missed, extra, long, short)."""
     d = np.diff(rr)
     th1 = np.maximum(_ALPHA * _qd(np.abs(d)), MIN_THRESHOLD_S)
     ds = np.concatenate(([np.nan], d / th1))  # no difference before the first interval
@@ -163,9 +177,12 @@ def clean_rr(rr_s: Any) -> RrCleaning:
     ectopic = ((ds > 1) & (s12 < -_C1 * ds - _C2)) | ((ds < -1) & (s12 > -_C1 * ds + _C2))
     s22 = _neighbour(ds, 1, 2, ds < 0)
     odd = (np.abs(ms) > 3) | ((ds > 1) & (s22 < -1)) | ((ds < -1) & (s22 > 1))
+    return med, th2, ectopic, odd
 
-    kind_at: dict[int, str] = {}
-    used = np.zeros(m, dtype=bool)
+
+def _classify_ectopic(rr: np.ndarray, med: np.ndarray, ectopic: np.ndarray, kind_at: dict, used: np.ndarray) -> None:
+    """Mark the interval pair around each ectopic beat (``kind_at[first] = "ectopic"``)."""
+    m = len(rr)
     for k in np.flatnonzero(ectopic).tolist():
         # the beat between intervals k-1 and k, or (when k is the early interval itself, as its
         # neighbours can make it look) between k and k+1: the pair whose sum is nearer two beats
@@ -174,7 +191,14 @@ def clean_rr(rr_s: Any) -> RrCleaning:
             a = min(pairs, key=lambda a: abs(rr[a] + rr[a + 1] - 2.0 * med[k]))
             kind_at[a] = "ectopic"
             used[a : a + 2] = True
-    parts: dict[int, int] = {}
+
+
+def _classify_odd(
+    rr: np.ndarray, med: np.ndarray, th2: np.ndarray, odd: np.ndarray, kind_at: dict, parts: dict, used: np.ndarray
+) -> None:
+    """Name each odd interval not already taken: missed (``parts`` beats in one), long, extra (with
+    the next, one beat split in two) or short."""
+    m = len(rr)
     for n in np.flatnonzero(odd).tolist():
         if used[n]:
             continue
@@ -192,24 +216,23 @@ def clean_rr(rr_s: Any) -> RrCleaning:
             kind_at[n] = "short"
             used[n] = True
 
+
+def _corrected(rr: np.ndarray, med: np.ndarray, kind_at: dict, parts: dict) -> list[float]:
+    """The NN series: an ectopic pair as two mean intervals, a missed one split, an extra pair
+    joined, a long or short one replaced by the running median."""
     out: list[float] = []
-    n = 0
+    n, m = 0, len(rr)
     while n < m:
         kind = kind_at.get(n)
-        if kind == "ectopic":
-            out += [0.5 * (rr[n] + rr[n + 1])] * 2
+        if kind in ("ectopic", "extra"):
+            out += [0.5 * (rr[n] + rr[n + 1])] * 2 if kind == "ectopic" else [rr[n] + rr[n + 1]]
             n += 2
             continue
         if kind == "missed":
             out += [rr[n] / parts[n]] * parts[n]
-        elif kind == "extra":
-            out.append(rr[n] + rr[n + 1])
-            n += 2
-            continue
         elif kind in ("long", "short"):
             out.append(float(med[n]))
         else:
             out.append(float(rr[n]))
         n += 1
-    idx = np.array(sorted(kind_at), dtype=np.int64)
-    return RrCleaning(np.array(out), idx, tuple(kind_at[i] for i in idx))
+    return out
