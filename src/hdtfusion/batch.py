@@ -21,7 +21,7 @@ from .aligner import SKIP_REASONS, AlignmentStep, SkeletonAligner
 from .config import AlignerConfig
 from .drift import DriftEstimate, estimate_drift
 from .errors import InputError
-from .fit import FrameFitter, JointRows, estimate_flip, fit_frames
+from .fit import JointRows, estimate_flip, fit_frames
 from .pairing import interpolate_moving_batch, pair_latest_batch
 from .rotations import matrix_from_quat_xyzw
 from .skeleton import Skeleton
@@ -189,36 +189,11 @@ class SequenceAlignment:
 
 
 def _frames_to_arrays(
-    frames: Any, stamps: Any, ids: Any, conf: Any, config: AlignerConfig, system: str, want_ids: np.ndarray, name: str
+    frames: Any, stamps: Any, ids: Any, conf: Any, system: str, want_ids: np.ndarray, name: str
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Gather the configured joints: returns (stamps (F,), points (F, k, 3), confidences (F, k) | None)."""
     if isinstance(frames, np.ndarray) or (not isinstance(frames, Sequence | list) and hasattr(frames, "shape")):
-        arr = as_float_array(frames, name)
-        if arr.ndim != 3 or arr.shape[2] != 3:
-            raise InputError(f"Expected `{name}` to have shape (T, N, 3), got {arr.shape}.")
-        if stamps is None:
-            raise InputError(f"`{name}` is an array: pass its stamps too ({name.split('_')[0]}_stamps=...).")
-        st = as_float_array(stamps, f"{name} stamps")
-        if st.shape != (arr.shape[0],):
-            raise InputError(f"Expected {arr.shape[0]} stamps for `{name}`, got shape {st.shape}.")
-        if ids is None:
-            ids = _DEFAULT_IDS.get(system)
-            if ids is None or ids.size != arr.shape[1]:
-                raise InputError(f"`{name}` is an array: pass the joint ids of its {arr.shape[1]} columns.")
-        ids = np.asarray(ids)
-        col = {int(j): k for k, j in enumerate(ids.tolist())}
-        sel = np.array([col.get(int(j), -1) for j in want_ids])
-        if (sel >= 0).all():
-            pts = np.take(arr, sel, axis=1)  # several times faster than arr[:, sel]
-        else:
-            pts = np.full((arr.shape[0], want_ids.size, 3), np.nan)
-            pts[:, sel >= 0] = arr[:, sel[sel >= 0]]
-        c = None
-        if conf is not None:
-            ca = as_float_array(conf, f"{name} confidences")
-            c = np.full((arr.shape[0], want_ids.size), -np.inf)
-            c[:, sel >= 0] = ca[:, sel[sel >= 0]]
-        return st, pts, c
+        return _array_frames(frames, stamps, ids, conf, system, want_ids, name)
     skels = [s for s in frames if s is not None]
     for s in skels[:1]:
         if not isinstance(s, Skeleton):
@@ -233,6 +208,37 @@ def _frames_to_arrays(
             conf = rows.confidences(s)
             if conf is not None:
                 c[k] = conf
+    return st, pts, c
+
+
+def _array_frames(
+    frames: Any, stamps: Any, ids: Any, conf: Any, system: str, want_ids: np.ndarray, name: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """:func:`_frames_to_arrays` of an array ``(T, N, 3)`` with its stamps and column ids."""
+    arr = as_float_array(frames, name)
+    if arr.ndim != 3 or arr.shape[2] != 3:
+        raise InputError(f"Expected `{name}` to have shape (T, N, 3), got {arr.shape}.")
+    if stamps is None:
+        raise InputError(f"`{name}` is an array: pass its stamps too ({name.split('_')[0]}_stamps=...).")
+    st = as_float_array(stamps, f"{name} stamps")
+    if st.shape != (arr.shape[0],):
+        raise InputError(f"Expected {arr.shape[0]} stamps for `{name}`, got shape {st.shape}.")
+    if ids is None:
+        ids = _DEFAULT_IDS.get(system)
+        if ids is None or ids.size != arr.shape[1]:
+            raise InputError(f"`{name}` is an array: pass the joint ids of its {arr.shape[1]} columns.")
+    col = {int(j): k for k, j in enumerate(np.asarray(ids).tolist())}
+    sel = np.array([col.get(int(j), -1) for j in want_ids])
+    if (sel >= 0).all():
+        pts = np.take(arr, sel, axis=1)  # several times faster than arr[:, sel]
+    else:
+        pts = np.full((arr.shape[0], want_ids.size, 3), np.nan)
+        pts[:, sel >= 0] = arr[:, sel[sel >= 0]]
+    c = None
+    if conf is not None:
+        ca = as_float_array(conf, f"{name} confidences")
+        c = np.full((arr.shape[0], want_ids.size), -np.inf)
+        c[:, sel >= 0] = ca[:, sel[sel >= 0]]
     return st, pts, c
 
 
@@ -256,6 +262,10 @@ def align_sequence(
         system in id order).
     config : AlignerConfig, optional
         Pairing, mapping and buffer parameters (default ``AlignerConfig()``).
+    reference_stamps, moving_stamps : array (T,), optional
+        The stamps (seconds) of array frames.
+    reference_ids, moving_ids : array (N,), optional
+        The joint ids of array frames' columns.
     reference_confidences : array (T, N), optional
         Joint confidences of an array reference stream (used with ``config.min_confidence``).
 
@@ -273,59 +283,100 @@ def align_sequence(
     want_r = np.array([*cfg.rotation_ids[ref_sys], *cfg.translation_ids[ref_sys]])
     want_m = np.array([*cfg.rotation_ids[mov_sys], *cfg.translation_ids[mov_sys]])
     rs, rp, rc = _frames_to_arrays(
-        reference_frames,
-        reference_stamps,
-        reference_ids,
-        reference_confidences,
-        cfg,
-        ref_sys,
-        want_r,
-        "reference_frames",
+        reference_frames, reference_stamps, reference_ids, reference_confidences, ref_sys, want_r, "reference_frames"
     )
-    ms, mp, _ = _frames_to_arrays(moving_frames, moving_stamps, moving_ids, None, cfg, mov_sys, want_m, "moving_frames")
+    ms, mp, _ = _frames_to_arrays(moving_frames, moving_stamps, moving_ids, None, mov_sys, want_m, "moving_frames")
     if cfg.min_confidence is not None and rc is not None:
         rp = np.where((rc < cfg.min_confidence)[..., None], np.nan, rp)
+    rs, rp, Q, skip, skew = _pair(cfg, rs, rp, ms, mp)
+    S = rs.shape[0]
+
+    # the per-frame fit, every frame at once; then the sequential part, the cluster buffer
+    aligner = SkeletonAligner(cfg)
+    fits = fit_frames(rp, Q, n, aligner.fitter.mirror, skip)
+    skip, flipped, rms = fits.skip, fits.flipped.copy(), fits.rms
+    means, pushed, sizes = _buffer_pass(aligner, fits, rs, rp, Q, skip, flipped)
+
+    # every step holds the state after the last push at or before it (nothing changes in between)
+    last = np.full(S, -1, dtype=np.int64)
+    last[pushed] = np.arange(len(pushed))
+    last = np.maximum.accumulate(last) if S else last
+    table = np.vstack([np.full((1, 7), np.nan), np.frombuffer(means, dtype=np.float64).reshape(-1, 7)])
+    out = table[last + 1]
+    out_q, out_t = np.ascontiguousarray(out[:, :4]), np.ascontiguousarray(out[:, 4:])
+    has = ~np.isnan(out_q[:, 0])
+    rot = np.full((S, 3, 3), np.nan)
+    rot[has] = matrix_from_quat_xyzw(out_q[has])
+    aligned = skip < 0
+    unpaired = [
+        SKIP_REASONS.index("no moving skeleton within max_skew"),
+        SKIP_REASONS.index("out-of-order reference stamp"),
+    ]
+    return SequenceAlignment(
+        stamps=rs,
+        frame_rotation=np.where(aligned[:, None, None], fits.rotation, np.nan),
+        frame_translation=np.where(aligned[:, None], fits.translation, np.nan),
+        rotation=rot,
+        translation=out_t,
+        quat_xyzw=out_q,
+        skip_code=skip,
+        rms=rms,
+        n_rotation_pairs=np.where(np.isin(skip, unpaired), 0, fits.n_pairs),
+        n_clusters=np.concatenate([[0], np.array(sizes, dtype=np.int64)])[last + 1],
+        flipped=flipped,
+        skew=skew,
+        reference_frame=_frame_id(reference_frames),
+        moving_frame=_frame_id(moving_frames),
+    )
+
+
+def _pair(
+    cfg: AlignerConfig, rs: np.ndarray, rp: np.ndarray, ms: np.ndarray, mp: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Pair each reference frame with the moving stream, as the streaming aligner does.
+
+    Returns the reference stamps and points (reordered for ``"latest"`` pairing), the moving
+    points paired with each, the skip codes so far (-1: none) and the pairing skew.
+    """
     S = rs.shape[0]
     skip = np.full(S, -1, dtype=np.int8)
-    skew = np.zeros(S)
-
-    # --- pairing ------------------------------------------------------------------------------------
-    code = SKIP_REASONS.index
     if cfg.pairing == "latest":
         order_r, order_m = pair_latest_batch(rs, ms)
         rs, rp = rs[order_r], rp[order_r]
-        Q = mp[order_m]
-        S = rs.shape[0]
-        skip = np.full(S, -1, dtype=np.int8)
-        skew = np.zeros(S)
-    else:
-        # moving samples must increase strictly (the streaming aligner drops the others)
-        keep_m = np.ones(ms.shape[0], dtype=bool)
-        if ms.size:
-            run_max = np.maximum.accumulate(ms)
-            keep_m[1:] = ms[1:] > run_max[:-1]
-        if not keep_m.all():
-            ms, mp = ms[keep_m], mp[keep_m]
-        # out-of-order reference stamps are skipped
-        if S:
-            prev_max = np.concatenate([[-np.inf], np.maximum.accumulate(rs)[:-1]])
-            skip[rs <= prev_max] = code("out-of-order reference stamp")
-        Q, skew, none = interpolate_moving_batch(ms, mp, rs, cfg.max_skew)
-        skip[(skip < 0) & none] = code("no moving skeleton within max_skew")
+        return rs, rp, mp[order_m], np.full(rs.shape[0], -1, dtype=np.int8), np.zeros(rs.shape[0])
+    # moving samples must increase strictly (the streaming aligner drops the others)
+    keep_m = np.ones(ms.shape[0], dtype=bool)
+    if ms.size:
+        keep_m[1:] = ms[1:] > np.maximum.accumulate(ms)[:-1]
+    if not keep_m.all():
+        ms, mp = ms[keep_m], mp[keep_m]
+    if S:  # out-of-order reference stamps are skipped
+        prev_max = np.concatenate([[-np.inf], np.maximum.accumulate(rs)[:-1]])
+        skip[rs <= prev_max] = SKIP_REASONS.index("out-of-order reference stamp")
+    Q, skew, none = interpolate_moving_batch(ms, mp, rs, cfg.max_skew)
+    skip[(skip < 0) & none] = SKIP_REASONS.index("no moving skeleton within max_skew")
+    return rs, rp, Q, skip, skew
 
-    # --- the per-frame fit, every frame at once -------------------------------------------------------
-    aligner = SkeletonAligner(cfg)
-    fitter: FrameFitter = aligner.fitter
-    mirror = fitter.mirror
-    P = rp
-    fits = fit_frames(P, Q, n, mirror, skip)
-    skip, flipped, rms, n_pairs = fits.skip, fits.flipped.copy(), fits.rms, fits.n_pairs
 
-    # --- the sequential part: the cluster buffer ------------------------------------------------------
-    # The estimate-based flip test runs here, only for the frames it can concern (maybe_flipped, and
-    # then needs_estimate_check against the estimate in force).
+def _buffer_pass(
+    aligner: SkeletonAligner,
+    fits: Any,
+    rs: np.ndarray,
+    P: np.ndarray,
+    Q: np.ndarray,
+    skip: np.ndarray,
+    flipped: np.ndarray,
+) -> tuple[array, list[int], list[int]]:
+    """Push every fitted frame through the cluster buffer in order.
+
+    The estimate-based flip test runs here, only for the frames it can concern; a frame it finds
+    mirrored is marked in ``skip`` and ``flipped`` (in place). Returns the means after each push
+    (a flat ``array('d')``, 7 per push: quaternion xyzw and translation), the pushed frames and the
+    buffer's size after each push.
+    """
     buf = aligner.buffer
-    code_mirror = code("mirrored reference skeleton")
+    mirror = aligner.fitter.mirror
+    code_mirror = SKIP_REASONS.index("mirrored reference skeleton")
     todo = np.flatnonzero(skip < 0)
     push = buf.push_quat
     pushed: list[int] = []
@@ -336,6 +387,7 @@ def align_sequence(
     keep = means.extend
     cols = [c.tolist() for c in (*fits.quat_xyzw[todo].T, *fits.translation[todo].T)]
     estimate = None
+    rms = fits.rms
     for i, qx, qy, qz, qw, tx, ty, tz, stamp, r_i in zip(todo.tolist(), *cols, rs[todo].tolist(), rms[todo].tolist()):
         q = (qx, qy, qz, qw)
         if estimate is not None and mirror is not None and estimate_flip(fits, i, q, r_i, P, Q, mirror, estimate[0]):
@@ -349,41 +401,7 @@ def align_sequence(
         keep(estimate[0])
         keep(estimate[1])
         sizes.append(len(buf))
-    # every step holds the state after the last push at or before it (nothing changes in between)
-    last = np.full(S, -1, dtype=np.int64)
-    last[pushed] = np.arange(len(pushed))
-    last = np.maximum.accumulate(last) if S else last
-    table = np.vstack([np.full((1, 7), np.nan), np.frombuffer(means, dtype=np.float64).reshape(-1, 7)])
-    out = table[last + 1]
-    out_q, out_t = np.ascontiguousarray(out[:, :4]), np.ascontiguousarray(out[:, 4:])
-    n_clusters = np.concatenate([[0], np.array(sizes, dtype=np.int64)])[last + 1]
-    R, t = fits.rotation, fits.translation
-
-    aligned = skip < 0
-    frame_R = np.where(aligned[:, None, None], R, np.nan)
-    frame_t = np.where(aligned[:, None], t, np.nan)
-    has = ~np.isnan(out_q[:, 0])
-    rot = np.full((S, 3, 3), np.nan)
-    rot[has] = matrix_from_quat_xyzw(out_q[has])
-    n_pairs_out = np.where(
-        np.isin(skip, [code("no moving skeleton within max_skew"), code("out-of-order reference stamp")]), 0, n_pairs
-    )
-    return SequenceAlignment(
-        stamps=rs,
-        frame_rotation=frame_R,
-        frame_translation=frame_t,
-        rotation=rot,
-        translation=out_t,
-        quat_xyzw=out_q,
-        skip_code=skip,
-        rms=rms,
-        n_rotation_pairs=n_pairs_out,
-        n_clusters=n_clusters,
-        flipped=flipped,
-        skew=skew,
-        reference_frame=_frame_id(reference_frames),
-        moving_frame=_frame_id(moving_frames),
-    )
+    return means, pushed, sizes
 
 
 def _frame_id(frames: Any) -> str | None:
