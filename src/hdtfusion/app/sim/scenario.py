@@ -330,6 +330,7 @@ def _episode(since_start: np.ndarray, period: float, duration: float, ramp: floa
 
 
 def _pose_on_grid(cfg: ScenarioConfig, rng: np.random.Generator, segs: list[_Segment], t: np.ndarray):
+    """The pose's parameters and the activity (0 walking, 1-4 a station, 5 the touch) on the grid ``t``."""
     n = t.shape[0]
     # the depth of each bend and the head's posture: a generator of their own, so that the rest of
     # the session is the same
@@ -337,101 +338,133 @@ def _pose_on_grid(cfg: ScenarioConfig, rng: np.random.Generator, segs: list[_Seg
     P = {k: np.zeros(n) for k in Pose.__dataclass_fields__}
     P["pelvis_height"][:] = body.STANDING_PELVIS_HEIGHT
     activity = np.zeros(n, dtype=np.int8)
-
-    # slow random signals for working motion (sums of sines with seeded frequencies and phases)
-    def slow(amplitude, period_lo, period_hi, k=3, gen=rng):
-        out = np.zeros(n)
-        for _ in range(k):
-            f = 1.0 / gen.uniform(period_lo, period_hi)
-            out += np.sin(2 * np.pi * f * t + gen.uniform(0, 2 * np.pi)) / k
-        return amplitude * out
-
-    sway_x, sway_y = slow(0.03, 5, 20), slow(0.03, 5, 20)
-    face_jitter = slow(0.25, 4, 15)
-    lean_w = 0.25 + slow(0.12, 3, 10)
-    arm = {
-        side: (0.9 + slow(0.45, 1.5, 6), 0.2 + np.abs(slow(0.25, 2, 8)), 1.1 + slow(0.45, 1.5, 5))
-        for side in ("r", "l")
-    }
-    # the head looks down at the work (about 14 degrees, moving), more so seated
-    look = 0.25 + slow(0.15, 3, 12, gen=bend_rng)
+    motion = _WorkingMotion(rng, bend_rng, t)
     idx = np.searchsorted(t, [s.t0 for s in segs] + [segs[-1].t1])
     for k, s in enumerate(segs):
         sl = slice(idx[k], idx[k + 1])
-        tt = t[sl]
-        u = (tt - s.t0) / max(s.t1 - s.t0, 1e-9)
+        u = (t[sl] - s.t0) / max(s.t1 - s.t0, 1e-9)
+        P["heading"][sl] = s.heading
         if s.kind == "walk":
-            e = _smoothstep(u)
-            P["x"][sl] = s.start[0] + (s.end[0] - s.start[0]) * e
-            P["y"][sl] = s.start[1] + (s.end[1] - s.start[1]) * e
-            P["heading"][sl] = s.heading
-            dist = math.dist(s.start, s.end) * e
-            phase = 2 * np.pi * dist / 1.3
-            ramp = np.minimum(1.0, np.minimum(u, 1 - u) * 6)
-            P["hip_flex_r"][sl] = 0.35 * np.sin(phase) * ramp
-            P["hip_flex_l"][sl] = -0.35 * np.sin(phase) * ramp
-            P["knee_flex_r"][sl] = 0.6 * np.maximum(0, np.sin(phase + 0.6)) * ramp
-            P["knee_flex_l"][sl] = 0.6 * np.maximum(0, np.sin(phase + 0.6 + np.pi)) * ramp
-            P["shoulder_flex_r"][sl] = -0.3 * np.sin(phase) * ramp
-            P["shoulder_flex_l"][sl] = 0.3 * np.sin(phase) * ramp
-            P["elbow_flex_r"][sl] = 0.3
-            P["elbow_flex_l"][sl] = 0.3
-            P["shoulder_abd_r"][sl] = 0.08
-            P["shoulder_abd_l"][sl] = 0.08
-            P["pelvis_height"][sl] = body.STANDING_PELVIS_HEIGHT - 0.02 * (1 - np.cos(2 * phase)) / 2 * ramp
-            P["lean"][sl] = 0.05
-            P["neck_flex"][sl] = 0.1  # looking ahead and a little down
-        else:
-            P["x"][sl] = s.start[0]
-            P["y"][sl] = s.start[1]
-            P["heading"][sl] = s.heading
-            if s.kind == "touch":
-                # reach with the straight left arm: flexion 90 deg, held in the middle second
-                reach = np.clip(np.minimum(u, 1 - u) * 3, 0, 1)
-                P["shoulder_flex_l"][sl] = (np.pi / 2) * _smoothstep(reach)
-                P["shoulder_abd_r"][sl] = 0.08
-                P["elbow_flex_r"][sl] = 0.3
-                P["neck_flex"][sl] = 0.1
-                activity[sl] = 5
-                continue
-            seated = s.kind in ("sit", "stand") or (s.kind == "work" and STATIONS[s.station - 1][2])
-            if seated:
-                a = _smoothstep(u) if s.kind == "sit" else (1 - _smoothstep(u) if s.kind == "stand" else 1.0)
-                P["pelvis_height"][sl] = (
-                    body.STANDING_PELVIS_HEIGHT + (body.SEATED_PELVIS_HEIGHT - body.STANDING_PELVIS_HEIGHT) * a
-                )
-                for side in ("r", "l"):
-                    P[f"hip_flex_{side}"][sl] = (np.pi / 2) * a
-                    P[f"knee_flex_{side}"][sl] = (np.pi / 2) * a
-            if s.kind == "work":
-                P["x"][sl] += sway_x[sl] * (0.3 if seated else 1.0)
-                P["y"][sl] += sway_y[sl] * (0.3 if seated else 1.0)
-                P["heading"][sl] += face_jitter[sl]
-                P["lean"][sl] = lean_w[sl] * (0.6 if seated else 1.0)
-                P["neck_flex"][sl] = look[sl] + (0.12 if seated else 0.0)
-                for side in ("r", "l"):
-                    fl, ab, el = arm[side]
-                    P[f"shoulder_flex_{side}"][sl] = fl[sl]
-                    P[f"shoulder_abd_{side}"][sl] = ab[sl]
-                    P[f"elbow_flex_{side}"][sl] = el[sl]
-                if s.station in TASK_EPISODES:
-                    e = _episode(tt - s.t0, *TASK_EPISODES[s.station])
-                    if s.station == 1:  # bend to the low bin, both hands down to it
-                        period = TASK_EPISODES[1][0]
-                        rep = ((tt - s.t0) // period).astype(np.int64)  # 0 between two bends (e = 0)
-                        depth = np.radians(bend_rng.uniform(*BEND_DEG, size=int(rep.max(initial=0)) + 1))
-                        P["lean"][sl] += (depth[rep] - P["lean"][sl]) * e
-                        for side in ("r", "l"):
-                            P[f"shoulder_flex_{side}"][sl] += (math.radians(70.0) - P[f"shoulder_flex_{side}"][sl]) * e
-                    elif s.station == 2:  # reach above the shoulder with the right arm, looking up
-                        P["shoulder_flex_r"][sl] += (math.radians(110.0) - P["shoulder_flex_r"][sl]) * e
-                        P["elbow_flex_r"][sl] += (0.2 - P["elbow_flex_r"][sl]) * e
-                        P["neck_flex"][sl] += (math.radians(-15.0) - P["neck_flex"][sl]) * e
-                    else:  # turn towards the cobot and hold
-                        P["twist"][sl] = math.radians(30.0) * e
-                activity[sl] = s.station
-    # Smooth the joint angles over 0.4 s so activity changes are continuous (not the position:
-    # walking already starts and stops smoothly).
+            _walk(P, sl, s, u)
+            continue
+        P["x"][sl] = s.start[0]
+        P["y"][sl] = s.start[1]
+        if s.kind == "touch":
+            _touch(P, sl, u)
+            activity[sl] = 5
+            continue
+        seated = s.kind in ("sit", "stand") or (s.kind == "work" and STATIONS[s.station - 1][2])
+        if seated:
+            _seated(P, sl, s.kind, u)
+        if s.kind == "work":
+            motion.work(P, sl, seated)
+            if s.station in TASK_EPISODES:
+                motion.task(P, sl, s.station, t[sl] - s.t0)
+            activity[sl] = s.station
+    _smooth_angles(P)
+    return P, activity
+
+
+class _WorkingMotion:
+    """The slow random signals of working motion (sums of sines with seeded frequencies and phases),
+    drawn once for the whole grid, and the stations' tasks."""
+
+    def __init__(self, rng: np.random.Generator, bend_rng: np.random.Generator, t: np.ndarray) -> None:
+        self.t = t
+        self.bend_rng = bend_rng
+        slow = self._slow
+        self.sway_x, self.sway_y = slow(rng, 0.03, 5, 20), slow(rng, 0.03, 5, 20)
+        self.face_jitter = slow(rng, 0.25, 4, 15)
+        self.lean_w = 0.25 + slow(rng, 0.12, 3, 10)
+        self.arm = {
+            side: (0.9 + slow(rng, 0.45, 1.5, 6), 0.2 + np.abs(slow(rng, 0.25, 2, 8)), 1.1 + slow(rng, 0.45, 1.5, 5))
+            for side in ("r", "l")
+        }
+        # the head looks down at the work (about 14 degrees, moving), more so seated
+        self.look = 0.25 + slow(bend_rng, 0.15, 3, 12)
+
+    def _slow(self, gen: np.random.Generator, amplitude: float, period_lo: float, period_hi: float, k: int = 3):
+        out = np.zeros(self.t.shape[0])
+        for _ in range(k):
+            f = 1.0 / gen.uniform(period_lo, period_hi)
+            out += np.sin(2 * np.pi * f * self.t + gen.uniform(0, 2 * np.pi)) / k
+        return amplitude * out
+
+    def work(self, P: dict, sl: slice, seated: bool) -> None:
+        """Working at a station: sway, turning, leaning, looking down, the arms moving."""
+        P["x"][sl] += self.sway_x[sl] * (0.3 if seated else 1.0)
+        P["y"][sl] += self.sway_y[sl] * (0.3 if seated else 1.0)
+        P["heading"][sl] += self.face_jitter[sl]
+        P["lean"][sl] = self.lean_w[sl] * (0.6 if seated else 1.0)
+        P["neck_flex"][sl] = self.look[sl] + (0.12 if seated else 0.0)
+        for side in ("r", "l"):
+            fl, ab, el = self.arm[side]
+            P[f"shoulder_flex_{side}"][sl] = fl[sl]
+            P[f"shoulder_abd_{side}"][sl] = ab[sl]
+            P[f"elbow_flex_{side}"][sl] = el[sl]
+
+    def task(self, P: dict, sl: slice, station: int, since: np.ndarray) -> None:
+        """A station's task episodes (:data:`TASK_EPISODES`) over the working motion."""
+        e = _episode(since, *TASK_EPISODES[station])
+        if station == 1:  # bend to the low bin, both hands down to it
+            period = TASK_EPISODES[1][0]
+            rep = (since // period).astype(np.int64)  # 0 between two bends (e = 0)
+            depth = np.radians(self.bend_rng.uniform(*BEND_DEG, size=int(rep.max(initial=0)) + 1))
+            P["lean"][sl] += (depth[rep] - P["lean"][sl]) * e
+            for side in ("r", "l"):
+                P[f"shoulder_flex_{side}"][sl] += (math.radians(70.0) - P[f"shoulder_flex_{side}"][sl]) * e
+        elif station == 2:  # reach above the shoulder with the right arm, looking up
+            P["shoulder_flex_r"][sl] += (math.radians(110.0) - P["shoulder_flex_r"][sl]) * e
+            P["elbow_flex_r"][sl] += (0.2 - P["elbow_flex_r"][sl]) * e
+            P["neck_flex"][sl] += (math.radians(-15.0) - P["neck_flex"][sl]) * e
+        else:  # turn towards the cobot and hold
+            P["twist"][sl] = math.radians(30.0) * e
+
+
+def _walk(P: dict, sl: slice, s: _Segment, u: np.ndarray) -> None:
+    """A walk between two places: the gait's hips, knees and arms, the pelvis bobbing."""
+    e = _smoothstep(u)
+    P["x"][sl] = s.start[0] + (s.end[0] - s.start[0]) * e
+    P["y"][sl] = s.start[1] + (s.end[1] - s.start[1]) * e
+    dist = math.dist(s.start, s.end) * e
+    phase = 2 * np.pi * dist / 1.3
+    ramp = np.minimum(1.0, np.minimum(u, 1 - u) * 6)
+    P["hip_flex_r"][sl] = 0.35 * np.sin(phase) * ramp
+    P["hip_flex_l"][sl] = -0.35 * np.sin(phase) * ramp
+    P["knee_flex_r"][sl] = 0.6 * np.maximum(0, np.sin(phase + 0.6)) * ramp
+    P["knee_flex_l"][sl] = 0.6 * np.maximum(0, np.sin(phase + 0.6 + np.pi)) * ramp
+    P["shoulder_flex_r"][sl] = -0.3 * np.sin(phase) * ramp
+    P["shoulder_flex_l"][sl] = 0.3 * np.sin(phase) * ramp
+    P["elbow_flex_r"][sl] = 0.3
+    P["elbow_flex_l"][sl] = 0.3
+    P["shoulder_abd_r"][sl] = 0.08
+    P["shoulder_abd_l"][sl] = 0.08
+    P["pelvis_height"][sl] = body.STANDING_PELVIS_HEIGHT - 0.02 * (1 - np.cos(2 * phase)) / 2 * ramp
+    P["lean"][sl] = 0.05
+    P["neck_flex"][sl] = 0.1  # looking ahead and a little down
+
+
+def _touch(P: dict, sl: slice, u: np.ndarray) -> None:
+    """Reach with the straight left arm: flexion 90 deg, held in the middle second."""
+    reach = np.clip(np.minimum(u, 1 - u) * 3, 0, 1)
+    P["shoulder_flex_l"][sl] = (np.pi / 2) * _smoothstep(reach)
+    P["shoulder_abd_r"][sl] = 0.08
+    P["elbow_flex_r"][sl] = 0.3
+    P["neck_flex"][sl] = 0.1
+
+
+def _seated(P: dict, sl: slice, kind: str, u: np.ndarray) -> None:
+    """Sitting down, standing up, or seated work: the pelvis lowered, hips and knees bent."""
+    a = _smoothstep(u) if kind == "sit" else (1 - _smoothstep(u) if kind == "stand" else 1.0)
+    P["pelvis_height"][sl] = body.STANDING_PELVIS_HEIGHT + (body.SEATED_PELVIS_HEIGHT - body.STANDING_PELVIS_HEIGHT) * a
+    for side in ("r", "l"):
+        P[f"hip_flex_{side}"][sl] = (np.pi / 2) * a
+        P[f"knee_flex_{side}"][sl] = (np.pi / 2) * a
+
+
+def _smooth_angles(P: dict) -> None:
+    """Smooth the joint angles over 0.4 s so activity changes are continuous (not the position:
+    walking already starts and stops smoothly)."""
     w = int(0.4 * _MASTER_HZ) | 1
     kernel = np.hanning(w + 2)[1:-1]
     kernel /= kernel.sum()
@@ -439,7 +472,6 @@ def _pose_on_grid(cfg: ScenarioConfig, rng: np.random.Generator, segs: list[_Seg
         if name not in ("x", "y"):
             v = np.unwrap(P[name]) if name == "heading" else P[name]
             P[name] = np.convolve(np.pad(v, w // 2, mode="edge"), kernel, mode="valid")
-    return P, activity
 
 
 def _camera() -> Transform:
@@ -484,6 +516,72 @@ def _runs(rng, n: int, rate_per_frame: float, lo: int, hi: int) -> np.ndarray:
     return mask
 
 
+def _kinect_world(cfg: ScenarioConfig, rng: np.random.Generator, pose_m: Pose) -> np.ndarray:
+    """The markerless tracker's joints in the world: its joint definitions sit at constant offsets
+    (per joint, in the body frame) from the inertial ones."""
+    pts_m_body = body.points_body(pose_m)
+    lo, hi = cfg.joint_bias_m
+    bias_dir = rng.normal(size=(32, 3))
+    bias_dir /= np.linalg.norm(bias_dir, axis=1, keepdims=True)
+    bias = bias_dir * rng.uniform(lo, hi, size=(32, 1))
+    for j, name in KINECT_POINTS.items():
+        pts_m_body[f"k{j}"] = pts_m_body[name] + bias[j]
+    return body.stack(body.to_world(pts_m_body, pose_m), {j: f"k{j}" for j in KINECT_POINTS})
+
+
+def _occlude(cfg: ScenarioConfig, rng: np.random.Generator, pos: np.ndarray, conf: np.ndarray, act_m: np.ndarray):
+    """The stations' occlusions, in place: at station 1 the bench hides the right side (predicted
+    joints: low confidence, extra error that drifts slowly, as a tracker extrapolating does); at
+    station 4 the table hides the lower body (hips predicted, knees, ankles and feet out of view)."""
+    M = pos.shape[0]
+    right = [11, 12, 13, 14, 15, 16, 17, 22, 23, 24, 25]
+    lower = [18, 19, 20, 21, 22, 23, 24, 25]
+    s1 = act_m == 1
+    walk = cfg.occluded_noise_m / 15.0  # the drift of a predicted joint, bounded to ~±(2/3 noise)
+    slow_err = np.cumsum(rng.normal(scale=walk, size=(M, len(right), 3)), axis=0)
+    if walk > 0:
+        span = 20.0 * walk
+        slow_err -= np.round(slow_err / span) * span
+    pos[np.ix_(s1, right)] += rng.normal(scale=cfg.occluded_noise_m, size=(s1.sum(), len(right), 3)) + slow_err[s1]
+    conf[np.ix_(s1, right)] = 1.0
+    s4 = act_m == 4
+    pos[np.ix_(s4, [18, 22])] += rng.normal(scale=cfg.occluded_noise_m, size=(s4.sum(), 2, 3))
+    conf[np.ix_(s4, [18, 22])] = 1.0
+    hidden = [j for j in lower if j not in (18, 22)]
+    pos[np.ix_(s4, hidden)] = np.nan
+    conf[np.ix_(s4, hidden)] = 0.0
+
+
+def _tracking_faults(
+    cfg: ScenarioConfig, rng: np.random.Generator, pos: np.ndarray, conf: np.ndarray, tm: np.ndarray, segs: list
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The tracker's faults, in place: left/right flips for runs of frames, whole-skeleton outliers
+    for single frames, dropouts and one long outage. Returns the masks (flipped, outlier, no body)."""
+    M = pos.shape[0]
+    perm = np.array(mirror_permutation("kinect", tuple(range(32))))
+    fmin, fmax = cfg.flip_duration_s
+    flipped = _runs(
+        rng,
+        M,
+        cfg.flips_per_min / 60.0 / cfg.markerless_hz * ((fmin + fmax) / 2 * cfg.markerless_hz),
+        max(1, int(fmin * cfg.markerless_hz)),
+        max(1, int(fmax * cfg.markerless_hz)),
+    )
+    pos[flipped] = pos[flipped][:, perm]
+    conf[flipped] = conf[flipped][:, perm]
+    outlier = rng.uniform(size=M) < cfg.outlier_rate
+    pos[outlier] += rng.uniform(-1.5, 1.5, size=(outlier.sum(), 1, 3))
+    no_body = _runs(rng, M, cfg.dropout_rate, 1, 10)
+    if cfg.outage_s > 0:  # during the second visit of station 3 (the first if only one fits)
+        s3 = [s for s in segs if s.kind == "work" and s.station == 3 and s.t0 + 10.0 + cfg.outage_s <= cfg.duration_s]
+        if s3:
+            start = s3[min(1, len(s3) - 1)].t0 + 10.0
+            no_body |= (tm >= start) & (tm < start + cfg.outage_s)
+    pos[no_body] = np.nan
+    conf[no_body] = 0.0
+    return flipped & ~no_body, outlier & ~no_body, no_body
+
+
 def simulate(config: ScenarioConfig | None = None) -> SimulatedSession:
     """Simulate a session (deterministic for ``config.seed``)."""
     cfg = config or ScenarioConfig()
@@ -501,15 +599,7 @@ def simulate(config: ScenarioConfig | None = None) -> SimulatedSession:
     tm = np.arange(cfg.markerless_offset_s, cfg.duration_s, 1.0 / cfg.markerless_hz)
     pose_i, pose_m = pose_at(ti), pose_at(tm)
     xs_world = body.stack(body.to_world(body.points_body(pose_i), pose_i), XSENS_POINTS)
-    pts_m_body = body.points_body(pose_m)
-    # Constant per-joint offsets between the two trackers' joint definitions, in the body frame.
-    lo, hi = cfg.joint_bias_m
-    bias_dir = rng.normal(size=(32, 3))
-    bias_dir /= np.linalg.norm(bias_dir, axis=1, keepdims=True)
-    bias = bias_dir * rng.uniform(lo, hi, size=(32, 1))
-    for j, name in KINECT_POINTS.items():
-        pts_m_body[f"k{j}"] = pts_m_body[name] + bias[j]
-    kin_world = body.stack(body.to_world(pts_m_body, pose_m), {j: f"k{j}" for j in KINECT_POINTS})
+    kin_world = _kinect_world(cfg, rng, pose_m)
 
     # --- the tag: where the left wrist is at the middle of the first touch -------------------------
     touch = next(s for s in segs if s.kind == "touch")
@@ -526,58 +616,13 @@ def simulate(config: ScenarioConfig | None = None) -> SimulatedSession:
 
     # --- markerless stream ------------------------------------------------------------------------
     T_wc = _camera()
-    T_cw = T_wc.inverse()
     M = tm.shape[0]
-    pos = T_cw.apply(kin_world.reshape(-1, 3)).reshape(M, 32, 3)
+    pos = T_wc.inverse().apply(kin_world.reshape(-1, 3)).reshape(M, 32, 3)
     conf = np.full((M, 32), 2.0)
     conf[:, [0, 1, 2, 3, 26]] = 3.0
     pos += rng.normal(scale=cfg.markerless_noise_m, size=pos.shape)
-    act_m = np.interp(tm, grid, act_grid).round().astype(int)
-    right = [11, 12, 13, 14, 15, 16, 17, 22, 23, 24, 25]
-    lower = [18, 19, 20, 21, 22, 23, 24, 25]
-    # station 1: the bench hides the right side (predicted joints: low confidence, extra error that
-    # drifts slowly, as a tracker extrapolating does)
-    s1 = act_m == 1
-    walk = cfg.occluded_noise_m / 15.0  # the drift of a predicted joint, bounded to ~±(2/3 noise)
-    slow_err = np.cumsum(rng.normal(scale=walk, size=(M, len(right), 3)), axis=0)
-    if walk > 0:
-        span = 20.0 * walk
-        slow_err -= np.round(slow_err / span) * span
-    pos[np.ix_(s1, right)] += rng.normal(scale=cfg.occluded_noise_m, size=(s1.sum(), len(right), 3)) + slow_err[s1]
-    conf[np.ix_(s1, right)] = 1.0
-    # station 4: the table hides the lower body: hips predicted, knees/ankles/feet out of view
-    s4 = act_m == 4
-    pos[np.ix_(s4, [18, 22])] += rng.normal(scale=cfg.occluded_noise_m, size=(s4.sum(), 2, 3))
-    conf[np.ix_(s4, [18, 22])] = 1.0
-    hidden = [j for j in lower if j not in (18, 22)]
-    pos[np.ix_(s4, hidden)] = np.nan
-    conf[np.ix_(s4, hidden)] = 0.0
-    # flips: left/right labels swapped for runs of frames
-    perm = np.array(mirror_permutation("kinect", tuple(range(32))))
-    fmin, fmax = cfg.flip_duration_s
-    flipped = _runs(
-        rng,
-        M,
-        cfg.flips_per_min / 60.0 / cfg.markerless_hz * ((fmin + fmax) / 2 * cfg.markerless_hz),
-        max(1, int(fmin * cfg.markerless_hz)),
-        max(1, int(fmax * cfg.markerless_hz)),
-    )
-    pos[flipped] = pos[flipped][:, perm]
-    conf[flipped] = conf[flipped][:, perm]
-    # gross outliers: the whole skeleton misplaced for single frames
-    outlier = rng.uniform(size=M) < cfg.outlier_rate
-    pos[outlier] += rng.uniform(-1.5, 1.5, size=(outlier.sum(), 1, 3))
-    # no body: short dropouts and one long outage in the second cycle (at station 3)
-    no_body = _runs(rng, M, cfg.dropout_rate, 1, 10)
-    if cfg.outage_s > 0:  # during the second visit of station 3 (the first if only one fits)
-        s3 = [s for s in segs if s.kind == "work" and s.station == 3 and s.t0 + 10.0 + cfg.outage_s <= cfg.duration_s]
-        if s3:
-            start = s3[min(1, len(s3) - 1)].t0 + 10.0
-            no_body |= (tm >= start) & (tm < start + cfg.outage_s)
-    pos[no_body] = np.nan
-    conf[no_body] = 0.0
-    flipped &= ~no_body
-    outlier &= ~no_body
+    _occlude(cfg, rng, pos, conf, np.interp(tm, grid, act_grid).round().astype(int))
+    flipped, outlier, no_body = _tracking_faults(cfg, rng, pos, conf, tm, segs)
 
     # per inertial sample: is the markerless pelvis unavailable (occlusion or outage)?
     nb_i = np.interp(ti, tm, no_body.astype(float)) > 0.5
