@@ -56,7 +56,6 @@ def evaluate_session(
     pairs_per_s: float | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Metrics of an alignment of a simulated :class:`~hdtfusion.app.sim.SimulatedSession` (``hdtfusion demo``)."""
-    from ..drift import estimate_drift
     from ..joints import XSENS_SEGMENTS
 
     cfg = session.config
@@ -78,16 +77,9 @@ def evaluate_session(
     hip_err = np.degrees(
         np.abs(angle_difference(heading(aligned[:, hl], aligned[:, hr]), heading(truth[:, hl], truth[:, hr])))
     )
-    # drift: the estimated T_world_inertial vs the simulated one, both as distance from identity
     t_rel = session.inertial_stamps - session.inertial_stamps[0]
     est_tr, est_rot = distance_from_identity(R_w, t_w)
     true_tr, true_rot = distance_from_identity(session.T_world_inertial_rotation, session.T_world_inertial_translation)
-    # the estimate's rates: the robust fit `hdtfusion align` prints (one bad estimate cannot move it)
-    drift = estimate_drift(session.inertial_stamps, R_w, t_w)
-    est_rate_t, est_rate_r = drift.translation_mm_s * 1e-3, drift.rotation_mrad_s * 1e-3
-    true_rate_t = linear_rate(t_rel, true_tr)[0]
-    true_rate_r = linear_rate(t_rel, true_rot)[0]
-    skipped = int((result.skip_code >= 0).sum())
     metrics: dict[str, Any] = {
         "scenario": {
             "duration_s": cfg.duration_s,
@@ -95,20 +87,7 @@ def evaluate_session(
             "markerless_hz": cfg.markerless_hz,
             "inertial_hz": cfg.inertial_hz,
         },
-        "frames": {
-            "markerless": int(session.markerless_has_body.sum()),
-            "inertial": int(session.inertial_stamps.size),
-            "aligned_steps": int(len(result) - skipped),
-            "skipped": skipped,
-            "skipped_by_reason": result.skip_counts(),
-            "simulated_flipped": int(session.markerless_flipped.sum()),
-            "flagged_flipped": int(result.flipped.sum()),
-            "flagged_flipped_correctly": int(
-                (result.flipped & session.markerless_flipped[session.markerless_has_body]).sum()
-            )
-            if len(result) == int(session.markerless_has_body.sum())
-            else None,
-        },
+        "frames": _frame_counts(session, result),
         "error_m": {
             "raw_pelvis": summary(err_raw),
             "aligned_pelvis": summary(err_pel),
@@ -119,35 +98,13 @@ def evaluate_session(
             "aligned": {k: v for k, v in summary(head_err).items() if k != "max"},
             "aligned_hip_line": {k: v for k, v in summary(hip_err).items() if k != "max"},
         },
-        "drift": {
-            "translation_rate_mm_s": est_rate_t * 1e3,
-            "rotation_rate_mrad_s": est_rate_r * 1e3,
-            "translation_max_m": float(np.nanmax(est_tr)),
-            "rotation_max_rad": float(np.nanmax(est_rot)),
-            "simulated_translation_rate_mm_s": true_rate_t * 1e3,
-            "simulated_rotation_rate_mrad_s": true_rate_r * 1e3,
-            "simulated_translation_max_m": float(true_tr.max()),
-            "simulated_rotation_max_rad": float(true_rot.max()),
-        },
+        "drift": _drift_metrics(session, R_w, t_w, (est_tr, est_rot), (true_tr, true_rot)),
         "timing": {
             "align_us": summary(latency_us if latency_us is not None else [], percentiles=(50, 99)),
             "pairs_per_s": float(pairs_per_s) if pairs_per_s is not None else math.nan,
         },
     }
-    e, d = metrics["error_m"], metrics["drift"]
-
-    def within(x: float, ref: float, tol: float = 0.5) -> bool:
-        return bool(math.isfinite(x) and abs(x - ref) <= tol * abs(ref))
-
-    metrics["targets"] = {
-        "raw_pelvis_max_above_1m": bool(e["raw_pelvis"]["max"] > 1.0),
-        "aligned_pelvis_p95_le_0.05m": bool(e["aligned_pelvis"]["p95"] <= 0.05),
-        "aligned_pelvis_occluded_p95_le_0.15m": bool(e["aligned_pelvis_occluded"]["p95"] <= 0.15),
-        "aligned_wrist_left_p95_le_0.08m": bool(e["aligned_wrist_left"]["p95"] <= 0.08),
-        "heading_p95_le_3deg": bool(metrics["heading_error_deg"]["aligned"]["p95"] <= 3.0),
-        "drift_translation_rate_within_50pct": within(d["translation_rate_mm_s"], d["simulated_translation_rate_mm_s"]),
-        "drift_rotation_rate_within_50pct": within(d["rotation_rate_mrad_s"], d["simulated_rotation_rate_mrad_s"]),
-    }
+    metrics["targets"] = _alignment_targets(metrics)
     series = {
         "t": t_rel,
         "inertial_only": inertial_only(session, R_w, t_w),
@@ -164,6 +121,67 @@ def evaluate_session(
         "truth": truth,
     }
     return metrics, series
+
+
+def _frame_counts(session: SimulatedSession, result: SequenceAlignment) -> dict[str, Any]:
+    """The frames of each stream, the steps aligned and skipped, and the flips simulated and flagged."""
+    skipped = int((result.skip_code >= 0).sum())
+    has_body = session.markerless_has_body
+    return {
+        "markerless": int(has_body.sum()),
+        "inertial": int(session.inertial_stamps.size),
+        "aligned_steps": int(len(result) - skipped),
+        "skipped": skipped,
+        "skipped_by_reason": result.skip_counts(),
+        "simulated_flipped": int(session.markerless_flipped.sum()),
+        "flagged_flipped": int(result.flipped.sum()),
+        "flagged_flipped_correctly": int((result.flipped & session.markerless_flipped[has_body]).sum())
+        if len(result) == int(has_body.sum())
+        else None,
+    }
+
+
+def _drift_metrics(
+    session: SimulatedSession, R_w: np.ndarray, t_w: np.ndarray, est: tuple, true: tuple
+) -> dict[str, float]:
+    """The estimated T_world_inertial against the simulated one: rates and largest distances from identity.
+
+    The estimate's rates are the robust fit ``hdtfusion align`` prints (one bad estimate cannot
+    move it); the simulated ones a least-squares line through the distance from identity.
+    """
+    from ..drift import estimate_drift
+
+    t_rel = session.inertial_stamps - session.inertial_stamps[0]
+    drift = estimate_drift(session.inertial_stamps, R_w, t_w)
+    (est_tr, est_rot), (true_tr, true_rot) = est, true
+    return {
+        "translation_rate_mm_s": drift.translation_mm_s,
+        "rotation_rate_mrad_s": drift.rotation_mrad_s,
+        "translation_max_m": float(np.nanmax(est_tr)),
+        "rotation_max_rad": float(np.nanmax(est_rot)),
+        "simulated_translation_rate_mm_s": linear_rate(t_rel, true_tr)[0] * 1e3,
+        "simulated_rotation_rate_mrad_s": linear_rate(t_rel, true_rot)[0] * 1e3,
+        "simulated_translation_max_m": float(true_tr.max()),
+        "simulated_rotation_max_rad": float(true_rot.max()),
+    }
+
+
+def _alignment_targets(metrics: dict[str, Any]) -> dict[str, bool]:
+    """The demo's alignment targets, each true or false."""
+    e, d = metrics["error_m"], metrics["drift"]
+
+    def within(x: float, ref: float, tol: float = 0.5) -> bool:
+        return bool(math.isfinite(x) and abs(x - ref) <= tol * abs(ref))
+
+    return {
+        "raw_pelvis_max_above_1m": bool(e["raw_pelvis"]["max"] > 1.0),
+        "aligned_pelvis_p95_le_0.05m": bool(e["aligned_pelvis"]["p95"] <= 0.05),
+        "aligned_pelvis_occluded_p95_le_0.15m": bool(e["aligned_pelvis_occluded"]["p95"] <= 0.15),
+        "aligned_wrist_left_p95_le_0.08m": bool(e["aligned_wrist_left"]["p95"] <= 0.08),
+        "heading_p95_le_3deg": bool(metrics["heading_error_deg"]["aligned"]["p95"] <= 3.0),
+        "drift_translation_rate_within_50pct": within(d["translation_rate_mm_s"], d["simulated_translation_rate_mm_s"]),
+        "drift_rotation_rate_within_50pct": within(d["rotation_rate_mrad_s"], d["simulated_rotation_rate_mrad_s"]),
+    }
 
 
 def inertial_only(session: SimulatedSession, R_w: np.ndarray, t_w: np.ndarray, after_s: float = 60.0) -> np.ndarray:
