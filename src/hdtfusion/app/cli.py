@@ -64,6 +64,7 @@ def _aligner_config(args: argparse.Namespace):
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    from ..outputs import SafeFolder, SafeOutput
     from .demo import run_demo
 
     scenario = _scenario_from_args(args)
@@ -74,22 +75,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
         workcell = Workcell.from_yaml(Path(args.workcell))
     quiet = args.json
-    target = None
     if args.mcap:
         from hdtfusion.adapters import mcap_io  # noqa: F401  (the extra is checked before the long part starts)
-
-        from ..outputs import SafeOutput
-        from .sim.record import write_session
-
-        target = SafeOutput(args.mcap, force=args.force)
-    xdf_target = None
-    if args.xdf:
-        from ..outputs import SafeOutput
-
-        xdf_target = SafeOutput(args.xdf, force=args.force)  # an existing file is refused before the work
-    from ..outputs import SafeFolder
-
-    folder = SafeFolder(args.out, force=args.force)  # checked before the work, written whole, renamed when complete
+    # every output is checked before the work (an existing one is refused), written whole, renamed when complete
+    target = SafeOutput(args.mcap, force=args.force) if args.mcap else None
+    xdf_target = SafeOutput(args.xdf, force=args.force) if args.xdf else None
+    folder = SafeFolder(args.out, force=args.force)
     if not quiet:
         print(f"aligner: {config.describe()}", file=sys.stderr)
     try:
@@ -99,30 +90,41 @@ def cmd_demo(args: argparse.Namespace) -> int:
             )
     except KeyboardInterrupt:
         return commands.folder_interrupted(folder)
-    if target is not None:
-        try:
-            with target:
-                write_session(target.partial, run.session, progress=not quiet)
-        except KeyboardInterrupt:
-            return commands.interrupted_exit(args.mcap, target, "the part written")
-        if not quiet:
-            print(f"wrote {args.mcap} (try: hdtfusion info {args.mcap})", file=sys.stderr)
-    if xdf_target is not None:
-        from .sim.record import write_session_xdf
-
-        try:
-            with xdf_target:
-                write_session_xdf(xdf_target.partial, run.session)
-        except KeyboardInterrupt:
-            return commands.interrupted_exit(args.xdf, xdf_target, "the part written")
-        if not quiet:
-            print(f"wrote {args.xdf} (try: hdtfusion convert {args.xdf} -o session.mcap)", file=sys.stderr)
-    m = run.metrics
+    outputs = ((target, args.mcap, False, "info {}"), (xdf_target, args.xdf, True, "convert {} -o session.mcap"))
+    for out, path, xdf, hint in outputs:
+        if out is not None:
+            code = _write_demo_recording(out, path, run.session, quiet, xdf)
+            if code:
+                return code
+            if not quiet:
+                print(f"wrote {path} (try: hdtfusion {hint.format(path)})", file=sys.stderr)
     if args.json:
         from .report import jsonable
 
-        print(json.dumps(jsonable(m), indent=2))
+        print(json.dumps(jsonable(run.metrics), indent=2))
         return 0
+    _print_demo_summary(run.metrics)
+    print(f"report: {Path(args.out) / 'report.md'}")
+    return 0
+
+
+def _write_demo_recording(target, path: str, session, quiet: bool, xdf: bool) -> int:
+    """The simulated session as an MCAP or an XDF recording; 0, or the exit code of an interruption."""
+    from .sim.record import write_session, write_session_xdf
+
+    try:
+        with target:
+            if xdf:
+                write_session_xdf(target.partial, session)
+            else:
+                write_session(target.partial, session, progress=not quiet)
+    except KeyboardInterrupt:
+        return commands.interrupted_exit(path, target, "the part written")
+    return 0
+
+
+def _print_demo_summary(m: dict) -> None:
+    """The demo's figures on the terminal: position and heading errors, drift, zones, timing, targets."""
     e = m["error_m"]
     rows = [
         ("raw inertial pelvis error", e["raw_pelvis"], "m"),
@@ -155,8 +157,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     default = m["scenario"]["duration_s"] >= 3840 and m["scenario"]["seed"] == 0
     note = "" if default else " (the targets are set for the default run: seed 0, 3840 s)"
     print(("targets: all met" if not missed else f"targets NOT met: {', '.join(missed)}") + note)
-    print(f"report: {Path(args.out) / 'report.md'}")
-    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:

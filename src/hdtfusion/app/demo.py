@@ -98,50 +98,20 @@ def run_demo(
         ergo, ergo_series = evaluate_ergonomics(session, series)
         series.update(ergo_series)
         metrics["ergonomics"] = ergo
-        metrics["targets"].update(
-            {
-                "rula_agreement_fused_ge_0.95": bool(ergo["rula_agreement_fused"] >= 0.95),
-                "rula_agreement_markerless_lower": bool(
-                    ergo["rula_agreement_markerless"] < ergo["rula_agreement_fused"]
-                ),
-                "trunk_flexion_error_p95_le_5deg": bool(ergo["trunk_flexion_error_p95_deg"] <= 5.0),
-            }
-        )
+        metrics["targets"].update(_ergonomics_targets(ergo))
     with stage("locating the worker in the workcell's zones", enabled=progress):
         cell = workcell or demo_workcell()
         wc, wc_series = evaluate_workcell(session, series, cell)
         series.update(wc_series)
         series["workcell"] = cell
         metrics["workcell"] = wc
-        metrics["targets"].update(
-            {
-                "station_accuracy_fused_ge_0.99": bool(wc["station_accuracy_fused"] >= 0.99),
-                "station_accuracy_fused_beats_baselines": bool(
-                    wc["station_accuracy_fused"]
-                    > max(wc["station_accuracy_inertial_only"], wc["station_accuracy_markerless"])
-                ),
-                "station_rula_high_share_within_2pp": bool(wc["rula_high_share_error_max_pp"] <= 2.0),
-            }
-        )
+        metrics["targets"].update(_workcell_targets(wc))
     if session.physiology is not None:
         with stage("physiology: R peaks, HRV and SCRs against ground truth", enabled=progress):
             phys, phys_series = evaluate_physiology(session.physiology)
             series["physiology"] = phys_series
             metrics["physiology"] = phys
-            metrics["targets"].update(
-                {
-                    "r_peak_f1_ge_0.995": bool(phys["r_peak_f1"] >= 0.995),
-                    "rmssd_error_within_5pct": bool(abs(phys["rmssd_error_pct"]) <= 5.0),
-                    "scr_f1_ge_0.9": bool(phys["scr_f1"] >= 0.9),
-                }
-            )
-            st, rest = phys["stress"], phys["rest"]
-            if all(np.isfinite(list(st.values()))) and all(np.isfinite(list(rest.values()))):  # both seen
-                metrics["targets"]["stress_raises_hr_and_scr_lowers_rmssd"] = bool(
-                    st["heart_rate_bpm"] > rest["heart_rate_bpm"]
-                    and st["rmssd_ms"] < rest["rmssd_ms"]
-                    and st["scr_rate_per_min"] > rest["scr_rate_per_min"]
-                )
+            metrics["targets"].update(_physiology_targets(phys))
     figures = []
     if plots:
         with stage("drawing figures", enabled=progress):
@@ -157,3 +127,36 @@ def run_demo(
     write_metrics(metrics, out / "metrics.json")
     write_report(metrics, figures, out, cfg_text)
     return DemoRun(metrics, session, result, out)
+
+
+def _ergonomics_targets(ergo: dict) -> dict[str, bool]:
+    return {
+        "rula_agreement_fused_ge_0.95": bool(ergo["rula_agreement_fused"] >= 0.95),
+        "rula_agreement_markerless_lower": bool(ergo["rula_agreement_markerless"] < ergo["rula_agreement_fused"]),
+        "trunk_flexion_error_p95_le_5deg": bool(ergo["trunk_flexion_error_p95_deg"] <= 5.0),
+    }
+
+
+def _workcell_targets(wc: dict) -> dict[str, bool]:
+    baselines = max(wc["station_accuracy_inertial_only"], wc["station_accuracy_markerless"])
+    return {
+        "station_accuracy_fused_ge_0.99": bool(wc["station_accuracy_fused"] >= 0.99),
+        "station_accuracy_fused_beats_baselines": bool(wc["station_accuracy_fused"] > baselines),
+        "station_rula_high_share_within_2pp": bool(wc["rula_high_share_error_max_pp"] <= 2.0),
+    }
+
+
+def _physiology_targets(phys: dict) -> dict[str, bool]:
+    out = {
+        "r_peak_f1_ge_0.995": bool(phys["r_peak_f1"] >= 0.995),
+        "rmssd_error_within_5pct": bool(abs(phys["rmssd_error_pct"]) <= 5.0),
+        "scr_f1_ge_0.9": bool(phys["scr_f1"] >= 0.9),
+    }
+    st, rest = phys["stress"], phys["rest"]
+    if all(np.isfinite(list(st.values()))) and all(np.isfinite(list(rest.values()))):  # both seen
+        out["stress_raises_hr_and_scr_lowers_rmssd"] = bool(
+            st["heart_rate_bpm"] > rest["heart_rate_bpm"]
+            and st["rmssd_ms"] < rest["rmssd_ms"]
+            and st["scr_rate_per_min"] > rest["scr_rate_per_min"]
+        )
+    return out

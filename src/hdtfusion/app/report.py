@@ -332,7 +332,6 @@ TARGET_TEXT = {
 def write_report(metrics: dict, figures: list[Path], out: Path, config_text: str) -> Path:
     """``report.md``: the numbers, the targets (met or not, said plainly) and the figures."""
     m = metrics
-    e = m["error_m"]
     lines = [
         "# hdtfusion demo: simulated walking-worker session",
         "",
@@ -352,6 +351,25 @@ def write_report(metrics: dict, figures: list[Path], out: Path, config_text: str
         "| quantity | p50 | p95 | max |",
         "|---|---|---|---|",
     ]
+    lines += _alignment_lines(m)
+    if "ergonomics" in m:
+        lines += _ergonomics_lines(m["ergonomics"])
+    if "workcell" in m:
+        lines += _workcell_lines(m["workcell"])
+    if "physiology" in m:
+        lines += _physiology_lines(m["physiology"])
+    lines += _target_lines(m)
+    if figures:
+        lines += _figure_lines(figures)
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _alignment_lines(m: dict) -> list[str]:
+    """The alignment's errors, the drift of the inertial frame and the timing."""
+    e = m["error_m"]
+    lines: list[str] = []
     names = {
         "raw_pelvis": "raw inertial pelvis (m)",
         "aligned_pelvis": "aligned pelvis (m)",
@@ -387,12 +405,12 @@ def write_report(metrics: dict, figures: list[Path], out: Path, config_text: str
         f"Streaming update: median {a['p50']:.1f} µs, p99 {a['p99']:.1f} µs, max {a['max']:.1f} µs. "
         f"Batch alignment: {tm['pairs_per_s']:,.0f} frame pairs/s. Whole command: {tm.get('total_s', math.nan):.1f} s."
     )
-    if "ergonomics" in m:
-        lines += _ergonomics_lines(m["ergonomics"])
-    if "workcell" in m:
-        lines += _workcell_lines(m["workcell"])
-    if "physiology" in m:
-        lines += _physiology_lines(m["physiology"])
+    return lines
+
+
+def _target_lines(m: dict) -> list[str]:
+    """Each target, met or not, said plainly."""
+    lines: list[str] = []
     lines += ["", "## Targets", ""]
     if m["scenario"]["duration_s"] < 3840 or m["scenario"]["seed"] != 0:
         lines += ["The targets are set for the default run (seed 0, 3840 s); this run is not that one.", ""]
@@ -401,31 +419,33 @@ def write_report(metrics: dict, figures: list[Path], out: Path, config_text: str
     missed = [k for k, ok in m["targets"].items() if not ok]
     if missed:
         lines += ["", f"**{len(missed)} target(s) not met** on this run; the numbers above are as measured."]
-    if figures:
-        lines += ["", "## Figures", ""]
-        captions = {
-            "path.png": "Skeleton centroid path in world: raw inertial drifts away, aligned follows the truth.",
-            "wrist_tag.png": "Left wrist to tag: the aligned wrist touches the tag like the markerless one.",
-            "drift.png": "The estimated drift of the inertial frame and its linear fit.",
-            "latency.png": "Per-update latency of the streaming aligner.",
-            "ergonomics.png": (
-                "RULA grand score, the worst of every 10 s (truth and fused), on the action-level bands; the activity."
-            ),
-            "ergonomics_angles.png": "Distributions of the angles RULA scores, truth and fused, with its band edges.",
-            "floor_plan.png": (
-                "The workcell's zones and the camera; the fused pelvis coloured by RULA action level; in grey the suit "
-                "registered to world once after the first minute, drifting away."
-            ),
-            "physiology.png": (
-                "Heart rate, RMSSD (truth and estimate) and skin conductance with its tonic level and SCR onsets; "
-                "stress episodes shaded; the activity."
-            ),
-        }
-        for f in figures:
-            lines += [f"![{f.stem}]({f.name})", "", captions.get(f.name, ""), ""]
-    path = out / "report.md"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return lines
+
+
+def _figure_lines(figures: list[Path]) -> list[str]:
+    """The figures with their captions."""
+    lines = ["", "## Figures", ""]
+    captions = {
+        "path.png": "Skeleton centroid path in world: raw inertial drifts away, aligned follows the truth.",
+        "wrist_tag.png": "Left wrist to tag: the aligned wrist touches the tag like the markerless one.",
+        "drift.png": "The estimated drift of the inertial frame and its linear fit.",
+        "latency.png": "Per-update latency of the streaming aligner.",
+        "ergonomics.png": (
+            "RULA grand score, the worst of every 10 s (truth and fused), on the action-level bands; the activity."
+        ),
+        "ergonomics_angles.png": "Distributions of the angles RULA scores, truth and fused, with its band edges.",
+        "floor_plan.png": (
+            "The workcell's zones and the camera; the fused pelvis coloured by RULA action level; in grey the suit "
+            "registered to world once after the first minute, drifting away."
+        ),
+        "physiology.png": (
+            "Heart rate, RMSSD (truth and estimate) and skin conductance with its tonic level and SCR onsets; "
+            "stress episodes shaded; the activity."
+        ),
+    }
+    for f in figures:
+        lines += [f"![{f.stem}]({f.name})", "", captions.get(f.name, ""), ""]
+    return lines
 
 
 def _ergonomics_lines(g: dict) -> list[str]:
