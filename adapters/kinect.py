@@ -60,7 +60,7 @@ def read_csv(path, *, time_unit: float = 1e-3, frame_id: str = "depth_camera_lin
             out.append(None)
             continue
         conf = np.array([row[conf_cols[j]] for j in ids]) if conf_cols else None
-        out.append(hf.Skeleton(ids, pos, row[cols["time"]] * time_unit, frame_id, conf))
+        out.append(hf.Skeleton(ids, pos, row[cols["time"]] * time_unit, frame_id, conf, system="kinect"))
     return out
 
 
@@ -125,6 +125,7 @@ def read_json(
                 frame_id,
                 None if conf is None else np.asarray(conf, dtype=float),
                 skeleton_id=int(body.get("body_id", 0)),
+                system="kinect",
             )
         )
     return out

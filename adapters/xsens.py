@@ -212,7 +212,9 @@ def read_bvh(
         ids = np.arange(1, len(joints) + 1)
     first = 0 if include_reference_pose else 1
     fid = frame_id or ("xsens_bvh_zup" if z_up else "xsens_bvh")
-    return [hf.Skeleton(ids, pos[k], start_time + (k - first) * dt, fid) for k in range(first, pos.shape[0])]
+    return [
+        hf.Skeleton(ids, pos[k], start_time + (k - first) * dt, fid, system="xsens") for k in range(first, pos.shape[0])
+    ]
 
 
 @refuse_foreign("MVNX")
@@ -258,5 +260,5 @@ def read_mvnx(path, start_time: float | None = None) -> list[hf.Skeleton]:
             stamp = float(fr.get("ms")) / 1000.0
         else:
             stamp = (start_time or 0.0) + float(fr.get("time", "0")) / 1000.0
-        out.append(hf.Skeleton(ids, vals.reshape(-1, 3), stamp, "xsens"))
+        out.append(hf.Skeleton(ids, vals.reshape(-1, 3), stamp, "xsens", system="xsens"))
     return out

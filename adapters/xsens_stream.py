@@ -232,7 +232,8 @@ class MvnReceiver:
             bound = now - rel
             self._t0 = bound if self._t0 is None else min(self._t0, bound)
             self.counts["samples"] += 1
-            self._queue.put_nowait(hf.Skeleton(skel_ids, skel_pos, self._t0 + rel, self.frame_id, check=False))
+            skel = hf.Skeleton(skel_ids, skel_pos, self._t0 + rel, self.frame_id, system="xsens", check=False)
+            self._queue.put_nowait(skel)
 
     async def skeletons(self):
         """Skeletons as they complete, until the receiver is closed."""

@@ -163,6 +163,7 @@ def test_aligned_skeleton_transform_and_diagnostics_outlets(lsl):
     values, stamps = _pull(skel_in, 2)
     layout = MocapLayout.from_channels(chans, "xsens")
     got = layout.skeleton(values[0], stamps[0], "world")
+    assert got.system == "xsens"  # the layout's system, not a guess from the ids
     np.testing.assert_allclose(got.positions, aligned.positions, atol=1e-5)  # float32 channels
     second = layout.skeleton(values[1], stamps[1], "world")
     np.testing.assert_allclose(second.position_of([1, 5]), part.position_of([1, 5]), atol=1e-5)

@@ -283,6 +283,7 @@ def test_files_we_write_open_in_rosbags(tmp_path, typestore):
     mcap_file = next(bag.glob("*.mcap"))
     (back,) = list(mcap_io.read_skeletons(mcap_file, "/k/skel"))
     np.testing.assert_array_equal(back.positions, skel.positions[np.isfinite(skel.positions).all(axis=1)])
+    assert back.system is None  # a foreign file's channel does not say: left to hdtfusion.joints.system_of
     with Reader(bag) as r:
         ((conn, ts, raw),) = list(r.messages())
         assert typestore.deserialize_cdr(raw, conn.msgtype).id == 0
@@ -312,6 +313,7 @@ def test_azure_kinect_marker_array(tmp_path):
     assert [s.skeleton_id for s in skels] == [1, 3]
     for s in skels:
         assert s.ids.tolist() == list(range(32)) and s.frame_id == "depth_camera_link" and s.stamp == 10.0
+        assert s.system == "kinect"  # the driver's layout says it
         np.testing.assert_array_equal(s.positions, bodies[s.skeleton_id])
     assert [s.skeleton_id for s in mcap_io.read_skeletons(path, "/body_tracking_data", skeleton_id=3)] == [3]
 
@@ -566,10 +568,12 @@ def test_the_columnar_series_equals_the_per_message_skeletons(tmp_path_factory, 
             ids = sets[which]
             pos = rng.normal(size=(ids.size, 3))
             c = rng.uniform(0, 3, ids.size) if conf else None
-            rec.write_skeleton("/s", hf.Skeleton(ids, pos, 100.0 + 0.01 * k, frame, c))
+            rec.write_skeleton("/s", hf.Skeleton(ids, pos, 100.0 + 0.01 * k, frame, c, system="xsens"))
     series = mcap_io.read_skeleton_series(path, "/s")
     skels = sorted(mcap_io.read_skeletons(path, "/s"), key=lambda s: s.stamp)
     assert len(series) == len(skels)
+    # the system the skeletons said travels in the channel's metadata, to both readers
+    assert series.system == "xsens" and {s.system for s in skels} == {"xsens"}
     np.testing.assert_array_equal(series.stamps, [s.stamp for s in skels])
     assert series.frame_id == skels[0].frame_id
     for k, s in enumerate(skels):
@@ -608,3 +612,22 @@ def test_skeletons_encoded_together_are_the_bytes_of_each_encoded_alone(T, J, mi
     for k in range(T):
         c = None if conf is None else conf[k]
         assert many[k] == M.SkeletonEncoder().encode(float(stamps[k]), frame, ids, pos[k], c), k
+
+
+def test_a_skeleton_topic_says_its_joint_system_in_the_channel_metadata(tmp_path):
+    """What a skeleton says of its system is written once, to its topic's channel (``joint_system``),
+    and read back by every skeleton reader; a name the reader does not know is left to the guess."""
+    from mcap.reader import make_reader
+
+    path = tmp_path / "s.mcap"
+    with mcap_io.Recorder(path) as rec:
+        rec.write_skeleton("/xs", hf.Skeleton(np.arange(1, 6), np.zeros((5, 3)), 1.0, "xsens", system="xsens"))
+        rec.write_skeleton("/k", hf.Skeleton(np.arange(1, 6), np.zeros((5, 3)), 1.0, "cam", system="kinect"))
+        rec.write_skeleton("/unsaid", hf.Skeleton(np.arange(0, 5), np.zeros((5, 3)), 1.0, "cam"))
+    with open(path, "rb") as f:
+        channels = {c.topic: c.metadata for c in make_reader(f).get_summary().channels.values()}
+    assert channels == {"/xs": {"joint_system": "xsens"}, "/k": {"joint_system": "kinect"}, "/unsaid": {}}
+    assert next(mcap_io.read_skeletons(path, "/k")).system == "kinect"  # ids 1..5 alone would say xsens
+    assert mcap_io.read_skeleton_series(path, "/k").system == "kinect"
+    assert next(mcap_io.read_skeletons(path, "/unsaid")).system is None
+    assert mcap_io.read_skeleton_series(path, "/unsaid").system == "kinect"  # guessed: it holds joint 0

@@ -49,6 +49,7 @@ def test_bvh_forward_kinematics_on_known_angles(tmp_path):
     s = xsens.read_bvh(p, start_time=10.0, z_up=False)
     assert len(s) == 2  # frame 0, the reference pose, is skipped
     assert s[0].ids.tolist() == [1, 2, 9]  # Hips, Chest, RightShoulder: MVN segment ids by BVH name
+    assert s[0].system == "xsens"  # a subset of 1..23 that the reader, not a guess, names
     # frame 1: hips at (1, 1, 0) turned 90 deg about +y: the chest offset (0, 0.5, 0) stays vertical,
     # the shoulder offset (-0.2, 0, 0) turns to (0, 0, 0.2)
     np.testing.assert_allclose(s[0].positions, [[1, 1, 0], [1, 1.5, 0], [1, 1.5, 0.2]], atol=1e-12)
@@ -86,7 +87,7 @@ def test_mvnx(tmp_path):
         f'</segments><frames segmentCount="23">{frames}</frames></subject></mvnx>'
     )
     s = xsens.read_mvnx(p)
-    assert len(s) == 3 and s[0].ids.tolist() == list(range(1, 24))
+    assert len(s) == 3 and s[0].ids.tolist() == list(range(1, 24)) and s[0].system == "xsens"
     np.testing.assert_allclose(s[2].positions, pos[2], atol=1e-9)
     assert s[1].stamp == pytest.approx(1635261006.837)
     assert xsens.read_mvnx(p, start_time=5.0)[1].stamp == pytest.approx(5.016667)
@@ -111,6 +112,7 @@ def test_kinect_csv(tmp_path):
     s = kinect.read_csv(_kinect_csv(tmp_path))
     assert s[1] is None and len(s) == 3
     assert s[0].ids.tolist() == [0, 1, 9, 12, 31]  # K4ABT indices from the CSV names
+    assert s[0].system == "kinect"
     assert s[0].stamp == pytest.approx(1635261006.820) and s[0].frame_id == "depth_camera_link"
     np.testing.assert_allclose(s[2].positions[0], [2.0, 2.1, 2.2])
     c = kinect.read_csv(_kinect_csv(tmp_path, with_conf=True))

@@ -63,3 +63,59 @@ def test_the_fast_constructor_checks_only_what_decoded_data_can_get_wrong():
         hf.Skeleton(np.array([1, 1]), np.zeros((2, 3)), 1.0, check=False)
     with pytest.raises(hf.InputError, match="stamp"):
         hf.Skeleton(ids, np.zeros((2, 3)), float("nan"), check=False)
+
+
+# --- the joint system a skeleton says it has ---------------------------------------------------------
+def test_a_skeleton_carries_its_joint_system_through_transforms():
+    s = hf.Skeleton([1, 2], [[0, 0, 1], [0, 0, 2]], 1.0, "xsens", system="xsens")
+    assert s.system == "xsens"
+    assert s.transformed(hf.Transform(np.eye(3), [1, 0, 0]), "world").system == "xsens"
+    assert "system='xsens'" in repr(s)
+    assert hf.Skeleton([1, 2], np.zeros((2, 3)), 1.0).system is None  # not said: a foreign recording
+    fast = hf.Skeleton(np.array([0, 1]), np.zeros((2, 3)), 1.0, system="kinect", check=False)
+    assert fast.system == "kinect"
+
+
+@pytest.mark.parametrize(
+    "ids, system, match",
+    [
+        ([0, 1], "mocap", "Unknown joint system 'mocap'"),
+        ([0, 24], "xsens", r"Unknown xsens joint id\(s\) \[0, 24\]"),
+        ([31, 32], "kinect", r"Unknown kinect joint id\(s\) \[32\]"),
+    ],
+)
+def test_a_system_the_ids_do_not_fit_is_refused(ids, system, match):
+    with pytest.raises(hf.InputError, match=match):
+        hf.Skeleton(ids, np.zeros((len(ids), 3)), 1.0, system=system)
+
+
+def test_system_of_prefers_what_the_skeleton_says_and_warns_when_it_must_guess_between_two():
+    from hdtfusion.errors import JointSystemWarning
+    from hdtfusion.joints import system_of
+
+    some = np.arange(1, 12)  # within 1..23, fewer than 23: an Xsens subset, or Azure Kinect joints 1..11
+    assert system_of(hf.Skeleton(some, np.zeros((11, 3)), 0.0, system="kinect")) == "kinect"
+    with pytest.warns(JointSystemWarning, match="taken as xsens"):
+        assert system_of(hf.Skeleton(some, np.zeros((11, 3)), 0.0)) == "xsens"
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the whole Xsens set, or any set with 0 or an id above 23: no doubt
+        assert system_of(hf.Skeleton(np.arange(1, 24), np.zeros((23, 3)), 0.0)) == "xsens"
+        assert system_of(hf.Skeleton(np.arange(0, 5), np.zeros((5, 3)), 0.0)) == "kinect"
+
+
+def test_a_registered_joint_system_is_one_a_skeleton_can_say():
+    from hdtfusion.joints import JOINT_BONES, joint_id, register_joint_system, system_of
+
+    register_joint_system("test_glove", {10: "wrist", 11: "thumb_tip", 12: "index_tip"}, bones=[(10, 11), (10, 12)])
+    s = hf.Skeleton([10, 12], np.zeros((2, 3)), 0.0, system="test_glove")
+    assert system_of(s) == "test_glove" and joint_id("test_glove", "Index_Tip") == 12
+    assert JOINT_BONES["test_glove"] == ((10, 11), (10, 12))
+    with pytest.raises(hf.InputError, match="test_glove joint id"):
+        hf.Skeleton([10, 13], np.zeros((2, 3)), 0.0, system="test_glove")
+    for bad, match in (("xsens", "built in|not kinect or xsens"), ("g2", "distinct joint names")):
+        with pytest.raises(hf.InputError, match=match):
+            register_joint_system(bad, {1: "a", 2: "A"})
+    with pytest.raises(hf.InputError, match="joins a joint"):
+        register_joint_system("g3", {1: "a"}, bones=[(1, 2)])

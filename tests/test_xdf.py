@@ -112,13 +112,14 @@ def test_read_xdf_maps_every_stream_to_unix_time_through_the_clock_offsets(sessi
     assert kin.unix and kin.is_skeleton and kin.system() == "kinect"
     np.testing.assert_allclose(kin.stamps, sim.markerless_stamps[sim.markerless_has_body], atol=1e-5)
     skels = kin.skeletons()
-    assert skels[0].frame_id == "depth_camera_link"
+    assert skels[0].frame_id == "depth_camera_link" and skels[0].system == "kinect"
     np.testing.assert_allclose(
         skels[5].positions, sim.markerless_positions[sim.markerless_has_body][5], atol=1e-6, equal_nan=True
     )
     mvn = by_name["Xsens MVN"]
     # the stream's name as a valid tf2 frame id (it was "Xsens MVN", with the space, on /tf)
     assert mvn.system() == "xsens" and mvn.skeletons()[0].frame_id == "Xsens_MVN"
+    assert mvn.skeletons()[0].system == "xsens"
     np.testing.assert_allclose(mvn.stamps, sim.inertial_stamps, atol=1e-5)
     ecg = by_name["strap ecg"]
     assert ecg.unit == "uV" and not ecg.is_skeleton and ecg.topic == "/xdf/strap_ecg"

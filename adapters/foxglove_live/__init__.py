@@ -22,7 +22,7 @@ import numpy as np
 
 from hdtfusion import streams as S
 from hdtfusion.errors import ConfigError, require
-from hdtfusion.joints import KINECT_BONES, XSENS_BONES, joint_system
+from hdtfusion.joints import JOINT_BONES, KINECT_BONES, system_of
 
 __all__ = ["LAYOUT", "SCHEMAS", "FoxgloveSink", "OrdinaryDisconnects"]
 
@@ -146,7 +146,7 @@ class FoxgloveSink:
             for p in pos[known]
         ]
         row = {int(j): k for k, j in enumerate(skel.ids.tolist())}
-        bones = XSENS_BONES if joint_system(row) == "xsens" else KINECT_BONES
+        bones = JOINT_BONES.get(system_of(skel) or "kinect", KINECT_BONES)
         pts = []
         for a, b in bones:
             if a in row and b in row and known[row[a]] and known[row[b]]:

@@ -69,6 +69,8 @@ class MocapLayout:
     position_channels: np.ndarray
     confidence_channels: np.ndarray | None
     scale: np.ndarray
+    #: The joint system the ids belong to (the one the layout was read for).
+    system: str | None = None
 
     @classmethod
     def from_channels(cls, channels: list[dict], system: str) -> MocapLayout:
@@ -111,14 +113,14 @@ class MocapLayout:
         pc = np.array([[pos[j][a] for a in "XYZ"] for j in order], dtype=np.int64)
         sc = np.array([[scale[j][a] for a in "XYZ"] for j in order])
         cc = np.array([conf[j] for j in order], dtype=np.int64) if len(conf) == len(order) else None
-        return cls(ids, pc, cc, sc)
+        return cls(ids, pc, cc, sc, system)
 
     def skeleton(self, sample: np.ndarray, stamp: float, frame_id: str) -> hf.Skeleton:
         """The skeleton of one sample (NaN coordinates stay NaN: unknown joints)."""
         sample = np.asarray(sample, dtype=np.float64)
         pos = sample[self.position_channels] * self.scale
         conf = None if self.confidence_channels is None else sample[self.confidence_channels]
-        return hf.Skeleton(self.ids, pos, stamp, frame_id, conf)
+        return hf.Skeleton(self.ids, pos, stamp, frame_id, conf, system=self.system)
 
 
 def channels_of(info) -> list[dict]:

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from hdtfusion.errors import ConfigError
-from hdtfusion.joints import JOINT_SETS, joint_name, joint_system
+from hdtfusion.joints import JOINT_SETS, joint_name, system_of
 
 from ._common import MACHINE_SCOPE_NOTICE, SCOPES, clock_offset, configure
 
@@ -91,7 +91,7 @@ def signal_header(prefix: str, key: str, stream: str, payload: dict, n_ch: int, 
 
 def skeleton_header(prefix: str, key: str, skel: Any, role: str, offset: float) -> dict:
     """:func:`stream_header` of a skeleton stream: ``PositionX/Y/Z`` channels in metres per joint."""
-    system = joint_system(skel.ids.tolist()) or "kinect"
+    system = system_of(skel) or "kinect"
     chans = []
     for j in skel.ids.tolist():
         name = _joint_label(system, j)

@@ -42,7 +42,16 @@ async def replay_source(options: dict):
         due = (stamp - t0) / speed - (time.monotonic() - wall0)
         await asyncio.sleep(due if due > 0 else 0)  # behind schedule: still yield to the loop
         host = t0 + offset + (stamp - t0) / speed
-        s = hf.Skeleton(skel.ids, skel.positions, host, skel.frame_id, skel.confidences, skel.skeleton_id, check=False)
+        s = hf.Skeleton(
+            skel.ids,
+            skel.positions,
+            host,
+            skel.frame_id,
+            skel.confidences,
+            skel.skeleton_id,
+            system=skel.system,
+            check=False,
+        )
         role = "reference" if kind else "moving"
         yield Item("markerless" if kind else "inertial", "skeleton", host, s, role, max(-due, 0.0))
 

@@ -13,7 +13,7 @@ import numpy as np
 
 import hdtfusion as hf
 from hdtfusion.errors import HdtfusionError, InputError, ProtocolError
-from hdtfusion.joints import joint_system
+from hdtfusion.joints import JOINT_SETS, system_of
 
 from . import messages as M
 from .cdr import Codec
@@ -220,12 +220,52 @@ class Decoders:
         return hit
 
 
-def skeletons_from(t: str, codec: Codec, data: bytes, frame_default: str = "") -> list[hf.Skeleton]:
-    """The skeletons in one message of type ``t`` (normalised name) decoded with ``codec``: one for a
-    ``StampedSkeleton``, every body of a ``SkeletonGroup`` or an Azure Kinect ``MarkerArray``.
-    A message whose schema lacks a field hdtfusion reads raises :class:`~hdtfusion.ProtocolError`."""
+#: The channel metadata key that names a skeleton topic's joint system (``kinect``, ``xsens``, ...).
+SYSTEM_KEY = "joint_system"
+
+
+def channel_system(channel) -> str | None:
+    """The joint system a skeleton channel names in its metadata (:data:`SYSTEM_KEY`), if it is a known one.
+
+    hdtfusion's recorder writes it for every skeleton topic whose skeletons say their system; a
+    foreign recording usually does not, and :func:`hdtfusion.joints.system_of` then guesses.
+    """
+    name = channel.metadata.get(SYSTEM_KEY) if channel is not None else None
+    if name is None:
+        return None
+    if name not in JOINT_SETS:
+        log.warning("%s names the joint system %r, which is not known: guessed from the ids", channel.topic, name)
+        return None
+    return name
+
+
+def skeletons_from(
+    t: str, codec: Codec, data: bytes, frame_default: str = "", system: str | None = None
+) -> list[hf.Skeleton]:
+    """The skeletons in one message of type ``t`` (normalised name) decoded with ``codec``.
+
+    One for a ``StampedSkeleton``, every body of a ``SkeletonGroup`` or an Azure Kinect
+    ``MarkerArray``. A message whose schema lacks a field hdtfusion reads raises
+    :class:`~hdtfusion.ProtocolError`.
+
+    Parameters
+    ----------
+    t : str
+        The normalised type name (``hiros_skeleton_msgs/StampedSkeleton``).
+    codec : Codec
+        The codec of the message's schema.
+    data : bytes
+        The serialized message.
+    frame_default : str
+        The frame of a ``MarkerArray`` without markers.
+    system : str, optional
+        The skeletons' joint system (the channel's, :func:`channel_system`); a ``MarkerArray`` in
+        the Azure Kinect driver's layout is ``"kinect"`` unless told otherwise.
+    """
+    if system is None and t == "visualization_msgs/MarkerArray":
+        system = "kinect"
     try:
-        return _skeletons_of(t, codec, data, frame_default)
+        return _skeletons_of(t, codec, data, frame_default, system)
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
         if isinstance(exc, hf.HdtfusionError):
             raise
@@ -234,7 +274,7 @@ def skeletons_from(t: str, codec: Codec, data: bytes, frame_default: str = "") -
         ) from None
 
 
-def _skeletons_of(t: str, codec: Codec, data: bytes, frame_default: str) -> list[hf.Skeleton]:
+def _skeletons_of(t: str, codec: Codec, data: bytes, frame_default: str, system: str | None) -> list[hf.Skeleton]:
     if t in ("hiros_skeleton_msgs/StampedSkeleton", "hiros_skeleton_msgs/SkeletonGroup"):
         grouped = t.endswith("SkeletonGroup")
         fast = M.decode_stamped_skeleton_fast(data, grouped=grouped) if standard_layout(codec, t) else None
@@ -242,7 +282,7 @@ def _skeletons_of(t: str, codec: Codec, data: bytes, frame_default: str) -> list
             out = []
             for stamp, frame, sid, ids, pos, conf, src, *_ in fast:
                 use = stamp if stamp > 0 else src
-                out.append(hf.Skeleton(ids, pos, use, frame, conf, sid, check=False))
+                out.append(hf.Skeleton(ids, pos, use, frame, conf, sid, system=system, check=False))
             return out
         msg = codec.decode(t, data)
         group = msg["skeletons"] if grouped else [msg]
@@ -259,7 +299,7 @@ def _skeletons_of(t: str, codec: Codec, data: bytes, frame_default: str) -> list
             pos = np.array([[m["center"]["pose"]["position"][k] for k in "xyz"] for m in sk["markers"]]).reshape(-1, 3)
             conf = np.array([m["confidence"] for m in sk["markers"]], dtype=float)
             frame = hdr["frame_id"] if not grouped else (sk.get("src_frame") or hdr["frame_id"])
-            out.append(hf.Skeleton(ids, pos, stamp, frame, conf, skeleton_id=sk["id"]))
+            out.append(hf.Skeleton(ids, pos, stamp, frame, conf, skeleton_id=sk["id"], system=system))
         return out
     if t == "visualization_msgs/MarkerArray":
         msg = codec.decode(t, data)
@@ -280,7 +320,7 @@ def _skeletons_of(t: str, codec: Codec, data: bytes, frame_default: str) -> list
             items.sort()
             ids = np.array([j for j, _ in items], dtype=np.int64)
             pos = np.array([xyz for _, xyz in items], dtype=float)
-            out.append(hf.Skeleton(ids, pos, stamp or 0.0, frame, skeleton_id=body))
+            out.append(hf.Skeleton(ids, pos, stamp or 0.0, frame, skeleton_id=body, system=system))
         return out
     raise RecordingError(f"messages of type {t} are not skeletons")
 
@@ -308,7 +348,7 @@ def standard_layout(codec: Codec, t: str) -> bool:
 
 
 def _decoded(path, topic: str, kind: str, decode) -> Iterator:
-    """``decode(type, codec, data)`` of each message of one topic whose type hdtfusion reads as
+    """``decode(type, codec, data, channel)`` of each message of one topic whose type hdtfusion reads as
     ``kind`` (see :data:`UNDERSTOOD`). A missing topic, a topic without a schema or of another kind
     raises :class:`RecordingError`; a message whose bytes do not match its schema is skipped with a
     warning (the first five, then a count)."""
@@ -317,14 +357,14 @@ def _decoded(path, topic: str, kind: str, decode) -> Iterator:
         raise RecordingError(f"{path} has no topic {topic!r}; it has {sorted(infos)}")
     decoders = Decoders()
     skips = Skips(topic)
-    for schema, _ch, msg in iter_raw(path, [topic]):
+    for schema, ch, msg in iter_raw(path, [topic]):
         if schema is None:
             raise RecordingError(f"topic {topic!r} has no schema")
         t, codec = decoders.get(schema)
         if UNDERSTOOD.get(t) != kind:
             raise RecordingError(f"topic {topic!r} has type {schema.name}, which is not a {kind} type")
         try:
-            value = decode(t, codec, msg.data)
+            value = decode(t, codec, msg.data, ch)
         except (ProtocolError, InputError) as exc:
             skips.add(msg.log_time, exc)
             continue
@@ -359,7 +399,14 @@ def read_skeletons(path, topic: str, *, skeleton_id: int | None = None) -> Itera
     body (marker id = body_id * 100 + joint). ``skeleton_id`` keeps only that body. A message whose
     bytes do not match its schema is skipped with a warning.
     """
-    for skels in _decoded(path, topic, "skeleton", skeletons_from):
+    systems: dict[int, str | None] = {}
+
+    def decode(t: str, codec: Codec, data: bytes, ch) -> list[hf.Skeleton]:
+        if ch.id not in systems:
+            systems[ch.id] = channel_system(ch)
+        return skeletons_from(t, codec, data, system=systems[ch.id])
+
+    for skels in _decoded(path, topic, "skeleton", decode):
         for s in skels:
             if skeleton_id is None or s.skeleton_id == skeleton_id:
                 yield s
@@ -398,7 +445,7 @@ def read_signals(path, topic: str) -> Iterator[dict]:
     ``Recorder.write_signal`` was given. A message whose bytes do not match its schema is skipped
     with a warning.
     """
-    yield from _decoded(path, topic, "signal", signal_from)
+    yield from _decoded(path, topic, "signal", lambda t, codec, data, _ch: signal_from(t, codec, data))
 
 
 def read_indicators(path, topic: str) -> dict[str, np.ndarray]:
@@ -410,7 +457,7 @@ def read_indicators(path, topic: str) -> dict[str, np.ndarray]:
     >>> cols = read_indicators("session.mcap", "/hdtfusion/ergonomics")   # doctest: +SKIP
     >>> cols["stamp"], cols["rula_grand"]                                  # doctest: +SKIP
     """
-    rows = list(_decoded(path, topic, "indicators", _indicators_from))
+    rows = list(_decoded(path, topic, "indicators", lambda t, codec, data, _ch: _indicators_from(t, codec, data)))
     names: list[str] = []
     for _, row in rows:
         names += [n for n in row if n not in names]
@@ -515,8 +562,8 @@ def guess_skeleton_topics(path, reference: str | None = None, moving: str | None
     todo = [t for t in names if t not in (reference, moving)]
     first = first_skeletons(path, todo)
     for t in todo:
-        kind = joint_system(first[t].ids.tolist()) if t in first else None
-        if kind:
+        kind = system_of(first[t]) if t in first else None
+        if kind in kinds:
             kinds[kind].append(t)
     ref = reference or (kinds["kinect"][0] if len(kinds["kinect"]) == 1 else None)
     mov = moving or (kinds["xsens"][0] if len(kinds["xsens"]) == 1 else None)
@@ -539,7 +586,7 @@ def first_skeletons(path, wanted: list[str]) -> dict[str, hf.Skeleton]:
             continue
         t, codec = decoders.get(schema)
         try:
-            skels = skeletons_from(t, codec, msg.data)
+            skels = skeletons_from(t, codec, msg.data, system=channel_system(ch))
         except (hf.ProtocolError, hf.InputError):
             continue
         if skels:

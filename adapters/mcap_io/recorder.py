@@ -207,7 +207,9 @@ class Recorder(MessageWriter):
             data = schema if schema is not None else M.schema_for(ros_type)
             sid = self._writer.register_schema(name=ros_type, encoding=encoding, data=data)
             self._schemas[ros_type] = sid
-        cid = self._writer.register_channel(topic=topic, message_encoding="cdr", schema_id=sid)
+        cid = self._writer.register_channel(
+            topic=topic, message_encoding="cdr", schema_id=sid, metadata=self.topic_metadata.get(topic)
+        )
         self._channels[topic] = (cid, ros_type)
         self._seq[cid] = 0
         return cid

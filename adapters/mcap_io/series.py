@@ -21,10 +21,20 @@ import numpy as np
 
 import hdtfusion as hf
 from hdtfusion.errors import InputError, ProtocolError
-from hdtfusion.joints import joint_system
+from hdtfusion.joints import guess_system
 
 from . import messages as M
-from .reader import UNDERSTOOD, Decoders, RecordingError, Skips, iter_raw, skeletons_from, standard_layout, topics
+from .reader import (
+    UNDERSTOOD,
+    Decoders,
+    RecordingError,
+    Skips,
+    channel_system,
+    iter_raw,
+    skeletons_from,
+    standard_layout,
+    topics,
+)
 
 __all__ = ["SeriesBuilder", "SkeletonSeries", "read_skeleton_series"]
 
@@ -43,7 +53,7 @@ class SkeletonSeries:
     positions : (T, J, 3) metres, NaN where a frame lacks the joint
     confidence : (T, J), NaN where a frame lacks the joint or gives none
     frame_id : str, the frame of the first message
-    system : {"kinect", "xsens"} or None, from the ids
+    system : str or None, the joint system the channel names, else guessed from the ids
     """
 
     stamps: np.ndarray
@@ -70,7 +80,12 @@ class SkeletonSeries:
         """Row ``k`` as a :class:`~hdtfusion.Skeleton` (the joints it holds)."""
         known = np.isfinite(self.positions[k]).all(axis=1)
         return hf.Skeleton(
-            self.ids[known], self.positions[k][known], float(self.stamps[k]), self.frame_id, self.confidence[k][known]
+            self.ids[known],
+            self.positions[k][known],
+            float(self.stamps[k]),
+            self.frame_id,
+            self.confidence[k][known],
+            system=self.system,
         )
 
 
@@ -91,7 +106,7 @@ def read_skeleton_series(path: Any, topic: str) -> SkeletonSeries:
         t, codec = decoders.get(schema)
         if UNDERSTOOD.get(t) != "skeleton":
             raise RecordingError(f"topic {topic!r} has type {schema.name}, which is not a skeleton type")
-        builder.add(t, codec, bytes(msg.data), msg.log_time)
+        builder.add(t, codec, bytes(msg.data), msg.log_time, system=builder.system or channel_system(_ch))
     return builder.series(path)
 
 
@@ -108,10 +123,14 @@ class SeriesBuilder:
         self._batch: list[bytes] = []
         self._key: tuple | None = None
         self._skips = Skips(topic)
+        #: The joint system the messages' channel names (the first said), None while none has.
+        self.system: str | None = None
 
-    def add(self, t: str, codec: Any, data: bytes, log_time: int) -> None:
+    def add(self, t: str, codec: Any, data: bytes, log_time: int, system: str | None = None) -> None:
         """One message of normalised type ``t`` (decoded with ``codec`` when it is not of the
-        batched layout); one whose bytes do not match is counted and warned about at the end."""
+        batched layout), of a channel that names ``system``; one whose bytes do not match is
+        counted and warned about at the end."""
+        self.system = self.system or system
         if t == "hiros_skeleton_msgs/StampedSkeleton" and standard_layout(codec, t):
             k = _layout_key(data)
             if k is not None:
@@ -123,7 +142,7 @@ class SeriesBuilder:
         self._flush()
         self._key = None
         try:
-            skels = skeletons_from(t, codec, data)
+            skels = skeletons_from(t, codec, data, system=self.system)
         except (ProtocolError, InputError) as exc:
             self._skips.add(log_time, exc)
             return
@@ -142,7 +161,7 @@ class SeriesBuilder:
         self._skips.close()
         if not self._parts:
             raise RecordingError(f"{path}: {self.topic} holds no skeleton")
-        return _assemble(self._parts, self._frames[0] if self._frames else "")
+        return _assemble(self._parts, self._frames[0] if self._frames else "", self.system)
 
     @property
     def skipped(self) -> int:
@@ -208,7 +227,7 @@ def _rows(skels: list[hf.Skeleton], frames: list[str] | None = None) -> tuple:
     return np.array([s.stamp for s in skels], dtype=np.float64), ids, pos, conf
 
 
-def _assemble(parts: list[tuple], frame_id: str) -> SkeletonSeries:
+def _assemble(parts: list[tuple], frame_id: str, system: str | None) -> SkeletonSeries:
     union = np.unique(np.concatenate([p[1][p[1] >= 0] for p in parts]))
     T = sum(p[0].size for p in parts)
     stamps = np.empty(T)
@@ -226,5 +245,5 @@ def _assemble(parts: list[tuple], frame_id: str) -> SkeletonSeries:
         row += m
     order = np.argsort(stamps, kind="stable")
     return SkeletonSeries(
-        stamps[order], union, positions[order], confidence[order], frame_id, joint_system(union.tolist())
+        stamps[order], union, positions[order], confidence[order], frame_id, system or guess_system(union.tolist())
     )

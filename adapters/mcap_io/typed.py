@@ -38,6 +38,13 @@ class MessageWriter:
 
     def __init__(self) -> None:
         self._skeleton_encoder = M.SkeletonEncoder()
+        #: Per topic, what its channel says of itself (the skeletons' ``joint_system``), for a
+        #: transport that has channel metadata (MCAP); it is set before the topic's first message.
+        self.topic_metadata: dict[str, dict[str, str]] = {}
+
+    def _describe_skeletons(self, topic: str, system: str | None) -> None:
+        if system is not None and topic not in self.topic_metadata:
+            self.topic_metadata[topic] = {"joint_system": system}
 
     def write(self, topic: str, ros_type: str, data: bytes, log_time: float) -> None:
         """Send one serialized message (CDR with its encapsulation header); ``log_time`` in Unix seconds."""
@@ -49,10 +56,36 @@ class MessageWriter:
             self.write(topic, ros_type, data, t)
 
     def write_skeletons(
-        self, topic: str, stamps: np.ndarray, frame_id: str, ids: np.ndarray, positions: np.ndarray, confidences=None
+        self,
+        topic: str,
+        stamps: np.ndarray,
+        frame_id: str,
+        ids: np.ndarray,
+        positions: np.ndarray,
+        confidences: np.ndarray | None = None,
+        system: str | None = None,
     ) -> None:
         """:meth:`write_skeleton` of every row of ``positions (T, J, 3)`` (NaN: a joint the frame does
-        not have), logged at its stamp: the same messages, encoded together."""
+        not have), logged at its stamp: the same messages, encoded together.
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        stamps : array (T,)
+            Unix seconds, the messages' stamps and log times.
+        frame_id : str
+            The frame of every row.
+        ids : array (J,)
+            The joint ids of the columns.
+        positions : array (T, J, 3)
+            Metres; NaN where a frame lacks the joint.
+        confidences : array (T, J), optional
+            Per-joint confidences.
+        system : str, optional
+            The joint system, written to the topic's channel (``joint_system``).
+        """
+        self._describe_skeletons(topic, system)
         enc, step = self._skeleton_encoder, self._skeleton_encoder.BLOCK
         st = np.asarray(stamps, dtype=float)
         for k in range(0, len(st), step):  # a block at a time: the messages of one block in memory
@@ -71,7 +104,9 @@ class MessageWriter:
 
     # --- typed helpers ------------------------------------------------------------------------
     def write_skeleton(self, topic: str, skeleton: hf.Skeleton, log_time: float | None = None) -> None:
-        """A ``hiros_skeleton_msgs/msg/StampedSkeleton`` (one marker per known joint)."""
+        """A ``hiros_skeleton_msgs/msg/StampedSkeleton`` (one marker per known joint); the skeleton's
+        system, when it says one, goes to the topic's channel (``joint_system``)."""
+        self._describe_skeletons(topic, skeleton.system)
         data = self._skeleton_encoder.encode(
             skeleton.stamp,
             skeleton.frame_id,

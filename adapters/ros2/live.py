@@ -276,7 +276,7 @@ def decode_items(ros_type: str, data: bytes, options: dict) -> list[Item]:
         fields = signal_from(plain, codec, data)
         stamp = float(fields["stamps"][-1]) if fields["stamps"].size else time.time()
         return [Item(options["stream"], "signal", stamp, fields)]
-    bodies = skeletons_from(plain, codec, data, options.get("frame_id", ""))
+    bodies = skeletons_from(plain, codec, data, options.get("frame_id", ""), system=options.get("system"))
     body = options.get("body", "nearest")
     if body != "nearest":
         bodies = [s for s in bodies if s.skeleton_id == body]

@@ -15,6 +15,7 @@ __all__ = [
     "DegenerateAlignmentError",
     "HdtfusionError",
     "InputError",
+    "JointSystemWarning",
     "MissingExtraError",
     "ProtocolError",
 ]
@@ -100,3 +101,12 @@ def require(module: str, extra: str, purpose: str = "") -> ModuleType:
         return importlib.import_module(module)
     except ImportError as exc:
         raise MissingExtraError(module, extra, purpose) from exc
+
+
+class JointSystemWarning(UserWarning):
+    """A skeleton did not say which tracker made it, and its joint ids fit more than one.
+
+    The system was guessed from the ids (:func:`hdtfusion.joints.joint_system`); set
+    :attr:`hdtfusion.Skeleton.system` where the skeletons are built, or name the system to the
+    reader, to silence it.
+    """

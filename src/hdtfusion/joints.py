@@ -6,8 +6,10 @@ Xsens MVN segment ids are 1-based (a segment's origin is its proximal joint).
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import warnings
+from collections.abc import Iterable, Mapping
 from types import MappingProxyType
+from typing import Any
 
 __all__ = [
     "BVH_JOINTS",
@@ -15,6 +17,7 @@ __all__ = [
     "CONFIDENCE_LOW",
     "CONFIDENCE_MEDIUM",
     "CONFIDENCE_NONE",
+    "JOINT_BONES",
     "JOINT_SETS",
     "KINECT_BONES",
     "KINECT_JOINTS",
@@ -22,9 +25,12 @@ __all__ = [
     "LAB_TRANSLATION_IDS",
     "XSENS_BONES",
     "XSENS_SEGMENTS",
+    "guess_system",
     "joint_id",
     "joint_name",
     "joint_system",
+    "register_joint_system",
+    "system_of",
 ]
 
 _KINECT = (
@@ -67,8 +73,12 @@ XSENS_BONES = (
     (1, 20), (20, 21), (21, 22), (22, 23),
 )  # fmt: skip
 
-#: Known joint sets by system name.
-JOINT_SETS = MappingProxyType({"kinect": KINECT_JOINTS, "xsens": XSENS_SEGMENTS})
+_JOINT_SETS: dict[str, Mapping[int, str]] = {"kinect": KINECT_JOINTS, "xsens": XSENS_SEGMENTS}
+#: Known joint sets by system name: ``"kinect"``, ``"xsens"`` and those :func:`register_joint_system` adds.
+JOINT_SETS = MappingProxyType(_JOINT_SETS)
+_BONES: dict[str, tuple[tuple[int, int], ...]] = {"kinect": KINECT_BONES, "xsens": XSENS_BONES}
+#: The bones (parent, child) of each known joint system.
+JOINT_BONES = MappingProxyType(_BONES)
 
 #: The lab's default mapping (docs/joints.md): system -> joint ids, pairwise.
 LAB_ROTATION_IDS = MappingProxyType(
@@ -136,3 +146,94 @@ def joint_system(ids: Iterable[int]) -> str | None:
     if 0 in ids or max(ids, default=0) > 23 or len(ids) > 23:
         return "kinect"
     return "xsens" if ids and min(ids) >= 1 else None
+
+
+def register_joint_system(name: str, joints: Mapping[int, str], bones: Iterable[tuple[int, int]] = ()) -> None:
+    """Make a tracker's joint set known, so that skeletons can say ``system=name``.
+
+    Parameters
+    ----------
+    name : str
+        The system's name (not ``"kinect"`` or ``"xsens"``, which are built in).
+    joints : mapping of int to str
+        Joint id -> name; names are looked up case-insensitively by :func:`joint_id`.
+    bones : iterable of (int, int), optional
+        (parent, child) pairs of joint ids, for drawing.
+
+    Raises
+    ------
+    InputError
+        For a built-in name, a non-integer id, a repeated name or a bone between unknown joints.
+
+    Examples
+    --------
+    >>> register_joint_system("demo3", {0: "root", 1: "tip", 2: "side"}, bones=[(0, 1), (0, 2)])
+    >>> joint_id("demo3", "TIP"), JOINT_BONES["demo3"]
+    (1, ((0, 1), (0, 2)))
+    """
+    from .errors import InputError
+
+    if not isinstance(name, str) or not name or name in ("kinect", "xsens"):
+        raise InputError(f"Expected a new joint system name (not kinect or xsens), got {name!r}.")
+    table: dict[int, str] = {}
+    for j, n in dict(joints).items():
+        if isinstance(j, bool) or not isinstance(j, int):
+            raise InputError(f"Expected integer joint ids for {name!r}, got {j!r}.")
+        table[j] = str(n)
+    by_name = {n.lower(): j for j, n in table.items()}
+    if len(by_name) != len(table):
+        raise InputError(f"Expected distinct joint names for {name!r} (case-insensitively).")
+    links = tuple((int(a), int(b)) for a, b in bones)
+    for a, b in links:
+        if a not in table or b not in table:
+            raise InputError(f"Bone ({a}, {b}) of {name!r} joins a joint the system does not have.")
+    _JOINT_SETS[name] = MappingProxyType(table)
+    _BY_NAME[name] = by_name
+    _BONES[name] = links
+
+
+def system_of(skeleton: Any) -> str | None:
+    """The joint system of a skeleton: its own :attr:`~hdtfusion.Skeleton.system`, else a guess.
+
+    The guess (:func:`joint_system`) is for foreign recordings that do not say. When the ids fit
+    both built-in trackers and are not the whole Xsens set (ids within 1..23, fewer than 23), it
+    warns with :class:`~hdtfusion.errors.JointSystemWarning` and guesses Xsens.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+        Any object with ``ids`` and ``system`` attributes.
+
+    Examples
+    --------
+    >>> import hdtfusion as hf
+    >>> system_of(hf.Skeleton([0, 1], [[0, 0, 1], [0, 0, 2]], 0.0, system="kinect"))
+    'kinect'
+    >>> system_of(hf.Skeleton(range(32), [[0, 0, 1]] * 32, 0.0))
+    'kinect'
+    """
+    system = getattr(skeleton, "system", None)
+    return system if system is not None else guess_system(skeleton.ids)
+
+
+def guess_system(ids: Iterable[int]) -> str | None:
+    """:func:`joint_system` of the ids, with a :class:`~hdtfusion.errors.JointSystemWarning` when
+    the guess is ambiguous: ids within 1..23 but fewer than Xsens MVN's 23 fit the Azure Kinect too.
+
+    Parameters
+    ----------
+    ids : iterable of int
+        The joint ids of a skeleton or a series that does not say its system.
+    """
+    ids = [int(i) for i in ids]
+    guess = joint_system(ids)
+    if guess == "xsens" and len(set(ids)) < len(XSENS_SEGMENTS):
+        from .errors import JointSystemWarning
+
+        warnings.warn(
+            f"a skeleton with joint ids {sorted(set(ids))[:6]}... does not say its system; they fit the Azure "
+            "Kinect and Xsens MVN alike, taken as xsens (set Skeleton.system, or name it to the reader)",
+            JointSystemWarning,
+            stacklevel=2,
+        )
+    return guess

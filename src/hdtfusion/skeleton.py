@@ -8,6 +8,7 @@ import numpy as np
 
 from ._validation import as_float_array, check_points, check_shape, check_stamp
 from .errors import InputError
+from .joints import JOINT_SETS
 
 __all__ = ["Skeleton"]
 
@@ -29,6 +30,11 @@ class Skeleton:
         Per-joint confidence (for the Azure Kinect, the levels 0-3 of docs/joints.md).
     skeleton_id : int
         Id of the tracked body (for trackers that see several people).
+    system : str, optional
+        The joint system the ids belong to (``"kinect"``, ``"xsens"`` or one registered with
+        :func:`hdtfusion.joints.register_joint_system`), set by whoever builds the skeleton: the
+        readers, the live sources and the simulator do. None: not said (a foreign recording);
+        :func:`hdtfusion.joints.system_of` then guesses from the ids.
     check : bool
         Validate everything (the default). ``check=False`` is the fast path for arrays a reader
         decoded itself: ``ids`` must already be int64 ``(N,)`` and ``positions`` float64 ``(N, 3)``;
@@ -47,13 +53,14 @@ class Skeleton:
     [[0.0, 0.2, 1.0], [nan, nan, nan]]
     """
 
-    __slots__ = ("_index", "confidences", "frame_id", "ids", "positions", "skeleton_id", "stamp")
+    __slots__ = ("_index", "confidences", "frame_id", "ids", "positions", "skeleton_id", "stamp", "system")
     ids: np.ndarray
     positions: np.ndarray
     stamp: float
     frame_id: str
     confidences: np.ndarray | None
     skeleton_id: int
+    system: str | None
     _index: dict[int, int] | None
 
     def __init__(
@@ -65,12 +72,16 @@ class Skeleton:
         confidences: Any = None,
         skeleton_id: int = 0,
         *,
+        system: str | None = None,
         check: bool = True,
     ) -> None:
+        if system is not None and system not in JOINT_SETS:
+            raise InputError(f"Unknown joint system {system!r}; expected None or one of {sorted(JOINT_SETS)}.")
         if not check:
             if len(set(ids.tolist())) != ids.shape[0]:
                 raise InputError(f"Expected `ids` to be unique, got {ids.tolist()}.")
-            _set_fields(self, ids, positions, check_stamp(stamp), str(frame_id), confidences, int(skeleton_id), None)
+            fields = (ids, positions, check_stamp(stamp), str(frame_id), confidences, int(skeleton_id), system)
+            _set_fields(self, *fields, None)
             return
         id_arr = np.asarray(ids)
         if id_arr.ndim != 1 or (id_arr.size and not np.issubdtype(id_arr.dtype, np.integer)):
@@ -83,10 +94,15 @@ class Skeleton:
             raise InputError(f"Expected `positions` to have {id_arr.shape[0]} rows (one per id), got {pos.shape[0]}.")
         if np.unique(id_arr).size != id_arr.size:
             raise InputError(f"Expected `ids` to be unique, got {id_arr.tolist()}.")
+        if system is not None:
+            known = JOINT_SETS[system]
+            unknown = [j for j in id_arr.tolist() if j not in known]
+            if unknown:
+                raise InputError(f"Unknown {system} joint id(s) {unknown[:5]}; expected ids of {system}'s joints.")
         conf = None
         if confidences is not None:
             conf = check_shape(as_float_array(confidences, "confidences"), (id_arr.shape[0],), "confidences")
-        _set_fields(self, id_arr, pos, check_stamp(stamp), str(frame_id), conf, int(skeleton_id), None)
+        _set_fields(self, id_arr, pos, check_stamp(stamp), str(frame_id), conf, int(skeleton_id), system, None)
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError(f"Skeleton is immutable: cannot set {name!r} (build a new one, e.g. with transformed())")
@@ -116,7 +132,8 @@ class Skeleton:
         # ids, confidences and stamp are this skeleton's, already checked: no second validation
         frame = self.frame_id if frame_id is None else str(frame_id)
         out = object.__new__(Skeleton)
-        _set_fields(out, self.ids, pos, self.stamp, frame, self.confidences, self.skeleton_id, self._index)
+        fields = (self.ids, pos, self.stamp, frame, self.confidences, self.skeleton_id, self.system)
+        _set_fields(out, *fields, self._index)
         return out
 
     def __len__(self) -> int:
@@ -124,7 +141,10 @@ class Skeleton:
 
     def __repr__(self) -> str:
         known = int(np.isfinite(self.positions).all(axis=1).sum())
-        return f"Skeleton(stamp={self.stamp:.6f}, frame_id={self.frame_id!r}, joints={len(self)}, known={known})"
+        system = "" if self.system is None else f", system={self.system!r}"
+        return (
+            f"Skeleton(stamp={self.stamp:.6f}, frame_id={self.frame_id!r}{system}, joints={len(self)}, known={known})"
+        )
 
 
 _SET = object.__setattr__
@@ -138,6 +158,7 @@ def _set_fields(
     frame_id: str,
     confidences: np.ndarray | None,
     skeleton_id: int,
+    system: str | None,
     index: dict[int, int] | None,
 ) -> None:
     """Set every field as given, with no check (the constructor and transformed() check first)."""
@@ -147,4 +168,5 @@ def _set_fields(
     _SET(obj, "frame_id", frame_id)
     _SET(obj, "confidences", confidences)
     _SET(obj, "skeleton_id", skeleton_id)
+    _SET(obj, "system", system)
     _SET(obj, "_index", index)

@@ -19,7 +19,7 @@ import numpy as np
 
 import hdtfusion as hf
 
-from ..joints import XSENS_BONES, joint_system
+from ..joints import XSENS_BONES, system_of
 from ..progress import Progress
 
 log = logging.getLogger(__name__)
@@ -150,7 +150,7 @@ def _check_roles(path, ref_topic: str, mov_topic: str, config: hf.AlignerConfig,
     for topic, role, expected in ((ref_topic, "reference", config.reference), (mov_topic, "moving", config.moving)):
         if expected not in _SYSTEM_NAMES or topic not in first:
             continue  # a system hdtfusion does not know, or a topic with no decodable skeleton (checked later)
-        found = joint_system(first[topic].ids.tolist())
+        found = system_of(first[topic])
         if found is not None and found != expected:
             hint = (
                 "; the topics look swapped: exchange --reference-topic and --moving-topic"
@@ -190,12 +190,13 @@ class _AlignJob:
         """One pass over the source: copy every message, and hand the two skeleton streams on in the
         order they were recorded (the order a live aligner would have seen)."""
         from hdtfusion.adapters import mcap_io
-        from hdtfusion.adapters.mcap_io.reader import Decoders, skeletons_from
+        from hdtfusion.adapters.mcap_io.reader import Decoders, channel_system, skeletons_from
         from hdtfusion.adapters.mcap_io.series import SeriesBuilder
 
         plan, decoders = self.plan, Decoders()
         wanted = (plan.reference_topic, plan.moving_topic)
         builders = {t: SeriesBuilder(t) for t in wanted} if self.batch else {}
+        systems: dict[str, str | None] = {}
         label = "copying and reading" if self.batch else "copying and aligning"
         with Progress(plan.total, label, enabled=progress) as bar:
             for k, (schema, ch, msg) in enumerate(mcap_io.iter_raw(plan.source, strict=strict)):
@@ -207,11 +208,13 @@ class _AlignJob:
                 if ch.topic not in wanted:
                     continue
                 t, codec = decoders.get(schema)
+                if ch.topic not in systems:
+                    systems[ch.topic] = channel_system(ch)
                 if self.batch:  # columns: decoded together after the pass
-                    builders[ch.topic].add(t, codec, bytes(msg.data), msg.log_time)
+                    builders[ch.topic].add(t, codec, bytes(msg.data), msg.log_time, system=systems[ch.topic])
                     continue
                 try:
-                    skels = skeletons_from(t, codec, msg.data)
+                    skels = skeletons_from(t, codec, msg.data, system=systems[ch.topic])
                 except (hf.ProtocolError, hf.InputError) as exc:
                     self.skipped["undecodable message"] += 1
                     log.warning("%s: skipped a message at log time %d: %s", ch.topic, msg.log_time, exc)
@@ -363,7 +366,9 @@ class _AlignJob:
             aligned = P @ R.transpose(0, 2, 1) + t[:, None, :]  # p R^T + t, as Transform.apply maps points
             stamps, conf = mov.stamps[k], mov.confidence[k]
             aligned[~np.isfinite(P).all(axis=2)] = np.nan  # a joint the frame lacks stays out
-            self.rec.write_skeletons("/hdtfusion/aligned_skeleton", stamps, ref_root, mov.ids, aligned, conf)
+            self.rec.write_skeletons(
+                "/hdtfusion/aligned_skeleton", stamps, ref_root, mov.ids, aligned, conf, system=mov.system
+            )
             if not self.markers:
                 continue
             deciseconds = np.round(stamps * 10)
@@ -372,7 +377,13 @@ class _AlignJob:
             for r in new.tolist():
                 known = np.isfinite(aligned[r]).all(axis=1)
                 skel = hf.Skeleton(
-                    mov.ids[known], aligned[r][known], float(stamps[r]), ref_root, conf[r][known], check=False
+                    mov.ids[known],
+                    aligned[r][known],
+                    float(stamps[r]),
+                    ref_root,
+                    conf[r][known],
+                    system="xsens",
+                    check=False,
                 )
                 self.rec.write_skeleton_markers(
                     "/hdtfusion/aligned_markers", skel, XSENS_BONES, ns="aligned", color=COLORS["aligned"]

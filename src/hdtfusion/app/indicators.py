@@ -24,7 +24,7 @@ import numpy as np
 
 from .. import ergonomics as E
 from ..errors import InputError
-from ..joints import joint_system
+from ..joints import system_of
 from ..physio import EdaWindow, HrvWindow, ecg_quality, r_peaks
 from ..physio.windows import with_quality
 from ..skeleton import Skeleton
@@ -92,7 +92,7 @@ class ErgonomicsMonitor:
         """Take one inertial skeleton; returns the items of the steps it lets publish (often none):
         a step is published once a frame :data:`~hdtfusion.ergonomics.MIN_POSTURE_S` after its
         last one has come, since whether a posture lasted that long decides its scores."""
-        if joint_system(skeleton.ids.tolist()) != "xsens":
+        if system_of(skeleton) != "xsens":
             return []
         t = skeleton.stamp
         if self._stamps and t <= self._stamps[-1]:

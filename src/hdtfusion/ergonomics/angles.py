@@ -277,7 +277,8 @@ def _defined(angle: np.ndarray, sq: np.ndarray) -> np.ndarray:
 def _in_and_out(f: np.ndarray, u: np.ndarray, side: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Vectors' (f, u, side) components: the angle from ``u`` towards ``f`` in the (u, f) plane and
     the angle out of that plane (degrees, 0 for a vector square to the plane); NaN for a zero vector."""
-    sq = f * f + u * u + side * side
+    with np.errstate(over="ignore"):  # a huge vector's square is inf: still not zero, as wanted
+        sq = f * f + u * u + side * side
     # + 0.0 makes a -0.0 +0.0: a vector square to the plane gets 0 in the plane, never 180 by a sign
     return _defined(np.arctan2(f + 0.0, u + 0.0), sq), _defined(np.arctan2(side, np.hypot(f, u)), sq)
 

@@ -81,7 +81,7 @@ def write_session_xdf(path, session: SimulatedSession, *, prefix: str = "hdtfusi
     ]
     for sid, (key, role, stamps, P, skel) in enumerate(streams, start=1):
         if skel is None:
-            skel = Skeleton(session.inertial_ids, P[0], float(stamps[0]), "xsens")
+            skel = Skeleton(session.inertial_ids, P[0], float(stamps[0]), "xsens", system="xsens")
         w.add_stream_header(sid, skeleton_header(prefix, key, skel, role, offset))
         w.samples(sid, stamps - offset, P.reshape(len(P), -1))
         total += len(stamps)

@@ -212,6 +212,7 @@ class SimulatedSession:
                 float(self.markerless_stamps[k]),
                 "depth_camera_link",
                 self.markerless_confidences[k],
+                system="kinect",
             )
 
     def inertial_skeletons(self):
@@ -219,7 +220,8 @@ class SimulatedSession:
         from ...skeleton import Skeleton
 
         for k in range(self.inertial_stamps.shape[0]):
-            yield Skeleton(self.inertial_ids, self.inertial_positions[k], float(self.inertial_stamps[k]), "xsens")
+            stamp = float(self.inertial_stamps[k])
+            yield Skeleton(self.inertial_ids, self.inertial_positions[k], stamp, "xsens", system="xsens")
 
     def events(self, until: float | None = None):
         """Both streams merged as they would arrive: ``(stamp, is_reference, skeleton)`` in stamp order
@@ -569,7 +571,7 @@ def _tracking_faults(
     )
     pos[flipped] = pos[flipped][:, perm]
     conf[flipped] = conf[flipped][:, perm]
-    outlier = rng.uniform(size=M) < cfg.outlier_rate
+    outlier = np.asarray(rng.uniform(size=M) < cfg.outlier_rate)
     pos[outlier] += rng.uniform(-1.5, 1.5, size=(outlier.sum(), 1, 3))
     no_body = _runs(rng, M, cfg.dropout_rate, 1, 10)
     if cfg.outage_s > 0:  # during the second visit of station 3 (the first if only one fits)
