@@ -1,5 +1,8 @@
-"""What the file and protocol readers share: reading text, and turning a parser's stray exception into
-one of hdtfusion's, naming the file or the bytes."""
+"""What the file and protocol readers share.
+
+Reading text, and turning a parser's stray exception into one of hdtfusion's, naming the file or the
+bytes.
+"""
 
 from __future__ import annotations
 
@@ -37,8 +40,11 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 
 def read_text(path: str | Path, what: str) -> str:
-    """The UTF-8 text of a file; undecodable bytes raise :class:`~hdtfusion.ProtocolError` with their
-    offset, a missing file :class:`~hdtfusion.InputError`."""
+    """Read a file's text as UTF-8.
+
+    The UTF-8 text of a file; undecodable bytes raise :class:`~hdtfusion.ProtocolError` with their
+    offset, a missing file :class:`~hdtfusion.InputError`.
+    """
     p = Path(path)
     try:
         data = p.read_bytes()
@@ -56,9 +62,11 @@ def read_text(path: str | Path, what: str) -> str:
 
 
 def refuse_foreign(what: str) -> Callable[[F], F]:
-    """Decorate a reader (first argument a path) or a parser (first argument the bytes): any stray
-    exception of Python's own becomes a :class:`~hdtfusion.ProtocolError` that names the file, or
-    holds the bytes, and says what went wrong; hdtfusion's own errors pass as they are."""
+    """Decorate a reader (first argument a path) or a parser (first argument the bytes).
+
+    Any stray exception of Python's own becomes a :class:`~hdtfusion.ProtocolError` that names the file,
+    or holds the bytes, and says what went wrong; hdtfusion's own errors pass as they are.
+    """
 
     def wrap(fn: F) -> F:
         @functools.wraps(fn)

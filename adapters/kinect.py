@@ -1,5 +1,7 @@
-"""Azure Kinect body-tracking exports: CSV with one column triple per joint, and the JSON of the
-Azure Kinect body-tracking offline processor.
+"""Azure Kinect body-tracking exports.
+
+CSV with one column triple per joint, and the JSON of the Azure Kinect body-tracking offline
+processor.
 
 Positions are in the depth camera frame (x right, y down, z forward); the CSV is in metres, the
 JSON in millimetres (converted). Rows or frames without a body become ``None`` (a skipped frame),
@@ -26,10 +28,12 @@ __all__ = ["read_csv", "read_json"]
 
 @refuse_foreign("Azure Kinect CSV")
 def read_csv(path, *, time_unit: float = 1e-3, frame_id: str = "depth_camera_link") -> list[hf.Skeleton | None]:
-    """Skeletons of a body-tracking CSV: a ``time`` column (ms since the Unix epoch by default) and
-    ``<Joint>PosX/Y/Z`` per joint (K4ABT names: ``Pelvis``, ``SpineNaval``, ``ShoulderRight``...),
-    optionally ``<Joint>Conf``/``<Joint>Confidence``. Returns one entry per row, None for a row
-    without a body (all positions zero). Stamps in Unix seconds.
+    """Skeletons of a body-tracking CSV.
+
+    A ``time`` column (ms since the Unix epoch by default) and ``<Joint>PosX/Y/Z`` per joint (K4ABT
+    names: ``Pelvis``, ``SpineNaval``, ``ShoulderRight``...), optionally
+    ``<Joint>Conf``/``<Joint>Confidence``. Returns one entry per row, None for a row without a body (all
+    positions zero). Stamps in Unix seconds.
     """
     p = Path(path)
     with io.StringIO(read_text(p, "Azure Kinect CSV"), newline="") as f:
@@ -90,7 +94,9 @@ def _joint_columns(p: Path, cols: dict[str, int]) -> tuple[dict[int, tuple[int, 
 def read_json(
     path, *, body_id: int | None = None, start_time: float = 0.0, frame_id: str = "depth_camera_link"
 ) -> list[hf.Skeleton | None]:
-    """Skeletons of the Azure Kinect offline processor's JSON (``frames[].bodies[].joint_positions``
+    """Read the skeletons of an Azure Kinect offline processor's JSON.
+
+    Skeletons of the Azure Kinect offline processor's JSON (``frames[].bodies[].joint_positions``
     in mm, ``timestamp_usec``). One entry per frame: the given ``body_id`` (default: the first body
     of the frame), or None when the frame has no such body. Stamps: ``start_time`` +
     ``timestamp_usec`` / 1e6.

@@ -34,6 +34,8 @@ _ZUP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 @dataclass
 class BvhJoint:
+    """A BVH joint: its name, parent, offset and channels."""
+
     name: str
     parent: int  # index into the joint list, -1 for the root
     offset: np.ndarray
@@ -219,8 +221,10 @@ def read_bvh(
 
 @refuse_foreign("MVNX")
 def read_mvnx(path, start_time: float | None = None) -> list[hf.Skeleton]:
-    """Skeletons of an MVNX (MVN's XML export): the ``position`` of each ``normal`` frame
-    (calibration frames are skipped), ids from the ``segment`` list.
+    """Skeletons of an MVNX (MVN's XML export).
+
+    The ``position`` of each ``normal`` frame (calibration frames are skipped), ids from the ``segment``
+    list.
 
     Stamps: the frame's ``ms`` attribute (Unix milliseconds) when present and ``start_time`` is not
     given; otherwise ``start_time`` (default 0) + the frame's ``time`` (ms since the recording start).

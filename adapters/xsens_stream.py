@@ -1,5 +1,7 @@
-"""The Xsens MVN real-time network stream (UDP): datagram parsing, fragment reassembly, and a
-receiver that yields :class:`hdtfusion.Skeleton` per pose sample.
+"""The Xsens MVN real-time network stream (UDP).
+
+Datagram parsing, fragment reassembly, and a receiver that yields :class:`hdtfusion.Skeleton` per
+pose sample.
 
 Everything is big-endian. A datagram is a 24-byte header (``MXTP`` + two ASCII digits of the type,
 sample counter, datagram counter with bit 7 = last fragment, item count, time code in ms, character
@@ -36,6 +38,8 @@ ITEM_SIZES = {"01": 28, "02": 32, "03": 16, "05": 32, "20": 20, "21": 40, "22": 
 
 @dataclass(frozen=True)
 class Datagram:
+    """One UDP datagram of the MVN network stream, its header parsed."""
+
     message_type: str
     sample_counter: int
     fragment: int
@@ -51,8 +55,11 @@ class Datagram:
 
 @refuse_foreign("MVN datagram")
 def parse_datagram(data: bytes) -> Datagram:
-    """Parse one UDP datagram; :class:`~hdtfusion.ProtocolError` (with the bytes in hex) if it is not
-    an MVN datagram."""
+    """Parse one UDP datagram of the MVN network stream.
+
+    Parse one UDP datagram; :class:`~hdtfusion.ProtocolError` (with the bytes in hex) if it is not
+    an MVN datagram.
+    """
     data = bytes(data)
     if len(data) < 24 or not data.startswith(b"MXTP"):
         raise ProtocolError("not an MVN datagram (expected MXTP and a 24-byte header)", data)
@@ -93,8 +100,11 @@ MAX_PARTIAL = 64
 
 
 class Reassembler:
-    """Collect fragments into frames: ``feed(datagram, now)`` returns the frames it completes as
-    ``(first_datagram, payload)``. Frames incomplete after ``timeout`` seconds are dropped (counted)."""
+    """Collect fragments into frames.
+
+    ``feed(datagram, now)`` returns the frames it completes as ``(first_datagram, payload)``. Frames
+    incomplete after ``timeout`` seconds are dropped (counted).
+    """
 
     def __init__(self, timeout: float = 0.5) -> None:
         self.timeout = timeout
@@ -102,6 +112,7 @@ class Reassembler:
         self.incomplete = 0
 
     def feed(self, d: Datagram, now: float) -> list[tuple[Datagram, bytes]]:
+        """Take a datagram; return the whole messages it completes, with their payloads."""
         out = []
         if d.fragment == 0 and d.last:
             out.append((d, d.payload))
@@ -177,6 +188,7 @@ class MvnReceiver:
         self.counts = {"datagrams": 0, "garbage": 0, "samples": 0, "lost": 0, "restarts": 0, "other_types": 0}
 
     async def __aenter__(self) -> MvnReceiver:
+        """Bind the UDP socket."""
         loop = asyncio.get_running_loop()
         self._transport, _ = await loop.create_datagram_endpoint(
             lambda: _Protocol(self), local_addr=(self.host, self.port)
@@ -185,6 +197,7 @@ class MvnReceiver:
         return self
 
     async def __aexit__(self, *exc) -> None:
+        """Close the socket."""
         if self._transport is not None:
             self._transport.close()
         self._queue.put_nowait(None)
@@ -245,7 +258,7 @@ class MvnReceiver:
 
 
 async def udp_source(options: dict):
-    """The MVN stream as a live-session source (``host``, ``port``, ``character``); the moving stream."""
+    """Yield the MVN stream as a live-session source (``host``, ``port``, ``character``); the moving stream."""
     from hdtfusion.streams import ClockWatch, Item
 
     watch = ClockWatch("MVN time code (s)")  # host = time code / 1000 + t0

@@ -39,12 +39,16 @@ SCHEMAS = {
 
 
 class OrdinaryDisconnects(logging.Filter):
-    """The SDK logs a client that goes away without a closing handshake (a closed browser tab) as
-    an error ("Dropping client ..."): an ordinary event of a live session, so it is logged at INFO."""
+    """A log filter that hides the SDK's reports of ordinary disconnects.
+
+    The SDK logs a client that goes away without a closing handshake (a closed browser tab) as
+    an error ("Dropping client ..."): an ordinary event of a live session, so it is logged at INFO.
+    """
 
     WORDS = ("Dropping client", "Connection reset", "connection closed", "Broken pipe")
 
     def filter(self, record: logging.LogRecord) -> bool:
+        """Keep a record unless it reports an ordinary disconnect."""
         if record.levelno > logging.INFO and any(w in record.getMessage() for w in self.WORDS):
             record.levelno, record.levelname = logging.INFO, "INFO"
             return logging.getLogger(record.name).isEnabledFor(logging.INFO)
@@ -75,8 +79,11 @@ class FoxgloveSink:
 
     @staticmethod
     def check_options(options: dict, key: str = "session.foxglove") -> dict:
-        """Check the options before anything starts: known keys, ``allow_remote`` a real boolean, a
-        loopback ``host`` unless it is true, a port number that is free to listen on."""
+        """Check the options before anything starts.
+
+        Known keys, ``allow_remote`` a real boolean, a loopback ``host`` unless it is true, a port number
+        that is free to listen on.
+        """
         spec = {"host": S.string, "port": S.port, "allow_remote": S.boolean}
         opts = S.check_options(options, spec, key)
         host, port = opts.get("host", "127.0.0.1"), opts.get("port", 8765)
@@ -161,6 +168,7 @@ class FoxgloveSink:
         return m.SceneUpdate(entities=[entity])
 
     def write_item(self, source: str, item) -> None:
+        """Publish one item on ``/<source>/<stream>`` (skeletons as scenes, signals and indicators as JSON)."""
         topic = f"/{source}/{item.stream}"
         log_time = int(item.stamp * 1e9)
         if item.kind == "skeleton":
@@ -185,7 +193,7 @@ class FoxgloveSink:
             self._channel(topic, "scene").log(self._zones(item), log_time=log_time)
 
     def _zones(self, item):
-        """The zones' prisms: each a line list of its bottom and top outlines and its vertical edges."""
+        """Return the zones' prisms: each a line list of its bottom and top outlines and its vertical edges."""
         m = self.m
         sec = int(item.stamp)
         ts = m.Timestamp(sec=sec, nsec=int((item.stamp - sec) * 1e9))
@@ -209,10 +217,11 @@ class FoxgloveSink:
         return m.SceneUpdate(entities=entities)
 
     def write_aligned(self, source: str, skel) -> None:
-        """The inertial skeleton mapped into the markerless frame (blue), on ``/<source>/aligned``."""
+        """Publish the inertial skeleton mapped into the markerless frame (blue), on ``/<source>/aligned``."""
         self._channel(f"/{source}/aligned", "scene").log(self._scene(skel, "aligned"), log_time=int(skel.stamp * 1e9))
 
     def write_step(self, step, frame_id: str) -> None:
+        """Publish an alignment step: its diagnostics and, once there is an estimate, the frame transform."""
         m = self.m
         log_time = int(step.stamp * 1e9)
         diag = {
@@ -244,4 +253,5 @@ class FoxgloveSink:
         return f"ws://{self.host}:{self.port}"
 
     def close(self, ended: str = "complete") -> None:
+        """Stop the server."""
         self.server.stop()

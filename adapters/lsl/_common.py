@@ -54,7 +54,7 @@ _configured: tuple | None = None
 
 
 def pylsl():
-    """The ``pylsl`` module (which bundles liblsl), or :class:`~hdtfusion.MissingExtraError`.
+    """Return the ``pylsl`` module (which bundles liblsl), or :class:`~hdtfusion.MissingExtraError`.
 
     pylsl raises ``RuntimeError`` at import when it finds no liblsl (a platform without a binary
     wheel); that becomes the same error, saying where pylsl looks for the library.

@@ -116,7 +116,7 @@ class MocapLayout:
         return cls(ids, pc, cc, sc, system)
 
     def skeleton(self, sample: np.ndarray, stamp: float, frame_id: str) -> hf.Skeleton:
-        """The skeleton of one sample (NaN coordinates stay NaN: unknown joints)."""
+        """Return the skeleton of one sample (NaN coordinates stay NaN: unknown joints)."""
         sample = np.asarray(sample, dtype=np.float64)
         pos = sample[self.position_channels] * self.scale
         conf = None if self.confidence_channels is None else sample[self.confidence_channels]
@@ -124,8 +124,11 @@ class MocapLayout:
 
 
 def channels_of(info) -> list[dict]:
-    """The ``desc/channels/channel`` entries of a ``pylsl.StreamInfo`` (``label``, ``marker``, ``type``,
-    ``unit``; empty strings where absent), in sample order."""
+    """Return the channel descriptions of a ``pylsl.StreamInfo``, in sample order.
+
+    The ``desc/channels/channel`` entries of a ``pylsl.StreamInfo`` (``label``, ``marker``, ``type``,
+    ``unit``; empty strings where absent), in sample order.
+    """
     out = []
     ch = info.desc().child("channels").child("channel")
     while not ch.empty():
@@ -135,7 +138,7 @@ def channels_of(info) -> list[dict]:
 
 
 async def skeleton_source(options: dict):
-    """A live-session source: skeletons from an LSL ``MoCap`` stream.
+    """Yield a live-session source: skeletons from an LSL ``MoCap`` stream.
 
     Options: ``stream_name`` or ``source_id`` or ``stream_type`` (default ``MoCap``) to find the stream;
     ``system`` (``kinect`` or ``xsens``: how ``<marker>`` names map to ids; default ``kinect``);
@@ -200,8 +203,11 @@ async def skeleton_source(options: dict):
 
 
 async def _resolve(lsl, options: dict, timeout: float):
-    """The first stream with the ``source_id``, ``stream_name`` or ``stream_type`` asked for (in that
-    order of preference; default type ``MoCap``), found in a worker thread within ``timeout``."""
+    """Find the LSL stream a source asks for, within ``timeout`` seconds.
+
+    The first stream with the ``source_id``, ``stream_name`` or ``stream_type`` asked for (in that
+    order of preference; default type ``MoCap``), found in a worker thread within ``timeout``.
+    """
     for prop in ("source_id", "stream_name", "stream_type"):
         if prop in options:
             value = options[prop]

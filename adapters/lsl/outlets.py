@@ -1,6 +1,8 @@
-"""LSL outlets for a live session: ECG, EDA, HR/RR and other signals, the aligned skeleton, the
-transform and the alignment diagnostics, with the stream types, units and channel meta-data that
-LabRecorder, pyxdf and other LSL tools read.
+"""LSL outlets for a live session.
+
+ECG, EDA, HR/RR and other signals, the aligned skeleton, the transform and the alignment
+diagnostics, with the stream types, units and channel meta-data that LabRecorder, pyxdf and other
+LSL tools read.
 
 Timestamps are on liblsl's ``local_clock()``, as LSL requires: a sample's Unix stamp ``u`` (the session's
 host clock) is pushed as ``u - offset`` with ``offset = time.time() - local_clock()`` measured when the
@@ -33,8 +35,10 @@ _DIAG = ("aligned", "rms_m", "n_rotation_pairs", "n_clusters", "flipped", "skew_
 
 
 def signal_type(stream: str) -> str:
-    """The LSL content type of a signal stream: ``ECG``, ``EDA``, ``HR``, ``RR``, ``Accelerometer``,
-    ``EMG``, or the stream name itself."""
+    """Return the LSL content type of a signal stream.
+
+    ``ECG``, ``EDA``, ``HR``, ``RR``, ``Accelerometer``, ``EMG``, or the stream name itself.
+    """
     key = stream.rsplit("_", 1)[-1].lower()
     return _TYPES.get(key, stream)
 
@@ -56,12 +60,13 @@ def stream_header(
     unix_minus_lsl_clock_s: float,
     **own: str,
 ) -> dict:
-    """How an hdtfusion stream describes itself on LSL, as plain data (the XML a recorder stores):
-    ``name`` ("<prefix> <name>"), ``type``, ``channel_count``, ``nominal_srate``,
-    ``channel_format``, ``source_id`` ("<prefix>:<key>", from which ``convert`` takes the topic back)
-    and ``desc`` (the channels, the acquisition, and hdtfusion's own part: the clock offset and
-    ``own``). One description serves the live outlets and the XDF files ``hdtfusion demo --xdf``
-    writes."""
+    """How an hdtfusion stream describes itself on LSL, as plain data (the XML a recorder stores).
+
+    ``name`` ("<prefix> <name>"), ``type``, ``channel_count``, ``nominal_srate``, ``channel_format``,
+    ``source_id`` ("<prefix>:<key>", from which ``convert`` takes the topic back) and ``desc`` (the
+    channels, the acquisition, and hdtfusion's own part: the clock offset and ``own``). One description
+    serves the live outlets and the XDF files ``hdtfusion demo --xdf`` writes.
+    """
     desc = {
         "channels": {"channel": [{k: str(v) for k, v in ch.items()} for ch in channels]},
         "acquisition": {"manufacturer": manufacturer, "compensated_lag": "0"},
@@ -124,9 +129,12 @@ _NAMED_UNITS = {"quality": "share", "zone": "index", "intrusion": "flag"}
 
 
 def indicator_unit(name: str) -> str:
-    """The unit of an indicator column, from its name (``rmssd_ms`` -> ``ms``, ``dwell_s`` -> ``s``,
+    """Return the unit of an indicator column, from its name.
+
+    The unit of an indicator column, from its name (``rmssd_ms`` -> ``ms``, ``dwell_s`` -> ``s``,
     ``robot_distance_m`` -> ``m``; RULA/REBA scores, counts, percentages, shares (``quality``), the
-    workcell's zone index and intrusion flag; joint angles in degrees)."""
+    workcell's zone index and intrusion flag; joint angles in degrees).
+    """
     if name.startswith(("rula", "reba")):
         return "score"
     if name.startswith(("n_", "scr_count")):
@@ -192,7 +200,7 @@ class LslSink:
         return self._stream_info(header)
 
     def _stream_info(self, h: dict) -> Any:
-        """A pylsl StreamInfo from a :func:`stream_header`."""
+        """Return a pylsl StreamInfo from a :func:`stream_header`."""
         info = self.lsl.StreamInfo(
             h["name"], h["type"], h["channel_count"], h["nominal_srate"], h["channel_format"], h["source_id"]
         )
@@ -227,8 +235,11 @@ class LslSink:
 
     # --- the sink interface ------------------------------------------------------------------
     def write_item(self, source: str, item) -> None:
-        """Push a signal chunk (``item.kind == "signal"``), indicators (one sample, a channel per name)
-        or an alert (a string marker); skeletons from sources are not re-published."""
+        """Push one item to its outlet (made on first use).
+
+        Push a signal chunk (``item.kind == "signal"``), indicators (one sample, a channel per name)
+        or an alert (a string marker); skeletons from sources are not re-published.
+        """
         if item.kind == "indicators":
             self._indicators(f"{source}/{item.stream}", item)
             return

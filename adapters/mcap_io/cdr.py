@@ -162,7 +162,7 @@ class Codec:
 
 # --- one field's decoder and encoder ------------------------------------------------------------------
 def _primitive_decoder(f: Field, e: str) -> Callable:
-    """A primitive field's decoder, one value or an array (fixed, or a sequence with its count)."""
+    """Return a primitive field's decoder, one value or an array (fixed, or a sequence with its count)."""
     code, size = PRIMITIVES[f.type]
     st = struct.Struct(e + code)
     if f.array is None:
@@ -212,7 +212,7 @@ def _pad(out: bytearray, a: int) -> None:
 
 
 def _count(out: bytearray, f: Field, n: int, what: str) -> None:
-    """A sequence's count (``uint32``), or the check that a fixed array has its length."""
+    """Write a sequence's count (``uint32``), or check that a fixed array has its length."""
     if f.array == -1:
         _pad(out, 4)
         out.extend(struct.pack("<I", n))
@@ -251,8 +251,11 @@ def _encode_string(out: bytearray, v: object) -> None:
 
 
 def _sequence_encoder(f: Field, item: Callable, flat: tuple | None) -> Callable:
-    """A sequence or array of strings or structs; all-float structs (Point, ColorRGBA, ...) may come
-    as an ``(n, k)`` array (``flat``: their numpy code, field count and size)."""
+    """Return a sequence or array of strings or structs.
+
+    All-float structs (Point, ColorRGBA, ...) may come as an ``(n, k)`` array (``flat``: their numpy
+    code, field count and size).
+    """
 
     def seq(out, v):
         if flat is not None and isinstance(v, np.ndarray):

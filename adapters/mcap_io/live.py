@@ -18,9 +18,12 @@ log = logging.getLogger(__name__)
 
 
 async def replay_source(options: dict):
-    """Play the two skeleton streams of a recording at ``speed`` x real time, stamps mapped to the host
+    """Play a recording's two skeleton streams as a live source.
+
+    Play the two skeleton streams of a recording at ``speed`` x real time, stamps mapped to the host
     clock (``host = recorded + offset``, logged). Options: ``path``, ``speed`` (1.0),
-    ``reference_topic``, ``moving_topic`` (guessed when absent)."""
+    ``reference_topic``, ``moving_topic`` (guessed when absent).
+    """
     path = options["path"]
     speed = float(options.get("speed", 1.0))
     ref_t, mov_t = guess_skeleton_topics(path, options.get("reference_topic"), options.get("moving_topic"))
@@ -76,10 +79,11 @@ replay_source.check_options = _check_replay  # type: ignore[attr-defined]
 
 
 class MessageSink:
-    """A live session's sink over a :class:`~.typed.MessageWriter`: skeletons on ``/<source>/<stream>``,
-    signals as SignalChunk, every alignment step on ``/hdtfusion/alignment``, the estimate on ``/tf``
-    (markerless frame <- ``inertial``) and each inertial skeleton through the current estimate on
-    ``/hdtfusion/aligned_skeleton``.
+    """A live session's sink over a :class:`~.typed.MessageWriter`.
+
+    Skeletons on ``/<source>/<stream>``, signals as SignalChunk, every alignment step on
+    ``/hdtfusion/alignment``, the estimate on ``/tf`` (markerless frame <- ``inertial``) and each
+    inertial skeleton through the current estimate on ``/hdtfusion/aligned_skeleton``.
 
     ``categories`` keeps only some of them (None: all): ``inputs`` (the sources' items),
     ``indicators`` (what hdtfusion computes: ergonomics, HRV, EDA, workcell, alerts), ``alignment``,
@@ -93,6 +97,7 @@ class MessageSink:
         self.categories = frozenset(self.CATEGORIES if categories is None else categories)
 
     def write_item(self, source: str, item: Item) -> None:
+        """Record one item (inputs, or hdtfusion's own indicators), as the categories ask."""
         if ("indicators" if source == "hdtfusion" else "inputs") not in self.categories:
             return
         topic = f"/{source}/{item.stream}"
@@ -119,16 +124,19 @@ class MessageSink:
             )
 
     def write_aligned(self, source: str, skel) -> None:
+        """Record the aligned skeleton, when asked for."""
         if "aligned_skeleton" in self.categories:
             self.rec.write_skeleton("/hdtfusion/aligned_skeleton", skel)
 
     def write_step(self, step, frame_id: str) -> None:
+        """Record an alignment step and, when aligned, its transform on ``/tf``."""
         if "alignment" in self.categories:
             self.rec.write_alignment_step("/hdtfusion/alignment", step, frame_id)
         if "tf" in self.categories and step.transform is not None and step.skipped is None:
             self.rec.write_transforms([(frame_id or "markerless", "inertial", step.transform)], step.stamp)
 
     def close(self, ended: str = "complete") -> None:
+        """Close the writer, saying how the session ended."""
         close = getattr(self.rec, "close", None)
         if close is not None:
             close(ended=ended)

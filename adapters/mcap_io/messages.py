@@ -151,7 +151,7 @@ ROS_NAMES = {
 
 
 def schema_for(ros_name: str) -> bytes:
-    """The ``ros2msg`` schema text of one of the types above (``pkg/msg/Type``)."""
+    """Return the ``ros2msg`` schema text of one of the types above (``pkg/msg/Type``)."""
     pkg, _, t = ros_name.partition("/msg/")
     return schema_text(f"{pkg}/{t}", DEFINITIONS)
 
@@ -163,6 +163,7 @@ def stamp_to_ros(stamp: float) -> tuple[int, int]:
 
 
 def stamp_from_ros(sec: int, nanosec: int) -> float:
+    """Return a ROS time (seconds, nanoseconds) as float seconds."""
     return sec + nanosec * 1e-9
 
 
@@ -263,10 +264,13 @@ def decode_stamped_skeleton_fast(data: bytes | memoryview, grouped: bool = False
 
 
 def _decode_fast(data: bytes | memoryview, grouped: bool = False):
-    """Decode the fields hdtfusion needs from a little-endian ``StampedSkeleton`` (or each skeleton of
+    """Decode the fields hdtfusion needs from a ``StampedSkeleton`` without the generic decoder.
+
+    Decode the fields hdtfusion needs from a little-endian ``StampedSkeleton`` (or each skeleton of
     a ``SkeletonGroup``) without a generic decoder. Returns a list of ``(stamp, frame_id,
     skeleton_id, ids, positions (n, 3), confidences, src_stamp, ...)`` and the layout's indices, or
-    None when the message does not have the standard layout (the caller then uses the generic one)."""
+    None when the message does not have the standard layout (the caller then uses the generic one).
+    """
     buf = memoryview(data)
     if len(buf) < 8 or buf[0] != 0 or buf[1] != 1:
         return None
@@ -390,8 +394,10 @@ class _Buf:
 
 
 def encode_tf_message(stamp: float, transforms) -> bytes:
-    """CDR of a ``tf2_msgs/TFMessage``: ``transforms`` is a list of ``(parent, child, (tx, ty, tz),
-    (qx, qy, qz, qw))``."""
+    """CDR of a ``tf2_msgs/TFMessage``.
+
+    ``transforms`` is a list of ``(parent, child, (tx, ty, tz), (qx, qy, qz, qw))``.
+    """
     sec, nsec = stamp_to_ros(stamp)
     w = _Buf()
     w.pack("I", len(transforms))
@@ -404,7 +410,7 @@ def encode_tf_message(stamp: float, transforms) -> bytes:
 
 
 def tf_frames(data: bytes | memoryview) -> list[tuple[str, str]]:
-    """The ``(parent, child)`` frame pairs of a little-endian CDR ``tf2_msgs/TFMessage``.
+    """Return the ``(parent, child)`` frame pairs of a little-endian CDR ``tf2_msgs/TFMessage``.
 
     Raises :class:`~hdtfusion.ProtocolError` (with the bytes) when the message is cut short.
     """
@@ -444,8 +450,10 @@ def encode_alignment_step(
     frame_tq,
     tq,
 ) -> bytes:
-    """CDR of an ``hdtfusion_msgs/AlignmentStep``; ``frame_tq`` and ``tq`` are 7 floats
-    (translation, quaternion xyzw), NaN when absent."""
+    """CDR of an ``hdtfusion_msgs/AlignmentStep``.
+
+    ``frame_tq`` and ``tq`` are 7 floats (translation, quaternion xyzw), NaN when absent.
+    """
     sec, nsec = stamp_to_ros(stamp)
     w = _Buf()
     w.pack("iI", sec, nsec)
@@ -466,7 +474,9 @@ _MAX_MARKER_LAYOUTS = 64
 
 
 def encode_marker_array(markers) -> bytes:
-    """CDR of a ``visualization_msgs/MarkerArray`` (Humble definition) for markers given as tuples
+    """Encode a ``visualization_msgs/MarkerArray`` as CDR.
+
+    CDR of a ``visualization_msgs/MarkerArray`` (Humble definition) for markers given as tuples
     ``(stamp, frame_id, ns, id, type, scale (3,), color (4,), lifetime_s, points (n, 3))``; the pose
     is the identity and every other field is empty.
 
@@ -494,7 +504,7 @@ def encode_marker_array(markers) -> bytes:
 
 
 def _marker_layout(markers, pts) -> tuple[bytes, list[tuple[int, int, int]]]:
-    """A layout's bytes (stamps 0, points 0) and where each marker's stamp and points go."""
+    """Return a layout's bytes (stamps 0, points 0) and where each marker's stamp and points go."""
     w = _Buf()
     w.pack("I", len(markers))
     places = []
@@ -534,9 +544,11 @@ def _marker_layout(markers, pts) -> tuple[bytes, list[tuple[int, int, int]]]:
 
 
 class SkeletonEncoder:
-    """:func:`encode_stamped_skeleton` with the layout cached per (frame, ids, known joints,
-    skeleton id): a message then costs two stamp writes and one scatter of the doubles into a copy
-    of the template. The bytes are identical to :func:`encode_stamped_skeleton`'s."""
+    """:func:`encode_stamped_skeleton` with the layout cached per (frame, ids, known joints, skeleton id).
+
+    A message then costs two stamp writes and one scatter of the doubles into a copy of the template.
+    The bytes are identical to :func:`encode_stamped_skeleton`'s.
+    """
 
     #: Frames written together at most by :meth:`encode_many` (bounds its memory to a block).
     BLOCK = 4096
@@ -554,6 +566,7 @@ class SkeletonEncoder:
         confidences: np.ndarray | None,
         skeleton_id: int = 0,
     ) -> bytes:
+        """Encode one skeleton as a ``StampedSkeleton`` (one marker per known joint)."""
         known = np.isfinite(positions).all(axis=1)
         hit = self._template(frame_id, ids, known, confidences is None, skeleton_id)
         if hit is None:  # pragma: no cover - our own layout always decodes
@@ -571,8 +584,11 @@ class SkeletonEncoder:
         return bytes(out)
 
     def _template(self, frame_id: str, ids: np.ndarray, known: np.ndarray, no_conf: bool, skeleton_id: int):
-        """``(template, source-time offset, confidence and position indexes)`` of one layout, made
-        once (None if the fast decoder cannot find the fields of the template)."""
+        """Return the template of one layout and where its varying fields go.
+
+        ``(template, source-time offset, confidence and position indexes)`` of one layout, made
+        once (None if the fast decoder cannot find the fields of the template).
+        """
         key = (frame_id, ids.tobytes(), known.tobytes(), skeleton_id, no_conf)
         hit = self._cache.get(key)
         if hit is None:
@@ -601,9 +617,12 @@ class SkeletonEncoder:
         confidences: np.ndarray | None,
         skeleton_id: int = 0,
     ) -> list[bytes]:
-        """:meth:`encode` of every row of ``positions (T, J, 3)`` (``confidences (T, J)``) at
+        """Encode every row of a skeleton series, the rows of one layout together.
+
+        :meth:`encode` of every row of ``positions (T, J, 3)`` (``confidences (T, J)``) at
         ``stamps (T,)``, the rows of one layout (the same known joints) written together into copies
-        of its template with numpy; the bytes are :meth:`encode`'s, row for row."""
+        of its template with numpy; the bytes are :meth:`encode`'s, row for row.
+        """
         T = len(stamps)
         out: list[bytes] = []
         known = np.isfinite(positions).all(axis=2)

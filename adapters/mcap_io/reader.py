@@ -54,7 +54,7 @@ class RecordingError(HdtfusionError, ValueError):
 
 
 def open_recording(path) -> tuple:
-    """The path and the open file, once its first bytes show it is an MCAP file."""
+    """Return the path and the open file, once its first bytes show it is an MCAP file."""
     p = Path(path)
     if not p.exists():
         raise InputError(f"No such recording: {p}")
@@ -74,7 +74,9 @@ def open_recording(path) -> tuple:
 
 
 def iter_raw(path, topics: list[str] | None = None, *, warn: bool = True, strict: bool = False) -> Iterator[tuple]:
-    """Yield ``(schema, channel, message)`` records in file order, lazily, one chunk in memory at a
+    """Yield a recording's records in file order, lazily.
+
+    Yield ``(schema, channel, message)`` records in file order, lazily, one chunk in memory at a
     time (:mod:`~hdtfusion.adapters.mcap_io.records`: every layout the MCAP specification allows).
 
     A file without its summary (a recording that was killed) is read up to its last complete
@@ -100,11 +102,12 @@ def _summary(path) -> FileSummary:
 
 
 def file_info(path) -> dict:
-    """What ``mcap info`` and ``ros2 bag info`` show of a file beyond its topics: ``size_bytes``,
-    ``chunks``, ``compression`` (chunks per compression), ``compressed_bytes`` and
-    ``uncompressed_bytes`` of the chunks, ``summary`` (whether the file was closed), and
-    ``recording`` (hdtfusion's metadata: how it ended, when it started; None for a foreign or
-    killed file)."""
+    """Return what ``mcap info`` and ``ros2 bag info`` show of a file beyond its topics.
+
+    ``size_bytes``, ``chunks``, ``compression`` (chunks per compression), ``compressed_bytes`` and
+    ``uncompressed_bytes`` of the chunks, ``summary`` (whether the file was closed), and ``recording``
+    (hdtfusion's metadata: how it ended, when it started; None for a foreign or killed file).
+    """
     p, f = open_recording(path)
     with f:
         f.seek(0, 2)
@@ -159,9 +162,12 @@ def recording_status(path) -> dict[str, str] | None:
 
 
 def topics(path, *, time_ranges: bool = True) -> list[TopicInfo]:
-    """The topics of a recording: type, message count, time range (log time, Unix seconds), and
+    """Return the topics of a recording, with their types, counts and time ranges.
+
+    The topics of a recording: type, message count, time range (log time, Unix seconds), and
     what hdtfusion reads them as. ``time_ranges=False`` skips the scan the time ranges need (the
-    counts then come from the file's summary when it has Statistics and every channel)."""
+    counts then come from the file's summary when it has Statistics and every channel).
+    """
     summary = _summary(path)
     if summary.counts is not None and summary.channels and not time_ranges:
         out = []
@@ -203,6 +209,7 @@ class Decoders:
         self._by_schema: dict[int, tuple[str, Codec]] = {}
 
     def get(self, schema) -> tuple[str, Codec]:
+        """Return the normalised type name and the codec of a schema."""
         hit = self._by_schema.get(schema.id)
         if hit is None:
             if schema.encoding != "ros2msg":
@@ -225,7 +232,7 @@ SYSTEM_KEY = "joint_system"
 
 
 def channel_system(channel) -> str | None:
-    """The joint system a skeleton channel names in its metadata (:data:`SYSTEM_KEY`), if it is a known one.
+    """Return the joint system a skeleton channel names in its metadata (:data:`SYSTEM_KEY`), if it is a known one.
 
     hdtfusion's recorder writes it for every skeleton topic whose skeletons say their system; a
     foreign recording usually does not, and :func:`hdtfusion.joints.system_of` then guesses.
@@ -242,7 +249,7 @@ def channel_system(channel) -> str | None:
 def skeletons_from(
     t: str, codec: Codec, data: bytes, frame_default: str = "", system: str | None = None
 ) -> list[hf.Skeleton]:
-    """The skeletons in one message of type ``t`` (normalised name) decoded with ``codec``.
+    """Return the skeletons in one message of type ``t`` (normalised name) decoded with ``codec``.
 
     One for a ``StampedSkeleton``, every body of a ``SkeletonGroup`` or an Azure Kinect
     ``MarkerArray``. A message whose schema lacks a field hdtfusion reads raises
@@ -326,7 +333,7 @@ def _skeletons_of(t: str, codec: Codec, data: bytes, frame_default: str, system:
 
 
 def standard_layout(codec: Codec, t: str) -> bool:
-    """True when the embedded definitions match the layout the fast decoder assumes."""
+    """Tell whether the embedded definitions match the layout the fast decoder assumes."""
     cached = getattr(codec, "_hdt_standard", None)
     if cached is None:
         from .ros2msg import parse_schema as ps
@@ -348,10 +355,13 @@ def standard_layout(codec: Codec, t: str) -> bool:
 
 
 def _decoded(path, topic: str, kind: str, decode) -> Iterator:
-    """``decode(type, codec, data, channel)`` of each message of one topic whose type hdtfusion reads as
+    """Yield the decoded messages of one topic of a known kind.
+
+    ``decode(type, codec, data, channel)`` of each message of one topic whose type hdtfusion reads as
     ``kind`` (see :data:`UNDERSTOOD`). A missing topic, a topic without a schema or of another kind
     raises :class:`RecordingError`; a message whose bytes do not match its schema is skipped with a
-    warning (the first five, then a count)."""
+    warning (the first five, then a count).
+    """
     infos = {t.topic: t for t in topics(path, time_ranges=False)}
     if topic not in infos:
         raise RecordingError(f"{path} has no topic {topic!r}; it has {sorted(infos)}")
@@ -373,13 +383,16 @@ def _decoded(path, topic: str, kind: str, decode) -> Iterator:
 
 
 class Skips:
-    """The messages a reader skips because their bytes do not match their schema: the first five
-    are warned about one by one, then :meth:`close` gives the count."""
+    """The messages a reader skips because their bytes do not match their schema.
+
+    The first five are warned about one by one, then :meth:`close` gives the count.
+    """
 
     def __init__(self, topic: str) -> None:
         self.topic, self.count = topic, 0
 
     def add(self, log_time: int, exc: Exception) -> None:
+        """Count a skipped message, warning of the first five."""
         self.count += 1
         if self.count <= 5:
             warnings.warn(
@@ -387,6 +400,7 @@ class Skips:
             )
 
     def close(self) -> None:
+        """Warn of the count, when more than five were skipped."""
         if self.count > 5:
             warnings.warn(f"{self.topic}: skipped {self.count} messages in all", RuntimeWarning, stacklevel=4)
 
@@ -413,7 +427,7 @@ def read_skeletons(path, topic: str, *, skeleton_id: int | None = None) -> Itera
 
 
 def signal_from(t: str, codec: Codec, data: bytes) -> dict:
-    """The fields of one ``SignalChunk`` message (see :func:`read_signals`), checked."""
+    """Return the fields of one ``SignalChunk`` message (see :func:`read_signals`), checked."""
     m = codec.decode(t, data)
     missing = {"values", "channels", "sensor", "unit", "sample_rate", "stamps", "sensor_stamps_ns", "gaps"} - set(m)
     if missing:
@@ -449,8 +463,10 @@ def read_signals(path, topic: str) -> Iterator[dict]:
 
 
 def read_indicators(path, topic: str) -> dict[str, np.ndarray]:
-    """The ``hdtfusion_msgs/Indicators`` messages of a topic as columns: ``stamp`` (host Unix
-    seconds) and one float array per indicator name (NaN where a message lacks the name).
+    """Return the ``hdtfusion_msgs/Indicators`` messages of a topic as columns.
+
+    ``stamp`` (host Unix seconds) and one float array per indicator name (NaN where a message lacks the
+    name).
 
     Examples
     --------
@@ -519,8 +535,11 @@ def iter_transforms(
 
 
 def read_frame_tree(path, *, include_dynamic: bool = False) -> hf.FrameTree:
-    """The static transforms of a recording (``/tf_static``; with ``include_dynamic``, also the last
-    value of each ``/tf`` edge not already static) as an :class:`hdtfusion.FrameTree`."""
+    """Return the static transforms of a recording as a frame tree.
+
+    The static transforms of a recording (``/tf_static``; with ``include_dynamic``, also the last
+    value of each ``/tf`` edge not already static) as an :class:`hdtfusion.FrameTree`.
+    """
     tree = hf.FrameTree()
     static = set()
     dynamic = {}
@@ -537,7 +556,7 @@ def read_frame_tree(path, *, include_dynamic: bool = False) -> hf.FrameTree:
 
 
 def guess_skeleton_topics(path, reference: str | None = None, moving: str | None = None) -> tuple[str, str]:
-    """The reference (markerless) and moving (inertial) skeleton topics of a recording.
+    """Return the reference (markerless) and moving (inertial) skeleton topics of a recording.
 
     Given topics are checked; missing ones are guessed from the joints of the first skeleton
     (Azure Kinect ids 0-31 vs Xsens MVN 1-23). Raises :class:`RecordingError` listing the
@@ -576,7 +595,7 @@ def guess_skeleton_topics(path, reference: str | None = None, moving: str | None
 
 
 def first_skeletons(path, wanted: list[str]) -> dict[str, hf.Skeleton]:
-    """The first decodable skeleton of each topic in ``wanted`` (one pass, stopping when all are seen)."""
+    """Return the first decodable skeleton of each topic in ``wanted`` (one pass, stopping when all are seen)."""
     decoders = Decoders()
     first: dict[str, hf.Skeleton] = {}
     if not wanted:

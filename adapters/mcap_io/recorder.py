@@ -97,8 +97,11 @@ class Recorder(MessageWriter):
 
     # --- context ------------------------------------------------------------------------------
     def __enter__(self) -> Recorder:
-        """Start the flush timer, and (in the main thread) turn SIGTERM, SIGHUP and a default Ctrl-C
-        into a KeyboardInterrupt raised only between writes, never inside one."""
+        """Start recording: the flush timer and the signal handlers.
+
+        Start the flush timer, and (in the main thread) turn SIGTERM, SIGHUP and a default Ctrl-C
+        into a KeyboardInterrupt raised only between writes, never inside one.
+        """
         if threading.current_thread() is threading.main_thread():
             wanted = [signal.SIGTERM]
             if hasattr(signal, "SIGHUP"):
@@ -144,6 +147,7 @@ class Recorder(MessageWriter):
         self._timer.start()
 
     def __exit__(self, exc_type, exc, tb) -> None:
+        """Close the recording, saying whether it ended complete, stopped or failed."""
         if exc_type is None:
             ended = "complete"
         elif issubclass(exc_type, KeyboardInterrupt):
@@ -153,10 +157,13 @@ class Recorder(MessageWriter):
         self.close(ended=ended)
 
     def close(self, ended: str = "complete", *, started_at: str | None = None) -> None:
-        """Write how the recording ended (see the class), the summary, and close the file
+        """Write how the recording ended and the summary, and close the file.
+
+        Write how the recording ended (see the class), the summary, and close the file
         (idempotent: only the first call writes). Restores the signal handlers ``with`` replaced.
         ``started_at`` (ISO 8601, UTC) replaces the time the recorder was opened: a copy says when
-        its source started."""
+        its source started.
+        """
         self._busy = True  # a signal now waits until the file is closed
         try:
             self._stop.set()
@@ -232,8 +239,11 @@ class Recorder(MessageWriter):
     MANY = 512
 
     def write_many(self, topic: str, ros_type: str, datas: list[bytes], log_times: list[float]) -> None:
-        """:meth:`write` of each message (the same records), the channel looked up once and the
-        lock taken once per :attr:`MANY` messages."""
+        """Write several messages of one topic, the lock taken once per block.
+
+        :meth:`write` of each message (the same records), the channel looked up once and the
+        lock taken once per :attr:`MANY` messages.
+        """
         add = self._writer.add_message
         for k in range(0, len(datas), self.MANY):
             with self._appending():
@@ -257,8 +267,10 @@ class Recorder(MessageWriter):
 
     @contextlib.contextmanager
     def _appending(self) -> Iterator[None]:
-        """Hold the lock while messages are appended, a signal waiting for the end (see
-        :meth:`__enter__`); then flush when ``flush_interval`` has passed, and act on the signal."""
+        """Hold the lock while messages are appended, a signal waiting for the end (see :meth:`__enter__`).
+
+        Then flush when ``flush_interval`` has passed, and act on the signal.
+        """
         if self._closed:
             raise InputError(f"the recorder for {self.path} is closed")
         self._busy = True

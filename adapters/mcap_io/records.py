@@ -1,7 +1,8 @@
 """Reading MCAP files record by record, from the specification (mcap.dev/spec), for any valid layout.
 
-An MCAP file is the magic ``\\x89MCAP0\\r\\n``, a Header record, the data section (Schema, Channel,
-Message, Chunk, MessageIndex, Attachment, Metadata records in any order), DataEnd, an optional
+An MCAP file is the magic (the bytes ``89 4D 43 41 50 30 0D 0A``: 0x89, ``MCAP0``, CR, LF), a
+Header record, the data section (Schema, Channel, Message, Chunk, MessageIndex, Attachment,
+Metadata records in any order), DataEnd, an optional
 summary section (copies of schemas and channels, Statistics, ChunkIndex, AttachmentIndex,
 MetadataIndex, SummaryOffset records), a Footer and the magic again. A record is an opcode (u8),
 a length (u64) and that many bytes; integers are little-endian, strings and byte arrays are
@@ -64,6 +65,8 @@ class McapFormatError(HdtfusionError, ValueError):
 
 
 class Schema(NamedTuple):
+    """An MCAP Schema record."""
+
     id: int
     name: str
     encoding: str
@@ -71,6 +74,8 @@ class Schema(NamedTuple):
 
 
 class Channel(NamedTuple):
+    """An MCAP Channel record."""
+
     id: int
     schema_id: int
     topic: str
@@ -79,6 +84,8 @@ class Channel(NamedTuple):
 
 
 class Message(NamedTuple):
+    """An MCAP Message record (``data`` a view into its chunk)."""
+
     channel_id: int
     sequence: int
     log_time: int
@@ -116,28 +123,33 @@ class Cursor:
             raise McapFormatError(f"{self.where}: a field runs past the end of its record")
 
     def u8(self) -> int:
+        """Read one byte."""
         self._need(1)
         v = self.b[self.at]
         self.at += 1
         return v
 
     def unpack(self, fmt: struct.Struct) -> tuple:
+        """Read a packed struct."""
         self._need(fmt.size)
         v = fmt.unpack_from(self.b, self.at)
         self.at += fmt.size
         return v
 
     def raw(self, n: int) -> bytes:
+        """Read ``n`` bytes."""
         self._need(n)
         v = bytes(self.b[self.at : self.at + n])
         self.at += n
         return v
 
     def prefixed(self) -> bytes:
+        """Read bytes prefixed by their ``uint32`` length."""
         (n,) = self.unpack(_U32)
         return self.raw(n)
 
     def string(self) -> str:
+        """Read a length-prefixed UTF-8 string."""
         data = self.prefixed()
         try:
             return data.decode()
@@ -145,6 +157,7 @@ class Cursor:
             raise McapFormatError(f"{self.where}: a string is not UTF-8 ({data[:32].hex(' ')})") from None
 
     def map(self) -> dict[str, str]:
+        """Read a length-prefixed map of strings to strings."""
         (n,) = self.unpack(_U32)
         self._need(n)
         stop = self.at + n
@@ -209,8 +222,10 @@ def _decompress(kind: str, data: bytes, size: int, where: str) -> bytes:
 
 
 def _records(buf: bytes | memoryview, where: str) -> Iterator[tuple[int, int, memoryview]]:
-    """``(opcode, offset, body)`` of the records in a buffer (a chunk's records); a record that runs
-    past the end raises :class:`McapFormatError`."""
+    """``(opcode, offset, body)`` of the records in a buffer (a chunk's records).
+
+    A record that runs past the end raises :class:`McapFormatError`.
+    """
     view = memoryview(buf)
     at, end = 0, len(view)
     while at < end:
@@ -224,7 +239,7 @@ def _records(buf: bytes | memoryview, where: str) -> Iterator[tuple[int, int, me
 
 
 def read_summary(f: BinaryIO, size: int, path: str) -> FileSummary:
-    """The summary section of an MCAP file, or an empty summary when it cannot be trusted.
+    """Return the summary section of an MCAP file, or an empty summary when it cannot be trusted.
 
     It is read when the file ends with a valid Footer and magic and the summary CRC (when set)
     holds; a damaged summary is logged and gives an empty :class:`FileSummary` (never an error).
@@ -317,7 +332,7 @@ def read_file(
     warn: bool = True,
     on_metadata: Callable[[str, dict], object] | None = None,
 ) -> Iterator[tuple[Schema | None, Channel, Message]]:
-    """The messages of an MCAP file in file order, as ``(schema or None, channel, message)``.
+    """Yield the messages of an MCAP file in file order, as ``(schema or None, channel, message)``.
 
     A file cut short is read up to its last complete record, with a warning. A chunk whose CRC does
     not match is skipped with a warning naming it, or raises with ``strict``.
@@ -389,7 +404,7 @@ class _FileReader:
         self.complete = False
 
     def messages(self, f: BinaryIO, size: int) -> Iterator[tuple[Schema | None, Channel, Message]]:
-        """The data section's records in file order, up to the DataEnd, the Footer or the cut."""
+        """Yield the data section's records in file order, up to the DataEnd, the Footer or the cut."""
         at = len(MAGIC)
         f.seek(at)
         while True:
@@ -413,7 +428,7 @@ class _FileReader:
         return at in self.skippable and self.wanted is not None and not (self.skippable[at] & self.wanted)
 
     def _define(self, op: int, body: bytes | memoryview, where: str) -> None:
-        """A Schema or Channel record."""
+        """Read a Schema or Channel record into the definitions."""
         if op == OP_SCHEMA:
             s = _schema(body, where)
             self.schemas[s.id] = s
@@ -443,7 +458,7 @@ class _FileReader:
             self.on_metadata(c.string(), c.map())
 
     def _chunk(self, body: bytes, where: str) -> bytes | None:
-        """A chunk's records, decompressed and checked; None for a damaged chunk that is skipped."""
+        """Return a chunk's records, decompressed and checked; None for a damaged chunk that is skipped."""
         c = Cursor(body, where)
         _start, _end, raw_size, crc = c.unpack(_CHUNK)
         kind = c.string()
@@ -464,7 +479,7 @@ class _FileReader:
         return raw
 
     def _chunk_messages(self, raw: bytes, where: str) -> Iterator[tuple[Schema | None, Channel, Message]]:
-        """The messages of a chunk, parsed in place (the hot loop of every reader)."""
+        """Yield the messages of a chunk, parsed in place (the hot loop of every reader)."""
         r_at, r_end = 0, len(raw)
         unpack_head, unpack_msg = _HEAD.unpack_from, _MESSAGE.unpack_from
         channels, schemas, topics = self.channels, self.schemas, self.topics
@@ -492,5 +507,7 @@ class _FileReader:
 
 
 class _CrcError(Exception):
-    """A damaged chunk (bad CRC, or bytes that do not decompress): skipped with a warning, or an
-    error with ``strict``."""
+    """A damaged chunk (bad CRC, or bytes that do not decompress).
+
+    Skipped with a warning, or an error with ``strict``.
+    """

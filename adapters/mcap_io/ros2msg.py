@@ -124,8 +124,11 @@ def parse_schema(name: str, data: bytes | str) -> dict[str, list[Field]]:
 
 
 def schema_text(top: str, definitions: dict[str, str]) -> bytes:
-    """Build a ``ros2msg`` schema: ``definitions`` maps ``pkg/Type`` to its ``.msg`` text; the
-    dependencies of ``top`` are appended depth-first, each once, with fully qualified names."""
+    """Build a ``ros2msg`` schema.
+
+    ``definitions`` maps ``pkg/Type`` to its ``.msg`` text; the dependencies of ``top`` are appended
+    depth-first, each once, with fully qualified names.
+    """
     order: list[str] = []
 
     def visit(t: str) -> None:

@@ -64,11 +64,15 @@ class SkeletonSeries:
     system: str | None
 
     def __len__(self) -> int:
+        """Return the number of rows (messages)."""
         return int(self.stamps.size)
 
     def position_of(self, ids: Any) -> np.ndarray:
-        """Positions ``(T, len(ids), 3)`` of the joints ``ids`` in that order (NaN for a joint the topic
-        never has), as :meth:`hdtfusion.Skeleton.position_of` gives them for one frame."""
+        """Return the positions of some joints, in the order asked, NaN where the topic lacks one.
+
+        Positions ``(T, len(ids), 3)`` of the joints ``ids`` in that order (NaN for a joint the topic
+        never has), as :meth:`hdtfusion.Skeleton.position_of` gives them for one frame.
+        """
         want = np.asarray(ids)
         out = np.full((len(self), want.size, 3), np.nan)
         col = np.searchsorted(self.ids, want)
@@ -111,10 +115,12 @@ def read_skeleton_series(path: Any, topic: str) -> SkeletonSeries:
 
 
 class SeriesBuilder:
-    """Collects one skeleton topic's messages, in file order, into a :class:`SkeletonSeries`:
-    consecutive messages of one layout decoded together, the others one by one (the module says
-    how). :func:`read_skeleton_series` and the ``align`` job (which copies every message in the
-    same pass) both build with it."""
+    """Collects one skeleton topic's messages, in file order, into a :class:`SkeletonSeries`.
+
+    Consecutive messages of one layout decoded together, the others one by one (the module says how).
+    :func:`read_skeleton_series` and the ``align`` job (which copies every message in the same pass)
+    both build with it.
+    """
 
     def __init__(self, topic: str) -> None:
         self.topic = topic
@@ -127,9 +133,12 @@ class SeriesBuilder:
         self.system: str | None = None
 
     def add(self, t: str, codec: Any, data: bytes, log_time: int, system: str | None = None) -> None:
-        """One message of normalised type ``t`` (decoded with ``codec`` when it is not of the
+        """Add one message (batched when it has the standard layout).
+
+        One message of normalised type ``t`` (decoded with ``codec`` when it is not of the
         batched layout), of a channel that names ``system``; one whose bytes do not match is
-        counted and warned about at the end."""
+        counted and warned about at the end.
+        """
         self.system = self.system or system
         if t == "hiros_skeleton_msgs/StampedSkeleton" and standard_layout(codec, t):
             k = _layout_key(data)
@@ -156,7 +165,7 @@ class SeriesBuilder:
             self._batch.clear()
 
     def series(self, path: Any = "") -> SkeletonSeries:
-        """The series of what was added; :class:`RecordingError` when it holds no skeleton."""
+        """Return the series of what was added; :class:`RecordingError` when it holds no skeleton."""
         self._flush()
         self._skips.close()
         if not self._parts:
@@ -170,9 +179,13 @@ class SeriesBuilder:
 
 
 def _layout_key(data: bytes) -> tuple | None:
-    """What two messages of one layout share for sure: their length and frame id. The rest of the
-    structure (the source frame's length, the marker count, the marker-name lengths) is checked
-    over the whole batch when it is decoded."""
+    """Return what two messages of one layout share for sure.
+
+    What two messages of one layout share for sure: their length and frame id.
+
+    The rest of the structure (the source frame's length, the marker count, the marker-name lengths) is
+    checked over the whole batch when it is decoded.
+    """
     if len(data) < 16:
         return None
     n = int.from_bytes(data[12:16], "little")  # the frame id's length

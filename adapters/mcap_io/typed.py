@@ -25,8 +25,10 @@ _CODECS: dict[str, Codec] = {}
 
 
 def codec_for(ros_type: str) -> Codec:
-    """The codec of one of hdtfusion's message types (``pkg/msg/Type``), built once per process
-    from its definition."""
+    """Return the codec of one of hdtfusion's message types, built once per process.
+
+    The types are named ``pkg/msg/Type``; each codec is built from the type's definition.
+    """
     hit = _CODECS.get(ros_type)
     if hit is None:
         hit = _CODECS[ros_type] = Codec(parse_schema(ros_type, M.schema_for(ros_type)))
@@ -65,7 +67,9 @@ class MessageWriter:
         confidences: np.ndarray | None = None,
         system: str | None = None,
     ) -> None:
-        """:meth:`write_skeleton` of every row of ``positions (T, J, 3)`` (NaN: a joint the frame does
+        """Write a skeleton series, one message per row, encoded together.
+
+        :meth:`write_skeleton` of every row of ``positions (T, J, 3)`` (NaN: a joint the frame does
         not have), logged at its stamp: the same messages, encoded together.
 
         Parameters
@@ -95,7 +99,7 @@ class MessageWriter:
             self.write_many(topic, M.ROS_NAMES["StampedSkeleton"], datas, st[rows].tolist())
 
     def codec(self, ros_type: str) -> Codec:
-        """The codec of one of hdtfusion's message types (:func:`codec_for`)."""
+        """Return the codec of one of hdtfusion's message types (:func:`codec_for`)."""
         return codec_for(ros_type)
 
     def write_message(self, topic: str, ros_type: str, value: dict, log_time: float) -> None:
@@ -104,8 +108,10 @@ class MessageWriter:
 
     # --- typed helpers ------------------------------------------------------------------------
     def write_skeleton(self, topic: str, skeleton: hf.Skeleton, log_time: float | None = None) -> None:
-        """A ``hiros_skeleton_msgs/msg/StampedSkeleton`` (one marker per known joint); the skeleton's
-        system, when it says one, goes to the topic's channel (``joint_system``)."""
+        """Write a ``hiros_skeleton_msgs/msg/StampedSkeleton`` (one marker per known joint).
+
+        The skeleton's system, when it says one, goes to the topic's channel (``joint_system``).
+        """
         self._describe_skeletons(topic, skeleton.system)
         data = self._skeleton_encoder.encode(
             skeleton.stamp,
@@ -125,7 +131,10 @@ class MessageWriter:
         static: bool = False,
         log_time: float | None = None,
     ) -> None:
-        """A ``tf2_msgs/msg/TFMessage`` on ``/tf`` (or ``/tf_static``): ``(parent, child, T_parent_child)``."""
+        """Write a ``tf2_msgs/msg/TFMessage`` on ``/tf`` (or ``/tf_static``).
+
+        A ``tf2_msgs/msg/TFMessage`` on ``/tf`` (or ``/tf_static``): ``(parent, child, T_parent_child)``.
+        """
         items = [(p, c, T.translation.tolist(), T.as_quat_tuple()) for p, c, T in transforms]
         self.write(
             "/tf_static" if static else "/tf",
@@ -135,7 +144,10 @@ class MessageWriter:
         )
 
     def write_alignment_step(self, topic: str, step: Any, frame_id: str, log_time: float | None = None) -> None:
-        """An ``hdtfusion_msgs/msg/AlignmentStep`` with a step's diagnostics (NaN transforms when absent)."""
+        """Write an ``hdtfusion_msgs/msg/AlignmentStep`` with a step's diagnostics.
+
+        A transform the step lacks is written as NaN.
+        """
 
         def tq(T):
             return (math.nan,) * 7 if T is None else (*T.translation.tolist(), *T.as_quat_tuple())
@@ -165,8 +177,10 @@ class MessageWriter:
         log_time: float | None = None,
         lifetime: float = 0.25,
     ) -> None:
-        """A ``visualization_msgs/msg/MarkerArray`` for Foxglove's and RViz's 3D views: the joints as a
-        SPHERE_LIST and the bones as a LINE_LIST."""
+        """Write a ``visualization_msgs/msg/MarkerArray`` for Foxglove's and RViz's 3D views.
+
+        The joints as a SPHERE_LIST and the bones as a LINE_LIST.
+        """
         pos = skeleton.positions
         known = np.isfinite(pos).all(axis=1)
         row = {int(j): k for k, j in enumerate(skeleton.ids.tolist())}
@@ -194,7 +208,10 @@ class MessageWriter:
         frame_id: str = "",
         log_time: float | None = None,
     ) -> None:
-        """An ``hdtfusion_msgs/msg/SignalChunk``: samples ``values`` (n,) or (n, channels) at host ``stamps``."""
+        """Write an ``hdtfusion_msgs/msg/SignalChunk`` of samples at host stamps.
+
+        The samples ``values`` are ``(n,)`` or ``(n, channels)``.
+        """
         st = np.asarray(stamps, dtype=float)
         vals = np.asarray(values, dtype=float)
         channels = 1 if vals.ndim == 1 else vals.shape[1]
@@ -216,7 +233,10 @@ class MessageWriter:
     def write_indicators(
         self, topic: str, stamp: float, names, values, *, source: str = "", frame_id: str = ""
     ) -> None:
-        """An ``hdtfusion_msgs/Indicators``: named values (floats, NaN allowed) at host time ``stamp``."""
+        """Write an ``hdtfusion_msgs/Indicators`` of named values at host time ``stamp``.
+
+        The values are floats, NaN allowed.
+        """
         names = [str(n) for n in names]
         vals = np.asarray(values, dtype=float).ravel()
         if vals.size != len(names):
@@ -231,8 +251,10 @@ class MessageWriter:
         self.write_message(topic, M.ROS_NAMES["Indicators"], value, stamp)
 
     def write_diagnostics(self, topic: str, stamp: float, statuses) -> None:
-        """A ``diagnostic_msgs/msg/DiagnosticArray``: ``statuses`` are ``(level, name, message,
-        {key: value})`` with level 0 OK, 1 WARN, 2 ERROR, 3 STALE."""
+        """Write a ``diagnostic_msgs/msg/DiagnosticArray``.
+
+        ``statuses`` are ``(level, name, message, {key: value})`` with level 0 OK, 1 WARN, 2 ERROR, 3 STALE.
+        """
         sec, nsec = M.stamp_to_ros(stamp)
         status = []
         for level, name, message, values in statuses:

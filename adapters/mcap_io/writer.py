@@ -74,8 +74,10 @@ def _channel(cid: int, sid: int, topic: str, encoding: str, metadata: dict) -> b
 
 
 def _compressor(kind: str):
-    """The chunk compression's name in the file and its function; an unknown name is refused and a
-    missing library names the extra that brings it."""
+    """Return the chunk compression's name in the file and its function.
+
+    An unknown name is refused and a missing library names the extra that brings it.
+    """
     from hdtfusion.errors import InputError, require
 
     if kind == "zstd":
@@ -135,8 +137,11 @@ class McapWriter:
         self._offset += len(data)
 
     def _pack(self, raw: bytearray) -> tuple[int, bytes]:
-        """A chunk's CRC and compressed bytes (run in the writer's worker thread: zlib and zstd
-        release the GIL, so the main thread goes on building the next chunk meanwhile)."""
+        """Compute a chunk's CRC and compress it (in the writer's worker thread).
+
+        A chunk's CRC and compressed bytes (run in the writer's worker thread: zlib and zstd
+        release the GIL, so the main thread goes on building the next chunk meanwhile).
+        """
         return zlib.crc32(raw), (self._compress(raw) if self._compress is not None else bytes(raw))
 
     def _write_chunk(self, c: _Chunk, crc: int, data: bytes) -> None:
@@ -218,8 +223,7 @@ class McapWriter:
 
     @property
     def pending(self) -> int:
-        """Messages not in the file yet: the open chunk's and a closed one's that waits for its
-        compression."""
+        """Messages not in the file yet: the open chunk's and a closed one's that waits for its compression."""
         return self._chunk.count + (self._pending[0].count if self._pending is not None else 0)
 
     def add_metadata(self, name: str, metadata: dict[str, str]) -> None:
@@ -234,9 +238,12 @@ class McapWriter:
         self._write(rec)
 
     def _close_chunk(self) -> None:
-        """Close the open chunk: its compression starts in the worker thread and the chunk closed
+        """Close the open chunk, its compression started in the worker thread.
+
+        Close the open chunk: its compression starts in the worker thread and the chunk closed
         before it (whose compression has had that long) is written. At most one closed chunk waits
-        in memory; :meth:`flush` writes it too."""
+        in memory; :meth:`flush` writes it too.
+        """
         c = self._chunk
         if c.count == 0:
             return  # schema or channel records wait for the next chunk with messages

@@ -1,5 +1,8 @@
-"""PLUX biosignalsplux: EDA, ECG and any analog channel in physical units, live and from
-OpenSignals recordings.
+"""PLUX biosignalsplux: EDA, ECG and any analog channel in physical units.
+
+PLUX biosignalsplux: EDA, ECG and any analog channel in physical units, live and from OpenSignals recordings.
+
+
 
 PLUX's Python API is a compiled module ``plux`` that PLUX distributes itself (see
 :data:`vendor.WHERE_TO_GET`); the ``plux`` extra installs nothing from PyPI. The transfer

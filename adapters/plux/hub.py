@@ -49,6 +49,7 @@ class Chunk:
     sensors: dict = field(default_factory=dict)
 
     def __len__(self) -> int:
+        """Return the number of samples."""
         return int(self.sequence.shape[0])
 
 
@@ -135,6 +136,7 @@ class PluxHub:
 
     # --- lifecycle ------------------------------------------------------------------------------
     def __enter__(self) -> PluxHub:
+        """Load the vendor API and connect to the hub."""
         plux = self.api = find_plux_module(self.api_path)
         hub = self
 
@@ -170,6 +172,7 @@ class PluxHub:
             self._done.set()
 
     def __exit__(self, *exc) -> None:
+        """Stop the acquisition and disconnect."""
         self.close()
 
     def close(self) -> None:

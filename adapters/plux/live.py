@@ -11,8 +11,11 @@ from .vendor import PluxError
 
 
 def chunk_signals(chunk: Chunk, channels: dict) -> list[tuple[str, dict]]:
-    """The signal records of one chunk, one per channel: ``(stream, fields)`` with the fields of
-    ``hdtfusion_msgs/SignalChunk`` (what ``Recorder.write_signal`` takes)."""
+    """Return the signal records of one chunk, one per channel.
+
+    ``(stream, fields)`` with the fields of ``hdtfusion_msgs/SignalChunk`` (what
+    ``Recorder.write_signal`` takes).
+    """
     return [
         (
             f"ch{port}_{channels[port]}",
@@ -30,8 +33,10 @@ def chunk_signals(chunk: Chunk, channels: dict) -> list[tuple[str, dict]]:
 
 
 async def plux_source(options: dict):
-    """Options: ``address``, ``channels`` ({port: sensor}), ``rate`` (1000), ``resolution`` (16),
-    ``api_path``. One item per channel per chunk."""
+    """Options: ``address``, ``channels`` ({port: sensor}), ``rate`` (1000), ``resolution`` (16), ``api_path``.
+
+    One item per channel per chunk.
+    """
     channels = {int(k): v for k, v in dict(options.get("channels", {1: "eda"})).items()}
     rate = int(options.get("rate", 1000))
     hub = PluxHub(

@@ -1,5 +1,8 @@
-"""OpenSignals text recordings (``.txt``: ``#`` header lines with a JSON device description, then
-tab-separated ``nSeq DI CH1 CH2 ...`` rows)."""
+"""OpenSignals text recordings (``.txt``).
+
+OpenSignals text recordings (``.txt``: ``#`` header lines with a JSON device description, then
+tab-separated ``nSeq DI CH1 CH2 ...`` rows).
+"""
 
 from __future__ import annotations
 
@@ -61,7 +64,7 @@ def read_opensignals(path, *, vcc: float = 3.0) -> list[Chunk]:
 
 
 def _header_and_rows(p: Path, lines: list[str]) -> tuple[dict, np.ndarray]:
-    """The JSON device description of the ``#`` lines, and the data rows as an array."""
+    """Return the JSON device description of the ``#`` lines, and the data rows as an array."""
     header = None
     start = len(lines)
     for k, line in enumerate(lines):
@@ -84,7 +87,7 @@ def _header_and_rows(p: Path, lines: list[str]) -> tuple[dict, np.ndarray]:
 
 
 def _start_time(dev: dict) -> float:
-    """The header's date and time as Unix seconds (taken as UTC); 0 when they do not parse."""
+    """Return the header's date and time as Unix seconds (taken as UTC); 0 when they do not parse."""
     try:
         when = datetime.strptime(
             f"{dev.get('date', '1970-01-01')} {dev.get('time', '0:0:0.0')}", "%Y-%m-%d %H:%M:%S.%f"

@@ -119,7 +119,10 @@ class _ChunkSink:
 
 
 def _show(chunk, channels: dict, elapsed: float, hub) -> None:
-    """The recording's progress on one terminal row: each channel's last value, samples and losses."""
+    """Show the recording's progress on one terminal row.
+
+    The recording's progress on one terminal row: each channel's last value, samples and losses.
+    """
     vals = "  ".join(f"ch{p} {chunk.values[p][-1]:9.4f} {chunk.units[p]}" for p in sorted(channels))
     print(
         f"\r{elapsed:7.1f} s  {vals}  samples {hub.total_samples:,}  lost {hub.total_gaps}",
@@ -130,7 +133,7 @@ def _show(chunk, channels: dict, elapsed: float, hub) -> None:
 
 
 def run_record(args) -> int:
-    """The ``hdtfusion plux record`` command."""
+    """Return the ``hdtfusion plux record`` command."""
     channels = dict(parse_channel(c) for c in (args.channel or ["1:eda"]))
     outputs: list[SafeOutput] = []
     try:

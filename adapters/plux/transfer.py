@@ -71,8 +71,10 @@ EDA_SUPPLY = {"bitalino_rev": (3.3, 0.132), "bitalino": (3.3, 0.132)}
 def to_physical(
     sensor: str, raw: Any, resolution_bits: int, vcc: float = 3.0, *, device: str = "biosignalsplux"
 ) -> tuple[np.ndarray, str]:
-    """``(values, unit)`` for a sensor type; unknown types stay raw with unit ``"adc"``. A
-    ``device`` listed in :data:`EDA_SUPPLY` (a BITalino) uses its own EDA supply and gain."""
+    """``(values, unit)`` for a sensor type; unknown types stay raw with unit ``"adc"``.
+
+    A ``device`` listed in :data:`EDA_SUPPLY` (a BITalino) uses its own EDA supply and gain.
+    """
     if sensor == "eda":
         eda_vcc, gain = EDA_SUPPLY.get(str(device).lower(), (vcc, 0.12))
         return eda_microsiemens(raw, resolution_bits, eda_vcc, gain), "uS"

@@ -90,8 +90,11 @@ _NOT_PAIRED_ATT = (0x05, 0x08, 0x0C, 0x0F)  # insufficient authentication, autho
 
 
 def _bluetooth_error(exc: BaseException) -> PolarError | None:
-    """The :class:`PolarError` a user can act on for an error of bleak or the OS, by its type (and,
-    for D-Bus and GATT errors, their error name or code), or None."""
+    """Return the error a user can act on for a Bluetooth failure, or None.
+
+    The :class:`PolarError` a user can act on for an error of bleak or the OS, by its type (and,
+    for D-Bus and GATT errors, their error name or code), or None.
+    """
     bleak_exc = sys.modules.get("bleak.exc")
     no_adapter = isinstance(exc, FileNotFoundError)  # no D-Bus socket
     not_paired = False
@@ -202,6 +205,7 @@ class PolarH10:
 
     # --- lifecycle ------------------------------------------------------------------------------
     async def __aenter__(self) -> PolarH10:
+        """Connect and start the streams asked for."""
         try:
             await self._connect_and_start()
         except BaseException:
@@ -212,11 +216,14 @@ class PolarH10:
         return self
 
     async def __aexit__(self, *exc) -> None:
+        """Stop the streams and disconnect."""
         await self._shutdown()
 
     async def _shutdown(self) -> None:
-        """Stop every started measurement, stop notifications, disconnect: always, even when
-        cancelled (an H10 that is not stopped keeps streaming and draining its battery)."""
+        """Stop every started measurement, stop notifications, disconnect.
+
+        Always, even when cancelled (an H10 that is not stopped keeps streaming and draining its battery).
+        """
         self._closing = True
         if self._watch is not None:
             self._watch.cancel()
@@ -477,7 +484,7 @@ class PolarH10:
             self._emit(Chunk("gap", np.array([lost]), np.empty(0, dtype=np.int64), np.empty(0), "s", gap_s=gap))
 
     async def chunks(self) -> AsyncIterator[Chunk]:
-        """Decoded chunks as they arrive, until the client is closed."""
+        """Yield decoded chunks as they arrive, until the client is closed."""
         while True:
             item = await self._queue.get()
             if item is None:

@@ -14,9 +14,12 @@ RATES = {"ecg": 130.0}
 
 
 def chunk_signals(c: Chunk) -> list[tuple[str, dict]]:
-    """The signal records of one chunk, ``(stream, fields)`` with the fields of
+    """Return the signal records of one chunk as ``(stream, fields)``.
+
+    The signal records of one chunk, ``(stream, fields)`` with the fields of
     ``hdtfusion_msgs/SignalChunk`` (what ``Recorder.write_signal`` takes): ECG and ACC as they come,
-    HR with its RR intervals as a second record; nothing for a ``"gap"`` chunk."""
+    HR with its RR intervals as a second record; nothing for a ``"gap"`` chunk.
+    """
     if c.kind == "gap":
         return []
     out = [
@@ -49,8 +52,10 @@ def chunk_signals(c: Chunk) -> list[tuple[str, dict]]:
 
 
 async def polar_source(options: dict):
-    """Options: ``address``, ``ecg`` (true), ``acc`` (rate or null), ``hr`` (true); other keys go to
-    :class:`PolarH10` (``timeout``, ...)."""
+    """Options: ``address``, ``ecg`` (true), ``acc`` (rate or null), ``hr`` (true).
+
+    Other keys go to :class:`PolarH10` (``timeout``, ...).
+    """
     opts = {k: v for k, v in options.items() if k != "name"}
     address = opts.pop("address")
     # the strap's clock (ns since 2000-01-01 on the sensor) in seconds -> host seconds, per stream

@@ -1,6 +1,7 @@
-"""The Polar Measurement Data (PMD) protocol: commands, control-point responses, settings, features
-and data frames, as pure functions over bytes (no Bluetooth here; importing this never imports
-bleak).
+"""The Polar Measurement Data (PMD) protocol.
+
+Commands, control-point responses, settings, features and data frames, as pure functions over bytes
+(no Bluetooth here; importing this never imports bleak).
 
 Layouts (POLAR_PMD.md): a command is ``[op][type | recording << 7][params]``; a response indication
 is ``F0 op type status more [params]``; settings are TLVs ``[type][count][count × value]``; a data
@@ -86,7 +87,7 @@ DEFAULT_RATES = {0: 130.0}
 
 
 def measurement_type_id(measurement_type: int | str) -> int:
-    """The numeric measurement type of ``0``/``"ecg"``, ``2``/``"acc"``, ..."""
+    """Return the numeric measurement type of ``0``/``"ecg"``, ``2``/``"acc"``, ..."""
     if isinstance(measurement_type, str):
         key = measurement_type.lower()
         if key not in _TYPE_IDS:
@@ -125,7 +126,10 @@ def stop_command(measurement_type: int | str) -> bytes:
 
 
 def encode_settings(settings: dict) -> bytes:
-    """Settings TLVs with one value each, in the dict's order (names as in :func:`parse_settings`)."""
+    """Encode settings TLVs with one value each, in the dict's order.
+
+    The names are those :func:`parse_settings` gives.
+    """
     out = bytearray()
     for name, value in settings.items():
         if name not in _SETTING_IDS:
@@ -161,7 +165,9 @@ def start_command(measurement_type: int | str, settings: dict, offline: bool = F
 
 @refuse_foreign("Polar PMD")
 def parse_settings(data: bytes) -> dict:
-    """Settings TLVs -> ``{"sample_rate": (25, 50, 100, 200), "range": (2, 4, 8), ...}``.
+    """Parse settings TLVs into a mapping of name to the values offered.
+
+    Settings TLVs -> ``{"sample_rate": (25, 50, 100, 200), "range": (2, 4, 8), ...}``.
 
     Examples
     --------
@@ -208,6 +214,7 @@ class ControlPointResponse:
 
     @property
     def ok(self) -> bool:
+        """Tell whether the device accepted the command."""
         return self.status == 0
 
 
@@ -247,7 +254,7 @@ def parse_control_point_response(data: bytes) -> ControlPointResponse:
 
 @refuse_foreign("Polar PMD")
 def parse_features(data: bytes) -> frozenset:
-    """The feature bitmap of a control-point *read* (``0F`` + bitmaps) -> ``{"ecg", "acc", ...}``.
+    """Return the feature bitmap of a control-point *read* (``0F`` + bitmaps) -> ``{"ecg", "acc", ...}``.
 
     Examples
     --------
@@ -291,6 +298,7 @@ class PmdFrame:
 
     @property
     def kind(self) -> str:
+        """Return the measurement type's name (``ecg``, ``acc``, ...)."""
         return MEASUREMENT_TYPES.get(self.measurement_type, str(self.measurement_type))
 
 
@@ -309,8 +317,11 @@ def _le_ints(raw: bytes, width: int, signed: bool = True) -> np.ndarray:
 
 
 def _delta_decode(payload: bytes, channels: int, resolution_bits: int, data: bytes) -> np.ndarray:
-    """Delta-compressed samples (POLAR_PMD.md §7): a reference sample, then blocks of
-    ``[width][count]`` + an LSB-first bit stream of interleaved, sign-extended deltas."""
+    """Delta-compressed samples (POLAR_PMD.md §7).
+
+    A reference sample, then blocks of ``[width][count]`` + an LSB-first bit stream of interleaved,
+    sign-extended deltas.
+    """
     ref_bytes = math.ceil(resolution_bits / 8)
     head = channels * ref_bytes
     if len(payload) < head:
@@ -349,8 +360,11 @@ def _round_half_even(num: int, den: int) -> int:
 def sample_timestamps(
     timestamp_ns: int, n: int, previous_timestamp_ns: int | None, sample_rate_hz: float | None, data: bytes = b""
 ) -> np.ndarray:
-    """Per-sample sensor times: spread from the previous frame's timestamp when known, else back from
-    this one at the sample rate; the last sample is exactly ``timestamp_ns`` (SDK rule, §8)."""
+    """Return the sensor time of each sample of a frame.
+
+    Per-sample sensor times: spread from the previous frame's timestamp when known, else back from
+    this one at the sample rate; the last sample is exactly ``timestamp_ns`` (SDK rule, §8).
+    """
     if n == 0:
         return np.empty(0, dtype=np.int64)
     # Exact rational arithmetic with ties to even (Python's and Kotlin's round): sensor times are
@@ -432,7 +446,7 @@ def parse_data_frame(
 
 
 def _ecg_samples(data: bytes, ftype: int, compressed: bool) -> np.ndarray:
-    """An ECG frame's samples in uV: 3-byte signed integers (type 0), or 14 bits of 3 bytes (type 1)."""
+    """Return an ECG frame's samples in uV: 3-byte signed integers (type 0), or 14 bits of 3 bytes (type 1)."""
     payload = data[10:]
     if compressed:
         raise ProtocolError("compressed ECG frames are not supported (the H10 never sends them)", data)
@@ -449,7 +463,7 @@ def _ecg_samples(data: bytes, ftype: int, compressed: bool) -> np.ndarray:
 
 
 def _acc_samples(data: bytes, ftype: int, compressed: bool, ch: int, bits: int, factor: float) -> np.ndarray:
-    """An accelerometer frame's samples ``(n, ch)``: delta-compressed, or 1-3 byte integers (mG)."""
+    """Return an accelerometer frame's samples ``(n, ch)``: delta-compressed, or 1-3 byte integers (mG)."""
     payload = data[10:]
     if compressed:
         if ftype not in (0, 1):

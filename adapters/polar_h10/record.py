@@ -21,8 +21,10 @@ CSV_KINDS = ("ecg", "acc", "hr", "gaps")
 
 
 class _CsvSink:
-    """One CSV per stream (``REC_ecg.csv`` ...): host time, sensor time, values; each file written
-    under its partial name until the recording ends."""
+    """One CSV per stream (``REC_ecg.csv`` ...).
+
+    Host time, sensor time, values; each file written under its partial name until the recording ends.
+    """
 
     def __init__(self, outputs: dict[str, SafeOutput]) -> None:
         self.outputs = outputs
@@ -72,7 +74,7 @@ class _McapSink:
 
 
 def _outputs(out: Path, force: bool) -> dict[str, SafeOutput]:
-    """The files a recording into ``out`` writes: one MCAP, or a CSV per stream."""
+    """Return the files a recording into ``out`` writes: one MCAP, or a CSV per stream."""
     if out.suffix == ".mcap":
         require("zstandard", "mcap", "recording to MCAP (or give a .csv output)")
         return {"mcap": SafeOutput(out, force=force)}
@@ -93,8 +95,9 @@ async def record(
     outputs: list | None = None,
     **client_kw,
 ) -> dict:
-    """Stream a strap into ``out`` until ``duration`` seconds have passed or the task is cancelled
-    (Ctrl-C). Returns the sample counts.
+    """Stream a strap into ``out`` until ``duration`` seconds have passed or the task is cancelled (Ctrl-C).
+
+    Returns the sample counts.
 
     ``out`` ending in ``.mcap`` is one MCAP recording (extra ``mcap``); any other name gives one CSV
     per stream (``<out stem>_ecg.csv``, ``_acc``, ``_hr``, ``_gaps``). An existing output is refused
@@ -159,7 +162,7 @@ async def record(
 
 
 def run_record(args) -> int:
-    """The ``hdtfusion polar record`` command."""
+    """Return the ``hdtfusion polar record`` command."""
     outputs: list[SafeOutput] = []
     try:
         counts = asyncio.run(
@@ -192,7 +195,7 @@ def run_record(args) -> int:
 
 
 def run_scan(args) -> int:
-    """The ``hdtfusion polar scan`` command."""
+    """Return the ``hdtfusion polar scan`` command."""
     from .client import scan
 
     found = asyncio.run(scan(args.timeout))

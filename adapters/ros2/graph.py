@@ -29,15 +29,18 @@ SCOPES = ("machine", "network")
 
 
 def cyclonedds():
-    """The ``cyclonedds`` module, or :class:`~hdtfusion.MissingExtraError` naming ``hdtfusion[ros2]``."""
+    """Return the ``cyclonedds`` module, or :class:`~hdtfusion.MissingExtraError` naming ``hdtfusion[ros2]``."""
     return require("cyclonedds", "ros2", "a ROS 2 graph over DDS")
 
 
 def config_xml(scope: str) -> str | None:
-    """The Cyclone DDS configuration of a scope: ``machine`` keeps every participant on the loopback
-    interface, without multicast, discovering its peers by unicast on 127.0.0.1 (participant indices
-    allotted automatically, so that up to 20 processes of a host find each other); ``network``
-    (None) leaves Cyclone's defaults: the host's best interface and multicast discovery."""
+    """Return the Cyclone DDS configuration of a scope.
+
+    ``machine`` keeps every participant on the loopback interface, without multicast, discovering its
+    peers by unicast on 127.0.0.1 (participant indices allotted automatically, so that up to 20
+    processes of a host find each other); ``network`` (None) leaves Cyclone's defaults: the host's best
+    interface and multicast discovery.
+    """
     if scope == "network":
         return None
     if scope != "machine":
@@ -57,7 +60,7 @@ def config_xml(scope: str) -> str | None:
 
 
 def check_domain_id(value: Any, key: str) -> int:
-    """A ROS domain id (``ROS_DOMAIN_ID``): an integer in 0-232, else a ConfigError at ``key``."""
+    """Return a ROS domain id (``ROS_DOMAIN_ID``): an integer in 0-232, else a ConfigError at ``key``."""
     if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 232:
         raise ConfigError(f"expected a ROS domain id in 0-232, got {value!r}", key=key)
     return value
@@ -68,10 +71,13 @@ _IDL_TYPES: dict[str, type] = {}
 
 
 def idl_type(type_name: str, definitions: dict | None = None) -> type:
-    """The Cyclone ``IdlStruct`` of a message type (``pkg/msg/Type`` or ``pkg/Type``), named as ROS 2
+    """Return the Cyclone ``IdlStruct`` of a message type, named as ROS 2 names it.
+
+    The Cyclone ``IdlStruct`` of a message type (``pkg/msg/Type`` or ``pkg/Type``), named as ROS 2
     names it on DDS, built once per process from its definition: hdtfusion's own (the MCAP adapter's
     ``DEFINITIONS``), or ``definitions`` as :func:`~hdtfusion.adapters.mcap_io.ros2msg.parse_schema`
-    returns them (a recording's embedded schema)."""
+    returns them (a recording's embedded schema).
+    """
     from cyclonedds.idl import make_idl_struct
     from cyclonedds.idl import types as T
 
@@ -116,7 +122,7 @@ def idl_type(type_name: str, definitions: dict | None = None) -> type:
 
 
 def known_types() -> list[str]:
-    """The ROS 2 message types hdtfusion can publish and decode (``pkg/msg/Type``)."""
+    """Return the ROS 2 message types hdtfusion can publish and decode (``pkg/msg/Type``)."""
     return sorted(t.replace("/", "/msg/") for t in DEFINITIONS)
 
 
@@ -153,8 +159,10 @@ class Writer:
         self._dds = DataWriter(graph.participant, graph.topic(topic, type_name, definitions), _qos(qos))
 
     def write(self, data: bytes, stamp_ns: int | None = None) -> None:
-        """Send one message as it is (no padding added: the bytes rosbags writes for it); ``stamp_ns``
-        is the DDS source timestamp (Unix ns), now when None."""
+        """Send one message as it is (no padding added: the bytes rosbags writes for it).
+
+        ``stamp_ns`` is the DDS source timestamp (Unix ns), now when None.
+        """
         from cyclonedds._clayer import ddspy_write, ddspy_write_ts
 
         ret = ddspy_write(self._dds._ref, data) if stamp_ns is None else ddspy_write_ts(self._dds._ref, data, stamp_ns)
@@ -162,8 +170,10 @@ class Writer:
             raise HdtfusionError(f"DDS write on {self.topic} failed (return code {ret})")
 
     def flush(self, timeout_s: float = 1.0) -> bool:
-        """Wait until every matched reliable reader has acknowledged what was written (or
-        ``timeout_s``); True when all did."""
+        """Wait until every matched reliable reader has acknowledged what was written (or ``timeout_s``).
+
+        True when all did.
+        """
         from cyclonedds.util import duration
 
         try:
@@ -172,9 +182,11 @@ class Writer:
             return False
 
     def wait_matched(self, timeout_s: float = 10.0) -> bool:
-        """Wait until the writer reaches at least one reader on the graph, at most ``timeout_s``;
-        True when it does. A blocking wait on the writer's publication-matched status (a DDS
-        waitset), woken by Cyclone when a reader is matched."""
+        """Wait until the writer reaches at least one reader on the graph, at most ``timeout_s``; True when it does.
+
+        A blocking wait on the writer's publication-matched status (a DDS waitset), woken by Cyclone when a
+        reader is matched.
+        """
         from cyclonedds.core import DDSStatus, WaitSet
         from cyclonedds.util import duration
 
@@ -197,8 +209,11 @@ class Writer:
 
 
 class Reader:
-    """Hands each message of one topic to ``callback(data, source_stamp_ns)`` as it arrives (from a
-    Cyclone DDS thread)."""
+    """A subscription to one topic that hands each message's bytes to a callback.
+
+    Hands each message of one topic to ``callback(data, source_stamp_ns)`` as it arrives (from a
+    Cyclone DDS thread).
+    """
 
     def __init__(
         self, graph: Graph, topic: str, type_name: str, qos: QosProfile, callback: Callable[[bytes, int], None]
@@ -280,7 +295,7 @@ class Graph:
         self.announced = False
 
     def topic(self, ros_name: str, type_name: str, definitions: dict | None = None):
-        """The DDS topic of a ROS 2 topic (created once per participant)."""
+        """Return the DDS topic of a ROS 2 topic (created once per participant)."""
         from cyclonedds.topic import Topic
 
         with self._lock:
@@ -293,16 +308,19 @@ class Graph:
             return hit
 
     def writer(self, topic: str, type_name: str, qos: QosProfile, definitions: dict | None = None) -> Writer:
-        """A writer of ``topic`` (see :class:`Writer`)."""
+        """Return a writer of ``topic`` (see :class:`Writer`)."""
         return Writer(self, topic, type_name, qos, definitions)
 
     def reader(self, topic: str, type_name: str, qos: QosProfile, callback: Callable[[bytes, int], None]) -> Reader:
-        """A reader of ``topic`` that calls ``callback(data, source_stamp_ns)`` (see :class:`Reader`)."""
+        """Return a reader of ``topic`` that calls ``callback(data, source_stamp_ns)`` (see :class:`Reader`)."""
         return Reader(self, topic, type_name, qos, callback)
 
     def endpoints(self) -> list[Endpoint]:
-        """The ROS 2 topics' readers and writers discovered so far (DDS built-in discovery), this
-        participant's own left out; endpoints of other DDS topics (services, plain DDS) are skipped."""
+        """Return the ROS 2 readers and writers discovered so far.
+
+        The ROS 2 topics' readers and writers discovered so far (DDS built-in discovery), this
+        participant's own left out; endpoints of other DDS topics (services, plain DDS) are skipped.
+        """
         from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication, BuiltinTopicDcpsSubscription
 
         own = str(self.participant.guid)
@@ -317,8 +335,10 @@ class Graph:
         return out
 
     def wildcard_ports(self) -> list[int]:
-        """The UDP ports this process has bound on every interface (0.0.0.0 or ::), read from
-        ``/proc`` (Linux); empty where that cannot be read."""
+        """Return the UDP ports this process has bound on every interface (0.0.0.0 or ::), read from ``/proc`` (Linux).
+
+        Empty where that cannot be read.
+        """
         return sorted({port for addr, port in bound_udp() if addr in ("0.0.0.0", "::")})
 
 
@@ -334,8 +354,11 @@ def _domain(Domain, domain_id: int, xml: str):
 
 
 def bound_udp(pid: int | None = None) -> list[tuple[str, int]]:
-    """``(address, port)`` of the UDP sockets a process (this one by default) has open, from
-    ``/proc/<pid>/fd`` and ``/proc/net/udp{,6}``; empty where ``/proc`` is not there."""
+    """Return the UDP sockets a process has open, from ``/proc``.
+
+    ``(address, port)`` of the UDP sockets a process (this one by default) has open, from
+    ``/proc/<pid>/fd`` and ``/proc/net/udp{,6}``; empty where ``/proc`` is not there.
+    """
     pid = os.getpid() if pid is None else pid
     try:
         inodes = set()

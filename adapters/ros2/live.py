@@ -46,8 +46,11 @@ _GRAPH_LOCK = threading.Lock()
 
 
 def shared_graph(domain_id: int = 0, scope: str = "machine") -> Graph:
-    """The process's participant on a ROS domain: made on first use, then shared by every source
-    and sink of the session (one participant per domain and process)."""
+    """Return the process's participant on a ROS domain.
+
+    Made on first use, then shared by every source and sink of the session (one participant per domain
+    and process).
+    """
     with _GRAPH_LOCK:
         hit = _GRAPHS.get(domain_id)
         if hit is None:
@@ -62,9 +65,13 @@ def shared_graph(domain_id: int = 0, scope: str = "machine") -> Graph:
 
 
 def exposure_notice(graph: Graph) -> str:
-    """What a session prints at start: which configuration the participant uses and who can reach
-    it: the ``network`` scope, or, under ``machine``, the UDP ports Cyclone DDS binds on every
-    interface whatever its configuration."""
+    """Return the line a session prints at start about its DDS exposure.
+
+    What a session prints at start.
+
+    Which configuration the participant uses and who can reach it: the ``network`` scope, or, under
+    ``machine``, the UDP ports Cyclone DDS binds on every interface whatever its configuration.
+    """
     if graph.scope == "network":
         return (
             f"ROS 2: domain {graph.domain_id} on this host's network interfaces ({graph.configuration}); "
@@ -80,8 +87,11 @@ def exposure_notice(graph: Graph) -> str:
 
 
 class Publisher(MessageWriter):
-    """hdtfusion's messages on a ROS 2 graph: one DDS writer per topic, made on first use with
-    :func:`~.names.qos_for`, each message stamped with its time."""
+    """hdtfusion's messages on a ROS 2 graph.
+
+    One DDS writer per topic, made on first use with :func:`~.names.qos_for`, each message stamped with
+    its time.
+    """
 
     def __init__(self, graph: Graph) -> None:
         super().__init__()
@@ -90,6 +100,7 @@ class Publisher(MessageWriter):
         self.count = 0
 
     def writer(self, topic: str, ros_type: str) -> Writer:
+        """Return the topic's writer, made with its QoS on first use."""
         w = self._writers.get(topic)
         if w is None:
             dds_topic(topic)  # a bad name is refused before anything is made
@@ -97,6 +108,7 @@ class Publisher(MessageWriter):
         return w
 
     def write(self, topic: str, ros_type: str, data: bytes, log_time: float) -> None:
+        """Publish one serialized message on a topic."""
         self.writer(topic, ros_type).write(data, round(log_time * 1e9))
         self.count += 1
 
@@ -155,6 +167,7 @@ class Ros2Sink(MessageSink):
 
     @staticmethod
     def check_options(options: dict, key: str) -> dict:
+        """Check the ``session.ros2`` options."""
         spec = {
             "domain_id": check_domain_id,
             "scope": S.one_of(*SCOPES),
@@ -164,6 +177,7 @@ class Ros2Sink(MessageSink):
         return S.check_options(options, spec, key)
 
     def write_item(self, source: str, item: Item) -> None:
+        """Publish one item, and count it for the diagnostics."""
         super().write_item(source, item)
         key = f"{source}/{item.stream}"
         self._counts[key] = self._counts.get(key, 0) + 1
@@ -171,6 +185,7 @@ class Ros2Sink(MessageSink):
         self._diagnose(item.stamp)
 
     def write_step(self, step, frame_id: str) -> None:
+        """Publish an alignment step, and keep it for the diagnostics."""
         super().write_step(step, frame_id)
         self._last_step, self._steps = step, self._steps + 1
         self._diagnose(step.stamp)
@@ -183,8 +198,10 @@ class Ros2Sink(MessageSink):
         self.publisher.write_diagnostics("/diagnostics", stamp, self.statuses())
 
     def statuses(self) -> list[tuple[int, str, str, dict]]:
-        """The ``/diagnostics`` entries now: the alignment (OK aligned, WARN skipped or none yet) and
-        each stream's rate over its last 64 items."""
+        """Return the ``/diagnostics`` entries now.
+
+        The alignment (OK aligned, WARN skipped or none yet) and each stream's rate over its last 64 items.
+        """
         st = self._last_step
         out: list[tuple[int, str, str, dict]]
         if st is None:
@@ -209,8 +226,11 @@ class Ros2Sink(MessageSink):
         return out
 
     def close(self, ended: str = "complete") -> None:
-        """Publish the last diagnostics and wait (up to 2 s in all) for the subscribers to
-        acknowledge what was sent, the end-of-session steps included."""
+        """Publish the last diagnostics, wait for the subscribers, and close.
+
+        Publish the last diagnostics and wait (up to 2 s in all) for the subscribers to
+        acknowledge what was sent, the end-of-session steps included.
+        """
         if self.diagnostics:
             self._next_diag = 0.0
             self._diagnose(time.time())
@@ -258,7 +278,7 @@ def _static_list(value, key: str) -> list[dict]:
 
 # --- the source -----------------------------------------------------------------------------------
 def nearest_body(skeletons: list[hf.Skeleton]) -> hf.Skeleton:
-    """The body whose joints' centroid is nearest to the camera (the frame's origin)."""
+    """Return the body whose joints' centroid is nearest to the camera (the frame's origin)."""
 
     def distance(s: hf.Skeleton) -> float:
         p = s.positions[np.isfinite(s.positions).all(axis=1)]
@@ -268,8 +288,11 @@ def nearest_body(skeletons: list[hf.Skeleton]) -> hf.Skeleton:
 
 
 def decode_items(ros_type: str, data: bytes, options: dict) -> list[Item]:
-    """The items of one message of a ``ros2`` source: a skeleton (the picked body of a MarkerArray)
-    or a signal chunk. Raises :class:`~hdtfusion.ProtocolError` for bytes that are not the type."""
+    """Return the items of one message of a ``ros2`` source.
+
+    A skeleton (the picked body of a MarkerArray) or a signal chunk. Raises
+    :class:`~hdtfusion.ProtocolError` for bytes that are not the type.
+    """
     plain = ros_type.replace("/msg/", "/")
     codec = codec_for(ros_type)
     if plain == "hdtfusion_msgs/SignalChunk":
@@ -287,7 +310,7 @@ def decode_items(ros_type: str, data: bytes, options: dict) -> list[Item]:
 
 
 async def ros2_source(options: dict):
-    """A live-session source: one ROS 2 topic.
+    """Yield a live-session source: one ROS 2 topic.
 
     Options: ``topic``; ``type`` (``hiros_skeleton_msgs/msg/StampedSkeleton``,
     ``visualization_msgs/msg/MarkerArray`` in the Azure Kinect driver's body-tracking layout, or

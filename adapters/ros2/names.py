@@ -23,7 +23,7 @@ _TYPE_TOKEN = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
 
 def dds_topic(ros_topic: str) -> str:
-    """The DDS topic of a ROS 2 topic: ``/tf`` -> ``rt/tf``, ``/a/b/c`` -> ``rt/a/b/c``.
+    """Return the DDS topic of a ROS 2 topic: ``/tf`` -> ``rt/tf``, ``/a/b/c`` -> ``rt/a/b/c``.
 
     A relative name (``tf``) is resolved in the root namespace, as for a node without one.
 
@@ -47,15 +47,18 @@ def dds_topic(ros_topic: str) -> str:
 
 
 def ros_topic(dds_name: str) -> str | None:
-    """The ROS 2 topic of a DDS topic (``rt/tf`` -> ``/tf``), or None for another DDS topic."""
+    """Return the ROS 2 topic of a DDS topic (``rt/tf`` -> ``/tf``), or None for another DDS topic."""
     if not dds_name.startswith(TOPIC_PREFIX) or len(dds_name) == len(TOPIC_PREFIX):
         return None
     return "/" + dds_name[len(TOPIC_PREFIX) :]
 
 
 def dds_type(ros_type: str) -> str:
-    """The DDS type name of a ROS 2 interface: ``tf2_msgs/msg/TFMessage`` ->
-    ``tf2_msgs::msg::dds_::TFMessage_``; ``pkg/Type`` is read as ``pkg/msg/Type``."""
+    """Return the DDS type name of a ROS 2 interface.
+
+    ``tf2_msgs/msg/TFMessage`` -> ``tf2_msgs::msg::dds_::TFMessage_``; ``pkg/Type`` is read as
+    ``pkg/msg/Type``.
+    """
     parts = ros_type.split("/") if isinstance(ros_type, str) else []
     if len(parts) == 2:
         parts = [parts[0], "msg", parts[1]]
@@ -66,8 +69,11 @@ def dds_type(ros_type: str) -> str:
 
 
 def ros_type(dds_name: str) -> str | None:
-    """The ROS 2 interface of a DDS type name (the inverse of :func:`dds_type`), or None when the
-    name does not follow ROS 2's mapping."""
+    """Return the ROS 2 interface of a DDS type name, or None.
+
+    The ROS 2 interface of a DDS type name (the inverse of :func:`dds_type`), or None when the
+    name does not follow ROS 2's mapping.
+    """
     parts = dds_name.split("::")
     if len(parts) < 4 or parts[-2] != "dds_" or not parts[-1].endswith("_") or len(parts[-1]) < 2:
         return None
@@ -83,6 +89,7 @@ class QosProfile:
     depth: int = 10
 
     def describe(self) -> str:
+        """Describe the profile in words (reliability, durability, depth)."""
         rel = "reliable" if self.reliable else "best effort"
         dur = "transient local" if self.transient_local else "volatile"
         return f"{rel}, {dur}, keep last {self.depth}"
@@ -97,8 +104,11 @@ STATIC = QosProfile(transient_local=True, depth=1)
 
 
 def qos_for(topic: str, reliability: str | None = None) -> QosProfile:
-    """The QoS hdtfusion uses on ``topic``: ``/tf_static`` latched, the others ROS 2's default, or
-    the sensor-data profile when ``reliability`` is ``best_effort``."""
+    """Return the QoS hdtfusion uses on ``topic``.
+
+    ``/tf_static`` latched, the others ROS 2's default, or the sensor-data profile when ``reliability``
+    is ``best_effort``.
+    """
     if topic == "/tf_static":
         return STATIC
     if reliability in (None, "reliable"):

@@ -1,5 +1,8 @@
-"""What a ROS user reaches for, without ROS: list the graph's topics, echo one, play a recording
-onto the graph, record topics to MCAP (``hdtfusion ros2 topics | echo | play | record``)."""
+"""What a ROS user reaches for, without ROS.
+
+List the graph's topics, echo one, play a recording onto the graph, record topics to MCAP
+(``hdtfusion ros2 topics | echo | play | record``).
+"""
 
 from __future__ import annotations
 
@@ -27,8 +30,11 @@ log = logging.getLogger(__name__)
 
 
 def discover(graph: Graph, wait_s: float = 2.0) -> list[tuple[str, str, int, int]]:
-    """``(topic, type, publishers, subscribers)`` of every ROS 2 topic seen on the graph within
-    ``wait_s`` seconds (DDS built-in discovery), sorted by topic."""
+    """Return every ROS 2 topic seen on the graph within ``wait_s``.
+
+    ``(topic, type, publishers, subscribers)`` of every ROS 2 topic seen on the graph within
+    ``wait_s`` seconds (DDS built-in discovery), sorted by topic.
+    """
     time.sleep(wait_s)
     table: dict[tuple[str, str], list[int]] = {}
     for ep in graph.endpoints():
@@ -38,7 +44,7 @@ def discover(graph: Graph, wait_s: float = 2.0) -> list[tuple[str, str, int, int
 
 
 def topic_type(graph: Graph, topic: str, wait_s: float = 5.0) -> str:
-    """The type of ``topic`` as its publishers announce it, waiting up to ``wait_s`` seconds."""
+    """Return the type of ``topic`` as its publishers announce it, waiting up to ``wait_s`` seconds."""
     deadline = time.monotonic() + wait_s
     while True:
         types = {ep.type for ep in graph.endpoints() if ep.topic == topic and ep.kind == "publisher"}
@@ -86,8 +92,10 @@ def echo(
     timeout_s: float | None = None,
     qos: QosProfile | None = None,
 ) -> int:
-    """Print one line per message of ``topic`` until ``count`` messages or ``timeout_s`` seconds;
-    returns the number printed. A message that does not decode is shown with its first bytes."""
+    """Print one line per message of ``topic`` until ``count`` messages or ``timeout_s`` seconds.
+
+    Returns the number printed. A message that does not decode is shown with its first bytes.
+    """
     done = threading.Event()
     seen = 0
     lock = threading.Lock()
@@ -142,7 +150,9 @@ def play(
     on_message: Callable[[str, float], None] | None = None,
     wait_s: float = 2.0,
 ) -> int:
-    """Publish a recording's messages on the graph at their recorded pace (``rate`` x), each topic
+    """Publish a recording's messages on the graph at their recorded pace.
+
+    Publish a recording's messages on the graph at their recorded pace (``rate`` x), each topic
     with its type and the bytes as recorded; ``/tf_static`` latched. Returns the messages sent.
     The first message waits until every topic has a subscriber, or ``wait_s`` seconds.
 
@@ -167,7 +177,7 @@ def play(
 
 
 def _play_writers(path, graph: Graph, topics_: list[str] | None) -> dict:
-    """A writer per topic played, with the recorded type; a topic whose type DDS refuses is left out."""
+    """Return a writer per topic played, with the recorded type; a topic whose type DDS refuses is left out."""
     types = _types_of(path)
     wanted = sorted(types) if topics_ is None else topics_
     missing = [t for t in wanted if t not in types]
@@ -204,7 +214,7 @@ def _play_once(path, writers: dict, rate: float, stop: threading.Event, on_messa
 
 
 def _merged(path, wanted: list[str]) -> Iterator[tuple[int, str, bytes]]:
-    """The messages of ``wanted`` topics in log-time order: one lazy reader per topic, merged."""
+    """Return the messages of ``wanted`` topics in log-time order: one lazy reader per topic, merged."""
 
     def one(topic: str):
         for _, channel, message in iter_raw(path, [topic]):
@@ -222,8 +232,11 @@ def record(
     stop: threading.Event | None = None,
     force: bool = False,
 ) -> int:
-    """Record ``(topic, type)`` pairs to an MCAP file through the crash-consistent recorder (a file
-    interrupted by Ctrl-C or a crash stays readable); returns the messages recorded."""
+    """Record ROS 2 topics to an MCAP file.
+
+    Record ``(topic, type)`` pairs to an MCAP file through the crash-consistent recorder (a file
+    interrupted by Ctrl-C or a crash stays readable); returns the messages recorded.
+    """
     out = Path(out)
     if out.exists() and not force:
         raise InputError(f"{out} exists; pass --force to replace it")

@@ -45,14 +45,14 @@ _UNITS_BACK = {"microvolts": "uV", "millivolts": "mV", "microsiemens": "uS", "se
 
 
 def _first(d: Any, key: str, default: Any = "") -> Any:
-    """pyxdf keeps every XML child as a list; the first one's value."""
+    """Pyxdf keeps every XML child as a list; the first one's value."""
     if not d or key not in d or not d[key]:
         return default
     return d[key][0]
 
 
 def _flat(d: Any) -> dict[str, Any]:
-    """A pyxdf XML node as a plain dict of first values (``None`` for an empty node)."""
+    """Return a pyxdf XML node as a plain dict of first values (``None`` for an empty node)."""
     if not d:
         return {}
     return {k: (v[0] if isinstance(v[0], str) else _flat(v[0])) for k, v in d.items() if v}
@@ -91,16 +91,18 @@ class XdfStream:
 
     @property
     def is_skeleton(self) -> bool:
+        """Tell whether the stream is a skeleton (``MoCap`` with position channels)."""
         return self.type.lower() == "mocap" and any(
             str(c.get("type", "")).startswith("Position") for c in self.channels
         )
 
     @property
     def is_numeric(self) -> bool:
+        """Tell whether the stream's samples are numbers."""
         return self.channel_format != "string"
 
     def system(self) -> str:
-        """The joint system of a MoCap stream: the one it names, or the one its markers fit."""
+        """Return the joint system of a MoCap stream: the one it names, or the one its markers fit."""
         named = self.hdtfusion.get("joint_system")
         if named in ("kinect", "xsens"):
             return named
@@ -113,9 +115,12 @@ class XdfStream:
         raise InputError(f"XDF stream {self.name!r}: its markers are neither Azure Kinect nor Xsens MVN joints")
 
     def skeletons(self) -> list[hf.Skeleton]:
-        """Every sample of a MoCap stream as a skeleton (metres; frame ``frame_id`` of the stream's
+        """Return every sample of a MoCap stream as a skeleton.
+
+        Every sample of a MoCap stream as a skeleton (metres; frame ``frame_id`` of the stream's
         hdtfusion description, else the stream's name made a valid tf2 frame id: letters, digits and
-        ``_``, as :attr:`topic` makes its name)."""
+        ``_``, as :attr:`topic` makes its name).
+        """
         if not self.is_skeleton:
             raise InputError(f"XDF stream {self.name!r} ({self.type}) is not a MoCap stream with positions")
         layout = MocapLayout.from_channels(self.channels, self.system())
@@ -139,8 +144,11 @@ class XdfStream:
 
 
 def _plain_name(name: str, default: str) -> str:
-    """``name`` with every run of characters other than letters, digits and ``_`` made one ``_``
-    (``"Xsens MVN"`` -> ``"Xsens_MVN"``): a valid ROS topic part and tf2 frame id."""
+    """Return ``name`` as a valid frame id.
+
+    ``name`` with every run of characters other than letters, digits and ``_`` made one ``_``
+    (``"Xsens MVN"`` -> ``"Xsens_MVN"``): a valid ROS topic part and tf2 frame id.
+    """
     return re.sub(r"[^A-Za-z0-9_]+", "_", name).strip("_") or default
 
 
@@ -153,13 +161,16 @@ class XdfRecording:
     unix_offset_s: float | None  # recorder's LSL clock -> Unix, when a stream told it
 
     def __repr__(self) -> str:
+        """Describe the recording and its streams."""
         kinds = ", ".join(f"{s.name} ({s.type}, {len(s.stamps)})" for s in self.streams)
         return f"XdfRecording({self.path}: {kinds})"
 
 
 def _stream_of(s: dict, synchronize_clocks: bool) -> tuple[XdfStream, float | None]:
-    """One stream pyxdf read, and the Unix offset its hdtfusion description gives (or None); a
-    header value of the wrong kind raises what Python raises, turned into an InputError by the caller."""
+    """One stream pyxdf read, and the Unix offset its hdtfusion description gives (or None).
+
+    A header value of the wrong kind raises what Python raises, turned into an InputError by the caller.
+    """
     info = s["info"]
     desc = (info.get("desc") or [None])[0] or {}
     chans = []
@@ -197,7 +208,9 @@ _ITEM_BYTES = {"float32": 4, "double64": 8, "int8": 1, "int16": 2, "int32": 4, "
 
 
 def check_chunks(path: Any) -> None:
-    """Walk an XDF file's chunks and refuse, with an :class:`~hdtfusion.InputError` naming the chunk's
+    """Check an XDF file's chunks against its bytes before it is parsed.
+
+    Walk an XDF file's chunks and refuse, with an :class:`~hdtfusion.InputError` naming the chunk's
     offset, one whose length runs past the end of the file, a stream header whose channel count or
     format cannot be, and a Samples chunk that declares more samples than its bytes can hold (each
     sample takes at least one byte for its time stamp and ``channel_count`` values of its format; a
@@ -249,7 +262,7 @@ def check_chunks(path: Any) -> None:
 
 
 def _safe_name(s: Any, k: int) -> str:
-    """The stream's name for a message, whatever its header holds."""
+    """Return the stream's name for a message, whatever its header holds."""
     try:
         return repr(str(_first(s["info"], "name")))
     except Exception:  # the header is what is broken
@@ -307,8 +320,9 @@ def read_xdf(path: Any, *, synchronize_clocks: bool = True, dejitter_timestamps:
 
 
 def convert(source: Any, out: Any, *, chunk_s: float = 1.0, progress: bool = True) -> dict[str, int]:
-    """Write the streams of an XDF file (a path, or what :func:`read_xdf` gave for it) as an MCAP
-    recording; returns messages per topic.
+    """Write the streams of an XDF file (a path, or what :func:`read_xdf` gave for it) as an MCAP recording.
+
+    Returns messages per topic.
 
     MoCap streams become ``StampedSkeleton`` topics, other numeric streams ``SignalChunk`` topics in
     chunks of ``chunk_s`` seconds (one message per sample for an irregular stream), all written in

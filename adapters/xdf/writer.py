@@ -53,8 +53,11 @@ __all__ = ["XdfWriter"]
 
 
 class XdfWriter:
-    """Build an XDF file in memory: ``add_stream`` (or ``add_stream_header``, ``add_stream_xml``),
-    ``samples``, ``clock_offset``, ``footer``, ``save``."""
+    """Build an XDF file in memory.
+
+    ``add_stream`` (or ``add_stream_header``, ``add_stream_xml``), ``samples``, ``clock_offset``,
+    ``footer``, ``save``.
+    """
 
     def __init__(self) -> None:
         self.parts = [b"XDF:", _chunk(1, _xml("info", {"version": "1.0"}).encode())]
@@ -63,6 +66,7 @@ class XdfWriter:
     def add_stream(
         self, sid: int, name: str, type_: str, channel_count: int, srate: float, fmt: str, desc: Any = None
     ) -> None:
+        """Write a stream header from its fields."""
         info = {
             "name": name,
             "type": type_,
@@ -77,18 +81,25 @@ class XdfWriter:
         self.parts.append(_chunk(2, struct.pack("<I", sid) + _xml("info", info).encode()))
 
     def add_stream_header(self, sid: int, header: dict) -> None:
-        """A stream header from :func:`hdtfusion.adapters.lsl.stream_header` (as an outlet describes
-        itself, plus the recorder's ``created_at``)."""
+        """Write a stream header made by :func:`hdtfusion.adapters.lsl.stream_header`.
+
+        A stream header from :func:`hdtfusion.adapters.lsl.stream_header` (as an outlet describes
+        itself, plus the recorder's ``created_at``).
+        """
         self.formats[sid] = header["channel_format"]
         info = {k: v for k, v in header.items() if k != "desc"} | {"created_at": 0.0, "desc": header["desc"]}
         self.parts.append(_chunk(2, struct.pack("<I", sid) + _xml("info", info).encode()))
 
     def add_stream_xml(self, sid: int, xml: str, fmt: str) -> None:
-        """A stream header as given (the XML a liblsl outlet describes itself with)."""
+        """Write a stream header as given.
+
+        A stream header as given (the XML a liblsl outlet describes itself with).
+        """
         self.formats[sid] = fmt
         self.parts.append(_chunk(2, struct.pack("<I", sid) + xml.encode()))
 
     def samples(self, sid: int, stamps: Any, values: Any) -> None:
+        """Write a Samples chunk of a stream."""
         fmt = self.formats[sid]
         out = [struct.pack("<I", sid), _varlen(len(stamps))]
         for t, row in zip(stamps, values):
@@ -102,12 +113,15 @@ class XdfWriter:
         self.parts.append(_chunk(3, b"".join(out)))
 
     def clock_offset(self, sid: int, collection_time: float, offset: float) -> None:
+        """Write a ClockOffset chunk of a stream."""
         self.parts.append(_chunk(4, struct.pack("<Idd", sid, collection_time, offset)))
 
     def footer(self, sid: int, first: float, last: float, count: int) -> None:
+        """Write a StreamFooter chunk of a stream."""
         info = {"first_timestamp": first, "last_timestamp": last, "sample_count": count}
         self.parts.append(_chunk(6, struct.pack("<I", sid) + _xml("info", info).encode()))
 
     def save(self, path: Any) -> None:
+        """Write the file."""
         with open(path, "wb") as f:
             f.write(b"".join(self.parts))

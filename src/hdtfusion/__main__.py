@@ -1,3 +1,5 @@
+"""Run the command line: ``python -m hdtfusion``."""
+
 import sys
 
 from .app.cli import main

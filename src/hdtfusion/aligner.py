@@ -144,8 +144,11 @@ class AlignmentStep:
         n_clusters: int,
         skew: float,
     ) -> AlignmentStep:
-        """An aligned step from the quaternion and translation floats of the frame and the estimate
-        (the streaming hot path: the Transform objects are made when first read)."""
+        """Return an aligned step from the frame's and the estimate's floats.
+
+        An aligned step from the quaternion and translation floats of the frame and the estimate
+        (the streaming hot path: the Transform objects are made when first read).
+        """
         obj = cls.__new__(cls)
         obj._stamp, obj._frame, obj._est, obj._skipped = stamp, None, None, None
         obj._rms, obj._n_pairs, obj._n_clusters, obj._flipped, obj._skew = rms, n_pairs, n_clusters, False, skew
@@ -154,42 +157,51 @@ class AlignmentStep:
 
     @property
     def stamp(self) -> float:
+        """Stamp of the reference frame (seconds)."""
         return self._stamp
 
     @property
     def frame_transform(self) -> Transform | None:
+        """The frame's own fit ``T_reference_moving``, None when the frame was skipped."""
         if self._frame is None and self._frame_qt is not None:
             self._frame = Transform.from_quaternion(*self._frame_qt, check=False)
         return self._frame
 
     @property
     def transform(self) -> Transform | None:
+        """The buffer's estimate after this step, None before the first."""
         if self._est is None and self._est_qt is not None:
             self._est = Transform.from_quaternion(*self._est_qt, check=False)
         return self._est
 
     @property
     def skipped(self) -> str | None:
+        """Why the frame was skipped (one of :data:`SKIP_REASONS`), None when it was aligned."""
         return self._skipped
 
     @property
     def rms(self) -> float:
+        """RMS residual of the frame's fit (m), NaN when skipped before the fit."""
         return self._rms
 
     @property
     def n_rotation_pairs(self) -> int:
+        """Rotation pairs with both joints known."""
         return self._n_pairs
 
     @property
     def n_clusters(self) -> int:
+        """Clusters in the buffer after this step."""
         return self._n_clusters
 
     @property
     def flipped(self) -> bool:
+        """Whether the reference skeleton was found mirrored (left and right swapped)."""
         return self._flipped
 
     @property
     def skew(self) -> float:
+        """Stamp difference to the paired moving skeleton (seconds)."""
         return self._skew
 
     def _fields(self) -> tuple:
@@ -206,6 +218,7 @@ class AlignmentStep:
         )
 
     def __eq__(self, other: object) -> bool:
+        """Compare every field."""
         if not isinstance(other, AlignmentStep):
             return NotImplemented
         return self._fields() == other._fields()
@@ -213,6 +226,7 @@ class AlignmentStep:
     __hash__ = None  # type: ignore[assignment]
 
     def __repr__(self) -> str:
+        """Show the fields."""
         names = (
             "stamp",
             "frame_transform",
@@ -294,7 +308,7 @@ class SkeletonAligner:
 
     # --- one pair -------------------------------------------------------------------------------
     def reference_points(self, reference: Skeleton) -> np.ndarray:
-        """The rows of ``reference`` the fit uses (NaN where missing or below ``min_confidence``)."""
+        """Return the rows of ``reference`` the fit uses (NaN where missing or below ``min_confidence``)."""
         return self.reference_rows.confident_points(reference, self.config.min_confidence)
 
     def align_pair(self, reference: Skeleton, moving: Skeleton) -> AlignmentStep:

@@ -68,9 +68,11 @@ class SequenceAlignment:
     moving_frame: str | None = None
 
     def __len__(self) -> int:
+        """Return the number of steps."""
         return int(self.stamps.shape[0])
 
     def __repr__(self) -> str:
+        """Summarise the alignment."""
         n_ok = int((self.skip_code < 0).sum())
         span = float(self.stamps[-1] - self.stamps[0]) if len(self) else 0.0
         skipped = ", ".join(f"{k}: {v:,}" for k, v in self.skip_counts().items()) or "none"
@@ -98,8 +100,10 @@ class SequenceAlignment:
     def in_frame(
         self, frame_tree: Any, root: str, *, reference_frame: str | None = None, moving_frame: str | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        r"""The estimate of every step as ``T_root_movroot``: the moving skeleton's root frame (the
-        drifting inertial frame) seen from ``root`` (for example ``world``).
+        r"""Return the estimate of every step as ``T_root_movroot``.
+
+        The moving skeleton's root frame (the drifting inertial frame) seen from ``root`` (for example
+        ``world``).
 
         .. math:: T_{root,movroot} = T_{root,ref}\; T_{ref,mov}[k]\; T_{movroot,mov}^{-1}
 
@@ -144,8 +148,11 @@ class SequenceAlignment:
         return [None if c < 0 else SKIP_REASONS[c] for c in self.skip_code.tolist()]
 
     def drift(self, **options: Any) -> DriftEstimate:
-        """Robust drift rates of the estimate over the aligned steps
-        (:func:`hdtfusion.drift.estimate_drift`; ``options`` are passed on)."""
+        """Fit robust drift rates to the estimate over the aligned steps.
+
+        Robust drift rates of the estimate over the aligned steps
+        (:func:`hdtfusion.drift.estimate_drift`; ``options`` are passed on).
+        """
         ok = self.skip_code < 0
         return estimate_drift(self.stamps[ok], self.rotation[ok], self.translation[ok], **options)
 
@@ -174,7 +181,7 @@ class SequenceAlignment:
         )
 
     def transform_at(self, times: Any) -> tuple[np.ndarray, np.ndarray]:
-        """The estimate in force at each time (the last step at or before it; causal).
+        """Return the estimate in force at each time (the last step at or before it; causal).
 
         Returns ``(rotation (K, 3, 3), translation (K, 3))``, NaN before the first estimate.
         """
@@ -405,7 +412,7 @@ def _buffer_pass(
 
 
 def _frame_id(frames: Any) -> str | None:
-    """The frame id of the first skeleton of a sequence of skeletons (None for an array)."""
+    """Return the frame id of the first skeleton of a sequence of skeletons (None for an array)."""
     if isinstance(frames, np.ndarray) or not isinstance(frames, Sequence):
         return None
     first = next((f for f in frames if f is not None), None)

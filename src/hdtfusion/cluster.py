@@ -26,14 +26,14 @@ log = logging.getLogger(__name__)
 
 
 def _translation_term(a: Sequence[float], b: Sequence[float], inv_t: float) -> float:
-    """The translation term of the normalized distance, ``min(|a - b| / max_translation, 1)``."""
+    """Return the translation term of the normalized distance, ``min(|a - b| / max_translation, 1)``."""
     dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
     d = math.sqrt(dx * dx + dy * dy + dz * dz) * inv_t
     return d if d < 1.0 else 1.0
 
 
 def _rotation_term(a: Sequence[float], b: Sequence[float], inv_r: float) -> float:
-    """The rotation term, ``min(2 acos|<a, b>| / max_rotation, 1)`` (the reference's formula)."""
+    """Return the rotation term, ``min(2 acos|<a, b>| / max_rotation, 1)`` (the reference's formula)."""
     dot = abs(a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3])
     d = 2.0 * math.acos(dot if dot < 1.0 else 1.0) * inv_r
     return d if d < 1.0 else 1.0
@@ -122,22 +122,27 @@ class ClusterBuffer:
     # --- parameters -----------------------------------------------------------------------------
     @property
     def weight(self) -> float:
+        """The weight ``w`` of the means."""
         return self._w
 
     @property
     def time_threshold(self) -> float:
+        """Seconds after which a cluster's last push makes it stale."""
         return self._tau
 
     @property
     def clustering_threshold(self) -> float:
+        """Normalised distance under which a transform joins a cluster."""
         return self._c
 
     @property
     def max_translation(self) -> float:
+        """Translation (m) that counts as distance 1."""
         return self._max_t
 
     @property
     def max_rotation(self) -> float:
+        """Rotation (rad) that counts as distance 1."""
         return self._max_r
 
     # --- state ----------------------------------------------------------------------------------
@@ -163,11 +168,13 @@ class ClusterBuffer:
         return self._clusters[0].mean_quat if self._clusters else None
 
     def __len__(self) -> int:
-        """The number of clusters."""
+        """Return the number of clusters."""
         return len(self._clusters)
 
     def push_quat(self, q: tuple[float, float, float, float], t: tuple[float, float, float], stamp: float) -> None:
-        """:meth:`push` for a unit quaternion ``q`` (``(x, y, z, w)``, ``w >= 0``) and a translation
+        """Push a unit quaternion and a translation given as floats.
+
+        :meth:`push` for a unit quaternion ``q`` (``(x, y, z, w)``, ``w >= 0``) and a translation
         ``t`` given as Python floats, unchecked: the fast path for values the caller computed.
 
         The cluster-buffer algorithm (docs/method.md, section 4): expire old clusters, join the
@@ -235,5 +242,6 @@ class ClusterBuffer:
         self._clusters.clear()
 
     def __repr__(self) -> str:
+        """Show the weight and the clusters' sizes."""
         sizes = [c.size for c in self._clusters]
         return f"ClusterBuffer(weight={self._w}, clusters={sizes})"

@@ -1,5 +1,8 @@
-"""Configuration of the skeleton aligner, from Python or from YAML (hdtfusion's own layout or the
-reference node's ``marker_ids.yaml``)."""
+"""Configuration of the skeleton aligner, from Python or from YAML.
+
+Configuration of the skeleton aligner, from Python or from YAML (hdtfusion's own layout or the
+reference node's ``marker_ids.yaml``).
+"""
 
 from __future__ import annotations
 
@@ -63,8 +66,11 @@ def _number_in(v: Any, key: str, lo: float, hi: float, lo_open: bool, path: str 
 
 
 def _marker_entries(data: Mapping, group: str, prefix: str, path: str | None, systems: list[str]) -> dict:
-    """The ids of a reference-layout group (``rotation_markers``: a list of entry names, each entry a
-    mapping of ``<system>_id`` keys) per system; new systems are appended to ``systems``."""
+    """Return the ids of a reference-layout marker group, per system.
+
+    The ids of a reference-layout group (``rotation_markers``: a list of entry names, each entry a
+    mapping of ``<system>_id`` keys) per system; new systems are appended to ``systems``.
+    """
     if group not in data:
         raise ConfigError("missing key", key=prefix + group, path=path)
     names = data[group]
@@ -121,7 +127,7 @@ def _normalise_ids(value: Any, key: str, systems: tuple[str, str], path: str | N
 
 
 def load_yaml(path: str | Path, what: str) -> Any:
-    """The parsed contents of the YAML file at ``path``.
+    """Return the parsed contents of the YAML file at ``path``.
 
     Raises :class:`ConfigError` carrying the path when the file cannot be read ("cannot read the
     <what>") or is not valid YAML.
@@ -200,6 +206,7 @@ class AlignerConfig:
     detect_flips: bool = True
 
     def __post_init__(self) -> None:
+        """Check every field (see :class:`AlignerConfig`)."""
         self._validate(None)
 
     def _validate(self, path: str | None) -> None:
@@ -234,19 +241,28 @@ class AlignerConfig:
     # --- presets --------------------------------------------------------------------------------
     @classmethod
     def original(cls) -> AlignerConfig:
-        """Exactly the reference node: its joint mapping, w = 0.95, 10 s / 0.5, 2 m / 2π (its cluster
-        threshold defect included, see docs/method.md), pairing ``"latest"``, no flip detection."""
+        """Exactly the reference node.
+
+        Its joint mapping, w = 0.95, 10 s / 0.5, 2 m / 2π (its cluster threshold defect included, see
+        docs/method.md), pairing ``"latest"``, no flip detection.
+        """
         return cls(max_rotation=2 * math.pi, pairing="latest", detect_flips=False)
 
     @classmethod
     def lab_default(cls) -> AlignerConfig:
-        """The lab default, the same as ``AlignerConfig()``: max_rotation = π (so a ~180° flip opens
-        its own cluster), nearest-in-time pairing with interpolation, flip detection."""
+        """Return the lab default, the same as ``AlignerConfig()``.
+
+        Max_rotation = π (so a ~180° flip opens its own cluster), nearest-in-time pairing with
+        interpolation, flip detection.
+        """
         return cls()
 
     def describe(self) -> str:
-        """One line naming the configuration: the preset it equals, or the fields that differ from
-        the lab default.
+        """Name the configuration in one line.
+
+        One line naming the configuration: the preset it equals, or the fields that differ from the lab default.
+
+
 
         Examples
         --------
@@ -268,7 +284,7 @@ class AlignerConfig:
         return "lab default with " + ", ".join(changed)
 
     def replace(self, **changes: Any) -> AlignerConfig:
-        """A copy with some fields changed (validated again)."""
+        """Return a copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:

@@ -56,7 +56,7 @@ def rotation_distance(a: Transform, b: Transform) -> float:
 def normalized_distance(
     a: Transform, b: Transform, max_translation: float = 2.0, max_rotation: float = 2 * np.pi
 ) -> float:
-    """The larger of the translation and rotation distances, each divided by its maximum and capped at 1.
+    """Return the larger of the translation and rotation distances, each divided by its maximum and capped at 1.
 
     Parameters
     ----------

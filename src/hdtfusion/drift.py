@@ -64,6 +64,7 @@ class DriftEstimate:
     n: int
 
     def __repr__(self) -> str:
+        """Show the rates."""
         return (
             f"DriftEstimate(translation_mm_s={self.translation_mm_s:.4g}, rotation_mrad_s={self.rotation_mrad_s:.4g}, "
             f"n={self.n}, bins={self.t_s.size})"
@@ -71,8 +72,11 @@ class DriftEstimate:
 
 
 def theil_sen(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
-    r"""The Theil–Sen line ``y ≈ slope * x + intercept``: the median of the pairwise slopes and the
-    median residual. O(n²) memory: meant for a few hundred points.
+    r"""Fit the Theil–Sen line ``y ≈ slope * x + intercept``.
+
+    The Theil–Sen line ``y ≈ slope * x + intercept``: the median of the pairwise slopes and the median residual.
+
+    O(n²) memory: meant for a few hundred points.
 
     Examples
     --------

@@ -77,7 +77,7 @@ def angle_difference(a: Any, b: Any) -> np.ndarray:
 
 
 def distance_from_identity(rotation: Any, translation: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Translation norm (m) and rotation angle (rad) of a stack of transforms ``(K, 3, 3)``, ``(K, 3)``."""
+    """Return the translation norm and rotation angle of a stack of transforms."""
     R = check_shape(as_float_array(rotation, "rotation"), (None, 3, 3), "rotation")
     t = check_shape(as_float_array(translation, "translation"), (None, 3), "translation")
     return np.linalg.norm(t, axis=1), rotation_angle(np.broadcast_to(np.eye(3), R.shape), R)
@@ -109,9 +109,12 @@ def apply_transforms(rotation: np.ndarray, translation: np.ndarray, points: np.n
 def aligned_positions(
     result: Any, stamps: np.ndarray, positions: np.ndarray, T_world_reference: Transform | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Moving-stream positions ``(K, J, 3)`` at ``stamps`` mapped by the estimate in force then
+    """Map moving-stream positions by the estimate in force, into the world.
+
+    Moving-stream positions ``(K, J, 3)`` at ``stamps`` mapped by the estimate in force then
     (causal: the last step at or before each stamp), and then into world by ``T_world_reference``.
-    NaN before the first estimate."""
+    NaN before the first estimate.
+    """
     R, t = result.transform_at(stamps)
     if T_world_reference is not None:
         Rw, tw = T_world_reference.rotation, T_world_reference.translation
@@ -121,8 +124,11 @@ def aligned_positions(
 
 
 def smooth_positions(positions: np.ndarray, stamps: np.ndarray, window_s: float) -> np.ndarray:
-    """Centred moving average of ``(T, J, 3)`` positions over ``window_s`` seconds (NaN-aware: a
-    missing value is left out of its neighbours' means and stays missing)."""
+    """Smooth ``(T, J, 3)`` positions with a centred moving average.
+
+    Centred moving average of ``(T, J, 3)`` positions over ``window_s`` seconds (NaN-aware: a
+    missing value is left out of its neighbours' means and stays missing).
+    """
     from scipy.ndimage import uniform_filter1d
 
     dt = float(np.median(np.diff(stamps))) if stamps.size > 1 else 1.0

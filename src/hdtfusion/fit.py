@@ -1,5 +1,7 @@
-r"""The per-frame fit, in one place: one batched kernel per rule, which the whole-recording path
-calls on every frame at once and the streaming path on a batch of one.
+r"""The per-frame fit, in one place.
+
+One batched kernel per rule, which the whole-recording path calls on every frame at once and the
+streaming path on a batch of one.
 
 One frame gives the reference points :math:`P` (markerless) and the moving points :math:`Q`
 (inertial) of the configured joints: ``n`` rotation rows, then the translation rows. The fit
@@ -92,8 +94,10 @@ SKIP_MIRRORED = "mirrored reference skeleton"
 
 # --- the rules of the flip test (on quaternions of the fits) ----------------------------------------
 def mirror_permutation(system: str, ids: tuple[int, ...]) -> tuple[int, ...] | None:
-    """Positions ``k`` such that ``ids[k]`` is the left/right mirror of ``ids[i]``; None if the id set
-    is not closed under mirroring or the system is unknown."""
+    """Positions ``k`` such that ``ids[k]`` is the left/right mirror of ``ids[i]``.
+
+    None if the id set is not closed under mirroring or the system is unknown.
+    """
     names = JOINT_SETS.get(system)
     if names is None:
         return None
@@ -118,7 +122,7 @@ def mirror_permutation(system: str, ids: tuple[int, ...]) -> tuple[int, ...] | N
 
 
 def flip_decision(q: Quat, rms: float, mirrored: tuple[Quat, float] | None, estimate_q: Quat | None) -> bool:
-    """Is this frame a front/back flip of the tracker (left/right labels swapped)?
+    """Tell whether a frame is a front/back flip of the tracker (left/right labels swapped).
 
     Yes when the mirrored labelling fits better by more than :data:`FLIP_MARGIN` (the evidence of
     the frame alone, decisive on real data), or, when the frame is far from the estimate (more than
@@ -138,16 +142,20 @@ def flip_decision(q: Quat, rms: float, mirrored: tuple[Quat, float] | None, esti
 
 
 def needs_estimate_check(q: Quat, rms: float, estimate_q: Quat) -> bool:
-    """Whether the estimate-based flip test applies: the frame is more than
-    :data:`FLIP_CHECK_ANGLE` from the estimate (|<q_est, q>| = cos(angle / 2)) or fits worse than
-    :data:`FLIP_CHECK_RMS`."""
+    """Whether the estimate-based flip test applies.
+
+    The frame is more than :data:`FLIP_CHECK_ANGLE` from the estimate (|<q_est, q>| = cos(angle / 2)) or
+    fits worse than :data:`FLIP_CHECK_RMS`.
+    """
     ex, ey, ez, ew = estimate_q
     return rms > FLIP_CHECK_RMS or abs(ex * q[0] + ey * q[1] + ez * q[2] + ew * q[3]) <= _COS_HALF_CHECK
 
 
 def flip_by_estimate(q: Quat, rms: float, q_m: Quat, rms_m: float, estimate_q: Quat) -> bool:
-    """The estimate-based part of :func:`flip_decision`: the mirrored fit is about as good and
-    closer to the estimate."""
+    """Return the estimate-based part of :func:`flip_decision`.
+
+    The mirrored fit is about as good and closer to the estimate.
+    """
     d_direct = angle_of(relative(estimate_q, q))
     return angle_of(relative(estimate_q, q_m)) < d_direct and rms_m <= max(1.5 * rms, rms + 0.03)
 
@@ -156,9 +164,12 @@ def flip_by_estimate(q: Quat, rms: float, q_m: Quat, rms_m: float, estimate_q: Q
 def _batch_moments(
     moving: np.ndarray, reference: np.ndarray, valid: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Centred cross-covariances ``H (T, 3, 3)``, centred sums of squares ``ss (T,)`` and ``1 / n``
+    """Return the centred moments of a stack of frames.
+
+    Centred cross-covariances ``H (T, 3, 3)``, centred sums of squares ``ss (T,)`` and ``1 / n``
     of the valid rows of each frame (the sums over joints as matrix products: numpy's reductions
-    over a short middle axis are several times slower)."""
+    over a short middle axis are several times slower).
+    """
     w = valid.astype(np.float64)
     n = w.sum(axis=1)
     inv_n = 1.0 / np.where(n > 0, n, 1.0)
@@ -261,9 +272,12 @@ def kabsch_rotations_batch(
 
 
 def _polar_newton(X: np.ndarray, iterations: int = 12) -> tuple[np.ndarray, np.ndarray]:
-    """Orthogonal polar factors of nonsingular 3x3 matrices (det > 0) by scaled Newton iteration
+    """Return the orthogonal polar factors of 3x3 matrices by scaled Newton iteration.
+
+    Orthogonal polar factors of nonsingular 3x3 matrices (det > 0) by scaled Newton iteration
     (Higham, "Computing the polar decomposition", 1986), on element arrays. Returns the factors and
-    a mask of those that converged to an orthonormal matrix."""
+    a mask of those that converged to an orthonormal matrix.
+    """
     x = [X[:, i, j].copy() for i in range(3) for j in range(3)]
     for k in range(iterations):
         a, b, c, e, f, g, h, i_, j = x
@@ -425,10 +439,13 @@ def fit_frames(P: np.ndarray, Q: np.ndarray, n_rotation: int, mirror: np.ndarray
 def estimate_flip(
     fits: FrameFits, i: int, q: Quat, rms: float, P: np.ndarray, Q: np.ndarray, mirror: np.ndarray, estimate_q: Quat
 ) -> bool:
-    """The estimate-based flip test (:func:`flip_decision`'s second part) of frame ``i`` of ``fits``,
+    """Run the estimate-based flip test on one frame of a batch fit.
+
+    The estimate-based flip test (:func:`flip_decision`'s second part) of frame ``i`` of ``fits``,
     fitted as ``q`` with ``rms``, against the estimate in force ``estimate_q``; ``P``, ``Q`` hold the
     frame's rows (``(S, n + n_t, 3)``). Only the frames ``fits.maybe_flipped`` marks can be flipped
-    this way; the mirrored rotation is taken from ``fits`` when it was computed ahead, else fitted."""
+    this way; the mirrored rotation is taken from ``fits`` when it was computed ahead, else fitted.
+    """
     if not fits.maybe_flipped[i] or not needs_estimate_check(q, rms, estimate_q):
         return False
     if fits.mirrored_rms[i] == fits.mirrored_rms[i]:  # computed ahead, with the other badly fitting frames
@@ -461,10 +478,11 @@ _NOT_SKIPPED = np.full(1, -1, dtype=np.int8)
 
 
 class FrameFitter:
-    """The per-frame fit of one joint mapping: ``n_rotation`` rotation rows then ``n_translation``
-    translation rows, with flip detection when ``mirror`` (the left/right row permutation of the
-    rotation rows) is given. A frame is :func:`fit_frames` of a batch of one, then
-    :func:`estimate_flip` against the estimate in force.
+    """The per-frame fit of one joint mapping.
+
+    ``n_rotation`` rotation rows then ``n_translation`` translation rows, with flip detection when
+    ``mirror`` (the left/right row permutation of the rotation rows) is given. A frame is
+    :func:`fit_frames` of a batch of one, then :func:`estimate_flip` against the estimate in force.
 
     Examples
     --------
@@ -483,8 +501,11 @@ class FrameFitter:
         self.mirror = None if mirror is None else np.asarray(mirror, dtype=np.int64)
 
     def fit(self, P: np.ndarray, Q: np.ndarray, estimate_q: Quat | None = None) -> FrameFit:
-        """Fit one frame: ``P`` reference rows and ``Q`` moving rows, ``(n_rotation + n_translation, 3)``
-        (NaN = missing). ``estimate_q``: the current estimate's quaternion, for the flip test."""
+        """Fit one frame.
+
+        Fit one frame: ``P`` reference rows and ``Q`` moving rows, ``(n_rotation + n_translation, 3)``
+        (NaN = missing). ``estimate_q``: the current estimate's quaternion, for the flip test.
+        """
         P1, Q1 = P[None], Q[None]
         fits = fit_frames(P1, Q1, self.n_rotation, self.mirror, _NOT_SKIPPED)
         n_pairs, rms, code = int(fits.n_pairs[0]), float(fits.rms[0]), int(fits.skip[0])
@@ -503,7 +524,9 @@ class FrameFitter:
 
 
 class JointRows:
-    """The rows of a skeleton that hold the configured joint ids, cached per id layout (most
+    """The rows of a skeleton that hold the configured joint ids.
+
+    The rows of a skeleton that hold the configured joint ids, cached per id layout (most
     streams send the same ids every frame).
 
     Parameters

@@ -1,5 +1,8 @@
-r"""A tree of static transforms between named frames, and the root transform between two skeletons'
-frames (docs/conventions.md)."""
+r"""Static transforms between named frames, and the root transform between two skeletons' frames.
+
+A tree of static transforms between named frames, and the root transform between two skeletons'
+frames (docs/conventions.md).
+"""
 
 from __future__ import annotations
 
@@ -53,6 +56,7 @@ class FrameTree:
         return [(p, c, T) for c, (p, T) in self._parent.items()]
 
     def __contains__(self, frame: object) -> bool:
+        """Tell whether the tree knows ``frame``."""
         return frame in self._frames
 
     def _chain_root(self, frame: str) -> tuple[str, Transform]:
@@ -69,12 +73,15 @@ class FrameTree:
         return frame, T
 
     def root(self, frame: str) -> str:
-        """The root of the tree that holds ``frame`` (the frame itself if it has no parent)."""
+        """Return the root of the tree that holds ``frame`` (the frame itself if it has no parent)."""
         return self._chain_root(str(frame))[0]
 
     def to_root(self, frame: str) -> tuple[str, Transform]:
-        """``(root, T_root_frame)``: the root of ``frame``'s tree and the transform from the frame to
-        it (a frame unknown to the tree is its own root, with the identity)."""
+        """Return the root of ``frame``'s tree and the transform from the frame to it.
+
+        ``(root, T_root_frame)``: the root of ``frame``'s tree and the transform from the frame to
+        it (a frame unknown to the tree is its own root, with the identity).
+        """
         return self._chain_root(str(frame))
 
     def lookup(self, target: str, source: str) -> Transform:
@@ -95,7 +102,9 @@ class FrameTree:
 def root_transform(
     tree: FrameTree, T_ref_mov: Transform, reference_frame: str, moving_frame: str
 ) -> tuple[str, str, Transform]:
-    r"""The transform between the roots of the two skeletons' frame trees (docs/conventions.md,
+    r"""Return the transform between the roots of two skeletons' frame trees.
+
+    The transform between the roots of the two skeletons' frame trees (docs/conventions.md,
     "Frames and transforms").
 
     .. math:: T_{refroot,movroot} = T_{refroot,refskel}\; T_{ref,mov}\; T_{movroot,movskel}^{-1}

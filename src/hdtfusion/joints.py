@@ -100,7 +100,9 @@ _BY_NAME = {
 
 
 def joint_id(system: str, name_or_id: str | int) -> int:
-    """Id of a joint given by id or by name (case-insensitive; Kinect ``ShoulderRight`` or
+    """Return the id of a joint given by id or by name.
+
+    Id of a joint given by id or by name (case-insensitive; Kinect ``ShoulderRight`` or
     ``SHOULDER_RIGHT``; Xsens MVN segment ``RightUpperArm`` or its BVH name ``RightShoulder``).
 
     Examples
@@ -134,8 +136,10 @@ def joint_name(system: str, joint: int) -> str:
 
 
 def joint_system(ids: Iterable[int]) -> str | None:
-    """Which tracker a set of joint ids comes from: ``"kinect"`` when it holds 0, an id above 23 or
-    more than 23 ids; ``"xsens"`` when every id lies in 1..23; None otherwise (no ids, negative ids).
+    """Which tracker a set of joint ids comes from.
+
+    ``"kinect"`` when it holds 0, an id above 23 or more than 23 ids; ``"xsens"`` when every id lies in
+    1..23; None otherwise (no ids, negative ids).
 
     Examples
     --------
@@ -193,7 +197,7 @@ def register_joint_system(name: str, joints: Mapping[int, str], bones: Iterable[
 
 
 def system_of(skeleton: Any) -> str | None:
-    """The joint system of a skeleton: its own :attr:`~hdtfusion.Skeleton.system`, else a guess.
+    """Return the joint system of a skeleton: its own :attr:`~hdtfusion.Skeleton.system`, else a guess.
 
     The guess (:func:`joint_system`) is for foreign recordings that do not say. When the ids fit
     both built-in trackers and are not the whole Xsens set (ids within 1..23, fewer than 23), it
@@ -217,7 +221,9 @@ def system_of(skeleton: Any) -> str | None:
 
 
 def guess_system(ids: Iterable[int]) -> str | None:
-    """:func:`joint_system` of the ids, with a :class:`~hdtfusion.errors.JointSystemWarning` when
+    """Guess the joint system of ids, warning when the guess is ambiguous.
+
+    :func:`joint_system` of the ids, with a :class:`~hdtfusion.errors.JointSystemWarning` when
     the guess is ambiguous: ids within 1..23 but fewer than Xsens MVN's 23 fit the Azure Kinect too.
 
     Parameters

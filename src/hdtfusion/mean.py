@@ -29,7 +29,7 @@ __all__ = ["TransformMean"]
 
 
 def check_weight(weight: float) -> float:
-    """A forgetting factor in (0, 1], or InputError."""
+    """Return a forgetting factor in (0, 1], or InputError."""
     w = check_positive(weight, "weight")
     if w > 1.0:
         raise InputError(f"Expected `weight` in (0, 1], got {weight!r}.")
@@ -79,8 +79,11 @@ class TransformMean:
         self.push_quat(transform.as_quat_tuple(), tuple(transform.translation.tolist()))
 
     def push_quat(self, q: tuple[float, float, float, float], t: tuple[float, float, float]) -> None:
-        """Push a rotation ``q`` (unit quaternion ``(x, y, z, w)``, ``w >= 0``, 4 floats) and a
-        translation ``t`` (3 floats), unchecked: the fast path for values the caller computed."""
+        """Push a rotation and a translation given as floats.
+
+        Push a rotation ``q`` (unit quaternion ``(x, y, z, w)``, ``w >= 0``, 4 floats) and a
+        translation ``t`` (3 floats), unchecked: the fast path for values the caller computed.
+        """
         if self._q is None or self._t is None:
             self._q, self._t = q, t
         else:
@@ -115,4 +118,5 @@ class TransformMean:
         return 0.0 if self._size == 0 else 1.0 + self._W
 
     def __repr__(self) -> str:
+        """Show the weight, the count and the mean."""
         return f"{type(self).__name__}(weight={self._w}, size={self._size}, mean={self.mean!r})"

@@ -48,7 +48,7 @@ class OutputExistsError(HdtfusionError, FileExistsError):
 
 
 def partial_path(path: str | Path) -> Path:
-    """The first free name ``<stem>.partial<suffix>``, ``<stem>.partial-2<suffix>``, … beside ``path``.
+    """Return the first free name ``<stem>.partial<suffix>``, ``<stem>.partial-2<suffix>``, … beside ``path``.
 
     Examples
     --------
@@ -63,7 +63,7 @@ def partial_path(path: str | Path) -> Path:
 
 
 def _tag(k: int) -> str:
-    """The k-th partial tag: ``.partial``, ``.partial-2``, …"""
+    """Return the k-th partial tag: ``.partial``, ``.partial-2``, and so on."""
     return ".partial" if k == 1 else f".partial-{k}"
 
 
@@ -72,8 +72,10 @@ _TAG = r"\.partial(-[0-9]+)?"
 
 
 def is_partial(name: str, suffix: str = "") -> bool:
-    """Whether the file or folder ``name`` is a partial output: ``X.partial.mcap`` or
-    ``X.partial-2.mcap`` for ``suffix=".mcap"``, ``DIR.partial`` for a folder (``suffix=""``).
+    """Whether the file or folder ``name`` is a partial output.
+
+    ``X.partial.mcap`` or ``X.partial-2.mcap`` for ``suffix=".mcap"``, ``DIR.partial`` for a folder
+    (``suffix=""``).
 
     Examples
     --------
@@ -90,8 +92,11 @@ def _partial_names(p: Path) -> Iterator[Path]:
 
 
 def _stale_partials(p: Path, own: Path, suffix: str | None = None) -> list[Path]:
-    """The partial names of ``p`` (those :func:`_partial_names` or :func:`_folder_partials` give)
-    that exist beside it, other than ``own``."""
+    """Return the partial names of ``p`` left by earlier runs.
+
+    The partial names of ``p`` (those :func:`_partial_names` or :func:`_folder_partials` give)
+    that exist beside it, other than ``own``.
+    """
     stem, suffix = (p.stem, p.suffix) if suffix is None else (p.name, suffix)
     pattern = re.compile(re.escape(stem) + _TAG + re.escape(suffix))
     return [q for q in p.parent.glob(f"{stem}.partial*{suffix}") if q != own and pattern.fullmatch(q.name)]
@@ -109,8 +114,11 @@ _P = TypeVar("_P", bound="_Staged")
 
 
 class _Staged:
-    """What both kinds of output share as context managers: commit when the block ends normally,
-    keep the partial output on Ctrl-C, discard it when the job failed."""
+    """What both kinds of output share as context managers.
+
+    Commit when the block ends normally, keep the partial output on Ctrl-C, discard it when the job
+    failed.
+    """
 
     def commit(self) -> Path:
         raise NotImplementedError
@@ -156,15 +164,20 @@ class SafeOutput(_Staged):
 
     @property
     def location(self) -> Path | None:
-        """Where the file is now: the output once committed, the partial name while being written or
-        when kept, None when discarded."""
+        """Return where the file is now.
+
+        Where the file is now: the output once committed, the partial name while being written or
+        when kept, None when discarded.
+        """
         if self.state == "committed":
             return self.path
         return None if self.state == "discarded" else self.partial
 
     def commit(self) -> Path:
-        """Rename the partial file to the output, and remove the partial files earlier runs left
-        beside it; returns the output's path."""
+        """Rename the partial file to the output, and remove the partial files earlier runs left beside it.
+
+        Returns the output's path.
+        """
         os.replace(self.partial, self.path)
         self.state = "committed"
         for stale in _stale_partials(self.path, self.partial):
@@ -172,8 +185,10 @@ class SafeOutput(_Staged):
         return self.path
 
     def finish(self, complete: bool) -> Path | None:
-        """:meth:`commit` when ``complete``, else :meth:`keep_partial`; the file's path (None if
-        nothing was written)."""
+        """:meth:`commit` when ``complete``, else :meth:`keep_partial`.
+
+        The file's path (None if nothing was written).
+        """
         if not self.partial.exists():
             self.state = "discarded"
             return None
@@ -252,13 +267,15 @@ def _folder_partials(path: Path) -> Iterator[Path]:
 
 
 def locations(outputs: list[SafeOutput]) -> str:
-    """The comma-separated :attr:`SafeOutput.location` of the outputs that hold something, or
-    ``"nothing"``."""
+    """Return the comma-separated :attr:`SafeOutput.location` of the outputs that hold something, or ``"nothing"``."""
     return ", ".join(str(o.location) for o in outputs if o.location is not None) or "nothing"
 
 
 def ended_normally(ended: str) -> bool:
-    """Whether a job that ended so (``"complete"``, ``"stopped by …"``, ``"interrupted …"``,
+    """Tell whether a job that ended so ended normally.
+
+    Whether a job that ended so (``"complete"``, ``"stopped by …"``, ``"interrupted …"``,
     ``"failed: …"``) produced a complete output: it ran to its end, or it had no set end and was
-    stopped (Ctrl-C or a signal is then how it ends)."""
+    stopped (Ctrl-C or a signal is then how it ends).
+    """
     return ended == "complete" or ended.startswith("stopped")

@@ -1,5 +1,7 @@
-r"""Pairing the two streams in time, in one place: the scalar path for streaming and the batched
-path for whole recordings, side by side (tested equal).
+r"""Pairing the two streams in time, in one place.
+
+The scalar path for streaming and the batched path for whole recordings, side by side (tested
+equal).
 
 ``"nearest"`` pairing (hdtfusion's default) takes, for a reference stamp :math:`t`, the moving
 samples :math:`t_a \le t \le t_b` that bracket it. When both are within ``max_skew`` of
@@ -24,7 +26,7 @@ __all__ = ["interpolate_moving", "interpolate_moving_batch", "pair_latest_batch"
 def interpolate_moving(
     stamps: Sequence[float], points: Sequence[np.ndarray], t: float, max_skew: float
 ) -> tuple[np.ndarray | None, float]:
-    """Moving points at time ``t`` from time-sorted samples.
+    """Interpolate moving points at time ``t`` from time-sorted samples.
 
     Interpolates linearly between the two samples that bracket ``t`` when both are within
     ``max_skew``; otherwise takes the nearer sample if it is within ``max_skew``; otherwise None.
@@ -84,8 +86,11 @@ def interpolate_moving_batch(
 
 
 def pair_latest_batch(rs: np.ndarray, ms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs formed by the reference node (latest of each, both cleared after a pair), with the two
-    streams merged by stamp (moving first on equal stamps)."""
+    """Pair the streams as the reference node does: the latest of each.
+
+    Pairs formed by the reference node (latest of each, both cleared after a pair), with the two
+    streams merged by stamp (moving first on equal stamps).
+    """
     events = sorted([(s, 0, i) for i, s in enumerate(ms.tolist())] + [(s, 1, i) for i, s in enumerate(rs.tolist())])
     ref_i, mov_i = [], []
     lr = lm = None

@@ -23,11 +23,13 @@ class Progress:
         self._last = 0.0
 
     def __enter__(self) -> Progress:
+        """Start: a line saying what runs, or the bar on a terminal."""
         if self.enabled and not self.tty:
             print(f"{self.desc} ...", file=self.stream, flush=True)
         return self
 
     def update(self, n: int = 1) -> None:
+        """Advance by ``n`` items."""
         self.n += n
         if not self.tty:
             return
@@ -41,6 +43,7 @@ class Progress:
         print(f"\r{self.desc:<28} [{bar:<30}] {100 * frac:5.1f}% {rate:,.0f}/s", end="", file=self.stream, flush=True)
 
     def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
+        """End: how long it took, or that it failed."""
         if not self.enabled:
             return
         dt = time.perf_counter() - self._t0

@@ -16,7 +16,9 @@ __all__ = [
 
 
 def quat_xyzw_from_matrix(rotation: np.ndarray) -> np.ndarray:
-    r"""Unit quaternions ``(..., 4)`` in ``(x, y, z, w)`` order, ``w >= 0``, of rotations ``(..., 3, 3)``.
+    r"""Convert rotation matrices ``(..., 3, 3)`` to unit quaternions ``(x, y, z, w)``, ``w >= 0``.
+
+    Unit quaternions ``(..., 4)`` in ``(x, y, z, w)`` order, ``w >= 0``, of rotations ``(..., 3, 3)``.
 
     Uses Shepperd's method: of the four candidates
     :math:`4q_w^2 = 1 + \operatorname{tr} R` and :math:`4q_i^2 = 1 + 2R_{ii} - \operatorname{tr} R`
@@ -36,7 +38,7 @@ def quat_xyzw_from_matrix(rotation: np.ndarray) -> np.ndarray:
 
 
 def _shepperd_map() -> tuple[np.ndarray, np.ndarray]:
-    """The linear map from the entries ``m[3 i + j] = R_ij`` to the four rows of 4 q_k q (x, y, z, w)."""
+    """Return the linear map from the entries ``m[3 i + j] = R_ij`` to the four rows of 4 q_k q (x, y, z, w)."""
     A = np.zeros((9, 4, 4))
     one = np.zeros((4, 4))
     e = {(i, j): 3 * i + j for i in range(3) for j in range(3)}

@@ -105,6 +105,7 @@ class Skeleton:
         _set_fields(self, id_arr, pos, check_stamp(stamp), str(frame_id), conf, int(skeleton_id), system, None)
 
     def __setattr__(self, name: str, value: Any) -> None:
+        """Refuse: a skeleton is immutable."""
         raise AttributeError(f"Skeleton is immutable: cannot set {name!r} (build a new one, e.g. with transformed())")
 
     def index_of(self, joint_ids: Any) -> np.ndarray:
@@ -125,7 +126,7 @@ class Skeleton:
         return out
 
     def transformed(self, transform: Any, frame_id: str | None = None) -> Skeleton:
-        """A copy with positions mapped by ``transform`` (``p' = R p + t``) into ``frame_id``."""
+        """Return a copy with positions mapped by ``transform`` (``p' = R p + t``) into ``frame_id``."""
         pos = transform.apply(self.positions)
         if not isinstance(pos, np.ndarray) or pos.shape != self.positions.shape:
             raise InputError(f"Expected `transform.apply` to return {self.positions.shape} points.")
@@ -137,9 +138,11 @@ class Skeleton:
         return out
 
     def __len__(self) -> int:
+        """Return the number of joints."""
         return int(self.ids.shape[0])
 
     def __repr__(self) -> str:
+        """Show the stamp, frame, system and joint counts."""
         known = int(np.isfinite(self.positions).all(axis=1).sum())
         system = "" if self.system is None else f", system={self.system!r}"
         return (

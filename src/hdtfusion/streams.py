@@ -57,15 +57,14 @@ class ClockMapping:
 
 
 class ClockWatch:
-    """Emit a clock item when a source's mapping is new or its offset has moved by more than
-    ``tolerance_s``."""
+    """Emit a clock item when a source's mapping is new or its offset has moved by more than ``tolerance_s``."""
 
     def __init__(self, clock: str, scale: float = 1.0, tolerance_s: float = 1e-4) -> None:
         self.clock, self.scale, self.tolerance_s = clock, float(scale), tolerance_s
         self._last: float | None = None
 
     def update(self, offset_s: float, stamp: float) -> Item | None:
-        """The item to yield for this offset, or None when the recorded mapping still holds."""
+        """Return the item to yield for this offset, or None when the recorded mapping still holds."""
         if self._last is not None and abs(offset_s - self._last) <= self.tolerance_s:
             return None
         self._last = float(offset_s)
@@ -80,7 +79,9 @@ class Source(Protocol):
     the device goes away. ``options`` holds the source's keys from the session file and ``name``.
     """
 
-    def __call__(self, options: dict) -> AsyncIterator[Item]: ...
+    def __call__(self, options: dict) -> AsyncIterator[Item]:
+        """Yield the items of one run of the device or file."""
+        ...
 
 
 @runtime_checkable
@@ -95,11 +96,17 @@ class Sink(Protocol):
     ``"stopped by the user"``, ``"interrupted"``, ``"failed: …"``), which a recording keeps.
     """
 
-    def write_item(self, source: str, item: Item) -> None: ...
+    def write_item(self, source: str, item: Item) -> None:
+        """Take one item of source ``source``."""
+        ...
 
-    def write_step(self, step: Any, frame_id: str) -> None: ...
+    def write_step(self, step: Any, frame_id: str) -> None:
+        """Take one alignment step, with the markerless skeleton's frame."""
+        ...
 
-    def close(self, ended: str = "complete") -> None: ...
+    def close(self, ended: str = "complete") -> None:
+        """End the sink, told how the session ended."""
+        ...
 
 
 # --- option checks shared by the sources and sinks ------------------------------------------------
@@ -107,8 +114,10 @@ Check = Callable[[Any, str], Any]
 
 
 def arrival_rate(arrivals: Sequence[float]) -> float:
-    """Items per second from their arrival times (seconds, oldest first): ``(n - 1) / span``, NaN
-    before two items or over no time."""
+    """Items per second from their arrival times (seconds, oldest first).
+
+    ``(n - 1) / span``, NaN before two items or over no time.
+    """
     span = arrivals[-1] - arrivals[0] if len(arrivals) > 1 else 0.0
     return (len(arrivals) - 1) / span if span > 0 else math.nan
 
@@ -146,14 +155,14 @@ def _fail(message: str, key: str) -> NoReturn:
 
 
 def boolean(value: Any, key: str) -> bool:
-    """A real YAML boolean (``true``/``false``); a quoted ``'false'`` is refused, not truthy."""
+    """Return a real YAML boolean (``true``/``false``); a quoted ``'false'`` is refused, not truthy."""
     if not isinstance(value, bool):
         _fail(f"expected true or false, got {value!r}", key)
     return value
 
 
 def number(*, low: float = -math.inf, high: float = math.inf, low_open: bool = False, integer: bool = False) -> Check:
-    """A check for a number in ``[low, high]`` (``(low, high]`` with ``low_open``), finite."""
+    """Return a check for a number in ``[low, high]`` (``(low, high]`` with ``low_open``), finite."""
 
     def check(value: Any, key: str) -> float:
         kind = "an integer" if integer else "a number"
@@ -175,14 +184,14 @@ port = number(low=0, high=65535, integer=True)
 
 
 def string(value: Any, key: str) -> str:
-    """A non-empty string."""
+    """Return a non-empty string."""
     if not isinstance(value, str) or not value:
         _fail(f"expected a non-empty string, got {value!r}", key)
     return value
 
 
 def one_of(*choices: Any) -> Check:
-    """A check for one of ``choices``."""
+    """Return a check for one of ``choices``."""
 
     def check(value: Any, key: str) -> Any:
         if value not in choices or isinstance(value, bool) != any(isinstance(c, bool) for c in choices if c == value):

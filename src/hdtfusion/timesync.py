@@ -33,9 +33,11 @@ def _system(s: Skeleton) -> str | None:
 
 
 def extent_signal(frames: Sequence[Skeleton | None], signals: str = "extent") -> tuple[np.ndarray, np.ndarray]:
-    """``(stamps (T,), signals (T, K))`` of a skeleton stream (None frames dropped; NaN where joints
-    are missing). ``signals="extent"``: head to ankles only; ``"limbs"``: also pelvis to each wrist
-    and wrist to wrist."""
+    """``(stamps (T,), signals (T, K))`` of a skeleton stream (None frames dropped; NaN where joints are missing).
+
+    ``signals="extent"``: head to ankles only; ``"limbs"``: also pelvis to each wrist and wrist to
+    wrist.
+    """
     skels = [s for s in frames if s is not None]
     if not skels:
         raise InputError("Expected at least one skeleton, got none.")

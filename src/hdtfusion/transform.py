@@ -105,8 +105,11 @@ class Transform:
         quat_xyzw: tuple[float, float, float, float] | None,
         translation3: tuple[float, float, float] | None,
     ) -> Transform:
-        """Build from a rotation matrix or a unit quaternion (Python floats, w >= 0) and a translation
-        given as 3 floats; the missing arrays are made when first read (hot paths)."""
+        """Build a transform without checks, from floats a kernel computed.
+
+        Build from a rotation matrix or a unit quaternion (Python floats, w >= 0) and a translation
+        given as 3 floats; the missing arrays are made when first read (hot paths).
+        """
         obj = object.__new__(cls)
         object.__setattr__(obj, "_rot", rotation)
         object.__setattr__(obj, "_q", quat_xyzw)
@@ -137,12 +140,13 @@ class Transform:
         return t
 
     def __setattr__(self, name: str, value: Any) -> None:
+        """Refuse: a transform is immutable."""
         raise AttributeError("Transform is immutable")
 
     # --- constructors -------------------------------------------------------------------------
     @classmethod
     def identity(cls) -> Transform:
-        """The identity transform."""
+        """Return the identity transform."""
         return cls._unchecked(np.eye(3), np.zeros(3))
 
     @classmethod
@@ -186,8 +190,11 @@ class Transform:
         return _readonly(np.array(self.as_quat_tuple()))
 
     def as_quat_tuple(self) -> tuple[float, float, float, float]:
-        """The rotation as a unit quaternion ``(x, y, z, w)``, ``w >= 0``, in Python floats (cached;
-        no array is made)."""
+        """Return the rotation as a unit quaternion ``(x, y, z, w)`` in Python floats.
+
+        The rotation as a unit quaternion ``(x, y, z, w)``, ``w >= 0``, in Python floats (cached;
+        no array is made).
+        """
         q = self._q
         if q is None:
             x, y, z, w = quat_xyzw_from_matrix(self._rotation).tolist()
@@ -205,11 +212,12 @@ class Transform:
 
     # --- group operations ---------------------------------------------------------------------
     def inverse(self) -> Transform:
-        r"""The inverse :math:`(R^\top, -R^\top t)`."""
+        r"""Return the inverse :math:`(R^\top, -R^\top t)`."""
         Rt = self._rotation.T.copy()
         return Transform._unchecked(Rt, -(Rt @ self._translation))
 
     def __matmul__(self, other: Transform) -> Transform:
+        """Compose: ``(A @ B).apply(p) == A.apply(B.apply(p))``."""
         if not isinstance(other, Transform):
             return NotImplemented
         return Transform._unchecked(
@@ -226,13 +234,14 @@ class Transform:
 
     # --- comparison and display ---------------------------------------------------------------
     def allclose(self, other: Transform, *, atol: float = 1e-9) -> bool:
-        """True when rotation and translation agree element-wise within ``atol``."""
+        """Tell whether rotation and translation agree element-wise within ``atol``."""
         return bool(
             np.allclose(self._rotation, other._rotation, rtol=0, atol=atol)
             and np.allclose(self._translation, other._translation, rtol=0, atol=atol)
         )
 
     def __eq__(self, other: object) -> bool:
+        """Compare rotation and translation exactly."""
         if not isinstance(other, Transform):
             return NotImplemented
         return bool(
@@ -242,9 +251,11 @@ class Transform:
     __hash__ = None  # type: ignore[assignment]
 
     def __repr__(self) -> str:
+        """Show the quaternion and the translation."""
         q = ", ".join(f"{v:.6g}" for v in self.quat_xyzw)
         t = ", ".join(f"{v:.6g}" for v in self._translation)
         return f"Transform(quat_xyzw=[{q}], translation=[{t}])"
 
     def __reduce__(self) -> tuple[type[Transform], tuple[np.ndarray, np.ndarray]]:
+        """Pickle as the rotation matrix and the translation."""
         return (Transform, (np.array(self._rotation), np.array(self._translation)))

@@ -187,8 +187,11 @@ class _AlignJob:
 
     # --- reading ------------------------------------------------------------------------------------
     def copy_and_feed(self, *, strict: bool, progress: bool) -> None:
-        """One pass over the source: copy every message, and hand the two skeleton streams on in the
-        order they were recorded (the order a live aligner would have seen)."""
+        """Copy every message and hand the two skeleton streams on, in one pass.
+
+        One pass over the source: copy every message, and hand the two skeleton streams on in the
+        order they were recorded (the order a live aligner would have seen).
+        """
         from hdtfusion.adapters import mcap_io
         from hdtfusion.adapters.mcap_io.reader import Decoders, channel_system, skeletons_from
         from hdtfusion.adapters.mcap_io.series import SeriesBuilder
@@ -224,7 +227,7 @@ class _AlignJob:
         self.builders = builders
 
     def take(self, skel: hf.Skeleton, *, reference: bool) -> None:
-        """A decoded skeleton: to the aligner (streaming) or to the lists (batch)."""
+        """Take a decoded skeleton: to the aligner (streaming) or to the lists (batch)."""
         if reference:
             self.ref_frame = skel.frame_id
             if self.batch:
@@ -241,9 +244,12 @@ class _AlignJob:
             self.write_aligned(skel)
 
     def align_collected(self, *, progress: bool) -> None:
-        """The batch path: :func:`hdtfusion.align_sequence` over the two topics as arrays, then the
+        """Align the two collected topics as arrays and write the outputs.
+
+        The batch path: :func:`hdtfusion.align_sequence` over the two topics as arrays, then the
         steps, ``/tf`` and the aligned skeleton written from the result's arrays: the messages the
-        streaming path writes one by one."""
+        streaming path writes one by one.
+        """
         from hdtfusion.adapters.mcap_io import RecordingError
 
         plan = self.plan
@@ -274,8 +280,11 @@ class _AlignJob:
             bar.update(1)
 
     def write_steps(self, res: Any) -> None:
-        """Every step's diagnostics on ``/hdtfusion/alignment`` and, where aligned, its estimate in the
-        root frames on ``/tf``: as :meth:`on_step` writes them, from the result's arrays."""
+        """Write every step's diagnostics and, where aligned, its estimate.
+
+        Every step's diagnostics on ``/hdtfusion/alignment`` and, where aligned, its estimate in the
+        root frames on ``/tf``: as :meth:`on_step` writes them, from the result's arrays.
+        """
         from hdtfusion.adapters.mcap_io import messages as M
         from hdtfusion.rotations import quat_xyzw_from_matrix
 
@@ -336,8 +345,10 @@ class _AlignJob:
         self.rotations.extend(R_root[aligned])
 
     def roots_of(self, R: np.ndarray, t: np.ndarray) -> tuple[str, str, np.ndarray, np.ndarray]:
-        """:meth:`root_of` for arrays of estimates ``(K, 3, 3)``, ``(K, 3)``: ``A T B`` composed as
-        :class:`~hdtfusion.Transform` composes (rotation ``A_R T_R``, then ``B``)."""
+        """:meth:`root_of` for arrays of estimates ``(K, 3, 3)``, ``(K, 3)``.
+
+        ``A T B`` composed as :class:`~hdtfusion.Transform` composes (rotation ``A_R T_R``, then ``B``).
+        """
         ref_root, mov_root, A, B = self.root_parts()
         if A is not None:
             R, t = A.rotation @ R, t @ A.rotation.T + A.translation
@@ -349,8 +360,11 @@ class _AlignJob:
     BLOCK = 4096
 
     def write_aligned_series(self, mov: Any, res: Any) -> None:
-        """Each moving frame in the reference root frame with the estimate in force at its stamp
-        (``/hdtfusion/aligned_skeleton``; markers at 10 Hz), computed :attr:`BLOCK` frames at a time."""
+        """Write each moving frame in the reference root frame, a block at a time.
+
+        Each moving frame in the reference root frame with the estimate in force at its stamp
+        (``/hdtfusion/aligned_skeleton``; markers at 10 Hz), computed :attr:`BLOCK` frames at a time.
+        """
         from hdtfusion.adapters.mcap_io import COLORS
 
         R_in, t_in = res.transform_at(mov.stamps)
@@ -409,9 +423,13 @@ class _AlignJob:
             self.rotations.append(T_root.rotation)
 
     def root_parts(self) -> tuple[str, str, hf.Transform | None, hf.Transform | None]:
-        """``(reference root, moving root, A, B)`` with ``T_root = A T B`` for the skeletons' frames:
+        """Return the parts of the root transform for the skeletons' frames.
+
+        ``(reference root, moving root, A, B)`` with ``T_root = A T B`` for the skeletons' frames.
+
         ``A`` the reference frame in its root, ``B`` the moving root in the moving frame (None for
-        identity), from the recording's static calibrations, cached per pair of frames."""
+        identity), from the recording's static calibrations, cached per pair of frames.
+        """
         key = (self.ref_frame, self.mov_frame)
         hit = self._root_parts.get(key)
         if hit is None:
@@ -423,14 +441,17 @@ class _AlignJob:
         return hit
 
     def root_of(self, step_T: hf.Transform) -> tuple[str, str, hf.Transform]:
-        """A step's ``reference frame <- moving frame`` estimate as ``reference root <- moving root``
-        through the recording's static calibrations (:meth:`root_parts`)."""
+        """Return a step's estimate between the two roots.
+
+        A step's ``reference frame <- moving frame`` estimate as ``reference root <- moving root``
+        through the recording's static calibrations (:meth:`root_parts`).
+        """
         ref_root, mov_root, A, B = self.root_parts()
         T = step_T if A is None else A @ step_T
         return ref_root, mov_root, (T if B is None else T @ B)
 
     def skeleton_to_root(self, frame: str) -> hf.Transform | None:
-        """A moving skeleton's frame in its tree's root (None when it is the root, or in no tree)."""
+        """Return a moving skeleton's frame in its tree's root (None when it is the root, or in no tree)."""
         if frame not in self._to_root:
             tree = self.plan.tree
             T_mm = tree.lookup(tree.root(frame), frame) if frame in tree else None
@@ -438,7 +459,10 @@ class _AlignJob:
         return self._to_root[frame]
 
     def write_aligned(self, moving: hf.Skeleton) -> None:
-        """The moving skeleton in the reference root frame, with the estimate in force (streaming)."""
+        """Write the moving skeleton in the reference root frame (streaming).
+
+        The estimate in force maps it.
+        """
         assert self.T_root is not None  # (called once an estimate exists)
         T_root, ref_root = self.T_root, self.roots[0]
         # T_root maps the moving root frame into the reference root; the skeleton is in its own frame.
@@ -455,7 +479,7 @@ class _AlignJob:
             )
 
     def finish(self) -> AlignSummary:
-        """The summary, with the drift of the estimates; refuses a run that aligned no frame."""
+        """Return the summary, with the drift of the estimates; refuses a run that aligned no frame."""
         from hdtfusion.adapters.mcap_io import RecordingError
 
         s, plan = self.summary, self.plan
@@ -477,8 +501,7 @@ class _AlignJob:
 
 
 def _ours_tf(msg, pair) -> bool:
-    """Whether a ``/tf`` message holds only the transform ``pair`` (parent, child) that an earlier
-    alignment wrote."""
+    """Whether a ``/tf`` message holds only the transform ``pair`` (parent, child) that an earlier alignment wrote."""
     from hdtfusion.adapters.mcap_io import messages
 
     if pair is None:

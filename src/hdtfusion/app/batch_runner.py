@@ -83,11 +83,14 @@ def _empty_row(path: str) -> dict[str, Any]:
 def process_recording(
     path: str, out_dir: str, config: dict | None = None, wellbeing: bool = True, workcell: dict | None = None
 ) -> dict:
-    """Align one recording into ``out_dir/aligned.mcap`` (and, with ``wellbeing``, write its
+    """Align one recording (and report its well-being) into ``out_dir``.
+
+    Align one recording into ``out_dir/aligned.mcap`` (and, with ``wellbeing``, write its
     well-being report into ``out_dir/wellbeing/``, with the zones of ``workcell``, the plain data of
     a :class:`~hdtfusion.workcell.Workcell`); returns its summary row (see :data:`COLUMNS`), and
     with a workcell its per-zone rows under ``"zones"``. Never raises: a failure is the row's
-    ``error``."""
+    ``error``.
+    """
     import hdtfusion as hf
     from hdtfusion.adapters import mcap_io
     from hdtfusion.fit import SKIP_MIRRORED
@@ -160,8 +163,11 @@ def _wellbeing(path: str, out: Path, row: dict, workcell: dict | None, aligned: 
 
 
 def _recordings(folder: Path) -> list[Path]:
-    """The recordings of ``folder`` (not the partial files of an interrupted run), or an error that
-    says what ``folder`` is instead."""
+    """Return the recordings of ``folder``.
+
+    The recordings of ``folder`` (not the partial files of an interrupted run), or an error that
+    says what ``folder`` is instead.
+    """
     if not folder.exists():
         raise HdtfusionError(f"{folder} does not exist")
     if not folder.is_dir():
@@ -175,7 +181,9 @@ SECURITY_REQUIRED = ("tls_ca_file", "tls_client_cert")
 
 
 def load_security(path: Any) -> Any:
-    """A ``distributed.security.Security`` from a YAML file of Dask's client TLS settings::
+    """Return a ``distributed.security.Security`` from a YAML file of Dask's client TLS settings.
+
+    The file::
 
         tls_ca_file: /etc/dask/ca.pem          # the CA that signed the scheduler's certificate
         tls_client_cert: /etc/dask/client.pem  # this client's certificate (and key, if in one file)
@@ -183,7 +191,8 @@ def load_security(path: Any) -> Any:
 
     Each value is a path or the PEM text itself. A missing or unknown key, or a path that does
     not exist, is a :class:`~hdtfusion.ConfigError` naming the key and the file; encryption is
-    required."""
+    required.
+    """
     from ..config import load_yaml
     from ..errors import ConfigError
 
@@ -214,10 +223,12 @@ def load_security(path: Any) -> Any:
 
 
 def default_timeout(path: Any) -> float:
-    """A recording's time limit when ``--timeout`` is not given: a minute plus half its duration (the
-    span of its messages' log times, from its summary; a minute for a file without messages), at
-    most a day; ten minutes when the file cannot be read as a recording. Jobs take about a tenth of
-    a recording's duration here."""
+    """Return a recording's time limit when ``--timeout`` is not given.
+
+    A minute plus half its duration (the span of its messages' log times, from its summary; a minute for
+    a file without messages), at most a day; ten minutes when the file cannot be read as a recording.
+    Jobs take about a tenth of a recording's duration here.
+    """
     from hdtfusion.adapters import mcap_io
 
     try:
@@ -244,9 +255,10 @@ def run_batch(
     security: Any = None,
     task: Callable[..., dict] = process_recording,
 ) -> list[dict]:
-    """Process every ``*.mcap`` of ``folder`` on Dask; write ``out/summary.parquet`` (and, with a
-    :class:`~hdtfusion.workcell.Workcell`, ``out/zones.parquet``); return the rows in the order of
-    the file names.
+    """Process every ``*.mcap`` of ``folder`` on Dask.
+
+    Write ``out/summary.parquet`` (and, with a :class:`~hdtfusion.workcell.Workcell`,
+    ``out/zones.parquet``); return the rows in the order of the file names.
 
     Parameters
     ----------
@@ -326,9 +338,12 @@ def _connect(distributed: Any, scheduler: str | None, security: Any, workers: in
 
 
 def _collect(distributed: Any, client: Any, futures: dict, limits: dict, rows: dict, bar: Any) -> None:
-    """Take each recording's row as it completes; cancel a recording that has run past its limit
-    since a worker started it (the limit counts from when a worker first reports it executing,
-    not queued), restart that worker to stop it, and give it a row that says so."""
+    """Take each recording's row as it completes.
+
+    Cancel a recording that has run past its limit since a worker started it (the limit counts from when
+    a worker first reports it executing, not queued), restart that worker to stop it, and give it a row
+    that says so.
+    """
     pending = dict(futures)
     started: dict[str, tuple[float, str]] = {}
     while pending:
@@ -368,25 +383,29 @@ def _collect(distributed: Any, client: Any, futures: dict, limits: dict, rows: d
 
 
 def _executing(dask_worker: Any) -> list[str]:
-    """The keys of the tasks a worker is running now (run on each worker by ``Client.run``)."""
+    """Return the keys of the tasks a worker is running now (run on each worker by ``Client.run``)."""
     return [str(ts.key) for ts in dask_worker.state.executing]
 
 
 def _quiet_dask() -> None:
-    """Silence dask.distributed's log lines about the tasks and workers a Ctrl-C stops ("Async
-    instruction ... CancelledError", "Worker process still alive after 4.0 seconds, killing")."""
+    """Silence dask.distributed's log lines about the tasks and workers a Ctrl-C stops ("Async instruction ...
+
+    CancelledError", "Worker process still alive after 4.0 seconds, killing").
+    """
     names = [n for n in logging.root.manager.loggerDict if n.startswith(("distributed", "tornado"))]
     for name in ["distributed", "tornado", *names]:
         logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
 def local_cluster(workers: int) -> tuple[Any, Any]:
-    """A Dask cluster of ``workers`` processes on 127.0.0.1 that only this process can use: TLS with
-    credentials made for it alone (``Security.temporary()``: a throw-away CA and certificate, never
-    written to disk), so no other process, another user's included, can join it or submit work; and
-    no dashboard: the HTTP server Dask's scheduler always starts listens on a free port of
-    127.0.0.1 and serves no route (before, ``/json/identity.json`` on 127.0.0.1:8787 told anyone
-    the addresses, memory and workers). Returns ``(cluster, client)``."""
+    """Return a Dask cluster of ``workers`` processes on 127.0.0.1 that only this process can use.
+
+    TLS with credentials made for it alone (``Security.temporary()``: a throw-away CA and certificate,
+    never written to disk), so no other process, another user's included, can join it or submit work;
+    and no dashboard: the HTTP server Dask's scheduler always starts listens on a free port of 127.0.0.1
+    and serves no route (before, ``/json/identity.json`` on 127.0.0.1:8787 told anyone the addresses,
+    memory and workers). Returns ``(cluster, client)``.
+    """
     distributed = require("distributed", "batch", "hdtfusion batch")
     require("cryptography", "batch", "the batch cluster's TLS credentials")
     import dask
@@ -428,7 +447,7 @@ def write_zones(rows: list[dict], path: Path) -> None:
 
 
 def write_summary(rows: list[dict], path: Path) -> None:
-    """The rows as a Parquet table, one column per :data:`COLUMNS` entry."""
+    """Write the rows as a Parquet table, one column per :data:`COLUMNS` entry."""
     pa = require("pyarrow", "batch", "the Parquet summary")
     import pyarrow.parquet as pq
 

@@ -64,6 +64,7 @@ def _aligner_config(args: argparse.Namespace):
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    """Run ``hdtfusion demo``."""
     from ..outputs import SafeFolder, SafeOutput
     from .demo import run_demo
 
@@ -109,7 +110,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _write_demo_recording(target, path: str, session, quiet: bool, xdf: bool) -> int:
-    """The simulated session as an MCAP or an XDF recording; 0, or the exit code of an interruption."""
+    """Return the simulated session as an MCAP or an XDF recording; 0, or the exit code of an interruption."""
     from .sim.record import write_session, write_session_xdf
 
     try:
@@ -124,7 +125,10 @@ def _write_demo_recording(target, path: str, session, quiet: bool, xdf: bool) ->
 
 
 def _print_demo_summary(m: dict) -> None:
-    """The demo's figures on the terminal: position and heading errors, drift, zones, timing, targets."""
+    """Print the demo's figures on the terminal.
+
+    The demo's figures on the terminal: position and heading errors, drift, zones, timing, targets.
+    """
     e = m["error_m"]
     rows = [
         ("raw inertial pelvis error", e["raw_pelvis"], "m"),
@@ -160,6 +164,7 @@ def _print_demo_summary(m: dict) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """Build the ``hdtfusion`` argument parser, every command with its help."""
     parser = argparse.ArgumentParser(
         prog="hdtfusion",
         description="Fuse markerless and inertial motion capture (and physiological sensors) into one skeleton "

@@ -17,7 +17,7 @@ def _fmt_time(t: float) -> str:
 
 
 def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
+    """Argparse type: an integer >= 1."""
     try:
         value = int(text)
     except ValueError:
@@ -28,7 +28,7 @@ def positive_int(text: str) -> int:
 
 
 def positive_seconds(text: str) -> float:
-    """An argparse type: a number of seconds > 0."""
+    """Return an argparse type: a number of seconds > 0."""
     try:
         value = float(text)
     except ValueError:
@@ -39,7 +39,7 @@ def positive_seconds(text: str) -> float:
 
 
 def _end_line(path) -> str | None:
-    """A warning line when a recording did not end complete, or None."""
+    """Return a warning line when a recording did not end complete, or None."""
     from hdtfusion.adapters import mcap_io
 
     status = mcap_io.recording_status(path)
@@ -70,8 +70,11 @@ def interrupted_exit(output, out, what: str) -> int:
 
 
 def folder_interrupted(folder) -> int:
-    """Say where an interrupted job's partial folder is, and the partial files in it (a recording
-    that was being written); the exit code 130."""
+    """Say where an interrupted job's partial folder is; return the exit code.
+
+    Say where an interrupted job's partial folder is, and the partial files in it (a recording
+    that was being written); the exit code 130.
+    """
     print(
         f"interrupted: {folder.path} was not written; what was done is in {folder.partial}",
         file=sys.stderr,
@@ -88,6 +91,7 @@ def folder_interrupted(folder) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
+    """Run ``hdtfusion info``."""
     import json
 
     from hdtfusion.adapters import mcap_io
@@ -136,12 +140,13 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def _rate(t) -> float:
-    """A topic's mean message rate (Hz), NaN when its time range is unknown or empty."""
+    """Return a topic's mean message rate (Hz), NaN when its time range is unknown or empty."""
     span = t.end - t.start
     return (t.count - 1) / span if t.count > 1 and math.isfinite(span) and span > 0 else math.nan
 
 
 def cmd_align(args: argparse.Namespace) -> int:
+    """Run ``hdtfusion align``."""
     from pathlib import Path
 
     import hdtfusion as hf
@@ -188,8 +193,10 @@ def cmd_align(args: argparse.Namespace) -> int:
 
 
 def _into_output(args: argparse.Namespace, job, kept: str):
-    """Run ``job(partial_path)`` into ``args.output`` (written under the partial name, renamed when
-    complete): ``(result, None)``, or ``(None, 130)`` after Ctrl-C, saying what was kept."""
+    """Run ``job(partial_path)`` into ``args.output`` (written under the partial name, renamed when complete).
+
+    ``(result, None)``, or ``(None, 130)`` after Ctrl-C, saying what was kept.
+    """
     from ..outputs import SafeOutput
 
     out = SafeOutput(args.output, force=args.force)
@@ -201,6 +208,7 @@ def _into_output(args: argparse.Namespace, job, kept: str):
 
 
 def cmd_recover(args: argparse.Namespace) -> int:
+    """Run ``hdtfusion recover``."""
     from hdtfusion.adapters import mcap_io
 
     n, code = _into_output(
@@ -213,6 +221,7 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
+    """Run ``hdtfusion convert``."""
     from hdtfusion.adapters import xdf
 
     recording = xdf.read_xdf(args.recording)  # a bad file is refused before any output exists
@@ -236,6 +245,7 @@ def cmd_convert(args: argparse.Namespace) -> int:
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
+    """Run ``hdtfusion batch``."""
     from pathlib import Path
 
     import hdtfusion as hf
@@ -282,6 +292,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
 
 def cmd_wellbeing(args: argparse.Namespace) -> int:
+    """Run ``hdtfusion wellbeing``."""
     from pathlib import Path
 
     from ..outputs import SafeFolder
@@ -344,12 +355,14 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
 
 
 def mcap_error(message: str) -> Exception:
+    """Return the error to raise for a recording that cannot be written."""
     from ..outputs import OutputExistsError
 
     return OutputExistsError(message)
 
 
 def cmd_polar(args: argparse.Namespace) -> int:
+    """Run ``hdtfusion polar``."""
     from hdtfusion.adapters.polar_h10 import record
 
     if args.polar_command == "scan":
@@ -358,12 +371,14 @@ def cmd_polar(args: argparse.Namespace) -> int:
 
 
 def cmd_plux(args: argparse.Namespace) -> int:
+    """Run ``hdtfusion plux``."""
     from hdtfusion.adapters.plux import record
 
     return record.run_record(args)
 
 
 def cmd_live(args: argparse.Namespace) -> int:
+    """Run ``hdtfusion live``."""
     from . import live
 
     session = live.run(args.config, duration=args.duration, output=args.output, force=args.force)
@@ -635,7 +650,7 @@ def _add_align(sub) -> None:
 
 
 def _file_to_file(parser: argparse.ArgumentParser, source: str, func) -> None:
-    """The arguments of a command that reads one file and writes one recording."""
+    """Add the arguments of a command that reads one file and writes one recording."""
     parser.add_argument("recording", metavar=source)
     parser.add_argument("-o", "--output", required=True, metavar="OUT.mcap")
     parser.add_argument("--force", action="store_true", help="replace an existing OUT.mcap")

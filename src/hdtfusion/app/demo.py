@@ -32,13 +32,16 @@ class DemoRun:
 
 
 def demo_aligner_config() -> AlignerConfig:
-    """The demo's aligner: :meth:`AlignerConfig.lab_default` with joints of LOW confidence dropped."""
+    """Return the demo's aligner: :meth:`AlignerConfig.lab_default` with joints of LOW confidence dropped."""
     return AlignerConfig.lab_default().replace(min_confidence=2)
 
 
 def measure_latency(session, config: AlignerConfig, seconds: float = 300.0, progress: bool = True) -> np.ndarray:
-    """Stream the first ``seconds`` of the session through :class:`~hdtfusion.SkeletonAligner` (merged
-    by stamp, as they would arrive) and time each call that completes a step, in microseconds."""
+    """Measure the streaming aligner's latency per update.
+
+    Stream the first ``seconds`` of the session through :class:`~hdtfusion.SkeletonAligner` (merged
+    by stamp, as they would arrive) and time each call that completes a step, in microseconds.
+    """
     from ..aligner import SkeletonAligner
 
     events = list(session.events(until=session.inertial_stamps[0] + seconds))

@@ -1,4 +1,6 @@
-r"""The demo's evaluation: a simulated session's alignment, ergonomics and physiology against the
+r"""The demo's evaluation against the simulator's ground truth.
+
+The demo's evaluation: a simulated session's alignment, ergonomics and physiology against the
 simulator's ground truth (``hdtfusion demo``).
 
 These functions read the simulator's records (:class:`~hdtfusion.app.sim.SimulatedSession`,
@@ -124,7 +126,7 @@ def evaluate_session(
 
 
 def _frame_counts(session: SimulatedSession, result: SequenceAlignment) -> dict[str, Any]:
-    """The frames of each stream, the steps aligned and skipped, and the flips simulated and flagged."""
+    """Return the frames of each stream, the steps aligned and skipped, and the flips simulated and flagged."""
     skipped = int((result.skip_code >= 0).sum())
     has_body = session.markerless_has_body
     return {
@@ -144,7 +146,7 @@ def _frame_counts(session: SimulatedSession, result: SequenceAlignment) -> dict[
 def _drift_metrics(
     session: SimulatedSession, R_w: np.ndarray, t_w: np.ndarray, est: tuple, true: tuple
 ) -> dict[str, float]:
-    """The estimated T_world_inertial against the simulated one: rates and largest distances from identity.
+    """Return the estimated T_world_inertial against the simulated one: rates and largest distances from identity.
 
     The estimate's rates are the robust fit ``hdtfusion align`` prints (one bad estimate cannot
     move it); the simulated ones a least-squares line through the distance from identity.
@@ -167,7 +169,7 @@ def _drift_metrics(
 
 
 def _alignment_targets(metrics: dict[str, Any]) -> dict[str, bool]:
-    """The demo's alignment targets, each true or false."""
+    """Return the demo's alignment targets, each true or false."""
     e, d = metrics["error_m"], metrics["drift"]
 
     def within(x: float, ref: float, tol: float = 0.5) -> bool:
@@ -185,8 +187,11 @@ def _alignment_targets(metrics: dict[str, Any]) -> dict[str, bool]:
 
 
 def inertial_only(session: SimulatedSession, R_w: np.ndarray, t_w: np.ndarray, after_s: float = 60.0) -> np.ndarray:
-    """The inertial skeleton as a lab without continuous alignment sees it: registered to world once,
-    by the estimate in force ``after_s`` seconds into the session, and never again."""
+    """Return the inertial skeleton as a lab without continuous alignment sees it.
+
+    Registered to world once, by the estimate in force ``after_s`` seconds into the session, and never
+    again.
+    """
     k = int(np.searchsorted(session.inertial_stamps, session.inertial_stamps[0] + after_s))
     ok = np.flatnonzero(np.isfinite(t_w[:, 0]))
     k = int(ok[np.searchsorted(ok, min(k, ok[-1]))]) if ok.size else 0

@@ -1,5 +1,7 @@
-"""The floor-plan figure of a workcell: its zones, the camera, and the body's track on the floor
-coloured by RULA action level (``hdtfusion demo`` and ``hdtfusion wellbeing --workcell``).
+"""The floor-plan figure of a workcell.
+
+Its zones, the camera, and the body's track on the floor coloured by RULA action level (``hdtfusion
+demo`` and ``hdtfusion wellbeing --workcell``).
 
 matplotlib comes from the ``plots`` extra and is imported when the figure is drawn.
 """
@@ -32,9 +34,12 @@ def figure_floor_plan(
     title: str = "Floor plan",
     name: str = "floor_plan.png",
 ) -> Path:
-    """Draw the zones, the camera (when ``camera_xy``), the fused track ``track`` (coloured by the
+    """Draw the workcell's floor plan with the fused track.
+
+    Draw the zones, the camera (when ``camera_xy``), the fused track ``track`` (coloured by the
     RULA action level per frame, ``levels``) and, thin and grey, a ``drifting`` track (the suit
-    registered once) into ``out/name``."""
+    registered once) into ``out/name``.
+    """
     mpl = require("matplotlib", "plots", "the floor-plan figure")
     mpl.use("Agg")
     import matplotlib.pyplot as plt
@@ -86,7 +91,7 @@ def figure_floor_plan(
 
 
 def zone_lines(table: dict[str, np.ndarray]) -> list[str]:
-    """A Markdown table of :func:`hdtfusion.workcell.per_zone`'s result."""
+    """Return a Markdown table of :func:`hdtfusion.workcell.per_zone`'s result."""
 
     def pct(x: float) -> str:
         return "" if not np.isfinite(x) else f"{100 * x:.1f} %"

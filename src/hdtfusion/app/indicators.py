@@ -1,6 +1,8 @@
-"""Live well-being indicators: the ergonomics of the inertial skeleton, every ``step_s`` seconds,
-and the heart-rate variability and electrodermal activity of the physiological streams
-(:class:`PhysioMonitor`, 60 s windows every 5 s).
+"""Live well-being indicators.
+
+The ergonomics of the inertial skeleton, every ``step_s`` seconds, and the heart-rate variability
+and electrodermal activity of the physiological streams (:class:`PhysioMonitor`, 60 s windows every
+5 s).
 
 :class:`ErgonomicsMonitor` collects the inertial (Xsens MVN) skeletons a live session receives and,
 once a step is complete, scores its frames (:mod:`hdtfusion.ergonomics`) and gives an ``Item`` of
@@ -89,9 +91,12 @@ class ErgonomicsMonitor:
         self._alerted = False
 
     def push(self, skeleton: Skeleton) -> list[Item]:
-        """Take one inertial skeleton; returns the items of the steps it lets publish (often none):
-        a step is published once a frame :data:`~hdtfusion.ergonomics.MIN_POSTURE_S` after its
-        last one has come, since whether a posture lasted that long decides its scores."""
+        """Take one inertial skeleton.
+
+        Returns the items of the steps it lets publish (often none): a step is published once a frame
+        :data:`~hdtfusion.ergonomics.MIN_POSTURE_S` after its last one has come, since whether a posture
+        lasted that long decides its scores.
+        """
         if system_of(skeleton) != "xsens":
             return []
         t = skeleton.stamp
@@ -217,7 +222,7 @@ class PhysioMonitor:
         return []
 
     def _keep_ecg(self, source: str, stamps: np.ndarray, values: np.ndarray, p: dict) -> None:
-        """The source's ECG of the last window (and 5 s more), for the quality of its beats."""
+        """Keep the source's ECG of the last window, for the quality of its beats."""
         if stamps.size != values.size:
             stamps = float(np.max(p["stamps"])) - (values.size - 1 - np.arange(values.size)) / float(p["sample_rate"])
         kept = self._ecg.setdefault(source, deque())
@@ -226,9 +231,12 @@ class PhysioMonitor:
             kept.popleft()
 
     def _graded(self, source: str, result: Any) -> Any:
-        """An HRV result with the share of good beats of the same source's ECG over its window
+        """Return an HRV result graded by the share of good beats of its window.
+
+        An HRV result with the share of good beats of the same source's ECG over its window
         (:func:`hdtfusion.physio.with_quality`): NaN indicators when the ECG says the beats are
-        not clean. Without an ECG from that source, the result as it is."""
+        not clean. Without an ECG from that source, the result as it is.
+        """
         kept = self._ecg.get(source)
         if not kept or result.gap:
             return result
@@ -257,8 +265,11 @@ class PhysioMonitor:
         return out
 
     def status(self, *, short: bool = False) -> str:
-        """``hrv: HR 74 bpm, RMSSD 24 ms | eda: tonic 4.1 µS, 2.0 SCR/min`` (what is known so far), or
-        with ``short`` ``HR 74 RMSSD 24 ms | EDA 4.1 µS 2.0/min``."""
+        """Return the physiology's part of the status line.
+
+        ``hrv: HR 74 bpm, RMSSD 24 ms | eda: tonic 4.1 µS, 2.0 SCR/min`` (what is known so far), or
+        with ``short`` ``HR 74 RMSSD 24 ms | EDA 4.1 µS 2.0/min``.
+        """
         parts = []
         h, e = self.last.get("hrv"), self.last.get("eda")
         if h:

@@ -9,8 +9,9 @@ __all__ = ["RepeatLimit", "setup"]
 
 
 class RepeatLimit(logging.Filter):
-    """Let the first ``burst`` records with the same logger, level and message template through in
-    each ``window_s``; count the others, and say how many were held back on the next one let through.
+    """Let the first ``burst`` records with the same logger, level and message template through in each ``window_s``.
+
+    Count the others, and say how many were held back on the next one let through.
 
     A flood of one bad input (the same warning per malformed frame) then costs a few lines, not a
     million, and nothing is hidden without a count.
@@ -22,6 +23,7 @@ class RepeatLimit(logging.Filter):
         self._seen: dict[tuple, list] = {}  # key -> [window start, passed, held back]
 
     def filter(self, record: logging.LogRecord) -> bool:
+        """Keep a record unless the same one was kept within the interval."""
         key = (record.name, record.levelno, str(record.msg))
         now = self.clock()
         entry = self._seen.get(key)

@@ -49,6 +49,7 @@ class PhysiologyResult:
     masked: Counter[str] = field(default_factory=Counter)
 
     def __bool__(self) -> bool:
+        """Tell whether there is any physiology."""
         return self.hrv is not None or self.eda is not None
 
 
@@ -73,7 +74,7 @@ def _streams(path: Any) -> dict[str, str]:
 
 
 def _whole(chunks: list[dict]) -> tuple[np.ndarray, np.ndarray]:
-    """The stamps and the samples of a one-channel signal topic's chunks, end to end."""
+    """Return the stamps and the samples of a one-channel signal topic's chunks, end to end."""
     stamps = np.concatenate([np.asarray(c["stamps"], dtype=float) for c in chunks])
     return stamps, np.concatenate([np.asarray(c["values"], dtype=float).reshape(-1) for c in chunks])
 
@@ -128,7 +129,7 @@ def physiology_of_recording(
 
 
 def _rr_windows(path: Any, topic: str, res: PhysiologyResult, hrv: physio.HrvWindow, out: list) -> np.ndarray:
-    """The strap's RR values through the window; all the values taken, end to end."""
+    """Return the strap's RR values through the window; all the values taken, end to end."""
     from hdtfusion.adapters import mcap_io
 
     taken = []
@@ -165,7 +166,7 @@ def _ecg_windows(path: Any, topic: str, res: PhysiologyResult, hrv: physio.HrvWi
 
 
 def _eda(path: Any, topic: str, res: PhysiologyResult, window_s: float, step_s: float) -> None:
-    """The EDA windows, and the SCRs and tonic level of the whole signal."""
+    """Return the EDA windows, and the SCRs and tonic level of the whole signal."""
     from hdtfusion.adapters import mcap_io
 
     chunks = list(mcap_io.read_signals(path, topic))
@@ -197,8 +198,11 @@ def _eda(path: Any, topic: str, res: PhysiologyResult, window_s: float, step_s: 
 
 
 def _valid_rr(res: PhysiologyResult, topic: str, rr: np.ndarray) -> np.ndarray:
-    """The RR values that are seconds (:func:`hdtfusion.physio._checks.are_seconds`, the rule every
-    physiology function applies); the others are counted in ``res.masked``."""
+    """Return the RR values that are seconds, warning of the others.
+
+    The RR values that are seconds (:func:`hdtfusion.physio._checks.are_seconds`, the rule every
+    physiology function applies); the others are counted in ``res.masked``.
+    """
     ok = are_seconds(rr)
     if not ok.all():
         res.masked[topic] += int((~ok).sum())
@@ -206,8 +210,10 @@ def _valid_rr(res: PhysiologyResult, topic: str, rr: np.ndarray) -> np.ndarray:
 
 
 def _filled(res: PhysiologyResult, topic: str, x: np.ndarray) -> np.ndarray:
-    """``x`` with its non-finite samples filled in linearly from their finite neighbours (counted in
-    ``res.masked``); empty when no sample is finite."""
+    """``x`` with its non-finite samples filled in linearly from their finite neighbours (counted in ``res.masked``).
+
+    Empty when no sample is finite.
+    """
     ok = np.isfinite(x)
     if ok.all():
         return x
@@ -219,9 +225,11 @@ def _filled(res: PhysiologyResult, topic: str, x: np.ndarray) -> np.ndarray:
 
 
 def _pushed(res: PhysiologyResult, topic: str, out: list, push: Any, values: np.ndarray, stamps: Any) -> bool:
-    """One chunk into a window (its results onto ``out``); a chunk the window refuses (a stamp that is
-    not seconds, goes back or jumps, values out of range) is counted in ``res.skipped``, logged, and
-    left out, as a live session does."""
+    """One chunk into a window (its results onto ``out``).
+
+    A chunk the window refuses (a stamp that is not seconds, goes back or jumps, values out of range) is
+    counted in ``res.skipped``, logged, and left out, as a live session does.
+    """
     try:
         out += push(values, stamps)
     except InputError as exc:
@@ -236,7 +244,7 @@ def _f(x: Any, fmt: str = ".1f") -> str:
 
 
 def physiology_lines(res: PhysiologyResult) -> list[str]:
-    """The report's sections on HRV and EDA (Markdown lines)."""
+    """Return the report's sections on HRV and EDA (Markdown lines)."""
     lines: list[str] = []
     for topic, n in res.masked.items():
         what = (

@@ -38,7 +38,7 @@ def _every(n: int, target: int) -> int:
 
 
 def figure_path(session, series, out: Path) -> Path:
-    """xy path of the skeleton centroid, opacity growing with time: truth, raw inertial, aligned."""
+    """Xy path of the skeleton centroid, opacity growing with time: truth, raw inertial, aligned."""
     plt = _plt()
     from .sim.scenario import CAMERA, STATIONS
 
@@ -164,8 +164,11 @@ def figure_latency(latency_us: np.ndarray, out: Path) -> Path:
 
 
 def figure_ergonomics(session, series, out: Path, window_s: float = 10.0) -> Path:
-    """RULA grand score over time, the worst of every ``window_s`` seconds (as a live session
-    publishes it), ground truth and fused, on the action-level bands, with the activity under it."""
+    """Draw the RULA grand score over time, truth and fused.
+
+    RULA grand score over time, the worst of every ``window_s`` seconds (as a live session
+    publishes it), ground truth and fused, on the action-level bands, with the activity under it.
+    """
     plt = _plt()
     t = series["t"]
     win = np.floor(t / window_s).astype(np.int64)
@@ -191,8 +194,11 @@ def figure_ergonomics(session, series, out: Path, window_s: float = 10.0) -> Pat
 
 
 def figure_physiology(session, series, out: Path) -> Path:
-    """Heart rate and RMSSD (60 s windows every 5 s, from the strap's RR) and skin conductance
-    (with its tonic level and the SCRs found), stress episodes shaded, the activity under them."""
+    """Draw heart rate, RMSSD and skin conductance, truth and estimate.
+
+    Heart rate and RMSSD (60 s windows every 5 s, from the strap's RR) and skin conductance
+    (with its tonic level and the SCRs found), stress episodes shaded, the activity under them.
+    """
     plt = _plt()
     ph, p = session.physiology, series["physiology"]
     fig, ax = plt.subplots(4, 1, figsize=(10, 7.5), sharex=True, gridspec_kw={"height_ratios": [2, 2, 2, 1]})
@@ -238,8 +244,10 @@ ERGONOMIC_ANGLES = (
 
 
 def figure_ergonomic_angles(series, out: Path) -> Path:
-    """Distributions of the angles RULA scores, truth and fused, with RULA's band edges: how much
-    of the session sits near an edge, where a degree of error changes a score."""
+    """Distributions of the angles RULA scores, truth and fused, with RULA's band edges.
+
+    How much of the session sits near an edge, where a degree of error changes a score.
+    """
     plt = _plt()
     fig, axes = plt.subplots(1, len(ERGONOMIC_ANGLES), figsize=(12, 3.4))
     for ax, (key, label, edges) in zip(axes, ERGONOMIC_ANGLES):
@@ -367,7 +375,7 @@ def write_report(metrics: dict, figures: list[Path], out: Path, config_text: str
 
 
 def _alignment_lines(m: dict) -> list[str]:
-    """The alignment's errors, the drift of the inertial frame and the timing."""
+    """Return the alignment's errors, the drift of the inertial frame and the timing."""
     e = m["error_m"]
     lines: list[str] = []
     names = {
@@ -423,7 +431,7 @@ def _target_lines(m: dict) -> list[str]:
 
 
 def _figure_lines(figures: list[Path]) -> list[str]:
-    """The figures with their captions."""
+    """Return the figures with their captions."""
     lines = ["", "## Figures", ""]
     captions = {
         "path.png": "Skeleton centroid path in world: raw inertial drifts away, aligned follows the truth.",

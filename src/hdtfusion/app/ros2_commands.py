@@ -8,13 +8,14 @@ from .commands import positive_int, positive_seconds
 
 
 def cmd_ros2(args: argparse.Namespace) -> int:
+    """Run ``hdtfusion ros2``."""
     from hdtfusion.adapters.ros2.cli import run
 
     return run(args)
 
 
 def _factor(text: str) -> float:
-    """An argparse type: a speed factor > 0."""
+    """Return an argparse type: a speed factor > 0."""
     try:
         value = float(text)
     except ValueError:

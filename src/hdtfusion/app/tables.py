@@ -1,5 +1,7 @@
-"""The indicator tables the live session, the reports and the batch summary share: their column
-names, the per-step table of the ergonomics and the CSV writer."""
+"""The indicator tables the live session, the reports and the batch summary share.
+
+Their column names, the per-step table of the ergonomics and the CSV writer.
+"""
 
 from __future__ import annotations
 
@@ -50,9 +52,11 @@ EDA_NAMES = ("tonic_uS", "scr_rate_per_min", "scr_count", "scr_amplitude_uS", "n
 def step_table(
     stamps: np.ndarray, angles: E.JointAngles, rula: E.RulaScores, reba: E.RebaScores, starts: np.ndarray
 ) -> dict[str, np.ndarray]:
-    """One row per step, the steps beginning at the frame indices ``starts``: its first stamp, the
-    worst RULA grand score and action level, the worst REBA final score and risk level, and the
-    median of each of :data:`ANGLES` (NaN where the step has no finite value)."""
+    """One row per step, the steps beginning at the frame indices ``starts``.
+
+    Its first stamp, the worst RULA grand score and action level, the worst REBA final score and risk
+    level, and the median of each of :data:`ANGLES` (NaN where the step has no finite value).
+    """
     table: dict[str, np.ndarray] = {"stamp": stamps[starts]}
     table["rula_grand"] = np.maximum.reduceat(rula.grand, starts)
     table["rula_action_level"] = np.maximum.reduceat(rula.action_level, starts)
@@ -68,8 +72,10 @@ def step_table(
 
 
 def write_table(table: dict[str, np.ndarray], path: Path) -> Path:
-    """A table of equal-length columns as CSV: a header of the names, floats with 6 decimals, text as
-    it is (quoted when it holds a comma)."""
+    """Return a table of equal-length columns as CSV.
+
+    A header of the names, floats with 6 decimals, text as it is (quoted when it holds a comma).
+    """
     names = list(table)
     with open(path, "w") as f:
         f.write(",".join(names) + "\n")

@@ -51,8 +51,11 @@ class WellbeingResult:
 
 
 def ergonomics_of_recording(path: Any, *, moving_topic: str | None = None, step_s: float = 1.0, progress: bool = True):
-    """Joint angles, RULA, REBA and ISO zones of every inertial skeleton of a recording, and a table of
-    one row per ``step_s`` seconds (the worst RULA and REBA scores and the median angles of the step)."""
+    """Score the ergonomics of every inertial skeleton of a recording.
+
+    Joint angles, RULA, REBA and ISO zones of every inertial skeleton of a recording, and a table of
+    one row per ``step_s`` seconds (the worst RULA and REBA scores and the median angles of the step).
+    """
     from hdtfusion.adapters import mcap_io
 
     if not step_s > 0:
@@ -78,10 +81,12 @@ def ergonomics_of_recording(path: Any, *, moving_topic: str | None = None, step_
 def score_recording(
     path: Any, *, moving_topic: str | None = None, step_s: float = 1.0, progress: bool = True
 ) -> tuple[WellbeingResult | None, PhysiologyResult, str]:
-    """The ergonomics and the physiology of a recording: ``(ergonomics, physiology, why)``. The
-    ergonomics are None, with ``why`` saying why, when the recording has physiological streams but
+    """Return the ergonomics and the physiology of a recording: ``(ergonomics, physiology, why)``.
+
+    The ergonomics are None, with ``why`` saying why, when the recording has physiological streams but
     no inertial skeleton; with neither, or when a ``moving_topic`` given cannot be scored, the
-    ergonomics' error is raised."""
+    ergonomics' error is raised.
+    """
     from .physiology_report import physiology_of_recording
 
     physiology = physiology_of_recording(path, progress=progress)
@@ -95,8 +100,11 @@ def score_recording(
 
 
 def high_share(levels: np.ndarray, stamps: np.ndarray, scored: np.ndarray | None = None) -> float:
-    """Share of the scored time in action or risk levels 3 and 4 (``scored`` as for
-    :func:`hdtfusion.ergonomics.time_in_levels`: pass ``reba.final > 0`` for REBA's risk levels)."""
+    """Return the share of the scored time in levels 3 and 4.
+
+    Share of the scored time in action or risk levels 3 and 4 (``scored`` as for
+    :func:`hdtfusion.ergonomics.time_in_levels`: pass ``reba.final > 0`` for REBA's risk levels).
+    """
     shares = E.time_in_levels(levels, stamps, scored=scored)
     return sum(shares.get(k, (0.0, 0.0))[1] for k in (3, 4))
 
@@ -116,11 +124,14 @@ def write_wellbeing(
     physiology: PhysiologyResult | None = None,
     workcell: WorkcellResult | None = None,
 ) -> list[Path]:
-    """Write ``report.md`` into ``out`` with the ergonomics of ``result`` (``indicators.csv``, the
+    """Write the well-being report of a recording into ``out``.
+
+    Write ``report.md`` into ``out`` with the ergonomics of ``result`` (``indicators.csv``, the
     per-step table, and with matplotlib ``ergonomics_timeline.png`` and ``ergonomics_angles.png``)
     and the HRV and EDA of ``physiology`` (``hrv.csv``, ``eda.csv``, ``physiology.png``), each when
     given, and the zones of ``workcell`` (``zones.csv``, ``visits.csv``, ``intrusions.csv``,
-    ``floor_plan.png``); returns the files."""
+    ``floor_plan.png``); returns the files.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     files: list[Path] = []
@@ -191,8 +202,10 @@ def _ergonomics(result: WellbeingResult, out: Path, plots: bool, files: list[Pat
 
 
 def _level_table(levels: np.ndarray, stamps: np.ndarray, labels: dict[int, str], scored=None) -> str:
-    """The time in each level (shares of the scored time) and the time not scored: the seconds add
-    up to the recording's duration (plus one frame)."""
+    """Return the time in each level (shares of the scored time) and the time not scored.
+
+    The seconds add up to the recording's duration (plus one frame).
+    """
     shares = E.time_in_levels(levels, stamps, scored=scored)
     rows = ["| level | seconds | share of the scored time |", "|---|---|---|"]
     for k in sorted(labels):

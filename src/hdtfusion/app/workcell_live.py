@@ -1,5 +1,7 @@
-"""The workcell in a live session: the operator's zone per step, intrusion alerts the moment they
-begin, and the zones for Foxglove's 3D panel.
+"""The workcell in a live session.
+
+The operator's zone per step, intrusion alerts the moment they begin, and the zones for Foxglove's
+3D panel.
 
 :class:`WorkcellMonitor` takes each aligned inertial skeleton (in the reference frame) and runs a
 :class:`~hdtfusion.workcell.ZoneTracker` on it. It gives:
@@ -67,9 +69,12 @@ class WorkcellMonitor:
         self.robot_distance_m = math.nan
 
     def push(self, skeleton: Skeleton, *, up: Any = None, rula_level: float | None = None) -> list[Item]:
-        """Take one aligned skeleton; ``up`` is the vertical in its frame when the workcell gives
+        """Take one aligned skeleton; return the items it completes.
+
+        Take one aligned skeleton; ``up`` is the vertical in its frame when the workcell gives
         none (the alignment's current estimate of the suit's z axis), ``rula_level`` the latest RULA
-        action level (for the zones' shares). Returns the items of this frame."""
+        action level (for the zones' shares). Returns the items of this frame.
+        """
         if self.workcell.frame not in ("camera", skeleton.frame_id):
             if not self._frame_warned:
                 self._frame_warned = True
@@ -124,8 +129,11 @@ class WorkcellMonitor:
         ]
 
     def prisms(self, up: Any = None) -> list[dict]:
-        """Each zone as ``{"name", "kind", "bottom": (K, 3), "top": (K, 3), "rula_high_share"}`` in the
-        workcell's frame (a zone without a height is drawn 2 m high)."""
+        """Return each zone as a prism in the skeletons' frame.
+
+        Each zone as ``{"name", "kind", "bottom": (K, 3), "top": (K, 3), "rula_high_share"}`` in the
+        workcell's frame (a zone without a height is drawn 2 m high).
+        """
         u = unit_up(self.workcell.up if up is None else up)
         B = floor_basis(u)
         floor = self.tracker.floor_m if math.isfinite(self.tracker.floor_m) else 0.0
@@ -145,7 +153,7 @@ class WorkcellMonitor:
         return out
 
     def status(self) -> str:
-        """The zone part of the status line (empty before the first frame)."""
+        """Return the zone part of the status line (empty before the first frame)."""
         s = self.state
         if s is None:
             return ""

@@ -60,10 +60,13 @@ def workcell_of_recording(
     physiology: PhysiologyResult | None = None,
     progress: bool = True,
 ) -> WorkcellResult:
-    """Occupancy and per-zone indicators of a recording (aligning it into ``work_dir`` first when
+    """Return the occupancy and per-zone indicators of a recording.
+
+    Occupancy and per-zone indicators of a recording (aligning it into ``work_dir`` first when
     it holds no aligned skeleton). ``ergonomics`` holds per-frame scores with ``stamps``, ``angles``,
     ``rula``, ``reba`` (a :class:`~hdtfusion.app.wellbeing.WellbeingResult` or a
-    :class:`~hdtfusion.workcell.PostureSeries`)."""
+    :class:`~hdtfusion.workcell.PostureSeries`).
+    """
     from hdtfusion.adapters import mcap_io
 
     source = Path(path)
@@ -101,8 +104,11 @@ def workcell_of_recording(
 
 
 def _to_workcell_frame(frame: str, workcell: Workcell, source: Path) -> Any:
-    """``T_workcell_skeleton`` from the recording's ``/tf_static``, or None when the workcell is in
-    the skeleton's own frame."""
+    """Return ``T_workcell_skeleton`` from the recording's ``/tf_static``, or None.
+
+    ``T_workcell_skeleton`` from the recording's ``/tf_static``, or None when the workcell is in
+    the skeleton's own frame.
+    """
     if workcell.frame in ("camera", frame):
         return None
     from hdtfusion.adapters import mcap_io
@@ -118,8 +124,11 @@ def _to_workcell_frame(frame: str, workcell: Workcell, source: Path) -> Any:
 
 
 def _estimated_up(source: Path, frame: str) -> np.ndarray:
-    """The inertial suit's z axis (gravity-aligned) in the aligned skeleton's frame: the normalised
-    median of the third column of the ``/tf`` rotations from that frame to the suit's root."""
+    """Return the inertial suit's z axis (gravity-aligned) in the aligned skeleton's frame.
+
+    The normalised median of the third column of the ``/tf`` rotations from that frame to the suit's
+    root.
+    """
     from hdtfusion.adapters import mcap_io
 
     by_child: dict[str, list[np.ndarray]] = {}
@@ -144,8 +153,10 @@ def _events(events: list, fields: tuple[str, ...], names: list[str], path: Path)
 
 
 def write_workcell(result: WorkcellResult, out: Path, *, plots: bool = True) -> tuple[list[str], list[Path]]:
-    """``zones.csv``, ``visits.csv``, ``intrusions.csv`` and ``floor_plan.png`` into ``out``; returns
-    the report's lines and the files."""
+    """``zones.csv``, ``visits.csv``, ``intrusions.csv`` and ``floor_plan.png`` into ``out``.
+
+    Returns the report's lines and the files.
+    """
     from .floorplan import zone_lines
 
     occ, cell = result.occupancy, result.workcell

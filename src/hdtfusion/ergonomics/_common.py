@@ -1,5 +1,8 @@
-"""What RULA, REBA and the zones share: band rules of the parts both score, the checks of their
-inputs, the time-based rules, and working in blocks."""
+"""What RULA, REBA and the zones share.
+
+Band rules of the parts both score, the checks of their inputs, the time-based rules, and working in
+blocks.
+"""
 
 from __future__ import annotations
 
@@ -37,7 +40,7 @@ def all_finite(*arrays: np.ndarray) -> np.ndarray:
 
 
 def upper_arm_score(flex: np.ndarray, abd: np.ndarray, shoulder_raised: bool, supported: bool) -> np.ndarray:
-    """The upper-arm score, the same bands and adjustments in RULA and REBA, within 1..6."""
+    """Return the upper-arm score, the same bands and adjustments in RULA and REBA, within 1..6."""
     s = np.where(flex > 90, 4, np.where(flex > 45, 3, np.where((flex > 20) | (flex < -20), 2, 1)))
     s = s + (abd > ABDUCTION_DEG) + int(shoulder_raised) - int(supported)  # NaN compares false
     return np.clip(s, 1, 6)
@@ -77,9 +80,12 @@ def _debounce(key: np.ndarray, stamps: np.ndarray, min_s: float) -> np.ndarray:
 def held_or_repeated(
     key: np.ndarray, stamps: np.ndarray, *, held_s: float = 60.0, per_min: int = 4, min_s: float = MIN_POSTURE_S
 ) -> np.ndarray:
-    """Per frame: the posture ``key`` (an int code per frame) has been held for more than ``held_s``
+    """Tell, per frame, whether a posture is held or repeated.
+
+    Per frame: the posture ``key`` (an int code per frame) has been held for more than ``held_s``
     seconds without a change, or has started ``per_min`` or more times within the last minute
-    (postures lasting less than ``min_s`` seconds are not counted as changes)."""
+    (postures lasting less than ``min_s`` seconds are not counted as changes).
+    """
     T = key.size
     out = np.zeros(T, dtype=bool)
     if T == 0:
@@ -162,7 +168,7 @@ def trailing_span(values: Any, stamps: Any, window_s: float) -> np.ndarray:
 
 
 def check_override(value: Any, name: str, T: int, high: int) -> np.ndarray:
-    """A time-based score given by the caller: integers 0..high, one or one per frame."""
+    """Return a time-based score given by the caller: integers 0..high, one or one per frame."""
     v = as_float_array(value, name)
     if v.shape not in ((), (T,)) or not np.all((v == np.round(v)) & (v >= 0) & (v <= high)):
         raise InputError(f"Expected `{name}` of integers 0-{high}, one or {T}, got {np.ravel(v)[:5].tolist()}.")
@@ -170,7 +176,7 @@ def check_override(value: Any, name: str, T: int, high: int) -> np.ndarray:
 
 
 def check_wrist(value: Any, T: int) -> np.ndarray:
-    """The caller's wrist angles (degrees): one or one per frame, NaN for none, never infinite."""
+    """Return the caller's wrist angles (degrees): one or one per frame, NaN for none, never infinite."""
     v = as_float_array(value, "wrist")
     if v.shape not in ((), (T,)) or np.isinf(v).any():
         raise InputError(f"Expected `wrist` in degrees (NaN for none), one or {T}, got {np.ravel(v)[:5].tolist()}.")
@@ -178,8 +184,10 @@ def check_wrist(value: Any, T: int) -> np.ndarray:
 
 
 def check_load(value: Any) -> float:
-    """A load in kilograms: a finite real number >= 0 (NaN scored the heaviest band before, a negative
-    load none)."""
+    """Check a load in kilograms: a finite real number >= 0.
+
+    A load in kilograms: a finite real number >= 0 (NaN scored the heaviest band before, a negative load none).
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise InputError(f"Expected `load_kg` as a number of kilograms, got {value!r}.")
     if not (math.isfinite(value) and value >= 0):
@@ -192,13 +200,15 @@ BLOCK = 8192
 
 
 def blocks(T: int) -> list[tuple[int, int]]:
-    """``(start, stop)`` of the blocks of :data:`BLOCK` frames that cover ``T`` frames. Working in
-    blocks keeps the temporaries in the processor's cache and out of fresh memory pages."""
+    """``(start, stop)`` of the blocks of :data:`BLOCK` frames that cover ``T`` frames.
+
+    Working in blocks keeps the temporaries in the processor's cache and out of fresh memory pages.
+    """
     return [(i, min(i + BLOCK, T)) for i in range(0, T, BLOCK)] or [(0, 0)]
 
 
 def sided(right: np.ndarray, left_part: np.ndarray, right_part: np.ndarray) -> tuple[np.ndarray, ...]:
-    """A sided part as its fields are ordered: the worse side's (``right`` true: the right), left, right."""
+    """Return a sided part as its fields are ordered: the worse side's (``right`` true: the right), left, right."""
     return np.where(right, right_part, left_part), left_part, right_part
 
 

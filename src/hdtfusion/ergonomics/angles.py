@@ -46,7 +46,7 @@ _JOINT_NAMES: dict[str, dict[str, Any]] = {
 
 
 def _ids_of(system: str, names: dict[str, Any]) -> dict[str, Any]:
-    """The joint ids of ``names`` (a name or a (left, right) pair each) in ``system``'s id space."""
+    """Return the joint ids of ``names`` (a name or a (left, right) pair each) in ``system``'s id space."""
     by_name = {n: i for i, n in JOINT_SETS[system].items()}
     return {k: tuple(by_name[n] for n in v) if isinstance(v, tuple) else by_name[v] for k, v in names.items()}
 
@@ -91,10 +91,11 @@ class JointAngles:
     wrist_flexion_right: np.ndarray
 
     def __len__(self) -> int:
+        """Return the number of frames."""
         return int(self.trunk_flexion.shape[0])
 
     def as_dict(self) -> dict[str, np.ndarray]:
-        """The angles by name."""
+        """Return the angles by name."""
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
@@ -162,8 +163,10 @@ def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0
 
 
 def _angles_block(P: np.ndarray, cols: dict[int, int], u: np.ndarray, J: dict[str, Any]) -> tuple[np.ndarray, ...]:
-    """The 16 angles (field order of :class:`JointAngles`) of the frames ``P`` (T, N, 3); ``cols``
-    gives the column of each joint id the angles use (-1 where absent)."""
+    """Return the 16 angles (field order of :class:`JointAngles`) of the frames ``P`` (T, N, 3).
+
+    ``cols`` gives the column of each joint id the angles use (-1 where absent).
+    """
     T = P.shape[0]
     # (K, 3, T): each joint's components contiguous, one strided copy per joint (faster on long
     # series than a gather and a transpose); NaN for absent joints
@@ -267,16 +270,22 @@ _TINY = 1e-24
 
 
 def _defined(angle: np.ndarray, sq: np.ndarray) -> np.ndarray:
-    """``angle`` (radians, a new array: changed in place) in degrees where ``sq`` (the squared
-    length behind it) is not zero, else NaN."""
+    """Convert ``angle`` to degrees where it is defined, NaN elsewhere.
+
+    ``angle`` (radians, a new array: changed in place) in degrees where ``sq`` (the squared
+    length behind it) is not zero, else NaN.
+    """
     np.degrees(angle, out=angle)
     angle[sq <= _TINY] = np.nan
     return angle
 
 
 def _in_and_out(f: np.ndarray, u: np.ndarray, side: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Vectors' (f, u, side) components: the angle from ``u`` towards ``f`` in the (u, f) plane and
-    the angle out of that plane (degrees, 0 for a vector square to the plane); NaN for a zero vector."""
+    """Vectors' (f, u, side) components.
+
+    The angle from ``u`` towards ``f`` in the (u, f) plane and the angle out of that plane (degrees, 0
+    for a vector square to the plane); NaN for a zero vector.
+    """
     with np.errstate(over="ignore"):  # a huge vector's square is inf: still not zero, as wanted
         sq = f * f + u * u + side * side
     # + 0.0 makes a -0.0 +0.0: a vector square to the plane gets 0 in the plane, never 180 by a sign

@@ -16,7 +16,9 @@ ZONES = {1: "acceptable", 2: "conditional", 3: "not recommended"}
 
 
 def posture_zones(angles: JointAngles) -> dict[str, np.ndarray]:
-    """Per frame, the ISO 11226 / EN 1005-4 zone (1 acceptable, 2 conditional, 3 not recommended;
+    """Return the ISO 11226 / EN 1005-4 zone of each posture, per frame.
+
+    Per frame, the ISO 11226 / EN 1005-4 zone (1 acceptable, 2 conditional, 3 not recommended;
     0 where not computable) of the trunk, the head and each upper arm.
 
     Trunk: forward inclination up to 20° acceptable, 20-60° conditional, over 60°, backward

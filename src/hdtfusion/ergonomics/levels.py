@@ -56,13 +56,13 @@ def time_in_levels(levels: Any, stamps: Any, *, scored: Any = None) -> dict[int,
 
 
 def unscored_seconds(levels: Any, stamps: Any, *, scored: Any = None) -> float:
-    """The seconds of the frames that :func:`time_in_levels` leaves out (same arguments)."""
+    """Return the seconds of the frames that :func:`time_in_levels` leaves out (same arguments)."""
     _, dur, counted = _frame_seconds(levels, stamps, scored)
     return float(dur[~counted].sum())
 
 
 def _frame_seconds(levels: Any, stamps: Any, scored: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The levels, each frame's seconds and the scored mask, checked."""
+    """Return the levels, each frame's seconds and the scored mask, checked."""
     lv = np.asarray(levels).ravel()
     st = as_float_array(stamps, "stamps").ravel()
     if lv.shape != st.shape:
@@ -83,5 +83,5 @@ def _frame_seconds(levels: Any, stamps: Any, scored: Any) -> tuple[np.ndarray, n
 
 
 def scores_to_dict(scores: RulaScores | RebaScores) -> Mapping[str, np.ndarray]:
-    """The fields of a score result by name."""
+    """Return the fields of a score result by name."""
     return {f.name: getattr(scores, f.name) for f in fields(scores)}

@@ -1,5 +1,8 @@
-"""REBA per frame (Hignett & McAtamney 2000): the worksheet's parts, tables A-C, the final score
-and the risk level (the definitions are in :mod:`hdtfusion.ergonomics`)."""
+"""REBA per frame (Hignett & McAtamney 2000).
+
+The worksheet's parts, tables A-C, the final score and the risk level (the definitions are in
+:mod:`hdtfusion.ergonomics`).
+"""
 
 from __future__ import annotations
 
@@ -151,8 +154,11 @@ def reba(
 def _reba_parts(
     a: JointAngles, load: int, coupling: int, arm_supported: bool, out: np.ndarray, code: np.ndarray
 ) -> None:
-    """The first 15 fields of :class:`RebaScores` (trunk ... score C) into ``out`` (15, T) and the
-    posture code the activity is counted on into ``code`` (-1 where not computable)."""
+    """Score the first 15 fields of :class:`RebaScores` into ``out``.
+
+    The first 15 fields of :class:`RebaScores` (trunk ... score C) into ``out`` (15, T) and the
+    posture code the activity is counted on into ``code`` (-1 where not computable).
+    """
     tf = a.trunk_flexion
     trunk = np.where(tf > 60, 4, np.where(tf > 20, 3, np.where(tf < -20, 3, np.where(np.abs(tf) > NEUTRAL_DEG, 2, 1))))
     trunk = trunk + ((np.abs(a.trunk_twist) > TWIST_DEG) | (np.abs(a.trunk_lateral_bend) > TWIST_DEG))

@@ -1,5 +1,8 @@
-"""RULA per frame (McAtamney & Corlett 1993): the worksheet's parts, tables A-C, the grand score
-and the action level (the definitions are in :mod:`hdtfusion.ergonomics`)."""
+"""RULA per frame (McAtamney & Corlett 1993).
+
+The worksheet's parts, tables A-C, the grand score and the action level (the definitions are in
+:mod:`hdtfusion.ergonomics`).
+"""
 
 from __future__ import annotations
 
@@ -33,7 +36,9 @@ __all__ = ["RulaScores", "rula", "rula_table_a", "rula_table_b", "rula_table_c"]
 
 
 def rula_table_a(upper_arm: Any, lower_arm: Any, wrist: Any, wrist_twist: Any) -> np.ndarray:
-    """RULA Table A (arm and wrist posture score) for upper arm 1-6, lower arm 1-3, wrist 1-4 and
+    """Look up RULA Table A (the arm and wrist posture score).
+
+    RULA Table A (arm and wrist posture score) for upper arm 1-6, lower arm 1-3, wrist 1-4 and
     wrist twist 1-2 (arrays broadcast).
 
     Examples
@@ -61,7 +66,9 @@ def rula_table_b(neck: Any, trunk: Any, legs: Any) -> np.ndarray:
 
 
 def rula_table_c(score_c: Any, score_d: Any) -> np.ndarray:
-    """RULA Table C (grand score 1-7) for score C >= 1 and score D >= 1 (C >= 8 and D >= 7 use the
+    """Look up RULA Table C (the grand score 1-7).
+
+    RULA Table C (grand score 1-7) for score C >= 1 and score D >= 1 (C >= 8 and D >= 7 use the
     last row and column).
 
     Examples
@@ -88,8 +95,11 @@ def _trunk_band(flex: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class RulaScores:
-    """RULA per frame, ``(T,)`` int arrays, 0 where not computable. Sided parts have ``_left`` and
-    ``_right``; the unsuffixed one is the worse side, and the grand score comes from the worse side."""
+    """RULA per frame, ``(T,)`` int arrays, 0 where not computable.
+
+    Sided parts have ``_left`` and ``_right``; the unsuffixed one is the worse side, and the grand score
+    comes from the worse side.
+    """
 
     upper_arm: np.ndarray
     upper_arm_left: np.ndarray
@@ -198,8 +208,11 @@ def _rula_parts(
     out: np.ndarray,
     code: np.ndarray,
 ) -> None:
-    """The first 15 fields of :class:`RulaScores` (upper arm ... score B) into ``out`` (15, T) and
-    the posture code the muscle use is counted on into ``code`` (-1 where not computable)."""
+    """Score the first 15 fields of :class:`RulaScores` into ``out``.
+
+    The first 15 fields of :class:`RulaScores` (upper arm ... score B) into ``out`` (15, T) and
+    the posture code the muscle use is counted on into ``code`` (-1 where not computable).
+    """
     T = len(a)
     ua_l = upper_arm_score(a.upper_arm_flexion_left, a.upper_arm_abduction_left, shoulder_raised, arm_supported)
     ua_r = upper_arm_score(a.upper_arm_flexion_right, a.upper_arm_abduction_right, shoulder_raised, arm_supported)

@@ -12,7 +12,7 @@ from ..errors import InputError
 
 
 def signal(value: Any, name: str, *, min_len: int = 1) -> np.ndarray:
-    """A finite float64 1-D array with at least ``min_len`` samples."""
+    """Return a finite float64 1-D array with at least ``min_len`` samples."""
     arr = check_finite(check_shape(as_float_array(value, name), (None,), name), name)
     if len(arr) < min_len:
         raise InputError(f"Expected `{name}` to hold at least {min_len} samples, got {len(arr)}.")
@@ -25,7 +25,7 @@ MAX_RATE_HZ = 100_000.0
 
 
 def rate(value: Any, name: str = "sampling_rate_hz", *, low: float = 0.0, high: float = MAX_RATE_HZ) -> float:
-    """A sampling rate in Hz, in ``[low, high]``."""
+    """Return a sampling rate in Hz, in ``[low, high]``."""
     fs = check_positive(value, name)
     if fs < low:
         raise InputError(f"Expected `{name}` to be at least {low:g} Hz, got {fs:g}.")

@@ -140,15 +140,18 @@ def detect(ecg: Any, sampling_rate_hz: float, *, polarity: str = "auto") -> tupl
 
 
 def _window_max(x: np.ndarray, centres: np.ndarray, half: int) -> np.ndarray:
-    """The largest value of ``x`` within ``half`` samples of each centre."""
+    """Return the largest value of ``x`` within ``half`` samples of each centre."""
     from scipy.ndimage import maximum_filter1d
 
     return maximum_filter1d(x, size=2 * half + 1, mode="nearest")[centres]
 
 
 def _classify(cand: np.ndarray, height: np.ndarray, steep: np.ndarray, fs: float) -> np.ndarray:
-    """Steps 2-4 of the module: which candidates are beats (a loop over the candidates, a few per
-    second, on Python floats)."""
+    """Classify the candidates as beats (steps 2-4 of the module).
+
+    Steps 2-4 of the module: which candidates are beats (a loop over the candidates, a few per
+    second, on Python floats).
+    """
     learn = cand < LEARN_S * fs
     first = height[learn] if learn.sum() >= 2 else height[: max(2, min(height.size, 4))]
     spk, npk = 0.5 * float(np.percentile(first, 98)), float(np.median(first))

@@ -103,17 +103,22 @@ class ScrPeaks:
     prominence_uS: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __len__(self) -> int:
+        """Return the number of responses."""
         return len(self.onset_s)
 
     def __repr__(self) -> str:
+        """List the responses' onsets and amplitudes."""
         if not len(self):
             return "ScrPeaks(none)"
         return f"ScrPeaks({len(self)} responses, median amplitude {np.median(self.amplitude_uS):.3f} µS)"
 
 
 def analysis_grid(eda_uS: Any, sampling_rate_hz: float) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
-    """``(x, s, fa, t)``: the input, the robust smoothed signal on the analysis grid, its rate,
-    and the grid's times (s from the first input sample)."""
+    """Return the signal on the analysis grid, robustly smoothed.
+
+    ``(x, s, fa, t)``: the input, the robust smoothed signal on the analysis grid, its rate,
+    and the grid's times (s from the first input sample).
+    """
     fs = rate(sampling_rate_hz, low=1.0)
     x = signal(eda_uS, "eda_uS", min_len=3)
     block = int(fs // ANALYSIS_HZ) if fs >= 3 * ANALYSIS_HZ else 1
@@ -207,7 +212,7 @@ def scr_peaks(eda_uS: Any, sampling_rate_hz: float, *, amplitude_min_uS: float =
 
 
 def responses(s: np.ndarray, fa: float, t: np.ndarray, tonic: np.ndarray, amin: float) -> ScrPeaks:
-    """The responses in the smoothed signal ``s`` (rate ``fa``, times ``t``, tonic level ``tonic``)."""
+    """Return the responses in the smoothed signal ``s`` (rate ``fa``, times ``t``, tonic level ``tonic``)."""
     drive = s + DRIVER_TAU_S * np.gradient(s) * fa
     starts, tops = _rises(drive, amin)
     onsets: list[int] = []
@@ -247,8 +252,11 @@ def responses(s: np.ndarray, fa: float, t: np.ndarray, tonic: np.ndarray, amin: 
 
 
 def _prominences(s: np.ndarray, on: np.ndarray, pk: np.ndarray, fa: float) -> np.ndarray:
-    """The prominence in ``s`` of each response's highest point from its onset to a second after its
-    peak (0 where that point is not a local maximum: a response on a rising drift)."""
+    """Return each response's prominence.
+
+    The prominence in ``s`` of each response's highest point from its onset to a second after its
+    peak (0 where that point is not a local maximum: a response on a rising drift).
+    """
     import warnings
 
     from scipy.signal import peak_prominences
@@ -263,9 +271,11 @@ def _prominences(s: np.ndarray, on: np.ndarray, pk: np.ndarray, fa: float) -> np
 
 
 def _baseline(s: np.ndarray, tonic: np.ndarray, o: int, end: int, back: int) -> np.ndarray:
-    """The level ``s[o:end]`` would have had without a response at ``o``: the decay under way at
-    ``o`` (its slope over ``back`` samples) carried on exponentially towards the tonic level,
-    or ``s[o]`` held where the signal was not falling."""
+    """Return the level ``s[o:end]`` would have had without a response at ``o``.
+
+    The decay under way at ``o`` (its slope over ``back`` samples) carried on exponentially towards the
+    tonic level, or ``s[o]`` held where the signal was not falling.
+    """
     slope = (s[o] - s[max(0, o - back)]) / back
     excess = s[o] - tonic[o]
     k = np.arange(end - o)

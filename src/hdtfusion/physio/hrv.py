@@ -190,9 +190,12 @@ def hrv_frequency(nn_s: Any, *, method: str = "welch") -> HrvFrequency:
 
 
 def _welch(t: np.ndarray, nn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The NN series on an even grid and its PSD by ``scipy.signal.welch``: periodic Hann segments of
-    ``min(n, WELCH_SEGMENT_S * RESAMPLE_HZ)`` samples with half overlap, each linearly detrended,
-    zero-padded to at least 1/128 Hz resolution, one-sided density in ms²/Hz, averaged by the mean."""
+    """Return the NN series on an even grid and its PSD by ``scipy.signal.welch``.
+
+    Periodic Hann segments of ``min(n, WELCH_SEGMENT_S * RESAMPLE_HZ)`` samples with half overlap, each
+    linearly detrended, zero-padded to at least 1/128 Hz resolution, one-sided density in ms²/Hz,
+    averaged by the mean.
+    """
     from scipy import signal as sps  # here, not at import: scipy.signal takes 0.6 s to load
     from scipy.interpolate import make_interp_spline
 

@@ -59,9 +59,11 @@ class HrvNonlinear(AsDict):
 
 
 def successive_pairs(nn: np.ndarray, breaks: Any = None) -> tuple[np.ndarray, np.ndarray]:
-    """The pairs ``(NN_i, NN_{i+1})`` of contiguous intervals: all of them, or, with ``breaks``
-    (bool, one per interval, True where the interval does not follow the one before it: a gap,
-    intervals left out), those that do not cross a break."""
+    """Return the pairs ``(NN_i, NN_{i+1})`` of contiguous intervals.
+
+    All of them, or, with ``breaks`` (bool, one per interval, True where the interval does not follow
+    the one before it: a gap, intervals left out), those that do not cross a break.
+    """
     a, b = nn[:-1], nn[1:]
     if breaks is None:
         return a, b
@@ -109,8 +111,10 @@ def hrv_nonlinear(nn_s: Any, *, breaks: Any = None) -> HrvNonlinear:
 
 
 def dfa(x: np.ndarray, scales: tuple[int, ...]) -> float:
-    """The DFA exponent of ``x`` over box sizes ``scales`` (see the module); NaN when the series is
-    shorter than twice the largest box."""
+    """Return the DFA exponent of ``x`` over box sizes ``scales`` (see the module).
+
+    NaN when the series is shorter than twice the largest box.
+    """
     if len(x) < 2 * max(scales):
         return math.nan
     y = np.cumsum(x - x.mean())

@@ -53,11 +53,14 @@ class EcgResult:
 
     @property
     def nn_s(self) -> np.ndarray:
+        """NN intervals (s): the RR intervals after :func:`clean_rr`."""
         return self.cleaning.nn_s
 
     def plot(self, path: Any = None) -> Any:
-        """The ECG with its beats coloured by quality (green good, red not) and the heart rate;
-        saved to ``path`` when given. Returns the matplotlib figure."""
+        """Return the ECG with its beats coloured by quality (green good, red not) and the heart rate.
+
+        Saved to ``path`` when given. Returns the matplotlib figure.
+        """
         plt = _pyplot()
         t = np.arange(self.cleaned.size) / self.sampling_rate_hz
         fig, (ax, ax2) = plt.subplots(2, 1, figsize=(10, 5.5), sharex=True, height_ratios=[2, 1])
@@ -90,15 +93,21 @@ class EdaResult:
 
     @property
     def tonic_uS(self) -> np.ndarray:
+        """The tonic level (µS)."""
         return self.components.tonic_uS
 
     @property
     def phasic_uS(self) -> np.ndarray:
+        """The phasic part (µS)."""
         return self.components.phasic_uS
 
     def plot(self, path: Any = None) -> Any:
-        """The conductance with its tonic level and the SCRs marked (onset to peak); saved to
-        ``path`` when given. Returns the matplotlib figure."""
+        """Plot the conductance with its tonic level and the SCRs marked.
+
+        The conductance with its tonic level and the SCRs marked (onset to peak); saved to ``path`` when given.
+
+        Returns the matplotlib figure.
+        """
         plt = _pyplot()
         t = np.arange(self.eda_uS.size) / self.sampling_rate_hz
         fig, ax = plt.subplots(figsize=(10, 4))

@@ -61,14 +61,17 @@ class EcgQuality:
         return self.quality >= GOOD
 
     def share_good(self, start_s: float = -np.inf, end_s: float = np.inf) -> float:
-        """The share of good beats among the scored beats in ``[start_s, end_s)`` (seconds from the
-        first sample); NaN without a scored beat there."""
+        """Return the share of good beats in a time range.
+
+        The share of good beats among the scored beats in ``[start_s, end_s)`` (seconds from the
+        first sample); NaN without a scored beat there.
+        """
         t = self.peaks / self.sampling_rate_hz
         sel = (t >= start_s) & (t < end_s) & np.isfinite(self.quality)
         return float(self.good[sel].mean()) if sel.any() else float("nan")
 
     def windows(self, window_s: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
-        """The share of good beats per consecutive window: ``(window starts (s), shares)``."""
+        """Return the share of good beats per consecutive window: ``(window starts (s), shares)``."""
         if not window_s > 0:
             raise InputError(f"Expected `window_s` > 0, got {window_s!r}.")
         end = self.peaks[-1] / self.sampling_rate_hz if len(self.peaks) else 0.0

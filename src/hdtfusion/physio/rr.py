@@ -87,6 +87,7 @@ class RrCleaning:
         return sum(k == kind for k in self.kinds)
 
     def __repr__(self) -> str:
+        """Show the count of each kind of artefact."""
         found = ", ".join(f"{k} {self.count(k)}" for k in KINDS if self.count(k)) or "none"
         return f"RrCleaning({len(self.nn_s)} NN intervals; artefacts: {found})"
 
@@ -104,8 +105,11 @@ def _qd(x: np.ndarray) -> np.ndarray:
 
 
 def _running_median(x: np.ndarray) -> np.ndarray:
-    """Median of the :data:`MEDIAN_BEATS` beats centred on each, fewer at the ends (padding with
-    the end value would make an artefact at the end its own reference)."""
+    """Return the running median of the beats centred on each.
+
+    Median of the :data:`MEDIAN_BEATS` beats centred on each, fewer at the ends (padding with
+    the end value would make an artefact at the end its own reference).
+    """
     half = MEDIAN_BEATS // 2
     pad = np.concatenate((np.full(half, np.nan), x, np.full(half, np.nan)))
     ordered = np.sort(sliding_window_view(pad, MEDIAN_BEATS), axis=1)  # NaN sort last
@@ -115,8 +119,10 @@ def _running_median(x: np.ndarray) -> np.ndarray:
 
 
 def _neighbour(x: np.ndarray, a: int, b: int, larger: np.ndarray) -> np.ndarray:
-    """Per ``n``: the larger (where ``larger``) or smaller of ``x[n+a]`` and ``x[n+b]``; past
-    either end of the series only the one inside counts (NaN where neither is)."""
+    """Per ``n``: the larger (where ``larger``) or smaller of ``x[n+a]`` and ``x[n+b]``.
+
+    Past either end of the series only the one inside counts (NaN where neither is).
+    """
     pad = np.concatenate((np.full(2, np.nan), x, np.full(2, np.nan)))
     u, v = pad[2 + a : 2 + a + len(x)], pad[2 + b : 2 + b + len(x)]
     return np.where(larger, np.fmax(u, v), np.fmin(u, v))
@@ -163,8 +169,11 @@ def clean_rr(rr_s: Any) -> RrCleaning:
 
 
 def _detect(rr: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The running median, the second threshold, and the candidates: ectopic beats (by the
-    successive differences and their neighbours) and odd intervals (missed, extra, long, short)."""
+    """Return the running median, the second threshold, and the candidates.
+
+    Ectopic beats (by the successive differences and their neighbours) and odd intervals (missed, extra,
+    long, short).
+    """
     d = np.diff(rr)
     th1 = np.maximum(_ALPHA * _qd(np.abs(d)), MIN_THRESHOLD_S)
     ds = np.concatenate(([np.nan], d / th1))  # no difference before the first interval
@@ -196,8 +205,10 @@ def _classify_ectopic(rr: np.ndarray, med: np.ndarray, ectopic: np.ndarray, kind
 def _classify_odd(
     rr: np.ndarray, med: np.ndarray, th2: np.ndarray, odd: np.ndarray, kind_at: dict, parts: dict, used: np.ndarray
 ) -> None:
-    """Name each odd interval not already taken: missed (``parts`` beats in one), long, extra (with
-    the next, one beat split in two) or short."""
+    """Name each odd interval not already taken.
+
+    Missed (``parts`` beats in one), long, extra (with the next, one beat split in two) or short.
+    """
     m = len(rr)
     for n in np.flatnonzero(odd).tolist():
         if used[n]:
@@ -218,8 +229,11 @@ def _classify_odd(
 
 
 def _corrected(rr: np.ndarray, med: np.ndarray, kind_at: dict, parts: dict) -> list[float]:
-    """The NN series: an ectopic pair as two mean intervals, a missed one split, an extra pair
-    joined, a long or short one replaced by the running median."""
+    """Return the NN series with the artefacts corrected.
+
+    The NN series: an ectopic pair as two mean intervals, a missed one split, an extra pair
+    joined, a long or short one replaced by the running median.
+    """
     out: list[float] = []
     n, m = 0, len(rr)
     while n < m:

@@ -84,9 +84,12 @@ _VALUES = ("heart_rate_bpm", "rmssd_ms", "sdnn_ms", "pnn50", "mean_nn_ms", "lf_m
 
 
 def with_quality(result: HrvIndicators, share: float) -> HrvIndicators:
-    """``result`` with its ``quality`` set to ``share`` (the share of good beats, see
+    """Return ``result`` with its quality set.
+
+    ``result`` with its ``quality`` set to ``share`` (the share of good beats, see
     :func:`hdtfusion.physio.ecg_quality`) and, under :data:`MIN_GOOD_SHARE`, its indicators NaN
-    (the beat count kept): the one rule by which a window of noise gives no HRV."""
+    (the beat count kept): the one rule by which a window of noise gives no HRV.
+    """
     import dataclasses
 
     if math.isfinite(share) and share < MIN_GOOD_SHARE:
@@ -148,12 +151,14 @@ class _Stepper:
         return stamp
 
     def due(self, stamp: float, first: float) -> list[tuple[float, bool]]:
-        """The boundaries up to ``stamp`` (checked with :meth:`check`), in order, as ``(t, gap)``:
-        those whose window holds data (the data before still reach them, or they come from
-        ``first``, the push's earliest sample, on) with ``gap`` false, and the first boundary of a gap
-        longer than the window, whose window is empty, with ``gap`` true (the rest of the gap is
-        skipped). The boundaries keep their cadence ``t0 + k * step``, so one push costs at most
-        ``window_s / step_s`` boundaries plus those its own data span."""
+        """Return the boundaries up to ``stamp`` (checked with :meth:`check`), in order, as ``(t, gap)``.
+
+        Those whose window holds data (the data before still reach them, or they come from ``first``, the
+        push's earliest sample, on) with ``gap`` false, and the first boundary of a gap longer than the
+        window, whose window is empty, with ``gap`` true (the rest of the gap is skipped). The boundaries
+        keep their cadence ``t0 + k * step``, so one push costs at most ``window_s / step_s`` boundaries
+        plus those its own data span.
+        """
         prev, self.last_stamp = self.last_stamp, stamp
         if self._next is None:
             self._t0, self.since = stamp, min(first, stamp)

@@ -1,4 +1,6 @@
-"""The twin in its workcell: which zone the operator is in, visits, intrusions into robot and
+"""The twin in its workcell: zones, visits, intrusions, and ergonomics and stress per zone.
+
+The twin in its workcell: which zone the operator is in, visits, intrusions into robot and
 restricted zones, and ergonomics and stress per zone (see docs/workcell.md).
 
 Joint angles do not change under a rigid transform, so posture scores come from the inertial suit

@@ -65,7 +65,7 @@ def per_zone(
     eda: Any = None,
     window_s: float = 60.0,
 ) -> dict[str, np.ndarray]:
-    """The indicators of each zone (see the module), one row per zone and a last row ``outside``.
+    """Return the indicators of each zone (see the module), one row per zone and a last row ``outside``.
 
     Parameters
     ----------
@@ -160,7 +160,7 @@ def _outside_spans(occ: Occupancy) -> np.ndarray:
 
 
 def _columns(windows: Any, names: tuple[str, ...], what: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """The stamps and the named columns of window results or of a mapping of columns."""
+    """Return the stamps and the named columns of window results or of a mapping of columns."""
     try:
         if isinstance(windows, Mapping):
             t = np.asarray(windows["stamp"], dtype=np.float64)
@@ -204,7 +204,7 @@ def _weighted_mean(x: np.ndarray, w: np.ndarray) -> float:
 
 
 def _weighted_median(x: np.ndarray, w: np.ndarray) -> float:
-    r"""The lower weighted median: the smallest :math:`x_{(k)}` whose cumulative weight reaches half."""
+    r"""Return the lower weighted median: the smallest :math:`x_{(k)}` whose cumulative weight reaches half."""
     ok = np.isfinite(x) & (w > 0)
     if not ok.any():
         return math.nan

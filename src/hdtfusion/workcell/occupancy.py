@@ -68,6 +68,7 @@ class Visit:
 
     @property
     def duration_s(self) -> float:
+        """Seconds from start to end."""
         return self.end_s - self.start_s
 
 
@@ -82,6 +83,7 @@ class Intrusion:
 
     @property
     def duration_s(self) -> float:
+        """Seconds from start to end."""
         return self.end_s - self.start_s
 
 
@@ -122,9 +124,11 @@ class Occupancy:
     names: list[str] = field(init=False)
 
     def __post_init__(self) -> None:
+        """Name the zones by index."""
         self.names = [z.name for z in self.workcell.zones]
 
     def __len__(self) -> int:
+        """Return the number of frames."""
         return int(self.stamps.size)
 
     def time_in(self, zone: int | str) -> float:
@@ -133,8 +137,11 @@ class Occupancy:
         return float(self.frame_s[self.zone == k].sum())
 
     def zone_at(self, stamps: Any, *, tolerance_s: float = 0.5) -> np.ndarray:
-        """The zone at other stamps: that of the nearest frame, :data:`ZONE_UNKNOWN` when the
-        nearest frame is more than ``tolerance_s`` away."""
+        """Return the zone at other stamps: that of the nearest frame.
+
+        The zone at other stamps: that of the nearest frame, :data:`ZONE_UNKNOWN` when the
+        nearest frame is more than ``tolerance_s`` away.
+        """
         t = as_float_array(stamps, "stamps")
         if not len(self):
             return np.full(t.shape, ZONE_UNKNOWN)
@@ -160,7 +167,7 @@ def occupancy(
     dwell_s: float = 0.5,
     up: Any = None,
 ) -> Occupancy:
-    """The zone of the body per frame, its visits, intrusions and robot distances.
+    """Return the zone of the body per frame, its visits, intrusions and robot distances.
 
     Parameters
     ----------
@@ -256,7 +263,7 @@ def _check_series(positions: Any, stamps: Any, system: str, ids: Any) -> tuple[n
 
 
 def joint_points(P: np.ndarray, cols: list[int], basis: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """The joints ``cols`` of ``P`` in floor coordinates and height, each as three contiguous arrays.
+    """Return the joints ``cols`` of ``P`` in floor coordinates and height, each as three contiguous arrays.
 
     The joints are gathered once (one ``take`` over the frames) and each is turned into the floor
     frame by one matrix product whose result is component-major, so the geometry that follows reads
@@ -285,8 +292,11 @@ def _guard(
     robot_d: np.ndarray,
     robot: int | None,
 ) -> list[Intrusion]:
-    """The intrusions into zone ``i`` (when it is guarded), and the nearer hand's signed distance to
-    it into ``robot_d[:, robot]`` (when it is a robot zone)."""
+    """Return the intrusions into a guarded zone, and the nearer hand's distance to it.
+
+    The intrusions into zone ``i`` (when it is guarded), and the nearer hand's signed distance to
+    it into ``robot_d[:, robot]`` (when it is a robot zone).
+    """
     floor_in, inside = inside_parts(zone, hands + head)
     if robot is not None:
         robot_d[:, robot] = hand_distance(zone, hands, floor_in[: len(hands)])
@@ -312,14 +322,17 @@ def inside_parts(
 def hand_distance(
     zone: Zone, hands: list[tuple[np.ndarray, np.ndarray, np.ndarray]], floor_in: list[np.ndarray]
 ) -> np.ndarray:
-    """The signed distance of the nearer hand to the zone's prism (NaN when no hand is known)."""
+    """Return the signed distance of the nearer hand to the zone's prism (NaN when no hand is known)."""
     d = [prism_distance_xyh(x, y, h, zone, f) for (x, y, h), f in zip(hands, floor_in)]
     return nanmin_last(np.stack(d, axis=-1))
 
 
 def floor_height(lowest_foot: np.ndarray) -> float:
-    """The floor's height along the vertical: the 2nd percentile of the lowest foot joint's height
-    over the frames (robust to the few frames in which both feet are off the floor)."""
+    """Return the floor's height along the vertical.
+
+    The 2nd percentile of the lowest foot joint's height over the frames (robust to the few frames in
+    which both feet are off the floor).
+    """
     if not np.isfinite(lowest_foot).any():
         raise InputError("Cannot find the floor: no foot joint is known; set workcell.floor.")
     return float(np.nanpercentile(lowest_foot, 2))
@@ -338,7 +351,7 @@ def joint_columns(cols: np.ndarray, system: str, role: str) -> tuple[int, ...]:
 
 
 def _floor(P: np.ndarray, cols: np.ndarray, system: str, u: np.ndarray) -> float:
-    """The floor's height along ``u``: the 2nd percentile over frames of the lowest foot joint."""
+    """Return the floor's height along ``u``: the 2nd percentile over frames of the lowest foot joint."""
     try:
         feet = joint_columns(cols, system, "feet")
     except InputError:
@@ -357,7 +370,7 @@ def frame_seconds(t: np.ndarray) -> np.ndarray:
 
 
 def raw_zones(a: np.ndarray, b: np.ndarray, workcell: Workcell) -> np.ndarray:
-    """The first listed zone holding each floor point, :data:`ZONE_NONE`, or :data:`ZONE_UNKNOWN`."""
+    """Return the first listed zone holding each floor point, :data:`ZONE_NONE`, or :data:`ZONE_UNKNOWN`."""
     raw = np.full(a.size, ZONE_NONE, dtype=np.int64)
     for i in reversed(range(len(workcell.zones))):  # the first listed is written last: it wins
         raw[inside_xy(a, b, workcell.zones[i])] = i

@@ -120,8 +120,10 @@ class ZoneTracker:
         self.floor_m = workcell.floor if workcell.floor is not None else math.nan
 
     def push(self, positions: Any, stamp: float, *, up: Any = None) -> TrackerState:
-        """Take one frame ``(J, 3)`` (in the workcell's frame) at ``stamp``; ``up`` overrides the
-        workcell's vertical for this frame (one of the two is needed)."""
+        """Take one frame ``(J, 3)`` (in the workcell's frame) at ``stamp``.
+
+        ``up`` overrides the workcell's vertical for this frame (one of the two is needed).
+        """
         P = as_float_array(positions, "positions")
         if P.shape != (self._n, 3):
             raise InputError(f"Expected `positions` of shape ({self._n}, 3), got {P.shape}.")
@@ -152,9 +154,12 @@ class ZoneTracker:
         return TrackerState(t, zone, raw, dwell, tuple(inside), entered)
 
     def robot_distance_m(self) -> float:
-        """The nearer hand's signed distance (m) to the nearest robot zone in the last frame (NaN: no
+        """Return the nearer hand's signed distance (m) to the nearest robot zone.
+
+        The nearer hand's signed distance (m) to the nearest robot zone in the last frame (NaN: no
         frame yet, no robot zone, no hand known). Computed when asked: a live session publishes it
-        once a step, while the intrusions are tested on every frame."""
+        once a step, while the intrusions are tested on every frame.
+        """
         nearest = math.inf
         for i in self.workcell.robots:
             z = self.workcell.zones[i]
@@ -164,7 +169,7 @@ class ZoneTracker:
         return nearest if math.isfinite(nearest) else math.nan
 
     def _basis(self, up: Any) -> tuple[np.ndarray, np.ndarray]:
-        """The unit vertical and the floor basis, recomputed only when the vertical changes."""
+        """Return the unit vertical and the floor basis, recomputed only when the vertical changes."""
         key = tuple(np.asarray(up, dtype=np.float64).ravel().tolist()) if up is not None else None
         if key != self._up_key:
             u = unit_up(up)
@@ -172,8 +177,11 @@ class ZoneTracker:
         return self._u, self._B
 
     def _confirm(self, raw: int, t: float) -> int:
-        """The hysteresis, causally: a raw run becomes the zone once it has lasted ``dwell_s``
-        (its first frame to this one, plus one frame interval, as offline)."""
+        """Apply the dwell hysteresis to a raw zone, causally.
+
+        The hysteresis, causally: a raw run becomes the zone once it has lasted ``dwell_s``
+        (its first frame to this one, plus one frame interval, as offline).
+        """
         if raw != self._cand:
             self._cand, self._cand_since = raw, t
         if self._cand != self._cur and t + self._dt - self._cand_since >= self.dwell_s:

@@ -77,6 +77,7 @@ class Zone:
     edges: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        """Check the zone's name, kind, polygon and height."""
         if not isinstance(self.name, str) or not self.name.strip():
             raise ConfigError(f"expected a non-empty name, got {self.name!r}", key="name")
         if self.kind not in ZONE_KINDS:
@@ -136,6 +137,7 @@ class Workcell:
     floor: float | None = None
 
     def __post_init__(self) -> None:
+        """Check the zones, frame, vertical and floor."""
         zones = tuple(self.zones)
         if not zones:
             raise ConfigError("expected at least one zone", key="zones")
@@ -160,7 +162,7 @@ class Workcell:
         return tuple(i for i, z in enumerate(self.zones) if z.kind == "robot")
 
     def index(self, name: str) -> int:
-        """The index of the zone called ``name``."""
+        """Return the index of the zone called ``name``."""
         for i, z in enumerate(self.zones):
             if z.name == name:
                 return i
@@ -290,7 +292,7 @@ def _check_polygon(value: Any) -> np.ndarray:
 
 
 def _first_crossing(P: np.ndarray) -> tuple[int, int] | None:
-    """The first pair of non-adjacent edges that intersect (edge i joins points i and i+1)."""
+    """Return the first pair of non-adjacent edges that intersect (edge i joins points i and i+1)."""
     K = len(P)
     A, B = P, np.roll(P, -1, axis=0)
     for i in range(K):
@@ -319,7 +321,7 @@ def _segments_meet(p: np.ndarray, q: np.ndarray, r: np.ndarray, s: np.ndarray) -
 
 # --- geometry -------------------------------------------------------------------------------------
 def floor_basis(up: Any) -> np.ndarray:
-    r"""The rows :math:`\hat e_1, \hat e_2, \hat u` of the floor frame for the vertical ``up`` (see the module).
+    r"""Return the rows :math:`\hat e_1, \hat e_2, \hat u` of the floor frame for the vertical ``up`` (see the module).
 
     Examples
     --------
@@ -336,8 +338,11 @@ def floor_basis(up: Any) -> np.ndarray:
 
 
 def in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
-    """Whether each floor point ``(..., 2)`` lies inside ``polygon`` ``(K, 2)`` (crossing number;
-    NaN points are outside)."""
+    """Tell whether each floor point lies inside a polygon.
+
+    Whether each floor point ``(..., 2)`` lies inside ``polygon`` ``(K, 2)`` (crossing number;
+    NaN points are outside).
+    """
     x, y = _components(points)
     return inside_xy(x, y, polygon)
 
@@ -349,8 +354,11 @@ def polygon_distance(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
 
 
 def prism_distance(floor_xy: np.ndarray, height: np.ndarray, zone: Zone) -> np.ndarray:
-    """Signed distance (m) of points (floor coordinates ``(..., 2)``, heights ``(...)``) to
-    ``zone``'s prism (see the module): negative inside."""
+    """Return the signed distance of points to a zone's prism.
+
+    Signed distance (m) of points (floor coordinates ``(..., 2)``, heights ``(...)``) to
+    ``zone``'s prism (see the module): negative inside.
+    """
     x, y = _components(floor_xy)
     return prism_distance_xyh(x, y, np.asarray(height, dtype=np.float64), zone)
 
@@ -366,9 +374,12 @@ def _shape(polygon: np.ndarray | Zone) -> Zone:
 
 
 def inside_xy(x: np.ndarray, y: np.ndarray, polygon: np.ndarray | Zone) -> np.ndarray:
-    """:func:`in_polygon` of points given by their coordinate arrays (the crossing-number rule: a
+    """Apply :func:`in_polygon` to points given by their coordinate arrays.
+
+    :func:`in_polygon` of points given by their coordinate arrays (the crossing-number rule: a
     rightward ray from the point crosses the outline an odd number of times). Only the points in
-    the polygon's bounding box are tested."""
+    the polygon's bounding box are tested.
+    """
     z = _shape(polygon)
     x0, y0, x1, y1 = z.bounds
     inside = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
@@ -389,8 +400,11 @@ def inside_xy(x: np.ndarray, y: np.ndarray, polygon: np.ndarray | Zone) -> np.nd
 def distance_xy(
     x: np.ndarray, y: np.ndarray, polygon: np.ndarray | Zone, inside: np.ndarray | None = None
 ) -> np.ndarray:
-    """:func:`polygon_distance` of points given by their coordinate arrays (``inside``: their
-    :func:`inside_xy`, when known): the distance to the nearest edge, negative inside."""
+    """Apply :func:`polygon_distance` to points given by their coordinate arrays.
+
+    :func:`polygon_distance` of points given by their coordinate arrays (``inside``: their
+    :func:`inside_xy`, when known): the distance to the nearest edge, negative inside.
+    """
     z = _shape(polygon)
     best = np.full(x.shape, np.inf)
     for (ax, ay), (bx, by) in z.edges:
@@ -411,8 +425,11 @@ def distance_xy(
 def prism_distance_xyh(
     x: np.ndarray, y: np.ndarray, h: np.ndarray, zone: Zone, inside_floor: np.ndarray | None = None
 ) -> np.ndarray:
-    """:func:`prism_distance` on coordinate arrays (``inside_floor``: :func:`inside_xy` of the
-    points and the zone's polygon, when known)."""
+    """Apply :func:`prism_distance` to coordinate arrays.
+
+    :func:`prism_distance` on coordinate arrays (``inside_floor``: :func:`inside_xy` of the
+    points and the zone's polygon, when known).
+    """
     dh = distance_xy(x, y, zone, inside_floor)
     if zone.height is None:
         return dh

@@ -40,7 +40,7 @@ def _entry_points(group: str) -> dict[str, EntryPoint]:
 
 
 def source_factory(kind: str, where: str) -> SourceFactory:
-    """The factory of a source kind: registered, or loaded from its entry point (then cached).
+    """Return the factory of a source kind: registered, or loaded from its entry point (then cached).
 
     Parameters
     ----------
@@ -68,7 +68,7 @@ def source_factory(kind: str, where: str) -> SourceFactory:
 
 
 def sink_class(name: str, key: str) -> Any:
-    """The sink class an adapter registers under ``name`` (entry point group ``hdtfusion.live_sinks``).
+    """Return the sink class an adapter registers under ``name`` (entry point group ``hdtfusion.live_sinks``).
 
     Parameters
     ----------

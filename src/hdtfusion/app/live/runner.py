@@ -49,9 +49,11 @@ def run(
 
 
 class _EarlySignals:
-    """SIGTERM and SIGHUP handlers for the moments before the event loop runs: a signal that arrives
-    while the session file is read and the session is built is kept, and stops the session as soon as
-    it has started (so the recording is closed, never left half-written)."""
+    """SIGTERM and SIGHUP handlers for the moments before the event loop runs.
+
+    A signal that arrives while the session file is read and the session is built is kept, and stops the
+    session as soon as it has started (so the recording is closed, never left half-written).
+    """
 
     SIGNALS = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n))
 

@@ -51,7 +51,7 @@ class StreamStats:
         return S.arrival_rate(self.arrivals)
 
     def pace(self) -> str:
-        """The rate as text, or the count while there are too few items to tell a rate."""
+        """Return the rate as text, or the count while there are too few items to tell a rate."""
         rate = self.rate()
         return f"{rate:5.1f} Hz" if rate == rate else f"{self.count} item(s)"
 
@@ -107,6 +107,7 @@ class Session:
         self.ended: str | None = None
 
     async def __aenter__(self) -> Session:
+        """Start the sinks (the recording last), then the sources."""
         sinks = [] if self._sink is None else [self._sink]
         wanted: list[tuple[str, str, tuple, dict]] = []
         if self.config.foxglove is not None:
@@ -132,6 +133,7 @@ class Session:
         return self
 
     async def __aexit__(self, exc_type, exc, tb) -> None:
+        """Stop the sources, flush the aligner and close the sinks, saying how the session ended."""
         if exc_type is None:
             ended = self.ended or "complete"
         elif issubclass(exc_type, (asyncio.CancelledError, KeyboardInterrupt)):
@@ -151,6 +153,7 @@ class Session:
             self._sink.close(ended)
 
     def stop_on_signal(self, sig: signal.Signals, task: asyncio.Task | None) -> None:
+        """Stop the session on a signal (named in how it ended)."""
         self._signal = sig.name
         log.warning("%s: stopping the session", sig.name)
         if task is not None:
@@ -208,7 +211,10 @@ class Session:
         return st
 
     def _on_skeleton(self, source: str, item: Item) -> None:
-        """A reference skeleton waits for the inertial stream; an inertial one is aligned and scored."""
+        """Handle a skeleton: hold a reference one, align and score an inertial one.
+
+        A reference skeleton waits for the inertial stream; an inertial one is aligned and scored.
+        """
         skel: Skeleton = item.payload
         if item.role == "reference":
             self._ref_frame = skel.frame_id
@@ -236,10 +242,13 @@ class Session:
     HOLD_S = 1.0
 
     def _release_references(self, everything: bool = False) -> None:
-        """Hand the held reference skeletons to the aligner once the inertial stream has reached
+        """Hand the held reference skeletons to the aligner when their time has come.
+
+        Hand the held reference skeletons to the aligner once the inertial stream has reached
         their stamps, so that each is paired as the whole recording would pair it, whatever the
         order in which the two streams' items arrive (two topics, two queues, one lagging); one
-        held longer than :attr:`HOLD_S`, or all at the end, goes with what there is."""
+        held longer than :attr:`HOLD_S`, or all at the end, goes with what there is.
+        """
         held = self._held
         now = time.monotonic()
         everything = everything or self.config.aligner.pairing == "latest"  # it pairs what came last
@@ -258,8 +267,11 @@ class Session:
             self.restarts += 1
 
     def _aligned(self, source: str, skel: Skeleton, T: Any) -> None:
-        """The aligned inertial skeleton (this sample through the current estimate: one Transform per
-        step, whose matrix is built once) to the sinks and the workcell."""
+        """Send the aligned inertial skeleton to the sinks and the workcell.
+
+        The aligned inertial skeleton (this sample through the current estimate: one Transform per
+        step, whose matrix is built once) to the sinks and the workcell.
+        """
         wants = self._sink is not None and self._sink.aligned_sinks
         if not wants and self.workcell is None:
             return
@@ -278,10 +290,13 @@ class Session:
             self._sink.write_step(step, self._ref_frame)
 
     def status_line(self, width: int | None = None) -> str:
-        """One line: the indicators (RULA and REBA, HRV and EDA, the alignment's health), never left
+        """Return the status line, fitted to ``width`` characters.
+
+        One line: the indicators (RULA and REBA, HRV and EDA, the alignment's health), never left
         out, and the streams' rates and last values, as many of those as ``width`` (characters)
         leaves room for: first without their last values, then as a count, then none, and then the
-        indicators in their short form (``RULA 3 REBA 4 | HR 74 RMSSD 23 ms | ...``)."""
+        indicators in their short form (``RULA 3 REBA 4 | HR 74 RMSSD 23 ms | ...``).
+        """
         line = ""
         for short in (False, True):
             keep = self._indicator_parts(short)
@@ -292,7 +307,7 @@ class Session:
         return line if width is None else line[:width]
 
     def _indicator_parts(self, short: bool) -> list[str]:
-        """The indicators' part of the status line, in full or in short."""
+        """Return the indicators' part of the status line, in full or in short."""
         keep = []
         ergo = self.ergonomics.last if self.ergonomics is not None else {}
         if ergo:
@@ -316,7 +331,7 @@ class Session:
         return keep
 
     def _stream_parts(self) -> Iterator[list[str]]:
-        """The streams' part of the status line, from the most detailed to none."""
+        """Yield the streams' part of the status line, from the most detailed to none."""
         live = [(k, st) for k, st in sorted(self.stats.items()) if st.count or st.restarts]
 
         def extra(st: StreamStats) -> str:
@@ -358,18 +373,22 @@ class Fanout:
         self.aligned_sinks = [s for s in sinks if hasattr(s, "write_aligned")]  # (the method is optional)
 
     def write_item(self, source: str, item: Item) -> None:
+        """Hand an item to every sink."""
         for s in self.sinks:
             s.write_item(source, item)
 
     def write_step(self, step, frame_id: str) -> None:
+        """Hand an alignment step to every sink."""
         for s in self.sinks:
             s.write_step(step, frame_id)
 
     def write_aligned(self, source: str, skel: Skeleton) -> None:
+        """Hand the aligned skeleton to the sinks that take it."""
         for s in self.aligned_sinks:
             s.write_aligned(source, skel)
 
     def close(self, ended: str = "complete") -> None:
+        """Close every sink (telling those that take it how the session ended)."""
         for s in self.sinks:
             try:
                 takes_ended = "ended" in inspect.signature(s.close).parameters

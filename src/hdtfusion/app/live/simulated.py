@@ -19,10 +19,12 @@ __all__ = ["sim_source"]
 
 
 async def sim_source(options: dict) -> AsyncIterator[Item]:
-    """A simulated session played at ``speed`` x real time, stamped in host time (``start_time`` =
-    now): the markerless stream as ``reference``, the inertial one as ``moving``, and (unless
-    ``physiology: false``) the worker's ECG and RR as a Polar H10 gives them (streams ``ecg``,
-    ``rr``) and EDA as the PLUX does (``ch1_eda``)."""
+    """Yield a simulated session played at ``speed`` x real time, stamped in host time (``start_time`` = now).
+
+    The markerless stream as ``reference``, the inertial one as ``moving``, and (unless ``physiology:
+    false``) the worker's ECG and RR as a Polar H10 gives them (streams ``ecg``, ``rr``) and EDA as the
+    PLUX does (``ch1_eda``).
+    """
     from ..sim import ScenarioConfig, simulate
 
     opts = dict(options)
@@ -54,7 +56,7 @@ async def sim_source(options: dict) -> AsyncIterator[Item]:
 
 
 def _physiology_events(ph: Any, start: float) -> Iterator[tuple]:
-    """The simulated worker's signal chunks as ``(stamp, stream, kind, fields, role)``."""
+    """Return the simulated worker's signal chunks as ``(stamp, stream, kind, fields, role)``."""
     if ph is None:
         return iter(())
     return ((stamp, stream, "signal", fields, None) for stamp, stream, fields in ph.chunks(start))

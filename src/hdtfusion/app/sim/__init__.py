@@ -1,5 +1,8 @@
-"""Simulated sessions for demos and tests: a walking worker, a markerless camera and a drifting
-inertial suit (see :mod:`hdtfusion.app.sim.scenario`)."""
+"""Simulated sessions for demos and tests.
+
+A walking worker, a markerless camera and a drifting inertial suit (see
+:mod:`hdtfusion.app.sim.scenario`).
+"""
 
 from .scenario import CAMERA, STATIONS, ScenarioConfig, SimulatedSession, demo_workcell, simulate, workcell_in_camera
 

@@ -70,8 +70,11 @@ class Beats:
 
     @property
     def nn_s(self) -> np.ndarray:
-        """The true normal-to-normal intervals: between the sinus beats, an ectopic beat put back
-        where the sinus beat it replaced would have been (s)."""
+        """The true normal-to-normal intervals.
+
+        Between the sinus beats, an ectopic beat put back where the sinus beat it replaced would have been
+        (s).
+        """
         return np.diff(self.sinus_s)
 
     @property
@@ -149,7 +152,7 @@ def ecg_from_beats(
     bursts_per_min: float = 2.0,
     burst_uV: float = 120.0,
 ) -> np.ndarray:
-    """The ECG of ``beats`` sampled at ``rate_hz``, integer µV (sample ``k`` at ``k / rate_hz``)."""
+    """Return the ECG of ``beats`` sampled at ``rate_hz``, integer µV (sample ``k`` at ``k / rate_hz``)."""
     t = np.arange(int(duration_s * rate_hz)) / rate_hz
     x = np.zeros_like(t)
     for tb, ect in zip(beats.times_s, beats.ectopic):
@@ -182,7 +185,8 @@ def eda_signal(
     """Skin conductance (µS) at ``rate_hz`` with SCRs at ``onsets_s``; returns ``(eda, tonic)``.
 
     The tonic level is ``tonic_uS`` plus a slow drift of about ``drift_uS`` (plus
-    ``tonic_extra_uS``, one value per sample, when given)."""
+    ``tonic_extra_uS``, one value per sample, when given).
+    """
     t = np.arange(int(duration_s * rate_hz)) / rate_hz
     phase = rng.uniform(0, 2 * np.pi, 2)
     tonic = tonic_uS + drift_uS * (
@@ -240,16 +244,18 @@ class SimulatedPhysiology:
     stress_s: np.ndarray
 
     def notifications(self) -> list[tuple[float, np.ndarray]]:
-        """The strap's Heart Rate notifications: ``(time, RR values in s)``, in time order."""
+        """Return the strap's Heart Rate notifications: ``(time, RR values in s)``, in time order."""
         notified, first = np.unique(self.rr_notified_s, return_index=True)
         bounds = np.r_[first, len(self.rr_s)]
         return [(float(t), self.rr_s[bounds[i] : bounds[i + 1]]) for i, t in enumerate(notified)]
 
     def chunks(self, start: float) -> list[tuple[float, str, dict]]:
-        """The signals as the devices deliver them, stamped from ``start`` (Unix s): the Polar H10's
-        ECG in chunks of 73 samples (stream ``ecg``) and its RR notifications (``rr``), the PLUX EDA
-        in chunks of 0.1 s (``ch1_eda``); ``(stamp of the last sample, stream, fields)`` in stamp
-        order, the fields those of the adapters' signal items."""
+        """Return the signals as the devices deliver them, stamped from ``start`` (Unix s).
+
+        The Polar H10's ECG in chunks of 73 samples (stream ``ecg``) and its RR notifications (``rr``), the
+        PLUX EDA in chunks of 0.1 s (``ch1_eda``); ``(stamp of the last sample, stream, fields)`` in stamp
+        order, the fields those of the adapters' signal items.
+        """
         out = []
         n = 73
         for k in range(0, len(self.ecg_uV) - n + 1, n):
@@ -268,7 +274,7 @@ class SimulatedPhysiology:
         return out
 
     def in_stress(self, t: np.ndarray) -> np.ndarray:
-        """Per time (s from the start): inside a stress episode?"""
+        """Tell, per time (s from the start), whether it falls inside a stress episode."""
         t = np.asarray(t, dtype=float)
         out = np.zeros(t.shape, dtype=bool)
         for a, b in self.stress_s:
@@ -293,10 +299,13 @@ def simulate_physiology(
     *,
     eda_hz: float = 1000.0,
 ) -> SimulatedPhysiology:
-    """Heart and skin of a worker doing ``activity`` (codes over ``activity_t``, s), with stress
+    """Simulate a worker's heart and skin over a session.
+
+    Heart and skin of a worker doing ``activity`` (codes over ``activity_t``, s), with stress
     episodes in every cycle: heart rate follows the workload and stress with a 20 s lag, the
     respiratory (HF) modulation shrinks under stress, premature beats come about once a minute,
-    and SCRs come as a Poisson process of :data:`SCR_PER_MIN` with the tonic level raised by stress."""
+    and SCRs come as a Poisson process of :data:`SCR_PER_MIN` with the tonic level raised by stress.
+    """
     stress = stress_episodes(duration_s, cycle_s)
     grid = np.arange(0.0, duration_s + 2.0, 1.0)
     codes = np.round(np.interp(grid, activity_t, activity)).astype(int)

@@ -56,12 +56,13 @@ XDF_LSL_EPOCH = 1767200000.0
 
 
 def write_session_xdf(path, session: SimulatedSession, *, prefix: str = "hdtfusion") -> int:
-    """Write a simulated session as LabRecorder would record hdtfusion's LSL streams of it: the two
-    skeletons as MoCap streams (``<prefix>:markerless/skeleton``, ``<prefix>:xsens/skeleton``, metres,
-    NaN for joints out of view) and the physiology as numeric streams (``<prefix>:polar_h10/ecg``,
-    ...), described by the live outlets' own descriptions
-    (:func:`hdtfusion.adapters.lsl.stream_header`: ``hdtfusion convert`` puts each back on its topic
-    and maps the LSL clock to Unix time), with a clock offset every 5 s. Returns the samples written.
+    """Write a simulated session as LabRecorder would record hdtfusion's LSL streams of it.
+
+    The two skeletons as MoCap streams (``<prefix>:markerless/skeleton``, ``<prefix>:xsens/skeleton``,
+    metres, NaN for joints out of view) and the physiology as numeric streams
+    (``<prefix>:polar_h10/ecg``, ...), described by the live outlets' own descriptions
+    (:func:`hdtfusion.adapters.lsl.stream_header`: ``hdtfusion convert`` puts each back on its topic and
+    maps the LSL clock to Unix time), with a clock offset every 5 s. Returns the samples written.
     """
     import numpy as np
 

@@ -1,5 +1,7 @@
-r"""The lab experiment the demo imitates (docs/validation.md, section 1): a worker walking an L-shaped line of four
-stations, seen by one markerless camera and wearing a drifting inertial suit.
+r"""The lab experiment the demo imitates (docs/validation.md, section 1).
+
+A worker walking an L-shaped line of four stations, seen by one markerless camera and wearing a
+drifting inertial suit.
 
 Everything is deterministic for a seed. :class:`ScenarioConfig` documents every parameter and its
 default; the defaults are physically plausible values (the markerless noise, bias and confidence
@@ -123,6 +125,7 @@ class ScenarioConfig:
     eda_hz: float = 1000.0
 
     def __post_init__(self) -> None:
+        """Check every field."""
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             vals = v if isinstance(v, tuple) else (v,)
@@ -138,6 +141,7 @@ class ScenarioConfig:
             )
 
     def replace(self, **changes) -> ScenarioConfig:
+        """Return a copy with some fields changed (checked again)."""
         return dataclasses.replace(self, **changes)
 
 
@@ -224,8 +228,11 @@ class SimulatedSession:
             yield Skeleton(self.inertial_ids, self.inertial_positions[k], stamp, "xsens", system="xsens")
 
     def events(self, until: float | None = None):
-        """Both streams merged as they would arrive: ``(stamp, is_reference, skeleton)`` in stamp order
-        (an inertial sample first on equal stamps), up to the stamp ``until``."""
+        """Both streams merged as they would arrive.
+
+        ``(stamp, is_reference, skeleton)`` in stamp order (an inertial sample first on equal stamps), up to
+        the stamp ``until``.
+        """
         import heapq
         import itertools
 
@@ -239,8 +246,11 @@ class SimulatedSession:
         return ((stamp, bool(kind), skel) for stamp, kind, skel in merged)
 
     def align(self, config=None, *, confidences: bool = True):
-        """:func:`hdtfusion.align_sequence` of the session's arrays (the markerless frames with a
-        body as reference, the inertial ones as moving; with their confidences unless told not)."""
+        """Align the session's arrays with :func:`hdtfusion.align_sequence`.
+
+        :func:`hdtfusion.align_sequence` of the session's arrays (the markerless frames with a
+        body as reference, the inertial ones as moving; with their confidences unless told not).
+        """
         from ...batch import align_sequence
 
         hb = self.markerless_has_body
@@ -332,7 +342,7 @@ def _episode(since_start: np.ndarray, period: float, duration: float, ramp: floa
 
 
 def _pose_on_grid(cfg: ScenarioConfig, rng: np.random.Generator, segs: list[_Segment], t: np.ndarray):
-    """The pose's parameters and the activity (0 walking, 1-4 a station, 5 the touch) on the grid ``t``."""
+    """Return the pose's parameters and the activity (0 walking, 1-4 a station, 5 the touch) on the grid ``t``."""
     n = t.shape[0]
     # the depth of each bend and the head's posture: a generator of their own, so that the rest of
     # the session is the same
@@ -368,8 +378,11 @@ def _pose_on_grid(cfg: ScenarioConfig, rng: np.random.Generator, segs: list[_Seg
 
 
 class _WorkingMotion:
-    """The slow random signals of working motion (sums of sines with seeded frequencies and phases),
-    drawn once for the whole grid, and the stations' tasks."""
+    """The working motion's slow random signals, drawn once for the whole grid.
+
+    The slow random signals of working motion (sums of sines with seeded frequencies and phases),
+    drawn once for the whole grid, and the stations' tasks.
+    """
 
     def __init__(self, rng: np.random.Generator, bend_rng: np.random.Generator, t: np.ndarray) -> None:
         self.t = t
@@ -406,7 +419,7 @@ class _WorkingMotion:
             P[f"elbow_flex_{side}"][sl] = el[sl]
 
     def task(self, P: dict, sl: slice, station: int, since: np.ndarray) -> None:
-        """A station's task episodes (:data:`TASK_EPISODES`) over the working motion."""
+        """Add a station's task episodes (:data:`TASK_EPISODES`) to the working motion."""
         e = _episode(since, *TASK_EPISODES[station])
         if station == 1:  # bend to the low bin, both hands down to it
             period = TASK_EPISODES[1][0]
@@ -424,7 +437,10 @@ class _WorkingMotion:
 
 
 def _walk(P: dict, sl: slice, s: _Segment, u: np.ndarray) -> None:
-    """A walk between two places: the gait's hips, knees and arms, the pelvis bobbing."""
+    """Pose a walk between two places: the gait, and the pelvis bobbing.
+
+    The gait moves the hips, knees and arms.
+    """
     e = _smoothstep(u)
     P["x"][sl] = s.start[0] + (s.end[0] - s.start[0]) * e
     P["y"][sl] = s.start[1] + (s.end[1] - s.start[1]) * e
@@ -465,8 +481,11 @@ def _seated(P: dict, sl: slice, kind: str, u: np.ndarray) -> None:
 
 
 def _smooth_angles(P: dict) -> None:
-    """Smooth the joint angles over 0.4 s so activity changes are continuous (not the position:
-    walking already starts and stops smoothly)."""
+    """Smooth the joint angles over 0.4 s.
+
+    Smooth the joint angles over 0.4 s so activity changes are continuous (not the position:
+    walking already starts and stops smoothly).
+    """
     w = int(0.4 * _MASTER_HZ) | 1
     kernel = np.hanning(w + 2)[1:-1]
     kernel /= kernel.sum()
@@ -519,8 +538,10 @@ def _runs(rng, n: int, rate_per_frame: float, lo: int, hi: int) -> np.ndarray:
 
 
 def _kinect_world(cfg: ScenarioConfig, rng: np.random.Generator, pose_m: Pose) -> np.ndarray:
-    """The markerless tracker's joints in the world: its joint definitions sit at constant offsets
-    (per joint, in the body frame) from the inertial ones."""
+    """Return the markerless tracker's joints in the world.
+
+    Its joint definitions sit at constant offsets (per joint, in the body frame) from the inertial ones.
+    """
     pts_m_body = body.points_body(pose_m)
     lo, hi = cfg.joint_bias_m
     bias_dir = rng.normal(size=(32, 3))
@@ -532,9 +553,14 @@ def _kinect_world(cfg: ScenarioConfig, rng: np.random.Generator, pose_m: Pose) -
 
 
 def _occlude(cfg: ScenarioConfig, rng: np.random.Generator, pos: np.ndarray, conf: np.ndarray, act_m: np.ndarray):
-    """The stations' occlusions, in place: at station 1 the bench hides the right side (predicted
-    joints: low confidence, extra error that drifts slowly, as a tracker extrapolating does); at
-    station 4 the table hides the lower body (hips predicted, knees, ankles and feet out of view)."""
+    """Occlude the stations' hidden joints, in place.
+
+    The stations' occlusions, in place.
+
+    At station 1 the bench hides the right side (predicted joints: low confidence, extra error that
+    drifts slowly, as a tracker extrapolating does); at station 4 the table hides the lower body (hips
+    predicted, knees, ankles and feet out of view).
+    """
     M = pos.shape[0]
     right = [11, 12, 13, 14, 15, 16, 17, 22, 23, 24, 25]
     lower = [18, 19, 20, 21, 22, 23, 24, 25]
@@ -557,8 +583,11 @@ def _occlude(cfg: ScenarioConfig, rng: np.random.Generator, pos: np.ndarray, con
 def _tracking_faults(
     cfg: ScenarioConfig, rng: np.random.Generator, pos: np.ndarray, conf: np.ndarray, tm: np.ndarray, segs: list
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The tracker's faults, in place: left/right flips for runs of frames, whole-skeleton outliers
-    for single frames, dropouts and one long outage. Returns the masks (flipped, outlier, no body)."""
+    """Return the tracker's faults, in place.
+
+    Left/right flips for runs of frames, whole-skeleton outliers for single frames, dropouts and one
+    long outage. Returns the masks (flipped, outlier, no body).
+    """
     M = pos.shape[0]
     perm = np.array(mirror_permutation("kinect", tuple(range(32))))
     fmin, fmax = cfg.flip_duration_s
@@ -656,9 +685,11 @@ def simulate(config: ScenarioConfig | None = None) -> SimulatedSession:
 
 
 def demo_workcell(frame: str = "world"):
-    """The simulated line's workcell: a 1 m square around where the worker stands at each station,
-    the cobot's cell beside station 3 (to 2 m high), and the aisle along the L that joins the
-    stations (listed last: the stations win where they overlap).
+    """Return the simulated line's workcell.
+
+    A 1 m square around where the worker stands at each station, the cobot's cell beside station 3 (to 2
+    m high), and the aisle along the L that joins the stations (listed last: the stations win where they
+    overlap).
 
     ``frame="world"`` gives it in world coordinates (z up, floor at 0); ``frame="camera"`` in the
     simulated camera's frame (``depth_camera_link``, y down and tilted), as a lab would measure it
@@ -682,7 +713,7 @@ def demo_workcell(frame: str = "world"):
 
 
 def workcell_in_camera(world):
-    """A workcell given in world coordinates (z up, floor at z = 0) in the simulated camera's frame."""
+    """Return a workcell given in world coordinates (z up, floor at z = 0) in the simulated camera's frame."""
     from ...workcell import Workcell, Zone, floor_basis
 
     T_cw = _camera().inverse()
