@@ -289,9 +289,15 @@ def test_the_hot_surface_response_is_found_and_no_glitch_is_one():
     assert len(big) == 1
     print(f"hot surface: {scr}; the large one {scr.amplitude_uS[big[0]]:.2f} µS from {scr.onset_s[big[0]]:.2f} s")
     assert 5.0 < scr.onset_s[big[0]] < 8.0 and 10.0 < scr.peak_s[big[0]] < 12.0
-    for row in (999, 9999, 10099, 10106):  # the four single-sample glitches
-        assert np.all(np.abs(scr.onset_s - row / 1000) > 0.5)
-        assert np.all(np.abs(scr.peak_s - row / 1000) > 0.5)
+    # the four single-sample glitches (to 24.9 µS and 1.2 µS) change nothing: with each replaced by
+    # the mean of its neighbours, the same responses come out
+    repaired = eda.copy()
+    for row in (999, 9999, 10099, 10106):
+        assert abs(eda[row] - eda[row - 1]) > 8.0  # (a glitch indeed)
+        repaired[row] = 0.5 * (eda[row - 1] + eda[row + 1])
+    again = scr_peaks(repaired, 1000)
+    np.testing.assert_array_equal(again.onset_s, scr.onset_s)
+    np.testing.assert_allclose(again.amplitude_uS, scr.amplitude_uS, atol=1e-4)
 
 
 def test_the_slow_signal_response():
@@ -821,3 +827,73 @@ def test_what_the_long_sweep_found_stays_fixed():
     rr *= 80.0 / rr[1:].sum()  # 80 s between the first beat and the last: 257 frequencies
     f = hrv_frequency(rr, method="lombscargle")
     assert np.isfinite(f.hf_ms2) and f.hf_ms2 > 0
+
+
+# ------------------------------------------------------- responses independent of their context
+def _plux_eda(name: str) -> tuple[np.ndarray, float]:
+    folder = real_data("plux-opensignals-eda")
+    rate = {"eda_slow_signal": 100.0, "eda_hot_surface": 1000.0}[name]
+    return np.loadtxt(folder / f"{name}.csv", delimiter=",", skiprows=1)[:, 2], rate
+
+
+@pytest.mark.parametrize("name", ["eda_slow_signal", "eda_hot_surface"])
+def test_a_response_is_found_alike_in_the_recording_and_in_any_excerpt_of_it(name):
+    """Every SCR of 0.05 µS or more that the whole recording has is found in any excerpt that holds
+    its onset and 10 s before it (and its peak and 3 s after), at random sample offsets, onset
+    within 0.2 s; and each such SCR an excerpt finds (10 s in, its peak 3 s from the end) is one
+    of the recording's. Neither direction held with the tonic-directed amplitude baseline."""
+    eda, fs = _plux_eda(name)
+    T = len(eda) / fs
+    whole = scr_peaks(eda, fs)
+    rng = np.random.default_rng(5)
+    checked = 0
+    for on, pk, amp in zip(whole.onset_s, whole.peak_s, whole.amplitude_uS):
+        if amp < 0.05 or on < 10.0 or pk + 3.0 > T:
+            continue
+        for _ in range(10):
+            i0 = int(rng.integers(0, int((on - 10.0) * fs) + 1))
+            i1 = int(rng.integers(int((pk + 3.0) * fs), len(eda) + 1))
+            part = scr_peaks(eda[i0:i1], fs)
+            assert np.any(np.abs(part.onset_s + i0 / fs - on) <= 0.2), (on, i0, i1)
+            checked += 1
+    assert checked >= 10  # (the recording has responses to check)
+    found = 0
+    for _ in range(150):
+        i0 = int(rng.integers(0, int((T - 14.0) * fs)))
+        i1 = int(rng.integers(i0 + int(14.0 * fs), len(eda) + 1))
+        part = scr_peaks(eda[i0:i1], fs)
+        for on, pk, amp in zip(part.onset_s, part.peak_s, part.amplitude_uS):
+            if amp >= 0.05 and on >= 10.0 and pk <= (i1 - i0) / fs - 3.0:
+                assert np.any(np.abs(whole.onset_s - (on + i0 / fs)) <= 0.2), (on + i0 / fs, i0, i1)
+                found += 1
+    assert found >= 5
+
+
+def test_the_hot_surface_responses_are_those_neurokit2_finds():
+    """neurokit2's ``eda_process`` (its default pipeline) on the same file: nearly all of its SCR
+    peaks are ours within 0.3 s, the recovery's fast responses included."""
+    eda, fs = _plux_eda("eda_hot_surface")
+    _, info = nk.eda_process(eda, sampling_rate=int(fs))
+    theirs = np.asarray(info["SCR_Peaks"], dtype=float) / fs
+    ours = scr_peaks(eda, fs).peak_s
+    matched = sum(bool(np.any(np.abs(ours - p) <= 0.3)) for p in theirs)
+    print(f"hot surface: {matched} of neurokit2's {len(theirs)} SCR peaks within 0.3 s of ours ({len(ours)})")
+    assert len(theirs) >= 15 and matched >= 0.85 * len(theirs)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.floats(2.0, 15.0), st.floats(0.1, 3.0), st.integers(0, 2**31 - 1))
+def test_the_tonic_level_never_lies_above_the_signal(decay_s, height, seed):
+    """On a convex decay (where the window's average of the opening alone lies above the signal)
+    and with responses on it, the tonic level is a lower envelope: never above the input's
+    smoothed signal, so the phasic part is never negative beyond the smoothing's ripple."""
+    from hdtfusion.physio.eda import analysis_grid, tonic_level
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, 90.0, 0.01)
+    eda = 4.0 + height * np.exp(-t / decay_s)
+    eda += 0.3 * np.exp(-np.clip(t - 40.0, 0, None) / 3.0) * (t >= 40.0)
+    eda += 0.002 * rng.standard_normal(t.size)
+    _, s, fa, _ = analysis_grid(eda, 100.0)
+    assert np.all(tonic_level(s, fa) <= s)
+    assert eda_components(eda, 100.0).phasic_uS.min() > -0.02

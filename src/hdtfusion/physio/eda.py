@@ -3,29 +3,35 @@ r"""Electrodermal activity: tonic and phasic components, skin-conductance respon
 Both functions first make the signal robust and smooth, on an analysis grid of about
 :data:`ANALYSIS_HZ`:
 
-1. **Glitches out.** Samples are grouped in blocks of ``fs // 20`` (for ``fs >= 60`` Hz) and each
-   block replaced by its median, then a 3-point running median follows: a single-sample (and any
-   shorter-than-half-a-block) glitch cannot move the result.
-2. **Smoothing.** A zero-phase Butterworth low-pass (order 2) at :data:`SMOOTH_HZ` gives
-   :math:`s(t)`; an SCR rises over 1-3 s, so its shape survives.
+1. **Glitches out.** A running median over ``3 * (fs // 20)`` samples (3 for ``fs < 60`` Hz): a
+   single-sample (and any shorter than a third of the window) glitch cannot move the result.
+2. **Smoothing.** A zero-phase Butterworth low-pass (order 2) at :data:`SMOOTH_HZ`, then every
+   ``fs // 20``-th sample, gives :math:`s(t)`; an SCR rises over 1-3 s, so its shape survives.
+   Both steps are shift-equivariant (no blocks): an excerpt that starts at any sample sees the
+   same signal, up to the filter's edge transients of a few seconds.
 
 **Tonic level** :math:`s_T`: the morphological opening of :math:`s` (the running minimum, then the
-running maximum, both over :data:`TONIC_WINDOW_S`), averaged over the same window. Conductance
-responses only add to the level, so the opening removes every response shorter than the window
-and follows a linear drift exactly. The **phasic** part is the input minus the tonic level
-(interpolated back to the input's samples), so ``tonic + phasic`` is the input.
+running maximum, both over :data:`TONIC_WINDOW_S`), averaged over the same window, and never above
+the opening: a lower envelope, so the tonic never lies above the signal (on a convex decay the
+average alone would). Conductance responses only add to the level, so the opening removes every
+response shorter than the window and follows a linear drift exactly. The **phasic** part is the
+input minus the tonic level (interpolated back to the input's samples), so ``tonic + phasic`` is
+the input.
 
 **SCRs** are found on the driver :math:`d = s + \tau\,ds/dt` (:math:`\tau` =
 :data:`DRIVER_TAU_S`), which partly undoes each response's slow decay, so that one riding on the
 tail of another still stands out:
 
 - a rise of :math:`d` by ``amplitude_min_uS`` followed by a fall of as much (hysteresis on its
-  turning points) starts a response; ``onset_s`` is where :math:`d` has made a tenth of that rise;
-- ``amplitude_uS`` is the rise of :math:`s` above the level it was decaying to at the onset (the
-  decay under way, carried on exponentially towards the tonic level; the onset's level where
-  :math:`s` was not falling), taken at ``peak_s``, the first maximum of that rise within
-  :data:`MAX_RISE_S` (a rise that does not stop within it is a drift, not a response); for an
-  isolated response this is the trough-to-peak amplitude;
+  turning points) marks a response; ``onset_s`` is the trough of :math:`s` while :math:`d` rises
+  (the lowest point the response starts from);
+- ``peak_s`` is the first maximum of :math:`s` after the onset, within :data:`MAX_RISE_S` (a rise
+  that does not stop within it is a drift, not a response);
+- ``amplitude_uS`` :math:`= s(t_{peak}) - s(t_{onset})`, the trough-to-peak rise (the definition
+  of neurokit2 and of most toolboxes). It uses neither the tonic level nor any signal outside the
+  response, so a response is measured the same in a whole recording and in any excerpt that holds
+  it and 10 s before it (the filter's settling). A response riding on the steep decay of another
+  is measured smaller than its own size, the price of that independence;
 - ``rise_time_s`` :math:`= t_{peak} - t_{onset}`;
 - ``recovery_time_s`` the time from the peak until :math:`s` is back down by half the amplitude
   (NaN if the next response or the end of the signal comes first);
@@ -125,18 +131,19 @@ def analysis_grid(eda_uS: Any, sampling_rate_hz: float) -> tuple[np.ndarray, np.
     n = len(x) // block
     if n < 3:
         block, n = 1, len(x)
-    blocks = np.median(x[: n * block].reshape(n, block), axis=1) if block > 1 else x
     fa = fs / block
     from scipy.ndimage import median_filter
     from scipy.signal import sosfiltfilt  # here, not at import: scipy.signal takes 0.6 s to load
 
-    robust = median_filter(blocks, size=3, mode="nearest")
-    if fa > 2.5 * SMOOTH_HZ and n > 12:
-        smooth = sosfiltfilt(_lowpass(fa), robust)
+    # a running median (not block medians): shift-equivariant, so an excerpt sees the same signal
+    robust = median_filter(x, size=block * 3 if block > 1 else 3, mode="nearest")
+    if fs > 2.5 * SMOOTH_HZ and len(x) > 12 * block:
+        smooth = sosfiltfilt(_lowpass(fs), robust)
     else:
         smooth = robust
-    t = (np.arange(n) * block + 0.5 * (block - 1)) / fs
-    return x, smooth, fa, t
+    idx = np.arange(n) * block + block // 2
+    t = idx / fs
+    return x, smooth[idx], fa, t
 
 
 @lru_cache(maxsize=16)
@@ -147,11 +154,17 @@ def _lowpass(fa: float) -> np.ndarray:
 
 
 def tonic_level(s: np.ndarray, fa: float) -> np.ndarray:
+    """Return the tonic level of the smoothed signal ``s`` (rate ``fa``): a lower envelope.
+
+    The morphological opening over :data:`TONIC_WINDOW_S`, averaged over the same window, and
+    never above the opening itself (so never above the signal: on a convex decay the average of
+    the opening would lie above it).
+    """
     from scipy.ndimage import maximum_filter1d, minimum_filter1d, uniform_filter1d
 
-    w = max(1, round(TONIC_WINDOW_S * fa))
+    w = max(1, round(TONIC_WINDOW_S * fa)) | 1  # odd: a centred window, so the opening is <= s
     opened = maximum_filter1d(minimum_filter1d(s, w, mode="nearest"), w, mode="nearest")
-    return uniform_filter1d(opened, w, mode="nearest")
+    return np.minimum(uniform_filter1d(opened, w, mode="nearest"), opened)
 
 
 def eda_components(eda_uS: Any, sampling_rate_hz: float) -> EdaComponents:
@@ -208,31 +221,35 @@ def scr_peaks(eda_uS: Any, sampling_rate_hz: float, *, amplitude_min_uS: float =
     """
     amin = rate(amplitude_min_uS, "amplitude_min_uS")
     _, s, fa, t = analysis_grid(eda_uS, sampling_rate_hz)
-    return responses(s, fa, t, tonic_level(s, fa), amin)
+    return responses(s, fa, t, amin)
 
 
-def responses(s: np.ndarray, fa: float, t: np.ndarray, tonic: np.ndarray, amin: float) -> ScrPeaks:
-    """Return the responses in the smoothed signal ``s`` (rate ``fa``, times ``t``, tonic level ``tonic``)."""
+def responses(s: np.ndarray, fa: float, t: np.ndarray, amin: float) -> ScrPeaks:
+    """Return the responses in the smoothed signal ``s`` (rate ``fa``, times ``t``; see the module).
+
+    Each depends only on the signal from its driver's rise to its peak, and a response's recovery
+    on the signal up to the next onset: an excerpt that holds a response and 10 s before it finds
+    it as the whole recording does.
+    """
     drive = s + DRIVER_TAU_S * np.gradient(s) * fa
     starts, tops = _rises(drive, amin)
     onsets: list[int] = []
     peaks: list[int] = []
     amps: list[float] = []
     reach = max(2, round(MAX_RISE_S * fa))
-    back = max(1, round(fa))
     for i, (o, top) in enumerate(zip(starts, tops)):
-        # the onset: where the driver has made a tenth of its rise
-        o = o + int(np.argmax(drive[o : top + 1] >= drive[o] + 0.1 * (drive[top] - drive[o])))
+        # the onset: the signal's lowest point while the driver rises (the trough the response starts from)
+        o = o + int(np.argmin(s[o : top + 1]))
         end = min(starts[i + 1] if i + 1 < len(starts) else len(s), o + reach)
-        rise = s[o:end] - _baseline(s, tonic, o, end, back)
-        falls = np.flatnonzero(np.diff(rise) < 0)
+        falls = np.flatnonzero(np.diff(s[o:end]) < 0)
         if not len(falls):
             continue  # still rising at the end of the reach: a drift, not a response
         p = o + int(falls[0])
-        if p > o and rise[p - o] >= amin:
+        rise = float(s[p] - s[o])
+        if p > o and rise >= amin:
             onsets.append(int(o))
             peaks.append(p)
-            amps.append(float(rise[p - o]))
+            amps.append(rise)
     on, pk = np.array(onsets, dtype=np.int64), np.array(peaks, dtype=np.int64)
     amp = np.array(amps)
     recovery = np.full(len(pk), np.nan)
@@ -268,20 +285,6 @@ def _prominences(s: np.ndarray, on: np.ndarray, pk: np.ndarray, fa: float) -> np
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="some peaks have a prominence of 0")
         return peak_prominences(s, top)[0]
-
-
-def _baseline(s: np.ndarray, tonic: np.ndarray, o: int, end: int, back: int) -> np.ndarray:
-    """Return the level ``s[o:end]`` would have had without a response at ``o``.
-
-    The decay under way at ``o`` (its slope over ``back`` samples) carried on exponentially towards the
-    tonic level, or ``s[o]`` held where the signal was not falling.
-    """
-    slope = (s[o] - s[max(0, o - back)]) / back
-    excess = s[o] - tonic[o]
-    k = np.arange(end - o)
-    if slope >= 0 or excess <= 0:
-        return np.full(end - o, s[o])
-    return tonic[o:end] + excess * np.exp(slope * k / excess)
 
 
 def _rises(s: np.ndarray, amin: float) -> tuple[np.ndarray, np.ndarray]:

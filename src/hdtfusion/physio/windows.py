@@ -369,7 +369,7 @@ class EdaWindow(_Window):
         fa = float(self.sampling_rate_hz) / self._block  # type: ignore[arg-type]
         _, s, fa, grid_t = analysis_grid(v, fa)
         tonic = tonic_level(s, fa)
-        scr = responses(s, fa, grid_t, tonic, self.amplitude_min_uS)
+        scr = responses(s, fa, grid_t, self.amplitude_min_uS)
         minutes = len(v) / fa / 60.0
         amp = float(np.mean(scr.amplitude_uS)) if len(scr) else _NAN
         recent = tonic[-max(1, round(min(self.step_s, 10.0) * fa)) :]  # the level now, not 30 s ago
