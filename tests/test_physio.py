@@ -897,3 +897,51 @@ def test_the_tonic_level_never_lies_above_the_signal(decay_s, height, seed):
     _, s, fa, _ = analysis_grid(eda, 100.0)
     assert np.all(tonic_level(s, fa) <= s)
     assert eda_components(eda, 100.0).phasic_uS.min() > -0.02
+
+
+def _modulated_nn(mean_s: float, duration_s: float, rng: np.random.Generator, t0: float = 0.0) -> np.ndarray:
+    """NN intervals whose length follows a 0.1 Hz (LF) and a 0.25 Hz (HF) wave at the beats' times."""
+    t, nn = t0, []
+    while t < t0 + duration_s:
+        x = mean_s + 0.02 * np.sin(2 * np.pi * 0.1 * t) + 0.015 * np.sin(2 * np.pi * 0.25 * t + 1)
+        x += 0.003 * rng.standard_normal()
+        nn.append(x)
+        t += x
+    return np.array(nn)
+
+
+@pytest.mark.parametrize("method", ["welch", "lombscargle"])
+def test_the_spectrum_does_not_span_a_gap(method):
+    """Two 5-minute runs, 0.85 s and 0.70 s mean NN, with a gap between them (the strap lost for a
+    while, the heart rate changed meanwhile). Joined as if contiguous, the step between them puts
+    power in LF; with ``breaks`` each run's spectrum is taken alone and averaged: LF and HF are
+    those of the runs themselves."""
+    rng = np.random.default_rng(1)
+    a, b = _modulated_nn(0.85, 300, rng), _modulated_nn(0.70, 300, rng, t0=400)
+    alone = [hrv_frequency(x, method=method) for x in (a, b)]
+    lf_runs = (alone[0].lf_ms2 * 300 + alone[1].lf_ms2 * 300) / 600
+    hf_runs = (alone[0].hf_ms2 * 300 + alone[1].hf_ms2 * 300) / 600
+    both = np.concatenate([a, b])
+    breaks = np.zeros(both.size, dtype=bool)
+    breaks[a.size] = True
+    joined, apart = hrv_frequency(both, method=method), hrv_frequency(both, method=method, breaks=breaks)
+    print(f"{method}: runs LF {lf_runs:.0f} HF {hf_runs:.0f}; joined {joined.lf_ms2:.0f} {joined.hf_ms2:.0f}; "
+          f"with breaks {apart.lf_ms2:.0f} {apart.hf_ms2:.0f} ms²")  # fmt: skip
+    assert apart.lf_ms2 == pytest.approx(lf_runs, rel=0.03) and apart.hf_ms2 == pytest.approx(hf_runs, rel=0.04)
+    assert abs(joined.lf_ms2 / lf_runs - 1) > 2 * abs(apart.lf_ms2 / lf_runs - 1)  # (the gap's harm, undone)
+    # a series without breaks is what it was; a mask of the wrong shape is refused
+    same = hrv_frequency(both, method=method, breaks=np.zeros(both.size, dtype=bool))
+    np.testing.assert_array_equal(list(vars(same).values()), list(vars(joined).values()))
+    with pytest.raises(hf.InputError, match="breaks"):
+        hrv_frequency(both, method=method, breaks=breaks[:-1])
+
+
+def test_a_gap_that_leaves_no_long_enough_run_gives_nan_lf():
+    """Runs of 40 s cannot resolve LF (two cycles of 0.04 Hz take 50 s): NaN, not a number."""
+    rng = np.random.default_rng(2)
+    runs = [_modulated_nn(0.8, 40, rng, t0=60.0 * k) for k in range(6)]
+    both = np.concatenate(runs)
+    breaks = np.zeros(both.size, dtype=bool)
+    breaks[np.cumsum([r.size for r in runs])[:-1]] = True
+    f = hrv_frequency(both, breaks=breaks)
+    assert math.isnan(f.lf_ms2) and f.hf_ms2 > 0

@@ -24,10 +24,18 @@ uneven series, :math:`S = 2P\,T/n` (:math:`T` its duration). Band powers are
 HF :data:`HF_HZ`; ``lf_hf`` :math:`= P_{LF}/P_{HF}`, ``lf_nu`` :math:`= 100\,P_{LF}/(P_{LF}+P_{HF})`,
 ``hf_nu`` likewise. A band whose lowest frequency does not fit twice into the series (VLF needs
 10 minutes) is NaN rather than a number that means nothing.
+
+With ``breaks``, no spectrum spans a gap: Welch's segments are taken within the runs of contiguous
+intervals (a run shorter than a segment gives none) and averaged over all runs; the Lomb-Scargle
+periodograms of the runs are averaged, weighted by their durations. The resolution, and so which
+bands are defined, is that of the longest run. ``breaks`` are for gaps (signal lost, intervals
+left out); an isolated artefact is corrected by :func:`~hdtfusion.physio.clean_rr`, which keeps
+the series contiguous.
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Any
 
@@ -133,42 +141,65 @@ def hrv_time(nn_s: Any, *, breaks: Any = None) -> HrvTime:
     )
 
 
-def hrv_frequency(nn_s: Any, *, method: str = "welch") -> HrvFrequency:
+def hrv_frequency(nn_s: Any, *, method: str = "welch", breaks: Any = None) -> HrvFrequency:
     """Frequency-domain HRV of NN intervals.
 
     Parameters
     ----------
-    nn_s : array_like, shape (n,)
-        NN intervals in seconds, artefacts corrected; at least 4 and 5 s in total.
+    nn_s : array_like, shape (n,), or RrCleaning
+        NN intervals in seconds, artefacts corrected; at least 4 and 5 s in total (in the longest
+        run of contiguous intervals, with ``breaks``).
     method : {"welch", "lombscargle"}
         Welch on the series resampled at 4 Hz (default), or Lomb-Scargle on the uneven series (at
         most :data:`LOMBSCARGLE_MAX` intervals).
+    breaks : array_like of bool, shape (n,), optional
+        True where an interval does not follow the one before it (a gap, intervals left out). The
+        series is then cut into its runs of contiguous intervals, and no spectrum spans a gap:
+        Welch's segments are taken within runs (those shorter than a segment left out) and
+        averaged over all of them; Lomb-Scargle's periodograms of the runs are averaged, weighted
+        by their durations. Without it, a gap joins the intervals on either side as if they were
+        contiguous, which moves power between the bands.
 
     Returns
     -------
     HrvFrequency
-        Band powers in ms² (NaN for a band the series is too short to resolve) and ratios.
+        Band powers in ms² (NaN for a band the series, or its longest run, is too short to
+        resolve) and ratios.
 
     Raises
     ------
     InputError
-        Too short a series, values that are not seconds, or an unknown ``method``.
+        Too short a series, values that are not seconds, ``breaks`` of the wrong shape, or an
+        unknown ``method``.
     """
+    from .nonlinear import successive_pairs
+    from .rr import RrCleaning
+
     if method not in ("welch", "lombscargle"):
         raise InputError(f"Unknown `method` {method!r}; expected 'welch' or 'lombscargle'.")
+    if isinstance(nn_s, RrCleaning):
+        nn_s = nn_s.nn_s
     nn = 1000.0 * intervals(nn_s, "nn_s")
-    t = np.cumsum(nn) / 1000.0
-    duration = t[-1] - t[0]
-    if len(nn) < 4 or duration < 5.0:
+    if breaks is not None:
+        successive_pairs(nn, breaks)  # (the one check of a ``breaks`` mask)
+    runs = _runs(nn, breaks)
+    times = [np.cumsum(r) / 1000.0 for r in runs]
+    longest = int(np.argmax([t[-1] - t[0] for t in times]))
+    duration = times[longest][-1] - times[longest][0]
+    if len(runs[longest]) < 4 or duration < 5.0:
         raise InputError(
-            f"hrv_frequency needs at least 4 NN intervals spanning 5 s, got {len(nn)} over {duration:.1f} s."
+            f"hrv_frequency needs at least 4 NN intervals spanning 5 s, got {len(runs[longest])} over "
+            f"{duration:.1f} s" + (" in its longest run" if len(runs) > 1 else "") + "."
         )
     if method == "lombscargle" and len(nn) > LOMBSCARGLE_MAX:
         raise InputError(
             f"Lomb-Scargle takes at most {LOMBSCARGLE_MAX:,} NN intervals (its cost grows with the square of "
             f"their number), got {len(nn):,}: use method='welch', or windows"
         )
-    freqs, psd = _welch(t, nn) if method == "welch" else _lombscargle(t, nn)
+    if method == "welch":
+        freqs, psd = _welch_runs(times, runs, longest)
+    else:
+        freqs, psd = _lombscargle_runs(times, runs, duration)
     df = freqs[1] - freqs[0]
 
     def band(lo_hi: tuple[float, float]) -> float:
@@ -189,19 +220,75 @@ def hrv_frequency(nn_s: Any, *, method: str = "welch") -> HrvFrequency:
     )
 
 
-def _welch(t: np.ndarray, nn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _runs(nn: np.ndarray, breaks: Any) -> list[np.ndarray]:
+    """Return the runs of contiguous intervals (the whole series without ``breaks``).
+
+    Runs of one interval, which have no spectrum, are left out unless there is nothing else.
+    """
+    if breaks is None:
+        return [nn]
+    starts = np.flatnonzero(np.asarray(breaks))
+    cuts = np.unique(np.concatenate(([0], starts, [len(nn)])))
+    runs = [nn[a:b] for a, b in itertools.pairwise(cuts.tolist()) if b > a]
+    return [r for r in runs if len(r) > 1] or runs
+
+
+def _welch_runs(times: list[np.ndarray], runs: list[np.ndarray], longest: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return Welch's PSD over the runs: the segments of every run long enough, averaged alike.
+
+    The segment length is that of one run alone (:func:`_welch`), capped by the longest run.
+    """
+    f, p = _welch(times[longest], runs[longest])
+    if len(runs) == 1:
+        return f, p
+    nperseg = min(len(_grid(times[longest])), int(WELCH_SEGMENT_S * RESAMPLE_HZ))
+    total = np.zeros_like(p)
+    count = 0
+    for t, nn in zip(times, runs):
+        n = len(_grid(t))
+        if n < nperseg:
+            continue  # shorter than a segment: no segment fits in it
+        segments = 1 + (n - nperseg) // (nperseg // 2)
+        total += segments * _welch(t, nn, nperseg)[1]
+        count += segments
+    return f, total / count
+
+
+def _lombscargle_runs(
+    times: list[np.ndarray], runs: list[np.ndarray], duration: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return the runs' Lomb-Scargle PSDs on the longest run's grid, averaged by duration."""
+    total = None
+    weight = 0.0
+    for t, nn in zip(times, runs):
+        if len(nn) < 4:
+            continue
+        f, p = _lombscargle(t, nn, duration)
+        w = t[-1] - t[0]
+        total = w * p if total is None else total + w * p
+        weight += w
+    assert total is not None  # (the longest run has at least 4 intervals)
+    return f, total / weight
+
+
+def _grid(t: np.ndarray) -> np.ndarray:
+    return np.arange(t[0], t[-1], 1.0 / RESAMPLE_HZ)
+
+
+def _welch(t: np.ndarray, nn: np.ndarray, nperseg: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Return the NN series on an even grid and its PSD by ``scipy.signal.welch``.
 
-    Periodic Hann segments of ``min(n, WELCH_SEGMENT_S * RESAMPLE_HZ)`` samples with half overlap, each
-    linearly detrended, zero-padded to at least 1/128 Hz resolution, one-sided density in ms²/Hz,
-    averaged by the mean.
+    Periodic Hann segments of ``min(n, WELCH_SEGMENT_S * RESAMPLE_HZ)`` samples (or ``nperseg``)
+    with half overlap, each linearly detrended, zero-padded to at least 1/128 Hz resolution,
+    one-sided density in ms²/Hz, averaged by the mean.
     """
     from scipy import signal as sps  # here, not at import: scipy.signal takes 0.6 s to load
     from scipy.interpolate import make_interp_spline
 
-    grid = np.arange(t[0], t[-1], 1.0 / RESAMPLE_HZ)
+    grid = _grid(t)
     even = make_interp_spline(t, nn, k=3)(grid)  # the not-a-knot cubic spline
-    nperseg = min(len(grid), int(WELCH_SEGMENT_S * RESAMPLE_HZ))
+    if nperseg is None:
+        nperseg = min(len(grid), int(WELCH_SEGMENT_S * RESAMPLE_HZ))
     # zero-padding to at least 1/128 Hz keeps the band edges from falling between coarse bins
     nfft = max(nperseg, int(2 ** np.ceil(np.log2(128 * RESAMPLE_HZ))))
     return sps.welch(
@@ -209,13 +296,17 @@ def _welch(t: np.ndarray, nn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
-def _lombscargle(t: np.ndarray, nn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _lombscargle(t: np.ndarray, nn: np.ndarray, grid_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Return the Lomb-Scargle PSD (ms²/Hz) of the uneven series, on a grid of ``1 / (8 grid_s)`` Hz.
+
+    ``grid_s`` is the duration whose resolution the grid refines (the series' own by default).
+    """
     from scipy import signal as sps  # here, not at import: scipy.signal takes 0.6 s to load
 
     y = sps.detrend(nn, type="linear")
     duration = t[-1] - t[0]
     # a grid 8 times finer than the 1/T resolution, so that sums over bins integrate each peak
-    df = 1.0 / (8.0 * duration)
+    df = 1.0 / (8.0 * (duration if grid_s is None else grid_s))
     freqs = np.arange(1, int(HF_HZ[1] / df) + 2) * df
     # in blocks of frequencies: the same values, with memory of one block at a time
     w = 2 * np.pi * freqs
