@@ -119,3 +119,15 @@ def test_a_registered_joint_system_is_one_a_skeleton_can_say():
             register_joint_system(bad, {1: "a", 2: "A"})
     with pytest.raises(hf.InputError, match="joins a joint"):
         register_joint_system("g3", {1: "a"}, bones=[(1, 2)])
+
+
+def test_a_skeleton_pickles_whole():
+    """A skeleton goes to a worker process (dask, multiprocessing) and comes back equal."""
+    import pickle
+
+    s = hf.Skeleton([1, 2], [[0, 0, 1], [0, np.nan, 2]], 3.5, "xsens", [0.5, 1.0], 7, system="xsens")
+    back = pickle.loads(pickle.dumps(s))
+    np.testing.assert_array_equal(back.positions, s.positions)
+    np.testing.assert_array_equal(back.confidences, s.confidences)
+    assert (back.stamp, back.frame_id, back.skeleton_id, back.system) == (3.5, "xsens", 7, "xsens")
+    np.testing.assert_array_equal(back.position_of([2, 1]), s.position_of([2, 1]))  # the id lookup works

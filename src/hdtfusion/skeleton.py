@@ -137,6 +137,11 @@ class Skeleton:
         _set_fields(out, *fields, self._index)
         return out
 
+    def __reduce__(self) -> tuple[Any, tuple]:
+        """Pickle as the fields (a skeleton is immutable, so not through ``__setstate__``)."""
+        fields = (self.ids, self.positions, self.stamp, self.frame_id, self.confidences, self.skeleton_id)
+        return _unpickle, (*fields, self.system)
+
     def __len__(self) -> int:
         """Return the number of joints."""
         return int(self.ids.shape[0])
@@ -151,6 +156,21 @@ class Skeleton:
 
 
 _SET = object.__setattr__
+
+
+def _unpickle(
+    ids: np.ndarray,
+    positions: np.ndarray,
+    stamp: float,
+    frame_id: str,
+    confidences: np.ndarray | None,
+    skeleton_id: int,
+    system: str | None,
+) -> Skeleton:
+    """Rebuild a pickled skeleton (its fields were checked when it was made)."""
+    out = object.__new__(Skeleton)
+    _set_fields(out, ids, positions, stamp, frame_id, confidences, skeleton_id, system, None)
+    return out
 
 
 def _set_fields(
