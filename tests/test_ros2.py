@@ -551,8 +551,9 @@ def test_ros2_record_writes_a_readable_recording_even_when_interrupted(graph, tm
     sent = [hf.Skeleton(np.arange(23), rng.normal(size=(23, 3)), 1767254400.0 + k / 60, "xsens") for k in range(40)]
     for s in sent:
         pub.write_skeleton("/rec/skeleton", s)
-        time.sleep(0.005)
-    time.sleep(1.0)
+    # the recorder has every message once it has acknowledged them all: a reliable reader's data is
+    # handed to its callback (which records it) by the receive thread, before the acknowledgement
+    assert w.flush(60), "the recorder did not acknowledge the messages"
     proc.send_signal(signal.SIGINT)
     stdout, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err  # interrupted, as the CLI reports it

@@ -308,7 +308,18 @@ class SkeletonAligner:
 
     # --- one pair -------------------------------------------------------------------------------
     def reference_points(self, reference: Skeleton) -> np.ndarray:
-        """Return the rows of ``reference`` the fit uses (NaN where missing or below ``min_confidence``)."""
+        """Return the rows of ``reference`` the fit uses (NaN where missing or below ``min_confidence``).
+
+        Parameters
+        ----------
+        reference : Skeleton
+            A reference (markerless) skeleton.
+
+        Returns
+        -------
+        ndarray, shape (n_rotation + n_translation, 3)
+            Its configured joints, in the configuration's order.
+        """
         return self.reference_rows.confident_points(reference, self.config.min_confidence)
 
     def align_pair(self, reference: Skeleton, moving: Skeleton) -> AlignmentStep:
@@ -316,6 +327,18 @@ class SkeletonAligner:
 
         The buffer's clock is ``reference.stamp``. Returns the step (skipped with a reason when the
         frame cannot be aligned; never raises for a bad frame).
+
+        Parameters
+        ----------
+        reference : Skeleton
+            The reference (markerless) skeleton.
+        moving : Skeleton
+            The moving (inertial) skeleton paired with it.
+
+        Returns
+        -------
+        AlignmentStep
+            The step.
         """
         if not isinstance(reference, Skeleton) or not isinstance(moving, Skeleton):
             raise InputError(
@@ -352,7 +375,18 @@ class SkeletonAligner:
         return step
 
     def push_reference(self, skeleton: Skeleton) -> AlignmentStep | None:
-        """Accept a reference (markerless) skeleton; returns the step it completes, if any."""
+        """Accept a reference (markerless) skeleton; returns the step it completes, if any.
+
+        Parameters
+        ----------
+        skeleton : Skeleton
+            A reference (markerless) skeleton.
+
+        Returns
+        -------
+        AlignmentStep or None
+            The step it completes (with ``pairing="nearest"``, once a moving sample after it has come).
+        """
         if not isinstance(skeleton, Skeleton):
             raise InputError(f"Expected an hdtfusion.Skeleton, got {type(skeleton).__name__}.")
         if skeleton.stamp <= self._last_ref_stamp:  # counted once, under its skip reason
@@ -374,7 +408,18 @@ class SkeletonAligner:
         return out
 
     def push_moving(self, skeleton: Skeleton) -> AlignmentStep | None:
-        """Accept a moving (inertial) skeleton; returns the step it completes, if any."""
+        """Accept a moving (inertial) skeleton; returns the step it completes, if any.
+
+        Parameters
+        ----------
+        skeleton : Skeleton
+            A moving (inertial) skeleton.
+
+        Returns
+        -------
+        AlignmentStep or None
+            The last step it completes (every one goes to ``on_step``).
+        """
         if not isinstance(skeleton, Skeleton):
             raise InputError(f"Expected an hdtfusion.Skeleton, got {type(skeleton).__name__}.")
         if self.config.pairing == "latest":
@@ -391,7 +436,13 @@ class SkeletonAligner:
         return out
 
     def flush(self) -> AlignmentStep | None:
-        """Resolve every pending reference skeleton with the moving samples received (end of stream)."""
+        """Resolve every pending reference skeleton with the moving samples received (end of stream).
+
+        Returns
+        -------
+        AlignmentStep or None
+            The last step resolved (every one goes to ``on_step``).
+        """
         out = None
         while self._pending:
             out = self._emit(self._resolve(self._pending.popleft()))

@@ -152,17 +152,44 @@ class SequenceAlignment:
 
         Robust drift rates of the estimate over the aligned steps
         (:func:`hdtfusion.drift.estimate_drift`; ``options`` are passed on).
+
+        Parameters
+        ----------
+        **options : Any
+            Passed on to :func:`hdtfusion.drift.estimate_drift`.
+
+        Returns
+        -------
+        DriftEstimate
+            The rates and the series they were fitted to.
         """
         ok = self.skip_code < 0
         return estimate_drift(self.stamps[ok], self.rotation[ok], self.translation[ok], **options)
 
     def skip_counts(self) -> dict[str, int]:
-        """How many steps were skipped, by reason."""
+        """How many steps were skipped, by reason.
+
+        Returns
+        -------
+        dict of str to int
+            Skip reason -> number of steps, for the reasons that occur.
+        """
         codes, counts = np.unique(self.skip_code[self.skip_code >= 0], return_counts=True)
         return {SKIP_REASONS[c]: int(n) for c, n in zip(codes, counts)}
 
     def step(self, i: int) -> AlignmentStep:
-        """Step ``i`` as an :class:`~hdtfusion.AlignmentStep`."""
+        """Step ``i`` as an :class:`~hdtfusion.AlignmentStep`.
+
+        Parameters
+        ----------
+        i : int
+            The step's index.
+
+        Returns
+        -------
+        AlignmentStep
+            The step as the streaming aligner would have given it.
+        """
 
         def tf(R: np.ndarray, t: np.ndarray) -> Transform | None:
             return None if np.isnan(t[0]) else Transform(np.array(R), np.array(t), check=False)
@@ -184,6 +211,18 @@ class SequenceAlignment:
         """Return the estimate in force at each time (the last step at or before it; causal).
 
         Returns ``(rotation (K, 3, 3), translation (K, 3))``, NaN before the first estimate.
+
+        Parameters
+        ----------
+        times : array_like, shape (K,)
+            Seconds.
+
+        Returns
+        -------
+        rotation : ndarray, shape (K, 3, 3)
+            The estimate's rotation in force at each time, NaN before the first.
+        translation : ndarray, shape (K, 3)
+            Its translation, metres.
         """
         times = np.asarray(times, dtype=np.float64)
         k = np.searchsorted(self.stamps, times, side="right") - 1

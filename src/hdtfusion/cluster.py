@@ -157,7 +157,15 @@ class ClusterBuffer:
         return self._clusters[0].mean if self._clusters else None
 
     def push(self, transform: Transform, stamp: float) -> None:
-        """Add a transform observed at ``stamp`` (float seconds; the buffer's only clock)."""
+        """Add a transform observed at ``stamp`` (float seconds; the buffer's only clock).
+
+        Parameters
+        ----------
+        transform : Transform
+            ``T_reference_moving`` of one frame.
+        stamp : float
+            Its time, seconds.
+        """
         if not isinstance(transform, Transform):
             raise InputError(f"Expected an hdtfusion.Transform, got {type(transform).__name__}.")
         self.push_quat(transform.as_quat_tuple(), tuple(transform.translation.tolist()), check_stamp(stamp))
@@ -181,6 +189,15 @@ class ClusterBuffer:
         nearest cluster when its normalized distance is below the threshold (else open one), keep
         the clusters sorted by size, and merge the runner-up into oblivion when it has come within
         the threshold of the first.
+
+        Parameters
+        ----------
+        q : tuple of 4 float
+            Unit quaternion ``(x, y, z, w)``, ``w >= 0``.
+        t : tuple of 3 float
+            Translation, metres.
+        stamp : float
+            Its time, seconds.
         """
         clusters = self._clusters
         # 2. time-based cleanup

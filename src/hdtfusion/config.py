@@ -264,6 +264,11 @@ class AlignerConfig:
 
 
 
+        Returns
+        -------
+        str
+            ``"original (...)"``, ``"lab default (...)"`` or ``"lab default with weight=0.9, ..."``.
+
         Examples
         --------
         >>> AlignerConfig().describe()
@@ -284,18 +289,41 @@ class AlignerConfig:
         return "lab default with " + ", ".join(changed)
 
     def replace(self, **changes: Any) -> AlignerConfig:
-        """Return a copy with some fields changed (validated again)."""
+        """Return a copy with some fields changed (validated again).
+
+        Parameters
+        ----------
+        **changes : Any
+            Fields and their new values.
+
+        Returns
+        -------
+        AlignerConfig
+            The copy, validated as a new configuration is.
+        """
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data form, as written by :meth:`to_yaml`."""
+        """Plain-data form, as written by :meth:`to_yaml`.
+
+        Returns
+        -------
+        dict
+            The fields by name, the id mappings as lists.
+        """
         d = dataclasses.asdict(self)
         d["rotation_ids"] = {k: list(v) for k, v in self.rotation_ids.items()}
         d["translation_ids"] = {k: list(v) for k, v in self.translation_ids.items()}
         return d
 
     def to_yaml(self, path: str | Path) -> None:
-        """Write this configuration in hdtfusion's YAML layout."""
+        """Write this configuration in hdtfusion's YAML layout.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file to write.
+        """
         import yaml
 
         Path(path).write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
@@ -309,12 +337,25 @@ class AlignerConfig:
         :meth:`to_yaml`), and the reference node's ``marker_ids.yaml`` (``translation_markers`` and
         ``rotation_markers`` name entries holding ``<system>_id`` keys), with or without its
         ``/**: ros__parameters:`` wrapper. Unknown keys are refused, naming the key.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The YAML file.
         """
         return cls.from_dict(load_yaml(path, "configuration"), path=str(path))
 
     @classmethod
     def from_dict(cls, data: Any, *, path: str | None = None) -> AlignerConfig:
-        """Build from plain data in either YAML layout (see :meth:`from_yaml`)."""
+        """Build from plain data in either YAML layout (see :meth:`from_yaml`).
+
+        Parameters
+        ----------
+        data : mapping
+            The parsed YAML, in either layout.
+        path : str, optional
+            The file it came from, named by an error.
+        """
         if not isinstance(data, Mapping):
             got = "an empty file" if data is None else type(data).__name__
             raise ConfigError(f"expected a mapping at the top level, got {got}", path=path)

@@ -29,6 +29,16 @@ def _check_transform(value: object, name: str) -> Transform:
 def translation_distance(a: Transform, b: Transform) -> float:
     """Euclidean distance between the translations of ``a`` and ``b``, in metres.
 
+    Parameters
+    ----------
+    a, b : Transform
+        The transforms.
+
+    Returns
+    -------
+    float
+        Metres.
+
     Examples
     --------
     >>> import hdtfusion as hf
@@ -41,6 +51,16 @@ def translation_distance(a: Transform, b: Transform) -> float:
 
 def rotation_distance(a: Transform, b: Transform) -> float:
     """Shortest-path angle between the rotations of ``a`` and ``b``, in radians, in ``[0, pi]``.
+
+    Parameters
+    ----------
+    a, b : Transform
+        The transforms.
+
+    Returns
+    -------
+    float
+        Radians, in ``[0, pi]``.
 
     Examples
     --------
@@ -66,6 +86,11 @@ def normalized_distance(
     max_rotation : float
         Radians that count as distance 1 (default 2*pi, the reference value; since the rotation
         distance is at most pi, the rotation term then never exceeds 0.5 — see docs/method.md, section 4).
+
+    Returns
+    -------
+    float
+        In ``[0, 1]``.
 
     Examples
     --------

@@ -78,6 +78,18 @@ def theil_sen(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
 
     O(n²) memory: meant for a few hundred points.
 
+    Parameters
+    ----------
+    x, y : ndarray, shape (n,)
+        The points.
+
+    Returns
+    -------
+    slope : float
+        The median of the pairwise slopes.
+    intercept : float
+        The median of ``y - slope * x``.
+
     Examples
     --------
     >>> theil_sen(np.arange(6.0), np.array([0.0, 2, 4, 60, 8, 10]))

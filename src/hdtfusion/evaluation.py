@@ -32,6 +32,18 @@ __all__ = [
 def summary(values: Any, percentiles: tuple[float, ...] = (50, 95)) -> dict[str, float]:
     """``{"p50": ..., "p95": ..., "max": ...}`` of the finite values (NaN entries ignored; all NaN if none).
 
+    Parameters
+    ----------
+    values : array_like
+        Any numbers.
+    percentiles : tuple of float
+        The percentiles to give.
+
+    Returns
+    -------
+    dict of str to float
+        ``p<k>`` for each percentile, and ``max``.
+
     Examples
     --------
     >>> summary([1.0, 2.0, 3.0, float("nan")])
@@ -48,7 +60,18 @@ def summary(values: Any, percentiles: tuple[float, ...] = (50, 95)) -> dict[str,
 
 
 def position_error(estimate: Any, truth: Any) -> np.ndarray:
-    """Euclidean distance between corresponding points ``(..., 3)`` (NaN where either is NaN)."""
+    """Euclidean distance between corresponding points ``(..., 3)`` (NaN where either is NaN).
+
+    Parameters
+    ----------
+    estimate, truth : array_like, shape (..., 3)
+        Corresponding points.
+
+    Returns
+    -------
+    ndarray, shape (...)
+        Distances.
+    """
     a, b = as_float_array(estimate, "estimate"), as_float_array(truth, "truth")
     if a.shape != b.shape or a.shape[-1] != 3:
         raise InputError(f"Expected two arrays of the same shape (..., 3), got {a.shape} and {b.shape}.")
@@ -59,6 +82,16 @@ def heading(left_hip: Any, right_hip: Any) -> np.ndarray:
     r"""Yaw (rad) of the body's forward direction from the hip line, in a z-up frame.
 
     With :math:`l = p_{left} - p_{right}` (pointing left), forward is :math:`(l_y, -l_x)`.
+
+    Parameters
+    ----------
+    left_hip, right_hip : array_like, shape (..., 3)
+        The hip joints.
+
+    Returns
+    -------
+    ndarray, shape (...)
+        Yaw, radians.
 
     Examples
     --------
@@ -71,13 +104,39 @@ def heading(left_hip: Any, right_hip: Any) -> np.ndarray:
 
 
 def angle_difference(a: Any, b: Any) -> np.ndarray:
-    """Smallest signed difference ``a - b`` of angles, in (-pi, pi]."""
+    """Smallest signed difference ``a - b`` of angles, in (-pi, pi].
+
+    Parameters
+    ----------
+    a, b : array_like
+        Angles, radians.
+
+    Returns
+    -------
+    ndarray
+        ``a - b`` wrapped into (-pi, pi].
+    """
     d = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
     return np.pi - np.mod(np.pi - d, 2 * np.pi)
 
 
 def distance_from_identity(rotation: Any, translation: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Return the translation norm and rotation angle of a stack of transforms."""
+    """Return the translation norm and rotation angle of a stack of transforms.
+
+    Parameters
+    ----------
+    rotation : array_like, shape (K, 3, 3)
+        Rotations.
+    translation : array_like, shape (K, 3)
+        Translations, metres.
+
+    Returns
+    -------
+    translation_m : ndarray, shape (K,)
+        The translations' norms.
+    rotation_rad : ndarray, shape (K,)
+        The rotations' angles.
+    """
     R = check_shape(as_float_array(rotation, "rotation"), (None, 3, 3), "rotation")
     t = check_shape(as_float_array(translation, "translation"), (None, 3), "translation")
     return np.linalg.norm(t, axis=1), rotation_angle(np.broadcast_to(np.eye(3), R.shape), R)
@@ -85,6 +144,18 @@ def distance_from_identity(rotation: Any, translation: Any) -> tuple[np.ndarray,
 
 def linear_rate(times: Any, values: Any) -> tuple[float, float]:
     """Least-squares line ``values ≈ slope * times + intercept`` over the finite samples.
+
+    Parameters
+    ----------
+    times, values : array_like, shape (n,)
+        The samples.
+
+    Returns
+    -------
+    slope : float
+        Value units per time unit.
+    intercept : float
+        The value at time 0.
 
     Examples
     --------
@@ -102,7 +173,22 @@ def linear_rate(times: Any, values: Any) -> tuple[float, float]:
 
 
 def apply_transforms(rotation: np.ndarray, translation: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Apply per-sample transforms ``(K, 3, 3)``, ``(K, 3)`` to points ``(K, J, 3)``."""
+    """Apply per-sample transforms ``(K, 3, 3)``, ``(K, 3)`` to points ``(K, J, 3)``.
+
+    Parameters
+    ----------
+    rotation : ndarray, shape (K, 3, 3)
+        Rotations.
+    translation : ndarray, shape (K, 3)
+        Translations.
+    points : ndarray, shape (K, J, 3)
+        Points, one set per transform.
+
+    Returns
+    -------
+    ndarray, shape (K, J, 3)
+        :math:`R_k p + t_k`.
+    """
     return np.einsum("kij,knj->kni", rotation, points) + translation[:, None, :]
 
 
@@ -114,6 +200,26 @@ def aligned_positions(
     Moving-stream positions ``(K, J, 3)`` at ``stamps`` mapped by the estimate in force then
     (causal: the last step at or before each stamp), and then into world by ``T_world_reference``.
     NaN before the first estimate.
+
+    Parameters
+    ----------
+    result : SequenceAlignment
+        The alignment.
+    stamps : ndarray, shape (K,)
+        The moving frames' stamps, seconds.
+    positions : ndarray, shape (K, J, 3)
+        Their positions in the moving frame.
+    T_world_reference : Transform, optional
+        Maps the reference frame into the world (identity by default).
+
+    Returns
+    -------
+    aligned : ndarray, shape (K, J, 3)
+        The positions in the world.
+    rotation : ndarray, shape (K, 3, 3)
+        ``T_world_moving``'s rotation per frame.
+    translation : ndarray, shape (K, 3)
+        Its translation.
     """
     R, t = result.transform_at(stamps)
     if T_world_reference is not None:
@@ -128,6 +234,20 @@ def smooth_positions(positions: np.ndarray, stamps: np.ndarray, window_s: float)
 
     Centred moving average of ``(T, J, 3)`` positions over ``window_s`` seconds (NaN-aware: a
     missing value is left out of its neighbours' means and stays missing).
+
+    Parameters
+    ----------
+    positions : ndarray, shape (T, J, 3)
+        The positions.
+    stamps : ndarray, shape (T,)
+        Their stamps, seconds.
+    window_s : float
+        The averaging window, seconds.
+
+    Returns
+    -------
+    ndarray, shape (T, J, 3)
+        The smoothed positions.
     """
     from scipy.ndimage import uniform_filter1d
 

@@ -97,6 +97,18 @@ def mirror_permutation(system: str, ids: tuple[int, ...]) -> tuple[int, ...] | N
     """Positions ``k`` such that ``ids[k]`` is the left/right mirror of ``ids[i]``.
 
     None if the id set is not closed under mirroring or the system is unknown.
+
+    Parameters
+    ----------
+    system : str
+        The joint system.
+    ids : tuple of int
+        The joint ids, in row order.
+
+    Returns
+    -------
+    tuple of int or None
+        For each row, the row of its mirror; None as above.
     """
     names = JOINT_SETS.get(system)
     if names is None:
@@ -130,6 +142,22 @@ def flip_decision(q: Quat, rms: float, mirrored: tuple[Quat, float] | None, esti
     fit is about as good (rms <= max(1.5 rms, rms + 3 cm)) and closer to the estimate (a
     left/right-symmetric pose, where the residuals cannot tell). :func:`fit_frames` applies the
     first test to every frame, :func:`estimate_flip` the second.
+
+    Parameters
+    ----------
+    q : tuple of 4 float
+        The frame's fitted rotation, ``(x, y, z, w)``.
+    rms : float
+        Its residual RMS, metres.
+    mirrored : (tuple of 4 float, float) or None
+        The fit with left and right swapped and its RMS (None when it cannot be made).
+    estimate_q : tuple of 4 float or None
+        The estimate in force (None before the first).
+
+    Returns
+    -------
+    bool
+        True for a flipped frame.
     """
     if mirrored is None:
         return False
@@ -146,6 +174,20 @@ def needs_estimate_check(q: Quat, rms: float, estimate_q: Quat) -> bool:
 
     The frame is more than :data:`FLIP_CHECK_ANGLE` from the estimate (|<q_est, q>| = cos(angle / 2)) or
     fits worse than :data:`FLIP_CHECK_RMS`.
+
+    Parameters
+    ----------
+    q : tuple of 4 float
+        The frame's fitted rotation.
+    rms : float
+        Its residual RMS, metres.
+    estimate_q : tuple of 4 float
+        The estimate in force.
+
+    Returns
+    -------
+    bool
+        Whether to run the test.
     """
     ex, ey, ez, ew = estimate_q
     return rms > FLIP_CHECK_RMS or abs(ex * q[0] + ey * q[1] + ez * q[2] + ew * q[3]) <= _COS_HALF_CHECK
@@ -155,6 +197,24 @@ def flip_by_estimate(q: Quat, rms: float, q_m: Quat, rms_m: float, estimate_q: Q
     """Return the estimate-based part of :func:`flip_decision`.
 
     The mirrored fit is about as good and closer to the estimate.
+
+    Parameters
+    ----------
+    q : tuple of 4 float
+        The frame's fitted rotation.
+    rms : float
+        Its residual RMS, metres.
+    q_m : tuple of 4 float
+        The mirrored fit's rotation.
+    rms_m : float
+        Its residual RMS.
+    estimate_q : tuple of 4 float
+        The estimate in force.
+
+    Returns
+    -------
+    bool
+        True for a flipped frame.
     """
     d_direct = angle_of(relative(estimate_q, q))
     return angle_of(relative(estimate_q, q_m)) < d_direct and rms_m <= max(1.5 * rms, rms + 0.03)
@@ -191,6 +251,11 @@ _NEWTON_FROM = 64
 
 def rotations_from_covariances(H: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     r"""Kabsch rotations of cross-covariances ``H (T, 3, 3)`` (no validation).
+
+    Parameters
+    ----------
+    H : ndarray, shape (T, 3, 3)
+        Cross-covariances.
 
     Returns
     -------
@@ -307,6 +372,20 @@ def kabsch_rms_batch(moving: np.ndarray, reference: np.ndarray, valid: np.ndarra
     so :math:`E = \sum\lVert m_c\rVert^2 + \sum\lVert r_c\rVert^2 - 2(\sigma_1 + \sigma_2 + d\sigma_3)`.
     Returns ``(rms, degenerate)`` as :func:`kabsch_rotations_batch` would: the mirrored test of
     every frame needs only this.
+
+    Parameters
+    ----------
+    moving, reference : ndarray, shape (T, n, 3)
+        Rows, NaN where missing.
+    valid : ndarray of bool, shape (T, n)
+        The rows that count.
+
+    Returns
+    -------
+    rms : ndarray, shape (T,)
+        Residual RMS of each frame's best proper rotation, metres.
+    degenerate : ndarray of bool, shape (T,)
+        Frames with too few or collinear valid rows.
     """
     H, ss, inv_n = _batch_moments(moving, reference, valid)
     ev = np.linalg.eigvalsh(np.matmul(H.transpose(0, 2, 1), H))  # ascending
@@ -318,7 +397,18 @@ def kabsch_rms_batch(moving: np.ndarray, reference: np.ndarray, valid: np.ndarra
 
 
 def finite_rows(a: np.ndarray) -> np.ndarray:
-    """``~isnan(a).any(axis=-1)`` for points ``(..., 3)``, column by column (several times faster)."""
+    """``~isnan(a).any(axis=-1)`` for points ``(..., 3)``, column by column (several times faster).
+
+    Parameters
+    ----------
+    a : ndarray, shape (..., 3)
+        Points.
+
+    Returns
+    -------
+    ndarray of bool, shape (...)
+        Whether each point is finite.
+    """
     return ~(np.isnan(a[..., 0]) | np.isnan(a[..., 1]) | np.isnan(a[..., 2]))
 
 
@@ -328,6 +418,18 @@ def mirrored_fit(moving: np.ndarray, reference: np.ndarray, mirror: np.ndarray) 
     Returns ``(quaternion, rms)`` or None when fewer than 3 mirrored pairs exist or they are
     degenerate. ``moving``, ``reference``: ``(n, 3)`` rows (NaN = missing); ``mirror``: the row
     permutation that swaps left and right.
+
+    Parameters
+    ----------
+    moving, reference : ndarray, shape (n, 3)
+        Rotation rows, NaN where missing.
+    mirror : ndarray of int, shape (n,)
+        The row permutation that swaps left and right.
+
+    Returns
+    -------
+    (tuple of 4 float, float) or None
+        As above.
     """
     rm = reference[mirror]
     ok = finite_rows(moving) & finite_rows(rm)
@@ -445,6 +547,28 @@ def estimate_flip(
     fitted as ``q`` with ``rms``, against the estimate in force ``estimate_q``; ``P``, ``Q`` hold the
     frame's rows (``(S, n + n_t, 3)``). Only the frames ``fits.maybe_flipped`` marks can be flipped
     this way; the mirrored rotation is taken from ``fits`` when it was computed ahead, else fitted.
+
+    Parameters
+    ----------
+    fits : FrameFits
+        The batch fit.
+    i : int
+        The frame.
+    q : tuple of 4 float
+        Its fitted rotation.
+    rms : float
+        Its residual RMS, metres.
+    P, Q : ndarray, shape (S, n + n_t, 3)
+        Every frame's reference and moving rows.
+    mirror : ndarray of int
+        The row permutation that swaps left and right.
+    estimate_q : tuple of 4 float
+        The estimate in force.
+
+    Returns
+    -------
+    bool
+        True for a flipped frame.
     """
     if not fits.maybe_flipped[i] or not needs_estimate_check(q, rms, estimate_q):
         return False
@@ -505,6 +629,20 @@ class FrameFitter:
 
         Fit one frame: ``P`` reference rows and ``Q`` moving rows, ``(n_rotation + n_translation, 3)``
         (NaN = missing). ``estimate_q``: the current estimate's quaternion, for the flip test.
+
+        Parameters
+        ----------
+        P : ndarray, shape (n_rotation + n_translation, 3)
+            Reference rows.
+        Q : ndarray, shape (n_rotation + n_translation, 3)
+            Moving rows.
+        estimate_q : tuple of 4 float, optional
+            The estimate in force.
+
+        Returns
+        -------
+        FrameFit
+            The fit, or why the frame was skipped.
         """
         P1, Q1 = P[None], Q[None]
         fits = fit_frames(P1, Q1, self.n_rotation, self.mirror, _NOT_SKIPPED)
@@ -540,7 +678,20 @@ class JointRows:
         self._cache: dict[bytes, tuple[np.ndarray, bool]] = {}
 
     def index(self, skeleton: Skeleton) -> tuple[np.ndarray, bool]:
-        """Row of each wanted id in ``skeleton`` (-1 where absent) and whether all are present."""
+        """Row of each wanted id in ``skeleton`` (-1 where absent) and whether all are present.
+
+        Parameters
+        ----------
+        skeleton : Skeleton
+            Any skeleton.
+
+        Returns
+        -------
+        rows : ndarray of int
+            The row of each wanted id, -1 where absent.
+        complete : bool
+            Whether every wanted id is present.
+        """
         key = skeleton.ids.tobytes()
         hit = self._cache.get(key)
         if hit is None:
@@ -552,12 +703,34 @@ class JointRows:
         return hit
 
     def points(self, skeleton: Skeleton) -> np.ndarray:
-        """Positions ``(len(ids), 3)``, NaN rows for ids the skeleton lacks."""
+        """Positions ``(len(ids), 3)``, NaN rows for ids the skeleton lacks.
+
+        Parameters
+        ----------
+        skeleton : Skeleton
+            Any skeleton.
+
+        Returns
+        -------
+        ndarray, shape (len(ids), 3)
+            As above.
+        """
         idx, complete = self.index(skeleton)
         return skeleton.positions[idx] if complete else skeleton.position_of(self.ids)
 
     def confidences(self, skeleton: Skeleton) -> np.ndarray | None:
-        """Confidences of the wanted joints (-inf for ids the skeleton lacks), None without any."""
+        """Confidences of the wanted joints (-inf for ids the skeleton lacks), None without any.
+
+        Parameters
+        ----------
+        skeleton : Skeleton
+            Any skeleton.
+
+        Returns
+        -------
+        ndarray, shape (len(ids),), or None
+            As above.
+        """
         if skeleton.confidences is None:
             return None
         idx, complete = self.index(skeleton)
@@ -565,7 +738,20 @@ class JointRows:
         return c[idx] if complete else np.where(idx >= 0, c[np.maximum(idx, 0)], -np.inf)
 
     def confident_points(self, skeleton: Skeleton, min_confidence: float | None) -> np.ndarray:
-        """:meth:`points` with the rows below ``min_confidence`` set to NaN (when confidences exist)."""
+        """:meth:`points` with the rows below ``min_confidence`` set to NaN (when confidences exist).
+
+        Parameters
+        ----------
+        skeleton : Skeleton
+            Any skeleton.
+        min_confidence : float or None
+            The lowest confidence kept (None: keep all).
+
+        Returns
+        -------
+        ndarray, shape (len(ids), 3)
+            As above.
+        """
         P = self.points(skeleton)
         if min_confidence is None or skeleton.confidences is None:
             return P

@@ -33,7 +33,15 @@ class FrameTree:
         self._frames: set[str] = set()
 
     def set(self, parent: str, child: str, transform: Transform) -> None:
-        """Add or replace the transform ``T_parent_child``."""
+        """Add or replace the transform ``T_parent_child``.
+
+        Parameters
+        ----------
+        parent, child : str
+            The frames the transform joins.
+        transform : Transform
+            ``T_parent_child``: maps points in ``child`` into ``parent``.
+        """
         if not isinstance(transform, Transform):
             raise InputError(f"Expected an hdtfusion.Transform, got {type(transform).__name__}.")
         parent, child = str(parent), str(child)
@@ -52,7 +60,13 @@ class FrameTree:
         return frozenset(self._frames)
 
     def edges(self) -> list[tuple[str, str, Transform]]:
-        """Every ``(parent, child, T_parent_child)``."""
+        """Every ``(parent, child, T_parent_child)``.
+
+        Returns
+        -------
+        list of (str, str, Transform)
+            Every ``(parent, child, T_parent_child)``, in the order they were set.
+        """
         return [(p, c, T) for c, (p, T) in self._parent.items()]
 
     def __contains__(self, frame: object) -> bool:
@@ -73,7 +87,18 @@ class FrameTree:
         return frame, T
 
     def root(self, frame: str) -> str:
-        """Return the root of the tree that holds ``frame`` (the frame itself if it has no parent)."""
+        """Return the root of the tree that holds ``frame`` (the frame itself if it has no parent).
+
+        Parameters
+        ----------
+        frame : str
+            Any frame name.
+
+        Returns
+        -------
+        str
+            The root of its tree.
+        """
         return self._chain_root(str(frame))[0]
 
     def to_root(self, frame: str) -> tuple[str, Transform]:
@@ -81,11 +106,34 @@ class FrameTree:
 
         ``(root, T_root_frame)``: the root of ``frame``'s tree and the transform from the frame to
         it (a frame unknown to the tree is its own root, with the identity).
+
+        Parameters
+        ----------
+        frame : str
+            Any frame name.
+
+        Returns
+        -------
+        root : str
+            The root of its tree.
+        T_root_frame : Transform
+            Maps points in ``frame`` into ``root``.
         """
         return self._chain_root(str(frame))
 
     def lookup(self, target: str, source: str) -> Transform:
-        """``T_target_source``; raises :class:`InputError` if the frames are not connected."""
+        """``T_target_source``; raises :class:`InputError` if the frames are not connected.
+
+        Parameters
+        ----------
+        target, source : str
+            The frames.
+
+        Returns
+        -------
+        Transform
+            ``T_target_source``: maps points in ``source`` into ``target``.
+        """
         target, source = str(target), str(source)
         if target == source:
             return Transform.identity()
@@ -110,6 +158,15 @@ def root_transform(
     .. math:: T_{refroot,movroot} = T_{refroot,refskel}\; T_{ref,mov}\; T_{movroot,movskel}^{-1}
 
     A frame unknown to the tree is its own root (identity).
+
+    Parameters
+    ----------
+    tree : FrameTree
+        The static transforms of both skeletons' frames.
+    T_ref_mov : Transform
+        The estimate between the skeletons' own frames.
+    reference_frame, moving_frame : str
+        The skeletons' frames.
 
     Returns
     -------

@@ -105,6 +105,18 @@ def joint_id(system: str, name_or_id: str | int) -> int:
     Id of a joint given by id or by name (case-insensitive; Kinect ``ShoulderRight`` or
     ``SHOULDER_RIGHT``; Xsens MVN segment ``RightUpperArm`` or its BVH name ``RightShoulder``).
 
+    Parameters
+    ----------
+    system : str
+        A known joint system.
+    name_or_id : str or int
+        The joint's name or id.
+
+    Returns
+    -------
+    int
+        Its id.
+
     Examples
     --------
     >>> joint_id("kinect", "ShoulderRight"), joint_id("xsens", "RightShoulder"), joint_id("xsens", 9)
@@ -131,7 +143,20 @@ def joint_id(system: str, name_or_id: str | int) -> int:
 
 
 def joint_name(system: str, joint: int) -> str:
-    """Name of a joint id in ``system``."""
+    """Name of a joint id in ``system``.
+
+    Parameters
+    ----------
+    system : str
+        A known joint system.
+    joint : int
+        A joint id of it.
+
+    Returns
+    -------
+    str
+        The joint's name.
+    """
     return JOINT_SETS[system][joint_id(system, joint)]
 
 
@@ -140,6 +165,16 @@ def joint_system(ids: Iterable[int]) -> str | None:
 
     ``"kinect"`` when it holds 0, an id above 23 or more than 23 ids; ``"xsens"`` when every id lies in
     1..23; None otherwise (no ids, negative ids).
+
+    Parameters
+    ----------
+    ids : iterable of int
+        Joint ids.
+
+    Returns
+    -------
+    str or None
+        As above.
 
     Examples
     --------
@@ -208,6 +243,11 @@ def system_of(skeleton: Any) -> str | None:
     skeleton : Skeleton
         Any object with ``ids`` and ``system`` attributes.
 
+    Returns
+    -------
+    str or None
+        The system's name, None when not said and not guessed.
+
     Examples
     --------
     >>> import hdtfusion as hf
@@ -230,6 +270,11 @@ def guess_system(ids: Iterable[int]) -> str | None:
     ----------
     ids : iterable of int
         The joint ids of a skeleton or a series that does not say its system.
+
+    Returns
+    -------
+    str or None
+        ``"kinect"``, ``"xsens"`` or None, as :func:`joint_system` says.
     """
     ids = [int(i) for i in ids]
     guess = joint_system(ids)

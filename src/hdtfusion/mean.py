@@ -73,7 +73,13 @@ class TransformMean:
         return self._w
 
     def push(self, transform: Transform) -> None:
-        """Add a transform; it gets weight 1 and every earlier one is multiplied by ``w``."""
+        """Add a transform; it gets weight 1 and every earlier one is multiplied by ``w``.
+
+        Parameters
+        ----------
+        transform : Transform
+            The transform to add.
+        """
         if not isinstance(transform, Transform):
             raise InputError(f"Expected an hdtfusion.Transform, got {type(transform).__name__}.")
         self.push_quat(transform.as_quat_tuple(), tuple(transform.translation.tolist()))
@@ -83,6 +89,13 @@ class TransformMean:
 
         Push a rotation ``q`` (unit quaternion ``(x, y, z, w)``, ``w >= 0``, 4 floats) and a
         translation ``t`` (3 floats), unchecked: the fast path for values the caller computed.
+
+        Parameters
+        ----------
+        q : tuple of 4 float
+            Unit quaternion ``(x, y, z, w)``, ``w >= 0``.
+        t : tuple of 3 float
+            Translation, metres.
         """
         if self._q is None or self._t is None:
             self._q, self._t = q, t

@@ -50,6 +50,16 @@ class OutputExistsError(HdtfusionError, FileExistsError):
 def partial_path(path: str | Path) -> Path:
     """Return the first free name ``<stem>.partial<suffix>``, ``<stem>.partial-2<suffix>``, … beside ``path``.
 
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The output's path.
+
+    Returns
+    -------
+    Path
+        As above.
+
     Examples
     --------
     >>> partial_path("/nonexistent/session.mcap").name
@@ -76,6 +86,18 @@ def is_partial(name: str, suffix: str = "") -> bool:
 
     ``X.partial.mcap`` or ``X.partial-2.mcap`` for ``suffix=".mcap"``, ``DIR.partial`` for a folder
     (``suffix=""``).
+
+    Parameters
+    ----------
+    name : str
+        A file or folder name.
+    suffix : str
+        The output's suffix (``""`` for a folder).
+
+    Returns
+    -------
+    bool
+        As above.
 
     Examples
     --------
@@ -177,6 +199,11 @@ class SafeOutput(_Staged):
         """Rename the partial file to the output, and remove the partial files earlier runs left beside it.
 
         Returns the output's path.
+
+        Returns
+        -------
+        Path
+            The output's path.
         """
         os.replace(self.partial, self.path)
         self.state = "committed"
@@ -188,6 +215,16 @@ class SafeOutput(_Staged):
         """:meth:`commit` when ``complete``, else :meth:`keep_partial`.
 
         The file's path (None if nothing was written).
+
+        Parameters
+        ----------
+        complete : bool
+            Whether the job ended normally (:func:`ended_normally`).
+
+        Returns
+        -------
+        Path or None
+            As above.
         """
         if not self.partial.exists():
             self.state = "discarded"
@@ -195,7 +232,13 @@ class SafeOutput(_Staged):
         return self.commit() if complete else self.keep_partial()
 
     def keep_partial(self) -> Path | None:
-        """Leave the partial file where it is; its path, or None if nothing was written."""
+        """Leave the partial file where it is; its path, or None if nothing was written.
+
+        Returns
+        -------
+        Path or None
+            As above.
+        """
         self.state = "partial"
         return self.partial if self.partial.exists() else None
 
@@ -235,12 +278,24 @@ class SafeFolder(_Staged):
         self.state = "open"
 
     def keep_partial(self) -> Path | None:
-        """Leave the partial folder where it is (an interrupted job); its path."""
+        """Leave the partial folder where it is (an interrupted job); its path.
+
+        Returns
+        -------
+        Path or None
+            The partial folder, None if it was never made.
+        """
         self.state = "partial"
         return self.partial
 
     def commit(self) -> Path:
-        """Put the partial folder in the output's place (the old one, if any, is removed only then)."""
+        """Put the partial folder in the output's place (the old one, if any, is removed only then).
+
+        Returns
+        -------
+        Path
+            The output folder.
+        """
         old = None
         if self.path.exists():
             old = self.path.with_name(f".{self.path.name}.replaced-{os.getpid()}")
@@ -267,7 +322,18 @@ def _folder_partials(path: Path) -> Iterator[Path]:
 
 
 def locations(outputs: list[SafeOutput]) -> str:
-    """Return the comma-separated :attr:`SafeOutput.location` of the outputs that hold something, or ``"nothing"``."""
+    """Return the comma-separated :attr:`SafeOutput.location` of the outputs that hold something, or ``"nothing"``.
+
+    Parameters
+    ----------
+    outputs : list of SafeOutput
+        The job's outputs.
+
+    Returns
+    -------
+    str
+        As above.
+    """
     return ", ".join(str(o.location) for o in outputs if o.location is not None) or "nothing"
 
 
@@ -277,5 +343,15 @@ def ended_normally(ended: str) -> bool:
     Whether a job that ended so (``"complete"``, ``"stopped by …"``, ``"interrupted …"``,
     ``"failed: …"``) produced a complete output: it ran to its end, or it had no set end and was
     stopped (Ctrl-C or a signal is then how it ends).
+
+    Parameters
+    ----------
+    ended : str
+        How the job ended.
+
+    Returns
+    -------
+    bool
+        As above.
     """
     return ended == "complete" or ended.startswith("stopped")

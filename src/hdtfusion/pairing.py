@@ -31,6 +31,24 @@ def interpolate_moving(
     Interpolates linearly between the two samples that bracket ``t`` when both are within
     ``max_skew``; otherwise takes the nearer sample if it is within ``max_skew``; otherwise None.
     Returns ``(points or None, skew)`` where skew is the distance in time to the nearer sample.
+
+    Parameters
+    ----------
+    stamps : sequence of float
+        The moving samples' stamps, increasing.
+    points : sequence of ndarray, shape (J, 3)
+        Their points.
+    t : float
+        The reference stamp.
+    max_skew : float
+        The largest time to a sample that still counts, seconds.
+
+    Returns
+    -------
+    points : ndarray, shape (J, 3), or None
+        As above.
+    skew : float
+        As above.
     """
     k = bisect.bisect_left(stamps, t)  # stamps[k-1] < t <= stamps[k]
     n = len(stamps)
@@ -54,6 +72,26 @@ def interpolate_moving_batch(
 
     ``ms`` (K,) strictly increasing moving stamps, ``mp`` (K, J, 3) their points. Returns the
     points ``(S, J, 3)`` (NaN where none), the skews ``(S,)`` and a mask of the stamps with none.
+
+    Parameters
+    ----------
+    ms : ndarray, shape (K,)
+        Moving stamps, strictly increasing.
+    mp : ndarray, shape (K, J, 3)
+        Their points.
+    rs : ndarray, shape (S,)
+        Reference stamps.
+    max_skew : float
+        As :func:`interpolate_moving`.
+
+    Returns
+    -------
+    points : ndarray, shape (S, J, 3)
+        NaN where none.
+    skew : ndarray, shape (S,)
+        Seconds to the nearer sample.
+    none : ndarray of bool, shape (S,)
+        The stamps with no sample within ``max_skew``.
     """
     S, K = rs.shape[0], mp.shape[1]
     if ms.size == 0 or S == 0:
@@ -90,6 +128,20 @@ def pair_latest_batch(rs: np.ndarray, ms: np.ndarray) -> tuple[np.ndarray, np.nd
 
     Pairs formed by the reference node (latest of each, both cleared after a pair), with the two
     streams merged by stamp (moving first on equal stamps).
+
+    Parameters
+    ----------
+    rs : ndarray, shape (S,)
+        Reference stamps.
+    ms : ndarray, shape (K,)
+        Moving stamps.
+
+    Returns
+    -------
+    reference : ndarray of int
+        The reference sample of each pair.
+    moving : ndarray of int
+        The moving sample of each pair.
     """
     events = sorted([(s, 0, i) for i, s in enumerate(ms.tolist())] + [(s, 1, i) for i, s in enumerate(rs.tolist())])
     ref_i, mov_i = [], []

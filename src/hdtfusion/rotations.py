@@ -25,6 +25,16 @@ def quat_xyzw_from_matrix(rotation: np.ndarray) -> np.ndarray:
     it takes the largest, so the division is always by a number :math:`\geq 1/2`. Each candidate
     row :math:`4 q_k q` is a linear function of the nine entries of :math:`R` (one matrix product
     for all four).
+
+    Parameters
+    ----------
+    rotation : ndarray, shape (..., 3, 3)
+        Rotation matrices.
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        Unit quaternions, ``w >= 0``.
     """
     R = np.asarray(rotation, dtype=np.float64)
     lead = R.shape[:-2]
@@ -69,7 +79,18 @@ _DIAGONAL = np.array([[0, 0], [1, 1], [2, 2], [3, 3]])
 
 
 def matrix_from_quat_xyzw(quat_xyzw: np.ndarray) -> np.ndarray:
-    """Rotation matrices ``(..., 3, 3)`` of quaternions ``(..., 4)`` (normalised first)."""
+    """Rotation matrices ``(..., 3, 3)`` of quaternions ``(..., 4)`` (normalised first).
+
+    Parameters
+    ----------
+    quat_xyzw : ndarray, shape (..., 4)
+        Quaternions ``(x, y, z, w)``.
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        Rotation matrices.
+    """
     q = np.asarray(quat_xyzw, dtype=np.float64)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
@@ -91,6 +112,16 @@ def project_to_so3(matrix: np.ndarray) -> np.ndarray:
 
     With :math:`M = U \Sigma V^\top`, the result is :math:`U \operatorname{diag}(1, 1, d) V^\top`,
     :math:`d = \operatorname{sign}\det(U V^\top)`.
+
+    Parameters
+    ----------
+    matrix : ndarray, shape (..., 3, 3)
+        Any matrices.
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
+        Proper rotations.
     """
     M = np.asarray(matrix, dtype=np.float64)
     u, _, vt = np.linalg.svd(M)
@@ -108,6 +139,16 @@ def rotation_angle(rotation_a: np.ndarray, rotation_b: np.ndarray) -> np.ndarray
     and the skew part :math:`(Q_{21}-Q_{12}, Q_{02}-Q_{20}, Q_{10}-Q_{01}) = 2\sin\theta\,\hat a`, so
     :math:`\theta = \operatorname{atan2}(\lVert\text{skew}\rVert, \operatorname{tr} Q - 1)`. This equals
     :math:`2\arccos\lvert\langle q_a, q_b\rangle\rvert` and stays accurate near 0 and :math:`\pi`.
+
+    Parameters
+    ----------
+    rotation_a, rotation_b : ndarray, shape (..., 3, 3)
+        Rotations (broadcast).
+
+    Returns
+    -------
+    ndarray, shape (...)
+        Radians.
     """
     Q = np.swapaxes(np.asarray(rotation_a, dtype=np.float64), -1, -2) @ np.asarray(rotation_b, dtype=np.float64)
     tr = Q[..., 0, 0] + Q[..., 1, 1] + Q[..., 2, 2]

@@ -109,7 +109,18 @@ class Skeleton:
         raise AttributeError(f"Skeleton is immutable: cannot set {name!r} (build a new one, e.g. with transformed())")
 
     def index_of(self, joint_ids: Any) -> np.ndarray:
-        """Row index of each requested id, -1 where the skeleton does not have it."""
+        """Row index of each requested id, -1 where the skeleton does not have it.
+
+        Parameters
+        ----------
+        joint_ids : iterable of int
+            The ids asked for.
+
+        Returns
+        -------
+        ndarray of int, shape (K,)
+            The row of each id, -1 where the skeleton lacks it.
+        """
         index = self._index
         if index is None:
             index = {int(j): k for k, j in enumerate(self.ids.tolist())}
@@ -118,7 +129,18 @@ class Skeleton:
         return np.array([get(int(j), -1) for j in joint_ids], dtype=np.int64)
 
     def position_of(self, joint_ids: Any) -> np.ndarray:
-        """Positions ``(K, 3)`` of the requested ids, NaN rows for ids the skeleton lacks."""
+        """Positions ``(K, 3)`` of the requested ids, NaN rows for ids the skeleton lacks.
+
+        Parameters
+        ----------
+        joint_ids : iterable of int
+            The ids asked for.
+
+        Returns
+        -------
+        ndarray, shape (K, 3)
+            Their positions, NaN rows for ids the skeleton lacks.
+        """
         idx = self.index_of(joint_ids)
         out = np.full((idx.size, 3), np.nan)
         ok = idx >= 0
@@ -126,7 +148,20 @@ class Skeleton:
         return out
 
     def transformed(self, transform: Any, frame_id: str | None = None) -> Skeleton:
-        """Return a copy with positions mapped by ``transform`` (``p' = R p + t``) into ``frame_id``."""
+        """Return a copy with positions mapped by ``transform`` (``p' = R p + t``) into ``frame_id``.
+
+        Parameters
+        ----------
+        transform : Transform
+            Any object whose ``apply`` maps ``(N, 3)`` points.
+        frame_id : str, optional
+            The new frame (default: this skeleton's).
+
+        Returns
+        -------
+        Skeleton
+            The same ids, stamp, confidences and system, the mapped positions.
+        """
         pos = transform.apply(self.positions)
         if not isinstance(pos, np.ndarray) or pos.shape != self.positions.shape:
             raise InputError(f"Expected `transform.apply` to return {self.positions.shape} points.")

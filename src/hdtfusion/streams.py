@@ -64,7 +64,20 @@ class ClockWatch:
         self._last: float | None = None
 
     def update(self, offset_s: float, stamp: float) -> Item | None:
-        """Return the item to yield for this offset, or None when the recorded mapping still holds."""
+        """Return the item to yield for this offset, or None when the recorded mapping still holds.
+
+        Parameters
+        ----------
+        offset_s : float
+            The current offset of the source's clock to the host's, seconds.
+        stamp : float
+            When it was measured (host seconds).
+
+        Returns
+        -------
+        Item or None
+            A ``clock`` item carrying the new :class:`ClockMapping`, or None.
+        """
         if self._last is not None and abs(offset_s - self._last) <= self.tolerance_s:
             return None
         self._last = float(offset_s)
@@ -97,15 +110,37 @@ class Sink(Protocol):
     """
 
     def write_item(self, source: str, item: Item) -> None:
-        """Take one item of source ``source``."""
+        """Take one item of source ``source``.
+
+        Parameters
+        ----------
+        source : str
+            The source's name in the session file.
+        item : Item
+            The item.
+        """
         ...
 
     def write_step(self, step: Any, frame_id: str) -> None:
-        """Take one alignment step, with the markerless skeleton's frame."""
+        """Take one alignment step, with the markerless skeleton's frame.
+
+        Parameters
+        ----------
+        step : AlignmentStep
+            The step.
+        frame_id : str
+            The frame of the markerless skeleton it aligned to.
+        """
         ...
 
     def close(self, ended: str = "complete") -> None:
-        """End the sink, told how the session ended."""
+        """End the sink, told how the session ended.
+
+        Parameters
+        ----------
+        ended : str
+            ``"complete"``, ``"stopped by the user"``, ``"interrupted"`` or ``"failed: ..."``.
+        """
         ...
 
 
@@ -117,6 +152,16 @@ def arrival_rate(arrivals: Sequence[float]) -> float:
     """Items per second from their arrival times (seconds, oldest first).
 
     ``(n - 1) / span``, NaN before two items or over no time.
+
+    Parameters
+    ----------
+    arrivals : sequence of float
+        Arrival times, seconds.
+
+    Returns
+    -------
+    float
+        Items per second.
     """
     span = arrivals[-1] - arrivals[0] if len(arrivals) > 1 else 0.0
     return (len(arrivals) - 1) / span if span > 0 else math.nan
@@ -133,6 +178,20 @@ def check_options(options: Mapping, spec: Mapping[str, Check], key: str) -> dict
     Unknown options are refused with their key path (``sources[0].sped``); each given value goes
     through its check, which raises :class:`~hdtfusion.ConfigError` naming ``key.option``.
     ``name`` and ``kind`` are always allowed. Returns the checked values.
+
+    Parameters
+    ----------
+    options : mapping
+        The options given.
+    spec : mapping of str to callable
+        Option name -> ``check(value, key)``, which returns the value checked.
+    key : str
+        The options' key path.
+
+    Returns
+    -------
+    dict
+        As above.
     """
     from .errors import ConfigError
 

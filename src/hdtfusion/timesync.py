@@ -37,6 +37,20 @@ def extent_signal(frames: Sequence[Skeleton | None], signals: str = "extent") ->
 
     ``signals="extent"``: head to ankles only; ``"limbs"``: also pelvis to each wrist and wrist to
     wrist.
+
+    Parameters
+    ----------
+    frames : sequence of Skeleton or None
+        A skeleton stream.
+    signals : {"extent", "limbs"}
+        Which distances.
+
+    Returns
+    -------
+    stamps : ndarray, shape (T,)
+        The frames' stamps.
+    signals : ndarray, shape (T, K)
+        Their distances, metres.
     """
     skels = [s for s in frames if s is not None]
     if not skels:

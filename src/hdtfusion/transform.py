@@ -151,7 +151,15 @@ class Transform:
 
     @classmethod
     def from_matrix(cls, matrix: Any, *, orthonormalize: bool = False) -> Transform:
-        """From a homogeneous ``(4, 4)`` matrix whose last row is ``[0, 0, 0, 1]``."""
+        """From a homogeneous ``(4, 4)`` matrix whose last row is ``[0, 0, 0, 1]``.
+
+        Parameters
+        ----------
+        matrix : array_like, shape (4, 4)
+            Homogeneous matrix.
+        orthonormalize : bool
+            Project the rotation block onto SO(3) first (for a matrix rounded by a file).
+        """
         m = check_finite(check_shape(as_float_array(matrix, "matrix"), (4, 4), "matrix"), "matrix")
         if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0], atol=1e-12):
             raise InputError(f"Expected the last row of `matrix` to be [0, 0, 0, 1], got {m[3].tolist()}.")
@@ -164,6 +172,15 @@ class Transform:
         ``check=False`` is the fast path for a unit quaternion with ``w >= 0`` and a translation
         given as tuples of Python floats by code that guarantees them: nothing is checked, and the
         arrays are made when first read.
+
+        Parameters
+        ----------
+        quat_xyzw : array_like, shape (4,)
+            Quaternion ``(x, y, z, w)``; normalised.
+        translation : array_like, shape (3,)
+            Metres.
+        check : bool
+            Validate (the default); see above.
         """
         if not check:  # tuples of floats, used as they are
             return cls._lazy(None, quat_xyzw, translation)
@@ -194,6 +211,11 @@ class Transform:
 
         The rotation as a unit quaternion ``(x, y, z, w)``, ``w >= 0``, in Python floats (cached;
         no array is made).
+
+        Returns
+        -------
+        tuple of 4 float
+            ``(x, y, z, w)``, ``w >= 0``.
         """
         q = self._q
         if q is None:
@@ -212,7 +234,13 @@ class Transform:
 
     # --- group operations ---------------------------------------------------------------------
     def inverse(self) -> Transform:
-        r"""Return the inverse :math:`(R^\top, -R^\top t)`."""
+        r"""Return the inverse :math:`(R^\top, -R^\top t)`.
+
+        Returns
+        -------
+        Transform
+            The inverse transform.
+        """
         Rt = self._rotation.T.copy()
         return Transform._unchecked(Rt, -(Rt @ self._translation))
 
@@ -225,7 +253,18 @@ class Transform:
         )
 
     def apply(self, points: Any) -> np.ndarray:
-        """Map points ``(N, 3)`` or one point ``(3,)``: :math:`p' = R p + t`. NaN rows stay NaN."""
+        """Map points ``(N, 3)`` or one point ``(3,)``: :math:`p' = R p + t`. NaN rows stay NaN.
+
+        Parameters
+        ----------
+        points : array_like, shape (N, 3) or (3,)
+            Points in the source frame.
+
+        Returns
+        -------
+        ndarray
+            The mapped points, of the same shape.
+        """
         p = as_float_array(points, "points")
         if p.shape == (3,):
             return self._rotation @ p + self._translation
@@ -234,7 +273,20 @@ class Transform:
 
     # --- comparison and display ---------------------------------------------------------------
     def allclose(self, other: Transform, *, atol: float = 1e-9) -> bool:
-        """Tell whether rotation and translation agree element-wise within ``atol``."""
+        """Tell whether rotation and translation agree element-wise within ``atol``.
+
+        Parameters
+        ----------
+        other : Transform
+            The transform to compare with.
+        atol : float
+            Absolute tolerance.
+
+        Returns
+        -------
+        bool
+            Whether they agree.
+        """
         return bool(
             np.allclose(self._rotation, other._rotation, rtol=0, atol=atol)
             and np.allclose(self._translation, other._translation, rtol=0, atol=atol)

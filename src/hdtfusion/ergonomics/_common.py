@@ -130,6 +130,11 @@ def trailing_span(values: Any, stamps: Any, window_s: float) -> np.ndarray:
     window_s : float
         The window's length in seconds, >= 0.
 
+    Returns
+    -------
+    ndarray, shape (T,)
+        :math:`s_i`, in the values' unit.
+
     Examples
     --------
     >>> trailing_span([0.0, 50.0, np.nan, 10.0], [0.0, 0.5, 1.0, 2.0], 1.0).tolist()

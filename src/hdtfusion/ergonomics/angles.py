@@ -95,7 +95,13 @@ class JointAngles:
         return int(self.trunk_flexion.shape[0])
 
     def as_dict(self) -> dict[str, np.ndarray]:
-        """Return the angles by name."""
+        """Return the angles by name.
+
+        Returns
+        -------
+        dict of str to ndarray
+            Every angle series, degrees, by field name.
+        """
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 

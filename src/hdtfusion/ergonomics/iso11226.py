@@ -26,6 +26,16 @@ def posture_zones(angles: JointAngles) -> dict[str, np.ndarray]:
     relative to the trunk): up to 25° acceptable, 25-85° conditional, over 85° or in extension not
     recommended. Upper arm elevation (the larger of flexion and abduction): up to 20° acceptable,
     20-60° conditional, over 60° not recommended.
+
+    Parameters
+    ----------
+    angles : JointAngles
+        The joint angles per frame.
+
+    Returns
+    -------
+    dict of str to ndarray of int
+        ``trunk``, ``head``, ``upper_arm_left``, ``upper_arm_right``: the zone per frame.
     """
     a = check_angles(angles)
     tf, ts = a.trunk_flexion, a.trunk_lateral_bend

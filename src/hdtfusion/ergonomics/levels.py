@@ -56,7 +56,22 @@ def time_in_levels(levels: Any, stamps: Any, *, scored: Any = None) -> dict[int,
 
 
 def unscored_seconds(levels: Any, stamps: Any, *, scored: Any = None) -> float:
-    """Return the seconds of the frames that :func:`time_in_levels` leaves out (same arguments)."""
+    """Return the seconds of the frames that :func:`time_in_levels` leaves out (same arguments).
+
+    Parameters
+    ----------
+    levels : array_like of int, shape (T,)
+        The levels per frame.
+    stamps : array_like, shape (T,)
+        Their stamps, seconds.
+    scored : array_like of bool, shape (T,), optional
+        Which frames were scored.
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
     _, dur, counted = _frame_seconds(levels, stamps, scored)
     return float(dur[~counted].sum())
 
@@ -83,5 +98,16 @@ def _frame_seconds(levels: Any, stamps: Any, scored: Any) -> tuple[np.ndarray, n
 
 
 def scores_to_dict(scores: RulaScores | RebaScores) -> Mapping[str, np.ndarray]:
-    """Return the fields of a score result by name."""
+    """Return the fields of a score result by name.
+
+    Parameters
+    ----------
+    scores : RulaScores or RebaScores
+        A score result.
+
+    Returns
+    -------
+    mapping of str to ndarray
+        Each field's series by name.
+    """
     return {f.name: getattr(scores, f.name) for f in fields(scores)}

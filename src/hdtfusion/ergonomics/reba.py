@@ -40,6 +40,16 @@ __all__ = ["RebaScores", "reba", "reba_table_a", "reba_table_b", "reba_table_c"]
 def reba_table_a(trunk: Any, neck: Any, legs: Any) -> np.ndarray:
     """REBA Table A for trunk 1-5, neck 1-3, legs 1-4.
 
+    Parameters
+    ----------
+    trunk, neck, legs : array_like of int
+        The posture scores (arrays broadcast).
+
+    Returns
+    -------
+    ndarray of int
+        Score A.
+
     Examples
     --------
     >>> int(reba_table_a(3, 2, 2))
@@ -50,6 +60,16 @@ def reba_table_a(trunk: Any, neck: Any, legs: Any) -> np.ndarray:
 
 def reba_table_b(upper_arm: Any, lower_arm: Any, wrist: Any) -> np.ndarray:
     """REBA Table B for upper arm 1-6, lower arm 1-2, wrist 1-3.
+
+    Parameters
+    ----------
+    upper_arm, lower_arm, wrist : array_like of int
+        The posture scores (arrays broadcast).
+
+    Returns
+    -------
+    ndarray of int
+        Score B.
 
     Examples
     --------
@@ -63,6 +83,16 @@ def reba_table_b(upper_arm: Any, lower_arm: Any, wrist: Any) -> np.ndarray:
 
 def reba_table_c(score_a: Any, score_b: Any) -> np.ndarray:
     """REBA Table C for score A 1-12 and score B 1-12.
+
+    Parameters
+    ----------
+    score_a, score_b : array_like of int
+        Score A with the load, score B with the coupling (arrays broadcast).
+
+    Returns
+    -------
+    ndarray of int
+        Score C.
 
     Examples
     --------
@@ -123,6 +153,11 @@ def reba(
         Overrides the activity score (0-3).
     arm_supported : bool
         Upper-arm adjustment -1. Default False.
+
+    Returns
+    -------
+    RebaScores
+        Every partial score and the final score per frame, with the risk level.
     """
     a = check_angles(angles)
     T = len(a)

@@ -41,6 +41,16 @@ def rula_table_a(upper_arm: Any, lower_arm: Any, wrist: Any, wrist_twist: Any) -
     RULA Table A (arm and wrist posture score) for upper arm 1-6, lower arm 1-3, wrist 1-4 and
     wrist twist 1-2 (arrays broadcast).
 
+    Parameters
+    ----------
+    upper_arm, lower_arm, wrist, wrist_twist : array_like of int
+        The posture scores (arrays broadcast).
+
+    Returns
+    -------
+    ndarray of int
+        The posture score A.
+
     Examples
     --------
     >>> int(rula_table_a(3, 2, 2, 1))
@@ -57,6 +67,16 @@ def rula_table_a(upper_arm: Any, lower_arm: Any, wrist: Any, wrist_twist: Any) -
 def rula_table_b(neck: Any, trunk: Any, legs: Any) -> np.ndarray:
     """RULA Table B (neck, trunk and leg posture score) for neck 1-6, trunk 1-6, legs 1-2.
 
+    Parameters
+    ----------
+    neck, trunk, legs : array_like of int
+        The posture scores (arrays broadcast).
+
+    Returns
+    -------
+    ndarray of int
+        The posture score B.
+
     Examples
     --------
     >>> int(rula_table_b(3, 4, 1))
@@ -70,6 +90,16 @@ def rula_table_c(score_c: Any, score_d: Any) -> np.ndarray:
 
     RULA Table C (grand score 1-7) for score C >= 1 and score D >= 1 (C >= 8 and D >= 7 use the
     last row and column).
+
+    Parameters
+    ----------
+    score_c, score_d : array_like of int
+        Scores C and D (arrays broadcast).
+
+    Returns
+    -------
+    ndarray of int
+        The grand score.
 
     Examples
     --------
@@ -162,6 +192,11 @@ def rula(
         1 mid-range (default), 2 at or near the end of the range.
     muscle_use : array_like of {0, 1}, optional
         Overrides the muscle-use score.
+
+    Returns
+    -------
+    RulaScores
+        Every partial score and the grand score per frame, with the action level.
     """
     a = check_angles(angles)
     T = len(a)

@@ -106,7 +106,26 @@ def r_peaks(ecg: Any, sampling_rate_hz: float, *, polarity: str = "auto") -> np.
 
 
 def detect(ecg: Any, sampling_rate_hz: float, *, polarity: str = "auto") -> tuple[np.ndarray, str, np.ndarray]:
-    """:func:`r_peaks` with what it found on the way: ``(peaks, polarity used, high-passed ECG)``."""
+    """:func:`r_peaks` with what it found on the way: ``(peaks, polarity used, high-passed ECG)``.
+
+    Parameters
+    ----------
+    ecg : array_like, shape (N,)
+        The ECG, any unit.
+    sampling_rate_hz : float
+        Its rate.
+    polarity : {"auto", "positive", "negative"}
+        As :func:`r_peaks`.
+
+    Returns
+    -------
+    peaks : ndarray of int
+        Sample indices of the R peaks.
+    polarity : str
+        The polarity used.
+    filtered : ndarray
+        The high-passed ECG.
+    """
     from scipy import signal as sps  # here, not at import: scipy.signal takes 0.6 s to load
 
     if polarity not in POLARITIES:

@@ -16,6 +16,20 @@ def match_events(detected: Any, truth: Any, tolerance: float) -> tuple[float, np
 
     Returns the F1 score :math:`2PR/(P+R)` (precision :math:`P` = matched / detected, recall
     :math:`R` = matched / true; 0 when nothing matches) and the matched absolute errors.
+
+    Parameters
+    ----------
+    detected, truth : array_like
+        Event times.
+    tolerance : float
+        The largest error of a match, in the times' unit.
+
+    Returns
+    -------
+    f1 : float
+        As above.
+    errors : ndarray
+        The matched absolute errors.
     """
     det = check_shape(as_float_array(detected, "detected"), (None,), "detected")
     tru = check_shape(as_float_array(truth, "truth"), (None,), "truth")

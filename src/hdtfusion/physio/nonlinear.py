@@ -63,6 +63,18 @@ def successive_pairs(nn: np.ndarray, breaks: Any = None) -> tuple[np.ndarray, np
 
     All of them, or, with ``breaks`` (bool, one per interval, True where the interval does not follow
     the one before it: a gap, intervals left out), those that do not cross a break.
+
+    Parameters
+    ----------
+    nn : ndarray, shape (n,)
+        NN intervals.
+    breaks : array_like of bool, shape (n,), optional
+        As above.
+
+    Returns
+    -------
+    a, b : ndarray
+        The first and second interval of each pair.
     """
     a, b = nn[:-1], nn[1:]
     if breaks is None:

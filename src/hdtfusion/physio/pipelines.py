@@ -60,6 +60,16 @@ class EcgResult:
         """Return the ECG with its beats coloured by quality (green good, red not) and the heart rate.
 
         Saved to ``path`` when given. Returns the matplotlib figure.
+
+        Parameters
+        ----------
+        path : str or os.PathLike, optional
+            Where to save the figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            The figure.
         """
         plt = _pyplot()
         t = np.arange(self.cleaned.size) / self.sampling_rate_hz
@@ -107,6 +117,16 @@ class EdaResult:
         The conductance with its tonic level and the SCRs marked (onset to peak); saved to ``path`` when given.
 
         Returns the matplotlib figure.
+
+        Parameters
+        ----------
+        path : str or os.PathLike, optional
+            Where to save the figure.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            The figure.
         """
         plt = _pyplot()
         t = np.arange(self.eda_uS.size) / self.sampling_rate_hz
@@ -177,6 +197,11 @@ def eda_process(eda_uS: Any, sampling_rate_hz: float, *, amplitude_min_uS: float
     sampling_rate_hz : float
     amplitude_min_uS : float
         As for :func:`~hdtfusion.physio.scr_peaks`.
+
+    Returns
+    -------
+    EdaResult
+        The tonic level, the phasic part, the SCRs and their rate per minute.
     """
     components = eda_components(eda_uS, sampling_rate_hz)
     scr = scr_peaks(eda_uS, sampling_rate_hz, amplitude_min_uS=amplitude_min_uS)

@@ -65,13 +65,36 @@ class EcgQuality:
 
         The share of good beats among the scored beats in ``[start_s, end_s)`` (seconds from the
         first sample); NaN without a scored beat there.
+
+        Parameters
+        ----------
+        start_s, end_s : float
+            The range, seconds from the first sample.
+
+        Returns
+        -------
+        float
+            In [0, 1], or NaN.
         """
         t = self.peaks / self.sampling_rate_hz
         sel = (t >= start_s) & (t < end_s) & np.isfinite(self.quality)
         return float(self.good[sel].mean()) if sel.any() else float("nan")
 
     def windows(self, window_s: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
-        """Return the share of good beats per consecutive window: ``(window starts (s), shares)``."""
+        """Return the share of good beats per consecutive window: ``(window starts (s), shares)``.
+
+        Parameters
+        ----------
+        window_s : float
+            The windows' length, seconds.
+
+        Returns
+        -------
+        starts : ndarray
+            Each window's start, seconds.
+        shares : ndarray
+            Its share of good beats (NaN without a scored beat).
+        """
         if not window_s > 0:
             raise InputError(f"Expected `window_s` > 0, got {window_s!r}.")
         end = self.peaks[-1] / self.sampling_rate_hz if len(self.peaks) else 0.0

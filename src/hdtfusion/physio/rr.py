@@ -83,7 +83,18 @@ class RrCleaning:
     kinds: tuple[str, ...]
 
     def count(self, kind: str) -> int:
-        """How many artefacts of ``kind``."""
+        """How many artefacts of ``kind``.
+
+        Parameters
+        ----------
+        kind : str
+            One of :data:`KINDS`.
+
+        Returns
+        -------
+        int
+            The count.
+        """
         return sum(k == kind for k in self.kinds)
 
     def __repr__(self) -> str:

@@ -89,6 +89,18 @@ def with_quality(result: HrvIndicators, share: float) -> HrvIndicators:
     ``result`` with its ``quality`` set to ``share`` (the share of good beats, see
     :func:`hdtfusion.physio.ecg_quality`) and, under :data:`MIN_GOOD_SHARE`, its indicators NaN
     (the beat count kept): the one rule by which a window of noise gives no HRV.
+
+    Parameters
+    ----------
+    result : HrvIndicators
+        A window's indicators.
+    share : float
+        Its share of good beats, in [0, 1] or NaN (not known: nothing is gated).
+
+    Returns
+    -------
+    HrvIndicators
+        As above.
     """
     import dataclasses
 
@@ -237,6 +249,20 @@ class HrvWindow(_Window):
         Returns the results of the step boundaries up to ``stamp_s`` (usually none or one).
         Raises InputError for intervals that are not seconds and for a stamp that is not seconds,
         goes back or jumps (the window is then left as it was).
+
+        Parameters
+        ----------
+        rr_s : array_like
+            The notification's RR intervals, seconds.
+        stamp_s : float
+            Its arrival, host seconds.
+        quality : array_like, optional
+            As above.
+
+        Returns
+        -------
+        list of HrvIndicators
+            As above.
         """
         rr = intervals(np.atleast_1d(np.asarray(rr_s, dtype=float)), "rr_s") if np.size(rr_s) else np.zeros(0)
         q = np.full(rr.size, np.nan) if quality is None else np.atleast_1d(np.asarray(quality, dtype=float))
@@ -326,6 +352,18 @@ class EdaWindow(_Window):
         ``stamps_s`` is one stamp per sample, or a single stamp for the chunk's last sample (then
         the window needs ``sampling_rate_hz``). Returns the results of the step boundaries up to
         the chunk's last stamp.
+
+        Parameters
+        ----------
+        eda_uS : array_like, shape (n,)
+            Conductance, µS.
+        stamps_s : array_like, shape (n,), or float
+            Host stamps, seconds.
+
+        Returns
+        -------
+        list of EdaIndicators
+            As above.
         """
         v = signal(np.atleast_1d(np.asarray(eda_uS, dtype=float)), "eda_uS")
         stamps = np.atleast_1d(np.asarray(stamps_s, dtype=float))

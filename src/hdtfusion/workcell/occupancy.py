@@ -132,7 +132,18 @@ class Occupancy:
         return int(self.stamps.size)
 
     def time_in(self, zone: int | str) -> float:
-        """Seconds spent in a zone (by index or name; ``-1``: outside every zone)."""
+        """Seconds spent in a zone (by index or name; ``-1``: outside every zone).
+
+        Parameters
+        ----------
+        zone : int or str
+            The zone's index or name.
+
+        Returns
+        -------
+        float
+            Seconds.
+        """
         k = self.workcell.index(zone) if isinstance(zone, str) else int(zone)
         return float(self.frame_s[self.zone == k].sum())
 
@@ -141,6 +152,18 @@ class Occupancy:
 
         The zone at other stamps: that of the nearest frame, :data:`ZONE_UNKNOWN` when the
         nearest frame is more than ``tolerance_s`` away.
+
+        Parameters
+        ----------
+        stamps : array_like
+            Seconds.
+        tolerance_s : float
+            The largest time to the nearest frame.
+
+        Returns
+        -------
+        ndarray of int
+            The zone index per stamp.
         """
         t = as_float_array(stamps, "stamps")
         if not len(self):

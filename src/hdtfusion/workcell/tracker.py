@@ -123,6 +123,20 @@ class ZoneTracker:
         """Take one frame ``(J, 3)`` (in the workcell's frame) at ``stamp``.
 
         ``up`` overrides the workcell's vertical for this frame (one of the two is needed).
+
+        Parameters
+        ----------
+        positions : array_like, shape (J, 3)
+            The frame's joints, in the workcell's frame.
+        stamp : float
+            Seconds.
+        up : array_like, shape (3,), optional
+            As above.
+
+        Returns
+        -------
+        TrackerState
+            The zone now, the raw zone, the dwell, the zones the body is in and has entered.
         """
         P = as_float_array(positions, "positions")
         if P.shape != (self._n, 3):
@@ -159,6 +173,11 @@ class ZoneTracker:
         The nearer hand's signed distance (m) to the nearest robot zone in the last frame (NaN: no
         frame yet, no robot zone, no hand known). Computed when asked: a live session publishes it
         once a step, while the intrusions are tested on every frame.
+
+        Returns
+        -------
+        float
+            As above.
         """
         nearest = math.inf
         for i in self.workcell.robots:

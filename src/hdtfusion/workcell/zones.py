@@ -105,7 +105,13 @@ class Zone:
         return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data form, as in a workcell YAML file."""
+        """Plain-data form, as in a workcell YAML file.
+
+        Returns
+        -------
+        dict
+            As above.
+        """
         d: dict[str, Any] = {"name": self.name, "kind": self.kind, "polygon": self.polygon.tolist()}
         if self.height is not None:
             d["height"] = list(self.height)
@@ -162,7 +168,18 @@ class Workcell:
         return tuple(i for i, z in enumerate(self.zones) if z.kind == "robot")
 
     def index(self, name: str) -> int:
-        """Return the index of the zone called ``name``."""
+        """Return the index of the zone called ``name``.
+
+        Parameters
+        ----------
+        name : str
+            A zone's name.
+
+        Returns
+        -------
+        int
+            Its index in :attr:`zones`.
+        """
         for i, z in enumerate(self.zones):
             if z.name == name:
                 return i
@@ -176,6 +193,11 @@ class Workcell:
         The text is either the workcell mapping itself or a document with a ``workcell:`` key
         (a session file). Every mistake is a :class:`~hdtfusion.ConfigError` naming the key path
         (``workcell.zones[2].polygon``) and the file.
+
+        Parameters
+        ----------
+        source : str or os.PathLike
+            A YAML file, or YAML text.
         """
         import yaml
 
@@ -196,7 +218,17 @@ class Workcell:
 
     @classmethod
     def from_dict(cls, data: Any, *, path: str | None = None, prefix: str = "workcell") -> Workcell:
-        """Build from plain data (the ``workcell:`` mapping); errors name ``prefix.<key>``."""
+        """Build from plain data (the ``workcell:`` mapping); errors name ``prefix.<key>``.
+
+        Parameters
+        ----------
+        data : mapping
+            The ``workcell:`` mapping.
+        path : str, optional
+            The file it came from, named by an error.
+        prefix : str
+            The key path the errors start with.
+        """
         if not isinstance(data, Mapping):
             got = "nothing" if data is None else type(data).__name__
             raise ConfigError(f"expected a mapping with 'zones', got {got}", key=prefix, path=path)
@@ -214,7 +246,13 @@ class Workcell:
             raise ConfigError(exc.message, key=f"{prefix}.{exc.key}", path=path) from None
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data form (the ``workcell:`` mapping)."""
+        """Plain-data form (the ``workcell:`` mapping).
+
+        Returns
+        -------
+        dict
+            As above.
+        """
         d: dict[str, Any] = {"frame": self.frame}
         if self.up is not None:
             d["up"] = self.up.tolist()
@@ -257,7 +295,20 @@ def _numbers(value: Any, key: str, n: int | None = None) -> np.ndarray:
 
 
 def unit_up(value: Any, *, key: str = "up") -> np.ndarray:
-    """``value`` as a unit 3-vector (a :class:`~hdtfusion.ConfigError` for a zero or malformed one)."""
+    """``value`` as a unit 3-vector (a :class:`~hdtfusion.ConfigError` for a zero or malformed one).
+
+    Parameters
+    ----------
+    value : array_like, shape (3,)
+        A vector.
+    key : str
+        The configuration key named by an error.
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        As above.
+    """
     v = _numbers(value, key, 3)
     norm = float(np.linalg.norm(v))
     if not norm > 1e-9:
@@ -323,6 +374,16 @@ def _segments_meet(p: np.ndarray, q: np.ndarray, r: np.ndarray, s: np.ndarray) -
 def floor_basis(up: Any) -> np.ndarray:
     r"""Return the rows :math:`\hat e_1, \hat e_2, \hat u` of the floor frame for the vertical ``up`` (see the module).
 
+    Parameters
+    ----------
+    up : array_like, shape (3,)
+        The vertical, any length.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        As above.
+
     Examples
     --------
     >>> (floor_basis([0, -1, 0]).round(6) + 0.0).tolist()
@@ -342,13 +403,38 @@ def in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
 
     Whether each floor point ``(..., 2)`` lies inside ``polygon`` ``(K, 2)`` (crossing number;
     NaN points are outside).
+
+    Parameters
+    ----------
+    points : ndarray, shape (..., 2)
+        Floor points.
+    polygon : ndarray, shape (K, 2)
+        The polygon's corners.
+
+    Returns
+    -------
+    ndarray of bool, shape (...)
+        As above.
     """
     x, y = _components(points)
     return inside_xy(x, y, polygon)
 
 
 def polygon_distance(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
-    """Signed distance (m) of floor points ``(..., 2)`` to ``polygon``: negative inside, NaN for NaN."""
+    """Signed distance (m) of floor points ``(..., 2)`` to ``polygon``: negative inside, NaN for NaN.
+
+    Parameters
+    ----------
+    points : ndarray, shape (..., 2)
+        Floor points.
+    polygon : ndarray, shape (K, 2)
+        The polygon's corners.
+
+    Returns
+    -------
+    ndarray, shape (...)
+        As above.
+    """
     x, y = _components(points)
     return distance_xy(x, y, polygon)
 
@@ -358,6 +444,20 @@ def prism_distance(floor_xy: np.ndarray, height: np.ndarray, zone: Zone) -> np.n
 
     Signed distance (m) of points (floor coordinates ``(..., 2)``, heights ``(...)``) to
     ``zone``'s prism (see the module): negative inside.
+
+    Parameters
+    ----------
+    floor_xy : ndarray, shape (..., 2)
+        Floor coordinates.
+    height : ndarray, shape (...)
+        Heights above the floor.
+    zone : Zone
+        The zone.
+
+    Returns
+    -------
+    ndarray, shape (...)
+        As above.
     """
     x, y = _components(floor_xy)
     return prism_distance_xyh(x, y, np.asarray(height, dtype=np.float64), zone)
