@@ -463,6 +463,27 @@ def test_the_sink_publishes_per_category_with_diagnostics(graph):
 
 
 # --- the commands ------------------------------------------------------------------------------------------
+def _line_containing(proc, text: str, poke, timeout_s: float = 60.0) -> str:
+    """The first line of ``proc``'s stderr that contains ``text``, calling ``poke()`` every 0.2 s
+    until it comes (a message sent again until the process says it has one)."""
+    import queue
+    import threading
+
+    lines: queue.Queue = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(line) for line in proc.stderr], daemon=True).start()
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        poke()
+        try:
+            while True:
+                line = lines.get(timeout=0.2)
+                if text in line:
+                    return line
+        except queue.Empty:
+            continue
+    raise AssertionError(f"no line with {text!r} within {timeout_s:g} s")
+
+
 def _cli(*args, timeout=60, **kw):
     return subprocess.Popen(
         [sys.executable, "-m", "hdtfusion", "ros2", *args],
@@ -547,7 +568,12 @@ def test_ros2_record_writes_a_readable_recording_even_when_interrupted(graph, tm
     pub = L.Publisher(graph)
     w = pub.writer("/rec/skeleton", M.ROS_NAMES["StampedSkeleton"])
     _wait_matched(w, 30)
+    # discovery is matched both ways once the recorder has a first message: until then a volatile
+    # reader may not know the writer yet, and drops what comes
     rng = np.random.default_rng(1)
+    warm = hf.Skeleton(np.arange(23), rng.normal(size=(23, 3)), 1767254399.0, "xsens")
+    said = _line_containing(proc, "first message in", lambda: pub.write_skeleton("/rec/skeleton", warm))
+    assert "/rec/skeleton: recording" in said
     sent = [hf.Skeleton(np.arange(23), rng.normal(size=(23, 3)), 1767254400.0 + k / 60, "xsens") for k in range(40)]
     for s in sent:
         pub.write_skeleton("/rec/skeleton", s)
@@ -557,7 +583,7 @@ def test_ros2_record_writes_a_readable_recording_even_when_interrupted(graph, tm
     proc.send_signal(signal.SIGINT)
     stdout, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err  # interrupted, as the CLI reports it
-    got = list(mcap_io.read_skeletons(out, "/rec/skeleton"))
+    got = [s for s in mcap_io.read_skeletons(out, "/rec/skeleton") if s.stamp >= 1767254400.0]  # (the warm-ups out)
     assert len(got) == len(sent)
     for a, b in zip(got, sent):
         np.testing.assert_array_equal(a.positions, b.positions)

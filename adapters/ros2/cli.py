@@ -36,7 +36,14 @@ def run(args: argparse.Namespace) -> int:
         print(f"{n:,} messages published from {args.recording}")
         return 0
     wanted = [(t, args.type or topic_type(graph, t, args.wait)) for t in args.topics]
-    n = record(graph, args.output, wanted, duration_s=args.duration, force=args.force)
+    n = record(
+        graph,
+        args.output,
+        wanted,
+        duration_s=args.duration,
+        force=args.force,
+        on_first=lambda topic: print(f"{topic}: recording (first message in)", file=sys.stderr, flush=True),
+    )
     print(f"{n:,} messages recorded to {args.output}")
     return 0
 

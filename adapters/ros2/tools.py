@@ -231,11 +231,14 @@ def record(
     duration_s: float | None = None,
     stop: threading.Event | None = None,
     force: bool = False,
+    on_first: Callable[[str], None] | None = None,
 ) -> int:
     """Record ROS 2 topics to an MCAP file.
 
     Record ``(topic, type)`` pairs to an MCAP file through the crash-consistent recorder (a file
     interrupted by Ctrl-C or a crash stays readable); returns the messages recorded.
+    ``on_first(topic)`` is called (from the DDS receive thread) once a topic's first message is
+    recorded.
     """
     out = Path(out)
     if out.exists() and not force:
@@ -246,9 +249,13 @@ def record(
 
         def writer_for(topic: str, ros_type: str):
             schema = M.schema_for(ros_type)
+            first = [True]
 
             def on_data(data: bytes, stamp_ns: int) -> None:
                 rec.write(topic, ros_type, data, time.time(), publish_time=stamp_ns * 1e-9 or None, schema=schema)
+                if first[0] and on_first is not None:
+                    first[0] = False
+                    on_first(topic)
 
             return on_data
 
