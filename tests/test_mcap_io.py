@@ -631,3 +631,34 @@ def test_a_skeleton_topic_says_its_joint_system_in_the_channel_metadata(tmp_path
     assert mcap_io.read_skeleton_series(path, "/k").system == "kinect"
     assert next(mcap_io.read_skeletons(path, "/unsaid")).system is None
     assert mcap_io.read_skeleton_series(path, "/unsaid").system == "kinect"  # guessed: it holds joint 0
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 30), st.integers(0, 2**31 - 1))
+def test_alignment_steps_and_tf_encoded_in_columns_are_each_message_alone(n, seed):
+    """``encode_alignment_steps`` (the ``align`` job's steps, those of one skip reason encoded
+    together) gives, row for row and in order, the message of each step encoded alone, and the
+    codec reads each one back; ``encode_tf_messages`` likewise."""
+    rng = np.random.default_rng(seed)
+    reasons = [None, "mirrored reference skeleton", "no moving skeleton within max_skew"]
+    skipped = [reasons[k] for k in rng.integers(0, 3, n)]
+    stamps = rng.uniform(0, 2e9, n)
+    cols = (rng.normal(size=n), rng.integers(0, 20, n), rng.integers(0, 9, n), rng.integers(0, 2, n).astype(bool))
+    skew, ftq, tq = rng.normal(size=n), rng.normal(size=(n, 7)), rng.normal(size=(n, 7))
+    ftq[rng.uniform(size=n) < 0.3] = np.nan
+    many = M.encode_alignment_steps(stamps, "world", skipped, *cols, skew, ftq, tq)
+    codec = mcap_io.typed.codec_for(M.ROS_NAMES["AlignmentStep"])
+    for i, data in enumerate(many):
+        one = [stamps[i], "world", skipped[i], *(c[i].item() for c in cols), skew[i], tuple(ftq[i]), tuple(tq[i])]
+        assert data == M.encode_alignment_step(*one)
+        back = codec.decode("hdtfusion_msgs/AlignmentStep", data)
+        assert back["skipped"] == (skipped[i] or "") and back["n_rotation_pairs"] == cols[1][i]
+    values = rng.normal(size=(n, 2, 7))
+    tfs = M.encode_tf_messages(stamps, (("world", "camera"), ("camera", "xsens")), values)
+    for i, data in enumerate(tfs):
+        items = [
+            (p, c, tuple(values[i, k, :3]), tuple(values[i, k, 3:]))
+            for k, (p, c) in enumerate([("world", "camera"), ("camera", "xsens")])
+        ]
+        assert data == M.encode_tf_message(stamps[i], items)
+        assert M.tf_frames(data) == [("world", "camera"), ("camera", "xsens")]

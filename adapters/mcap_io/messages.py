@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import struct
+from functools import lru_cache
 
 import numpy as np
 
@@ -381,6 +382,10 @@ class _Buf:
         if k:
             self.b.extend(b"\0" * k)
 
+    def mark(self, align: int) -> int:
+        """Return where the next field aligned to ``align`` bytes starts (its offset in the buffer)."""
+        return len(self.b) + (-(len(self.b) - 4)) % align
+
     def pack(self, fmt: str, *values, align: int = 4) -> None:
         self.align(align)
         self.b.extend(struct.pack("<" + fmt, *values))
@@ -396,17 +401,54 @@ class _Buf:
 def encode_tf_message(stamp: float, transforms) -> bytes:
     """CDR of a ``tf2_msgs/TFMessage``.
 
-    ``transforms`` is a list of ``(parent, child, (tx, ty, tz), (qx, qy, qz, qw))``.
+    ``transforms`` is a list of ``(parent, child, (tx, ty, tz), (qx, qy, qz, qw))``; one message of
+    :func:`encode_tf_messages`.
     """
-    sec, nsec = stamp_to_ros(stamp)
+    pairs = tuple((str(p), str(c)) for p, c, _, _ in transforms)
+    values = np.array([[[*t, *q] for _, _, t, q in transforms]], dtype=float).reshape(1, len(pairs), 7)
+    return encode_tf_messages(np.array([stamp], dtype=float), pairs, values)[0]
+
+
+def encode_tf_messages(stamps: np.ndarray, pairs: tuple[tuple[str, str], ...], values: np.ndarray) -> list[bytes]:
+    """Encode ``tf2_msgs/TFMessage`` messages that share their frames, in columns.
+
+    Parameters
+    ----------
+    stamps : ndarray, shape (S,)
+        Each message's stamp (every transform of it), Unix seconds.
+    pairs : tuple of (str, str)
+        The ``(parent, child)`` of each transform, the same in every message.
+    values : ndarray, shape (S, len(pairs), 7)
+        Each transform's translation and quaternion ``(x, y, z, w)``.
+
+    Returns
+    -------
+    list of bytes
+        One CDR message per stamp.
+    """
+    template, dtype = _tf_layout(pairs)
+    buf = bytearray(template * len(stamps))  # the fields are written into the messages' own bytes
+    rows = np.frombuffer(buf, dtype=dtype)
+    sec, nsec = _ros_times(stamps)
+    for k in range(len(pairs)):
+        rows[f"sec{k}"], rows[f"nsec{k}"], rows[f"tq{k}"] = sec, nsec, values[:, k]
+    return _split(bytes(buf), len(template))
+
+
+@lru_cache(maxsize=64)
+def _tf_layout(pairs: tuple[tuple[str, str], ...]) -> tuple[bytes, np.dtype]:
+    """Return the bytes of a TFMessage of these frames (zero stamps and values) and where its fields lie."""
     w = _Buf()
-    w.pack("I", len(transforms))
-    for parent, child, t, q in transforms:
-        w.pack("iI", sec, nsec)
+    fields: list[tuple[str, str, int]] = []
+    w.pack("I", len(pairs))
+    for k, (parent, child) in enumerate(pairs):
+        fields += [(f"sec{k}", "<i4", w.mark(4)), (f"nsec{k}", "<u4", w.mark(4) + 4)]
+        w.pack("iI", 0, 0)
         w.string(parent)
         w.string(child)
-        w.pack("7d", *t, *q, align=8)
-    return bytes(w.b)
+        fields.append((f"tq{k}", "(7,)<f8", w.mark(8)))
+        w.pack("7d", *([0.0] * 7), align=8)
+    return bytes(w.b), _layout_dtype(fields, len(w.b))
 
 
 def tf_frames(data: bytes | memoryview) -> list[tuple[str, str]]:
@@ -450,23 +492,123 @@ def encode_alignment_step(
     frame_tq,
     tq,
 ) -> bytes:
-    """CDR of an ``hdtfusion_msgs/AlignmentStep``.
+    """CDR of an ``hdtfusion_msgs/AlignmentStep``: one message of :func:`encode_alignment_steps`.
 
     ``frame_tq`` and ``tq`` are 7 floats (translation, quaternion xyzw), NaN when absent.
     """
-    sec, nsec = stamp_to_ros(stamp)
+    return encode_alignment_steps(
+        np.array([stamp], dtype=float),
+        frame_id,
+        [skipped],
+        np.array([rms], dtype=float),
+        np.array([n_pairs]),
+        np.array([n_clusters]),
+        np.array([flipped]),
+        np.array([skew], dtype=float),
+        np.array([frame_tq], dtype=float),
+        np.array([tq], dtype=float),
+    )[0]
+
+
+def encode_alignment_steps(
+    stamps: np.ndarray,
+    frame_id: str,
+    skipped: list[str | None],
+    rms: np.ndarray,
+    n_pairs: np.ndarray,
+    n_clusters: np.ndarray,
+    flipped: np.ndarray,
+    skew: np.ndarray,
+    frame_tq: np.ndarray,
+    tq: np.ndarray,
+) -> list[bytes]:
+    """Encode ``hdtfusion_msgs/AlignmentStep`` messages in columns, those of one skip reason together.
+
+    Parameters
+    ----------
+    stamps : ndarray, shape (S,)
+        The steps' stamps, Unix seconds.
+    frame_id : str
+        The frame of every step.
+    skipped : list of str or None
+        Each step's skip reason, None for an aligned step.
+    rms, skew : ndarray, shape (S,)
+        The fits' residuals (m) and the pairing skews (s).
+    n_pairs, n_clusters : ndarray of int, shape (S,)
+        The rotation pairs used and the clusters in the buffer.
+    flipped : ndarray of bool, shape (S,)
+        Whether each reference skeleton was found mirrored.
+    frame_tq, tq : ndarray, shape (S, 7)
+        The frame's fit and the estimate (translation, quaternion xyzw), NaN when absent.
+
+    Returns
+    -------
+    list of bytes
+        One CDR message per step, in order.
+    """
+    out: list[bytes] = [b""] * len(stamps)
+    sec, nsec = _ros_times(stamps)
+    by_reason: dict[str | None, list[int]] = {}
+    for i, reason in enumerate(skipped):
+        by_reason.setdefault(reason, []).append(i)
+    for reason, idx in by_reason.items():
+        template, dtype = _alignment_step_layout(str(frame_id), reason)
+        buf = bytearray(template * len(idx))  # the fields are written into the messages' own bytes
+        rows = np.frombuffer(buf, dtype=dtype)
+        for name, column in (
+            ("sec", sec), ("nsec", nsec), ("rms", rms), ("n_pairs", n_pairs), ("n_clusters", n_clusters),
+            ("flipped", flipped), ("skew", skew), ("frame_tq", frame_tq), ("tq", tq),
+        ):  # fmt: skip
+            rows[name] = np.asarray(column)[idx]
+        for i, data in zip(idx, _split(bytes(buf), len(template))):
+            out[i] = data
+    return out
+
+
+@lru_cache(maxsize=64)
+def _alignment_step_layout(frame_id: str, skipped: str | None) -> tuple[bytes, np.dtype]:
+    """Return the bytes of an AlignmentStep of this frame and skip reason, and where its fields lie.
+
+    The values are zeros; the fields that vary between steps are named in the dtype.
+    """
     w = _Buf()
-    w.pack("iI", sec, nsec)
+    fields = [("sec", "<i4", w.mark(4)), ("nsec", "<u4", w.mark(4) + 4)]
+    w.pack("iI", 0, 0)
     w.string(frame_id)
     w.pack("?", skipped is None, align=1)
     w.string(skipped or "")
-    w.pack("d", rms, align=8)
-    w.pack("ii", n_pairs, n_clusters)
-    w.pack("?", flipped, align=1)
-    w.pack("d", skew, align=8)
-    w.pack("7d", *frame_tq, align=8)
-    w.pack("7d", *tq, align=8)
-    return bytes(w.b)
+    fields.append(("rms", "<f8", w.mark(8)))
+    w.pack("d", 0.0, align=8)
+    fields += [("n_pairs", "<i4", w.mark(4)), ("n_clusters", "<i4", w.mark(4) + 4)]
+    w.pack("ii", 0, 0)
+    fields.append(("flipped", "?", w.mark(1)))
+    w.pack("?", False, align=1)
+    fields.append(("skew", "<f8", w.mark(8)))
+    w.pack("d", 0.0, align=8)
+    fields.append(("frame_tq", "(7,)<f8", w.mark(8)))
+    w.pack("7d", *([0.0] * 7), align=8)
+    fields.append(("tq", "(7,)<f8", w.mark(8)))
+    w.pack("7d", *([0.0] * 7), align=8)
+    return bytes(w.b), _layout_dtype(fields, len(w.b))
+
+
+def _layout_dtype(fields: list[tuple[str, str, int]], size: int) -> np.dtype:
+    """Return a structured dtype of ``size`` bytes with each ``(name, format, offset)`` field."""
+    if not fields:
+        return np.dtype((np.void, size))
+    names, formats, offsets = zip(*fields)
+    return np.dtype({"names": list(names), "formats": list(formats), "offsets": list(offsets), "itemsize": size})
+
+
+def _ros_times(stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return :func:`stamp_to_ros` of every stamp: ``(sec, nanosec)`` arrays."""
+    ns = np.round(np.asarray(stamps, dtype=float) * 1e9).astype(np.int64)
+    return ns // 1_000_000_000, ns % 1_000_000_000
+
+
+def _split(raw: bytes, size: int) -> list[bytes]:
+    """Return ``raw`` cut into consecutive messages of ``size`` bytes."""
+    return [raw[k : k + size] for k in range(0, len(raw), size)]
 
 
 _MARKER_LAYOUTS: dict = {}  # layout key -> (template, [(stamp offset, points offset, n points)])

@@ -307,24 +307,11 @@ class _AlignJob:
 
         frame_tq, est_tq = tq(res.frame_rotation, res.frame_translation), tq(res.rotation, res.translation)
         step_type, tf_type = M.ROS_NAMES["AlignmentStep"], M.ROS_NAMES["TFMessage"]
-        rows = zip(
-            res.stamps.tolist(),
-            codes.tolist(),
-            res.rms.tolist(),
-            res.n_rotation_pairs.tolist(),
-            res.n_clusters.tolist(),
-            res.flipped.tolist(),
-            res.skew.tolist(),
-            frame_tq.tolist(),
-            est_tq.tolist(),
-        )
-        datas = [
-            M.encode_alignment_step(
-                stamp, self.ref_frame, None if code < 0 else SKIP_REASONS[code], rms, pairs, clusters, flipped, skew,
-                ftq, etq,
-            )
-            for stamp, code, rms, pairs, clusters, flipped, skew, ftq, etq in rows
-        ]  # fmt: skip
+        reasons = [None if c < 0 else SKIP_REASONS[c] for c in codes.tolist()]
+        datas = M.encode_alignment_steps(
+            res.stamps, self.ref_frame, reasons, res.rms, res.n_rotation_pairs, res.n_clusters, res.flipped,
+            res.skew, frame_tq, est_tq,
+        )  # fmt: skip
         self.rec.write_many("/hdtfusion/alignment", step_type, datas, res.stamps.tolist())
         have = ~np.isnan(res.translation[:, 0])
         if not have.any():
@@ -335,10 +322,8 @@ class _AlignJob:
         self.roots = (ref_root, mov_root)
         aligned = ok[have]
         stamps = res.stamps[have][aligned]
-        tfs = [
-            M.encode_tf_message(stamp, [(ref_root, mov_root, t, q)])
-            for stamp, t, q in zip(stamps.tolist(), t_root[aligned].tolist(), q_root[aligned].tolist())
-        ]
+        values = np.concatenate([t_root[aligned], q_root[aligned]], axis=1)[:, None, :]
+        tfs = M.encode_tf_messages(stamps, ((ref_root, mov_root),), values)
         self.rec.write_many("/tf", tf_type, tfs, stamps.tolist())
         self.stamps.extend(stamps.tolist())
         self.translations.extend(t_root[aligned])
