@@ -662,3 +662,33 @@ def test_alignment_steps_and_tf_encoded_in_columns_are_each_message_alone(n, see
         ]
         assert data == M.encode_tf_message(stamps[i], items)
         assert M.tf_frames(data) == [("world", "camera"), ("camera", "xsens")]
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(1, 40), st.floats(0.0, 0.5), st.integers(0, 2**31 - 1))
+def test_skeleton_markers_written_in_columns_are_each_frames_alone(T, missing, seed):
+    """``write_skeletons_markers`` (the ``align`` job's 10 Hz markers; frames that know the same
+    joints encoded together) writes, frame for frame and in order, the MarkerArray that
+    ``write_skeleton_markers`` writes of that frame alone: every known joint a point, every bone
+    between two known joints a line."""
+
+    class Capture(mcap_io.typed.MessageWriter):
+        def __init__(self):
+            super().__init__()
+            self.out = []
+
+        def write(self, topic, ros_type, data, log_time):
+            self.out.append((topic, data, log_time))
+
+    rng = np.random.default_rng(seed)
+    ids = np.arange(1, 24)
+    pos = rng.normal(size=(T, 23, 3))
+    pos[rng.uniform(size=(T, 23)) < missing] = np.nan
+    stamps = 1767254400.0 + np.arange(T) / 10
+    many, alone = Capture(), Capture()
+    many.write_skeletons_markers("/m", stamps, "world", ids, pos, hf.joints.XSENS_BONES, ns="a", color=(1, 0, 0, 1))
+    for k in range(T):
+        known = np.isfinite(pos[k]).all(axis=1)
+        skel = hf.Skeleton(ids[known], pos[k][known], float(stamps[k]), "world")
+        alone.write_skeleton_markers("/m", skel, hf.joints.XSENS_BONES, ns="a", color=(1, 0, 0, 1))
+    assert many.out == alone.out

@@ -611,48 +611,61 @@ def _split(raw: bytes, size: int) -> list[bytes]:
     return [raw[k : k + size] for k in range(0, len(raw), size)]
 
 
-_MARKER_LAYOUTS: dict = {}  # layout key -> (template, [(stamp offset, points offset, n points)])
-_MAX_MARKER_LAYOUTS = 64
-
-
 def encode_marker_array(markers) -> bytes:
-    """Encode a ``visualization_msgs/MarkerArray`` as CDR.
+    """Encode a ``visualization_msgs/MarkerArray`` as CDR: one message of :func:`encode_marker_arrays`.
 
     CDR of a ``visualization_msgs/MarkerArray`` (Humble definition) for markers given as tuples
     ``(stamp, frame_id, ns, id, type, scale (3,), color (4,), lifetime_s, points (n, 3))``; the pose
     is the identity and every other field is empty.
-
-    The bytes of a layout (everything but the stamps and the points' values) are encoded once and
-    kept; a message of a known layout is that template with its stamps and points written in.
     """
-    pts = [np.ascontiguousarray(m[8], dtype="<f8").reshape(-1, 3) for m in markers]
-    key = tuple(
-        (frame_id, ns, mid, mtype, tuple(scale), tuple(color), lifetime, p.shape[0])
-        for (_, frame_id, ns, mid, mtype, scale, color, lifetime, _), p in zip(markers, pts)
+    spec = tuple(
+        (str(frame_id), str(ns), int(mid), int(mtype), tuple(map(float, scale)), tuple(map(float, color)), float(life))
+        for _, frame_id, ns, mid, mtype, scale, color, life, _ in markers
     )
-    hit = _MARKER_LAYOUTS.get(key)
-    if hit is None:
-        hit = _marker_layout(markers, pts)
-        if len(_MARKER_LAYOUTS) >= _MAX_MARKER_LAYOUTS:
-            _MARKER_LAYOUTS.clear()
-        _MARKER_LAYOUTS[key] = hit
-    template, places = hit
-    out = bytearray(template)
-    for (stamp, *_), p, (at_stamp, at_points, _n) in zip(markers, pts, places):
-        struct.pack_into("<iI", out, at_stamp, *stamp_to_ros(stamp))
-        if p.shape[0]:
-            out[at_points : at_points + p.nbytes] = p.tobytes()
-    return bytes(out)
+    stamps = np.array([[m[0] for m in markers]], dtype=float).reshape(1, len(markers))
+    points = [np.asarray(m[8], dtype=float).reshape(1, -1, 3) for m in markers]
+    return encode_marker_arrays(stamps, spec, points)[0]
 
 
-def _marker_layout(markers, pts) -> tuple[bytes, list[tuple[int, int, int]]]:
-    """Return a layout's bytes (stamps 0, points 0) and where each marker's stamp and points go."""
+def encode_marker_arrays(stamps: np.ndarray, spec: tuple, points: list[np.ndarray]) -> list[bytes]:
+    """Encode ``visualization_msgs/MarkerArray`` messages of one layout, in columns.
+
+    Parameters
+    ----------
+    stamps : ndarray, shape (T, K)
+        Each message's markers' stamps, Unix seconds (K markers per message).
+    spec : tuple of K tuples
+        Each marker's ``(frame_id, ns, id, type, scale (3,), color (4,), lifetime_s)``, the same in
+        every message.
+    points : list of K ndarrays, shape (T, n_k, 3)
+        Each marker's points in every message.
+
+    Returns
+    -------
+    list of bytes
+        One CDR message per row. The bytes of the layout (everything but the stamps and the
+        points' values) are made once and kept; each message is that template with its stamps
+        and points written in.
+    """
+    template, dtype = _marker_layout(spec, tuple(p.shape[1] for p in points))
+    T = stamps.shape[0]
+    buf = bytearray(template * T)  # the fields are written into the messages' own bytes
+    rows = np.frombuffer(buf, dtype=dtype)
+    for k, p in enumerate(points):
+        rows[f"sec{k}"], rows[f"nsec{k}"] = _ros_times(stamps[:, k])
+        if p.shape[1]:
+            rows[f"points{k}"] = p
+    return _split(bytes(buf), len(template))
+
+
+@lru_cache(maxsize=64)
+def _marker_layout(spec: tuple, counts: tuple[int, ...]) -> tuple[bytes, np.dtype]:
+    """Return a layout's bytes (stamps 0, points 0) and where each marker's stamp and points lie."""
     w = _Buf()
-    w.pack("I", len(markers))
-    places = []
-    for (_, frame_id, ns, mid, mtype, scale, color, lifetime, _), p in zip(markers, pts):
-        w.align(4)
-        at_stamp = len(w.b)
+    w.pack("I", len(spec))
+    fields: list[tuple[str, str, int]] = []
+    for k, ((frame_id, ns, mid, mtype, scale, color, lifetime), n) in enumerate(zip(spec, counts)):
+        fields += [(f"sec{k}", "<i4", w.mark(4)), (f"nsec{k}", "<u4", w.mark(4) + 4)]
         w.pack("iI", 0, 0)
         w.string(frame_id)
         w.string(ns)
@@ -663,13 +676,11 @@ def _marker_layout(markers, pts) -> tuple[bytes, list[tuple[int, int, int]]]:
         ls = int(lifetime)
         w.pack("iI", ls, round((lifetime - ls) * 1e9))
         w.pack("?", False, align=1)
-        w.pack("I", p.shape[0])
-        at_points = len(w.b)
-        if p.shape[0]:
+        w.pack("I", n)
+        if n:
+            fields.append((f"points{k}", f"({n},3)<f8", w.mark(8)))
             w.align(8)
-            at_points = len(w.b)
-            w.b.extend(bytes(p.nbytes))
-        places.append((at_stamp, at_points, p.shape[0]))
+            w.b.extend(bytes(24 * n))
         w.pack("I", 0)  # colors
         w.string("")  # texture_resource
         w.pack("iI", 0, 0)  # texture.header.stamp
@@ -682,7 +693,7 @@ def _marker_layout(markers, pts) -> tuple[bytes, list[tuple[int, int, int]]]:
         w.string("")  # mesh_file.filename
         w.pack("I", 0)  # mesh_file.data
         w.pack("?", False, align=1)  # mesh_use_embedded_materials
-    return bytes(w.b), places
+    return bytes(w.b), _layout_dtype(fields, len(w.b))
 
 
 class SkeletonEncoder:

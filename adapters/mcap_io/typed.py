@@ -179,20 +179,83 @@ class MessageWriter:
     ) -> None:
         """Write a ``visualization_msgs/msg/MarkerArray`` for Foxglove's and RViz's 3D views.
 
-        The joints as a SPHERE_LIST and the bones as a LINE_LIST.
+        The joints as a SPHERE_LIST and the bones as a LINE_LIST: :meth:`write_skeletons_markers`
+        of one frame.
         """
-        pos = skeleton.positions
-        known = np.isfinite(pos).all(axis=1)
-        row = {int(j): k for k, j in enumerate(skeleton.ids.tolist())}
-        seg = [(row[a], row[b]) for a, b in bones if a in row and b in row and known[row[a]] and known[row[b]]]
-        lines = pos[np.array(seg).ravel()] if seg else np.empty((0, 3))
-        data = M.encode_marker_array(
-            [
-                (skeleton.stamp, skeleton.frame_id, ns, 0, 7, (0.05, 0.05, 0.05), color, lifetime, pos[known]),
-                (skeleton.stamp, skeleton.frame_id, ns, 1, 5, (0.015, 0.0, 0.0), color, lifetime, lines),
-            ]
+        self.write_skeletons_markers(
+            topic,
+            np.array([skeleton.stamp]),
+            skeleton.frame_id,
+            skeleton.ids,
+            skeleton.positions[None],
+            bones,
+            ns=ns,
+            color=color,
+            lifetime=lifetime,
+            log_times=None if log_time is None else [log_time],
         )
-        self.write(topic, M.ROS_NAMES["MarkerArray"], data, skeleton.stamp if log_time is None else log_time)
+
+    def write_skeletons_markers(
+        self,
+        topic: str,
+        stamps: np.ndarray,
+        frame_id: str,
+        ids: np.ndarray,
+        positions: np.ndarray,
+        bones,
+        *,
+        ns: str,
+        color=(1, 1, 1, 1),
+        lifetime: float = 0.25,
+        log_times: list[float] | None = None,
+    ) -> None:
+        """Write a MarkerArray of the joints and the bones per frame, in columns.
+
+        The frames that know the same joints are encoded together.
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        stamps : ndarray, shape (T,)
+            The frames' stamps, Unix seconds (and their log times unless ``log_times``).
+        frame_id : str
+            The frame of every row.
+        ids : ndarray, shape (J,)
+            The joint ids of the columns.
+        positions : ndarray, shape (T, J, 3)
+            Metres; NaN where a frame lacks the joint (neither drawn nor joined).
+        bones : iterable of (int, int)
+            The joint-id pairs drawn as lines.
+        ns : str
+            The markers' namespace.
+        color : tuple of 4 float
+            RGBA in [0, 1].
+        lifetime : float
+            Seconds a viewer keeps the markers.
+        log_times : list of float, optional
+            The messages' log times.
+        """
+        st = np.asarray(stamps, dtype=float)
+        known = np.isfinite(positions).all(axis=2)
+        row = {int(j): k for k, j in enumerate(np.asarray(ids).tolist())}
+        pairs = [(row[a], row[b]) for a, b in bones if a in row and b in row]
+        spec = (
+            (frame_id, ns, 0, 7, (0.05, 0.05, 0.05), tuple(map(float, color)), float(lifetime)),
+            (frame_id, ns, 1, 5, (0.015, 0.0, 0.0), tuple(map(float, color)), float(lifetime)),
+        )
+        datas: list[bytes] = [b""] * len(st)
+        masks, group = np.unique(known, axis=0, return_inverse=True)
+        for g, mask in enumerate(masks):
+            rows = np.flatnonzero(group.reshape(-1) == g)
+            seg = np.array([k for a, b in pairs if mask[a] and mask[b] for k in (a, b)], dtype=np.int64)
+            joints = positions[rows][:, mask]
+            lines = positions[rows][:, seg] if seg.size else np.empty((len(rows), 0, 3))
+            for i, data in zip(
+                rows.tolist(), M.encode_marker_arrays(np.repeat(st[rows, None], 2, 1), spec, [joints, lines])
+            ):
+                datas[i] = data
+        self.write_many(topic, M.ROS_NAMES["MarkerArray"], datas, st.tolist() if log_times is None else list(log_times))
 
     def write_signal(
         self,

@@ -373,20 +373,11 @@ class _AlignJob:
             deciseconds = np.round(stamps * 10)
             new = np.flatnonzero(deciseconds != np.r_[last, deciseconds[:-1]])
             last = deciseconds[-1]
-            for r in new.tolist():
-                known = np.isfinite(aligned[r]).all(axis=1)
-                skel = hf.Skeleton(
-                    mov.ids[known],
-                    aligned[r][known],
-                    float(stamps[r]),
-                    ref_root,
-                    conf[r][known],
-                    system="xsens",
-                    check=False,
-                )
-                self.rec.write_skeleton_markers(
-                    "/hdtfusion/aligned_markers", skel, XSENS_BONES, ns="aligned", color=COLORS["aligned"]
-                )
+            if new.size:
+                self.rec.write_skeletons_markers(
+                    "/hdtfusion/aligned_markers", stamps[new], ref_root, mov.ids, aligned[new], XSENS_BONES,
+                    ns="aligned", color=COLORS["aligned"],
+                )  # fmt: skip
 
     # --- writing ------------------------------------------------------------------------------------
     def on_step(self, step: hf.AlignmentStep) -> None:
