@@ -5,7 +5,7 @@ Their column names, the per-step table of the ergonomics and the CSV writer.
 
 from __future__ import annotations
 
-import itertools
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -62,12 +62,19 @@ def step_table(
     table["rula_action_level"] = np.maximum.reduceat(rula.action_level, starts)
     table["reba_final"] = np.maximum.reduceat(reba.final, starts)
     table["reba_risk_level"] = np.maximum.reduceat(reba.risk_level, starts)
+    # every step's frames as a row, padded with NaN: one median over the rows, not one per step
     bounds = np.r_[starts, stamps.size]
+    lengths = np.diff(bounds)
+    cols = np.arange(int(lengths.max(initial=0)))
+    index = starts[:, None] + cols[None, :]
+    pad = cols[None, :] >= lengths[:, None]
+    index[pad] = 0
     for name in ANGLES:
-        v = getattr(angles, name)
-        table[name] = np.array(
-            [np.nanmedian(v[a:b]) if np.isfinite(v[a:b]).any() else np.nan for a, b in itertools.pairwise(bounds)]
-        )
+        rows = getattr(angles, name)[index]
+        rows[pad] = np.nan
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a step with no finite value: NaN, as wanted
+            table[name] = np.nanmedian(rows, axis=1) if rows.size else np.full(len(starts), np.nan)
     return table
 
 
