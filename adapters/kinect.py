@@ -34,6 +34,20 @@ def read_csv(path, *, time_unit: float = 1e-3, frame_id: str = "depth_camera_lin
     names: ``Pelvis``, ``SpineNaval``, ``ShoulderRight``...), optionally
     ``<Joint>Conf``/``<Joint>Confidence``. Returns one entry per row, None for a row without a body (all
     positions zero). Stamps in Unix seconds.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The CSV file.
+    time_unit : float
+        Seconds per unit of the ``time`` column.
+    frame_id : str
+        The skeletons' frame.
+
+    Returns
+    -------
+    list of Skeleton or None
+        One entry per row.
     """
     p = Path(path)
     with io.StringIO(read_text(p, "Azure Kinect CSV"), newline="") as f:
@@ -100,6 +114,22 @@ def read_json(
     in mm, ``timestamp_usec``). One entry per frame: the given ``body_id`` (default: the first body
     of the frame), or None when the frame has no such body. Stamps: ``start_time`` +
     ``timestamp_usec`` / 1e6.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The JSON file.
+    body_id : int, optional
+        The body to keep.
+    start_time : float
+        Added to every stamp, seconds.
+    frame_id : str
+        The skeletons' frame.
+
+    Returns
+    -------
+    list of Skeleton or None
+        One entry per frame.
     """
     p = Path(path)
     try:

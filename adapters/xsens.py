@@ -54,6 +54,15 @@ def parse_bvh(text: str, source: str = "<bvh>") -> tuple[list[BvhJoint], float, 
     source : str
         Its name, for errors.
 
+    Returns
+    -------
+    joints : list of BvhJoint
+        The joints, End Sites left out.
+    frame_time : float
+        Seconds per frame.
+    motion : ndarray, shape (frames, channels)
+        The channels' values.
+
     Raises
     ------
     ProtocolError
@@ -183,13 +192,16 @@ def read_bvh(
 
     Parameters
     ----------
-    path : str or Path
+    path : str or os.PathLike
+        The BVH file.
     start_time : float
         Stamp (seconds) of the first returned frame; the others follow at the file's frame time.
     include_reference_pose : bool
         Also return frame 0, MVN's reference pose (it then gets ``start_time``).
     z_up : bool
         Convert the Y-up BVH positions to Z-up (see the module docstring).
+    frame_id : str, optional
+        The skeletons' frame (``xsens_bvh_zup`` or ``xsens_bvh`` by default).
 
     Returns
     -------
@@ -228,6 +240,18 @@ def read_mvnx(path, start_time: float | None = None) -> list[hf.Skeleton]:
 
     Stamps: the frame's ``ms`` attribute (Unix milliseconds) when present and ``start_time`` is not
     given; otherwise ``start_time`` (default 0) + the frame's ``time`` (ms since the recording start).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The MVNX file.
+    start_time : float, optional
+        Added to every frame's time (the file's own ``ms`` stamps by default).
+
+    Returns
+    -------
+    list of Skeleton
+        One per frame.
     """
     p = Path(path)
     try:

@@ -59,6 +59,16 @@ def parse_datagram(data: bytes) -> Datagram:
 
     Parse one UDP datagram; :class:`~hdtfusion.ProtocolError` (with the bytes in hex) if it is not
     an MVN datagram.
+
+    Parameters
+    ----------
+    data : bytes
+        The datagram.
+
+    Returns
+    -------
+    Datagram
+        Its header and payload.
     """
     data = bytes(data)
     if len(data) < 24 or not data.startswith(b"MXTP"):
@@ -78,7 +88,22 @@ def parse_datagram(data: bytes) -> Datagram:
 
 @refuse_foreign("MVN datagram")
 def pose_items(payload: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Type-02 items -> ``(ids (n,), positions (n, 3) m, quaternions (n, 4) as (w, x, y, z))``."""
+    """Type-02 items -> ``(ids (n,), positions (n, 3) m, quaternions (n, 4) as (w, x, y, z))``.
+
+    Parameters
+    ----------
+    payload : bytes
+        A type-02 message's payload.
+
+    Returns
+    -------
+    ids : ndarray of int, shape (n,)
+        Segment ids.
+    positions : ndarray, shape (n, 3)
+        Metres.
+    quaternions : ndarray, shape (n, 4)
+        ``(w, x, y, z)``.
+    """
     arr = np.frombuffer(payload, dtype=np.dtype([("id", ">i4"), ("p", ">f4", 3), ("q", ">f4", 4)]))
     with np.errstate(invalid="ignore"):  # a signalling NaN on the wire becomes a NaN, said by no warning
         return arr["id"].astype(np.int64), arr["p"].astype(np.float64), arr["q"].astype(np.float64)
@@ -112,7 +137,20 @@ class Reassembler:
         self.incomplete = 0
 
     def feed(self, d: Datagram, now: float) -> list[tuple[Datagram, bytes]]:
-        """Take a datagram; return the whole messages it completes, with their payloads."""
+        """Take a datagram; return the whole messages it completes, with their payloads.
+
+        Parameters
+        ----------
+        d : Datagram
+            A datagram.
+        now : float
+            Monotonic seconds (old partial messages expire).
+
+        Returns
+        -------
+        list of (Datagram, bytes)
+            As above.
+        """
         out = []
         if d.fragment == 0 and d.last:
             out.append((d, d.payload))
@@ -258,7 +296,13 @@ class MvnReceiver:
 
 
 async def udp_source(options: dict):
-    """Yield the MVN stream as a live-session source (``host``, ``port``, ``character``); the moving stream."""
+    """Yield the MVN stream as a live-session source (``host``, ``port``, ``character``); the moving stream.
+
+    Parameters
+    ----------
+    options : dict
+        The source's options and its ``name``.
+    """
     from hdtfusion.streams import ClockWatch, Item
 
     watch = ClockWatch("MVN time code (s)")  # host = time code / 1000 + t0

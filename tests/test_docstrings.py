@@ -1,11 +1,13 @@
-"""numpydoc's own validation of the core's public API: every public function and method of the
-library (not the application) documents each parameter and what it returns. Classes document
-their fields under ``Attributes`` (dataclasses), which this check leaves to ruff's pydocstyle."""
+"""numpydoc's own validation of the public API: every public function and method of the library
+and of the adapters (not the application) documents each parameter and what it returns. Classes
+document their fields under ``Attributes`` (dataclasses), which this check leaves to ruff's
+pydocstyle."""
 
 import importlib
 import inspect
 import pkgutil
 
+import hdtfusion.adapters
 import pytest
 
 import hdtfusion
@@ -19,7 +21,11 @@ CHECKS = {"GL08", "PR01", "PR02", "RT01"}
 
 def _public_callables():
     seen = set()
-    for info in pkgutil.walk_packages(hdtfusion.__path__, "hdtfusion."):
+    packages = [
+        *pkgutil.walk_packages(hdtfusion.__path__, "hdtfusion."),
+        *pkgutil.walk_packages(hdtfusion.adapters.__path__, "hdtfusion.adapters."),
+    ]
+    for info in packages:
         if any(p.startswith("_") for p in info.name.split(".")) or info.name.startswith("hdtfusion.app"):
             continue
         module = importlib.import_module(info.name)
@@ -37,9 +43,10 @@ def _public_callables():
     return sorted(seen)
 
 
-def test_every_public_function_of_the_core_is_numpydoc_complete():
+def test_every_public_function_of_the_library_and_the_adapters_is_numpydoc_complete():
     names = _public_callables()
-    assert len(names) > 150  # (the walk found the API)
+    assert len(names) > 250  # (the walk found the API: the core's and the adapters')
+    assert any(n.startswith("hdtfusion.adapters.") for n in names)
     problems = [
         f"{name}: {code} {message}" for name in names for code, message in validate(name)["errors"] if code in CHECKS
     ]

@@ -48,7 +48,18 @@ class OrdinaryDisconnects(logging.Filter):
     WORDS = ("Dropping client", "Connection reset", "connection closed", "Broken pipe")
 
     def filter(self, record: logging.LogRecord) -> bool:
-        """Keep a record unless it reports an ordinary disconnect."""
+        """Keep a record unless it reports an ordinary disconnect.
+
+        Parameters
+        ----------
+        record : logging.LogRecord
+            The record.
+
+        Returns
+        -------
+        bool
+            Whether to keep it.
+        """
         if record.levelno > logging.INFO and any(w in record.getMessage() for w in self.WORDS):
             record.levelno, record.levelname = logging.INFO, "INFO"
             return logging.getLogger(record.name).isEnabledFor(logging.INFO)
@@ -83,6 +94,18 @@ class FoxgloveSink:
 
         Known keys, ``allow_remote`` a real boolean, a loopback ``host`` unless it is true, a port number
         that is free to listen on.
+
+        Parameters
+        ----------
+        options : dict
+            The ``session.foxglove`` options.
+        key : str
+            Their key path, named by an error.
+
+        Returns
+        -------
+        dict
+            The options checked.
         """
         spec = {"host": S.string, "port": S.port, "allow_remote": S.boolean}
         opts = S.check_options(options, spec, key)
@@ -168,7 +191,15 @@ class FoxgloveSink:
         return m.SceneUpdate(entities=[entity])
 
     def write_item(self, source: str, item) -> None:
-        """Publish one item on ``/<source>/<stream>`` (skeletons as scenes, signals and indicators as JSON)."""
+        """Publish one item on ``/<source>/<stream>`` (skeletons as scenes, signals and indicators as JSON).
+
+        Parameters
+        ----------
+        source : str
+            The source's name.
+        item : Item
+            The item.
+        """
         topic = f"/{source}/{item.stream}"
         log_time = int(item.stamp * 1e9)
         if item.kind == "skeleton":
@@ -217,11 +248,27 @@ class FoxgloveSink:
         return m.SceneUpdate(entities=entities)
 
     def write_aligned(self, source: str, skel) -> None:
-        """Publish the inertial skeleton mapped into the markerless frame (blue), on ``/<source>/aligned``."""
+        """Publish the inertial skeleton mapped into the markerless frame (blue), on ``/<source>/aligned``.
+
+        Parameters
+        ----------
+        source : str
+            The source's name.
+        skel : Skeleton
+            The aligned skeleton.
+        """
         self._channel(f"/{source}/aligned", "scene").log(self._scene(skel, "aligned"), log_time=int(skel.stamp * 1e9))
 
     def write_step(self, step, frame_id: str) -> None:
-        """Publish an alignment step: its diagnostics and, once there is an estimate, the frame transform."""
+        """Publish an alignment step: its diagnostics and, once there is an estimate, the frame transform.
+
+        Parameters
+        ----------
+        step : AlignmentStep
+            The step.
+        frame_id : str
+            The markerless skeleton's frame.
+        """
         m = self.m
         log_time = int(step.stamp * 1e9)
         diag = {
@@ -253,5 +300,11 @@ class FoxgloveSink:
         return f"ws://{self.host}:{self.port}"
 
     def close(self, ended: str = "complete") -> None:
-        """Stop the server."""
+        """Stop the server.
+
+        Parameters
+        ----------
+        ended : str
+            How the session ended (unused: a viewer has nothing to keep).
+        """
         self.server.stop()

@@ -76,6 +76,13 @@ class MocapLayout:
     def from_channels(cls, channels: list[dict], system: str) -> MocapLayout:
         """Read the XDF MoCap channel description (``marker``, ``type``, ``unit`` per channel).
 
+        Parameters
+        ----------
+        channels : list of dict
+            The stream's channel descriptions, in sample order.
+        system : str
+            The joint system the marker names belong to.
+
         Raises
         ------
         InputError
@@ -116,7 +123,22 @@ class MocapLayout:
         return cls(ids, pc, cc, sc, system)
 
     def skeleton(self, sample: np.ndarray, stamp: float, frame_id: str) -> hf.Skeleton:
-        """Return the skeleton of one sample (NaN coordinates stay NaN: unknown joints)."""
+        """Return the skeleton of one sample (NaN coordinates stay NaN: unknown joints).
+
+        Parameters
+        ----------
+        sample : ndarray
+            One sample of the stream.
+        stamp : float
+            Its host stamp, seconds.
+        frame_id : str
+            The skeleton's frame.
+
+        Returns
+        -------
+        Skeleton
+            The skeleton, in metres, with the layout's system.
+        """
         sample = np.asarray(sample, dtype=np.float64)
         pos = sample[self.position_channels] * self.scale
         conf = None if self.confidence_channels is None else sample[self.confidence_channels]
@@ -128,6 +150,16 @@ def channels_of(info) -> list[dict]:
 
     The ``desc/channels/channel`` entries of a ``pylsl.StreamInfo`` (``label``, ``marker``, ``type``,
     ``unit``; empty strings where absent), in sample order.
+
+    Parameters
+    ----------
+    info : pylsl.StreamInfo
+        The stream's description.
+
+    Returns
+    -------
+    list of dict
+        One per channel.
     """
     out = []
     ch = info.desc().child("channels").child("channel")
@@ -149,6 +181,16 @@ async def skeleton_source(options: dict):
 
     The sender's timestamps are mapped to host Unix time with ``ts + time_correction() + offset``
     (the correction refreshed every 5 s, ``offset = time.time() - local_clock()``).
+
+    Parameters
+    ----------
+    options : dict
+        The source's options (above) and its ``name``.
+
+    Returns
+    -------
+    AsyncIterator of Item
+        Clock items and skeletons.
     """
     where = f"sources.{options.get('name', 'lsl_skeleton')}"
     lsl = configure(options.get("scope"), options.get("session_id", "default"))

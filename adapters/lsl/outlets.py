@@ -38,6 +38,16 @@ def signal_type(stream: str) -> str:
     """Return the LSL content type of a signal stream.
 
     ``ECG``, ``EDA``, ``HR``, ``RR``, ``Accelerometer``, ``EMG``, or the stream name itself.
+
+    Parameters
+    ----------
+    stream : str
+        The item stream's name.
+
+    Returns
+    -------
+    str
+        The LSL content type.
     """
     key = stream.rsplit("_", 1)[-1].lower()
     return _TYPES.get(key, stream)
@@ -66,6 +76,32 @@ def stream_header(
     ``source_id`` ("<prefix>:<key>", from which ``convert`` takes the topic back) and ``desc`` (the
     channels, the acquisition, and hdtfusion's own part: the clock offset and ``own``). One description
     serves the live outlets and the XDF files ``hdtfusion demo --xdf`` writes.
+
+    Parameters
+    ----------
+    prefix, key, name : str
+        The name prefix, the stream's key and its name.
+    ctype : str
+        The content type.
+    n : int
+        The channel count.
+    rate : float
+        The nominal rate, Hz (0: irregular).
+    fmt : str
+        The channel format.
+    channels : list of dict
+        Each channel's description.
+    manufacturer : str
+        The source's maker.
+    unix_minus_lsl_clock_s : float
+        Unix time minus the LSL clock, seconds.
+    **own : str
+        More fields of the ``<hdtfusion>`` description.
+
+    Returns
+    -------
+    dict
+        The header.
     """
     desc = {
         "channels": {"channel": [{k: str(v) for k, v in ch.items()} for ch in channels]},
@@ -84,7 +120,28 @@ def stream_header(
 
 
 def signal_header(prefix: str, key: str, stream: str, payload: dict, n_ch: int, offset: float) -> dict:
-    """:func:`stream_header` of a signal stream (``payload``: a SignalChunk's fields)."""
+    """:func:`stream_header` of a signal stream (``payload``: a SignalChunk's fields).
+
+    Parameters
+    ----------
+    prefix : str
+        The streams' name prefix.
+    key : str
+        The stream's key (``<source>/<stream>``).
+    stream : str
+        The item stream's name.
+    payload : dict
+        A SignalChunk's fields.
+    n_ch : int
+        Its channel count.
+    offset : float
+        Unix time minus the LSL clock, seconds.
+
+    Returns
+    -------
+    dict
+        As :func:`stream_header`.
+    """
     unit = str(payload.get("unit", ""))
     ctype = signal_type(stream)
     labels = [ctype] if n_ch == 1 else [f"{ctype}_{'xyz'[k] if n_ch == 3 else k}" for k in range(n_ch)]
@@ -95,7 +152,26 @@ def signal_header(prefix: str, key: str, stream: str, payload: dict, n_ch: int, 
 
 
 def skeleton_header(prefix: str, key: str, skel: Any, role: str, offset: float) -> dict:
-    """:func:`stream_header` of a skeleton stream: ``PositionX/Y/Z`` channels in metres per joint."""
+    """:func:`stream_header` of a skeleton stream: ``PositionX/Y/Z`` channels in metres per joint.
+
+    Parameters
+    ----------
+    prefix : str
+        The streams' name prefix.
+    key : str
+        The stream's key.
+    skel : Skeleton
+        A skeleton of the stream (its joints name the channels).
+    role : str
+        ``reference``, ``moving`` or ``aligned``.
+    offset : float
+        Unix time minus the LSL clock, seconds.
+
+    Returns
+    -------
+    dict
+        As :func:`stream_header`.
+    """
     system = system_of(skel) or "kinect"
     chans = []
     for j in skel.ids.tolist():
@@ -171,7 +247,20 @@ class LslSink:
 
     @staticmethod
     def check_options(options: dict, key: str = "session.lsl") -> dict:
-        """Check the options before anything starts (known keys, a prefix without ':', a scope)."""
+        """Check the options before anything starts (known keys, a prefix without ':', a scope).
+
+        Parameters
+        ----------
+        options : dict
+            The ``session.lsl`` options.
+        key : str
+            Their key path, named by an error.
+
+        Returns
+        -------
+        dict
+            The options checked.
+        """
         from hdtfusion import streams as S
 
         spec = {"prefix": S.string, "scope": S.one_of(*SCOPES), "session_id": S.string}
@@ -239,6 +328,13 @@ class LslSink:
 
         Push a signal chunk (``item.kind == "signal"``), indicators (one sample, a channel per name)
         or an alert (a string marker); skeletons from sources are not re-published.
+
+        Parameters
+        ----------
+        source : str
+            The source's name.
+        item : Item
+            The item.
         """
         if item.kind == "indicators":
             self._indicators(f"{source}/{item.stream}", item)
@@ -290,7 +386,15 @@ class LslSink:
         outlet.push_sample([float(v) for v in values], item.stamp - self.offset)
 
     def write_aligned(self, source: str, skel) -> None:
-        """Push one aligned inertial skeleton (positions in the reference frame, metres)."""
+        """Push one aligned inertial skeleton (positions in the reference frame, metres).
+
+        Parameters
+        ----------
+        source : str
+            The source's name.
+        skel : Skeleton
+            The aligned skeleton.
+        """
         key = f"{source}/aligned"
         outlet = self.outlets.get(key) or self._skeleton_outlet(key, skel, "aligned")
         ids, layout = self._layouts[key]
@@ -305,7 +409,15 @@ class LslSink:
         outlet.push_sample(row, skel.stamp - self.offset)
 
     def write_step(self, step, frame_id: str) -> None:
-        """Push the step's diagnostics, its skip reason (if skipped) and the estimate (if aligned)."""
+        """Push the step's diagnostics, its skip reason (if skipped) and the estimate (if aligned).
+
+        Parameters
+        ----------
+        step : AlignmentStep
+            The step.
+        frame_id : str
+            The markerless skeleton's frame.
+        """
         ts = step.stamp - self.offset
         diag = self.outlets.get("alignment")
         if diag is None:
@@ -364,5 +476,11 @@ class LslSink:
             tf.push_sample([*T.translation.tolist(), w, x, y, z], ts)
 
     def close(self, ended: str = "complete") -> None:
-        """Destroy every outlet (inlets see the streams end)."""
+        """Destroy every outlet (inlets see the streams end).
+
+        Parameters
+        ----------
+        ended : str
+            How the session ended (unused).
+        """
         self.outlets.clear()

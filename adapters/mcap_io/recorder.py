@@ -163,6 +163,13 @@ class Recorder(MessageWriter):
         (idempotent: only the first call writes). Restores the signal handlers ``with`` replaced.
         ``started_at`` (ISO 8601, UTC) replaces the time the recorder was opened: a copy says when
         its source started.
+
+        Parameters
+        ----------
+        ended : str
+            How the recording ended.
+        started_at : str, optional
+            When it started (ISO 8601), by default when the recorder was made.
         """
         self._busy = True  # a signal now waits until the file is closed
         try:
@@ -230,7 +237,23 @@ class Recorder(MessageWriter):
         publish_time: float | None = None,
         schema: bytes | None = None,
     ) -> None:
-        """Write one serialized message; times are float Unix seconds."""
+        """Write one serialized message; times are float Unix seconds.
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        ros_type : str
+            Its message type.
+        data : bytes
+            The serialized message (CDR).
+        log_time : float
+            Unix seconds.
+        publish_time : float, optional
+            Unix seconds (the log time by default).
+        schema : bytes, optional
+            The type's definition, when it is not one of hdtfusion's.
+        """
         lt = _ns(log_time)
         pt = _ns(publish_time) if publish_time else lt
         self._add(lambda: self._channel(topic, ros_type, schema), lt, data, pt, None)
@@ -243,6 +266,17 @@ class Recorder(MessageWriter):
 
         :meth:`write` of each message (the same records), the channel looked up once and the
         lock taken once per :attr:`MANY` messages.
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        ros_type : str
+            Its message type.
+        datas : list of bytes
+            The serialized messages.
+        log_times : list of float
+            Their log times, Unix seconds.
         """
         add = self._writer.add_message
         for k in range(0, len(datas), self.MANY):
@@ -286,7 +320,17 @@ class Recorder(MessageWriter):
             self._check_signal()
 
     def copy(self, schema, channel, message) -> None:
-        """Copy a message read from another recording, with its own schema and times."""
+        """Copy a message read from another recording, with its own schema and times.
+
+        Parameters
+        ----------
+        schema : Schema or None
+            The message's schema.
+        channel : Channel
+            Its channel.
+        message : Message
+            The message.
+        """
 
         def cid() -> int:
             hit = self._channels.get(channel.topic)

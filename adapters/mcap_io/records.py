@@ -123,33 +123,73 @@ class Cursor:
             raise McapFormatError(f"{self.where}: a field runs past the end of its record")
 
     def u8(self) -> int:
-        """Read one byte."""
+        """Read one byte.
+
+        Returns
+        -------
+        int
+            The byte.
+        """
         self._need(1)
         v = self.b[self.at]
         self.at += 1
         return v
 
     def unpack(self, fmt: struct.Struct) -> tuple:
-        """Read a packed struct."""
+        """Read a packed struct.
+
+        Parameters
+        ----------
+        fmt : struct.Struct
+            The layout.
+
+        Returns
+        -------
+        tuple
+            The values.
+        """
         self._need(fmt.size)
         v = fmt.unpack_from(self.b, self.at)
         self.at += fmt.size
         return v
 
     def raw(self, n: int) -> bytes:
-        """Read ``n`` bytes."""
+        """Read ``n`` bytes.
+
+        Parameters
+        ----------
+        n : int
+            The count.
+
+        Returns
+        -------
+        bytes
+            The bytes.
+        """
         self._need(n)
         v = bytes(self.b[self.at : self.at + n])
         self.at += n
         return v
 
     def prefixed(self) -> bytes:
-        """Read bytes prefixed by their ``uint32`` length."""
+        """Read bytes prefixed by their ``uint32`` length.
+
+        Returns
+        -------
+        bytes
+            The bytes.
+        """
         (n,) = self.unpack(_U32)
         return self.raw(n)
 
     def string(self) -> str:
-        """Read a length-prefixed UTF-8 string."""
+        """Read a length-prefixed UTF-8 string.
+
+        Returns
+        -------
+        str
+            The string.
+        """
         data = self.prefixed()
         try:
             return data.decode()
@@ -157,7 +197,13 @@ class Cursor:
             raise McapFormatError(f"{self.where}: a string is not UTF-8 ({data[:32].hex(' ')})") from None
 
     def map(self) -> dict[str, str]:
-        """Read a length-prefixed map of strings to strings."""
+        """Read a length-prefixed map of strings to strings.
+
+        Returns
+        -------
+        dict of str to str
+            The map.
+        """
         (n,) = self.unpack(_U32)
         self._need(n)
         stop = self.at + n
@@ -252,6 +298,11 @@ def read_summary(f: BinaryIO, size: int, path: str) -> FileSummary:
         Its size in bytes.
     path : str
         Its name, for the log.
+
+    Returns
+    -------
+    FileSummary
+        The schemas, channels, chunk indexes, counts and metadata indexes the summary holds.
     """
     out = FileSummary()
     if size < 2 * len(MAGIC) + 9 + 20:

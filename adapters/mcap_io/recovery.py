@@ -23,6 +23,20 @@ def recover(source, output, *, progress: bool = True) -> int:
     recovered (``ended``: ``"recovered from <name>: <n> messages"``, ``started_at`` the first
     message's time). A source that was whole already keeps how it ended and when it started.
     Returns the number of messages.
+
+    Parameters
+    ----------
+    source : str or os.PathLike
+        The recording that was not closed.
+    output : str or os.PathLike
+        The whole file to write.
+    progress : bool
+        Show a progress line.
+
+    Returns
+    -------
+    int
+        The messages copied.
     """
     source, output = Path(source), Path(output)
     if source.resolve() == output.resolve():

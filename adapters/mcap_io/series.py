@@ -72,6 +72,16 @@ class SkeletonSeries:
 
         Positions ``(T, len(ids), 3)`` of the joints ``ids`` in that order (NaN for a joint the topic
         never has), as :meth:`hdtfusion.Skeleton.position_of` gives them for one frame.
+
+        Parameters
+        ----------
+        ids : array_like of int
+            The joints asked for.
+
+        Returns
+        -------
+        ndarray, shape (T, len(ids), 3)
+            As above.
         """
         want = np.asarray(ids)
         out = np.full((len(self), want.size, 3), np.nan)
@@ -81,7 +91,18 @@ class SkeletonSeries:
         return out
 
     def skeleton(self, k: int) -> hf.Skeleton:
-        """Row ``k`` as a :class:`~hdtfusion.Skeleton` (the joints it holds)."""
+        """Row ``k`` as a :class:`~hdtfusion.Skeleton` (the joints it holds).
+
+        Parameters
+        ----------
+        k : int
+            The row.
+
+        Returns
+        -------
+        Skeleton
+            As above.
+        """
         known = np.isfinite(self.positions[k]).all(axis=1)
         return hf.Skeleton(
             self.ids[known],
@@ -98,6 +119,18 @@ def read_skeleton_series(path: Any, topic: str) -> SkeletonSeries:
 
     Raises :class:`RecordingError` for a missing topic or one that holds no skeletons; a message whose
     bytes do not match its schema is skipped with a warning, as :func:`read_skeletons` does.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The recording.
+    topic : str
+        A skeleton topic.
+
+    Returns
+    -------
+    SkeletonSeries
+        Its skeletons as arrays.
     """
     infos = {t.topic: t for t in topics(path, time_ranges=False)}
     if topic not in infos:
@@ -138,6 +171,19 @@ class SeriesBuilder:
         One message of normalised type ``t`` (decoded with ``codec`` when it is not of the
         batched layout), of a channel that names ``system``; one whose bytes do not match is
         counted and warned about at the end.
+
+        Parameters
+        ----------
+        t : str
+            The message's normalised type.
+        codec : Codec
+            Its schema's codec.
+        data : bytes
+            The message.
+        log_time : int
+            Its log time, ns (named by a warning).
+        system : str, optional
+            The joint system its channel names.
         """
         self.system = self.system or system
         if t == "hiros_skeleton_msgs/StampedSkeleton" and standard_layout(codec, t):
@@ -165,7 +211,18 @@ class SeriesBuilder:
             self._batch.clear()
 
     def series(self, path: Any = "") -> SkeletonSeries:
-        """Return the series of what was added; :class:`RecordingError` when it holds no skeleton."""
+        """Return the series of what was added; :class:`RecordingError` when it holds no skeleton.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The recording, named by the error.
+
+        Returns
+        -------
+        SkeletonSeries
+            The series.
+        """
         self._flush()
         self._skips.close()
         if not self._parts:

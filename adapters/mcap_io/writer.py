@@ -181,12 +181,35 @@ class McapWriter:
 
     # --- the writer's API ---------------------------------------------------------------------------
     def start(self, profile: str = "", library: str = "") -> None:
-        """Write the magic and the Header record."""
+        """Write the magic and the Header record.
+
+        Parameters
+        ----------
+        profile : str
+            The file's profile (``ros2``).
+        library : str
+            The writing library's name.
+        """
         self._write(MAGIC + _record(OP_HEADER, _str(profile) + _str(library)))
         self._f.flush()
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
-        """Add a schema; returns its id (1, 2, ...)."""
+        """Add a schema; returns its id (1, 2, ...).
+
+        Parameters
+        ----------
+        name : str
+            The type name.
+        encoding : str
+            ``ros2msg`` for ROS 2 definitions.
+        data : bytes
+            The definition.
+
+        Returns
+        -------
+        int
+            The schema's id.
+        """
         sid = len(self._schemas) + 1
         rec = _schema(sid, name, encoding, bytes(data))
         self._schemas.append(rec)
@@ -194,7 +217,24 @@ class McapWriter:
         return sid
 
     def register_channel(self, topic: str, message_encoding: str, schema_id: int, metadata: dict | None = None) -> int:
-        """Add a channel; returns its id (0, 1, ...)."""
+        """Add a channel; returns its id (0, 1, ...).
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        message_encoding : str
+            ``cdr`` for ROS 2 messages.
+        schema_id : int
+            A registered schema (0: none).
+        metadata : dict of str to str, optional
+            The channel's metadata.
+
+        Returns
+        -------
+        int
+            The channel's id.
+        """
         cid = len(self._channels)
         rec = _channel(cid, schema_id, topic, message_encoding, dict(metadata or {}))
         self._channels.append(rec)
@@ -203,7 +243,21 @@ class McapWriter:
         return cid
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0) -> None:
-        """Append one message to the open chunk (closing it when it is full)."""
+        """Append one message to the open chunk (closing it when it is full).
+
+        Parameters
+        ----------
+        channel_id : int
+            A registered channel.
+        log_time : int
+            Nanoseconds.
+        data : bytes
+            The serialized message.
+        publish_time : int
+            Nanoseconds.
+        sequence : int
+            The message's sequence number.
+        """
         c = self._chunk
         buf = c.buf
         idx = c.index.get(channel_id)
@@ -227,7 +281,15 @@ class McapWriter:
         return self._chunk.count + (self._pending[0].count if self._pending is not None else 0)
 
     def add_metadata(self, name: str, metadata: dict[str, str]) -> None:
-        """Write a Metadata record (a name and string pairs) between chunks, indexed in the summary."""
+        """Write a Metadata record (a name and string pairs) between chunks, indexed in the summary.
+
+        Parameters
+        ----------
+        name : str
+            The record's name.
+        metadata : dict of str to str
+            Its pairs.
+        """
         self._close_chunk()
         self._drain()
         body = _str(name) + _map(metadata)

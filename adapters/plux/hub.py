@@ -197,6 +197,13 @@ class PluxHub:
         """Chunks of up to ``max_samples`` samples as they arrive; ends when the device stops.
 
         Raises :class:`PluxError` if the device loop failed (after the samples it delivered).
+
+        Parameters
+        ----------
+        max_samples : int
+            The largest chunk.
+        timeout : float, optional
+            Seconds to wait for samples before giving up.
         """
         if self._thread is None:
             raise PluxError("use the hub in a 'with' block before reading chunks")
@@ -252,7 +259,13 @@ class PluxHub:
         return Chunk(seq, stamps, raw, values, units, gaps, float(self.sampling_rate), dict(self.channels))
 
     async def achunks(self, max_samples: int = 1000):
-        """:meth:`chunks` as an async iterator (the blocking waits run in a worker thread)."""
+        """:meth:`chunks` as an async iterator (the blocking waits run in a worker thread).
+
+        Parameters
+        ----------
+        max_samples : int
+            The largest chunk.
+        """
         import asyncio
 
         it = self.chunks(max_samples)

@@ -37,6 +37,11 @@ def read_opensignals(path, *, vcc: float = 3.0) -> list[Chunk]:
     vcc : float
         The supply voltage of the transfer functions, V.
 
+    Returns
+    -------
+    list of Chunk
+        One per device.
+
     Raises
     ------
     ProtocolError

@@ -43,6 +43,22 @@ def eda_microsiemens(raw: Any, resolution_bits: int, vcc: float = 3.0, gain: flo
     biosignalsplux: ``vcc`` 3.0 V, ``gain`` 0.12; BITalino (r)evolution: 3.3 V and 0.132 (both
     give 25 µS full scale).
 
+    Parameters
+    ----------
+    raw : array_like
+        Raw ADC values.
+    resolution_bits : int
+        The ADC's resolution.
+    vcc : float
+        The supply, V.
+    gain : float
+        The sensor's gain.
+
+    Returns
+    -------
+    ndarray
+        µS.
+
     Examples
     --------
     >>> eda_microsiemens([0, 32768], 16).tolist()
@@ -54,6 +70,20 @@ def eda_microsiemens(raw: Any, resolution_bits: int, vcc: float = 3.0, gain: flo
 
 def ecg_millivolts(raw: Any, resolution_bits: int, vcc: float = 3.0) -> np.ndarray:
     """ECG in mV from raw values of the biosignalsplux ECG sensor (vectorised).
+
+    Parameters
+    ----------
+    raw : array_like
+        Raw ADC values.
+    resolution_bits : int
+        The ADC's resolution.
+    vcc : float
+        The supply, V.
+
+    Returns
+    -------
+    ndarray
+        mV.
 
     Examples
     --------
@@ -74,6 +104,26 @@ def to_physical(
     """``(values, unit)`` for a sensor type; unknown types stay raw with unit ``"adc"``.
 
     A ``device`` listed in :data:`EDA_SUPPLY` (a BITalino) uses its own EDA supply and gain.
+
+    Parameters
+    ----------
+    sensor : str
+        ``eda``, ``ecg``, or another type (kept raw).
+    raw : array_like
+        Raw ADC values.
+    resolution_bits : int
+        The ADC's resolution.
+    vcc : float
+        The supply, V.
+    device : str
+        The device's name.
+
+    Returns
+    -------
+    values : ndarray
+        In the unit.
+    unit : str
+        ``uS``, ``mV`` or ``adc``.
     """
     if sensor == "eda":
         eda_vcc, gain = EDA_SUPPLY.get(str(device).lower(), (vcc, 0.12))

@@ -51,7 +51,18 @@ def _load_from(folder: Path) -> ModuleType:
 
 
 def find_plux_module(api_path: str | os.PathLike | None = None) -> ModuleType:
-    """Return the vendor ``plux`` module, or :class:`PluxError` saying where to get it and where to put it."""
+    """Return the vendor ``plux`` module, or :class:`PluxError` saying where to get it and where to put it.
+
+    Parameters
+    ----------
+    api_path : str or os.PathLike, optional
+        Where the vendor's module is (else the environment and the usual places).
+
+    Returns
+    -------
+    module
+        The ``plux`` module.
+    """
     folder = api_path or os.environ.get("HDTFUSION_PLUX_API")
     if folder:
         module = _load_from(Path(folder))

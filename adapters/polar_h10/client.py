@@ -493,7 +493,18 @@ class PolarH10:
 
 
 async def scan(timeout: float = 8.0) -> list[tuple[str, str, int | None]]:
-    """Polar H10 straps in range: ``(address, name, rssi)``."""
+    """Polar H10 straps in range: ``(address, name, rssi)``.
+
+    Parameters
+    ----------
+    timeout : float
+        Seconds to scan.
+
+    Returns
+    -------
+    list of (str, str, int or None)
+        Each strap's address, name and signal strength (dBm).
+    """
     bleak = require("bleak", "ble", "scanning for Polar H10 straps")
     try:
         found = await bleak.BleakScanner.discover(timeout=timeout, return_adv=True)

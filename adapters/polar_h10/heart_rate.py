@@ -48,6 +48,16 @@ class HeartRateMeasurement:
 def parse_measurement(data: bytes) -> HeartRateMeasurement:
     """Decode a 0x2A37 notification: flags, HR (u8 or u16), [energy u16], then RR u16 values.
 
+    Parameters
+    ----------
+    data : bytes
+        The notification.
+
+    Returns
+    -------
+    HeartRateMeasurement
+        The heart rate, contact, energy and RR intervals.
+
     Examples
     --------
     >>> m = parse_measurement(bytes.fromhex("10 48 40 03"))

@@ -87,7 +87,18 @@ DEFAULT_RATES = {0: 130.0}
 
 
 def measurement_type_id(measurement_type: int | str) -> int:
-    """Return the numeric measurement type of ``0``/``"ecg"``, ``2``/``"acc"``, ..."""
+    """Return the numeric measurement type of ``0``/``"ecg"``, ``2``/``"acc"``, ...
+
+    Parameters
+    ----------
+    measurement_type : int or str
+        A measurement type's id or name.
+
+    Returns
+    -------
+    int
+        Its id.
+    """
     if isinstance(measurement_type, str):
         key = measurement_type.lower()
         if key not in _TYPE_IDS:
@@ -106,6 +117,16 @@ def _type_byte(measurement_type, offline: bool = False) -> int:
 def get_settings_command(measurement_type: int | str) -> bytes:
     """``01 <type>``: ask for the settings a measurement supports (exactly 2 bytes).
 
+    Parameters
+    ----------
+    measurement_type : int or str
+        The measurement (``0``/``"ecg"``, ``2``/``"acc"``, ...).
+
+    Returns
+    -------
+    bytes
+        The command.
+
     Examples
     --------
     >>> get_settings_command("acc").hex(" ")
@@ -116,6 +137,16 @@ def get_settings_command(measurement_type: int | str) -> bytes:
 
 def stop_command(measurement_type: int | str) -> bytes:
     """``03 <type>``: stop a measurement.
+
+    Parameters
+    ----------
+    measurement_type : int or str
+        The measurement.
+
+    Returns
+    -------
+    bytes
+        The command.
 
     Examples
     --------
@@ -129,6 +160,16 @@ def encode_settings(settings: dict) -> bytes:
     """Encode settings TLVs with one value each, in the dict's order.
 
     The names are those :func:`parse_settings` gives.
+
+    Parameters
+    ----------
+    settings : dict
+        Setting name -> value.
+
+    Returns
+    -------
+    bytes
+        The TLVs.
     """
     out = bytearray()
     for name, value in settings.items():
@@ -155,6 +196,20 @@ def encode_settings(settings: dict) -> bytes:
 def start_command(measurement_type: int | str, settings: dict, offline: bool = False) -> bytes:
     """``02 <type> <settings TLVs>``: start a measurement.
 
+    Parameters
+    ----------
+    measurement_type : int or str
+        The measurement.
+    settings : dict
+        Setting name -> value.
+    offline : bool
+        Start an offline recording instead of a stream.
+
+    Returns
+    -------
+    bytes
+        The command.
+
     Examples
     --------
     >>> start_command("ecg", {"sample_rate": 130, "resolution": 14}).hex(" ")
@@ -168,6 +223,16 @@ def parse_settings(data: bytes) -> dict:
     """Parse settings TLVs into a mapping of name to the values offered.
 
     Settings TLVs -> ``{"sample_rate": (25, 50, 100, 200), "range": (2, 4, 8), ...}``.
+
+    Parameters
+    ----------
+    data : bytes
+        The TLVs.
+
+    Returns
+    -------
+    dict
+        Setting name -> the values offered.
 
     Examples
     --------
@@ -225,6 +290,16 @@ def parse_control_point_response(data: bytes) -> ControlPointResponse:
     Settings are parsed only on success, as the SDK does; a 1-byte parameter block (the H10's
     ACC start reply ``F0 02 02 00 00 01``) is a reserved byte, not settings.
 
+    Parameters
+    ----------
+    data : bytes
+        The indication.
+
+    Returns
+    -------
+    ControlPointResponse
+        The reply.
+
     Examples
     --------
     >>> r = parse_control_point_response(bytes.fromhex("f0 01 02 00 00 00 01 c8 00 01 01 10 00"))
@@ -255,6 +330,16 @@ def parse_control_point_response(data: bytes) -> ControlPointResponse:
 @refuse_foreign("Polar PMD")
 def parse_features(data: bytes) -> frozenset:
     """Return the feature bitmap of a control-point *read* (``0F`` + bitmaps) -> ``{"ecg", "acc", ...}``.
+
+    Parameters
+    ----------
+    data : bytes
+        The control point's value.
+
+    Returns
+    -------
+    frozenset of str
+        The measurements offered.
 
     Examples
     --------
@@ -364,6 +449,24 @@ def sample_timestamps(
 
     Per-sample sensor times: spread from the previous frame's timestamp when known, else back from
     this one at the sample rate; the last sample is exactly ``timestamp_ns`` (SDK rule, §8).
+
+    Parameters
+    ----------
+    timestamp_ns : int
+        The frame's timestamp (its last sample), ns.
+    n : int
+        The frame's samples.
+    previous_timestamp_ns : int or None
+        The previous frame's timestamp.
+    sample_rate_hz : float or None
+        The rate, for a first frame.
+    data : bytes
+        The frame, named by an error.
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+        Nanoseconds.
     """
     if n == 0:
         return np.empty(0, dtype=np.int64)
@@ -416,6 +519,11 @@ def parse_data_frame(
         Multiplier returned by the start reply, if any (applied to compressed ACC).
     channels, resolution_bits : int, optional
         For delta frames (ACC defaults: 3 channels, 16 bits).
+
+    Returns
+    -------
+    PmdFrame
+        The frame's type, timestamp, samples and their sensor times.
 
     Examples
     --------

@@ -11,7 +11,18 @@ from .tools import discover, echo, play, record, topic_type
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run one ``hdtfusion ros2`` subcommand (its arguments parsed by the application)."""
+    """Run one ``hdtfusion ros2`` subcommand (its arguments parsed by the application).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed arguments.
+
+    Returns
+    -------
+    int
+        The exit status.
+    """
     graph = shared_graph(args.domain, args.scope)
     print(exposure_notice(graph), file=sys.stderr)  # the configuration, and who can reach it
     cmd = args.ros2_command

@@ -40,6 +40,16 @@ def config_xml(scope: str) -> str | None:
     peers by unicast on 127.0.0.1 (participant indices allotted automatically, so that up to 20
     processes of a host find each other); ``network`` (None) leaves Cyclone's defaults: the host's best
     interface and multicast discovery.
+
+    Parameters
+    ----------
+    scope : str
+        ``machine`` or ``network``.
+
+    Returns
+    -------
+    str or None
+        The XML (None: Cyclone's defaults, or ``CYCLONEDDS_URI``).
     """
     if scope == "network":
         return None
@@ -60,7 +70,20 @@ def config_xml(scope: str) -> str | None:
 
 
 def check_domain_id(value: Any, key: str) -> int:
-    """Return a ROS domain id (``ROS_DOMAIN_ID``): an integer in 0-232, else a ConfigError at ``key``."""
+    """Return a ROS domain id (``ROS_DOMAIN_ID``): an integer in 0-232, else a ConfigError at ``key``.
+
+    Parameters
+    ----------
+    value : Any
+        The domain id given.
+    key : str
+        Its key path, named by the error.
+
+    Returns
+    -------
+    int
+        The domain id.
+    """
     if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 232:
         raise ConfigError(f"expected a ROS domain id in 0-232, got {value!r}", key=key)
     return value
@@ -77,6 +100,18 @@ def idl_type(type_name: str, definitions: dict | None = None) -> type:
     names it on DDS, built once per process from its definition: hdtfusion's own (the MCAP adapter's
     ``DEFINITIONS``), or ``definitions`` as :func:`~hdtfusion.adapters.mcap_io.ros2msg.parse_schema`
     returns them (a recording's embedded schema).
+
+    Parameters
+    ----------
+    type_name : str
+        The message type.
+    definitions : dict, optional
+        Its definitions, when it is not one of hdtfusion's.
+
+    Returns
+    -------
+    type
+        The ``IdlStruct`` class.
     """
     from cyclonedds.idl import make_idl_struct
     from cyclonedds.idl import types as T
@@ -122,7 +157,13 @@ def idl_type(type_name: str, definitions: dict | None = None) -> type:
 
 
 def known_types() -> list[str]:
-    """Return the ROS 2 message types hdtfusion can publish and decode (``pkg/msg/Type``)."""
+    """Return the ROS 2 message types hdtfusion can publish and decode (``pkg/msg/Type``).
+
+    Returns
+    -------
+    list of str
+        As above.
+    """
     return sorted(t.replace("/", "/msg/") for t in DEFINITIONS)
 
 
@@ -162,6 +203,13 @@ class Writer:
         """Send one message as it is (no padding added: the bytes rosbags writes for it).
 
         ``stamp_ns`` is the DDS source timestamp (Unix ns), now when None.
+
+        Parameters
+        ----------
+        data : bytes
+            The serialized message (CDR).
+        stamp_ns : int, optional
+            As above.
         """
         from cyclonedds._clayer import ddspy_write, ddspy_write_ts
 
@@ -173,6 +221,16 @@ class Writer:
         """Wait until every matched reliable reader has acknowledged what was written (or ``timeout_s``).
 
         True when all did.
+
+        Parameters
+        ----------
+        timeout_s : float
+            Seconds to wait at most.
+
+        Returns
+        -------
+        bool
+            As above.
         """
         from cyclonedds.util import duration
 
@@ -186,6 +244,16 @@ class Writer:
 
         A blocking wait on the writer's publication-matched status (a DDS waitset), woken by Cyclone when a
         reader is matched.
+
+        Parameters
+        ----------
+        timeout_s : float
+            Seconds to wait at most.
+
+        Returns
+        -------
+        bool
+            As above.
         """
         from cyclonedds.core import DDSStatus, WaitSet
         from cyclonedds.util import duration
@@ -295,7 +363,22 @@ class Graph:
         self.announced = False
 
     def topic(self, ros_name: str, type_name: str, definitions: dict | None = None):
-        """Return the DDS topic of a ROS 2 topic (created once per participant)."""
+        """Return the DDS topic of a ROS 2 topic (created once per participant).
+
+        Parameters
+        ----------
+        ros_name : str
+            The ROS 2 topic.
+        type_name : str
+            Its message type.
+        definitions : dict, optional
+            The type's definitions, when it is not one of hdtfusion's.
+
+        Returns
+        -------
+        cyclonedds.topic.Topic
+            The DDS topic.
+        """
         from cyclonedds.topic import Topic
 
         with self._lock:
@@ -308,11 +391,45 @@ class Graph:
             return hit
 
     def writer(self, topic: str, type_name: str, qos: QosProfile, definitions: dict | None = None) -> Writer:
-        """Return a writer of ``topic`` (see :class:`Writer`)."""
+        """Return a writer of ``topic`` (see :class:`Writer`).
+
+        Parameters
+        ----------
+        topic : str
+            The ROS 2 topic.
+        type_name : str
+            Its message type.
+        qos : QosProfile
+            The writer's QoS.
+        definitions : dict, optional
+            The type's definitions, when it is not one of hdtfusion's.
+
+        Returns
+        -------
+        Writer
+            The writer.
+        """
         return Writer(self, topic, type_name, qos, definitions)
 
     def reader(self, topic: str, type_name: str, qos: QosProfile, callback: Callable[[bytes, int], None]) -> Reader:
-        """Return a reader of ``topic`` that calls ``callback(data, source_stamp_ns)`` (see :class:`Reader`)."""
+        """Return a reader of ``topic`` that calls ``callback(data, source_stamp_ns)`` (see :class:`Reader`).
+
+        Parameters
+        ----------
+        topic : str
+            The ROS 2 topic.
+        type_name : str
+            Its message type.
+        qos : QosProfile
+            The reader's QoS.
+        callback : callable
+            ``callback(data, source_stamp_ns)``.
+
+        Returns
+        -------
+        Reader
+            The reader.
+        """
         return Reader(self, topic, type_name, qos, callback)
 
     def endpoints(self) -> list[Endpoint]:
@@ -320,6 +437,11 @@ class Graph:
 
         The ROS 2 topics' readers and writers discovered so far (DDS built-in discovery), this
         participant's own left out; endpoints of other DDS topics (services, plain DDS) are skipped.
+
+        Returns
+        -------
+        list of Endpoint
+            As above.
         """
         from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication, BuiltinTopicDcpsSubscription
 
@@ -338,6 +460,11 @@ class Graph:
         """Return the UDP ports this process has bound on every interface (0.0.0.0 or ::), read from ``/proc`` (Linux).
 
         Empty where that cannot be read.
+
+        Returns
+        -------
+        list of int
+            As above.
         """
         return sorted({port for addr, port in bound_udp() if addr in ("0.0.0.0", "::")})
 
@@ -358,6 +485,16 @@ def bound_udp(pid: int | None = None) -> list[tuple[str, int]]:
 
     ``(address, port)`` of the UDP sockets a process (this one by default) has open, from
     ``/proc/<pid>/fd`` and ``/proc/net/udp{,6}``; empty where ``/proc`` is not there.
+
+    Parameters
+    ----------
+    pid : int, optional
+        The process.
+
+    Returns
+    -------
+    list of (str, int)
+        As above.
     """
     pid = os.getpid() if pid is None else pid
     try:

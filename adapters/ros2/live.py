@@ -50,6 +50,18 @@ def shared_graph(domain_id: int = 0, scope: str = "machine") -> Graph:
 
     Made on first use, then shared by every source and sink of the session (one participant per domain
     and process).
+
+    Parameters
+    ----------
+    domain_id : int
+        The ROS domain.
+    scope : str
+        ``machine`` or ``network``.
+
+    Returns
+    -------
+    Graph
+        The participant.
     """
     with _GRAPH_LOCK:
         hit = _GRAPHS.get(domain_id)
@@ -71,6 +83,16 @@ def exposure_notice(graph: Graph) -> str:
 
     Which configuration the participant uses and who can reach it: the ``network`` scope, or, under
     ``machine``, the UDP ports Cyclone DDS binds on every interface whatever its configuration.
+
+    Parameters
+    ----------
+    graph : Graph
+        The participant.
+
+    Returns
+    -------
+    str
+        The line.
     """
     if graph.scope == "network":
         return (
@@ -100,7 +122,20 @@ class Publisher(MessageWriter):
         self.count = 0
 
     def writer(self, topic: str, ros_type: str) -> Writer:
-        """Return the topic's writer, made with its QoS on first use."""
+        """Return the topic's writer, made with its QoS on first use.
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        ros_type : str
+            Its message type.
+
+        Returns
+        -------
+        Writer
+            The writer.
+        """
         w = self._writers.get(topic)
         if w is None:
             dds_topic(topic)  # a bad name is refused before anything is made
@@ -108,12 +143,35 @@ class Publisher(MessageWriter):
         return w
 
     def write(self, topic: str, ros_type: str, data: bytes, log_time: float) -> None:
-        """Publish one serialized message on a topic."""
+        """Publish one serialized message on a topic.
+
+        Parameters
+        ----------
+        topic : str
+            The topic.
+        ros_type : str
+            Its message type.
+        data : bytes
+            The serialized message.
+        log_time : float
+            Its stamp, Unix seconds (the DDS source timestamp).
+        """
         self.writer(topic, ros_type).write(data, round(log_time * 1e9))
         self.count += 1
 
     def flush(self, timeout_s: float = 2.0) -> bool:
-        """Wait for the subscribers to acknowledge what every writer sent, ``timeout_s`` in all."""
+        """Wait for the subscribers to acknowledge what every writer sent, ``timeout_s`` in all.
+
+        Parameters
+        ----------
+        timeout_s : float
+            Seconds to wait in all.
+
+        Returns
+        -------
+        bool
+            True when every subscriber acknowledged.
+        """
         deadline = time.monotonic() + timeout_s
         return all(w.flush(max(deadline - time.monotonic(), 0.0)) for w in list(self._writers.values()))
 
@@ -167,7 +225,20 @@ class Ros2Sink(MessageSink):
 
     @staticmethod
     def check_options(options: dict, key: str) -> dict:
-        """Check the ``session.ros2`` options."""
+        """Check the ``session.ros2`` options.
+
+        Parameters
+        ----------
+        options : dict
+            The ``session.ros2`` options.
+        key : str
+            Their key path, named by an error.
+
+        Returns
+        -------
+        dict
+            The options checked.
+        """
         spec = {
             "domain_id": check_domain_id,
             "scope": S.one_of(*SCOPES),
@@ -177,7 +248,15 @@ class Ros2Sink(MessageSink):
         return S.check_options(options, spec, key)
 
     def write_item(self, source: str, item: Item) -> None:
-        """Publish one item, and count it for the diagnostics."""
+        """Publish one item, and count it for the diagnostics.
+
+        Parameters
+        ----------
+        source : str
+            The source's name.
+        item : Item
+            The item.
+        """
         super().write_item(source, item)
         key = f"{source}/{item.stream}"
         self._counts[key] = self._counts.get(key, 0) + 1
@@ -185,7 +264,15 @@ class Ros2Sink(MessageSink):
         self._diagnose(item.stamp)
 
     def write_step(self, step, frame_id: str) -> None:
-        """Publish an alignment step, and keep it for the diagnostics."""
+        """Publish an alignment step, and keep it for the diagnostics.
+
+        Parameters
+        ----------
+        step : AlignmentStep
+            The step.
+        frame_id : str
+            The markerless skeleton's frame.
+        """
         super().write_step(step, frame_id)
         self._last_step, self._steps = step, self._steps + 1
         self._diagnose(step.stamp)
@@ -201,6 +288,11 @@ class Ros2Sink(MessageSink):
         """Return the ``/diagnostics`` entries now.
 
         The alignment (OK aligned, WARN skipped or none yet) and each stream's rate over its last 64 items.
+
+        Returns
+        -------
+        list of (int, str, str, dict)
+            Each status's level, name, message and values.
         """
         st = self._last_step
         out: list[tuple[int, str, str, dict]]
@@ -230,6 +322,11 @@ class Ros2Sink(MessageSink):
 
         Publish the last diagnostics and wait (up to 2 s in all) for the subscribers to
         acknowledge what was sent, the end-of-session steps included.
+
+        Parameters
+        ----------
+        ended : str
+            How the session ended (unused).
         """
         if self.diagnostics:
             self._next_diag = 0.0
@@ -278,7 +375,18 @@ def _static_list(value, key: str) -> list[dict]:
 
 # --- the source -----------------------------------------------------------------------------------
 def nearest_body(skeletons: list[hf.Skeleton]) -> hf.Skeleton:
-    """Return the body whose joints' centroid is nearest to the camera (the frame's origin)."""
+    """Return the body whose joints' centroid is nearest to the camera (the frame's origin).
+
+    Parameters
+    ----------
+    skeletons : list of Skeleton
+        The bodies of one message.
+
+    Returns
+    -------
+    Skeleton
+        The nearest.
+    """
 
     def distance(s: hf.Skeleton) -> float:
         p = s.positions[np.isfinite(s.positions).all(axis=1)]
@@ -292,6 +400,20 @@ def decode_items(ros_type: str, data: bytes, options: dict) -> list[Item]:
 
     A skeleton (the picked body of a MarkerArray) or a signal chunk. Raises
     :class:`~hdtfusion.ProtocolError` for bytes that are not the type.
+
+    Parameters
+    ----------
+    ros_type : str
+        The message type.
+    data : bytes
+        The message.
+    options : dict
+        The source's options.
+
+    Returns
+    -------
+    list of Item
+        The items (none when the message holds no body).
     """
     plain = ros_type.replace("/msg/", "/")
     codec = codec_for(ros_type)
@@ -321,6 +443,11 @@ async def ros2_source(options: dict):
     ``reliability`` (``reliable``, the default, or ``best_effort``); ``domain_id`` and ``scope``
     (the session's ``session.ros2``). Stamps are the messages' header stamps (ROS time: Unix
     seconds); a message that cannot be decoded is logged with its first bytes, and the stream goes on.
+
+    Parameters
+    ----------
+    options : dict
+        The source's options (above) and its ``name``.
     """
     opts = _source_defaults(options)
     graph = shared_graph(opts.get("domain_id", 0), opts.get("scope", "machine"))

@@ -27,6 +27,16 @@ def dds_topic(ros_topic: str) -> str:
 
     A relative name (``tf``) is resolved in the root namespace, as for a node without one.
 
+    Parameters
+    ----------
+    ros_topic : str
+        A ROS 2 topic.
+
+    Returns
+    -------
+    str
+        The DDS topic.
+
     Raises
     ------
     ConfigError
@@ -47,7 +57,18 @@ def dds_topic(ros_topic: str) -> str:
 
 
 def ros_topic(dds_name: str) -> str | None:
-    """Return the ROS 2 topic of a DDS topic (``rt/tf`` -> ``/tf``), or None for another DDS topic."""
+    """Return the ROS 2 topic of a DDS topic (``rt/tf`` -> ``/tf``), or None for another DDS topic.
+
+    Parameters
+    ----------
+    dds_name : str
+        A DDS topic.
+
+    Returns
+    -------
+    str or None
+        As above.
+    """
     if not dds_name.startswith(TOPIC_PREFIX) or len(dds_name) == len(TOPIC_PREFIX):
         return None
     return "/" + dds_name[len(TOPIC_PREFIX) :]
@@ -58,6 +79,16 @@ def dds_type(ros_type: str) -> str:
 
     ``tf2_msgs/msg/TFMessage`` -> ``tf2_msgs::msg::dds_::TFMessage_``; ``pkg/Type`` is read as
     ``pkg/msg/Type``.
+
+    Parameters
+    ----------
+    ros_type : str
+        A ROS 2 interface.
+
+    Returns
+    -------
+    str
+        The DDS type name.
     """
     parts = ros_type.split("/") if isinstance(ros_type, str) else []
     if len(parts) == 2:
@@ -73,6 +104,16 @@ def ros_type(dds_name: str) -> str | None:
 
     The ROS 2 interface of a DDS type name (the inverse of :func:`dds_type`), or None when the
     name does not follow ROS 2's mapping.
+
+    Parameters
+    ----------
+    dds_name : str
+        A DDS type name.
+
+    Returns
+    -------
+    str or None
+        As above.
     """
     parts = dds_name.split("::")
     if len(parts) < 4 or parts[-2] != "dds_" or not parts[-1].endswith("_") or len(parts[-1]) < 2:
@@ -89,7 +130,13 @@ class QosProfile:
     depth: int = 10
 
     def describe(self) -> str:
-        """Describe the profile in words (reliability, durability, depth)."""
+        """Describe the profile in words (reliability, durability, depth).
+
+        Returns
+        -------
+        str
+            As above.
+        """
         rel = "reliable" if self.reliable else "best effort"
         dur = "transient local" if self.transient_local else "volatile"
         return f"{rel}, {dur}, keep last {self.depth}"
@@ -108,6 +155,18 @@ def qos_for(topic: str, reliability: str | None = None) -> QosProfile:
 
     ``/tf_static`` latched, the others ROS 2's default, or the sensor-data profile when ``reliability``
     is ``best_effort``.
+
+    Parameters
+    ----------
+    topic : str
+        The topic.
+    reliability : str, optional
+        ``best_effort`` for the sensor-data profile.
+
+    Returns
+    -------
+    QosProfile
+        The profile.
     """
     if topic == "/tf_static":
         return STATIC

@@ -34,6 +34,18 @@ def discover(graph: Graph, wait_s: float = 2.0) -> list[tuple[str, str, int, int
 
     ``(topic, type, publishers, subscribers)`` of every ROS 2 topic seen on the graph within
     ``wait_s`` seconds (DDS built-in discovery), sorted by topic.
+
+    Parameters
+    ----------
+    graph : Graph
+        The participant.
+    wait_s : float
+        Seconds to listen.
+
+    Returns
+    -------
+    list of (str, str, int, int)
+        As above.
     """
     time.sleep(wait_s)
     table: dict[tuple[str, str], list[int]] = {}
@@ -44,7 +56,22 @@ def discover(graph: Graph, wait_s: float = 2.0) -> list[tuple[str, str, int, int
 
 
 def topic_type(graph: Graph, topic: str, wait_s: float = 5.0) -> str:
-    """Return the type of ``topic`` as its publishers announce it, waiting up to ``wait_s`` seconds."""
+    """Return the type of ``topic`` as its publishers announce it, waiting up to ``wait_s`` seconds.
+
+    Parameters
+    ----------
+    graph : Graph
+        The participant.
+    topic : str
+        The topic.
+    wait_s : float
+        Seconds to wait.
+
+    Returns
+    -------
+    str
+        The type.
+    """
     deadline = time.monotonic() + wait_s
     while True:
         types = {ep.type for ep in graph.endpoints() if ep.topic == topic and ep.kind == "publisher"}
@@ -58,7 +85,20 @@ def topic_type(graph: Graph, topic: str, wait_s: float = 5.0) -> str:
 
 
 def summary_line(ros_type: str, data: bytes) -> str:
-    """One line that says what a message holds (its stamp, frame and sizes), for ``echo``."""
+    """One line that says what a message holds (its stamp, frame and sizes), for ``echo``.
+
+    Parameters
+    ----------
+    ros_type : str
+        The message type.
+    data : bytes
+        The message.
+
+    Returns
+    -------
+    str
+        The line.
+    """
     value = codec_for(ros_type).decode(ros_type.replace("/msg/", "/"), data)
     return _short(value)
 
@@ -95,6 +135,28 @@ def echo(
     """Print one line per message of ``topic`` until ``count`` messages or ``timeout_s`` seconds.
 
     Returns the number printed. A message that does not decode is shown with its first bytes.
+
+    Parameters
+    ----------
+    graph : Graph
+        The participant.
+    topic : str
+        The topic.
+    ros_type : str
+        Its message type.
+    emit : callable
+        Takes each line.
+    count : int, optional
+        Messages to print.
+    timeout_s : float, optional
+        Seconds to wait at most.
+    qos : QosProfile, optional
+        The reader's QoS (the topic's default).
+
+    Returns
+    -------
+    int
+        As above.
     """
     done = threading.Event()
     seen = 0
@@ -158,6 +220,30 @@ def play(
 
     The messages of all topics go out in log-time order; their header stamps are the recording's
     (as ``ros2 bag play`` does), so a session fed by it aligns exactly what ``hdtfusion align`` does.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The recording.
+    graph : Graph
+        The participant.
+    rate : float
+        Times the recorded pace.
+    loop : bool
+        Start again at the end.
+    topics_ : list of str, optional
+        The topics to play (every CDR topic by default).
+    stop : threading.Event, optional
+        Set to stop.
+    on_message : callable, optional
+        ``on_message(topic, stamp)`` after each message.
+    wait_s : float
+        Seconds to wait for subscribers before the first message.
+
+    Returns
+    -------
+    int
+        As above.
     """
     if not rate > 0 or not math.isfinite(rate):
         raise InputError(f"Expected a positive --rate, got {rate!r}.")
@@ -239,6 +325,28 @@ def record(
     interrupted by Ctrl-C or a crash stays readable); returns the messages recorded.
     ``on_first(topic)`` is called (from the DDS receive thread) once a topic's first message is
     recorded.
+
+    Parameters
+    ----------
+    graph : Graph
+        The participant.
+    out : str or os.PathLike
+        The MCAP file.
+    wanted : list of (str, str)
+        ``(topic, type)`` pairs.
+    duration_s : float, optional
+        Seconds to record (until ``stop`` or Ctrl-C by default).
+    stop : threading.Event, optional
+        Set to stop.
+    force : bool
+        Replace an existing file.
+    on_first : callable, optional
+        As above.
+
+    Returns
+    -------
+    int
+        As above.
     """
     out = Path(out)
     if out.exists() and not force:

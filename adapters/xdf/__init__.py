@@ -102,7 +102,13 @@ class XdfStream:
         return self.channel_format != "string"
 
     def system(self) -> str:
-        """Return the joint system of a MoCap stream: the one it names, or the one its markers fit."""
+        """Return the joint system of a MoCap stream: the one it names, or the one its markers fit.
+
+        Returns
+        -------
+        str
+            ``kinect`` or ``xsens``.
+        """
         named = self.hdtfusion.get("joint_system")
         if named in ("kinect", "xsens"):
             return named
@@ -120,6 +126,11 @@ class XdfStream:
         Every sample of a MoCap stream as a skeleton (metres; frame ``frame_id`` of the stream's
         hdtfusion description, else the stream's name made a valid tf2 frame id: letters, digits and
         ``_``, as :attr:`topic` makes its name).
+
+        Returns
+        -------
+        list of Skeleton
+            As above.
         """
         if not self.is_skeleton:
             raise InputError(f"XDF stream {self.name!r} ({self.type}) is not a MoCap stream with positions")
@@ -215,6 +226,11 @@ def check_chunks(path: Any) -> None:
     format cannot be, and a Samples chunk that declares more samples than its bytes can hold (each
     sample takes at least one byte for its time stamp and ``channel_count`` values of its format; a
     string at least two). So a count or a length a corrupted file gives never becomes an allocation.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The XDF file.
     """
     import re
 
@@ -272,6 +288,20 @@ def _safe_name(s: Any, k: int) -> str:
 def read_xdf(path: Any, *, synchronize_clocks: bool = True, dejitter_timestamps: bool = True) -> XdfRecording:
     """Read every stream of an XDF file (see the module docstring for the clocks).
 
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The XDF file.
+    synchronize_clocks : bool
+        Map each stream to the recorder's clock (pyxdf's clock offsets).
+    dejitter_timestamps : bool
+        Smooth the stamps of regular streams (pyxdf's dejittering).
+
+    Returns
+    -------
+    XdfRecording
+        The streams.
+
     Raises
     ------
     MissingExtraError
@@ -328,6 +358,22 @@ def convert(source: Any, out: Any, *, chunk_s: float = 1.0, progress: bool = Tru
     chunks of ``chunk_s`` seconds (one message per sample for an irregular stream), all written in
     stamp order as a live recording has them; string streams are not converted (a log line says
     so). Requires the extras ``xdf`` and ``mcap``.
+
+    Parameters
+    ----------
+    source : str, os.PathLike or XdfRecording
+        The XDF file.
+    out : str or os.PathLike
+        The MCAP file.
+    chunk_s : float
+        Seconds of samples per SignalChunk message.
+    progress : bool
+        Show a progress line.
+
+    Returns
+    -------
+    dict of str to int
+        As above.
     """
     from ..mcap_io import Recorder
 

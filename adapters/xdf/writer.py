@@ -66,7 +66,23 @@ class XdfWriter:
     def add_stream(
         self, sid: int, name: str, type_: str, channel_count: int, srate: float, fmt: str, desc: Any = None
     ) -> None:
-        """Write a stream header from its fields."""
+        """Write a stream header from its fields.
+
+        Parameters
+        ----------
+        sid : int
+            The stream's id.
+        name, type_ : str
+            Its name and content type.
+        channel_count : int
+            Its channels.
+        srate : float
+            Its nominal rate, Hz (0: irregular).
+        fmt : str
+            Its channel format.
+        desc : Any, optional
+            Its description.
+        """
         info = {
             "name": name,
             "type": type_,
@@ -85,6 +101,13 @@ class XdfWriter:
 
         A stream header from :func:`hdtfusion.adapters.lsl.stream_header` (as an outlet describes
         itself, plus the recorder's ``created_at``).
+
+        Parameters
+        ----------
+        sid : int
+            The stream's id.
+        header : dict
+            The header.
         """
         self.formats[sid] = header["channel_format"]
         info = {k: v for k, v in header.items() if k != "desc"} | {"created_at": 0.0, "desc": header["desc"]}
@@ -94,12 +117,31 @@ class XdfWriter:
         """Write a stream header as given.
 
         A stream header as given (the XML a liblsl outlet describes itself with).
+
+        Parameters
+        ----------
+        sid : int
+            The stream's id.
+        xml : str
+            The header's XML.
+        fmt : str
+            Its channel format.
         """
         self.formats[sid] = fmt
         self.parts.append(_chunk(2, struct.pack("<I", sid) + xml.encode()))
 
     def samples(self, sid: int, stamps: Any, values: Any) -> None:
-        """Write a Samples chunk of a stream."""
+        """Write a Samples chunk of a stream.
+
+        Parameters
+        ----------
+        sid : int
+            The stream's id.
+        stamps : array_like, shape (n,)
+            The samples' stamps, the stream's clock.
+        values : array_like, shape (n, channels)
+            The samples.
+        """
         fmt = self.formats[sid]
         out = [struct.pack("<I", sid), _varlen(len(stamps))]
         for t, row in zip(stamps, values):
@@ -113,15 +155,41 @@ class XdfWriter:
         self.parts.append(_chunk(3, b"".join(out)))
 
     def clock_offset(self, sid: int, collection_time: float, offset: float) -> None:
-        """Write a ClockOffset chunk of a stream."""
+        """Write a ClockOffset chunk of a stream.
+
+        Parameters
+        ----------
+        sid : int
+            The stream's id.
+        collection_time : float
+            When the offset was measured, the stream's clock.
+        offset : float
+            The recorder's clock minus the stream's, seconds.
+        """
         self.parts.append(_chunk(4, struct.pack("<Idd", sid, collection_time, offset)))
 
     def footer(self, sid: int, first: float, last: float, count: int) -> None:
-        """Write a StreamFooter chunk of a stream."""
+        """Write a StreamFooter chunk of a stream.
+
+        Parameters
+        ----------
+        sid : int
+            The stream's id.
+        first, last : float
+            Its first and last stamps.
+        count : int
+            Its samples.
+        """
         info = {"first_timestamp": first, "last_timestamp": last, "sample_count": count}
         self.parts.append(_chunk(6, struct.pack("<I", sid) + _xml("info", info).encode()))
 
     def save(self, path: Any) -> None:
-        """Write the file."""
+        """Write the file.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file.
+        """
         with open(path, "wb") as f:
             f.write(b"".join(self.parts))
