@@ -1,7 +1,6 @@
-"""numpydoc's own validation of the public API: every public function and method of the library
-and of the adapters (not the application) documents each parameter and what it returns. Classes
-document their fields under ``Attributes`` (dataclasses), which this check leaves to ruff's
-pydocstyle."""
+"""numpydoc's own validation of the public API: every public function and method of the library,
+the application and the adapters documents each parameter and what it returns. Classes document
+their fields under ``Attributes`` (dataclasses), which this check leaves to ruff's pydocstyle."""
 
 import importlib
 import inspect
@@ -26,7 +25,7 @@ def _public_callables():
         *pkgutil.walk_packages(hdtfusion.adapters.__path__, "hdtfusion.adapters."),
     ]
     for info in packages:
-        if any(p.startswith("_") for p in info.name.split(".")) or info.name.startswith("hdtfusion.app"):
+        if any(p.startswith("_") for p in info.name.split(".")):
             continue
         module = importlib.import_module(info.name)
         for name in getattr(module, "__all__", ()):
@@ -43,9 +42,9 @@ def _public_callables():
     return sorted(seen)
 
 
-def test_every_public_function_of_the_library_and_the_adapters_is_numpydoc_complete():
+def test_every_public_function_is_numpydoc_complete():
     names = _public_callables()
-    assert len(names) > 250  # (the walk found the API: the core's and the adapters')
+    assert len(names) > 320  # (the walk found the API: the core's, the application's and the adapters')
     assert any(n.startswith("hdtfusion.adapters.") for n in names)
     problems = [
         f"{name}: {code} {message}" for name in names for code, message in validate(name)["errors"] if code in CHECKS

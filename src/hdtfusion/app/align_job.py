@@ -97,6 +97,32 @@ def align_recording(
     no frame could be aligned raises :class:`~hdtfusion.adapters.mcap_io.RecordingError` after the
     fact. A chunk of ``source`` whose CRC does not match is skipped with a warning that names it,
     or, with ``strict``, raises that error.
+
+    Parameters
+    ----------
+    source : str or os.PathLike
+        The recording to align.
+    output : str or os.PathLike
+        The MCAP file to write.
+    config : AlignerConfig, optional
+        The aligner's configuration (the lab default).
+    reference_topic, moving_topic : str, optional
+        The skeleton topics (guessed from the joints when not given).
+    batch : bool
+        Align the whole recording at once (the default) rather than message by message.
+    progress : bool
+        Show progress lines.
+    markers : bool
+        Also write the aligned skeleton as MarkerArrays at 10 Hz.
+    replace : bool
+        Replace an existing output.
+    strict : bool
+        Stop at a damaged chunk instead of skipping it.
+
+    Returns
+    -------
+    AlignSummary
+        What was aligned and skipped, the residuals and the drift.
     """
     from hdtfusion.adapters import mcap_io
 

@@ -90,6 +90,24 @@ def process_recording(
     a :class:`~hdtfusion.workcell.Workcell`); returns its summary row (see :data:`COLUMNS`), and
     with a workcell its per-zone rows under ``"zones"``. Never raises: a failure is the row's
     ``error``.
+
+    Parameters
+    ----------
+    path : str
+        The recording.
+    out_dir : str
+        Its output folder.
+    config : dict, optional
+        The aligner's configuration as plain data.
+    wellbeing : bool
+        Also write the well-being report.
+    workcell : dict, optional
+        The workcell as plain data.
+
+    Returns
+    -------
+    dict
+        The recording's row of the summary.
     """
     import hdtfusion as hf
     from hdtfusion.adapters import mcap_io
@@ -192,6 +210,16 @@ def load_security(path: Any) -> Any:
     Each value is a path or the PEM text itself. A missing or unknown key, or a path that does
     not exist, is a :class:`~hdtfusion.ConfigError` naming the key and the file; encryption is
     required.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The YAML file.
+
+    Returns
+    -------
+    distributed.security.Security
+        The TLS settings.
     """
     from ..config import load_yaml
     from ..errors import ConfigError
@@ -228,6 +256,16 @@ def default_timeout(path: Any) -> float:
     A minute plus half its duration (the span of its messages' log times, from its summary; a minute for
     a file without messages), at most a day; ten minutes when the file cannot be read as a recording.
     Jobs take about a tenth of a recording's duration here.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The recording.
+
+    Returns
+    -------
+    float
+        Seconds.
     """
     from hdtfusion.adapters import mcap_io
 
@@ -275,6 +313,25 @@ def run_batch(
     task : callable
         What runs per recording: ``task(path, out_dir, config, wellbeing, workcell) -> row``
         (default :func:`process_recording`).
+    folder : str or os.PathLike
+        The folder of recordings.
+    out : str or os.PathLike
+        The output folder.
+    workers : int
+        The local cluster's processes.
+    config : dict, optional
+        The aligner's configuration as plain data.
+    wellbeing : bool
+        Also write each recording's well-being report.
+    progress : bool
+        Show progress lines.
+    workcell : Workcell, optional
+        Follow the operator through its zones.
+
+    Returns
+    -------
+    list of dict
+        The summary's rows, in the order of the file names.
     """
     distributed = require("distributed", "batch", "hdtfusion batch")
     folder, out = Path(folder), Path(out)
@@ -435,7 +492,15 @@ def _plain(v: Any) -> Any:
 
 
 def write_zones(rows: list[dict], path: Path) -> None:
-    """``zones.parquet``: one row per recording and zone (``path`` and :data:`ZONE_COLUMNS`)."""
+    """``zones.parquet``: one row per recording and zone (``path`` and :data:`ZONE_COLUMNS`).
+
+    Parameters
+    ----------
+    rows : list of dict
+        One per recording and zone.
+    path : Path
+        The Parquet file.
+    """
     pa = require("pyarrow", "batch", "the Parquet zone table")
     import pyarrow.parquet as pq
 
@@ -447,7 +512,15 @@ def write_zones(rows: list[dict], path: Path) -> None:
 
 
 def write_summary(rows: list[dict], path: Path) -> None:
-    """Write the rows as a Parquet table, one column per :data:`COLUMNS` entry."""
+    """Write the rows as a Parquet table, one column per :data:`COLUMNS` entry.
+
+    Parameters
+    ----------
+    rows : list of dict
+        One per recording.
+    path : Path
+        The Parquet file.
+    """
     pa = require("pyarrow", "batch", "the Parquet summary")
     import pyarrow.parquet as pq
 

@@ -32,7 +32,13 @@ class DemoRun:
 
 
 def demo_aligner_config() -> AlignerConfig:
-    """Return the demo's aligner: :meth:`AlignerConfig.lab_default` with joints of LOW confidence dropped."""
+    """Return the demo's aligner: :meth:`AlignerConfig.lab_default` with joints of LOW confidence dropped.
+
+    Returns
+    -------
+    AlignerConfig
+        The configuration.
+    """
     return AlignerConfig.lab_default().replace(min_confidence=2)
 
 
@@ -41,6 +47,22 @@ def measure_latency(session, config: AlignerConfig, seconds: float = 300.0, prog
 
     Stream the first ``seconds`` of the session through :class:`~hdtfusion.SkeletonAligner` (merged
     by stamp, as they would arrive) and time each call that completes a step, in microseconds.
+
+    Parameters
+    ----------
+    session : SimulatedSession
+        The session.
+    config : AlignerConfig
+        The aligner's configuration.
+    seconds : float
+        How much of the session to stream.
+    progress : bool
+        Show a progress line.
+
+    Returns
+    -------
+    ndarray
+        Microseconds per update.
     """
     from ..aligner import SkeletonAligner
 
@@ -77,6 +99,26 @@ def run_demo(
 
     Returns a :class:`DemoRun` with the metrics (the content of ``metrics.json``), the simulated
     session and the alignment.
+
+    Parameters
+    ----------
+    scenario : ScenarioConfig, optional
+        The simulated session (the default one).
+    config : AlignerConfig, optional
+        The aligner's configuration (the demo's).
+    out : str or os.PathLike
+        The output folder.
+    plots : bool
+        Draw the figures.
+    progress : bool
+        Show progress lines.
+    workcell : Workcell, optional
+        As above.
+
+    Returns
+    -------
+    DemoRun
+        As above.
     """
     from .report import write_figures, write_metrics, write_report
 

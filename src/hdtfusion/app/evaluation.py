@@ -57,7 +57,26 @@ def evaluate_session(
     latency_us: np.ndarray | None = None,
     pairs_per_s: float | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Metrics of an alignment of a simulated :class:`~hdtfusion.app.sim.SimulatedSession` (``hdtfusion demo``)."""
+    """Metrics of an alignment of a simulated :class:`~hdtfusion.app.sim.SimulatedSession` (``hdtfusion demo``).
+
+    Parameters
+    ----------
+    session : SimulatedSession
+        The simulated session.
+    result : SequenceAlignment
+        Its alignment.
+    latency_us : ndarray, optional
+        The streaming aligner's latency per update, µs.
+    pairs_per_s : float, optional
+        The batch alignment's throughput.
+
+    Returns
+    -------
+    metrics : dict
+        The figures (``metrics.json``).
+    series : dict
+        The series the figures and the other evaluations use.
+    """
     from ..joints import XSENS_SEGMENTS
 
     cfg = session.config
@@ -191,6 +210,20 @@ def inertial_only(session: SimulatedSession, R_w: np.ndarray, t_w: np.ndarray, a
 
     Registered to world once, by the estimate in force ``after_s`` seconds into the session, and never
     again.
+
+    Parameters
+    ----------
+    session : SimulatedSession
+        The simulated session.
+    R_w, t_w : ndarray
+        The estimate in force at each inertial sample (``T_world_inertial``).
+    after_s : float
+        When the one registration is taken, seconds into the session.
+
+    Returns
+    -------
+    ndarray, shape (T, J, 3)
+        The inertial skeleton in the world, registered once.
     """
     k = int(np.searchsorted(session.inertial_stamps, session.inertial_stamps[0] + after_s))
     ok = np.flatnonzero(np.isfinite(t_w[:, 0]))
@@ -221,6 +254,15 @@ def evaluate_ergonomics(
 
     counting a frame that cannot be scored (score 0: before the first estimate, no body, a needed
     joint missing) as a disagreement.
+
+    Parameters
+    ----------
+    session : SimulatedSession
+        The simulated session.
+    series : dict
+        :func:`evaluate_session`'s series (the aligned positions among them).
+    smooth_s : float
+        As above.
 
     Returns
     -------
@@ -313,6 +355,13 @@ def evaluate_physiology(
     physiology: SimulatedPhysiology, window_s: float = 60.0, step_s: float = 5.0
 ) -> tuple[dict, dict]:
     """Score the indicators of a :class:`~hdtfusion.app.sim.physiology.SimulatedPhysiology`.
+
+    Parameters
+    ----------
+    physiology : SimulatedPhysiology
+        The simulated worker's physiology and its truth.
+    window_s, step_s : float
+        The HRV and EDA windows and their step, seconds.
 
     Returns
     -------
@@ -417,6 +466,17 @@ def evaluate_workcell(
     frames whose zone equals the true one. Per station, the share of time in RULA action level 3-4
     is compared between the fused zones with the fused scores and the true zones with the true
     scores (``series["scored_truth"]``, ``series["scored_fused"]`` from :func:`evaluate_ergonomics`).
+
+    Parameters
+    ----------
+    session : SimulatedSession
+        The simulated session.
+    series : dict
+        :func:`evaluate_session`'s series.
+    workcell : Workcell
+        The zones, in world coordinates.
+    dwell_s : float
+        The zone tracker's dwell.
 
     Returns
     -------

@@ -39,6 +39,30 @@ def figure_floor_plan(
     Draw the zones, the camera (when ``camera_xy``), the fused track ``track`` (coloured by the
     RULA action level per frame, ``levels``) and, thin and grey, a ``drifting`` track (the suit
     registered once) into ``out/name``.
+
+    Parameters
+    ----------
+    workcell : Workcell
+        The zones.
+    track : Occupancy
+        The fused track.
+    out : Path
+        The folder.
+    levels : ndarray, optional
+        The RULA action level per frame, to colour the track.
+    drifting : Occupancy, optional
+        The suit registered once, drawn in grey.
+    camera_xy : (float, float), optional
+        Where the camera stands.
+    title : str
+        The figure's title.
+    name : str
+        The file's name.
+
+    Returns
+    -------
+    Path
+        The figure.
     """
     mpl = require("matplotlib", "plots", "the floor-plan figure")
     mpl.use("Agg")
@@ -91,7 +115,18 @@ def figure_floor_plan(
 
 
 def zone_lines(table: dict[str, np.ndarray]) -> list[str]:
-    """Return a Markdown table of :func:`hdtfusion.workcell.per_zone`'s result."""
+    """Return a Markdown table of :func:`hdtfusion.workcell.per_zone`'s result.
+
+    Parameters
+    ----------
+    table : dict
+        :func:`hdtfusion.workcell.per_zone`'s result.
+
+    Returns
+    -------
+    list of str
+        The Markdown lines.
+    """
 
     def pct(x: float) -> str:
         return "" if not np.isfinite(x) else f"{100 * x:.1f} %"

@@ -96,6 +96,16 @@ class ErgonomicsMonitor:
         Returns the items of the steps it lets publish (often none): a step is published once a frame
         :data:`~hdtfusion.ergonomics.MIN_POSTURE_S` after its last one has come, since whether a posture
         lasted that long decides its scores.
+
+        Parameters
+        ----------
+        skeleton : Skeleton
+            An inertial skeleton.
+
+        Returns
+        -------
+        list of Item
+            As above.
         """
         if system_of(skeleton) != "xsens":
             return []
@@ -197,7 +207,20 @@ class PhysioMonitor:
         self.last: dict[str, dict[str, float]] = {}
 
     def push(self, source: str, item: Item) -> list[Item]:
-        """Take one signal item; returns the indicator items of the steps it completes."""
+        """Take one signal item; returns the indicator items of the steps it completes.
+
+        Parameters
+        ----------
+        source : str
+            The source's name.
+        item : Item
+            A signal item.
+
+        Returns
+        -------
+        list of Item
+            As above.
+        """
         if item.kind != "signal":
             return []
         p = item.payload
@@ -269,6 +292,16 @@ class PhysioMonitor:
 
         ``hrv: HR 74 bpm, RMSSD 24 ms | eda: tonic 4.1 µS, 2.0 SCR/min`` (what is known so far), or
         with ``short`` ``HR 74 RMSSD 24 ms | EDA 4.1 µS 2.0/min``.
+
+        Parameters
+        ----------
+        short : bool
+            The short form.
+
+        Returns
+        -------
+        str
+            As above.
         """
         parts = []
         h, e = self.last.get("hrv"), self.last.get("eda")

@@ -23,7 +23,18 @@ class RepeatLimit(logging.Filter):
         self._seen: dict[tuple, list] = {}  # key -> [window start, passed, held back]
 
     def filter(self, record: logging.LogRecord) -> bool:
-        """Keep a record unless the same one was kept within the interval."""
+        """Keep a record unless the same one was kept within the interval.
+
+        Parameters
+        ----------
+        record : logging.LogRecord
+            The record.
+
+        Returns
+        -------
+        bool
+            Whether to keep it.
+        """
         key = (record.name, record.levelno, str(record.msg))
         now = self.clock()
         entry = self._seen.get(key)
@@ -44,7 +55,13 @@ class RepeatLimit(logging.Filter):
 
 
 def setup(verbose: bool = False) -> None:
-    """Log to stderr, ``LEVEL name: message``, with :class:`RepeatLimit` on the handler."""
+    """Log to stderr, ``LEVEL name: message``, with :class:`RepeatLimit` on the handler.
+
+    Parameters
+    ----------
+    verbose : bool
+        Log debug messages too.
+    """
     logging.basicConfig(
         level=logging.DEBUG if verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
     )

@@ -97,6 +97,20 @@ def physiology_of_recording(
     Bad samples are handled as a live session handles them: RR values that are not seconds are left
     out, non-finite ECG and EDA samples filled in from their neighbours, chunks whose stamps a window
     refuses left out; each is counted (``masked``, ``skipped``) and said in the report.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The recording.
+    window_s, step_s : float
+        The windows and their step, seconds.
+    progress : bool
+        Show progress lines.
+
+    Returns
+    -------
+    PhysiologyResult
+        As above.
     """
     res = PhysiologyResult(window_s=float(window_s))
     found = _streams(path)
@@ -244,7 +258,18 @@ def _f(x: Any, fmt: str = ".1f") -> str:
 
 
 def physiology_lines(res: PhysiologyResult) -> list[str]:
-    """Return the report's sections on HRV and EDA (Markdown lines)."""
+    """Return the report's sections on HRV and EDA (Markdown lines).
+
+    Parameters
+    ----------
+    res : PhysiologyResult
+        The physiology of a recording.
+
+    Returns
+    -------
+    list of str
+        The Markdown lines.
+    """
     lines: list[str] = []
     for topic, n in res.masked.items():
         what = (
@@ -321,7 +346,22 @@ def physiology_lines(res: PhysiologyResult) -> list[str]:
 
 
 def write_physiology(res: PhysiologyResult, out: Path, *, plots: bool = True) -> list[Path]:
-    """``hrv.csv`` and ``eda.csv`` (the windows) and, with matplotlib, ``physiology.png``."""
+    """``hrv.csv`` and ``eda.csv`` (the windows) and, with matplotlib, ``physiology.png``.
+
+    Parameters
+    ----------
+    res : PhysiologyResult
+        The physiology of a recording.
+    out : Path
+        The folder.
+    plots : bool
+        Draw the figure.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
     files = [
         write_table(table, out / f"{name}.csv")
         for name, table in (("hrv", res.hrv), ("eda", res.eda))

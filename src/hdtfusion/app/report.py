@@ -267,7 +267,26 @@ def figure_ergonomic_angles(series, out: Path) -> Path:
 
 
 def write_figures(session, series, metrics, latency_us, out: Path) -> list[Path]:
-    """Draw the figures of the lab study (docs/validation.md) into ``out``; returns their paths."""
+    """Draw the figures of the lab study (docs/validation.md) into ``out``; returns their paths.
+
+    Parameters
+    ----------
+    session : SimulatedSession
+        The simulated session.
+    series : dict
+        The evaluations' series.
+    metrics : dict
+        The evaluations' figures.
+    latency_us : ndarray
+        The streaming aligner's latency per update.
+    out : Path
+        The folder.
+
+    Returns
+    -------
+    list of Path
+        As above.
+    """
     figures = [
         figure_path(session, series, out),
         figure_wrist_tag(session, series, out),
@@ -311,7 +330,15 @@ def jsonable(obj: Any):
 
 
 def write_metrics(metrics: dict, path: Path) -> None:
-    """``metrics.json`` (NaN written as null)."""
+    """``metrics.json`` (NaN written as null).
+
+    Parameters
+    ----------
+    metrics : dict
+        The figures.
+    path : Path
+        The JSON file.
+    """
     path.write_text(json.dumps(jsonable(metrics), indent=2) + "\n")
 
 
@@ -338,7 +365,24 @@ TARGET_TEXT = {
 
 
 def write_report(metrics: dict, figures: list[Path], out: Path, config_text: str) -> Path:
-    """``report.md``: the numbers, the targets (met or not, said plainly) and the figures."""
+    """``report.md``: the numbers, the targets (met or not, said plainly) and the figures.
+
+    Parameters
+    ----------
+    metrics : dict
+        The figures.
+    figures : list of Path
+        The figures to show.
+    out : Path
+        The folder.
+    config_text : str
+        The aligner's configuration in words.
+
+    Returns
+    -------
+    Path
+        The report.
+    """
     m = metrics
     lines = [
         "# hdtfusion demo: simulated walking-worker session",

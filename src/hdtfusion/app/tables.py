@@ -56,6 +56,24 @@ def step_table(
 
     Its first stamp, the worst RULA grand score and action level, the worst REBA final score and risk
     level, and the median of each of :data:`ANGLES` (NaN where the step has no finite value).
+
+    Parameters
+    ----------
+    stamps : ndarray, shape (T,)
+        The frames' stamps.
+    angles : JointAngles
+        Their angles.
+    rula : RulaScores
+        Their RULA scores.
+    reba : RebaScores
+        Their REBA scores.
+    starts : ndarray of int
+        The first frame of each step.
+
+    Returns
+    -------
+    dict of str to ndarray
+        The table's columns.
     """
     table: dict[str, np.ndarray] = {"stamp": stamps[starts]}
     table["rula_grand"] = np.maximum.reduceat(rula.grand, starts)
@@ -82,6 +100,18 @@ def write_table(table: dict[str, np.ndarray], path: Path) -> Path:
     """Return a table of equal-length columns as CSV.
 
     A header of the names, floats with 6 decimals, text as it is (quoted when it holds a comma).
+
+    Parameters
+    ----------
+    table : dict of str to ndarray
+        The columns.
+    path : Path
+        The CSV file.
+
+    Returns
+    -------
+    Path
+        The file.
     """
     names = list(table)
     with open(path, "w") as f:

@@ -55,6 +55,22 @@ def ergonomics_of_recording(path: Any, *, moving_topic: str | None = None, step_
 
     Joint angles, RULA, REBA and ISO zones of every inertial skeleton of a recording, and a table of
     one row per ``step_s`` seconds (the worst RULA and REBA scores and the median angles of the step).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The recording.
+    moving_topic : str, optional
+        The inertial skeleton topic (guessed when not given).
+    step_s : float
+        The table's step, seconds.
+    progress : bool
+        Show progress lines.
+
+    Returns
+    -------
+    WellbeingResult
+        As above.
     """
     from hdtfusion.adapters import mcap_io
 
@@ -86,6 +102,26 @@ def score_recording(
     The ergonomics are None, with ``why`` saying why, when the recording has physiological streams but
     no inertial skeleton; with neither, or when a ``moving_topic`` given cannot be scored, the
     ergonomics' error is raised.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The recording.
+    moving_topic : str, optional
+        The inertial skeleton topic.
+    step_s : float
+        The table's step, seconds.
+    progress : bool
+        Show progress lines.
+
+    Returns
+    -------
+    ergonomics : WellbeingResult or None
+        As above.
+    physiology : PhysiologyResult
+        As above.
+    why : str
+        As above.
     """
     from .physiology_report import physiology_of_recording
 
@@ -104,6 +140,20 @@ def high_share(levels: np.ndarray, stamps: np.ndarray, scored: np.ndarray | None
 
     Share of the scored time in action or risk levels 3 and 4 (``scored`` as for
     :func:`hdtfusion.ergonomics.time_in_levels`: pass ``reba.final > 0`` for REBA's risk levels).
+
+    Parameters
+    ----------
+    levels : ndarray of int
+        The levels per frame.
+    stamps : ndarray
+        Their stamps.
+    scored : ndarray of bool, optional
+        Which frames were scored.
+
+    Returns
+    -------
+    float
+        In [0, 1].
     """
     shares = E.time_in_levels(levels, stamps, scored=scored)
     return sum(shares.get(k, (0.0, 0.0))[1] for k in (3, 4))
@@ -131,6 +181,26 @@ def write_wellbeing(
     and the HRV and EDA of ``physiology`` (``hrv.csv``, ``eda.csv``, ``physiology.png``), each when
     given, and the zones of ``workcell`` (``zones.csv``, ``visits.csv``, ``intrusions.csv``,
     ``floor_plan.png``); returns the files.
+
+    Parameters
+    ----------
+    result : WellbeingResult or None
+        The ergonomics.
+    out : Path
+        The folder.
+    source : str
+        The recording's name, for the report.
+    plots : bool
+        Draw the figures.
+    physiology : PhysiologyResult, optional
+        The physiology.
+    workcell : WorkcellResult, optional
+        The zones.
+
+    Returns
+    -------
+    list of Path
+        The files written.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -74,6 +74,20 @@ class WorkcellMonitor:
         Take one aligned skeleton; ``up`` is the vertical in its frame when the workcell gives
         none (the alignment's current estimate of the suit's z axis), ``rula_level`` the latest RULA
         action level (for the zones' shares). Returns the items of this frame.
+
+        Parameters
+        ----------
+        skeleton : Skeleton
+            An aligned skeleton.
+        up : array_like, shape (3,), optional
+            As above.
+        rula_level : float, optional
+            The RULA action level now.
+
+        Returns
+        -------
+        list of Item
+            The items it completes.
         """
         if self.workcell.frame not in ("camera", skeleton.frame_id):
             if not self._frame_warned:
@@ -112,7 +126,13 @@ class WorkcellMonitor:
         return items
 
     def shares(self) -> np.ndarray:
-        """Each zone's share of its time so far in RULA action level 3-4 (NaN: no time yet)."""
+        """Each zone's share of its time so far in RULA action level 3-4 (NaN: no time yet).
+
+        Returns
+        -------
+        ndarray
+            As above.
+        """
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(self._time > 0, self._high / self._time, np.nan)
 
@@ -133,6 +153,16 @@ class WorkcellMonitor:
 
         Each zone as ``{"name", "kind", "bottom": (K, 3), "top": (K, 3), "rula_high_share"}`` in the
         workcell's frame (a zone without a height is drawn 2 m high).
+
+        Parameters
+        ----------
+        up : array_like, shape (3,), optional
+            The vertical in the skeletons' frame.
+
+        Returns
+        -------
+        list of dict
+            As above.
         """
         u = unit_up(self.workcell.up if up is None else up)
         B = floor_basis(u)
@@ -153,7 +183,13 @@ class WorkcellMonitor:
         return out
 
     def status(self) -> str:
-        """Return the zone part of the status line (empty before the first frame)."""
+        """Return the zone part of the status line (empty before the first frame).
+
+        Returns
+        -------
+        str
+            As above.
+        """
         s = self.state
         if s is None:
             return ""

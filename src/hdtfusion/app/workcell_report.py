@@ -66,6 +66,26 @@ def workcell_of_recording(
     it holds no aligned skeleton). ``ergonomics`` holds per-frame scores with ``stamps``, ``angles``,
     ``rula``, ``reba`` (a :class:`~hdtfusion.app.wellbeing.WellbeingResult` or a
     :class:`~hdtfusion.workcell.PostureSeries`).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The recording.
+    workcell : Workcell
+        The zones.
+    work_dir : Path
+        Where an aligned copy is written when needed.
+    ergonomics : WellbeingResult, optional
+        The recording's ergonomics.
+    physiology : PhysiologyResult, optional
+        Its physiology.
+    progress : bool
+        Show progress lines.
+
+    Returns
+    -------
+    WorkcellResult
+        As above.
     """
     from hdtfusion.adapters import mcap_io
 
@@ -156,6 +176,22 @@ def write_workcell(result: WorkcellResult, out: Path, *, plots: bool = True) -> 
     """``zones.csv``, ``visits.csv``, ``intrusions.csv`` and ``floor_plan.png`` into ``out``.
 
     Returns the report's lines and the files.
+
+    Parameters
+    ----------
+    result : WorkcellResult
+        The zones' indicators.
+    out : Path
+        The folder.
+    plots : bool
+        Draw the floor plan.
+
+    Returns
+    -------
+    lines : list of str
+        The report's lines.
+    files : list of Path
+        The files.
     """
     from .floorplan import zone_lines
 

@@ -49,6 +49,11 @@ def source_factory(kind: str, where: str) -> SourceFactory:
     where : str
         The configuration key the kind came from, named by the error.
 
+    Returns
+    -------
+    callable
+        ``factory(options) -> AsyncIterator[Item]``.
+
     Raises
     ------
     ConfigError
@@ -76,6 +81,11 @@ def sink_class(name: str, key: str) -> Any:
         The sink's name, also the extra that installs it (``mcap``, ``foxglove``, ``lsl``, ``ros2``).
     key : str
         The configuration key that asked for it, named by the error.
+
+    Returns
+    -------
+    type
+        The sink class.
 
     Raises
     ------

@@ -40,6 +40,24 @@ def run(
 
     Returns the :class:`Session`; ``session.ended`` says how it ended and ``session.recording`` is
     the :class:`~hdtfusion.outputs.SafeOutput` (None without a recording).
+
+    Parameters
+    ----------
+    config_path : str
+        The session file.
+    duration : float, optional
+        Seconds to run (the file's ``session.duration``).
+    output : str, optional
+        The recording (the file's ``session.output``).
+    force : bool
+        Replace an existing recording.
+    announce : bool
+        Print where it records and that it runs.
+
+    Returns
+    -------
+    Session
+        As above.
     """
     early = _EarlySignals()  # a SIGTERM or SIGHUP from now on stops the session, even before it starts
     try:

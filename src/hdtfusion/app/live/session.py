@@ -47,11 +47,23 @@ class StreamStats:
     arrivals: deque = field(default_factory=lambda: deque(maxlen=256))  # monotonic arrival times
 
     def rate(self) -> float:
-        """Items per second as they arrived (the last 256), NaN before two."""
+        """Items per second as they arrived (the last 256), NaN before two.
+
+        Returns
+        -------
+        float
+            As above.
+        """
         return S.arrival_rate(self.arrivals)
 
     def pace(self) -> str:
-        """Return the rate as text, or the count while there are too few items to tell a rate."""
+        """Return the rate as text, or the count while there are too few items to tell a rate.
+
+        Returns
+        -------
+        str
+            As above.
+        """
         rate = self.rate()
         return f"{rate:5.1f} Hz" if rate == rate else f"{self.count} item(s)"
 
@@ -153,7 +165,15 @@ class Session:
             self._sink.close(ended)
 
     def stop_on_signal(self, sig: signal.Signals, task: asyncio.Task | None) -> None:
-        """Stop the session on a signal (named in how it ended)."""
+        """Stop the session on a signal (named in how it ended).
+
+        Parameters
+        ----------
+        sig : signal.Signals
+            The signal.
+        task : asyncio.Task, optional
+            The task to cancel.
+        """
         self._signal = sig.name
         log.warning("%s: stopping the session", sig.name)
         if task is not None:
@@ -296,6 +316,16 @@ class Session:
         out, and the streams' rates and last values, as many of those as ``width`` (characters)
         leaves room for: first without their last values, then as a count, then none, and then the
         indicators in their short form (``RULA 3 REBA 4 | HR 74 RMSSD 23 ms | ...``).
+
+        Parameters
+        ----------
+        width : int, optional
+            Characters available.
+
+        Returns
+        -------
+        str
+            The line.
         """
         line = ""
         for short in (False, True):
@@ -351,7 +381,15 @@ class Session:
         yield []
 
     async def wait(self, duration: float | None = None, status: bool = False) -> None:
-        """Run until every source has ended, ``duration`` seconds have passed, or cancellation."""
+        """Run until every source has ended, ``duration`` seconds have passed, or cancellation.
+
+        Parameters
+        ----------
+        duration : float, optional
+            Seconds to run at most.
+        status : bool
+            Keep the status line on the terminal.
+        """
         t0 = time.monotonic()
         self._duration = duration
         while True:
@@ -373,22 +411,52 @@ class Fanout:
         self.aligned_sinks = [s for s in sinks if hasattr(s, "write_aligned")]  # (the method is optional)
 
     def write_item(self, source: str, item: Item) -> None:
-        """Hand an item to every sink."""
+        """Hand an item to every sink.
+
+        Parameters
+        ----------
+        source : str
+            The source's name.
+        item : Item
+            The item.
+        """
         for s in self.sinks:
             s.write_item(source, item)
 
     def write_step(self, step, frame_id: str) -> None:
-        """Hand an alignment step to every sink."""
+        """Hand an alignment step to every sink.
+
+        Parameters
+        ----------
+        step : AlignmentStep
+            The step.
+        frame_id : str
+            The markerless skeleton's frame.
+        """
         for s in self.sinks:
             s.write_step(step, frame_id)
 
     def write_aligned(self, source: str, skel: Skeleton) -> None:
-        """Hand the aligned skeleton to the sinks that take it."""
+        """Hand the aligned skeleton to the sinks that take it.
+
+        Parameters
+        ----------
+        source : str
+            The source's name.
+        skel : Skeleton
+            The aligned skeleton.
+        """
         for s in self.aligned_sinks:
             s.write_aligned(source, skel)
 
     def close(self, ended: str = "complete") -> None:
-        """Close every sink (telling those that take it how the session ended)."""
+        """Close every sink (telling those that take it how the session ended).
+
+        Parameters
+        ----------
+        ended : str
+            How the session ended.
+        """
         for s in self.sinks:
             try:
                 takes_ended = "ended" in inspect.signature(s.close).parameters

@@ -24,6 +24,11 @@ async def sim_source(options: dict) -> AsyncIterator[Item]:
     The markerless stream as ``reference``, the inertial one as ``moving``, and (unless ``physiology:
     false``) the worker's ECG and RR as a Polar H10 gives them (streams ``ecg``, ``rr``) and EDA as the
     PLUX does (``ch1_eda``).
+
+    Parameters
+    ----------
+    options : dict
+        ``speed``, ``physiology``, :class:`~hdtfusion.app.sim.ScenarioConfig` fields and ``name``.
     """
     from ..sim import ScenarioConfig, simulate
 

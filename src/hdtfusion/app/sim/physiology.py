@@ -100,6 +100,28 @@ def beat_series(
     :math:`RR_n = 60/HR(t_n) + a_{LF}\sin(2\pi\,0.1\,t_n) + a_{HF}\sin(2\pi f_b t_n) + \epsilon_n`
     (amplitudes in ms; :math:`\epsilon` white with ``jitter_ms``). An ectopic beat comes at 60-70 %
     of the normal interval and the next beat keeps the sinus rhythm (full compensatory pause).
+
+    Parameters
+    ----------
+    duration_s : float
+        Seconds.
+    heart_rate_bpm : float or callable
+        The heart rate, or a function of time.
+    rng : numpy.random.Generator
+        The random source.
+    lf_ms, hf_ms : float or callable
+        The LF and HF modulations' amplitudes (ms), or functions of time.
+    breathing_hz : float
+        The HF modulation's frequency.
+    jitter_ms : float
+        White jitter, ms.
+    ectopic_per_min : float
+        Premature beats per minute.
+
+    Returns
+    -------
+    Beats
+        The beats and their truth.
     """
     if callable(heart_rate_bpm):
         hr = heart_rate_bpm
@@ -152,7 +174,32 @@ def ecg_from_beats(
     bursts_per_min: float = 2.0,
     burst_uV: float = 120.0,
 ) -> np.ndarray:
-    """Return the ECG of ``beats`` sampled at ``rate_hz``, integer µV (sample ``k`` at ``k / rate_hz``)."""
+    """Return the ECG of ``beats`` sampled at ``rate_hz``, integer µV (sample ``k`` at ``k / rate_hz``).
+
+    Parameters
+    ----------
+    beats : Beats
+        The beats.
+    duration_s : float
+        Seconds.
+    rng : numpy.random.Generator
+        The random source.
+    rate_hz : float
+        The sampling rate.
+    noise_uV, wander_uV, mains_uV : float
+        White noise, baseline wander and mains interference, µV.
+    mains_hz : float
+        The mains frequency.
+    bursts_per_min : float
+        Bursts of electrode noise per minute.
+    burst_uV : float
+        Their amplitude.
+
+    Returns
+    -------
+    ndarray of int
+        µV.
+    """
     t = np.arange(int(duration_s * rate_hz)) / rate_hz
     x = np.zeros_like(t)
     for tb, ect in zip(beats.times_s, beats.ectopic):
@@ -186,6 +233,34 @@ def eda_signal(
 
     The tonic level is ``tonic_uS`` plus a slow drift of about ``drift_uS`` (plus
     ``tonic_extra_uS``, one value per sample, when given).
+
+    Parameters
+    ----------
+    duration_s : float
+        Seconds.
+    rate_hz : float
+        The sampling rate.
+    onsets_s : ndarray
+        The SCRs' onsets.
+    amplitudes_uS : ndarray
+        Their amplitudes.
+    rng : numpy.random.Generator
+        The random source.
+    tonic_uS : float
+        The tonic level.
+    drift_uS : float
+        Its drift.
+    noise_uS : float
+        White noise.
+    tonic_extra_uS : ndarray, optional
+        As above.
+
+    Returns
+    -------
+    eda : ndarray
+        µS.
+    tonic : ndarray
+        The true tonic level, µS.
     """
     t = np.arange(int(duration_s * rate_hz)) / rate_hz
     phase = rng.uniform(0, 2 * np.pi, 2)
@@ -244,7 +319,13 @@ class SimulatedPhysiology:
     stress_s: np.ndarray
 
     def notifications(self) -> list[tuple[float, np.ndarray]]:
-        """Return the strap's Heart Rate notifications: ``(time, RR values in s)``, in time order."""
+        """Return the strap's Heart Rate notifications: ``(time, RR values in s)``, in time order.
+
+        Returns
+        -------
+        list of (float, ndarray)
+            As above.
+        """
         notified, first = np.unique(self.rr_notified_s, return_index=True)
         bounds = np.r_[first, len(self.rr_s)]
         return [(float(t), self.rr_s[bounds[i] : bounds[i + 1]]) for i, t in enumerate(notified)]
@@ -255,6 +336,16 @@ class SimulatedPhysiology:
         The Polar H10's ECG in chunks of 73 samples (stream ``ecg``) and its RR notifications (``rr``), the
         PLUX EDA in chunks of 0.1 s (``ch1_eda``); ``(stamp of the last sample, stream, fields)`` in stamp
         order, the fields those of the adapters' signal items.
+
+        Parameters
+        ----------
+        start : float
+            The session's start, Unix seconds.
+
+        Returns
+        -------
+        list of (float, str, dict)
+            ``(stamp, stream, SignalChunk fields)`` in time order.
         """
         out = []
         n = 73
@@ -274,7 +365,18 @@ class SimulatedPhysiology:
         return out
 
     def in_stress(self, t: np.ndarray) -> np.ndarray:
-        """Tell, per time (s from the start), whether it falls inside a stress episode."""
+        """Tell, per time (s from the start), whether it falls inside a stress episode.
+
+        Parameters
+        ----------
+        t : ndarray
+            Seconds from the start.
+
+        Returns
+        -------
+        ndarray of bool
+            As above.
+        """
         t = np.asarray(t, dtype=float)
         out = np.zeros(t.shape, dtype=bool)
         for a, b in self.stress_s:
@@ -283,7 +385,20 @@ class SimulatedPhysiology:
 
 
 def stress_episodes(duration_s: float, cycle_s: float) -> np.ndarray:
-    """(E, 2) episodes: :data:`STRESS_PHASE` of every cycle that fits in the session."""
+    """(E, 2) episodes: :data:`STRESS_PHASE` of every cycle that fits in the session.
+
+    Parameters
+    ----------
+    duration_s : float
+        The session's length.
+    cycle_s : float
+        The cycle's length.
+
+    Returns
+    -------
+    ndarray, shape (E, 2)
+        Each episode's start and end, seconds.
+    """
     lo, hi = STRESS_PHASE
     starts = np.arange(0.0, duration_s, cycle_s)
     ep = np.stack([starts + lo * cycle_s, np.minimum(starts + hi * cycle_s, duration_s)], axis=1)
@@ -305,6 +420,26 @@ def simulate_physiology(
     episodes in every cycle: heart rate follows the workload and stress with a 20 s lag, the
     respiratory (HF) modulation shrinks under stress, premature beats come about once a minute,
     and SCRs come as a Poisson process of :data:`SCR_PER_MIN` with the tonic level raised by stress.
+
+    Parameters
+    ----------
+    duration_s : float
+        Seconds.
+    cycle_s : float
+        The assembly cycle's length.
+    activity_t : ndarray
+        The activity's times, s.
+    activity : ndarray of int
+        The activity codes.
+    rng : numpy.random.Generator
+        The random source.
+    eda_hz : float
+        The EDA's sampling rate.
+
+    Returns
+    -------
+    SimulatedPhysiology
+        The signals and their truth.
     """
     stress = stress_episodes(duration_s, cycle_s)
     grid = np.arange(0.0, duration_s + 2.0, 1.0)

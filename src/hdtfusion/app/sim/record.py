@@ -24,6 +24,22 @@ def write_session(path, session: SimulatedSession, *, progress: bool = True, mar
     ``/markerless/markers`` (MarkerArray at 10 Hz for a quick look in Foxglove), and the worker's
     physiology as the devices' adapters record it (``/polar_h10/ecg``, ``/polar_h10/rr``,
     ``/plux/ch1_eda``). Returns the number of messages written.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The MCAP file.
+    session : SimulatedSession
+        The session.
+    progress : bool
+        Show a progress line.
+    markers : bool
+        Also write the skeletons as MarkerArrays.
+
+    Returns
+    -------
+    int
+        The messages written.
     """
     from hdtfusion.adapters.mcap_io import COLORS, Recorder
 
@@ -63,6 +79,20 @@ def write_session_xdf(path, session: SimulatedSession, *, prefix: str = "hdtfusi
     (``<prefix>:polar_h10/ecg``, ...), described by the live outlets' own descriptions
     (:func:`hdtfusion.adapters.lsl.stream_header`: ``hdtfusion convert`` puts each back on its topic and
     maps the LSL clock to Unix time), with a clock offset every 5 s. Returns the samples written.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The XDF file.
+    session : SimulatedSession
+        The session.
+    prefix : str
+        The streams' name prefix.
+
+    Returns
+    -------
+    int
+        The samples written.
     """
     import numpy as np
 

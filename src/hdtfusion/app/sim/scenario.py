@@ -141,7 +141,18 @@ class ScenarioConfig:
             )
 
     def replace(self, **changes) -> ScenarioConfig:
-        """Return a copy with some fields changed (checked again)."""
+        """Return a copy with some fields changed (checked again).
+
+        Parameters
+        ----------
+        **changes : Any
+            Fields and their new values.
+
+        Returns
+        -------
+        ScenarioConfig
+            The copy.
+        """
         return dataclasses.replace(self, **changes)
 
 
@@ -232,6 +243,16 @@ class SimulatedSession:
 
         ``(stamp, is_reference, skeleton)`` in stamp order (an inertial sample first on equal stamps), up to
         the stamp ``until``.
+
+        Parameters
+        ----------
+        until : float, optional
+            The last stamp, exclusive.
+
+        Returns
+        -------
+        iterator of (float, bool, Skeleton)
+            As above.
         """
         import heapq
         import itertools
@@ -250,6 +271,18 @@ class SimulatedSession:
 
         :func:`hdtfusion.align_sequence` of the session's arrays (the markerless frames with a
         body as reference, the inertial ones as moving; with their confidences unless told not).
+
+        Parameters
+        ----------
+        config : AlignerConfig, optional
+            The aligner's configuration.
+        confidences : bool
+            Pass the markerless confidences.
+
+        Returns
+        -------
+        SequenceAlignment
+            The alignment.
         """
         from ...batch import align_sequence
 
@@ -614,7 +647,18 @@ def _tracking_faults(
 
 
 def simulate(config: ScenarioConfig | None = None) -> SimulatedSession:
-    """Simulate a session (deterministic for ``config.seed``)."""
+    """Simulate a session (deterministic for ``config.seed``).
+
+    Parameters
+    ----------
+    config : ScenarioConfig, optional
+        The scenario (the default one).
+
+    Returns
+    -------
+    SimulatedSession
+        The session and its truth.
+    """
     cfg = config or ScenarioConfig()
     rng = np.random.default_rng(cfg.seed)
     segs = _schedule(cfg, rng)
@@ -694,6 +738,16 @@ def demo_workcell(frame: str = "world"):
     ``frame="world"`` gives it in world coordinates (z up, floor at 0); ``frame="camera"`` in the
     simulated camera's frame (``depth_camera_link``, y down and tilted), as a lab would measure it
     for a live session, whose zones are in the reference skeleton's frame.
+
+    Parameters
+    ----------
+    frame : {"world", "camera"}
+        The zones' frame.
+
+    Returns
+    -------
+    Workcell
+        The workcell.
     """
     from ...workcell import Workcell, Zone
 
@@ -713,7 +767,18 @@ def demo_workcell(frame: str = "world"):
 
 
 def workcell_in_camera(world):
-    """Return a workcell given in world coordinates (z up, floor at z = 0) in the simulated camera's frame."""
+    """Return a workcell given in world coordinates (z up, floor at z = 0) in the simulated camera's frame.
+
+    Parameters
+    ----------
+    world : Workcell
+        A workcell in world coordinates.
+
+    Returns
+    -------
+    Workcell
+        The same zones in the camera's frame.
+    """
     from ...workcell import Workcell, Zone, floor_basis
 
     T_cw = _camera().inverse()
