@@ -10,6 +10,7 @@ recording that fails gives a row with its error and does not stop the others. Th
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import re
@@ -363,6 +364,10 @@ def run_batch(
                 _collect(distributed, client, futures, limits, rows, bar)
         except KeyboardInterrupt:
             _quiet_dask()  # cancelling tasks and stopping workers is what the user asked for: not news
+            if cluster is not None:  # our own workers too: their shutdown's races (a heartbeat to a closing
+                with contextlib.suppress(Exception):  # scheduler) are not news either
+                    client.run(_quiet_dask)
+                    client.run(_quiet_dask, nanny=True)
             client.cancel([f for f, _ in futures.values()])
             interrupted = [rows.get(str(p)) or dict(_empty_row(str(p)), error="interrupted") for p in paths]
             write_summary(interrupted, out / "summary.parquet")  # what was done, kept
