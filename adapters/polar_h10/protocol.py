@@ -3,7 +3,7 @@
 Commands, control-point responses, settings, features and data frames, as pure functions over bytes
 (no Bluetooth here; importing this never imports bleak).
 
-Layouts (POLAR_PMD.md): a command is ``[op][type | recording << 7][params]``; a response indication
+Layouts (docs/sensors.md): a command is ``[op][type | recording << 7][params]``; a response indication
 is ``F0 op type status more [params]``; settings are TLVs ``[type][count][count × value]``; a data
 notification is ``[type][u64 timestamp, ns since 2000-01-01, of the last sample][frame type][payload]``
 with frame-type bit 7 meaning delta-compressed.
@@ -371,7 +371,7 @@ class PmdFrame:
     samples : ndarray
         ``(n,)`` µV for ECG, ``(n, 3)`` mG for ACC.
     sample_timestamps_ns : ndarray of int64, shape (n,)
-        Per-sample sensor times (POLAR_PMD.md §8).
+        Per-sample sensor times (:func:`sample_timestamps`).
     """
 
     measurement_type: int
@@ -402,7 +402,7 @@ def _le_ints(raw: bytes, width: int, signed: bool = True) -> np.ndarray:
 
 
 def _delta_decode(payload: bytes, channels: int, resolution_bits: int, data: bytes) -> np.ndarray:
-    """Delta-compressed samples (POLAR_PMD.md §7).
+    """Delta-compressed samples.
 
     A reference sample, then blocks of ``[width][count]`` + an LSB-first bit stream of interleaved,
     sign-extended deltas.
@@ -448,7 +448,7 @@ def sample_timestamps(
     """Return the sensor time of each sample of a frame.
 
     Per-sample sensor times: spread from the previous frame's timestamp when known, else back from
-    this one at the sample rate; the last sample is exactly ``timestamp_ns`` (SDK rule, §8).
+    this one at the sample rate; the last sample is exactly ``timestamp_ns`` (the SDK's rule).
 
     Parameters
     ----------

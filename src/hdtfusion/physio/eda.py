@@ -73,7 +73,8 @@ __all__ = [
     "scr_peaks",
 ]
 
-#: Rate of the analysis grid (Hz): inputs at 60 Hz and more are reduced to it by block medians.
+#: Rate of the analysis grid (Hz): inputs at 60 Hz and more are reduced to it (a running median, then every
+#: ``fs // 20``-th sample).
 ANALYSIS_HZ = 20.0
 #: Low-pass corner of the smoothed conductance (Hz).
 SMOOTH_HZ = 1.0
