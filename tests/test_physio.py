@@ -945,3 +945,22 @@ def test_a_gap_that_leaves_no_long_enough_run_gives_nan_lf():
     breaks[np.cumsum([r.size for r in runs])[:-1]] = True
     f = hrv_frequency(both, breaks=breaks)
     assert math.isnan(f.lf_ms2) and f.hf_ms2 > 0
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.lists(st.integers(1, 3000), min_size=3, max_size=40), st.integers(0, 2**31 - 1))
+def test_an_eda_window_gives_the_same_results_however_its_samples_are_cut(cuts, seed):
+    """After its first push, an ``EdaWindow`` gives the same results for contiguous samples pushed in
+    any cut (the whole-recording report pushes runs of contiguous chunks at once)."""
+    rng = np.random.default_rng(seed)
+    onsets = np.sort(rng.uniform(5, 170, 10))
+    eda, _ = eda_signal(180, 100, onsets, rng.uniform(0.05, 0.5, 10), rng)
+    stamps = 1767254400.0 + np.arange(eda.size) / 100
+    bounds = np.unique(np.clip(np.cumsum(cuts), 1, eda.size - 1))
+    chunks = np.split(np.arange(eda.size), bounds)
+    one, joined = (hf.physio.EdaWindow(30, 5, sampling_rate_hz=100) for _ in range(2))
+    a = [r for c in chunks for r in one.push(eda[c], stamps[c])]
+    rest = np.concatenate(chunks[1:])
+    b = joined.push(eda[chunks[0]], stamps[chunks[0]]) + joined.push(eda[rest], stamps[rest])
+    assert len(a) == len(b) > 20
+    np.testing.assert_equal([vars(r) for r in a], [vars(r) for r in b])  # (NaN equal to NaN)

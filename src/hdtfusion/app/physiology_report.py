@@ -187,10 +187,20 @@ def _eda(path: Any, topic: str, res: PhysiologyResult, window_s: float, step_s: 
     window = physio.EdaWindow(window_s, step_s, sampling_rate_hz=float(chunks[0]["sample_rate"]) or None)
     eda_out: list[physio.EdaIndicators] = []
     kept = []
-    for c in chunks:
-        v = _filled(res, topic, np.asarray(c["values"], dtype=float).reshape(-1))
-        if v.size and _pushed(res, topic, eda_out, window.push, v, np.asarray(c["stamps"], dtype=float)):
-            kept.append(dict(c, values=v))
+    for run in _contiguous_runs([(_filled(res, topic, _values(c)), np.asarray(c["stamps"], float)) for c in chunks]):
+        # a run of contiguous chunks goes in as one push (the same windows: the window's results depend
+        # on the samples, not on how they were cut); a run the window refuses, chunk by chunk as they came
+        if len(run) > 1:
+            try:
+                eda_out += window.push(np.concatenate([v for _, v, _ in run]), np.concatenate([t for _, _, t in run]))
+            except InputError:
+                pass
+            else:
+                kept += [dict(chunks[i], values=v) for i, v, _ in run]
+                continue
+        for i, v, t in run:
+            if v.size and _pushed(res, topic, eda_out, window.push, v, t):
+                kept.append(dict(chunks[i], values=v))
     res.eda = _table(eda_out, EDA_NAMES)
     if not kept:
         return
@@ -209,6 +219,32 @@ def _eda(path: Any, topic: str, res: PhysiologyResult, window_s: float, step_s: 
     }
     k = max(1, eda.size // 8000)
     res.eda_series = (stamps[::k], eda[::k])
+
+
+def _values(chunk: dict) -> np.ndarray:
+    return np.asarray(chunk["values"], dtype=float).reshape(-1)
+
+
+#: The largest step (s) between one chunk's last stamp and the next's first that still joins them into one push.
+CONTIGUOUS_S = 1.0
+
+
+def _contiguous_runs(parts: list[tuple[np.ndarray, np.ndarray]]) -> list[list[tuple[int, np.ndarray, np.ndarray]]]:
+    """Group consecutive chunks ``(values, stamps)`` whose stamps increase and follow each other.
+
+    Each run is a list of ``(index, values, stamps)``; a chunk whose stamps do not increase, or that
+    starts more than :data:`CONTIGUOUS_S` after the last one ended, starts a new run. The first chunk
+    is a run of its own: a window's first push sets where its steps begin.
+    """
+    runs: list[list[tuple[int, np.ndarray, np.ndarray]]] = []
+    last = -np.inf
+    for i, (v, t) in enumerate(parts):
+        ordered = t.size == v.size and t.size > 0 and bool(np.all(np.diff(t) > 0))
+        if not (ordered and last < t[0] <= last + CONTIGUOUS_S) or len(runs) < 2:
+            runs.append([])
+        runs[-1].append((i, v, t))
+        last = float(t[-1]) if ordered else np.inf
+    return runs
 
 
 def _valid_rr(res: PhysiologyResult, topic: str, rr: np.ndarray) -> np.ndarray:
