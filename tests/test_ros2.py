@@ -463,25 +463,29 @@ def test_the_sink_publishes_per_category_with_diagnostics(graph):
 
 
 # --- the commands ------------------------------------------------------------------------------------------
-def _line_containing(proc, text: str, poke, timeout_s: float = 60.0) -> str:
-    """The first line of ``proc``'s stderr that contains ``text``, calling ``poke()`` every 0.2 s
-    until it comes (a message sent again until the process says it has one)."""
-    import queue
+def _line_containing(proc, text: str, poke, max_pokes: int = 600) -> str:
+    """The first line of ``proc``'s stderr that contains ``text``, calling ``poke()`` (a message sent
+    again) until the process says it, or ends without saying it; at most ``max_pokes`` times."""
     import threading
 
-    lines: queue.Queue = queue.Queue()
-    threading.Thread(target=lambda: [lines.put(line) for line in proc.stderr], daemon=True).start()
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+    said: list[str] = []
+    heard = threading.Event()  # set by the line, or by the end of the process's stderr
+
+    def listen() -> None:
+        for line in proc.stderr:
+            said.append(line)
+            if text in line:
+                break
+        heard.set()
+
+    threading.Thread(target=listen, daemon=True).start()
+    for _ in range(max_pokes):
         poke()
-        try:
-            while True:
-                line = lines.get(timeout=0.2)
-                if text in line:
-                    return line
-        except queue.Empty:
-            continue
-    raise AssertionError(f"no line with {text!r} within {timeout_s:g} s")
+        if heard.wait(0.2):  # (the pace of the pokes, not a limit: the event decides)
+            break
+    found = [line for line in said if text in line]
+    assert found, f"the process did not say {text!r} after {max_pokes} messages: {''.join(said)[-2000:]}"
+    return found[0]
 
 
 def _cli(*args, timeout=60, **kw):

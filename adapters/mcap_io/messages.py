@@ -157,6 +157,11 @@ def schema_for(ros_name: str) -> bytes:
     return schema_text(f"{pkg}/{t}", DEFINITIONS)
 
 
+#: The MCAP channel metadata key that names a skeleton topic's joint system (``kinect``, ``xsens``, ...):
+#: written by :class:`~hdtfusion.adapters.mcap_io.Recorder`, read by the skeleton readers.
+SYSTEM_KEY = "joint_system"
+
+
 def stamp_to_ros(stamp: float) -> tuple[int, int]:
     """Float seconds -> (sec, nanosec) with 0 <= nanosec < 1e9."""
     ns = round(stamp * 1e9)
@@ -779,9 +784,7 @@ class SkeletonEncoder:
         T = len(stamps)
         out: list[bytes] = []
         known = np.isfinite(positions).all(axis=2)
-        ns = np.round(np.asarray(stamps, dtype=np.float64) * 1e9).astype(np.int64)
-        sec = (ns // 1_000_000_000).astype(np.int32).view(np.uint32)
-        nsec = (ns % 1_000_000_000).astype(np.uint32)
+        sec, nsec = (a.astype(np.int32).view(np.uint32) for a in _ros_times(stamps))
         # runs of frames with the same known joints (one layout), in blocks of at most BLOCK rows
         starts = np.flatnonzero(np.r_[True, (known[1:] != known[:-1]).any(axis=1)]) if T else np.zeros(0, int)
         bounds = [(int(a), int(b)) for a, b in zip(starts, np.r_[starts[1:], T])]

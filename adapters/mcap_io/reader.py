@@ -207,6 +207,24 @@ class Decoders:
 
     def __init__(self) -> None:
         self._by_schema: dict[int, tuple[str, Codec]] = {}
+        self._systems: dict[int, str | None] = {}
+
+    def system(self, channel) -> str | None:
+        """Return :func:`channel_system` of a channel, looked up once per channel id.
+
+        Parameters
+        ----------
+        channel : Channel
+            A skeleton topic's channel.
+
+        Returns
+        -------
+        str or None
+            The joint system it names, if a known one.
+        """
+        if channel.id not in self._systems:
+            self._systems[channel.id] = channel_system(channel)
+        return self._systems[channel.id]
 
     def get(self, schema) -> tuple[str, Codec]:
         """Return the normalised type name and the codec of a schema."""
@@ -227,8 +245,7 @@ class Decoders:
         return hit
 
 
-#: The channel metadata key that names a skeleton topic's joint system (``kinect``, ``xsens``, ...).
-SYSTEM_KEY = "joint_system"
+SYSTEM_KEY = M.SYSTEM_KEY
 
 
 def channel_system(channel) -> str | None:
@@ -354,18 +371,18 @@ def standard_layout(codec: Codec, t: str) -> bool:
     return cached
 
 
-def _decoded(path, topic: str, kind: str, decode) -> Iterator:
+def _decoded(path, topic: str, kind: str, decode, decoders: Decoders | None = None) -> Iterator:
     """Yield the decoded messages of one topic of a known kind.
 
     ``decode(type, codec, data, channel)`` of each message of one topic whose type hdtfusion reads as
     ``kind`` (see :data:`UNDERSTOOD`). A missing topic, a topic without a schema or of another kind
     raises :class:`RecordingError`; a message whose bytes do not match its schema is skipped with a
-    warning (the first five, then a count).
+    warning (the first five, then a count). ``decoders`` are the codecs to use (new ones by default).
     """
     infos = {t.topic: t for t in topics(path, time_ranges=False)}
     if topic not in infos:
         raise RecordingError(f"{path} has no topic {topic!r}; it has {sorted(infos)}")
-    decoders = Decoders()
+    decoders = decoders or Decoders()
     skips = Skips(topic)
     for schema, ch, msg in iter_raw(path, [topic]):
         if schema is None:
@@ -413,14 +430,12 @@ def read_skeletons(path, topic: str, *, skeleton_id: int | None = None) -> Itera
     body (marker id = body_id * 100 + joint). ``skeleton_id`` keeps only that body. A message whose
     bytes do not match its schema is skipped with a warning.
     """
-    systems: dict[int, str | None] = {}
+    decoders = Decoders()
 
     def decode(t: str, codec: Codec, data: bytes, ch) -> list[hf.Skeleton]:
-        if ch.id not in systems:
-            systems[ch.id] = channel_system(ch)
-        return skeletons_from(t, codec, data, system=systems[ch.id])
+        return skeletons_from(t, codec, data, system=decoders.system(ch))
 
-    for skels in _decoded(path, topic, "skeleton", decode):
+    for skels in _decoded(path, topic, "skeleton", decode, decoders):
         for s in skels:
             if skeleton_id is None or s.skeleton_id == skeleton_id:
                 yield s
@@ -605,7 +620,7 @@ def first_skeletons(path, wanted: list[str]) -> dict[str, hf.Skeleton]:
             continue
         t, codec = decoders.get(schema)
         try:
-            skels = skeletons_from(t, codec, msg.data, system=channel_system(ch))
+            skels = skeletons_from(t, codec, msg.data, system=decoders.system(ch))
         except (hf.ProtocolError, hf.InputError):
             continue
         if skels:

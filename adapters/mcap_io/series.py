@@ -29,7 +29,6 @@ from .reader import (
     Decoders,
     RecordingError,
     Skips,
-    channel_system,
     iter_raw,
     skeletons_from,
     standard_layout,
@@ -137,13 +136,13 @@ def read_skeleton_series(path: Any, topic: str) -> SkeletonSeries:
         raise RecordingError(f"{path} has no topic {topic!r}; it has {sorted(infos)}")
     decoders = Decoders()
     builder = SeriesBuilder(topic)
-    for schema, _ch, msg in iter_raw(path, [topic]):
+    for schema, ch, msg in iter_raw(path, [topic]):
         if schema is None:
             raise RecordingError(f"topic {topic!r} has no schema")
         t, codec = decoders.get(schema)
         if UNDERSTOOD.get(t) != "skeleton":
             raise RecordingError(f"topic {topic!r} has type {schema.name}, which is not a skeleton type")
-        builder.add(t, codec, bytes(msg.data), msg.log_time, system=builder.system or channel_system(_ch))
+        builder.add(t, codec, bytes(msg.data), msg.log_time, system=decoders.system(ch))
     return builder.series(path)
 
 

@@ -46,7 +46,7 @@ class MessageWriter:
 
     def _describe_skeletons(self, topic: str, system: str | None) -> None:
         if system is not None and topic not in self.topic_metadata:
-            self.topic_metadata[topic] = {"joint_system": system}
+            self.topic_metadata[topic] = {M.SYSTEM_KEY: system}
 
     def write(self, topic: str, ros_type: str, data: bytes, log_time: float) -> None:
         """Send one serialized message (CDR with its encapsulation header); ``log_time`` in Unix seconds."""
@@ -249,8 +249,9 @@ class MessageWriter:
         for g, mask in enumerate(masks):
             rows = np.flatnonzero(group.reshape(-1) == g)
             seg = np.array([k for a, b in pairs if mask[a] and mask[b] for k in (a, b)], dtype=np.int64)
-            joints = positions[rows][:, mask]
-            lines = positions[rows][:, seg] if seg.size else np.empty((len(rows), 0, 3))
+            frames = positions[rows]
+            joints = frames[:, mask]
+            lines = frames[:, seg] if seg.size else np.empty((len(rows), 0, 3))
             for i, data in zip(
                 rows.tolist(), M.encode_marker_arrays(np.repeat(st[rows, None], 2, 1), spec, [joints, lines])
             ):

@@ -219,13 +219,12 @@ class _AlignJob:
         order they were recorded (the order a live aligner would have seen).
         """
         from hdtfusion.adapters import mcap_io
-        from hdtfusion.adapters.mcap_io.reader import Decoders, channel_system, skeletons_from
+        from hdtfusion.adapters.mcap_io.reader import Decoders, skeletons_from
         from hdtfusion.adapters.mcap_io.series import SeriesBuilder
 
         plan, decoders = self.plan, Decoders()
         wanted = (plan.reference_topic, plan.moving_topic)
         builders = {t: SeriesBuilder(t) for t in wanted} if self.batch else {}
-        systems: dict[str, str | None] = {}
         label = "copying and reading" if self.batch else "copying and aligning"
         with Progress(plan.total, label, enabled=progress) as bar:
             for k, (schema, ch, msg) in enumerate(mcap_io.iter_raw(plan.source, strict=strict)):
@@ -237,13 +236,11 @@ class _AlignJob:
                 if ch.topic not in wanted:
                     continue
                 t, codec = decoders.get(schema)
-                if ch.topic not in systems:
-                    systems[ch.topic] = channel_system(ch)
                 if self.batch:  # columns: decoded together after the pass
-                    builders[ch.topic].add(t, codec, bytes(msg.data), msg.log_time, system=systems[ch.topic])
+                    builders[ch.topic].add(t, codec, bytes(msg.data), msg.log_time, system=decoders.system(ch))
                     continue
                 try:
-                    skels = skeletons_from(t, codec, msg.data, system=systems[ch.topic])
+                    skels = skeletons_from(t, codec, msg.data, system=decoders.system(ch))
                 except (hf.ProtocolError, hf.InputError) as exc:
                     self.skipped["undecodable message"] += 1
                     log.warning("%s: skipped a message at log time %d: %s", ch.topic, msg.log_time, exc)

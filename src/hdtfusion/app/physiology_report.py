@@ -187,7 +187,11 @@ def _eda(path: Any, topic: str, res: PhysiologyResult, window_s: float, step_s: 
     window = physio.EdaWindow(window_s, step_s, sampling_rate_hz=float(chunks[0]["sample_rate"]) or None)
     eda_out: list[physio.EdaIndicators] = []
     kept = []
-    for run in _contiguous_runs([(_filled(res, topic, _values(c)), np.asarray(c["stamps"], float)) for c in chunks]):
+    parts = [
+        (_filled(res, topic, np.asarray(c["values"], float).reshape(-1)), np.asarray(c["stamps"], float))
+        for c in chunks
+    ]
+    for run in _contiguous_runs(parts):
         # a run of contiguous chunks goes in as one push (the same windows: the window's results depend
         # on the samples, not on how they were cut); a run the window refuses, chunk by chunk as they came
         if len(run) > 1:
@@ -219,10 +223,6 @@ def _eda(path: Any, topic: str, res: PhysiologyResult, window_s: float, step_s: 
     }
     k = max(1, eda.size // 8000)
     res.eda_series = (stamps[::k], eda[::k])
-
-
-def _values(chunk: dict) -> np.ndarray:
-    return np.asarray(chunk["values"], dtype=float).reshape(-1)
 
 
 #: The largest step (s) between one chunk's last stamp and the next's first that still joins them into one push.

@@ -172,7 +172,7 @@ def hrv_frequency(nn_s: Any, *, method: str = "welch", breaks: Any = None) -> Hr
         Too short a series, values that are not seconds, ``breaks`` of the wrong shape, or an
         unknown ``method``.
     """
-    from .nonlinear import successive_pairs
+    from .nonlinear import check_breaks
     from .rr import RrCleaning
 
     if method not in ("welch", "lombscargle"):
@@ -180,9 +180,7 @@ def hrv_frequency(nn_s: Any, *, method: str = "welch", breaks: Any = None) -> Hr
     if isinstance(nn_s, RrCleaning):
         nn_s = nn_s.nn_s
     nn = 1000.0 * intervals(nn_s, "nn_s")
-    if breaks is not None:
-        successive_pairs(nn, breaks)  # (the one check of a ``breaks`` mask)
-    runs = _runs(nn, breaks)
+    runs = _runs(nn, check_breaks(nn, breaks))
     times = [np.cumsum(r) / 1000.0 for r in runs]
     longest = int(np.argmax([t[-1] - t[0] for t in times]))
     duration = times[longest][-1] - times[longest][0]
@@ -220,14 +218,14 @@ def hrv_frequency(nn_s: Any, *, method: str = "welch", breaks: Any = None) -> Hr
     )
 
 
-def _runs(nn: np.ndarray, breaks: Any) -> list[np.ndarray]:
+def _runs(nn: np.ndarray, breaks: np.ndarray | None) -> list[np.ndarray]:
     """Return the runs of contiguous intervals (the whole series without ``breaks``).
 
     Runs of one interval, which have no spectrum, are left out unless there is nothing else.
     """
     if breaks is None:
         return [nn]
-    starts = np.flatnonzero(np.asarray(breaks))
+    starts = np.flatnonzero(breaks)
     cuts = np.unique(np.concatenate(([0], starts, [len(nn)])))
     runs = [nn[a:b] for a, b in itertools.pairwise(cuts.tolist()) if b > a]
     return [r for r in runs if len(r) > 1] or runs
@@ -238,20 +236,20 @@ def _welch_runs(times: list[np.ndarray], runs: list[np.ndarray], longest: int) -
 
     The segment length is that of one run alone (:func:`_welch`), capped by the longest run.
     """
-    f, p = _welch(times[longest], runs[longest])
     if len(runs) == 1:
-        return f, p
+        return _welch(times[0], runs[0])
     nperseg = min(len(_grid(times[longest])), int(WELCH_SEGMENT_S * RESAMPLE_HZ))
-    total = np.zeros_like(p)
-    count = 0
+    f, total, count = None, 0.0, 0
     for t, nn in zip(times, runs):
         n = len(_grid(t))
         if n < nperseg:
-            continue  # shorter than a segment: no segment fits in it
+            continue  # shorter than a segment: no segment fits in it (the longest run always has one)
         segments = 1 + (n - nperseg) // (nperseg // 2)
-        total += segments * _welch(t, nn, nperseg)[1]
+        f, p = _welch(t, nn, nperseg)
+        total = total + segments * p
         count += segments
-    return f, total / count
+    assert f is not None  # (the longest run has a segment)
+    return f, np.asarray(total) / count
 
 
 def _lombscargle_runs(

@@ -36,7 +36,7 @@ import numpy as np
 from ..errors import InputError
 from ._checks import AsDict, intervals
 
-__all__ = ["DFA_SCALES", "SAMPEN_M", "SAMPEN_R", "HrvNonlinear", "hrv_nonlinear", "successive_pairs"]
+__all__ = ["DFA_SCALES", "SAMPEN_M", "SAMPEN_R", "HrvNonlinear", "check_breaks", "hrv_nonlinear", "successive_pairs"]
 
 #: Box sizes of DFA alpha1 (beats).
 DFA_SCALES = tuple(range(4, 17))
@@ -77,13 +77,39 @@ def successive_pairs(nn: np.ndarray, breaks: Any = None) -> tuple[np.ndarray, np
         The first and second interval of each pair.
     """
     a, b = nn[:-1], nn[1:]
-    if breaks is None:
+    mask = check_breaks(nn, breaks)
+    if mask is None:
         return a, b
+    keep = ~mask[1:]
+    return a[keep], b[keep]
+
+
+def check_breaks(nn: np.ndarray, breaks: Any) -> np.ndarray | None:
+    """Return ``breaks`` as one bool per interval (None for none), the one check of such a mask.
+
+    Parameters
+    ----------
+    nn : ndarray, shape (n,)
+        NN intervals.
+    breaks : array_like of bool, shape (n,), or None
+        True where an interval does not follow the one before it.
+
+    Returns
+    -------
+    ndarray of bool, shape (n,), or None
+        The mask.
+
+    Raises
+    ------
+    InputError
+        For a mask of another shape or type.
+    """
+    if breaks is None:
+        return None
     m = np.asarray(breaks)
     if m.shape != nn.shape or m.dtype != bool:
         raise InputError(f"Expected `breaks` as {len(nn)} booleans (one per interval), got {m.dtype} {m.shape}.")
-    keep = ~m[1:]
-    return a[keep], b[keep]
+    return m
 
 
 def hrv_nonlinear(nn_s: Any, *, breaks: Any = None) -> HrvNonlinear:

@@ -13,7 +13,7 @@ from .plugins import sink_class, source_factory
 
 __all__ = ["LiveConfig", "SourceSpec"]
 
-_SESSION_SPEC = {
+_SESSION_OPTIONS = {
     "duration": S.optional(S.positive),
     "output": S.optional(S.string),
     "status": S.boolean,
@@ -23,7 +23,7 @@ _SESSION_SPEC = {
     "ros2": S.anything,
     "wellbeing": S.anything,
 }
-_WELLBEING_SPEC = {
+_WELLBEING_OPTIONS = {
     "step_s": S.positive,
     "alert_after_s": S.positive,
     "physio_window_s": S.positive,
@@ -129,7 +129,7 @@ class LiveConfig:
 
 
 def _session_section(sess: Any) -> Mapping:
-    sess = S.check_options(sess, _SESSION_SPEC, "session") if isinstance(sess, Mapping) else sess
+    sess = S.check_options(sess, _SESSION_OPTIONS, "session") if isinstance(sess, Mapping) else sess
     if not isinstance(sess, Mapping):
         raise ConfigError("expected a mapping", key="session")
     return sess
@@ -155,7 +155,7 @@ def _sink_options(sess: Mapping) -> dict[str, dict]:
 def _wellbeing(wb: Any) -> dict | None:
     if wb is False or wb is None:
         return None
-    wb = S.check_options({} if wb is True else wb, _WELLBEING_SPEC, "session.wellbeing")
+    wb = S.check_options({} if wb is True else wb, _WELLBEING_OPTIONS, "session.wellbeing")
     if wb.get("physio_step_s", 5.0) > wb.get("physio_window_s", 60.0):
         raise ConfigError("expected physio_step_s <= physio_window_s", key="session.wellbeing.physio_step_s")
     return wb
