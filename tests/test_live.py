@@ -647,18 +647,12 @@ def test_a_looping_replay_restarts_the_aligner_and_the_ergonomics_instead_of_fai
     async def twice(options):
         for _ in range(2):  # the same recording again: its stamps start over
             for _, is_ref, s in events:
-                yield live.Item("markerless" if is_ref else "inertial", "skeleton", s.stamp, s,
-                                "reference" if is_ref else "moving")  # fmt: skip
+                yield _skeleton_item(is_ref, s)
                 await asyncio.sleep(0)
 
     live.register_source("twice", twice)
 
-    async def main():
-        async with live.Session({"session": {"status": False}, "sources": [{"kind": "twice"}]}) as s:
-            await s.wait(duration=20.0)
-        return s
-
-    s = asyncio.run(asyncio.wait_for(main(), 60))
+    s = _run_session("twice")
     n_ref = sum(1 for _, is_ref, _ in events if is_ref)
     assert s.restarts == 1 and s.steps == 2 * n_ref and s.stats["twice"].restarts == 0
     assert s.ergonomics.restarts == 1
@@ -723,3 +717,47 @@ def test_a_lagging_inertial_stream_gives_the_steps_of_the_whole_recording():
     for a, b in zip(got.steps, want):
         assert a.stamp == b.stamp and a.skipped == b.skipped
         np.testing.assert_allclose(a.transform.matrix, b.transform.matrix, atol=1e-12)
+
+
+def _skeleton_item(is_ref: bool, s) -> live.Item:
+    return live.Item(
+        "markerless" if is_ref else "inertial", "skeleton", s.stamp, s, "reference" if is_ref else "moving"
+    )
+
+
+def _run_session(kind: str) -> live.Session:
+    """A session of one registered source ``kind``, run until the source ends."""
+
+    async def main():
+        async with live.Session({"session": {"status": False}, "sources": [{"kind": kind}]}) as s:
+            await s.wait(duration=30.0)
+        return s
+
+    return asyncio.run(asyncio.wait_for(main(), 60))
+
+
+def test_references_that_the_stalled_inertial_stream_never_reaches_go_after_the_hold_and_are_counted(monkeypatch):
+    """The inertial stream stops: each later reference waits ``HOLD_S`` (host seconds), is then
+    aligned with what has come, and counts in ``Session.unwaited``; the last ones, at the end of
+    the sources, go without waiting and are not counted."""
+    from hdtfusion.app.sim import ScenarioConfig, simulate
+
+    monkeypatch.setattr(live.Session, "HOLD_S", 0.01)
+    events = list(simulate(ScenarioConfig(duration_s=4.0, seed=7, outage_s=0)).events())
+    cut = events[len(events) // 2][2].stamp
+    tail = [s for _, is_ref, s in events if is_ref and s.stamp > cut]
+
+    async def stalling(options):
+        for _, is_ref, s in events:
+            if s.stamp <= cut:
+                yield _skeleton_item(is_ref, s)
+        for r in tail:
+            await asyncio.sleep(0.03)
+            yield live.Item("markerless", "skeleton", r.stamp, r, "reference")
+
+    live.register_source("stalling", stalling)
+
+    s = _run_session("stalling")
+    n_refs = sum(1 for _, is_ref, _ in events if is_ref)
+    assert len(tail) > 10 and s.steps == n_refs
+    assert s.unwaited == len(tail) - 1  # each one released by the next's arrival; the last by the end

@@ -488,14 +488,25 @@ def _line_containing(proc, text: str, poke, max_pokes: int = 600) -> str:
     return found[0]
 
 
-def _cli(*args, timeout=60, **kw):
+def _default_sigint() -> None:
+    # a shell without job control starts background jobs with SIGINT ignored, and their children
+    # inherit it: the processes these tests stop with SIGINT get Python's own handler back
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def _hdtfusion(*args, **kw):
     return subprocess.Popen(
-        [sys.executable, "-m", "hdtfusion", "ros2", *args],
+        [sys.executable, "-m", "hdtfusion", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=_default_sigint,
         **kw,
     )
+
+
+def _cli(*args, **kw):
+    return _hdtfusion("ros2", *args, **kw)
 
 
 def test_ros2_topics_lists_what_the_graph_has(graph):
@@ -614,7 +625,7 @@ def test_a_live_session_on_the_graph_publishes_what_align_computes(tmp_path):
     a second, ``ros2 record /tf`` in a third: every transform the third receives, composed with the
     recording's /tf_static (world <- camera), equals what ``hdtfusion align`` writes for the same
     recording, to 1e-9, step for step."""
-    from hdtfusion.adapters.mcap_io import iter_transforms
+    from hdtfusion.adapters.mcap_io import iter_raw, iter_transforms
 
     from hdtfusion.app.align_job import align_recording
 
@@ -635,12 +646,7 @@ def test_a_live_session_on_the_graph_publishes_what_align_computes(tmp_path):
         """)
     )
     recorder = _cli("record", "/tf", "-o", str(got), "--domain", str(domain), "--type", "tf2_msgs/msg/TFMessage")
-    live = subprocess.Popen(
-        [sys.executable, "-m", "hdtfusion", "live", "--config", str(cfg), "--duration", "120"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    live = _hdtfusion("live", "--config", str(cfg), "--duration", "120")
     try:
         play = _cli("play", str(rec), "--domain", str(domain), "--wait", "60",
                     "--topic", "/markerless/skeleton", "--topic", "/xsens/skeleton")  # fmt: skip
@@ -653,14 +659,27 @@ def test_a_live_session_on_the_graph_publishes_what_align_computes(tmp_path):
         for p in (live, recorder):
             if p.poll() is None:
                 p.send_signal(signal.SIGINT)
-        recorder.communicate(timeout=60)
+        try:
+            recorder.communicate(timeout=60)
+        finally:  # none outlives the test, whatever happened
+            for p in (live, recorder):
+                if p.poll() is None:
+                    p.kill()
     assert f"{len(want)} alignment steps" in live_out, live_err
+    for stream, topic in (
+        ("markerless_skeleton/markerless", "/markerless/skeleton"),
+        ("xsens_skeleton/inertial", "/xsens/skeleton"),
+    ):
+        assert f"{stream} {sum(1 for _ in iter_raw(rec, [topic])):,}" in live_out, live_out  # none lost on the graph
+    assert "did not wait" not in live_out, live_err
     received = list(iter_transforms(got, ("/tf",)))
     assert len(received) == len(want)
     assert {(r[1], r[2]) for r in received} == {(camera, "inertial")}
     for (t_live, _, _, T_live, _), (t_align, _, _, T_align, _) in zip(received, want):
         assert t_live == pytest.approx(t_align, abs=1e-6)  # stamps: nanoseconds in float Unix seconds
-        np.testing.assert_allclose((T_world_camera @ T_live).matrix, T_align.matrix, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(
+            (T_world_camera @ T_live).matrix, T_align.matrix, rtol=0, atol=1e-9, err_msg=live_out
+        )
 
 
 def test_the_example_session_file_is_valid():

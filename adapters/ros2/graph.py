@@ -167,13 +167,19 @@ def known_types() -> list[str]:
     return sorted(t.replace("/", "/msg/") for t in DEFINITIONS)
 
 
-def _qos(profile: QosProfile):
+#: The history a reader keeps whatever its profile's depth: what arrives in one burst (the repair of a
+#: lost datagram, the samples that came while Python's thread waited for the interpreter) is held
+#: until the callback takes it, not overwritten. A reader's depth plays no part in QoS matching.
+READER_DEPTH = 1000
+
+
+def _qos(profile: QosProfile, depth: int | None = None):
     from cyclonedds.qos import Policy, Qos
 
     return Qos(
         Policy.Reliability.Reliable(100_000_000) if profile.reliable else Policy.Reliability.BestEffort,
         Policy.Durability.TransientLocal if profile.transient_local else Policy.Durability.Volatile,
-        Policy.History.KeepLast(profile.depth),
+        Policy.History.KeepLast(depth or profile.depth),
     )
 
 
@@ -294,7 +300,7 @@ class Reader:
         self._dds: Any = None
         self._lock = threading.Lock()
         listener = Listener(on_data_available=lambda _reader: self._take())
-        dds = DataReader(graph.participant, graph.topic(topic, type_name), _qos(qos), listener)
+        dds = DataReader(graph.participant, graph.topic(topic, type_name), _qos(qos, READER_DEPTH), listener)
         with self._lock:
             self._dds = dds
         self._take()  # what arrived while the reader was being made (a latched topic's sample)

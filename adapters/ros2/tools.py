@@ -201,6 +201,13 @@ def _types_of(path) -> dict[str, tuple[str, dict]]:
     return out
 
 
+#: Seconds ``play`` waits once its writers have found their subscribers, before the first message.
+#: Discovery is two announcements crossing: the writer sees a reader before that reader has seen the
+#: writer, and a volatile reader drops what comes from a writer it does not know yet (under load,
+#: the first message). The second announcement follows the first within milliseconds when idle.
+SETTLE_S = 1.0
+
+
 def play(
     path,
     graph: Graph,
@@ -216,7 +223,8 @@ def play(
 
     Publish a recording's messages on the graph at their recorded pace (``rate`` x), each topic
     with its type and the bytes as recorded; ``/tf_static`` latched. Returns the messages sent.
-    The first message waits until every topic has a subscriber, or ``wait_s`` seconds.
+    The first message waits until every topic has a subscriber, or ``wait_s`` seconds, then
+    :data:`SETTLE_S` more, so that the subscribers know the writers in turn.
 
     The messages of all topics go out in log-time order; their header stamps are the recording's
     (as ``ros2 bag play`` does), so a session fed by it aligns exactly what ``hdtfusion align`` does.
@@ -249,8 +257,9 @@ def play(
         raise InputError(f"Expected a positive --rate, got {rate!r}.")
     writers = _play_writers(path, graph, topics_)
     deadline = time.monotonic() + wait_s  # let discovery match the session's readers first
-    for w in writers.values():
-        w.wait_matched(max(deadline - time.monotonic(), 0.0))
+    matched = [w.wait_matched(max(deadline - time.monotonic(), 0.0)) for w in writers.values()]
+    if any(matched):
+        time.sleep(SETTLE_S)
     sent = 0
     stop = stop or threading.Event()
     while not stop.is_set():
@@ -378,4 +387,4 @@ def record(
         return rec.count
 
 
-__all__ = ["discover", "echo", "play", "record", "shared_graph", "summary_line", "topic_type"]
+__all__ = ["SETTLE_S", "discover", "echo", "play", "record", "shared_graph", "summary_line", "topic_type"]

@@ -382,6 +382,7 @@ def cmd_live(args: argparse.Namespace) -> int:
     from . import live
 
     session = live.run(args.config, duration=args.duration, output=args.output, force=args.force)
+    unwaited = f"; {session.unwaited:,} reference skeletons did not wait for the inertial stream"
     print(
         f"{session.steps:,} alignment steps; streams: "
         + ", ".join(
@@ -389,6 +390,7 @@ def cmd_live(args: argparse.Namespace) -> int:
             for k, v in sorted(session.stats.items())
             if v.count or v.restarts
         )
+        + (unwaited if session.unwaited else "")
     )
     ended = session.ended or "failed"
     rec = session.recording

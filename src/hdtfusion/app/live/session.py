@@ -98,6 +98,9 @@ class Session:
         self._held: deque[tuple[Skeleton, float]] = deque()  # references waiting for the inertial stream
         #: How often the aligner started again because the reference stamps went back.
         self.restarts = 0
+        #: Reference skeletons aligned after :attr:`HOLD_S` without the inertial stream reaching
+        #: their stamps (paired with the inertial samples there were, as the stream's end pairs them).
+        self.unwaited = 0
         self._start = time.time()
         self._duration: float | None = None
         self._signal: str | None = None
@@ -273,7 +276,15 @@ class Session:
         now = time.monotonic()
         everything = everything or self.config.aligner.pairing == "latest"  # it pairs what came last
         while held and (everything or held[0][0].stamp <= self._last_moving_stamp or now - held[0][1] > self.HOLD_S):
-            self.aligner.push_reference(held.popleft()[0])
+            skel = held.popleft()[0]
+            if not everything and self._last_moving_stamp < skel.stamp and self._last_moving_stamp > -math.inf:
+                self.unwaited += 1
+                if self.unwaited == 1 or self.unwaited % 1000 == 0:
+                    log.warning(
+                        "%d reference skeleton(s) aligned without waiting more: the inertial stream is %.1f s behind",
+                        self.unwaited, skel.stamp - self._last_moving_stamp,
+                    )  # fmt: skip
+            self.aligner.push_reference(skel)
 
     def _restart_if_back(self, stamp: float) -> None:
         last = self._last_ref_stamp
