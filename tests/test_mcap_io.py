@@ -556,10 +556,12 @@ def test_a_bvh_that_declares_millions_of_frames_without_channels_is_refused(tmp_
         max_size=40,
     ),
     st.integers(0, 2**31 - 1),
+    st.booleans(),
 )
-def test_the_columnar_series_equals_the_per_message_skeletons(tmp_path_factory, frames, seed):
-    """Messages of random layouts (joint sets, frame ids, with and without confidences) in one topic:
-    read_skeleton_series gives what read_skeletons gives, joint by joint, stamp by stamp."""
+def test_the_columnar_series_equals_the_per_message_skeletons(tmp_path_factory, frames, seed, shuffled):
+    """Messages of random layouts (joint sets, frame ids, with and without confidences) in one topic,
+    their stamps in order or not: read_skeleton_series gives what read_skeletons gives, joint by
+    joint, stamp by stamp."""
     rng = np.random.default_rng(seed)
     sets = [np.arange(1, 24), np.arange(1, 12), np.array([1, 5, 9, 23]), np.arange(2, 24, 2)]
     path = tmp_path_factory.mktemp("series") / "s.mcap"
@@ -568,14 +570,16 @@ def test_the_columnar_series_equals_the_per_message_skeletons(tmp_path_factory, 
             ids = sets[which]
             pos = rng.normal(size=(ids.size, 3))
             c = rng.uniform(0, 3, ids.size) if conf else None
-            rec.write_skeleton("/s", hf.Skeleton(ids, pos, 100.0 + 0.01 * k, frame, c, system="xsens"))
+            stamp = 100.0 + 0.01 * (rng.permutation(len(frames))[k] if shuffled else k)
+            rec.write_skeleton("/s", hf.Skeleton(ids, pos, stamp, frame, c, system="xsens"))
     series = mcap_io.read_skeleton_series(path, "/s")
-    skels = sorted(mcap_io.read_skeletons(path, "/s"), key=lambda s: s.stamp)
+    in_file = list(mcap_io.read_skeletons(path, "/s"))
+    skels = sorted(in_file, key=lambda s: s.stamp)
     assert len(series) == len(skels)
     # the system the skeletons said travels in the channel's metadata, to both readers
     assert series.system == "xsens" and {s.system for s in skels} == {"xsens"}
     np.testing.assert_array_equal(series.stamps, [s.stamp for s in skels])
-    assert series.frame_id == skels[0].frame_id
+    assert series.frame_id == in_file[0].frame_id  # the first message's
     for k, s in enumerate(skels):
         np.testing.assert_array_equal(series.positions[k][np.searchsorted(series.ids, s.ids)], s.positions)
         missing = np.setdiff1d(series.ids, s.ids)

@@ -210,7 +210,7 @@ class SeriesBuilder:
             self._batch.clear()
 
     def series(self, path: Any = "") -> SkeletonSeries:
-        """Return the series of what was added; :class:`RecordingError` when it holds no skeleton.
+        """Return the series of what was added, and empty the builder; :class:`RecordingError` when it holds none.
 
         Parameters
         ----------
@@ -269,7 +269,12 @@ def _batch(datas: list[bytes], frames: list[str]) -> tuple[np.ndarray, np.ndarra
     stamps = sec + nsec * 1e-9
     stamps = np.where(stamps > 0, stamps, s_sec + s_nsec * 1e-9)  # as read_skeletons: the header's, else src
     frames.extend([frame] * len(datas))
-    return stamps, words[:, w].astype(np.int64), doubles[:, pos_idx], doubles[:, c]
+    ids = words[:, w]
+    if (ids == ids[:1]).all():  # the usual case: one joint list for the batch, held once
+        ids = np.broadcast_to(ids[:1].astype(np.int64), ids.shape)
+    else:
+        ids = ids.astype(np.int64)
+    return stamps, ids, doubles[:, pos_idx], doubles[:, c]
 
 
 def _one(data: bytes) -> list[hf.Skeleton]:
@@ -297,22 +302,31 @@ def _rows(skels: list[hf.Skeleton], frames: list[str] | None = None) -> tuple:
 
 
 def _assemble(parts: list[tuple], frame_id: str, system: str | None) -> SkeletonSeries:
-    union = np.unique(np.concatenate([p[1][p[1] >= 0] for p in parts]))
+    """Join the parts into one series, emptying ``parts`` as it goes (the memory of one copy, not two)."""
+    union = np.unique(np.concatenate([np.unique(p[1][p[1] >= 0]) for p in parts]))
     T = sum(p[0].size for p in parts)
     stamps = np.empty(T)
     positions = np.full((T, union.size, 3), np.nan)
     confidence = np.full((T, union.size), np.nan)
     row = 0
-    for st, ids, pos, conf in parts:
+    parts.reverse()
+    while parts:
+        st, ids, pos, conf = parts.pop()
         m = st.size
         stamps[row : row + m] = st
-        valid = ids >= 0
-        cols = np.searchsorted(union, np.where(valid, ids, union[0]))
-        r = np.broadcast_to(np.arange(row, row + m)[:, None], ids.shape)
-        positions[r[valid], cols[valid]] = pos[valid]
-        confidence[r[valid], cols[valid]] = conf[valid]
+        if m and ids.strides[0] == 0:  # one joint list for every row of the part
+            valid = ids[0] >= 0
+            cols = np.searchsorted(union, ids[0][valid])
+            positions[row : row + m, cols] = pos[:, valid]
+            confidence[row : row + m, cols] = conf[:, valid]
+        else:
+            valid = ids >= 0
+            cols = np.searchsorted(union, np.where(valid, ids, union[0]))
+            r = np.broadcast_to(np.arange(row, row + m)[:, None], ids.shape)
+            positions[r[valid], cols[valid]] = pos[valid]
+            confidence[r[valid], cols[valid]] = conf[valid]
         row += m
-    order = np.argsort(stamps, kind="stable")
-    return SkeletonSeries(
-        stamps[order], union, positions[order], confidence[order], frame_id, system or guess_system(union.tolist())
-    )
+    if T > 1 and not (stamps[1:] >= stamps[:-1]).all():  # in the order of the stamps (a copy only then)
+        order = np.argsort(stamps, kind="stable")
+        stamps, positions, confidence = stamps[order], positions[order], confidence[order]
+    return SkeletonSeries(stamps, union, positions, confidence, frame_id, system or guess_system(union.tolist()))
