@@ -1,5 +1,7 @@
 """align_sequence gives the same steps as streaming, faster."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -118,3 +120,44 @@ def test_bad_input():
         )
     with pytest.raises(hf.InputError, match="Skeleton"):
         hf.align_sequence([1, 2], [3, 4])
+
+
+@pytest.mark.parametrize("cuts", [(0.5,), (0.1, 0.35, 0.6, 0.61, 0.9), tuple(np.linspace(0.02, 0.98, 40))])
+@pytest.mark.parametrize(
+    "config",
+    [
+        hf.AlignerConfig.lab_default(),
+        hf.AlignerConfig.original().replace(pairing="nearest"),
+        hf.AlignerConfig(min_confidence=2, max_skew=0.01),
+    ],
+    ids=["lab_default", "original_nearest", "min_confidence"],
+)
+def test_windows_carried_by_a_state_give_the_steps_of_the_whole(streams, config, cuts):
+    """The reference frames in consecutive windows, each with the moving frames within max_skew of
+    it, through one SequenceState: the steps of the whole recording aligned at once, step by step
+    (the buffer's means, the cluster counts, the flips, the skip reasons, the pairing)."""
+    _, refs, movs = streams
+    whole = hf.align_sequence(refs, movs, config)
+    state = hf.SequenceState(config)
+    edges = [0, *(int(c * len(refs)) for c in cuts), len(refs)]
+    ms = np.array([m.stamp for m in movs])
+    parts = []
+    for a, b in itertools.pairwise(edges):
+        lo, hi = refs[a].stamp - config.max_skew, refs[b - 1].stamp + config.max_skew
+        window = [m for m, t in zip(movs, ms) if lo <= t <= hi]
+        parts.append(hf.align_sequence(refs[a:b], window, state=state))
+    assert sum(len(p) for p in parts) == len(whole)
+    cat = {k: np.concatenate([getattr(p, k) for p in parts]) for k in ("skip_code", "n_clusters", "flipped", "stamps")}
+    for k, v in cat.items():
+        np.testing.assert_array_equal(v, getattr(whole, k), err_msg=k)
+    for k in ("rotation", "translation", "frame_rotation", "frame_translation", "skew", "rms"):
+        got = np.concatenate([getattr(p, k) for p in parts])
+        np.testing.assert_allclose(got, getattr(whole, k), rtol=0, atol=1e-12, equal_nan=True, err_msg=k)
+
+
+def test_a_state_refuses_latest_pairing_and_align_sequence_a_foreign_state():
+    with pytest.raises(hf.InputError, match="latest"):
+        hf.SequenceState(hf.AlignerConfig(pairing="latest"))
+    with pytest.raises(hf.InputError, match="SequenceState"):
+        hf.align_sequence(np.zeros((1, 32, 3)), np.zeros((1, 23, 3)), reference_stamps=[0.0], moving_stamps=[0.0],
+                          state={"aligner": None})  # fmt: skip

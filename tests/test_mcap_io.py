@@ -696,3 +696,56 @@ def test_skeleton_markers_written_in_columns_are_each_frames_alone(T, missing, s
         skel = hf.Skeleton(ids[known], pos[k][known], float(stamps[k]), "world")
         alone.write_skeleton_markers("/m", skel, hf.joints.XSENS_BONES, ns="a", color=(1, 0, 0, 1))
     assert many.out == alone.out
+
+
+@pytest.mark.parametrize("window", [1_000, 4_321])
+def test_align_in_windows_writes_the_messages_of_one_window(tmp_path, monkeypatch, window):
+    """The batch path aligns a window of messages at a time (its memory is a window's): the output,
+    topic by topic and message by message, is what the recording aligned in one window gives: the
+    same bytes, or where a fitted number differs in its last bits (a BLAS kernel's rounding follows
+    its operands' alignment in memory), the same message decoded, to 1e-12."""
+    from hdtfusion.adapters.mcap_io import iter_raw
+    from hdtfusion.adapters.mcap_io.reader import Decoders
+
+    from hdtfusion.app.align_job import _AlignJob, align_recording
+    from hdtfusion.app.sim import ScenarioConfig, simulate
+    from hdtfusion.app.sim.record import write_session
+
+    src = tmp_path / "s.mcap"
+    write_session(src, simulate(ScenarioConfig(duration_s=90.0, seed=6, outage_s=10.0)), progress=False)
+    outs = {}
+    for name, size in (("one", 10**9), ("windows", window)):
+        monkeypatch.setattr(_AlignJob, "WINDOW_MESSAGES", size)
+        outs[name] = tmp_path / f"{name}.mcap"
+        align_recording(src, outs[name], progress=False)
+    decoders = Decoders()
+
+    def messages(path):
+        got: dict = {}
+        for schema, ch, m in iter_raw(path):
+            got.setdefault(ch.topic, []).append((m.log_time, bytes(m.data), schema))
+        return {t: sorted(v, key=lambda e: (e[0], e[1])) for t, v in got.items()}
+
+    def close(a, b) -> bool:
+        if isinstance(a, dict):
+            return a.keys() == b.keys() and all(close(a[k], b[k]) for k in a)
+        if isinstance(a, list | tuple):
+            return len(a) == len(b) and all(close(x, y) for x, y in zip(a, b))
+        if isinstance(a, np.ndarray) and a.dtype.kind == "f":
+            return a.shape == b.shape and np.allclose(a, b, rtol=0, atol=1e-12, equal_nan=True)
+        if isinstance(a, float):
+            return a == pytest.approx(b, abs=1e-12, nan_ok=True)
+        return bool(np.all(a == b))
+
+    one, windows = messages(outs["one"]), messages(outs["windows"])
+    assert one.keys() == windows.keys()
+    differ = 0
+    for topic in one:
+        assert [m[0] for m in one[topic]] == [m[0] for m in windows[topic]], topic
+        for (_, a, schema), (_, b, _) in zip(one[topic], windows[topic]):
+            if a != b:
+                differ += 1
+                t, codec = decoders.get(schema)
+                assert close(codec.decode(t, a), codec.decode(t, b)), topic
+    assert len(one["/hdtfusion/aligned_skeleton"]) > 4000 and len(one["/tf"]) > 2000
+    assert differ < 0.05 * sum(len(v) for v in one.values())

@@ -35,7 +35,7 @@ from .reader import (
     topics,
 )
 
-__all__ = ["SeriesBuilder", "SkeletonSeries", "read_skeleton_series"]
+__all__ = ["SeriesBuilder", "SkeletonSeries", "join_series", "read_skeleton_series"]
 
 #: Messages decoded together at most (bounds the memory of a batch to about this many messages).
 BATCH = 4096
@@ -88,6 +88,24 @@ class SkeletonSeries:
         have = (col < self.ids.size) & (self.ids[np.minimum(col, self.ids.size - 1)] == want)
         out[:, have] = self.positions[:, col[have]]
         return out
+
+    def rows(self, start: int, stop: int | None = None) -> SkeletonSeries:
+        """Return the frames ``start:stop`` (views of this series' arrays).
+
+        Parameters
+        ----------
+        start, stop : int
+            As a slice.
+
+        Returns
+        -------
+        SkeletonSeries
+            As above.
+        """
+        k = slice(start, stop)
+        return SkeletonSeries(
+            self.stamps[k], self.ids, self.positions[k], self.confidence[k], self.frame_id, self.system
+        )
 
     def skeleton(self, k: int) -> hf.Skeleton:
         """Row ``k`` as a :class:`~hdtfusion.Skeleton` (the joints it holds).
@@ -161,6 +179,7 @@ class SeriesBuilder:
         self._batch: list[bytes] = []
         self._key: tuple | None = None
         self._skips = Skips(topic)
+        self._first_frame: str | None = None  # the first message's frame id, once one has come
         #: The joint system the messages' channel names (the first said), None while none has.
         self.system: str | None = None
 
@@ -222,11 +241,34 @@ class SeriesBuilder:
         SkeletonSeries
             The series.
         """
-        self._flush()
-        self._skips.close()
-        if not self._parts:
+        got = self.take()
+        self.close()
+        if got is None:
             raise RecordingError(f"{path}: {self.topic} holds no skeleton")
-        return _assemble(self._parts, self._frames[0] if self._frames else "", self.system)
+        return got
+
+    def close(self) -> None:
+        """Warn, once, of the messages left out (their bytes did not match their schema)."""
+        self._skips.close()
+
+    def take(self) -> SkeletonSeries | None:
+        """Return the series of what was added since the last take (None if nothing), and forget it.
+
+        A recording read in windows: each window's frames once, the memory of one window. The
+        frame id is the first message's, for every window.
+
+        Returns
+        -------
+        SkeletonSeries or None
+            As above.
+        """
+        self._flush()
+        if not self._parts:
+            return None
+        if self._first_frame is None and self._frames:
+            self._first_frame = self._frames[0]
+        self._frames.clear()
+        return _assemble(self._parts, self._first_frame or "", self.system)
 
     @property
     def skipped(self) -> int:
@@ -330,3 +372,22 @@ def _assemble(parts: list[tuple], frame_id: str, system: str | None) -> Skeleton
         order = np.argsort(stamps, kind="stable")
         stamps, positions, confidence = stamps[order], positions[order], confidence[order]
     return SkeletonSeries(stamps, union, positions, confidence, frame_id, system or guess_system(union.tolist()))
+
+
+def join_series(pieces: list[SkeletonSeries]) -> SkeletonSeries:
+    """Join series of one topic, in order, over the union of their joints (a joint one lacks is NaN).
+
+    Parameters
+    ----------
+    pieces : list of SkeletonSeries
+        At least one.
+
+    Returns
+    -------
+    SkeletonSeries
+        The frames of all, in stamp order; the first piece's frame id and system.
+    """
+    if len(pieces) == 1:
+        return pieces[0]
+    parts = [(p.stamps, np.broadcast_to(p.ids, (len(p), p.ids.size)), p.positions, p.confidence) for p in pieces]
+    return _assemble(parts, pieces[0].frame_id, pieces[0].system)

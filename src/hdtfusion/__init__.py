@@ -17,7 +17,7 @@ from . import (
     workcell,  # hf.workcell: zones, occupancy, intrusions, indicators per zone
 )
 from .aligner import SKIP_REASONS, AlignmentStep, SkeletonAligner
-from .batch import SequenceAlignment, align_sequence
+from .batch import SequenceAlignment, SequenceState, align_sequence
 from .cluster import Cluster, ClusterBuffer
 from .config import AlignerConfig
 from .distances import normalized_distance, rotation_distance, translation_distance
@@ -67,6 +67,7 @@ __all__ = [
     "ProtocolError",
     "RigidAlignment",
     "SequenceAlignment",
+    "SequenceState",
     "Skeleton",
     "SkeletonAligner",
     "Transform",

@@ -22,12 +22,12 @@ from .config import AlignerConfig
 from .drift import DriftEstimate, estimate_drift
 from .errors import InputError
 from .fit import JointRows, estimate_flip, fit_frames
-from .pairing import interpolate_moving_batch, pair_latest_batch
+from .pairing import increasing, interpolate_moving_batch, pair_latest_batch
 from .rotations import matrix_from_quat_xyzw
 from .skeleton import Skeleton
 from .transform import Transform
 
-__all__ = ["SequenceAlignment", "align_sequence"]
+__all__ = ["SequenceAlignment", "SequenceState", "align_sequence"]
 
 _DEFAULT_IDS = {"kinect": np.arange(32), "xsens": np.arange(1, 24)}
 
@@ -288,6 +288,32 @@ def _array_frames(
     return st, pts, c
 
 
+class SequenceState:
+    """What :func:`align_sequence` leaves for its next call when a recording is aligned in windows.
+
+    The cluster buffer and the flip test's state (a :class:`~hdtfusion.SkeletonAligner`) and the
+    latest reference stamp. Consecutive windows (the reference frames of each in turn; the moving
+    frames that increase strictly, with those within ``max_skew`` of the window's reference
+    frames) then give the steps of the whole recording aligned at once.
+
+    Parameters
+    ----------
+    config : AlignerConfig
+        The aligner's configuration (``pairing`` other than ``"latest"``, which pairs across the
+        two streams' interleaving and is aligned whole).
+    """
+
+    def __init__(self, config: AlignerConfig) -> None:
+        if not isinstance(config, AlignerConfig):
+            raise InputError(f"Expected an hdtfusion.AlignerConfig, got {type(config).__name__}.")
+        if config.pairing == "latest":
+            raise InputError('pairing="latest" pairs by arrival: align such a recording in one call.')
+        self.config = config
+        self.aligner = SkeletonAligner(config)
+        #: The latest reference stamp of the windows so far (a later frame not after it is out of order).
+        self.last_reference_stamp = -math.inf
+
+
 def align_sequence(
     reference_frames: Any,
     moving_frames: Any,
@@ -298,8 +324,9 @@ def align_sequence(
     reference_ids: Any = None,
     moving_ids: Any = None,
     reference_confidences: Any = None,
+    state: SequenceState | None = None,
 ) -> SequenceAlignment:
-    """Align a whole recording at once.
+    """Align a whole recording at once (or one window of it after another, with ``state``).
 
     Parameters
     ----------
@@ -314,6 +341,9 @@ def align_sequence(
         The joint ids of array frames' columns.
     reference_confidences : array (T, N), optional
         Joint confidences of an array reference stream (used with ``config.min_confidence``).
+    state : SequenceState, optional
+        Carried from the previous window to the next (its ``config`` is used); see
+        :class:`SequenceState`.
 
     Returns
     -------
@@ -321,7 +351,9 @@ def align_sequence(
         One step per reference frame, equal (to 1e-9) to streaming the two streams in stamp order
         through :class:`~hdtfusion.SkeletonAligner`.
     """
-    cfg = config or AlignerConfig()
+    if state is not None and not isinstance(state, SequenceState):
+        raise InputError(f"Expected `state` to be an hdtfusion.batch.SequenceState, got {type(state).__name__}.")
+    cfg = state.config if state is not None else config or AlignerConfig()
     if not isinstance(cfg, AlignerConfig):
         raise InputError(f"Expected an hdtfusion.AlignerConfig, got {type(cfg).__name__}.")
     ref_sys, mov_sys = cfg.reference, cfg.moving
@@ -334,20 +366,25 @@ def align_sequence(
     ms, mp, _ = _frames_to_arrays(moving_frames, moving_stamps, moving_ids, None, mov_sys, want_m, "moving_frames")
     if cfg.min_confidence is not None and rc is not None:
         rp = np.where((rc < cfg.min_confidence)[..., None], np.nan, rp)
-    rs, rp, Q, skip, skew = _pair(cfg, rs, rp, ms, mp)
+    rs, rp, Q, skip, skew = _pair(cfg, rs, rp, ms, mp, -math.inf if state is None else state.last_reference_stamp)
     S = rs.shape[0]
 
     # the per-frame fit, every frame at once; then the sequential part, the cluster buffer
-    aligner = SkeletonAligner(cfg)
+    aligner = SkeletonAligner(cfg) if state is None else state.aligner
+    before = aligner.buffer.estimate  # the state the window starts from (None: no estimate yet)
+    n_before = len(aligner.buffer)
     fits = fit_frames(rp, Q, n, aligner.fitter.mirror, skip)
     skip, flipped, rms = fits.skip, fits.flipped.copy(), fits.rms
     means, pushed, sizes = _buffer_pass(aligner, fits, rs, rp, Q, skip, flipped)
+    if state is not None and S:
+        state.last_reference_stamp = max(state.last_reference_stamp, float(rs.max()))
 
     # every step holds the state after the last push at or before it (nothing changes in between)
     last = np.full(S, -1, dtype=np.int64)
     last[pushed] = np.arange(len(pushed))
     last = np.maximum.accumulate(last) if S else last
-    table = np.vstack([np.full((1, 7), np.nan), np.frombuffer(means, dtype=np.float64).reshape(-1, 7)])
+    first = np.full((1, 7), np.nan) if before is None else np.array([[*before[0], *before[1]]], dtype=np.float64)
+    table = np.vstack([first, np.frombuffer(means, dtype=np.float64).reshape(-1, 7)])
     out = table[last + 1]
     out_q, out_t = np.ascontiguousarray(out[:, :4]), np.ascontiguousarray(out[:, 4:])
     has = ~np.isnan(out_q[:, 0])
@@ -368,7 +405,7 @@ def align_sequence(
         skip_code=skip,
         rms=rms,
         n_rotation_pairs=np.where(np.isin(skip, unpaired), 0, fits.n_pairs),
-        n_clusters=np.concatenate([[0], np.array(sizes, dtype=np.int64)])[last + 1],
+        n_clusters=np.concatenate([[n_before], np.array(sizes, dtype=np.int64)])[last + 1],
         flipped=flipped,
         skew=skew,
         reference_frame=_frame_id(reference_frames),
@@ -377,12 +414,13 @@ def align_sequence(
 
 
 def _pair(
-    cfg: AlignerConfig, rs: np.ndarray, rp: np.ndarray, ms: np.ndarray, mp: np.ndarray
+    cfg: AlignerConfig, rs: np.ndarray, rp: np.ndarray, ms: np.ndarray, mp: np.ndarray, last_ref: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Pair each reference frame with the moving stream, as the streaming aligner does.
 
     Returns the reference stamps and points (reordered for ``"latest"`` pairing), the moving
-    points paired with each, the skip codes so far (-1: none) and the pairing skew.
+    points paired with each, the skip codes so far (-1: none) and the pairing skew. A reference
+    stamp not after ``last_ref`` (the previous window's latest) or an earlier one is out of order.
     """
     S = rs.shape[0]
     skip = np.full(S, -1, dtype=np.int8)
@@ -390,15 +428,11 @@ def _pair(
         order_r, order_m = pair_latest_batch(rs, ms)
         rs, rp = rs[order_r], rp[order_r]
         return rs, rp, mp[order_m], np.full(rs.shape[0], -1, dtype=np.int8), np.zeros(rs.shape[0])
-    # moving samples must increase strictly (the streaming aligner drops the others)
-    keep_m = np.ones(ms.shape[0], dtype=bool)
-    if ms.size:
-        keep_m[1:] = ms[1:] > np.maximum.accumulate(ms)[:-1]
+    keep_m = increasing(ms)  # the streaming aligner drops the others
     if not keep_m.all():
         ms, mp = ms[keep_m], mp[keep_m]
     if S:  # out-of-order reference stamps are skipped
-        prev_max = np.concatenate([[-np.inf], np.maximum.accumulate(rs)[:-1]])
-        skip[rs <= prev_max] = SKIP_REASONS.index("out-of-order reference stamp")
+        skip[~increasing(rs, last_ref)] = SKIP_REASONS.index("out-of-order reference stamp")
     Q, skew, none = interpolate_moving_batch(ms, mp, rs, cfg.max_skew)
     skip[(skip < 0) & none] = SKIP_REASONS.index("no moving skeleton within max_skew")
     return rs, rp, Q, skip, skew
@@ -425,6 +459,7 @@ def _buffer_pass(
     code_mirror = SKIP_REASONS.index("mirrored reference skeleton")
     todo = np.flatnonzero(skip < 0)
     push = buf.push_quat
+    estimate = buf.estimate  # None for a new buffer; the previous window's otherwise
     pushed: list[int] = []
     sizes: list[int] = []
     # The means after each push go into a flat float array, and the per-step inputs arrive as
@@ -432,7 +467,6 @@ def _buffer_pass(
     means = array("d")
     keep = means.extend
     cols = [c.tolist() for c in (*fits.quat_xyzw[todo].T, *fits.translation[todo].T)]
-    estimate = None
     rms = fits.rms
     for i, qx, qy, qz, qw, tx, ty, tz, stamp, r_i in zip(todo.tolist(), *cols, rs[todo].tolist(), rms[todo].tolist()):
         q = (qx, qy, qz, qw)

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["interpolate_moving", "interpolate_moving_batch", "pair_latest_batch"]
+__all__ = ["increasing", "interpolate_moving", "interpolate_moving_batch", "pair_latest_batch"]
 
 
 def interpolate_moving(
@@ -63,6 +63,30 @@ def interpolate_moving(
     if skew <= max_skew:
         return (points[k - 1] if before <= after else points[k]), skew
     return None, skew
+
+
+def increasing(stamps: np.ndarray, before: float = -np.inf) -> np.ndarray:
+    """Return the mask of the stamps later than every one before them (and than ``before``).
+
+    The rule by which both aligners keep a stream's samples: one not after the latest so far is
+    out of order. ``before`` is the latest of the samples that came before ``stamps``.
+
+    Parameters
+    ----------
+    stamps : ndarray, shape (K,)
+        Seconds, in arrival order.
+    before : float
+        The latest stamp before them.
+
+    Returns
+    -------
+    ndarray of bool, shape (K,)
+        True where the stamp is kept.
+    """
+    if stamps.size == 0:
+        return np.ones(0, dtype=bool)
+    prev = np.maximum.accumulate(np.concatenate([[before], stamps[:-1]]))
+    return stamps > prev
 
 
 def interpolate_moving_batch(

@@ -135,7 +135,7 @@ def align_recording(
         job = _AlignJob(rec, plan, config, markers=markers, batch=batch)
         job.copy_and_feed(strict=strict, progress=progress)
         if batch:
-            job.align_collected(progress=progress)
+            job.align_window(final=True)
         else:
             job.aligner.flush()
             job.summary.counters = dict(job.aligner.counters)
@@ -208,7 +208,14 @@ class _AlignJob:
         self._root_parts: dict[tuple[str, str], tuple] = {}
         self._to_root: dict[str, hf.Transform | None] = {}
         self._last_marker: int | None = None
-        self.collected: tuple[list[hf.Skeleton], list[hf.Skeleton]] = ([], [])
+        # the batch path's windows: the frames not yet aligned or written, and what carries over
+        self.state = hf.SequenceState(config) if batch and config.pairing != "latest" else None
+        self.pending: dict[bool, list] = {True: [], False: []}  # reference?: SkeletonSeries pieces
+        self.moving_high = -math.inf  # the latest moving stamp kept (a later one must be after it)
+        self.written_until = -math.inf  # the latest moving stamp whose aligned skeleton is written
+        self.carry: tuple[np.ndarray, np.ndarray] | None = None  # the estimate at the last step so far
+        self.last_decisecond = math.nan  # of the last marker array written (10 Hz)
+        self.seen = {True: 0, False: 0}  # frames of each stream
         self.aligner = hf.SkeletonAligner(config, on_step=self.on_step)
 
     # --- reading ------------------------------------------------------------------------------------
@@ -224,8 +231,9 @@ class _AlignJob:
 
         plan, decoders = self.plan, Decoders()
         wanted = (plan.reference_topic, plan.moving_topic)
-        builders = {t: SeriesBuilder(t) for t in wanted} if self.batch else {}
-        label = "copying and reading" if self.batch else "copying and aligning"
+        self.builders = builders = {t: SeriesBuilder(t) for t in wanted} if self.batch else {}
+        taken = 0
+        label = "copying and aligning"
         with Progress(plan.total, label, enabled=progress) as bar:
             for k, (schema, ch, msg) in enumerate(mcap_io.iter_raw(plan.source, strict=strict)):
                 if plan.replaced and (ch.topic in plan.replaced or (ch.topic == "/tf" and _ours_tf(msg, plan.drop_tf))):
@@ -236,8 +244,11 @@ class _AlignJob:
                 if ch.topic not in wanted:
                     continue
                 t, codec = decoders.get(schema)
-                if self.batch:  # columns: decoded together after the pass
+                if self.batch:  # columns: decoded together, aligned a window at a time
                     builders[ch.topic].add(t, codec, bytes(msg.data), msg.log_time, system=decoders.system(ch))
+                    taken += 1
+                    if taken % self.WINDOW_MESSAGES == 0:
+                        self.align_window(final=False)
                     continue
                 try:
                     skels = skeletons_from(t, codec, msg.data, system=decoders.system(ch))
@@ -247,46 +258,103 @@ class _AlignJob:
                     continue
                 for skel in skels:
                     self.take(skel, reference=ch.topic == plan.reference_topic)
-        self.builders = builders
 
     def take(self, skel: hf.Skeleton, *, reference: bool) -> None:
-        """Take a decoded skeleton: to the aligner (streaming) or to the lists (batch)."""
+        """Take a decoded skeleton to the streaming aligner."""
         if reference:
             self.ref_frame = skel.frame_id
-            if self.batch:
-                self.collected[0].append(skel)
-            else:
-                self.aligner.push_reference(skel)
+            self.aligner.push_reference(skel)
             return
         self.mov_frame = skel.frame_id
-        if self.batch:
-            self.collected[1].append(skel)
-            return
         self.aligner.push_moving(skel)
         if self.T_root is not None:
             self.write_aligned(skel)
 
-    def align_collected(self, *, progress: bool) -> None:
-        """Align the two collected topics as arrays and write the outputs.
+    #: Skeleton messages read between two windows of the batch path (the memory of a window, not
+    #: of the recording: the arrays of about this many frames, whatever the recording's length).
+    WINDOW_MESSAGES = 20_000
 
-        The batch path: :func:`hdtfusion.align_sequence` over the two topics as arrays, then the
-        steps, ``/tf`` and the aligned skeleton written from the result's arrays: the messages the
-        streaming path writes one by one.
+    def align_window(self, *, final: bool) -> None:
+        """Align the reference frames whose moving neighbours have all come, and write their outputs.
+
+        The batch path, one window at a time: :func:`hdtfusion.align_sequence` with a
+        :class:`~hdtfusion.SequenceState` over the reference frames read so far whose stamp the
+        moving stream has reached (all of them at the end), then their steps, ``/tf``, and the
+        aligned skeleton of every moving frame whose estimate is now known. What a later frame
+        may still need stays: the moving frames within ``max_skew`` of the next reference frame.
+        The steps are those of the whole recording at once (``SequenceState``); ``pairing="latest"``
+        pairs by arrival and is aligned whole, at the end.
         """
+        from hdtfusion.adapters.mcap_io.series import join_series
+
+        self._take_pieces()
+        if final:
+            self._check_streams()
+        elif self.state is None or not self.pending[True] or not self.pending[False]:
+            return
+        ref, mov = (join_series(self.pending[k]) for k in (True, False))
+        if final:
+            n = len(ref)
+        else:
+            n = int(np.searchsorted(ref.stamps, mov.stamps[-1], side="right")) if len(mov) else 0
+        if n == 0 and not final:
+            self.pending = {True: [ref], False: [mov]}
+            return
+        res = self._align(ref.rows(0, n), mov) if n else None
+        if res is not None:
+            self.write_steps(res)
+        # a moving frame's estimate is known once every reference frame up to its stamp is aligned
+        if n < len(ref):
+            done = int(np.searchsorted(mov.stamps, ref.stamps[n], side="left"))
+        else:
+            done = len(mov) if final else int(np.searchsorted(mov.stamps, ref.stamps[n - 1], side="right"))
+        new = int(np.searchsorted(mov.stamps, self.written_until, side="right"))
+        if done > new:
+            self.write_aligned_series(mov.rows(new, done), res)
+            self.written_until = float(mov.stamps[done - 1])
+        if final:
+            return
+        if res is not None and len(res):
+            self.carry = (res.rotation[-1], res.translation[-1])
+        needed = int(np.searchsorted(mov.stamps, float(ref.stamps[n - 1]) - self.config.max_skew, side="left"))
+        self.pending = {True: [ref.rows(n)], False: [mov.rows(min(needed, done))]}
+
+    def _take_pieces(self) -> None:
+        """Move what the two builders have decoded to the pending pieces (moving frames that increase)."""
+        from hdtfusion.pairing import increasing
+
+        for reference, topic in ((True, self.plan.reference_topic), (False, self.plan.moving_topic)):
+            got = self.builders[topic].take()
+            if got is None or not len(got):
+                continue
+            self.seen[reference] += len(got)
+            name = "ref_frame" if reference else "mov_frame"
+            setattr(self, name, getattr(self, name) or got.frame_id)
+            if not reference and self.state is not None:  # the rule align_sequence applies, across windows
+                keep = increasing(got.stamps, self.moving_high)
+                if not keep.all():
+                    got = type(got)(got.stamps[keep], got.ids, got.positions[keep], got.confidence[keep],
+                                    got.frame_id, got.system)  # fmt: skip
+                if not len(got):
+                    continue
+                self.moving_high = float(got.stamps[-1])
+            self.pending[reference].append(got)
+
+    def _check_streams(self) -> None:
+        """Count the undecodable messages and refuse a recording with an empty skeleton stream."""
         from hdtfusion.adapters.mcap_io import RecordingError
 
-        plan = self.plan
-        try:
-            ref = self.builders[plan.reference_topic].series(plan.source)
-            mov = self.builders[plan.moving_topic].series(plan.source)
-        except RecordingError:
-            raise RecordingError("one of the skeleton streams is empty") from None
         for b in self.builders.values():
+            b.close()
             if b.skipped:
                 self.skipped["undecodable message"] += b.skipped
-        self.ref_frame, self.mov_frame = ref.frame_id, mov.frame_id
+        if not self.seen[True] or not self.seen[False]:
+            raise RecordingError("one of the skeleton streams is empty")
+
+    def _align(self, ref: Any, mov: Any) -> Any:
+        """:func:`hdtfusion.align_sequence` over one window (the state carries the buffer across)."""
         conf = ref.confidence if np.isfinite(ref.confidence).any() else None
-        res = hf.align_sequence(
+        return hf.align_sequence(
             ref.positions,
             mov.positions,
             self.config,
@@ -295,12 +363,8 @@ class _AlignJob:
             reference_ids=ref.ids,
             moving_ids=mov.ids,
             reference_confidences=conf,
+            state=self.state,
         )
-        with Progress(2, "writing the alignment", enabled=progress) as bar:
-            self.write_steps(res)
-            bar.update(1)
-            self.write_aligned_series(mov, res)
-            bar.update(1)
 
     def write_steps(self, res: Any) -> None:
         """Write every step's diagnostics and, where aligned, its estimate.
@@ -367,18 +431,25 @@ class _AlignJob:
     #: Moving frames mapped and written together (bounds the memory of the aligned skeleton's arrays).
     BLOCK = 4096
 
-    def write_aligned_series(self, mov: Any, res: Any) -> None:
+    def write_aligned_series(self, mov: Any, res: Any | None) -> None:
         """Write each moving frame in the reference root frame, a block at a time.
 
         Each moving frame in the reference root frame with the estimate in force at its stamp
-        (``/hdtfusion/aligned_skeleton``; markers at 10 Hz), computed :attr:`BLOCK` frames at a time.
+        (``/hdtfusion/aligned_skeleton``; markers at 10 Hz), computed :attr:`BLOCK` frames at a time:
+        the window's steps, or before its first step the estimate the previous window ended with.
         """
         from hdtfusion.adapters.mcap_io import COLORS
 
-        R_in, t_in = res.transform_at(mov.stamps)
+        if res is not None:
+            R_in, t_in = res.transform_at(mov.stamps)
+        else:
+            R_in, t_in = np.full((len(mov), 3, 3), np.nan), np.full((len(mov), 3), np.nan)
+        if self.carry is not None:
+            early = mov.stamps < (res.stamps[0] if res is not None and len(res) else math.inf)
+            R_in[early], t_in[early] = self.carry
         frames = np.flatnonzero(~np.isnan(t_in[:, 0]))
         T_mm = self.skeleton_to_root(mov.frame_id)
-        last = math.nan  # the decisecond of the last marker written (10 Hz is enough to look at)
+        last = self.last_decisecond  # of the last marker written (10 Hz is enough to look at)
         for b in range(0, frames.size, self.BLOCK):
             k = frames[b : b + self.BLOCK]
             ref_root, _, R, t = self.roots_of(R_in[k], t_in[k])
@@ -395,7 +466,7 @@ class _AlignJob:
                 continue
             deciseconds = np.round(stamps * 10)
             new = np.flatnonzero(deciseconds != np.r_[last, deciseconds[:-1]])
-            last = deciseconds[-1]
+            last = self.last_decisecond = deciseconds[-1]
             if new.size:
                 self.rec.write_skeletons_markers(
                     "/hdtfusion/aligned_markers", stamps[new], ref_root, mov.ids, aligned[new], XSENS_BONES,
