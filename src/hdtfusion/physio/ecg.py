@@ -11,10 +11,13 @@ with their published constants:
    :math:`T_1 = N + 0.25\,(S - N)`, where the running signal level :math:`S \leftarrow 0.125\,p +
    0.875\,S` follows the accepted beats and the noise level :math:`N` the rejected candidates
    alike. (Both start from the first :data:`LEARN_S` seconds: :math:`S` at half the 98th
-   percentile of the candidates there, :math:`N` at their median.)
+   percentile of the candidates there, :math:`N` at their median.) As Pan and Tompkins require, a
+   beat must also pass the same rule on the band-passed ECG: the largest :math:`|x_{bp}|` within
+   :data:`FIDUCIAL_S` of the candidate against its own levels :math:`S_f, N_f`, updated alike.
 3. **Search-back.** When no beat has come for :data:`SEARCHBACK_FACTOR` times the mean of the last
    eight RR intervals, the largest candidate of that stretch above :math:`T_2 = 0.5\,T_1` is taken
-   as the missed beat (:math:`S \leftarrow 0.25\,p + 0.75\,S`). This finds the small and wide
+   as the missed beat (:math:`S \leftarrow 0.25\,p + 0.75\,S`; its band-passed amplitude above
+   half its threshold too). This finds the small and wide
    complexes beside tall ones (paced beats, low-slope ventricular beats) that a fixed fraction of
    the largest QRS leaves just under it.
 4. **T waves.** A candidate within :data:`TWAVE_S` of the last beat is a T wave, not a beat, when
@@ -32,6 +35,7 @@ recording are in docs/validation.md (section 5). No constant is tuned to a test 
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -133,7 +137,11 @@ def detect(ecg: Any, sampling_rate_hz: float, *, polarity: str = "auto") -> tupl
     fs = rate(sampling_rate_hz, low=50.0)
     x = signal(ecg, "ecg", min_len=int(np.ceil(fs)))
     low, high = QRS_BAND_HZ[0], min(QRS_BAND_HZ[1], 0.4 * fs)
-    band = sps.sosfiltfilt(sps.butter(3, [low, high], btype="band", fs=fs, output="sos"), x)
+    peak = float(np.max(np.abs(x)))
+    # the energy of a power-of-two rescaled copy: every comparison exactly as in the input's unit,
+    # and no overflow in the square however large the unit
+    unit = 2.0 ** -math.floor(math.log2(peak)) if peak > 0 else 1.0
+    band = sps.sosfiltfilt(sps.butter(3, [low, high], btype="band", fs=fs, output="sos"), x * unit)
     slope = np.abs(np.gradient(band))
     width = max(1, round(INTEGRATION_S * fs))
     energy = np.convolve(slope**2, np.ones(width) / width, mode="same")
@@ -146,7 +154,8 @@ def detect(ecg: Any, sampling_rate_hz: float, *, polarity: str = "auto") -> tupl
         return none
     half = max(1, round(FIDUCIAL_S * fs))
     steep = _window_max(slope, cand, half)
-    beats = _classify(cand, energy[cand], steep, fs)
+    amp = _window_max(np.abs(band), cand, half)
+    beats = _classify(cand, energy[cand], steep, fs, amp)
     if beats.size == 0:
         return none
     lo, hi = np.maximum(beats - half, 0), np.minimum(beats + half + 1, x.size)
@@ -165,17 +174,16 @@ def _window_max(x: np.ndarray, centres: np.ndarray, half: int) -> np.ndarray:
     return maximum_filter1d(x, size=2 * half + 1, mode="nearest")[centres]
 
 
-def _classify(cand: np.ndarray, height: np.ndarray, steep: np.ndarray, fs: float) -> np.ndarray:
+def _classify(cand: np.ndarray, height: np.ndarray, steep: np.ndarray, fs: float, amp: np.ndarray) -> np.ndarray:
     """Classify the candidates as beats (steps 2-4 of the module).
 
     Steps 2-4 of the module: which candidates are beats (a loop over the candidates, a few per
     second, on Python floats).
     """
     learn = cand < LEARN_S * fs
-    first = height[learn] if learn.sum() >= 2 else height[: max(2, min(height.size, 4))]
-    spk, npk = 0.5 * float(np.percentile(first, 98)), float(np.median(first))
-    if npk >= spk:
-        npk = 0.5 * spk
+    spk, npk = _initial_levels(height, learn)
+    spkf, npkf = _initial_levels(amp, learn)
+    af = amp.tolist()
     twave, refractory = TWAVE_S * fs, REFRACTORY_S * fs
     at, h, sl = cand.tolist(), height.tolist(), steep.tolist()
     beats: list[int] = []  # indices into cand
@@ -184,21 +192,24 @@ def _classify(cand: np.ndarray, height: np.ndarray, steep: np.ndarray, fs: float
     k = 0
     while k < len(at):
         th1 = npk + 0.25 * (spk - npk)
+        thf = npkf + 0.25 * (spkf - npkf)
         recent = rr[-8:]
         if last >= 0 and len(rr) >= 2 and at[k] - at[last] > SEARCHBACK_FACTOR * sum(recent) / len(recent):
             # the stretch since the last beat: its largest candidate above the lower threshold
             best = -1
             for j in range(last + 1, k):
-                if at[j] - at[last] >= refractory and h[j] > 0.5 * th1 and (best < 0 or h[j] > h[best]):
+                above = h[j] > 0.5 * th1 and af[j] > 0.5 * thf
+                if above and at[j] - at[last] >= refractory and (best < 0 or h[j] > h[best]):
                     best = j
             if best >= 0:
                 beats.append(best)
                 rr.append(at[best] - at[last])
                 spk = 0.25 * h[best] + 0.75 * spk
+                spkf = 0.25 * af[best] + 0.75 * spkf
                 last = best
                 k = best + 1  # the candidates after it are judged again, from it
                 continue
-        is_beat = h[k] > th1 and (last < 0 or at[k] - at[last] >= refractory)
+        is_beat = h[k] > th1 and af[k] > thf and (last < 0 or at[k] - at[last] >= refractory)
         if is_beat and last >= 0 and at[k] - at[last] < twave and sl[k] < 0.5 * sl[last]:
             is_beat = False  # a T wave: as steep as a QRS it is not
         if is_beat:
@@ -206,11 +217,20 @@ def _classify(cand: np.ndarray, height: np.ndarray, steep: np.ndarray, fs: float
                 rr.append(at[k] - at[last])
             beats.append(k)
             spk = 0.125 * h[k] + 0.875 * spk
+            spkf = 0.125 * af[k] + 0.875 * spkf
             last = k
         else:
             npk = 0.125 * h[k] + 0.875 * npk
+            npkf = 0.125 * af[k] + 0.875 * npkf
         k += 1
     return cand[np.array(beats, dtype=np.int64)]
+
+
+def _initial_levels(values: np.ndarray, learn: np.ndarray) -> tuple[float, float]:
+    """Signal and noise levels from the learning stretch: half the 98th percentile, the median."""
+    first = values[learn] if learn.sum() >= 2 else values[: max(2, min(values.size, 4))]
+    spk, npk = 0.5 * float(np.percentile(first, 98)), float(np.median(first))
+    return spk, (0.5 * spk if npk >= spk else npk)
 
 
 def _refractory(peaks: np.ndarray, strength: np.ndarray, gap: int) -> np.ndarray:

@@ -345,6 +345,7 @@ class EdaWindow(_Window):
         self._pending_t = np.zeros(0)
         self._t: deque[float] = deque()
         self._v: deque[float] = deque()
+        self._last: deque[float] = deque()  # each block's last sample's stamp
 
     def push(self, eda_uS: Any, stamps_s: Any) -> list[EdaIndicators]:
         """Add a chunk of conductance samples (µS) with their host stamps.
@@ -391,16 +392,19 @@ class EdaWindow(_Window):
             b = self._block
             self._v.extend(np.median(pv[: n * b].reshape(n, b), axis=1).tolist())
             self._t.extend(pt[: n * b].reshape(n, b).mean(axis=1).tolist())
+            self._last.extend(pt[b - 1 : n * b : b].tolist())
         self._pending_v, self._pending_t = pv[n * self._block :], pt[n * self._block :]
         out = [EdaIndicators(t, _NAN, _NAN, 0, _NAN, 0, gap=True) if gap else self._result(t) for t, gap in due]
         while self._t and self._t[0] <= stamps[-1] - self.window_s:
             self._t.popleft()
             self._v.popleft()
+            self._last.popleft()
         return out
 
     def _result(self, t: float) -> EdaIndicators:
         ts = np.fromiter(self._t, float, len(self._t))
-        sel = (ts > t - self.window_s) & (ts <= t)
+        # the blocks whose samples have all come by t: the same, however the samples were cut
+        sel = (ts > t - self.window_s) & (np.fromiter(self._last, float, len(self._last)) <= t)
         v = np.fromiter(self._v, float, len(self._v))[sel]
         if len(v) < 3 or not self._covered(t):
             return EdaIndicators(t, _NAN, _NAN, 0, _NAN, len(v))
