@@ -749,3 +749,43 @@ def test_align_in_windows_writes_the_messages_of_one_window(tmp_path, monkeypatc
                 assert close(codec.decode(t, a), codec.decode(t, b)), topic
     assert len(one["/hdtfusion/aligned_skeleton"]) > 4000 and len(one["/tf"]) > 2000
     assert differ < 0.05 * sum(len(v) for v in one.values())
+
+
+def test_read_streams_gives_in_one_pass_what_each_reader_gives(tmp_path):
+    """Skeleton and signal topics read together: the series of read_skeleton_series and the chunks of
+    read_signals; a topic of another kind, or missing, is refused with its name."""
+    rng = np.random.default_rng(12)
+    path = tmp_path / "r.mcap"
+    with mcap_io.Recorder(path) as rec:
+        for k in range(30):
+            rec.write_skeleton("/x", hf.Skeleton(np.arange(1, 24), rng.normal(size=(23, 3)), 100.0 + k / 60, "xsens"))
+            if k % 3 == 0:
+                rec.write_signal("/eda", sensor="plux", unit="uS", sample_rate=100.0,
+                                 stamps=100.0 + k / 60 + np.arange(10) / 100, values=rng.uniform(1, 5, 10))  # fmt: skip
+    got = mcap_io.read_streams(path, skeletons=["/x"], signals=["/eda"])
+    alone = mcap_io.read_skeleton_series(path, "/x")
+    np.testing.assert_array_equal(got.skeletons["/x"].positions, alone.positions)
+    np.testing.assert_array_equal(got.skeletons["/x"].stamps, alone.stamps)
+    want = list(mcap_io.read_signals(path, "/eda"))
+    assert len(got.signals["/eda"]) == len(want) == 10
+    for a, b in zip(got.signals["/eda"], want):
+        np.testing.assert_array_equal(a["values"], b["values"])
+        np.testing.assert_array_equal(a["stamps"], b["stamps"])
+    with pytest.raises(mcap_io.RecordingError, match="'/eda'.*not a skeleton"):
+        mcap_io.read_streams(path, skeletons=["/eda"])
+    with pytest.raises(mcap_io.RecordingError, match="no topic '/y'"):
+        mcap_io.read_streams(path, signals=["/y"])
+
+
+def test_a_recording_rewritten_in_place_is_read_anew(tmp_path):
+    """The summary of a file is kept while the file is unchanged: one written again under the same
+    name shows its own topics."""
+    rng = np.random.default_rng(13)
+    path = tmp_path / "r.mcap"
+    for topic in ("/aa", "/bb"):  # the same length: the same size
+        with open(path, "wb") as f:  # the same file, truncated and written again
+            with mcap_io.Recorder(tmp_path / "tmp.mcap") as rec:
+                rec.write_skeleton(topic, _skeleton(rng))
+            f.write((tmp_path / "tmp.mcap").read_bytes())
+        (tmp_path / "tmp.mcap").unlink()
+        assert [t.topic for t in mcap_io.topics(path)] == [topic]

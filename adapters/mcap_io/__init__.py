@@ -33,7 +33,7 @@ from .reader import (
 )
 from .recorder import COLORS, Recorder
 from .recovery import recover
-from .series import SkeletonSeries, read_skeleton_series
+from .series import SkeletonSeries, Streams, read_skeleton_series, read_streams
 
 __all__ = [
     "COLORS",
@@ -44,6 +44,7 @@ __all__ = [
     "Recorder",
     "RecordingError",
     "SkeletonSeries",
+    "Streams",
     "TopicInfo",
     "file_info",
     "first_skeletons",
@@ -55,6 +56,7 @@ __all__ = [
     "read_signals",
     "read_skeleton_series",
     "read_skeletons",
+    "read_streams",
     "recording_status",
     "recover",
     "schema_for",

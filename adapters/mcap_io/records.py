@@ -25,6 +25,7 @@ offset.
 from __future__ import annotations
 
 import logging
+import os
 import struct
 import warnings
 import zlib
@@ -284,11 +285,19 @@ def _records(buf: bytes | memoryview, where: str) -> Iterator[tuple[int, int, me
         at += 9 + n
 
 
+#: The summaries read lately, by file identity (device, inode, size, modification time, and the footer,
+#: with the summary's offset and CRC, for a file written again within the clock's resolution): a job that
+#: opens one recording several times (its topics, then each topic's first message, then a pass)
+#: parses its summary section once. Callers copy what they change.
+_SUMMARIES: dict[tuple, FileSummary] = {}
+
+
 def read_summary(f: BinaryIO, size: int, path: str) -> FileSummary:
     """Return the summary section of an MCAP file, or an empty summary when it cannot be trusted.
 
     It is read when the file ends with a valid Footer and magic and the summary CRC (when set)
     holds; a damaged summary is logged and gives an empty :class:`FileSummary` (never an error).
+    The same file, unchanged, gives the summary it gave last (a shared object: not to be changed).
 
     Parameters
     ----------
@@ -304,6 +313,22 @@ def read_summary(f: BinaryIO, size: int, path: str) -> FileSummary:
     FileSummary
         The schemas, channels, chunk indexes, counts and metadata indexes the summary holds.
     """
+    try:
+        st = os.fstat(f.fileno())
+    except (AttributeError, OSError, ValueError):  # not a file of the file system (an in-memory buffer)
+        return _read_summary(f, size, path)
+    f.seek(max(0, size - len(MAGIC) - 29))
+    key = (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, size, f.read(29 + len(MAGIC)))  # and its footer
+    got = _SUMMARIES.get(key)
+    if got is None:
+        got = _read_summary(f, size, path)
+        if len(_SUMMARIES) >= 8:
+            _SUMMARIES.pop(next(iter(_SUMMARIES)))
+        _SUMMARIES[key] = got
+    return got
+
+
+def _read_summary(f: BinaryIO, size: int, path: str) -> FileSummary:
     out = FileSummary()
     if size < 2 * len(MAGIC) + 9 + 20:
         return out

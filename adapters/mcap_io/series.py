@@ -35,7 +35,7 @@ from .reader import (
     topics,
 )
 
-__all__ = ["SeriesBuilder", "SkeletonSeries", "join_series", "read_skeleton_series"]
+__all__ = ["SeriesBuilder", "SkeletonSeries", "Streams", "join_series", "read_skeleton_series", "read_streams"]
 
 #: Messages decoded together at most (bounds the memory of a batch to about this many messages).
 BATCH = 4096
@@ -149,19 +149,69 @@ def read_skeleton_series(path: Any, topic: str) -> SkeletonSeries:
     SkeletonSeries
         Its skeletons as arrays.
     """
+    return read_streams(path, skeletons=[topic]).skeletons[topic]
+
+
+@dataclass(frozen=True)
+class Streams:
+    """What :func:`read_streams` read: skeleton topics as series, signal topics as their chunks."""
+
+    skeletons: dict[str, SkeletonSeries]
+    signals: dict[str, list[dict]]
+
+
+def read_streams(path: Any, *, skeletons: Any = (), signals: Any = ()) -> Streams:
+    """Read skeleton topics as arrays and signal topics' chunks, in one pass over the recording.
+
+    An analysis of several topics (the ergonomics of the inertial skeleton, the HRV and EDA of the
+    signals) decompresses the file once instead of once a topic. A skeleton topic is what
+    :func:`read_skeleton_series` gives, a signal topic the list of what ``read_signals`` yields.
+    Raises :class:`RecordingError` for a missing topic, one of another kind, or a skeleton topic
+    that holds no skeleton; a message whose bytes do not match its schema is skipped with a warning.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The recording.
+    skeletons, signals : sequence of str
+        The topics of each kind.
+
+    Returns
+    -------
+    Streams
+        As above.
+    """
+    from .reader import signal_from
+
+    kinds = {**{t: "signal" for t in signals}, **{t: "skeleton" for t in skeletons}}
     infos = {t.topic: t for t in topics(path, time_ranges=False)}
-    if topic not in infos:
-        raise RecordingError(f"{path} has no topic {topic!r}; it has {sorted(infos)}")
+    for topic in kinds:
+        if topic not in infos:
+            raise RecordingError(f"{path} has no topic {topic!r}; it has {sorted(infos)}")
     decoders = Decoders()
-    builder = SeriesBuilder(topic)
-    for schema, ch, msg in iter_raw(path, [topic]):
+    builders = {t: SeriesBuilder(t) for t in skeletons}
+    chunks: dict[str, list[dict]] = {t: [] for t in signals}
+    skips = {t: Skips(t) for t in signals}
+    checked: set[int] = set()  # the channels whose type was checked
+    for schema, ch, msg in iter_raw(path, list(kinds)):
+        topic = ch.topic
         if schema is None:
             raise RecordingError(f"topic {topic!r} has no schema")
         t, codec = decoders.get(schema)
-        if UNDERSTOOD.get(t) != "skeleton":
-            raise RecordingError(f"topic {topic!r} has type {schema.name}, which is not a skeleton type")
-        builder.add(t, codec, bytes(msg.data), msg.log_time, system=decoders.system(ch))
-    return builder.series(path)
+        if ch.id not in checked:
+            if UNDERSTOOD.get(t) != kinds[topic]:
+                raise RecordingError(f"topic {topic!r} has type {schema.name}, which is not a {kinds[topic]} type")
+            checked.add(ch.id)
+        if topic in builders:
+            builders[topic].add(t, codec, bytes(msg.data), msg.log_time, system=decoders.system(ch))
+            continue
+        try:
+            chunks[topic].append(signal_from(t, codec, msg.data))
+        except (ProtocolError, InputError) as exc:
+            skips[topic].add(msg.log_time, exc)
+    for sk in skips.values():
+        sk.close()
+    return Streams({t: b.series(path) for t, b in builders.items()}, chunks)
 
 
 class SeriesBuilder:

@@ -53,7 +53,21 @@ class PhysiologyResult:
         return self.hrv is not None or self.eda is not None
 
 
-def _streams(path: Any) -> dict[str, str]:
+def signal_topics(path: Any) -> dict[str, str]:
+    """Return the recording's physiological topics by what they hold (``rr``, ``ecg``, ``eda``).
+
+    The first of each kind, told by its first chunk's unit and names.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The recording.
+
+    Returns
+    -------
+    dict of str to str
+        As above.
+    """
     from hdtfusion.adapters import mcap_io
 
     found: dict[str, str] = {}
@@ -90,7 +104,12 @@ _KIND = {"n_beats": np.int64, "n_artefacts": np.int64, "scr_count": np.int64, "n
 
 
 def physiology_of_recording(
-    path: Any, *, window_s: float = 60.0, step_s: float = 5.0, progress: bool = True
+    path: Any,
+    *,
+    window_s: float = 60.0,
+    step_s: float = 5.0,
+    progress: bool = True,
+    signals: dict[str, list[dict]] | None = None,
 ) -> PhysiologyResult:
     """HRV and EDA of a recording, windowed and whole; empty (false) when it has no such stream.
 
@@ -106,25 +125,32 @@ def physiology_of_recording(
         The windows and their step, seconds.
     progress : bool
         Show progress lines.
+    signals : dict, optional
+        The chunks of the recording's signal topics, already read (``mcap_io.read_streams``, in the
+        pass that reads the skeletons too); read here, in one pass, when not given.
 
     Returns
     -------
     PhysiologyResult
         As above.
     """
+    from hdtfusion.adapters import mcap_io
+
     res = PhysiologyResult(window_s=float(window_s))
-    found = _streams(path)
+    found = signal_topics(path)
+    if signals is None or not set(found.values()) <= signals.keys():
+        signals = mcap_io.read_streams(path, signals=sorted(set(found.values()))).signals
     if "rr" in found or "ecg" in found:
         hrv = physio.HrvWindow(window_s, step_s)
         out: list[physio.HrvIndicators] = []
         if "rr" in found:
             res.hrv_topic, res.hrv_from = found["rr"], "rr"
             with stage(f"HRV from {found['rr']}", enabled=progress):
-                rr_all = _rr_windows(path, found["rr"], res, hrv, out)
+                rr_all = _rr_windows(signals[found["rr"]], found["rr"], res, hrv, out)
         else:
             res.hrv_topic, res.hrv_from = found["ecg"], "ecg"
             with stage(f"R peaks of {found['ecg']}", enabled=progress):
-                rr_all = _ecg_windows(path, found["ecg"], res, hrv, out)
+                rr_all = _ecg_windows(signals[found["ecg"]], found["ecg"], res, hrv, out)
         res.hrv = _table(out, HRV_NAMES)
         if rr_all.size >= 3:
             clean = physio.clean_rr(rr_all)
@@ -138,27 +164,25 @@ def physiology_of_recording(
     if "eda" in found:
         res.eda_topic = found["eda"]
         with stage(f"EDA of {found['eda']}", enabled=progress):
-            _eda(path, found["eda"], res, window_s, step_s)
+            _eda(signals[found["eda"]], found["eda"], res, window_s, step_s)
     return res
 
 
-def _rr_windows(path: Any, topic: str, res: PhysiologyResult, hrv: physio.HrvWindow, out: list) -> np.ndarray:
+def _rr_windows(chunks: list[dict], topic: str, res: PhysiologyResult, hrv: physio.HrvWindow, out: list) -> np.ndarray:
     """Return the strap's RR values through the window; all the values taken, end to end."""
-    from hdtfusion.adapters import mcap_io
-
     taken = []
-    for c in mcap_io.read_signals(path, topic):
+    for c in chunks:
         rr = _valid_rr(res, topic, np.asarray(c["values"], dtype=float).reshape(-1))
         if rr.size and _pushed(res, topic, out, hrv.push, rr, float(np.max(c["stamps"]))):
             taken.append(rr)
     return np.concatenate(taken) if taken else np.zeros(0)
 
 
-def _ecg_windows(path: Any, topic: str, res: PhysiologyResult, hrv: physio.HrvWindow, out: list) -> np.ndarray:
+def _ecg_windows(chunks: list[dict], topic: str, res: PhysiologyResult, hrv: physio.HrvWindow, out: list) -> np.ndarray:
     """R peaks of the whole ECG, their intervals through the window; the intervals, end to end."""
-    from hdtfusion.adapters import mcap_io
-
-    chunks = list(mcap_io.read_signals(path, topic))
+    if not chunks:
+        res.hrv_whole["r_peaks"] = 0
+        return np.zeros(0)
     stamps, ecg = _whole(chunks)
     ecg = _filled(res, topic, ecg)
     if ecg.size < 3:
@@ -179,11 +203,10 @@ def _ecg_windows(path: Any, topic: str, res: PhysiologyResult, hrv: physio.HrvWi
     return rr[ok]
 
 
-def _eda(path: Any, topic: str, res: PhysiologyResult, window_s: float, step_s: float) -> None:
+def _eda(chunks: list[dict], topic: str, res: PhysiologyResult, window_s: float, step_s: float) -> None:
     """Return the EDA windows, and the SCRs and tonic level of the whole signal."""
-    from hdtfusion.adapters import mcap_io
-
-    chunks = list(mcap_io.read_signals(path, topic))
+    if not chunks:
+        return
     window = physio.EdaWindow(window_s, step_s, sampling_rate_hz=float(chunks[0]["sample_rate"]) or None)
     eda_out: list[physio.EdaIndicators] = []
     kept = []

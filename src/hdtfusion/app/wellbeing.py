@@ -50,7 +50,9 @@ class WellbeingResult:
     table: dict[str, np.ndarray]  # per step: stamp, rula_grand (max), reba_final (max), angle medians
 
 
-def ergonomics_of_recording(path: Any, *, moving_topic: str | None = None, step_s: float = 1.0, progress: bool = True):
+def ergonomics_of_recording(
+    path: Any, *, moving_topic: str | None = None, step_s: float = 1.0, progress: bool = True, series: Any = None
+):
     """Score the ergonomics of every inertial skeleton of a recording.
 
     Joint angles, RULA, REBA and ISO zones of every inertial skeleton of a recording, and a table of
@@ -66,6 +68,8 @@ def ergonomics_of_recording(path: Any, *, moving_topic: str | None = None, step_
         The table's step, seconds.
     progress : bool
         Show progress lines.
+    series : SkeletonSeries, optional
+        The topic's skeletons, already read (``mcap_io.read_streams``); read here when not given.
 
     Returns
     -------
@@ -78,8 +82,9 @@ def ergonomics_of_recording(path: Any, *, moving_topic: str | None = None, step_
         raise HdtfusionError(f"expected a step > 0 seconds, got {step_s!r}")
     if moving_topic is None:
         _, moving_topic = mcap_io.guess_skeleton_topics(path)
-    with stage(f"reading {moving_topic}", enabled=progress):
-        series = mcap_io.read_skeleton_series(path, moving_topic)  # arrays, no object per frame
+    if series is None:
+        with stage(f"reading {moving_topic}", enabled=progress):
+            series = mcap_io.read_skeleton_series(path, moving_topic)  # arrays, no object per frame
     if series.system != "xsens":
         raise HdtfusionError(f"{moving_topic} is not an Xsens MVN skeleton stream (segment ids 1-23)")
     P, stamps = series.position_of(np.arange(1, 24)), series.stamps
@@ -123,16 +128,34 @@ def score_recording(
     why : str
         As above.
     """
-    from .physiology_report import physiology_of_recording
+    from hdtfusion.adapters import mcap_io
 
-    physiology = physiology_of_recording(path, progress=progress)
-    try:
-        result = ergonomics_of_recording(path, moving_topic=moving_topic, step_s=step_s, progress=progress)
+    from .physiology_report import physiology_of_recording, signal_topics
+
+    wanted = sorted(set(signal_topics(path).values()))
+    try:  # the skeletons and the signals in one pass over the file
+        topic = moving_topic or mcap_io.guess_skeleton_topics(path)[1]
+        with stage(f"reading {topic} and {len(wanted)} signal topic(s)", enabled=progress):
+            streams = mcap_io.read_streams(path, skeletons=[topic], signals=wanted)
     except HdtfusionError as exc:
-        if not physiology or moving_topic is not None:
-            raise
-        return None, physiology, str(exc)
+        return _physiology_alone(physiology_of_recording(path, progress=progress), exc, moving_topic)
+    physiology = physiology_of_recording(path, progress=progress, signals=streams.signals)
+    try:
+        series = streams.skeletons[topic]
+        result = ergonomics_of_recording(path, moving_topic=topic, step_s=step_s, progress=progress, series=series)
+    except HdtfusionError as exc:
+        return _physiology_alone(physiology, exc, moving_topic)
     return result, physiology, ""
+
+
+def _physiology_alone(physiology: Any, exc: HdtfusionError, moving_topic: str | None) -> tuple[None, Any, str]:
+    """Return the physiology with no ergonomics, and why.
+
+    The ergonomics' error is raised when there is no physiology or the topic was asked for.
+    """
+    if not physiology or moving_topic is not None:
+        raise exc
+    return None, physiology, str(exc)
 
 
 def high_share(levels: np.ndarray, stamps: np.ndarray, scored: np.ndarray | None = None) -> float:

@@ -394,18 +394,26 @@ class EdaWindow(_Window):
             self._t.extend(pt[: n * b].reshape(n, b).mean(axis=1).tolist())
             self._last.extend(pt[b - 1 : n * b : b].tolist())
         self._pending_v, self._pending_t = pv[n * self._block :], pt[n * self._block :]
-        out = [EdaIndicators(t, _NAN, _NAN, 0, _NAN, 0, gap=True) if gap else self._result(t) for t, gap in due]
+        ts, vs, lasts = (np.fromiter(d, float, len(d)) for d in (self._t, self._v, self._last))  # once a push
+        ordered = bool((ts[1:] >= ts[:-1]).all())  # then each window is found by bisection
+        out = [
+            EdaIndicators(t, _NAN, _NAN, 0, _NAN, 0, gap=True) if gap else self._result(t, ts, vs, lasts, ordered)
+            for t, gap in due
+        ]
         while self._t and self._t[0] <= stamps[-1] - self.window_s:
             self._t.popleft()
             self._v.popleft()
             self._last.popleft()
         return out
 
-    def _result(self, t: float) -> EdaIndicators:
-        ts = np.fromiter(self._t, float, len(self._t))
-        # the blocks whose samples have all come by t: the same, however the samples were cut
-        sel = (ts > t - self.window_s) & (np.fromiter(self._last, float, len(self._last)) <= t)
-        v = np.fromiter(self._v, float, len(self._v))[sel]
+    def _result(self, t: float, ts: np.ndarray, vs: np.ndarray, last: np.ndarray, ordered: bool) -> EdaIndicators:
+        # the blocks of the window whose samples have all come by t: the same, however the samples were cut
+        lo, hi = 0, ts.size
+        if ordered:
+            lo = int(np.searchsorted(ts, t - self.window_s, side="right"))
+            hi = int(np.searchsorted(ts, t, side="right"))
+        sel = (ts[lo:hi] > t - self.window_s) & (last[lo:hi] <= t)
+        v = vs[lo:hi][sel]
         if len(v) < 3 or not self._covered(t):
             return EdaIndicators(t, _NAN, _NAN, 0, _NAN, len(v))
         fa = float(self.sampling_rate_hz) / self._block  # type: ignore[arg-type]
