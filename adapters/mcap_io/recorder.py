@@ -331,12 +331,27 @@ class Recorder(MessageWriter):
         message : Message
             The message.
         """
+        self.copy_many([(schema, channel, message)])
 
-        def cid() -> int:
-            hit = self._channels.get(channel.topic)
-            return self._copy_channel(schema, channel) if hit is None else hit[0]
+    def copy_many(self, items: list) -> None:
+        """Copy messages read from another recording, the lock taken once per :attr:`MANY`.
 
-        self._add(cid, message.log_time, message.data, message.publish_time, message.sequence)
+        :meth:`copy` of each ``(schema, channel, message)`` in turn (the same records).
+
+        Parameters
+        ----------
+        items : list of (Schema or None, Channel, Message)
+            As :func:`~hdtfusion.adapters.mcap_io.iter_raw` yields them.
+        """
+        add = self._writer.add_message
+        channels = self._channels
+        for k in range(0, len(items), self.MANY):
+            with self._appending():
+                for schema, channel, m in items[k : k + self.MANY]:
+                    hit = channels.get(channel.topic)
+                    add(self._copy_channel(schema, channel) if hit is None else hit[0], m.log_time, m.data,
+                        m.publish_time, m.sequence)  # fmt: skip
+                self.count += min(self.MANY, len(items) - k)
 
     def _copy_channel(self, schema, channel) -> int:
         name = schema.name if schema is not None else ""

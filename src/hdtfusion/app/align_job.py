@@ -216,48 +216,63 @@ class _AlignJob:
         self.carry: tuple[np.ndarray, np.ndarray] | None = None  # the estimate at the last step so far
         self.last_decisecond = math.nan  # of the last marker array written (10 Hz)
         self.seen = {True: 0, False: 0}  # frames of each stream
+        self.taken = 0  # skeleton messages read
         self.aligner = hf.SkeletonAligner(config, on_step=self.on_step)
 
     # --- reading ------------------------------------------------------------------------------------
     def copy_and_feed(self, *, strict: bool, progress: bool) -> None:
         """Copy every message and hand the two skeleton streams on, in one pass.
 
-        One pass over the source: copy every message, and hand the two skeleton streams on in the
-        order they were recorded (the order a live aligner would have seen).
+        One pass over the source: copy every message (a block at a time: one hold of the recorder's
+        lock), and hand the two skeleton streams on in the order they were recorded (the order a live
+        aligner would have seen). What was read is in the output even when the pass is interrupted.
         """
         from hdtfusion.adapters import mcap_io
-        from hdtfusion.adapters.mcap_io.reader import Decoders, skeletons_from
+        from hdtfusion.adapters.mcap_io.reader import Decoders
         from hdtfusion.adapters.mcap_io.series import SeriesBuilder
 
-        plan, decoders = self.plan, Decoders()
+        plan = self.plan
         wanted = (plan.reference_topic, plan.moving_topic)
-        self.builders = builders = {t: SeriesBuilder(t) for t in wanted} if self.batch else {}
-        taken = 0
-        label = "copying and aligning"
-        with Progress(plan.total, label, enabled=progress) as bar:
-            for k, (schema, ch, msg) in enumerate(mcap_io.iter_raw(plan.source, strict=strict)):
-                if plan.replaced and (ch.topic in plan.replaced or (ch.topic == "/tf" and _ours_tf(msg, plan.drop_tf))):
-                    continue  # replaced by this run's outputs
-                self.rec.copy(schema, ch, msg)
-                if k % 5000 == 0:
-                    bar.update(5000)
-                if ch.topic not in wanted:
-                    continue
-                t, codec = decoders.get(schema)
-                if self.batch:  # columns: decoded together, aligned a window at a time
-                    builders[ch.topic].add(t, codec, bytes(msg.data), msg.log_time, system=decoders.system(ch))
-                    taken += 1
-                    if taken % self.WINDOW_MESSAGES == 0:
-                        self.align_window(final=False)
-                    continue
-                try:
-                    skels = skeletons_from(t, codec, msg.data, system=decoders.system(ch))
-                except (hf.ProtocolError, hf.InputError) as exc:
-                    self.skipped["undecodable message"] += 1
-                    log.warning("%s: skipped a message at log time %d: %s", ch.topic, msg.log_time, exc)
-                    continue
-                for skel in skels:
-                    self.take(skel, reference=ch.topic == plan.reference_topic)
+        self.builders = {t: SeriesBuilder(t) for t in wanted} if self.batch else {}
+        self.decoders = Decoders()
+        copies: list = []
+        with Progress(plan.total, "copying and aligning", enabled=progress) as bar:
+            try:
+                for k, item in enumerate(mcap_io.iter_raw(plan.source, strict=strict)):
+                    schema, ch, msg = item
+                    if plan.replaced and (
+                        ch.topic in plan.replaced or (ch.topic == "/tf" and _ours_tf(msg, plan.drop_tf))
+                    ):
+                        continue  # replaced by this run's outputs
+                    copies.append(item)
+                    if k % 5000 == 0:
+                        self.rec.copy_many(copies)
+                        copies.clear()
+                        bar.update(5000)
+                    if ch.topic in wanted:
+                        self.feed(schema, ch, msg)
+            finally:
+                self.rec.copy_many(copies)
+
+    def feed(self, schema: Any, ch: Any, msg: Any) -> None:
+        """Hand one skeleton message on: to its topic's columns (batch) or decoded to the aligner."""
+        from hdtfusion.adapters.mcap_io.reader import skeletons_from
+
+        t, codec = self.decoders.get(schema)
+        if self.batch:  # columns: decoded together, aligned a window at a time
+            self.builders[ch.topic].add(t, codec, bytes(msg.data), msg.log_time, system=self.decoders.system(ch))
+            self.taken += 1
+            if self.taken % self.WINDOW_MESSAGES == 0:
+                self.align_window(final=False)
+            return
+        try:
+            skels = skeletons_from(t, codec, msg.data, system=self.decoders.system(ch))
+        except (hf.ProtocolError, hf.InputError) as exc:
+            self.skipped["undecodable message"] += 1
+            log.warning("%s: skipped a message at log time %d: %s", ch.topic, msg.log_time, exc)
+            return
+        for skel in skels:
+            self.take(skel, reference=ch.topic == self.plan.reference_topic)
 
     def take(self, skel: hf.Skeleton, *, reference: bool) -> None:
         """Take a decoded skeleton to the streaming aligner."""
