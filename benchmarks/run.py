@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import gc
 import math
+import os
 import platform
 import sys
 import time
@@ -370,8 +371,10 @@ def _ecg_process_against_neurokit2(beats) -> None:
 def bench_offline(n: int) -> None:
     """Offline jobs against a plain read of the same file with the ``mcap`` package (every message,
     each payload touched), in turn, on a simulated recording (10 min; 2 min with --quick): reading a
-    skeleton topic per message and as arrays, ``align`` and ``wellbeing``. Medians of three runs
-    (one with --quick)."""
+    skeleton topic per message and as arrays, ``align`` and ``wellbeing``; then ``hdtfusion align``
+    as a process of its own (with its peak memory), and ``hdtfusion batch`` with two workers over
+    four such recordings against ``align`` on them one after another. Medians of three runs (one
+    with --quick)."""
     import tempfile
 
     from hdtfusion.adapters import mcap_io
@@ -422,6 +425,53 @@ def bench_offline(n: int) -> None:
         for label, fn in jobs:
             t = median_s(fn)
             note(label, f"{t:.2f} s, {t / base:.1f}x the plain read")
+        cli = [sys.executable, "-m", "hdtfusion"]
+        runs_of = [
+            _child(cli + ["align", str(rec), "-o", str(Path(d) / "c.mcap"), "--force", "-q"]) for _ in range(runs)
+        ]
+        t, rss = float(np.median([r[0] for r in runs_of])), max(r[1] for r in runs_of)
+        note(
+            "hdtfusion align (a process of its own)",
+            f"{t:.2f} s, {t / base:.1f}x the plain read, peak RSS {rss:.0f} MB",
+        )
+        _bench_batch(Path(d), minutes, cli)
+
+
+def _child(cmd: list[str]) -> tuple[float, float]:
+    """Run a command; return its wall time (s) and its peak resident memory (MB, Linux and macOS)."""
+    import subprocess
+
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    if status != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr.read().decode() if proc.stderr else ''}")
+    return wall, usage.ru_maxrss / (1e6 if sys.platform == "darwin" else 1e3)
+
+
+def _bench_batch(d: Path, minutes: float, cli: list[str]) -> None:
+    """``hdtfusion batch`` with 2 workers over four recordings against ``align`` on them one after another."""
+    from hdtfusion.app.sim import ScenarioConfig, simulate
+    from hdtfusion.app.sim.record import write_session
+
+    folder = d / "four"
+    folder.mkdir()
+    for k in range(4):
+        write_session(
+            folder / f"r{k}.mcap", simulate(ScenarioConfig(duration_s=60 * minutes, seed=20 + k)), progress=False
+        )
+    serial = sum(
+        _child(cli + ["align", str(p), "-o", str(d / "s.mcap"), "--force", "-q"])[0]
+        for p in sorted(folder.glob("*.mcap"))
+    )
+    batch, _ = _child(
+        cli + ["batch", str(folder), "-o", str(d / "out"), "--workers", "2", "--no-wellbeing", "--force", "-q"]
+    )
+    note(
+        f"hdtfusion batch --workers 2, four {minutes:.0f}-min recordings",
+        f"{batch:.1f} s against {serial:.1f} s for align one after another: {batch / serial:.2f}x",
+    )
 
 
 BENCHES: dict[str, Callable[[int], None]] = {
