@@ -297,8 +297,10 @@ class _AlignJob:
         moving stream has reached (all of them at the end), then their steps, ``/tf``, and the
         aligned skeleton of every moving frame whose estimate is now known. What a later frame
         may still need stays: the moving frames within ``max_skew`` of the next reference frame.
-        The steps are those of the whole recording at once (``SequenceState``); ``pairing="latest"``
-        pairs by arrival and is aligned whole, at the end.
+        The steps are those of the whole recording at once (``SequenceState``) when each stream's
+        stamps increase in file order; a reference frame older than one of an earlier window is
+        skipped as out of order, as the streaming aligner skips it. ``pairing="latest"`` pairs by
+        arrival and is aligned whole, at the end.
         """
         from hdtfusion.adapters.mcap_io.series import join_series
 
