@@ -140,7 +140,7 @@ def detect(ecg: Any, sampling_rate_hz: float, *, polarity: str = "auto") -> tupl
     peak = float(np.max(np.abs(x)))
     # the energy of a power-of-two rescaled copy: every comparison exactly as in the input's unit,
     # and no overflow in the square however large the unit
-    unit = 2.0 ** -math.floor(math.log2(peak)) if peak > 0 else 1.0
+    unit = math.ldexp(1.0, -min(max(math.floor(math.log2(peak)), -1000), 1000)) if peak > 0 else 1.0
     band = sps.sosfiltfilt(sps.butter(3, [low, high], btype="band", fs=fs, output="sos"), x * unit)
     slope = np.abs(np.gradient(band))
     width = max(1, round(INTEGRATION_S * fs))
