@@ -663,11 +663,15 @@ def test_a_looping_replay_restarts_the_aligner_and_the_ergonomics_instead_of_fai
     assert mon.push(inertial[10]) == [] and mon.out_of_order == 1 and mon.restarts == 0
 
 
-def test_a_lagging_inertial_stream_gives_the_steps_of_the_whole_recording():
+def test_a_lagging_inertial_stream_gives_the_steps_of_the_whole_recording(monkeypatch):
     """Two topics, two queues: the inertial items may arrive a few hundred ms after the markerless
     ones of the same instant. The session holds each reference until the inertial stream reaches
-    its stamp, so every step equals the one the aligner makes with the streams merged by stamp."""
+    its stamp, so every step equals the one the aligner makes with the streams merged by stamp.
+    (The session's clock stands still: no reference goes on the hold's timeout, however slow the
+    machine.)"""
     from hdtfusion.app.sim import ScenarioConfig, simulate
+
+    monkeypatch.setattr(live.Session, "clock", staticmethod(lambda: 0.0))
 
     session = simulate(ScenarioConfig(duration_s=8.0, seed=7, outage_s=0))
     events = list(session.events())
@@ -737,12 +741,14 @@ def _run_session(kind: str) -> live.Session:
 
 
 def test_references_that_the_stalled_inertial_stream_never_reaches_go_after_the_hold_and_are_counted(monkeypatch):
-    """The inertial stream stops: each later reference waits ``HOLD_S`` (host seconds), is then
-    aligned with what has come, and counts in ``Session.unwaited``; the last ones, at the end of
-    the sources, go without waiting and are not counted."""
+    """The inertial stream stops: each later reference waits ``HOLD_S`` on the session's clock, is
+    then aligned with what has come, and counts in ``Session.unwaited``; the last ones, at the end
+    of the sources, go without waiting and are not counted. The clock is the test's: it moves on
+    by more than the hold before each reference, whatever the machine's pace."""
     from hdtfusion.app.sim import ScenarioConfig, simulate
 
-    monkeypatch.setattr(live.Session, "HOLD_S", 0.01)
+    now = [0.0]
+    monkeypatch.setattr(live.Session, "clock", staticmethod(lambda: now[0]))
     events = list(simulate(ScenarioConfig(duration_s=4.0, seed=7, outage_s=0)).events())
     cut = events[len(events) // 2][2].stamp
     tail = [s for _, is_ref, s in events if is_ref and s.stamp > cut]
@@ -752,7 +758,7 @@ def test_references_that_the_stalled_inertial_stream_never_reaches_go_after_the_
             if s.stamp <= cut:
                 yield _skeleton_item(is_ref, s)
         for r in tail:
-            await asyncio.sleep(0.03)
+            now[0] += 2 * live.Session.HOLD_S
             yield live.Item("markerless", "skeleton", r.stamp, r, "reference")
 
     live.register_source("stalling", stalling)

@@ -702,8 +702,9 @@ def test_skeleton_markers_written_in_columns_are_each_frames_alone(T, missing, s
 def test_align_in_windows_writes_the_messages_of_one_window(tmp_path, monkeypatch, window):
     """The batch path aligns a window of messages at a time (its memory is a window's): the output,
     topic by topic and message by message, is what the recording aligned in one window gives: the
-    same bytes, or where a fitted number differs in its last bits (a BLAS kernel's rounding follows
-    its operands' alignment in memory), the same message decoded, to 1e-12."""
+    same bytes, or where a fitted number differs in its last bits, the same message decoded, to
+    1e-12. (The windows' inputs are equal; the last window's fits, a batch of another size, came
+    out apart in their last bits on 21 of 2,661 steps here.)"""
     from hdtfusion.adapters.mcap_io import iter_raw
     from hdtfusion.adapters.mcap_io.reader import Decoders
 

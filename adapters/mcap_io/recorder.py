@@ -6,7 +6,7 @@ import contextlib
 import signal
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -256,7 +256,11 @@ class Recorder(MessageWriter):
         """
         lt = _ns(log_time)
         pt = _ns(publish_time) if publish_time else lt
-        self._add(lambda: self._channel(topic, ros_type, schema), lt, data, pt, None)
+        with self._appending():
+            cid = self._channel(topic, ros_type, schema)
+            seq = self._seq[cid] = self._seq[cid] + 1
+            self._writer.add_message(cid, log_time=lt, data=data, publish_time=pt, sequence=seq)
+            self.count += 1
 
     #: Messages :meth:`write_many` appends under one hold of the lock (a signal waits that long).
     MANY = 512
@@ -289,15 +293,6 @@ class Recorder(MessageWriter):
                     add(cid, lt, data, lt, seq)
                 self.count += seq - self._seq[cid]
                 self._seq[cid] = seq
-
-    def _add(self, channel: Callable[[], int], log_time: int, data: bytes, publish_time: int, sequence: int | None):
-        """Append one message (its channel id from ``channel()``, registered on first use)."""
-        with self._appending():
-            cid = channel()
-            if sequence is None:
-                sequence = self._seq[cid] = self._seq[cid] + 1
-            self._writer.add_message(cid, log_time=log_time, data=data, publish_time=publish_time, sequence=sequence)
-            self.count += 1
 
     @contextlib.contextmanager
     def _appending(self) -> Iterator[None]:

@@ -110,6 +110,7 @@ def physiology_of_recording(
     step_s: float = 5.0,
     progress: bool = True,
     signals: dict[str, list[dict]] | None = None,
+    kinds: dict[str, str] | None = None,
 ) -> PhysiologyResult:
     """HRV and EDA of a recording, windowed and whole; empty (false) when it has no such stream.
 
@@ -128,6 +129,9 @@ def physiology_of_recording(
     signals : dict, optional
         The chunks of the recording's signal topics, already read (``mcap_io.read_streams``, in the
         pass that reads the skeletons too); read here, in one pass, when not given.
+    kinds : dict, optional
+        Its physiological topics by kind, as :func:`signal_topics` gives them (found here when not
+        given).
 
     Returns
     -------
@@ -137,7 +141,7 @@ def physiology_of_recording(
     from hdtfusion.adapters import mcap_io
 
     res = PhysiologyResult(window_s=float(window_s))
-    found = signal_topics(path)
+    found = signal_topics(path) if kinds is None else kinds
     if signals is None or not set(found.values()) <= signals.keys():
         signals = mcap_io.read_streams(path, signals=sorted(set(found.values()))).signals
     if "rr" in found or "ecg" in found:

@@ -132,14 +132,15 @@ def score_recording(
 
     from .physiology_report import physiology_of_recording, signal_topics
 
-    wanted = sorted(set(signal_topics(path).values()))
+    kinds = signal_topics(path)
+    wanted = sorted(set(kinds.values()))
     try:  # the skeletons and the signals in one pass over the file
         topic = moving_topic or mcap_io.guess_skeleton_topics(path)[1]
         with stage(f"reading {topic} and {len(wanted)} signal topic(s)", enabled=progress):
             streams = mcap_io.read_streams(path, skeletons=[topic], signals=wanted)
     except HdtfusionError as exc:
-        return _physiology_alone(physiology_of_recording(path, progress=progress), exc, moving_topic)
-    physiology = physiology_of_recording(path, progress=progress, signals=streams.signals)
+        return _physiology_alone(physiology_of_recording(path, progress=progress, kinds=kinds), exc, moving_topic)
+    physiology = physiology_of_recording(path, progress=progress, signals=streams.signals, kinds=kinds)
     try:
         series = streams.skeletons[topic]
         result = ergonomics_of_recording(path, moving_topic=topic, step_s=step_s, progress=progress, series=series)

@@ -243,7 +243,7 @@ class Session:
             self._ref_frame = skel.frame_id
             self._last_ref_host = time.time()
             self._restart_if_back(skel.stamp)
-            self._held.append((skel, time.monotonic()))
+            self._held.append((skel, self.clock()))
             self._release_references()
         elif item.role == "moving":
             self.aligner.push_moving(skel)
@@ -264,6 +264,9 @@ class Session:
     #: aligned with what has come (the inertial stream stalled or ended).
     HOLD_S = 1.0
 
+    #: The host clock that wait is measured on.
+    clock = staticmethod(time.monotonic)
+
     def _release_references(self, everything: bool = False) -> None:
         """Hand the held reference skeletons to the aligner when their time has come.
 
@@ -273,7 +276,7 @@ class Session:
         held longer than :attr:`HOLD_S`, or all at the end, goes with what there is.
         """
         held = self._held
-        now = time.monotonic()
+        now = self.clock()
         everything = everything or self.config.aligner.pairing == "latest"  # it pairs what came last
         while held and (everything or held[0][0].stamp <= self._last_moving_stamp or now - held[0][1] > self.HOLD_S):
             skel = held.popleft()[0]
