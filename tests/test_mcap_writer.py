@@ -18,10 +18,10 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 zstandard = pytest.importorskip("zstandard")
 
 
-def _write(compression: str, n: int = 3000, chunk_size: int = 4096, seed: int = 0):
+def _write(compression: str, n: int = 3000, chunk_size: int = 4096, seed: int = 0, pending_bytes: int = 32 << 20):
     rng = np.random.default_rng(seed)
     f = io.BytesIO()
-    w = McapWriter(f, chunk_size=chunk_size, compression=compression)
+    w = McapWriter(f, chunk_size=chunk_size, compression=compression, pending_bytes=pending_bytes)
     w.start(profile="ros2", library="test")
     sids = [w.register_schema(f"pkg/msg/T{k}", "ros2msg", f"int32 x{k}\n".encode()) for k in range(2)]
     cids = [w.register_channel(f"/topic{k}", "cdr", sids[k % 2], {"k": str(k)}) for k in range(3)]
@@ -39,11 +39,12 @@ def _write(compression: str, n: int = 3000, chunk_size: int = 4096, seed: int = 
     return f.getvalue(), sent, cids + [late]
 
 
+@pytest.mark.parametrize("pending_bytes", [0, 32 << 20], ids=["each-chunk-waited", "chunks-queued"])
 @pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
-def test_the_mcap_reader_reads_every_message_and_the_summary(compression):
+def test_the_mcap_reader_reads_every_message_and_the_summary(compression, pending_bytes):
     if compression == "lz4":
         pytest.importorskip("lz4")
-    blob, sent, cids = _write(compression)
+    blob, sent, cids = _write(compression, pending_bytes=pending_bytes)
     reader = make_reader(io.BytesIO(blob), validate_crcs=True)
     summary = reader.get_summary()
     assert reader.get_header().profile == "ros2"
@@ -97,6 +98,72 @@ def test_chunk_and_message_indexes_point_at_their_records():
         assert entries == n_messages > 0  # every message of the chunk is indexed once
         seen += entries
     assert seen == len(sent)
+
+
+def _messages(w: McapWriter, n: int, size: int = 100) -> list[tuple[int, bytes]]:
+    sent = []
+    for i in range(n):
+        data = bytes([i % 256]) * size
+        w.add_message(0, log_time=1000 + i, data=data, publish_time=1000 + i, sequence=i)
+        sent.append((1000 + i, data))
+    return sent
+
+
+def test_closed_chunks_wait_for_their_compression_without_holding_up_the_writer():
+    """While the worker compresses (here: held until released), closing more chunks goes on."""
+    import threading
+
+    release = threading.Event()
+    f = io.BytesIO()
+    w = McapWriter(f, chunk_size=1024, compression="zstd", pending_bytes=1 << 20)
+    plain = w._compress
+
+    def held(raw):
+        release.wait()
+        return plain(raw)
+
+    w._compress = held
+    w.start()
+    w.register_channel("/t", "cdr", w.register_schema("pkg/msg/T", "ros2msg", b"int32 x\n"))
+    done: list = []
+    writer = threading.Thread(target=lambda: done.append(_messages(w, 200)))
+    writer.start()
+    writer.join(timeout=60)  # no wait for a compression held: the 200 messages go in at once
+    try:
+        assert done and not writer.is_alive()
+        assert w.pending == 200 and len(w._pending) >= 15  # about 20 chunks of 1 KB, none written
+        assert len(f.getvalue()) < 200  # the magic and the header only
+    finally:
+        release.set()
+        writer.join()
+    w.finish()
+    got = [(m.log_time, m.data) for _, _, m in make_reader(io.BytesIO(f.getvalue())).iter_messages()]
+    assert got == done[0]
+
+
+def test_the_chunks_waiting_for_compression_stay_under_pending_bytes():
+    import time
+
+    f = io.BytesIO()
+    limit = 4 * 1024
+    w = McapWriter(f, chunk_size=1024, compression="zstd", pending_bytes=limit)
+    plain = w._compress
+
+    def slow(raw):
+        time.sleep(0.002)  # a compression slower than the writer, so that chunks queue up
+        return plain(raw)
+
+    w._compress = slow
+    w.start()
+    w.register_channel("/t", "cdr", w.register_schema("pkg/msg/T", "ros2msg", b"int32 x\n"))
+    most = 0
+    for i in range(600):
+        w.add_message(0, log_time=1000 + i, data=bytes(100), publish_time=1000 + i, sequence=i)
+        assert w._pending_bytes <= limit
+        most = max(most, w._pending_bytes)
+    assert most > 2 * 1024  # chunks did queue (else the bound was not put to the test)
+    w.finish()
+    assert sum(1 for _ in make_reader(io.BytesIO(f.getvalue())).iter_messages()) == 600
 
 
 def test_a_file_cut_short_is_readable_up_to_its_last_complete_chunk():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import itertools
 import signal
 import threading
 import time
@@ -42,8 +43,10 @@ class Recorder(MessageWriter):
     """Write an MCAP file with ROS 2 (``ros2msg`` + CDR) messages that ``ros2 bag`` and Foxglove read.
 
     Use as a context manager. The file stays readable if the process dies: zstd chunks are closed
-    and flushed at least every ``flush_interval`` seconds (wall clock) and whenever they reach
-    ``chunk_size`` bytes, so a recording killed mid-way is readable up to its last complete chunk
+    whenever they reach ``chunk_size`` bytes, written once compressed (a worker thread compresses
+    them; at most 32 MiB of closed chunks wait for it), and every chunk is flushed at least every
+    ``flush_interval`` seconds (wall clock), so a recording killed mid-way is readable up to its
+    last complete chunk
     (:func:`~hdtfusion.adapters.mcap_io.read_skeletons` reads such files with a warning). Leaving the
     ``with`` block, by an exception or Ctrl-C (and SIGTERM, turned into KeyboardInterrupt while the
     recorder is open in the main thread), writes the summary and closes the file cleanly.
@@ -282,17 +285,16 @@ class Recorder(MessageWriter):
         log_times : list of float
             Their log times, Unix seconds.
         """
-        add = self._writer.add_message
+        add = self._writer.add_messages
         for k in range(0, len(datas), self.MANY):
+            block = datas[k : k + self.MANY]
             with self._appending():
                 cid = self._channel(topic, ros_type)
                 seq = self._seq[cid]
-                for data, t in zip(datas[k : k + self.MANY], log_times[k : k + self.MANY]):
-                    lt = round(t * 1e9)
-                    seq += 1
-                    add(cid, lt, data, lt, seq)
-                self.count += seq - self._seq[cid]
-                self._seq[cid] = seq
+                lts = [round(t * 1e9) for t in log_times[k : k + self.MANY]]
+                add(itertools.repeat(cid), lts, block, lts, range(seq + 1, seq + 1 + len(block)))
+                self.count += len(block)
+                self._seq[cid] = seq + len(block)
 
     @contextlib.contextmanager
     def _appending(self) -> Iterator[None]:
@@ -338,15 +340,23 @@ class Recorder(MessageWriter):
         items : list of (Schema or None, Channel, Message)
             As :func:`~hdtfusion.adapters.mcap_io.iter_raw` yields them.
         """
-        add = self._writer.add_message
         channels = self._channels
         for k in range(0, len(items), self.MANY):
+            block = items[k : k + self.MANY]
             with self._appending():
-                for schema, channel, m in items[k : k + self.MANY]:
+                cids = []
+                for schema, channel, _ in block:
                     hit = channels.get(channel.topic)
-                    add(self._copy_channel(schema, channel) if hit is None else hit[0], m.log_time, m.data,
-                        m.publish_time, m.sequence)  # fmt: skip
-                self.count += min(self.MANY, len(items) - k)
+                    cids.append(self._copy_channel(schema, channel) if hit is None else hit[0])
+                msgs = [m for _, _, m in block]
+                self._writer.add_messages(
+                    cids,
+                    [m.log_time for m in msgs],
+                    [m.data for m in msgs],
+                    [m.publish_time for m in msgs],
+                    [m.sequence for m in msgs],
+                )
+                self.count += len(block)
 
     def _copy_channel(self, schema, channel) -> int:
         name = schema.name if schema is not None else ""

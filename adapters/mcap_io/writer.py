@@ -22,6 +22,8 @@ import struct
 import sys
 import zlib
 from array import array
+from collections import deque
+from collections.abc import Iterable
 from typing import Any
 
 from .records import (
@@ -113,9 +115,16 @@ class McapWriter:
     chunk_size : int
         Uncompressed bytes after which a chunk is closed.
     compression : {"zstd", "lz4", "none"}
+    pending_bytes : int
+        Uncompressed bytes of closed chunks that may wait for their compression before
+        :meth:`add_message` waits for the oldest. The worker thread compresses while the caller does
+        other work (an aligner's window, a decode), so a burst of messages does not wait for each
+        chunk in turn; :meth:`flush` writes them all.
     """
 
-    def __init__(self, stream, *, chunk_size: int = 512 * 1024, compression: str = "zstd") -> None:
+    def __init__(
+        self, stream, *, chunk_size: int = 512 * 1024, compression: str = "zstd", pending_bytes: int = 32 << 20
+    ) -> None:
         self._f = stream
         self._chunk_size = int(chunk_size)
         self._compression, self._compress = _compressor(compression)
@@ -129,7 +138,10 @@ class McapWriter:
         self._metadata_indexes: list[bytes] = []
         self._offset = 0  # bytes written so far
         self._pool: Any = None  # the worker thread that compresses closed chunks, made with the first
-        self._pending: tuple | None = None  # (chunk, future of (crc, compressed bytes)) not written yet
+        # closed chunks not written yet, oldest first: (chunk, future of (crc, compressed bytes))
+        self._pending: deque[tuple[_Chunk, Any]] = deque()
+        self._pending_bytes = 0
+        self._max_pending = int(pending_bytes)
 
     # --- writing ----------------------------------------------------------------------------------
     def _write(self, data: bytes) -> None:
@@ -258,27 +270,49 @@ class McapWriter:
         sequence : int
             The message's sequence number.
         """
+        self.add_messages((channel_id,), (log_time,), (data,), (publish_time,), (sequence,))
+
+    def add_messages(
+        self,
+        channel_ids: Iterable[int],
+        log_times: Iterable[int],
+        datas: Iterable[bytes],
+        publish_times: Iterable[int],
+        sequences: Iterable[int],
+    ) -> None:
+        """Append messages in turn, as :meth:`add_message` does each (the loop without its calls).
+
+        Parameters
+        ----------
+        channel_ids, log_times, datas, publish_times, sequences : iterables of equal length
+            Each message's registered channel, log time (ns), serialized bytes, publish time (ns)
+            and sequence number.
+        """
+        pack, limit = _MESSAGE.pack, self._chunk_size
         c = self._chunk
-        buf = c.buf
-        idx = c.index.get(channel_id)
-        if idx is None:
-            idx = c.index[channel_id] = array("Q")
-        idx.append(log_time)
-        idx.append(len(buf))
-        buf += _MESSAGE.pack(OP_MESSAGE, _MESSAGE_FIXED + len(data), channel_id, sequence, log_time, publish_time)
-        buf += data
-        if log_time < c.start:
-            c.start = log_time
-        if log_time > c.end:
-            c.end = log_time
-        c.count += 1
-        if len(buf) >= self._chunk_size:
-            self._close_chunk()
+        buf, index = c.buf, c.index
+        for cid, lt, data, pt, seq in zip(channel_ids, log_times, datas, publish_times, sequences):
+            idx = index.get(cid)
+            if idx is None:
+                idx = index[cid] = array("Q")
+            idx.append(lt)
+            idx.append(len(buf))
+            buf += pack(OP_MESSAGE, _MESSAGE_FIXED + len(data), cid, seq, lt, pt)
+            buf += data
+            if lt < c.start:
+                c.start = lt
+            if lt > c.end:
+                c.end = lt
+            c.count += 1
+            if len(buf) >= limit:
+                self._close_chunk()
+                c = self._chunk
+                buf, index = c.buf, c.index
 
     @property
     def pending(self) -> int:
         """Messages not in the file yet: the open chunk's and a closed one's that waits for its compression."""
-        return self._chunk.count + (self._pending[0].count if self._pending is not None else 0)
+        return self._chunk.count + sum(c.count for c, _ in self._pending)
 
     def add_metadata(self, name: str, metadata: dict[str, str]) -> None:
         """Write a Metadata record (a name and string pairs) between chunks, indexed in the summary.
@@ -302,27 +336,32 @@ class McapWriter:
     def _close_chunk(self) -> None:
         """Close the open chunk, its compression started in the worker thread.
 
-        Close the open chunk: its compression starts in the worker thread and the chunk closed
-        before it (whose compression has had that long) is written. At most one closed chunk waits
-        in memory; :meth:`flush` writes it too.
+        Close the open chunk: its compression starts in the worker thread. The closed chunks whose
+        compression has finished are written, in order; the oldest is waited for only while more
+        than ``pending_bytes`` wait. :meth:`flush` writes them all.
         """
         c = self._chunk
         if c.count == 0:
             return  # schema or channel records wait for the next chunk with messages
         self._chunk = _Chunk()
-        self._drain()
         if self._pool is None:
             from concurrent.futures import ThreadPoolExecutor
 
             self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunks")
-        self._pending = (c, self._pool.submit(self._pack, c.buf))
+        self._pending.append((c, self._pool.submit(self._pack, c.buf)))
+        self._pending_bytes += len(c.buf)
+        while self._pending and (self._pending[0][1].done() or self._pending_bytes > self._max_pending):
+            self._write_oldest()
 
     def _drain(self) -> None:
-        """Write the closed chunk that waits for its compression, if any."""
-        if self._pending is None:
-            return
-        c, packed = self._pending
-        self._pending = None
+        """Write every closed chunk, waiting for their compression."""
+        while self._pending:
+            self._write_oldest()
+
+    def _write_oldest(self) -> None:
+        """Write the oldest closed chunk (waiting for its compression) and count its messages."""
+        c, packed = self._pending.popleft()
+        self._pending_bytes -= len(c.buf)
         self._write_chunk(c, *packed.result())
         # the totals change only once the chunk's bytes are in the file
         self._message_count += c.count
