@@ -117,6 +117,23 @@ def test_batch_says_what_its_input_is_when_it_is_not_a_folder_of_recordings(tmp_
 
 
 @pytest.mark.slow  # a Dask cluster's start-up
+def test_the_local_clusters_workers_keep_glibcs_own_malloc_thresholds(monkeypatch):
+    """Dask's MALLOC_TRIM_THRESHOLD_ made every large allocation of an alignment a fresh mapping."""
+    import os
+
+    from hdtfusion.app.batch_runner import local_cluster
+
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    cluster, client = local_cluster(1)
+    try:
+        assert list(client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_")).values()) == [None]
+        assert list(client.run(lambda: os.environ.get("OMP_NUM_THREADS")).values()) == ["1"]  # Dask's others stay
+    finally:
+        client.close()
+        cluster.close()
+
+
+@pytest.mark.slow  # a Dask cluster's start-up
 def test_the_local_cluster_refuses_a_client_without_its_credentials():
     """With `hdtfusion batch` running, a client started as another local user ran a function on the
     workers and the scheduler as the batch's user: the cluster now speaks TLS with credentials made

@@ -474,8 +474,15 @@ def local_cluster(workers: int) -> tuple[Any, Any]:
     from distributed.security import Security
 
     security = Security.temporary()
-    no_routes: dict[str, list[str]] = {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
-    with dask.config.set(no_routes):
+    settings: dict[str, Any] = {
+        "distributed.scheduler.http.routes": [],
+        "distributed.worker.http.routes": [],
+        # glibc's own malloc thresholds, not Dask's MALLOC_TRIM_THRESHOLD_=65536: set explicitly, it
+        # stops glibc from raising its mmap threshold, so every large array and chunk buffer of an
+        # alignment is mapped and unmapped anew (a recording took 25 % longer on a worker)
+        "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    }
+    with dask.config.set(settings):
         cluster = distributed.LocalCluster(
             n_workers=workers,
             threads_per_worker=1,
