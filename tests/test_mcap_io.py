@@ -462,6 +462,28 @@ def test_ambiguous_topics_are_listed(tmp_path):
     assert mcap_io.guess_skeleton_topics(path, reference="/b") == ("/b", "/x")
 
 
+def test_time_span_from_the_summary_equals_the_scan_of_every_message(tmp_path):
+    path = tmp_path / "span.mcap"
+    rng = np.random.default_rng(9)
+    with mcap_io.Recorder(path) as rec:
+        for k, topic in enumerate(("/b", "/a", "/b", "/a")):  # not in time order across topics
+            rec.write_skeleton(topic, _skeleton(rng, stamp=1767254400.25 + (3 - k) * 7.5))
+    infos = mcap_io.topics(path)
+    scanned = (min(t.start for t in infos), max(t.end for t in infos))
+    # 1 µs: Unix seconds as floats resolve 0.24 µs
+    assert mcap_io.time_span(path) == pytest.approx(scanned, abs=1e-6)
+    assert mcap_io.time_span(path) == pytest.approx((1767254400.25, 1767254422.75), abs=1e-6)
+    cut = tmp_path / "cut.mcap"  # no summary: the messages are scanned
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size - 200])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert mcap_io.time_span(cut) == pytest.approx(scanned, abs=1e-6)
+    empty = tmp_path / "empty.mcap"
+    with mcap_io.Recorder(empty):
+        pass
+    assert mcap_io.time_span(empty) is None
+
+
 def test_demo_writes_an_mcap(tmp_path):
     from hdtfusion.app.cli import main
 

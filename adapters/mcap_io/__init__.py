@@ -29,6 +29,7 @@ from .reader import (
     read_signals,
     read_skeletons,
     recording_status,
+    time_span,
     topics,
 )
 from .recorder import COLORS, Recorder
@@ -60,5 +61,6 @@ __all__ = [
     "recording_status",
     "recover",
     "schema_for",
+    "time_span",
     "topics",
 ]

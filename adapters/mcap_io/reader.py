@@ -202,6 +202,29 @@ def topics(path, *, time_ranges: bool = True) -> list[TopicInfo]:
     ]
 
 
+def time_span(path) -> tuple[float, float] | None:
+    """Return the log times of a recording's first and last messages (Unix seconds).
+
+    From the summary's Statistics when the file has them (no message is read); otherwise from a
+    scan of every message (a file cut short, or written without Statistics).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The recording.
+
+    Returns
+    -------
+    tuple of float, or None
+        ``(first, last)``; None when the file holds no message.
+    """
+    summary = _summary(path)
+    if summary.counts is not None:
+        return None if summary.span is None else (summary.span[0] * 1e-9, summary.span[1] * 1e-9)
+    ranges = [(t.start, t.end) for t in topics(path) if t.count]
+    return (min(a for a, _ in ranges), max(b for _, b in ranges)) if ranges else None
+
+
 class Decoders:
     """Codecs per schema id, built from the schema embedded in the file."""
 

@@ -104,6 +104,8 @@ class FileSummary:
     chunks: list[tuple[int, int, frozenset[int] | None]] = field(default_factory=list)
     #: channel id -> message count (from Statistics), None without Statistics
     counts: dict[int, int] | None = None
+    #: (first, last) log time of the file's messages in ns (from Statistics), None without them
+    span: tuple[int, int] | None = None
     #: metadata name -> (offset, length) of its Metadata record
     metadata: dict[str, tuple[int, int]] = field(default_factory=dict)
     #: per chunk (in the order of ``chunks``' index records): compression, compressed and uncompressed size
@@ -385,7 +387,8 @@ def _summary_record(out: FileSummary, indexed: list, op: int, body: memoryview, 
         out.chunk_sizes.append((compression or "none", packed, unpacked))
     elif op == OP_STATISTICS:
         c = Cursor(body, where)
-        c.unpack(struct.Struct("<QHIIIIQQ"))
+        count, *_, first, last = c.unpack(struct.Struct("<QHIIIIQQ"))
+        out.span = (first, last) if count else None
         (n,) = c.unpack(_U32)
         counts = {}
         for _ in range(n // 10):

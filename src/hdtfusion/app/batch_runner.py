@@ -122,10 +122,8 @@ def process_recording(
     try:
         out.mkdir(parents=True, exist_ok=True)
         cfg = hf.AlignerConfig.from_dict(config) if config else hf.AlignerConfig()
-        infos = mcap_io.topics(path)
-        starts = [t.start for t in infos if t.count and math.isfinite(t.start)]
-        ends = [t.end for t in infos if t.count and math.isfinite(t.end)]
-        row["duration_s"] = max(ends) - min(starts) if starts else math.nan
+        span = mcap_io.time_span(path)
+        row["duration_s"] = span[1] - span[0] if span is not None else math.nan
         with SafeOutput(out / "aligned.mcap", force=True) as target:  # discarded if the alignment fails
             summary = align_recording(path, target.partial, cfg, progress=False, replace=True)
         skipped = sum(summary.skipped.values())
@@ -273,8 +271,8 @@ def default_timeout(path: Any) -> float:
     try:
         with warnings.catch_warnings():  # a damaged file: its own job says so, in its row
             warnings.simplefilter("ignore")
-            infos = [t for t in mcap_io.topics(path) if t.count and math.isfinite(t.start) and math.isfinite(t.end)]
-        duration = max(t.end for t in infos) - min(t.start for t in infos) if infos else 0.0
+            span = mcap_io.time_span(path)
+        duration = span[1] - span[0] if span is not None else 0.0
     except (HdtfusionError, OSError):
         return 600.0
     return float(min(60.0 + 0.5 * max(duration, 0.0), 86400.0))
