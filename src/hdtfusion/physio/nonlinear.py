@@ -178,16 +178,19 @@ def sample_entropy(x: np.ndarray, m: int, r: float) -> float:
     n = len(x) - m  # templates of each length
     if n < 2 or not r > 0:
         return math.nan
-    Em = np.stack([x[i : i + n] for i in range(m)], axis=1)  # the first n templates of length m
-    last = x[m : m + n]  # the (m+1)-th element of each
-    B = A = 0
-    for i0 in range(0, n, 512):  # blocks of rows: memory O(512 n)
+    # column k of the first n templates of length m + 1: x[k : k + n] (the last one only for A)
+    cols = [np.ascontiguousarray(x[k : k + n]) for k in range(m + 1)]
+    B = A = 0  # pairs i < j, each counted once (the relation is symmetric)
+    for i0 in range(0, n, 512):  # blocks of rows against the templates from i0 on: memory O(512 n)
         i1 = min(n, i0 + 512)
-        d = np.abs(Em[i0:i1, None, :] - Em[None, :, :]).max(axis=2)
-        close = d <= r
-        close[np.arange(i1 - i0), np.arange(i0, i1)] = False  # not with itself
-        B += int(close.sum())
-        A += int((close & (np.abs(last[i0:i1, None] - last[None, :]) <= r)).sum())
+        # Chebyshev distance <= r as every column's |difference| <= r, one 2-D pass a column
+        close = np.abs(cols[0][i0:i1, None] - cols[0][None, i0:]) <= r
+        for c in cols[1:m]:
+            close &= np.abs(c[i0:i1, None] - c[None, i0:]) <= r
+        close[:, : i1 - i0] &= np.triu(np.ones((i1 - i0, i1 - i0), dtype=bool), 1)  # j > i only
+        B += int(np.count_nonzero(close))
+        close &= np.abs(cols[m][i0:i1, None] - cols[m][None, i0:]) <= r
+        A += int(np.count_nonzero(close))
     if B == 0:
         return math.nan
     return math.inf if A == 0 else -math.log(A / B)
