@@ -619,6 +619,34 @@ def test_hrv_nonlinear_equals_neurokit2(seed):
         assert getattr(ours, name) == pytest.approx(ref[col], rel=1e-6), name
 
 
+@settings(max_examples=30, deadline=None)
+@given(
+    st.integers(3, 1400),
+    st.integers(1, 3),
+    st.sampled_from([0.5, 1.0, 2.0, 3.0]),
+    st.integers(0, 2**32 - 1),
+)
+def test_sample_entropy_counts_the_template_pairs_of_its_definition(n, m, r, seed):
+    """Against the definition on the whole distance matrix: pairs of distinct templates of length
+    m within r (Chebyshev), and of those the pairs still within r at length m + 1. Small integer
+    values make distances equal to r common; more than 512 templates cross the kernel's blocks."""
+    from hdtfusion.physio.nonlinear import sample_entropy
+
+    x = np.random.default_rng(seed).integers(0, 8, n).astype(float)
+    k = n - m
+    if k < 2:
+        assert math.isnan(sample_entropy(x, m, r))
+        return
+    emb = np.stack([x[i : i + k] for i in range(m + 1)], axis=1)
+    d = np.abs(emb[:, None, :] - emb[None, :, :])
+    off = ~np.eye(k, dtype=bool)
+    b = int(((d[..., :m].max(axis=2) <= r) & off).sum())
+    a = int(((d.max(axis=2) <= r) & off).sum())
+    want = math.nan if b == 0 else (math.inf if a == 0 else -math.log(a / b))
+    got = sample_entropy(x, m, r)
+    assert (math.isnan(got) and math.isnan(want)) or got == pytest.approx(want, rel=1e-12)
+
+
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_successive_differences_never_cross_a_gap():
     """Fifteen intervals lost mid-series: with the gap marked, RMSSD, SDSD, pNN50, SD1 and SD2 take
