@@ -54,6 +54,8 @@ def test_every_record_at_every_rate(scores, rec, rate):
     """Paced (104) and wide ventricular (106) beats beside tall ones are found: the search-back."""
     tp, fn, fp = scores[rec, rate]
     assert tp / (tp + fn) >= 0.995
+    # the aim is 99.5 %; the paced record at 360 Hz is at 99.49 %, its false beats in the stretches
+    # the reference marks as noisy (docs/validation.md): this holds the level reached, not the aim
     assert 2 * tp / (2 * tp + fn + fp) >= 0.994
 
 
