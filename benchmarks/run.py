@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import gc
 import math
-import os
 import platform
 import sys
 import time
@@ -370,11 +369,12 @@ def _ecg_process_against_neurokit2(beats) -> None:
 
 def bench_offline(n: int) -> None:
     """Offline jobs against a plain read of the same file with the ``mcap`` package (every message,
-    each payload touched), in turn, on a simulated recording (10 min; 2 min with --quick): reading a
-    skeleton topic per message and as arrays, ``align`` and ``wellbeing``; then ``hdtfusion align``
-    as a process of its own (with its peak memory), and ``hdtfusion batch`` with two workers over
-    four such recordings against ``align`` on them one after another. Medians of three runs (one
-    with --quick)."""
+    each payload touched), in turn, on a simulated recording (10 min, 2 min with --quick, or
+    ``--offline-minutes``): reading a skeleton topic per message and as arrays, ``align`` and
+    ``wellbeing``; then ``hdtfusion align`` and ``hdtfusion wellbeing`` as processes of their own
+    (with their peak memory), and ``hdtfusion batch`` with two workers over four 10-minute
+    recordings (2 with --quick) against ``align`` on them one after another. Medians of three runs
+    (one with --quick)."""
     import tempfile
 
     from hdtfusion.adapters import mcap_io
@@ -384,7 +384,8 @@ def bench_offline(n: int) -> None:
     from hdtfusion.app.sim.record import write_session
     from hdtfusion.app.wellbeing import score_recording
 
-    minutes = 10.0 if n >= 10_000 else 2.0
+    batch_minutes = 10.0 if n >= 10_000 else 2.0
+    minutes = OFFLINE_MINUTES or batch_minutes
     runs = 3 if n >= 10_000 else 1
     with tempfile.TemporaryDirectory() as d:
         rec = Path(d) / "session.mcap"
@@ -434,20 +435,37 @@ def bench_offline(n: int) -> None:
             "hdtfusion align (a process of its own)",
             f"{t:.2f} s, {t / base:.1f}x the plain read, peak RSS {rss:.0f} MB",
         )
-        _bench_batch(Path(d), minutes, cli)
+        well = [str(rec), "-o", str(Path(d) / "w"), "--no-plots", "--force", "-q"]
+        runs_of = [_child(cli + ["wellbeing", *well]) for _ in range(runs)]
+        t, rss = float(np.median([r[0] for r in runs_of])), max(r[1] for r in runs_of)
+        note(
+            "hdtfusion wellbeing --no-plots (a process)",
+            f"{t:.2f} s, {t / base:.1f}x the plain read, peak RSS {rss:.0f} MB",
+        )
+        _bench_batch(Path(d), batch_minutes, cli)
+
+
+#: Runs a command from a small interpreter and prints its wall time and peak RSS: a process forked
+#: from this one would count this process's memory at the fork in its own peak (Linux keeps the
+#: high-water mark across exec), and this one holds the simulated recordings.
+_LAUNCH = (
+    "import resource, subprocess, sys, time\n"
+    "t0 = time.perf_counter()\n"
+    "r = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL)\n"
+    "print(time.perf_counter() - t0, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)\n"
+    "sys.exit(r.returncode)\n"
+)
 
 
 def _child(cmd: list[str]) -> tuple[float, float]:
     """Run a command; return its wall time (s) and its peak resident memory (MB, Linux and macOS)."""
     import subprocess
 
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - t0
-    if status != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr.read().decode() if proc.stderr else ''}")
-    return wall, usage.ru_maxrss / (1e6 if sys.platform == "darwin" else 1e3)
+    proc = subprocess.run([sys.executable, "-c", _LAUNCH, *cmd], capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed: {proc.stderr}")
+    wall, rss = proc.stdout.split()
+    return float(wall), float(rss) / (1e6 if sys.platform == "darwin" else 1e3)
 
 
 def _bench_batch(d: Path, minutes: float, cli: list[str]) -> None:
@@ -473,6 +491,9 @@ def _bench_batch(d: Path, minutes: float, cli: list[str]) -> None:
         f"{batch:.1f} s against {serial:.1f} s for align one after another: {batch / serial:.2f}x",
     )
 
+
+#: The offline group's single recording, in minutes (``--offline-minutes``; None: 10, 2 with --quick).
+OFFLINE_MINUTES: float | None = None
 
 BENCHES: dict[str, Callable[[int], None]] = {
     "core": bench_core,
@@ -501,7 +522,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="2,000 calls per operation instead of 20,000")
     parser.add_argument("--only", action="append", choices=sorted(BENCHES), help="run only these groups")
+    parser.add_argument(
+        "--offline-minutes",
+        type=float,
+        metavar="M",
+        help="the offline group's recording lasts M minutes (64: the hour-long session); batch keeps four of 10",
+    )
     args = parser.parse_args(argv)
+    global OFFLINE_MINUTES
+    OFFLINE_MINUTES = args.offline_minutes
     n = 2_000 if args.quick else 20_000
     print(
         f"hdtfusion {hf.__version__} | Python {platform.python_version()} | numpy {np.__version__} | "
