@@ -477,7 +477,7 @@ def local_cluster(workers: int) -> tuple[Any, Any]:
         "distributed.worker.http.routes": [],
         # glibc's own malloc thresholds, not Dask's MALLOC_TRIM_THRESHOLD_=65536: set explicitly, it
         # stops glibc from raising its mmap threshold, so every large array and chunk buffer of an
-        # alignment is mapped and unmapped anew (a recording took 25 % longer on a worker)
+        # alignment is mapped and unmapped anew (a recording took about 30 % longer on a worker)
         "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
     }
     with dask.config.set(settings):
