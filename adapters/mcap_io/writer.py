@@ -8,12 +8,13 @@ allows), and a summary section (schemas, channels, Statistics, ChunkIndex and Me
 SummaryOffset records) closed by a Footer with the summary CRC. All integers are little-endian.
 
 Why not ``mcap.writer.Writer``: its per-message Python work was the largest part of ``hdtfusion
-align``. Here a message costs one ``struct.pack`` and two ``bytearray`` appends, and a chunk (CRC,
-zstd, its message indexes) goes to the file in one write, so a file killed mid-way is valid up to
-its last complete chunk. Compressing and writing on a worker thread was tried and measured slower
-(``hdtfusion align`` on the 64-minute recording, back to back: 48.3 s threaded, 40.7 s not): with
-the worker running, numpy calls on the writing thread took about 5x longer (a 14-joint gather,
-12 µs instead of 2.5 µs), while a 512 KiB chunk compresses in about 0.5 ms.
+align``. Here a message costs one ``struct.pack`` and two ``bytearray`` appends, and a chunk (its
+records, message indexes) goes to the file in one write, so a file killed mid-way is valid up to
+its last complete chunk. A closed chunk's CRC and compression run on one worker thread (zlib and
+zstd release the GIL); the closed chunks queue for it, up to ``pending_bytes``, and the calling
+thread writes each one, in order, once it is compressed. With one chunk allowed to wait, each full
+chunk waited for the one before: ``hdtfusion align`` copies in bursts and aligns between them, and
+its main thread spent as long waiting as the worker spent compressing (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -311,7 +312,7 @@ class McapWriter:
 
     @property
     def pending(self) -> int:
-        """Messages not in the file yet: the open chunk's and a closed one's that waits for its compression."""
+        """Messages not in the file yet: the open chunk's and those of the closed chunks waiting to be written."""
         return self._chunk.count + sum(c.count for c, _ in self._pending)
 
     def add_metadata(self, name: str, metadata: dict[str, str]) -> None:
