@@ -140,6 +140,31 @@ def test_hrv_frequency_recovers_sinusoidal_modulations(method, lf, hf_):
     assert np.isnan(f.vlf_ms2)  # 5 minutes cannot resolve 0.0033 Hz
 
 
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.parametrize(("lf", "hf_"), [(30, 20), (10, 40), (40, 10)])
+def test_welch_band_powers_beside_neurokit2s_with_the_nearest_settings(lf, hf_, capsys):
+    """neurokit2's Welch HRV with its series resampled at our 4 Hz and its powers left in ms²
+    (``normalize=False``; by default it resamples at 100 Hz and normalises, giving 0.01 for 450 ms²).
+    The rest differs by design (docs/physiology.md): quadratic interpolation, the mean removed
+    once instead of a line per segment, segments of half the series, nfft twice a segment. Both
+    find the known powers A²/2 of the modulations."""
+    rr = _modulated(lf, hf_)
+    ours = hrv_frequency(rr)
+    ms = np.round(rr * 1000).astype(int)  # neurokit2 takes the beats as sample indices (1 kHz)
+    peaks = np.concatenate(([1000], 1000 + np.cumsum(ms)))
+    ref = nk.hrv_frequency(peaks, sampling_rate=1000, psd_method="welch", interpolation_rate=4, normalize=False)
+    ref = ref.iloc[0]
+    with capsys.disabled():
+        print(
+            f"\nLF/HF ms², truth {lf**2 / 2:g}/{hf_**2 / 2:g}: hdtfusion {ours.lf_ms2:.1f}/{ours.hf_ms2:.1f}, "
+            f"neurokit2 {ref['HRV_LF']:.1f}/{ref['HRV_HF']:.1f}"
+        )
+    for mine, theirs, truth in [(ours.lf_ms2, ref["HRV_LF"], lf**2 / 2), (ours.hf_ms2, ref["HRV_HF"], hf_**2 / 2)]:
+        assert mine == pytest.approx(truth, rel=0.02)
+        assert theirs == pytest.approx(truth, rel=0.03)
+        assert mine == pytest.approx(theirs, rel=0.03)
+
+
 def test_hrv_rejects_milliseconds_and_short_series():
     with pytest.raises(hf.InputError, match="milliseconds"):
         hrv_time([800, 810, 790])
