@@ -131,7 +131,7 @@ def test_closed_chunks_wait_for_their_compression_without_holding_up_the_writer(
     writer.join(timeout=60)  # no wait for a compression held: the 200 messages go in at once
     try:
         assert done and not writer.is_alive()
-        assert w.pending == 200 and len(w._pending) >= 15  # about 20 chunks of 1 KB, none written
+        assert w.pending == 200 and len(w._pending) >= 15  # 25 chunks of 1 KB (8 messages each), none written
         assert len(f.getvalue()) < 200  # the magic and the header only
     finally:
         release.set()
