@@ -10,7 +10,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import hdtfusion as hf
@@ -610,6 +610,118 @@ def test_the_columnar_series_equals_the_per_message_skeletons(tmp_path_factory, 
             np.testing.assert_array_equal(series.confidence[k][np.searchsorted(series.ids, s.ids)], s.confidences)
         back = series.skeleton(k)
         np.testing.assert_array_equal(back.ids, s.ids)
+
+
+_SIGNAL_KINDS = [  # sensor, unit, frame id: one layout each (with the sample counts)
+    ("polar_h10_ecg", "µV", ""),
+    ("plux_eda", "uS", "plux"),
+    ("plux_ed2", "uS", "plux"),  # the length of the one before: another sensor in the same bytes
+    ("", "", "a_longer_frame_id"),
+]
+
+
+def _signal_message(codec, rng, kind: int, n: int, ch: int, sensor_ns: bool, bad: str) -> bytes:
+    sensor, unit, frame = _SIGNAL_KINDS[kind]
+    values = rng.normal(size=n * ch)
+    stamp = {"sec": int(rng.integers(0, 2**31)), "nanosec": int(rng.integers(0, 10**9))}
+    value = {
+        "header": {"stamp": stamp, "frame_id": frame},
+        "sensor": sensor,
+        "unit": unit,
+        "sample_rate": float(rng.choice([0.0, 130.0, 1000.0])),
+        "channels": ch + (1 if bad == "channels" else 0),
+        "stamps": 1767254400.0 + np.cumsum(rng.random(n)),
+        "values": values,
+        "sensor_stamps_ns": rng.integers(-(2**62), 2**62, n) if sensor_ns else np.zeros(0, np.int64),
+        "gaps": int(rng.integers(0, 2**32)),
+    }
+    data = codec.encode("hdtfusion_msgs/SignalChunk", value)
+    return data[: len(data) // 2] if bad == "cut" else data
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.integers(0, len(_SIGNAL_KINDS) - 1),
+            st.sampled_from([0, 1, 7, 73]),  # samples
+            st.integers(1, 3),  # channels
+            st.booleans(),  # the sensor's own stamps, or none
+            st.sampled_from(["", "", "", "cut", "channels"]),  # well formed, cut short, counts that disagree
+            st.integers(1, 6),  # messages of this layout in a row
+        ),
+        min_size=1,
+        max_size=12,
+    ),
+    st.integers(0, 2**31 - 1),
+)
+# messages of one byte length and another structure: another sensor name of the same length; one
+# sample of two channels with the sensor's stamps beside two samples of one channel without
+@example([(1, 7, 1, False, "", 3), (2, 7, 1, False, "", 3)], 0)
+@example([(0, 1, 2, True, "", 2), (0, 2, 1, False, "", 2)], 1)
+def test_signal_chunks_decoded_in_batches_are_what_signal_from_gives_each(runs, seed):
+    """Runs of SignalChunk messages of random layouts (sensor and unit, frame id, samples, channels,
+    the sensor's stamps or none), some cut short or with counts that disagree: the batches give
+    each message's chunk as signal_from does, field for field and type for type, and skip the same
+    messages."""
+    from hdtfusion.adapters.mcap_io.reader import signal_from
+    from hdtfusion.adapters.mcap_io.signal_batch import SignalBuilder
+
+    name = "hdtfusion_msgs/SignalChunk"
+    codec = Codec(parse_schema("hdtfusion_msgs/msg/SignalChunk", M.schema_for(M.ROS_NAMES["SignalChunk"])))
+    rng = np.random.default_rng(seed)
+    datas = [_signal_message(codec, rng, k, n, c, x, bad) for k, n, c, x, bad, reps in runs for _ in range(reps)]
+    want, skipped = [], 0
+    for d in datas:
+        try:
+            want.append(signal_from(name, codec, d))
+        except hf.ProtocolError:
+            skipped += 1
+    builder = SignalBuilder("/s")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the skipped messages' warnings
+        for k, d in enumerate(datas):
+            builder.add(name, codec, d, k)
+        got = builder.close()
+    assert builder.skipped == skipped and len(got) == len(want)
+    for a, b in zip(got, want):
+        assert a.keys() == b.keys()
+        for key, v in b.items():
+            if isinstance(v, np.ndarray):
+                assert a[key].dtype == v.dtype and a[key].shape == v.shape, key
+                np.testing.assert_array_equal(a[key], v)
+            else:
+                assert type(a[key]) is type(v) and a[key] == v, key
+
+
+def test_read_streams_gives_the_signal_chunks_read_signals_gives(tmp_path):
+    path = tmp_path / "sig.mcap"
+    rng = np.random.default_rng(3)
+    with mcap_io.Recorder(path) as rec:
+        for k in range(30):  # two topics interleaved, one of two sample counts
+            n = 100 if k % 7 else 37
+            rec.write_signal("/eda", sensor="plux_eda", unit="uS", sample_rate=1000.0,
+                             stamps=k + np.arange(n) / 1000, values=rng.random(n))  # fmt: skip
+            rec.write_signal("/ecg", sensor="polar_h10_ecg", unit="uV", sample_rate=130.0,
+                             stamps=k + np.arange(73) / 130, values=rng.normal(size=(73, 2)),
+                             sensor_stamps_ns=np.arange(73) * 7_692_307)  # fmt: skip
+    got = mcap_io.read_streams(path, signals=["/eda", "/ecg"]).signals
+    for topic in ("/eda", "/ecg"):
+        want = list(mcap_io.read_signals(path, topic))
+        assert len(got[topic]) == len(want) == 30
+        for a, b in zip(got[topic], want):
+            assert a["sensor"] == b["sensor"] and a["gaps"] == b["gaps"]
+            for key in ("stamps", "values", "sensor_stamps_ns"):
+                np.testing.assert_array_equal(a[key], b[key])
+
+
+def test_only_hdtfusions_signal_schema_is_decoded_in_batches():
+    from hdtfusion.adapters.mcap_io.signal_batch import standard_signal_layout
+
+    text = M.schema_for(M.ROS_NAMES["SignalChunk"])
+    assert standard_signal_layout(Codec(parse_schema("hdtfusion_msgs/msg/SignalChunk", text)))
+    other = text.replace(b"uint32 gaps", b"uint32 gaps\nfloat64 offset")
+    assert other != text and not standard_signal_layout(Codec(parse_schema("hdtfusion_msgs/msg/SignalChunk", other)))
 
 
 @settings(max_examples=40, deadline=None)

@@ -181,7 +181,7 @@ def read_streams(path: Any, *, skeletons: Any = (), signals: Any = ()) -> Stream
     Streams
         As above.
     """
-    from .reader import signal_from
+    from .signal_batch import SignalBuilder
 
     kinds = {**{t: "signal" for t in signals}, **{t: "skeleton" for t in skeletons}}
     infos = {t.topic: t for t in topics(path, time_ranges=False)}
@@ -190,8 +190,7 @@ def read_streams(path: Any, *, skeletons: Any = (), signals: Any = ()) -> Stream
             raise RecordingError(f"{path} has no topic {topic!r}; it has {sorted(infos)}")
     decoders = Decoders()
     builders = {t: SeriesBuilder(t) for t in skeletons}
-    chunks: dict[str, list[dict]] = {t: [] for t in signals}
-    skips = {t: Skips(t) for t in signals}
+    chunks = {t: SignalBuilder(t) for t in signals}
     checked: set[int] = set()  # the channels whose type was checked
     for schema, ch, msg in iter_raw(path, list(kinds)):
         topic = ch.topic
@@ -205,13 +204,8 @@ def read_streams(path: Any, *, skeletons: Any = (), signals: Any = ()) -> Stream
         if topic in builders:
             builders[topic].add(t, codec, bytes(msg.data), msg.log_time, system=decoders.system(ch))
             continue
-        try:
-            chunks[topic].append(signal_from(t, codec, msg.data))
-        except (ProtocolError, InputError) as exc:
-            skips[topic].add(msg.log_time, exc)
-    for sk in skips.values():
-        sk.close()
-    return Streams({t: b.series(path) for t, b in builders.items()}, chunks)
+        chunks[topic].add(t, codec, msg.data, msg.log_time)
+    return Streams({t: b.series(path) for t, b in builders.items()}, {t: c.close() for t, c in chunks.items()})
 
 
 class SeriesBuilder:
