@@ -664,8 +664,10 @@ def test_signal_chunks_decoded_in_batches_are_what_signal_from_gives_each(runs, 
     the sensor's stamps or none), some cut short or with counts that disagree: the batches give
     each message's chunk as signal_from does, field for field and type for type, and skip the same
     messages."""
+    from unittest import mock
+
+    from hdtfusion.adapters.mcap_io import signal_batch
     from hdtfusion.adapters.mcap_io.reader import signal_from
-    from hdtfusion.adapters.mcap_io.signal_batch import SignalBuilder
 
     name = "hdtfusion_msgs/SignalChunk"
     codec = Codec(parse_schema("hdtfusion_msgs/msg/SignalChunk", M.schema_for(M.ROS_NAMES["SignalChunk"])))
@@ -677,8 +679,9 @@ def test_signal_chunks_decoded_in_batches_are_what_signal_from_gives_each(runs, 
             want.append(signal_from(name, codec, d))
         except hf.ProtocolError:
             skipped += 1
-    builder = SignalBuilder("/s")
-    with warnings.catch_warnings():
+    builder = signal_batch.SignalBuilder("/s")
+    # every run batched, however short (the builder decodes runs under SHORT one by one)
+    with warnings.catch_warnings(), mock.patch.object(signal_batch, "SHORT", 1):
         warnings.simplefilter("ignore")  # the skipped messages' warnings
         for k, d in enumerate(datas):
             builder.add(name, codec, d, k)

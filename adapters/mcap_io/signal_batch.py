@@ -28,6 +28,8 @@ __all__ = ["SignalBuilder", "standard_signal_layout"]
 
 #: Messages decoded together at most (bounds the memory of a batch).
 BATCH = 4096
+#: Runs of fewer messages of one length are decoded one by one.
+SHORT = 8
 _TYPE = "hdtfusion_msgs/SignalChunk"
 _U32, _F64 = struct.Struct("<I"), struct.Struct("<d")
 
@@ -123,8 +125,10 @@ class SignalBuilder:
     def _flush(self) -> None:
         if not self._batch:
             return
-        got = _decode_batch(self._batch)
-        if got is None:  # another structure in the batch, or samples that fail the checks
+        # a short run (the strap's RR notifications alternate one and two intervals) costs less
+        # one by one than the batch's set-up
+        got = _decode_batch(self._batch) if len(self._batch) >= SHORT else None
+        if got is None:  # a short run, another structure in the batch, or samples that fail the checks
             for data, lt in zip(self._batch, self._times):
                 self._one(_TYPE, self._codec, data, lt)
         else:
@@ -197,15 +201,8 @@ def _decode_batch(datas: list[bytes]) -> list[dict] | None:
     if ch > 1:
         values = values.reshape(len(datas), n_v // ch, ch)
     gaps = np.ascontiguousarray(B[:, at["gaps"] : at["gaps"] + 4]).view("<u4")[:, 0]
+    rows = zip(list(stamps), list(values), list(sensor_ns), rates.tolist(), gaps.tolist())
     return [
-        {
-            "sensor": sensor,
-            "unit": unit,
-            "sample_rate": float(rates[k]),
-            "stamps": stamps[k],
-            "values": values[k],
-            "sensor_stamps_ns": sensor_ns[k],
-            "gaps": int(gaps[k]),
-        }
-        for k in range(len(datas))
+        {"sensor": sensor, "unit": unit, "sample_rate": r, "stamps": st, "values": v, "sensor_stamps_ns": x, "gaps": g}
+        for st, v, x, r, g in rows
     ]
