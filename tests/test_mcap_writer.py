@@ -128,7 +128,7 @@ def test_closed_chunks_wait_for_their_compression_without_holding_up_the_writer(
     done: list = []
     writer = threading.Thread(target=lambda: done.append(_messages(w, 200)))
     writer.start()
-    writer.join(timeout=60)  # no wait for a compression held: the 200 messages go in at once
+    writer.join(timeout=60)  # a guard against a hang (the writer waiting for the held compression)
     try:
         assert done and not writer.is_alive()
         assert w.pending == 200 and len(w._pending) >= 15  # 25 chunks of 1 KB (8 messages each), none written
