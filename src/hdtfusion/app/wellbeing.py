@@ -140,12 +140,17 @@ def score_recording(
             streams = mcap_io.read_streams(path, skeletons=[topic], signals=wanted)
     except HdtfusionError as exc:
         return _physiology_alone(physiology_of_recording(path, progress=progress, kinds=kinds), exc, moving_topic)
-    physiology = physiology_of_recording(path, progress=progress, signals=streams.signals, kinds=kinds)
+    # the ergonomics first, so that the skeletons' arrays are freed before the physiology's
+    failed: HdtfusionError | None = None
     try:
-        series = streams.skeletons[topic]
-        result = ergonomics_of_recording(path, moving_topic=topic, step_s=step_s, progress=progress, series=series)
+        result = ergonomics_of_recording(
+            path, moving_topic=topic, step_s=step_s, progress=progress, series=streams.skeletons.pop(topic)
+        )
     except HdtfusionError as exc:
-        return _physiology_alone(physiology, exc, moving_topic)
+        result, failed = None, exc
+    physiology = physiology_of_recording(path, progress=progress, signals=streams.signals, kinds=kinds)
+    if failed is not None:
+        return _physiology_alone(physiology, failed, moving_topic)
     return result, physiology, ""
 
 
