@@ -7,9 +7,10 @@ length are decoded together here: the first message's field offsets are found on
 bytes stacked into one array, its structure (the string lengths, the sample and channel counts,
 the sensor and unit) checked to be the first message's in every row, and each field read with one
 numpy index over the batch. The result is what :func:`~hdtfusion.adapters.mcap_io.reader.signal_from`
-gives each message (tests/test_mcap_io.py holds them equal over random layouts). A message of
-another length, of a schema other than hdtfusion's, in big-endian CDR, or that fails the sample
-checks goes through ``signal_from`` alone, so its error and its warning are the same.
+gives each message (tests/test_mcap_io.py holds them equal over random layouts). A run of fewer
+than :data:`SHORT` messages, a batch whose rows differ in structure, a schema other than
+hdtfusion's, big-endian CDR, or samples that fail the checks go through ``signal_from`` one message
+at a time, so their errors and warnings are the same.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ BATCH = 4096
 #: Runs of fewer messages of one length are decoded one by one.
 SHORT = 8
 _TYPE = "hdtfusion_msgs/SignalChunk"
-_U32, _F64 = struct.Struct("<I"), struct.Struct("<d")
+_U32 = struct.Struct("<I")
 
 
 def standard_signal_layout(codec: Any) -> bool:
