@@ -109,59 +109,72 @@ def _messages(w: McapWriter, n: int, size: int = 100) -> list[tuple[int, bytes]]
     return sent
 
 
-def test_closed_chunks_wait_for_their_compression_without_holding_up_the_writer():
-    """While the worker compresses (here: held until released), closing more chunks goes on."""
-    import threading
+class _HeldPool:
+    """The writer's compression thread, standing still: a task runs only when the test releases it,
+    or when the writer waits for its result (``waits`` records the bytes queued at each wait; with
+    ``refuse`` a wait is an error instead)."""
 
-    release = threading.Event()
+    def __init__(self, writer: McapWriter, refuse: bool = False) -> None:
+        self.writer, self.refuse, self.waits, self.tasks = writer, refuse, [], []
+
+    def submit(self, fn, *args):
+        from concurrent.futures import Future
+
+        pool = self
+
+        class Held(Future):
+            def result(self, timeout=None):
+                if not self.done():
+                    if pool.refuse:
+                        raise AssertionError("the writer waited for a compression")
+                    # the bytes queued when the writer chose to wait (this chunk taken off already)
+                    pool.waits.append(pool.writer._pending_bytes + len(args[0]))
+                    self.set_result(fn(*args))
+                return super().result(timeout)
+
+        fut = Held()
+        self.tasks.append((fut, fn, args))
+        return fut
+
+    def release(self) -> None:
+        for fut, fn, args in self.tasks:
+            if not fut.done():
+                fut.set_result(fn(*args))
+
+    def shutdown(self, wait: bool = True) -> None:
+        self.release()
+
+
+def _held_writer(pending_bytes: int, refuse: bool = False) -> tuple[io.BytesIO, McapWriter, _HeldPool]:
     f = io.BytesIO()
-    w = McapWriter(f, chunk_size=1024, compression="zstd", pending_bytes=1 << 20)
-    plain = w._compress
-
-    def held(raw):
-        release.wait()
-        return plain(raw)
-
-    w._compress = held
+    w = McapWriter(f, chunk_size=1024, compression="zstd", pending_bytes=pending_bytes)
+    w._pool = pool = _HeldPool(w, refuse)
     w.start()
     w.register_channel("/t", "cdr", w.register_schema("pkg/msg/T", "ros2msg", b"int32 x\n"))
-    done: list = []
-    writer = threading.Thread(target=lambda: done.append(_messages(w, 200)))
-    writer.start()
-    writer.join(timeout=60)  # a guard against a hang (the writer waiting for the held compression)
-    try:
-        assert done and not writer.is_alive()
-        assert w.pending == 200 and len(w._pending) >= 15  # 25 chunks of 1 KB (8 messages each), none written
-        assert len(f.getvalue()) < 200  # the magic and the header only
-    finally:
-        release.set()
-        writer.join()
+    return f, w, pool
+
+
+def test_closed_chunks_wait_for_their_compression_without_holding_up_the_writer():
+    """While no compression finishes, closing more chunks goes on (a wait would be an error here)."""
+    f, w, pool = _held_writer(1 << 20, refuse=True)
+    sent = _messages(w, 200)
+    assert w.pending == 200 and len(w._pending) >= 15  # 25 chunks of 1 KB (8 messages each), none written
+    assert len(f.getvalue()) < 200  # the magic and the header only
+    pool.release()
     w.finish()
     got = [(m.log_time, m.data) for _, _, m in make_reader(io.BytesIO(f.getvalue())).iter_messages()]
-    assert got == done[0]
+    assert got == sent
 
 
 def test_the_chunks_waiting_for_compression_stay_under_pending_bytes():
-    import time
-
-    f = io.BytesIO()
+    """No compression finishes by itself: the writer waits for the oldest only when more than
+    ``pending_bytes`` wait, and the queue never holds more."""
     limit = 4 * 1024
-    w = McapWriter(f, chunk_size=1024, compression="zstd", pending_bytes=limit)
-    plain = w._compress
-
-    def slow(raw):
-        time.sleep(0.002)  # a compression slower than the writer, so that chunks queue up
-        return plain(raw)
-
-    w._compress = slow
-    w.start()
-    w.register_channel("/t", "cdr", w.register_schema("pkg/msg/T", "ros2msg", b"int32 x\n"))
-    most = 0
+    f, w, pool = _held_writer(limit)
     for i in range(600):
         w.add_message(0, log_time=1000 + i, data=bytes(100), publish_time=1000 + i, sequence=i)
         assert w._pending_bytes <= limit
-        most = max(most, w._pending_bytes)
-    assert most > 2 * 1024  # chunks did queue (else the bound was not put to the test)
+    assert pool.waits and all(queued > limit for queued in pool.waits)
     w.finish()
     assert sum(1 for _ in make_reader(io.BytesIO(f.getvalue())).iter_messages()) == 600
 

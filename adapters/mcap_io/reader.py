@@ -372,24 +372,46 @@ def _skeletons_of(t: str, codec: Codec, data: bytes, frame_default: str, system:
     raise RecordingError(f"messages of type {t} are not skeletons")
 
 
+def defines_as_ours(codec: Codec, ros_name: str, types: tuple[str, ...]) -> bool:
+    """Tell whether a schema defines the given types as hdtfusion's definition of ``ros_name`` does.
+
+    What a fast decoder of one of our layouts checks, once per codec, before it reads messages.
+
+    Parameters
+    ----------
+    codec : Codec
+        The codec of the schema embedded in the file.
+    ros_name : str
+        One of :data:`~hdtfusion.adapters.mcap_io.messages.ROS_NAMES`' values (``pkg/msg/Type``).
+    types : tuple of str
+        The normalised type names (``pkg/Type``) whose definitions must be ours.
+
+    Returns
+    -------
+    bool
+        Whether every one of ``types`` is defined as ours.
+    """
+    ref = parse_schema(ros_name, M.schema_for(ros_name))
+    return all(codec.defs.get(k) == ref.get(k) for k in types)
+
+
+#: The types the fast skeleton decoder reads inside a StampedSkeleton or a SkeletonGroup.
+_SKELETON_PARTS = (
+    "hiros_skeleton_msgs/Marker",
+    "hiros_skeleton_msgs/Link",
+    "hiros_skeleton_msgs/KinematicState",
+    "hiros_skeleton_msgs/Box",
+    "geometry_msgs/Pose",
+    "std_msgs/Header",
+)
+
+
 def standard_layout(codec: Codec, t: str) -> bool:
-    """Tell whether the embedded definitions match the layout the fast decoder assumes."""
+    """Tell whether the embedded definitions match the layout the fast decoder assumes (cached per codec)."""
     cached = getattr(codec, "_hdt_standard", None)
     if cached is None:
-        from .ros2msg import parse_schema as ps
-
-        ref = ps("hiros_skeleton_msgs/msg/StampedSkeleton", M.schema_for(M.ROS_NAMES["StampedSkeleton"]))
-        keys = (
-            "hiros_skeleton_msgs/Marker",
-            "hiros_skeleton_msgs/Link",
-            "hiros_skeleton_msgs/KinematicState",
-            "hiros_skeleton_msgs/Box",
-            "geometry_msgs/Pose",
-            "std_msgs/Header",
-        )
-        cached = all(codec.defs.get(k) == ref.get(k) for k in keys)
-        if t.endswith("StampedSkeleton"):
-            cached = cached and codec.defs.get(t) == ref[t]
+        own = (t,) if t.endswith("StampedSkeleton") else ()
+        cached = defines_as_ours(codec, M.ROS_NAMES["StampedSkeleton"], _SKELETON_PARTS + own)
         codec._hdt_standard = cached  # type: ignore[attr-defined]
     return cached
 

@@ -23,7 +23,7 @@ import numpy as np
 from hdtfusion.errors import InputError, ProtocolError
 
 from . import messages as M
-from .reader import Skips, signal_from
+from .reader import Skips, defines_as_ours, signal_from
 
 __all__ = ["SignalBuilder", "standard_signal_layout"]
 
@@ -50,11 +50,8 @@ def standard_signal_layout(codec: Any) -> bool:
     """
     cached = getattr(codec, "_hdt_standard_signal", None)
     if cached is None:
-        from .ros2msg import parse_schema
-
-        ref = parse_schema("hdtfusion_msgs/msg/SignalChunk", M.schema_for(M.ROS_NAMES["SignalChunk"]))
-        cached = all(codec.defs.get(k) == ref[k] for k in (_TYPE, "std_msgs/Header", "builtin_interfaces/Time"))
-        codec._hdt_standard_signal = cached
+        types = (_TYPE, "std_msgs/Header", "builtin_interfaces/Time")
+        cached = codec._hdt_standard_signal = defines_as_ours(codec, M.ROS_NAMES["SignalChunk"], types)
     return cached
 
 
@@ -171,7 +168,7 @@ def _layout(body: bytes) -> dict | None:
         out["gaps"] = o
     except struct.error:
         return None
-    return out if o + 4 == len(body) and out["unit"][1] <= len(body) else None
+    return out if o + 4 == len(body) else None  # the offsets grow, so every field lies inside
 
 
 def _decode_batch(datas: list[bytes]) -> list[dict] | None:
