@@ -125,19 +125,6 @@ class Cursor:
         if n < 0 or self.at + n > self.end:
             raise McapFormatError(f"{self.where}: a field runs past the end of its record")
 
-    def u8(self) -> int:
-        """Read one byte.
-
-        Returns
-        -------
-        int
-            The byte.
-        """
-        self._need(1)
-        v = self.b[self.at]
-        self.at += 1
-        return v
-
     def unpack(self, fmt: struct.Struct) -> tuple:
         """Read a packed struct.
 

@@ -117,11 +117,6 @@ class Transform:
         object.__setattr__(obj, "_t3", translation3)
         return obj
 
-    @classmethod
-    def _from_quat_tuple(cls, quat_xyzw: tuple[float, float, float, float], translation: Any) -> Transform:
-        """Build from a unit quaternion (Python floats, w >= 0); the matrix is made when first read."""
-        return cls._lazy(None, quat_xyzw, tuple(translation))
-
     @property
     def _rotation(self) -> np.ndarray:
         R = self._rot

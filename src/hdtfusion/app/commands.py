@@ -354,13 +354,6 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
     return 0
 
 
-def mcap_error(message: str) -> Exception:
-    """Return the error to raise for a recording that cannot be written."""
-    from ..outputs import OutputExistsError
-
-    return OutputExistsError(message)
-
-
 def cmd_polar(args: argparse.Namespace) -> int:
     """Run ``hdtfusion polar``."""
     from hdtfusion.adapters.polar_h10 import record

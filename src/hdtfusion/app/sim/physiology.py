@@ -364,25 +364,6 @@ class SimulatedPhysiology:
         out.sort(key=lambda e: e[0])
         return out
 
-    def in_stress(self, t: np.ndarray) -> np.ndarray:
-        """Tell, per time (s from the start), whether it falls inside a stress episode.
-
-        Parameters
-        ----------
-        t : ndarray
-            Seconds from the start.
-
-        Returns
-        -------
-        ndarray of bool
-            As above.
-        """
-        t = np.asarray(t, dtype=float)
-        out = np.zeros(t.shape, dtype=bool)
-        for a, b in self.stress_s:
-            out |= (t >= a) & (t < b)
-        return out
-
 
 def stress_episodes(duration_s: float, cycle_s: float) -> np.ndarray:
     """(E, 2) episodes: :data:`STRESS_PHASE` of every cycle that fits in the session.
