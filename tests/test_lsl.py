@@ -206,6 +206,10 @@ def test_mocap_layout_reads_units_markers_and_refuses_what_it_cannot_map():
         MocapLayout.from_channels(chans[:2], "kinect")
     with pytest.raises(hf.InputError, match="does not describe"):
         MocapLayout.from_channels([{"label": "EEG1", "type": "EEG"}], "kinect")
+    # a description of more channels than a sample carries (the confidence of the second joint)
+    assert MocapLayout.from_channels(chans, "kinect", 8).ids.tolist() == [0, 1]
+    with pytest.raises(hf.InputError, match=r"channel 7 \('SpineNavel_conf'\) is described, but a sample carries 7"):
+        MocapLayout.from_channels(chans, "kinect", 7)
 
 
 def test_skeleton_source_reads_a_tracker_mocap_stream_in_host_time(lsl):

@@ -219,6 +219,16 @@ def test_bad_xdf_input_is_refused(tmp_path):
     (stream,) = xdf.read_xdf(tmp_path / "odd.xdf").streams
     with pytest.raises(hf.InputError, match="neither Azure Kinect nor Xsens MVN|not a length"):
         stream.skeletons()
+    # a header of two channels that describes three: the samples have no Z to read
+    narrow = XdfWriter()
+    narrow.add_stream(
+        1, "narrow", "MoCap", 2, 0.0, "float32", {"channels": {"channel": _mocap_channels("kinect", [0], "m")}}
+    )
+    narrow.samples(1, [1.0], [[1, 2]])
+    narrow.save(tmp_path / "narrow.xdf")
+    (stream,) = xdf.read_xdf(tmp_path / "narrow.xdf").streams
+    with pytest.raises(hf.InputError, match=r"XDF stream 'narrow': channel 2 .* a sample carries 2 channels"):
+        stream.skeletons()
 
 
 @settings(max_examples=60, deadline=None)

@@ -73,7 +73,7 @@ class MocapLayout:
     system: str | None = None
 
     @classmethod
-    def from_channels(cls, channels: list[dict], system: str) -> MocapLayout:
+    def from_channels(cls, channels: list[dict], system: str, channel_count: int | None = None) -> MocapLayout:
         """Read the XDF MoCap channel description (``marker``, ``type``, ``unit`` per channel).
 
         Parameters
@@ -82,12 +82,16 @@ class MocapLayout:
             The stream's channel descriptions, in sample order.
         system : str
             The joint system the marker names belong to.
+        channel_count : int, optional
+            How many values a sample of the stream carries; a description of a channel past them
+            is refused.
 
         Raises
         ------
         InputError
-            A marker that is not a joint of ``system``, a unit that is not a length, or a joint with an
-            incomplete set of ``PositionX/Y/Z`` channels.
+            A marker that is not a joint of ``system``, a unit that is not a length, a joint with an
+            incomplete set of ``PositionX/Y/Z`` channels, or a position or confidence channel past
+            ``channel_count``.
         """
         pos: dict[int, dict[str, int]] = {}
         conf: dict[int, int] = {}
@@ -97,6 +101,10 @@ class MocapLayout:
             kind = ch.get("type", "")
             if not (kind.startswith("Position") or kind == "Confidence"):
                 continue
+            if channel_count is not None and k >= channel_count:
+                raise InputError(
+                    f"channel {k} ({ch.get('label', '')!r}) is described, but a sample carries {channel_count} channels"
+                )
             marker = ch.get("marker") or ch.get("label", "").rsplit("_", 1)[0]
             j = _marker_id(system, marker)
             if j not in pos:
@@ -204,7 +212,7 @@ async def skeleton_source(options: dict):
     loop = asyncio.get_running_loop()
     inlet = lsl.StreamInlet(await _resolve(lsl, options, timeout), max_buflen=10, recover=True)
     info = await loop.run_in_executor(None, lambda: inlet.info(timeout))
-    layout = MocapLayout.from_channels(channels_of(info), system)
+    layout = MocapLayout.from_channels(channels_of(info), system, info.channel_count())
     log.info("LSL skeleton stream %r: %d joints", info.name(), len(layout.ids))
     frame_id = str(options.get("frame_id", "camera"))
     stream = str(options.get("stream", "markerless"))

@@ -134,9 +134,13 @@ class XdfStream:
         """
         if not self.is_skeleton:
             raise InputError(f"XDF stream {self.name!r} ({self.type}) is not a MoCap stream with positions")
-        layout = MocapLayout.from_channels(self.channels, self.system())
-        frame = str(self.hdtfusion.get("frame_id") or _plain_name(self.name, "frame"))
         values = np.asarray(self.values, dtype=np.float64)
+        width = values.shape[1] if values.ndim == 2 else None
+        try:
+            layout = MocapLayout.from_channels(self.channels, self.system(), width)
+        except InputError as exc:
+            raise InputError(f"XDF stream {self.name!r}: {exc}") from None
+        frame = str(self.hdtfusion.get("frame_id") or _plain_name(self.name, "frame"))
         return [layout.skeleton(v, float(t), frame) for t, v in zip(self.stamps, values)]
 
     @property
