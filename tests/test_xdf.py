@@ -340,3 +340,24 @@ def test_the_chunk_walk_refuses_impossible_headers_and_lengths(tmp_path):
     path.write_bytes(b"XDF:" + b"\x08" + (10**15).to_bytes(8, "little") + b"\x01\x00")
     with pytest.raises(hf.InputError, match="says"):
         xdf.check_chunks(path)
+
+
+def test_a_damaged_samples_chunk_is_one_warning_not_pyxdfs_traceback(tmp_path, caplog, capfd):
+    """A sample whose stamp size byte is cut to 0: pyxdf loses its place, logs a traceback and skips
+    to the next boundary chunk (the second stream is lost). The reader says so in one warning."""
+    w = XdfWriter()
+    w.add_stream(1, "a", "EEG", 2, 100.0, "float32")
+    w.samples(1, 1.0 + np.arange(5) / 100, np.ones((5, 2)))
+    w.add_stream(2, "b", "EEG", 1, 100.0, "float32")
+    w.samples(2, 1.0 + np.arange(5) / 100, np.ones((5, 1)))
+    path = tmp_path / "damaged.xdf"
+    w.save(path)
+    data = bytearray(path.read_bytes())
+    at = bytes(data).index(b"\x03\x00\x01\x00\x00\x00\x01\x05\x08")  # Samples of stream 1: 5, the first stamp's size
+    data[at + 8] = 0
+    path.write_bytes(bytes(data))
+    with pytest.warns(RuntimeWarning, match=r"damaged: pyxdf skipped forward .* what lay between is lost"):
+        rec = xdf.read_xdf(path)
+    assert [s.name for s in rec.streams] == ["a"]
+    assert not [r for r in caplog.records if r.name.startswith("pyxdf")]
+    assert "Traceback" not in capfd.readouterr().err

@@ -24,6 +24,7 @@ import io
 import logging
 import math
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -289,6 +290,20 @@ def _safe_name(s: Any, k: int) -> str:
         return f"#{k + 1}"
 
 
+class _Damage(logging.Handler):
+    """What pyxdf logs of the damage it skips over while it reads (its messages, in order)."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.said: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        """Keep the message of a record about damage; pass over pyxdf's other notes."""
+        text = record.getMessage()
+        if record.levelno >= logging.ERROR or "corrupt" in text or "boundary chunk" in text:
+            self.said.append(text.split("\n", 1)[0])
+
+
 def read_xdf(path: Any, *, synchronize_clocks: bool = True, dejitter_timestamps: bool = True) -> XdfRecording:
     """Read every stream of an XDF file (see the module docstring for the clocks).
 
@@ -322,9 +337,11 @@ def read_xdf(path: Any, *, synchronize_clocks: bool = True, dejitter_timestamps:
     if magic != b"XDF:":
         raise InputError(f"{p} is not an XDF file (it starts with {magic.hex(' ')}, not 'XDF:')")
     check_chunks(p)  # what pyxdf would allocate, against the bytes there are, before it does
-    quiet = logging.getLogger("pyxdf")
-    level = quiet.level
-    quiet.setLevel(logging.ERROR)  # its notes on streams without clock offsets are not the user's concern
+    quiet, damage = logging.getLogger("pyxdf"), _Damage()
+    level, propagate = quiet.level, quiet.propagate
+    quiet.setLevel(logging.WARNING)  # its notes on streams without clock offsets are not the user's concern
+    quiet.addHandler(damage)
+    quiet.propagate = False  # its tracebacks of a damaged chunk become one warning below
     try:
         with contextlib.redirect_stdout(io.StringIO()):
             raw, _ = pyxdf.load_xdf(
@@ -333,7 +350,16 @@ def read_xdf(path: Any, *, synchronize_clocks: bool = True, dejitter_timestamps:
     except Exception as exc:  # pyxdf raises what its parser meets
         raise InputError(f"{p}: cannot read the XDF file ({type(exc).__name__}: {exc})") from exc
     finally:
+        quiet.removeHandler(damage)
         quiet.setLevel(level)
+        quiet.propagate = propagate
+    if damage.said:
+        warnings.warn(
+            f"{p}: the file is damaged: pyxdf skipped forward {len(damage.said)} time(s) to the next boundary "
+            f"chunk ({damage.said[0]}); what lay between is lost",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     streams, unix_offset = [], None
     for k, s in enumerate(raw):
         try:
