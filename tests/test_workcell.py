@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
 import hdtfusion as hf
@@ -24,6 +24,8 @@ from hdtfusion.workcell import (
     polygon_distance,
     prism_distance,
 )
+
+from .helpers import sweep_settings
 
 SQUARE = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
 TRI = "[[0, 0], [1, 0], [0, 1]]"
@@ -110,6 +112,33 @@ def test_every_mistake_names_its_key_path_and_file(tmp_path, zones, key, says):
     with pytest.raises(hf.ConfigError) as err:
         Workcell.from_yaml(path)
     assert err.value.key == key and says in err.value.message and err.value.path == str(path)
+
+
+def test_a_point_repeated_at_once_is_one_corner():
+    """A closed ring and a corner written twice give the square itself (not 'edge 1 crosses edge 4',
+    which the repeated corner's zero-length edge touching its neighbours gave)."""
+    square = Zone("s", "station", SQUARE).polygon
+    for outline in (
+        [*SQUARE, SQUARE[0]],
+        [SQUARE[0], *SQUARE],
+        [SQUARE[0], SQUARE[1], SQUARE[1], SQUARE[2], SQUARE[3]],
+        [*SQUARE, SQUARE[3], SQUARE[0], SQUARE[0]],
+    ):
+        np.testing.assert_array_equal(Zone("s", "station", outline).polygon, square)
+    with pytest.raises(hf.ConfigError, match="at least 3 points, got 2"):
+        Zone("s", "station", [[0, 0], [0, 0], [1, 1], [0, 0]])
+
+
+def test_an_edge_too_short_to_square_is_a_point():
+    """An edge of 1e-197 m (its squared length underflows to 0): distances are to its first point."""
+    cell = Zone("r", "robot", [[1.0, 0.0], [1.0, 1e-197], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+    d = polygon_distance(np.array([[3.0, 0.0], [0.0, 0.0]]), cell.polygon)
+    np.testing.assert_allclose(d, [2.0, -math.sqrt(0.5)])
+
+
+def test_an_empty_series_has_no_frames_and_no_visits():
+    occ = occupancy(np.zeros((0, 23, 3)), np.zeros(0), _cell(Zone("s", "station", SQUARE)), system="xsens")
+    assert occ.zone.shape == (0,) and occ.visits == [] and occ.intrusions == [] and occ.time_in(0) == 0.0
 
 
 def test_a_zero_vertical_and_unknown_keys_are_refused():
@@ -377,3 +406,121 @@ def test_the_live_tracker_refuses_bad_frames():
     tracker.push(np.zeros((23, 3)), 1.0)
     with pytest.raises(hf.InputError, match="non-decreasing"):
         tracker.push(np.zeros((23, 3)), 0.5)
+
+
+# --- bounded behaviour on any input --------------------------------------------------------------
+@settings(**sweep_settings(150))
+@given(data=st.data())
+def test_the_workcell_functions_raise_only_their_own_errors(data):
+    """Any zones (degenerate, crossing, huge, a kind or a height that is not one), any positions (NaN,
+    infinities, 1e300, wrong shapes), any stamps, verticals, dwell times and window results: a
+    result or an hdtfusion error, never a foreign exception."""
+    from hypothesis.extra.numpy import arrays
+
+    coord = st.one_of(st.floats(-5, 5, allow_nan=False), st.sampled_from([0.0, 1e300, -1e300, np.nan, np.inf]))
+    point = st.lists(coord, min_size=2, max_size=2) | st.sampled_from([[0.0], "xy", [0.0, 0.0, 0.0]])
+    # a star-shaped outline about a centre (simple, with area), or points of any kind
+    star = st.builds(
+        lambda c, r, angles: [[c[0] + r * math.cos(a), c[1] + r * math.sin(a)] for a in sorted(set(angles))],
+        st.tuples(st.floats(-1, 4), st.floats(-1, 2)),
+        st.floats(0.2, 2.0),
+        st.lists(st.floats(0, 2 * math.pi - 0.01), min_size=3, max_size=8),
+    )
+    kinds = ["station", "robot", "restricted", "walkway"]
+    height = st.sampled_from([[0.0, 2.0], [0.5, 1.5], [1.0, 0.5], [0.0], [np.nan, 1.0], "tall", None])
+    good = st.fixed_dictionaries(
+        {"name": st.sampled_from(["a", "b", "c", "d"]), "kind": st.sampled_from(kinds), "polygon": star},
+        optional={"height": st.sampled_from([[0.0, 2.0], [0.5, 1.5], None])},
+    )
+    anything = st.fixed_dictionaries(
+        {
+            "name": st.sampled_from(["a", "b", "", 3]),
+            "kind": st.sampled_from([*kinds, "kitchen"]),
+            "polygon": star | st.lists(point, min_size=0, max_size=7) | st.just(SQUARE),
+        },
+        optional={"height": height},
+    )
+    raw = {
+        "zones": st.lists(good, min_size=1, max_size=4, unique_by=lambda z: z["name"])
+        | st.lists(anything, min_size=0, max_size=4),
+        "up": st.sampled_from([[0, 0, 1]] * 3 + [[0, -1, 0], [0, 0, 0], [1, 2], [np.inf, 0, 1], None]),
+        "floor": st.sampled_from([0.0] * 3 + [None, np.nan, "low", 1e300]),
+    }
+    try:
+        cell = Workcell.from_dict(data.draw(st.fixed_dictionaries(raw)))
+        event("workcell: drawn")
+    except hf.HdtfusionError:
+        event("workcell: refused, a valid one instead")
+        cell = _cell(Zone("s", "station", SQUARE), Zone("r", "robot", [[2, 0], [3, 0], [3, 1]], (0.0, 2.0)))
+    system = data.draw(
+        st.sampled_from(["xsens", "kinect", "other"] if data.draw(st.integers(0, 9)) == 3 else ["xsens"])
+    )
+    n_j = {"xsens": 23, "kinect": 32, "other": 5}[system]
+    T = data.draw(st.integers(0, 60))
+    # a body that walks about the zones (the pelvis a track on the floor, the joints around it),
+    # with joints missing, now and then a value no skeleton has, or a shape that is not a series
+    track = data.draw(arrays(np.float64, (T, 2), elements=st.floats(-1, 4, allow_nan=False), fill=st.nothing()))
+    around = data.draw(arrays(np.float64, (n_j, 3), elements=st.floats(-0.7, 0.7, allow_nan=False), fill=st.nothing()))
+    P = np.c_[track, np.ones(T)][:, None, :] + around[None]
+    P[data.draw(arrays(np.bool_, P.shape[:2]))] = np.nan
+    if P.size and data.draw(st.integers(0, 5)) == 3:
+        P.flat[data.draw(st.integers(0, P.size - 1))] = data.draw(st.sampled_from([np.inf, -np.inf, 1e300]))
+    P = data.draw(st.sampled_from([P] * 5 + [P[0] if T else P, P[..., :2], np.concatenate([P, P[:, :1]], axis=1)]))
+    base = np.arange(T) / 10.0
+    stamps = data.draw(
+        st.sampled_from(
+            [base] * 4
+            + [base[::-1], np.where(np.arange(T) == T // 2, np.nan, base), base + 1.7e9, base[: max(T - 1, 0)]]
+        )
+    )
+    up = data.draw(st.sampled_from([None, None, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (np.nan, 0, 1), (1, 2)]))
+    dwell = data.draw(st.sampled_from([0.0, 0.5, 0.5, 2.0, -1.0, np.nan, "1", 1e300]))
+    ids = data.draw(st.sampled_from([None, None, None, list(range(n_j)), [1] * n_j, ["x"] * n_j]))
+    try:
+        occ = occupancy(P, stamps, cell, system=system, ids=ids, dwell_s=dwell, up=up)
+    except hf.HdtfusionError as exc:
+        occ = None
+        event(f"occupancy: {type(exc).__name__}")
+    else:
+        event(f"occupancy: {min(len(occ.visits), 2)}+ visits, {min(len(occ.intrusions), 1)}+ intrusions")
+    if occ is not None:
+        occ.zone_at(data.draw(st.sampled_from([base, [np.nan], [], [1e300], [-5.0]])))
+        for z in (0, -1, 99, "s", "nowhere"):
+            try:
+                occ.time_in(z)
+            except hf.HdtfusionError:
+                pass
+        windows = st.sampled_from(
+            [
+                None,
+                {"stamp": base, "heart_rate_bpm": base * 0 + 70, "rmssd_ms": base * 0 + 30, "scr_rate_per_min": base},
+                {
+                    "stamp": [np.nan, 1e300],
+                    "heart_rate_bpm": [np.inf, 1],
+                    "rmssd_ms": [1, 2],
+                    "scr_rate_per_min": [1, 2],
+                },
+                {"stamp": [1.0]},
+                [],
+                "windows",
+            ]
+        )
+        try:
+            per_zone(
+                occ,
+                hrv=data.draw(windows),
+                eda=data.draw(windows),
+                window_s=data.draw(st.sampled_from([60.0, 0.0, np.nan])),
+            )
+        except hf.HdtfusionError:
+            pass
+    try:
+        tracker = ZoneTracker(cell, system=system, dwell_s=dwell)
+    except hf.HdtfusionError:
+        return
+    for k in range(min(T, 20)):
+        try:
+            tracker.push(P[k] if P.ndim == 3 else P, float(stamps[k]) if k < len(stamps) else np.nan, up=up)
+        except hf.HdtfusionError:
+            pass
+        assert isinstance(tracker.robot_distance_m(), float)

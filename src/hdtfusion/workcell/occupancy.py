@@ -294,7 +294,7 @@ def joint_points(P: np.ndarray, cols: list[int], basis: np.ndarray) -> list[tupl
     """
     T = P.shape[0]
     flat = [3 * c + k for c in cols for k in range(3)]
-    Q = np.take(P.reshape(T, -1), flat, axis=1)
+    Q = np.take(P.reshape(T, 3 * P.shape[1]), flat, axis=1)
     if np.isinf(Q).any():
         j = cols[int(np.flatnonzero(np.isinf(Q).any(axis=0))[0]) // 3]
         raise InputError(f"Expected `positions` to hold finite values or NaN (missing), found infinity in column {j}.")

@@ -62,7 +62,8 @@ class Zone:
     kind : {"station", "robot", "restricted", "walkway"}
     polygon : array_like, shape (K, 3 <= K)
         Its outline on the floor plane, floor coordinates in metres (see the module), in order
-        around the zone; a simple polygon (no edge crosses another), of non-zero area.
+        around the zone; a simple polygon (no edge crosses another), of non-zero area. A point
+        repeated at once (as a closed ring's last point repeats its first) is one corner.
     height : (low, high) or None
         The heights above the floor (m) the zone's prism spans; None: all heights.
     """
@@ -327,8 +328,11 @@ def _check_polygon(value: Any) -> np.ndarray:
     for i, p in enumerate(rows):
         pts.append(_numbers(p, f"polygon[{i}]", 2))
     P = np.array(pts, dtype=np.float64).reshape(-1, 2)
-    if len(P) >= 2 and np.array_equal(P[0], P[-1]):
-        P = P[:-1]  # a closed ring repeats its first point
+    if len(P) >= 2:
+        # a point repeated at once is one corner (a closed ring's last point repeats its first)
+        P = P[np.r_[True, (P[1:] != P[:-1]).any(axis=1)]]
+        while len(P) >= 2 and (P[-1] == P[0]).all():
+            P = P[:-1]
     if len(P) < 3:
         raise ConfigError(f"expected at least 3 points, got {len(P)}", key="polygon")
     x, y = P[:, 0], P[:, 1]
@@ -510,7 +514,8 @@ def distance_xy(
     for (ax, ay), (bx, by) in z.edges:
         dx, dy = bx - ax, by - ay
         rx, ry = x - ax, y - ay
-        t = (rx * dx + ry * dy) * (1.0 / (dx * dx + dy * dy))
+        length2 = dx * dx + dy * dy  # 0 for an edge too short to square (1e-200 m): its first point
+        t = (rx * dx + ry * dy) * (1.0 / length2 if length2 > 0.0 else 0.0)
         np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)
         rx -= t * dx
         ry -= t * dy
