@@ -24,6 +24,7 @@ from tests.test_fuzz import _targets  # noqa: E402
 #: The seeded hypothesis sweeps of the indicator and workcell functions (any array, rate, stamps, load, zones).
 SWEEPS = (
     "tests/test_physio.py::test_the_physiology_functions_raise_only_their_own_errors",
+    "tests/test_physio.py::test_the_pipelines_nonlinear_hrv_quality_and_windows_raise_only_their_own_errors",
     "tests/test_ergonomics.py::test_the_ergonomics_functions_raise_only_their_own_errors",
     "tests/test_workcell.py::test_the_workcell_functions_raise_only_their_own_errors",
 )

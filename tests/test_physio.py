@@ -6,7 +6,7 @@ import math
 import neurokit2 as nk
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
 import hdtfusion as hf
@@ -611,6 +611,82 @@ def test_the_physiology_functions_raise_only_their_own_errors(data):
     if 1e5 < fs < np.inf and name in ("r_peaks", "scr_peaks", "eda_components"):
         with pytest.raises(hf.InputError, match="at most"), np.errstate(invalid="ignore"):
             calls[name]()
+
+
+def _ours_or_result(label: str, fn, *args, **kwargs) -> None:
+    """Call ``fn``: a result or an hdtfusion error are both fine; anything else fails the test."""
+    try:
+        fn(*args, **kwargs)
+    except hf.HdtfusionError as exc:
+        event(f"{label}: {type(exc).__name__}")
+    else:
+        event(f"{label}: a result")
+
+
+def _stamp(kind: str, k: int) -> float:
+    """The ``k``-th chunk's stamp: seconds, milliseconds, going back, NaN, or jumping by decades."""
+    return {"seconds": 1.7e9 + k, "ms": 1.7e12 + 1e3 * k, "back": 1.7e9 - k, "nan": np.nan, "jump": 1e9 * k}[kind]
+
+
+def _feed_hrv_window(data, nn: np.ndarray, stamps: str) -> None:
+    w = hf.physio.HrvWindow(window_s=data.draw(st.sampled_from([60.0, 1.0, 0.0])), step_s=5.0)
+    for k, part in enumerate(np.array_split(nn, 8)):
+        q = data.draw(st.sampled_from([None, np.full(part.size, 0.9), np.full(part.size + 1, 0.9), [np.nan]]))
+        _ours_or_result("HrvWindow.push", w.push, part, _stamp(stamps, k), quality=q)
+
+
+def _feed_eda_window(data, eda: np.ndarray, stamps: str) -> None:
+    w = hf.physio.EdaWindow(sampling_rate_hz=data.draw(st.sampled_from([None, 10.0, 0.0])))
+    for k, part in enumerate(np.array_split(eda, 8)):
+        first = _stamp(stamps, k)
+        at = data.draw(st.sampled_from([first, first + np.arange(part.size) / 10, [first] * 2]))
+        _ours_or_result("EdaWindow.push", w.push, part, at)
+
+
+@settings(**sweep_settings(150))
+@given(data=st.data())
+def test_the_pipelines_nonlinear_hrv_quality_and_windows_raise_only_their_own_errors(data):
+    """The later functions too: ``ecg_process``, ``eda_process``, ``ecg_quality`` with any peaks,
+    ``hrv_nonlinear`` and the time and frequency domains with any breaks, and the live windows fed
+    any chunks, stamps and qualities: a result or an hdtfusion error, never a foreign exception."""
+    from hypothesis.extra.numpy import arrays
+
+    name = data.draw(st.sampled_from(["ecg_process", "eda_process", "ecg_quality", "hrv", "hrv_window", "eda_window"]))
+    n = data.draw(st.integers(0, 1500))
+    finite = st.floats(-1e6, 1e6, allow_nan=False)
+    dirty = data.draw(st.booleans())  # values no signal has, or only plausible ones
+    el = st.one_of(finite, st.sampled_from([np.nan, np.inf, 0.8, 1e300])) if dirty else finite
+    x = data.draw(arrays(np.float64, n, elements=el, fill=st.nothing()))
+    fs = data.draw(st.sampled_from([130.0, 1000.0, 130.0, 50.0, 20.0, 0.0, np.nan, 1e300]))
+    with np.errstate(invalid="ignore"):  # the test's own % of an infinite value
+        eda, nn = np.abs(x) % 20, (np.abs(x) % 2 if dirty else 0.3 + np.abs(x) % 1.2)
+    breaks = data.draw(
+        st.sampled_from(
+            [None, np.arange(n) % 7 == 3, np.ones(n, dtype=bool), np.zeros(max(n - 1, 0), dtype=bool), np.full(n, 0.5)]
+        )
+    )
+    peaks = data.draw(
+        st.one_of(
+            arrays(np.int64, st.integers(0, 40), elements=st.integers(-5, n + 5)),
+            st.sampled_from([np.arange(0, n, 100), np.arange(n, 0, -100), np.array([0.5, 1.5]), "peaks"]),
+        )
+    )
+    stamps = data.draw(st.sampled_from(["seconds", "ms", "back", "nan", "jump"]))
+    method = data.draw(st.sampled_from(["welch", "lombscargle"]))
+    calls = {
+        "ecg_process": [("ecg_process", hf.physio.ecg_process, x, fs)],
+        "eda_process": [("eda_process", hf.physio.eda_process, eda, fs)],
+        "ecg_quality": [("ecg_quality", hf.physio.ecg_quality, x, fs, peaks)],
+        "hrv": [
+            ("hrv_nonlinear", lambda: hf.physio.hrv_nonlinear(nn, breaks=breaks)),
+            ("hrv_time", lambda: hrv_time(nn, breaks=breaks)),
+            ("hrv_frequency", lambda: hrv_frequency(nn + 0.3, method=method, breaks=breaks)),
+        ],
+        "hrv_window": [("HrvWindow", _feed_hrv_window, data, nn, stamps)],
+        "eda_window": [("EdaWindow", _feed_eda_window, data, eda, stamps)],
+    }
+    for label, fn, *args in calls[name]:
+        _ours_or_result(label, fn, *args)
 
 
 # ------------------------------------------------------- nonlinear HRV, gaps (neurokit2 as the reference)
