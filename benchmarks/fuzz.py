@@ -2,8 +2,8 @@
 
 ``python benchmarks/fuzz.py [N]`` prints, per target, the inputs tried, the foreign exceptions (the
 goal is 0), the slowest input and the process's peak memory. ``python benchmarks/fuzz.py --sweeps
-[N]`` runs the indicator and workcell functions' hypothesis sweeps with N cases each (default
-5,000), every case held to 5 s.
+[N]`` runs the hypothesis sweeps of the indicator, workcell and alignment functions with N
+cases each (default 5,000), every case held to 5 s.
 """
 
 from __future__ import annotations
@@ -21,12 +21,13 @@ sys.path.insert(0, str(ROOT))
 from tests.fuzzing import fuzz  # noqa: E402
 from tests.test_fuzz import _targets  # noqa: E402
 
-#: The seeded hypothesis sweeps of the indicator and workcell functions (any array, rate, stamps, load, zones).
+#: The seeded hypothesis sweeps: indicators, workcell and the alignment core (any array, rate, stamps, zones).
 SWEEPS = (
     "tests/test_physio.py::test_the_physiology_functions_raise_only_their_own_errors",
     "tests/test_physio.py::test_the_pipelines_nonlinear_hrv_quality_and_windows_raise_only_their_own_errors",
     "tests/test_ergonomics.py::test_the_ergonomics_functions_raise_only_their_own_errors",
     "tests/test_workcell.py::test_the_workcell_functions_raise_only_their_own_errors",
+    "tests/test_core_sweep.py::test_the_core_functions_raise_only_their_own_errors",
 )
 
 

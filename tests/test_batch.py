@@ -120,6 +120,20 @@ def test_bad_input():
         )
     with pytest.raises(hf.InputError, match="Skeleton"):
         hf.align_sequence([1, 2], [3, 4])
+    far = np.zeros((5, 23, 3))
+    for value, says in ((np.inf, "infinity at"), (1e300, r"within ±1e\+100")):
+        far[2, 4, 1] = value  # as a Skeleton's positions: refused, not an SVD that does not converge
+        with pytest.raises(hf.InputError, match=says):
+            hf.align_sequence(np.zeros((5, 32, 3)), far, reference_stamps=np.arange(5), moving_stamps=np.arange(5))
+
+
+def test_a_reference_skeleton_with_confidences_and_none_of_the_joints_is_a_frame_without_pairs():
+    """A skeleton with confidences but none of the configured joints (an empty one): no pairs, the
+    frame skipped for it (its confidences were read at index 0 of an empty array)."""
+    empty = hf.Skeleton(np.zeros(0, dtype=int), np.zeros((0, 3)), 1.0, "camera", np.zeros(0))
+    moving = hf.Skeleton(np.arange(1, 24), np.zeros((23, 3)), 1.0, "xsens")
+    res = hf.align_sequence([empty], [moving], hf.AlignerConfig(min_confidence=2))
+    assert [hf.SKIP_REASONS[k] for k in res.skip_code] == ["too few rotation pairs"]
 
 
 @pytest.mark.parametrize("cuts", [(0.5,), (0.1, 0.35, 0.6, 0.61, 0.9), tuple(np.linspace(0.02, 0.98, 40))])

@@ -114,6 +114,9 @@ def test_zero_weight_rows_are_ignored():
         (np.zeros((4, 2)), np.zeros((4, 2)), None, hf.InputError, r"shape \(N, 3\), got \(4, 2\)"),
         (np.zeros((4, 3)), np.zeros((5, 3)), None, hf.InputError, "same shape"),
         (np.full((4, 3), np.inf), np.zeros((4, 3)), None, hf.InputError, "infinity"),
+        # coordinates whose squares overflow the cross-covariance (no SVD converged on it)
+        (np.eye(4, 3) * 1e200, np.eye(4, 3), None, hf.InputError, r"`moving` within ±1e\+100 \(metres\)"),
+        (np.eye(4, 3), np.eye(4, 3) - 1e300, None, hf.InputError, r"`reference` within .* found -1e\+300"),
         (np.eye(3)[:2], np.eye(3)[:2], None, hf.DegenerateAlignmentError, "at least 3"),
         (np.eye(3), np.eye(3), [1, -1, 1], hf.InputError, "weights"),
         (np.eye(3), np.eye(3), [1, 1], hf.InputError, r"weights.*shape"),

@@ -86,6 +86,15 @@ def test_weight_one_counts_every_sample_equally():
     assert mean.cumulative_weight == pytest.approx(5.0)
 
 
+def test_an_exact_tie_half_a_turn_apart_keeps_the_mean():
+    """Weight 1 and a rotation half a turn from the mean: (R + R_mean) / 2 has no unique nearest
+    rotation; the mean stays (it divided by zero)."""
+    mean = hf.TransformMean(1.0)
+    mean.push(hf.Transform.identity())
+    mean.push(hf.Transform.from_quaternion([0.0, 0.0, 1.0, 0.0]))
+    assert mean.mean.allclose(hf.Transform.identity()) and mean.size == 2
+
+
 def test_empty_and_bad_input():
     mean = hf.TransformMean(0.9)
     assert mean.mean is None and mean.size == 0 and mean.cumulative_weight == 0.0

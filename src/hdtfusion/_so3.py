@@ -48,6 +48,8 @@ def blend(mean: Quat, q: Quat, W: float) -> Quat:
     (:math:`\lVert d\rVert = \sin\Omega`, computed from the difference for precision), the result is
     :math:`\cos(\varphi/2)\,p + \sin(\varphi/2)\,d/\lVert d\rVert` with
     :math:`\varphi = \operatorname{atan2}(\sin\theta, W + \cos\theta)` from the half-angle formulas.
+    An exact tie (:math:`W = 1`, the rotations half a turn apart) has no unique nearest rotation;
+    it keeps ``mean`` (:math:`\varphi = \operatorname{atan2}(0, 0) = 0`).
     """
     px, py, pz, pw = mean
     qx, qy, qz, qw = q
@@ -61,6 +63,8 @@ def blend(mean: Quat, q: Quat, W: float) -> Quat:
     a = W + 2.0 * c * c - 1.0  # W + cos(theta)
     b = 2.0 * s * c  # sin(theta) >= 0
     rho = math.sqrt(a * a + b * b)
+    if rho == 0.0:
+        return mean  # W = 1 and half a turn apart: no nearest rotation is unique (atan2(0, 0) = 0)
     cphi = a / rho
     ch = math.sqrt(max(0.0, 0.5 * (1.0 + cphi)))  # cos(phi / 2)
     # sin(phi / 2) >= 0: from sin(phi) / (2 cos(phi / 2)) while that is well conditioned

@@ -42,15 +42,32 @@ def check_vector3(value: Any, name: str) -> np.ndarray:
     return check_finite(arr, name)
 
 
-def check_points(value: Any, name: str, *, allow_nan: bool = False) -> np.ndarray:
-    """Return ``value`` as a float64 ``(N, 3)`` array (NaN allowed where ``allow_nan``; never inf)."""
-    arr = check_shape(as_float_array(value, name), (None, 3), name)
-    if allow_nan:
-        if np.isinf(arr).any():
-            raise InputError(f"Expected `{name}` to hold finite values or NaN (unknown), found infinity.")
-    else:
-        check_finite(arr, name)
+#: The largest coordinate magnitude a point may have (metres): far beyond any place, and small
+#: enough that the squares of a frame's coordinates, summed, stay finite (a cross-covariance of
+#: points at 1e200 overflows, and no SVD converges on it).
+MAX_COORDINATE = 1e100
+
+
+def check_coordinates(arr: np.ndarray, name: str) -> np.ndarray:
+    """Raise if ``arr`` holds an infinity or a value beyond :data:`MAX_COORDINATE` (NaN: unknown, allowed)."""
+    beyond = np.abs(arr) > MAX_COORDINATE
+    if beyond.any():
+        at = tuple(int(i) for i in np.argwhere(beyond)[0])
+        if np.isinf(arr[at]):
+            raise InputError(f"Expected `{name}` to hold finite values or NaN (unknown), found infinity at {at}.")
+        raise InputError(f"Expected `{name}` within ±{MAX_COORDINATE:g} (metres), found {float(arr[at])!r} at {at}.")
     return arr
+
+
+def check_points(value: Any, name: str, *, allow_nan: bool = False) -> np.ndarray:
+    """Return ``value`` as a float64 ``(N, 3)`` array: NaN allowed where ``allow_nan``, never inf.
+
+    Never beyond :data:`MAX_COORDINATE` either.
+    """
+    arr = check_shape(as_float_array(value, name), (None, 3), name)
+    if not allow_nan:
+        check_finite(arr, name)
+    return check_coordinates(arr, name)
 
 
 def check_positive(value: Any, name: str, *, allow_zero: bool = False) -> float:

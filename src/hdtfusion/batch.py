@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_float_array
+from ._validation import as_float_array, check_coordinates
 from .aligner import SKIP_REASONS, AlignmentStep, SkeletonAligner
 from .config import AlignerConfig
 from .drift import DriftEstimate, estimate_drift
@@ -264,6 +264,7 @@ def _array_frames(
     arr = as_float_array(frames, name)
     if arr.ndim != 3 or arr.shape[2] != 3:
         raise InputError(f"Expected `{name}` to have shape (T, N, 3), got {arr.shape}.")
+    check_coordinates(arr, name)  # as a Skeleton's positions: NaN unknown, never inf or beyond
     if stamps is None:
         raise InputError(f"`{name}` is an array: pass its stamps too ({name.split('_')[0]}_stamps=...).")
     st = as_float_array(stamps, f"{name} stamps")

@@ -735,7 +735,12 @@ class JointRows:
             return None
         idx, complete = self.index(skeleton)
         c = skeleton.confidences
-        return c[idx] if complete else np.where(idx >= 0, c[np.maximum(idx, 0)], -np.inf)
+        if complete:
+            return c[idx]
+        out = np.full(idx.shape, -np.inf)
+        has = idx >= 0
+        out[has] = c[idx[has]]
+        return out
 
     def confident_points(self, skeleton: Skeleton, min_confidence: float | None) -> np.ndarray:
         """:meth:`points` with the rows below ``min_confidence`` set to NaN (when confidences exist).

@@ -80,7 +80,8 @@ def kabsch(moving: Any, reference: Any, weights: Any = None, with_scale: bool = 
     Raises
     ------
     InputError
-        Wrong shapes, mismatched lengths, infinite values, negative or non-finite weights.
+        Wrong shapes, mismatched lengths, infinite values or values beyond ±1e100 (whose
+        cross-covariance overflows), negative or non-finite weights.
     DegenerateAlignmentError
         Fewer than 3 usable pairs, or (near-)collinear / coincident points.
 

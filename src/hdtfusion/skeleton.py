@@ -21,7 +21,8 @@ class Skeleton:
     ids : array_like of int, shape (N,)
         Joint ids (unique), in the id space of the tracker (see :mod:`hdtfusion.joints`).
     positions : array_like, shape (N, 3)
-        Joint positions in metres in ``frame_id``; NaN marks an unknown joint.
+        Joint positions in metres in ``frame_id``; NaN marks an unknown joint. Infinities and
+        values beyond ±1e100 are refused (their squares would overflow the alignment's sums).
     stamp : float
         Time of the observation, float seconds (Unix time for live data).
     frame_id : str
