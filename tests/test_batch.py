@@ -120,11 +120,43 @@ def test_bad_input():
         )
     with pytest.raises(hf.InputError, match="Skeleton"):
         hf.align_sequence([1, 2], [3, 4])
-    far = np.zeros((5, 23, 3))
-    for value, says in ((np.inf, "infinity at"), (1e300, r"within ±1e\+100")):
-        far[2, 4, 1] = value  # as a Skeleton's positions: refused, not an SVD that does not converge
-        with pytest.raises(hf.InputError, match=says):
-            hf.align_sequence(np.zeros((5, 32, 3)), far, reference_stamps=np.arange(5), moving_stamps=np.arange(5))
+
+
+def _with_joint(skeletons, k, row, value):
+    s = skeletons[k]
+    pos = s.positions.copy()
+    pos[row] = value
+    out = list(skeletons)
+    out[k] = hf.Skeleton(s.ids, pos, s.stamp, s.frame_id, s.confidences, system=s.system, check=False)
+    return out
+
+
+@pytest.mark.parametrize("value", [np.inf, -np.inf, 1e300])
+def test_a_joint_no_measurement_has_counts_as_missing_in_both_paths(streams, value):
+    """An infinity or 1e300 in a reference joint (what a damaged recording's bytes may decode to,
+    readers building skeletons unchecked) is a missing joint, as NaN is, in the batch and the
+    streaming path alike: before, the covariance overflowed and no SVD converged."""
+    _, refs, movs = streams
+    config = hf.AlignerConfig.lab_default()
+    k, row = len(refs) // 2, int(np.flatnonzero(np.isin(refs[0].ids, config.rotation_ids["kinect"]))[0])
+    as_nan = hf.align_sequence(_with_joint(refs, k, row, np.nan), movs, config)
+    bad = _with_joint(refs, k, row, value)
+    batch = hf.align_sequence(bad, movs, config)
+    steps = _stream(config, bad, movs)
+    assert batch.skipped == as_nan.skipped == [s.skipped for s in steps]
+    np.testing.assert_array_equal(batch.n_rotation_pairs, as_nan.n_rotation_pairs)
+    np.testing.assert_allclose(batch.translation, as_nan.translation, atol=1e-12)
+    np.testing.assert_allclose(batch.rms, as_nan.rms, atol=1e-12)
+    arrays = hf.align_sequence(
+        np.stack([r.positions for r in bad]),
+        np.stack([m.positions for m in movs]),
+        config,
+        reference_stamps=[r.stamp for r in bad],
+        moving_stamps=[m.stamp for m in movs],
+        reference_ids=refs[0].ids,
+        moving_ids=movs[0].ids,
+    )
+    np.testing.assert_allclose(arrays.rms, as_nan.rms, atol=1e-12)
 
 
 def test_a_reference_skeleton_with_confidences_and_none_of_the_joints_is_a_frame_without_pairs():

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_float_array, check_coordinates
+from ._validation import as_float_array
 from .aligner import SKIP_REASONS, AlignmentStep, SkeletonAligner
 from .config import AlignerConfig
 from .drift import DriftEstimate, estimate_drift
@@ -264,7 +264,6 @@ def _array_frames(
     arr = as_float_array(frames, name)
     if arr.ndim != 3 or arr.shape[2] != 3:
         raise InputError(f"Expected `{name}` to have shape (T, N, 3), got {arr.shape}.")
-    check_coordinates(arr, name)  # as a Skeleton's positions: NaN unknown, never inf or beyond
     if stamps is None:
         raise InputError(f"`{name}` is an array: pass its stamps too ({name.split('_')[0]}_stamps=...).")
     st = as_float_array(stamps, f"{name} stamps")
@@ -333,7 +332,8 @@ def align_sequence(
     ----------
     reference_frames, moving_frames : sequence of Skeleton (None entries are skipped), or array
         ``(T, N, 3)`` with ``*_stamps`` (seconds) and ``*_ids`` (default: all joints of the
-        system in id order).
+        system in id order). A joint with NaN, an infinity or a value beyond ±1e100 counts as
+        missing (:func:`~hdtfusion.fit.finite_rows`), as a damaged recording's may decode.
     config : AlignerConfig, optional
         Pairing, mapping and buffer parameters (default ``AlignerConfig()``).
     reference_stamps, moving_stamps : array (T,), optional

@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from ._so3 import angle_of, relative
+from ._validation import MAX_COORDINATE
 from .joints import JOINT_SETS
 from .rotations import quat_xyzw_from_matrix
 
@@ -397,7 +398,11 @@ def kabsch_rms_batch(moving: np.ndarray, reference: np.ndarray, valid: np.ndarra
 
 
 def finite_rows(a: np.ndarray) -> np.ndarray:
-    """``~isnan(a).any(axis=-1)`` for points ``(..., 3)``, column by column (several times faster).
+    """Tell which points ``(..., 3)`` a fit may use: three numbers within ±:data:`MAX_COORDINATE`.
+
+    NaN (an unknown joint), an infinity or a value beyond the bound (what a damaged recording's
+    bytes decode to; its squares would overflow the frame's sums) makes a row missing, in the
+    streaming and the batch path alike. Column by column (several times faster than a reduction).
 
     Parameters
     ----------
@@ -407,9 +412,10 @@ def finite_rows(a: np.ndarray) -> np.ndarray:
     Returns
     -------
     ndarray of bool, shape (...)
-        Whether each point is finite.
+        Whether each point is usable.
     """
-    return ~(np.isnan(a[..., 0]) | np.isnan(a[..., 1]) | np.isnan(a[..., 2]))
+    x, y, z = np.abs(a[..., 0]), np.abs(a[..., 1]), np.abs(a[..., 2])
+    return (x <= MAX_COORDINATE) & (y <= MAX_COORDINATE) & (z <= MAX_COORDINATE)
 
 
 def mirrored_fit(moving: np.ndarray, reference: np.ndarray, mirror: np.ndarray) -> tuple[Quat, float] | None:
