@@ -2,6 +2,7 @@
 short, corrupted chunks (CRC), malformed records."""
 
 import itertools
+import struct
 import warnings
 
 import numpy as np
@@ -178,3 +179,27 @@ def test_a_tf_topic_without_a_schema_is_our_error(tmp_path):
         w.finish()
     with pytest.raises(mcap_io.RecordingError, match="no schema"):
         mcap_io.read_frame_tree(path)
+
+
+def test_a_joint_that_is_not_a_position_is_read_as_missing_with_a_warning(tmp_path):
+    """A foreign or damaged recording's joints at an infinity or 1e300 m (our writer leaves such
+    joints out; another need not): the series reads them as missing joints, as NaN, and says how
+    many in one warning, so the jobs that read it (align, wellbeing, the workcell) go on."""
+    path = tmp_path / "odd.mcap"
+    pos = np.arange(69, dtype=float).reshape(23, 3) / 100 + 0.25
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2", library="test")
+        cid = w.register_channel("/x", "cdr", w.register_schema(SKEL, "ros2msg", M.schema_for(SKEL)))
+        for k, (row, value) in enumerate([(None, 0.0), (4, np.inf), (7, -1e300), (None, 0.0)]):
+            p = pos.copy()
+            data = M.encode_stamped_skeleton(10.0 + k, "xsens", np.arange(1, 24), p, None, 0)
+            if row is not None:  # the joint's x patched in the bytes, past what our encoder would write
+                data = data.replace(struct.pack("<d", p[row, 0]), struct.pack("<d", value), 1)
+            w.add_message(cid, int((10 + k) * 1e9), data, int((10 + k) * 1e9), sequence=k)
+        w.finish()
+    with pytest.warns(RuntimeWarning, match=r"/x: 2 joint position\(s\) held an infinity or a value beyond"):
+        series = mcap_io.read_skeleton_series(path, "/x")
+    col = {int(j): c for c, j in enumerate(series.ids)}
+    assert np.isnan(series.positions[1, col[5]]).all() and np.isnan(series.positions[2, col[8]]).all()
+    assert np.isfinite(series.positions[[0, 3]]).all() and np.isfinite(np.delete(series.positions[1], col[5], 0)).all()

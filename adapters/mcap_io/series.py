@@ -14,6 +14,7 @@ arrays (tests/test_mcap_io.py holds them equal over random layouts).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,6 +22,7 @@ import numpy as np
 
 import hdtfusion as hf
 from hdtfusion.errors import InputError, ProtocolError
+from hdtfusion.fit import finite_rows
 from hdtfusion.joints import guess_system
 
 from . import messages as M
@@ -224,6 +226,7 @@ class SeriesBuilder:
         self._key: tuple | None = None
         self._skips = Skips(topic)
         self._first_frame: str | None = None  # the first message's frame id, once one has come
+        self._odd = 0  # joint positions that are not positions (an infinity, beyond ±1e100): read as missing
         #: The joint system the messages' channel names (the first said), None while none has.
         self.system: str | None = None
 
@@ -292,8 +295,16 @@ class SeriesBuilder:
         return got
 
     def close(self) -> None:
-        """Warn, once, of the messages left out (their bytes did not match their schema)."""
+        """Warn, once, of the messages left out and of the joint positions read as missing."""
         self._skips.close()
+        if self._odd:
+            warnings.warn(
+                f"{self.topic}: {self._odd} joint position(s) held an infinity or a value beyond ±1e100 m "
+                "(not a position): read as missing joints",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            self._odd = 0
 
     def take(self) -> SkeletonSeries | None:
         """Return the series of what was added since the last take (None if nothing), and forget it.
@@ -312,7 +323,12 @@ class SeriesBuilder:
         if self._first_frame is None and self._frames:
             self._first_frame = self._frames[0]
         self._frames.clear()
-        return _assemble(self._parts, self._first_frame or "", self.system)
+        got = _assemble(self._parts, self._first_frame or "", self.system)
+        odd = ~finite_rows(got.positions) & ~np.isnan(got.positions).any(axis=-1)
+        if odd.any():  # what a damaged or foreign recording's bytes decode to: a missing joint, as NaN
+            self._odd += int(odd.sum())
+            got.positions[odd] = np.nan
+        return got
 
     @property
     def skipped(self) -> int:
