@@ -2,8 +2,8 @@
 
 ``python benchmarks/fuzz.py [N]`` prints, per target, the inputs tried, the foreign exceptions (the
 goal is 0), the slowest input and the process's peak memory. ``python benchmarks/fuzz.py --sweeps
-[N]`` runs the hypothesis sweeps of the indicator, workcell and alignment functions with N
-cases each (default 5,000), every case held to 5 s.
+[N]`` runs the hypothesis sweeps of the indicator, workcell and alignment functions and of the
+recorder with N cases each (default 5,000), every case held to 5 s.
 """
 
 from __future__ import annotations
@@ -21,13 +21,14 @@ sys.path.insert(0, str(ROOT))
 from tests.fuzzing import fuzz  # noqa: E402
 from tests.test_fuzz import _targets  # noqa: E402
 
-#: The seeded hypothesis sweeps: indicators, workcell and the alignment core (any array, rate, stamps, zones).
+#: The seeded hypothesis sweeps: indicators, workcell, the alignment core and the recorder.
 SWEEPS = (
     "tests/test_physio.py::test_the_physiology_functions_raise_only_their_own_errors",
     "tests/test_physio.py::test_the_pipelines_nonlinear_hrv_quality_and_windows_raise_only_their_own_errors",
     "tests/test_ergonomics.py::test_the_ergonomics_functions_raise_only_their_own_errors",
     "tests/test_workcell.py::test_the_workcell_functions_raise_only_their_own_errors",
     "tests/test_core_sweep.py::test_the_core_functions_raise_only_their_own_errors",
+    "tests/test_recorder_sweep.py::test_any_write_is_a_message_or_our_error_and_the_file_stays_whole",
 )
 
 

@@ -10,10 +10,11 @@ from __future__ import annotations
 import math
 import struct
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
-from hdtfusion.errors import ProtocolError
+from hdtfusion.errors import InputError, ProtocolError
 
 from .ros2msg import schema_text
 
@@ -162,10 +163,20 @@ def schema_for(ros_name: str) -> bytes:
 SYSTEM_KEY = "joint_system"
 
 
+#: The stamps a ROS time holds: ``int32`` seconds (1901-12-13 to 2038-01-19 as Unix time).
+ROS_SECONDS = (-(2**31), 2**31)
+
+
 def stamp_to_ros(stamp: float) -> tuple[int, int]:
-    """Float seconds -> (sec, nanosec) with 0 <= nanosec < 1e9."""
-    ns = round(stamp * 1e9)
-    return ns // 1_000_000_000, ns % 1_000_000_000
+    """Float seconds -> (sec, nanosec) with 0 <= nanosec < 1e9; an InputError for what is not such a time."""
+    try:
+        ns = round(float(stamp) * 1e9)
+    except (TypeError, ValueError, OverflowError):  # not a number, NaN, an infinity
+        raise InputError(f"Expected a stamp in seconds, got {stamp!r}.") from None
+    sec = ns // 1_000_000_000
+    if not ROS_SECONDS[0] <= sec < ROS_SECONDS[1]:
+        raise InputError(f"The stamp {stamp!r} s does not fit a ROS time (int32 seconds).")
+    return sec, ns % 1_000_000_000
 
 
 def stamp_from_ros(sec: int, nanosec: int) -> float:
@@ -411,7 +422,7 @@ def encode_tf_message(stamp: float, transforms) -> bytes:
     """
     pairs = tuple((str(p), str(c)) for p, c, _, _ in transforms)
     values = np.array([[[*t, *q] for _, _, t, q in transforms]], dtype=float).reshape(1, len(pairs), 7)
-    return encode_tf_messages(np.array([stamp], dtype=float), pairs, values)[0]
+    return encode_tf_messages(_one_stamp(stamp), pairs, values)[0]
 
 
 def encode_tf_messages(stamps: np.ndarray, pairs: tuple[tuple[str, str], ...], values: np.ndarray) -> list[bytes]:
@@ -502,7 +513,7 @@ def encode_alignment_step(
     ``frame_tq`` and ``tq`` are 7 floats (translation, quaternion xyzw), NaN when absent.
     """
     return encode_alignment_steps(
-        np.array([stamp], dtype=float),
+        _one_stamp(stamp),
         frame_id,
         [skipped],
         np.array([rms], dtype=float),
@@ -605,9 +616,24 @@ def _layout_dtype(fields: list[tuple[str, str, int]], size: int) -> np.dtype:
     return np.dtype({"names": list(names), "formats": list(formats), "offsets": list(offsets), "itemsize": size})
 
 
+def _one_stamp(stamp: Any) -> np.ndarray:
+    """Return a message's stamp as the column of one that the column encoders take (checked as a ROS time)."""
+    stamp_to_ros(stamp)
+    return np.array([float(stamp)])
+
+
 def _ros_times(stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Return :func:`stamp_to_ros` of every stamp: ``(sec, nanosec)`` arrays."""
-    ns = np.round(np.asarray(stamps, dtype=float) * 1e9).astype(np.int64)
+    """Return :func:`stamp_to_ros` of every stamp: ``(sec, nanosec)`` arrays (its InputError too)."""
+    try:
+        st = np.asarray(stamps, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("Expected stamps in seconds.") from None
+    ns = np.round(st * 1e9)
+    sec = np.floor_divide(ns, 1e9)
+    fits = (sec >= ROS_SECONDS[0]) & (sec < ROS_SECONDS[1])  # False for NaN
+    if not fits.all():
+        stamp_to_ros(float(st[~fits].flat[0]))  # the first that does not: its error
+    ns = ns.astype(np.int64)
     return ns // 1_000_000_000, ns % 1_000_000_000
 
 

@@ -12,6 +12,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 import hdtfusion as hf
 from hdtfusion.errors import InputError
 
@@ -35,8 +37,27 @@ def _utc_now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
 
 
-def _ns(stamp: float) -> int:
-    return round(stamp * 1e9)
+def log_ns(value: Any, name: str = "log_time") -> int:
+    """Return Unix seconds as an MCAP log time (unsigned 64-bit nanoseconds); an InputError otherwise."""
+    try:
+        ns = round(float(value) * 1e9)
+    except (TypeError, ValueError, OverflowError):  # not a number, NaN, an infinity
+        raise InputError(f"Expected `{name}` in Unix seconds, got {value!r}.") from None
+    if not 0 <= ns < 2**64:
+        raise InputError(f"Expected `{name}` in Unix seconds from 0 to 1.8e10 (an MCAP log time), got {value!r}.")
+    return ns
+
+
+def _log_ns_many(values: Any) -> list[int]:
+    """:func:`log_ns` of every value, checked as one array."""
+    try:
+        t = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("Expected `log_times` in Unix seconds.") from None
+    ok = (t >= 0) & (t < 1.8e10)  # False for NaN
+    if not ok.all():
+        log_ns(t[~ok].flat[0], "log_times")  # the first that is not: its error
+    return [round(x * 1e9) for x in t.tolist()]
 
 
 class Recorder(MessageWriter):
@@ -257,8 +278,14 @@ class Recorder(MessageWriter):
         schema : bytes, optional
             The type's definition, when it is not one of hdtfusion's.
         """
-        lt = _ns(log_time)
-        pt = _ns(publish_time) if publish_time else lt
+        if not (isinstance(topic, str) and topic) or not (isinstance(ros_type, str) and ros_type):
+            raise InputError(f"Expected a topic and a message type (non-empty strings), got {topic!r}, {ros_type!r}.")
+        if not isinstance(data, (bytes, bytearray, memoryview)) or not (
+            schema is None or isinstance(schema, (bytes, bytearray))
+        ):
+            raise InputError(f"Expected the message (and a schema) as bytes, got {type(data).__name__}.")
+        lt = log_ns(log_time)
+        pt = log_ns(publish_time, "publish_time") if publish_time else lt
         with self._appending():
             cid = self._channel(topic, ros_type, schema)
             seq = self._seq[cid] = self._seq[cid] + 1
@@ -288,10 +315,10 @@ class Recorder(MessageWriter):
         add = self._writer.add_messages
         for k in range(0, len(datas), self.MANY):
             block = datas[k : k + self.MANY]
+            lts = _log_ns_many(log_times[k : k + self.MANY])
             with self._appending():
                 cid = self._channel(topic, ros_type)
                 seq = self._seq[cid]
-                lts = [round(t * 1e9) for t in log_times[k : k + self.MANY]]
                 add(itertools.repeat(cid), lts, block, lts, range(seq + 1, seq + 1 + len(block)))
                 self.count += len(block)
                 self._seq[cid] = seq + len(block)

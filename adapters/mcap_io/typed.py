@@ -112,6 +112,8 @@ class MessageWriter:
 
         The skeleton's system, when it says one, goes to the topic's channel (``joint_system``).
         """
+        if not isinstance(skeleton, hf.Skeleton):
+            raise InputError(f"Expected an hdtfusion.Skeleton, got {type(skeleton).__name__}.")
         self._describe_skeletons(topic, skeleton.system)
         data = self._skeleton_encoder.encode(
             skeleton.stamp,
@@ -135,7 +137,12 @@ class MessageWriter:
 
         A ``tf2_msgs/msg/TFMessage`` on ``/tf`` (or ``/tf_static``): ``(parent, child, T_parent_child)``.
         """
-        items = [(p, c, T.translation.tolist(), T.as_quat_tuple()) for p, c, T in transforms]
+        try:
+            items = [(p, c, T.translation.tolist(), T.as_quat_tuple()) for p, c, T in transforms]
+        except (TypeError, ValueError, AttributeError):
+            raise InputError("Expected `transforms` as (parent, child, hdtfusion.Transform) triples.") from None
+        if not all(isinstance(p, str) and p and isinstance(c, str) and c for p, c, *_ in items):
+            raise InputError("Expected every transform's parent and child frames as non-empty strings.")
         self.write(
             "/tf_static" if static else "/tf",
             M.ROS_NAMES["TFMessage"],
@@ -276,8 +283,7 @@ class MessageWriter:
 
         The samples ``values`` are ``(n,)`` or ``(n, channels)``.
         """
-        st = np.asarray(stamps, dtype=float)
-        vals = np.asarray(values, dtype=float)
+        st, vals, rate = _signal_arrays(stamps, values, sample_rate)
         channels = 1 if vals.ndim == 1 else vals.shape[1]
         first = float(st[0]) if st.size else time.time()
         sec, nsec = M.stamp_to_ros(first)
@@ -285,7 +291,7 @@ class MessageWriter:
             "header": {"stamp": {"sec": sec, "nanosec": nsec}, "frame_id": frame_id},
             "sensor": sensor,
             "unit": unit,
-            "sample_rate": float(sample_rate),
+            "sample_rate": rate,
             "channels": channels,
             "stamps": st,
             "values": vals.ravel(),
@@ -340,3 +346,23 @@ class MessageWriter:
 def _plain(ros_type: str) -> str:
     pkg, _, t = ros_type.partition("/msg/")
     return f"{pkg}/{t}" if t else ros_type
+
+
+def _signal_arrays(stamps: Any, values: Any, sample_rate: Any) -> tuple[np.ndarray, np.ndarray, float]:
+    """Check a signal chunk's stamps ``(n,)``, values ``(n,)`` or ``(n, channels)`` and rate."""
+    try:
+        st = np.asarray(stamps, dtype=float)
+        vals = np.asarray(values, dtype=float)
+        rate = float(sample_rate)
+    except (TypeError, ValueError):
+        raise InputError(
+            f"Expected numeric stamps, values and rate, got {type(stamps).__name__}, {type(values).__name__}, "
+            f"{sample_rate!r}."
+        ) from None
+    if st.ndim != 1 or vals.ndim not in (1, 2):
+        raise InputError(f"Expected stamps (n,) and values (n,) or (n, channels), got {st.shape} and {vals.shape}.")
+    if not np.isfinite(st).all():
+        raise InputError("Expected finite stamps.")
+    if not (math.isfinite(rate) and rate >= 0):
+        raise InputError(f"Expected `sample_rate` to be a finite number >= 0 (0: irregular), got {sample_rate!r}.")
+    return st, vals, rate
