@@ -121,6 +121,28 @@ def test_a_registered_joint_system_is_one_a_skeleton_can_say():
         register_joint_system("g3", {1: "a"}, bones=[(1, 2)])
 
 
+@pytest.mark.parametrize(
+    ("call", "says"),
+    [
+        (lambda J: J.joint_name(None, None), "Unknown joint system None"),
+        (lambda J: J.joint_name("xsens", None), "joint id or name"),
+        (lambda J: J.joint_id([1, 2], 3), r"Unknown joint system \[1, 2\]"),
+        (lambda J: J.joint_system(None), "joint ids"),
+        (lambda J: J.joint_system([1.5, 2]), "integer joint ids"),
+        (lambda J: J.guess_system(["x"]), "joint ids"),
+        (lambda J: J.system_of(None), "Expected a skeleton"),
+        (lambda J: J.register_joint_system("g4", None), "as a mapping of id to name"),
+        (lambda J: J.register_joint_system("g5", {1: "a"}, bones=[1]), r"\(parent, child\) pairs"),
+    ],
+)
+def test_the_joint_lookups_name_what_is_wrong(call, says):
+    """Each of them raised TypeError, KeyError or AttributeError for these."""
+    from hdtfusion import joints
+
+    with pytest.raises(hf.InputError, match=says):
+        call(joints)
+
+
 def test_a_skeleton_pickles_whole():
     """A skeleton goes to a worker process (dask, multiprocessing) and comes back equal."""
     import pickle

@@ -124,7 +124,7 @@ def joint_id(system: str, name_or_id: str | int) -> int:
     """
     from .errors import InputError
 
-    if system not in JOINT_SETS:
+    if not isinstance(system, str) or system not in JOINT_SETS:
         raise InputError(f"Unknown joint system {system!r}; expected one of {sorted(JOINT_SETS)}.")
     if isinstance(name_or_id, str):
         key = name_or_id.strip().lower()
@@ -157,7 +157,8 @@ def joint_name(system: str, joint: int) -> str:
     str
         The joint's name.
     """
-    return JOINT_SETS[system][joint_id(system, joint)]
+    i = joint_id(system, joint)  # first: it names what is wrong with either
+    return JOINT_SETS[system][i]
 
 
 def joint_system(ids: Iterable[int]) -> str | None:
@@ -181,7 +182,7 @@ def joint_system(ids: Iterable[int]) -> str | None:
     >>> joint_system(range(32)), joint_system(range(1, 24)), joint_system([])
     ('kinect', 'xsens', None)
     """
-    ids = {int(i) for i in ids}
+    ids = set(_int_ids(ids))
     if 0 in ids or max(ids, default=0) > 23 or len(ids) > 23:
         return "kinect"
     return "xsens" if ids and min(ids) >= 1 else None
@@ -214,6 +215,8 @@ def register_joint_system(name: str, joints: Mapping[int, str], bones: Iterable[
 
     if not isinstance(name, str) or not name or name in ("kinect", "xsens"):
         raise InputError(f"Expected a new joint system name (not kinect or xsens), got {name!r}.")
+    if not isinstance(joints, Mapping):
+        raise InputError(f"Expected the joints of {name!r} as a mapping of id to name, got {type(joints).__name__}.")
     table: dict[int, str] = {}
     for j, n in dict(joints).items():
         if isinstance(j, bool) or not isinstance(j, int):
@@ -222,7 +225,10 @@ def register_joint_system(name: str, joints: Mapping[int, str], bones: Iterable[
     by_name = {n.lower(): j for j, n in table.items()}
     if len(by_name) != len(table):
         raise InputError(f"Expected distinct joint names for {name!r} (case-insensitively).")
-    links = tuple((int(a), int(b)) for a, b in bones)
+    try:
+        links = tuple((int(a), int(b)) for a, b in bones)
+    except (TypeError, ValueError):
+        raise InputError(f"Expected the bones of {name!r} as (parent, child) pairs of joint ids.") from None
     for a, b in links:
         if a not in table or b not in table:
             raise InputError(f"Bone ({a}, {b}) of {name!r} joins a joint the system does not have.")
@@ -257,7 +263,13 @@ def system_of(skeleton: Any) -> str | None:
     'kinect'
     """
     system = getattr(skeleton, "system", None)
-    return system if system is not None else guess_system(skeleton.ids)
+    if system is not None:
+        return system
+    if not hasattr(skeleton, "ids"):
+        from .errors import InputError
+
+        raise InputError(f"Expected a skeleton (with ids and system), got {type(skeleton).__name__}.")
+    return guess_system(skeleton.ids)
 
 
 def guess_system(ids: Iterable[int]) -> str | None:
@@ -276,7 +288,7 @@ def guess_system(ids: Iterable[int]) -> str | None:
     str or None
         ``"kinect"``, ``"xsens"`` or None, as :func:`joint_system` says.
     """
-    ids = [int(i) for i in ids]
+    ids = _int_ids(ids)
     guess = joint_system(ids)
     if guess == "xsens" and len(set(ids)) < len(XSENS_SEGMENTS):
         from .errors import JointSystemWarning
@@ -288,3 +300,20 @@ def guess_system(ids: Iterable[int]) -> str | None:
             stacklevel=2,
         )
     return guess
+
+
+def _int_ids(ids: Any) -> list[int]:
+    """Return joint ids as a list of ints; an InputError for what is not an iterable of integers."""
+    from .errors import InputError
+
+    try:
+        out = [int(i) for i in ids]
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"Expected joint ids (integers), got {ids!r}.") from None
+    try:
+        same = all(i == j for i, j in zip(out, ids))
+    except (TypeError, ValueError):
+        same = False
+    if not same:
+        raise InputError(f"Expected integer joint ids, got {ids!r}.")
+    return out
