@@ -24,7 +24,7 @@ from .errors import InputError
 from .fit import JointRows, estimate_flip, fit_frames
 from .pairing import increasing, interpolate_moving_batch, pair_latest_batch
 from .rotations import matrix_from_quat_xyzw
-from .skeleton import Skeleton
+from .skeleton import Skeleton, skeleton_stream
 from .transform import Transform
 
 __all__ = ["SequenceAlignment", "SequenceState", "align_sequence"]
@@ -240,10 +240,7 @@ def _frames_to_arrays(
     """Gather the configured joints: returns (stamps (F,), points (F, k, 3), confidences (F, k) | None)."""
     if isinstance(frames, np.ndarray) or (not isinstance(frames, Sequence | list) and hasattr(frames, "shape")):
         return _array_frames(frames, stamps, ids, conf, system, want_ids, name)
-    skels = [s for s in frames if s is not None]
-    for s in skels[:1]:
-        if not isinstance(s, Skeleton):
-            raise InputError(f"Expected `{name}` to hold hdtfusion.Skeleton (or be an array), got {type(s).__name__}.")
+    skels = skeleton_stream(frames, name)
     rows = JointRows(want_ids)
     st = np.array([s.stamp for s in skels], dtype=np.float64)
     pts = np.stack([rows.points(s) for s in skels]) if skels else np.empty((0, want_ids.size, 3))

@@ -95,7 +95,7 @@ def theil_sen(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     >>> theil_sen(np.arange(6.0), np.array([0.0, 2, 4, 60, 8, 10]))
     (2.0, 0.0)
     """
-    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    x, y = as_float_array(x, "x"), as_float_array(y, "y")
     if x.shape != y.shape or x.ndim != 1:
         raise InputError(f"Expected x and y of the same 1-D shape, got {x.shape} and {y.shape}.")
     i, j = np.triu_indices(x.size, k=1)

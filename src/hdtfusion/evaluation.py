@@ -73,7 +73,7 @@ def position_error(estimate: Any, truth: Any) -> np.ndarray:
         Distances.
     """
     a, b = as_float_array(estimate, "estimate"), as_float_array(truth, "truth")
-    if a.shape != b.shape or a.shape[-1] != 3:
+    if a.shape != b.shape or a.ndim == 0 or a.shape[-1] != 3:
         raise InputError(f"Expected two arrays of the same shape (..., 3), got {a.shape} and {b.shape}.")
     return np.linalg.norm(a - b, axis=-1)
 
@@ -99,6 +99,8 @@ def heading(left_hip: Any, right_hip: Any) -> np.ndarray:
     True
     """
     lh, rh = as_float_array(left_hip, "left_hip"), as_float_array(right_hip, "right_hip")
+    if lh.shape != rh.shape or lh.ndim == 0 or lh.shape[-1] != 3:
+        raise InputError(f"Expected two arrays of the same shape (..., 3), got {lh.shape} and {rh.shape}.")
     lat = lh - rh
     return np.arctan2(-lat[..., 0], lat[..., 1])
 
@@ -116,7 +118,10 @@ def angle_difference(a: Any, b: Any) -> np.ndarray:
     ndarray
         ``a - b`` wrapped into (-pi, pi].
     """
-    d = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
+    try:
+        d = as_float_array(a, "a") - as_float_array(b, "b")
+    except ValueError:  # shapes that do not broadcast
+        raise InputError(f"Expected angles that broadcast together, got {np.shape(a)} and {np.shape(b)}.") from None
     return np.pi - np.mod(np.pi - d, 2 * np.pi)
 
 
@@ -166,8 +171,10 @@ def linear_rate(times: Any, values: Any) -> tuple[float, float]:
     if t.shape != v.shape:
         raise InputError(f"Expected times and values of the same length, got {t.shape} and {v.shape}.")
     ok = np.isfinite(t) & np.isfinite(v)
-    if ok.sum() < 2:
+    if ok.sum() < 2 or np.ptp(t[ok]) == 0:  # fewer than two times: no line
         return math.nan, math.nan
+    if not (np.abs(t[ok]).max() < 1e150 and np.abs(v[ok]).max() < 1e150):
+        raise InputError("Expected times and values below 1e150 in magnitude (their squares overflow).")
     slope, intercept = np.polyfit(t[ok], v[ok], 1)
     return float(round(slope, 12)), float(round(intercept, 12))
 
@@ -189,7 +196,10 @@ def apply_transforms(rotation: np.ndarray, translation: np.ndarray, points: np.n
     ndarray, shape (K, J, 3)
         :math:`R_k p + t_k`.
     """
-    return np.einsum("kij,knj->kni", rotation, points) + translation[:, None, :]
+    R = check_shape(as_float_array(rotation, "rotation"), (None, 3, 3), "rotation")
+    t = check_shape(as_float_array(translation, "translation"), (R.shape[0], 3), "translation")
+    p = check_shape(as_float_array(points, "points"), (R.shape[0], None, 3), "points")
+    return np.einsum("kij,knj->kni", R, p) + t[:, None, :]
 
 
 def aligned_positions(
@@ -221,7 +231,11 @@ def aligned_positions(
     translation : ndarray, shape (K, 3)
         Its translation.
     """
-    R, t = result.transform_at(stamps)
+    if not hasattr(result, "transform_at"):
+        raise InputError(f"Expected a SequenceAlignment, got {type(result).__name__}.")
+    if T_world_reference is not None and not isinstance(T_world_reference, Transform):
+        raise InputError(f"Expected `T_world_reference` to be an hdtfusion.Transform, got {T_world_reference!r}.")
+    R, t = result.transform_at(as_float_array(stamps, "stamps"))
     if T_world_reference is not None:
         Rw, tw = T_world_reference.rotation, T_world_reference.translation
         R = Rw @ R
@@ -251,7 +265,13 @@ def smooth_positions(positions: np.ndarray, stamps: np.ndarray, window_s: float)
     """
     from scipy.ndimage import uniform_filter1d
 
+    positions = check_shape(as_float_array(positions, "positions"), (None, None, 3), "positions")
+    stamps = check_shape(as_float_array(stamps, "stamps"), (positions.shape[0],), "stamps")
     dt = float(np.median(np.diff(stamps))) if stamps.size > 1 else 1.0
+    if not (isinstance(window_s, (int, float)) and math.isfinite(window_s) and window_s >= 0):
+        raise InputError(f"Expected `window_s` to be a finite number of seconds >= 0, got {window_s!r}.")
+    if not (math.isfinite(dt) and dt > 0):
+        raise InputError("Expected finite, increasing stamps.")
     w = max(1, round(window_s / dt))
     if w == 1:
         return positions

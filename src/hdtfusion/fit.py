@@ -29,6 +29,10 @@ Newton polar iteration, an SVD for the frames it cannot take); :class:`FrameFitt
 streaming path: :func:`fit_frames` on one frame, then the estimate-based flip test
 (:func:`estimate_flip`), which both paths share. :func:`hdtfusion.kabsch` uses the same rotation
 kernel (:func:`rotations_from_covariances`).
+
+These are kernels: they take the arrays that the public entry points (:func:`hdtfusion.kabsch`,
+:class:`~hdtfusion.SkeletonAligner`, :func:`hdtfusion.align_sequence`) have checked, and check
+nothing themselves.
 """
 
 from __future__ import annotations

@@ -172,6 +172,10 @@ def root_transform(
     -------
     (reference_root, moving_root, T_refroot_movroot)
     """
+    if not isinstance(tree, FrameTree):
+        raise InputError(f"Expected an hdtfusion.FrameTree, got {type(tree).__name__}.")
+    if not isinstance(T_ref_mov, Transform):
+        raise InputError(f"Expected `T_ref_mov` to be an hdtfusion.Transform, got {type(T_ref_mov).__name__}.")
     ref_root, T_rr = tree.to_root(reference_frame)
     mov_root, T_mm = tree.to_root(moving_frame)
     return ref_root, mov_root, T_rr @ T_ref_mov @ T_mm.inverse()

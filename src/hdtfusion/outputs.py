@@ -30,7 +30,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TypeVar
 
-from .errors import HdtfusionError
+from .errors import HdtfusionError, InputError
 
 __all__ = [
     "OutputExistsError",
@@ -65,7 +65,7 @@ def partial_path(path: str | Path) -> Path:
     >>> partial_path("/nonexistent/session.mcap").name
     'session.partial.mcap'
     """
-    p = Path(path)
+    p = _as_path(path)
     for candidate in _partial_names(p):
         if not candidate.exists():
             return candidate
@@ -104,6 +104,8 @@ def is_partial(name: str, suffix: str = "") -> bool:
     >>> is_partial("s.partial-3.mcap", ".mcap"), is_partial("s.mcap", ".mcap"), is_partial("wb.partial")
     (True, False, True)
     """
+    if not (isinstance(name, str) and isinstance(suffix, str)):
+        raise InputError(f"Expected a name and a suffix as strings, got {name!r} and {suffix!r}.")
     return re.search(_TAG + re.escape(suffix) + "$", name) is not None
 
 
@@ -175,7 +177,7 @@ class SafeOutput(_Staged):
     """
 
     def __init__(self, path: str | Path, *, force: bool = False) -> None:
-        self.path = Path(path)
+        self.path = _as_path(path)
         if self.path.is_dir():
             raise OutputExistsError(f"{self.path} is a folder; give a file name for the output")
         if self.path.exists() and not force:
@@ -267,7 +269,7 @@ class SafeFolder(_Staged):
     """
 
     def __init__(self, path: str | Path, *, force: bool = False) -> None:
-        self.path = Path(path)
+        self.path = _as_path(path)
         if self.path.exists() and not self.path.is_dir():
             raise OutputExistsError(f"{self.path} is a file; give a folder for the output")
         if self.path.is_dir() and any(self.path.iterdir()) and not force:
@@ -334,7 +336,11 @@ def locations(outputs: list[SafeOutput]) -> str:
     str
         As above.
     """
-    return ", ".join(str(o.location) for o in outputs if o.location is not None) or "nothing"
+    try:
+        found = [o.location for o in outputs]
+    except (TypeError, AttributeError):
+        raise InputError("Expected a list of SafeOutput.") from None
+    return ", ".join(str(x) for x in found if x is not None) or "nothing"
 
 
 def ended_normally(ended: str) -> bool:
@@ -354,4 +360,13 @@ def ended_normally(ended: str) -> bool:
     bool
         As above.
     """
+    if not isinstance(ended, str):
+        raise InputError(f"Expected how the job ended as a string, got {ended!r}.")
     return ended == "complete" or ended.startswith("stopped")
+
+
+def _as_path(value: str | Path) -> Path:
+    """Return ``value`` as a Path; an InputError for what is not a path."""
+    if not isinstance(value, (str, os.PathLike)) or not str(value):
+        raise InputError(f"Expected a path, got {value!r}.")
+    return Path(value)

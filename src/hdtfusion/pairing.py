@@ -10,6 +10,9 @@ samples :math:`t_a \le t \le t_b` that bracket it. When both are within ``max_sk
 it is within ``max_skew``; otherwise the frame has no moving skeleton. The skew reported is the
 distance in time to the nearer sample. ``"latest"`` pairing is the reference node's: the latest
 skeleton of each stream, both forgotten once paired.
+
+These are kernels of the aligner's two paths: they take what :class:`~hdtfusion.SkeletonAligner`
+and :func:`hdtfusion.align_sequence` have checked, and check nothing themselves.
 """
 
 from __future__ import annotations

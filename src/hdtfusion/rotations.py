@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._validation import as_float_array
+from .errors import InputError
+
 __all__ = [
     "matrix_from_quat_xyzw",
     "project_to_so3",
@@ -36,7 +39,7 @@ def quat_xyzw_from_matrix(rotation: np.ndarray) -> np.ndarray:
     ndarray, shape (..., 4)
         Unit quaternions, ``w >= 0``.
     """
-    R = np.asarray(rotation, dtype=np.float64)
+    R = _stack(rotation, "rotation", (3, 3))
     lead = R.shape[:-2]
     m = R.reshape(-1, 9)
     rows = (m @ _SHEPPERD + _SHEPPERD_ONE).reshape(-1, 4, 4)  # row k: 4 q_k (x, y, z, w)
@@ -91,7 +94,7 @@ def matrix_from_quat_xyzw(quat_xyzw: np.ndarray) -> np.ndarray:
     ndarray, shape (..., 3, 3)
         Rotation matrices.
     """
-    q = np.asarray(quat_xyzw, dtype=np.float64)
+    q = _stack(quat_xyzw, "quat_xyzw", (4,))
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     out = np.empty(q.shape[:-1] + (3, 3))
@@ -123,7 +126,9 @@ def project_to_so3(matrix: np.ndarray) -> np.ndarray:
     ndarray, shape (..., 3, 3)
         Proper rotations.
     """
-    M = np.asarray(matrix, dtype=np.float64)
+    M = _stack(matrix, "matrix", (3, 3))
+    if not np.isfinite(M).all():
+        raise InputError("Expected finite matrices to project onto SO(3).")
     u, _, vt = np.linalg.svd(M)
     d = np.sign(np.linalg.det(u @ vt))
     d = np.where(d == 0, 1.0, d)
@@ -150,9 +155,22 @@ def rotation_angle(rotation_a: np.ndarray, rotation_b: np.ndarray) -> np.ndarray
     ndarray, shape (...)
         Radians.
     """
-    Q = np.swapaxes(np.asarray(rotation_a, dtype=np.float64), -1, -2) @ np.asarray(rotation_b, dtype=np.float64)
+    a, b = _stack(rotation_a, "rotation_a", (3, 3)), _stack(rotation_b, "rotation_b", (3, 3))
+    try:
+        Q = np.swapaxes(a, -1, -2) @ b
+    except ValueError:
+        raise InputError(f"Expected rotations that broadcast together, got {a.shape} and {b.shape}.") from None
     tr = Q[..., 0, 0] + Q[..., 1, 1] + Q[..., 2, 2]
     sx = Q[..., 2, 1] - Q[..., 1, 2]
     sy = Q[..., 0, 2] - Q[..., 2, 0]
     sz = Q[..., 1, 0] - Q[..., 0, 1]
     return np.arctan2(np.sqrt(sx * sx + sy * sy + sz * sz), tr - 1.0)
+
+
+def _stack(value: np.ndarray, name: str, tail: tuple[int, ...]) -> np.ndarray:
+    """Return ``value`` as a float array ``(..., *tail)``; an InputError for another shape or kind."""
+    arr = as_float_array(value, name)
+    if arr.shape[arr.ndim - len(tail) :] != tail or arr.ndim < len(tail):
+        want = ", ".join(str(t) for t in tail)
+        raise InputError(f"Expected `{name}` of shape (..., {want}), got {arr.shape}.")
+    return arr

@@ -10,7 +10,7 @@ from ._validation import as_float_array, check_points, check_shape, check_stamp
 from .errors import InputError
 from .joints import JOINT_SETS
 
-__all__ = ["Skeleton"]
+__all__ = ["Skeleton", "skeleton_stream"]
 
 
 class Skeleton:
@@ -229,3 +229,27 @@ def _set_fields(
     _SET(obj, "skeleton_id", skeleton_id)
     _SET(obj, "system", system)
     _SET(obj, "_index", index)
+
+
+def skeleton_stream(frames: Any, name: str) -> list[Skeleton]:
+    """Return the skeletons of a stream, its None entries dropped; an InputError for anything else.
+
+    Parameters
+    ----------
+    frames : iterable of Skeleton or None
+        A skeleton stream.
+    name : str
+        The argument's name, for the error.
+
+    Returns
+    -------
+    list of Skeleton
+        The stream's skeletons, in order.
+    """
+    if isinstance(frames, (str, bytes)) or not hasattr(frames, "__iter__"):
+        raise InputError(f"Expected `{name}` as a sequence of hdtfusion.Skeleton, got {type(frames).__name__}.")
+    skels = [s for s in frames if s is not None]
+    for s in skels:
+        if not isinstance(s, Skeleton):
+            raise InputError(f"Expected `{name}` to hold hdtfusion.Skeleton, got {type(s).__name__}.")
+    return skels

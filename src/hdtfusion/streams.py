@@ -163,8 +163,14 @@ def arrival_rate(arrivals: Sequence[float]) -> float:
     float
         Items per second.
     """
-    span = arrivals[-1] - arrivals[0] if len(arrivals) > 1 else 0.0
-    return (len(arrivals) - 1) / span if span > 0 else math.nan
+    try:
+        n = len(arrivals)
+        span = float(arrivals[-1]) - float(arrivals[0]) if n > 1 else 0.0
+    except (TypeError, ValueError, IndexError, KeyError):
+        from .errors import InputError
+
+        raise InputError("Expected `arrivals` as a sequence of seconds.") from None
+    return (n - 1) / span if span > 0 else math.nan
 
 
 #: Seconds a stream's stamps must go back to count as a restart (a replay that loops, a device

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .errors import InputError
-from .skeleton import Skeleton
+from .skeleton import Skeleton, skeleton_stream
 
 __all__ = ["estimate_time_offset", "extent_signal"]
 
@@ -52,7 +52,7 @@ def extent_signal(frames: Sequence[Skeleton | None], signals: str = "extent") ->
     signals : ndarray, shape (T, K)
         Their distances, metres.
     """
-    skels = [s for s in frames if s is not None]
+    skels = skeleton_stream(frames, "frames")
     if not skels:
         raise InputError("Expected at least one skeleton, got none.")
     system = _system(skels[0])

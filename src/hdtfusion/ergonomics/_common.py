@@ -22,13 +22,24 @@ def table_index(value: Any, name: str, high: int, *, clip: bool = False) -> np.n
     """0-based table index of integer scores in 1..high (with ``clip``, higher scores use the last)."""
     v = np.asarray(value)
     if v.size and not np.issubdtype(v.dtype, np.integer):
-        if not np.all(np.isfinite(v)) or not np.all(v == np.round(v)):
+        if v.dtype.kind not in "fb" or not np.all(np.isfinite(v)) or not np.all(v == np.round(v)):
             raise InputError(f"Expected integer `{name}` scores, got {np.asarray(value).ravel()[:5].tolist()}.")
         v = v.astype(np.int64)
     if v.size and (v.min() < 1 or (not clip and v.max() > high)):
         bad = v[(v < 1) | ((v > high) & (not clip))].ravel()[:5].tolist()
         raise InputError(f"Expected `{name}` in 1..{high}{'+' if clip else ''}, got {bad}.")
-    return np.minimum(v, high) - 1
+    return np.minimum(v, high).astype(np.int64) - 1
+
+
+def look_up(table: np.ndarray, *indices: np.ndarray) -> np.ndarray:
+    """Return ``table`` at the 0-based :func:`table_index` arrays, which must broadcast together."""
+    try:
+        idx = np.broadcast_arrays(*indices)
+    except ValueError:
+        raise InputError(
+            f"Expected scores that broadcast together, got shapes {[np.shape(i) for i in indices]}."
+        ) from None
+    return table[tuple(idx)]
 
 
 # --- part scores from angles ----------------------------------------------------------------------------
@@ -142,7 +153,7 @@ def trailing_span(values: Any, stamps: Any, window_s: float) -> np.ndarray:
     """
     v = as_float_array(values, "values").ravel()
     st = check_stamps(stamps, v.size)
-    if st is None or not (window_s >= 0 and math.isfinite(window_s)):
+    if st is None or not (isinstance(window_s, (int, float)) and window_s >= 0 and math.isfinite(window_s)):
         raise InputError(f"Expected stamps and a finite window_s >= 0, got window_s={window_s!r}.")
     T = v.size
     if T == 0:

@@ -135,7 +135,7 @@ def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0
     >>> round(float(joint_angles(p, "xsens").trunk_flexion[0]), 6)
     0.0
     """
-    if system not in _JOINTS:
+    if not isinstance(system, str) or system not in _JOINTS:
         raise InputError(f"Expected system 'xsens' or 'kinect', got {system!r}.")
     P = as_float_array(positions, "positions")
     if P.ndim == 2:

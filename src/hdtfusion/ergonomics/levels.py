@@ -79,6 +79,11 @@ def unscored_seconds(levels: Any, stamps: Any, *, scored: Any = None) -> float:
 def _frame_seconds(levels: Any, stamps: Any, scored: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Return the levels, each frame's seconds and the scored mask, checked."""
     lv = np.asarray(levels).ravel()
+    integral = lv.dtype.kind in "iub" or (
+        lv.dtype.kind == "f" and bool(np.all(np.isfinite(lv))) and bool(np.all(lv == np.round(lv)))
+    )
+    if lv.size and not integral:
+        raise InputError(f"Expected integer levels, got {lv.dtype} ({lv[:3].tolist()}...).")
     st = as_float_array(stamps, "stamps").ravel()
     if lv.shape != st.shape:
         raise InputError(f"Expected levels and stamps of the same length, got {lv.shape} and {st.shape}.")
@@ -110,4 +115,6 @@ def scores_to_dict(scores: RulaScores | RebaScores) -> Mapping[str, np.ndarray]:
     mapping of str to ndarray
         Each field's series by name.
     """
+    if not isinstance(scores, (RulaScores, RebaScores)):
+        raise InputError(f"Expected RulaScores or RebaScores, got {type(scores).__name__}.")
     return {f.name: getattr(scores, f.name) for f in fields(scores)}

@@ -21,6 +21,7 @@ from ._common import (
     check_override,
     check_stamps,
     held_or_repeated,
+    look_up,
     lower_arm_score,
     sided,
     table_index,
@@ -55,7 +56,7 @@ def reba_table_a(trunk: Any, neck: Any, legs: Any) -> np.ndarray:
     >>> int(reba_table_a(3, 2, 2))
     5
     """
-    return _REBA_A[table_index(trunk, "trunk", 5), table_index(neck, "neck", 3), table_index(legs, "legs", 4)]
+    return look_up(_REBA_A, table_index(trunk, "trunk", 5), table_index(neck, "neck", 3), table_index(legs, "legs", 4))
 
 
 def reba_table_b(upper_arm: Any, lower_arm: Any, wrist: Any) -> np.ndarray:
@@ -76,9 +77,12 @@ def reba_table_b(upper_arm: Any, lower_arm: Any, wrist: Any) -> np.ndarray:
     >>> int(reba_table_b(4, 2, 3))
     7
     """
-    return _REBA_B[
-        table_index(upper_arm, "upper_arm", 6), table_index(lower_arm, "lower_arm", 2), table_index(wrist, "wrist", 3)
-    ]
+    return look_up(
+        _REBA_B,
+        table_index(upper_arm, "upper_arm", 6),
+        table_index(lower_arm, "lower_arm", 2),
+        table_index(wrist, "wrist", 3),
+    )
 
 
 def reba_table_c(score_a: Any, score_b: Any) -> np.ndarray:
@@ -99,7 +103,7 @@ def reba_table_c(score_a: Any, score_b: Any) -> np.ndarray:
     >>> int(reba_table_c(6, 7))
     9
     """
-    return _REBA_C[table_index(score_a, "score_a", 12), table_index(score_b, "score_b", 12)]
+    return look_up(_REBA_C, table_index(score_a, "score_a", 12), table_index(score_b, "score_b", 12))
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from ._common import (
     check_stamps,
     check_wrist,
     held_or_repeated,
+    look_up,
     lower_arm_score,
     sided,
     table_index,
@@ -56,12 +57,13 @@ def rula_table_a(upper_arm: Any, lower_arm: Any, wrist: Any, wrist_twist: Any) -
     >>> int(rula_table_a(3, 2, 2, 1))
     4
     """
-    return _RULA_A[
+    return look_up(
+        _RULA_A,
         table_index(upper_arm, "upper_arm", 6),
         table_index(lower_arm, "lower_arm", 3),
         table_index(wrist, "wrist", 4),
         table_index(wrist_twist, "wrist_twist", 2),
-    ]
+    )
 
 
 def rula_table_b(neck: Any, trunk: Any, legs: Any) -> np.ndarray:
@@ -82,7 +84,7 @@ def rula_table_b(neck: Any, trunk: Any, legs: Any) -> np.ndarray:
     >>> int(rula_table_b(3, 4, 1))
     5
     """
-    return _RULA_B[table_index(neck, "neck", 6), table_index(trunk, "trunk", 6), table_index(legs, "legs", 2)]
+    return look_up(_RULA_B, table_index(neck, "neck", 6), table_index(trunk, "trunk", 6), table_index(legs, "legs", 2))
 
 
 def rula_table_c(score_c: Any, score_d: Any) -> np.ndarray:
@@ -106,7 +108,9 @@ def rula_table_c(score_c: Any, score_d: Any) -> np.ndarray:
     >>> int(rula_table_c(5, 4)), int(rula_table_c(12, 12))
     (5, 7)
     """
-    return _RULA_C[table_index(score_c, "score_c", 8, clip=True), table_index(score_d, "score_d", 7, clip=True)]
+    return look_up(
+        _RULA_C, table_index(score_c, "score_c", 8, clip=True), table_index(score_d, "score_d", 7, clip=True)
+    )
 
 
 def _rula_wrist(wrist: np.ndarray) -> np.ndarray:

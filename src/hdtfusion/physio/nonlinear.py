@@ -76,6 +76,9 @@ def successive_pairs(nn: np.ndarray, breaks: Any = None) -> tuple[np.ndarray, np
     a, b : ndarray
         The first and second interval of each pair.
     """
+    nn = np.asarray(nn)
+    if nn.ndim != 1:
+        raise InputError(f"Expected intervals of shape (n,), got {nn.shape}.")
     a, b = nn[:-1], nn[1:]
     mask = check_breaks(nn, breaks)
     if mask is None:
@@ -106,9 +109,9 @@ def check_breaks(nn: np.ndarray, breaks: Any) -> np.ndarray | None:
     """
     if breaks is None:
         return None
-    m = np.asarray(breaks)
-    if m.shape != nn.shape or m.dtype != bool:
-        raise InputError(f"Expected `breaks` as {len(nn)} booleans (one per interval), got {m.dtype} {m.shape}.")
+    m, shape = np.asarray(breaks), np.shape(nn)
+    if m.shape != shape or len(shape) != 1 or m.dtype != bool:
+        raise InputError(f"Expected `breaks` as one boolean per interval {shape}, got {m.dtype} {m.shape}.")
     return m
 
 

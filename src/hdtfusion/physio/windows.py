@@ -104,6 +104,8 @@ def with_quality(result: HrvIndicators, share: float) -> HrvIndicators:
     """
     import dataclasses
 
+    if not isinstance(result, HrvIndicators) or isinstance(share, bool) or not isinstance(share, (int, float)):
+        raise InputError(f"Expected HrvIndicators and a share in [0, 1], got {type(result).__name__}, {share!r}.")
     if math.isfinite(share) and share < MIN_GOOD_SHARE:
         blank: dict[str, Any] = dict.fromkeys(_VALUES, _NAN)
         return dataclasses.replace(result, quality=share, **blank)

@@ -125,6 +125,8 @@ class Occupancy:
 
     def __post_init__(self) -> None:
         """Name the zones by index."""
+        if not isinstance(self.workcell, Workcell):
+            raise InputError(f"Expected a Workcell, got {type(self.workcell).__name__}.")
         self.names = [z.name for z in self.workcell.zones]
 
     def __len__(self) -> int:

@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import as_float_array
 from ..errors import ConfigError, InputError
 
 __all__ = [
@@ -81,7 +82,7 @@ class Zone:
         """Check the zone's name, kind, polygon and height."""
         if not isinstance(self.name, str) or not self.name.strip():
             raise ConfigError(f"expected a non-empty name, got {self.name!r}", key="name")
-        if self.kind not in ZONE_KINDS:
+        if not isinstance(self.kind, str) or self.kind not in ZONE_KINDS:
             raise ConfigError(f"unknown zone kind {self.kind!r}; expected one of {list(ZONE_KINDS)}", key="kind")
         object.__setattr__(self, "polygon", _check_polygon(self.polygon))
         P = self.polygon
@@ -145,6 +146,8 @@ class Workcell:
 
     def __post_init__(self) -> None:
         """Check the zones, frame, vertical and floor."""
+        if isinstance(self.zones, (str, bytes)) or not hasattr(self.zones, "__iter__"):
+            raise ConfigError(f"expected a list of zones, got {type(self.zones).__name__}", key="zones")
         zones = tuple(self.zones)
         if not zones:
             raise ConfigError("expected at least one zone", key="zones")
@@ -463,18 +466,30 @@ def prism_distance(floor_xy: np.ndarray, height: np.ndarray, zone: Zone) -> np.n
     ndarray, shape (...)
         As above.
     """
+    if not isinstance(zone, Zone):
+        raise InputError(f"Expected a Zone, got {type(zone).__name__}.")
     x, y = _components(floor_xy)
-    return prism_distance_xyh(x, y, np.asarray(height, dtype=np.float64), zone)
+    h = as_float_array(height, "height")
+    if h.shape != x.shape:
+        raise InputError(f"Expected a height per floor point, shape {x.shape}, got {h.shape}.")
+    return prism_distance_xyh(x, y, h, zone)
 
 
 # --- the kernels, on contiguous component arrays ---------------------------------------------------
 def _components(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    P = np.asarray(points, dtype=np.float64)
+    P = as_float_array(points, "points")
+    if P.ndim == 0 or P.shape[-1] != 2:
+        raise InputError(f"Expected floor points of shape (..., 2), got {P.shape}.")
     return np.ascontiguousarray(P[..., 0]), np.ascontiguousarray(P[..., 1])
 
 
 def _shape(polygon: np.ndarray | Zone) -> Zone:
-    return polygon if isinstance(polygon, Zone) else Zone("polygon", "station", polygon)
+    if isinstance(polygon, Zone):
+        return polygon
+    try:
+        return Zone("polygon", "station", polygon)
+    except ConfigError as exc:
+        raise InputError(f"Expected a Zone or a polygon (K, 2): {exc.message}") from None
 
 
 def inside_xy(x: np.ndarray, y: np.ndarray, polygon: np.ndarray | Zone) -> np.ndarray:
