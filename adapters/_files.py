@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import functools
 import json
+import os
 import struct
 from collections.abc import Callable
 from pathlib import Path
@@ -16,7 +17,7 @@ from typing import Any, TypeVar
 
 from hdtfusion.errors import HdtfusionError, InputError, ProtocolError
 
-__all__ = ["FOREIGN", "read_text", "refuse_foreign"]
+__all__ = ["FOREIGN", "file_path", "read_text", "refuse_foreign"]
 
 #: What a parser meeting bytes it does not expect can raise from Python itself.
 FOREIGN = (
@@ -39,13 +40,20 @@ FOREIGN = (
 F = TypeVar("F", bound=Callable[..., Any])
 
 
+def file_path(value: Any, what: str) -> Path:
+    """Return ``value`` as a Path; an InputError naming ``what`` for anything that is not a path."""
+    if not isinstance(value, (str, os.PathLike)) or not str(value):
+        raise InputError(f"Expected a path to the {what}, got {value!r}.")
+    return Path(value)
+
+
 def read_text(path: str | Path, what: str) -> str:
     """Read a file's text as UTF-8.
 
     The UTF-8 text of a file; undecodable bytes raise :class:`~hdtfusion.ProtocolError` with their
     offset, a missing file :class:`~hdtfusion.InputError`.
     """
-    p = Path(path)
+    p = file_path(path, f"{what} file")
     try:
         data = p.read_bytes()
     except FileNotFoundError:

@@ -1,8 +1,9 @@
-"""Every public function and class of the library, given arguments of the wrong kind (None, a
-string, a negative number, NaN, an infinity, a list, arrays of the wrong shape, a mapping, bytes,
-1e300), raises an hdtfusion error or returns: never a foreign exception. The kernels of the fit and
-the pairing (``hdtfusion.fit``, ``hdtfusion.pairing``) check nothing by design and are left out:
-the entry points that call them are in."""
+"""Every public function and class of the library and of the file and protocol adapters, given
+arguments of the wrong kind (None, a string, a negative number, NaN, an infinity, a list, arrays of
+the wrong shape, a mapping, bytes, 1e300), raises an hdtfusion error or returns: never a foreign
+exception. The kernels of the fit and the pairing (``hdtfusion.fit``, ``hdtfusion.pairing``) check
+nothing by design and are left out: the entry points that call them are in. Adapters that open a
+network or a device (LSL, ROS 2, Bluetooth, the PLUX hub) are left to their own tests."""
 
 from __future__ import annotations
 
@@ -58,13 +59,29 @@ MODULES = [
 ]
 
 
-def _public_callables():
+#: The adapters that read and write files and parse protocol bytes.
+ADAPTERS = [
+    "hdtfusion.adapters.mcap_io",
+    "hdtfusion.adapters.xdf",
+    "hdtfusion.adapters.xdf.writer",
+    "hdtfusion.adapters.xsens",
+    "hdtfusion.adapters.xsens_stream",
+    "hdtfusion.adapters.kinect",
+    "hdtfusion.adapters.plux.opensignals",
+    "hdtfusion.adapters.polar_h10.protocol",
+    "hdtfusion.adapters.polar_h10.heart_rate",
+]
+
+
+def _public_callables(modules=MODULES):
     seen, out = set(), []
-    for name in MODULES:
+    for name in modules:
         module = importlib.import_module(name)
         for attr in getattr(module, "__all__", []):
             f = getattr(module, attr)
             if id(f) in seen or not callable(f) or getattr(f, "_is_protocol", False):
+                continue
+            if inspect.iscoroutinefunction(f):
                 continue
             if getattr(f, "__module__", "") in KERNELS:  # re-exported kernels too
                 continue
@@ -89,14 +106,27 @@ def _calls(f):
     return [(c, dict.fromkeys(keywords, c[0] if c else None)) for c in combos]
 
 
-@pytest.mark.parametrize("f", _public_callables())
-def test_arguments_of_the_wrong_kind_give_our_errors(f):
+def _call_every_way(f):
     for args, kwargs in _calls(f):
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore")
             try:
-                f(*args, **kwargs)
+                out = f(*args, **kwargs)
+                if inspect.isgenerator(out):  # a lazy reader: its checks run as it is read
+                    list(out)
             except hf.HdtfusionError:
                 pass
             except Exception as exc:  # the defect this looks for
                 raise AssertionError(f"{f.__qualname__}{args!r}: {type(exc).__name__}: {exc}") from exc
+
+
+@pytest.mark.parametrize("f", _public_callables())
+def test_arguments_of_the_wrong_kind_give_our_errors(f):
+    _call_every_way(f)
+
+
+@pytest.mark.parametrize("f", _public_callables(ADAPTERS))
+def test_the_adapters_given_arguments_of_the_wrong_kind_give_our_errors(f, tmp_path, monkeypatch):
+    """In an empty folder: a path such as 'x' names no file there (or one a writer makes and keeps)."""
+    monkeypatch.chdir(tmp_path)
+    _call_every_way(f)

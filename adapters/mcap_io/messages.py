@@ -154,7 +154,11 @@ ROS_NAMES = {
 
 def schema_for(ros_name: str) -> bytes:
     """Return the ``ros2msg`` schema text of one of the types above (``pkg/msg/Type``)."""
+    if not isinstance(ros_name, str):
+        raise InputError(f"Expected a ROS 2 type name (pkg/msg/Type), got {ros_name!r}.")
     pkg, _, t = ros_name.partition("/msg/")
+    if f"{pkg}/{t}" not in DEFINITIONS:
+        raise InputError(f"{ros_name!r} is not one of hdtfusion's message types ({sorted(ROS_NAMES.values())}).")
     return schema_text(f"{pkg}/{t}", DEFINITIONS)
 
 

@@ -7,7 +7,7 @@ import struct
 import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
-from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -15,6 +15,7 @@ import hdtfusion as hf
 from hdtfusion.errors import HdtfusionError, InputError, ProtocolError
 from hdtfusion.joints import JOINT_SETS, system_of
 
+from .._files import file_path
 from . import messages as M
 from .cdr import Codec
 from .records import MAGIC, Cursor, FileSummary, McapFormatError, read_file, read_summary
@@ -55,7 +56,7 @@ class RecordingError(HdtfusionError, ValueError):
 
 def open_recording(path) -> tuple:
     """Return the path and the open file, once its first bytes show it is an MCAP file."""
-    p = Path(path)
+    p = file_path(path, "recording")
     if not p.exists():
         raise InputError(f"No such recording: {p}")
     if p.is_dir():
@@ -87,7 +88,7 @@ def iter_raw(path, topics: list[str] | None = None, *, warn: bool = True, strict
     p, f = open_recording(path)
     with f:
         try:
-            yield from read_file(f, str(p), topics=None if topics is None else set(topics), strict=strict, warn=warn)
+            yield from read_file(f, str(p), topics=_topic_set(topics), strict=strict, warn=warn)
         except McapFormatError as exc:
             raise RecordingError(str(exc)) from None
         except OSError as exc:
@@ -424,6 +425,8 @@ def _decoded(path, topic: str, kind: str, decode, decoders: Decoders | None = No
     raises :class:`RecordingError`; a message whose bytes do not match its schema is skipped with a
     warning (the first five, then a count). ``decoders`` are the codecs to use (new ones by default).
     """
+    if not isinstance(topic, str):
+        raise InputError(f"Expected a topic name, got {topic!r}.")
     infos = {t.topic: t for t in topics(path, time_ranges=False)}
     if topic not in infos:
         raise RecordingError(f"{path} has no topic {topic!r}; it has {sorted(infos)}")
@@ -658,9 +661,10 @@ def first_skeletons(path, wanted: list[str]) -> dict[str, hf.Skeleton]:
     """Return the first decodable skeleton of each topic in ``wanted`` (one pass, stopping when all are seen)."""
     decoders = Decoders()
     first: dict[str, hf.Skeleton] = {}
-    if not wanted:
+    names = _topic_set(wanted) or set()
+    if not names:
         return first
-    for schema, ch, msg in iter_raw(path, wanted):
+    for schema, ch, msg in iter_raw(path, list(names)):
         if ch.topic in first:
             continue
         t, codec = decoders.get(schema)
@@ -670,6 +674,29 @@ def first_skeletons(path, wanted: list[str]) -> dict[str, hf.Skeleton]:
             continue
         if skels:
             first[ch.topic] = skels[0]
-        if len(first) == len(wanted):
+        if len(first) == len(names):
             break
     return first
+
+
+def _topic_set(topics: Any) -> set[str] | None:
+    """Return the topic names asked for as a set (None: every topic); an InputError for other values."""
+    if topics is None:
+        return None
+    if isinstance(topics, str):
+        return {topics}
+    try:
+        wanted = set(topics)
+    except TypeError:
+        raise InputError(f"Expected topic names, got {topics!r}.") from None
+    if not all(isinstance(t, str) for t in wanted):
+        raise InputError(f"Expected topic names (strings), got {sorted(map(repr, wanted))}.")
+    return wanted
+
+
+def topic_list(topics: Any) -> list[str]:
+    """Return topic names in the order given, each once (a single name as a list of one), checked."""
+    if isinstance(topics, str):
+        return [topics]
+    _topic_set(topics)  # its error for anything that is not names
+    return list(dict.fromkeys(topics))

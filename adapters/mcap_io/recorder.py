@@ -9,7 +9,6 @@ import threading
 import time
 from collections.abc import Iterator
 from datetime import datetime, timezone
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -17,6 +16,7 @@ import numpy as np
 import hdtfusion as hf
 from hdtfusion.errors import InputError
 
+from .._files import file_path
 from . import messages as M
 from .typed import MessageWriter
 from .writer import McapWriter
@@ -94,7 +94,7 @@ class Recorder(MessageWriter):
     ) -> None:
         if compression not in ("zstd", "lz4", "none"):
             raise InputError(f"Expected compression in ['lz4', 'none', 'zstd'], got {compression!r}.")
-        self.path = Path(path)
+        self.path = file_path(path, "recording")
         self._file = open(self.path, "wb")
         try:
             self._writer = McapWriter(self._file, chunk_size=chunk_size, compression=compression)

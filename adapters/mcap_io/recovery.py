@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from datetime import datetime, timezone
-from pathlib import Path
 
 from hdtfusion.progress import Progress
 
+from .._files import file_path
 from .reader import RecordingError, iter_raw, recording_status
 from .recorder import Recorder
 from .records import McapFormatError
@@ -38,7 +38,7 @@ def recover(source, output, *, progress: bool = True) -> int:
     int
         The messages copied.
     """
-    source, output = Path(source), Path(output)
+    source, output = file_path(source, "recording"), file_path(output, "output recording")
     if source.resolve() == output.resolve():
         raise RecordingError("the output must be a different file from the recording")
     try:

@@ -34,6 +34,7 @@ from .reader import (
     iter_raw,
     skeletons_from,
     standard_layout,
+    topic_list,
     topics,
 )
 
@@ -185,6 +186,7 @@ def read_streams(path: Any, *, skeletons: Any = (), signals: Any = ()) -> Stream
     """
     from .signal_batch import SignalBuilder
 
+    skeletons, signals = topic_list(skeletons), topic_list(signals)
     kinds = {**{t: "signal" for t in signals}, **{t: "skeleton" for t in skeletons}}
     infos = {t.topic: t for t in topics(path, time_ranges=False)}
     for topic in kinds:

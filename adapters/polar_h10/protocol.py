@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from fractions import Fraction
 
@@ -104,6 +105,8 @@ def measurement_type_id(measurement_type: int | str) -> int:
         if key not in _TYPE_IDS:
             raise ProtocolError(f"unknown measurement type {measurement_type!r}; known: {sorted(_TYPE_IDS)}")
         return _TYPE_IDS[key]
+    if isinstance(measurement_type, bool) or not isinstance(measurement_type, (int, np.integer)):
+        raise ProtocolError(f"unknown measurement type {measurement_type!r}; known: {sorted(_TYPE_IDS)}")
     t = int(measurement_type)
     if t not in MEASUREMENT_TYPES:
         raise ProtocolError(f"unknown measurement type {measurement_type!r}; known: {sorted(MEASUREMENT_TYPES)}")
@@ -171,6 +174,8 @@ def encode_settings(settings: dict) -> bytes:
     bytes
         The TLVs.
     """
+    if not isinstance(settings, Mapping):
+        raise ProtocolError(f"expected the settings as a mapping of name to value, got {type(settings).__name__}")
     out = bytearray()
     for name, value in settings.items():
         if name not in _SETTING_IDS:
@@ -181,6 +186,8 @@ def encode_settings(settings: dict) -> bytes:
         out += bytes([sid, len(values)])
         for v in values:
             if code is None:
+                if not isinstance(v, (bytes, bytearray)):
+                    raise ProtocolError(f"setting {name!r} needs {size} bytes, got {v!r}")
                 raw = bytes(v)
                 if len(raw) != size:
                     raise ProtocolError(f"setting {name!r} needs {size} bytes, got {len(raw)}")
@@ -188,7 +195,7 @@ def encode_settings(settings: dict) -> bytes:
                 continue
             try:
                 out += struct.pack("<" + code, v if code == "f" else int(v))
-            except struct.error as exc:
+            except (struct.error, TypeError, ValueError, OverflowError) as exc:
                 raise ProtocolError(f"setting {name!r}: value {v!r} does not fit ({exc})") from exc
     return bytes(out)
 
@@ -468,6 +475,12 @@ def sample_timestamps(
     ndarray of int, shape (n,)
         Nanoseconds.
     """
+    ints = (timestamp_ns, n) + (() if previous_timestamp_ns is None else (previous_timestamp_ns,))
+    if any(isinstance(v, bool) or not isinstance(v, (int, np.integer)) for v in ints) or n < 0:
+        raise ProtocolError(f"expected integer timestamps (ns) and a sample count, got {ints!r}", data)
+    rate_ok = isinstance(sample_rate_hz, (int, float)) and not isinstance(sample_rate_hz, bool)
+    if sample_rate_hz is not None and not (rate_ok and sample_rate_hz == sample_rate_hz):  # NaN: not a rate
+        raise ProtocolError(f"expected a sample rate in Hz, got {sample_rate_hz!r}", data)
     if n == 0:
         return np.empty(0, dtype=np.int64)
     # Exact rational arithmetic with ties to even (Python's and Kotlin's round): sensor times are

@@ -26,7 +26,6 @@ import math
 import re
 import warnings
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -35,6 +34,7 @@ import hdtfusion as hf
 from hdtfusion.errors import InputError, require
 from hdtfusion.progress import Progress
 
+from .._files import file_path
 from ..lsl.inlet import MocapLayout
 
 __all__ = ["XdfRecording", "XdfStream", "check_chunks", "convert", "read_xdf"]
@@ -239,7 +239,11 @@ def check_chunks(path: Any) -> None:
     """
     import re
 
-    data = Path(path).read_bytes()
+    p = file_path(path, "XDF file")
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise InputError(f"cannot read the XDF file {p}: {exc}") from None
     n, o = len(data), 4
     streams: dict[int, tuple[int, int]] = {}  # stream id -> (channels, least bytes per value)
 
@@ -329,7 +333,7 @@ def read_xdf(path: Any, *, synchronize_clocks: bool = True, dejitter_timestamps:
         A file that is missing or is not XDF.
     """
     pyxdf = require("pyxdf", "xdf", "reading XDF files")
-    p = Path(path)
+    p = file_path(path, "XDF file")
     if not p.is_file():
         raise InputError(f"No such XDF file: {p}")
     with open(p, "rb") as f:
