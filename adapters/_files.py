@@ -88,6 +88,8 @@ def refuse_foreign(what: str) -> Callable[[F], F]:
                 detail = f"{type(exc).__name__}: {exc}"[:300]
                 if isinstance(first, (bytes, bytearray, memoryview)):
                     raise ProtocolError(f"malformed {what} ({detail})", first) from exc
+                if not isinstance(first, (str, os.PathLike)):
+                    raise InputError(f"Expected {what} bytes or a path to a {what} file, got {first!r}.") from None
                 raise ProtocolError(f"{first}: not a valid {what} file ({detail})") from exc
 
         return inner  # type: ignore[return-value]
