@@ -1,9 +1,10 @@
-"""Every public function and class of the library and of the file and protocol adapters, given
-arguments of the wrong kind (None, a string, a negative number, NaN, an infinity, a list, arrays of
-the wrong shape, a mapping, bytes, 1e300), raises an hdtfusion error or returns: never a foreign
-exception. The kernels of the fit and the pairing (``hdtfusion.fit``, ``hdtfusion.pairing``) check
-nothing by design and are left out: the entry points that call them are in. Adapters that open a
-network or a device (LSL, ROS 2, Bluetooth, the PLUX hub) are left to their own tests."""
+"""Every public function and class of the library, of the file and protocol adapters and of the
+application's whole-recording API (``hdtfusion.app``), given arguments of the wrong kind (None, a
+string, a negative number, NaN, an infinity, a list, arrays of the wrong shape, a mapping, bytes,
+1e300), raises an hdtfusion error or returns: never a foreign exception. The kernels of the fit and
+the pairing (``hdtfusion.fit``, ``hdtfusion.pairing``) check nothing by design and are left out: the
+entry points that call them are in. Adapters that open a network or a device (LSL, ROS 2, Bluetooth,
+the PLUX hub) are left to their own tests."""
 
 from __future__ import annotations
 
@@ -70,6 +71,7 @@ ADAPTERS = [
     "hdtfusion.adapters.plux.opensignals",
     "hdtfusion.adapters.polar_h10.protocol",
     "hdtfusion.adapters.polar_h10.heart_rate",
+    "hdtfusion.app",  # the whole-recording functions for scripts and notebooks
 ]
 
 

@@ -8,6 +8,7 @@ them); each frame's zone is that of the aligned skeleton at the same stamp.
 
 from __future__ import annotations
 
+import os
 import sys
 from collections import Counter
 from dataclasses import dataclass
@@ -16,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..errors import ConfigError, HdtfusionError
+from ..errors import ConfigError, HdtfusionError, InputError
 from ..progress import stage
 from ..workcell import Occupancy, Workcell, occupancy, per_zone
 from ..workcell.occupancy import nearest
@@ -89,6 +90,10 @@ def workcell_of_recording(
     """
     from hdtfusion.adapters import mcap_io
 
+    if not isinstance(workcell, Workcell):
+        raise InputError(f"Expected a Workcell, got {type(workcell).__name__}.")
+    if not isinstance(path, (str, os.PathLike)) or not isinstance(work_dir, (str, os.PathLike)):
+        raise InputError(f"Expected the recording and the working folder as paths, got {path!r} and {work_dir!r}.")
     source = Path(path)
     shown = str(source)
     if ALIGNED_TOPIC not in {t.topic for t in mcap_io.topics(source, time_ranges=False)}:
