@@ -2,6 +2,8 @@
 
 import asyncio
 import json
+import logging
+import math
 import textwrap
 import threading
 import time
@@ -245,6 +247,43 @@ def test_end_to_end_session_records_and_shares_every_stream(tmp_path, monkeypatc
     assert channels["/mcap_replay/markerless"]["schemaName"] == "foxglove.SceneUpdate"
     assert "/hdtfusion/alignment" in channels and len(data) >= 5
     assert channels["/mcap_replay/aligned"]["schemaName"] == "foxglove.SceneUpdate"
+
+
+def test_an_item_the_session_cannot_handle_is_skipped_and_its_source_goes_on(tmp_path, caplog):
+    """One bad item (a chunk whose values are text, a NaN stamp the recorder refuses) is logged,
+    counted and skipped: the source is not restarted and every good item after it is recorded."""
+    calls = {"n": 0}
+
+    def chunk(k, values, stamp=None):
+        t = 1000.0 + k if stamp is None else stamp
+        payload = {"sensor": "x", "unit": "adc", "stamps": [t], "values": values, "sample_rate": 100.0}
+        return live.Item("x", "signal", t, payload)
+
+    async def rough(options):
+        calls["n"] += 1
+        for k in range(3):
+            yield chunk(k, [k])
+        yield chunk(3, ["not", "a number"])
+        yield chunk(4, [4], stamp=math.nan)
+        for k in range(5, 8):
+            yield chunk(k, [k])
+
+    live.register_source("rough", rough)
+    out = tmp_path / "r.mcap"
+    config = {"session": {"output": str(out)}, "sources": [{"kind": "rough"}]}
+
+    async def main():
+        async with live.Session(config) as s:
+            await s.wait()
+        return s
+
+    with caplog.at_level(logging.WARNING):
+        s = asyncio.run(asyncio.wait_for(main(), 60))
+    st = s.stats["rough"]
+    assert calls["n"] == 1 and st.restarts == 0 and st.skipped == 2
+    assert sum("could not be handled" in r.getMessage() for r in caplog.records) == 2
+    chunks = list(mcap_io.read_signals(out, "/rough/x"))
+    assert [float(c["stamps"][0]) for c in chunks] == [1000.0, 1001.0, 1002.0, 1005.0, 1006.0, 1007.0]
 
 
 def test_a_failing_source_is_restarted_while_the_others_go_on(tmp_path):

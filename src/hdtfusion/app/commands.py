@@ -379,9 +379,11 @@ def cmd_live(args: argparse.Namespace) -> int:
     print(
         f"{session.steps:,} alignment steps; streams: "
         + ", ".join(
-            f"{k} {v.count:,}" + (f" ({v.restarts} restarts)" if v.restarts else "")
+            f"{k} {v.count:,}"
+            + (f" ({v.restarts} restarts)" if v.restarts else "")
+            + (f" ({v.skipped} items skipped: {v.error})" if v.skipped else "")
             for k, v in sorted(session.stats.items())
-            if v.count or v.restarts
+            if v.count or v.restarts or v.skipped
         )
         + (unwaited if session.unwaited else "")
     )

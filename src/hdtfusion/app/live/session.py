@@ -42,6 +42,8 @@ class StreamStats:
     last_value: str = ""
     gaps: int = 0
     restarts: int = 0
+    #: Items the session could not handle (logged and skipped; the stream went on).
+    skipped: int = 0
     error: str = ""
     lag: float = 0.0  # seconds the source was behind its schedule with the last item (Item.late)
     arrivals: deque = field(default_factory=lambda: deque(maxlen=256))  # monotonic arrival times
@@ -189,7 +191,10 @@ class Session:
         while True:
             try:
                 async for item in factory(dict(spec.options, name=spec.name)):
-                    self._handle(spec.name, item)
+                    try:
+                        self._handle(spec.name, item)
+                    except Exception as exc:  # one bad item: logged and skipped, the stream goes on
+                        self._skip(st, spec.name, item, exc)
                     delay = 1.0
                 log.info("source %s ended", spec.name)
                 return
@@ -201,6 +206,25 @@ class Session:
                 log.warning("source %s failed (%s); restarting in %.0f s", spec.name, st.error, delay)
                 await asyncio.sleep(delay)
                 delay = min(delay * 2, self.config.max_backoff)
+
+    #: Skipped items of a source that are logged one by one; after them, every thousandth.
+    LOGGED_SKIPS = 5
+
+    def _skip(self, st: StreamStats, source: str, item: Item, exc: Exception) -> None:
+        """Count and log an item the session could not handle; the source keeps running."""
+        st.skipped += 1
+        st.error = f"{type(exc).__name__}: {exc}"
+        if st.skipped <= self.LOGGED_SKIPS or st.skipped % 1000 == 0:
+            stream = getattr(item, "stream", "?")
+            stamp = getattr(item, "stamp", math.nan)
+            log.warning(
+                "source %s: a %s item at %s could not be handled (%s); skipped (%d so far)",
+                source,
+                stream,
+                stamp,
+                st.error,
+                st.skipped,
+            )
 
     def _handle(self, source: str, item: Item) -> None:
         if item.kind == "clock":
@@ -376,20 +400,22 @@ class Session:
 
     def _stream_parts(self) -> Iterator[list[str]]:
         """Yield the streams' part of the status line, from the most detailed to none."""
-        live = [(k, st) for k, st in sorted(self.stats.items()) if st.count or st.restarts]
+        live = [(k, st) for k, st in sorted(self.stats.items()) if st.count or st.restarts or st.skipped]
 
         def extra(st: StreamStats) -> str:
             return (f" gaps {st.gaps}" if st.gaps else "") + (f" lag {st.lag:.1f} s" if st.lag > 0.5 else "")
 
-        def restarts(key: str, st: StreamStats) -> list[str]:
-            return [f"{key} restarts {st.restarts}"] if st.restarts else []
+        def troubles(key: str, st: StreamStats) -> list[str]:
+            return ([f"{key} restarts {st.restarts}"] if st.restarts else []) + (
+                [f"{key} skipped {st.skipped}"] if st.skipped else []
+            )
 
         yield [
             p
             for k, st in live
-            for p in ([f"{k} {st.pace()} {st.last_value}{extra(st)}"] if st.count else []) + restarts(k, st)
+            for p in ([f"{k} {st.pace()} {st.last_value}{extra(st)}"] if st.count else []) + troubles(k, st)
         ]
-        yield [p for k, st in live for p in ([f"{k} {st.pace()}{extra(st)}"] if st.count else []) + restarts(k, st)]
+        yield [p for k, st in live for p in ([f"{k} {st.pace()}{extra(st)}"] if st.count else []) + troubles(k, st)]
         lag = max((st.lag for _, st in live), default=0.0)
         yield [f"{len(live)} streams" + (f", lag {lag:.1f} s" if lag > 0.5 else "")] if live else []
         yield []
