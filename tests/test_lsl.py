@@ -238,6 +238,7 @@ def test_skeleton_source_reads_a_tracker_mocap_stream_in_host_time(lsl):
     )
 
     clocks = []
+    pushed = {}  # joint 0's x (mm) -> the sender's LSL time stamp of that sample
 
     async def main():
         got = []
@@ -248,7 +249,8 @@ def test_skeleton_source_reads_a_tracker_mocap_stream_in_host_time(lsl):
             while True:
                 await asyncio.sleep(1 / 30)
                 rows[0, 0] += 1
-                outlet.push_sample(rows[0])
+                pushed[int(rows[0, 0])] = ts = lsl.local_clock()
+                outlet.push_sample(rows[0], ts)
 
         pusher = asyncio.ensure_future(push())
         try:
@@ -256,7 +258,7 @@ def test_skeleton_source_reads_a_tracker_mocap_stream_in_host_time(lsl):
                 if item.kind == "clock":
                     clocks.append(item.payload)
                     continue
-                got.append((time.time(), item))
+                got.append(item)
                 if len(got) == 5:
                     break
         finally:
@@ -266,7 +268,7 @@ def test_skeleton_source_reads_a_tracker_mocap_stream_in_host_time(lsl):
 
     got = asyncio.run(asyncio.wait_for(main(), 30))
     assert len(got) == 5
-    for arrival, item in got:
+    for item in got:
         assert (item.kind, item.role, item.stream) == ("skeleton", "reference", "markerless")
         s = item.payload
         assert s.ids.tolist() == joints and s.frame_id == "camera"
@@ -274,8 +276,11 @@ def test_skeleton_source_reads_a_tracker_mocap_stream_in_host_time(lsl):
             s.positions[1:], [[0.101, 0.102, 0.103], [0.201, 0.202, 0.203], [0.301, 0.302, 0.303]], atol=1e-6
         )
         assert s.confidences.tolist() == [2, 2, 2, 2]
-        assert arrival - 0.5 < s.stamp <= arrival + 0.01  # the push time, mapped to Unix seconds
-    assert np.all(np.diff([it.payload.positions[0, 0] for _, it in got]) > 0)
+        # the sender's stamp mapped to Unix seconds by the announced offset (same machine: the
+        # time correction is ~0), whenever the sample arrived
+        sent = pushed[round(s.positions[0, 0] * 1000)]
+        assert s.stamp == pytest.approx(sent + clocks[0].offset_s, abs=0.01)
+    assert np.all(np.diff([it.payload.positions[0, 0] for it in got]) > 0)
     # the mapping of the sender's clock to host time was announced first: same machine, so it is
     # time.time() - local_clock() (the time correction is ~0)
     assert len(clocks) == 1 and clocks[0].scale == 1.0 and "tracker" in clocks[0].clock
