@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import struct
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -74,7 +74,7 @@ def open_recording(path) -> tuple:
     return p, f
 
 
-def iter_raw(path, topics: list[str] | None = None, *, warn: bool = True, strict: bool = False) -> Iterator[tuple]:
+def iter_raw(path, topics: Iterable[str] | None = None, *, warn: bool = True, strict: bool = False) -> Iterator[tuple]:
     """Yield a recording's records in file order, lazily.
 
     Yield ``(schema, channel, message)`` records in file order, lazily, one chunk in memory at a
@@ -664,7 +664,7 @@ def first_skeletons(path, wanted: list[str]) -> dict[str, hf.Skeleton]:
     names = _topic_set(wanted) or set()
     if not names:
         return first
-    for schema, ch, msg in iter_raw(path, list(names)):
+    for schema, ch, msg in iter_raw(path, names):
         if ch.topic in first:
             continue
         t, codec = decoders.get(schema)

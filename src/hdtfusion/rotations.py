@@ -170,7 +170,7 @@ def rotation_angle(rotation_a: np.ndarray, rotation_b: np.ndarray) -> np.ndarray
 def _stack(value: np.ndarray, name: str, tail: tuple[int, ...]) -> np.ndarray:
     """Return ``value`` as a float array ``(..., *tail)``; an InputError for another shape or kind."""
     arr = as_float_array(value, name)
-    if arr.shape[arr.ndim - len(tail) :] != tail or arr.ndim < len(tail):
+    if arr.ndim < len(tail) or arr.shape[-len(tail) :] != tail:
         want = ", ".join(str(t) for t in tail)
         raise InputError(f"Expected `{name}` of shape (..., {want}), got {arr.shape}.")
     return arr
