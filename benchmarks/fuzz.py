@@ -1,13 +1,16 @@
 """The long fuzz run: every parser's seeded mutator with many more inputs than the test suite's.
 
-``python benchmarks/fuzz.py [N]`` prints, per target, the inputs tried, the foreign exceptions (the
-goal is 0), the slowest input and the process's peak memory. ``python benchmarks/fuzz.py --sweeps
-[N]`` runs the hypothesis sweeps of the indicator, workcell and alignment functions and of the
-recorder with N cases each (default 5,000), every case held to 5 s.
+``python benchmarks/fuzz.py [N] [--seed K]`` prints, per target, the inputs tried, the foreign
+exceptions (the goal is 0), the slowest input and the process's peak memory. ``python
+benchmarks/fuzz.py --sweeps [N] [--seed K]`` runs the hypothesis sweeps of the indicator, workcell
+and alignment functions and of the recorder with N cases each (default 5,000), every case held to
+5 s. Without ``--seed`` both runs are the same every time (the mutator's seed 1, the sweeps
+derandomised as in the suite); another seed explores other inputs.
 """
 
 from __future__ import annotations
 
+import argparse
 import resource
 import sys
 import tempfile
@@ -32,18 +35,23 @@ SWEEPS = (
 )
 
 
-def sweeps(n: int) -> int:
+def sweeps(n: int, seed: int | None = None) -> int:
     """The indicator sweeps with ``n`` cases each, every case held to 5 s (hypothesis' deadline), in
-    a child process whose peak memory is printed; the exit code is pytest's."""
+    a child process whose peak memory is printed; the exit code is pytest's. With ``seed``, the
+    cases are hypothesis' draws from that seed instead of the suite's derandomised ones."""
     import os
     import subprocess
 
     env = {**os.environ, "HDTFUSION_SWEEP_EXAMPLES": str(n), "HDTFUSION_SWEEP_DEADLINE_MS": "5000"}
+    extra = []
+    if seed is not None:
+        env["HDTFUSION_SWEEP_RANDOM"] = "1"
+        extra = [f"--hypothesis-seed={seed}"]
     code = 0
     for test in SWEEPS:
         t0 = time.perf_counter()
         done = subprocess.run(
-            [sys.executable, "-m", "pytest", "-q", "-n0", "-p", "no:warnings", test],
+            [sys.executable, "-m", "pytest", "-q", "-n0", "-p", "no:warnings", *extra, test],
             cwd=ROOT, env=env, capture_output=True, text=True,
         )  # fmt: skip
         took = time.perf_counter() - t0
@@ -55,10 +63,15 @@ def sweeps(n: int) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = list(sys.argv[1:] if argv is None else argv)
-    if args and args[0] == "--sweeps":
-        return sweeps(int((args[1:] or ["5000"])[0]))
-    n = int((args or ["20000"])[0])
+    """Run the mutation fuzz of the parsers, or the sweeps (``--sweeps``)."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("n", nargs="?", type=int, help="inputs per parser (20,000), or cases per sweep (5,000)")
+    ap.add_argument("--sweeps", action="store_true", help="run the hypothesis sweeps instead of the parsers' fuzz")
+    ap.add_argument("--seed", type=int, help="another seed: other inputs than the reproducible default run")
+    args = ap.parse_args(argv)
+    if args.sweeps:
+        return sweeps(args.n or 5000, args.seed)
+    n = args.n or 20000
     warnings.simplefilter("ignore")
     import logging
 
@@ -69,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     slowest = 0.0
     for name, (parse, seeds) in targets.items():
         t0 = time.perf_counter()
-        rep = fuzz(parse, seeds, n=n, seed=1, budget_s=600)
+        rep = fuzz(parse, seeds, n=n, seed=1 if args.seed is None else args.seed, budget_s=600)
         total += rep.tried
         foreign += len(rep.foreign)
         slowest = max(slowest, rep.slowest_s)

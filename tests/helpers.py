@@ -68,7 +68,8 @@ def rosbags_typestore():
 def sweep_settings(examples: int) -> dict:
     """Hypothesis settings of a seeded sweep: ``examples`` cases in the suite, or as many as
     ``HDTFUSION_SWEEP_EXAMPLES`` says with every case held to ``HDTFUSION_SWEEP_DEADLINE_MS``
-    (``benchmarks/fuzz.py --sweeps``: the long run)."""
+    (``benchmarks/fuzz.py --sweeps``: the long run), drawn from pytest's ``--hypothesis-seed`` instead
+    of derandomised when ``HDTFUSION_SWEEP_RANDOM`` is set (``--sweeps --seed K``)."""
     import os
 
     long_run = os.environ.get("HDTFUSION_SWEEP_EXAMPLES")
@@ -76,5 +77,5 @@ def sweep_settings(examples: int) -> dict:
     return {
         "max_examples": int(long_run) if long_run else examples,
         "deadline": float(deadline) if deadline else None,
-        "derandomize": True,
+        "derandomize": not os.environ.get("HDTFUSION_SWEEP_RANDOM"),
     }
