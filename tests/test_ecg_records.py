@@ -54,9 +54,23 @@ def test_every_record_at_every_rate(scores, rec, rate):
     """Paced (104) and wide ventricular (106) beats beside tall ones are found: the search-back."""
     tp, fn, fp = scores[rec, rate]
     assert tp / (tp + fn) >= 0.995
-    # the aim is 99.5 %; the paced record at 360 Hz is at 99.49 %, its false beats in the stretches
-    # the reference marks as noisy (docs/validation.md): this holds the level reached, not the aim
-    assert 2 * tp / (2 * tp + fn + fp) >= 0.994
+    assert 2 * tp / (2 * tp + fn + fp) >= 0.995
+
+
+def test_the_same_beats_are_found_at_every_rate():
+    """The wide ventricular beats of 106 beside its narrow tall ones are found alike at 130, 250, 360
+    and 1000 Hz: the QRS energy's derivative has the same response in hertz at every rate (a
+    difference of neighbouring samples missed four more of them at 250 Hz and above than at 130 Hz)."""
+    folder = real_data("mitbih-arrhythmia-3")
+    x, fs = read_signal(folder / "106")
+    beats = read_beats(folder / "106") / fs
+    found = {}
+    for up, down in ((13, 36), (25, 36), (1, 1), (25, 9)):
+        f = fs * up / down
+        sig = x if up == down else resample_poly(x, up, down)
+        found[f] = match(r_peaks(sig, f) / f, beats)[0]
+    print("beats found per rate:", found)
+    assert max(found.values()) - min(found.values()) <= 1
 
 
 def test_plux_rate_and_unit():

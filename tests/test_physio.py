@@ -45,6 +45,39 @@ def test_r_peaks_reproduce_the_polar_h10s_own_rr_on_a_real_recording():
     assert share >= 0.99
 
 
+@pytest.mark.parametrize("fs", [130.0, 200.0, 250.0, 360.0, 1000.0])
+def test_the_qrs_derivative_has_pan_and_tompkins_response_in_hertz_at_every_rate(fs):
+    """A sine of f Hz comes out scaled by |H(f)| = (2 sin 2πfT + sin 4πfT) / 4T (T = 5 ms) whatever
+    the rate; at 200 Hz it is their difference equation on the samples."""
+    from hdtfusion.physio.ecg import DERIVATIVE_S, derivative
+
+    t = np.arange(round(20 * fs)) / fs
+    inner = slice(round(5 * fs), round(15 * fs))  # away from the ends
+    for f in (5.0, 15.0, 25.0, 40.0):
+        if f >= 0.4 * fs:
+            continue
+        w = 2 * np.pi * f
+        gain = (2 * np.sin(w * DERIVATIVE_S) + np.sin(2 * w * DERIVATIVE_S)) / (4 * DERIVATIVE_S)
+        got = derivative(np.sin(w * t), fs)
+        np.testing.assert_allclose(got[inner], gain * np.cos(w * t[inner]), atol=1e-4 * gain)
+    if fs == 200.0:
+        x = np.random.default_rng(0).standard_normal(round(20 * fs))
+        x = np.convolve(x, np.hanning(15), mode="same")  # smooth, as a band-passed ECG is
+        pt = (2 * (x[3:-1] - x[1:-3]) + x[4:] - x[:-4]) / (8 * DERIVATIVE_S)
+        np.testing.assert_allclose(derivative(x, fs)[2:-2][inner], pt[inner], atol=1e-9 * np.abs(pt).max())
+
+
+def test_the_qrs_derivative_refuses_what_is_not_a_signal():
+    from hdtfusion.physio.ecg import derivative
+
+    with pytest.raises(hf.InputError, match="at least 2 samples"):
+        derivative([1.0], 100.0)
+    with pytest.raises(hf.InputError, match="finite"):
+        derivative([1.0, np.nan, 2.0], 100.0)
+    with pytest.raises(hf.InputError, match="sampling_rate_hz"):
+        derivative([1.0, 2.0], -1.0)
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_r_peaks_on_a_noisy_synthetic_ecg_with_ectopic_beats(seed):
     rng = np.random.default_rng(seed)

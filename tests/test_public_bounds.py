@@ -45,6 +45,7 @@ MODULES = [
     "hdtfusion.batch",
     "hdtfusion.aligner",
     "hdtfusion.joints",
+    "hdtfusion.physio.ecg",
     "hdtfusion.physio.rr",
     "hdtfusion.physio.hrv",
     "hdtfusion.physio.eda",

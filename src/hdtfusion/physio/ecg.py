@@ -4,9 +4,16 @@ The detector follows the structure of Pan and Tompkins (1985) and Hamilton and T
 with their published constants:
 
 1. **QRS energy.** The ECG is band-passed to :data:`QRS_BAND_HZ` (Butterworth, order 3, zero
-   phase), differentiated, squared, and averaged over :data:`INTEGRATION_S`:
+   phase), differentiated with Pan and Tompkins' five-point derivative, squared, and averaged over
+   :data:`INTEGRATION_S`:
    :math:`e[n] = \frac{1}{W}\sum_{|k|<W/2} \big(\dot{x}_{bp}[n+k]\big)^2`. Its local maxima at
-   least :data:`REFRACTORY_S` apart are the candidates.
+   least :data:`REFRACTORY_S` apart are the candidates. The derivative is the one they published
+   for 200 Hz, :math:`\dot{x}(t) = \big[2\,(x(t+T) - x(t-T)) + x(t+2T) - x(t-2T)\big] / 8T` with
+   :math:`T =` :data:`DERIVATIVE_S`, taken at any rate (see :func:`derivative`), so that the
+   energy of a QRS does not depend on the sampling rate: a difference of neighbouring samples
+   is a derivative whose gain falls with frequency by an amount that depends on the rate (at
+   25 Hz, 0.97 of the ideal gain at 360 Hz and 0.77 at 130 Hz), which made wide ventricular
+   beats beside narrow tall ones weaker at high rates than at low ones.
 2. **Signal and noise levels.** Each candidate is a beat when its energy :math:`p` exceeds
    :math:`T_1 = N + 0.25\,(S - N)`, where the running signal level :math:`S \leftarrow 0.125\,p +
    0.875\,S` follows the accepted beats and the noise level :math:`N` the rejected candidates
@@ -45,6 +52,7 @@ from ._checks import rate, signal
 
 __all__ = [
     "BASELINE_HZ",
+    "DERIVATIVE_S",
     "FIDUCIAL_S",
     "INTEGRATION_S",
     "LEARN_S",
@@ -53,12 +61,15 @@ __all__ = [
     "REFRACTORY_S",
     "SEARCHBACK_FACTOR",
     "TWAVE_S",
+    "derivative",
     "detect",
     "r_peaks",
 ]
 
 #: Pass band of the QRS energy (Hz); the upper edge is lowered to 0.4 fs for slow streams.
 QRS_BAND_HZ = (5.0, 25.0)
+#: The spacing of Pan and Tompkins' five-point derivative (s): the period of their 200 Hz ECG.
+DERIVATIVE_S = 0.005
 #: Length of the moving average of the squared derivative (s).
 INTEGRATION_S = 0.1
 #: Two R peaks are at least this far apart (s): the physiological refractory period.
@@ -142,7 +153,7 @@ def detect(ecg: Any, sampling_rate_hz: float, *, polarity: str = "auto") -> tupl
     # and no overflow in the square however large the unit
     unit = math.ldexp(1.0, -min(max(math.floor(math.log2(peak)), -1000), 1000)) if peak > 0 else 1.0
     band = sps.sosfiltfilt(sps.butter(3, [low, high], btype="band", fs=fs, output="sos"), x * unit)
-    slope = np.abs(np.gradient(band))
+    slope = np.abs(derivative(band, fs))
     width = max(1, round(INTEGRATION_S * fs))
     energy = np.convolve(slope**2, np.ones(width) / width, mode="same")
     hp = sps.sosfiltfilt(sps.butter(2, BASELINE_HZ, btype="high", fs=fs, output="sos"), x)
@@ -165,6 +176,59 @@ def detect(ecg: Any, sampling_rate_hz: float, *, polarity: str = "auto") -> tupl
     pick = np.argmin if polarity == "negative" else np.argmax
     peaks = np.array([a + int(pick(hp[a:b])) for a, b in zip(lo.tolist(), hi.tolist())], dtype=np.int64)
     return _refractory(peaks, energy[beats], refractory), polarity, hp
+
+
+def derivative(x: Any, sampling_rate_hz: float) -> np.ndarray:
+    r"""Pan and Tompkins' five-point derivative of a band-limited signal, at any sampling rate.
+
+    .. math::
+
+        \dot{x}(t) = \frac{2\,\big(x(t+T) - x(t-T)\big) + x(t+2T) - x(t-2T)}{8T},
+        \qquad T = \text{DERIVATIVE\_S} = 5\ \text{ms},
+
+    the difference equation Pan and Tompkins (1985) published for a 200 Hz ECG, where :math:`T`
+    is one sample. At another rate the values between samples are those of the signal's Fourier
+    series, so the derivative is the product of the spectrum with the operator's response,
+
+    .. math::
+
+        H(f) = j\,\frac{2 \sin(2\pi f T) + \sin(4\pi f T)}{4T},
+
+    which is close to the ideal :math:`j 2\pi f` up to about 30 Hz and falls above: the same
+    response in hertz at every rate (at 200 Hz and 1000 Hz, exactly the difference equation on the
+    samples). The signal is first extended by a second at both ends with its point reflection
+    (:math:`2x_0 - x_k`, as ``scipy.signal.filtfilt`` pads), so that neither its value nor its
+    slope jumps at the ends or where the spectrum wraps around.
+
+    Parameters
+    ----------
+    x : array_like, shape (N,)
+        The signal, finite (the QRS band-pass of an ECG).
+    sampling_rate_hz : float
+        Its sampling rate (Hz), positive.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,)
+        The derivative, in the signal's unit per second.
+
+    Raises
+    ------
+    InputError
+        If ``x`` is not a finite 1-D array of at least two samples, or the rate is not positive.
+    """
+    from scipy import fft
+
+    fs = rate(sampling_rate_hz, low=0.0)
+    x = signal(x, "x", min_len=2)
+    n = x.size
+    pad = min(n - 1, max(1, round(fs)))
+    mirrored = np.concatenate([2.0 * x[0] - x[pad:0:-1], x, 2.0 * x[-1] - x[-2 : -pad - 2 : -1]])
+    m = fft.next_fast_len(mirrored.size, real=True)
+    f = fft.rfftfreq(m, 1.0 / fs)
+    response = 1j * (2.0 * np.sin(2.0 * np.pi * f * DERIVATIVE_S) + np.sin(4.0 * np.pi * f * DERIVATIVE_S))
+    response /= 4.0 * DERIVATIVE_S
+    return fft.irfft(response * fft.rfft(mirrored, m), m)[pad : pad + n]
 
 
 def _window_max(x: np.ndarray, centres: np.ndarray, half: int) -> np.ndarray:
