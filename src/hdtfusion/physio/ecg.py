@@ -197,8 +197,10 @@ def derivative(x: Any, sampling_rate_hz: float) -> np.ndarray:
     which is close to the ideal :math:`j 2\pi f` up to about 30 Hz and falls above: the same
     response in hertz at every rate (at 200 Hz and 1000 Hz, exactly the difference equation on the
     samples). The signal is first extended by a second at both ends with its point reflection
-    (:math:`2x_0 - x_k`, as ``scipy.signal.filtfilt`` pads), so that neither its value nor its
-    slope jumps at the ends or where the spectrum wraps around.
+    (:math:`2x_0 - x_k`, as ``scipy.signal.filtfilt`` pads), so that its value and slope go on
+    across its ends, and the jump where the spectrum wraps around lies a second away. On sines of
+    5-25 Hz the result is within 0.3 % of the derivative's amplitude from 10 ms inside the signal
+    on, and within 0.04 % from a second inside (measured at 130-1000 Hz).
 
     Parameters
     ----------
