@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+import hdtfusion as hf
 from hdtfusion import _so3
 from hdtfusion.rotations import matrix_from_quat_xyzw, project_to_so3, quat_xyzw_from_matrix
 
@@ -53,3 +54,17 @@ def test_blend_of_equal_rotations_and_zero_weight():
     assert _so3.blend(p, p, 3.0) == p
     q = (0.0, math.sin(0.1), 0.0, math.cos(0.1))
     np.testing.assert_allclose(_so3.blend(p, q, 0.0), q, atol=1e-12)  # W = 0: the new rotation
+
+
+def test_quaternions_of_any_scale_give_their_rotation_and_a_zero_one_is_refused():
+    """Normalised from the order of 1: 1e-200 and 1e300 of a unit quaternion are that rotation (a
+    plain norm underflows or overflows to NaN there); zero, NaN and inf are no rotation."""
+    q = np.array([0.1, -0.5, 0.3, 0.8]) / np.linalg.norm([0.1, -0.5, 0.3, 0.8])
+    want = matrix_from_quat_xyzw(q)
+    for scale in (1e-200, 1e300):
+        np.testing.assert_allclose(matrix_from_quat_xyzw(scale * q), want, atol=1e-12)
+    with pytest.raises(hf.InputError, match=r"quaternion at \(1,\) is zero"):
+        matrix_from_quat_xyzw(np.stack([q, np.zeros(4)]))
+    for bad in (np.nan, np.inf):
+        with pytest.raises(hf.InputError, match="finite"):
+            matrix_from_quat_xyzw([0.0, 0.0, bad, 1.0])

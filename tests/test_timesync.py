@@ -77,3 +77,18 @@ def test_time_offset_recovers_a_known_lag():
             assert lag == pytest.approx(true_lag, abs=0.01) and corr > 0.9, signals
     with pytest.raises(hf.InputError, match="max_lag"):
         hf.estimate_time_offset(refs, movs, max_lag=0)
+
+
+def test_a_generic_skeleton_with_no_known_joint_gives_nan_without_a_warning():
+    """Ids of neither tracker: the spread of the known joints; a frame with none is NaN, silently
+    (the offset search drops it), not numpy's empty-mean warning."""
+    import warnings
+
+    ids = np.arange(100, 105)
+    pts = np.random.default_rng(1).normal(size=(5, 3))
+    frames = [hf.Skeleton(ids, pts, 0.0), hf.Skeleton(ids, np.full((5, 3), np.nan), 0.1)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        _, sig = extent_signal(frames)
+    np.testing.assert_allclose(sig[0, 0], np.sqrt(np.mean(np.sum((pts - pts.mean(axis=0)) ** 2, axis=1))))
+    assert np.isnan(sig[1, 0])

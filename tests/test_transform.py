@@ -48,6 +48,16 @@ def test_apply_single_point_and_shape_errors():
         T.apply(np.zeros((2, 2)))
 
 
+def test_apply_keeps_unknown_points_and_refuses_infinite_or_absurd_ones():
+    T = hf.Transform.from_quaternion([0.0, 0.0, np.sin(0.4), np.cos(0.4)], [1, 2, 3])
+    out = T.apply([[np.nan, 1.0, 1.0], [1.0, 2.0, 3.0]])
+    assert np.isnan(out[0]).all() and np.isfinite(out[1]).all()
+    with pytest.raises(hf.InputError, match=r"infinity at \(0,\)"):
+        T.apply([np.inf, 0.0, 0.0])
+    with pytest.raises(hf.InputError, match=r"within ±1e\+100.*at \(0, 2\)"):
+        T.apply([[0.0, 0.0, 1e300]])  # rotated, it would overflow to inf
+
+
 def test_rejects_improper_and_non_orthonormal_rotation():
     with pytest.raises(hf.InputError, match="proper rotation"):
         hf.Transform(np.diag([1.0, 1.0, -1.0]), np.zeros(3))

@@ -221,6 +221,10 @@ def test_moving_the_track_and_the_zones_together_changes_nothing(pts, shift, yaw
         assert a.zone.tolist() == b.zone.tolist()
         assert [(v.zone, v.start_s, v.end_s) for v in a.visits] == [(v.zone, v.start_s, v.end_s) for v in b.visits]
         np.testing.assert_allclose([v.walked_m for v in a.visits], [v.walked_m for v in b.visits], atol=1e-9)
+    # a hand on the robot zone's boundary is in or out by the rounding of the move (the hand at
+    # (1.4, 0.6) on the edge y = 0.6 turned by 1 rad was, once, an intrusion on one side only)
+    touching = np.nanmin(np.abs(a.robot_distance_m)) < 1e-9
+    if not near_edge.any() and not touching:
         assert [x.start_s for x in a.intrusions] == [x.start_s for x in b.intrusions]
     np.testing.assert_allclose(a.robot_distance_m, b.robot_distance_m, atol=1e-9)
 

@@ -31,9 +31,8 @@ def check_finite(arr: np.ndarray, name: str) -> np.ndarray:
     """Raise if ``arr`` holds NaN or infinity, saying where."""
     if not np.isfinite(arr).all():
         bad = np.argwhere(~np.isfinite(arr))
-        raise InputError(
-            f"Expected `{name}` to be finite, found {len(bad)} non-finite value(s), first at index {tuple(bad[0])}."
-        )
+        at = tuple(int(i) for i in bad[0])
+        raise InputError(f"Expected `{name}` to be finite, found {len(bad)} non-finite value(s), first at index {at}.")
     return arr
 
 

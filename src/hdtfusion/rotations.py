@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validation import as_float_array
+from ._validation import as_float_array, check_finite
 from .errors import InputError
 
 __all__ = [
@@ -93,8 +93,20 @@ def matrix_from_quat_xyzw(quat_xyzw: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (..., 3, 3)
         Rotation matrices.
+
+    Raises
+    ------
+    InputError
+        If the array is not of shape ``(..., 4)``, holds a NaN or an infinity, or a quaternion is
+        zero (no rotation).
     """
-    q = _stack(quat_xyzw, "quat_xyzw", (4,))
+    q = check_finite(_stack(quat_xyzw, "quat_xyzw", (4,)), "quat_xyzw")
+    scale = np.max(np.abs(q), axis=-1, keepdims=True)  # first to the order of 1: no overflow, no underflow
+    if not scale.all():
+        at = tuple(int(i) for i in np.argwhere(scale[..., 0] == 0)[0])
+        where = f" at {at}" if at else ""
+        raise InputError(f"Expected `quat_xyzw` to hold rotations; the quaternion{where} is zero.")
+    q = q / scale
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     out = np.empty(q.shape[:-1] + (3, 3))

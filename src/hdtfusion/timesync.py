@@ -69,8 +69,15 @@ def extent_signal(frames: Sequence[Skeleton | None], signals: str = "extent") ->
         if signals == "limbs":
             cols += [d(pelvis, lw), d(pelvis, rw), d(lw, rw)]
         return stamps, np.stack(cols, axis=1)
-    vals = [np.sqrt(np.nanmean(np.sum((s.positions - np.nanmean(s.positions, axis=0)) ** 2, axis=1))) for s in skels]
-    return stamps, np.array(vals)[:, None]
+    return stamps, np.array([_spread(s.positions) for s in skels])[:, None]
+
+
+def _spread(points: np.ndarray) -> float:
+    """Root mean square distance of the known points to their centroid; NaN when none is known."""
+    known = points[np.isfinite(points).all(axis=1)]
+    if not len(known):
+        return float("nan")
+    return float(np.sqrt(np.mean(np.sum((known - known.mean(axis=0)) ** 2, axis=1))))
 
 
 def estimate_time_offset(

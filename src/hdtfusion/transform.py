@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_float_array, check_finite, check_shape, check_vector3
+from ._validation import as_float_array, check_coordinates, check_finite, check_shape, check_vector3
 from .errors import InputError
 from .rotations import matrix_from_quat_xyzw, project_to_so3, quat_xyzw_from_matrix
 
@@ -259,8 +259,14 @@ class Transform:
         -------
         ndarray
             The mapped points, of the same shape.
+
+        Raises
+        ------
+        InputError
+            If the points are not of shape ``(N, 3)`` or ``(3,)``, or hold an infinity or a
+            coordinate beyond ±1e100 m (NaN is unknown and allowed).
         """
-        p = as_float_array(points, "points")
+        p = check_coordinates(as_float_array(points, "points"), "points")
         if p.shape == (3,):
             return self._rotation @ p + self._translation
         check_shape(p, (None, 3), "points")
