@@ -134,6 +134,10 @@ def test_bad_input_is_refused():
     for frames in (inf, np.stack([inf, inf])):  # one frame and a series
         with pytest.raises(hf.InputError, match="inf"):
             E.joint_angles(frames, "xsens")
+    far = standing()
+    far[PELVIS, 0] = 1e200  # its cross products overflowed to inf
+    with pytest.raises(hf.InputError, match="beyond"):
+        E.joint_angles(far, "xsens")
     a = E.joint_angles(standing(), "xsens")
     with pytest.raises(hf.InputError, match="muscle_use"):
         E.rula(a, muscle_use=2)

@@ -95,3 +95,18 @@ def test_pickle_round_trip():
 
     T = hf.Transform.from_quaternion([0.1, 0.2, 0.3, 0.9], [1, 2, 3])
     assert pickle.loads(pickle.dumps(T)) == T
+
+
+def test_a_quaternion_of_any_scale_is_its_rotation_and_a_huge_matrix_is_refused_quietly():
+    import warnings
+
+    q = np.array([0.2, -0.1, 0.5, 0.8])
+    want = hf.Transform.from_quaternion(q)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no numpy overflow warning on the way
+        for scale in (1e-6, 1e300):  # (under 1e-12 it is refused, below)
+            assert hf.Transform.from_quaternion(scale * q).allclose(want, atol=1e-12)
+        with pytest.raises(hf.InputError, match="proper rotation"):
+            hf.Transform(1e200 * np.eye(3), np.zeros(3))
+    with pytest.raises(hf.InputError, match="non-zero quaternion"):
+        hf.Transform.from_quaternion([1e-13, 0, 0, 0])

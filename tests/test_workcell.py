@@ -309,6 +309,7 @@ def test_kinect_skeletons_in_the_camera_frame():
         ({"ids": np.arange(2, 25)}, "Pelvis"),
         ({"dwell_s": -1}, "dwell_s"),
         ({"positions": np.full((3, 23, 3), np.inf)}, "infinity"),
+        ({"positions": np.full((3, 23, 3), 1e200)}, "beyond"),
     ],
 )
 def test_bad_input_is_named(kwargs, says):
@@ -528,3 +529,18 @@ def test_the_workcell_functions_raise_only_their_own_errors(data):
         except hf.HdtfusionError:
             pass
         assert isinstance(tracker.robot_distance_m(), float)
+
+
+def test_an_absurd_foot_or_zone_coordinate_is_refused_not_overflowed():
+    """The floor is found from the feet: a foot at 1e200 m is an error naming its column (it
+    overflowed to inf quietly); a zone's corner beyond ±1e100 m is a ConfigError."""
+    robot = Zone("r", "robot", [[2, 2], [3, 2], [3, 3]], height=(0.0, 2.0))
+    cell = _cell(Zone("s", "station", SQUARE), robot, floor=None)  # the floor from the feet
+    P, t = _series(np.full((3, 2), 0.5))
+    P[1, 21] = [0.0, 0.0, -1e200]  # Xsens MVN's LeftFoot (id 22)
+    with pytest.raises(hf.InputError, match=r"beyond ±1e\+100 m in column 21"):
+        occupancy(P, t, cell, system="xsens")
+    with pytest.raises(hf.ConfigError, match="within"):
+        Zone("far", "station", [[0, 0], [1e200, 0], [0, 1]])
+    with pytest.raises(hf.ConfigError, match="within"):
+        Zone("tall", "robot", SQUARE, height=(0.0, 1e200))

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import as_float_array
+from ._validation import MAX_COORDINATE, as_float_array
 from .errors import InputError
 from .rotations import project_to_so3, rotation_angle
 
@@ -136,7 +136,8 @@ def estimate_drift(
         Seconds, non-decreasing.
     rotations : array_like, shape (K, 3, 3)
     translations : array_like, shape (K, 3)
-        Metres.
+        Metres. An estimate with a non-finite stamp, rotation or translation, or a translation
+        beyond ±1e100 m, is left out (a step without an estimate).
     early_fraction : float
         Share of the time span whose estimates make the reference, in (0, 1].
     min_early : int
@@ -165,7 +166,8 @@ def estimate_drift(
         raise InputError(
             f"Expected rotations (K, 3, 3) and translations (K, 3) with K = {k}, got {R.shape} and {tr.shape}."
         )
-    ok = np.isfinite(s) & np.isfinite(tr).all(axis=1) & np.isfinite(R).all(axis=(1, 2))
+    with np.errstate(invalid="ignore"):  # NaN compares false: not ok
+        ok = np.isfinite(s) & (np.abs(tr) <= MAX_COORDINATE).all(axis=1) & np.isfinite(R).all(axis=(1, 2))
     s, R, tr = s[ok], R[ok], tr[ok]
     if s.size and np.any(np.diff(s) < 0):
         raise InputError("Expected non-decreasing stamps.")

@@ -395,7 +395,8 @@ def kabsch_rms_batch(moving: np.ndarray, reference: np.ndarray, valid: np.ndarra
     H, ss, inv_n = _batch_moments(moving, reference, valid)
     ev = np.linalg.eigvalsh(np.matmul(H.transpose(0, 2, 1), H))  # ascending
     sig = np.sqrt(np.maximum(ev[:, ::-1], 0.0))
-    d = np.where(np.linalg.det(H) < 0, -1.0, 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):  # a singular H: det 0 (or NaN), sign +1
+        d = np.where(np.linalg.det(H) < 0, -1.0, 1.0)
     rms = np.sqrt(np.maximum(ss - 2 * (sig[:, 0] + sig[:, 1] + d * sig[:, 2]), 0.0) * inv_n)
     degenerate = ~(sig[:, 0] > 0) | (sig[:, 1] <= COLLINEAR_TOLERANCE * sig[:, 0])
     return rms, degenerate

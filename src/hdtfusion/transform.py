@@ -75,9 +75,10 @@ class Transform:
         if orthonormalize:
             R = project_to_so3(R)
         else:
-            ortho = float(np.abs(R.T @ R - np.eye(3)).max())
-            det = float(np.linalg.det(R))
-            if ortho > ROTATION_TOLERANCE or abs(det - 1.0) > ROTATION_TOLERANCE:
+            with np.errstate(all="ignore"):  # huge entries give inf or NaN here, refused below
+                ortho = float(np.abs(R.T @ R - np.eye(3)).max())
+                det = float(np.linalg.det(R))
+            if not (ortho <= ROTATION_TOLERANCE and abs(det - 1.0) <= ROTATION_TOLERANCE):  # NaN: refused
                 raise InputError(
                     "Expected `rotation` to be a proper rotation matrix (R^T R = I, det R = +1), "
                     f"got max |R^T R - I| = {ortho:.3g} and det R = {det:.6g}; "
@@ -180,10 +181,10 @@ class Transform:
         if not check:  # tuples of floats, used as they are
             return cls._lazy(None, quat_xyzw, translation)
         q = check_finite(check_shape(as_float_array(quat_xyzw, "quat_xyzw"), (4,), "quat_xyzw"), "quat_xyzw")
-        n = float(np.linalg.norm(q))
-        if n < 1e-12:
+        m = float(np.abs(q).max())
+        if m == 0 or m * float(np.linalg.norm(q / m)) < 1e-12:  # the norm, without overflow
             raise InputError(f"Expected `quat_xyzw` to be a non-zero quaternion, got {q.tolist()}.")
-        return cls._unchecked(matrix_from_quat_xyzw(q / n), np.array(check_vector3(translation, "translation")))
+        return cls._unchecked(matrix_from_quat_xyzw(q), np.array(check_vector3(translation, "translation")))
 
     # --- accessors ----------------------------------------------------------------------------
     @property

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import as_float_array
+from .._validation import MAX_COORDINATE, as_float_array
 from ..errors import InputError
 from ..joints import JOINT_SETS
 from ._common import blocks
@@ -114,7 +114,8 @@ def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0
     Parameters
     ----------
     positions : array_like, shape (T, N, 3) or (N, 3)
-        Joint positions in metres (NaN = missing).
+        Joint positions in metres (NaN = missing; an infinity or a coordinate beyond ±1e100 m
+        is an ``InputError``).
     system : {"xsens", "kinect"}
         Whose joint ids: MVN segment ids 1-23 or Azure Kinect joints 0-31.
     ids : array_like of int, shape (N,), optional
@@ -179,8 +180,9 @@ def _angles_block(P: np.ndarray, cols: dict[int, int], u: np.ndarray, J: dict[st
     Gt = np.empty((len(cols), 3, T))
     for k, c in enumerate(cols.values()):
         Gt[k] = P[:, c, :].T if c >= 0 else np.nan
-    if np.isinf(Gt).any():
-        raise InputError("Expected finite positions (NaN marks a missing joint), got inf.")
+    if (np.abs(Gt) > MAX_COORDINATE).any():  # (NaN compares false)
+        what = "inf" if np.isinf(Gt).any() else f"a coordinate beyond ±{MAX_COORDINATE:g} m"
+        raise InputError(f"Expected finite positions (NaN marks a missing joint), got {what}.")
     rows = {j: Gt[k] for k, j in enumerate(cols)}  # (3, T) views
 
     def at(name: str, side: int | None = None) -> np.ndarray:

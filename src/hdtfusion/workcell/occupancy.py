@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import as_float_array
+from .._validation import MAX_COORDINATE, as_float_array
 from ..errors import ConfigError, InputError
 from ..joints import JOINT_SETS, joint_id
 from .zones import Workcell, Zone, floor_basis, in_height, inside_xy, prism_distance_xyh, unit_up
@@ -197,7 +197,8 @@ def occupancy(
     Parameters
     ----------
     positions : array_like, shape (T, J, 3)
-        A skeleton series in the workcell's frame, metres (NaN: joint missing).
+        A skeleton series in the workcell's frame, metres (NaN: joint missing; an infinity or a
+        coordinate beyond ±1e100 m in a joint it reads is an ``InputError``).
     stamps : array_like, shape (T,)
         Non-decreasing seconds.
     workcell : Workcell
@@ -292,19 +293,35 @@ def joint_points(P: np.ndarray, cols: list[int], basis: np.ndarray) -> list[tupl
 
     The joints are gathered once (one ``take`` over the frames) and each is turned into the floor
     frame by one matrix product whose result is component-major, so the geometry that follows reads
-    contiguous memory. An infinite coordinate is refused here.
+    contiguous memory. An infinite or absurd coordinate is refused here (:func:`gather`).
     """
-    T = P.shape[0]
-    flat = [3 * c + k for c in cols for k in range(3)]
-    Q = np.take(P.reshape(T, 3 * P.shape[1]), flat, axis=1)
-    if np.isinf(Q).any():
-        j = cols[int(np.flatnonzero(np.isinf(Q).any(axis=0))[0]) // 3]
-        raise InputError(f"Expected `positions` to hold finite values or NaN (missing), found infinity in column {j}.")
+    Q = gather(P, cols)
     out = []
     for p in range(len(cols)):
         abh = basis @ Q[:, 3 * p : 3 * p + 3].T  # (3, T), C-contiguous rows
         out.append((abh[0], abh[1], abh[2]))
     return out
+
+
+def gather(P: np.ndarray, cols: list[int] | tuple[int, ...]) -> np.ndarray:
+    """Return the joints ``cols`` of ``P (T, J, 3)`` as ``(T, 3 len(cols))``, checked.
+
+    A coordinate that is infinite or beyond ±:data:`~hdtfusion._validation.MAX_COORDINATE` is an
+    ``InputError`` naming its column (NaN is a missing joint, allowed), as a :class:`Skeleton`
+    refuses it: only the joints the workcell reads are looked at.
+    """
+    T = P.shape[0]
+    flat = [3 * c + k for c in cols for k in range(3)]
+    Q = np.take(P.reshape(T, 3 * P.shape[1]), flat, axis=1)
+    with np.errstate(invalid="ignore"):
+        bad = np.abs(Q) > MAX_COORDINATE
+    if bad.any():
+        k = int(np.flatnonzero(bad.any(axis=0))[0])
+        what = "infinity" if np.isinf(Q[:, k]).any() else f"a value beyond ±{MAX_COORDINATE:g} m"
+        raise InputError(
+            f"Expected `positions` to hold finite values or NaN (missing), found {what} in column {cols[k // 3]}."
+        )
+    return Q
 
 
 def _guard(
@@ -381,7 +398,7 @@ def _floor(P: np.ndarray, cols: np.ndarray, system: str, u: np.ndarray) -> float
         feet = joint_columns(cols, system, "feet")
     except InputError:
         feet = ()
-    h = P[:, list(feet)] @ u if feet else np.full((1, 1), np.nan)
+    h = gather(P, feet).reshape(P.shape[0], len(feet), 3) @ u if feet else np.full((1, 1), np.nan)
     return floor_height(nanmin_last(h))
 
 

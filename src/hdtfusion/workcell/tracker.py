@@ -30,6 +30,7 @@ from ..joints import JOINT_SETS
 from .occupancy import (
     ZONE_UNKNOWN,
     floor_height,
+    gather,
     hand_distance,
     inside_parts,
     joint_columns,
@@ -212,7 +213,7 @@ class ZoneTracker:
             return self.workcell.floor
         if not self._feet:
             return 0.0
-        feet = P[list(self._feet)] @ u
+        feet = gather(P[None], self._feet).reshape(len(self._feet), 3) @ u
         if np.isfinite(feet).any():
             self._lowest.append(float(np.nanmin(feet)))
         return floor_height(np.array(self._lowest)) if self._lowest else math.nan

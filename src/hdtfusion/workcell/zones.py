@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import as_float_array
+from .._validation import MAX_COORDINATE, as_float_array
 from ..errors import ConfigError, InputError
 
 __all__ = [
@@ -284,8 +284,12 @@ def _zone_from(raw: Any, key: str, path: str | None) -> Zone:
         raise ConfigError(exc.message, key=f"{key}.{exc.key}", path=path) from None
 
 
-def _numbers(value: Any, key: str, n: int | None = None) -> np.ndarray:
-    """``value`` as a 1-D float array of finite numbers (of length ``n`` when given)."""
+def _numbers(value: Any, key: str, n: int | None = None, *, metres: bool = True) -> np.ndarray:
+    """``value`` as a 1-D float array of finite numbers (of length ``n`` when given).
+
+    Lengths (``metres``) lie within ±:data:`~hdtfusion._validation.MAX_COORDINATE`, as a
+    skeleton's coordinates do.
+    """
     if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
         raise ConfigError(f"expected a list of numbers, got {value!r}", key=key)
     vals = list(value)
@@ -295,6 +299,8 @@ def _numbers(value: Any, key: str, n: int | None = None) -> np.ndarray:
     if (n is not None and arr.shape != (n,)) or not np.isfinite(arr).all():
         want = f"{n} finite numbers" if n is not None else "finite numbers"
         raise ConfigError(f"expected {want}, got {vals!r}", key=key)
+    if metres and (np.abs(arr) > MAX_COORDINATE).any():
+        raise ConfigError(f"expected metres within ±{MAX_COORDINATE:g}, got {vals!r}", key=key)
     return arr
 
 
@@ -313,7 +319,7 @@ def unit_up(value: Any, *, key: str = "up") -> np.ndarray:
     ndarray, shape (3,)
         As above.
     """
-    v = _numbers(value, key, 3)
+    v = _numbers(value, key, 3, metres=False)
     norm = float(np.linalg.norm(v))
     if not norm > 1e-9:
         raise ConfigError(f"expected a non-zero vector, got {list(value)}", key=key)
@@ -555,7 +561,7 @@ def prism_distance_xyh(
         return dh
     lo, hi = zone.height
     dv = np.maximum(lo - h, h - hi)
-    outside = np.sqrt(np.maximum(dh, 0.0) ** 2 + np.maximum(dv, 0.0) ** 2)
+    outside = np.hypot(np.maximum(dh, 0.0), np.maximum(dv, 0.0))
     return np.where((dh <= 0) & (dv <= 0), np.maximum(dh, dv), outside)
 
 
