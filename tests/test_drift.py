@@ -21,3 +21,14 @@ def test_a_known_drift_is_recovered_through_missing_and_absurd_estimates():
         d = estimate_drift(t, R, tr)
     assert d.n == t.size - 2
     np.testing.assert_allclose([d.translation_mm_s, d.rotation_mrad_s], [3.0, 0.1], rtol=0.02)
+
+
+def test_a_matrix_that_is_no_rotation_is_named():
+    import pytest
+
+    import hdtfusion as hf
+
+    R = np.broadcast_to(np.eye(3), (10, 3, 3)).copy()
+    R[3] *= 1e300  # its angle overflowed
+    with pytest.raises(hf.InputError, match=r"`rotations` to hold rotations; entry \(3, 0, 0\)"):
+        estimate_drift(np.arange(10.0), R, np.zeros((10, 3)))

@@ -68,3 +68,11 @@ def test_quaternions_of_any_scale_give_their_rotation_and_a_zero_one_is_refused(
     for bad in (np.nan, np.inf):
         with pytest.raises(hf.InputError, match="finite"):
             matrix_from_quat_xyzw([0.0, 0.0, bad, 1.0])
+
+
+def test_the_angle_of_a_matrix_that_is_no_rotation_is_refused_and_of_an_unknown_one_is_nan():
+    from hdtfusion.rotations import rotation_angle
+
+    assert np.isnan(rotation_angle(np.full((3, 3), np.nan), np.eye(3)))
+    with pytest.raises(hf.InputError, match=r"`rotation_b` to hold rotations; entry \(1, 1\)"):
+        rotation_angle(np.eye(3), np.diag([1.0, 1e300, 1.0]))

@@ -30,7 +30,7 @@ import numpy as np
 
 from ._validation import MAX_COORDINATE, as_float_array
 from .errors import InputError
-from .rotations import project_to_so3, rotation_angle
+from .rotations import check_entries, project_to_so3, rotation_angle
 
 __all__ = ["DriftEstimate", "estimate_drift", "theil_sen"]
 
@@ -135,6 +135,7 @@ def estimate_drift(
     stamps : array_like, shape (K,)
         Seconds, non-decreasing.
     rotations : array_like, shape (K, 3, 3)
+        Rotation matrices; one with an entry beyond ±1 is an ``InputError``.
     translations : array_like, shape (K, 3)
         Metres. An estimate with a non-finite stamp, rotation or translation, or a translation
         beyond ±1e100 m, is left out (a step without an estimate).
@@ -166,6 +167,7 @@ def estimate_drift(
         raise InputError(
             f"Expected rotations (K, 3, 3) and translations (K, 3) with K = {k}, got {R.shape} and {tr.shape}."
         )
+    check_entries(R, "rotations")  # (an unknown one, NaN, is left out below)
     with np.errstate(invalid="ignore"):  # NaN compares false: not ok
         ok = np.isfinite(s) & (np.abs(tr) <= MAX_COORDINATE).all(axis=1) & np.isfinite(R).all(axis=(1, 2))
     s, R, tr = s[ok], R[ok], tr[ok]

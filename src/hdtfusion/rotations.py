@@ -165,9 +165,17 @@ def rotation_angle(rotation_a: np.ndarray, rotation_b: np.ndarray) -> np.ndarray
     Returns
     -------
     ndarray, shape (...)
-        Radians.
+        Radians (NaN where a matrix holds NaN).
+
+    Raises
+    ------
+    InputError
+        If the shapes do not broadcast or a matrix has an entry beyond ±1 (beyond rounding), which
+        no rotation has.
     """
     a, b = _stack(rotation_a, "rotation_a", (3, 3)), _stack(rotation_b, "rotation_b", (3, 3))
+    check_entries(a, "rotation_a")
+    check_entries(b, "rotation_b")
     try:
         Q = np.swapaxes(a, -1, -2) @ b
     except ValueError:
@@ -177,6 +185,18 @@ def rotation_angle(rotation_a: np.ndarray, rotation_b: np.ndarray) -> np.ndarray
     sy = Q[..., 0, 2] - Q[..., 2, 0]
     sz = Q[..., 1, 0] - Q[..., 0, 1]
     return np.arctan2(np.sqrt(sx * sx + sy * sy + sz * sz), tr - 1.0)
+
+
+def check_entries(matrices: np.ndarray, name: str) -> np.ndarray:
+    """Raise if a matrix of ``matrices (..., 3, 3)`` has an entry beyond ±1 (beyond rounding).
+
+    No rotation has one; NaN (an unknown rotation) compares false and passes.
+    """
+    beyond = np.abs(matrices) > 1.0 + 1e-6
+    if beyond.any():
+        at = tuple(int(i) for i in np.argwhere(beyond)[0])
+        raise InputError(f"Expected `{name}` to hold rotations; entry {at} is {float(matrices[at])!r}.")
+    return matrices
 
 
 def _stack(value: np.ndarray, name: str, tail: tuple[int, ...]) -> np.ndarray:
