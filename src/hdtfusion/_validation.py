@@ -47,11 +47,21 @@ def check_vector3(value: Any, name: str) -> np.ndarray:
 MAX_COORDINATE = 1e100
 
 
+def beyond_coordinates(arr: np.ndarray) -> bool:
+    """Tell whether ``arr`` holds an infinity or a value beyond ±:data:`MAX_COORDINATE`; NaN does not count.
+
+    Two reductions that pass over NaN (``fmax``, ``fmin``) and no temporary array: the check costs
+    less than ``isinf`` on long series.
+    """
+    if arr.size == 0:
+        return False
+    return bool(np.fmax.reduce(arr, axis=None) > MAX_COORDINATE or np.fmin.reduce(arr, axis=None) < -MAX_COORDINATE)
+
+
 def check_coordinates(arr: np.ndarray, name: str) -> np.ndarray:
     """Raise if ``arr`` holds an infinity or a value beyond :data:`MAX_COORDINATE` (NaN: unknown, allowed)."""
-    beyond = np.abs(arr) > MAX_COORDINATE
-    if beyond.any():
-        at = tuple(int(i) for i in np.argwhere(beyond)[0])
+    if beyond_coordinates(arr):
+        at = tuple(int(i) for i in np.argwhere(np.abs(arr) > MAX_COORDINATE)[0])
         if np.isinf(arr[at]):
             raise InputError(f"Expected `{name}` to hold finite values or NaN (unknown), found infinity at {at}.")
         raise InputError(f"Expected `{name}` within ±{MAX_COORDINATE:g} (metres), found {float(arr[at])!r} at {at}.")

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import MAX_COORDINATE, as_float_array
+from .._validation import MAX_COORDINATE, as_float_array, beyond_coordinates
 from ..errors import ConfigError, InputError
 from ..joints import JOINT_SETS, joint_id
 from .zones import Workcell, Zone, floor_basis, in_height, inside_xy, prism_distance_xyh, unit_up
@@ -313,10 +313,8 @@ def gather(P: np.ndarray, cols: list[int] | tuple[int, ...]) -> np.ndarray:
     T = P.shape[0]
     flat = [3 * c + k for c in cols for k in range(3)]
     Q = np.take(P.reshape(T, 3 * P.shape[1]), flat, axis=1)
-    with np.errstate(invalid="ignore"):
-        bad = np.abs(Q) > MAX_COORDINATE
-    if bad.any():
-        k = int(np.flatnonzero(bad.any(axis=0))[0])
+    if beyond_coordinates(Q):
+        k = int(np.flatnonzero((np.abs(Q) > MAX_COORDINATE).any(axis=0))[0])
         what = "infinity" if np.isinf(Q[:, k]).any() else f"a value beyond ±{MAX_COORDINATE:g} m"
         raise InputError(
             f"Expected `positions` to hold finite values or NaN (missing), found {what} in column {cols[k // 3]}."
