@@ -28,8 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import MAX_COORDINATE, as_float_array
+from ._validation import as_float_array
 from .errors import InputError
+from .fit import finite_rows
 from .rotations import check_entries, project_to_so3, rotation_angle
 
 __all__ = ["DriftEstimate", "estimate_drift", "theil_sen"]
@@ -168,8 +169,7 @@ def estimate_drift(
             f"Expected rotations (K, 3, 3) and translations (K, 3) with K = {k}, got {R.shape} and {tr.shape}."
         )
     check_entries(R, "rotations")  # (an unknown one, NaN, is left out below)
-    with np.errstate(invalid="ignore"):  # NaN compares false: not ok
-        ok = np.isfinite(s) & (np.abs(tr) <= MAX_COORDINATE).all(axis=1) & np.isfinite(R).all(axis=(1, 2))
+    ok = np.isfinite(s) & finite_rows(tr) & np.isfinite(R).all(axis=(1, 2))  # the fit's rule for a point
     s, R, tr = s[ok], R[ok], tr[ok]
     if s.size and np.any(np.diff(s) < 0):
         raise InputError("Expected non-decreasing stamps.")
