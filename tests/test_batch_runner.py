@@ -220,9 +220,9 @@ def test_the_default_time_limit_follows_the_recordings_duration(folder):
     from hdtfusion.app.batch_runner import default_timeout
 
     infos = [t for t in mcap_io.topics(folder / "s0.mcap") if t.count]
-    duration = max(t.end for t in infos) - min(t.start for t in infos)
-    assert 44.0 < duration < 46.0
-    assert default_timeout(folder / "s0.mcap") == pytest.approx(60.0 + 0.5 * duration)
+    span_s = max(t.end for t in infos) - min(t.start for t in infos)  # of the messages' stamps
+    assert span_s == pytest.approx(45.0, abs=1.0)  # the simulated session's 45 s
+    assert default_timeout(folder / "s0.mcap") == pytest.approx(60.0 + 0.5 * span_s)
     assert default_timeout(folder / "broken.mcap") == 60.0  # no message: its job fails at once, saying why
     assert default_timeout(folder / "notes.txt") == 600.0  # not a recording at all: ten minutes
 

@@ -54,7 +54,8 @@ def _log_ns_many(values: Any) -> list[int]:
         t = np.asarray(values, dtype=float)
     except (TypeError, ValueError):
         raise InputError("Expected `log_times` in Unix seconds.") from None
-    ok = (t >= 0) & (t < 1.8e10)  # False for NaN
+    ns = np.round(t * 1e9)
+    ok = (ns >= 0) & (ns < 2.0**64)  # log_ns's own bound; False for NaN
     if not ok.all():
         log_ns(t[~ok].flat[0], "log_times")  # the first that is not: its error
     return [round(x * 1e9) for x in t.tolist()]

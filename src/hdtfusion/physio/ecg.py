@@ -153,7 +153,7 @@ def detect(ecg: Any, sampling_rate_hz: float, *, polarity: str = "auto") -> tupl
     # and no overflow in the square however large the unit
     unit = math.ldexp(1.0, -min(max(math.floor(math.log2(peak)), -1000), 1000)) if peak > 0 else 1.0
     band = sps.sosfiltfilt(sps.butter(3, [low, high], btype="band", fs=fs, output="sos"), x * unit)
-    slope = np.abs(derivative(band, fs))
+    slope = np.abs(_derivative(band, fs))
     width = max(1, round(INTEGRATION_S * fs))
     energy = np.convolve(slope**2, np.ones(width) / width, mode="same")
     hp = sps.sosfiltfilt(sps.butter(2, BASELINE_HZ, btype="high", fs=fs, output="sos"), x)
@@ -219,10 +219,13 @@ def derivative(x: Any, sampling_rate_hz: float) -> np.ndarray:
     InputError
         If ``x`` is not a finite 1-D array of at least two samples, or the rate is not positive.
     """
+    return _derivative(signal(x, "x", min_len=2), rate(sampling_rate_hz, low=0.0))
+
+
+def _derivative(x: np.ndarray, fs: float) -> np.ndarray:
+    """:func:`derivative` of an array already checked (the detector's band-passed ECG)."""
     from scipy import fft
 
-    fs = rate(sampling_rate_hz, low=0.0)
-    x = signal(x, "x", min_len=2)
     n = x.size
     pad = min(n - 1, max(1, round(fs)))
     mirrored = np.concatenate([2.0 * x[0] - x[pad:0:-1], x, 2.0 * x[-1] - x[-2 : -pad - 2 : -1]])

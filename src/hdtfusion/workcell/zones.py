@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import MAX_COORDINATE, as_float_array
+from .._validation import MAX_COORDINATE, as_float_array, beyond_coordinates
 from ..errors import ConfigError, InputError
 
 __all__ = [
@@ -299,7 +299,7 @@ def _numbers(value: Any, key: str, n: int | None = None, *, metres: bool = True)
     if (n is not None and arr.shape != (n,)) or not np.isfinite(arr).all():
         want = f"{n} finite numbers" if n is not None else "finite numbers"
         raise ConfigError(f"expected {want}, got {vals!r}", key=key)
-    if metres and (np.abs(arr) > MAX_COORDINATE).any():
+    if metres and beyond_coordinates(arr):
         raise ConfigError(f"expected metres within ±{MAX_COORDINATE:g}, got {vals!r}", key=key)
     return arr
 
