@@ -589,10 +589,11 @@ def test_wellbeing_reports_a_recording_with_bad_samples(tmp_path, capsys):
 
 def test_wellbeing_writes_its_folder_whole(recording, tmp_path, capsys, monkeypatch):
     """A folder that holds anything is refused without --force (before, only report.md was checked and
-    an indicators.csv beside no report was replaced); an interrupted --force leaves the old folder as
-    it was, with the new part in DIR.partial/; a complete run removes the partial folders earlier
-    runs left."""
+    an indicators.csv beside no report was replaced), and with it too when hdtfusion did not write it;
+    an interrupted --force leaves the old folder as it was, with the new part in DIR.partial/; a
+    complete run removes the partial folders earlier runs left."""
     from hdtfusion.app import wellbeing
+    from hdtfusion.outputs import MARK
 
     out = tmp_path / "wb"
     out.mkdir()
@@ -600,7 +601,13 @@ def test_wellbeing_writes_its_folder_whole(recording, tmp_path, capsys, monkeypa
     argv = ["wellbeing", str(recording), "-o", str(out), "-q", "--no-plots"]
     assert main(argv) == 2
     assert "exists and is not empty; pass --force" in capsys.readouterr().err
-    assert (out / "indicators.csv").read_text() == "mine\n"
+    assert main([*argv, "--force"]) == 2  # a folder of the user's own: never removed
+    assert f"was not written by hdtfusion (it has no {MARK})" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["indicators.csv"]
+    (out / "indicators.csv").unlink()
+    assert main(argv) == 0  # an empty folder is used
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert MARK in before
     real = wellbeing.write_wellbeing
 
     def interrupted(*args, **kwargs):
@@ -610,11 +617,11 @@ def test_wellbeing_writes_its_folder_whole(recording, tmp_path, capsys, monkeypa
     monkeypatch.setattr(wellbeing, "write_wellbeing", interrupted)
     assert main([*argv, "--force"]) == 130
     assert "what was done is in" in capsys.readouterr().err
-    assert sorted(p.name for p in out.iterdir()) == ["indicators.csv"]  # the old folder, as it was
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # the old folder, as it was
     assert (tmp_path / "wb.partial" / "report.md").exists()
     monkeypatch.setattr(wellbeing, "write_wellbeing", real)
     assert main([*argv, "--force"]) == 0
-    assert (out / "report.md").exists() and (out / "indicators.csv").read_text() != "mine\n"
+    assert (out / "report.md").exists() and (out / MARK).exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["wb"]  # the stale wb.partial/ is gone
 
 

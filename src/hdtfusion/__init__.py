@@ -28,6 +28,7 @@ from .errors import (
     HdtfusionError,
     InputError,
     MissingExtraError,
+    OutputExistsError,
     ProtocolError,
 )
 from .frames import FrameTree, root_transform
@@ -64,6 +65,7 @@ __all__ = [
     "HdtfusionError",
     "InputError",
     "MissingExtraError",
+    "OutputExistsError",
     "ProtocolError",
     "RigidAlignment",
     "SequenceAlignment",

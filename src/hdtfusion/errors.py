@@ -17,6 +17,7 @@ __all__ = [
     "InputError",
     "JointSystemWarning",
     "MissingExtraError",
+    "OutputExistsError",
     "ProtocolError",
 ]
 
@@ -52,6 +53,15 @@ class ConfigError(HdtfusionError, ValueError):
         self.message = message
         self.key = key
         self.path = path
+
+
+class OutputExistsError(HdtfusionError, FileExistsError):
+    """An output exists and may not be replaced, or would replace what the command reads.
+
+    Raised before any work: the output exists and the command was not told to replace it, the
+    folder given was not written by hdtfusion, or the output is, holds or lies above an input or the
+    working folder.
+    """
 
 
 class DegenerateAlignmentError(HdtfusionError, ValueError):

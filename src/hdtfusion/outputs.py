@@ -19,6 +19,12 @@ interrupted runs left beside it (they are superseded).
 Commands that write a folder (``wellbeing``, ``batch``, ``demo``) go through :class:`SafeFolder`
 the same way: the folder is written whole under ``DIR.partial/`` and renamed when complete, so an
 interrupted run never leaves new files beside old ones.
+
+Neither ever touches an input. Both take the command's ``inputs`` and refuse, with or without
+``force``, an output that is an input, holds one (at any depth), is the working folder or lies
+above it (:func:`check_apart`); the partial files an earlier run left are removed only when they
+are no input either. ``force`` replaces only what an earlier run wrote: a folder is replaced only
+when it carries the mark :class:`SafeFolder` leaves in every folder it writes (:data:`MARK`).
 """
 
 from __future__ import annotations
@@ -26,26 +32,28 @@ from __future__ import annotations
 import os
 import re
 import shutil
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from ._validation import check_path
-from .errors import HdtfusionError, InputError
+from .errors import HdtfusionError, InputError, OutputExistsError
+
+#: The file :class:`SafeFolder` leaves in every folder it writes: ``--force`` replaces a folder
+#: only when it holds this mark, so a folder hdtfusion did not write is never removed.
+MARK = ".hdtfusion-output"
 
 __all__ = [
+    "MARK",
     "OutputExistsError",
     "SafeFolder",
     "SafeOutput",
+    "check_apart",
     "ended_normally",
     "is_partial",
     "locations",
     "partial_path",
 ]
-
-
-class OutputExistsError(HdtfusionError, FileExistsError):
-    """The output file exists and the command was not told to replace it."""
 
 
 def partial_path(path: str | Path) -> Path:
@@ -71,6 +79,58 @@ def partial_path(path: str | Path) -> Path:
         if not candidate.exists():
             return candidate
     raise OutputExistsError(f"no free partial name beside {p}: clean up its .partial files")
+
+
+def check_apart(output: str | Path, inputs: Iterable[Any] = ()) -> Path:
+    """Refuse an output that would overwrite, or replace a folder holding, an input or the working folder.
+
+    With :math:`o` the output and :math:`i` an input (both resolved: symbolic links, ``..``), the
+    output is refused when :math:`o = i` or :math:`i` lies under :math:`o` (the output holds the
+    input or lies above it), and when the working folder is :math:`o` or lies under it. ``force``
+    changes none of this: replacing such an output would delete what the command reads.
+
+    Parameters
+    ----------
+    output : str or os.PathLike
+        The output file or folder.
+    inputs : iterable of str or os.PathLike
+        The files and folders the command reads; None entries are left out.
+
+    Returns
+    -------
+    Path
+        The output, as given.
+
+    Raises
+    ------
+    OutputExistsError
+        Naming the output and the input (or the working folder) it would replace.
+
+    Examples
+    --------
+    >>> check_apart("/nonexistent/out", ["/nonexistent/out/session.mcap"])
+    Traceback (most recent call last):
+    ...
+    hdtfusion.errors.OutputExistsError: the output /nonexistent/out holds the input /nonexistent/out/session.mcap: \
+choose an output apart from the inputs
+    """
+    p = check_path(output, "output")
+    out = p.resolve()
+    named = [("the input", check_path(i, "input")) for i in inputs if i is not None]
+    for what, q in [*named, ("the working folder", Path.cwd())]:
+        r = q.resolve()
+        if r == out or (r.exists() and out.exists() and os.path.samefile(r, out)):
+            raise OutputExistsError(f"the output {p} is {what} {q}: choose an output apart from the inputs")
+        if r.is_relative_to(out):
+            verb = "holds" if r.parent == out else "lies above"
+            raise OutputExistsError(f"the output {p} {verb} {what} {q}: choose an output apart from the inputs")
+    return p
+
+
+def _is_input(candidate: Path, inputs: list[Path]) -> bool:
+    """Whether ``candidate`` is one of the (resolved) ``inputs`` or holds one."""
+    r = candidate.resolve()
+    return any(i == r or i.is_relative_to(r) for i in inputs)
 
 
 def _tag(k: int) -> str:
@@ -175,10 +235,15 @@ class SafeOutput(_Staged):
         Where the finished output goes.
     force : bool
         Replace an existing output (when the job completes) instead of refusing to start.
+    inputs : iterable of str or Path
+        What the command reads: an output that is one of them is refused (:func:`check_apart`),
+        and no earlier partial file that is one of them is removed.
     """
 
-    def __init__(self, path: str | Path, *, force: bool = False) -> None:
-        self.path = check_path(path)
+    def __init__(self, path: str | Path, *, force: bool = False, inputs: Iterable[Any] = ()) -> None:
+        inputs = [i for i in inputs if i is not None]
+        self.path = check_apart(path, inputs)
+        self._inputs = [Path(i).resolve() for i in inputs]
         if self.path.is_dir():
             raise OutputExistsError(f"{self.path} is a folder; give a file name for the output")
         if self.path.exists() and not force:
@@ -211,7 +276,8 @@ class SafeOutput(_Staged):
         os.replace(self.partial, self.path)
         self.state = "committed"
         for stale in _stale_partials(self.path, self.partial):
-            stale.unlink(missing_ok=True)
+            if not _is_input(stale, self._inputs):
+                stale.unlink(missing_ok=True)
         return self.path
 
     def finish(self, complete: bool) -> Path | None:
@@ -259,25 +325,40 @@ class SafeFolder(_Staged):
     path : str or Path
         Where the finished folder goes; its parent must exist and be writable.
     force : bool
-        Replace an existing non-empty folder (only once the job is complete) instead of refusing.
+        Replace an existing non-empty folder that an earlier run wrote (only once the job is
+        complete) instead of refusing.
+    inputs : iterable of str or Path
+        What the command reads: an output that is, holds or lies above one of them is refused
+        (:func:`check_apart`), and no earlier partial folder that holds one is removed.
 
     Notes
     -----
     An existing non-empty folder is refused without ``force`` (whatever it holds); an empty one is
-    used. As a context manager it commits at a normal end, keeps ``DIR.partial/`` on Ctrl-C (and
-    says so through :attr:`partial`) and removes it on an error. A committed folder removes the
-    ``DIR.partial*/`` folders earlier, interrupted runs left.
+    used. With ``force`` it is replaced only when it holds :data:`MARK`, which every folder this
+    class writes holds: a folder of the user's own is never removed. As a context manager it
+    commits at a normal end, keeps ``DIR.partial/`` on Ctrl-C (and says so through
+    :attr:`partial`) and removes it on an error. A committed folder removes the ``DIR.partial*/``
+    folders earlier, interrupted runs left.
     """
 
-    def __init__(self, path: str | Path, *, force: bool = False) -> None:
-        self.path = check_path(path)
+    def __init__(self, path: str | Path, *, force: bool = False, inputs: Iterable[Any] = ()) -> None:
+        inputs = [i for i in inputs if i is not None]
+        self.path = check_apart(path, inputs)
+        self._inputs = [Path(i).resolve() for i in inputs]
         if self.path.exists() and not self.path.is_dir():
             raise OutputExistsError(f"{self.path} is a file; give a folder for the output")
-        if self.path.is_dir() and any(self.path.iterdir()) and not force:
-            raise OutputExistsError(f"{self.path} exists and is not empty; pass --force to replace it")
+        if self.path.is_dir() and any(self.path.iterdir()):
+            if not force:
+                raise OutputExistsError(f"{self.path} exists and is not empty; pass --force to replace it")
+            if not (self.path / MARK).is_file():
+                raise OutputExistsError(
+                    f"{self.path} was not written by hdtfusion (it has no {MARK}), so --force does not replace it: "
+                    "choose another folder, or empty it yourself"
+                )
         _check_writable(self.path.parent, self.path)
         self.partial = next(q for q in _folder_partials(self.path) if not q.exists())
         self.partial.mkdir()
+        (self.partial / MARK).write_text("written by hdtfusion; --force may replace this folder\n")
         self.state = "open"
 
     def keep_partial(self) -> Path | None:
@@ -308,7 +389,7 @@ class SafeFolder(_Staged):
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
         for stale in _stale_partials(self.path, self.partial, suffix=""):
-            if stale.is_dir():
+            if stale.is_dir() and not _is_input(stale, self._inputs):
                 shutil.rmtree(stale, ignore_errors=True)
         return self.path
 

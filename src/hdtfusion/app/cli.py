@@ -79,9 +79,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if args.mcap:
         from hdtfusion.adapters import mcap_io  # noqa: F401  (the extra is checked before the long part starts)
     # every output is checked before the work (an existing one is refused), written whole, renamed when complete
-    target = SafeOutput(args.mcap, force=args.force) if args.mcap else None
-    xdf_target = SafeOutput(args.xdf, force=args.force) if args.xdf else None
-    folder = SafeFolder(args.out, force=args.force)
+    inputs = [args.workcell, args.config]
+    target = SafeOutput(args.mcap, force=args.force, inputs=inputs) if args.mcap else None
+    xdf_target = SafeOutput(args.xdf, force=args.force, inputs=inputs) if args.xdf else None
+    folder = SafeFolder(args.out, force=args.force, inputs=inputs)
     if not quiet:
         print(f"aligner: {config.describe()}", file=sys.stderr)
     try:

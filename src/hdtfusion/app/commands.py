@@ -147,16 +147,11 @@ def _rate(t) -> float:
 
 def cmd_align(args: argparse.Namespace) -> int:
     """Run ``hdtfusion align``."""
-    from pathlib import Path
-
     import hdtfusion as hf
-    from hdtfusion.adapters import mcap_io
 
     from .align_job import align_recording
 
     config = hf.AlignerConfig.from_yaml(args.config) if args.config else hf.AlignerConfig()
-    if Path(args.recording).resolve() == Path(args.output).resolve():
-        raise mcap_io.RecordingError("the output must be a different file from the recording")
 
     def job(partial):
         print(f"aligner: {config.describe()}")  # once the output is known to be free
@@ -173,7 +168,7 @@ def cmd_align(args: argparse.Namespace) -> int:
             strict=args.strict,
         )
 
-    summary, code = _into_output(args, job, "the part aligned so far")
+    summary, code = _into_output(args, job, "the part aligned so far", inputs=[args.recording, args.config])
     if code is not None:
         return code
     print(f"aligned {summary.moving_topic} to {summary.reference_topic}: {summary.steps:,} steps")
@@ -192,14 +187,15 @@ def cmd_align(args: argparse.Namespace) -> int:
     return 0
 
 
-def _into_output(args: argparse.Namespace, job, kept: str):
+def _into_output(args: argparse.Namespace, job, kept: str, inputs: list):
     """Run ``job(partial_path)`` into ``args.output`` (written under the partial name, renamed when complete).
 
-    ``(result, None)``, or ``(None, 130)`` after Ctrl-C, saying what was kept.
+    ``(result, None)``, or ``(None, 130)`` after Ctrl-C, saying what was kept. An output that is one
+    of ``inputs`` is refused, ``--force`` or not.
     """
     from ..outputs import SafeOutput
 
-    out = SafeOutput(args.output, force=args.force)
+    out = SafeOutput(args.output, force=args.force, inputs=inputs)
     try:
         with out:
             return job(out.partial), None
@@ -212,7 +208,10 @@ def cmd_recover(args: argparse.Namespace) -> int:
     from hdtfusion.adapters import mcap_io
 
     n, code = _into_output(
-        args, lambda p: mcap_io.recover(args.recording, p, progress=not args.quiet), "the part copied"
+        args,
+        lambda p: mcap_io.recover(args.recording, p, progress=not args.quiet),
+        "the part copied",
+        inputs=[args.recording],
     )
     if code is not None:
         return code
@@ -226,7 +225,7 @@ def cmd_convert(args: argparse.Namespace) -> int:
 
     recording = xdf.read_xdf(args.recording)  # a bad file is refused before any output exists
     job = lambda p: xdf.convert(recording, p, progress=not args.quiet)  # noqa: E731
-    counts, code = _into_output(args, job, "the streams converted")
+    counts, code = _into_output(args, job, "the streams converted", inputs=[args.recording])
     if code is not None:
         return code
     clock = (
@@ -259,7 +258,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
     security = load_security(args.security) if args.security else None
     config = hf.AlignerConfig.from_yaml(args.config).to_dict() if args.config else None
     cell = hf.workcell.Workcell.from_yaml(Path(args.workcell)) if args.workcell else None
-    folder = SafeFolder(out, force=args.force)  # written whole under OUT.partial/, renamed when complete
+    inputs = [args.folder, args.config, args.workcell, args.security]
+    folder = SafeFolder(out, force=args.force, inputs=inputs)  # written whole under OUT.partial/, renamed when complete
     try:
         with folder:
             rows = run_batch(
@@ -304,7 +304,8 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
         from ..workcell import Workcell
 
         cell = Workcell.from_yaml(Path(args.workcell))  # a mistake in the file is told before the work
-    folder = SafeFolder(out, force=args.force)  # checked before the work, written whole, renamed when complete
+    # checked before the work (never an input, nor above one), written whole, renamed when complete
+    folder = SafeFolder(out, force=args.force, inputs=[args.recording, args.workcell])
     try:
         with folder:
             result, physiology, why = score_recording(

@@ -116,6 +116,18 @@ class LiveConfig:
             sinks.get("ros2"),
         )
 
+    def input_paths(self) -> list[str]:
+        """Return the files the sources read (every source option whose key names a path).
+
+        The session's recording is never written over one of them (nor over the session file).
+
+        Returns
+        -------
+        list of str
+            The paths, as configured.
+        """
+        return [v for spec in self.sources for k, v in spec.options.items() if "path" in k and isinstance(v, str)]
+
     @classmethod
     def from_yaml(cls, path: Any) -> LiveConfig:
         """Read and check a session file (see :meth:`from_dict`).

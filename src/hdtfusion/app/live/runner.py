@@ -97,7 +97,8 @@ def _run(config_path, duration, output, force: bool, announce: bool, early: _Ear
     dur = duration if duration is not None else cfg.duration
     if dur is not None:
         dur = S.positive(dur, "--duration")
-    target = SafeOutput(cfg.output, force=force) if cfg.output else None
+    inputs = [config_path, *cfg.input_paths()]  # the recording is never written over what the session reads
+    target = SafeOutput(cfg.output, force=force, inputs=inputs) if cfg.output else None
     session = Session(dataclasses.replace(cfg, output=str(target.partial)) if target else cfg)
     session.recording = target
 
