@@ -574,6 +574,54 @@ def test_ros2_play_publishes_the_recorded_bytes_in_order(graph, tmp_path):
         r.close()
 
 
+def _record_some(graph, proc, topic="/rec/skeleton"):
+    """Publish a warm-up skeleton until ``proc`` records it, then 40 more; the 40 sent."""
+    pub = L.Publisher(graph)
+    w = pub.writer(topic, M.ROS_NAMES["StampedSkeleton"])
+    _wait_matched(w, 30)
+    rng = np.random.default_rng(1)
+    warm = hf.Skeleton(np.arange(23), rng.normal(size=(23, 3)), 1767254399.0, "xsens")
+    _line_containing(proc, "first message in", lambda: pub.write_skeleton(topic, warm))
+    sent = [hf.Skeleton(np.arange(23), rng.normal(size=(23, 3)), 1767254400.0 + k / 60, "xsens") for k in range(40)]
+    for s in sent:
+        pub.write_skeleton(topic, s)
+    assert w.flush(60), "the recorder did not acknowledge the messages"
+    return sent
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_ros2_record_with_a_duration_never_replaces_the_old_file_when_interrupted(graph, tmp_path, sig):
+    """``record --duration 60 --force`` over an existing file, stopped by a signal after 40
+    messages: exit 130, the old file byte for byte, the 40 messages in the partial file beside it
+    (the recorder opened the output itself and replaced it at once before)."""
+    from hdtfusion.adapters import mcap_io
+
+    out = tmp_path / "rec.mcap"
+    out.write_bytes(b"an earlier recording")
+    proc = _cli("record", "/force/skeleton", "-o", str(out), "--domain", str(graph.domain_id), "--duration", "60",
+                "--force", "--type", "hiros_skeleton_msgs/msg/StampedSkeleton")  # fmt: skip
+    sent = _record_some(graph, proc, "/force/skeleton")
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert out.read_bytes() == b"an earlier recording"
+    partial = tmp_path / "rec.partial.mcap"
+    assert f"what was recorded is in {partial}" in err
+    got = [s for s in mcap_io.read_skeletons(partial, "/force/skeleton") if s.stamp >= 1767254400.0]
+    assert len(got) == len(sent)
+    assert mcap_io.recording_status(partial)["ended"].startswith("interrupted by")
+
+
+def test_ros2_record_refuses_an_existing_output_before_it_waits(tmp_path):
+    out = tmp_path / "old.mcap"
+    out.write_bytes(b"kept")
+    t0 = time.monotonic()
+    proc = _cli("record", "/nobody", "-o", str(out), "--domain", str(_domain(21)), "--wait", "30")
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 2 and "exists; pass --force" in err, err
+    assert time.monotonic() - t0 < 25 and out.read_bytes() == b"kept"  # not after waiting 30 s for a publisher
+
+
 def test_ros2_record_writes_a_readable_recording_even_when_interrupted(graph, tmp_path):
     from hdtfusion.adapters import mcap_io
 
@@ -597,7 +645,10 @@ def test_ros2_record_writes_a_readable_recording_even_when_interrupted(graph, tm
     assert w.flush(60), "the recorder did not acknowledge the messages"
     proc.send_signal(signal.SIGINT)
     stdout, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err  # interrupted, as the CLI reports it
+    # a recording with no set duration ends with Ctrl-C: complete, under its own name
+    assert proc.returncode == 0, err
+    assert mcap_io.recording_status(out)["ended"] == "stopped by the user"
+    assert not list(tmp_path.glob("*.partial*"))
     got = [s for s in mcap_io.read_skeletons(out, "/rec/skeleton") if s.stamp >= 1767254400.0]  # (the warm-ups out)
     assert len(got) == len(sent)
     for a, b in zip(got, sent):

@@ -114,6 +114,8 @@ class Recorder(MessageWriter):
         self._lock = threading.Lock()
         self._busy = False  # inside a write: a signal waits for its end
         self._signal: int | None = None
+        #: The last signal that stopped the recording (SIGTERM, SIGHUP or SIGINT), None if none did.
+        self.received: int | None = None
         self._stop = threading.Event()
         self._timer: threading.Thread | None = None
         self._library = library
@@ -144,7 +146,7 @@ class Recorder(MessageWriter):
     def _on_signal(self, signum: int, frame: Any) -> None:
         # Inside a write the bytes, counters and indexes must stay consistent: note the signal and
         # raise when the write is done; between writes, raise now.
-        self._signal = signum
+        self._signal = self.received = signum
         if not self._busy:
             self._signal = None
             raise KeyboardInterrupt

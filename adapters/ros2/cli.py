@@ -6,8 +6,10 @@ import argparse
 import json
 import sys
 
+from hdtfusion.outputs import SafeOutput
+
 from .live import exposure_notice, shared_graph
-from .tools import discover, echo, play, record, topic_type
+from .tools import RecordInterrupted, discover, echo, play, record, topic_type
 
 
 def run(args: argparse.Namespace) -> int:
@@ -46,15 +48,21 @@ def run(args: argparse.Namespace) -> int:
         n = play(args.recording, graph, rate=args.rate, loop=args.loop, topics_=args.topic or None, wait_s=args.wait)
         print(f"{n:,} messages published from {args.recording}")
         return 0
+    SafeOutput(args.output, force=args.force)  # an existing output is refused before waiting for publishers
     wanted = [(t, args.type or topic_type(graph, t, args.wait)) for t in args.topics]
-    n = record(
-        graph,
-        args.output,
-        wanted,
-        duration_s=args.duration,
-        force=args.force,
-        on_first=lambda topic: print(f"{topic}: recording (first message in)", file=sys.stderr, flush=True),
-    )
+    try:
+        n = record(
+            graph,
+            args.output,
+            wanted,
+            duration_s=args.duration,
+            force=args.force,
+            on_first=lambda topic: print(f"{topic}: recording (first message in)", file=sys.stderr, flush=True),
+        )
+    except RecordInterrupted as stop:
+        kept = f"; what was recorded is in {stop.kept}" if stop.kept else ""
+        print(f"{stop.ended} before the end of --duration: {args.output} was not written{kept}", file=sys.stderr)
+        return 130
     print(f"{n:,} messages recorded to {args.output}")
     return 0
 

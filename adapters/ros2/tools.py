@@ -9,6 +9,7 @@ from __future__ import annotations
 import heapq
 import logging
 import math
+import signal
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -21,6 +22,7 @@ from hdtfusion.adapters.mcap_io.recorder import Recorder
 from hdtfusion.adapters.mcap_io.ros2msg import normalize, parse_schema
 
 from hdtfusion.errors import ConfigError, HdtfusionError, InputError
+from hdtfusion.outputs import SafeOutput, ended_normally
 
 from .graph import Graph, idl_type
 from .live import codec_for, shared_graph
@@ -335,6 +337,12 @@ def record(
     ``on_first(topic)`` is called (from the DDS receive thread) once a topic's first message is
     recorded.
 
+    The recording is written under ``<stem>.partial.mcap`` and renamed to ``out`` when it is
+    complete, so an existing ``out`` (replaced with ``force``) is intact until then. Without
+    ``duration_s`` a recording ends with ``stop``, Ctrl-C, SIGTERM or SIGHUP and is complete. With
+    it, a signal before the end is an interruption: the partial file is kept under its name and
+    :class:`RecordInterrupted` (a :class:`KeyboardInterrupt`) says where.
+
     Parameters
     ----------
     graph : Graph
@@ -348,7 +356,7 @@ def record(
     stop : threading.Event, optional
         Set to stop.
     force : bool
-        Replace an existing file.
+        Replace an existing file (once the new one is complete).
     on_first : callable, optional
         As above.
 
@@ -357,34 +365,77 @@ def record(
     int
         As above.
     """
-    out = Path(out)
-    if out.exists() and not force:
-        raise InputError(f"{out} exists; pass --force to replace it")
+    for _, ros_type in wanted:
+        idl_type(ros_type)  # a type hdtfusion has no definition of is refused before any file exists
+    target = SafeOutput(out, force=force)
     stop = stop or threading.Event()
+    ended = "complete"
+    try:
+        with Recorder(target.partial) as rec:
+            ended = _record_until(graph, rec, wanted, duration_s, stop, on_first)
+            rec.close(ended=ended)
+    finally:
+        kept = target.finish(ended_normally(ended))
+    if not ended_normally(ended):
+        raise RecordInterrupted(ended, kept)
+    return rec.count
+
+
+class RecordInterrupted(KeyboardInterrupt):
+    """A recording with a set duration was stopped before its end.
+
+    Attributes
+    ----------
+    ended : str
+        How it ended (``"interrupted by SIGTERM"``).
+    kept : Path or None
+        The partial file that holds what was recorded.
+    """
+
+    def __init__(self, ended: str, kept: Path | None) -> None:
+        super().__init__(ended)
+        self.ended = ended
+        self.kept = kept
+
+
+def _record_until(graph: Graph, rec: Recorder, wanted, duration_s, stop, on_first) -> str:
+    """Record until the duration ends or the recording is stopped; how it ended."""
     readers = []
-    with Recorder(out) as rec:
 
-        def writer_for(topic: str, ros_type: str):
-            schema = M.schema_for(ros_type)
-            first = [True]
+    def writer_for(topic: str, ros_type: str):
+        schema = M.schema_for(ros_type)
+        first = [True]
 
-            def on_data(data: bytes, stamp_ns: int) -> None:
-                rec.write(topic, ros_type, data, time.time(), publish_time=stamp_ns * 1e-9 or None, schema=schema)
-                if first[0] and on_first is not None:
-                    first[0] = False
-                    on_first(topic)
+        def on_data(data: bytes, stamp_ns: int) -> None:
+            rec.write(topic, ros_type, data, time.time(), publish_time=stamp_ns * 1e-9 or None, schema=schema)
+            if first[0] and on_first is not None:
+                first[0] = False
+                on_first(topic)
 
-            return on_data
+        return on_data
 
+    try:
+        for topic, ros_type in wanted:
+            readers.append(graph.reader(topic, ros_type, qos_for(topic), writer_for(topic, ros_type)))
         try:
-            for topic, ros_type in wanted:
-                idl_type(ros_type)  # a type hdtfusion has no definition of is refused before recording
-                readers.append(graph.reader(topic, ros_type, qos_for(topic), writer_for(topic, ros_type)))
-            stop.wait(duration_s)
-        finally:
-            for r in readers:
-                r.close()
-        return rec.count
+            stopped = stop.wait(duration_s)
+        except KeyboardInterrupt:  # Ctrl-C, SIGTERM or SIGHUP (the recorder turns them into one)
+            how = "the user" if rec.received in (None, signal.SIGINT) else signal.Signals(rec.received).name
+            return f"stopped by {how}" if duration_s is None else f"interrupted by {how}"
+    finally:
+        for r in readers:
+            r.close()
+    return "stopped" if stopped else "complete"
 
 
-__all__ = ["SETTLE_S", "discover", "echo", "play", "record", "shared_graph", "summary_line", "topic_type"]
+__all__ = [
+    "SETTLE_S",
+    "RecordInterrupted",
+    "discover",
+    "echo",
+    "play",
+    "record",
+    "shared_graph",
+    "summary_line",
+    "topic_type",
+]

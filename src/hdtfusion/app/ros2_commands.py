@@ -69,8 +69,10 @@ def add_ros2(sub) -> None:
         "record",
         parents=[common],
         help="record topics to MCAP (crash-consistent)",
-        description="Record the topics to an MCAP file until --duration or Ctrl-C; a file interrupted "
-        "by Ctrl-C or a crash stays readable.",
+        description="Record the topics to an MCAP file, written as OUT.partial.mcap and renamed OUT.mcap when "
+        "complete. Without --duration the recording ends with Ctrl-C, SIGTERM or SIGHUP and is complete (exit 0); "
+        "with it, a signal before the end keeps the partial file under its name (exit 130). A file cut by a "
+        "crash stays readable (hdtfusion recover rewrites it whole).",
     )
     rc.add_argument("topics", nargs="+", metavar="TOPIC")
     rc.add_argument("-o", "--output", required=True, metavar="OUT.mcap")
@@ -79,5 +81,5 @@ def add_ros2(sub) -> None:
     rc.add_argument(
         "--wait", type=positive_seconds, default=5.0, metavar="S", help="seconds to find publishers (default 5)"
     )
-    rc.add_argument("--force", action="store_true", help="replace an existing output")
+    rc.add_argument("--force", action="store_true", help="replace an existing output (once the new one is complete)")
     ros2.set_defaults(func=cmd_ros2)
