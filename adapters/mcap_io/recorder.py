@@ -52,7 +52,7 @@ def _log_ns_many(values: Any) -> list[int]:
     """:func:`log_ns` of every value, checked as one array."""
     try:
         t = np.asarray(values, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError("Expected `log_times` in Unix seconds.") from None
     ns = np.round(t * 1e9)
     ok = (ns >= 0) & (ns < 2.0**64)  # log_ns's own bound; False for NaN
@@ -114,8 +114,6 @@ class Recorder(MessageWriter):
         self._lock = threading.Lock()
         self._busy = False  # inside a write: a signal waits for its end
         self._signal: int | None = None
-        #: The last signal that stopped the recording (SIGTERM, SIGHUP or SIGINT), None if none did.
-        self.received: int | None = None
         self._stop = threading.Event()
         self._timer: threading.Thread | None = None
         self._library = library
@@ -146,7 +144,7 @@ class Recorder(MessageWriter):
     def _on_signal(self, signum: int, frame: Any) -> None:
         # Inside a write the bytes, counters and indexes must stay consistent: note the signal and
         # raise when the write is done; between writes, raise now.
-        self._signal = self.received = signum
+        self._signal = signum
         if not self._busy:
             self._signal = None
             raise KeyboardInterrupt

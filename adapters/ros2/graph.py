@@ -327,11 +327,16 @@ class Reader:
                     return
 
     def close(self) -> None:
-        """Stop calling back (the DDS reader goes with its participant)."""
+        """Stop calling back (the DDS reader goes with its participant).
+
+        The listener is removed outside the lock: Cyclone waits for a callback in progress, which
+        waits for the lock, so removing it under the lock deadlocked a recording stopped while
+        messages came in.
+        """
         with self._lock:
-            if self._dds is not None:
-                self._dds.set_listener(None)
-                self._dds = None
+            dds, self._dds = self._dds, None
+        if dds is not None:
+            dds.set_listener(None)
 
 
 class Graph:

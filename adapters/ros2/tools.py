@@ -414,18 +414,38 @@ def _record_until(graph: Graph, rec: Recorder, wanted, duration_s, stop, on_firs
 
         return on_data
 
+    received: list[int] = []
+    previous = _stop_on_signals(stop, received)
     try:
         for topic, ros_type in wanted:
             readers.append(graph.reader(topic, ros_type, qos_for(topic), writer_for(topic, ros_type)))
-        try:
-            stopped = stop.wait(duration_s)
-        except KeyboardInterrupt:  # Ctrl-C, SIGTERM or SIGHUP (the recorder turns them into one)
-            how = "the user" if rec.received in (None, signal.SIGINT) else signal.Signals(rec.received).name
-            return f"stopped by {how}" if duration_s is None else f"interrupted by {how}"
+        stopped = stop.wait(duration_s)
     finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         for r in readers:
             r.close()
+    if received:
+        how = "the user" if received[0] == signal.SIGINT else signal.Signals(received[0]).name
+        return f"stopped by {how}" if duration_s is None else f"interrupted by {how}"
     return "stopped" if stopped else "complete"
+
+
+def _stop_on_signals(stop: threading.Event, received: list[int]) -> dict:
+    """Turn Ctrl-C, SIGTERM and SIGHUP into ``stop`` (noted in ``received``); the handlers replaced.
+
+    The recorder's own handlers raise KeyboardInterrupt between writes, but the writes come from the
+    DDS receive thread: a signal during one was raised there, and the recording ran on to its end.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+
+    def on_signal(signum: int, frame: object) -> None:
+        received.append(signum)
+        stop.set()
+
+    wanted = [signal.SIGINT, signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    return {sig: signal.signal(sig, on_signal) for sig in wanted}
 
 
 __all__ = [
