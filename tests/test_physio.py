@@ -1082,9 +1082,12 @@ def test_what_the_long_sweep_found_stays_fixed():
     intervals of 2.5e-16 s beside one of 1 s made a "missed beat" split into 4e15 parts
     (MemoryError), and a Lomb-Scargle grid of 257 frequencies left a last block of one, which
     scipy returns 0-d (ValueError)."""
+    from hdtfusion.physio._checks import MIN_INTERVAL_S
     from hdtfusion.physio.rr import MAX_MISSED
 
-    c = clean_rr([1.0, 2.5e-16, 2.5e-16, 2.5e-16, 2.5e-16])
+    with pytest.raises(hf.InputError, match=r"each in \[0.0001, 5\) s"):  # no interval between two beats
+        clean_rr([1.0, 2.5e-16, 2.5e-16, 2.5e-16, 2.5e-16])
+    c = clean_rr([1.0, *[MIN_INTERVAL_S] * 4])
     assert c.nn_s.size <= 5 * (MAX_MISSED + 1)
     k = np.arange(101)
     rr = 0.8 + 0.02 * np.sin(k / 3.0)

@@ -630,7 +630,7 @@ def _ros_times(stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Return :func:`stamp_to_ros` of every stamp: ``(sec, nanosec)`` arrays (its InputError too)."""
     try:
         st = np.asarray(stamps, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError("Expected stamps in seconds.") from None
     ns = np.round(st * 1e9)
     sec = np.floor_divide(ns, 1e9)

@@ -354,7 +354,7 @@ def _signal_arrays(stamps: Any, values: Any, sample_rate: Any) -> tuple[np.ndarr
         st = np.asarray(stamps, dtype=float)
         vals = np.asarray(values, dtype=float)
         rate = float(sample_rate)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError(
             f"Expected numeric stamps, values and rate, got {type(stamps).__name__}, {type(values).__name__}, "
             f"{sample_rate!r}."

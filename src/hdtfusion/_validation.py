@@ -12,11 +12,28 @@ import numpy as np
 from .errors import InputError
 
 
-def as_float_array(value: Any, name: str) -> np.ndarray:
-    """Convert to a float64 array, with a clear error for non-numeric input."""
+def as_array(value: Any, name: str) -> np.ndarray:
+    """Return ``np.asarray(value)``; an InputError for a ragged list or anything numpy cannot make an array of."""
     try:
-        return np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
+        return np.asarray(value)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InputError(f"Expected `{name}` as an array, got {type(value).__name__}: {exc}") from exc
+
+
+def as_float_array(value: Any, name: str) -> np.ndarray:
+    """Convert to a float64 array, with a clear error for non-numeric input.
+
+    Complex values are refused (numpy would keep their real part with a warning), and so are
+    ragged lists and integers beyond a float's range.
+    """
+    try:
+        arr = value if isinstance(value, np.ndarray) else np.asarray(value)
+        if arr.dtype.kind == "c":
+            raise InputError(f"Expected `{name}` to be real numbers, got complex values ({shown(value)}).")
+        return arr.astype(np.float64, copy=False)
+    except (TypeError, ValueError, OverflowError) as exc:
+        if isinstance(exc, InputError):
+            raise
         raise InputError(f"Expected `{name}` to be numeric, got {type(value).__name__}: {exc}") from exc
 
 
@@ -98,22 +115,28 @@ def check_points(value: Any, name: str, *, allow_nan: bool = False) -> np.ndarra
     return check_coordinates(arr, name)
 
 
+def shown(value: Any, limit: int = 60) -> str:
+    """Return ``repr(value)``, cut to about ``limit`` characters (an int of 400 digits says so)."""
+    r = repr(value)
+    return r if len(r) <= limit else f"{r[: limit - 20]}… ({len(r)} characters)"
+
+
 def check_positive(value: Any, name: str, *, allow_zero: bool = False) -> float:
     try:
         x = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"Expected `{name}` to be a number, got {value!r}.") from exc
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InputError(f"Expected `{name}` to be a finite number, got {shown(value)}.") from exc
     if not math.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
         cond = ">= 0" if allow_zero else "> 0"
-        raise InputError(f"Expected `{name}` to be a finite number {cond}, got {value!r}.")
+        raise InputError(f"Expected `{name}` to be a finite number {cond}, got {shown(value)}.")
     return x
 
 
 def check_stamp(value: Any, name: str = "stamp") -> float:
     try:
         x = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"Expected `{name}` to be float seconds, got {value!r}.") from exc
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InputError(f"Expected `{name}` to be finite float seconds, got {shown(value)}.") from exc
     if not math.isfinite(x):
-        raise InputError(f"Expected `{name}` to be finite seconds, got {value!r}.")
+        raise InputError(f"Expected `{name}` to be finite seconds, got {shown(value)}.")
     return x

@@ -100,14 +100,14 @@ class ClusterBuffer:
         self._w = float(weight)
         try:
             tau = float(time_threshold)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise InputError(f"Expected `time_threshold` to be seconds, got {time_threshold!r}.") from exc
         if math.isnan(tau):
             raise InputError("Expected `time_threshold` to be seconds, got NaN.")
         self._tau = tau
         try:
             c = float(clustering_threshold)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise InputError(f"Expected `clustering_threshold` to be a number, got {clustering_threshold!r}.") from exc
         if not 0.0 < c < 1.0:
             log.warning("clustering_threshold %r is outside (0, 1); using 0.5 as the reference does", c)

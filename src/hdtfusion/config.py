@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ._validation import check_path
 from .errors import ConfigError, InputError
 from .joints import JOINT_SETS, LAB_ROTATION_IDS, LAB_TRANSLATION_IDS, joint_id
 
@@ -55,7 +56,7 @@ def _number_in(v: Any, key: str, lo: float, hi: float, lo_open: bool, path: str 
     """``v`` as a float within ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``); never a bool or NaN."""
     try:
         x = float(v)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ConfigError(f"expected a number, got {v!r}", key=key, path=path) from None
     if isinstance(v, bool) or math.isnan(x):
         raise ConfigError(f"expected a number, got {v!r}", key=key, path=path)
@@ -132,9 +133,7 @@ def load_yaml(path: str | Path, what: str) -> Any:
     Raises :class:`ConfigError` carrying the path when the file cannot be read ("cannot read the
     <what>") or is not valid YAML.
     """
-    import yaml
-
-    p = str(path)
+    p = str(check_path(path, what))
     try:
         raw = Path(path).read_bytes()
     except OSError as exc:
@@ -145,12 +144,32 @@ def load_yaml(path: str | Path, what: str) -> Any:
         raise ConfigError(
             f"not UTF-8 text: the bytes at offset {exc.start} ({raw[exc.start : exc.start + 8].hex(' ')})", path=p
         ) from None
+    return parse_yaml(text, path=p)
+
+
+def parse_yaml(text: str, *, path: str | None = None) -> Any:
+    """Return the parsed YAML ``text``; a :class:`ConfigError` (naming ``path``) for anything PyYAML raises.
+
+    Parameters
+    ----------
+    text : str
+        YAML text.
+    path : str, optional
+        The file it came from, named by an error.
+
+    Returns
+    -------
+    object
+        The parsed document.
+    """
+    import yaml
+
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigError(f"not valid YAML: {exc}", path=p) from exc
+        raise ConfigError(f"not valid YAML: {exc}", path=path) from exc
     except (ValueError, TypeError, OverflowError, RecursionError) as exc:  # what PyYAML's constructors can raise
-        raise ConfigError(f"not valid YAML ({type(exc).__name__}: {exc})", path=p) from exc
+        raise ConfigError(f"not valid YAML ({type(exc).__name__}: {exc})", path=path) from exc
 
 
 @dataclasses.dataclass(frozen=True)
@@ -231,7 +250,7 @@ class AlignerConfig:
         if self.min_confidence is not None:
             try:
                 set_(self, "min_confidence", float(self.min_confidence))
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 raise ConfigError(
                     f"expected a number or null, got {self.min_confidence!r}", key="min_confidence", path=path
                 ) from None

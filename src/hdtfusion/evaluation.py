@@ -114,10 +114,11 @@ def angle_difference(a: Any, b: Any) -> np.ndarray:
     ndarray
         ``a - b`` wrapped into (-pi, pi].
     """
+    x, y = as_float_array(a, "a"), as_float_array(b, "b")
     try:
-        d = as_float_array(a, "a") - as_float_array(b, "b")
+        d = x - y
     except ValueError:  # shapes that do not broadcast
-        raise InputError(f"Expected angles that broadcast together, got {np.shape(a)} and {np.shape(b)}.") from None
+        raise InputError(f"Expected angles that broadcast together, got {x.shape} and {y.shape}.") from None
     return np.pi - np.mod(np.pi - d, 2 * np.pi)
 
 

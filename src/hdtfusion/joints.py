@@ -134,7 +134,7 @@ def joint_id(system: str, name_or_id: str | int) -> int:
         raise InputError(f"Unknown {system} joint name {name_or_id!r}.")
     try:
         i = int(name_or_id)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise InputError(f"Expected a {system} joint id or name, got {name_or_id!r}.") from exc
     if i != name_or_id or i not in JOINT_SETS[system]:
         lo, hi = min(JOINT_SETS[system]), max(JOINT_SETS[system])
@@ -227,7 +227,7 @@ def register_joint_system(name: str, joints: Mapping[int, str], bones: Iterable[
         raise InputError(f"Expected distinct joint names for {name!r} (case-insensitively).")
     try:
         links = tuple((int(a), int(b)) for a, b in bones)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError(f"Expected the bones of {name!r} as (parent, child) pairs of joint ids.") from None
     for a, b in links:
         if a not in table or b not in table:

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import as_float_array, check_points, check_shape, check_stamp
+from ._validation import as_array, as_float_array, check_points, check_shape, check_stamp
 from .errors import InputError
 from .joints import JOINT_SETS
 
@@ -76,7 +76,7 @@ class Skeleton:
         system: str | None = None,
         check: bool = True,
     ) -> None:
-        if system is not None and system not in JOINT_SETS:
+        if system is not None and (not isinstance(system, str) or system not in JOINT_SETS):
             raise InputError(f"Unknown joint system {system!r}; expected None or one of {sorted(JOINT_SETS)}.")
         if not check:
             if len(set(ids.tolist())) != ids.shape[0]:
@@ -84,7 +84,7 @@ class Skeleton:
             fields = (ids, positions, check_stamp(stamp), str(frame_id), confidences, int(skeleton_id), system)
             _set_fields(self, *fields, None)
             return
-        id_arr = np.asarray(ids)
+        id_arr = as_array(ids, "ids")
         if id_arr.ndim != 1 or (id_arr.size and not np.issubdtype(id_arr.dtype, np.integer)):
             raise InputError(
                 f"Expected `ids` to be a 1-D array of integers, got shape {id_arr.shape} ({id_arr.dtype})."

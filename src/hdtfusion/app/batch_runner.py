@@ -245,7 +245,7 @@ def load_security(path: Any) -> Any:
             raise ConfigError(f"no such file: {value}", key=key, path=where)
     try:
         return Security(require_encryption=True, **data)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ConfigError(str(exc), path=where) from exc
 
 

@@ -6,12 +6,11 @@ blocks.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 
-from .._validation import as_float_array
+from .._validation import as_array, as_float_array, check_positive, shown
 from ..errors import InputError
 from ._tables import ABDUCTION_DEG
 
@@ -20,7 +19,7 @@ __all__ = ["MIN_POSTURE_S", "RAPID_CHANGE_DEG", "RAPID_CHANGE_S", "trailing_span
 
 def table_index(value: Any, name: str, high: int, *, clip: bool = False) -> np.ndarray:
     """0-based table index of integer scores in 1..high (with ``clip``, higher scores use the last)."""
-    v = np.asarray(value)
+    v = as_array(value, name)
     if v.size and not np.issubdtype(v.dtype, np.integer):
         if v.dtype.kind not in "fb" or not np.all(np.isfinite(v)) or not np.all(v == np.round(v)):
             raise InputError(f"Expected integer `{name}` scores, got {np.asarray(value).ravel()[:5].tolist()}.")
@@ -153,8 +152,9 @@ def trailing_span(values: Any, stamps: Any, window_s: float) -> np.ndarray:
     """
     v = as_float_array(values, "values").ravel()
     st = check_stamps(stamps, v.size)
-    if st is None or not (isinstance(window_s, (int, float)) and window_s >= 0 and math.isfinite(window_s)):
-        raise InputError(f"Expected stamps and a finite window_s >= 0, got window_s={window_s!r}.")
+    if st is None or isinstance(window_s, bool) or not isinstance(window_s, (int, float)):
+        raise InputError(f"Expected stamps and a finite window_s >= 0, got window_s={shown(window_s)}.")
+    window_s = check_positive(window_s, "window_s", allow_zero=True)
     T = v.size
     if T == 0:
         return np.zeros(0)
@@ -206,9 +206,7 @@ def check_load(value: Any) -> float:
     """
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise InputError(f"Expected `load_kg` as a number of kilograms, got {value!r}.")
-    if not (math.isfinite(value) and value >= 0):
-        raise InputError(f"Expected a finite `load_kg` >= 0, got {value!r}.")
-    return float(value)
+    return check_positive(value, "load_kg", allow_zero=True)
 
 
 #: Frames per block of a long series.

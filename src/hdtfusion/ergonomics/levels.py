@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import as_float_array
+from .._validation import as_array, as_float_array
 from ..errors import InputError
 from .reba import RebaScores
 from .rula import RulaScores
@@ -78,7 +78,7 @@ def unscored_seconds(levels: Any, stamps: Any, *, scored: Any = None) -> float:
 
 def _frame_seconds(levels: Any, stamps: Any, scored: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Return the levels, each frame's seconds and the scored mask, checked."""
-    lv = np.asarray(levels).ravel()
+    lv = as_array(levels, "levels").ravel()
     integral = lv.dtype.kind in "iub" or (
         lv.dtype.kind == "f" and bool(np.all(np.isfinite(lv))) and bool(np.all(lv == np.round(lv)))
     )

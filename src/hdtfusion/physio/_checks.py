@@ -34,24 +34,28 @@ def rate(value: Any, name: str = "sampling_rate_hz", *, low: float = 0.0, high: 
     return fs
 
 
-#: The longest interval between beats taken for seconds (s); 0 and below are no interval either.
+#: The longest interval between beats taken for seconds (s).
 MAX_INTERVAL_S = 5.0
+#: The shortest (s), a tenth of the finest RR resolution in use (Polar's 1/1024 s). Shorter is no
+#: interval between two beats (a detector's double detection is tens of milliseconds, which the
+#: cleaning flags); 1e-308 s gave an infinite heart rate and a periodogram of coincident beats.
+MIN_INTERVAL_S = 1e-4
 
 
 def are_seconds(rr: np.ndarray) -> np.ndarray:
-    """Which of the intervals ``rr`` are beat intervals in seconds: finite and in (0, 5) s."""
+    """Which of the intervals ``rr`` are beat intervals in seconds: finite and in [0.1 ms, 5 s)."""
     with np.errstate(invalid="ignore"):
-        return np.isfinite(rr) & (rr > 0) & (rr < MAX_INTERVAL_S)
+        return np.isfinite(rr) & (rr >= MIN_INTERVAL_S) & (rr < MAX_INTERVAL_S)
 
 
 def intervals(value: Any, name: str = "rr_s") -> np.ndarray:
-    """RR/NN intervals in seconds: finite, 1-D, each in (0, 5) s (anything else is not seconds)."""
+    """RR/NN intervals in seconds: finite, 1-D, each in [0.1 ms, 5 s) (anything else is not seconds)."""
     arr = signal(value, name)
     bad = np.flatnonzero(~are_seconds(arr))
     if len(bad):
         raise InputError(
-            f"Expected `{name}` in seconds, each in (0, 5) s; {len(bad)} value(s) are not, first "
-            f"{arr[bad[0]]!r} at index {bad[0]} (milliseconds? divide by 1000)."
+            f"Expected `{name}` in seconds, each in [0.0001, 5) s; {len(bad)} value(s) are not, first "
+            f"{float(arr[bad[0]])!r} at index {bad[0]} (milliseconds? divide by 1000)."
         )
     return arr
 

@@ -100,7 +100,7 @@ def hrv_time(nn_s: Any, *, breaks: Any = None) -> HrvTime:
     Parameters
     ----------
     nn_s : array_like, shape (n,), or RrCleaning
-        NN intervals in seconds (each in (0, 5) s), artefacts already corrected (see
+        NN intervals in seconds (each in [0.0001, 5) s), artefacts already corrected (see
         :func:`hdtfusion.physio.clean_rr`, whose result can be passed as it is); at least 2.
     breaks : array_like of bool, shape (n,), optional
         True where an interval does not follow the one before it (a gap in the recording,

@@ -20,7 +20,9 @@ With :math:`NN_i` in ms, :math:`i = 1..n`:
   (ddof = 1): over the :math:`n - m` templates of length :math:`m` and the same number of length
   :math:`m + 1`, with :math:`B` and :math:`A` their pairs :math:`i \ne j` within :math:`r`
   (Chebyshev distance, :math:`\le r`), :math:`\mathrm{SampEn} = -\ln(A/B)`; infinite when no pair of
-  length :math:`m+1` matches, NaN when none of length :math:`m` does.
+  length :math:`m+1` matches, NaN when none of length :math:`m` does. Its cost is quadratic in
+  :math:`n`: over :data:`SAMPEN_MAX_N` intervals (about eleven hours at 75 bpm) it is NaN, not
+  computed; its memory stays a few megabytes at any :math:`n` (tiles of 512 by 8,192 pairs).
 
 DFA and sample entropy are computed on the series as given: ``breaks`` do not split them.
 """
@@ -33,10 +35,20 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import as_array
 from ..errors import InputError
 from ._checks import AsDict, intervals
 
-__all__ = ["DFA_SCALES", "SAMPEN_M", "SAMPEN_R", "HrvNonlinear", "check_breaks", "hrv_nonlinear", "successive_pairs"]
+__all__ = [
+    "DFA_SCALES",
+    "SAMPEN_M",
+    "SAMPEN_MAX_N",
+    "SAMPEN_R",
+    "HrvNonlinear",
+    "check_breaks",
+    "hrv_nonlinear",
+    "successive_pairs",
+]
 
 #: Box sizes of DFA alpha1 (beats).
 DFA_SCALES = tuple(range(4, 17))
@@ -44,6 +56,8 @@ DFA_SCALES = tuple(range(4, 17))
 SAMPEN_M = 2
 #: Tolerance of the sample entropy, in standard deviations of the series.
 SAMPEN_R = 0.2
+#: The most intervals the sample entropy is computed on (its cost is quadratic; NaN beyond).
+SAMPEN_MAX_N = 50_000
 
 
 @dataclass(frozen=True)
@@ -76,7 +90,7 @@ def successive_pairs(nn: np.ndarray, breaks: Any = None) -> tuple[np.ndarray, np
     a, b : ndarray
         The first and second interval of each pair.
     """
-    nn = np.asarray(nn)
+    nn = as_array(nn, "nn")
     if nn.ndim != 1:
         raise InputError(f"Expected intervals of shape (n,), got {nn.shape}.")
     a, b = nn[:-1], nn[1:]
@@ -109,7 +123,7 @@ def check_breaks(nn: np.ndarray, breaks: Any) -> np.ndarray | None:
     """
     if breaks is None:
         return None
-    m, shape = np.asarray(breaks), np.shape(nn)
+    m, shape = as_array(breaks, "breaks"), as_array(nn, "nn").shape
     if m.shape != shape or len(shape) != 1 or m.dtype != bool:
         raise InputError(f"Expected `breaks` as one boolean per interval {shape}, got {m.dtype} {m.shape}.")
     return m
@@ -179,21 +193,25 @@ def dfa(x: np.ndarray, scales: tuple[int, ...]) -> float:
 def sample_entropy(x: np.ndarray, m: int, r: float) -> float:
     """Sample entropy of ``x`` with template length ``m`` and tolerance ``r`` (see the module)."""
     n = len(x) - m  # templates of each length
-    if n < 2 or not r > 0:
+    if n < 2 or not r > 0 or n > SAMPEN_MAX_N:
         return math.nan
     # column k of the first n templates of length m + 1: x[k : k + n] (the last one only for A)
     cols = [np.ascontiguousarray(x[k : k + n]) for k in range(m + 1)]
     B = A = 0  # pairs i < j, each counted once (the relation is symmetric)
-    for i0 in range(0, n, 512):  # blocks of rows against the templates from i0 on: memory O(512 n)
+    for i0 in range(0, n, 512):  # tiles of 512 rows by 8,192 templates from i0 on: memory O(1)
         i1 = min(n, i0 + 512)
-        # Chebyshev distance <= r as every column's |difference| <= r, one 2-D pass a column
-        close = np.abs(cols[0][i0:i1, None] - cols[0][None, i0:]) <= r
-        for c in cols[1:m]:
-            close &= np.abs(c[i0:i1, None] - c[None, i0:]) <= r
-        close[:, : i1 - i0] &= np.triu(np.ones((i1 - i0, i1 - i0), dtype=bool), 1)  # j > i only
-        B += int(np.count_nonzero(close))
-        close &= np.abs(cols[m][i0:i1, None] - cols[m][None, i0:]) <= r
-        A += int(np.count_nonzero(close))
+        for j0 in range(i0, n, 8192):
+            j1 = min(n, j0 + 8192)
+            # Chebyshev distance <= r as every column's |difference| <= r, one 2-D pass a column
+            close = np.abs(cols[0][i0:i1, None] - cols[0][None, j0:j1]) <= r
+            for c in cols[1:m]:
+                close &= np.abs(c[i0:i1, None] - c[None, j0:j1]) <= r
+            if j0 == i0:
+                k = min(i1, j1) - i0
+                close[:, :k] &= np.triu(np.ones((i1 - i0, k), dtype=bool), 1)  # j > i only
+            B += int(np.count_nonzero(close))
+            close &= np.abs(cols[m][i0:i1, None] - cols[m][None, j0:j1]) <= r
+            A += int(np.count_nonzero(close))
     if B == 0:
         return math.nan
     return math.inf if A == 0 else -math.log(A / B)

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import as_array
 from ..errors import InputError
 from ._checks import rate, signal
 
@@ -121,7 +122,7 @@ def ecg_quality(ecg: Any, sampling_rate_hz: float, peaks: Any, *, baseline_remov
     """
     fs = rate(sampling_rate_hz, low=50.0)
     x = signal(ecg, "ecg", min_len=1)
-    p = np.asarray(peaks)
+    p = as_array(peaks, "peaks")
     if p.ndim != 1 or (p.size and (not np.issubdtype(p.dtype, np.integer) or p.min() < 0 or p.max() >= x.size)):
         raise InputError(f"Expected `peaks` as increasing sample indices into the {x.size} samples.")
     if p.size > 1 and (np.diff(p) <= 0).any():

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
+from .._validation import as_array
 from ..errors import InputError
 from ._checks import intervals
 from .nonlinear import check_breaks
@@ -166,7 +167,7 @@ def breaks_after(kept: Any) -> np.ndarray | None:
     InputError
         If ``kept`` is not a 1-D array of booleans.
     """
-    k = np.asarray(kept)
+    k = as_array(kept, "kept")
     if k.ndim != 1 or k.dtype != bool:
         raise InputError(f"Expected `kept` as one boolean per interval (n,), got {k.dtype} {k.shape}.")
     return None if k.all() else np.r_[False, ~k[:-1]][k]
@@ -178,7 +179,7 @@ def clean_rr(rr_s: Any, *, breaks: Any = None) -> RrCleaning:
     Parameters
     ----------
     rr_s : array_like, shape (m,)
-        Successive RR intervals in seconds, each in (0, 5) s (from :func:`r_peaks` or the
+        Successive RR intervals in seconds, each in [0.0001, 5) s (from :func:`r_peaks` or the
         strap's own RR values). Fewer than 5 are returned unchanged.
     breaks : array_like of bool, shape (m,), optional
         True where an interval does not follow the one before it (a gap in the recording,

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import check_positive, check_stamp
+from .._validation import as_float_array, check_positive, check_stamp
 from ..errors import InputError
 from ._checks import AsDict, intervals, rate, signal
 from .eda import ANALYSIS_HZ, analysis_grid, responses, tonic_level
@@ -41,7 +41,7 @@ from .hrv import LF_HZ, hrv_frequency, hrv_time
 from .quality import GOOD
 from .rr import clean_rr
 
-__all__ = ["MIN_GOOD_SHARE", "EdaIndicators", "EdaWindow", "HrvIndicators", "HrvWindow", "with_quality"]
+__all__ = ["MIN_GOOD_SHARE", "MIN_STEP_S", "EdaIndicators", "EdaWindow", "HrvIndicators", "HrvWindow", "with_quality"]
 
 _NAN = float("nan")
 #: History kept before an HRV window, so that the cleaning sees an artefact across its start (s).
@@ -51,6 +51,9 @@ MAX_STAMP_S = 1e11
 #: A window gives indicators once its data span this share of its length (NaN before: the first
 #: windows of a stream, and those after a gap, would otherwise hold a few seconds of beats).
 MIN_COVERAGE = 0.9
+#: The shortest step between two results (s): finer steps repeat the same beats, and a step of
+#: 1e-6 s made one push of a few seconds give millions of results (1e-308 s, a MemoryError).
+MIN_STEP_S = 0.1
 #: The default of ``max_jump_s``: a stamp further than this after the last one is a clock that
 #: jumped (a device that booted at 1970, then got network time), not a gap in the data.
 MAX_JUMP_S = 86400.0
@@ -146,6 +149,8 @@ class _Stepper:
         self.max_jump_s = check_positive(max_jump_s, "max_jump_s")
         if self.step_s > self.window_s:
             raise InputError(f"Expected `step_s` <= `window_s`, got {step_s} > {window_s}.")
+        if self.step_s < MIN_STEP_S:
+            raise InputError(f"Expected `step_s` >= {MIN_STEP_S:g} s, got {step_s!r}.")
         self._next: float | None = None
         self._t0 = 0.0
         #: Since when the data run without a gap longer than the window (the earliest sample).
@@ -266,8 +271,9 @@ class HrvWindow(_Window):
         list of HrvIndicators
             As above.
         """
-        rr = intervals(np.atleast_1d(np.asarray(rr_s, dtype=float)), "rr_s") if np.size(rr_s) else np.zeros(0)
-        q = np.full(rr.size, np.nan) if quality is None else np.atleast_1d(np.asarray(quality, dtype=float))
+        rr = np.atleast_1d(as_float_array(rr_s, "rr_s"))
+        rr = intervals(rr, "rr_s") if rr.size else np.zeros(0)
+        q = np.full(rr.size, np.nan) if quality is None else np.atleast_1d(as_float_array(quality, "quality"))
         if q.shape != rr.shape:
             raise InputError(f"Expected one `quality` per interval ({rr.size}), got {q.size}.")
         stamp = self._steps.check(stamp_s, "stamp_s")
@@ -368,8 +374,8 @@ class EdaWindow(_Window):
         list of EdaIndicators
             As above.
         """
-        v = signal(np.atleast_1d(np.asarray(eda_uS, dtype=float)), "eda_uS")
-        stamps = np.atleast_1d(np.asarray(stamps_s, dtype=float))
+        v = signal(np.atleast_1d(as_float_array(eda_uS, "eda_uS")), "eda_uS")
+        stamps = np.atleast_1d(as_float_array(stamps_s, "stamps_s"))
         if stamps.shape == (1,) and len(v) > 1:
             if self.sampling_rate_hz is None:
                 raise InputError("EdaWindow needs `sampling_rate_hz` when a chunk has one stamp.")

@@ -230,7 +230,7 @@ def occupancy(
     P, t, cols = _check_series(positions, stamps, system, ids)
     try:
         dwell = float(dwell_s)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError(f"Expected `dwell_s` to be a number of seconds, got {dwell_s!r}.") from None
     if not (math.isfinite(dwell) and dwell >= 0):
         raise InputError(f"Expected `dwell_s` to be a finite number >= 0, got {dwell_s!r}.")
@@ -268,7 +268,7 @@ def occupancy(
 
 # --- steps ----------------------------------------------------------------------------------------
 def _check_series(positions: Any, stamps: Any, system: str, ids: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    if system not in JOINT_SETS:
+    if not isinstance(system, str) or system not in JOINT_SETS:
         raise InputError(f"Unknown joint system {system!r}; expected one of {sorted(JOINT_SETS)}.")
     P = as_float_array(positions, "positions")
     if P.ndim != 3 or P.shape[2] != 3:

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import as_float_array, check_stamp
+from .._validation import as_float_array, check_positive, check_stamp
 from ..errors import ConfigError, InputError
 from ..joints import JOINT_SETS
 from .occupancy import (
@@ -95,11 +95,12 @@ class ZoneTracker:
     ) -> None:
         if not isinstance(workcell, Workcell):
             raise InputError(f"Expected a Workcell, got {type(workcell).__name__}.")
-        if system not in JOINT_SETS:
+        if not isinstance(system, str) or system not in JOINT_SETS:
             raise InputError(f"Unknown joint system {system!r}; expected one of {sorted(JOINT_SETS)}.")
-        if not (isinstance(dwell_s, (int, float)) and math.isfinite(dwell_s) and dwell_s >= 0):
+        if isinstance(dwell_s, bool) or not isinstance(dwell_s, (int, float)):
             raise InputError(f"Expected `dwell_s` to be a finite number >= 0, got {dwell_s!r}.")
-        self.workcell, self.system, self.dwell_s = workcell, system, float(dwell_s)
+        self.workcell, self.system = workcell, system
+        self.dwell_s = check_positive(dwell_s, "dwell_s", allow_zero=True)
         cols = np.array(sorted(JOINT_SETS[system])) if ids is None else np.asarray(ids)
         self._n = cols.size
         self._roles = [(r, c) for r in ("pelvis", "hands", "head") for c in joint_columns(cols, system, r)]

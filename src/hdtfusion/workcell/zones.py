@@ -27,6 +27,8 @@ depth to the nearest face) inside: the exact distance to a product of two sets.
 
 from __future__ import annotations
 
+import os
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,10 +36,11 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import MAX_COORDINATE, as_float_array, beyond_coordinates
+from .._validation import MAX_COORDINATE, as_float_array, beyond_coordinates, check_coordinates
 from ..errors import ConfigError, InputError
 
 __all__ = [
+    "MAX_VERTICES",
     "ZONE_KINDS",
     "Workcell",
     "Zone",
@@ -203,19 +206,16 @@ class Workcell:
         source : str or os.PathLike
             A YAML file, or YAML text.
         """
-        import yaml
-
-        from ..config import load_yaml
+        from ..config import load_yaml, parse_yaml
 
         path: str | None = None
-        if isinstance(source, Path) or ("\n" not in source and (":" not in source or Path(source).exists())):
+        if not isinstance(source, str) and not isinstance(source, os.PathLike):
+            raise InputError(f"Expected a workcell file or YAML text, got {source!r}.")
+        if not isinstance(source, str) or _names_a_file(source):
             path = str(source)
             data = load_yaml(source, "workcell file")
         else:
-            try:
-                data = yaml.safe_load(source)
-            except yaml.YAMLError as exc:
-                raise ConfigError(f"not valid YAML: {exc}") from exc
+            data = parse_yaml(source)
         if isinstance(data, Mapping) and "workcell" in data:
             return cls.from_dict(data["workcell"], path=path)
         return cls.from_dict(data, path=path, prefix="workcell")
@@ -290,18 +290,35 @@ def _numbers(value: Any, key: str, n: int | None = None, *, metres: bool = True)
     Lengths (``metres``) lie within ±:data:`~hdtfusion._validation.MAX_COORDINATE`, as a
     skeleton's coordinates do.
     """
-    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
+    if (
+        isinstance(value, (str, bytes))
+        or not isinstance(value, (Sequence, np.ndarray))
+        or getattr(value, "ndim", 1) == 0
+    ):
         raise ConfigError(f"expected a list of numbers, got {value!r}", key=key)
     vals = list(value)
     if any(isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) for v in vals):
         raise ConfigError(f"expected numbers, got {vals!r}", key=key)
-    arr = np.asarray(vals, dtype=np.float64)
+    try:
+        arr = np.asarray(vals, dtype=np.float64)
+    except OverflowError:  # an int beyond a float's range (10**400)
+        raise ConfigError(f"expected finite numbers, got a number beyond ±1.8e308 in {key}", key=key) from None
     if (n is not None and arr.shape != (n,)) or not np.isfinite(arr).all():
         want = f"{n} finite numbers" if n is not None else "finite numbers"
         raise ConfigError(f"expected {want}, got {vals!r}", key=key)
     if metres and beyond_coordinates(arr):
         raise ConfigError(f"expected metres within ±{MAX_COORDINATE:g}, got {vals!r}", key=key)
     return arr
+
+
+def _names_a_file(text: str) -> bool:
+    """Whether ``text`` is a file's name rather than YAML text: no newline, and no ``:`` or an existing file."""
+    if "\n" in text:
+        return False
+    try:
+        return ":" not in text or Path(text).exists()
+    except (OSError, ValueError):  # too long for a name, or a NUL in it: text
+        return False
 
 
 def unit_up(value: Any, *, key: str = "up") -> np.ndarray:
@@ -320,10 +337,11 @@ def unit_up(value: Any, *, key: str = "up") -> np.ndarray:
         As above.
     """
     v = _numbers(value, key, 3, metres=False)
-    norm = float(np.linalg.norm(v))
-    if not norm > 1e-9:
-        raise ConfigError(f"expected a non-zero vector, got {list(value)}", key=key)
-    return v / norm
+    big = float(np.abs(v).max())
+    if not big > 1e-9:
+        raise ConfigError(f"expected a non-zero vector, got {v.tolist()}", key=key)
+    v = v / big  # the largest component 1: the norm cannot overflow (up: [1e308, 0, 1] gave [0, 0, 0])
+    return v / float(np.linalg.norm(v))
 
 
 def _check_polygon(value: Any) -> np.ndarray:
@@ -486,6 +504,7 @@ def _components(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     P = as_float_array(points, "points")
     if P.ndim == 0 or P.shape[-1] != 2:
         raise InputError(f"Expected floor points of shape (..., 2), got {P.shape}.")
+    check_coordinates(P, "points")  # NaN is a missing point; an infinity or 1e300 m is none
     return np.ascontiguousarray(P[..., 0]), np.ascontiguousarray(P[..., 1])
 
 

@@ -9,6 +9,7 @@ from typing import Any
 from ... import streams as S
 from ...config import AlignerConfig, load_yaml
 from ...errors import ConfigError
+from ...physio.windows import MIN_STEP_S
 from .plugins import sink_class, source_factory
 
 __all__ = ["LiveConfig", "SourceSpec"]
@@ -27,7 +28,7 @@ _WELLBEING_OPTIONS = {
     "step_s": S.positive,
     "alert_after_s": S.positive,
     "physio_window_s": S.positive,
-    "physio_step_s": S.positive,
+    "physio_step_s": S.number(low=MIN_STEP_S),
 }
 _SINKS = ("foxglove", "lsl", "ros2")
 
