@@ -544,3 +544,55 @@ def test_an_absurd_foot_or_zone_coordinate_is_refused_not_overflowed():
         Zone("far", "station", [[0, 0], [1e200, 0], [0, 1]])
     with pytest.raises(hf.ConfigError, match="within"):
         Zone("tall", "robot", SQUARE, height=(0.0, 1e200))
+
+
+def _crossing_by_loops(P):
+    """The first pair of non-adjacent edges that meet, by testing every pair in turn (exact rationals)."""
+    from fractions import Fraction
+
+    Q = [(Fraction(x), Fraction(y)) for x, y in P.tolist()]
+    K = len(Q)
+
+    def orient(a, b, c):
+        return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+
+    def on(a, b, c):
+        return min(a[0], b[0]) <= c[0] <= max(a[0], b[0]) and min(a[1], b[1]) <= c[1] <= max(a[1], b[1])
+
+    for i in range(K):
+        for j in range(i + 2, K):
+            if i == 0 and j == K - 1:
+                continue
+            p, q, r, s = Q[i], Q[(i + 1) % K], Q[j], Q[(j + 1) % K]
+            d = [orient(r, s, p), orient(r, s, q), orient(p, q, r), orient(p, q, s)]
+            if (d[0] > 0) != (d[1] > 0) and (d[2] > 0) != (d[3] > 0) and all(d):
+                return i, j
+            if any(v == 0 and on(*e) for v, e in zip(d, [(r, s, p), (r, s, q), (p, q, r), (p, q, s)])):
+                return i, j
+    return None
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(st.integers(-4, 4), st.integers(-4, 4)), min_size=3, max_size=14))
+def test_the_simplicity_check_finds_the_pair_a_loop_over_every_pair_finds(points):
+    """The crossing check tests only the pairs whose x ranges overlap, all at once: on small integer
+    polygons (collinear and touching edges common) it names the same first pair as the loop over
+    every pair it replaced, whose cost was quadratic in Python (2,000 corners: 40 s)."""
+    from hdtfusion.workcell.zones import _first_crossing
+
+    P = np.array(points, dtype=float)
+    assert _first_crossing(P) == _crossing_by_loops(P)
+
+
+def test_a_bow_tie_is_named_as_crossing_and_a_polygon_has_at_most_max_vertices():
+    from hdtfusion.workcell.zones import MAX_VERTICES
+
+    bow = {"zones": [{"name": "a", "kind": "station", "polygon": [[0, 0], [1, 1], [1, 0], [0, 1]]}]}
+    with pytest.raises(hf.ConfigError, match="edge 0 crosses edge 2"):  # it was 'no area': the halves cancel
+        Workcell.from_dict(bow)
+    th = np.linspace(0, 2 * np.pi, MAX_VERTICES, endpoint=False)
+    circle = np.c_[np.cos(th), np.sin(th)].tolist()
+    assert len(Workcell.from_dict({"zones": [{"name": "c", "kind": "station", "polygon": circle}]}).zones[0].polygon)
+    big = np.c_[np.cos(th), np.sin(th)].tolist() + [[0.0, 0.0]]
+    with pytest.raises(hf.ConfigError, match=f"at most {MAX_VERTICES:,} points, got {MAX_VERTICES + 1:,}"):
+        Workcell.from_dict({"zones": [{"name": "c", "kind": "station", "polygon": big}]})
