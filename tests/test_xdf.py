@@ -361,3 +361,33 @@ def test_a_damaged_samples_chunk_is_one_warning_not_pyxdfs_traceback(tmp_path, c
     assert [s.name for s in rec.streams] == ["a"]
     assert not [r for r in caplog.records if r.name.startswith("pyxdf")]
     assert "Traceback" not in capfd.readouterr().err
+
+
+def test_an_empty_unit_element_is_refused_with_one_line(tmp_path, capsys):
+    """``<unit/>`` is read as an empty mapping: convert printed ``AttributeError: 'dict' object has no
+    attribute 'strip'``; now an empty unit is read as no unit, which the layout takes for metres, as
+    it does a channel without a unit element."""
+    from hdtfusion.adapters.lsl.inlet import MocapLayout
+
+    from hdtfusion.app.cli import main
+
+    chans = "".join(
+        f"<channel><label>{joint_name('kinect', 0)}_{a}</label><marker>{joint_name('kinect', 0)}</marker>"
+        f"<type>Position{a.upper()}</type>{'<unit/>' if a == 'y' else '<unit>m</unit>'}</channel>"
+        for a in "xyz"
+    )
+    xml = (
+        "<?xml version='1.0'?><info><name>body</name><type>MoCap</type><channel_count>3</channel_count>"
+        "<nominal_srate>30</nominal_srate><channel_format>float32</channel_format>"
+        f"<desc><channels>{chans}</channels></desc></info>"
+    )
+    w = XdfWriter()
+    w.add_stream_xml(1, xml, "float32")
+    w.samples(1, [1.0, 1.1], [[0.1, 0.2, 0.3]] * 2)
+    w.save(tmp_path / "u.xdf")
+    (stream,) = xdf.read_xdf(tmp_path / "u.xdf").streams
+    without = [{k: v for k, v in ch.items() if k != "unit"} if k == 1 else ch for k, ch in enumerate(stream.channels)]
+    got, want = MocapLayout.from_channels(stream.channels, "kinect"), MocapLayout.from_channels(without, "kinect")
+    assert all(np.array_equal(a, b) for a, b in zip(vars(got).values(), vars(want).values()))
+    assert main(["convert", str(tmp_path / "u.xdf"), "-o", str(tmp_path / "u.mcap"), "-q"]) == 0
+    assert "Traceback" not in capsys.readouterr().err

@@ -7,6 +7,7 @@ import contextlib
 import logging
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,6 +48,12 @@ def _marker_id(system: str, marker: str) -> int:
         return joint_id(system, int(marker))
     own = _OWN_NAMES[system].get(marker.strip().lower())
     return own if own is not None else joint_id(system, marker)
+
+
+def _text(channel: Mapping, key: str) -> str:
+    """Return a channel's ``key`` as text: an empty or missing element (``<unit/>``: ``{}``, None) is ``""``."""
+    value = channel.get(key)
+    return value if isinstance(value, str) else ""
 
 
 @dataclass(frozen=True)
@@ -98,14 +105,14 @@ class MocapLayout:
         scale: dict[int, dict[str, float]] = {}
         order: list[int] = []
         for k, ch in enumerate(channels):
-            kind = ch.get("type", "")
+            if not isinstance(ch, Mapping):
+                raise InputError(f"channel {k}: expected a channel description, got {type(ch).__name__}")
+            kind, label = _text(ch, "type"), _text(ch, "label")
             if not (kind.startswith("Position") or kind == "Confidence"):
                 continue
             if channel_count is not None and k >= channel_count:
-                raise InputError(
-                    f"channel {k} ({ch.get('label', '')!r}) is described, but a sample carries {channel_count} channels"
-                )
-            marker = ch.get("marker") or ch.get("label", "").rsplit("_", 1)[0]
+                raise InputError(f"channel {k} ({label!r}) is described, but a sample carries {channel_count} channels")
+            marker = _text(ch, "marker") or label.rsplit("_", 1)[0]
             j = _marker_id(system, marker)
             if j not in pos:
                 pos[j], scale[j] = {}, {}
@@ -114,9 +121,9 @@ class MocapLayout:
                 conf[j] = k
                 continue
             axis = kind[-1]
-            unit = ch.get("unit", "").strip().lower()
+            unit = _text(ch, "unit").strip().lower()
             if unit not in _SCALE:
-                raise InputError(f"channel {k} ({ch.get('label', '')!r}): unit {unit!r} is not a length")
+                raise InputError(f"channel {k} ({label!r}): unit {unit!r} is not a length")
             pos[j][axis], scale[j][axis] = k, _SCALE[unit]
         missing = [j for j in order if set(pos[j]) != {"X", "Y", "Z"}]
         if not order or missing:
