@@ -203,3 +203,52 @@ def test_a_joint_that_is_not_a_position_is_read_as_missing_with_a_warning(tmp_pa
     col = {int(j): c for c, j in enumerate(series.ids)}
     assert np.isnan(series.positions[1, col[5]]).all() and np.isnan(series.positions[2, col[8]]).all()
     assert np.isfinite(series.positions[[0, 3]]).all() and np.isfinite(np.delete(series.positions[1], col[5], 0)).all()
+
+
+def _record(op, body):
+    return bytes([op]) + struct.pack("<Q", len(body)) + body
+
+
+def _string(s):
+    return struct.pack("<I", len(s)) + s.encode()
+
+
+def _one_chunk_file(path, compression, compressed, stated):
+    """An MCAP file with a header, one chunk of ``compressed`` bytes stating ``stated``, and no summary."""
+    from hdtfusion.adapters.mcap_io.records import MAGIC
+
+    chunk = struct.pack("<QQQI", 0, 0, stated, 0) + _string(compression) + struct.pack("<Q", len(compressed))
+    header = _string("ros2") + _string("test")
+    path.write_bytes(MAGIC + _record(0x01, header) + _record(0x06, chunk + compressed) + _record(0x0F, b"\0" * 4))
+
+
+@pytest.mark.parametrize(
+    ("compression", "stated", "says"),
+    [
+        ("zstd", 1 << 30, "more than 134,217,728"),  # within the old 1 GiB cap: 69 s and 1.08 GB
+        ("zstd", 100 << 20, "more than 1000 times its size"),
+        ("lz4", 100, "decompressed to more than the 100 it states"),  # lz4 was not bounded at all
+        ("zstd", 100, "decompressed to more than the 100 it states"),
+    ],
+)
+def test_a_decompression_bomb_costs_nothing(tmp_path, compression, stated, says):
+    """A chunk that states more than a recording holds, or more than its bytes could honestly hold,
+    is refused before it is decompressed; one that holds more than it states is read only to one
+    byte past it (the peak memory of reading it stays under 8 MB)."""
+    import tracemalloc
+
+    import lz4.frame
+    import zstandard
+
+    zeros = b"\0" * (64 << 20)
+    data = zstandard.ZstdCompressor(level=3).compress(zeros) if compression == "zstd" else lz4.frame.compress(zeros)
+    path = tmp_path / "bomb.mcap"
+    _one_chunk_file(path, compression, data, stated)
+    tracemalloc.start()
+    try:
+        with pytest.raises(mcap_io.RecordingError, match=says):
+            list(mcap_io.iter_raw(path, strict=True))
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < len(data) + (8 << 20)

@@ -24,6 +24,7 @@ offset.
 
 from __future__ import annotations
 
+import io
 import logging
 import os
 import struct
@@ -31,7 +32,7 @@ import warnings
 import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import BinaryIO, NamedTuple
+from typing import Any, BinaryIO, NamedTuple
 
 from hdtfusion.errors import HdtfusionError, require
 
@@ -54,8 +55,15 @@ OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 
 OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_ATTACHMENT, OP_ATTACHMENT_INDEX, OP_STATISTICS = 0x07, 0x08, 0x09, 0x0A, 0x0B
 OP_METADATA, OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 0x0C, 0x0D, 0x0E, 0x0F
 
-#: The largest chunk hdtfusion decompresses (its uncompressed size, as the chunk states it).
-MAX_CHUNK_BYTES = 1 << 30
+#: The largest chunk hdtfusion decompresses (its uncompressed size, as the chunk states it). Writers
+#: close chunks at a few megabytes (hdtfusion at 512 KiB, the mcap CLI at 4 MiB, rosbag2 at 768 KiB).
+MAX_CHUNK_BYTES = 1 << 27
+#: The most a chunk may expand (its stated size over its compressed size, beyond the first MiB):
+#: recordings compress 2-20 times, a zero-filled chunk a few thousand; a 33 KB chunk stating
+#: 1 GiB cost 69 s and 1.08 GB before it was found out.
+MAX_CHUNK_RATIO = 1000
+#: Decompressed a block at a time, so that memory follows what the chunk really holds.
+_BLOCK = 1 << 20
 _SIZES = struct.Struct("<QQ")
 #: How many chunks with a bad CRC are named one by one before they are only counted.
 _WARN_LIMIT = 5
@@ -233,28 +241,49 @@ def _message(body: bytes | memoryview, where: str) -> Message:
 
 
 def _decompress(kind: str, data: bytes, size: int, where: str) -> bytes:
+    """Return a chunk's records, decompressed within the size it states (and a bounded ratio)."""
     if kind == "":
         if len(data) != size:
             raise McapFormatError(f"{where}: an uncompressed chunk of {len(data)} bytes says it holds {size}")
         return data
     if size > MAX_CHUNK_BYTES:
         raise McapFormatError(f"{where}: a chunk says it holds {size:,} bytes (more than {MAX_CHUNK_BYTES:,})")
+    if size > _BLOCK and size > MAX_CHUNK_RATIO * len(data):
+        raise McapFormatError(
+            f"{where}: a chunk of {len(data):,} compressed bytes says it holds {size:,} "
+            f"(more than {MAX_CHUNK_RATIO} times its size: not a recording's data)"
+        )
     try:
         if kind == "zstd":
             zstandard = require("zstandard", "mcap", "reading zstd-compressed MCAP chunks")
-            out = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+            reader = zstandard.ZstdDecompressor().stream_reader(data, read_across_frames=True)
         elif kind == "lz4":
             lz4 = require("lz4.frame", "mcap", "reading lz4-compressed MCAP chunks")
-            out = lz4.decompress(data)
+            reader = lz4.LZ4FrameFile(io.BytesIO(data), mode="rb")
         else:
             raise McapFormatError(f"{where}: unknown chunk compression {kind!r}")
+        out = _read_at_most(reader, size + 1)  # one byte more: a chunk that holds more is found out
     except HdtfusionError:
         raise
     except Exception as exc:  # the decompressor's own error types: damaged bytes
         raise _CrcError(f"{where}: the chunk does not decompress ({type(exc).__name__}: {exc})") from None
     if len(out) != size:
-        raise _CrcError(f"{where}: the chunk decompressed to {len(out)} bytes, not the {size} it states")
+        more = "more than" if len(out) > size else f"{len(out)} bytes, not"
+        raise _CrcError(f"{where}: the chunk decompressed to {more} the {size} it states")
     return out
+
+
+def _read_at_most(reader: Any, limit: int) -> bytes:
+    """Read up to ``limit`` bytes from a decompressing reader, a block at a time."""
+    parts, n = [], 0
+    with reader:
+        while n < limit:
+            block = reader.read(min(_BLOCK, limit - n))
+            if not block:
+                break
+            parts.append(block)
+            n += len(block)
+    return b"".join(parts)
 
 
 def _records(buf: bytes | memoryview, where: str) -> Iterator[tuple[int, int, memoryview]]:
