@@ -252,11 +252,23 @@ def test_an_existing_tls_scheduler_is_used_with_a_security_file(folder, tmp_path
             folder, tmp_path / "o", scheduler=address, security=load_security(sec_file), wellbeing=False, progress=False
         )
         assert [r["ok"] for r in rows] == [False, True, True]
-        with pytest.raises(hf.HdtfusionError, match="cannot connect to the Dask scheduler"):
+        with pytest.raises(hf.ConfigError, match="needs --security FILE"):  # Dask's TypeError before
             run_batch(folder, tmp_path / "o2", scheduler=address, wellbeing=False, progress=False)
     finally:
         client.close()
         cluster.close()
+
+
+def test_a_tls_scheduler_without_a_security_file_is_refused_in_one_line(folder, tmp_path, capsys):
+    """It warned "connecting without TLS" and failed with Dask's "TLS expects a 'ssl_context'
+    argument"."""
+    from hdtfusion.app.cli import main
+
+    out = tmp_path / "o"
+    assert main(["batch", str(folder), "-o", str(out), "-q", "--scheduler", "tls://127.0.0.1:9"]) == 2
+    err = capsys.readouterr().err
+    assert "a tls:// scheduler (tls://127.0.0.1:9) needs --security FILE" in err and err.count("\n") == 1, err
+    assert not out.exists() and not list(tmp_path.glob("o.partial*"))
 
 
 def test_a_security_file_is_checked_before_connecting(tmp_path, capsys):

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import HdtfusionError, require
+from ..errors import ConfigError, HdtfusionError, require
 from ..fit import SKIP_REASONS
 from ..outputs import SafeOutput, is_partial
 from ..progress import Progress
@@ -221,7 +221,6 @@ def load_security(path: Any) -> Any:
         The TLS settings.
     """
     from ..config import load_yaml
-    from ..errors import ConfigError
 
     require("distributed", "batch", "hdtfusion batch")
     from distributed.security import Security
@@ -385,6 +384,8 @@ def _connect(distributed: Any, scheduler: str | None, security: Any, workers: in
     """``(cluster, client)``: a local cluster, or a client of ``scheduler`` (cluster None)."""
     if not scheduler:
         return local_cluster(workers)
+    if security is None and str(scheduler).startswith("tls://"):  # Dask: "TLS expects a 'ssl_context' argument"
+        raise ConfigError(f"a tls:// scheduler ({scheduler}) needs --security FILE with Dask's TLS settings")
     if security is None or not str(scheduler).startswith("tls://"):
         log.warning(
             "connecting to %s without TLS: anyone who can reach that address can run code on its workers "
