@@ -753,3 +753,17 @@ def test_every_figure_of_wellbeing_says_what_it_shows(recording, tmp_path, monke
                 assert a.get_legend() is not None or fig.legends, (
                     f"{name}: a panel of {len(labelled)} series has no legend"
                 )
+
+
+def test_wellbeing_interrupted_before_any_file_leaves_no_empty_folder(recording, tmp_path, capsys, monkeypatch):
+    """It said "what was done is in int_wb.partial" of an empty folder, and left it behind."""
+    from hdtfusion.app import wellbeing
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(wellbeing, "score_recording", interrupted)
+    out = tmp_path / "int_wb"
+    assert main(["wellbeing", str(recording), "-o", str(out), "-q"]) == 130
+    assert f"{out} was not written; nothing was done yet" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

@@ -75,11 +75,20 @@ def folder_interrupted(folder) -> int:
     Say where an interrupted job's partial folder is, and the partial files in it (a recording
     that was being written); the exit code 130.
     """
+    from ..outputs import MARK, is_partial
+
+    try:
+        done = [p for p in folder.partial.rglob("*") if p.name != MARK]
+    except OSError:
+        done = [folder.partial]
+    if not done:  # interrupted before anything was written: no empty folder left to say so
+        folder.discard()
+        print(f"interrupted: {folder.path} was not written; nothing was done yet", file=sys.stderr)
+        return 130
     print(
         f"interrupted: {folder.path} was not written; what was done is in {folder.partial}",
         file=sys.stderr,
     )
-    from ..outputs import is_partial
 
     try:
         left = sorted(p for p in folder.partial.rglob("*") if p.is_file() and is_partial(p.name, p.suffix))
