@@ -806,3 +806,100 @@ def test_references_that_the_stalled_inertial_stream_never_reaches_go_after_the_
     n_refs = sum(1 for _, is_ref, _ in events if is_ref)
     assert len(tail) > 10 and s.steps == n_refs
     assert s.unwaited == len(tail) - 1  # each one released by the next's arrival; the last by the end
+
+
+def _rr_chunk(t, rr=1.0):
+    return live.Item(
+        "rr", "signal", t, {"sensor": "rr", "unit": "s", "stamps": [t], "values": [rr], "sample_rate": 0.0}
+    )
+
+
+def test_one_rr_chunk_stamped_a_day_ahead_is_an_outlier_not_the_new_clock(tmp_path, caplog):
+    """One RR chunk stamped 22 h ahead (under max_jump_s) stopped HRV: the next 480 chunks were
+    skipped as "going back in time". Now it is dropped and counted, the windows go on, and the
+    recording's time range stays the session's."""
+    t0 = 1.7e9
+
+    async def wobbly(options):
+        for k in range(120):
+            yield _rr_chunk(t0 + k)
+            if k == 40:
+                yield _rr_chunk(t0 + k + 22 * 3600.0)
+            await asyncio.sleep(0)
+
+    live.register_source("wobbly", wobbly)
+    out = tmp_path / "w.mcap"
+    cfg = {
+        "session": {"output": str(out), "status": False, "wellbeing": {"physio_window_s": 20, "physio_step_s": 2}},
+        "sources": [{"kind": "wobbly"}],
+    }
+
+    async def main():
+        async with live.Session(cfg) as s:
+            await s.wait()
+        return s
+
+    with caplog.at_level(logging.WARNING):
+        s = asyncio.run(asyncio.wait_for(main(), 60))
+    assert s.stats["wobbly/rr"].outliers == 1 and s.stats["wobbly/rr"].count == 120
+    assert "wobbly/rr outliers 1" in s.status_line()
+    assert not [r for r in caplog.records if "back in time" in r.getMessage()]
+    hrv = mcap_io.read_indicators(out, "/hdtfusion/hrv")
+    assert hrv["stamp"].max() == pytest.approx(t0 + 118.0) and hrv["stamp"].size == 59  # every 2 s to the end
+    stamps = [float(c["stamps"][0]) for c in mcap_io.read_signals(out, "/wobbly/rr")]
+    assert stamps == [t0 + k for k in range(120)]
+
+
+def test_a_clock_that_really_jumped_is_followed_after_two_items():
+    """A device whose clock was set: the items after the jump agree with it, so it is followed (not
+    dropped), and the items wait for at most two of their stream."""
+    t0 = 1.7e9
+
+    async def jumped(options):
+        for k in range(30):
+            yield _rr_chunk(t0 + k if k < 10 else t0 + 50_000.0 + k)
+
+    live.register_source("jumped", jumped)
+
+    async def main():
+        async with live.Session({"session": {"status": False}, "sources": [{"kind": "jumped"}]}) as s:
+            await s.wait()
+        return s
+
+    s = asyncio.run(asyncio.wait_for(main(), 60))
+    assert s.stats["jumped/rr"].count == 30 and s.stats["jumped/rr"].outliers == 0
+    assert s.stats["jumped/rr"].last == t0 + 50_029.0
+
+
+def test_skeletons_stamped_in_2038_never_restart_the_aligner(tmp_path):
+    """Over DDS every skeleton stamped in 2038 made the next real one restart the aligner and the
+    ergonomics ("the reference stamps went back 380229242 s"), and the recording ran to 2038."""
+    from hdtfusion.app.live.plugins import source_factory
+
+    sim = source_factory("sim", "sim")
+
+    async def hostile(options):
+        k = 0
+        async for item in sim({"speed": 20.0, "duration_s": 20.0, "physiology": False, "name": "sim"}):
+            yield item
+            if item.kind == "skeleton":
+                k += 1
+                if k % 7 == 0:  # now and then one stamped 2^31 s
+                    p = item.payload
+                    late = hf.Skeleton(p.ids, p.positions, 2.0**31, p.frame_id, p.confidences, system=p.system)
+                    yield live.Item(item.stream, item.kind, 2.0**31, late, item.role)
+
+    live.register_source("hostile", hostile)
+    out = tmp_path / "h.mcap"
+
+    async def main():
+        cfg = {"session": {"output": str(out), "status": False}, "sources": [{"kind": "hostile"}]}
+        async with live.Session(cfg) as s:
+            await s.wait()
+        return s
+
+    s = asyncio.run(asyncio.wait_for(main(), 120))
+    assert s.restarts == 0 and s.steps > 100
+    assert s.stats["hostile/markerless"].outliers > 10 and s.stats["hostile/inertial"].outliers > 10
+    assert s.ergonomics.restarts == 0
+    assert max(t.end for t in mcap_io.topics(out)) < 2.0**31

@@ -18,7 +18,19 @@ from collections.abc import AsyncIterator, Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, NoReturn, Protocol, runtime_checkable
 
-__all__ = ["RESTART_S", "ClockMapping", "ClockWatch", "Item", "Sink", "Source", "arrival_rate", "check_options"]
+__all__ = [
+    "AHEAD_S",
+    "CONFIRM",
+    "RESTART_S",
+    "ClockMapping",
+    "ClockWatch",
+    "Item",
+    "Sink",
+    "Source",
+    "StampGuard",
+    "arrival_rate",
+    "check_options",
+]
 
 
 @dataclass
@@ -176,6 +188,108 @@ def arrival_rate(arrivals: Sequence[float]) -> float:
 #: Seconds a stream's stamps must go back to count as a restart (a replay that loops, a device
 #: restarted), not as a frame out of order: the live aligner and ergonomics then start again.
 RESTART_S = 1.0
+#: Seconds a stamp may lie ahead of its stream's last one and still follow it at once (a tracker
+#: that lost the body, a strap that lost contact); further ahead, what follows decides.
+AHEAD_S = 300.0
+#: Items in line with a stamp out of line that make it a clock that jumped, not an outlier.
+CONFIRM = 2
+
+
+class StampGuard:
+    r"""Tell one absurd stamp from a clock that jumped, by what follows it.
+
+    With :math:`L` the stream's last stamp in line, a stamp :math:`s` is *in line* when
+    :math:`L - b \le s \le L + a` (:math:`b` = ``back_s``, :math:`a` = ``ahead_s``) and passes at
+    once. A stamp out of line is held. If the stream goes on in line with :math:`L`, the held
+    items were outliers: dropped and counted (:attr:`outliers`). If instead ``confirm`` items come
+    in line with the held ones (each within :math:`[-b, a]` of the one before), the clock jumped:
+    they all pass, in order, and :math:`L` follows them (:attr:`jumps`). An item is so delayed only
+    when its stamp is out of line, by at most ``confirm`` items of its stream.
+
+    A stream stamped 22 h ahead once, or 2038 on every other item, keeps its clock; a replay that
+    loops, or a device whose clock was set, moves to the new one after ``confirm`` items.
+
+    Parameters
+    ----------
+    ahead_s : float
+        :math:`a`, seconds (default :data:`AHEAD_S`).
+    back_s : float
+        :math:`b`, seconds (default :data:`RESTART_S`: going back less is a frame out of order,
+        which the stream's consumer handles).
+    confirm : int
+        Items in line with a held stamp that confirm it (default :data:`CONFIRM`).
+
+    Examples
+    --------
+    >>> g = StampGuard()
+    >>> [g.push(t, t) for t in (1.0, 2.0, 80000.0, 3.0, 4.0)]
+    [[1.0], [2.0], [], [3.0], [4.0]]
+    >>> g.outliers, [g.push(t, t) for t in (9e4, 9e4 + 1, 9e4 + 2)], g.jumps
+    (1, [[], [], [90000.0, 90001.0, 90002.0]], 1)
+    """
+
+    def __init__(self, ahead_s: float = AHEAD_S, back_s: float = RESTART_S, confirm: int = CONFIRM) -> None:
+        from ._validation import check_positive
+
+        self.ahead_s = check_positive(ahead_s, "ahead_s")
+        self.back_s = check_positive(back_s, "back_s", allow_zero=True)
+        if isinstance(confirm, bool) or not isinstance(confirm, int) or confirm < 1:
+            from .errors import InputError
+
+            raise InputError(f"Expected `confirm` to be a whole number >= 1, got {confirm!r}.")
+        self.confirm = confirm
+        self.last = math.nan
+        self.held: list[tuple[float, Any]] = []
+        #: Items dropped as outliers, and clock jumps accepted.
+        self.outliers = self.jumps = 0
+
+    def _follows(self, stamp: float, last: float) -> bool:
+        return last - self.back_s <= stamp <= last + self.ahead_s
+
+    def push(self, stamp: float, item: Any) -> list[Any]:
+        """Return the items that pass now, in order: ``[item]``, none (held), or the held ones and it.
+
+        Parameters
+        ----------
+        stamp : float
+            The item's stamp, seconds (a NaN one passes: its consumer refuses it).
+        item : object
+            The item.
+
+        Returns
+        -------
+        list
+            As above.
+        """
+        if math.isnan(self.last) or not math.isfinite(stamp) or self._follows(stamp, self.last):
+            self.outliers += len(self.held)
+            self.held = []
+            if math.isfinite(stamp):
+                self.last = stamp if math.isnan(self.last) else max(self.last, stamp)
+            return [item]
+        if self.held and not self._follows(stamp, self.held[-1][0]):
+            self.outliers += len(self.held)
+            self.held = []
+        self.held.append((stamp, item))
+        if len(self.held) <= self.confirm:
+            return []
+        out = [i for _, i in self.held]
+        self.last, self.held = self.held[-1][0], []
+        self.jumps += 1
+        return out
+
+    def flush(self) -> int:
+        """Drop what is held at the stream's end (nothing confirmed it); how many items.
+
+        Returns
+        -------
+        int
+            As above.
+        """
+        n = len(self.held)
+        self.outliers += n
+        self.held = []
+        return n
 
 
 def check_options(options: Mapping, spec: Mapping[str, Check], key: str) -> dict:

@@ -392,8 +392,9 @@ def cmd_live(args: argparse.Namespace) -> int:
             f"{k} {v.count:,}"
             + (f" ({v.restarts} restarts)" if v.restarts else "")
             + (f" ({v.skipped} items skipped: {v.error})" if v.skipped else "")
+            + (f" ({v.outliers} stamps out of line dropped)" if v.outliers else "")
             for k, v in sorted(session.stats.items())
-            if v.count or v.restarts or v.skipped
+            if v.count or v.restarts or v.skipped or v.outliers
         )
         + (unwaited if session.unwaited else "")
     )

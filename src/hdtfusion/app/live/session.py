@@ -44,6 +44,8 @@ class StreamStats:
     restarts: int = 0
     #: Items the session could not handle (logged and skipped; the stream went on).
     skipped: int = 0
+    #: Items dropped because their stamp was an isolated outlier (:class:`hdtfusion.streams.StampGuard`).
+    outliers: int = 0
     error: str = ""
     lag: float = 0.0  # seconds the source was behind its schedule with the last item (Item.late)
     arrivals: deque = field(default_factory=lambda: deque(maxlen=256))  # monotonic arrival times
@@ -98,6 +100,8 @@ class Session:
         self._last_ref_stamp = -math.inf
         self._last_moving_stamp = -math.inf
         self._held: deque[tuple[Skeleton, float]] = deque()  # references waiting for the inertial stream
+        #: One guard per stream: an isolated absurd stamp is dropped, a clock that jumped is followed.
+        self._guards: dict[str, S.StampGuard] = {}
         #: How often the aligner started again because the reference stamps went back.
         self.restarts = 0
         #: Reference skeletons aligned after :attr:`HOLD_S` without the inertial stream reaching
@@ -191,10 +195,11 @@ class Session:
         while True:
             try:
                 async for item in factory(dict(spec.options, name=spec.name)):
-                    try:
-                        self._handle(spec.name, item)
-                    except Exception as exc:  # one bad item: logged and skipped, the stream goes on
-                        self._skip(st, spec.name, item, exc)
+                    for ok in self._in_line(spec.name, item):
+                        try:
+                            self._handle(spec.name, ok)
+                        except Exception as exc:  # one bad item: logged and skipped, the stream goes on
+                            self._skip(st, spec.name, ok, exc)
                     delay = 1.0
                 log.info("source %s ended", spec.name)
                 return
@@ -225,6 +230,25 @@ class Session:
                 st.error,
                 st.skipped,
             )
+
+    def _in_line(self, source: str, item: Item) -> list[Item]:
+        """Return the items of ``source`` that pass its stream's :class:`~hdtfusion.streams.StampGuard` now."""
+        if item.kind == "clock" or not isinstance(item.stamp, (int, float)):
+            return [item]
+        key = f"{source}/{item.stream}"
+        guard = self._guards.get(key)
+        if guard is None:
+            guard = self._guards[key] = S.StampGuard()
+        before = guard.outliers, guard.jumps
+        out = guard.push(item.stamp, item)
+        if guard.outliers != before[0]:
+            st = self.stats.setdefault(key, StreamStats())
+            st.outliers = guard.outliers
+            if st.outliers <= self.LOGGED_SKIPS or st.outliers % 1000 == 0:
+                log.warning("%s: a stamp out of line with the stream was dropped (%d so far)", key, st.outliers)
+        if guard.jumps != before[1]:
+            log.warning("%s: the stream's clock jumped to %.3f s (%d items in line with it)", key, item.stamp, len(out))
+        return out
 
     def _handle(self, source: str, item: Item) -> None:
         if item.kind == "clock":
@@ -400,14 +424,16 @@ class Session:
 
     def _stream_parts(self) -> Iterator[list[str]]:
         """Yield the streams' part of the status line, from the most detailed to none."""
-        live = [(k, st) for k, st in sorted(self.stats.items()) if st.count or st.restarts or st.skipped]
+        live = [(k, st) for k, st in sorted(self.stats.items()) if st.count or st.restarts or st.skipped or st.outliers]
 
         def extra(st: StreamStats) -> str:
             return (f" gaps {st.gaps}" if st.gaps else "") + (f" lag {st.lag:.1f} s" if st.lag > 0.5 else "")
 
         def troubles(key: str, st: StreamStats) -> list[str]:
-            return ([f"{key} restarts {st.restarts}"] if st.restarts else []) + (
-                [f"{key} skipped {st.skipped}"] if st.skipped else []
+            return (
+                ([f"{key} restarts {st.restarts}"] if st.restarts else [])
+                + ([f"{key} skipped {st.skipped}"] if st.skipped else [])
+                + ([f"{key} outliers {st.outliers}"] if st.outliers else [])
             )
 
         yield [
