@@ -903,3 +903,30 @@ def test_skeletons_stamped_in_2038_never_restart_the_aligner(tmp_path):
     assert s.stats["hostile/markerless"].outliers > 10 and s.stats["hostile/inertial"].outliers > 10
     assert s.ergonomics.restarts == 0
     assert max(t.end for t in mcap_io.topics(out)) < 2.0**31
+
+
+def test_a_replay_leaves_out_a_frame_stamped_far_ahead_instead_of_sleeping_until_it(tmp_path, caplog):
+    """One inertial frame stamped +1e6 s made mcap_replay sleep until then: 600 of 1,200 frames were
+    never played, nothing was logged, and the recording said complete."""
+    rec = tmp_path / "r.mcap"
+    rng = np.random.default_rng(3)
+    with mcap_io.Recorder(rec) as w:
+        for k in range(200):
+            t = 1000.0 + k / 30
+            w.write_skeleton("/markerless/skeleton", hf.Skeleton(np.arange(32), rng.normal(size=(32, 3)), t, "camera"))
+            w.write_skeleton("/xsens/skeleton", hf.Skeleton(np.arange(1, 24), rng.normal(size=(23, 3)), t, "xsens"))
+            if k == 100:
+                late = hf.Skeleton(np.arange(1, 24), rng.normal(size=(23, 3)), t + 1e6, "xsens")
+                w.write_skeleton("/xsens/skeleton", late)
+    cfg = {"session": {"status": False}, "sources": [{"kind": "mcap_replay", "path": str(rec), "speed": 10.0}]}
+
+    async def main():
+        async with live.Session(cfg) as s:
+            await s.wait()
+        return s
+
+    with caplog.at_level(logging.WARNING):
+        s = asyncio.run(asyncio.wait_for(main(), 60))
+    assert s.stats["mcap_replay/inertial"].count == 200 and s.stats["mcap_replay/markerless"].count == 200
+    assert s.ended == "complete"
+    assert any("1 frame(s) of /xsens/skeleton stamped out of line left out" in r.getMessage() for r in caplog.records)

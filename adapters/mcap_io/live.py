@@ -9,7 +9,7 @@ import math
 import time
 
 import hdtfusion as hf
-from hdtfusion.streams import ClockMapping, Item
+from hdtfusion.streams import ClockMapping, Item, StampGuard
 
 from .reader import guess_skeleton_topics, read_skeletons
 from .recorder import Recorder
@@ -27,11 +27,25 @@ async def replay_source(options: dict):
     path = options["path"]
     speed = float(options.get("speed", 1.0))
     ref_t, mov_t = guess_skeleton_topics(path, options.get("reference_topic"), options.get("moving_topic"))
+    # each stream through its own stamp guard before the merge: one frame stamped 1e6 s ahead made the
+    # replay sleep until then (and heapq.merge put the rest of its stream after it)
+    guards = {ref_t: StampGuard(), mov_t: StampGuard()}
     merged = heapq.merge(
-        ((s.stamp, 1, s) for s in read_skeletons(path, ref_t)),
-        ((s.stamp, 0, s) for s in read_skeletons(path, mov_t)),
+        ((s.stamp, 1, s) for s in guards[ref_t].passing((s.stamp, s) for s in read_skeletons(path, ref_t))),
+        ((s.stamp, 0, s) for s in guards[mov_t].passing((s.stamp, s) for s in read_skeletons(path, mov_t))),
         key=lambda e: (e[0], e[1]),
     )
+    try:
+        async for item in _paced(merged, speed, path):
+            yield item
+    finally:
+        for topic, g in guards.items():
+            if g.outliers:
+                log.warning("replaying %s: %d frame(s) of %s stamped out of line left out", path, g.outliers, topic)
+
+
+async def _paced(merged, speed: float, path):
+    """Yield the merged frames as live items at ``speed`` times their recorded pace."""
     t0 = wall0 = offset = math.nan
     for stamp, kind, skel in merged:
         if math.isnan(t0):

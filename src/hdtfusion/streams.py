@@ -14,7 +14,7 @@ This module is part of the core: it imports no asyncio and no adapter.
 from __future__ import annotations
 
 import math
-from collections.abc import AsyncIterator, Callable, Mapping, Sequence
+from collections.abc import AsyncIterator, Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, NoReturn, Protocol, runtime_checkable
 
@@ -277,6 +277,23 @@ class StampGuard:
         self.last, self.held = self.held[-1][0], []
         self.jumps += 1
         return out
+
+    def passing(self, stamped: Iterable[tuple[float, Any]]) -> Iterator[Any]:
+        """Yield the items of ``(stamp, item)`` pairs that pass, in order; what is held at the end is dropped.
+
+        Parameters
+        ----------
+        stamped : iterable of (float, object)
+            A stream's items with their stamps.
+
+        Yields
+        ------
+        object
+            The items that pass.
+        """
+        for stamp, item in stamped:
+            yield from self.push(stamp, item)
+        self.flush()
 
     def flush(self) -> int:
         """Drop what is held at the stream's end (nothing confirmed it); how many items.
