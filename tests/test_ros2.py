@@ -6,6 +6,7 @@ import json
 import math
 import os
 import signal
+import struct
 import subprocess
 import sys
 import textwrap
@@ -741,3 +742,32 @@ def test_the_example_session_file_is_valid():
     cfg = LiveConfig.from_yaml(Path(__file__).parent.parent / "examples" / "ros2_session.yaml")
     assert cfg.ros2["publish"] == ["tf", "aligned_skeleton", "indicators", "diagnostics"]
     assert [s.options["role"] for s in cfg.sources] == ["reference", "moving"]
+
+
+def test_a_chunk_without_stamps_and_stamps_that_cannot_be_sent_again_are_refused_at_decode():
+    """A one-channel chunk with values and no stamps reached the windows (numpy's "zero-size array to
+    reduction operation maximum"); a skeleton stamped before 1970 failed at the next DDS write (-3),
+    and ``sec=2^31-1, nanosec=999999999`` at re-encoding: each is a ProtocolError at decode naming
+    what is wrong, with the bytes."""
+    from hdtfusion.adapters.mcap_io.typed import codec_for
+
+    ty = M.ROS_NAMES["SignalChunk"]
+    chunk = {"header": {"stamp": {"sec": 1, "nanosec": 0}, "frame_id": ""}, "sensor": "s", "unit": "uV",
+             "sample_rate": 130.0, "channels": 1, "stamps": np.zeros(0), "values": np.arange(4.0),
+             "sensor_stamps_ns": np.zeros(0, np.int64), "gaps": 0}  # fmt: skip
+    data = codec_for(ty).encode("hdtfusion_msgs/SignalChunk", chunk)
+    with pytest.raises(hf.ProtocolError, match="4 values do not make whole samples of 1 channels for 0 stamps"):
+        L.decode_items(ty, data, {"stream": "ecg"})
+    opts = L._source_defaults({"topic": "/s", "type": M.ROS_NAMES["StampedSkeleton"]})
+    for sec, nsec, says in [(-5, 0, "lies before 1970"), (2**31 - 1, 999_999_999, "no ROS time")]:
+        skel = M.encode_stamped_skeleton(1.0, "xsens", np.arange(1, 24), np.zeros((23, 3)), None, 0)
+        raw = bytearray(skel)
+        stamp = struct.pack("<iI", 1, 0)
+        for at in (4, raw.index(stamp, 12)):  # the header's stamp and the skeleton's own
+            raw[at : at + 8] = struct.pack("<iI", sec, nsec)
+        with pytest.raises(hf.ProtocolError, match=says):
+            L.decode_items(opts["type"], bytes(raw), opts)
+    t = 1767254400.25
+    good = M.encode_stamped_skeleton(t, "xsens", np.arange(1, 24), np.zeros((23, 3)), None, 0)
+    (item,) = L.decode_items(opts["type"], good, opts)
+    assert item.stamp == pytest.approx(t)

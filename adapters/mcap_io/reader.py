@@ -498,7 +498,7 @@ def signal_from(t: str, codec: Codec, data: bytes) -> dict:
     values = np.asarray(m["values"], dtype=np.float64)
     ch = int(m["channels"])
     stamps = np.asarray(m["stamps"], dtype=np.float64)
-    if ch < 1 or values.size % ch or (ch > 1 and values.size // ch != stamps.size):
+    if ch < 1 or values.size % ch or (ch > 1 and values.size // ch != stamps.size) or (values.size and not stamps.size):
         raise ProtocolError(
             f"{t}: {values.size} values do not make whole samples of {ch} channels for {stamps.size} stamps", data
         )

@@ -23,7 +23,7 @@ from hdtfusion.adapters.mcap_io.typed import MessageWriter, codec_for
 
 import hdtfusion as hf
 from hdtfusion import streams as S
-from hdtfusion.errors import ConfigError, HdtfusionError
+from hdtfusion.errors import ConfigError, HdtfusionError, ProtocolError
 from hdtfusion.streams import Item
 
 from .graph import SCOPES, Graph, Writer, check_domain_id
@@ -420,7 +420,7 @@ def decode_items(ros_type: str, data: bytes, options: dict) -> list[Item]:
     if plain == "hdtfusion_msgs/SignalChunk":
         fields = signal_from(plain, codec, data)
         stamp = float(fields["stamps"][-1]) if fields["stamps"].size else time.time()
-        return [Item(options["stream"], "signal", stamp, fields)]
+        return [Item(options["stream"], "signal", _stamp(stamp, plain, data), fields)]
     bodies = skeletons_from(plain, codec, data, options.get("frame_id", ""), system=options.get("system"))
     body = options.get("body", "nearest")
     if body != "nearest":
@@ -428,7 +428,22 @@ def decode_items(ros_type: str, data: bytes, options: dict) -> list[Item]:
     if not bodies:
         return []
     skel = bodies[0] if len(bodies) == 1 else nearest_body(bodies)
-    return [Item(options["stream"], "skeleton", skel.stamp, skel, options["role"])]
+    return [Item(options["stream"], "skeleton", _stamp(skel.stamp, plain, data), skel, options["role"])]
+
+
+def _stamp(stamp: float, type_name: str, data: bytes) -> float:
+    """Return a received stamp that hdtfusion can publish and record again; a ProtocolError otherwise.
+
+    A negative stamp failed at the next DDS write (return code -3), and ``sec = 2^31 - 1,
+    nanosec = 999999999`` rounds to 2^31 s, past a ROS time, when encoded again.
+    """
+    try:
+        M.stamp_to_ros(stamp)
+    except HdtfusionError:
+        raise ProtocolError(f"{type_name}: the stamp {stamp!r} s is no ROS time hdtfusion can send on", data) from None
+    if stamp < 0:
+        raise ProtocolError(f"{type_name}: the stamp {stamp!r} s lies before 1970", data)
+    return stamp
 
 
 async def ros2_source(options: dict):
