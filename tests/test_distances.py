@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 from hypothesis import given
+from hypothesis import strategies as st
 
 import hdtfusion as hf
 
@@ -52,3 +53,28 @@ def test_bad_arguments():
         hf.rotation_distance(I, np.eye(4))
     with pytest.raises(hf.InputError, match="max_rotation"):
         hf.normalized_distance(I, I, max_rotation=0)
+
+
+@given(
+    transforms(),
+    transforms(max_translation=3.0),
+    st.floats(0.1, 10.0),
+    st.sampled_from([np.pi / 4, np.pi, 2 * np.pi]),
+    st.floats(0.05, 0.95),
+)
+def test_normalized_distance_is_the_distance_the_cluster_buffer_decides_with(a, b, mt, mr, c):
+    """It was not: the buffer took 2 acos|<q_a, q_b>| and normalized_distance the matrix atan2. Now one
+    kernel: the buffer's own distance equals it to the last bit, and a second transform joins the
+    first one's cluster exactly when normalized_distance says it is nearer than the threshold."""
+    buf = hf.ClusterBuffer(0.95, clustering_threshold=c, max_translation=mt, max_rotation=mr)
+    d = hf.normalized_distance(a, b, max_translation=mt, max_rotation=mr)
+    assert buf.distance(a, b) == d
+    buf.push(a, stamp=0.0)
+    buf.push(b, stamp=0.1)
+    assert [cl.size for cl in buf.clusters] == ([2] if d < c else [1, 1])
+
+
+def test_the_rotation_distance_keeps_its_precision_near_zero():
+    """2 acos|<q_a, q_b>| is 0 below about 1e-8 rad; the relative quaternion's atan2 is not."""
+    tiny = hf.Transform.from_quaternion([np.sin(5e-10), 0, 0, np.cos(5e-10)])
+    assert hf.rotation_distance(hf.Transform.identity(), tiny) == pytest.approx(1e-9, rel=1e-9)

@@ -40,6 +40,26 @@ def angle_of(rel: Quat) -> float:
     return 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), w)
 
 
+def translation_term(a: tuple[float, float, float], b: tuple[float, float, float], inv_t: float) -> float:
+    """Return ``min(|a - b| / max_translation, 1)``, ``inv_t = 1 / max_translation``: the distance's first term."""
+    dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+    d = math.sqrt(dx * dx + dy * dy + dz * dz) * inv_t
+    return d if d < 1.0 else 1.0
+
+
+def rotation_term(a: Quat, b: Quat, inv_r: float) -> float:
+    """Return ``min(angle(a, b) / max_rotation, 1)``, the angle by :func:`angle_of` (accurate near 0 and pi)."""
+    d = angle_of(relative(a, b)) * inv_r
+    return d if d < 1.0 else 1.0
+
+
+def normalized(
+    qa: Quat, ta: tuple[float, float, float], qb: Quat, tb: tuple[float, float, float], inv_t: float, inv_r: float
+) -> float:
+    """Return the normalized distance ``max(translation_term, rotation_term)`` of two transforms as floats."""
+    return max(translation_term(ta, tb, inv_t), rotation_term(qa, qb, inv_r))
+
+
 def blend(mean: Quat, q: Quat, W: float) -> Quat:
     r"""Nearest rotation to ``(R(q) + W R(mean)) / (1 + W)``: :func:`mean_step` written as a slerp.
 

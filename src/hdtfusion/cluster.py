@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
 
 import numpy as np
 
+from ._so3 import normalized, rotation_term, translation_term
 from ._validation import check_positive, check_stamp
 from .errors import InputError
 from .mean import TransformMean, check_weight
@@ -23,20 +23,6 @@ from .transform import Transform
 __all__ = ["Cluster", "ClusterBuffer"]
 
 log = logging.getLogger(__name__)
-
-
-def _translation_term(a: Sequence[float], b: Sequence[float], inv_t: float) -> float:
-    """Return the translation term of the normalized distance, ``min(|a - b| / max_translation, 1)``."""
-    dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
-    d = math.sqrt(dx * dx + dy * dy + dz * dz) * inv_t
-    return d if d < 1.0 else 1.0
-
-
-def _rotation_term(a: Sequence[float], b: Sequence[float], inv_r: float) -> float:
-    """Return the rotation term, ``min(2 acos|<a, b>| / max_rotation, 1)`` (the reference's formula)."""
-    dot = abs(a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3])
-    d = 2.0 * math.acos(dot if dot < 1.0 else 1.0) * inv_r
-    return d if d < 1.0 else 1.0
 
 
 class Cluster(TransformMean):
@@ -145,6 +131,28 @@ class ClusterBuffer:
         """Rotation (rad) that counts as distance 1."""
         return self._max_r
 
+    def distance(self, a: Transform, b: Transform) -> float:
+        """Return the normalized distance the buffer decides with, for two transforms.
+
+        A transform joins a cluster whose mean is at a distance under :attr:`clustering_threshold`.
+        It equals :func:`hdtfusion.normalized_distance` with this buffer's :attr:`max_translation`
+        and :attr:`max_rotation` (the same kernel, ``hdtfusion._so3.normalized``).
+
+        Parameters
+        ----------
+        a, b : Transform
+            The transforms.
+
+        Returns
+        -------
+        float
+            In ``[0, 1]``.
+        """
+        if not isinstance(a, Transform) or not isinstance(b, Transform):
+            raise InputError(f"Expected two hdtfusion.Transform, got {type(a).__name__} and {type(b).__name__}.")
+        qa, ta, qb, tb = a.as_quat_tuple(), a.as_translation_tuple(), b.as_quat_tuple(), b.as_translation_tuple()
+        return normalized(qa, ta, qb, tb, self._inv_t, self._inv_r)
+
     # --- state ----------------------------------------------------------------------------------
     @property
     def clusters(self) -> tuple[Cluster, ...]:
@@ -218,10 +226,10 @@ class ClusterBuffer:
         best = -1
         best_d = math.inf
         for i, c in enumerate(clusters):
-            dt = _translation_term(t, c._t, inv_t)
+            dt = translation_term(t, c._t, inv_t)
             if dt >= best_d:
                 continue
-            dr = _rotation_term(q, c._q, inv_r)
+            dr = rotation_term(q, c._q, inv_r)
             d = dt if dt > dr else dr
             if d < best_d:
                 best, best_d = i, d
@@ -241,7 +249,7 @@ class ClusterBuffer:
         # cluster that changed is one of them (a new cluster is >= c from every mean anyway).
         if len(clusters) >= 2 and (expired or (best <= 1 and clusters[best]._size > 1)):
             a, b = clusters[0], clusters[1]
-            if max(_translation_term(a._t, b._t, inv_t), _rotation_term(a._q, b._q, inv_r)) < self._c:
+            if max(translation_term(a._t, b._t, inv_t), rotation_term(a._q, b._q, inv_r)) < self._c:
                 del clusters[1]
 
     def _new_cluster(self, q: tuple[float, float, float, float], t: tuple[float, float, float], stamp: float) -> None:

@@ -2,9 +2,14 @@ r"""Distances between rigid transforms (docs/method.md, section 2).
 
 - translation distance :math:`d_t = \lVert t_a - t_b \rVert` (metres);
 - rotation distance :math:`d_r = 2\arccos\lvert\langle q_a, q_b\rangle\rvert \in [0, \pi]` (radians),
-  computed as :math:`\operatorname{atan2}(\lVert\text{skew}(R_a^\top R_b)\rVert, \operatorname{tr}(R_a^\top R_b) - 1)`,
-  the same angle without the loss of precision of ``arccos`` near 0;
+  computed as :math:`2\operatorname{atan2}(\lVert v\rVert, w)` of the relative quaternion
+  :math:`(v, w) = \pm\bar q_a q_b`, :math:`w \ge 0`: the same angle without the loss of precision
+  of ``arccos`` near 0;
 - normalized distance :math:`\max(\min(d_t/t_{max}, 1), \min(d_r/r_{max}, 1)) \in [0, 1]`.
+
+:func:`normalized_distance` is the distance the cluster buffer decides with, by the same two
+functions (``hdtfusion._so3.translation_term`` and ``rotation_term``) on the transforms'
+quaternions and translations as floats (:meth:`hdtfusion.ClusterBuffer.distance`).
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ import math
 
 import numpy as np
 
+from ._so3 import angle_of, normalized, relative
 from ._validation import check_positive
 from .errors import InputError
 from .transform import Transform
@@ -46,7 +52,7 @@ def translation_distance(a: Transform, b: Transform) -> float:
     5.0
     """
     a, b = _check_transform(a, "a"), _check_transform(b, "b")
-    return _translation_distance(a.translation, b.translation)
+    return math.dist(a.as_translation_tuple(), b.as_translation_tuple())
 
 
 def rotation_distance(a: Transform, b: Transform) -> float:
@@ -70,7 +76,7 @@ def rotation_distance(a: Transform, b: Transform) -> float:
     True
     """
     a, b = _check_transform(a, "a"), _check_transform(b, "b")
-    return _rotation_distance(a.rotation, b.rotation)
+    return angle_of(relative(a.as_quat_tuple(), b.as_quat_tuple()))
 
 
 def normalized_distance(
@@ -102,24 +108,6 @@ def normalized_distance(
     a, b = _check_transform(a, "a"), _check_transform(b, "b")
     mt = check_positive(max_translation, "max_translation")
     mr = check_positive(max_rotation, "max_rotation")
-    return _normalized(a.rotation, a.translation, b.rotation, b.translation, 1.0 / mt, 1.0 / mr)
-
-
-# --- fast kernels on raw arrays (no validation) ---------------------------------------------------
-
-
-def _translation_distance(ta: np.ndarray, tb: np.ndarray) -> float:
-    x, y, z = (ta - tb).tolist()
-    return math.sqrt(x * x + y * y + z * z)
-
-
-def _rotation_distance(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    (q00, q01, q02), (q10, q11, q12), (q20, q21, q22) = (Ra.T @ Rb).tolist()
-    sx, sy, sz = q21 - q12, q02 - q20, q10 - q01
-    return math.atan2(math.sqrt(sx * sx + sy * sy + sz * sz), q00 + q11 + q22 - 1.0)
-
-
-def _normalized(Ra: np.ndarray, ta: np.ndarray, Rb: np.ndarray, tb: np.ndarray, inv_mt: float, inv_mr: float) -> float:
-    dt = _translation_distance(ta, tb) * inv_mt
-    dr = _rotation_distance(Ra, Rb) * inv_mr
-    return max(min(dt, 1.0), min(dr, 1.0))
+    return normalized(
+        a.as_quat_tuple(), a.as_translation_tuple(), b.as_quat_tuple(), b.as_translation_tuple(), 1 / mt, 1 / mr
+    )

@@ -202,6 +202,21 @@ class Transform:
         """Unit quaternion ``(x, y, z, w)`` with ``w >= 0``, shape (4,)."""
         return _readonly(np.array(self.as_quat_tuple()))
 
+    def as_translation_tuple(self) -> tuple[float, float, float]:
+        """Return the translation ``(x, y, z)`` in Python floats, metres (cached; no array is made).
+
+        Returns
+        -------
+        tuple of 3 float
+            ``(x, y, z)``.
+        """
+        t = self._t3
+        if t is None:
+            x, y, z = self._translation.tolist()
+            t = (x, y, z)
+            object.__setattr__(self, "_t3", t)
+        return t
+
     def as_quat_tuple(self) -> tuple[float, float, float, float]:
         """Return the rotation as a unit quaternion ``(x, y, z, w)`` in Python floats.
 
