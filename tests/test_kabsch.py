@@ -154,7 +154,7 @@ def test_batch_kernel_matches_single():
     r[6] = m[6] * [1, -1, 1]  # ... mirrored: the best orthogonal fit is a reflection
     R, degenerate, d, rms = kabsch_rotations_batch(m, r, valid)
     assert degenerate.tolist() == [k == 5 for k in range(50)]
-    assert d[6] == -1.0
+    assert d[6] == 1.0  # planar: det H = 0, so the sign of its zero singular value is moot (+1)
     for k in range(50):
         if k == 5:
             continue

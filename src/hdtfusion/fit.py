@@ -10,24 +10,26 @@ One frame gives the reference points :math:`P` (markerless) and the moving point
    translation rows (at least 1);
 2. centres the rotation rows, :math:`m_i = q_i - \bar q`, :math:`r_i = p_i - \bar p`, and forms the
    cross-covariance :math:`H = \sum_i m_i r_i^\top = U \Sigma V^\top`;
-3. takes the Kabsch rotation :math:`R = V \operatorname{diag}(1, 1, d) U^\top`,
-   :math:`d = \operatorname{sign}\det(V U^\top)` (Kabsch 1976; the reflection case gives the
-   nearest proper rotation), refusing (near-)collinear points
-   (:math:`\sigma_2 \le 10^{-9}\sigma_1`);
+3. takes the Kabsch rotation, the proper rotation that maximises :math:`\operatorname{tr}(HR)`,
+   :math:`R = V \operatorname{diag}(1, 1, d) U^\top`, :math:`d = \operatorname{sign}\det(V U^\top)`
+   (Kabsch 1976; the reflection case gives the nearest proper rotation), as a unit quaternion:
+   the eigenvector of the largest eigenvalue :math:`\lambda_1 = \sigma_1 + \sigma_2 + d\sigma_3`
+   of Horn's symmetric :math:`4\times4` matrix :math:`N(H)` (:func:`quaternion_fits`), refusing
+   (near-)collinear points (:math:`\sigma_2 \le 10^{-9}\sigma_1`, from the eigenvalues too);
 4. the residual without computing it point by point:
-   :math:`\mathrm{rms}^2 = \bigl(\sum\lVert m_i\rVert^2 + \sum\lVert r_i\rVert^2
-   - 2(\sigma_1 + \sigma_2 + d\sigma_3)\bigr) / n`;
+   :math:`\mathrm{rms}^2 = \bigl(\sum\lVert m_i\rVert^2 + \sum\lVert r_i\rVert^2 - 2\lambda_1\bigr) / n`;
 5. the translation from the centroids of the translation rows,
    :math:`t = \bar p_t - R\,\bar q_t`;
 6. with flip detection, the *mirrored* fit: the same rows with the reference's left/right labels
-   swapped (a row permutation :math:`M`), :math:`H_m = \sum_i m_i (M r)_i^\top`. Its residual
-   needs only the singular values of :math:`H_m` and the sign of :math:`\det H_m`; its rotation is
-   computed only when the estimate-based test (:func:`flip_decision`) needs it.
+   swapped (a row permutation :math:`M`), :math:`H_m = \sum_i m_i (M r)_i^\top`, stacked with the
+   direct fits so that both go through the one rotation kernel at once.
 
-:func:`fit_frames` fits every frame of a recording in a few array operations (rotations by a scaled
-Newton polar iteration, an SVD for the frames it cannot take); :class:`FrameFitter` is the
-streaming path: :func:`fit_frames` on one frame, then the estimate-based flip test
-(:func:`estimate_flip`), which both paths share. :func:`hdtfusion.kabsch` uses the same rotation
+:func:`fit_frames` fits every frame of a recording in a few array operations, and
+:class:`FrameFitter` is the streaming path: :func:`fit_frames` on one frame, then the
+estimate-based flip test (:func:`estimate_flip`), which both paths share. A frame costs one
+eigendecomposition of two :math:`4\times4` matrices and a few dozen array operations; in a stack
+of 64 frames or more, the well-conditioned ones take a scaled Newton polar iteration instead, which
+is faster per frame (:func:`fit_covariances`). :func:`hdtfusion.kabsch` uses the same rotation
 kernel (:func:`rotations_from_covariances`).
 
 These are kernels: they take the arrays that the public entry points (:func:`hdtfusion.kabsch`,
@@ -66,14 +68,16 @@ __all__ = [
     "JointRows",
     "estimate_flip",
     "finite_rows",
+    "fit_covariances",
     "fit_frames",
     "flip_by_estimate",
     "flip_decision",
-    "kabsch_rms_batch",
     "kabsch_rotations_batch",
     "mirror_permutation",
     "mirrored_fit",
     "needs_estimate_check",
+    "quaternion_fits",
+    "rotation_matrices",
     "rotations_from_covariances",
 ]
 
@@ -254,8 +258,177 @@ def _batch_moments(
 _NEWTON_FROM = 64
 
 
+def _horn_map() -> np.ndarray:
+    r"""Return the linear map from :math:`H` (9 entries, row-major) to Horn's :math:`N` (16 entries).
+
+    With :math:`S_{ab} = H_{ab}`, the rows and columns of :math:`N` in the order :math:`(w, x, y, z)`
+    (Horn 1987, eq. 30 with the moving points first).
+    """
+    K = np.zeros((9, 4, 4))
+    x, y, z = 0, 1, 2
+    diag = {0: (1, 1, 1), 1: (1, -1, -1), 2: (-1, 1, -1), 3: (-1, -1, 1)}
+    for k, signs in diag.items():
+        for a, sign in zip((x, y, z), signs):
+            K[3 * a + a, k, k] = sign
+    off = {
+        (0, 1): ((1, y, z), (-1, z, y)),
+        (0, 2): ((1, z, x), (-1, x, z)),
+        (0, 3): ((1, x, y), (-1, y, x)),
+        (1, 2): ((1, x, y), (1, y, x)),
+        (1, 3): ((1, z, x), (1, x, z)),
+        (2, 3): ((1, y, z), (1, z, y)),
+    }
+    for (r, c), terms in off.items():
+        for sign, a, b in terms:
+            K[3 * a + b, r, c] = K[3 * a + b, c, r] = sign
+    return K.reshape(9, 16)
+
+
+def _rotation_map() -> np.ndarray:
+    r"""Return the linear map from the outer product :math:`q q^\top` (16 entries, xyzw) to :math:`R` (9 entries)."""
+    M = np.zeros((4, 4, 3, 3))
+    x, y, z, w = 0, 1, 2, 3
+    squares = {0: (1, -1, -1), 1: (-1, 1, -1), 2: (-1, -1, 1)}  # R_ii = w^2 + (signs) . (x^2, y^2, z^2)
+    for i, signs in squares.items():
+        M[w, w, i, i] = 1.0
+        for a, sign in zip((x, y, z), signs):
+            M[a, a, i, i] = sign
+    # R_ij = 2 (q_i q_j -+ w q_k): each product split over both halves of the symmetric outer product
+    pairs = {(0, 1): (x, y, z, -1), (1, 0): (x, y, z, 1), (0, 2): (x, z, y, 1), (2, 0): (x, z, y, -1)}
+    pairs.update({(1, 2): (y, z, x, -1), (2, 1): (y, z, x, 1)})
+    for (i, j), (a, b, k, sign) in pairs.items():
+        M[a, b, i, j] = M[b, a, i, j] = 1.0
+        M[w, k, i, j] = M[k, w, i, j] = sign
+    return M.reshape(16, 9)
+
+
+_HORN, _ROTATION = _horn_map(), _rotation_map()
+#: Horn's eigenvector is ``(w, x, y, z)``: these columns give ``(x, y, z, w)``.
+_XYZW = np.array([1, 2, 3, 0])
+
+
+def quaternion_fits(H: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""Kabsch rotations of cross-covariances ``H (T, 3, 3)`` as quaternions, in one eigendecomposition.
+
+    Horn's closed form (1987): the unit quaternion of the proper rotation maximising
+    :math:`\operatorname{tr}(H R)` is the eigenvector of the largest eigenvalue of the symmetric
+    :math:`4\times4` matrix :math:`N(H)`, a linear function of :math:`H`, and that eigenvalue is the
+    maximum, :math:`\lambda_1 = \sigma_1 + \sigma_2 + d\sigma_3` (:math:`d = \operatorname{sign}\det H`).
+    The eigenvalues are :math:`\sigma_1 + \sigma_2 + d\sigma_3 \ge \sigma_1 - \sigma_2 - d\sigma_3
+    \ge -\sigma_1 + \sigma_2 - d\sigma_3 \ge -\sigma_1 - \sigma_2 + d\sigma_3`, so
+    :math:`\sigma_1 = (\lambda_1 + \lambda_2)/2` and :math:`\sigma_2 = (\lambda_1 + \lambda_3)/2`
+    give the collinearity test without an SVD.
+
+    Parameters
+    ----------
+    H : ndarray, shape (T, 3, 3)
+        Cross-covariances :math:`\sum m_i r_i^\top` (moving, reference).
+
+    Returns
+    -------
+    quat_xyzw : ndarray, shape (T, 4)
+        Unit quaternions ``(x, y, z, w)``, ``w >= 0``.
+    trace : ndarray, shape (T,)
+        :math:`\lambda_1 = \max_R \operatorname{tr}(H R)`.
+    degenerate : ndarray of bool, shape (T,)
+        :math:`\sigma_2 \le` :data:`COLLINEAR_TOLERANCE` :math:`\sigma_1` (or no spread at all).
+    """
+    lam, vec = np.linalg.eigh((H.reshape(-1, 9) @ _HORN).reshape(-1, 4, 4))  # ascending
+    q = vec[:, _XYZW, 3]
+    q *= np.where(q[:, 3:4] < 0, -1.0, 1.0)
+    s1 = 0.5 * (lam[:, 3] + lam[:, 2])
+    s2 = 0.5 * (lam[:, 3] + lam[:, 1])
+    return q, lam[:, 3], ~(s1 > 0) | (s2 <= COLLINEAR_TOLERANCE * s1)
+
+
+def rotation_matrices(quat_xyzw: np.ndarray) -> np.ndarray:
+    """Return the rotation matrices ``(T, 3, 3)`` of unit quaternions ``(T, 4)`` (one matrix product, no check).
+
+    Parameters
+    ----------
+    quat_xyzw : ndarray, shape (T, 4)
+        Unit quaternions.
+
+    Returns
+    -------
+    ndarray, shape (T, 3, 3)
+        As above.
+    """
+    q = quat_xyzw
+    return ((q[:, :, None] * q[:, None, :]).reshape(-1, 16) @ _ROTATION).reshape(-1, 3, 3)
+
+
+def fit_covariances(
+    H: np.ndarray, rotations: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    r"""Kabsch rotations of cross-covariances ``H (T, 3, 3)``: quaternions, matrices, traces, degeneracy.
+
+    Every frame by :func:`quaternion_fits`, except, in a stack of at least 64, the well-conditioned
+    ones (:math:`\lvert\det H\rvert / \lVert H\rVert_F^3 > 10^{-6}`, which bounds
+    :math:`\sigma_3/\sigma_1` from below, and :math:`\det H > 0`): the rotation is then the
+    orthogonal polar factor of :math:`H^\top`, found by the scaled Newton iteration
+    :math:`X \leftarrow (\gamma X + \gamma^{-1} X^{-\top})/2` on element arrays, faster per frame
+    than an eigendecomposition. Both give the one rotation that maximises
+    :math:`\operatorname{tr}(H R)`. In such a stack, the frames ``rotations`` leaves out get their
+    trace and degeneracy alone, from the singular values (the eigenvalues of :math:`H^\top H`) and
+    :math:`d = \operatorname{sign}\det H`, and NaN rotations.
+
+    Parameters
+    ----------
+    H : ndarray, shape (T, 3, 3)
+        Cross-covariances.
+    rotations : ndarray of bool, shape (T,), optional
+        The frames whose rotation is wanted (default all).
+
+    Returns
+    -------
+    quat_xyzw : ndarray, shape (T, 4)
+        Unit quaternions, ``w >= 0``.
+    rotations : ndarray, shape (T, 3, 3)
+        The same rotations as matrices.
+    trace : ndarray, shape (T,)
+        :math:`\sigma_1 + \sigma_2 + d\sigma_3 = \operatorname{tr}(H R)`.
+    degenerate : ndarray of bool, shape (T,)
+        Coincident or (near-)collinear points.
+    """
+    T = H.shape[0]
+    if T < _NEWTON_FROM:  # a few frames (a live step): one eigendecomposition of them all
+        q, trace, degenerate = quaternion_fits(H)
+        return q, rotation_matrices(q), trace, degenerate
+    q, R = np.full((T, 4), np.nan), np.full((T, 3, 3), np.nan)
+    trace, degenerate = np.empty(T), np.zeros(T, dtype=bool)
+    wanted = np.arange(T)
+    if rotations is not None:
+        wanted = np.flatnonzero(rotations)
+        alone = np.flatnonzero(~rotations)
+        trace[alone], degenerate[alone] = _traces(H[alone])
+    Hw = H[wanted]
+    fro = np.sqrt(np.einsum("tij,tij->t", Hw, Hw))
+    good = wanted[np.linalg.det(Hw) > 1e-6 * fro**3]
+    X, ok = _polar_newton(np.ascontiguousarray(H[good].transpose(0, 2, 1)))
+    done = good[ok]
+    R[done] = X[ok]
+    q[done] = quat_xyzw_from_matrix(X[ok])
+    trace[done] = np.einsum("tij,tji->t", H[done], X[ok])
+    rest = np.setdiff1d(wanted, done, assume_unique=True)
+    if rest.size:
+        q[rest], trace[rest], degenerate[rest] = quaternion_fits(H[rest])
+        R[rest] = rotation_matrices(q[rest])
+    return q, R, trace, degenerate
+
+
+def _traces(H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r"""Return :math:`\sigma_1 + \sigma_2 + d\sigma_3` and the degeneracy of ``H (T, 3, 3)``, without a rotation."""
+    ev = np.linalg.eigvalsh(np.matmul(H.transpose(0, 2, 1), H))  # ascending: sigma^2
+    sig = np.sqrt(np.maximum(ev[:, ::-1], 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):  # a singular H: det 0 (or NaN), sign +1
+        d = np.where(np.linalg.det(H) < 0, -1.0, 1.0)
+    degenerate = ~(sig[:, 0] > 0) | (sig[:, 1] <= COLLINEAR_TOLERANCE * sig[:, 0])
+    return sig[:, 0] + sig[:, 1] + d * sig[:, 2], degenerate
+
+
 def rotations_from_covariances(H: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    r"""Kabsch rotations of cross-covariances ``H (T, 3, 3)`` (no validation).
+    r"""Kabsch rotations of cross-covariances ``H (T, 3, 3)`` (no validation; :func:`fit_covariances`).
 
     Parameters
     ----------
@@ -265,50 +438,20 @@ def rotations_from_covariances(H: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
     Returns
     -------
     rotations : ndarray, shape (T, 3, 3)
-        :math:`R = V \operatorname{diag}(1, 1, d) U^\top` for :math:`H = U \Sigma V^\top` (Kabsch
-        1976), the proper rotation that maximises :math:`\operatorname{tr}(H R)`.
+        The proper rotation that maximises :math:`\operatorname{tr}(H R)` (Kabsch 1976; for
+        :math:`H = U \Sigma V^\top`, :math:`R = V \operatorname{diag}(1, 1, d) U^\top`).
     degenerate : ndarray of bool, shape (T,)
         Coincident or (near-)collinear points: :math:`\sigma_2 \le` :data:`COLLINEAR_TOLERANCE`
         :math:`\sigma_1` (the rotation about their line is undetermined).
     d : ndarray, shape (T,)
-        The reflection sign :math:`\operatorname{sign}\det(V U^\top)`.
+        The reflection sign :math:`\operatorname{sign}\det H` (+1 for a singular one).
     singular_sum : ndarray, shape (T,)
         :math:`\sigma_1 + \sigma_2 + d\sigma_3 = \operatorname{tr}(H R)`.
-
-    Notes
-    -----
-    The rotation is the orthogonal polar factor of :math:`H^\top`, :math:`V U^\top`, when
-    :math:`\det H > 0`. For well-conditioned frames
-    (:math:`\lvert\det H\rvert / \lVert H\rVert_F^3 > 10^{-6}`, which bounds
-    :math:`\sigma_3/\sigma_1` from below) it is found by the scaled Newton iteration
-    :math:`X \leftarrow (\gamma X + \gamma^{-1} X^{-\top})/2` on element arrays, much faster than
-    one LAPACK SVD per frame; every other frame (reflections, ill-conditioned or collinear points),
-    and every frame of a stack of fewer than 64, goes through the SVD.
     """
-    T = H.shape[0]
-    R = np.empty((T, 3, 3))
-    d = np.ones(T)
-    degenerate = np.zeros(T, dtype=bool)
-    # a few frames (a live step): the SVD of each costs less than Newton's fixed number of array steps
-    if T >= _NEWTON_FROM:
-        fro = np.sqrt(np.einsum("tij,tij->t", H, H))
-        good = np.linalg.det(H) > 1e-6 * fro**3
-    else:
-        good = np.zeros(T, dtype=bool)
-    rest = np.flatnonzero(~good)
-    if good.any():
-        X, ok = _polar_newton(np.ascontiguousarray(H[good].transpose(0, 2, 1)))
-        idx = np.flatnonzero(good)
-        R[idx[ok]] = X[ok]
-        rest = np.concatenate([rest, idx[~ok]])
-    if rest.size:
-        u, sv, vt = np.linalg.svd(H[rest])
-        dd = np.where(np.linalg.det(u) * np.linalg.det(vt) < 0, -1.0, 1.0)
-        vt[:, 2, :] *= dd[:, None]
-        R[rest] = np.matmul(vt.transpose(0, 2, 1), u.transpose(0, 2, 1))
-        d[rest] = dd
-        degenerate[rest] = ~(sv[:, 0] > 0) | (sv[:, 1] <= COLLINEAR_TOLERANCE * sv[:, 0])
-    return R, degenerate, d, np.einsum("tij,tji->t", H, R)
+    _, R, trace, degenerate = fit_covariances(H)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.where(np.linalg.det(H) < 0, -1.0, 1.0)
+    return R, degenerate, d, trace
 
 
 def kabsch_rotations_batch(
@@ -368,38 +511,6 @@ def _polar_newton(X: np.ndarray, iterations: int = 12) -> tuple[np.ndarray, np.n
     out = np.stack(x, axis=1).reshape(-1, 3, 3)
     err = np.abs(np.matmul(out.transpose(0, 2, 1), out) - np.eye(3)).max(axis=(1, 2))
     return out, err < 1e-12
-
-
-def kabsch_rms_batch(moving: np.ndarray, reference: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    r"""Residual RMS of the best proper rotation for a stack of frames, without the rotation.
-
-    :math:`\sigma_i^2` are the eigenvalues of :math:`H^\top H` and :math:`d = \operatorname{sign}\det H`,
-    so :math:`E = \sum\lVert m_c\rVert^2 + \sum\lVert r_c\rVert^2 - 2(\sigma_1 + \sigma_2 + d\sigma_3)`.
-    Returns ``(rms, degenerate)`` as :func:`kabsch_rotations_batch` would: the mirrored test of
-    every frame needs only this.
-
-    Parameters
-    ----------
-    moving, reference : ndarray, shape (T, n, 3)
-        Rows, NaN where missing.
-    valid : ndarray of bool, shape (T, n)
-        The rows that count.
-
-    Returns
-    -------
-    rms : ndarray, shape (T,)
-        Residual RMS of each frame's best proper rotation, metres.
-    degenerate : ndarray of bool, shape (T,)
-        Frames with too few or collinear valid rows.
-    """
-    H, ss, inv_n = _batch_moments(moving, reference, valid)
-    ev = np.linalg.eigvalsh(np.matmul(H.transpose(0, 2, 1), H))  # ascending
-    sig = np.sqrt(np.maximum(ev[:, ::-1], 0.0))
-    with np.errstate(divide="ignore", invalid="ignore"):  # a singular H: det 0 (or NaN), sign +1
-        d = np.where(np.linalg.det(H) < 0, -1.0, 1.0)
-    rms = np.sqrt(np.maximum(ss - 2 * (sig[:, 0] + sig[:, 1] + d * sig[:, 2]), 0.0) * inv_n)
-    degenerate = ~(sig[:, 0] > 0) | (sig[:, 1] <= COLLINEAR_TOLERANCE * sig[:, 0])
-    return rms, degenerate
 
 
 def finite_rows(a: np.ndarray) -> np.ndarray:
@@ -472,8 +583,8 @@ class FrameFits:
     skip: np.ndarray  # (S,) int8
     flipped: np.ndarray  # (S,) bool
     maybe_flipped: np.ndarray  # (S,) bool
-    #: the mirrored fit's quaternion and rms, computed ahead for the maybe-flipped frames whose rms
-    #: is above FLIP_CHECK_RMS (the estimate-based test will need them); NaN elsewhere
+    #: the mirrored fit's rms of the maybe-flipped frames, and its quaternion where it was fitted
+    #: with the others (a short stack: all; a long one: those above FLIP_CHECK_RMS); NaN elsewhere
     mirrored_quat_xyzw: np.ndarray  # (S, 4)
     mirrored_rms: np.ndarray  # (S,)
 
@@ -517,36 +628,46 @@ def fit_frames(P: np.ndarray, Q: np.ndarray, n_rotation: int, mirror: np.ndarray
     n_pairs = okr.sum(axis=1)
     skip[(skip < 0) & (n_pairs < 3)] = code(SKIP_FEW_PAIRS)
     skip[(skip < 0) & ~okt.any(axis=1)] = code(SKIP_NO_TRANSLATION)
-    R, degenerate, _, rms = kabsch_rotations_batch(Q[:, :n], P[:, :n], okr)
-    skip[(skip < 0) & degenerate] = code(SKIP_COLLINEAR)
+    S = P.shape[0]
+    Qr, Pr = Q[:, :n], P[:, :n]
+    if mirror is None:
+        H, ss, inv_n = _batch_moments(Qr, Pr, okr)
+    else:  # the mirrored fit of every frame beside the direct one: one stack, one rotation kernel
+        okm = okq[:, :n] & okp[:, :n][:, mirror]
+        H, ss, inv_n = _batch_moments(
+            np.concatenate([Qr, Qr]), np.concatenate([Pr, np.take(Pr, mirror, axis=1)]), np.concatenate([okr, okm])
+        )
+    direct = None if mirror is None else np.arange(2 * S) < S  # the mirrored rotations: only where needed
+    q_all, R_all, trace, degenerate = fit_covariances(H, direct)
+    rms_all = np.sqrt(np.maximum(ss - 2 * trace, 0.0) * inv_n)
+    R, q = R_all[:S], q_all[:S]
+    skip[(skip < 0) & degenerate[:S]] = code(SKIP_COLLINEAR)
     wt = okt.astype(float)[:, None, :]
     cnt = np.maximum(wt.sum(axis=2), 1.0)
     cpt = np.matmul(wt, np.where(okt[..., None], P[:, n:], 0.0))[:, 0] / cnt
     cqt = np.matmul(wt, np.where(okt[..., None], Q[:, n:], 0.0))[:, 0] / cnt
-    t = cpt - np.einsum("sij,sj->si", R, cqt)
-    rms = np.where(skip < 0, rms, np.nan)
-    S = P.shape[0]
+    t = cpt - np.matmul(R, cqt[:, :, None])[:, :, 0]
+    rms = np.where(skip < 0, rms_all[:S], np.nan)
     flipped = np.zeros(S, dtype=bool)
     maybe = np.zeros(S, dtype=bool)
     q_m = np.full((S, 4), np.nan)
     rms_out = np.full(S, np.nan)
     if mirror is not None:
-        # the mirrored fit of every frame, and flip_decision's first, estimate-free test
-        okm = okq[:, :n] & okp[:, :n][:, mirror]
-        Pm = np.take(P[:, :n], mirror, axis=1)
-        rms_m, deg_m = kabsch_rms_batch(Q[:, :n], Pm, okm)
-        usable = (okm.sum(axis=1) >= 3) & ~deg_m & (skip < 0)
+        # flip_decision's first, estimate-free test; the mirrored fits kept for the estimate-based one
+        rms_m = rms_all[S:]
+        usable = (okm.sum(axis=1) >= 3) & ~degenerate[S:] & (skip < 0)
         alone = usable & (rms_m + FLIP_MARGIN < rms)
         skip[alone] = code(SKIP_MIRRORED)
         flipped[alone] = True
         maybe = usable & ~alone
-        # the frames that fit badly always get the estimate-based test: their mirrored rotations now
-        ahead = np.flatnonzero(maybe & (rms > FLIP_CHECK_RMS))
+        # a long stack fitted the mirrored traces alone: the frames that fit badly always get the
+        # estimate-based test, so their mirrored rotations now; the others' when the test asks
+        ahead = np.flatnonzero(maybe & np.isnan(q_all[S:, 0]) & (rms > FLIP_CHECK_RMS))
         if ahead.size:
-            Rm, _, _, rms_a = kabsch_rotations_batch(Q[ahead, :n], Pm[ahead], okm[ahead])
-            q_m[ahead] = quat_xyzw_from_matrix(Rm)
-            rms_out[ahead] = rms_a
-    return FrameFits(R, t, quat_xyzw_from_matrix(R), rms, n_pairs, skip, flipped, maybe, q_m, rms_out)
+            q_all[S + ahead] = quaternion_fits(H[S + ahead])[0]
+        q_m[maybe] = q_all[S:][maybe]
+        rms_out[maybe] = rms_m[maybe]
+    return FrameFits(R, t, q, rms, n_pairs, skip, flipped, maybe, q_m, rms_out)
 
 
 def estimate_flip(
@@ -557,7 +678,8 @@ def estimate_flip(
     The estimate-based flip test (:func:`flip_decision`'s second part) of frame ``i`` of ``fits``,
     fitted as ``q`` with ``rms``, against the estimate in force ``estimate_q``; ``P``, ``Q`` hold the
     frame's rows (``(S, n + n_t, 3)``). Only the frames ``fits.maybe_flipped`` marks can be flipped
-    this way; the mirrored rotation is taken from ``fits`` when it was computed ahead, else fitted.
+    this way; the mirrored rotation is taken from ``fits`` when it was computed with the others
+    (always in a short stack, for the frames that fit badly in a long one), else fitted.
 
     Parameters
     ----------
@@ -583,10 +705,9 @@ def estimate_flip(
     """
     if not fits.maybe_flipped[i] or not needs_estimate_check(q, rms, estimate_q):
         return False
-    if fits.mirrored_rms[i] == fits.mirrored_rms[i]:  # computed ahead, with the other badly fitting frames
-        x, y, z, w = fits.mirrored_quat_xyzw[i].tolist()
-        mirrored: tuple[Quat, float] | None = ((x, y, z, w), float(fits.mirrored_rms[i]))
-    else:  # the mirrored rotation is only needed here
+    x, y, z, w = fits.mirrored_quat_xyzw[i].tolist()
+    mirrored: tuple[Quat, float] | None = ((x, y, z, w), float(fits.mirrored_rms[i]))
+    if x != x:  # not fitted with the others: only needed here
         n = mirror.shape[0]
         mirrored = mirrored_fit(Q[i, :n], P[i, :n], mirror)
     return mirrored is not None and flip_by_estimate(q, rms, mirrored[0], mirrored[1], estimate_q)
