@@ -448,14 +448,19 @@ def test_rebas_negligible_level_counts_in_the_time_and_the_high_share():
     bent = dict(upright, trunk_flexion=np.array([0.0, 0.0, 70.0, np.nan]))
     r = E.reba(E.JointAngles(**bent))
     assert r.final[:2].tolist() == [1, 1] and r.risk_level[:2].tolist() == [0, 0] and r.final[3] == 0
+    assert r.risk_level[3] == E.NOT_SCORED and r.scored.tolist() == [True, True, True, False]
     stamps = np.arange(4.0)
-    levels = E.time_in_levels(r.risk_level, stamps, scored=r.final > 0)
-    assert (
-        levels[0] == (2.0, pytest.approx(2 / 3)) and E.unscored_seconds(r.risk_level, stamps, scored=r.final > 0) == 1.0
-    )
-    assert high_share(r.risk_level, stamps, r.final > 0) == pytest.approx(
-        levels.get(3, (0, 0))[1] + levels.get(4, (0, 0))[1]
-    )
+    # the plain call is right: it dropped "negligible" (and said {} of a neutral posture) before
+    levels = E.time_in_levels(r.risk_level, stamps)
+    assert levels == r.time_in_levels(stamps) == E.time_in_levels(r.risk_level, stamps, scored=r.final > 0)
+    assert levels[0] == (2.0, pytest.approx(2 / 3)) and E.unscored_seconds(r.risk_level, stamps) == 1.0
+    neutral = E.reba(E.JointAngles(**upright))
+    assert neutral.time_in_levels(stamps) == {0: (4.0, 1.0)}
+    rula = E.rula(E.JointAngles(**bent))
+    assert rula.action_level[3] == E.NOT_SCORED and sum(s for _, s in rula.time_in_levels(stamps).values()) == 1.0
+    zones = E.posture_zones(E.JointAngles(**bent))["trunk"]
+    assert zones[3] == E.NOT_SCORED and sum(s for _, s in E.time_in_levels(zones, stamps).values()) == 1.0
+    assert high_share(r.risk_level, stamps) == pytest.approx(levels.get(3, (0, 0))[1] + levels.get(4, (0, 0))[1])
     assert sum(share for _, share in levels.values()) == pytest.approx(1.0)
 
 

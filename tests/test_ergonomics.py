@@ -375,7 +375,7 @@ def test_iso_11226_zones():
 
 
 def test_time_in_levels_leaves_out_what_could_not_be_scored():
-    got = E.time_in_levels([1, 0, 2, 2, 2], [0.0, 1.0, 2.0, 3.0, 4.0])
+    got = E.time_in_levels([1, E.NOT_SCORED, 2, 2, 2], [0.0, 1.0, 2.0, 3.0, 4.0])
     assert got == {1: (1.0, 0.25), 2: (3.0, 0.75)}
     with pytest.raises(hf.InputError, match="same length"):
         E.time_in_levels([1, 2], [0.0])

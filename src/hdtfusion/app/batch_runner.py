@@ -171,7 +171,7 @@ def _wellbeing(path: str, out: Path, row: dict, workcell: dict | None, aligned: 
     write_wellbeing(result, out, source=str(path), plots=False, physiology=physiology, workcell=zones)
     if result is not None:
         row["rula_high_share"] = high_share(result.rula.action_level, result.stamps)
-        row["reba_high_share"] = high_share(result.reba.risk_level, result.stamps, result.reba.final > 0)
+        row["reba_high_share"] = high_share(result.reba.risk_level, result.stamps)
     t = physiology.hrv_whole.get("time")
     if t is not None:
         row["heart_rate_bpm"], row["rmssd_ms"] = t.mean_hr_bpm, t.rmssd_ms

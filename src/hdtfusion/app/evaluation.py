@@ -304,7 +304,9 @@ def evaluate_ergonomics(
         if not sel.any():
             continue
         by_activity[name] = {
-            which: {int(lvl): float(n * dt) for lvl, n in enumerate(np.bincount(s.action_level[sel])) if n and lvl}
+            which: {
+                int(lvl): float(n * dt) for lvl, n in enumerate(np.bincount(s.action_level[sel].clip(0))) if n and lvl
+            }
             for which, s in (("truth", rt), ("fused", rf))
         }
 

@@ -168,7 +168,8 @@ def high_share(levels: np.ndarray, stamps: np.ndarray, scored: np.ndarray | None
     """Return the share of the scored time in levels 3 and 4.
 
     Share of the scored time in action or risk levels 3 and 4 (``scored`` as for
-    :func:`hdtfusion.ergonomics.time_in_levels`: pass ``reba.final > 0`` for REBA's risk levels).
+    :func:`hdtfusion.ergonomics.time_in_levels`: by default the frames whose level is not
+    :data:`~hdtfusion.ergonomics.NOT_SCORED`).
 
     Parameters
     ----------
@@ -277,7 +278,7 @@ def _ergonomics(result: WellbeingResult, out: Path, plots: bool, files: list[Pat
         "",
         "### Time in each REBA risk level",
         "",
-        _level_table(result.reba.risk_level, t, _REBA_LEVELS, scored=result.reba.final > 0),
+        _level_table(result.reba.risk_level, t, _REBA_LEVELS),
         "",
         "### ISO 11226 posture zones (share of the time)",
         "",

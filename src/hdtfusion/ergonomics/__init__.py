@@ -39,7 +39,7 @@ defaults, never guessed. See docs/ergonomics.md.
 
 from __future__ import annotations
 
-from ._common import MIN_POSTURE_S, RAPID_CHANGE_DEG, RAPID_CHANGE_S, trailing_span
+from ._common import MIN_POSTURE_S, NOT_SCORED, RAPID_CHANGE_DEG, RAPID_CHANGE_S, trailing_span
 from ._tables import ABDUCTION_DEG, NEUTRAL_DEG, TWIST_DEG
 from .angles import JointAngles, joint_angles
 from .iso11226 import ZONES, posture_zones
@@ -51,6 +51,7 @@ __all__ = [
     "ABDUCTION_DEG",
     "MIN_POSTURE_S",
     "NEUTRAL_DEG",
+    "NOT_SCORED",
     "RAPID_CHANGE_DEG",
     "RAPID_CHANGE_S",
     "TWIST_DEG",

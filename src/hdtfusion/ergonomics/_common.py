@@ -209,6 +209,10 @@ def check_load(value: Any) -> float:
     return check_positive(value, "load_kg", allow_zero=True)
 
 
+#: The level of a frame that could not be scored (a joint missing) in RULA's action levels, REBA's
+#: risk levels and the ISO 11226 zones: every real level is >= 0 (REBA's 0 is "negligible").
+NOT_SCORED = -1
+
 #: Frames per block of a long series.
 BLOCK = 8192
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import all_finite
+from ._common import NOT_SCORED, all_finite
 from ._tables import NEUTRAL_DEG
 from .angles import JointAngles, check_angles
 
@@ -19,7 +19,8 @@ def posture_zones(angles: JointAngles) -> dict[str, np.ndarray]:
     """Return the ISO 11226 / EN 1005-4 zone of each posture, per frame.
 
     Per frame, the ISO 11226 / EN 1005-4 zone (1 acceptable, 2 conditional, 3 not recommended;
-    0 where not computable) of the trunk, the head and each upper arm.
+    :data:`~hdtfusion.ergonomics.NOT_SCORED` where not computable) of the trunk, the head and each
+    upper arm.
 
     Trunk: forward inclination up to 20° acceptable, 20-60° conditional, over 60°, backward
     (beyond :data:`NEUTRAL_DEG`) or a side bend over 10° not recommended. Head (neck flexion
@@ -45,11 +46,11 @@ def posture_zones(angles: JointAngles) -> dict[str, np.ndarray]:
 
     def arm(flex: np.ndarray, abd: np.ndarray) -> np.ndarray:
         elev = np.fmax(flex, abd)
-        return np.where(np.isfinite(flex), np.where(elev > 60, 3, np.where(elev > 20, 2, 1)), 0)
+        return np.where(np.isfinite(flex), np.where(elev > 60, 3, np.where(elev > 20, 2, 1)), NOT_SCORED)
 
     return {
-        "trunk": np.where(all_finite(tf, ts), trunk, 0),
-        "head": np.where(np.isfinite(nf), head, 0),
+        "trunk": np.where(all_finite(tf, ts), trunk, NOT_SCORED),
+        "head": np.where(np.isfinite(nf), head, NOT_SCORED),
         "upper_arm_left": arm(a.upper_arm_flexion_left, a.upper_arm_abduction_left),
         "upper_arm_right": arm(a.upper_arm_flexion_right, a.upper_arm_abduction_right),
     }

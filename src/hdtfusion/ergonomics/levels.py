@@ -28,9 +28,10 @@ def time_in_levels(levels: Any, stamps: Any, *, scored: Any = None) -> dict[int,
         frame for the median frame interval), so the seconds of all frames add up to the recording's
         duration plus one frame.
     scored : array_like of bool, shape (T,), optional
-        The frames that could be scored. Default ``levels != 0``: RULA's action levels and the ISO
-        11226 zones use 0 for "not computable". REBA's risk level 0 is a real level ("negligible",
-        final score 1): pass ``scored=reba.final > 0``.
+        The frames that could be scored. Default ``levels >= 0``: RULA's action levels, REBA's risk
+        levels and the ISO 11226 zones are :data:`~hdtfusion.ergonomics.NOT_SCORED` (-1) where a
+        frame could not be scored, so a plain call on any of them is right (REBA's 0, "negligible",
+        counts). ``scores.time_in_levels(stamps)`` does the same on a score result.
 
     Returns
     -------
@@ -43,7 +44,7 @@ def time_in_levels(levels: Any, stamps: Any, *, scored: Any = None) -> dict[int,
     --------
     >>> time_in_levels([1, 1, 2, 2], [0.0, 1.0, 2.0, 3.0])
     {1: (2.0, 0.5), 2: (2.0, 0.5)}
-    >>> time_in_levels([0, 0, 2, 2], [0.0, 1.0, 2.0, 3.0], scored=[False, True, True, True])
+    >>> time_in_levels([-1, 0, 2, 2], [0.0, 1.0, 2.0, 3.0])
     {0: (1.0, 0.3333333333333333), 2: (2.0, 0.6666666666666666)}
     """
     lv, dur, counted = _frame_seconds(levels, stamps, scored)
@@ -90,7 +91,7 @@ def _frame_seconds(levels: Any, stamps: Any, scored: Any) -> tuple[np.ndarray, n
     if st.size and (not np.all(np.isfinite(st)) or np.any(np.diff(st) < 0)):
         raise InputError("Expected finite, non-decreasing stamps.")
     if scored is None:
-        counted = lv != 0
+        counted = lv >= 0
     else:
         counted = np.asarray(scored)
         if counted.dtype != np.bool_ or counted.shape != lv.shape:

@@ -13,6 +13,7 @@ import numpy as np
 
 from ..errors import InputError
 from ._common import (
+    NOT_SCORED,
     RAPID_CHANGE_DEG,
     RAPID_CHANGE_S,
     all_finite,
@@ -108,7 +109,10 @@ def reba_table_c(score_a: Any, score_b: Any) -> np.ndarray:
 
 @dataclass(frozen=True)
 class RebaScores:
-    """REBA per frame, ``(T,)`` int arrays, 0 where not computable (sided parts as for RULA)."""
+    """REBA per frame, ``(T,)`` int arrays, 0 where not computable (sided parts as for RULA).
+
+    The risk level of a frame not scored is :data:`NOT_SCORED` (-1): REBA's level 0 is "negligible".
+    """
 
     trunk: np.ndarray
     neck: np.ndarray
@@ -127,6 +131,28 @@ class RebaScores:
     score_c: np.ndarray
     final: np.ndarray
     risk_level: np.ndarray
+
+    @property
+    def scored(self) -> np.ndarray:
+        """Which frames could be scored (every joint the score needs was there)."""
+        return self.final > 0
+
+    def time_in_levels(self, stamps: Any) -> dict[int, tuple[float, float]]:
+        """Return the seconds and share of the scored time at each risk level, 0 ("negligible") included.
+
+        Parameters
+        ----------
+        stamps : array_like, shape (T,)
+            Seconds.
+
+        Returns
+        -------
+        dict
+            ``{level: (seconds, share)}``; the shares add up to 1.
+        """
+        from .levels import time_in_levels
+
+        return time_in_levels(self.risk_level, stamps)
 
 
 def reba(
@@ -186,7 +212,9 @@ def reba(
         sc = out[14, i:j]  # 0 where not computable, else >= 1
         final = sc + act[i:j]
         risk = np.where(final >= 11, 4, np.where(final >= 8, 3, np.where(final >= 4, 2, np.where(final >= 2, 1, 0))))
-        write_scored(out[15:17, i:j], (final, risk), (sc > 0,) * 2)
+        ok = sc > 0
+        write_scored(out[15:16, i:j], (final,), (ok,))
+        out[16, i:j] = np.where(ok, risk, NOT_SCORED)
     return RebaScores(*out)
 
 

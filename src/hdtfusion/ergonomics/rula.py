@@ -13,6 +13,7 @@ import numpy as np
 
 from ..errors import InputError
 from ._common import (
+    NOT_SCORED,
     all_finite,
     blocks,
     check_load,
@@ -129,7 +130,7 @@ def _trunk_band(flex: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class RulaScores:
-    """RULA per frame, ``(T,)`` int arrays, 0 where not computable.
+    """RULA per frame, ``(T,)`` int arrays, 0 where not computable (the action level :data:`NOT_SCORED`).
 
     Sided parts have ``_left`` and ``_right``; the unsuffixed one is the worse side, and the grand score
     comes from the worse side.
@@ -154,6 +155,28 @@ class RulaScores:
     score_d: np.ndarray
     grand: np.ndarray
     action_level: np.ndarray
+
+    @property
+    def scored(self) -> np.ndarray:
+        """Which frames could be scored (every joint the score needs was there)."""
+        return self.grand > 0
+
+    def time_in_levels(self, stamps: Any) -> dict[int, tuple[float, float]]:
+        """Return the seconds and share of the scored time at each action level (see ``time_in_levels``).
+
+        Parameters
+        ----------
+        stamps : array_like, shape (T,)
+            Seconds.
+
+        Returns
+        -------
+        dict
+            ``{level: (seconds, share)}``; the shares add up to 1.
+        """
+        from .levels import time_in_levels
+
+        return time_in_levels(self.action_level, stamps)
 
 
 _RULA_FORCE = {"intermittent": (0, 1, 3), "static": (0, 2, 3), "repeated": (0, 2, 3), "shock": (3, 3, 3)}
@@ -233,7 +256,8 @@ def rula(
         sc, sd = sa + mu[i:j] + force_score, sb + mu[i:j] + force_score
         grand = _RULA_C[np.minimum(sc, 8) - 1, np.minimum(sd, 7) - 1]
         level = np.where(grand >= 7, 4, np.where(grand >= 5, 3, np.where(grand >= 3, 2, 1)))
-        write_scored(out[15:19, i:j], (sc, sd, grand, level), (ok,) * 4)
+        write_scored(out[15:18, i:j], (sc, sd, grand), (ok,) * 3)
+        out[18, i:j] = np.where(ok, level, NOT_SCORED)
     return RulaScores(*out)
 
 
