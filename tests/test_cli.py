@@ -772,3 +772,32 @@ def test_wellbeing_interrupted_before_any_file_leaves_no_empty_folder(recording,
     assert main(["wellbeing", str(recording), "-o", str(out), "-q"]) == 130
     assert f"{out} was not written; nothing was done yet" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("hidden", "argv", "extra"),
+    [
+        ("matplotlib", ["demo", "--duration", "30", "--out", "{tmp}/d"], "plots"),
+        ("zstandard", ["demo", "--duration", "30", "--no-plots", "--out", "{tmp}/d", "--mcap", "{tmp}/s.mcap"], "mcap"),
+        ("matplotlib", ["wellbeing", "{rec}", "-o", "{tmp}/w", "-q"], "plots"),
+        ("zstandard", ["align", "{rec}", "-o", "{tmp}/a.mcap", "-q"], "mcap"),
+    ],
+)
+def test_a_missing_extra_is_named_before_any_work(recording, tmp_path, hidden, argv, extra):
+    """In a core-only install, demo simulated and aligned before it failed on matplotlib, and
+    ``demo --no-plots --mcap`` wrote its report folder before it failed on zstandard (exit 2, and a
+    folder that blocked the rerun). Now the extra is named first and nothing is written."""
+    import subprocess
+    import sys
+
+    args = [a.format(tmp=tmp_path, rec=recording) for a in argv]
+    code = (
+        f"import sys; sys.modules[{hidden!r}] = None\n"  # the module cannot be imported, as when not installed
+        "from hdtfusion.app.cli import main\n"
+        f"sys.exit(main({args!r}))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert f'pip install "hdtfusion[{extra}]"' in proc.stderr and "Traceback" not in proc.stderr
+    assert "aligner:" not in proc.stdout + proc.stderr  # said once the work starts: it never did
+    assert list(tmp_path.iterdir()) == []

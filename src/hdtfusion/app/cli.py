@@ -76,8 +76,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
         workcell = Workcell.from_yaml(Path(args.workcell))
     quiet = args.json
-    if args.mcap:
-        from hdtfusion.adapters import mcap_io  # noqa: F401  (the extra is checked before the long part starts)
+    commands.check_extras(plots=not args.no_plots, mcap=bool(args.mcap))  # before the long part starts
     # every output is checked before the work (an existing one is refused), written whole, renamed when complete
     inputs = [args.workcell, args.config]
     target = SafeOutput(args.mcap, force=args.force, inputs=inputs) if args.mcap else None

@@ -38,6 +38,27 @@ def positive_seconds(text: str) -> float:
     return value
 
 
+def check_extras(*, plots: bool = False, mcap: bool = False) -> None:
+    """Refuse at once, naming the extra, when a command will need an optional dependency that is missing.
+
+    Before any work: the demo simulated and aligned for a minute before it failed on matplotlib,
+    and ``demo --no-plots --mcap`` wrote its report folder before it failed on zstandard.
+
+    Parameters
+    ----------
+    plots : bool
+        The command draws figures (matplotlib, the ``plots`` extra).
+    mcap : bool
+        The command writes an MCAP recording (zstandard, the ``mcap`` extra).
+    """
+    from ..errors import require
+
+    if plots:
+        require("matplotlib", "plots", "the figures (or pass --no-plots)")
+    if mcap:
+        require("zstandard", "mcap", "writing MCAP recordings")
+
+
 def _end_line(path) -> str | None:
     """Return a warning line when a recording did not end complete, or None."""
     from hdtfusion.adapters import mcap_io
@@ -160,6 +181,7 @@ def cmd_align(args: argparse.Namespace) -> int:
 
     from .align_job import align_recording
 
+    check_extras(mcap=True)
     config = hf.AlignerConfig.from_yaml(args.config) if args.config else hf.AlignerConfig()
 
     def job(partial):
@@ -216,6 +238,7 @@ def cmd_recover(args: argparse.Namespace) -> int:
     """Run ``hdtfusion recover``."""
     from hdtfusion.adapters import mcap_io
 
+    check_extras(mcap=True)
     n, code = _into_output(
         args,
         lambda p: mcap_io.recover(args.recording, p, progress=not args.quiet),
@@ -232,6 +255,7 @@ def cmd_convert(args: argparse.Namespace) -> int:
     """Run ``hdtfusion convert``."""
     from hdtfusion.adapters import xdf
 
+    check_extras(mcap=True)
     recording = xdf.read_xdf(args.recording)  # a bad file is refused before any output exists
     job = lambda p: xdf.convert(recording, p, progress=not args.quiet)  # noqa: E731
     counts, code = _into_output(args, job, "the streams converted", inputs=[args.recording])
@@ -307,6 +331,7 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
     from ..outputs import SafeFolder
     from .wellbeing import high_share, score_recording, write_wellbeing
 
+    check_extras(plots=not args.no_plots)
     out = Path(args.output)
     cell = None
     if args.workcell:

@@ -97,6 +97,10 @@ def _run(config_path, duration, output, force: bool, announce: bool, early: _Ear
     dur = duration if duration is not None else cfg.duration
     if dur is not None:
         dur = S.positive(dur, "--duration")
+    if cfg.output:  # the recording's compression, before any source or sink starts
+        from ..commands import check_extras
+
+        check_extras(mcap=True)
     inputs = [config_path, *cfg.input_paths()]  # the recording is never written over what the session reads
     target = SafeOutput(cfg.output, force=force, inputs=inputs) if cfg.output else None
     session = Session(dataclasses.replace(cfg, output=str(target.partial)) if target else cfg)
