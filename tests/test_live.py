@@ -930,3 +930,49 @@ def test_a_replay_leaves_out_a_frame_stamped_far_ahead_instead_of_sleeping_until
     assert s.stats["mcap_replay/inertial"].count == 200 and s.stats["mcap_replay/markerless"].count == 200
     assert s.ended == "complete"
     assert any("1 frame(s) of /xsens/skeleton stamped out of line left out" in r.getMessage() for r in caplog.records)
+
+
+def test_the_status_line_never_cuts_a_word_and_says_what_is_not_known_yet(monkeypatch):
+    """At 100 columns the line was exactly 100 characters, cut mid-word (``... | alig``), and showed
+    ``nan`` for HR, RMSSD and EDA for the first minute."""
+    cfg = {
+        "session": {"status": False, "wellbeing": {"physio_window_s": 60, "physio_step_s": 2}},
+        "sources": [{"kind": "sim", "speed": 10.0, "duration_s": 30.0}],
+    }
+
+    async def main():
+        async with live.Session(cfg) as s:
+            await s.wait()
+            return s, s.status_line()
+
+    s, full = asyncio.run(asyncio.wait_for(main(), 120))
+    assert "nan" not in full and "HR --" in full and "warming up" in full, full
+    monkeypatch.setattr(time, "time", lambda: s._last_ref_host + 0.5)  # "camera 0.5 s ago" in every form
+    words = {
+        w
+        for short in (False, True)
+        for streams in s._stream_parts()
+        for w in " | ".join([*streams, *s._indicator_parts(short)]).split()
+    }
+    for width in range(8, len(full) + 1, 3):
+        line = s.status_line(width)
+        assert len(line) <= width, (width, line)
+        assert set(line.removesuffix(" …").split()) <= words, (width, line)  # no word cut
+
+
+def test_a_status_line_to_a_file_is_plain_lines(tmp_path):
+    """With stderr redirected, the ``\\r\\x1b[K`` rewrites went to the file."""
+    import subprocess
+    import sys
+
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text("session: {duration: 2, status: true}\nsources:\n  - {kind: sim, speed: 20, duration_s: 30}\n")
+    with open(tmp_path / "err.txt", "w") as err:
+        proc = subprocess.run(
+            [sys.executable, "-m", "hdtfusion", "live", "--config", str(cfg)], stderr=err, stdout=subprocess.PIPE,
+            timeout=120,
+        )  # fmt: skip
+    assert proc.returncode == 0
+    text = (tmp_path / "err.txt").read_text()
+    assert "\r" not in text and "\x1b[" not in text
+    assert any("align" in ln and " | " in ln for ln in text.splitlines()), text

@@ -178,6 +178,11 @@ class ErgonomicsMonitor:
         return items
 
 
+def _shown(value: float, spec: str, unit: str = "") -> str:
+    """Return ``value`` formatted with its unit, or ``--`` when it is not known (NaN)."""
+    return "--" if value != value else f"{value:{spec}}{unit}"
+
+
 class PhysioMonitor:
     """Windowed HRV and EDA of a live session's physiological streams.
 
@@ -306,9 +311,20 @@ class PhysioMonitor:
         parts = []
         h, e = self.last.get("hrv"), self.last.get("eda")
         if h:
-            hr, rmssd = f"HR {h['heart_rate_bpm']:.0f}", f"RMSSD {h['rmssd_ms']:.0f} ms"
-            parts.append(f"{hr} {rmssd}" if short else f"hrv: {hr} bpm, {rmssd}")
+            warm = self._warming(self._hrv)
+            hr, rmssd = f"HR {_shown(h['heart_rate_bpm'], '.0f')}", f"RMSSD {_shown(h['rmssd_ms'], '.0f', ' ms')}"
+            parts.append(f"{hr} {rmssd}{warm}" if short else f"hrv: {hr} bpm, {rmssd}{warm}")
         if e:
-            tonic, rate = f"{e['tonic_uS']:.2f} µS", f"{e['scr_rate_per_min']:.1f}"
-            parts.append(f"EDA {tonic} {rate}/min" if short else f"eda: tonic {tonic}, {rate} SCR/min")
+            warm = self._warming(self._eda)
+            tonic, rate = _shown(e["tonic_uS"], ".2f", " µS"), _shown(e["scr_rate_per_min"], ".1f")
+            parts.append(f"EDA {tonic} {rate}/min{warm}" if short else f"eda: tonic {tonic}, {rate} SCR/min{warm}")
         return " | ".join(parts)
+
+    @staticmethod
+    def _warming(windows: dict) -> str:
+        """Return `` (warming up 23/54 s)`` while a window's data cover less than it needs, else ``""``."""
+        for w in windows.values():
+            if w.warming_up is not None:
+                have, need = w.warming_up
+                return f" (warming up {have:.0f}/{need:.0f} s)"
+        return ""

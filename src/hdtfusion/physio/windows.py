@@ -214,6 +214,17 @@ class _Window:
         """Time between results (s)."""
         return self._steps.step_s
 
+    @property
+    def warming_up(self) -> tuple[float, float] | None:
+        """Return ``(seconds covered, seconds needed)`` while the window has too little data, else None.
+
+        The data since the stream's start or its last gap longer than the window; their span must
+        reach :data:`MIN_COVERAGE` of the window (54 s of a minute).
+        """
+        st = self._steps
+        have, need = st.last_stamp - st.since, MIN_COVERAGE * st.window_s
+        return (have, need) if 0 <= have < need else None
+
     def _covered(self, t: float) -> bool:
         """Whether the data reach back :data:`MIN_COVERAGE` of the window from the boundary ``t``."""
         return t - self._steps.since >= MIN_COVERAGE * self.window_s

@@ -120,8 +120,8 @@ def _run(config_path, duration, output, force: bool, announce: bool, early: _Ear
             try:
                 await s.wait(dur, status=cfg.status)
             finally:
-                if cfg.status:
-                    print(file=sys.stderr)
+                if cfg.status:  # the end of the line rewritten in place; to a file, the last line
+                    print("" if sys.stderr.isatty() else s.status_line(), file=sys.stderr)
 
     try:
         asyncio.run(main())

@@ -108,6 +108,7 @@ class Session:
         #: their stamps (paired with the inertial samples there were, as the stream's end pairs them).
         self.unwaited = 0
         self._start = time.time()
+        self._last_plain = -math.inf
         self._duration: float | None = None
         self._signal: str | None = None
         #: The recording's :class:`~hdtfusion.outputs.SafeOutput` when :func:`run` made the session.
@@ -389,14 +390,15 @@ class Session:
         str
             The line.
         """
-        line = ""
+        parts: list[str] = []
         for short in (False, True):
             keep = self._indicator_parts(short)
             for streams in self._stream_parts():
-                line = " | ".join([*streams, *keep])
+                parts = [*streams, *keep]
+                line = " | ".join(parts)
                 if width is None or len(line) <= width:
                     return line
-        return line if width is None else line[:width]
+        return _fit(parts, width or 0)
 
     def _indicator_parts(self, short: bool) -> list[str]:
         """Return the indicators' part of the status line, in full or in short."""
@@ -463,10 +465,42 @@ class Session:
                 return
             if duration is not None and time.monotonic() - t0 >= duration:
                 return
-            if status:  # one row of the terminal, rewritten in place (never wrapped onto a second row)
-                width = shutil.get_terminal_size((100, 24)).columns - 1
-                print("\r\x1b[K" + self.status_line(width), end="", file=sys.stderr, flush=True)
+            if status:
+                self._show_status()
             await asyncio.sleep(0.25)
+
+    #: Seconds between two status lines when stderr is not a terminal (a file or a pipe).
+    PLAIN_STATUS_S = 10.0
+
+    def _show_status(self) -> None:
+        """Rewrite the status line in place on a terminal (one row, never wrapped); else a plain line at times."""
+        if sys.stderr.isatty():
+            width = shutil.get_terminal_size((100, 24)).columns - 1
+            print("\r\x1b[K" + self.status_line(width), end="", file=sys.stderr, flush=True)
+            return
+        now = time.monotonic()
+        if now - self._last_plain >= self.PLAIN_STATUS_S:
+            line = self.status_line()
+            if line:  # nothing to say before the first items
+                self._last_plain = now
+                print(line, file=sys.stderr, flush=True)
+
+
+def _fit(parts: list[str], width: int) -> str:
+    """Return the parts joined by `` | `` as far as whole ones fit in ``width``, then ``…`` (a word is never cut)."""
+    line = ""
+    for p in parts:
+        longer = f"{line} | {p}" if line else p
+        if len(longer) > width - 2:
+            break
+        line = longer
+    if not line:  # not even the first part: its words that fit
+        for word in parts[0].split(" ") if parts else []:
+            longer = f"{line} {word}" if line else word
+            if len(longer) > width - 2:
+                break
+            line = longer
+    return f"{line} …" if line else "…"[:width]
 
 
 class Fanout:
