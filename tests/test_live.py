@@ -976,3 +976,29 @@ def test_a_status_line_to_a_file_is_plain_lines(tmp_path):
     text = (tmp_path / "err.txt").read_text()
     assert "\r" not in text and "\x1b[" not in text
     assert any("align" in ln and " | " in ln for ln in text.splitlines()), text
+
+
+def test_a_workcell_in_a_frame_no_skeleton_is_in_is_refused_before_the_session_starts(tmp_path, capsys):
+    """With ``frame: world`` and no such frame the session started, logged an ERROR over the status
+    line and ran on without a workcell, exit 0."""
+    from hdtfusion.app.cli import main
+
+    zone = "{name: a, kind: station, polygon: [[0, 0], [1, 0], [1, 1]]}"
+    out = tmp_path / "o.mcap"
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text(
+        f"session: {{duration: 2, status: false, output: {out}}}\nsources:\n  - {{kind: sim, speed: 20}}\n"
+        f"workcell: {{frame: world, zones: [{zone}]}}\n"
+    )
+    assert main(["live", "--config", str(cfg)]) == 2
+    err = capsys.readouterr().err
+    assert "the zones are in frame 'world'" in err and "workcell.frame" in err and err.count("\n") == 1, err
+    assert not out.exists() and not list(tmp_path.glob("*.partial*"))
+    rec = tmp_path / "r.mcap"
+    with mcap_io.Recorder(rec) as w:
+        for k in range(3):
+            w.write_skeleton("/markerless/skeleton", hf.Skeleton(np.arange(32), np.zeros((32, 3)), 1.0 + k, "cam_x"))
+            w.write_skeleton("/xsens/skeleton", hf.Skeleton(np.arange(1, 24), np.zeros((23, 3)), 1.0 + k, "xsens"))
+    ok = {"sources": [{"kind": "mcap_replay", "path": str(rec)}], "workcell": {"frame": "cam_x", "zones": [
+        {"name": "a", "kind": "station", "polygon": [[0, 0], [1, 0], [1, 1]]}]}}  # fmt: skip
+    assert live.LiveConfig.from_dict(ok).workcell.frame == "cam_x"  # the replayed skeletons' frame

@@ -89,7 +89,15 @@ def _check_replay(options: dict, key: str) -> dict:
     return opts
 
 
+def _replay_frames(options: dict) -> set[str]:
+    """Return the frame of the recording's first reference skeleton (the replay's reference frame)."""
+    ref_t, _ = guess_skeleton_topics(options["path"], options.get("reference_topic"), options.get("moving_topic"))
+    first = next(iter(read_skeletons(options["path"], ref_t)), None)
+    return set() if first is None else {first.frame_id}
+
+
 replay_source.check_options = _check_replay  # type: ignore[attr-defined]
+replay_source.frames = _replay_frames  # type: ignore[attr-defined]
 
 
 class MessageSink:

@@ -103,8 +103,11 @@ class LiveConfig:
             workcell = Workcell.from_dict(data["workcell"])
         sess = _session_section(data.get("session") or {})
         sinks = _sink_options(sess)
+        sources = _source_specs(data.get("sources"), sess)
+        if workcell is not None:
+            _check_workcell_frame(workcell.frame, sources)
         return cls(
-            _source_specs(data.get("sources"), sess),
+            sources,
             _aligner(data.get("aligner", "lab_default")),
             sess.get("duration"),
             sess.get("output"),
@@ -183,6 +186,31 @@ def _aligner(data: Any) -> AlignerConfig:
         return AlignerConfig.from_dict(data)
     except ConfigError as exc:
         raise ConfigError(exc.message, key=f"aligner.{exc.key}" if exc.key else "aligner") from exc
+
+
+def _check_workcell_frame(frame: str, sources: tuple[SourceSpec, ...]) -> None:
+    """Refuse a workcell whose frame no reference skeleton of the session will be in.
+
+    A live session places the zones in the reference skeleton's frame: ``camera``, a source's
+    ``frame_id`` option, or the frame of the skeletons a replayed recording holds (a source's
+    ``frames(options)``). Before, ``frame: world`` started the session and logged an error over the
+    status line at the first frame.
+    """
+    if frame == "camera":
+        return
+    known = {"camera"}
+    for spec in sources:
+        if isinstance(spec.options.get("frame_id"), str):
+            known.add(spec.options["frame_id"])
+        frames = getattr(source_factory(spec.kind, spec.name), "frames", None)
+        if frames is not None:
+            known |= set(frames(spec.options))
+    if frame not in known:
+        raise ConfigError(
+            f"the zones are in frame {frame!r}, which no reference skeleton of this session is in; a live session "
+            f"places them in the reference skeleton's frame: one of {sorted(known)}",
+            key="workcell.frame",
+        )
 
 
 def _source_specs(raw: Any, sess: Mapping) -> tuple[SourceSpec, ...]:
