@@ -18,6 +18,7 @@ from .. import __version__
 from ..errors import HdtfusionError
 from . import commands, logs
 from .commands import positive_seconds
+from .extras import check_extras
 from .ros2_commands import add_ros2
 
 
@@ -76,7 +77,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
         workcell = Workcell.from_yaml(Path(args.workcell))
     quiet = args.json
-    commands.check_extras(plots=not args.no_plots, mcap=bool(args.mcap))  # before the long part starts
+    check_extras(plots=not args.no_plots, mcap=bool(args.mcap))  # before the long part starts
     # every output is checked before the work (an existing one is refused), written whole, renamed when complete
     inputs = [args.workcell, args.config]
     target = SafeOutput(args.mcap, force=args.force, inputs=inputs) if args.mcap else None

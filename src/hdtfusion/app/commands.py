@@ -8,6 +8,7 @@ import sys
 from datetime import datetime, timezone
 
 from ..outputs import ended_normally
+from .extras import check_extras
 
 
 def _fmt_time(t: float) -> str:
@@ -36,27 +37,6 @@ def positive_seconds(text: str) -> float:
     if not math.isfinite(value) or value <= 0:
         raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text!r}")
     return value
-
-
-def check_extras(*, plots: bool = False, mcap: bool = False) -> None:
-    """Refuse at once, naming the extra, when a command will need an optional dependency that is missing.
-
-    Before any work: the demo simulated and aligned for a minute before it failed on matplotlib,
-    and ``demo --no-plots --mcap`` wrote its report folder before it failed on zstandard.
-
-    Parameters
-    ----------
-    plots : bool
-        The command draws figures (matplotlib, the ``plots`` extra).
-    mcap : bool
-        The command writes an MCAP recording (zstandard, the ``mcap`` extra).
-    """
-    from ..errors import require
-
-    if plots:
-        require("matplotlib", "plots", "the figures (or pass --no-plots)")
-    if mcap:
-        require("zstandard", "mcap", "writing MCAP recordings")
 
 
 def _end_line(path) -> str | None:

@@ -26,6 +26,7 @@ from ._common import (
     lower_arm_score,
     sided,
     table_index,
+    time_in_levels,
     trailing_span,
     upper_arm_score,
     write_scored,
@@ -150,8 +151,6 @@ class RebaScores:
         dict
             ``{level: (seconds, share)}``; the shares add up to 1.
         """
-        from .levels import time_in_levels
-
         return time_in_levels(self.risk_level, stamps)
 
 

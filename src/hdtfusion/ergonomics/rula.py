@@ -25,6 +25,7 @@ from ._common import (
     lower_arm_score,
     sided,
     table_index,
+    time_in_levels,
     upper_arm_score,
     write_scored,
 )
@@ -174,8 +175,6 @@ class RulaScores:
         dict
             ``{level: (seconds, share)}``; the shares add up to 1.
         """
-        from .levels import time_in_levels
-
         return time_in_levels(self.action_level, stamps)
 
 

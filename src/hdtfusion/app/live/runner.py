@@ -98,7 +98,7 @@ def _run(config_path, duration, output, force: bool, announce: bool, early: _Ear
     if dur is not None:
         dur = S.positive(dur, "--duration")
     if cfg.output:  # the recording's compression, before any source or sink starts
-        from ..commands import check_extras
+        from ..extras import check_extras
 
         check_extras(mcap=True)
     inputs = [config_path, *cfg.input_paths()]  # the recording is never written over what the session reads
