@@ -801,3 +801,30 @@ def test_a_missing_extra_is_named_before_any_work(recording, tmp_path, hidden, a
     assert f'pip install "hdtfusion[{extra}]"' in proc.stderr and "Traceback" not in proc.stderr
     assert "aligner:" not in proc.stdout + proc.stderr  # said once the work starts: it never did
     assert list(tmp_path.iterdir()) == []
+
+
+def test_wellbeing_gives_the_relative_heart_rate_and_the_cardiovascular_load(recording, tmp_path, capsys):
+    """%HRR per window in hrv.csv, and its mean over the recording in the report, against the 30 %
+    limit of an eight-hour day; not computed (and said why) without a maximal heart rate."""
+    import csv
+
+    from hdtfusion import physio
+
+    out = tmp_path / "wb"
+    argv = ["wellbeing", str(recording), "-o", str(out), "-q", "--no-plots", "--hr-rest", "62", "--age", "40"]
+    assert main(argv) == 0
+    rows = list(csv.DictReader(open(out / "hrv.csv")))
+    hr = np.array([float(r["heart_rate_bpm"]) for r in rows])
+    hrr = np.array([float(r["hrr_pct"]) for r in rows])
+    np.testing.assert_allclose(hrr, 100 * (hr - 62) / (180 - 62), rtol=1e-6, atol=1e-5, equal_nan=True)
+    report = (out / "report.md").read_text()
+    load = physio.cardiovascular_load(hrr)
+    assert f"is **{load:.1f} %**" in report and "HR_rest 62 bpm (given)" in report
+    assert "HR_max 180 bpm (208 - 0.7 x age 40 (Tanaka))" in report and "limit of 30 %" in report
+    plain = tmp_path / "plain"
+    assert main(["wellbeing", str(recording), "-o", str(plain), "-q", "--no-plots"]) == 0
+    assert "Relative heart rate (%HRR): not computed" in (plain / "report.md").read_text()
+    assert "hrr_pct" not in (plain / "hrv.csv").read_text().splitlines()[0]
+    capsys.readouterr()
+    assert main([*argv[:-4], "--hr-rest", "90", "--hr-max", "80"]) == 2  # refused before the work
+    assert "Expected `hr_max` above `hr_rest`" in capsys.readouterr().err

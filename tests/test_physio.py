@@ -10,6 +10,7 @@ from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
 import hdtfusion as hf
+from hdtfusion import physio
 from hdtfusion.app.sim.physiology import SCR_PEAK_S, beat_series, ecg_from_beats, eda_signal
 from hdtfusion.physio import clean_rr, eda_components, hrv_frequency, hrv_time, r_peaks, scr_peaks
 from hdtfusion.physio.ecg import RELEARN_S
@@ -1231,3 +1232,40 @@ def test_an_eda_window_gives_the_same_results_however_its_samples_are_cut(cuts, 
     b = joined.push(eda[chunks[0]], stamps[chunks[0]]) + joined.push(eda[rest], stamps[rest])
     assert len(a) == len(b) > 20
     np.testing.assert_equal([vars(r) for r in a], [vars(r) for r in b])  # (NaN equal to NaN)
+
+
+@given(
+    hr=st.lists(st.floats(30, 220), min_size=1, max_size=20),
+    rest=st.floats(35, 90),
+    reserve=st.floats(40, 150),
+)
+def test_the_relative_heart_rate_is_the_share_of_the_reserve(hr, rest, reserve):
+    top = rest + reserve
+    if top > 300:
+        return
+    got = physio.relative_heart_rate(hr, hr_rest=rest, hr_max=top)
+    np.testing.assert_allclose(got, [100 * (h - rest) / (top - rest) for h in hr], rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(physio.relative_heart_rate([rest, top], hr_rest=rest, hr_max=top), [0, 100], atol=1e-9)
+    assert physio.cardiovascular_load(got) == pytest.approx(float(np.mean(got)))
+
+
+def test_resting_and_maximal_heart_rates_and_their_refusals():
+    assert physio.max_heart_rate(40) == 180.0 and physio.max_heart_rate(20) == pytest.approx(194.0)
+    rng = np.random.default_rng(4)
+    t = np.arange(0.0, 3600.0, 5.0)
+    hr = 80 + 10 * np.sin(t / 600) + rng.normal(0, 2, t.size)
+    hr[rng.uniform(size=t.size) < 0.1] = np.nan
+    brute = min(
+        float(np.nanmedian(hr[(t >= s) & (t < s + 300)])) for s in t if s + 300 <= t[-1] + 1e-9
+    )  # every span that starts at a sample and lies in the recording
+    assert physio.resting_heart_rate(hr, t) == brute
+    assert math.isnan(physio.resting_heart_rate(hr[:10], t[:10]))  # under 5 minutes
+    for bad in (
+        lambda: physio.relative_heart_rate([70], hr_rest=80, hr_max=80),
+        lambda: physio.relative_heart_rate([70], hr_rest=60, hr_max=400),
+        lambda: physio.relative_heart_rate([np.inf], hr_rest=60, hr_max=180),
+        lambda: physio.max_heart_rate(5),
+        lambda: physio.resting_heart_rate([70, 70], [1.0, 0.0]),
+    ):
+        with pytest.raises(hf.InputError):
+            bad()

@@ -55,6 +55,7 @@ MODULES = [
     "hdtfusion.physio.windows",
     "hdtfusion.physio.quality",
     "hdtfusion.physio.nonlinear",
+    "hdtfusion.physio.workload",
     "hdtfusion.physio.evaluation",
     "hdtfusion.ergonomics.angles",
     "hdtfusion.ergonomics.rula",

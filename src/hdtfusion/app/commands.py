@@ -28,6 +28,17 @@ def positive_int(text: str) -> int:
     return value
 
 
+def positive_float(text: str) -> float:
+    """Parse a finite number > 0 (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return value
+
+
 def positive_seconds(text: str) -> float:
     """Return an argparse type: a number of seconds > 0."""
     try:
@@ -312,6 +323,7 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
     from .wellbeing import high_share, score_recording, write_wellbeing
 
     check_extras(plots=not args.no_plots)
+    _check_heart(args)
     out = Path(args.output)
     cell = None
     if args.workcell:
@@ -322,8 +334,9 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
     folder = SafeFolder(out, force=args.force, inputs=[args.recording, args.workcell])
     try:
         with folder:
+            heart = {"hr_rest": args.hr_rest, "hr_max": args.hr_max, "age": args.age}
             result, physiology, why = score_recording(
-                args.recording, moving_topic=args.moving_topic, step_s=args.step, progress=not args.quiet
+                args.recording, moving_topic=args.moving_topic, step_s=args.step, progress=not args.quiet, heart=heart
             )
             if result is None:
                 print(f"no ergonomics: {why}", file=sys.stderr)
@@ -367,6 +380,17 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
         print(f"floor extent of the pelvis track: {zones.extent}", file=sys.stderr)  # to measure the polygons
     print("; ".join(said) + "; wrote " + ", ".join(str(f) for f in files))
     return 0
+
+
+def _check_heart(args: argparse.Namespace) -> None:
+    """Refuse, before any work, heart rates the relative heart rate cannot take (as it would after it)."""
+    from .. import physio
+
+    if args.age is not None:
+        physio.max_heart_rate(args.age)
+    top = args.hr_max if args.hr_max is not None else (physio.max_heart_rate(args.age) if args.age else None)
+    if top is not None:
+        physio.relative_heart_rate([], hr_rest=args.hr_rest or min(top / 2, 60.0), hr_max=top)
 
 
 def cmd_polar(args: argparse.Namespace) -> int:
@@ -538,6 +562,18 @@ def _add_wellbeing(sub) -> None:
     wb.add_argument("--moving-topic", metavar="T", help="the inertial skeleton topic (guessed when not given)")
     wb.add_argument("--step", type=positive_seconds, default=1.0, metavar="S", help="seconds per table row (1)")
     wb.add_argument("--no-plots", action="store_true", help="skip the figures")
+    wb.add_argument(
+        "--hr-rest",
+        type=positive_float,
+        metavar="BPM",
+        help="resting heart rate for the relative heart rate (default: the lowest 5-minute median of the recording)",
+    )
+    wb.add_argument(
+        "--hr-max", type=positive_float, metavar="BPM", help="maximal heart rate for the relative heart rate (%%HRR)"
+    )
+    wb.add_argument(
+        "--age", type=positive_float, metavar="YEARS", help="age, for the maximal heart rate 208 - 0.7 x age (Tanaka)"
+    )
     wb.add_argument(
         "--workcell",
         metavar="YAML",

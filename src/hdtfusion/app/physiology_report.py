@@ -48,6 +48,12 @@ class PhysiologyResult:
     #: Samples left out (RR values that are not seconds) or filled in from their neighbours (ECG and
     #: EDA samples that are not finite), by topic.
     masked: Counter[str] = field(default_factory=Counter)
+    #: The relative heart rate's ends (bpm) and where they came from ("given", "the lowest 5-minute
+    #: median", "Tanaka from age 40"); NaN and "" when not known (then no ``hrr_pct``).
+    hr_rest: float = float("nan")
+    hr_rest_from: str = ""
+    hr_max: float = float("nan")
+    hr_max_from: str = ""
 
     def __bool__(self) -> bool:
         """Tell whether there is any physiology."""
@@ -112,6 +118,9 @@ def physiology_of_recording(
     progress: bool = True,
     signals: dict[str, list[dict]] | None = None,
     kinds: dict[str, str] | None = None,
+    hr_rest: float | None = None,
+    hr_max: float | None = None,
+    age: float | None = None,
 ) -> PhysiologyResult:
     """HRV and EDA of a recording, windowed and whole; empty (false) when it has no such stream.
 
@@ -133,6 +142,12 @@ def physiology_of_recording(
     kinds : dict, optional
         Its physiological topics by kind, as :func:`signal_topics` gives them (found here when not
         given).
+    hr_rest, hr_max : float, optional
+        The resting and maximal heart rates (bpm) of the relative heart rate; by default the lowest
+        5-minute median of the windows' heart rate, and ``208 - 0.7 age`` (Tanaka) with ``age``.
+    age : float, optional
+        The person's age in years, for ``hr_max``. Without ``hr_max`` or ``age`` the relative
+        heart rate is not computed (:mod:`hdtfusion.physio.workload`).
 
     Returns
     -------
@@ -157,6 +172,7 @@ def physiology_of_recording(
             with stage(f"R peaks of {found['ecg']}", enabled=progress):
                 rr_all, breaks = _ecg_windows(signals[found["ecg"]], found["ecg"], res, hrv, out)
         res.hrv = _table(out, HRV_NAMES)
+        _relative_heart_rate(res, hr_rest, hr_max, age)
         if rr_all.size >= 3:
             clean = physio.clean_rr(rr_all, breaks=breaks)
             res.hrv_whole["cleaning"] = clean
@@ -171,6 +187,24 @@ def physiology_of_recording(
         with stage(f"EDA of {found['eda']}", enabled=progress):
             _eda(signals[found["eda"]], found["eda"], res, window_s, step_s)
     return res
+
+
+def _relative_heart_rate(res: PhysiologyResult, hr_rest: float | None, hr_max: float | None, age: float | None) -> None:
+    """Add ``hrr_pct`` to the HRV windows and the cardiovascular load to the whole, when both ends are known."""
+    assert res.hrv is not None
+    hr, t = res.hrv["heart_rate_bpm"], res.hrv["stamp"]
+    if hr_rest is not None:
+        res.hr_rest, res.hr_rest_from = float(hr_rest), "given"
+    else:
+        res.hr_rest = physio.resting_heart_rate(hr, t)
+        res.hr_rest_from = f"the lowest {physio.workload.REST_WINDOW_S / 60:g}-minute median of the recording"
+    if hr_max is not None:
+        res.hr_max, res.hr_max_from = float(hr_max), "given"
+    elif age is not None:
+        res.hr_max, res.hr_max_from = physio.max_heart_rate(age), f"208 - 0.7 x age {age:g} (Tanaka)"
+    if np.isfinite(res.hr_rest) and np.isfinite(res.hr_max):
+        res.hrv["hrr_pct"] = physio.relative_heart_rate(hr, hr_rest=res.hr_rest, hr_max=res.hr_max)
+        res.hrv_whole["cardiovascular_load_pct"] = physio.cardiovascular_load(res.hrv["hrr_pct"])
 
 
 def _rr_windows(chunks: list[dict], topic: str, res: PhysiologyResult, hrv: physio.HrvWindow, out: list) -> np.ndarray:
@@ -401,6 +435,7 @@ def physiology_lines(res: PhysiologyResult) -> list[str]:
                 f"({np.nanpercentile(rm, 5):.0f}-{np.nanpercentile(rm, 95):.0f}). Short-term HRV of one minute "
                 "describes that minute's autonomic state; it is no diagnosis.",
             ]
+        lines += _workload_lines(res)
     if res.eda is not None:
         e = res.eda_whole
         lines += [
@@ -413,6 +448,28 @@ def physiology_lines(res: PhysiologyResult) -> list[str]:
             "Conductance levels differ widely between people: compare a person with themselves.",
         ]
     return lines
+
+
+def _workload_lines(res: PhysiologyResult) -> list[str]:
+    """Return the report's lines on the relative heart rate and the cardiovascular load."""
+    cvl = res.hrv_whole.get("cardiovascular_load_pct")
+    if cvl is None:
+        why = "no maximal heart rate was given (`--hr-max BPM` or `--age YEARS`)"
+        if not np.isfinite(res.hr_rest):
+            why = f"the resting heart rate is not known ({res.hr_rest_from or 'no heart rate'})"
+        return ["", f"Relative heart rate (%HRR): not computed, since {why}."]
+    limit = physio.CVL_LIMIT_PCT
+    verdict = "above" if cvl > limit else "within"
+    return [
+        "",
+        "### Relative heart rate and cardiovascular load",
+        "",
+        f"%HRR = 100 (HR - HR_rest) / (HR_max - HR_rest), the share of the heart-rate reserve in use "
+        f"(`hrr_pct` in `hrv.csv`), with HR_rest {res.hr_rest:.0f} bpm ({res.hr_rest_from}) and HR_max "
+        f"{res.hr_max:.0f} bpm ({res.hr_max_from}). Its mean over the recording, the cardiovascular load, is "
+        f"**{_f(cvl, '.1f')} %**: {verdict} the usual limit of {limit:g} % for an eight-hour day. It says how "
+        "hard the work was for this person's heart (heat, stress and posture raise it too), not why.",
+    ]
 
 
 def write_physiology(res: PhysiologyResult, out: Path, *, plots: bool = True) -> list[Path]:

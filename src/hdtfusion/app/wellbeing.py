@@ -100,7 +100,12 @@ def ergonomics_of_recording(
 
 
 def score_recording(
-    path: Any, *, moving_topic: str | None = None, step_s: float = 1.0, progress: bool = True
+    path: Any,
+    *,
+    moving_topic: str | None = None,
+    step_s: float = 1.0,
+    progress: bool = True,
+    heart: dict | None = None,
 ) -> tuple[WellbeingResult | None, PhysiologyResult, str]:
     """Return the ergonomics and the physiology of a recording: ``(ergonomics, physiology, why)``.
 
@@ -118,6 +123,9 @@ def score_recording(
         The table's step, seconds.
     progress : bool
         Show progress lines.
+    heart : dict, optional
+        ``hr_rest``, ``hr_max`` and ``age`` for the relative heart rate (see
+        :func:`~hdtfusion.app.physiology_report.physiology_of_recording`).
 
     Returns
     -------
@@ -139,7 +147,8 @@ def score_recording(
         with stage(f"reading {topic} and {len(wanted)} signal topic(s)", enabled=progress):
             streams = mcap_io.read_streams(path, skeletons=[topic], signals=wanted)
     except HdtfusionError as exc:
-        return _physiology_alone(physiology_of_recording(path, progress=progress, kinds=kinds), exc, moving_topic)
+        alone = physiology_of_recording(path, progress=progress, kinds=kinds, **(heart or {}))
+        return _physiology_alone(alone, exc, moving_topic)
     # the ergonomics first, so that the skeletons' arrays are freed before the physiology's
     failed: HdtfusionError | None = None
     try:
@@ -148,7 +157,7 @@ def score_recording(
         )
     except HdtfusionError as exc:
         result, failed = None, exc
-    physiology = physiology_of_recording(path, progress=progress, signals=streams.signals, kinds=kinds)
+    physiology = physiology_of_recording(path, progress=progress, signals=streams.signals, kinds=kinds, **(heart or {}))
     if failed is not None:
         return _physiology_alone(physiology, failed, moving_topic)
     return result, physiology, ""

@@ -15,8 +15,16 @@ from .pipelines import EcgResult, EdaResult, ecg_process, eda_process
 from .quality import EcgQuality, ecg_quality
 from .rr import KINDS, RrCleaning, clean_rr
 from .windows import EdaIndicators, EdaWindow, HrvIndicators, HrvWindow
+from .workload import (
+    CVL_LIMIT_PCT,
+    cardiovascular_load,
+    max_heart_rate,
+    relative_heart_rate,
+    resting_heart_rate,
+)
 
 __all__ = [
+    "CVL_LIMIT_PCT",
     "KINDS",
     "EcgQuality",
     "EcgResult",
@@ -31,6 +39,7 @@ __all__ = [
     "HrvWindow",
     "RrCleaning",
     "ScrPeaks",
+    "cardiovascular_load",
     "clean_rr",
     "ecg_process",
     "ecg_quality",
@@ -39,6 +48,9 @@ __all__ = [
     "hrv_frequency",
     "hrv_nonlinear",
     "hrv_time",
+    "max_heart_rate",
     "r_peaks",
+    "relative_heart_rate",
+    "resting_heart_rate",
     "scr_peaks",
 ]
