@@ -771,3 +771,76 @@ def test_a_chunk_without_stamps_and_stamps_that_cannot_be_sent_again_are_refused
     good = M.encode_stamped_skeleton(t, "xsens", np.arange(1, 24), np.zeros((23, 3)), None, 0)
     (item,) = L.decode_items(opts["type"], good, opts)
     assert item.stamp == pytest.approx(t)
+
+
+def test_an_inbox_keeps_the_newest_messages_and_wakes_the_loop_once_a_batch():
+    """A flood of 50,000 messages: each queued a loop callback before (call_soon_threadsafe per
+    message), which held the loop for 25 s and 54 MB; now the receive thread wakes the loop only
+    when the inbox was empty, and a full inbox drops its oldest message."""
+    import asyncio
+
+    async def main():
+        loop = asyncio.get_running_loop()
+        inbox = L.Inbox(loop, maxlen=1000)
+        wakes = []
+        real = loop.call_soon_threadsafe
+        loop.call_soon_threadsafe = lambda *a: (wakes.append(a[0]), real(*a))[1]  # count the wake-ups
+        sent = [k.to_bytes(4, "little") for k in range(50_000)]
+        th = threading.Thread(target=lambda: [inbox.put(m) for m in sent])
+        th.start()
+        await loop.run_in_executor(None, th.join)
+        got = await inbox.take()
+        return inbox, got, sum(f == inbox._ready.set for f in wakes)
+
+    inbox, got, wakes = asyncio.run(main())
+    assert got == [k.to_bytes(4, "little") for k in range(49_000, 50_000)]  # the newest, in order
+    assert inbox.dropped == 49_000 and wakes == 1
+
+
+def test_a_flooded_topic_does_not_starve_the_others(graph):
+    """50,000 valid then undecodable skeletons on one topic took the others from 30/s to 0 for about
+    25 s. Two ros2 sources in one loop, as a session runs them: the good topic's 61 messages, sent
+    among a flood of 20,000 on the other (half of them undecodable), all arrive."""
+    import asyncio
+
+    ty = M.ROS_NAMES["StampedSkeleton"]
+    events = []
+
+    async def consume(source, tag):
+        async for item in source:
+            events.append((tag, item.stamp))
+
+    async def main():
+        flood = L.ros2_source({"topic": "/flood/skeleton", "type": ty, "domain_id": graph.domain_id, "name": "f"})
+        good = L.ros2_source({"topic": "/good/skeleton", "type": ty, "domain_id": graph.domain_id, "name": "g"})
+        tasks = [asyncio.ensure_future(consume(flood, "flood")), asyncio.ensure_future(consume(good, "good"))]
+        await asyncio.sleep(0.5)  # the readers exist
+        pub = L.Publisher(graph)
+        wf, wg = pub.writer("/flood/skeleton", ty), pub.writer("/good/skeleton", ty)
+        await asyncio.get_running_loop().run_in_executor(None, _wait_matched, wf)
+        await asyncio.get_running_loop().run_in_executor(None, _wait_matched, wg)
+        rng = np.random.default_rng(5)
+
+        def send():
+            valid = M.encode_stamped_skeleton(1.0, "xsens", np.arange(1, 24), rng.normal(size=(23, 3)), None, 0)
+            bad = bytearray(valid)  # well-formed CDR that decode_items refuses: stamped before 1970
+            for at in (4, bad.index(struct.pack("<iI", 1, 0), 12)):
+                bad[at : at + 8] = struct.pack("<iI", -5, 0)
+            for k in range(20_000):
+                wf.write(valid if k % 2 else bytes(bad))
+                if k % 333 == 0:  # the good topic at its pace among the flood
+                    s = hf.Skeleton(np.arange(1, 24), rng.normal(size=(23, 3)), 1767254400.0 + k, "xsens")
+                    pub.write_skeleton("/good/skeleton", s)
+
+        await asyncio.get_running_loop().run_in_executor(None, send)
+        for _ in range(400):
+            if sum(t == "good" for t, _ in events) >= 61:
+                break
+            await asyncio.sleep(0.05)
+        for t in tasks:
+            t.cancel()
+        return events
+
+    got = asyncio.run(asyncio.wait_for(main(), 120))
+    assert sum(t == "good" for t, _ in got) == 61  # every one, though the other topic flooded
+    assert 0 < sum(t == "flood" for t, _ in got) <= 10_000  # the flood's valid half, at most

@@ -466,40 +466,106 @@ async def ros2_source(options: dict):
     """
     opts = _source_defaults(options)
     graph = shared_graph(opts.get("domain_id", 0), opts.get("scope", "machine"))
-    loop = asyncio.get_running_loop()
-    queue: asyncio.Queue = asyncio.Queue(maxsize=4096)
-    dropped = 0
-
-    def put(entry) -> None:
-        nonlocal dropped
-        if queue.full():
-            dropped += 1
-            if dropped in (1, 10, 100) or dropped % 1000 == 0:
-                log.warning("ros2 %s: %d message(s) dropped, the session is behind", opts["topic"], dropped)
-            return
-        queue.put_nowait(entry)
-
-    def on_data(data: bytes, stamp_ns: int) -> None:
-        loop.call_soon_threadsafe(put, data)
-
-    reader = graph.reader(opts["topic"], opts["type"], qos_for(opts["topic"], opts.get("reliability")), on_data)
+    inbox = Inbox(asyncio.get_running_loop())
+    reader = graph.reader(
+        opts["topic"], opts["type"], qos_for(opts["topic"], opts.get("reliability")), lambda data, _ns: inbox.put(data)
+    )
     log.info("ros2 source %s: %s (%s)", opts["topic"], opts["type"], graph.configuration)
     if not graph.announced:  # no ros2 sink printed it
         graph.announced = True
         exposed = graph.scope == "network" or bool(graph.wildcard_ports())
         log.log(logging.WARNING if exposed else logging.INFO, exposure_notice(graph))
+    skipped = 0
     try:
         while True:
-            data = await queue.get()
-            try:
-                items = decode_items(opts["type"], data, opts)
-            except HdtfusionError as exc:
-                log.warning("ros2 %s: message skipped (%s; first bytes %s)", opts["topic"], exc, data[:32].hex())
-                continue
-            for item in items:
-                yield item
+            for k, data in enumerate(await inbox.take()):
+                if k % 64 == 63:
+                    await asyncio.sleep(0)  # a flood of one topic must not hold the loop from the others
+                try:
+                    items = decode_items(opts["type"], data, opts)
+                except HdtfusionError as exc:
+                    skipped += 1
+                    if skipped <= 5 or skipped % 1000 == 0:
+                        log.warning(
+                            "ros2 %s: message skipped (%s; first bytes %s; %d so far)",
+                            opts["topic"], exc, data[:32].hex(), skipped,
+                        )  # fmt: skip
+                    continue
+                for item in items:
+                    item.dropped = inbox.dropped
+                    yield item
     finally:
         reader.close()
+        if inbox.dropped:
+            log.warning(
+                "ros2 %s: %d message(s) dropped, the oldest first: they came faster than read",
+                opts["topic"],
+                inbox.dropped,
+            )
+
+
+class Inbox:
+    """Messages from a DDS receive thread to the session's event loop: bounded, the oldest dropped first.
+
+    The receive thread appends under a lock and wakes the loop only when the inbox was empty, so a
+    flood of one topic costs the loop one wake-up per batch, not one callback per message, and its
+    memory stays :attr:`maxlen` messages (each call of ``loop.call_soon_threadsafe`` queued a
+    callback: 50,000 messages held the loop for 25 s and kept 54 MB).
+
+    Parameters
+    ----------
+    loop : asyncio.AbstractEventLoop
+        The loop that takes the messages.
+    maxlen : int
+        The most messages held.
+    """
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, maxlen: int = 4096) -> None:
+        self._loop = loop
+        self._queue: deque = deque(maxlen=maxlen)
+        self._lock = threading.Lock()
+        self._ready = asyncio.Event()
+        self._waking = False
+        #: Messages dropped so far (the oldest, when the inbox was full).
+        self.dropped = 0
+
+    @property
+    def maxlen(self) -> int:
+        """The most messages held."""
+        return self._queue.maxlen or 0
+
+    def put(self, data: bytes) -> None:
+        """Append a message (from any thread); drop the oldest when full.
+
+        Parameters
+        ----------
+        data : bytes
+            The message.
+        """
+        with self._lock:
+            if len(self._queue) == self._queue.maxlen:
+                self.dropped += 1
+            self._queue.append(data)
+            if self._waking:
+                return
+            self._waking = True
+        self._loop.call_soon_threadsafe(self._ready.set)
+
+    async def take(self) -> list[bytes]:
+        """Wait for messages and return all of those held, oldest first.
+
+        Returns
+        -------
+        list of bytes
+            The messages.
+        """
+        await self._ready.wait()
+        with self._lock:
+            self._ready.clear()
+            self._waking = False
+            out = list(self._queue)
+            self._queue.clear()
+        return out
 
 
 def _source_defaults(options: dict) -> dict:
@@ -560,6 +626,7 @@ __all__ = [
     "DEFAULT_PUBLISH",
     "PUBLISH",
     "SOURCE_TYPES",
+    "Inbox",
     "Publisher",
     "Ros2Sink",
     "codec_for",

@@ -43,7 +43,9 @@ class Item:
     recorder's ``write_signal``) or ``"clock"`` (``payload``: a :class:`ClockMapping`, how the source's
     own clock maps onto host time; sent when the mapping is made and whenever it changes).
     ``late`` is how many seconds a source that paces itself (a replay, the simulator) is behind
-    its schedule when it delivers the item: overload, shown on the status line.
+    its schedule when it delivers the item: overload, shown on the status line. ``dropped`` is how
+    many messages a source that receives them (a ROS 2 topic) has dropped so far, the oldest first,
+    because they came faster than the session took them.
     """
 
     stream: str
@@ -52,6 +54,7 @@ class Item:
     payload: Any
     role: str | None = None
     late: float = 0.0
+    dropped: int = 0
 
 
 @dataclass(frozen=True)

@@ -46,6 +46,8 @@ class StreamStats:
     skipped: int = 0
     #: Items dropped because their stamp was an isolated outlier (:class:`hdtfusion.streams.StampGuard`).
     outliers: int = 0
+    #: Messages the source dropped, the oldest first, because they came faster than it was read.
+    dropped: int = 0
     error: str = ""
     lag: float = 0.0  # seconds the source was behind its schedule with the last item (Item.late)
     arrivals: deque = field(default_factory=lambda: deque(maxlen=256))  # monotonic arrival times
@@ -280,6 +282,7 @@ class Session:
         st.last = item.stamp
         st.arrivals.append(time.monotonic())
         st.lag = item.late
+        st.dropped = max(st.dropped, item.dropped)
         return st
 
     def _on_skeleton(self, source: str, item: Item) -> None:
@@ -436,6 +439,7 @@ class Session:
                 ([f"{key} restarts {st.restarts}"] if st.restarts else [])
                 + ([f"{key} skipped {st.skipped}"] if st.skipped else [])
                 + ([f"{key} outliers {st.outliers}"] if st.outliers else [])
+                + ([f"{key} dropped {st.dropped}"] if st.dropped else [])
             )
 
         yield [
