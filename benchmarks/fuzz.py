@@ -32,6 +32,7 @@ SWEEPS = (
     "tests/test_workcell.py::test_the_workcell_functions_raise_only_their_own_errors",
     "tests/test_core_sweep.py::test_the_core_functions_raise_only_their_own_errors",
     "tests/test_recorder_sweep.py::test_any_write_is_a_message_or_our_error_and_the_file_stays_whole",
+    "tests/test_streams.py::test_the_live_windows_behind_a_stamp_guard_take_any_stamps",
 )
 
 

@@ -9,6 +9,8 @@ from hypothesis import strategies as st
 import hdtfusion as hf
 from hdtfusion.streams import AHEAD_S, CONFIRM, StampGuard
 
+from .helpers import sweep_settings
+
 
 def _run(stamps):
     g = StampGuard()
@@ -62,3 +64,42 @@ def test_the_guard_checks_its_settings():
     for kwargs in ({"ahead_s": 0}, {"back_s": -1}, {"confirm": 0}, {"confirm": 1.5}, {"ahead_s": 10**400}):
         with pytest.raises(hf.InputError):
             StampGuard(**kwargs)
+
+
+@settings(**sweep_settings(150))
+@given(data=st.data())
+def test_the_live_windows_behind_a_stamp_guard_take_any_stamps(data):
+    """Stamps in order with forward and backward outliers (a day ahead, 2038, before 1970), NaN,
+    1e300, integers beyond a float and jumps that stay, through a StampGuard into an HRV and an EDA
+    window as a live session feeds them: results or hdtfusion errors, never a foreign exception or
+    a numpy warning."""
+    import warnings
+
+    from hdtfusion.physio import EdaWindow, HrvWindow
+
+    moves = st.one_of(
+        st.tuples(st.just("step"), st.floats(0.2, 2.0)),
+        st.tuples(st.just("odd"), st.sampled_from([86_400.0, 2.0**31, -5.0, np.nan, 1e300, 10**400, "x"])),
+        st.tuples(st.just("jump"), st.sampled_from([1e6, -3600.0])),
+    )
+    t, stamps = 1.7e9, []
+    for move, v in data.draw(st.lists(moves, min_size=1, max_size=60)):
+        if move == "step":
+            t += v
+            stamps.append(t)
+        elif move == "jump":
+            t += v
+            stamps.append(t)
+        else:
+            stamps.append(v if isinstance(v, str) or v != 86_400.0 else t + v)
+    guard, hrv, eda = StampGuard(), HrvWindow(20.0, 1.0), EdaWindow(20.0, 1.0, sampling_rate_hz=10.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for stamp in [s for t_ in stamps for s in guard.push(t_, t_)]:
+            for window, values, when in ((hrv, [0.8], stamp), (eda, [5.0, 5.1], [stamp, stamp])):
+                try:
+                    window.push(values, when)
+                except hf.HdtfusionError:
+                    pass
+    held = len(guard.held)
+    assert guard.flush() == held and guard.held == []

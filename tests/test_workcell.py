@@ -422,7 +422,9 @@ def test_the_workcell_functions_raise_only_their_own_errors(data):
     result or an hdtfusion error, never a foreign exception."""
     from hypothesis.extra.numpy import arrays
 
-    coord = st.one_of(st.floats(-5, 5, allow_nan=False), st.sampled_from([0.0, 1e300, -1e300, np.nan, np.inf]))
+    coord = st.one_of(
+        st.floats(-5, 5, allow_nan=False), st.sampled_from([0.0, 1e300, -1e300, np.nan, np.inf, 10**400, 1 + 1j])
+    )
     point = st.lists(coord, min_size=2, max_size=2) | st.sampled_from([[0.0], "xy", [0.0, 0.0, 0.0]])
     # a star-shaped outline about a centre (simple, with area), or points of any kind
     star = st.builds(

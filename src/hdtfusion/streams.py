@@ -255,7 +255,7 @@ class StampGuard:
         Parameters
         ----------
         stamp : float
-            The item's stamp, seconds (a NaN one passes: its consumer refuses it).
+            The item's stamp, seconds (a NaN one, or no number, passes: its consumer refuses it).
         item : object
             The item.
 
@@ -264,6 +264,10 @@ class StampGuard:
         list
             As above.
         """
+        try:
+            stamp = float(stamp)
+        except (TypeError, ValueError, OverflowError):  # not a stamp at all: its consumer refuses it
+            return [item]
         if math.isnan(self.last) or not math.isfinite(stamp) or self._follows(stamp, self.last):
             self.outliers += len(self.held)
             self.held = []
