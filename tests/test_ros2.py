@@ -844,3 +844,28 @@ def test_a_flooded_topic_does_not_starve_the_others(graph):
     got = asyncio.run(asyncio.wait_for(main(), 120))
     assert sum(t == "good" for t, _ in got) == 61  # every one, though the other topic flooded
     assert 0 < sum(t == "flood" for t, _ in got) <= 10_000  # the flood's valid half, at most
+
+
+@pytest.mark.parametrize("shown", [False, True])
+def test_malformed_packets_from_a_peer_do_not_flood_stderr(shown):
+    """A peer sending malformed RTPS made Cyclone print hundreds of raw "recv: malformed packet
+    received from vendor ..." lines over the session's output. Cyclone offers no log sink, only a
+    mask: its warnings are masked (HDTFUSION_DDS_WARNINGS=1 shows them, as the second case checks)."""
+    code = textwrap.dedent(f"""
+        import socket, struct, time
+        from hdtfusion.adapters.ros2.graph import Graph
+        g = Graph({_domain(22 + shown)}, "machine")
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        head = b"RTPS" + bytes([2, 1, 1, 16]) + bytes(range(12))
+        bad = head + bytes([0x09, 0x01]) + struct.pack("<H", 400) + bytes(8)  # a submessage past the end
+        for _ in range(100):
+            for p in g.wildcard_ports():
+                s.sendto(bad, ("127.0.0.1", p))
+        time.sleep(1.0)
+    """)
+    env = {k: v for k, v in os.environ.items() if k != "HDTFUSION_DDS_WARNINGS"}
+    if shown:
+        env["HDTFUSION_DDS_WARNINGS"] = "1"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert ("malformed packet" in proc.stderr) == shown, proc.stderr[-500:]

@@ -33,6 +33,45 @@ def cyclonedds():
     return require("cyclonedds", "ros2", "a ROS 2 graph over DDS")
 
 
+#: Cyclone DDS's log categories (``dds_set_log_mask``): fatal 1, error 2, warning 4.
+_DDS_LC_FATAL_ERROR = 3
+_quiet_done = False
+
+
+def quiet_peer_warnings() -> bool:
+    """Keep Cyclone DDS's warnings off stderr (its errors and fatal messages stay), once a process.
+
+    A peer that sends malformed samples made Cyclone print hundreds of raw ``recv: malformed packet
+    received from vendor ...`` lines over the session's output; the library offers no log sink to
+    route them through Python's logging, only a mask, so the warnings are masked and one line of
+    hdtfusion's log says so. ``HDTFUSION_DDS_WARNINGS=1`` keeps them.
+
+    Returns
+    -------
+    bool
+        Whether the mask was set now.
+    """
+    global _quiet_done
+    if _quiet_done or os.environ.get("HDTFUSION_DDS_WARNINGS"):
+        return False
+    _quiet_done = True
+    try:
+        import ctypes
+
+        from cyclonedds.internal import load_cyclonedds
+
+        lib = load_cyclonedds()
+        lib.dds_set_log_mask.argtypes = [ctypes.c_uint32]
+        lib.dds_set_log_mask(_DDS_LC_FATAL_ERROR)
+    except (ImportError, AttributeError, OSError) as exc:  # another build of the library: its defaults
+        log.debug("Cyclone DDS warnings stay on stderr (%s)", exc)
+        return False
+    log.info(
+        "Cyclone DDS warnings (malformed packets from peers among them) are masked; HDTFUSION_DDS_WARNINGS=1 shows them"
+    )
+    return True
+
+
 def config_xml(scope: str) -> str | None:
     """Return the Cyclone DDS configuration of a scope.
 
@@ -353,6 +392,7 @@ class Graph:
 
     def __init__(self, domain_id: int = 0, scope: str = "machine") -> None:
         cyclonedds()
+        quiet_peer_warnings()
         from cyclonedds.domain import Domain, DomainParticipant
 
         check_domain_id(domain_id, "domain_id")
