@@ -828,3 +828,15 @@ def test_wellbeing_gives_the_relative_heart_rate_and_the_cardiovascular_load(rec
     capsys.readouterr()
     assert main([*argv[:-4], "--hr-rest", "90", "--hr-max", "80"]) == 2  # refused before the work
     assert "Expected `hr_max` above `hr_rest`" in capsys.readouterr().err
+
+
+def test_info_of_a_cut_file_does_not_count_chunks_it_cannot_index(recording, tmp_path, capsys):
+    """A cut file printed "0 chunks (none), 0.0 MB of messages" beside its 8,215 messages, with two
+    overlapping warnings."""
+    cut = tmp_path / "cut.mcap"
+    data = recording.read_bytes()
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    assert main(["info", str(cut)]) == 0
+    out = capsys.readouterr().out
+    assert "0 chunks" not in out and "its chunks not indexed" in out
+    assert out.count("no summary") == 1 and "messages over" in out

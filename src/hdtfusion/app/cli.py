@@ -196,8 +196,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument(
         "--mcap",
         metavar="FILE",
-        help="also write the simulated session and the alignment as an MCAP "
-        "recording with ROS 2 messages (needs the [mcap] extra)",
+        help="also write the simulated session (both skeletons, /tf_static, the physiology) as an MCAP "
+        "recording with ROS 2 messages, ready for 'hdtfusion align' (needs the [mcap] extra)",
     )
     demo.add_argument(
         "--xdf",

@@ -145,11 +145,13 @@ def cmd_info(args: argparse.Namespace) -> int:
     if starts:
         print(f"\n{sum(t.count for t in infos):,} messages over {max(ends) - min(starts):.1f} s")
     kinds = ", ".join(f"{n} {k}" for k, n in sorted(info["compression"].items())) or "none"
-    print(
-        f"file: {info['size_bytes'] / 1e6:,.1f} MB, {info['chunks']:,} chunks ({kinds}), "
-        f"{info['uncompressed_bytes'] / 1e6:,.1f} MB of messages"
-        + ("" if info["summary"] else "; no summary (killed or still being written)")
-    )
+    if info["summary"]:
+        print(
+            f"file: {info['size_bytes'] / 1e6:,.1f} MB, {info['chunks']:,} chunks ({kinds}), "
+            f"{info['uncompressed_bytes'] / 1e6:,.1f} MB of messages"
+        )
+    else:  # its chunks are counted in the summary it does not have (the warning below says why)
+        print(f"file: {info['size_bytes'] / 1e6:,.1f} MB, its chunks not indexed")
     rec = info["recording"]
     if rec:
         print(f"recorded by hdtfusion {rec.get('library', '?')}: started {rec.get('started_at', '?')}, "

@@ -100,7 +100,10 @@ def workcell_of_recording(
         from .align_job import align_recording
 
         aligned = Path(work_dir) / "aligned.mcap"
-        print(f"{source} holds no {ALIGNED_TOPIC}: aligning it first into {aligned.name}", file=sys.stderr)
+        print(
+            f"{source} holds no {ALIGNED_TOPIC}: aligning it first into {aligned.name} in the output folder",
+            file=sys.stderr,
+        )
         align_recording(source, aligned, progress=progress)
         source, shown = aligned, f"{aligned.name} (aligned here from {path})"
     with stage(f"reading {ALIGNED_TOPIC}", enabled=progress):
