@@ -869,3 +869,34 @@ def test_malformed_packets_from_a_peer_do_not_flood_stderr(shown):
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=env)
     assert proc.returncode == 0, proc.stderr
     assert ("malformed packet" in proc.stderr) == shown, proc.stderr[-500:]
+
+
+def test_echo_shows_different_items_as_such_and_prints_a_message_whole_on_request():
+    """``echo`` printed ``names=[16 x 'rula_grand'], values=[16 values: 3 ... 0.186762]`` for 16
+    different names, with no way to print it whole."""
+    from hdtfusion.adapters.ros2.tools import summary_line
+
+    names = [f"n{k}" for k in range(16)]
+    values = np.arange(16.0) / 7
+    data = codec_for_indicators().encode(
+        "hdtfusion_msgs/Indicators",
+        {"header": {"stamp": {"sec": 5, "nanosec": 0}, "frame_id": ""}, "names": names, "values": values},
+    )
+    line = summary_line(M.ROS_NAMES["Indicators"], data)
+    assert "16 x" not in line and "'n0', 'n1', 'n2', ... (16 items)" in line
+    full = summary_line(M.ROS_NAMES["Indicators"], data, full=True).splitlines()
+    assert [f"n{k}: {v:.9g}" for k, v in enumerate(values.tolist())] == full[-17:-1] and full[-1] == "---"
+
+
+def codec_for_indicators():
+    from hdtfusion.adapters.mcap_io.typed import codec_for
+
+    return codec_for(M.ROS_NAMES["Indicators"])
+
+
+def test_echo_gives_up_within_its_timeout():
+    """``echo /nobody --timeout 3`` waited 5 s for a publisher, then 3 s more: the timeout now bounds
+    the whole command."""
+    proc = _cli("echo", "/nobody", "--timeout", "1", "--domain", str(_domain(24)))
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 2 and "no publisher of /nobody seen within 1 s" in err, err

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 
 from hdtfusion.outputs import SafeOutput
 
@@ -38,8 +39,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"{t}  [{ty}]  {p} publisher(s), {s} subscriber(s)")
         return 0
     if cmd == "echo":
-        ros_type = args.type or topic_type(graph, args.topic, args.wait)
-        n = echo(graph, args.topic, ros_type, print, count=args.count, timeout_s=args.timeout)
+        t0 = time.monotonic()  # --timeout bounds the whole command, the wait for a publisher included
+        wait = args.wait if args.timeout is None else min(args.wait, args.timeout)
+        ros_type = args.type or topic_type(graph, args.topic, wait)
+        left = None if args.timeout is None else max(args.timeout - (time.monotonic() - t0), 0.0)
+        n = echo(graph, args.topic, ros_type, print, count=args.count, timeout_s=left, full=args.full)
         if args.count is not None and n < args.count:
             print(f"{n} of {args.count} message(s) before the timeout ({args.timeout:g} s)", file=sys.stderr)
             return 1

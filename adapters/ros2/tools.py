@@ -86,8 +86,12 @@ def topic_type(graph: Graph, topic: str, wait_s: float = 5.0) -> str:
         time.sleep(0.1)
 
 
-def summary_line(ros_type: str, data: bytes) -> str:
-    """One line that says what a message holds (its stamp, frame and sizes), for ``echo``.
+def summary_line(ros_type: str, data: bytes, *, full: bool = False) -> str:
+    """Return what a message holds, for ``echo``: one line, or with ``full`` every field whole.
+
+    The line gives the stamp, the frame and each field, long arrays and lists by their size and
+    ends; ``full`` gives one ``field: value`` line per field, every value whole, as
+    ``ros2 topic echo`` does (an ``Indicators`` message as ``name: value`` lines).
 
     Parameters
     ----------
@@ -95,14 +99,39 @@ def summary_line(ros_type: str, data: bytes) -> str:
         The message type.
     data : bytes
         The message.
+    full : bool
+        Every field whole, a line each.
 
     Returns
     -------
     str
-        The line.
+        The text.
     """
     value = codec_for(ros_type).decode(ros_type.replace("/msg/", "/"), data)
-    return _short(value)
+    if not full:
+        return _short(value)
+    if {"names", "values"} <= set(value) and len(value["names"]) == len(value["values"]):  # Indicators
+        head = {k: v for k, v in value.items() if k not in ("names", "values")}
+        pairs = [f"{n}: {v:.9g}" for n, v in zip(value["names"], np.asarray(value["values"]).tolist())]
+        return "\n".join([*_lines(head), *pairs, "---"])
+    return "\n".join([*_lines(value), "---"])
+
+
+def _lines(value, indent: str = "") -> list[str]:
+    """Return ``value`` as YAML-like ``field: value`` lines, everything whole."""
+    out = []
+    for k, v in value.items():
+        if isinstance(v, dict) and set(v) != {"sec", "nanosec"}:
+            out += [f"{indent}{k}:", *_lines(v, indent + "  ")]
+        elif isinstance(v, list) and v and isinstance(v[0], dict):
+            out.append(f"{indent}{k}:")
+            for item in v:
+                inner = _lines(item, indent + "  ")
+                out += [f"{indent}- {inner[0].lstrip()}", *inner[1:]] if inner else [f"{indent}- {{}}"]
+        else:
+            whole = np.asarray(v).tolist() if isinstance(v, np.ndarray) else v
+            out.append(f"{indent}{k}: {_short(whole) if isinstance(whole, dict) else whole!r}")
+    return out
 
 
 def _short(value, depth: int = 0) -> str:
@@ -117,7 +146,9 @@ def _short(value, depth: int = 0) -> str:
         return f"[{value.size} values: {value.flat[0]:.6g} ... {value.flat[-1]:.6g}]"
     if isinstance(value, list):
         if len(value) > 3 and depth > 0:
-            return f"[{len(value)} x {_short(value[0], depth + 1)}]"
+            if all(v == value[0] for v in value[1:]):  # (16 different names were shown as "16 x first")
+                return f"[{len(value)} x {_short(value[0], depth + 1)}]"
+            return "[" + ", ".join(_short(v, depth + 1) for v in value[:3]) + f", ... ({len(value)} items)]"
         return "[" + ", ".join(_short(v, depth + 1) for v in value) + "]"
     if isinstance(value, float):
         return f"{value:.6g}"
@@ -133,6 +164,7 @@ def echo(
     count: int | None = None,
     timeout_s: float | None = None,
     qos: QosProfile | None = None,
+    full: bool = False,
 ) -> int:
     """Print one line per message of ``topic`` until ``count`` messages or ``timeout_s`` seconds.
 
@@ -154,6 +186,8 @@ def echo(
         Seconds to wait at most.
     qos : QosProfile, optional
         The reader's QoS (the topic's default).
+    full : bool
+        Each message whole (:func:`summary_line`).
 
     Returns
     -------
@@ -170,7 +204,7 @@ def echo(
             if done.is_set():
                 return
             try:
-                line = summary_line(ros_type, data)
+                line = summary_line(ros_type, data, full=full)
             except HdtfusionError as exc:
                 line = f"(not a {ros_type}: {exc}; first bytes {data[:32].hex()})"
             emit(line)

@@ -47,7 +47,12 @@ def add_ros2(sub) -> None:
     ec.add_argument("topic", help="e.g. /tf")
     ec.add_argument("--type", metavar="PKG/msg/TYPE", help="the message type (default: as its publishers say)")
     ec.add_argument("--count", type=positive_int, metavar="N", help="stop after N messages")
-    ec.add_argument("--timeout", type=positive_seconds, metavar="S", help="stop after S seconds")
+    ec.add_argument(
+        "--timeout", type=positive_seconds, metavar="S", help="stop after S seconds (the wait for a publisher included)"
+    )
+    ec.add_argument(
+        "--full", action="store_true", help="print each message whole, a field a line (Indicators as name: value)"
+    )
     ec.add_argument(
         "--wait", type=positive_seconds, default=5.0, metavar="S", help="seconds to find a publisher (default 5)"
     )
