@@ -900,3 +900,21 @@ def test_echo_gives_up_within_its_timeout():
     proc = _cli("echo", "/nobody", "--timeout", "1", "--domain", str(_domain(24)))
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 2 and "no publisher of /nobody seen within 1 s" in err, err
+
+
+def test_ros2_record_waits_for_a_publisher_that_comes_later(graph, tmp_path):
+    """Without --type it failed after 5 s when the topic had no publisher yet; ros2 bag record waits."""
+    from hdtfusion.adapters import mcap_io
+
+    out = tmp_path / "late.mcap"
+    proc = _cli("record", "/late/skeleton", "-o", str(out), "--domain", str(graph.domain_id))
+    # it says it waits, with no limit (the old 5 s one failed a publisher that came late)
+    assert "waiting for a publisher" in _line_containing(proc, "waiting for a publisher", lambda: None)
+    pub = L.Publisher(graph)
+    skel = hf.Skeleton(np.arange(23), np.zeros((23, 3)), 1767254400.0, "xsens")
+    said = _line_containing(proc, "first message in", lambda: pub.write_skeleton("/late/skeleton", skel))
+    assert "/late/skeleton: recording" in said
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert len(list(mcap_io.read_skeletons(out, "/late/skeleton"))) >= 1

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 
@@ -53,7 +54,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"{n:,} messages published from {args.recording}")
         return 0
     SafeOutput(args.output, force=args.force)  # an existing output is refused before waiting for publishers
-    wanted = [(t, args.type or topic_type(graph, t, args.wait)) for t in args.topics]
+    wanted = []
+    for t in args.topics:
+        if not args.type and args.wait is None:
+            print(f"{t}: waiting for a publisher to tell its type (Ctrl-C to stop; or pass --type)", file=sys.stderr)
+        wanted.append((t, args.type or topic_type(graph, t, math.inf if args.wait is None else args.wait)))
     try:
         n = record(
             graph,

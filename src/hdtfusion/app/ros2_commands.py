@@ -84,7 +84,12 @@ def add_ros2(sub) -> None:
     rc.add_argument("--type", metavar="PKG/msg/TYPE", help="the topics' type (default: as their publishers say)")
     rc.add_argument("--duration", type=positive_seconds, metavar="S", help="stop after S seconds (default: Ctrl-C)")
     rc.add_argument(
-        "--wait", type=positive_seconds, default=5.0, metavar="S", help="seconds to find publishers (default 5)"
+        "--wait",
+        type=positive_seconds,
+        default=None,
+        metavar="S",
+        help="seconds to find a publisher of a topic given without --type (default: until one appears, as "
+        "ros2 bag record waits)",
     )
     rc.add_argument("--force", action="store_true", help="replace an existing output (once the new one is complete)")
     ros2.set_defaults(func=cmd_ros2)
