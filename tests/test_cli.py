@@ -840,3 +840,43 @@ def test_info_of_a_cut_file_does_not_count_chunks_it_cannot_index(recording, tmp
     out = capsys.readouterr().out
     assert "0 chunks" not in out and "its chunks not indexed" in out
     assert out.count("no summary") == 1 and "messages over" in out
+
+
+def test_info_lists_any_valid_mcap_and_the_commands_say_what_they_need(tmp_path, capsys):
+    """A JSON-encoded MCAP written with the mcap library gave "cannot resolve the message type 'Pose'"
+    (exit 2) where ``mcap info`` lists any valid file."""
+    import json
+
+    from mcap.writer import Writer
+
+    path = tmp_path / "json.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        cid = w.register_channel("/pose", "json", w.register_schema("Pose", "jsonschema", b"{}"))
+        for k in range(10):
+            w.add_message(cid, k * 10**8, json.dumps({"x": k}).encode(), k * 10**8)
+        w.finish()
+    assert main(["info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "/pose  Pose (json)" in out and "10 messages" in out
+    assert main(["align", str(path), "-o", str(tmp_path / "a.mcap"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert (
+        "holds no skeleton topic hdtfusion reads: it reads ROS 2 CDR skeletons" in err and "/pose (Pose (json))" in err
+    )
+
+
+def test_a_rosbag2_folder_is_taken_as_its_recording(recording, tmp_path, capsys):
+    """A rosbag2 folder (metadata.yaml beside the .mcap) was refused as "a folder, not an MCAP
+    recording", where ros2 bag info and ros2 bag play take the folder."""
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {version: 5, storage_identifier: mcap}\n")
+    (bag / "bag_0.mcap").write_bytes(recording.read_bytes())
+    assert main(["info", str(bag)]) == 0
+    assert "/xsens/skeleton" in capsys.readouterr().out
+    assert main(["align", str(bag), "-o", str(tmp_path / "a.mcap"), "-q"]) == 0
+    (bag / "bag_1.mcap").write_bytes(b"")
+    assert main(["info", str(bag)]) == 2
+    assert "split into 2 files: give one of them (bag_0.mcap, bag_1.mcap)" in capsys.readouterr().err

@@ -54,13 +54,26 @@ class RecordingError(HdtfusionError, ValueError):
     """A recording cannot be read as asked (missing topic, unknown type, broken file)."""
 
 
+def _bag_file(folder):
+    """Return the MCAP file of a rosbag2 folder (``metadata.yaml`` beside it), as ``ros2 bag`` takes the folder."""
+    if not (folder / "metadata.yaml").is_file():
+        raise RecordingError(f"{folder} is a folder, not an MCAP recording (nor a rosbag2 folder: no metadata.yaml)")
+    files = sorted(folder.glob("*.mcap"))
+    if len(files) == 1:
+        return files[0]
+    if not files:
+        raise RecordingError(f"{folder} is a rosbag2 folder without an .mcap file (another storage, such as sqlite3)")
+    names = ", ".join(f.name for f in files)
+    raise RecordingError(f"{folder} is a rosbag2 folder split into {len(files)} files: give one of them ({names})")
+
+
 def open_recording(path) -> tuple:
     """Return the path and the open file, once its first bytes show it is an MCAP file."""
     p = file_path(path, "recording")
     if not p.exists():
         raise InputError(f"No such recording: {p}")
     if p.is_dir():
-        raise RecordingError(f"{p} is a folder, not an MCAP recording")
+        p = _bag_file(p)
     f = open(p, "rb")
     head = f.read(len(MAGIC))
     if head != MAGIC:
@@ -162,6 +175,21 @@ def recording_status(path) -> dict[str, str] | None:
         return meta if name == RECORDING_METADATA else None
 
 
+def _kind(schema, channel) -> tuple[str, str | None]:
+    """Return a channel's type as shown (``Pose (json)`` when not CDR) and what hdtfusion reads it as.
+
+    Only ROS 2 CDR channels of a type hdtfusion knows are read; any other channel of a valid file
+    (JSON, protobuf, a schema name that is no ROS type) is listed as such, as ``mcap info`` does.
+    """
+    name = schema.name if schema else ""
+    if channel.message_encoding != "cdr":
+        return (f"{name} ({channel.message_encoding})" if name else channel.message_encoding), None
+    try:
+        return name, UNDERSTOOD.get(normalize(name)) if name else None
+    except ProtocolError:  # a schema name that is no ROS 2 type
+        return name, None
+
+
 def topics(path, *, time_ranges: bool = True) -> list[TopicInfo]:
     """Return the topics of a recording, with their types, counts and time ranges.
 
@@ -173,34 +201,22 @@ def topics(path, *, time_ranges: bool = True) -> list[TopicInfo]:
     if summary.counts is not None and summary.channels and not time_ranges:
         out = []
         for cid, ch in summary.channels.items():
-            schema = summary.schemas.get(ch.schema_id)
-            tname = schema.name if schema else ""
-            out.append(
-                TopicInfo(
-                    ch.topic,
-                    tname,
-                    int(summary.counts.get(cid, 0)),
-                    np.nan,
-                    np.nan,
-                    UNDERSTOOD.get(normalize(tname)) if tname else None,
-                )
-            )
+            tname, understood = _kind(summary.schemas.get(ch.schema_id), ch)
+            out.append(TopicInfo(ch.topic, tname, int(summary.counts.get(cid, 0)), np.nan, np.nan, understood))
         if sum(summary.counts.values()) == sum(t.count for t in out):  # every channel is in the summary
             return out
     counts: dict[str, list] = {}
     for schema, ch, msg in iter_raw(path):
-        c = counts.setdefault(ch.topic, [schema.name if schema else "", 0, np.inf, -np.inf])
-        c[1] += 1
-        c[2] = min(c[2], msg.log_time * 1e-9)
-        c[3] = max(c[3], msg.log_time * 1e-9)
+        c = counts.get(ch.topic)
+        if c is None:
+            c = counts[ch.topic] = [*_kind(schema, ch), 0, np.inf, -np.inf]
+        c[2] += 1
+        c[3] = min(c[3], msg.log_time * 1e-9)
+        c[4] = max(c[4], msg.log_time * 1e-9)
     for ch in summary.channels.values():  # channels without messages
         if ch.topic not in counts:
-            schema = summary.schemas.get(ch.schema_id)
-            counts[ch.topic] = [schema.name if schema else "", 0, np.nan, np.nan]
-    return [
-        TopicInfo(t, v[0], v[1], v[2], v[3], UNDERSTOOD.get(normalize(v[0])) if v[0] else None)
-        for t, v in counts.items()
-    ]
+            counts[ch.topic] = [*_kind(summary.schemas.get(ch.schema_id), ch), 0, np.nan, np.nan]
+    return [TopicInfo(t, v[0], v[2], v[3], v[4], v[1]) for t, v in counts.items()]
 
 
 def time_span(path) -> tuple[float, float] | None:
@@ -625,11 +641,14 @@ def guess_skeleton_topics(path, reference: str | None = None, moving: str | None
     (Azure Kinect ids 0-31 vs Xsens MVN 1-23). Raises :class:`RecordingError` listing the
     candidates when the guess is ambiguous.
     """
-    infos = [
-        t
-        for t in topics(path, time_ranges=False)
-        if t.understood == "skeleton" and not t.topic.startswith(OUTPUT_PREFIX) and t.count > 0
-    ]
+    every = topics(path, time_ranges=False)
+    infos = [t for t in every if t.understood == "skeleton" and not t.topic.startswith(OUTPUT_PREFIX) and t.count > 0]
+    if not infos:  # say what is needed, and what the file has instead
+        held = ", ".join(f"{t.topic} ({t.type})" for t in every) or "no topic"
+        raise RecordingError(
+            f"{path} holds no skeleton topic hdtfusion reads: it reads ROS 2 CDR skeletons "
+            f"({', '.join(t for t, k in UNDERSTOOD.items() if k == 'skeleton')}); the file has {held}"
+        )
     names = [t.topic for t in infos]
     for given, role in ((reference, "reference"), (moving, "moving")):
         if given is not None and given not in names:

@@ -154,7 +154,7 @@ def cmd_info(args: argparse.Namespace) -> int:
         print(f"file: {info['size_bytes'] / 1e6:,.1f} MB, its chunks not indexed")
     rec = info["recording"]
     if rec:
-        print(f"recorded by hdtfusion {rec.get('library', '?')}: started {rec.get('started_at', '?')}, "
+        print(f"recorded by {rec.get('library', '?')}: started {rec.get('started_at', '?')}, "
               f"ended {rec.get('ended_at', '?')} ({rec.get('ended', '?')})")  # fmt: skip
     line = _end_line(args.recording)
     if line:
