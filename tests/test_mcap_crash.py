@@ -147,6 +147,11 @@ def test_recover_rewrites_a_killed_recording_that_every_mcap_tool_opens(tmp_path
     assert check_consistent(out) == 350
     status = mcap_io.recording_status(out)
     assert status["ended"].startswith("recovered") and status["messages"] == "350"
+    # it ended with its last message, not at the time of the recovery (0.6 s and more later)
+    from hdtfusion.adapters.mcap_io.recovery import _iso
+
+    times = [m.log_time for _, _, m in mcap_io.iter_raw(out)]
+    assert (status["started_at"], status["ended_at"]) == (_iso(min(times)), _iso(max(times)))
     assert main(["recover", str(path), "-o", str(out)]) == 2  # never over an existing file
 
 
@@ -162,4 +167,5 @@ def test_recovering_a_whole_recording_keeps_how_it_ended_and_when_it_started(tmp
     assert main(["recover", str(src), "-o", str(out), "-q"]) == 0
     after = mcap_io.recording_status(out)
     assert after["ended"] == "complete" == before["ended"] and after["started_at"] == before["started_at"]
+    assert after["ended_at"] == before["ended_at"]
     assert main(["info", str(out)]) == 0

@@ -181,7 +181,7 @@ class Recorder(MessageWriter):
             ended = f"failed: {exc_type.__name__}: {exc}"
         self.close(ended=ended)
 
-    def close(self, ended: str = "complete", *, started_at: str | None = None) -> None:
+    def close(self, ended: str = "complete", *, started_at: str | None = None, ended_at: str | None = None) -> None:
         """Write how the recording ended and the summary, and close the file.
 
         Write how the recording ended (see the class), the summary, and close the file
@@ -195,6 +195,8 @@ class Recorder(MessageWriter):
             How the recording ended.
         started_at : str, optional
             When it started (ISO 8601), by default when the recorder was made.
+        ended_at : str, optional
+            When it ended (ISO 8601), by default now: a copy says when its source ended.
         """
         self._busy = True  # a signal now waits until the file is closed
         try:
@@ -208,7 +210,7 @@ class Recorder(MessageWriter):
                             {
                                 "ended": str(ended),
                                 "started_at": started_at or self._started,
-                                "ended_at": _utc_now(),
+                                "ended_at": ended_at or _utc_now(),
                                 "messages": str(self.count),
                                 "library": self._library,
                             },
