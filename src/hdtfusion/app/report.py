@@ -455,7 +455,8 @@ def _alignment_lines(m: dict) -> list[str]:
     a = tm["align_us"]
     lines.append(
         f"Streaming update: median {a['p50']:.1f} µs, p99 {a['p99']:.1f} µs, max {a['max']:.1f} µs. "
-        f"Batch alignment: {tm['pairs_per_s']:,.0f} frame pairs/s. Whole command: {tm.get('total_s', math.nan):.1f} s."
+        f"Batch alignment: {tm['pairs_per_s']:,.0f} frame pairs/s. Simulation, alignment, evaluation and this "
+        f"report: {tm.get('total_s', math.nan):.1f} s (an MCAP or XDF file asked for is written after it)."
     )
     return lines
 
