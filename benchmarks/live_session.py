@@ -44,7 +44,7 @@ def _consumer(options: dict, source_id: str, seconds: float, queue) -> None:
 
 async def _skeleton_source(options: dict):
     """The simulator's live source in real time, each skeleton re-stamped with its arrival (host time)."""
-    from hdtfusion import live
+    from hdtfusion.app import live
 
     opts = {"speed": 1.0, "duration_s": float(options.get("duration_s", 60.0)), "seed": 1, "outage_s": 0}
     opts["physiology"] = False  # the session has its own strap and EDA sources
@@ -57,7 +57,7 @@ async def _skeleton_source(options: dict):
 
 async def _eda_source(options: dict):
     """1000 Hz EDA in 100-sample chunks, 10 per second."""
-    from hdtfusion import live
+    from hdtfusion.app import live
 
     rng = np.random.default_rng(0)
     wall0 = time.monotonic()
@@ -112,7 +112,7 @@ def run(record, note, seconds: float = 20.0) -> None:
 
     from hdtfusion.adapters.lsl import configure
 
-    from hdtfusion import live
+    from hdtfusion.app import live
 
     options = {"scope": "machine", "session_id": f"hdtfusion-bench-{os.getpid()}"}
     configure(**options)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import hdtfusion as hf
+from hdtfusion.app.live import LiveConfig
 
 from .fake_polar import acc_frame, ecg_frame
 from .fuzzing import fuzz
@@ -79,7 +80,10 @@ def _targets(tmp: Path) -> dict:
         "OpenSignals": (_file_parser(tmp, opensignals.read_opensignals, ".txt"), [eda]),
         "MCAP": (_file_parser(tmp, read_mcap, ".mcap"), [mcap.read_bytes()]),
         "aligner YAML": (_file_parser(tmp, hf.AlignerConfig.from_yaml, ".yaml"), [aligner_yaml]),
-        "session YAML": (_file_parser(tmp, hf.live.LiveConfig.from_yaml, ".yaml"), [live_yaml]),
+        "session YAML": (
+            _file_parser(tmp, LiveConfig.from_yaml, ".yaml"),
+            [live_yaml],
+        ),
         "Polar PMD": (
             lambda d: protocol.parse_data_frame(d, sample_rate_hz=100),
             [ecg_frame(10**15, list(range(73))), acc_frame(10**15, [(1, 2, 3)] * 36)],

@@ -40,16 +40,17 @@ def test_import_loads_no_optional_dependency():
 
 
 def test_import_loads_the_library_only():
-    """No asyncio, no simulator, no report, no CLI, no matplotlib until asked for; hf.live loads lazily."""
+    """No asyncio, no simulator, no report, no CLI, no matplotlib until asked for; no ``hf.live``: the
+    live runtime is ``hdtfusion.app.live`` (a name the core loaded by string, which the import tests
+    could not see)."""
     code = (
         "import sys, hdtfusion\n"
         "bad = [m for m in sys.modules if m == 'asyncio' or m.startswith(('hdtfusion.app', 'matplotlib'))]\n"
         "print(','.join(bad))\n"
-        "import hdtfusion as hf\n"
-        "print(hf.live.__name__)\n"
+        "print(hasattr(hdtfusion, 'live'))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.split("\n")[:2] == ["", "hdtfusion.app.live"]
+    assert out.stdout.split("\n")[:2] == ["", "False"]
 
 
 def test_the_library_never_imports_the_application():

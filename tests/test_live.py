@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import hdtfusion as hf
-from hdtfusion import live
+from hdtfusion.app import live
 
 from .fake_polar import FakeH10, find
 from .test_plux import FAKE_PLUX

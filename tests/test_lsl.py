@@ -9,7 +9,7 @@ import pytest
 from hdtfusion.adapters.lsl import channels_of
 
 import hdtfusion as hf
-from hdtfusion import live
+from hdtfusion.app import live
 from hdtfusion.joints import KINECT_JOINTS, XSENS_SEGMENTS
 
 

@@ -6,10 +6,9 @@ outlier-rejecting cluster buffer of iterative weighted least-squares means), and
 occlusions. It depends on numpy, scipy and pyyaml only; adapters to devices and file formats live
 in :mod:`hdtfusion.adapters` and are imported only when asked for. The application built on the
 library (the ``hdtfusion`` command, the demo, the simulator, reports, the live runtime) is
-:mod:`hdtfusion.app`, which ``import hdtfusion`` does not load (``hf.live`` loads it on first use).
+:mod:`hdtfusion.app`, which ``import hdtfusion`` does not load (the live runtime is
+:mod:`hdtfusion.app.live`).
 """
-
-from typing import Any
 
 from . import (
     ergonomics,  # hf.ergonomics: joint angles, RULA, REBA, ISO 11226 zones
@@ -39,17 +38,6 @@ from .timesync import estimate_time_offset
 from .transform import Transform
 
 __version__ = "0.1.0"
-
-
-def __getattr__(name: str) -> Any:
-    # hf.live (the live runtime, asyncio) is loaded on first use, so that `import hdtfusion` loads
-    # the library only; the application (CLI, demo, simulator, reports) is in hdtfusion.app. It is
-    # not in __all__: `from hdtfusion import *` loads the library only.
-    if name == "live":
-        import importlib
-
-        return importlib.import_module("hdtfusion.app.live")
-    raise AttributeError(f"module 'hdtfusion' has no attribute {name!r}")
 
 
 __all__ = [

@@ -6,7 +6,7 @@ alignment step and, when it has the method, every aligned inertial skeleton, and
 end of the session. Both may offer ``check_options(options, key)``, which the session calls for
 every source and sink before it starts any of them or opens any file, so that a mistake in a
 session file is refused (with the key path, e.g. ``sources[0].sped``) while nothing has been
-touched. The live runtime that drives them is :mod:`hdtfusion.app.live` (``hf.live``).
+touched. The live runtime that drives them is :mod:`hdtfusion.app.live`.
 
 This module is part of the core: it imports no asyncio and no adapter.
 """

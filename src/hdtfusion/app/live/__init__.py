@@ -1,6 +1,6 @@
 """A live session: sources -> streaming aligner -> recording, with one host clock.
 
-``hdtfusion live --config session.yaml`` and ``hf.live.Session(config)`` (an async context manager)
+``hdtfusion live --config session.yaml`` and ``hdtfusion.app.live.Session(config)`` (an async context manager)
 start the configured sources, run the streaming aligner on the two skeleton streams, record every
 item, restart a failing source with exponential backoff while the others go on, and stop every
 source and close the recording on exit or Ctrl-C.
