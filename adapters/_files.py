@@ -15,7 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
-from hdtfusion._validation import check_path
+from hdtfusion.checks import check_path
 from hdtfusion.errors import HdtfusionError, InputError, ProtocolError
 
 __all__ = ["FOREIGN", "file_path", "read_text", "refuse_foreign"]

@@ -146,3 +146,11 @@ def test_adapters_use_no_private_name_of_the_core():
                     raise AssertionError(f"{path.name}:{node.lineno}: hf.{base.attr}.{node.attr}")
                 if isinstance(base, ast.Name) and base.id in ("hf", "hdtfusion"):
                     raise AssertionError(f"{path.name}:{node.lineno}: {base.id}.{node.attr}")
+
+
+def test_the_adapters_use_only_public_names_of_the_core():
+    """adapters/_files.py and mcap_io/series.py imported hdtfusion._validation; what they need is now
+    hdtfusion.checks. No adapter imports a private module of the core."""
+    private = re.compile(r"^\s*(?:from|import)\s+hdtfusion(?:\.[a-z0-9]+)*\._", flags=re.M)
+    found = [str(p.relative_to(ROOT)) for p in (ROOT / "adapters").rglob("*.py") if private.search(p.read_text())]
+    assert found == []

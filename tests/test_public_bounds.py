@@ -39,6 +39,7 @@ MODULES = [
     "hdtfusion.timesync",
     "hdtfusion.config",
     "hdtfusion.outputs",
+    "hdtfusion.checks",
     "hdtfusion.streams",
     "hdtfusion.evaluation",
     "hdtfusion.cluster",

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 import hdtfusion as hf
-from hdtfusion._validation import MAX_COORDINATE, beyond_coordinates
+from hdtfusion.checks import MAX_COORDINATE, beyond_coordinates
 from hdtfusion.errors import InputError, ProtocolError
 from hdtfusion.joints import guess_system
 
