@@ -12,12 +12,13 @@ from typing import Any
 import numpy as np
 
 import hdtfusion as hf
-from hdtfusion.errors import HdtfusionError, InputError, ProtocolError
+from hdtfusion.errors import InputError, ProtocolError
 from hdtfusion.joints import JOINT_SETS, system_of
 
 from .._files import file_path
 from . import messages as M
 from .cdr import Codec
+from .errors import RecordingError
 from .records import MAGIC, Cursor, FileSummary, McapFormatError, read_file, read_summary
 from .ros2msg import normalize, parse_schema
 
@@ -48,10 +49,6 @@ class TopicInfo:
     start: float  # log time of the first message, Unix seconds (NaN if unknown)
     end: float
     understood: str | None  # what hdtfusion reads it as, or None
-
-
-class RecordingError(HdtfusionError, ValueError):
-    """A recording cannot be read as asked (missing topic, unknown type, broken file)."""
 
 
 def _bag_file(folder):

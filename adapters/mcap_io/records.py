@@ -36,6 +36,8 @@ from typing import Any, BinaryIO, NamedTuple
 
 from hdtfusion.errors import HdtfusionError, require
 
+from .errors import McapFormatError
+
 log = logging.getLogger(__name__)
 
 __all__ = [
@@ -67,10 +69,6 @@ _BLOCK = 1 << 20
 _SIZES = struct.Struct("<QQ")
 #: How many chunks with a bad CRC are named one by one before they are only counted.
 _WARN_LIMIT = 5
-
-
-class McapFormatError(HdtfusionError, ValueError):
-    """Bytes that are not a valid MCAP record where one must be (the message has the offset)."""
 
 
 class Schema(NamedTuple):
