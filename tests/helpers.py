@@ -79,3 +79,23 @@ def sweep_settings(examples: int) -> dict:
         "deadline": float(deadline) if deadline else None,
         "derandomize": not os.environ.get("HDTFUSION_SWEEP_RANDOM"),
     }
+
+
+def figure_troubles(name, fig) -> list[str]:
+    """What a figure leaves unsaid: no title (the figure's or a panel's), a panel with data and no
+    y label, a panel with no x label on it or on a panel it shares its x axis with, several labelled
+    series and no legend."""
+    axes = [a for a in fig.axes if a.get_visible() and a.has_data()]
+    troubles = []
+    if not (fig._suptitle and fig._suptitle.get_text()) and not any(a.get_title() for a in axes):
+        troubles.append(f"{name}: no title")
+    for a in axes:
+        which = f"{name}, panel {a.get_title() or axes.index(a)!r}"
+        if not a.get_ylabel():
+            troubles.append(f"{which}: no y label")
+        if not any(s.get_xlabel() for s in a.get_shared_x_axes().get_siblings(a)):
+            troubles.append(f"{which}: no x label")
+        labelled = [h for h in a.get_lines() + a.collections if not h.get_label().startswith("_")]
+        if len(labelled) > 1 and a.get_legend() is None and not fig.legends:
+            troubles.append(f"{which}: {len(labelled)} series and no legend")
+    return troubles

@@ -748,16 +748,9 @@ def test_every_figure_of_wellbeing_says_what_it_shows(recording, tmp_path, monke
     cell = _demo_cell(tmp_path)
     assert main(["wellbeing", str(recording), "-o", str(tmp_path / "wb"), "-q", "--workcell", str(cell)]) == 0
     assert {"ergonomics_timeline.png", "ergonomics_angles.png", "physiology.png", "floor_plan.png"} <= set(saved)
-    for name, fig in saved.items():
-        axes = [a for a in fig.axes if a.get_visible()]
-        titled = bool(fig._suptitle and fig._suptitle.get_text()) or any(a.get_title() for a in axes)
-        assert titled, f"{name} has no title"
-        for a in axes:
-            labelled = [h for h in a.get_lines() + a.collections if not h.get_label().startswith("_")]
-            if len(labelled) > 1:
-                assert a.get_legend() is not None or fig.legends, (
-                    f"{name}: a panel of {len(labelled)} series has no legend"
-                )
+    from .helpers import figure_troubles
+
+    assert [t for name, fig in saved.items() for t in figure_troubles(name, fig)] == []
 
 
 def test_wellbeing_interrupted_before_any_file_leaves_no_empty_folder(recording, tmp_path, capsys, monkeypatch):

@@ -131,3 +131,32 @@ def test_the_default_demo_meets_every_target(tmp_path):
     assert w["station_accuracy_fused"] >= 0.99
     assert w["station_accuracy_fused"] > max(w["station_accuracy_inertial_only"], w["station_accuracy_markerless"])
     assert w["rula_high_share_error_max_pp"] <= 2.0
+
+
+def test_every_figure_of_the_demo_says_what_it_shows(tmp_path, monkeypatch):
+    """Looked at one by one: the demo's ergonomics.png had no title and no key to its band colours,
+    the top panel of wrist_tag.png no x label, and panels of ergonomics.png, ergonomics_angles.png
+    and physiology.png no y label. Each figure now has a title, every panel its axis labels, and a
+    legend wherever it holds several series."""
+    pytest.importorskip("matplotlib", reason="the [plots] extra is not installed")
+    from matplotlib.figure import Figure
+
+    from hdtfusion.app.cli import main
+
+    from .helpers import figure_troubles
+
+    saved = {}
+    real = Figure.savefig
+
+    def keep(self, fname, *args, **kwargs):
+        saved[str(fname).rsplit("/", 1)[-1]] = self
+        return real(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", keep)
+    assert main(["demo", "--duration", "120", "--out", str(tmp_path / "d"), "--json"]) == 0
+    assert {"ergonomics.png", "physiology.png", "wrist_tag.png", "ergonomics_angles.png", "floor_plan.png"} <= set(
+        saved
+    )
+    assert [t for name, fig in saved.items() for t in figure_troubles(name, fig)] == []
+    legend = saved["ergonomics.png"].axes[0].get_legend()
+    assert [t.get_text() for t in legend.get_texts()][-4:] == [f"action level {k}" for k in range(1, 5)]

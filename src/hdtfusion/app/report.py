@@ -93,7 +93,10 @@ def figure_wrist_tag(session, series, out: Path) -> Path:
     a1.set_yscale("log")
     a1.set_ylabel("left wrist to tag (m)")
     a1.set_title("Left wrist to tag distance")
-    a1.legend(loc="upper left")
+    a1.set_xlabel("time (s)")
+    a1.legend(
+        loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0
+    )  # beside the panel, never over the data
     a1.grid(alpha=0.3, which="both")
     touches = np.flatnonzero(np.diff((session.activity == 5).astype(int)) == 1)
     centre = t[touches[min(2, touches.size - 1)]] + 1.5 if touches.size else t[t.size // 2]
@@ -107,7 +110,7 @@ def figure_wrist_tag(session, series, out: Path) -> Path:
     a2.set_xlabel("time (s)")
     a2.set_ylabel("distance (m)")
     a2.set_title(f"Detail: a touch of the tag at t = {centre:.0f} s")
-    a2.legend(loc="upper right", fontsize=8)
+    a2.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0)
     a2.grid(alpha=0.3, which="both")
     return _save(plt, fig, out / "wrist_tag.png")
 
@@ -184,7 +187,13 @@ def figure_ergonomics(session, series, out: Path, window_s: float = 10.0) -> Pat
         ax[0].step(tm, np.maximum.reduceat(series[key], starts), where="post", color=color, lw=lw, label=label)
     ax[0].set_ylim(0.5, 7.5)
     ax[0].set_ylabel(f"RULA grand score\n(worst of {window_s:g} s)")
-    ax[0].legend(loc="upper right", fontsize=8)
+    ax[0].set_title("RULA over the session, ground truth and fused, on the action-level bands")
+    from matplotlib.patches import Patch
+
+    bands = [Patch(color=c, label=f"action level {k}") for k, (_, _, c) in enumerate(RULA_BANDS, start=1)]
+    lines, _ = ax[0].get_legend_handles_labels()
+    ax[0].legend(handles=[*lines, *bands], loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0)
+    ax[1].set_ylabel("activity")
     k = _every(t.size, 6000)
     ax[1].step(t[::k] / 60.0, session.activity[::k], where="post", color="tab:gray", lw=0.8)
     names = session.ACTIVITIES
@@ -206,12 +215,12 @@ def figure_physiology(session, series, out: Path) -> Path:
         p["hrv_t"] / 60.0, p["heart_rate_bpm"], color="tab:red", lw=1.0, label="from the strap's RR (60 s windows)"
     )
     ax[0].set_ylabel("heart rate\n(bpm)")
-    ax[0].legend(loc="upper right", fontsize=8)
+    ax[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0)
     ax[0].set_title("The simulated worker's physiology, stress episodes shaded")
     ax[1].plot(p["hrv_t"] / 60.0, p["rmssd_true_ms"], color="k", lw=1.2, label="truth (sinus rhythm)")
     ax[1].plot(p["hrv_t"] / 60.0, p["rmssd_ms"], color="tab:blue", lw=0.8, label="from the strap's RR, cleaned")
     ax[1].set_ylabel("RMSSD (ms)")
-    ax[1].legend(loc="upper right", fontsize=8)
+    ax[1].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0)
     k = _every(ph.eda_uS.size, 8000)
     t_eda = np.arange(0, ph.eda_uS.size, k) / ph.eda_hz / 60.0
     ax[2].plot(t_eda, ph.eda_uS[::k], color="tab:green", lw=0.7, label="conductance")
@@ -221,7 +230,8 @@ def figure_physiology(session, series, out: Path) -> Path:
         onsets / 60.0, np.full(len(onsets), np.nanmin(ph.eda_uS)), "|", color="tab:green", label="SCR onsets found"
     )
     ax[2].set_ylabel("EDA (µS)")
-    ax[2].legend(loc="upper right", fontsize=8)
+    ax[2].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0)
+    ax[3].set_ylabel("activity")
     ka = _every(session.activity.size, 6000)
     ta = (session.inertial_stamps[::ka] - session.inertial_stamps[0]) / 60.0
     ax[3].step(ta, session.activity[::ka], where="post", color="tab:gray", lw=0.8)
@@ -260,7 +270,7 @@ def figure_ergonomic_angles(series, out: Path) -> Path:
             ax.axvline(e, color="tab:red", ls="--", lw=0.7)
         ax.set_yscale("log")
         ax.set_xlabel(f"{label} (°)")
-    axes[0].set_ylabel("frames")
+        ax.set_ylabel("frames")
     axes[0].legend(fontsize=7, loc="upper right")
     fig.suptitle("Angles RULA scores (dashed: its band edges)", fontsize=10)
     return _save(plt, fig, out / "ergonomics_angles.png")

@@ -363,6 +363,7 @@ def _figures(result: WellbeingResult, out: Path) -> list[Path]:
     ax.boxplot(data, whis=(5, 95), showfliers=False)
     ax.set_xticks(range(1, len(ANGLES) + 1), [n.replace("_", "\n") for n in ANGLES], fontsize=7)
     ax.set_ylabel("degrees (5-95 %)")
+    ax.set_xlabel("joint angle")
     ax.set_title("Joint angles over the recording: median, quartiles, 5-95 % whiskers", fontsize=10)
     fig.tight_layout()
     dist = out / "ergonomics_angles.png"
