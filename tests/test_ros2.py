@@ -908,13 +908,17 @@ def test_ros2_record_waits_for_a_publisher_that_comes_later(graph, tmp_path):
 
     out = tmp_path / "late.mcap"
     proc = _cli("record", "/late/skeleton", "-o", str(out), "--domain", str(graph.domain_id))
-    # it says it waits, with no limit (the old 5 s one failed a publisher that came late)
-    assert "waiting for a publisher" in _line_containing(proc, "waiting for a publisher", lambda: None)
-    pub = L.Publisher(graph)
-    skel = hf.Skeleton(np.arange(23), np.zeros((23, 3)), 1767254400.0, "xsens")
-    said = _line_containing(proc, "first message in", lambda: pub.write_skeleton("/late/skeleton", skel))
-    assert "/late/skeleton: recording" in said
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    try:
+        # it says it waits, with no limit (the old 5 s one failed a publisher that came late)
+        assert "waiting for a publisher" in _line_containing(proc, "waiting for a publisher", lambda: None)
+        pub = L.Publisher(graph)
+        skel = hf.Skeleton(np.arange(23), np.zeros((23, 3)), 1767254400.0, "xsens")
+        said = _line_containing(proc, "first message in", lambda: pub.write_skeleton("/late/skeleton", skel))
+        assert "/late/skeleton: recording" in said
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:  # a failed assertion must not leave a recorder waiting for ever
+            proc.kill()
     assert proc.returncode == 0, err
     assert len(list(mcap_io.read_skeletons(out, "/late/skeleton"))) >= 1
