@@ -1002,3 +1002,18 @@ def test_a_workcell_in_a_frame_no_skeleton_is_in_is_refused_before_the_session_s
     ok = {"sources": [{"kind": "mcap_replay", "path": str(rec)}], "workcell": {"frame": "cam_x", "zones": [
         {"name": "a", "kind": "station", "polygon": [[0, 0], [1, 0], [1, 1]]}]}}  # fmt: skip
     assert live.LiveConfig.from_dict(ok).workcell.frame == "cam_x"  # the replayed skeletons' frame
+
+
+def test_the_foxglove_sink_rounds_stamps_as_the_recordings_do():
+    """The sink truncated seconds to nanoseconds where the MCAP messages round (one rule now)."""
+    pytest.importorskip("foxglove", reason="the [foxglove] extra is not installed")
+    import foxglove.schemas as m
+    from hdtfusion.adapters.foxglove_live import _timestamp
+    from hdtfusion.adapters.mcap_io.messages import stamp_to_ros
+
+    rng = np.random.default_rng(9)
+    stamps = [1767254400.0 + float(x) for x in rng.uniform(0, 1, 200)] + [1.9999999999, 5.0000000004]
+    for t in stamps:
+        ts = _timestamp(m, t)
+        assert (ts.sec, ts.nsec) == stamp_to_ros(t)
+    assert (_timestamp(m, 1.9999999999).sec, _timestamp(m, 1.9999999999).nsec) == (2, 0)  # truncation: (1, 999999999)

@@ -24,6 +24,20 @@ from hdtfusion import streams as S
 from hdtfusion.errors import ConfigError, require
 from hdtfusion.joints import JOINT_BONES, KINECT_BONES, system_of
 
+from ..mcap_io.messages import stamp_to_ros
+from ..mcap_io.recorder import log_ns
+
+
+def _timestamp(m, stamp: float):
+    """Return a Foxglove Timestamp of Unix seconds, rounded to the nanosecond (:func:`stamp_to_ros`).
+
+    The sink truncated (``int``) where the MCAP messages round: a stamp differed by a nanosecond
+    between a recording and a Foxglove session.
+    """
+    sec, nsec = stamp_to_ros(stamp)
+    return m.Timestamp(sec=sec, nsec=nsec)
+
+
 __all__ = ["LAYOUT", "SCHEMAS", "FoxgloveSink", "OrdinaryDisconnects"]
 
 #: The layout that opens a session's panels in Foxglove (Layouts > Import from file).
@@ -183,8 +197,7 @@ class FoxgloveSink:
                 for k in (row[a], row[b]):
                     pts.append(m.Point3(x=float(pos[k, 0]), y=float(pos[k, 1]), z=float(pos[k, 2])))
         lines = [m.LinePrimitive(type=m.LinePrimitiveLineType.LineList, points=pts, thickness=0.015, color=color)]
-        sec = int(skel.stamp)
-        ts = m.Timestamp(sec=sec, nsec=int((skel.stamp - sec) * 1e9))
+        ts = _timestamp(m, skel.stamp)
         entity = m.SceneEntity(
             timestamp=ts, frame_id=skel.frame_id, id=f"{role}-{skel.skeleton_id}", spheres=spheres, lines=lines
         )
@@ -201,7 +214,7 @@ class FoxgloveSink:
             The item.
         """
         topic = f"/{source}/{item.stream}"
-        log_time = int(item.stamp * 1e9)
+        log_time = log_ns(item.stamp)
         if item.kind == "skeleton":
             self._channel(topic, "scene").log(self._scene(item.payload, item.role or ""), log_time=log_time)
         elif item.kind == "signal":
@@ -226,8 +239,7 @@ class FoxgloveSink:
     def _zones(self, item):
         """Return the zones' prisms: each a line list of its bottom and top outlines and its vertical edges."""
         m = self.m
-        sec = int(item.stamp)
-        ts = m.Timestamp(sec=sec, nsec=int((item.stamp - sec) * 1e9))
+        ts = _timestamp(m, item.stamp)
         entities = []
         for z in item.payload["zones"]:
             share = z["rula_high_share"]
@@ -257,7 +269,7 @@ class FoxgloveSink:
         skel : Skeleton
             The aligned skeleton.
         """
-        self._channel(f"/{source}/aligned", "scene").log(self._scene(skel, "aligned"), log_time=int(skel.stamp * 1e9))
+        self._channel(f"/{source}/aligned", "scene").log(self._scene(skel, "aligned"), log_time=log_ns(skel.stamp))
 
     def write_step(self, step, frame_id: str) -> None:
         """Publish an alignment step: its diagnostics and, once there is an estimate, the frame transform.
@@ -270,7 +282,7 @@ class FoxgloveSink:
             The markerless skeleton's frame.
         """
         m = self.m
-        log_time = int(step.stamp * 1e9)
+        log_time = log_ns(step.stamp)
         diag = {
             "stamp": step.stamp,
             "aligned": step.skipped is None,
@@ -284,9 +296,8 @@ class FoxgloveSink:
         if step.transform is not None and step.skipped is None:
             T = step.transform
             t, q = T.translation.tolist(), T.quat_xyzw.tolist()
-            sec = int(step.stamp)
             tf = m.FrameTransform(
-                timestamp=m.Timestamp(sec=sec, nsec=int((step.stamp - sec) * 1e9)),
+                timestamp=_timestamp(m, step.stamp),
                 parent_frame_id=frame_id or "markerless",
                 child_frame_id="inertial",
                 translation=m.Vector3(x=t[0], y=t[1], z=t[2]),
