@@ -664,6 +664,8 @@ def test_ros2_commands_refuse_bad_arguments(tmp_path):
         (["play", "x.mcap", "--rate", "0"], "number > 0"),
         (["topics", "--scope", "planet"], "invalid choice"),
         (["record", "/a b", "-o", str(tmp_path / "o.mcap"), "--type", "std_msgs/msg/Header"], "not a ROS 2 topic"),
+        (["echo", "bad topic", "--timeout", "30"], "not a ROS 2 topic name: 'bad topic'"),  # it waited for one
+        (["record", "/ok", "/two//slashes", "-o", str(tmp_path / "o.mcap")], "not a ROS 2 topic name"),
     ]:
         proc = _cli(*args, "--domain", str(_domain(20)))
         _, err = proc.communicate(timeout=60)

@@ -11,6 +11,7 @@ import time
 from hdtfusion.outputs import SafeOutput
 
 from .live import exposure_notice, shared_graph
+from .names import dds_topic
 from .tools import RecordInterrupted, discover, echo, play, record, topic_type
 
 
@@ -27,6 +28,9 @@ def run(args: argparse.Namespace) -> int:
     int
         The exit status.
     """
+    named = {"echo": [getattr(args, "topic", None)], "record": getattr(args, "topics", None) or []}
+    for topic in named.get(args.ros2_command, []):
+        dds_topic(topic)  # "bad topic" is refused before the graph is joined, as ros2 refuses it
     graph = shared_graph(args.domain, args.scope)
     print(exposure_notice(graph), file=sys.stderr)  # the configuration, and who can reach it
     cmd = args.ros2_command
