@@ -1017,3 +1017,40 @@ def test_the_foxglove_sink_rounds_stamps_as_the_recordings_do():
         ts = _timestamp(m, t)
         assert (ts.sec, ts.nsec) == stamp_to_ros(t)
     assert (_timestamp(m, 1.9999999999).sec, _timestamp(m, 1.9999999999).nsec) == (2, 0)  # truncation: (1, 999999999)
+
+
+def test_a_session_publishes_the_relative_heart_rate_when_it_knows_the_maximum(tmp_path):
+    """#41: %HRR per window on /hdtfusion/hrv (``session.wellbeing.hr_rest``, ``hr_max`` or ``age``),
+    by the formula; without a maximal heart rate there is no such column."""
+    out = tmp_path / "hrr.mcap"
+    wb = {"physio_window_s": 20, "physio_step_s": 2, "hr_rest": 55, "age": 30}
+    cfg = {"session": {"output": str(out), "status": False, "wellbeing": wb},
+           "sources": [{"kind": "sim", "speed": 20.0, "duration_s": 60.0}]}  # fmt: skip
+
+    async def main():
+        async with live.Session(cfg) as s:
+            await s.wait()
+        return s
+
+    s = asyncio.run(asyncio.wait_for(main(), 120))
+    hrv = mcap_io.read_indicators(out, "/hdtfusion/hrv")
+    known = np.isfinite(hrv["heart_rate_bpm"])
+    assert known.sum() > 5
+    np.testing.assert_allclose(hrv["hrr_pct"][known], 100 * (hrv["heart_rate_bpm"][known] - 55) / (187 - 55))
+    assert "hrr_pct" in s.physiology.last["hrv"]
+    with pytest.raises(hf.ConfigError, match="hr_max"):
+        live.LiveConfig.from_dict({**cfg, "session": {"wellbeing": {"hr_rest": 90, "hr_max": 80}}})
+
+
+def test_the_live_resting_heart_rate_is_the_recordings_rule():
+    """The live resting rate (the session so far) and a recording's are one rule: fed the same heart
+    rates, RestingHeartRate ends where resting_heart_rate says."""
+    rng = np.random.default_rng(2)
+    t = np.arange(0.0, 1800.0, 5.0)
+    hr = 75 + 8 * np.sin(t / 300) + rng.normal(0, 1, t.size)
+    rest = hf.physio.RestingHeartRate()
+    seen = [rest.push(a, b) for a, b in zip(t, hr)]
+    assert seen[-1] == hf.physio.resting_heart_rate(hr, t)
+    assert np.isnan(seen[: int(300 / 5)]).all() and np.isfinite(seen[-1])  # NaN for its first 5 minutes
+    later = np.array(seen[61:])
+    assert (np.diff(later) <= 0).all()  # the lowest so far never rises

@@ -1256,8 +1256,8 @@ def test_resting_and_maximal_heart_rates_and_their_refusals():
     hr = 80 + 10 * np.sin(t / 600) + rng.normal(0, 2, t.size)
     hr[rng.uniform(size=t.size) < 0.1] = np.nan
     brute = min(
-        float(np.nanmedian(hr[(t >= s) & (t < s + 300)])) for s in t if s + 300 <= t[-1] + 1e-9
-    )  # every span that starts at a sample and lies in the recording
+        float(np.nanmedian(hr[(t > s - 300) & (t <= s)])) for s in t if s - t[0] >= 300
+    )  # every trailing span that ends at a sample 5 minutes or more into the recording
     assert physio.resting_heart_rate(hr, t) == brute
     assert math.isnan(physio.resting_heart_rate(hr[:10], t[:10]))  # under 5 minutes
     for bad in (

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from .. import ergonomics as E
+from .. import physio
 from ..errors import InputError
 from ..joints import system_of
 from ..physio import EdaWindow, HrvWindow, ecg_quality, r_peaks
@@ -192,13 +193,28 @@ class PhysioMonitor:
     ``step_s`` they give an ``Item`` of kind ``"indicators"`` on stream ``hrv`` (columns
     :data:`HRV_NAMES`) or ``eda`` (:data:`EDA_NAMES`), whose ``source`` names the stream it came from.
 
+    With ``hr_max`` (or ``age``), each HRV item carries ``hrr_pct`` too, the relative heart rate
+    (:func:`hdtfusion.physio.relative_heart_rate`) against ``hr_rest``, or by default the resting
+    heart rate of the session so far (:class:`hdtfusion.physio.RestingHeartRate`: NaN for its first
+    5 minutes).
+
     Parameters
     ----------
     window_s, step_s : float
         Window length and step (default 60 s every 5 s).
+    hr_rest, hr_max, age : float, optional
+        The relative heart rate's ends (bpm) and the age for ``hr_max`` (Tanaka).
     """
 
-    def __init__(self, window_s: float = 60.0, step_s: float = 5.0) -> None:
+    def __init__(
+        self,
+        window_s: float = 60.0,
+        step_s: float = 5.0,
+        *,
+        hr_rest: float | None = None,
+        hr_max: float | None = None,
+        age: float | None = None,
+    ) -> None:
         # what the windows' steps use, loaded now (0.6 s) rather than at the first step mid-stream
         import scipy.interpolate
         import scipy.ndimage
@@ -210,6 +226,11 @@ class PhysioMonitor:
         self._ecg: dict[str, deque] = {}  # by source: its last ECG chunks (stamps, values, rate)
         #: The last values by stream (``"hrv"``, ``"eda"``) and name.
         self.last: dict[str, dict[str, float]] = {}
+        self.hr_max = hr_max if hr_max is not None else (physio.max_heart_rate(age) if age is not None else None)
+        self.hr_rest = hr_rest
+        if self.hr_max is not None:  # the settings are checked here, before the session starts
+            physio.relative_heart_rate([], hr_rest=hr_rest or min(self.hr_max / 2, 60.0), hr_max=self.hr_max)
+        self._rest: dict[str, physio.RestingHeartRate] = {}
 
     def push(self, source: str, item: Item) -> list[Item]:
         """Take one signal item; returns the indicator items of the steps it completes.
@@ -240,7 +261,7 @@ class PhysioMonitor:
             if item.stream == "rr" and p.get("unit") == "s":
                 w = self._hrv.setdefault(key, HrvWindow(self.window_s, self.step_s))
                 results = [self._graded(source, r) for r in w.push(values, float(np.max(p["stamps"])))]
-                return self._items("hrv", HRV_NAMES, results, key)
+                return self._with_hrr(self._items("hrv", HRV_NAMES, results, key), key)
             if p.get("unit") == "uS":
                 rate = float(p.get("sample_rate") or 0.0) or None
                 e = self._eda.setdefault(key, EdaWindow(self.window_s, self.step_s, sampling_rate_hz=rate))
@@ -280,6 +301,22 @@ class PhysioMonitor:
         except InputError:
             return result
         return with_quality(result, share)
+
+    def _with_hrr(self, items: list[Item], key: str) -> list[Item]:
+        """Add ``hrr_pct`` to HRV items when the maximal heart rate is known (see the class)."""
+        if self.hr_max is None:
+            return items
+        rest = self._rest.setdefault(key, physio.RestingHeartRate())
+        for item in items:
+            hr = item.payload["values"][0]  # heart_rate_bpm, the first of HRV_NAMES
+            known = rest.push(item.stamp, hr) if self.hr_rest is None else self.hr_rest
+            hrr = math.nan
+            if math.isfinite(known) and math.isfinite(hr) and known < self.hr_max:
+                hrr = float(physio.relative_heart_rate(hr, hr_rest=known, hr_max=self.hr_max))
+            item.payload["names"].append("hrr_pct")
+            item.payload["values"].append(hrr)
+            self.last["hrv"]["hrr_pct"] = hrr
+        return items
 
     def _items(self, stream: str, names: tuple[str, ...], results: list, key: str) -> list[Item]:
         out = []

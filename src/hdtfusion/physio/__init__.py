@@ -17,6 +17,7 @@ from .rr import KINDS, RrCleaning, clean_rr
 from .windows import EdaIndicators, EdaWindow, HrvIndicators, HrvWindow
 from .workload import (
     CVL_LIMIT_PCT,
+    RestingHeartRate,
     cardiovascular_load,
     max_heart_rate,
     relative_heart_rate,
@@ -37,6 +38,7 @@ __all__ = [
     "HrvNonlinear",
     "HrvTime",
     "HrvWindow",
+    "RestingHeartRate",
     "RrCleaning",
     "ScrPeaks",
     "cardiovascular_load",

@@ -14,8 +14,9 @@ The measure describes the strain of the work on the heart: heat, stress and post
 too, so it says how hard the day was for this person, not why.
 
 - :math:`HR_{rest}`: a setting, or by default the lowest median heart rate over 5 minutes of the
-  recording (:func:`resting_heart_rate`): the calmest 5 minutes of a shift, higher than a true
-  resting rate measured lying down, so the %HRR of the work comes out a little low.
+  recording, or of the session so far live (:func:`resting_heart_rate`,
+  :class:`RestingHeartRate`): the calmest 5 minutes of a shift, higher than a true resting rate
+  measured lying down, so the %HRR of the work comes out a little low.
 - :math:`HR_{max}`: a setting, or from the age by Tanaka, Monahan and Seals (2001),
   :math:`HR_{max} = 208 - 0.7\,\mathrm{age}` (:func:`max_heart_rate`); without either, the
   relative heart rate is not computed.
@@ -24,16 +25,18 @@ too, so it says how hard the day was for this person, not why.
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import Any
 
 import numpy as np
 
-from .._validation import as_float_array, check_positive
+from .._validation import as_float_array, check_positive, check_stamp
 from ..errors import InputError
 
 __all__ = [
     "CVL_LIMIT_PCT",
     "REST_WINDOW_S",
+    "RestingHeartRate",
     "cardiovascular_load",
     "max_heart_rate",
     "relative_heart_rate",
@@ -110,12 +113,69 @@ def max_heart_rate(age_years: float) -> float:
     return 208.0 - 0.7 * age
 
 
+class RestingHeartRate:
+    r"""The resting heart rate of a stream so far: the lowest median over a trailing span of ``window_s``.
+
+    Fed one heart rate at a time (a live session's HRV windows, or a recording's), it keeps the
+    values of the last :math:`w` seconds; from the first sample on which the stream has lasted
+    :math:`w`, the median of the finite values in :math:`(t_i - w, t_i]` is a candidate, and
+    :attr:`value` is the lowest so far (NaN before). :func:`resting_heart_rate` is this over a
+    whole recording.
+
+    Parameters
+    ----------
+    window_s : float
+        :math:`w`, seconds (default :data:`REST_WINDOW_S`, 5 minutes).
+    """
+
+    def __init__(self, window_s: float = REST_WINDOW_S) -> None:
+        self.window_s = check_positive(window_s, "window_s")
+        self._recent: deque[tuple[float, float]] = deque()
+        self._t0 = math.nan
+        self._last = -math.inf
+        #: The lowest trailing median so far, beats per minute (NaN before a whole span).
+        self.value = math.nan
+
+    def push(self, stamp: float, hr_bpm: float) -> float:
+        """Take one heart rate (NaN where not known) at ``stamp`` (s, not going back); the value so far.
+
+        Parameters
+        ----------
+        stamp : float
+            Seconds.
+        hr_bpm : float
+            Beats per minute, or NaN.
+
+        Returns
+        -------
+        float
+            :attr:`value`.
+        """
+        t, hr = check_stamp(stamp), float(hr_bpm)
+        if t < self._last:
+            raise InputError(f"Expected stamps that do not go back, got {t!r} after {self._last!r}.")
+        self._last = t
+        if math.isnan(self._t0):
+            self._t0 = t
+        recent = self._recent
+        recent.append((t, hr))
+        while recent[0][0] <= t - self.window_s:
+            recent.popleft()
+        if t - self._t0 >= self.window_s:
+            known = [v for _, v in recent if math.isfinite(v)]
+            if known:
+                median = float(np.median(known))
+                self.value = median if not median >= self.value else self.value
+        return self.value
+
+
 def resting_heart_rate(hr_bpm: Any, stamps: Any, *, window_s: float = REST_WINDOW_S) -> float:
     r"""Return the lowest median heart rate over ``window_s`` seconds of a recording.
 
-    Over every span :math:`[t_i, t_i + w)` that starts at a sample and lies within the recording,
-    the median of the finite heart rates in it; the lowest of those medians. NaN when the recording
-    is shorter than ``window_s`` or holds no heart rate.
+    Over every trailing span :math:`(t_i - w, t_i]` that ends at a sample at least :math:`w` after
+    the first, the median of the finite heart rates in it; the lowest of those medians
+    (:class:`RestingHeartRate`, the rule a live session follows). NaN when the recording is
+    shorter than ``window_s`` or holds no heart rate.
 
     Parameters
     ----------
@@ -139,22 +199,14 @@ def resting_heart_rate(hr_bpm: Any, stamps: Any, *, window_s: float = REST_WINDO
     """
     hr = as_float_array(hr_bpm, "hr_bpm").ravel()
     t = as_float_array(stamps, "stamps").ravel()
-    w = check_positive(window_s, "window_s")
     if hr.shape != t.shape:
         raise InputError(f"Expected a stamp per heart rate, got {hr.shape} and {t.shape}.")
     if t.size and (not np.isfinite(t).all() or (np.diff(t) < 0).any()):
         raise InputError("Expected finite, non-decreasing stamps.")
-    if not t.size or t[-1] - t[0] < w:
-        return math.nan
-    starts = np.flatnonzero(t + w <= t[-1] + 1e-9)  # spans that lie within the recording
-    ends = np.searchsorted(t, t[starts] + w, side="left")
-    best = math.inf
-    for i, j in zip(starts.tolist(), ends.tolist()):
-        part = hr[i:j]
-        part = part[np.isfinite(part)]
-        if part.size:
-            best = min(best, float(np.median(part)))
-    return best if best < math.inf else math.nan
+    rest = RestingHeartRate(window_s)
+    for stamp, value in zip(t.tolist(), hr.tolist()):
+        rest.push(stamp, value)
+    return rest.value
 
 
 def cardiovascular_load(hrr_pct: Any) -> float:

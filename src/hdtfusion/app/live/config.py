@@ -29,6 +29,9 @@ _WELLBEING_OPTIONS = {
     "alert_after_s": S.positive,
     "physio_window_s": S.positive,
     "physio_step_s": S.number(low=MIN_STEP_S),
+    "hr_rest": S.number(low=20.0, high=300.0),
+    "hr_max": S.number(low=20.0, high=300.0),
+    "age": S.number(low=10.0, high=100.0),
 }
 _SINKS = ("foxglove", "lsl", "ros2")
 
@@ -174,6 +177,9 @@ def _wellbeing(wb: Any) -> dict | None:
     wb = S.check_options({} if wb is True else wb, _WELLBEING_OPTIONS, "session.wellbeing")
     if wb.get("physio_step_s", 5.0) > wb.get("physio_window_s", 60.0):
         raise ConfigError("expected physio_step_s <= physio_window_s", key="session.wellbeing.physio_step_s")
+    top = wb.get("hr_max", 208.0 - 0.7 * wb["age"] if "age" in wb else None)
+    if top is not None and top <= wb.get("hr_rest", 0.0):
+        raise ConfigError("expected hr_max (or 208 - 0.7 age) above hr_rest", key="session.wellbeing.hr_max")
     return wb
 
 

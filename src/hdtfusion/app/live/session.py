@@ -119,8 +119,11 @@ class Session:
         #: The live ergonomics and physiology (None when ``session.wellbeing`` is false).
         self.ergonomics = self.physiology = None
         if wb is not None:
-            self.ergonomics = ErgonomicsMonitor(**{k: v for k, v in wb.items() if not k.startswith("physio_")})
-            self.physiology = PhysioMonitor(wb.get("physio_window_s", 60.0), wb.get("physio_step_s", 5.0))
+            heart = {k: wb[k] for k in ("hr_rest", "hr_max", "age") if k in wb}
+            self.ergonomics = ErgonomicsMonitor(
+                **{k: v for k, v in wb.items() if not k.startswith("physio_") and k not in heart}
+            )
+            self.physiology = PhysioMonitor(wb.get("physio_window_s", 60.0), wb.get("physio_step_s", 5.0), **heart)
         #: The operator in the workcell's zones (None without a ``workcell:`` section).
         self.workcell = None
         if self.config.workcell is not None:
