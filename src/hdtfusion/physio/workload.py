@@ -159,7 +159,7 @@ class RestingHeartRate:
             self._t0 = t
         recent = self._recent
         recent.append((t, hr))
-        while recent[0][0] <= t - self.window_s:
+        while recent and recent[0][0] <= t - self.window_s:  # (at 1e300 s, t - w is t: all go)
             recent.popleft()
         if t - self._t0 >= self.window_s:
             known = [v for _, v in recent if math.isfinite(v)]
