@@ -1007,7 +1007,7 @@ def test_a_workcell_in_a_frame_no_skeleton_is_in_is_refused_before_the_session_s
 def test_the_foxglove_sink_rounds_stamps_as_the_recordings_do():
     """The sink truncated seconds to nanoseconds where the MCAP messages round (one rule now)."""
     pytest.importorskip("foxglove", reason="the [foxglove] extra is not installed")
-    import foxglove.schemas as m
+    import foxglove.messages as m
     from hdtfusion.adapters.foxglove_live import _timestamp
     from hdtfusion.adapters.mcap_io.messages import stamp_to_ros
 

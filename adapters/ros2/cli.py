@@ -28,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
     int
         The exit status.
     """
-    named = {"echo": [getattr(args, "topic", None)], "record": getattr(args, "topics", None) or []}
+    named: dict[str, list] = {"echo": [getattr(args, "topic", None)], "record": getattr(args, "topics", None) or []}
     for topic in named.get(args.ros2_command, []):
         dds_topic(topic)  # "bad topic" is refused before the graph is joined, as ros2 refuses it
     graph = shared_graph(args.domain, args.scope)
