@@ -289,3 +289,22 @@ def test_a_security_file_is_checked_before_connecting(tmp_path, capsys):
     f = _security_file(tmp_path, Fake)
     assert main(["batch", str(tmp_path), "-o", str(tmp_path / "o"), "--security", str(f), "-q"]) == 2
     assert "--security is for --scheduler" in capsys.readouterr().err
+
+
+def test_a_recordings_warnings_are_in_its_row_not_raw_on_the_terminal(folder, tmp_path):
+    """The workers printed ``reader.py:101: RuntimeWarning: ... is truncated`` raw on the terminal;
+    each recording's warnings are now its row's ``warnings``, each once, and none escapes the job."""
+    import warnings
+
+    from hdtfusion.app.batch_runner import process_recording
+
+    data = (folder / "s0.mcap").read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a warning that left the job would fail here
+        row = process_recording(str(cut), str(tmp_path / "cut"), wellbeing=False)
+        whole = process_recording(str(folder / "s0.mcap"), str(tmp_path / "s0"), wellbeing=False)
+    assert row["ok"] and "is truncated or damaged" in row["warnings"]
+    assert len(row["warnings"].split(" | ")) == len(set(row["warnings"].split(" | ")))  # each once
+    assert whole["ok"] and whole["warnings"] == ""

@@ -71,12 +71,13 @@ COLUMNS = (
     "rmssd_ms",
     "scr_rate_per_min",
     "seconds",
+    "warnings",
 )
 
 
 def _empty_row(path: str) -> dict[str, Any]:
     row: dict[str, Any] = dict.fromkeys(COLUMNS, math.nan)
-    row.update(path=path, ok=False, error="", steps=0, aligned_steps=0, skipped=0, flips=0)
+    row.update(path=path, ok=False, error="", steps=0, aligned_steps=0, skipped=0, flips=0, warnings="")
     row.update(dict.fromkeys(SKIP_COLUMNS.values(), 0))
     return row
 
@@ -90,7 +91,8 @@ def process_recording(
     well-being report into ``out_dir/wellbeing/``, with the zones of ``workcell``, the plain data of
     a :class:`~hdtfusion.workcell.Workcell`); returns its summary row (see :data:`COLUMNS`), and
     with a workcell its per-zone rows under ``"zones"``. Never raises: a failure is the row's
-    ``error``.
+    ``error``, and the warnings its job gave (a truncated file, a chunk skipped) its ``warnings``,
+    each once (they were printed raw by the worker, ``reader.py:101: RuntimeWarning: ...``).
 
     Parameters
     ----------
@@ -110,15 +112,24 @@ def process_recording(
     dict
         The recording's row of the summary.
     """
+    t0 = time.perf_counter()
+    row = _empty_row(str(path))
+    with warnings.catch_warnings(record=True) as said:
+        warnings.simplefilter("always")
+        _process(path, Path(out_dir), config, wellbeing, workcell, row)
+    row["warnings"] = " | ".join(dict.fromkeys(str(w.message) for w in said))
+    row["seconds"] = time.perf_counter() - t0
+    return row
+
+
+def _process(path: str, out: Path, config: dict | None, wellbeing: bool, workcell: dict | None, row: dict) -> None:
+    """Fill ``row`` for one recording (see :func:`process_recording`)."""
     import hdtfusion as hf
     from hdtfusion.adapters import mcap_io
     from hdtfusion.fit import SKIP_MIRRORED
 
     from .align_job import align_recording
 
-    t0 = time.perf_counter()
-    row = _empty_row(str(path))
-    out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
         cfg = hf.AlignerConfig.from_dict(config) if config else hf.AlignerConfig()
@@ -144,8 +155,6 @@ def process_recording(
         row["error"] = f"{type(exc).__name__}: {exc}"
         if not isinstance(exc, HdtfusionError):
             row["error"] += " | " + traceback.format_exc(limit=3).strip().splitlines()[-1]
-    row["seconds"] = time.perf_counter() - t0
-    return row
 
 
 def _wellbeing(path: str, out: Path, row: dict, workcell: dict | None, aligned: Path) -> None:

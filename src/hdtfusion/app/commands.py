@@ -311,6 +311,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
             )
         else:
             print(f"{Path(r['path']).name}: FAILED: {r['error']}")
+        if r.get("warnings"):  # one line, not the worker's raw warning lines
+            print(f"  warning: {r['warnings'].split(' | ')[0]}")
     failed = sum(not r["ok"] for r in rows)
     zones = f", zones: {out / 'zones.parquet'}" if cell is not None else ""
     print(f"{len(rows) - failed} of {len(rows)} recordings done; summary: {out / 'summary.parquet'}{zones}")
