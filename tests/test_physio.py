@@ -1269,3 +1269,22 @@ def test_resting_and_maximal_heart_rates_and_their_refusals():
     ):
         with pytest.raises(hf.InputError):
             bad()
+
+
+def test_the_ecg_figure_draws_as_poor_only_the_beats_its_title_counts_poor():
+    """Its title said "100.0 % good" while a beat was drawn as poor: the beats with no quality
+    (before a template exists) were drawn red. They are grey now, and the red ones are exactly the
+    scored beats under the threshold."""
+    pytest.importorskip("matplotlib", reason="the [plots] extra is not installed")
+    from .helpers import figure_troubles
+
+    ecg, _ = _clean_ecg(30)
+    res = hf.physio.ecg_process(ecg, 130.0)
+    fig = res.plot()
+    q = res.quality.quality
+    drawn = {c.get_label(): len(c.get_offsets()) for c in fig.axes[0].collections}
+    assert drawn.get("beat, poor", 0) == int((np.isfinite(q) & (q < hf.physio.quality.GOOD)).sum())
+    assert drawn.get("beat, not scored", 0) == int((~np.isfinite(q)).sum())
+    share = 100 * res.quality.share_good()
+    assert fig.axes[0].get_title().startswith(f"{len(res.peaks)} beats, {share:.1f} % of the scored good")
+    assert figure_troubles("ecg", fig) == []

@@ -77,12 +77,20 @@ class EcgResult:
         fig, (ax, ax2) = plt.subplots(2, 1, figsize=(10, 5.5), sharex=True, height_ratios=[2, 1])
         ax.plot(t, self.cleaned, color="#424242", lw=0.6, label="ECG, baseline removed")
         q = self.quality.quality
-        good = q >= GOOD
-        for sel, colour, label in ((good, "tab:green", f"beat, quality ≥ {GOOD}"), (~good, "tab:red", "beat, poor")):
-            ax.scatter(t[self.peaks[sel]], self.cleaned[self.peaks[sel]], s=14, color=colour, label=label, zorder=3)
+        scored = np.isfinite(q)  # a beat without a quality (no template yet) is neither good nor poor
+        good = scored & (q >= GOOD)
+        kinds = (
+            (good, "tab:green", f"beat, quality ≥ {GOOD}"),
+            (scored & ~good, "tab:red", "beat, poor"),
+            (~scored, "tab:gray", "beat, not scored"),
+        )
+        for sel, colour, label in kinds:
+            if sel.any():
+                ax.scatter(t[self.peaks[sel]], self.cleaned[self.peaks[sel]], s=14, color=colour, label=label, zorder=3)
         ax.set_ylabel("ECG")
         ax.legend(loc="upper right", fontsize=8)
-        ax.set_title(f"{len(self.peaks)} beats, {100 * self.quality.share_good():.1f} % good; polarity {self.polarity}")
+        share = 100 * self.quality.share_good()
+        ax.set_title(f"{len(self.peaks)} beats, {share:.1f} % of the scored good; polarity {self.polarity}")
         ax2.plot(t, self.heart_rate_per_sample_bpm, color="tab:blue", lw=1)
         ax2.set_ylabel("heart rate (bpm)")
         ax2.set_xlabel("time (s)")
