@@ -873,3 +873,18 @@ def test_a_rosbag2_folder_is_taken_as_its_recording(recording, tmp_path, capsys)
     (bag / "bag_1.mcap").write_bytes(b"")
     assert main(["info", str(bag)]) == 2
     assert "split into 2 files: give one of them (bag_0.mcap, bag_1.mcap)" in capsys.readouterr().err
+
+
+def test_the_zones_table_gives_each_zones_relative_heart_rate(recording, tmp_path):
+    """#41: %HRR per zone in zones.csv, the time-weighted mean of the windows' (linear in the heart
+    rate, so it is the formula applied to the zone's heart rate)."""
+    import csv
+
+    out = tmp_path / "wb"
+    argv = ["wellbeing", str(recording), "-o", str(out), "-q", "--no-plots", "--workcell", str(_demo_cell(tmp_path))]
+    assert main([*argv, "--hr-rest", "62", "--age", "40"]) == 0
+    rows = list(csv.DictReader(open(out / "zones.csv")))
+    hr = np.array([float(r["heart_rate_bpm"]) for r in rows])
+    hrr = np.array([float(r["hrr_pct"]) for r in rows])
+    assert np.isfinite(hrr).any()
+    np.testing.assert_allclose(hrr, 100 * (hr - 62) / (180 - 62), atol=1e-5, equal_nan=True)  # 6 decimals

@@ -54,6 +54,7 @@ ZONE_COLUMNS = (
     "heart_rate_bpm",
     "rmssd_ms",
     "scr_rate_per_min",
+    "hrr_pct",
 )
 
 
@@ -75,9 +76,10 @@ def per_zone(
         (:class:`~hdtfusion.ergonomics.JointAngles`), ``rula`` and ``reba``
         (:func:`~hdtfusion.ergonomics.rula`, :func:`~hdtfusion.ergonomics.reba`).
     hrv, eda : sequence of window results, or a mapping of columns, optional
-        :class:`~hdtfusion.physio.HrvWindow` results (``stamp``, ``heart_rate_bpm``, ``rmssd_ms``)
-        and :class:`~hdtfusion.physio.EdaWindow` results (``stamp``, ``scr_rate_per_min``), in the
-        occupancy's time base.
+        :class:`~hdtfusion.physio.HrvWindow` results (``stamp``, ``heart_rate_bpm``, ``rmssd_ms``;
+        a mapping may hold ``hrr_pct`` too, the relative heart rate, whose time-weighted mean is the
+        zone's ``hrr_pct``) and :class:`~hdtfusion.physio.EdaWindow` results (``stamp``,
+        ``scr_rate_per_min``), in the occupancy's time base.
     window_s : float
         The windows' length.
 
@@ -111,6 +113,10 @@ def per_zone(
             w = _overlap(t, window_s, s)
             table["heart_rate_bpm"][r] = _weighted_mean(cols["heart_rate_bpm"], w)
             table["rmssd_ms"][r] = _weighted_median(cols["rmssd_ms"], w)
+        if isinstance(hrv, Mapping) and "hrr_pct" in hrv:  # the relative heart rate, when it was computed
+            _, hrr = _columns(hrv, ("hrr_pct",), "hrv")
+            for r, s in enumerate(spans):
+                table["hrr_pct"][r] = _weighted_mean(hrr["hrr_pct"], _overlap(t, window_s, s))
     if eda is not None:
         t, cols = _columns(eda, ("scr_rate_per_min",), "eda")
         for r, s in enumerate(spans):
