@@ -1288,3 +1288,13 @@ def test_the_ecg_figure_draws_as_poor_only_the_beats_its_title_counts_poor():
     share = 100 * res.quality.share_good()
     assert fig.axes[0].get_title().startswith(f"{len(res.peaks)} beats, {share:.1f} % of the scored good")
     assert figure_troubles("ecg", fig) == []
+
+
+@given(st.lists(st.floats(0.5, 20.0), min_size=50, max_size=400), st.sampled_from([10.0, 20.0]))
+def test_the_tonic_never_lies_above_the_smoothed_signal_at_its_samples(values, fa):
+    """What the docstring says holds (#41: it said "never above the signal", which the input's noise
+    and the interpolation between the analysis samples break by up to 0.02 µS on real files)."""
+    from hdtfusion.physio.eda import tonic_level
+
+    s = np.asarray(values)
+    assert (tonic_level(s, fa) <= s).all()

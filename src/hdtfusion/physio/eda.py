@@ -12,9 +12,13 @@ Both functions first make the signal robust and smooth, on an analysis grid of a
 
 **Tonic level** :math:`s_T`: the morphological opening of :math:`s` (the running minimum, then the
 running maximum, both over :data:`TONIC_WINDOW_S`), averaged over the same window, and never above
-the opening: a lower envelope, so the tonic never lies above the signal (on a convex decay the
-average alone would). Conductance responses only add to the level, so the opening removes every
-response shorter than the window and follows a linear drift exactly. The **phasic** part is the
+the opening: a lower envelope, so the tonic never lies above :math:`s` at :math:`s`'s own samples
+(on a convex decay the average alone would). Between them it is interpolated to the input's
+samples, where it can lie above the input (by the input's noise) and a little above the input
+low-passed at :data:`SMOOTH_HZ` (where :math:`s` bends between its samples): on the two real
+PLUX recordings, above the input at 6.2 % and 14.9 % of the samples, above the low-passed input
+at 7.6 % and 18.4 %, by at most 0.020 µS. Conductance responses only add to the level, so the
+opening removes every response shorter than the window and follows a linear drift exactly. The **phasic** part is the
 input minus the tonic level (interpolated back to the input's samples), so ``tonic + phasic`` is
 the input.
 
@@ -158,8 +162,9 @@ def tonic_level(s: np.ndarray, fa: float) -> np.ndarray:
     """Return the tonic level of the smoothed signal ``s`` (rate ``fa``): a lower envelope.
 
     The morphological opening over :data:`TONIC_WINDOW_S`, averaged over the same window, and
-    never above the opening itself (so never above the signal: on a convex decay the average of
-    the opening would lie above it).
+    never above the opening itself, so never above ``s`` at its samples (on a convex decay the
+    average of the opening would lie above it). What holds at the input's samples, after the
+    interpolation, is in the module's description.
     """
     from scipy.ndimage import maximum_filter1d, minimum_filter1d, uniform_filter1d
 
