@@ -154,3 +154,17 @@ def test_the_adapters_use_only_public_names_of_the_core():
     private = re.compile(r"^\s*(?:from|import)\s+hdtfusion(?:\.[a-z0-9]+)*\._", flags=re.M)
     found = [str(p.relative_to(ROOT)) for p in (ROOT / "adapters").rglob("*.py") if private.search(p.read_text())]
     assert found == []
+
+
+def test_no_joint_id_range_is_written_outside_the_joint_systems():
+    """``np.arange(1, 24)`` stood in eight places; a system's ids come from ``joints.joint_ids``."""
+    written = re.compile(r"\b(?:np\.arange|range)\((?:1, 24|0, 32|32)\)")
+    found = [
+        f"{p.relative_to(ROOT)}:{k}"
+        for top in ("src", "adapters")
+        for p in (ROOT / top).rglob("*.py")
+        if p.name != "joints.py"
+        for k, line in enumerate(p.read_text().splitlines(), 1)
+        if written.search(line) and ">>>" not in line
+    ]
+    assert found == []

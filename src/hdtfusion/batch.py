@@ -22,6 +22,7 @@ from .config import AlignerConfig
 from .drift import DriftEstimate, estimate_drift
 from .errors import InputError
 from .fit import JointRows, estimate_flip, fit_frames
+from .joints import joint_ids
 from .pairing import increasing, interpolate_moving_batch, pair_latest_batch
 from .rotations import matrix_from_quat_xyzw
 from .skeleton import Skeleton, skeleton_stream
@@ -29,7 +30,7 @@ from .transform import Transform
 
 __all__ = ["SequenceAlignment", "SequenceState", "align_sequence"]
 
-_DEFAULT_IDS = {"kinect": np.arange(32), "xsens": np.arange(1, 24)}
+_DEFAULT_IDS = {s: joint_ids(s) for s in ("kinect", "xsens")}
 
 
 @dataclass

@@ -11,6 +11,8 @@ from collections.abc import Iterable, Mapping
 from types import MappingProxyType
 from typing import Any
 
+import numpy as np
+
 __all__ = [
     "BVH_JOINTS",
     "CONFIDENCE_HIGH",
@@ -27,6 +29,7 @@ __all__ = [
     "XSENS_SEGMENTS",
     "guess_system",
     "joint_id",
+    "joint_ids",
     "joint_name",
     "joint_system",
     "register_joint_system",
@@ -97,6 +100,31 @@ _BY_NAME = {
     | {"spinenaval": 1},  # the spelling some body-tracking exporters use for SPINE_NAVEL
     "xsens": {n.lower(): i for i, n in XSENS_SEGMENTS.items()} | {n.lower(): i for i, n in BVH_JOINTS.items()},
 }
+
+
+def joint_ids(system: str) -> np.ndarray:
+    """Return the joint ids of a system, ascending (the one place a system's id range is written).
+
+    Parameters
+    ----------
+    system : str
+        A key of :data:`JOINT_SETS`.
+
+    Returns
+    -------
+    ndarray of int64
+        The ids (a new array).
+
+    Examples
+    --------
+    >>> joint_ids("xsens")[[0, -1]].tolist(), joint_ids("kinect").size
+    ([1, 23], 32)
+    """
+    if not isinstance(system, str) or system not in JOINT_SETS:
+        from .errors import InputError
+
+        raise InputError(f"Unknown joint system {system!r}; expected one of {sorted(JOINT_SETS)}.")
+    return np.array(sorted(JOINT_SETS[system]), dtype=np.int64)
 
 
 def joint_id(system: str, name_or_id: str | int) -> int:

@@ -27,7 +27,7 @@ import numpy as np
 from .. import ergonomics as E
 from .. import physio
 from ..errors import InputError
-from ..joints import system_of
+from ..joints import joint_ids, system_of
 from ..physio import EdaWindow, HrvWindow, ecg_quality, r_peaks
 from ..physio.windows import with_quality
 from ..skeleton import Skeleton
@@ -43,7 +43,7 @@ ALERT_RULA, ALERT_REBA = 5, 8
 #: Seconds of frames each step is scored with: RULA's muscle-use point looks back a minute (a
 #: posture held or repeated), plus a step and a margin.
 HISTORY_S = 75.0
-_IDS = np.arange(1, 24)
+_IDS = joint_ids("xsens")
 _ANGLE_NAMES = tuple(f.name for f in dataclasses.fields(E.JointAngles))
 NAMES = ("rula_grand", "rula_action_level", "reba_final", "reba_risk_level", *ANGLES)
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from .. import ergonomics as E
 from ..errors import HdtfusionError
+from ..joints import joint_ids
 from ..progress import stage
 from .tables import ANGLES, step_table, write_table
 
@@ -87,7 +88,7 @@ def ergonomics_of_recording(
             series = mcap_io.read_skeleton_series(path, moving_topic)  # arrays, no object per frame
     if series.system != "xsens":
         raise HdtfusionError(f"{moving_topic} is not an Xsens MVN skeleton stream (segment ids 1-23)")
-    P, stamps = series.position_of(np.arange(1, 24)), series.stamps
+    P, stamps = series.position_of(joint_ids("xsens")), series.stamps
     with stage("scoring", enabled=progress):
         angles = E.joint_angles(P, "xsens")
         rula = E.rula(angles, stamps=stamps)

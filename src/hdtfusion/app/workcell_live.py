@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from ..joints import joint_ids
 from ..skeleton import Skeleton
 from ..streams import Item
 from ..workcell import ZONE_NONE, Workcell, ZoneTracker, floor_basis, unit_up
@@ -36,7 +37,7 @@ log = logging.getLogger(__name__)
 
 #: The columns of ``/hdtfusion/workcell``.
 NAMES = ("zone", "dwell_s", "robot_distance_m", "intrusion", "zone_rula_high_share")
-_IDS = np.arange(1, 24)
+_IDS = joint_ids("xsens")
 
 
 class WorkcellMonitor:

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import ConfigError, HdtfusionError, InputError
+from ..joints import joint_ids
 from ..progress import stage
 from ..workcell import Occupancy, Workcell, occupancy, per_zone
 from ..workcell.occupancy import nearest
@@ -109,7 +110,7 @@ def workcell_of_recording(
     with stage(f"reading {ALIGNED_TOPIC}", enabled=progress):
         series = mcap_io.read_skeleton_series(source, ALIGNED_TOPIC)
     frame, stamps = series.frame_id, series.stamps
-    P = series.position_of(np.arange(1, 24))
+    P = series.position_of(joint_ids("xsens"))
     T_cell = _to_workcell_frame(frame, workcell, source)  # None: the skeleton's own frame
     if T_cell is not None:
         P = T_cell.apply(P.reshape(-1, 3)).reshape(P.shape)

@@ -10,7 +10,7 @@ import numpy as np
 
 from .._validation import as_float_array, beyond_coordinates, first_beyond
 from ..errors import InputError
-from ..joints import JOINT_SETS
+from ..joints import JOINT_SETS, joint_ids
 from ._common import blocks
 
 __all__ = ["JointAngles", "joint_angles"]
@@ -54,7 +54,7 @@ def _ids_of(system: str, names: dict[str, Any]) -> dict[str, Any]:
 #: The ids of the joints the angles use, by role, in each system.
 _JOINTS: dict[str, dict[str, Any]] = {s: _ids_of(s, names) for s, names in _JOINT_NAMES.items()}
 
-_DEFAULT_IDS = {"xsens": np.arange(1, 24), "kinect": np.arange(32)}
+_DEFAULT_IDS = {s: joint_ids(s) for s in ("xsens", "kinect")}
 
 _DEFAULT_COL = {s: {j: k for k, j in enumerate(ids.tolist())} for s, ids in _DEFAULT_IDS.items()}
 

@@ -37,7 +37,7 @@ import numpy as np
 
 from .._validation import as_float_array, beyond_coordinates, first_beyond
 from ..errors import ConfigError, InputError
-from ..joints import JOINT_SETS, joint_id
+from ..joints import JOINT_SETS, joint_id, joint_ids
 from .zones import Workcell, Zone, floor_basis, in_height, inside_xy, prism_distance_xyh, unit_up
 
 __all__ = ["ZONE_NONE", "ZONE_UNKNOWN", "Intrusion", "Occupancy", "Visit", "occupancy"]
@@ -281,7 +281,7 @@ def _check_series(positions: Any, stamps: Any, system: str, ids: Any) -> tuple[n
     if t.size > 1 and (np.diff(t) < 0).any():
         k = int(np.flatnonzero(np.diff(t) < 0)[0])
         raise InputError(f"Expected non-decreasing `stamps`; stamp {k + 1} ({t[k + 1]!r}) is before stamp {k}.")
-    default = np.array(sorted(JOINT_SETS[system]))
+    default = joint_ids(system)
     cols = default if ids is None else np.asarray(ids)
     if cols.shape != (P.shape[1],):
         raise InputError(f"Expected {P.shape[1]} joint ids, got shape {cols.shape}.")

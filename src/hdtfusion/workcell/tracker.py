@@ -26,7 +26,7 @@ import numpy as np
 
 from .._validation import as_float_array, check_positive, check_stamp
 from ..errors import ConfigError, InputError
-from ..joints import JOINT_SETS
+from ..joints import JOINT_SETS, joint_ids
 from .occupancy import (
     ZONE_UNKNOWN,
     floor_height,
@@ -101,7 +101,7 @@ class ZoneTracker:
             raise InputError(f"Expected `dwell_s` to be a finite number >= 0, got {dwell_s!r}.")
         self.workcell, self.system = workcell, system
         self.dwell_s = check_positive(dwell_s, "dwell_s", allow_zero=True)
-        cols = np.array(sorted(JOINT_SETS[system])) if ids is None else np.asarray(ids)
+        cols = joint_ids(system) if ids is None else np.asarray(ids)
         self._n = cols.size
         self._roles = [(r, c) for r in ("pelvis", "hands", "head") for c in joint_columns(cols, system, r)]
         self._feet: tuple[int, ...] = ()

@@ -21,6 +21,7 @@ import numpy as np
 
 from ...errors import ConfigError
 from ...fit import mirror_permutation
+from ...joints import joint_ids
 from ...transform import Transform
 from . import body
 from .body import KINECT_POINTS, XSENS_POINTS, Pose
@@ -204,8 +205,8 @@ class SimulatedSession:
     markerless_occluded: np.ndarray
     physiology: SimulatedPhysiology | None = None
 
-    markerless_ids = np.arange(32)
-    inertial_ids = np.arange(1, 24)
+    markerless_ids = joint_ids("kinect")
+    inertial_ids = joint_ids("xsens")
     #: The codes of :attr:`activity` and their names.
     ACTIVITIES: ClassVar[dict[int, str]] = {
         0: "walking",
@@ -622,7 +623,7 @@ def _tracking_faults(
     long outage. Returns the masks (flipped, outlier, no body).
     """
     M = pos.shape[0]
-    perm = np.array(mirror_permutation("kinect", tuple(range(32))))
+    perm = np.array(mirror_permutation("kinect", tuple(joint_ids("kinect").tolist())))
     fmin, fmax = cfg.flip_duration_s
     flipped = _runs(
         rng,
