@@ -321,3 +321,34 @@ def _frame_seconds(levels: Any, stamps: Any, scored: Any) -> tuple[np.ndarray, n
     dt = np.diff(st)
     last = float(np.median(dt)) if dt.size else 0.0
     return lv, np.r_[dt, last] if st.size else st, counted
+
+
+class ScoredLevels:
+    """What RULA's and REBA's results share: which frames were scored, and their table of levels.
+
+    A subclass names its final score (:attr:`_SCORE`, 0 where not scored) and its level field
+    (:attr:`_LEVEL`, :data:`NOT_SCORED` there).
+    """
+
+    _SCORE = ""
+    _LEVEL = ""
+
+    @property
+    def scored(self) -> np.ndarray:
+        """Which frames could be scored (every joint the score needs was there)."""
+        return getattr(self, self._SCORE) > 0
+
+    def time_in_levels(self, stamps: Any) -> dict[int, tuple[float, float]]:
+        """Return the seconds and share of the scored time at each level (:func:`time_in_levels`).
+
+        Parameters
+        ----------
+        stamps : array_like, shape (T,)
+            Seconds.
+
+        Returns
+        -------
+        dict
+            ``{level: (seconds, share)}``; the shares add up to 1.
+        """
+        return time_in_levels(getattr(self, self._LEVEL), stamps)

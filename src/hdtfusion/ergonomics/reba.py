@@ -16,6 +16,7 @@ from ._common import (
     NOT_SCORED,
     RAPID_CHANGE_DEG,
     RAPID_CHANGE_S,
+    ScoredLevels,
     all_finite,
     blocks,
     check_load,
@@ -26,7 +27,6 @@ from ._common import (
     lower_arm_score,
     sided,
     table_index,
-    time_in_levels,
     trailing_span,
     upper_arm_score,
     write_scored,
@@ -109,7 +109,7 @@ def reba_table_c(score_a: Any, score_b: Any) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class RebaScores:
+class RebaScores(ScoredLevels):
     """REBA per frame, ``(T,)`` int arrays, 0 where not computable (sided parts as for RULA).
 
     The risk level of a frame not scored is :data:`NOT_SCORED` (-1): REBA's level 0 is "negligible".
@@ -133,25 +133,7 @@ class RebaScores:
     final: np.ndarray
     risk_level: np.ndarray
 
-    @property
-    def scored(self) -> np.ndarray:
-        """Which frames could be scored (every joint the score needs was there)."""
-        return self.final > 0
-
-    def time_in_levels(self, stamps: Any) -> dict[int, tuple[float, float]]:
-        """Return the seconds and share of the scored time at each risk level, 0 ("negligible") included.
-
-        Parameters
-        ----------
-        stamps : array_like, shape (T,)
-            Seconds.
-
-        Returns
-        -------
-        dict
-            ``{level: (seconds, share)}``; the shares add up to 1.
-        """
-        return time_in_levels(self.risk_level, stamps)
+    _SCORE, _LEVEL = "final", "risk_level"
 
 
 def reba(

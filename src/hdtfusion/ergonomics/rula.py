@@ -14,6 +14,7 @@ import numpy as np
 from ..errors import InputError
 from ._common import (
     NOT_SCORED,
+    ScoredLevels,
     all_finite,
     blocks,
     check_load,
@@ -25,7 +26,6 @@ from ._common import (
     lower_arm_score,
     sided,
     table_index,
-    time_in_levels,
     upper_arm_score,
     write_scored,
 )
@@ -130,7 +130,7 @@ def _trunk_band(flex: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class RulaScores:
+class RulaScores(ScoredLevels):
     """RULA per frame, ``(T,)`` int arrays, 0 where not computable (the action level :data:`NOT_SCORED`).
 
     Sided parts have ``_left`` and ``_right``; the unsuffixed one is the worse side, and the grand score
@@ -157,25 +157,7 @@ class RulaScores:
     grand: np.ndarray
     action_level: np.ndarray
 
-    @property
-    def scored(self) -> np.ndarray:
-        """Which frames could be scored (every joint the score needs was there)."""
-        return self.grand > 0
-
-    def time_in_levels(self, stamps: Any) -> dict[int, tuple[float, float]]:
-        """Return the seconds and share of the scored time at each action level (see ``time_in_levels``).
-
-        Parameters
-        ----------
-        stamps : array_like, shape (T,)
-            Seconds.
-
-        Returns
-        -------
-        dict
-            ``{level: (seconds, share)}``; the shares add up to 1.
-        """
-        return time_in_levels(self.action_level, stamps)
+    _SCORE, _LEVEL = "grand", "action_level"
 
 
 _RULA_FORCE = {"intermittent": (0, 1, 3), "static": (0, 2, 3), "repeated": (0, 2, 3), "shock": (3, 3, 3)}
