@@ -14,8 +14,9 @@ import math
 
 import numpy as np
 
-from ._so3 import normalized, rotation_term, translation_term
+from ._so3 import rotation_term, translation_term
 from ._validation import check_positive, check_stamp
+from .distances import normalized_distance
 from .errors import InputError
 from .mean import TransformMean, check_weight
 from .transform import Transform
@@ -148,10 +149,7 @@ class ClusterBuffer:
         float
             In ``[0, 1]``.
         """
-        if not isinstance(a, Transform) or not isinstance(b, Transform):
-            raise InputError(f"Expected two hdtfusion.Transform, got {type(a).__name__} and {type(b).__name__}.")
-        qa, ta, qb, tb = a.as_quat_tuple(), a.as_translation_tuple(), b.as_quat_tuple(), b.as_translation_tuple()
-        return normalized(qa, ta, qb, tb, self._inv_t, self._inv_r)
+        return normalized_distance(a, b, self._max_t, self._max_r)
 
     # --- state ----------------------------------------------------------------------------------
     @property
