@@ -28,26 +28,25 @@ def positive_int(text: str) -> int:
     return value
 
 
-def positive_float(text: str) -> float:
-    """Parse a finite number > 0 (argparse type)."""
+def _positive(text: str, what: str) -> float:
+    """Parse a finite number > 0, or say that ``text`` is not ``what`` (argparse's error)."""
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
     if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected {what} > 0, got {text!r}")
     return value
+
+
+def positive_float(text: str) -> float:
+    """Parse a finite number > 0 (argparse type)."""
+    return _positive(text, "a number")
 
 
 def positive_seconds(text: str) -> float:
     """Return an argparse type: a number of seconds > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text!r}")
-    return value
+    return _positive(text, "a number of seconds")
 
 
 def _end_line(path) -> str | None:
@@ -388,13 +387,9 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
 
 def _check_heart(args: argparse.Namespace) -> None:
     """Refuse, before any work, heart rates the relative heart rate cannot take (as it would after it)."""
-    from .. import physio
+    from ..physio.workload import heart_rate_ends
 
-    if args.age is not None:
-        physio.max_heart_rate(args.age)
-    top = args.hr_max if args.hr_max is not None else (physio.max_heart_rate(args.age) if args.age else None)
-    if top is not None:
-        physio.relative_heart_rate([], hr_rest=args.hr_rest or min(top / 2, 60.0), hr_max=top)
+    heart_rate_ends(hr_rest=args.hr_rest, hr_max=args.hr_max, age=args.age)
 
 
 def cmd_polar(args: argparse.Namespace) -> int:

@@ -226,10 +226,7 @@ class PhysioMonitor:
         self._ecg: dict[str, deque] = {}  # by source: its last ECG chunks (stamps, values, rate)
         #: The last values by stream (``"hrv"``, ``"eda"``) and name.
         self.last: dict[str, dict[str, float]] = {}
-        self.hr_max = hr_max if hr_max is not None else (physio.max_heart_rate(age) if age is not None else None)
-        self.hr_rest = hr_rest
-        if self.hr_max is not None:  # the settings are checked here, before the session starts
-            physio.relative_heart_rate([], hr_rest=hr_rest or min(self.hr_max / 2, 60.0), hr_max=self.hr_max)
+        self.hr_rest, self.hr_max = physio.workload.heart_rate_ends(hr_rest=hr_rest, hr_max=hr_max, age=age)
         self._rest: dict[str, physio.RestingHeartRate] = {}
 
     def push(self, source: str, item: Item) -> list[Item]:

@@ -198,10 +198,10 @@ def _relative_heart_rate(res: PhysiologyResult, hr_rest: float | None, hr_max: f
     else:
         res.hr_rest = physio.resting_heart_rate(hr, t)
         res.hr_rest_from = f"the lowest {physio.workload.REST_WINDOW_S / 60:g}-minute median of the recording"
-    if hr_max is not None:
-        res.hr_max, res.hr_max_from = float(hr_max), "given"
-    elif age is not None:
-        res.hr_max, res.hr_max_from = physio.max_heart_rate(age), f"208 - 0.7 x age {age:g} (Tanaka)"
+    _, top = physio.workload.heart_rate_ends(hr_max=hr_max, age=age)
+    if top is not None:
+        res.hr_max = top
+        res.hr_max_from = "given" if hr_max is not None else f"208 - 0.7 x age {age:g} (Tanaka)"
     if np.isfinite(res.hr_rest) and np.isfinite(res.hr_max):
         res.hrv["hrr_pct"] = physio.relative_heart_rate(hr, hr_rest=res.hr_rest, hr_max=res.hr_max)
         res.hrv_whole["cardiovascular_load_pct"] = physio.cardiovascular_load(res.hrv["hrr_pct"])

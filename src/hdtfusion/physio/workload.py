@@ -38,6 +38,7 @@ __all__ = [
     "REST_WINDOW_S",
     "RestingHeartRate",
     "cardiovascular_load",
+    "heart_rate_ends",
     "max_heart_rate",
     "relative_heart_rate",
     "resting_heart_rate",
@@ -167,6 +168,39 @@ class RestingHeartRate:
                 median = float(np.median(known))
                 self.value = median if not median >= self.value else self.value
         return self.value
+
+
+def heart_rate_ends(
+    *, hr_rest: float | None = None, hr_max: float | None = None, age: float | None = None
+) -> tuple[float | None, float | None]:
+    """Return the relative heart rate's ends as set: ``(hr_rest, hr_max)``, ``hr_max`` from ``age`` when not given.
+
+    The one check of the settings (a command's options, a session file's): each heart rate in
+    (0, 300] bpm, the age between 10 and 100, and the maximum above the resting rate when both are
+    known. None where not set (the resting rate then comes from the data).
+
+    Parameters
+    ----------
+    hr_rest, hr_max : float, optional
+        Beats per minute.
+    age : float, optional
+        Years, for ``hr_max`` by :func:`max_heart_rate` when it is not given.
+
+    Returns
+    -------
+    (float or None, float or None)
+        As above.
+
+    Examples
+    --------
+    >>> heart_rate_ends(hr_rest=60, age=40)
+    (60.0, 180.0)
+    """
+    rest = None if hr_rest is None else _bpm(hr_rest, "hr_rest")
+    top = _bpm(hr_max, "hr_max") if hr_max is not None else (max_heart_rate(age) if age is not None else None)
+    if rest is not None and top is not None and not top > rest:
+        raise InputError(f"Expected `hr_max` above `hr_rest`, got {top!r} and {rest!r}.")
+    return rest, top
 
 
 def resting_heart_rate(hr_bpm: Any, stamps: Any, *, window_s: float = REST_WINDOW_S) -> float:

@@ -8,8 +8,9 @@ from typing import Any
 
 from ... import streams as S
 from ...config import AlignerConfig, load_yaml
-from ...errors import ConfigError
+from ...errors import ConfigError, InputError
 from ...physio.windows import MIN_STEP_S
+from ...physio.workload import heart_rate_ends
 from .plugins import sink_class, source_factory
 
 __all__ = ["LiveConfig", "SourceSpec"]
@@ -177,9 +178,10 @@ def _wellbeing(wb: Any) -> dict | None:
     wb = S.check_options({} if wb is True else wb, _WELLBEING_OPTIONS, "session.wellbeing")
     if wb.get("physio_step_s", 5.0) > wb.get("physio_window_s", 60.0):
         raise ConfigError("expected physio_step_s <= physio_window_s", key="session.wellbeing.physio_step_s")
-    top = wb.get("hr_max", 208.0 - 0.7 * wb["age"] if "age" in wb else None)
-    if top is not None and top <= wb.get("hr_rest", 0.0):
-        raise ConfigError("expected hr_max (or 208 - 0.7 age) above hr_rest", key="session.wellbeing.hr_max")
+    try:
+        heart_rate_ends(hr_rest=wb.get("hr_rest"), hr_max=wb.get("hr_max"), age=wb.get("age"))
+    except InputError as exc:
+        raise ConfigError(str(exc), key="session.wellbeing.hr_max") from None
     return wb
 
 
