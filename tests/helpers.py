@@ -99,3 +99,18 @@ def figure_troubles(name, fig) -> list[str]:
         if len(labelled) > 1 and a.get_legend() is None and not fig.legends:
             troubles.append(f"{which}: {len(labelled)} series and no legend")
     return troubles
+
+
+def capture_figures(monkeypatch) -> dict:
+    """Keep every figure saved while the test runs, by file name (matplotlib's savefig still writes it)."""
+    from matplotlib.figure import Figure
+
+    saved: dict = {}
+    real = Figure.savefig
+
+    def keep(self, fname, *args, **kwargs):
+        saved[str(fname).rsplit("/", 1)[-1]] = self
+        return real(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", keep)
+    return saved

@@ -735,21 +735,12 @@ def test_every_figure_of_wellbeing_says_what_it_shows(recording, tmp_path, monke
     """Each figure has a title (the figure's or its top panel's) and a legend wherever a panel holds
     more than one labelled series (they had neither before)."""
     pytest.importorskip("matplotlib", reason="the [plots] extra is not installed")
-    from matplotlib.figure import Figure
+    from .helpers import capture_figures, figure_troubles
 
-    saved = {}
-    real = Figure.savefig
-
-    def keep(self, fname, *args, **kwargs):
-        saved[str(fname).rsplit("/", 1)[-1]] = self
-        return real(self, fname, *args, **kwargs)
-
-    monkeypatch.setattr(Figure, "savefig", keep)
+    saved = capture_figures(monkeypatch)
     cell = _demo_cell(tmp_path)
     assert main(["wellbeing", str(recording), "-o", str(tmp_path / "wb"), "-q", "--workcell", str(cell)]) == 0
     assert {"ergonomics_timeline.png", "ergonomics_angles.png", "physiology.png", "floor_plan.png"} <= set(saved)
-    from .helpers import figure_troubles
-
     assert [t for name, fig in saved.items() for t in figure_troubles(name, fig)] == []
 
 

@@ -139,20 +139,11 @@ def test_every_figure_of_the_demo_says_what_it_shows(tmp_path, monkeypatch):
     and physiology.png no y label. Each figure now has a title, every panel its axis labels, and a
     legend wherever it holds several series."""
     pytest.importorskip("matplotlib", reason="the [plots] extra is not installed")
-    from matplotlib.figure import Figure
-
     from hdtfusion.app.cli import main
 
-    from .helpers import figure_troubles
+    from .helpers import capture_figures, figure_troubles
 
-    saved = {}
-    real = Figure.savefig
-
-    def keep(self, fname, *args, **kwargs):
-        saved[str(fname).rsplit("/", 1)[-1]] = self
-        return real(self, fname, *args, **kwargs)
-
-    monkeypatch.setattr(Figure, "savefig", keep)
+    saved = capture_figures(monkeypatch)
     assert main(["demo", "--duration", "120", "--out", str(tmp_path / "d"), "--json"]) == 0
     assert {"ergonomics.png", "physiology.png", "wrist_tag.png", "ergonomics_angles.png", "floor_plan.png"} <= set(
         saved
