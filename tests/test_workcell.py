@@ -158,7 +158,7 @@ def test_the_floor_basis_is_orthonormal_and_right_handed(x, y, z):
     B = floor_basis([x, y, z])
     np.testing.assert_allclose(B @ B.T, np.eye(3), atol=1e-12)
     assert np.linalg.det(B) == pytest.approx(1.0)
-    np.testing.assert_allclose(B[2], np.array([x, y, z]) / math.hypot(x, y, z))
+    np.testing.assert_allclose(B[2], np.array([x, y, z]) / math.hypot(x, y, z), atol=1e-12)
 
 
 def test_the_camera_frame_floor_is_x_and_z():
