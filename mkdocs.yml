@@ -15,6 +15,7 @@ nav:
       - Joints: joints.md
       - Messages: messages.md
       - Method: method.md
+      - People in view: operators.md
       - Ergonomics: ergonomics.md
       - Workcell: workcell.md
       - Physiology: physiology.md

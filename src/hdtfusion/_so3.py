@@ -95,3 +95,15 @@ def blend(mean: Quat, q: Quat, W: float) -> Quat:
     if rw < 0:
         n = -n
     return (rx / n, ry / n, rz / n, rw / n)
+
+
+def rotate(q: Quat, v: tuple[float, float, float]) -> tuple[float, float, float]:
+    r"""Rotate the vector ``v`` by the unit quaternion ``q``: :math:`v + 2w\,(u \times v) + 2\,u \times (u \times v)`.
+
+    With :math:`q = (u, w)`; the same as ``R(q) @ v`` in plain floats.
+    """
+    x, y, z, w = q
+    vx, vy, vz = v
+    cx, cy, cz = y * vz - z * vy, z * vx - x * vz, x * vy - y * vx  # u x v
+    dx, dy, dz = y * cz - z * cy, z * cx - x * cz, x * cy - y * cx  # u x (u x v)
+    return (vx + 2.0 * (w * cx + dx), vy + 2.0 * (w * cy + dy), vz + 2.0 * (w * cz + dz))

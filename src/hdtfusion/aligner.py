@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import math
 from collections import Counter, deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
+from .association import fit_columns, gate_at, pick
 from .cluster import ClusterBuffer
 from .config import AlignerConfig
 from .errors import InputError
@@ -32,6 +33,7 @@ from .fit import (
     SKIP_REASONS,
     FrameFitter,
     JointRows,
+    fit_frames,
     flip_decision,
     mirror_permutation,
     mirrored_fit,
@@ -50,12 +52,15 @@ __all__ = [
     "AlignmentStep",
     "SkeletonAligner",
     "flip_decision",
+    "frame_set",
     "mirror_permutation",
     "mirrored_fit",
     "needs_estimate_check",
 ]
 
-(SKIP_FEW_PAIRS, SKIP_NO_TRANSLATION, SKIP_COLLINEAR, SKIP_NO_MOVING, SKIP_OUT_OF_ORDER, SKIP_MIRRORED) = SKIP_REASONS
+(SKIP_FEW_PAIRS, SKIP_NO_TRANSLATION, SKIP_COLLINEAR, SKIP_NO_MOVING, SKIP_OUT_OF_ORDER, SKIP_MIRRORED, *_) = (
+    SKIP_REASONS
+)
 
 #: Moving samples the ``"nearest"`` pairing keeps for interpolation (the newest ones). At 60 Hz
 #: that is about 4 s, far more than a pending reference skeleton can wait (``max_skew`` behind the
@@ -89,6 +94,12 @@ class AlignmentStep:
         Flip detection found this reference skeleton mirrored (front/back) and rejected it.
     skew : float
         Seconds between the reference stamp and the nearest moving sample used (0 for ``latest``).
+    body : int
+        Which body of the frame set entered the fit (its index among the bodies given at that
+        stamp), -1 when none did (:mod:`hdtfusion.association`). Default: 0 for an aligned step,
+        -1 for a skipped one.
+    n_bodies : int
+        The bodies seen at that stamp (default 1).
 
     Notes
     -----
@@ -97,11 +108,13 @@ class AlignmentStep:
     """
 
     __slots__ = (
+        "_body",
         "_est",
         "_est_qt",
         "_flipped",
         "_frame",
         "_frame_qt",
+        "_n_bodies",
         "_n_clusters",
         "_n_pairs",
         "_rms",
@@ -121,6 +134,8 @@ class AlignmentStep:
         n_clusters: int,
         flipped: bool = False,
         skew: float = 0.0,
+        body: int | None = None,
+        n_bodies: int = 1,
     ) -> None:
         self._stamp, self._frame, self._est, self._skipped = stamp, frame_transform, transform, skipped
         self._rms, self._n_pairs, self._n_clusters, self._flipped, self._skew = (
@@ -130,6 +145,8 @@ class AlignmentStep:
             flipped,
             skew,
         )
+        self._body = (0 if skipped is None else -1) if body is None else int(body)
+        self._n_bodies = int(n_bodies)
         self._frame_qt: tuple[Quat, Vec3] | None = None
         self._est_qt: tuple[Quat, Vec3] | None = None
 
@@ -143,6 +160,8 @@ class AlignmentStep:
         n_pairs: int,
         n_clusters: int,
         skew: float,
+        body: int = 0,
+        n_bodies: int = 1,
     ) -> AlignmentStep:
         """Return an aligned step from the frame's and the estimate's floats.
 
@@ -153,6 +172,7 @@ class AlignmentStep:
         obj._stamp, obj._frame, obj._est, obj._skipped = stamp, None, None, None
         obj._rms, obj._n_pairs, obj._n_clusters, obj._flipped, obj._skew = rms, n_pairs, n_clusters, False, skew
         obj._frame_qt, obj._est_qt = frame_qt, estimate_qt
+        obj._body, obj._n_bodies = body, n_bodies
         return obj
 
     @property
@@ -204,6 +224,16 @@ class AlignmentStep:
         """Stamp difference to the paired moving skeleton (seconds)."""
         return self._skew
 
+    @property
+    def body(self) -> int:
+        """The index of the body taken among those seen at the stamp, -1 when none was."""
+        return self._body
+
+    @property
+    def n_bodies(self) -> int:
+        """The bodies seen at the stamp."""
+        return self._n_bodies
+
     def _fields(self) -> tuple:
         return (
             self.stamp,
@@ -215,6 +245,8 @@ class AlignmentStep:
             self.n_clusters,
             self.flipped,
             self.skew,
+            self.body,
+            self.n_bodies,
         )
 
     def __eq__(self, other: object) -> bool:
@@ -237,6 +269,8 @@ class AlignmentStep:
             "n_clusters",
             "flipped",
             "skew",
+            "body",
+            "n_bodies",
         )
         return "AlignmentStep(" + ", ".join(f"{k}={v!r}" for k, v in zip(names, self._fields())) + ")"
 
@@ -291,12 +325,15 @@ class SkeletonAligner:
         #: The reference and moving rows the fit uses, in its order.
         self.reference_rows = JointRows([*config.rotation_ids[ref], *config.translation_ids[ref]])
         self.moving_rows = JointRows([*config.rotation_ids[mov], *config.translation_ids[mov]])
-        self._latest_ref: Skeleton | None = None
+        self._latest_ref: tuple[Skeleton, ...] | None = None
         self._latest_mov: Skeleton | None = None
         self._mov_stamps: deque[float] = deque(maxlen=MOVING_HISTORY)
         self._mov_points: deque[np.ndarray] = deque(maxlen=MOVING_HISTORY)
-        self._pending: deque[Skeleton] = deque()
+        self._pending: deque[tuple[Skeleton, ...]] = deque()
         self._last_ref_stamp = -math.inf
+        #: The stamp of the last frame that entered the cluster buffer (the association's gate widens
+        #: with the time since).
+        self.last_push_stamp = -math.inf
         self.counters: Counter[str] = Counter()
         self.last_step: AlignmentStep | None = None
 
@@ -322,16 +359,18 @@ class SkeletonAligner:
         """
         return self.reference_rows.confident_points(reference, self.config.min_confidence)
 
-    def align_pair(self, reference: Skeleton, moving: Skeleton) -> AlignmentStep:
-        """Align one reference skeleton with one moving skeleton and push the result.
+    def align_pair(self, reference: Skeleton | Sequence[Skeleton], moving: Skeleton) -> AlignmentStep:
+        """Align one reference frame with one moving skeleton and push the result.
 
-        The buffer's clock is ``reference.stamp``. Returns the step (skipped with a reason when the
-        frame cannot be aligned; never raises for a bad frame).
+        The buffer's clock is the reference stamp. ``reference`` is one skeleton or every body
+        seen at that stamp; the body whose pose and place match the suit enters the fit
+        (:mod:`hdtfusion.association`). Returns the step (skipped with a reason when the frame
+        cannot be aligned; never raises for a bad frame).
 
         Parameters
         ----------
-        reference : Skeleton
-            The reference (markerless) skeleton.
+        reference : Skeleton or sequence of Skeleton
+            The reference (markerless) skeleton, or the bodies seen at one stamp.
         moving : Skeleton
             The moving (inertial) skeleton paired with it.
 
@@ -340,31 +379,53 @@ class SkeletonAligner:
         AlignmentStep
             The step.
         """
-        if not isinstance(reference, Skeleton) or not isinstance(moving, Skeleton):
-            raise InputError(
-                f"Expected two hdtfusion.Skeleton, got {type(reference).__name__} and {type(moving).__name__}."
-            )
-        return self._step(reference.stamp, self.reference_points(reference), self.moving_rows.points(moving))
+        bodies = frame_set(reference)
+        if not isinstance(moving, Skeleton):
+            raise InputError(f"Expected `moving` to be an hdtfusion.Skeleton, got {type(moving).__name__}.")
+        return self._step(bodies[0].stamp, self._points(bodies), self.moving_rows.points(moving))
+
+    def _points(self, bodies: tuple[Skeleton, ...]) -> np.ndarray:
+        """Return the fit's rows of every body, ``(B, k, 3)``."""
+        if len(bodies) == 1:
+            return self.reference_points(bodies[0])[None]
+        return np.stack([self.reference_points(b) for b in bodies])
 
     def _step(self, stamp: float, P: np.ndarray, Q: np.ndarray, skew: float = 0.0) -> AlignmentStep:
-        buf = self.buffer
-        est = buf.estimate
-        fit = self.fitter.fit(P, Q, None if est is None else est[0])
-        if fit.skipped is not None:
-            return self._skip(stamp, fit.skipped, fit.n_pairs, skew, fit.rms, fit.flipped)
-        q, t = fit.quat_xyzw, fit.translation
-        assert q is not None and t is not None  # (a fit that is not skipped has both)
+        """Fit the bodies ``P (B, k, 3)`` to the suit's rows ``Q (k, 3)``, take one, push it."""
+        buf, cfg, fitter = self.buffer, self.config, self.fitter
+        B = P.shape[0]
+        Qb = Q[None] if B == 1 else np.broadcast_to(Q, P.shape)
+        fits = fit_frames(P, Qb, fitter.n_rotation, fitter.mirror, np.full(B, -1, dtype=np.int8))
+        skip, flipped = fits.skip.copy(), fits.flipped.copy()
+        cols = fit_columns(fits)
+        gate = gate_at(cfg.body_gate, cfg.body_gate_rate, stamp - self.last_push_stamp)
+        k, code = pick(fits, 0, B, cols, P, Qb, fitter.mirror, buf.estimate, gate, cfg.body_margin, skip, flipped)
+        if k < 0:
+            rms0 = cols[7][0]
+            return self._skip(stamp, SKIP_REASONS[code], int(fits.n_pairs[0]), skew, rms0, bool(flipped[0]), B)
+        q = (cols[0][k], cols[1][k], cols[2][k], cols[3][k])
+        t = (cols[4][k], cols[5][k], cols[6][k])
         buf.push_quat(q, t, stamp)
-        step = AlignmentStep._of_push(stamp, (q, t), buf.estimate, fit.rms, fit.n_pairs, len(buf), skew)
+        self.last_push_stamp = stamp
+        step = AlignmentStep._of_push(
+            stamp, (q, t), buf.estimate, cols[7][k], int(fits.n_pairs[k]), len(buf), skew, k, B
+        )
         self.last_step = step
         return step
 
     def _skip(
-        self, stamp: float, reason: str, n_pairs: int, skew: float, rms: float = math.nan, flipped: bool = False
+        self,
+        stamp: float,
+        reason: str,
+        n_pairs: int,
+        skew: float,
+        rms: float = math.nan,
+        flipped: bool = False,
+        n_bodies: int = 1,
     ) -> AlignmentStep:
         self.counters[reason] += 1
         buf = self.buffer
-        step = AlignmentStep(stamp, None, buf.mean, reason, rms, n_pairs, len(buf), flipped, skew)
+        step = AlignmentStep(stamp, None, buf.mean, reason, rms, n_pairs, len(buf), flipped, skew, -1, n_bodies)
         self.last_step = step
         return step
 
@@ -374,37 +435,38 @@ class SkeletonAligner:
             self.on_step(step)
         return step
 
-    def push_reference(self, skeleton: Skeleton) -> AlignmentStep | None:
-        """Accept a reference (markerless) skeleton; returns the step it completes, if any.
+    def push_reference(self, skeleton: Skeleton | Sequence[Skeleton]) -> AlignmentStep | None:
+        """Accept a reference (markerless) frame; returns the step it completes, if any.
 
         Parameters
         ----------
-        skeleton : Skeleton
-            A reference (markerless) skeleton.
+        skeleton : Skeleton or sequence of Skeleton
+            A reference (markerless) skeleton, or every body the tracker saw at one stamp (one
+            call per stamp: a second call with the same stamp is out of order).
 
         Returns
         -------
         AlignmentStep or None
             The step it completes (with ``pairing="nearest"``, once a moving sample after it has come).
         """
-        if not isinstance(skeleton, Skeleton):
-            raise InputError(f"Expected an hdtfusion.Skeleton, got {type(skeleton).__name__}.")
-        if skeleton.stamp <= self._last_ref_stamp:  # counted once, under its skip reason
-            return self._emit(self._skip(skeleton.stamp, SKIP_OUT_OF_ORDER, 0, 0.0))
-        self._last_ref_stamp = skeleton.stamp
+        bodies = frame_set(skeleton)
+        stamp = bodies[0].stamp
+        if stamp <= self._last_ref_stamp:  # counted once, under its skip reason
+            return self._emit(self._skip(stamp, SKIP_OUT_OF_ORDER, 0, 0.0, n_bodies=len(bodies)))
+        self._last_ref_stamp = stamp
         if self.config.pairing == "latest":
-            self._latest_ref = skeleton
+            self._latest_ref = bodies
             return self._emit(self._pair_latest())
         out = None
         # A pending reference older than max_skew before this one cannot get a later moving sample
         # any more (streams are merged by stamp): resolve it with what exists.
-        horizon = skeleton.stamp - self.config.max_skew
-        while self._pending and self._pending[0].stamp < horizon:
+        horizon = stamp - self.config.max_skew
+        while self._pending and self._pending[0][0].stamp < horizon:
             out = self._emit(self._resolve(self._pending.popleft()))
-        if self._mov_stamps and self._mov_stamps[-1] >= skeleton.stamp:
-            out = self._emit(self._resolve(skeleton))
+        if self._mov_stamps and self._mov_stamps[-1] >= stamp:
+            out = self._emit(self._resolve(bodies))
         else:
-            self._pending.append(skeleton)
+            self._pending.append(bodies)
         return out
 
     def push_moving(self, skeleton: Skeleton) -> AlignmentStep | None:
@@ -431,7 +493,7 @@ class SkeletonAligner:
         self._mov_stamps.append(skeleton.stamp)
         self._mov_points.append(self.moving_rows.points(skeleton))
         out = None
-        while self._pending and self._pending[0].stamp <= skeleton.stamp:
+        while self._pending and self._pending[0][0].stamp <= skeleton.stamp:
             out = self._emit(self._resolve(self._pending.popleft()))
         return out
 
@@ -455,10 +517,37 @@ class SkeletonAligner:
         self._latest_ref = self._latest_mov = None
         return self.align_pair(ref, mov)
 
-    def _resolve(self, ref: Skeleton) -> AlignmentStep:
-        stamps = self._mov_stamps
-        t = ref.stamp
-        Q, skew = interpolate_moving(stamps, self._mov_points, t, self.config.max_skew)
+    def _resolve(self, bodies: tuple[Skeleton, ...]) -> AlignmentStep:
+        t = bodies[0].stamp
+        Q, skew = interpolate_moving(self._mov_stamps, self._mov_points, t, self.config.max_skew)
         if Q is None:
-            return self._skip(t, SKIP_NO_MOVING, 0, skew)
-        return self._step(t, self.reference_points(ref), Q, skew)
+            return self._skip(t, SKIP_NO_MOVING, 0, skew, n_bodies=len(bodies))
+        return self._step(t, self._points(bodies), Q, skew)
+
+
+def frame_set(reference: Any) -> tuple[Skeleton, ...]:
+    """Return a reference frame as the tuple of its bodies (one skeleton, or several of one stamp).
+
+    Parameters
+    ----------
+    reference : Skeleton or sequence of Skeleton
+        One skeleton, or the bodies seen at one stamp.
+
+    Returns
+    -------
+    tuple of Skeleton
+        The bodies, at least one.
+    """
+    if isinstance(reference, Skeleton):
+        return (reference,)
+    if not isinstance(reference, Sequence) or isinstance(reference, str) or not reference:
+        raise InputError(
+            f"Expected an hdtfusion.Skeleton or a non-empty sequence of them, got {type(reference).__name__}."
+        )
+    bodies = tuple(reference)
+    for b in bodies:
+        if not isinstance(b, Skeleton):
+            raise InputError(f"Expected every body to be an hdtfusion.Skeleton, got {type(b).__name__}.")
+    if any(b.stamp != bodies[0].stamp for b in bodies):
+        raise InputError(f"The bodies of one frame must share a stamp, got {sorted({b.stamp for b in bodies})}.")
+    return bodies

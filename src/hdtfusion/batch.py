@@ -18,10 +18,11 @@ import numpy as np
 
 from ._validation import as_float_array
 from .aligner import SKIP_REASONS, AlignmentStep, SkeletonAligner
+from .association import fit_columns, gate_at, pick
 from .config import AlignerConfig
 from .drift import DriftEstimate, estimate_drift
 from .errors import InputError
-from .fit import JointRows, estimate_flip, fit_frames
+from .fit import JointRows, fit_frames
 from .joints import joint_ids
 from .pairing import increasing, interpolate_moving_batch, pair_latest_batch
 from .rotations import matrix_from_quat_xyzw
@@ -49,6 +50,11 @@ class SequenceAlignment:
     n_rotation_pairs, n_clusters : (S,) int
     flipped : (S,) bool
     skew : (S,) seconds
+    body : (S,) int
+        Which body of the step's frame set entered the fit (its index among the rows of that
+        stamp), -1 where none did (:mod:`hdtfusion.association`).
+    n_bodies : (S,) int
+        The bodies seen at each step's stamp.
     reference_frame, moving_frame : str or None
         The skeletons' frame ids when :func:`align_sequence` was given skeletons (None for arrays).
     """
@@ -65,6 +71,8 @@ class SequenceAlignment:
     n_clusters: np.ndarray
     flipped: np.ndarray
     skew: np.ndarray
+    body: np.ndarray
+    n_bodies: np.ndarray
     reference_frame: str | None = None
     moving_frame: str | None = None
 
@@ -206,6 +214,8 @@ class SequenceAlignment:
             int(self.n_clusters[i]),
             bool(self.flipped[i]),
             float(self.skew[i]),
+            int(self.body[i]),
+            int(self.n_bodies[i]),
         )
 
     def transform_at(self, times: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -330,7 +340,10 @@ def align_sequence(
     ----------
     reference_frames, moving_frames : sequence of Skeleton (None entries are skipped), or array
         ``(T, N, 3)`` with ``*_stamps`` (seconds) and ``*_ids`` (default: all joints of the
-        system in id order). A joint with NaN, an infinity or a value beyond ±1e100 counts as
+        system in id order). Consecutive reference frames with the same stamp are the bodies the
+        tracker saw at that stamp: one step is made of them, with the body that is the suit's
+        operator (:mod:`hdtfusion.association`); give them to the streaming aligner in one
+        ``push_reference`` call to get the same steps. A joint with NaN, an infinity or a value beyond ±1e100 counts as
         missing (:func:`~hdtfusion.fit.finite_rows`), as a damaged recording's may decode.
     config : AlignerConfig, optional
         Pairing, mapping and buffer parameters (default ``AlignerConfig()``).
@@ -365,76 +378,110 @@ def align_sequence(
     ms, mp, _ = _frames_to_arrays(moving_frames, moving_stamps, moving_ids, None, mov_sys, want_m, "moving_frames")
     if cfg.min_confidence is not None and rc is not None:
         rp = np.where((rc < cfg.min_confidence)[..., None], np.nan, rp)
-    rs, rp, Q, skip, skew = _pair(cfg, rs, rp, ms, mp, -math.inf if state is None else state.last_reference_stamp)
-    S = rs.shape[0]
+    rows = _pair(cfg, rs, rp, ms, mp, -math.inf if state is None else state.last_reference_stamp)
+    rs, rp, Q, starts = rows.stamps, rows.reference, rows.moving, rows.starts
+    S = starts.shape[0]
 
-    # the per-frame fit, every frame at once; then the sequential part, the cluster buffer
+    # the per-frame fit, every body of every frame at once; then the sequential part: which body
+    # is the operator (hdtfusion.association) and the cluster buffer
     aligner = SkeletonAligner(cfg) if state is None else state.aligner
     before = aligner.buffer.estimate  # the state the window starts from (None: no estimate yet)
     n_before = len(aligner.buffer)
-    fits = fit_frames(rp, Q, n, aligner.fitter.mirror, skip)
-    skip, flipped, rms = fits.skip, fits.flipped.copy(), fits.rms
-    means, pushed, sizes = _buffer_pass(aligner, fits, rs, rp, Q, skip, flipped)
+    fits = fit_frames(rp, Q, n, aligner.fitter.mirror, rows.skip)
+    skip, flipped = fits.skip, fits.flipped.copy()
+    passed = _buffer_pass(aligner, fits, rs, rp, Q, skip, flipped, starts)
     if state is not None and S:
         state.last_reference_stamp = max(state.last_reference_stamp, float(rs.max()))
 
     # every step holds the state after the last push at or before it (nothing changes in between)
     last = np.full(S, -1, dtype=np.int64)
-    last[pushed] = np.arange(len(pushed))
+    last[passed.pushed] = np.arange(len(passed.pushed))
     last = np.maximum.accumulate(last) if S else last
     first = np.full((1, 7), np.nan) if before is None else np.array([[*before[0], *before[1]]], dtype=np.float64)
-    table = np.vstack([first, np.frombuffer(means, dtype=np.float64).reshape(-1, 7)])
+    table = np.vstack([first, np.frombuffer(passed.means, dtype=np.float64).reshape(-1, 7)])
     out = table[last + 1]
     out_q, out_t = np.ascontiguousarray(out[:, :4]), np.ascontiguousarray(out[:, 4:])
     has = ~np.isnan(out_q[:, 0])
     rot = np.full((S, 3, 3), np.nan)
     rot[has] = matrix_from_quat_xyzw(out_q[has])
-    aligned = skip < 0
+    code = passed.codes
+    aligned = code < 0
+    shown = np.where(aligned, passed.chosen, starts)  # the row each step reports: its body, else its first
     unpaired = [
         SKIP_REASONS.index("no moving skeleton within max_skew"),
         SKIP_REASONS.index("out-of-order reference stamp"),
     ]
     return SequenceAlignment(
-        stamps=rs,
-        frame_rotation=np.where(aligned[:, None, None], fits.rotation, np.nan),
-        frame_translation=np.where(aligned[:, None], fits.translation, np.nan),
+        stamps=rs[starts],
+        frame_rotation=np.where(aligned[:, None, None], fits.rotation[shown], np.nan),
+        frame_translation=np.where(aligned[:, None], fits.translation[shown], np.nan),
         rotation=rot,
         translation=out_t,
         quat_xyzw=out_q,
-        skip_code=skip,
-        rms=rms,
-        n_rotation_pairs=np.where(np.isin(skip, unpaired), 0, fits.n_pairs),
-        n_clusters=np.concatenate([[n_before], np.array(sizes, dtype=np.int64)])[last + 1],
-        flipped=flipped,
-        skew=skew,
+        skip_code=code,
+        rms=fits.rms[shown],
+        n_rotation_pairs=np.where(np.isin(code, unpaired), 0, fits.n_pairs[shown]),
+        n_clusters=np.concatenate([[n_before], np.array(passed.sizes, dtype=np.int64)])[last + 1],
+        flipped=flipped[shown],
+        skew=rows.skew,
         reference_frame=_frame_id(reference_frames),
         moving_frame=_frame_id(moving_frames),
+        body=np.where(aligned, passed.chosen - starts, -1),
+        n_bodies=np.diff(np.append(starts, rs.shape[0])),
     )
 
 
-def _pair(
-    cfg: AlignerConfig, rs: np.ndarray, rp: np.ndarray, ms: np.ndarray, mp: np.ndarray, last_ref: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Pair each reference frame with the moving stream, as the streaming aligner does.
+@dataclass(frozen=True)
+class _Rows:
+    """The reference rows paired with the moving stream (what :func:`_pair` gives)."""
 
-    Returns the reference stamps and points (reordered for ``"latest"`` pairing), the moving
-    points paired with each, the skip codes so far (-1: none) and the pairing skew. A reference
-    stamp not after ``last_ref`` (the previous window's latest) or an earlier one is out of order.
+    stamps: np.ndarray  # (R,) every row's stamp
+    reference: np.ndarray  # (R, k, 3)
+    moving: np.ndarray  # (R, k, 3) the moving rows paired with each
+    skip: np.ndarray  # (R,) int8, the skip codes so far (-1: none)
+    starts: np.ndarray  # (S,) the first row of each frame set (rows of one stamp, consecutive)
+    skew: np.ndarray  # (S,) seconds
+
+
+def _pair(cfg: AlignerConfig, rs: np.ndarray, rp: np.ndarray, ms: np.ndarray, mp: np.ndarray, last_ref: float) -> _Rows:
+    """Pair each reference frame set with the moving stream, as the streaming aligner does.
+
+    Consecutive rows with the same stamp are the bodies of one frame set (with ``"nearest"``
+    pairing; ``"latest"`` pairs row by row, in arrival order, and reorders). A frame set whose
+    stamp is not after ``last_ref`` (the previous window's latest) or an earlier one is out of order.
     """
-    S = rs.shape[0]
-    skip = np.full(S, -1, dtype=np.int8)
+    R = rs.shape[0]
     if cfg.pairing == "latest":
         order_r, order_m = pair_latest_batch(rs, ms)
-        rs, rp = rs[order_r], rp[order_r]
-        return rs, rp, mp[order_m], np.full(rs.shape[0], -1, dtype=np.int8), np.zeros(rs.shape[0])
+        n = order_r.shape[0]
+        return _Rows(rs[order_r], rp[order_r], mp[order_m], np.full(n, -1, np.int8), np.arange(n), np.zeros(n))
     keep_m = increasing(ms)  # the streaming aligner drops the others
     if not keep_m.all():
         ms, mp = ms[keep_m], mp[keep_m]
-    if S:  # out-of-order reference stamps are skipped
-        skip[~increasing(rs, last_ref)] = SKIP_REASONS.index("out-of-order reference stamp")
-    Q, skew, none = interpolate_moving_batch(ms, mp, rs, cfg.max_skew)
+    new = np.ones(R, dtype=bool)
+    np.not_equal(rs[1:], rs[:-1], out=new[1:])
+    starts = np.flatnonzero(new)
+    gs = rs[starts]
+    skip = np.full(starts.shape[0], -1, dtype=np.int8)
+    if R:  # out-of-order reference stamps are skipped
+        skip[~increasing(gs, last_ref)] = SKIP_REASONS.index("out-of-order reference stamp")
+    Q, skew, none = interpolate_moving_batch(ms, mp, gs, cfg.max_skew)
     skip[(skip < 0) & none] = SKIP_REASONS.index("no moving skeleton within max_skew")
-    return rs, rp, Q, skip, skew
+    if starts.shape[0] < R:  # frame sets of several bodies: each row gets its set's pairing
+        of_row = np.cumsum(new) - 1
+        Q, skip = Q[of_row], skip[of_row]
+    return _Rows(rs, rp, Q, skip, starts, skew)
+
+
+@dataclass
+class _Passed:
+    """What the buffer pass gives: the means after each push and the choice of every frame set."""
+
+    means: array  # 7 floats per push: quaternion xyzw and translation
+    pushed: list[int]  # the frame sets pushed, in order
+    sizes: list[int]  # the buffer's size after each push
+    chosen: np.ndarray  # (S,) the row taken of each frame set, -1 for none
+    codes: np.ndarray  # (S,) int8, each step's skip code (-1: aligned)
 
 
 def _buffer_pass(
@@ -445,42 +492,50 @@ def _buffer_pass(
     Q: np.ndarray,
     skip: np.ndarray,
     flipped: np.ndarray,
-) -> tuple[array, list[int], list[int]]:
-    """Push every fitted frame through the cluster buffer in order.
+    starts: np.ndarray,
+) -> _Passed:
+    """Take one body of each frame set and push it through the cluster buffer, in order.
 
-    The estimate-based flip test runs here, only for the frames it can concern; a frame it finds
-    mirrored is marked in ``skip`` and ``flipped`` (in place). Returns the means after each push
-    (a flat ``array('d')``, 7 per push: quaternion xyzw and translation), the pushed frames and the
-    buffer's size after each push.
+    The association (:func:`hdtfusion.association.pick`, with the estimate-based flip test) runs
+    here, only on the frame sets that have a fitted row; a row the flip test finds mirrored is
+    marked in ``skip`` and ``flipped`` (in place).
     """
-    buf = aligner.buffer
+    buf, cfg = aligner.buffer, aligner.config
     mirror = aligner.fitter.mirror
-    code_mirror = SKIP_REASONS.index("mirrored reference skeleton")
-    todo = np.flatnonzero(skip < 0)
+    S, R = starts.shape[0], skip.shape[0]
+    stops = np.append(starts[1:], R)
+    codes = skip[starts].copy()  # a set none of whose rows could be fitted: its first row's reason
+    chosen = np.full(S, -1, dtype=np.int64)
+    live = np.flatnonzero(np.logical_or.reduceat(skip < 0, starts)) if S else starts
     push = buf.push_quat
     estimate = buf.estimate  # None for a new buffer; the previous window's otherwise
+    last_push = aligner.last_push_stamp
+    gate0, rate, margin = cfg.body_gate, cfg.body_gate_rate, cfg.body_margin
     pushed: list[int] = []
     sizes: list[int] = []
-    # The means after each push go into a flat float array, and the per-step inputs arrive as
+    # The means after each push go into a flat float array, and the per-row inputs arrive as
     # columns of floats: no per-row containers that the cyclic garbage collector would scan.
     means = array("d")
     keep = means.extend
-    cols = [c.tolist() for c in (*fits.quat_xyzw[todo].T, *fits.translation[todo].T)]
-    rms = fits.rms
-    for i, qx, qy, qz, qw, tx, ty, tz, stamp, r_i in zip(todo.tolist(), *cols, rs[todo].tolist(), rms[todo].tolist()):
-        q = (qx, qy, qz, qw)
-        if estimate is not None and mirror is not None and estimate_flip(fits, i, q, r_i, P, Q, mirror, estimate[0]):
-            skip[i] = code_mirror
-            flipped[i] = True
+    cols = fit_columns(fits)
+    qx, qy, qz, qw, tx, ty, tz = cols[:7]
+    for g, a, b, stamp in zip(live.tolist(), starts[live].tolist(), stops[live].tolist(), rs[starts[live]].tolist()):
+        gate = gate_at(gate0, rate, stamp - last_push)
+        k, code = pick(fits, a, b, cols, P, Q, mirror, estimate, gate, margin, skip, flipped)
+        codes[g] = code
+        if k < 0:
             continue
-        push(q, (tx, ty, tz), stamp)
-        pushed.append(i)
+        push((qx[k], qy[k], qz[k], qw[k]), (tx[k], ty[k], tz[k]), stamp)
+        last_push = stamp
+        chosen[g] = k
+        pushed.append(g)
         estimate = buf.estimate
         assert estimate is not None  # (a push always leaves a cluster)
         keep(estimate[0])
         keep(estimate[1])
         sizes.append(len(buf))
-    return means, pushed, sizes
+    aligner.last_push_stamp = last_push
+    return _Passed(means, pushed, sizes, chosen, codes)
 
 
 def _frame_id(frames: Any) -> str | None:

@@ -32,6 +32,9 @@ _RANGES = (
     ("max_skew", 0.0, math.inf, False),
     ("time_threshold", -math.inf, math.inf, False),
     ("clustering_threshold", -math.inf, math.inf, False),
+    ("body_gate", 0.0, math.inf, True),
+    ("body_gate_rate", 0.0, math.inf, False),
+    ("body_margin", 0.0, math.inf, False),
 )
 
 #: The fields a reference node's ``marker_ids.yaml`` may set beside its marker entries.
@@ -46,6 +49,9 @@ _REFERENCE_LAYOUT_KEYS = frozenset(
         "max_skew",
         "min_confidence",
         "detect_flips",
+        "body_gate",
+        "body_gate_rate",
+        "body_margin",
         "reference",
         "moving",
     }
@@ -208,6 +214,13 @@ class AlignerConfig:
         (Default True.) Also fit the left/right mirrored labelling of the reference skeleton and reject a frame
         whose mirrored fit is as good as its direct one but closer to the current estimate (a
         tracker that flipped its front/back interpretation of the person).
+    body_gate, body_gate_rate, body_margin : float
+        Which body seen at a stamp is the suit's operator (:mod:`hdtfusion.association`, and
+        docs/operators.md): a body is taken only when its pelvis lies within ``body_gate`` metres
+        (default 0.5) of where the estimate puts the suit's, a gate that widens by
+        ``body_gate_rate`` m/s (default 0.02) while no body is taken, and when its cost (fit
+        residual plus that distance) is at least ``body_margin`` metres (default 0.05) below
+        every other body's. ``body_gate=inf`` takes any body (the reference node's behaviour).
     """
 
     reference: str = "kinect"
@@ -223,6 +236,9 @@ class AlignerConfig:
     max_skew: float = 0.05
     min_confidence: float | None = None
     detect_flips: bool = True
+    body_gate: float = 0.5
+    body_gate_rate: float = 0.02
+    body_margin: float = 0.05
 
     def __post_init__(self) -> None:
         """Check every field (see :class:`AlignerConfig`)."""
@@ -263,9 +279,9 @@ class AlignerConfig:
         """Exactly the reference node.
 
         Its joint mapping, w = 0.95, 10 s / 0.5, 2 m / 2π (its cluster threshold defect included, see
-        docs/method.md), pairing ``"latest"``, no flip detection.
+        docs/method.md), pairing ``"latest"``, no flip detection, every body taken (no gate).
         """
-        return cls(max_rotation=2 * math.pi, pairing="latest", detect_flips=False)
+        return cls(max_rotation=2 * math.pi, pairing="latest", detect_flips=False, body_gate=math.inf)
 
     @classmethod
     def lab_default(cls) -> AlignerConfig:

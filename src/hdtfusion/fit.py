@@ -99,6 +99,8 @@ SKIP_FEW_PAIRS = "too few rotation pairs"
 SKIP_NO_TRANSLATION = "no translation pair"
 SKIP_COLLINEAR = "collinear rotation joints"
 SKIP_MIRRORED = "mirrored reference skeleton"
+SKIP_AMBIGUOUS = "bodies too close to tell apart"
+SKIP_NOT_THERE = "no body where the suit is"
 
 
 # --- the rules of the flip test (on quaternions of the fits) ----------------------------------------
@@ -587,9 +589,14 @@ class FrameFits:
     #: with the others (a short stack: all; a long one: those above FLIP_CHECK_RMS); NaN elsewhere
     mirrored_quat_xyzw: np.ndarray  # (S, 4)
     mirrored_rms: np.ndarray  # (S,)
+    #: the centroids of the translation rows known in both, reference and moving (what the
+    #: association compares with the estimate: :mod:`hdtfusion.association`)
+    reference_centre: np.ndarray  # (S, 3)
+    moving_centre: np.ndarray  # (S, 3)
 
 
-#: Every reason a step can be skipped for: the fit's own four, and the two of stream pairing.
+#: Every reason a step can be skipped for: the fit's own four, the two of stream pairing, and the
+#: two of the association of bodies with the suit (:mod:`hdtfusion.association`).
 SKIP_REASONS = (
     SKIP_FEW_PAIRS,
     SKIP_NO_TRANSLATION,
@@ -597,6 +604,8 @@ SKIP_REASONS = (
     "no moving skeleton within max_skew",
     "out-of-order reference stamp",
     SKIP_MIRRORED,
+    SKIP_AMBIGUOUS,
+    SKIP_NOT_THERE,
 )
 
 
@@ -667,7 +676,7 @@ def fit_frames(P: np.ndarray, Q: np.ndarray, n_rotation: int, mirror: np.ndarray
             q_all[S + ahead] = quaternion_fits(H[S + ahead])[0]
         q_m[maybe] = q_all[S:][maybe]
         rms_out[maybe] = rms_m[maybe]
-    return FrameFits(R, t, q, rms, n_pairs, skip, flipped, maybe, q_m, rms_out)
+    return FrameFits(R, t, q, rms, n_pairs, skip, flipped, maybe, q_m, rms_out, cpt, cqt)
 
 
 def estimate_flip(

@@ -1,0 +1,174 @@
+r"""Which of the bodies a camera sees at one stamp is the suit's operator.
+
+A body tracker reports everybody in view: the operator, a co-worker, a passer-by. Its body ids
+are per track (a person who was occluded comes back with a new id) and the order of the bodies in
+a message means nothing, so neither can say which body wears the suit. The suit can: the operator's
+body must have the suit's pose, and once an estimate :math:`\hat T = (\hat R, \hat t)` of
+``T_ref_mov`` exists, it must stand where the estimate puts the suit.
+
+For each body :math:`b` of a frame set (every body seen at one reference stamp) the aligner fits
+the body to the suit as it fits a lone body (:mod:`hdtfusion.fit`), which gives the fit's residual
+:math:`r_b` (metres; it does not depend on where the body stands) and the centroids
+:math:`p_b` and :math:`m_b` of the translation joints known in both (the body's and the suit's
+pelvis). With an estimate, the body's distance from the suit is
+
+.. math:: d_b = \lVert p_b - (\hat R\, m_b + \hat t) \rVert,
+
+the fitted pelvis against where the estimate predicts it. A body is a *candidate* when its fit
+is not skipped and, with an estimate, :math:`d_b \le g(\Delta)`, the gate
+
+.. math:: g(\Delta) = g_0 + \dot g\, \Delta,
+
+with :math:`\Delta` the seconds since the last frame entered the cluster buffer
+(``AlignerConfig.body_gate`` :math:`g_0`, ``body_gate_rate`` :math:`\dot g`): the gate widens
+while no body is taken, so that the estimate follows a suit whose frame jumped (a reset), at the
+price of taking a lone stranger once the operator has been out of view for long enough
+(:math:`(d - g_0)/\dot g` seconds for a stranger at :math:`d` metres). Each candidate costs
+
+.. math:: c_b = r_b + d_b \quad (d_b = 0 \text{ before an estimate exists}),
+
+and the cheapest is taken when every other candidate costs at least ``body_margin`` more. Else no
+body is taken at that stamp and the step says why: ``"bodies too close to tell apart"`` (two
+candidates within the margin) or ``"no body where the suit is"`` (bodies were fitted, none within
+the gate). A body that is not taken never enters the cluster buffer; the tracker's ids are not
+used at all. Both aligners, the streaming :class:`~hdtfusion.SkeletonAligner` and the batch
+:func:`~hdtfusion.align_sequence`, decide with :func:`pick`, a lone body included (for one body
+the rule reduces to the gate).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ._so3 import rotate
+from .fit import SKIP_AMBIGUOUS, SKIP_MIRRORED, SKIP_NOT_THERE, SKIP_REASONS, FrameFits, estimate_flip
+
+__all__ = ["SKIP_AMBIGUOUS", "SKIP_NOT_THERE", "fit_columns", "gate_at", "pick"]
+
+_AMBIGUOUS = SKIP_REASONS.index(SKIP_AMBIGUOUS)
+_NOT_THERE = SKIP_REASONS.index(SKIP_NOT_THERE)
+_MIRRORED = SKIP_REASONS.index(SKIP_MIRRORED)
+
+
+def gate_at(gate: float, rate: float, age: float) -> float:
+    r"""Return the gate :math:`g(\Delta) = g_0 + \dot g\,\Delta` (metres), :math:`\Delta` = ``age`` seconds.
+
+    Parameters
+    ----------
+    gate : float
+        :math:`g_0`, metres (``math.inf`` switches the gate off).
+    rate : float
+        :math:`\dot g`, metres per second.
+    age : float
+        Seconds since the last frame entered the cluster buffer (a negative age counts as 0).
+
+    Returns
+    -------
+    float
+        The gate, metres.
+    """
+    return gate + rate * age if age > 0.0 else gate
+
+
+def fit_columns(fits: FrameFits) -> list[list[float]]:
+    """Return the columns :func:`pick` reads, as lists of Python floats (one conversion per batch).
+
+    Parameters
+    ----------
+    fits : FrameFits
+        The fits of every row.
+
+    Returns
+    -------
+    list of 14 lists
+        Quaternion x, y, z, w, translation x, y, z, residual, reference centre x, y, z and moving
+        centre x, y, z of every row.
+    """
+    return [
+        *fits.quat_xyzw.T.tolist(),
+        *fits.translation.T.tolist(),
+        fits.rms.tolist(),
+        *fits.reference_centre.T.tolist(),
+        *fits.moving_centre.T.tolist(),
+    ]
+
+
+def pick(
+    fits: FrameFits,
+    start: int,
+    stop: int,
+    cols: list[list[float]],
+    P: np.ndarray,
+    Q: np.ndarray,
+    mirror: np.ndarray | None,
+    estimate: Any,
+    gate: float,
+    margin: float,
+    skip: np.ndarray,
+    flipped: np.ndarray,
+) -> tuple[int, int]:
+    """Choose the operator's body among the rows ``start:stop`` of one frame set (the module's rule).
+
+    The estimate-based flip test runs first on each fitted row (a row it finds mirrored is marked
+    in ``skip`` and ``flipped``, in place, and is no candidate).
+
+    Parameters
+    ----------
+    fits : FrameFits
+        The fits of every row (:func:`hdtfusion.fit.fit_frames`).
+    start, stop : int
+        The frame set's rows.
+    cols : list of lists
+        :func:`fit_columns` of ``fits``.
+    P, Q : ndarray, shape (rows, k, 3)
+        The reference and moving rows the fits were made of (for the flip test).
+    mirror : ndarray or None
+        The flip test's row permutation (None: no flip detection).
+    estimate : tuple of (quaternion, translation) or None
+        The estimate in force, as floats.
+    gate, margin : float
+        The gate in force (:func:`gate_at`) and ``body_margin``, metres.
+    skip, flipped : ndarray, shape (rows,)
+        Every row's skip code (-1: fitted) and flip mark; updated in place.
+
+    Returns
+    -------
+    row : int
+        The row taken, -1 for none.
+    code : int
+        The step's skip code: -1 when a row is taken, else an index into ``SKIP_REASONS`` (the
+        first row's own reason when no row could be fitted).
+    """
+    qx, qy, qz, qw, _, _, _, rms, px, py, pz, mx, my, mz = cols
+    best = second = math.inf
+    k = -1
+    fitted = False
+    for i in range(start, stop):
+        if skip[i] >= 0:
+            continue
+        q, r = (qx[i], qy[i], qz[i], qw[i]), rms[i]
+        if estimate is not None and mirror is not None and estimate_flip(fits, i, q, r, P, Q, mirror, estimate[0]):
+            skip[i], flipped[i] = _MIRRORED, True
+            continue
+        fitted = True
+        cost = r
+        if estimate is not None:
+            ex, ey, ez = rotate(estimate[0], (mx[i], my[i], mz[i]))
+            t = estimate[1]
+            dx, dy, dz = px[i] - ex - t[0], py[i] - ey - t[1], pz[i] - ez - t[2]
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if d > gate:
+                continue
+            cost += d
+        if cost < best:
+            best, second, k = cost, best, i
+        elif cost < second:
+            second = cost
+    if k < 0:
+        return -1, _NOT_THERE if fitted else int(skip[start])
+    if second - best < margin:
+        return -1, _AMBIGUOUS
+    return k, -1

@@ -1,0 +1,241 @@
+"""Which body seen at a stamp is the suit's operator (hdtfusion.association).
+
+The suit, not the tracker, says which body is the operator: a bystander in view, wherever they
+stand in the tracker's message and whatever id it gives them, never moves the estimate.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import hdtfusion as hf
+from hdtfusion.app.sim import ScenarioConfig, simulate
+from hdtfusion.rotations import rotation_angle
+from tests.helpers import pair
+
+AMBIGUOUS, NOT_THERE = "bodies too close to tell apart", "no body where the suit is"
+
+
+@pytest.fixture(scope="module")
+def session():
+    s = simulate(ScenarioConfig(duration_s=150.0, seed=3))
+    return s, list(s.markerless_skeletons()), list(s.inertial_skeletons())
+
+
+def _operator(s, k, sid=1):
+    return hf.Skeleton(
+        s.markerless_ids, s.markerless_positions[k], float(s.markerless_stamps[k]), "depth_camera_link",
+        s.markerless_confidences[k], skeleton_id=sid, system="kinect",
+    )  # fmt: skip
+
+
+def _bystander(s, k, lag_s, shift_m, sid):
+    """The operator's own pose of ``lag_s`` earlier, ``shift_m`` nearer the camera (negative: farther)."""
+    src = k - round(lag_s * s.config.markerless_hz)
+    if src < 0 or not s.markerless_has_body[src]:
+        return None
+    p = s.markerless_positions[src]
+    c = np.nanmean(p, axis=0)
+    p = p - shift_m * c / np.linalg.norm(c)
+    stamp = float(s.markerless_stamps[k])
+    return hf.Skeleton(s.markerless_ids, p, stamp, "depth_camera_link", s.markerless_confidences[src],
+                       skeleton_id=sid, system="kinect")  # fmt: skip
+
+
+def _with_bystander(s, *, first, shift_m, swap_ids, lag_s=30.0, span=(40.0, 130.0)):
+    """The reference rows with a bystander at every stamp of ``span`` (seconds from the start)."""
+    t0 = float(s.markerless_stamps[0])
+    lo, hi = t0 + span[0], t0 + span[1]
+    rows, sets, where = [], [], []
+    for k in np.flatnonzero(s.markerless_has_body):
+        stamp = float(s.markerless_stamps[k])
+        half = swap_ids and stamp >= (lo + hi) / 2
+        op = _operator(s, k, sid=2 if half else 1)
+        b = _bystander(s, k, lag_s, shift_m, sid=1 if half else 2) if lo <= stamp < hi else None
+        frame = [op] if b is None else ([b, op] if first else [op, b])
+        rows += frame
+        sets.append(frame)
+        where.append(frame.index(op))
+    return rows, sets, np.array(where)
+
+
+def _stream(config, sets, movs):
+    steps = []
+    aligner = hf.SkeletonAligner(config, on_step=steps.append)
+    events = sorted([(m.stamp, 0, m) for m in movs] + [(f[0].stamp, 1, f) for f in sets], key=lambda e: (e[0], e[1]))
+    for _, kind, item in events:
+        (aligner.push_reference if kind else aligner.push_moving)(item)
+    aligner.flush()
+    return steps
+
+
+def _assert_same_estimates(a, b, tol_m):
+    assert len(a) == len(b)
+    np.testing.assert_array_equal(np.isnan(a.translation[:, 0]), np.isnan(b.translation[:, 0]))
+    have = ~np.isnan(a.translation[:, 0])
+    d = np.linalg.norm(a.translation[have] - b.translation[have], axis=1)
+    assert d.max() < tol_m
+    assert rotation_angle(a.rotation[have], b.rotation[have]).max() < math.radians(0.1)
+
+
+@pytest.mark.parametrize("first", [True, False], ids=["bystander_first", "bystander_after"])
+@pytest.mark.parametrize("shift_m", [0.8, -0.8], ids=["nearer", "farther"])
+@pytest.mark.parametrize("swap_ids", [False, True], ids=["same_ids", "ids_swapped"])
+def test_a_bystander_never_moves_the_estimate(session, first, shift_m, swap_ids):
+    """A co-worker in the operator's pose of 30 s earlier, 0.8 m nearer or farther, before or after
+    the operator in every stamp for 90 s, ids swapped halfway: every step's estimate equals the
+    one-person run's within 1 cm (it is the same to the bit: the bystander never enters a fit)."""
+    s, refs, movs = session
+    alone = hf.align_sequence(refs, movs)
+    rows, sets, where = _with_bystander(s, first=first, shift_m=shift_m, swap_ids=swap_ids)
+    both = hf.align_sequence(rows, movs)
+    _assert_same_estimates(both, alone, 0.01)
+    aligned = both.aligned
+    assert (both.body[aligned] == where[aligned]).all()  # no wrong body ever entered a fit
+    assert both.n_bodies.max() == 2 and (both.n_bodies == 2).sum() > 2000
+    assert both.skip_counts() == alone.skip_counts()
+
+
+def test_streaming_takes_the_same_bodies_as_batch(session):
+    s, _, movs = session
+    _, sets, _ = _with_bystander(s, first=True, shift_m=0.8, swap_ids=True)
+    rows = [b for f in sets for b in f]
+    batch = hf.align_sequence(rows, movs)
+    steps = _stream(hf.AlignerConfig(), sets, movs)
+    assert [st.body for st in steps] == batch.body.tolist()
+    assert [st.n_bodies for st in steps] == batch.n_bodies.tolist()
+    assert [st.skipped for st in steps] == batch.skipped
+    have = np.flatnonzero(batch.aligned)
+    np.testing.assert_allclose([steps[i].transform.translation for i in have], batch.translation[have], atol=1e-9)
+
+
+def _crowd(rng, refs, n_max):
+    """Every reference frame with 0..n_max more bodies: near copies (ambiguous), far copies, strangers."""
+    sets = []
+    for r in refs:
+        bodies = [r]
+        for _ in range(int(rng.integers(0, n_max + 1))):
+            kind = rng.integers(3)
+            p = r.positions.copy()
+            if kind == 0:  # the operator's pose a few cm away: too close to tell apart
+                p = p + rng.normal(scale=0.02, size=3)
+            elif kind == 1:  # the same pose far away
+                p = p + rng.uniform(-2, 2, size=3)
+            else:  # someone else, somewhere near
+                p = np.flip(p, axis=0) + rng.normal(scale=0.3, size=3)
+            bodies.insert(int(rng.integers(len(bodies) + 1)), hf.Skeleton(r.ids, p, r.stamp, r.frame_id))
+        sets.append(bodies)
+    return sets
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**32 - 1), n_max=st.integers(1, 3))
+def test_one_rule_for_streaming_and_batch_in_any_crowd(seed, n_max):
+    """Random crowds (near copies, far copies, others, in random order): streaming and batch make
+    the same choice at every stamp and the same estimates."""
+    s = simulate(ScenarioConfig(duration_s=20.0, seed=seed % 1000, flips_per_min=6.0, outlier_rate=0.02))
+    refs, movs = list(s.markerless_skeletons()), list(s.inertial_skeletons())
+    sets = _crowd(np.random.default_rng(seed), refs, n_max)
+    batch = hf.align_sequence([b for f in sets for b in f], movs)
+    steps = _stream(hf.AlignerConfig(), sets, movs)
+    assert [st.skipped for st in steps] == batch.skipped
+    assert [st.body for st in steps] == batch.body.tolist()
+    assert [st.flipped for st in steps] == batch.flipped.tolist()
+    assert [st.n_clusters for st in steps] == batch.n_clusters.tolist()
+    for i, st_ in enumerate(steps):
+        if st_.transform is not None:
+            np.testing.assert_allclose(st_.transform.translation, batch.translation[i], atol=1e-9)
+    assert AMBIGUOUS in batch.skipped  # the near copies are refused, not guessed
+
+
+def test_two_bodies_too_close_to_tell_apart_give_no_body():
+    rng = np.random.default_rng(5)
+    T = hf.Transform.from_quaternion([0, 0, math.sin(0.3), math.cos(0.3)], [1.0, 0.5, 0.0])
+    aligner = hf.SkeletonAligner()
+    ref, mov = pair(rng, T, 0.0, noise=0.01)
+    assert aligner.align_pair(ref, mov).skipped is None
+    ref, mov = pair(rng, T, 0.1, noise=0.01)
+    twin = hf.Skeleton(ref.ids, ref.positions + [0.01, 0.0, 0.0], ref.stamp, ref.frame_id)
+    step = aligner.align_pair([ref, twin], mov)
+    assert step.skipped == AMBIGUOUS and step.body == -1 and step.n_bodies == 2
+    assert step.transform.allclose(aligner.transform) and len(aligner.buffer) == 1
+    far = hf.Skeleton(ref.ids, ref.positions + [1.5, 0.0, 0.0], ref.stamp, ref.frame_id)
+    step = aligner.align_pair([far, ref], mov)  # the same pose 1.5 m away: not where the suit is
+    assert step.skipped is None and step.body == 1 and step.n_bodies == 2
+
+
+def test_before_any_estimate_the_pose_decides():
+    """No estimate yet, so no place to compare with: the body whose pose fits the suit is taken,
+    and two bodies of the suit's pose are refused, wherever they stand."""
+    rng = np.random.default_rng(6)
+    T = hf.Transform.from_quaternion([0, 0, math.sin(-0.2), math.cos(-0.2)], [0.3, 1.0, 0.0])
+    ref, mov = pair(rng, T, 0.0, noise=0.005)
+    other, _ = pair(rng, T, 0.0, noise=0.005)  # another person, another pose, the same place
+    for bodies, expected in (([other, ref], 1), ([ref, other], 0)):
+        step = hf.SkeletonAligner().align_pair(bodies, mov)
+        assert step.skipped is None and step.body == expected
+        assert step.transform.allclose(T, atol=0.02)
+    far = hf.Skeleton(ref.ids, ref.positions + [3.0, 0.0, 0.0], 0.0, ref.frame_id)
+    step = hf.SkeletonAligner().align_pair([ref, far], mov)
+    assert step.skipped == AMBIGUOUS and hf.SkeletonAligner().align_pair(ref, mov).skipped is None
+
+
+def test_a_lone_body_far_from_the_suit_waits_for_the_gate():
+    """After a suit's frame jumps by 1.2 m, the lone body is not where the suit says: it is refused
+    until the gate, widening at body_gate_rate, reaches it ((1.2 - 0.5) / 0.02 = 35 s), then taken."""
+    rng = np.random.default_rng(7)
+    T = hf.Transform.from_quaternion([0, 0, 0, 1], [0.0, 0.0, 0.0])
+    cfg = hf.AlignerConfig()
+    aligner = hf.SkeletonAligner(cfg)
+    for k in range(20):
+        assert aligner.align_pair(*pair(rng, T, 0.1 * k)).skipped is None
+    last = 0.1 * 19
+    jumped = hf.Transform.from_quaternion([0, 0, 0, 1], [1.2, 0.0, 0.0])
+    taken = None
+    for k in range(1, 500):
+        stamp = last + 0.1 * k
+        step = aligner.align_pair(*pair(rng, jumped, stamp))
+        if step.skipped is None:
+            taken = stamp
+            break
+        assert step.skipped == NOT_THERE and step.body == -1
+    expected = last + (1.2 - cfg.body_gate) / cfg.body_gate_rate
+    assert taken == pytest.approx(expected, abs=0.11)
+
+
+def test_the_original_configuration_takes_any_body():
+    rng = np.random.default_rng(8)
+    T = hf.Transform.identity()
+    aligner = hf.SkeletonAligner(hf.AlignerConfig.original())
+    aligner.align_pair(*pair(rng, T, 0.0))
+    step = aligner.align_pair(*pair(rng, hf.Transform.from_quaternion([0, 0, 0, 1], [5.0, 0, 0]), 0.1))
+    assert step.skipped is None and step.n_clusters == 2
+
+
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        ([], "non-empty sequence"),
+        ("body", "non-empty sequence"),
+        ([None], "every body"),
+        ("mixed", "share a stamp"),
+    ],
+)
+def test_a_frame_set_is_checked(bad, match):
+    rng = np.random.default_rng(9)
+    ref, mov = pair(rng, hf.Transform.identity(), 0.0)
+    if bad == "mixed":
+        bad = [ref, hf.Skeleton(ref.ids, ref.positions, 1.0, ref.frame_id)]
+    with pytest.raises(hf.InputError, match=match):
+        hf.SkeletonAligner().push_reference(bad)
+    with pytest.raises(hf.InputError, match=match):
+        hf.SkeletonAligner().align_pair(bad, mov)
+
+
+@pytest.mark.parametrize("key, value", [("body_gate", 0.0), ("body_gate_rate", -1.0), ("body_margin", float("nan"))])
+def test_the_association_settings_are_checked(key, value):
+    with pytest.raises(hf.ConfigError, match=key):
+        hf.AlignerConfig(**{key: value})
