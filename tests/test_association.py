@@ -239,3 +239,109 @@ def test_a_frame_set_is_checked(bad, match):
 def test_the_association_settings_are_checked(key, value):
     with pytest.raises(hf.ConfigError, match=key):
         hf.AlignerConfig(**{key: value})
+
+
+def _write(path, s, sets, movs, latency=0.1):
+    """A recording of the session whose markerless topic holds every body of each set, one message
+    each, logged ``latency`` seconds after its stamp (a camera's: the inertial stream runs ahead)."""
+    from hdtfusion.adapters.mcap_io import Recorder
+
+    events = sorted(
+        [(m.stamp, 0, m) for m in movs] + [(f[0].stamp + latency, 1, f) for f in sets], key=lambda e: (e[0], e[1])
+    )
+    with Recorder(path) as rec:
+        rec.write_transforms([("world", "depth_camera_link", s.T_world_camera)], s.inertial_stamps[0], static=True)
+        for at, kind, item in events:
+            if kind:
+                for body in item:
+                    rec.write_skeleton("/markerless/skeleton", body, log_time=at)
+            else:
+                rec.write_skeleton("/xsens/skeleton", item)
+
+
+def _tf(path):
+    from hdtfusion.adapters.mcap_io.reader import iter_transforms
+
+    got = [(stamp, T) for stamp, _, _, T, topic in iter_transforms(path, ("/tf",))]
+    return np.array([g[0] for g in got]), np.array([g[1].translation for g in got])
+
+
+@pytest.mark.parametrize("batch", [True, False], ids=["batch", "streaming"])
+def test_align_of_a_recording_with_a_bystander_writes_the_one_person_tf(session, tmp_path, batch, monkeypatch):
+    """The recording holds a second StampedSkeleton at each stamp of 90 s, listed first, ids swapped
+    halfway: `hdtfusion align`'s /tf equals the one-person recording's within 1 cm at every step
+    (the batch path in windows of 777 messages, which end between the bodies of one stamp)."""
+    from hdtfusion.app import align_job
+    from hdtfusion.app.align_job import align_recording
+
+    monkeypatch.setattr(align_job._AlignJob, "WINDOW_MESSAGES", 777)
+
+    s, refs, movs = session
+    _, crowded, _ = _with_bystander(s, first=True, shift_m=0.8, swap_ids=True)
+    out = {}
+    for name, sets in (("alone", [[r] for r in refs]), ("crowded", crowded)):
+        _write(tmp_path / f"{name}.mcap", s, sets, movs)
+        summary = align_recording(
+            tmp_path / f"{name}.mcap", tmp_path / f"{name}_aligned.mcap", batch=batch, progress=False
+        )
+        out[name] = _tf(tmp_path / f"{name}_aligned.mcap"), summary
+    (st_a, t_a), alone = out["alone"]
+    (st_c, t_c), crowded_summary = out["crowded"]
+    assert st_a.size > 4000 and np.array_equal(st_a, st_c)
+    assert np.linalg.norm(t_a - t_c, axis=1).max() < 0.01
+    assert crowded_summary.steps == alone.steps  # one step per stamp, whatever the bodies
+
+
+def test_a_live_session_takes_the_operator_among_the_bodies_of_each_stamp(session, monkeypatch):
+    """A live source delivers every body of a stamp as its own item (as the ROS 2 source does with a
+    MarkerArray), the bystander first, the camera 0.1 s behind the suit: the session's steps equal
+    the one-person session's, and each took the operator."""
+    import asyncio
+
+    from hdtfusion.app import live
+
+    s, refs, movs = session
+    t_end = float(s.markerless_stamps[0]) + 60.0
+    _, crowded, where = _with_bystander(s, first=True, shift_m=0.8, swap_ids=True, span=(10.0, 50.0))
+    keep = [k for k, f in enumerate(crowded) if f[0].stamp < t_end]
+    movs = [m for m in movs if m.stamp < t_end]
+
+    on_step = live.Session._on_step
+
+    def run(sets):
+        got = []
+        monkeypatch.setattr(live.Session, "_on_step", lambda self, step: (got.append(step), on_step(self, step)))
+        events = sorted(
+            [(m.stamp, 0, m) for m in movs] + [(f[0].stamp + 0.1, 1, f) for f in sets], key=lambda e: (e[0], e[1])
+        )
+
+        async def source(options):
+            for n, (_, kind, item) in enumerate(events):
+                if kind:
+                    for body in item:
+                        yield live.Item("markerless", "skeleton", body.stamp, body, "reference")
+                else:
+                    yield live.Item("inertial", "skeleton", item.stamp, item, "moving")
+                if n % 200 == 0:
+                    await asyncio.sleep(0)
+
+        live.register_source("crowd", source)
+
+        async def main():
+            cfg = {"session": {"status": False}, "sources": [{"kind": "crowd"}]}
+            async with live.Session(cfg) as ses:
+                await ses.wait(duration=60.0)
+
+        asyncio.run(asyncio.wait_for(main(), 120))
+        return got
+
+    alone = run([[refs[k]] for k in range(len(refs)) if refs[k].stamp < t_end])
+    both = run([crowded[k] for k in keep])
+    assert len(both) == len(alone) > 1500
+    assert max(b.n_bodies for b in both) == 2
+    taken = [(b.body, where[k]) for b, k in zip(both, keep) if b.skipped is None]
+    assert all(b == w for b, w in taken)
+    for a, b in zip(alone, both):
+        assert a.skipped == b.skipped
+        if a.transform is not None:
+            assert np.linalg.norm(a.transform.translation - b.transform.translation) < 0.01

@@ -137,6 +137,7 @@ def align_recording(
         if batch:
             job.align_window(final=True)
         else:
+            job.push_bodies()
             job.aligner.flush()
             job.summary.counters = dict(job.aligner.counters)
         job.summary.messages_written = rec.count
@@ -211,6 +212,8 @@ class _AlignJob:
         # the batch path's windows: the frames not yet aligned or written, and what carries over
         self.state = hf.SequenceState(config) if batch and config.pairing != "latest" else None
         self.pending: dict[bool, list] = {True: [], False: []}  # reference?: SkeletonSeries pieces
+        #: The streaming path's reference bodies of the latest stamp, not yet given to the aligner.
+        self.bodies: list[hf.Skeleton] = []
         self.moving_high = -math.inf  # the latest moving stamp kept (a later one must be after it)
         self.written_until = -math.inf  # the latest moving stamp whose aligned skeleton is written
         self.carry: tuple[np.ndarray, np.ndarray] | None = None  # the estimate at the last step so far
@@ -275,15 +278,29 @@ class _AlignJob:
             self.take(skel, reference=ch.topic == self.plan.reference_topic)
 
     def take(self, skel: hf.Skeleton, *, reference: bool) -> None:
-        """Take a decoded skeleton to the streaming aligner."""
+        """Take a decoded skeleton to the streaming aligner.
+
+        The reference bodies of one stamp (one message's, or consecutive messages') go to the
+        aligner together, as one frame set: when a reference skeleton of another stamp or a
+        moving skeleton comes, or at the end.
+        """
         if reference:
             self.ref_frame = skel.frame_id
-            self.aligner.push_reference(skel)
+            if self.bodies and self.bodies[0].stamp != skel.stamp:
+                self.push_bodies()
+            self.bodies.append(skel)
             return
+        self.push_bodies()
         self.mov_frame = skel.frame_id
         self.aligner.push_moving(skel)
         if self.T_root is not None:
             self.write_aligned(skel)
+
+    def push_bodies(self) -> None:
+        """Give the held reference bodies (one stamp's) to the streaming aligner as one frame set."""
+        if self.bodies:
+            bodies, self.bodies = self.bodies, []
+            self.aligner.push_reference(bodies)
 
     #: Skeleton messages read between two windows of the batch path (the memory of a window, not
     #: of the recording: the arrays of about this many frames, whatever the recording's length).
@@ -314,6 +331,8 @@ class _AlignJob:
             n = len(ref)
         else:
             n = int(np.searchsorted(ref.stamps, mov.stamps[-1], side="right")) if len(mov) else 0
+            if n == len(ref) and n:  # the latest stamp's bodies may go on in the next messages: wait
+                n = int(np.searchsorted(ref.stamps, ref.stamps[-1], side="left"))
         if n == 0 and not final:
             self.pending = {True: [ref], False: [mov]}
             return

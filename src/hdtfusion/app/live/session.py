@@ -101,7 +101,11 @@ class Session:
         self._last_ref_host = math.nan
         self._last_ref_stamp = -math.inf
         self._last_moving_stamp = -math.inf
-        self._held: deque[tuple[Skeleton, float]] = deque()  # references waiting for the inertial stream
+        # reference frame sets (the bodies of one stamp) waiting for the inertial stream, with the
+        # host time each came; the newest stays open for more bodies of its stamp until an item
+        # of another stamp or an inertial one comes
+        self._held: deque[tuple[list[Skeleton], float]] = deque()
+        self._open = False
         #: One guard per stream: an isolated absurd stamp is dropped, a clock that jumped is followed.
         self._guards: dict[str, S.StampGuard] = {}
         #: How often the aligner started again because the reference stamps went back.
@@ -298,9 +302,15 @@ class Session:
             self._ref_frame = skel.frame_id
             self._last_ref_host = time.time()
             self._restart_if_back(skel.stamp)
-            self._held.append((skel, self.clock()))
+            held = self._held
+            if self._open and held and held[-1][0][0].stamp == skel.stamp:
+                held[-1][0].append(skel)  # another body seen at that stamp
+            else:
+                held.append(([skel], self.clock()))
+                self._open = True
             self._release_references()
         elif item.role == "moving":
+            self._open = False  # the inertial stream went on: the frame set is whole
             self.aligner.push_moving(skel)
             self._last_moving_stamp = max(self._last_moving_stamp, skel.stamp)
             self._release_references()
@@ -333,8 +343,11 @@ class Session:
         held = self._held
         now = self.clock()
         everything = everything or self.config.aligner.pairing == "latest"  # it pairs what came last
-        while held and (everything or held[0][0].stamp <= self._last_moving_stamp or now - held[0][1] > self.HOLD_S):
-            skel = held.popleft()[0]
+        while held and (everything or held[0][0][0].stamp <= self._last_moving_stamp or now - held[0][1] > self.HOLD_S):
+            if self._open and len(held) == 1 and not everything:
+                return  # more bodies of its stamp may come
+            bodies = held.popleft()[0]
+            skel = bodies[0]
             if not everything and self._last_moving_stamp < skel.stamp and self._last_moving_stamp > -math.inf:
                 self.unwaited += 1
                 if self.unwaited == 1 or self.unwaited % 1000 == 0:
@@ -342,7 +355,9 @@ class Session:
                         "%d reference skeleton(s) aligned without waiting more: the inertial stream is %.1f s behind",
                         self.unwaited, skel.stamp - self._last_moving_stamp,
                     )  # fmt: skip
-            self.aligner.push_reference(skel)
+            self.aligner.push_reference(bodies)
+        if not held:
+            self._open = False
 
     def _restart_if_back(self, stamp: float) -> None:
         last = self._last_ref_stamp
