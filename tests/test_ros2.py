@@ -382,11 +382,15 @@ def _marker_array(markers) -> bytes:
     return codec.encode("visualization_msgs/MarkerArray", {"markers": out})
 
 
-def test_a_kinect_marker_array_gives_the_nearest_body_or_the_one_asked():
+def test_a_kinect_marker_array_gives_every_body_the_nearest_or_the_one_asked():
+    """Every body by default (the aligner takes the suit's among them), all of one stamp."""
     data = _kinect_bodies(near_id=7, far_id=2)
     opts = L._source_defaults({"topic": "/body_tracking_data", "type": "visualization_msgs/msg/MarkerArray"})
     assert (opts["system"], opts["role"], opts["stream"]) == ("kinect", "reference", "markerless")
-    (item,) = L.decode_items(opts["type"], data, opts)
+    items = L.decode_items(opts["type"], data, opts)
+    assert sorted(i.payload.skeleton_id for i in items) == [2, 7] and len({i.stamp for i in items}) == 1
+    assert L._check_source({"topic": "/b", "type": opts["type"], "body": "all"}, "s")["body"] == "all"
+    (item,) = L.decode_items(opts["type"], data, {**opts, "body": "nearest"})
     skel = item.payload
     assert item.role == "reference" and skel.skeleton_id == 7 and len(skel) == 32
     np.testing.assert_allclose(skel.positions[:, 2], 1.2)

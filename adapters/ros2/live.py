@@ -398,7 +398,8 @@ def nearest_body(skeletons: list[hf.Skeleton]) -> hf.Skeleton:
 def decode_items(ros_type: str, data: bytes, options: dict) -> list[Item]:
     """Return the items of one message of a ``ros2`` source.
 
-    A skeleton (the picked body of a MarkerArray) or a signal chunk. Raises
+    A skeleton item for every body of a skeleton message (the aligner takes the suit's operator
+    among the bodies of one stamp: docs/operators.md), or a signal chunk. Raises
     :class:`~hdtfusion.ProtocolError` for bytes that are not the type.
 
     Parameters
@@ -422,13 +423,12 @@ def decode_items(ros_type: str, data: bytes, options: dict) -> list[Item]:
         stamp = float(fields["stamps"][-1]) if fields["stamps"].size else time.time()
         return [Item(options["stream"], "signal", _stamp(stamp, plain, data), fields)]
     bodies = skeletons_from(plain, codec, data, options.get("frame_id", ""), system=options.get("system"))
-    body = options.get("body", "nearest")
-    if body != "nearest":
+    body = options.get("body", "all")
+    if body == "nearest" and len(bodies) > 1:
+        bodies = [nearest_body(bodies)]
+    elif body not in ("all", "nearest"):
         bodies = [s for s in bodies if s.skeleton_id == body]
-    if not bodies:
-        return []
-    skel = bodies[0] if len(bodies) == 1 else nearest_body(bodies)
-    return [Item(options["stream"], "skeleton", _stamp(skel.stamp, plain, data), skel, options["role"])]
+    return [Item(options["stream"], "skeleton", _stamp(s.stamp, plain, data), s, options["role"]) for s in bodies]
 
 
 def _stamp(stamp: float, type_name: str, data: bytes) -> float:
@@ -452,8 +452,9 @@ async def ros2_source(options: dict):
     Options: ``topic``; ``type`` (``hiros_skeleton_msgs/msg/StampedSkeleton``,
     ``visualization_msgs/msg/MarkerArray`` in the Azure Kinect driver's body-tracking layout, or
     ``hdtfusion_msgs/msg/SignalChunk``); ``system`` (``kinect`` or ``xsens``; default by type) and
-    ``role`` (``reference`` for kinect, ``moving`` for xsens) for skeletons; ``body`` (a body id,
-    or ``nearest``, the default: the body nearest to the camera); ``stream`` (the item stream,
+    ``role`` (``reference`` for kinect, ``moving`` for xsens) for skeletons; ``body`` (``all``, the
+    default: every body of a message, among which the aligner finds the suit's operator; a body
+    id; or ``nearest``: the body nearest to the camera); ``stream`` (the item stream,
     default ``markerless``/``inertial`` for skeletons, the topic's last part for signals);
     ``reliability`` (``reliable``, the default, or ``best_effort``); ``domain_id`` and ``scope``
     (the session's ``session.ros2``). Stamps are the messages' header stamps (ROS time: Unix
@@ -593,9 +594,9 @@ def _check_source(options: dict, key: str) -> dict:
         return value
 
     def body(value, where):
-        if value == "nearest" or (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
+        if value in ("all", "nearest") or (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
             return value
-        raise ConfigError(f"expected nearest or a body id, got {value!r}", key=where)
+        raise ConfigError(f"expected all, nearest or a body id, got {value!r}", key=where)
 
     spec = {
         "topic": topic,
