@@ -185,7 +185,8 @@ def test_before_any_estimate_the_pose_decides():
 
 def test_a_lone_body_far_from_the_suit_waits_for_the_gate():
     """After a suit's frame jumps by 1.2 m, the lone body is not where the suit says: it is refused
-    until the gate, widening at body_gate_rate, reaches it ((1.2 - 0.5) / 0.02 = 35 s), then taken."""
+    until the gate, widening at body_gate_rate over the refusals, reaches it ((1.2 - 0.5) / 0.02 =
+    35 s after the first refusal), then taken."""
     rng = np.random.default_rng(7)
     T = hf.Transform.from_quaternion([0, 0, 0, 1], [0.0, 0.0, 0.0])
     cfg = hf.AlignerConfig()
@@ -202,8 +203,22 @@ def test_a_lone_body_far_from_the_suit_waits_for_the_gate():
             taken = stamp
             break
         assert step.skipped == NOT_THERE and step.body == -1
-    expected = last + (1.2 - cfg.body_gate) / cfg.body_gate_rate
+    expected = last + 0.1 + (1.2 - cfg.body_gate) / cfg.body_gate_rate
     assert taken == pytest.approx(expected, abs=0.11)
+
+
+def test_a_silence_or_a_passer_by_hardly_widens_the_gate():
+    """Nobody in view for 60 s does not widen the gate (the refusals' clock runs only while bodies
+    are seen): a stranger 1 m from the suit, in view for 3 s after it, is refused throughout."""
+    rng = np.random.default_rng(10)
+    T = hf.Transform.identity()
+    aligner = hf.SkeletonAligner()
+    for k in range(20):
+        aligner.align_pair(*pair(rng, T, 0.1 * k))
+    stranger = hf.Transform.from_quaternion([0, 0, 0, 1], [1.0, 0.0, 0.0])
+    steps = [aligner.align_pair(*pair(rng, stranger, 62.0 + 0.1 * k)) for k in range(30)]
+    assert {s.skipped for s in steps} == {NOT_THERE}
+    assert aligner.gate.refused_s == pytest.approx(2.9) and aligner.gate.width < 0.6
 
 
 def test_the_original_configuration_takes_any_body():

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .association import fit_columns, gate_at, pick
+from .association import Gate, fit_columns, pick
 from .cluster import ClusterBuffer
 from .config import AlignerConfig
 from .errors import InputError
@@ -331,9 +331,8 @@ class SkeletonAligner:
         self._mov_points: deque[np.ndarray] = deque(maxlen=MOVING_HISTORY)
         self._pending: deque[tuple[Skeleton, ...]] = deque()
         self._last_ref_stamp = -math.inf
-        #: The stamp of the last frame that entered the cluster buffer (the association's gate widens
-        #: with the time since).
-        self.last_push_stamp = -math.inf
+        #: The association's gate and its state (:class:`hdtfusion.association.Gate`).
+        self.gate = Gate(config.body_gate, config.body_gate_rate)
         self.counters: Counter[str] = Counter()
         self.last_step: AlignmentStep | None = None
 
@@ -398,15 +397,15 @@ class SkeletonAligner:
         fits = fit_frames(P, Qb, fitter.n_rotation, fitter.mirror, np.full(B, -1, dtype=np.int8))
         skip, flipped = fits.skip.copy(), fits.flipped.copy()
         cols = fit_columns(fits)
-        gate = gate_at(cfg.body_gate, cfg.body_gate_rate, stamp - self.last_push_stamp)
-        k, code = pick(fits, 0, B, cols, P, Qb, fitter.mirror, buf.estimate, gate, cfg.body_margin, skip, flipped)
-        if k < 0:
-            rms0 = cols[7][0]
-            return self._skip(stamp, SKIP_REASONS[code], int(fits.n_pairs[0]), skew, rms0, bool(flipped[0]), B)
+        gate = self.gate
+        k, code = pick(fits, 0, B, cols, P, Qb, fitter.mirror, buf.estimate, gate.width, cfg.body_margin, skip, flipped)
+        gate.update(stamp, code)
+        if code >= 0:  # k: the row the skipped step reports
+            rms_k = cols[7][k]
+            return self._skip(stamp, SKIP_REASONS[code], int(fits.n_pairs[k]), skew, rms_k, bool(flipped[k]), B)
         q = (cols[0][k], cols[1][k], cols[2][k], cols[3][k])
         t = (cols[4][k], cols[5][k], cols[6][k])
         buf.push_quat(q, t, stamp)
-        self.last_push_stamp = stamp
         step = AlignmentStep._of_push(
             stamp, (q, t), buf.estimate, cols[7][k], int(fits.n_pairs[k]), len(buf), skew, k, B
         )

@@ -19,11 +19,12 @@ is not skipped and, with an estimate, :math:`d_b \le g(\Delta)`, the gate
 
 .. math:: g(\Delta) = g_0 + \dot g\, \Delta,
 
-with :math:`\Delta` the seconds since the last frame entered the cluster buffer
-(``AlignerConfig.body_gate`` :math:`g_0`, ``body_gate_rate`` :math:`\dot g`): the gate widens
-while no body is taken, so that the estimate follows a suit whose frame jumped (a reset), at the
-price of taking a lone stranger once the operator has been out of view for long enough
-(:math:`(d - g_0)/\dot g` seconds for a stranger at :math:`d` metres). Each candidate costs
+with :math:`\Delta` the seconds over which bodies were seen but none was within the gate, since
+the last frame entered the cluster buffer (:class:`Gate`; ``AlignerConfig.body_gate``
+:math:`g_0`, ``body_gate_rate`` :math:`\dot g`). The gate widens while the suit's operator is in
+view and refused, so that the estimate follows a suit whose frame jumped (a reset), at the price
+of taking a stranger who stays in view, away from the suit, for :math:`(d - g_0)/\dot g`
+seconds (:math:`d`: their distance) while the operator is not seen. Each candidate costs
 
 .. math:: c_b = r_b + d_b \quad (d_b = 0 \text{ before an estimate exists}),
 
@@ -46,31 +47,64 @@ import numpy as np
 from ._so3 import rotate
 from .fit import SKIP_AMBIGUOUS, SKIP_MIRRORED, SKIP_NOT_THERE, SKIP_REASONS, FrameFits, estimate_flip
 
-__all__ = ["SKIP_AMBIGUOUS", "SKIP_NOT_THERE", "fit_columns", "gate_at", "pick"]
+__all__ = ["REFUSAL_RUN_S", "SKIP_AMBIGUOUS", "SKIP_NOT_THERE", "Gate", "fit_columns", "pick"]
 
 _AMBIGUOUS = SKIP_REASONS.index(SKIP_AMBIGUOUS)
 _NOT_THERE = SKIP_REASONS.index(SKIP_NOT_THERE)
 _MIRRORED = SKIP_REASONS.index(SKIP_MIRRORED)
 
 
-def gate_at(gate: float, rate: float, age: float) -> float:
-    r"""Return the gate :math:`g(\Delta) = g_0 + \dot g\,\Delta` (metres), :math:`\Delta` = ``age`` seconds.
+#: Refusals ("no body where the suit is") at most this many seconds apart make one run, whose
+#: length widens the gate; a longer silence (nobody in view, the camera off) does not.
+REFUSAL_RUN_S = 1.0
+
+
+class Gate:
+    r"""The gate :math:`g = g_0 + \dot g\,\Delta` and its state, :math:`\Delta` the seconds of refusals.
+
+    :math:`\Delta` counts the time over which bodies were seen and none was where the suit is
+    (consecutive refusals at most :data:`REFUSAL_RUN_S` apart), since the last frame entered the
+    cluster buffer. It grows while the suit's frame has jumped away from its operator, who is in
+    view, and hardly while nobody is in view or a passer-by crosses.
 
     Parameters
     ----------
-    gate : float
+    base : float
         :math:`g_0`, metres (``math.inf`` switches the gate off).
     rate : float
-        :math:`\dot g`, metres per second.
-    age : float
-        Seconds since the last frame entered the cluster buffer (a negative age counts as 0).
-
-    Returns
-    -------
-    float
-        The gate, metres.
+        :math:`\dot g`, metres per second of refusals.
     """
-    return gate + rate * age if age > 0.0 else gate
+
+    __slots__ = ("_last", "base", "rate", "refused_s")
+
+    def __init__(self, base: float, rate: float) -> None:
+        self.base, self.rate = float(base), float(rate)
+        #: Seconds of refusals since the last push (:math:`\Delta`).
+        self.refused_s = 0.0
+        self._last = -math.inf
+
+    @property
+    def width(self) -> float:
+        """The gate in force, metres."""
+        return self.base + self.rate * self.refused_s if self.refused_s > 0.0 else self.base
+
+    def update(self, stamp: float, code: int) -> None:
+        """Record one step's outcome: a push (``code < 0``) closes the gate again, a refusal widens it.
+
+        Parameters
+        ----------
+        stamp : float
+            The step's stamp, seconds.
+        code : int
+            Its skip code (-1: a body was taken).
+        """
+        if code < 0:
+            self.refused_s, self._last = 0.0, -math.inf
+        elif code == _NOT_THERE:
+            gap = stamp - self._last
+            if 0.0 < gap <= REFUSAL_RUN_S:
+                self.refused_s += gap
+            self._last = stamp
 
 
 def fit_columns(fits: FrameFits) -> list[list[float]]:
@@ -112,8 +146,9 @@ def pick(
 ) -> tuple[int, int]:
     """Choose the operator's body among the rows ``start:stop`` of one frame set (the module's rule).
 
-    The estimate-based flip test runs first on each fitted row (a row it finds mirrored is marked
-    in ``skip`` and ``flipped``, in place, and is no candidate).
+    The estimate-based flip test runs on each fitted row within the gate (a row it finds mirrored
+    is marked in ``skip`` and ``flipped``, in place, and is no candidate); a row beyond the gate is
+    no candidate either, whatever its labelling.
 
     Parameters
     ----------
@@ -130,37 +165,41 @@ def pick(
     estimate : tuple of (quaternion, translation) or None
         The estimate in force, as floats.
     gate, margin : float
-        The gate in force (:func:`gate_at`) and ``body_margin``, metres.
+        The gate in force (:attr:`Gate.width`) and ``body_margin``, metres.
     skip, flipped : ndarray, shape (rows,)
         Every row's skip code (-1: fitted) and flip mark; updated in place.
 
     Returns
     -------
     row : int
-        The row taken, -1 for none.
+        The row taken; for a skipped step, the row the step reports (its residual, pairs and
+        flip mark): the body within the gate found mirrored, else the set's first row.
     code : int
-        The step's skip code: -1 when a row is taken, else an index into ``SKIP_REASONS`` (the
-        first row's own reason when no row could be fitted).
+        The step's skip code: -1 when a row is taken, else an index into ``SKIP_REASONS``:
+        "mirrored reference skeleton" when a body within the gate was found mirrored, "no body
+        where the suit is" when a fitted body lay beyond the gate, else the first row's own
+        reason (no row could be fitted).
     """
     qx, qy, qz, qw, _, _, _, rms, px, py, pz, mx, my, mz = cols
     best = second = math.inf
     k = -1
-    fitted = False
+    beyond = False  # a fitted row lay beyond the gate
+    mirrored = -1  # a row within the gate found mirrored
     for i in range(start, stop):
         if skip[i] >= 0:
             continue
-        q, r = (qx[i], qy[i], qz[i], qw[i]), rms[i]
-        if estimate is not None and mirror is not None and estimate_flip(fits, i, q, r, P, Q, mirror, estimate[0]):
-            skip[i], flipped[i] = _MIRRORED, True
-            continue
-        fitted = True
-        cost = r
+        q, cost = (qx[i], qy[i], qz[i], qw[i]), rms[i]
         if estimate is not None:
             ex, ey, ez = rotate(estimate[0], (mx[i], my[i], mz[i]))
             t = estimate[1]
             dx, dy, dz = px[i] - ex - t[0], py[i] - ey - t[1], pz[i] - ez - t[2]
             d = math.sqrt(dx * dx + dy * dy + dz * dz)
             if d > gate:
+                beyond = True
+                continue
+            if mirror is not None and estimate_flip(fits, i, q, cost, P, Q, mirror, estimate[0]):
+                skip[i], flipped[i] = _MIRRORED, True
+                mirrored = i if mirrored < 0 else mirrored
                 continue
             cost += d
         if cost < best:
@@ -168,7 +207,9 @@ def pick(
         elif cost < second:
             second = cost
     if k < 0:
-        return -1, _NOT_THERE if fitted else int(skip[start])
+        if mirrored >= 0:
+            return mirrored, _MIRRORED
+        return start, _NOT_THERE if beyond else int(skip[start])
     if second - best < margin:
-        return -1, _AMBIGUOUS
+        return start, _AMBIGUOUS
     return k, -1

@@ -18,7 +18,7 @@ import numpy as np
 
 from ._validation import as_float_array
 from .aligner import SKIP_REASONS, AlignmentStep, SkeletonAligner
-from .association import fit_columns, gate_at, pick
+from .association import fit_columns, pick
 from .config import AlignerConfig
 from .drift import DriftEstimate, estimate_drift
 from .errors import InputError
@@ -406,7 +406,7 @@ def align_sequence(
     rot[has] = matrix_from_quat_xyzw(out_q[has])
     code = passed.codes
     aligned = code < 0
-    shown = np.where(aligned, passed.chosen, starts)  # the row each step reports: its body, else its first
+    shown = passed.shown
     unpaired = [
         SKIP_REASONS.index("no moving skeleton within max_skew"),
         SKIP_REASONS.index("out-of-order reference stamp"),
@@ -482,6 +482,7 @@ class _Passed:
     sizes: list[int]  # the buffer's size after each push
     chosen: np.ndarray  # (S,) the row taken of each frame set, -1 for none
     codes: np.ndarray  # (S,) int8, each step's skip code (-1: aligned)
+    shown: np.ndarray  # (S,) the row each step reports
 
 
 def _buffer_pass(
@@ -506,11 +507,11 @@ def _buffer_pass(
     stops = np.append(starts[1:], R)
     codes = skip[starts].copy()  # a set none of whose rows could be fitted: its first row's reason
     chosen = np.full(S, -1, dtype=np.int64)
+    shown = starts.copy()  # the row each step reports: its body, else the one pick names, else its first
     live = np.flatnonzero(np.logical_or.reduceat(skip < 0, starts)) if S else starts
     push = buf.push_quat
     estimate = buf.estimate  # None for a new buffer; the previous window's otherwise
-    last_push = aligner.last_push_stamp
-    gate0, rate, margin = cfg.body_gate, cfg.body_gate_rate, cfg.body_margin
+    gate, margin = aligner.gate, cfg.body_margin
     pushed: list[int] = []
     sizes: list[int] = []
     # The means after each push go into a flat float array, and the per-row inputs arrive as
@@ -520,13 +521,13 @@ def _buffer_pass(
     cols = fit_columns(fits)
     qx, qy, qz, qw, tx, ty, tz = cols[:7]
     for g, a, b, stamp in zip(live.tolist(), starts[live].tolist(), stops[live].tolist(), rs[starts[live]].tolist()):
-        gate = gate_at(gate0, rate, stamp - last_push)
-        k, code = pick(fits, a, b, cols, P, Q, mirror, estimate, gate, margin, skip, flipped)
+        k, code = pick(fits, a, b, cols, P, Q, mirror, estimate, gate.width, margin, skip, flipped)
+        gate.update(stamp, code)
         codes[g] = code
-        if k < 0:
+        shown[g] = k
+        if code >= 0:
             continue
         push((qx[k], qy[k], qz[k], qw[k]), (tx[k], ty[k], tz[k]), stamp)
-        last_push = stamp
         chosen[g] = k
         pushed.append(g)
         estimate = buf.estimate
@@ -534,8 +535,7 @@ def _buffer_pass(
         keep(estimate[0])
         keep(estimate[1])
         sizes.append(len(buf))
-    aligner.last_push_stamp = last_push
-    return _Passed(means, pushed, sizes, chosen, codes)
+    return _Passed(means, pushed, sizes, chosen, codes, shown)
 
 
 def _frame_id(frames: Any) -> str | None:

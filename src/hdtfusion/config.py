@@ -218,7 +218,7 @@ class AlignerConfig:
         Which body seen at a stamp is the suit's operator (:mod:`hdtfusion.association`, and
         docs/operators.md): a body is taken only when its pelvis lies within ``body_gate`` metres
         (default 0.5) of where the estimate puts the suit's, a gate that widens by
-        ``body_gate_rate`` m/s (default 0.02) while no body is taken, and when its cost (fit
+        ``body_gate_rate`` m/s (default 0.02) while bodies are seen and none is there, and when its cost (fit
         residual plus that distance) is at least ``body_margin`` metres (default 0.05) below
         every other body's. ``body_gate=inf`` takes any body (the reference node's behaviour).
     """
