@@ -66,15 +66,20 @@ def measure_latency(session, config: AlignerConfig, seconds: float = 300.0, prog
     """
     from ..aligner import SkeletonAligner
 
-    events = list(session.events(until=session.inertial_stamps[0] + seconds))
+    events: list = []  # (is_reference, what to push): the bodies of one stamp together
+    for _, is_reference, skel in session.events(until=session.inertial_stamps[0] + seconds):
+        if is_reference and events and events[-1][0] and events[-1][1][0].stamp == skel.stamp:
+            events[-1][1].append(skel)
+        else:
+            events.append((is_reference, [skel] if is_reference else skel))
     aligner = SkeletonAligner(config)
     clock = time.perf_counter_ns
     out = []
     with Progress(len(events), "measuring streaming latency", enabled=progress) as bar:
-        for i, (_, is_reference, skel) in enumerate(events):
+        for i, (is_reference, item) in enumerate(events):
             push = aligner.push_reference if is_reference else aligner.push_moving
             t0 = clock()
-            step = push(skel)
+            step = push(item)
             dt = clock() - t0
             if step is not None:
                 out.append(dt / 1e3)
@@ -138,7 +143,7 @@ def run_demo(
         pairs_per_s = len(result) / (time.perf_counter() - t0)
     latency = measure_latency(session, config, seconds=min(60.0, scenario.duration_s), progress=progress)
     with stage("evaluating against ground truth", enabled=progress):
-        metrics, series = evaluate_session(session, result, latency, pairs_per_s)
+        metrics, series = evaluate_session(session, result, latency, pairs_per_s, config)
     with stage("scoring ergonomics (RULA, REBA) against ground truth", enabled=progress):
         ergo, ergo_series = evaluate_ergonomics(session, series)
         series.update(ergo_series)

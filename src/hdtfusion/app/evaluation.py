@@ -56,6 +56,7 @@ def evaluate_session(
     result: SequenceAlignment,
     latency_us: np.ndarray | None = None,
     pairs_per_s: float | None = None,
+    config: Any = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Metrics of an alignment of a simulated :class:`~hdtfusion.app.sim.SimulatedSession` (``hdtfusion demo``).
 
@@ -69,6 +70,8 @@ def evaluate_session(
         The streaming aligner's latency per update, µs.
     pairs_per_s : float, optional
         The batch alignment's throughput.
+    config : AlignerConfig, optional
+        The configuration ``result`` was aligned with (for :func:`association_metrics`).
 
     Returns
     -------
@@ -109,6 +112,7 @@ def evaluate_session(
             "inertial_hz": cfg.inertial_hz,
         },
         "frames": _frame_counts(session, result),
+        "association": association_metrics(session, result, config),
         "error_m": {
             "raw_pelvis": summary(err_raw),
             "aligned_pelvis": summary(err_pel),
@@ -148,6 +152,8 @@ def _frame_counts(session: SimulatedSession, result: SequenceAlignment) -> dict[
     """Return the frames of each stream, the steps aligned and skipped, and the flips simulated and flagged."""
     skipped = int((result.skip_code >= 0).sum())
     has_body = session.markerless_has_body
+    rows = session.reference_rows()
+    frame = rows.frame[np.flatnonzero(np.r_[True, rows.frame[1:] != rows.frame[:-1]])]
     return {
         "markerless": int(has_body.sum()),
         "inertial": int(session.inertial_stamps.size),
@@ -156,9 +162,65 @@ def _frame_counts(session: SimulatedSession, result: SequenceAlignment) -> dict[
         "skipped_by_reason": result.skip_counts(),
         "simulated_flipped": int(session.markerless_flipped.sum()),
         "flagged_flipped": int(result.flipped.sum()),
-        "flagged_flipped_correctly": int((result.flipped & session.markerless_flipped[has_body]).sum())
-        if len(result) == int(has_body.sum())
-        else None,
+        "flagged_flipped_correctly": int((result.flipped & session.markerless_flipped[frame]).sum()),
+    }
+
+
+def association_metrics(session: SimulatedSession, result: SequenceAlignment, config: Any = None) -> dict[str, Any]:
+    """Return which body each step took against the truth: the operator's, a bystander's, none.
+
+    Parameters
+    ----------
+    session : SimulatedSession
+        The simulated session (with or without bystanders).
+    result : SequenceAlignment
+        Its alignment (one step per markerless frame that holds a body).
+    config : AlignerConfig, optional
+        The configuration ``result`` was aligned with (default ``AlignerConfig()``).
+
+    Returns
+    -------
+    dict
+        ``operator_frames`` (steps whose frame holds the operator's body), ``operator_taken_share``
+        (of the steps at which the same session without its bystanders takes the operator's body,
+        the share at which this alignment took it too),
+        ``wrong_body_frames`` (steps that took a bystander's body: the target is 0),
+        ``bystander_frames`` (steps with a bystander in view), ``bystander_taken`` (the same
+        as ``wrong_body_frames`` with one operator), ``bystanders_seen`` (body ids the bystanders
+        had), and the steps refused as too close to tell apart and as nobody where the suit is.
+    """
+    import dataclasses
+
+    from ..fit import SKIP_AMBIGUOUS, SKIP_NOT_THERE, SKIP_REASONS
+
+    rows = session.reference_rows()
+    starts = np.flatnonzero(np.r_[True, rows.frame[1:] != rows.frame[:-1]])
+    ends = np.append(starts[1:], rows.frame.size)
+    taken = np.where(result.body >= 0, starts + result.body, -1)
+    who = np.where(taken >= 0, rows.who[np.maximum(taken, 0)], -1)
+    op_row = np.add.reduceat((rows.who == 0).astype(np.int64), starts) > 0 if starts.size else starts.astype(bool)
+    by_row = (ends - starts) > op_row
+    code = result.skip_code
+    fair = op_row & (code < 0)
+    if session.bystander_ids is not None:  # the steps at which the operator alone is taken
+        alone = dataclasses.replace(
+            session, bystander_ids=None, bystander_positions=None, bystander_confidences=None
+        ).align(config)
+        at = np.searchsorted(result.stamps, alone.stamps[alone.aligned])
+        fair = np.zeros(len(result), dtype=bool)
+        fair[at] = True
+    wrong = int((who > 0).sum())
+    ids = session.bystander_ids
+    return {
+        "bystanders": int(session.config.bystanders),
+        "operator_frames": int(op_row.sum()),
+        "operator_taken_share": float(np.mean(who[fair] == 0)) if fair.any() else math.nan,
+        "wrong_body_frames": wrong,
+        "bystander_frames": int(by_row.sum()),
+        "bystander_taken": wrong,
+        "bystanders_seen": int(np.unique(ids[ids >= 0]).size) if ids is not None else 0,
+        "refused_too_close": int((code == SKIP_REASONS.index(SKIP_AMBIGUOUS)).sum()),
+        "refused_nobody_there": int((code == SKIP_REASONS.index(SKIP_NOT_THERE)).sum()),
     }
 
 
@@ -202,6 +264,18 @@ def _alignment_targets(metrics: dict[str, Any]) -> dict[str, bool]:
         "heading_p95_le_3deg": bool(metrics["heading_error_deg"]["aligned"]["p95"] <= 3.0),
         "drift_translation_rate_within_50pct": within(d["translation_rate_mm_s"], d["simulated_translation_rate_mm_s"]),
         "drift_rotation_rate_within_50pct": within(d["rotation_rate_mrad_s"], d["simulated_rotation_rate_mrad_s"]),
+        **_association_targets(metrics["association"]),
+    }
+
+
+def _association_targets(a: dict[str, Any]) -> dict[str, bool]:
+    """Return the association's targets (with bystanders in the scenario; none without)."""
+    if not a["bystanders"]:
+        return {}
+    return {
+        "operator_taken_share_ge_0.999": bool(a["operator_taken_share"] >= 0.999),
+        "wrong_body_frames_eq_0": bool(a["wrong_body_frames"] == 0),
+        "bystander_taken_eq_0": bool(a["bystander_taken"] == 0),
     }
 
 

@@ -408,6 +408,7 @@ def write_report(metrics: dict, figures: list[Path], out: Path, config_text: str
         f"flagged {m['frames']['flagged_flipped']:,}, of which {m['frames']['flagged_flipped_correctly'] or 0:,} "
         "were flipped.",
         "",
+        *_association_lines(m.get("association")),
         "## Errors against ground truth",
         "",
         "| quantity | p50 | p95 | max |",
@@ -599,4 +600,18 @@ def _physiology_lines(p: dict) -> list[str]:
             f"| {label} | {f(g['heart_rate_bpm'])} | {f(g['rmssd_ms'])} | {f(g['scr_rate_per_min'])} |"
             for label, g in (("inside a stress episode", st), ("at rest (no stress)", rest))
         ),
+    ]
+
+
+def _association_lines(a: dict | None) -> list[str]:
+    """Return the report's paragraph on the bystanders (none without them)."""
+    if not a or not a["bystanders"]:
+        return []
+    return [
+        f"People in view: {a['bystanders']} bystander(s) without a suit crossed the cell, in view at "
+        f"{a['bystander_frames']:,} steps under {a['bystanders_seen']:,} body ids. The suit's body was taken "
+        f"at {100 * a['operator_taken_share']:.2f} % of the steps it could be; a bystander's body entered a fit "
+        f"at {a['wrong_body_frames']:,} steps. Refused: {a['refused_nobody_there']:,} steps with nobody where "
+        f"the suit is, {a['refused_too_close']:,} with bodies too close to tell apart (docs/operators.md).",
+        "",
     ]

@@ -33,6 +33,7 @@ if TYPE_CHECKING:
 __all__ = [
     "CAMERA",
     "STATIONS",
+    "ReferenceRows",
     "ScenarioConfig",
     "SimulatedSession",
     "demo_workcell",
@@ -100,6 +101,12 @@ class ScenarioConfig:
     eda_hz : float
         Rate of the simulated skin conductance (the biosignalsplux's default 1000 Hz); the ECG is
         the Polar H10's 130 Hz.
+    bystanders : int
+        People without a suit who cross between the camera and the stations now and then (default
+        0; at most 5). Each walks across the cell in a pass of about 6 s, every 20-90 s, in a
+        walking pose of the operator's; the tracker gives every pass of a person, and every
+        return of the operator after a loss, a new body id, and lists the bodies of a frame in a
+        random order.
     """
 
     duration_s: float = 3840.0
@@ -124,9 +131,12 @@ class ScenarioConfig:
     outage_s: float = 90.0
     cycle_s: float = 640.0
     eda_hz: float = 1000.0
+    bystanders: int = 0
 
     def __post_init__(self) -> None:
         """Check every field."""
+        if not isinstance(self.bystanders, int) or isinstance(self.bystanders, bool) or self.bystanders > 5:
+            raise ConfigError(f"expected a whole number from 0 to 5, got {self.bystanders!r}", key="bystanders")
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             vals = v if isinstance(v, tuple) else (v,)
@@ -157,6 +167,28 @@ class ScenarioConfig:
         return dataclasses.replace(self, **changes)
 
 
+@dataclass(frozen=True)
+class ReferenceRows:
+    """Every body the camera saw (:meth:`SimulatedSession.reference_rows`), one row each.
+
+    Attributes
+    ----------
+    stamps : (R,) Unix seconds
+    positions : (R, 32, 3) camera frame
+    confidences : (R, 32)
+    body_ids : (R,) the tracker's ids
+    who : (R,) 0 for the operator, b + 1 for bystander b (truth)
+    frame : (R,) the markerless frame of each row
+    """
+
+    stamps: np.ndarray
+    positions: np.ndarray
+    confidences: np.ndarray
+    body_ids: np.ndarray
+    who: np.ndarray
+    frame: np.ndarray
+
+
 @dataclass
 class SimulatedSession:
     """A simulated session: the two streams as recorded, and the ground truth.
@@ -184,6 +216,14 @@ class SimulatedSession:
     physiology : SimulatedPhysiology
         The worker's ECG, RR and EDA with their truth (times in s from the start; see
         :mod:`hdtfusion.app.sim.physiology`).
+    markerless_body_ids : (M,) int or None
+        With bystanders: the tracker's body id of the operator in each frame (a new one after
+        every loss); None: no bystanders, the operator's id is 0.
+    bystander_positions : (M, B, 32, 3) or None
+        The bystanders in the camera frame, NaN while out of view (None: no bystanders).
+    bystander_confidences : (M, B, 32) or None
+    bystander_ids : (M, B) int or None
+        Their body ids, -1 while out of view.
     """
 
     config: ScenarioConfig
@@ -204,6 +244,10 @@ class SimulatedSession:
     activity: np.ndarray
     markerless_occluded: np.ndarray
     physiology: SimulatedPhysiology | None = None
+    markerless_body_ids: np.ndarray | None = None
+    bystander_positions: np.ndarray | None = None
+    bystander_confidences: np.ndarray | None = None
+    bystander_ids: np.ndarray | None = None
 
     markerless_ids = joint_ids("kinect")
     inertial_ids = joint_ids("xsens")
@@ -230,6 +274,55 @@ class SimulatedSession:
                 self.markerless_confidences[k],
                 system="kinect",
             )
+
+    def reference_rows(self) -> ReferenceRows:
+        """Return every body the camera saw, one row each, the bodies of a frame together.
+
+        Without bystanders, the frames that hold the operator's body, in order. With them, the
+        bystanders in view too, the bodies of each frame in a random order (the tracker's).
+
+        Returns
+        -------
+        ReferenceRows
+            The rows.
+        """
+        hb = self.markerless_has_body
+        frame, who = [np.flatnonzero(hb)], [np.zeros(int(hb.sum()), dtype=np.int64)]
+        ids = self.bystander_ids
+        if ids is not None:
+            for b in range(ids.shape[1]):
+                k = np.flatnonzero(ids[:, b] >= 0)
+                frame.append(k)
+                who.append(np.full(k.size, b + 1, dtype=np.int64))
+        f, w = np.concatenate(frame), np.concatenate(who)
+        if ids is not None:
+            order = np.lexsort((np.random.default_rng([self.config.seed, 12]).random(f.size), f))
+            f, w = f[order], w[order]
+        pos, conf = self.markerless_positions[f], self.markerless_confidences[f]
+        body_ids = np.zeros(f.size, dtype=np.int64) if self.markerless_body_ids is None else self.markerless_body_ids[f]
+        by = np.flatnonzero(w > 0)
+        if by.size:
+            assert self.bystander_positions is not None and self.bystander_confidences is not None and ids is not None
+            pos[by] = self.bystander_positions[f[by], w[by] - 1]
+            conf[by] = self.bystander_confidences[f[by], w[by] - 1]
+            body_ids[by] = ids[f[by], w[by] - 1]
+        return ReferenceRows(self.markerless_stamps[f], pos, conf, body_ids, w, f)
+
+    def markerless_frames(self):
+        """Iterate every markerless frame that holds a body as the list of its bodies (:class:`~hdtfusion.Skeleton`)."""
+        from ...skeleton import Skeleton
+
+        rows = self.reference_rows()
+        starts = np.flatnonzero(np.r_[True, rows.frame[1:] != rows.frame[:-1]])
+        for a, b in zip(starts.tolist(), [*starts[1:].tolist(), rows.frame.size]):
+            yield [self._body(rows, r, Skeleton) for r in range(a, b)]
+
+    def _body(self, rows: ReferenceRows, r: int, skeleton: type) -> Skeleton:
+        """Row ``r`` of ``rows`` as a skeleton."""
+        return skeleton(
+            self.markerless_ids, rows.positions[r], float(rows.stamps[r]), "depth_camera_link",
+            rows.confidences[r], int(rows.body_ids[r]), system="kinect",
+        )  # fmt: skip
 
     def inertial_skeletons(self):
         """Iterate the inertial frames as :class:`~hdtfusion.Skeleton`."""
@@ -259,7 +352,7 @@ class SimulatedSession:
         import itertools
 
         merged: Iterator[tuple[float, int, Skeleton]] = heapq.merge(
-            ((s.stamp, 1, s) for s in self.markerless_skeletons()),
+            ((s.stamp, 1, s) for f in self.markerless_frames() for s in f),
             ((s.stamp, 0, s) for s in self.inertial_skeletons()),
             key=lambda e: (e[0], e[1]),
         )
@@ -287,14 +380,14 @@ class SimulatedSession:
         """
         from ...batch import align_sequence
 
-        hb = self.markerless_has_body
+        rows = self.reference_rows()
         return align_sequence(
-            self.markerless_positions[hb],
+            rows.positions,
             self.inertial_positions,
             config,
-            reference_stamps=self.markerless_stamps[hb],
+            reference_stamps=rows.stamps,
             moving_stamps=self.inertial_stamps,
-            reference_confidences=self.markerless_confidences[hb] if confidences else None,
+            reference_confidences=rows.confidences if confidences else None,
         )
 
 
@@ -699,6 +792,8 @@ def simulate(config: ScenarioConfig | None = None) -> SimulatedSession:
     pos += rng.normal(scale=cfg.markerless_noise_m, size=pos.shape)
     _occlude(cfg, rng, pos, conf, np.interp(tm, grid, act_grid).round().astype(int))
     flipped, outlier, no_body = _tracking_faults(cfg, rng, pos, conf, tm, segs)
+    act_m = np.interp(tm, grid, act_grid).round().astype(int)
+    crowd = _bystanders(cfg, T_wc, kin_world, act_m, tm, ~no_body) if cfg.bystanders else {}
 
     # per inertial sample: is the markerless pelvis unavailable (occlusion or outage)?
     nb_i = np.interp(ti, tm, no_body.astype(float)) > 0.5
@@ -726,7 +821,56 @@ def simulate(config: ScenarioConfig | None = None) -> SimulatedSession:
         tag_position=tag,
         activity=act_i,
         markerless_occluded=occluded_i,
+        **crowd,
     )
+
+
+def _bystanders(cfg: ScenarioConfig, T_wc: Transform, kin_world: np.ndarray, act_m: np.ndarray, tm: np.ndarray,
+                has_body: np.ndarray) -> dict:  # fmt: skip
+    """Simulate ``cfg.bystanders`` people crossing between the camera and the stations (see ScenarioConfig).
+
+    Returns the :class:`SimulatedSession` fields of the bystanders and the operator's body ids.
+    """
+    rng = np.random.default_rng([cfg.seed, 11])
+    M, B = tm.size, cfg.bystanders
+    pos, conf = np.full((M, B, 32, 3), np.nan), np.zeros((M, B, 32))
+    ids = np.full((M, B), -1, dtype=np.int64)
+    walking = np.flatnonzero(act_m == 0)
+    walking = walking if walking.size else np.arange(M)
+    T_cw = T_wc.inverse()
+    shown: list[tuple[float, int, np.ndarray]] = []  # (from, who: 0 operator / b + 1, frames) of each appearance
+    for b in range(B):
+        t, heading = rng.uniform(5.0, 40.0), 1.0
+        while t < cfg.duration_s:
+            dur = 8.0 / rng.uniform(1.0, 1.4)  # across the cell, x from -0.5 to 7.5 m, at a walk
+            y = rng.uniform(-2.0, -1.0)  # between the camera (y = -3.5) and the stations (y = 0)
+            k = np.flatnonzero((tm >= t) & (tm < t + dur))
+            if k.size:
+                u = (tm[k] - t) / dur
+                x = 3.5 + heading * (8.0 * u - 4.0)
+                src = walking[(np.arange(k.size) + rng.integers(walking.size)) % walking.size]
+                p = kin_world[src].copy()
+                p[..., :2] -= kin_world[src, :1, :2]
+                p[..., 0] += x[:, None]
+                p[..., 1] += y
+                cam = T_cw.apply(p.reshape(-1, 3)).reshape(p.shape)
+                pos[k, b] = cam + rng.normal(scale=cfg.markerless_noise_m, size=cam.shape)
+                conf[k, b] = 2.0
+                conf[np.ix_(k, np.array([b]), np.array([0, 1, 2, 3, 26]))] = 3.0
+                shown.append((float(tm[k[0]]), b + 1, k))
+            t += dur + rng.uniform(20.0, 90.0)
+            heading = -heading
+    edges = np.flatnonzero(np.diff(np.r_[0, has_body.astype(np.int8), 0]))
+    for a, z in zip(edges[::2].tolist(), edges[1::2].tolist()):
+        shown.append((float(tm[a]), 0, np.arange(a, z)))
+    op_ids = np.zeros(M, dtype=np.int64)
+    for n, (_, who, k) in enumerate(sorted(shown, key=lambda e: (e[0], e[1]))):
+        if who == 0:
+            op_ids[k] = n + 1
+        else:
+            ids[k, who - 1] = n + 1
+    return {"markerless_body_ids": op_ids, "bystander_positions": pos, "bystander_confidences": conf,
+            "bystander_ids": ids}  # fmt: skip
 
 
 def demo_workcell(frame: str = "world"):
