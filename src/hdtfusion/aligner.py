@@ -391,15 +391,26 @@ class SkeletonAligner:
 
     def _step(self, stamp: float, P: np.ndarray, Q: np.ndarray, skew: float = 0.0) -> AlignmentStep:
         """Fit the bodies ``P (B, k, 3)`` to the suit's rows ``Q (k, 3)``, take one, push it."""
-        buf, cfg, fitter = self.buffer, self.config, self.fitter
+        fits, Qb, skip, flipped, cols = self._fit_set(P, Q)
+        width, margin = self.gate.width, self.config.body_margin
+        est = self.buffer.estimate
+        k, code = pick(fits, 0, P.shape[0], cols, P, Qb, self.fitter.mirror, est, width, margin, skip, flipped)
+        return self._commit(stamp, fits, cols, flipped, k, code, skew)
+
+    def _fit_set(self, P: np.ndarray, Q: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, list]:
+        """Fit every body of a frame set to the suit: the fits, the suit's rows per body, skip, flip, columns."""
         B = P.shape[0]
         Qb = Q[None] if B == 1 else np.broadcast_to(Q, P.shape)
-        fits = fit_frames(P, Qb, fitter.n_rotation, fitter.mirror, np.full(B, -1, dtype=np.int8))
-        skip, flipped = fits.skip.copy(), fits.flipped.copy()
-        cols = fit_columns(fits)
-        gate = self.gate
-        k, code = pick(fits, 0, B, cols, P, Qb, fitter.mirror, buf.estimate, gate.width, cfg.body_margin, skip, flipped)
-        gate.update(stamp, code)
+        fits = fit_frames(P, Qb, self.fitter.n_rotation, self.fitter.mirror, np.full(B, -1, dtype=np.int8))
+        return fits, Qb, fits.skip.copy(), fits.flipped.copy(), fit_columns(fits)
+
+    def _commit(
+        self, stamp: float, fits: Any, cols: list, flipped: np.ndarray, k: int, code: int, skew: float
+    ) -> AlignmentStep:
+        """Push row ``k`` of a fitted frame set (``code < 0``), or skip the step with its reason."""
+        buf = self.buffer
+        B = len(cols[0])
+        self.gate.update(stamp, code)
         if code >= 0:  # k: the row the skipped step reports
             rms_k = cols[7][k]
             return self._skip(stamp, SKIP_REASONS[code], int(fits.n_pairs[k]), skew, rms_k, bool(flipped[k]), B)

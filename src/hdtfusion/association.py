@@ -47,7 +47,7 @@ import numpy as np
 from ._so3 import rotate
 from .fit import SKIP_AMBIGUOUS, SKIP_MIRRORED, SKIP_NOT_THERE, SKIP_REASONS, FrameFits, estimate_flip
 
-__all__ = ["REFUSAL_RUN_S", "SKIP_AMBIGUOUS", "SKIP_NOT_THERE", "Gate", "fit_columns", "pick"]
+__all__ = ["REFUSAL_RUN_S", "SKIP_AMBIGUOUS", "SKIP_NOT_THERE", "Gate", "body_costs", "decide", "fit_columns", "pick"]
 
 _AMBIGUOUS = SKIP_REASONS.index(SKIP_AMBIGUOUS)
 _NOT_THERE = SKIP_REASONS.index(SKIP_NOT_THERE)
@@ -146,9 +146,9 @@ def pick(
 ) -> tuple[int, int]:
     """Choose the operator's body among the rows ``start:stop`` of one frame set (the module's rule).
 
-    The estimate-based flip test runs on each fitted row within the gate (a row it finds mirrored
-    is marked in ``skip`` and ``flipped``, in place, and is no candidate); a row beyond the gate is
-    no candidate either, whatever its labelling.
+    :func:`body_costs`, then :func:`decide`: the estimate-based flip test runs on each fitted row
+    within the gate (a row it finds mirrored is marked in ``skip`` and ``flipped``, in place, and
+    is no candidate); a row beyond the gate is no candidate either, whatever its labelling.
 
     Parameters
     ----------
@@ -180,15 +180,48 @@ def pick(
         where the suit is" when a fitted body lay beyond the gate, else the first row's own
         reason (no row could be fitted).
     """
+    costs, beyond, mirrored = body_costs(fits, start, stop, cols, P, Q, mirror, estimate, gate, skip, flipped)
+    return decide(costs, start, margin, beyond, mirrored, int(skip[start]))
+
+
+def body_costs(
+    fits: FrameFits,
+    start: int,
+    stop: int,
+    cols: list[list[float]],
+    P: np.ndarray,
+    Q: np.ndarray,
+    mirror: np.ndarray | None,
+    estimate: Any,
+    gate: float,
+    skip: np.ndarray,
+    flipped: np.ndarray,
+) -> tuple[list[float], bool, int]:
+    """Return the cost :math:`c_b` of each row ``start:stop`` as one suit's body (``inf``: no candidate).
+
+    Parameters
+    ----------
+    fits, start, stop, cols, P, Q, mirror, estimate, gate, skip, flipped
+        As :func:`pick` takes them.
+
+    Returns
+    -------
+    costs : list of float
+        One per row, ``math.inf`` for a row that is no candidate.
+    beyond : bool
+        A fitted row lay beyond the gate.
+    mirrored : int
+        The first row within the gate found mirrored, -1 for none.
+    """
     qx, qy, qz, qw, _, _, _, rms, px, py, pz, mx, my, mz = cols
-    best = second = math.inf
-    k = -1
-    beyond = False  # a fitted row lay beyond the gate
-    mirrored = -1  # a row within the gate found mirrored
+    inf = math.inf
+    costs = [inf] * (stop - start)
+    beyond = False
+    mirrored = -1
     for i in range(start, stop):
         if skip[i] >= 0:
             continue
-        q, cost = (qx[i], qy[i], qz[i], qw[i]), rms[i]
+        cost = rms[i]
         if estimate is not None:
             ex, ey, ez = rotate(estimate[0], (mx[i], my[i], mz[i]))
             t = estimate[1]
@@ -197,19 +230,50 @@ def pick(
             if d > gate:
                 beyond = True
                 continue
+            q = (qx[i], qy[i], qz[i], qw[i])
             if mirror is not None and estimate_flip(fits, i, q, cost, P, Q, mirror, estimate[0]):
                 skip[i], flipped[i] = _MIRRORED, True
                 mirrored = i if mirrored < 0 else mirrored
                 continue
             cost += d
-        if cost < best:
-            best, second, k = cost, best, i
-        elif cost < second:
-            second = cost
+        costs[i - start] = cost
+    return costs, beyond, mirrored
+
+
+def decide(
+    costs: list[float], start: int, margin: float, beyond: bool, mirrored: int, first_skip: int
+) -> tuple[int, int]:
+    """Take the cheapest candidate when every other costs ``margin`` more; else say why not.
+
+    Parameters
+    ----------
+    costs : list of float
+        :func:`body_costs` of a frame set's rows (``inf``: no candidate).
+    start : int
+        The set's first row.
+    margin : float
+        ``body_margin``, metres.
+    beyond, mirrored : bool, int
+        As :func:`body_costs` gives them.
+    first_skip : int
+        The first row's own skip code.
+
+    Returns
+    -------
+    row, code : int, int
+        As :func:`pick` gives them.
+    """
+    best = second = math.inf
+    k = -1
+    for j, c in enumerate(costs):
+        if c < best:
+            best, second, k = c, best, j
+        elif c < second:
+            second = c
     if k < 0:
         if mirrored >= 0:
             return mirrored, _MIRRORED
-        return start, _NOT_THERE if beyond else int(skip[start])
+        return start, _NOT_THERE if beyond else first_skip
     if second - best < margin:
         return start, _AMBIGUOUS
-    return k, -1
+    return start + k, -1
