@@ -360,3 +360,93 @@ def test_a_live_session_takes_the_operator_among_the_bodies_of_each_stamp(sessio
         assert a.skipped == b.skipped
         if a.transform is not None:
             assert np.linalg.norm(a.transform.translation - b.transform.translation) < 0.01
+
+
+def _stream_cell(names, sets, moving):
+    """Stream frame sets and each suit's skeletons, merged by stamp, through a CellAligner."""
+    steps = {n: [] for n in names}
+    cell = hf.CellAligner(names, on_step=lambda n, st: steps[n].append(st))
+    events = [(m.stamp, 0, n, m) for n in names for m in moving[n]] + [(f[0].stamp, 1, None, f) for f in sets]
+    for _, kind, n, item in sorted(events, key=lambda e: (e[0], e[1])):
+        if kind:
+            cell.push_reference(item)
+        else:
+            cell.push_moving(n, item)
+    cell.flush()
+    return cell, steps
+
+
+@settings(max_examples=4, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_a_cell_of_one_suit_is_the_streaming_aligner(seed):
+    """CellAligner with one suit takes the same body, with the same outcome, at every stamp."""
+    s = simulate(ScenarioConfig(duration_s=15.0, seed=seed % 1000, flips_per_min=6.0, outlier_rate=0.02))
+    refs, movs = list(s.markerless_skeletons()), list(s.inertial_skeletons())
+    sets = _crowd(np.random.default_rng(seed), refs, 2)
+    alone = _stream(hf.AlignerConfig(), sets, movs)
+    _, steps = _stream_cell(["suit"], sets, {"suit": movs})
+    assert steps["suit"] == alone
+
+
+def test_two_operators_each_get_their_own_body_and_twin():
+    """Two operators with suits and a bystander in one camera, bodies in random order with the
+    tracker's ids: no body is given to the wrong suit, each suit's estimate equals its run alone
+    (within 1 cm, 10 s after the first body it could tell apart), and the bodies given to none are
+    counted as bystanders."""
+    a = simulate(ScenarioConfig(duration_s=120.0, seed=1, bystanders=1))
+    b = simulate(ScenarioConfig(duration_s=120.0, seed=2, outage_s=0.0))
+    shift = np.array([0.0, 0.0, 1.5])  # operator b works 1.5 m deeper in the camera's view
+    rng = np.random.default_rng(3)
+    sets, truth = [], []
+    a_frames = {f[0].stamp: f for f in a.markerless_frames()}
+    for k, stamp in enumerate(a.markerless_stamps.tolist()):  # the two share the camera's stamps
+        op_id = a.markerless_body_ids[k]
+        bodies = [(sk, "a" if sk.skeleton_id == op_id else None) for sk in a_frames.get(stamp, [])]
+        if b.markerless_has_body[k]:
+            pos = b.markerless_positions[k] + shift
+            bodies.append(
+                (hf.Skeleton(b.markerless_ids, pos, stamp, "depth_camera_link", b.markerless_confidences[k], 99), "b")
+            )
+        if not bodies:
+            continue
+        order = rng.permutation(len(bodies))
+        sets.append([bodies[i][0] for i in order])
+        truth.append([bodies[i][1] for i in order])
+    moving = {"a": list(a.inertial_skeletons()), "b": list(b.inertial_skeletons())}
+    cell, steps = _stream_cell(["a", "b"], sets, moving)
+    for name, session, shifted in (("a", a, np.zeros(3)), ("b", b, shift)):
+        own = [[sk] for sk in session.markerless_skeletons()]
+        own = [[hf.Skeleton(f[0].ids, f[0].positions + shifted, f[0].stamp, f[0].frame_id, f[0].confidences)]
+               for f in own]  # fmt: skip
+        alone = {st.stamp: st for st in _stream(hf.AlignerConfig(), own, moving[name])}
+        first = next(st.stamp for st in steps[name] if st.transform is not None)
+        assert first - session.markerless_stamps[0] < 20.0, name  # refused while the two cannot be told apart
+        got = [st for st in steps[name] if st.stamp in alone and st.stamp > first + 10.0]
+        assert len(got) > 2500
+        d = [np.linalg.norm(st.transform.translation - alone[st.stamp].transform.translation) for st in got]
+        assert max(d) < 0.01, name
+        wrong = [st for st, who in zip(steps[name], truth) if st.body >= 0 and who[st.body] != name]
+        assert not wrong, name
+    passers_by = sum(who.count(None) for who in truth)
+    assert passers_by > 300 and passers_by <= cell.bystanders <= passers_by + 100
+
+
+def test_two_suits_whose_bodies_could_be_swapped_take_neither():
+    """Two operators in the same pose before any estimate: the assignment could go either way, so
+    neither suit takes a body; once the poses differ, each takes its own."""
+    rng = np.random.default_rng(11)
+    T = hf.Transform.identity()
+    ref, mov = pair(rng, T, 0.0)
+    other = hf.Skeleton(ref.ids, ref.positions + [2.0, 0.0, 0.0], 0.0, ref.frame_id)
+    mov_b = hf.Skeleton(mov.ids, mov.positions, 0.0, mov.frame_id)
+    cell = hf.CellAligner(["a", "b"])
+    cell.push_moving("a", mov)
+    cell.push_moving("b", mov_b)
+    steps = cell.push_reference([ref, other])
+    assert {st.skipped for st in steps.values()} == {AMBIGUOUS}
+    ref2, mov2 = pair(rng, T, 0.1)
+    other2, mov2b = pair(rng, hf.Transform.from_quaternion([0, 0, 0, 1], [2.0, 0.0, 0.0]), 0.1)
+    cell.push_moving("a", mov2)
+    cell.push_moving("b", mov2b)
+    steps = cell.push_reference([other2, ref2])
+    assert (steps["a"].body, steps["b"].body) == (1, 0) and cell.bystanders == 2

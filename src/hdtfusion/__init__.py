@@ -33,6 +33,7 @@ from .errors import (
 from .frames import FrameTree, root_transform
 from .kabsch import RigidAlignment, kabsch
 from .mean import TransformMean
+from .operators import CellAligner
 from .skeleton import Skeleton
 from .timesync import estimate_time_offset
 from .transform import Transform
@@ -44,6 +45,7 @@ __all__ = [
     "SKIP_REASONS",
     "AlignerConfig",
     "AlignmentStep",
+    "CellAligner",
     "Cluster",
     "ClusterBuffer",
     "ConfigError",

@@ -1,0 +1,233 @@
+r"""Several operators in one cell: each suit gets its own body, its own estimate.
+
+A cell with :math:`N` suits and a camera that sees :math:`M` bodies at a stamp: each suit
+:math:`n` has its own :class:`~hdtfusion.SkeletonAligner` (its own cluster buffer, gate, drift),
+and every frame set is shared out among them one to one. For each suit the bodies' costs
+:math:`c_{nb}` are those of :mod:`hdtfusion.association` (fit residual plus the distance from where
+that suit's estimate puts it; :math:`\infty` for a body that is no candidate of that suit). The
+assignment minimises the total cost over the pairs with a finite cost (the Hungarian method,
+:func:`scipy.optimize.linear_sum_assignment`). Each suit then decides as a lone suit does, among
+its assigned body and the bodies no other suit was given: the assigned body is the cheapest of
+those (the assignment is optimal), and it is taken only when every other of those costs
+``body_margin`` more, and when swapping it with any other suit's body would cost at least
+``body_margin`` more in total (:math:`c_{nm'} + c_{n'm} - c_{nm} - c_{n'm'}`): two operators in
+one pose, before their estimates exist, are refused as "bodies too close to tell apart". With
+one suit the rule is :func:`hdtfusion.association.pick` itself. A body
+given to no suit is a bystander (:attr:`CellAligner.bystanders` counts them).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from .aligner import SKIP_REASONS, AlignmentStep, SkeletonAligner, frame_set
+from .association import body_costs, decide
+from .config import AlignerConfig
+from .errors import InputError
+from .pairing import interpolate_moving
+from .skeleton import Skeleton
+
+__all__ = ["CellAligner"]
+
+_NO_MOVING = SKIP_REASONS.index("no moving skeleton within max_skew")
+_OUT_OF_ORDER = SKIP_REASONS.index("out-of-order reference stamp")
+_AMBIGUOUS = SKIP_REASONS.index("bodies too close to tell apart")
+_BIG = 1e12  # stands for "no candidate" in the assignment
+
+
+class CellAligner:
+    """Align several suits to one camera, sharing out the bodies of each frame set (see the module).
+
+    Parameters
+    ----------
+    suits : sequence of str
+        The suits' names (for example their inertial topics), at least one, distinct.
+    config : AlignerConfig, optional
+        Every suit's aligner configuration (default ``AlignerConfig()``); ``pairing="nearest"``.
+    on_step : callable, optional
+        Called with ``(suit, step)`` for every step of every suit.
+
+    Examples
+    --------
+    >>> import hdtfusion as hf
+    >>> cell = hf.CellAligner(["anna", "ben"])
+    >>> sorted(cell.aligners)
+    ['anna', 'ben']
+    """
+
+    def __init__(
+        self,
+        suits: Sequence[str],
+        config: AlignerConfig | None = None,
+        on_step: Callable[[str, AlignmentStep], Any] | None = None,
+    ) -> None:
+        if isinstance(suits, str) or not isinstance(suits, Sequence) or not suits:
+            raise InputError(f"Expected a non-empty sequence of suit names, got {suits!r}.")
+        names = [str(s) for s in suits]
+        if len(set(names)) != len(names) or not all(names):
+            raise InputError(f"Expected distinct, non-empty suit names, got {names}.")
+        config = config or AlignerConfig()
+        if not isinstance(config, AlignerConfig):
+            raise InputError(f"Expected an hdtfusion.AlignerConfig, got {type(config).__name__}.")
+        if config.pairing != "nearest":
+            raise InputError('A cell of several suits pairs by stamp: use pairing="nearest".')
+        self.config = config
+        self.on_step = on_step
+        #: Each suit's aligner (its buffer, gate and counters).
+        self.aligners: dict[str, SkeletonAligner] = {n: SkeletonAligner(config) for n in names}
+        #: Bodies given to no suit, over every frame set so far.
+        self.bystanders = 0
+        self._pending: deque[tuple[Skeleton, ...]] = deque()
+        self._last_ref = -math.inf
+
+    # --- streams -------------------------------------------------------------------------------
+    def push_moving(self, suit: str, skeleton: Skeleton) -> dict[str, AlignmentStep]:
+        """Accept one suit's inertial skeleton; returns the steps of the frame sets it completes.
+
+        Parameters
+        ----------
+        suit : str
+            The suit's name.
+        skeleton : Skeleton
+            Its skeleton.
+
+        Returns
+        -------
+        dict of str to AlignmentStep
+            The last step of each suit that the push completed (every one goes to ``on_step``).
+        """
+        al = self.aligners.get(suit)
+        if al is None:
+            raise InputError(f"Unknown suit {suit!r}; expected one of {sorted(self.aligners)}.")
+        al.push_moving(skeleton)  # its own pending queue is empty: this only keeps the sample
+        return self._resolve_ready()
+
+    def push_reference(self, bodies: Skeleton | Sequence[Skeleton]) -> dict[str, AlignmentStep]:
+        """Accept the bodies the camera saw at one stamp (one call per stamp).
+
+        Parameters
+        ----------
+        bodies : Skeleton or sequence of Skeleton
+            The frame set.
+
+        Returns
+        -------
+        dict of str to AlignmentStep
+            The last step of each suit that the push completed.
+        """
+        fs = frame_set(bodies)
+        stamp = fs[0].stamp
+        if stamp <= self._last_ref:
+            return self._emit({n: al._skip(stamp, SKIP_REASONS[_OUT_OF_ORDER], 0, 0.0, n_bodies=len(fs))
+                               for n, al in self.aligners.items()})  # fmt: skip
+        self._last_ref = stamp
+        out: dict[str, AlignmentStep] = {}
+        horizon = stamp - self.config.max_skew  # older sets get no later moving sample any more
+        while self._pending and self._pending[0][0].stamp < horizon:
+            out.update(self._resolve(self._pending.popleft()))
+        self._pending.append(fs)
+        out.update(self._resolve_ready())
+        return out
+
+    def flush(self) -> dict[str, AlignmentStep]:
+        """Resolve every pending frame set with the moving samples received (end of stream).
+
+        Returns
+        -------
+        dict of str to AlignmentStep
+            The last step of each suit.
+        """
+        out: dict[str, AlignmentStep] = {}
+        while self._pending:
+            out.update(self._resolve(self._pending.popleft()))
+        return out
+
+    def _resolve_ready(self) -> dict[str, AlignmentStep]:
+        out: dict[str, AlignmentStep] = {}
+        while self._pending and all(
+            al._mov_stamps and al._mov_stamps[-1] >= self._pending[0][0].stamp for al in self.aligners.values()
+        ):
+            out.update(self._resolve(self._pending.popleft()))
+        return out
+
+    def _emit(self, steps: dict[str, AlignmentStep]) -> dict[str, AlignmentStep]:
+        if self.on_step is not None:
+            for n, st in steps.items():
+                self.on_step(n, st)
+        return steps
+
+    # --- one frame set --------------------------------------------------------------------------
+    def _resolve(self, bodies: tuple[Skeleton, ...]) -> dict[str, AlignmentStep]:
+        """Share the bodies of one frame set out among the suits and step every suit."""
+        stamp, B = bodies[0].stamp, len(bodies)
+        first = next(iter(self.aligners.values()))
+        P = first._points(bodies)  # one configuration: the same reference rows for every suit
+        steps: dict[str, AlignmentStep] = {}
+        live: list[tuple[str, SkeletonAligner, Any, list, np.ndarray, list[float], bool, int, float]] = []
+        for name, al in self.aligners.items():
+            Q, skew = interpolate_moving(al._mov_stamps, al._mov_points, stamp, self.config.max_skew)
+            if Q is None:
+                steps[name] = al._skip(stamp, SKIP_REASONS[_NO_MOVING], 0, skew, n_bodies=B)
+                continue
+            fits, Qb, skip, flipped, cols = al._fit_set(P, Q)
+            est = al.buffer.estimate
+            costs, beyond, mirrored = body_costs(
+                fits, 0, B, cols, P, Qb, al.fitter.mirror, est, al.gate.width, skip, flipped
+            )
+            live.append((name, al, fits, cols, flipped, costs, beyond, mirrored, skew))
+        all_costs = [x[5] for x in live]
+        owner = self._assign(all_costs, B)
+        torn = self._swappable(all_costs, owner, self.config.body_margin)
+        taken = 0
+        for n, (name, al, fits, cols, flipped, costs, beyond, mirrored, skew) in enumerate(live):
+            free = [c if owner[j] in (-1, n) else math.inf for j, c in enumerate(costs)]
+            lost = any(f != c for f, c in zip(free, costs))  # a candidate went to another suit
+            k, code = decide(free, 0, self.config.body_margin, beyond or lost, mirrored, int(fits.skip[0]))
+            if n in torn and code < 0:
+                k, code = 0, _AMBIGUOUS
+            steps[name] = al._commit(stamp, fits, cols, flipped, k, code, skew)
+            taken += code < 0
+        self.bystanders += B - taken
+        return self._emit(steps)
+
+    @staticmethod
+    def _swappable(costs: list[list[float]], owner: list[int], margin: float) -> set[int]:
+        r"""Return the suits whose bodies could be swapped with another suit's for less than ``margin``.
+
+        For suits :math:`n \ne n'` given bodies :math:`m, m'`: the swap costs
+        :math:`c_{nm'} + c_{n'm} - c_{nm} - c_{n'm'}`; below the margin neither suit can tell.
+        """
+        given = {n: m for m, n in enumerate(owner) if n >= 0}
+        torn: set[int] = set()
+        items = sorted(given.items())
+        for i, (n, m) in enumerate(items):
+            for n2, m2 in items[i + 1 :]:
+                swap = costs[n][m2] + costs[n2][m] - costs[n][m] - costs[n2][m2]
+                if swap < margin:
+                    torn.update((n, n2))
+        return torn
+
+    @staticmethod
+    def _assign(costs: list[list[float]], n_bodies: int) -> list[int]:
+        """Return the suit each body is given to (-1: none), minimising the total finite cost."""
+        owner = [-1] * n_bodies
+        if not costs:
+            return owner
+        C = np.array(costs, dtype=np.float64)
+        finite = np.isfinite(C)
+        if len(costs) == 1:  # one suit: its cheapest candidate (the assignment of one row)
+            if finite.any():
+                owner[int(np.argmin(np.where(finite, C, np.inf)))] = 0
+            return owner
+        from scipy.optimize import linear_sum_assignment
+
+        rows, cols = linear_sum_assignment(np.where(finite, C, _BIG))
+        for r, c in zip(rows.tolist(), cols.tolist()):
+            if finite[r, c]:
+                owner[c] = r
+        return owner
