@@ -86,6 +86,37 @@ def lab_pairs(n: int, seed: int = 0):
     return pairs
 
 
+def bench_people(pairs: list, n: int) -> None:
+    """The association: three bodies at a stamp, one suit and two (hf.CellAligner)."""
+    import scipy.optimize  # noqa: F401  (CellAligner imports it on its first frame set: not timed)
+
+    def crowd(r: hf.Skeleton, stamp: float) -> list[hf.Skeleton]:
+        far = hf.Skeleton(r.ids, r.positions + [1.5, 0.0, 0.0], stamp, r.frame_id)
+        other = hf.Skeleton(r.ids, r.positions[::-1] + [0.0, 0.0, 1.0], stamp, r.frame_id)
+        return [far, hf.Skeleton(r.ids, r.positions, stamp, r.frame_id), other]
+
+    L = len(pairs)
+    sets = [crowd(r, r.stamp) for r, _ in pairs]
+    one = hf.SkeletonAligner()
+    timed("align_pair, 3 bodies at the stamp", lambda i: one.align_pair(sets[i % L], pairs[i % L][1]), n)
+    # two suits, three bodies: a stream of frames (stamps increase), each frame set timed
+    frames = [(crowd(r, k / 30.0), hf.Skeleton(m.ids, m.positions, k / 30.0, "xsens")) for k, (r, m) in
+              enumerate(pairs)]  # fmt: skip
+    other = [hf.Skeleton(m.ids, m.positions[::-1].copy(), m.stamp, "xsens") for _, m in frames]
+    out: list[float] = []
+    clock = time.perf_counter_ns
+    while len(out) < n:
+        cell = hf.CellAligner(["a", "b"])
+        for (bodies, mov), mov_b in zip(frames, other):
+            cell.push_moving("a", mov)
+            cell.push_moving("b", mov_b)
+            t0 = clock()
+            cell.push_reference(bodies)
+            out.append((clock() - t0) / 1e3)
+    us = np.array(out[:n])
+    record("CellAligner.push_reference, 2 suits, 3 bodies", us, f"{1e6 / np.median(us):,.0f} /s")
+
+
 def bench_core(n: int) -> None:
     pairs = lab_pairs(2000)
     kin, xs = np.array(LAB_ROTATION_IDS["kinect"]), np.array(LAB_ROTATION_IDS["xsens"])
@@ -105,6 +136,7 @@ def bench_core(n: int) -> None:
         "align_pair, AlignerConfig() (lab default: flip detection)", lambda i: flips.align_pair(*pairs[i % L]), n
     )
     note("align_pair (lab default) / plain numpy Kabsch", f"{np.median(ap) / np.median(base):.2f}x (median)")
+    bench_people(pairs, n)
 
     # memory growth over many buffer pushes
     pushes = 10**6 if n >= 10_000 else 10**5
