@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 import hdtfusion as hf
 from hdtfusion.app.sim import ScenarioConfig, simulate
+from hdtfusion.association import MIN_SUPPORT
 from hdtfusion.rotations import rotation_angle
 from tests.helpers import pair
 
@@ -155,9 +156,9 @@ def test_two_bodies_too_close_to_tell_apart_give_no_body():
     rng = np.random.default_rng(5)
     T = hf.Transform.from_quaternion([0, 0, math.sin(0.3), math.cos(0.3)], [1.0, 0.5, 0.0])
     aligner = hf.SkeletonAligner()
-    ref, mov = pair(rng, T, 0.0, noise=0.01)
-    assert aligner.align_pair(ref, mov).skipped is None
-    ref, mov = pair(rng, T, 0.1, noise=0.01)
+    for k in range(MIN_SUPPORT):  # an estimate with the support to say where the suit is
+        assert aligner.align_pair(*pair(rng, T, 0.1 * k, noise=0.01)).skipped is None
+    ref, mov = pair(rng, T, 1.0, noise=0.01)
     twin = hf.Skeleton(ref.ids, ref.positions + [0.01, 0.0, 0.0], ref.stamp, ref.frame_id)
     step = aligner.align_pair([ref, twin], mov)
     assert step.skipped == AMBIGUOUS and step.body == -1 and step.n_bodies == 2
@@ -450,3 +451,16 @@ def test_two_suits_whose_bodies_could_be_swapped_take_neither():
     cell.push_moving("b", mov2b)
     steps = cell.push_reference([other2, ref2])
     assert (steps["a"].body, steps["b"].body) == (1, 0) and cell.bystanders == 2
+
+
+def test_a_first_estimate_of_one_bad_frame_does_not_lock_the_operator_out():
+    """The first frame is a gross outlier (2 m off): until the estimate has MIN_SUPPORT frames
+    behind it, pose alone decides, so the operator's next frames enter the buffer and outvote it
+    (with the gate applied at once, 1,909 of 8,898 frames of a 300 s demo were refused)."""
+    rng = np.random.default_rng(12)
+    T = hf.Transform.identity()
+    aligner = hf.SkeletonAligner()
+    assert aligner.align_pair(*pair(rng, hf.Transform.from_quaternion([0, 0, 0, 1], [2.0, 0, 0]), 0.0)).skipped is None
+    steps = [aligner.align_pair(*pair(rng, T, 0.1 * (k + 1), noise=0.01)) for k in range(40)]
+    assert all(s.skipped is None for s in steps)
+    assert np.linalg.norm(aligner.transform.translation) < 0.05

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .association import Gate, fit_columns, pick
+from .association import Gate, fit_columns, pick, trusted
 from .cluster import ClusterBuffer
 from .config import AlignerConfig
 from .errors import InputError
@@ -394,7 +394,8 @@ class SkeletonAligner:
         fits, Qb, skip, flipped, cols = self._fit_set(P, Q)
         width, margin = self.gate.width, self.config.body_margin
         est = self.buffer.estimate
-        k, code = pick(fits, 0, P.shape[0], cols, P, Qb, self.fitter.mirror, est, width, margin, skip, flipped)
+        sure = trusted(self.buffer)
+        k, code = pick(fits, 0, P.shape[0], cols, P, Qb, self.fitter.mirror, est, width, margin, skip, flipped, sure)
         return self._commit(stamp, fits, cols, flipped, k, code, skew)
 
     def _fit_set(self, P: np.ndarray, Q: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, list]:

@@ -10,7 +10,8 @@ For each body :math:`b` of a frame set (every body seen at one reference stamp) 
 the body to the suit as it fits a lone body (:mod:`hdtfusion.fit`), which gives the fit's residual
 :math:`r_b` (metres; it does not depend on where the body stands) and the centroids
 :math:`p_b` and :math:`m_b` of the translation joints known in both (the body's and the suit's
-pelvis). With an estimate, the body's distance from the suit is
+pelvis). With an estimate that has :data:`MIN_SUPPORT` frames behind it (:func:`trusted`), the
+body's distance from the suit is
 
 .. math:: d_b = \lVert p_b - (\hat R\, m_b + \hat t) \rVert,
 
@@ -26,7 +27,7 @@ view and refused, so that the estimate follows a suit whose frame jumped (a rese
 of taking a stranger who stays in view, away from the suit, for :math:`(d - g_0)/\dot g`
 seconds (:math:`d`: their distance) while the operator is not seen. Each candidate costs
 
-.. math:: c_b = r_b + d_b \quad (d_b = 0 \text{ before an estimate exists}),
+.. math:: c_b = r_b + d_b \quad (d_b = 0 \text{ before an estimate has that support}),
 
 and the cheapest is taken when every other candidate costs at least ``body_margin`` more. Else no
 body is taken at that stamp and the step says why: ``"bodies too close to tell apart"`` (two
@@ -47,7 +48,18 @@ import numpy as np
 from ._so3 import rotate
 from .fit import SKIP_AMBIGUOUS, SKIP_MIRRORED, SKIP_NOT_THERE, SKIP_REASONS, FrameFits, estimate_flip
 
-__all__ = ["REFUSAL_RUN_S", "SKIP_AMBIGUOUS", "SKIP_NOT_THERE", "Gate", "body_costs", "decide", "fit_columns", "pick"]
+__all__ = [
+    "MIN_SUPPORT",
+    "REFUSAL_RUN_S",
+    "SKIP_AMBIGUOUS",
+    "SKIP_NOT_THERE",
+    "Gate",
+    "body_costs",
+    "decide",
+    "fit_columns",
+    "pick",
+    "trusted",
+]
 
 _AMBIGUOUS = SKIP_REASONS.index(SKIP_AMBIGUOUS)
 _NOT_THERE = SKIP_REASONS.index(SKIP_NOT_THERE)
@@ -107,6 +119,28 @@ class Gate:
             self._last = stamp
 
 
+#: Frames the estimate's cluster must hold before it says where the suit is: a first estimate made
+#: of one bad frame (a gross outlier, a flipped skeleton the flip test could not yet catch) must not
+#: lock every later body out; until then, pose alone decides.
+MIN_SUPPORT = 10
+
+
+def trusted(buffer: Any) -> bool:
+    """Return whether a cluster buffer's estimate has :data:`MIN_SUPPORT` frames behind it.
+
+    Parameters
+    ----------
+    buffer : ClusterBuffer
+        The buffer.
+
+    Returns
+    -------
+    bool
+        As above.
+    """
+    return bool(buffer.support >= MIN_SUPPORT)
+
+
 def fit_columns(fits: FrameFits) -> list[list[float]]:
     """Return the columns :func:`pick` reads, as lists of Python floats (one conversion per batch).
 
@@ -143,6 +177,7 @@ def pick(
     margin: float,
     skip: np.ndarray,
     flipped: np.ndarray,
+    trusted: bool = True,
 ) -> tuple[int, int]:
     """Choose the operator's body among the rows ``start:stop`` of one frame set (the module's rule).
 
@@ -168,6 +203,9 @@ def pick(
         The gate in force (:attr:`Gate.width`) and ``body_margin``, metres.
     skip, flipped : ndarray, shape (rows,)
         Every row's skip code (-1: fitted) and flip mark; updated in place.
+    trusted : bool
+        Whether the estimate has the support to say where the suit is (:func:`trusted`): when
+        not, only pose decides (the flip test still uses the estimate).
 
     Returns
     -------
@@ -180,7 +218,7 @@ def pick(
         where the suit is" when a fitted body lay beyond the gate, else the first row's own
         reason (no row could be fitted).
     """
-    costs, beyond, mirrored = body_costs(fits, start, stop, cols, P, Q, mirror, estimate, gate, skip, flipped)
+    costs, beyond, mirrored = body_costs(fits, start, stop, cols, P, Q, mirror, estimate, gate, skip, flipped, trusted)
     return decide(costs, start, margin, beyond, mirrored, int(skip[start]))
 
 
@@ -196,12 +234,13 @@ def body_costs(
     gate: float,
     skip: np.ndarray,
     flipped: np.ndarray,
+    trusted: bool = True,
 ) -> tuple[list[float], bool, int]:
     """Return the cost :math:`c_b` of each row ``start:stop`` as one suit's body (``inf``: no candidate).
 
     Parameters
     ----------
-    fits, start, stop, cols, P, Q, mirror, estimate, gate, skip, flipped
+    fits, start, stop, cols, P, Q, mirror, estimate, gate, skip, flipped, trusted
         As :func:`pick` takes them.
 
     Returns
@@ -223,13 +262,15 @@ def body_costs(
             continue
         cost = rms[i]
         if estimate is not None:
-            ex, ey, ez = rotate(estimate[0], (mx[i], my[i], mz[i]))
-            t = estimate[1]
-            dx, dy, dz = px[i] - ex - t[0], py[i] - ey - t[1], pz[i] - ez - t[2]
-            d = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if d > gate:
-                beyond = True
-                continue
+            d = 0.0
+            if trusted:
+                ex, ey, ez = rotate(estimate[0], (mx[i], my[i], mz[i]))
+                t = estimate[1]
+                dx, dy, dz = px[i] - ex - t[0], py[i] - ey - t[1], pz[i] - ez - t[2]
+                d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                if d > gate:
+                    beyond = True
+                    continue
             q = (qx[i], qy[i], qz[i], qw[i])
             if mirror is not None and estimate_flip(fits, i, q, cost, P, Q, mirror, estimate[0]):
                 skip[i], flipped[i] = _MIRRORED, True

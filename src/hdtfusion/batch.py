@@ -18,7 +18,7 @@ import numpy as np
 
 from ._validation import as_float_array
 from .aligner import SKIP_REASONS, AlignmentStep, SkeletonAligner
-from .association import fit_columns, pick
+from .association import fit_columns, pick, trusted
 from .config import AlignerConfig
 from .drift import DriftEstimate, estimate_drift
 from .errors import InputError
@@ -521,7 +521,7 @@ def _buffer_pass(
     cols = fit_columns(fits)
     qx, qy, qz, qw, tx, ty, tz = cols[:7]
     for g, a, b, stamp in zip(live.tolist(), starts[live].tolist(), stops[live].tolist(), rs[starts[live]].tolist()):
-        k, code = pick(fits, a, b, cols, P, Q, mirror, estimate, gate.width, margin, skip, flipped)
+        k, code = pick(fits, a, b, cols, P, Q, mirror, estimate, gate.width, margin, skip, flipped, trusted(buf))
         gate.update(stamp, code)
         codes[g] = code
         shown[g] = k

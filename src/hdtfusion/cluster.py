@@ -181,6 +181,11 @@ class ClusterBuffer:
         """The output as ``(quat_xyzw, translation)`` float tuples (no Transform built), or None."""
         return self._clusters[0].mean_quat if self._clusters else None
 
+    @property
+    def support(self) -> int:
+        """The frames the output's cluster has taken (its size; 0 before the first push)."""
+        return self._clusters[0]._size if self._clusters else 0
+
     def __len__(self) -> int:
         """Return the number of clusters."""
         return len(self._clusters)

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from .aligner import SKIP_REASONS, AlignmentStep, SkeletonAligner, frame_set
-from .association import body_costs, decide
+from .association import body_costs, decide, trusted
 from .config import AlignerConfig
 from .errors import InputError
 from .pairing import interpolate_moving
@@ -177,7 +177,7 @@ class CellAligner:
             fits, Qb, skip, flipped, cols = al._fit_set(P, Q)
             est = al.buffer.estimate
             costs, beyond, mirrored = body_costs(
-                fits, 0, B, cols, P, Qb, al.fitter.mirror, est, al.gate.width, skip, flipped
+                fits, 0, B, cols, P, Qb, al.fitter.mirror, est, al.gate.width, skip, flipped, trusted(al.buffer)
             )
             live.append((name, al, fits, cols, flipped, costs, beyond, mirrored, skew))
         all_costs = [x[5] for x in live]
