@@ -23,7 +23,7 @@ from hdtfusion.joints import joint_id
 
 from ._files import read_text, refuse_foreign
 
-__all__ = ["read_csv", "read_json"]
+__all__ = ["read_csv", "read_json", "read_json_bodies"]
 
 
 @refuse_foreign("Azure Kinect CSV")
@@ -113,7 +113,8 @@ def read_json(
     Skeletons of the Azure Kinect offline processor's JSON (``frames[].bodies[].joint_positions``
     in mm, ``timestamp_usec``). One entry per frame: the given ``body_id`` (default: the first body
     of the frame), or None when the frame has no such body. Stamps: ``start_time`` +
-    ``timestamp_usec`` / 1e6.
+    ``timestamp_usec`` / 1e6. :func:`read_json_bodies` gives every body of each frame (the body ids
+    are per track, so the first body is not always the operator: the aligner can tell).
 
     Parameters
     ----------
@@ -131,6 +132,35 @@ def read_json(
     list of Skeleton or None
         One entry per frame.
     """
+    out: list[hf.Skeleton | None] = []
+    for bodies in read_json_bodies(path, start_time=start_time, frame_id=frame_id):
+        out.append(next((b for b in bodies if body_id is None or b.skeleton_id == body_id), None))
+    return out
+
+
+@refuse_foreign("Azure Kinect JSON")
+def read_json_bodies(path, *, start_time: float = 0.0, frame_id: str = "depth_camera_link") -> list[list[hf.Skeleton]]:
+    """Read every body of every frame of an Azure Kinect offline processor's JSON.
+
+    One list per frame (empty when the frame has no body), the bodies in the file's order, each
+    with its ``body_id`` as :attr:`~hdtfusion.Skeleton.skeleton_id`. Flattened, it is the
+    reference stream :func:`hdtfusion.align_sequence` takes (the bodies of one stamp together); a
+    frame's list is what :meth:`hdtfusion.SkeletonAligner.push_reference` takes.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The JSON file.
+    start_time : float
+        Added to every stamp, seconds.
+    frame_id : str
+        The skeletons' frame.
+
+    Returns
+    -------
+    list of list of Skeleton
+        One list per frame.
+    """
     p = Path(path)
     try:
         doc = json.loads(read_text(p, "Azure Kinect JSON"))
@@ -140,28 +170,26 @@ def read_json(
         raise ProtocolError(f"{p}: expected an object with a 'frames' list")
     names = doc.get("joint_names")
     ids = np.array([joint_id("kinect", n) for n in names], dtype=np.int64) if names else None
-    out: list[hf.Skeleton | None] = []
+    out: list[list[hf.Skeleton]] = []
     for k, fr in enumerate(doc["frames"]):
-        bodies = fr.get("bodies") or []
-        body = next((b for b in bodies if body_id is None or b.get("body_id") == body_id), None)
-        if body is None:
-            out.append(None)
-            continue
-        pos = np.asarray(body.get("joint_positions", []), dtype=float) / 1000.0
-        if pos.ndim != 2 or pos.shape[1] != 3:
-            raise ProtocolError(f"{p}: frame {k}: joint_positions must be a list of [x, y, z]")
-        jids = ids if ids is not None and ids.size == pos.shape[0] else np.arange(pos.shape[0])
-        conf = body.get("confidence_level")
         stamp = start_time + float(fr.get("timestamp_usec", 0)) / 1e6
-        out.append(
-            hf.Skeleton(
-                jids,
-                pos,
-                stamp,
-                frame_id,
-                None if conf is None else np.asarray(conf, dtype=float),
-                skeleton_id=int(body.get("body_id", 0)),
-                system="kinect",
-            )
-        )
+        out.append([_body(p, k, body, ids, stamp, frame_id) for body in fr.get("bodies") or []])
     return out
+
+
+def _body(p: Path, k: int, body: dict, ids: np.ndarray | None, stamp: float, frame_id: str) -> hf.Skeleton:
+    """One body of frame ``k`` as a skeleton (positions from mm)."""
+    pos = np.asarray(body.get("joint_positions", []), dtype=float) / 1000.0
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise ProtocolError(f"{p}: frame {k}: joint_positions must be a list of [x, y, z]")
+    jids = ids if ids is not None and ids.size == pos.shape[0] else np.arange(pos.shape[0])
+    conf = body.get("confidence_level")
+    return hf.Skeleton(
+        jids,
+        pos,
+        stamp,
+        frame_id,
+        None if conf is None else np.asarray(conf, dtype=float),
+        skeleton_id=int(body.get("body_id", 0)),
+        system="kinect",
+    )

@@ -147,6 +147,29 @@ def test_kinect_json(tmp_path):
     assert kinect.read_json(p, body_id=7)[0] is None
 
 
+def test_kinect_json_gives_every_body_of_a_frame(tmp_path):
+    """Two people in a frame: read_json keeps one (the first, or the id asked), read_json_bodies
+    both, in the file's order, with their ids, at the frame's stamp."""
+    names = [hf.joints.KINECT_JOINTS[i] for i in range(32)]
+    pos = np.arange(96, dtype=float).reshape(32, 3)
+    bodies = [{"body_id": 4, "joint_positions": (pos + 500).tolist()}, {"body_id": 9, "joint_positions": pos.tolist()}]
+    doc = {
+        "joint_names": names,
+        "frames": [{"timestamp_usec": 2_000_000, "bodies": bodies}, {"timestamp_usec": 2_033_333}],
+    }
+    p = tmp_path / "k.json"
+    p.write_text(json.dumps(doc))
+    frames = kinect.read_json_bodies(p, start_time=10.0)
+    assert [[b.skeleton_id for b in f] for f in frames] == [[4, 9], []]
+    assert {b.stamp for b in frames[0]} == {12.0}
+    np.testing.assert_allclose(frames[0][1].positions, pos / 1000.0)
+    assert kinect.read_json(p)[0].skeleton_id == 4 and kinect.read_json(p, body_id=9)[0].skeleton_id == 9
+    bodies[1]["joint_positions"] = [[1, 2]]
+    p.write_text(json.dumps(doc))
+    with pytest.raises(hf.ProtocolError, match="frame 0: joint_positions"):
+        kinect.read_json_bodies(p)
+
+
 # --- the real take -------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def real():
