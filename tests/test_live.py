@@ -336,6 +336,30 @@ def test_live_command(tmp_path):
     assert {t.topic for t in mcap_io.topics(tmp_path / "o.mcap")} >= {"/sim/markerless", "/hdtfusion/alignment"}
 
 
+def test_a_replay_too_fast_to_keep_up_with_says_so(tmp_path, capsys):
+    """A burst: 40,000 frames within 40 ms of recorded time, replayed at 1x for a 1.5 s session. The
+    session aligns what it takes (steps, not 0) and says how far behind its schedule it ended."""
+    from hdtfusion.app.cli import main
+    from hdtfusion.app.sim import ScenarioConfig, simulate
+
+    s = simulate(ScenarioConfig(duration_s=20.0, seed=2, outage_s=0.0))
+    n = 20_000
+    k_r, k_i = np.arange(n) % s.markerless_stamps.size, np.arange(n) % s.inertial_stamps.size
+    t = 1767254400.0 + 2e-6 * np.arange(n)
+    rec = tmp_path / "burst.mcap"
+    with mcap_io.Recorder(rec) as r:
+        r.write_skeletons("/xsens/skeleton", t, "xsens", s.inertial_ids, s.inertial_positions[k_i], system="xsens")
+        r.write_skeletons("/markerless/skeleton", t + 1e-6, "depth_camera_link", s.markerless_ids,
+                          s.markerless_positions[k_r], s.markerless_confidences[k_r], system="kinect")  # fmt: skip
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text(f"session: {{duration: 1.5, status: false}}\nsources:\n  - {{kind: mcap_replay, path: {rec}}}\n")
+    assert main(["live", "--config", str(cfg)]) == 0
+    out = capsys.readouterr().out
+    steps = int(out.split(" alignment steps")[0].replace(",", ""))
+    assert 100 < steps < n
+    assert "s behind its schedule at the end: the session could not keep up" in out
+
+
 def test_foxglove_server_on_loopback_sends_the_streams():
     """A WebSocket client on 127.0.0.1 sees the advertised channels and receives message data."""
     pytest.importorskip("websockets", reason="websockets (a dev dependency) is not installed")

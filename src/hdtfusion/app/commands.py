@@ -422,6 +422,7 @@ def cmd_live(args: argparse.Namespace) -> int:
             + (f" ({v.skipped} items skipped: {v.error})" if v.skipped else "")
             + (f" ({v.outliers} stamps out of line dropped)" if v.outliers else "")
             + (f" ({v.dropped} messages dropped: they came faster than the session took them)" if v.dropped else "")
+            + (f" ({v.lag:.1f} s behind its schedule at the end: the session could not keep up)" if v.lag > 0.5 else "")
             for k, v in sorted(session.stats.items())
             if v.count or v.restarts or v.skipped or v.outliers
         )
