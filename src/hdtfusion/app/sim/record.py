@@ -60,6 +60,12 @@ def write_session(path, session: SimulatedSession, *, progress: bool = True, mar
                 rec.write_skeleton("/xsens/skeleton", s)
             if k % 5000 == 0:
                 bar.update(5000)
+        if session.second_camera_positions is not None:  # the second tracker, uncalibrated: no static
+            rec.write_skeletons(
+                "/markerless2/skeleton", session.markerless_stamps, "camera2_depth_camera_link",
+                session.markerless_ids, session.second_camera_positions, session.markerless_confidences,
+                system="kinect",
+            )  # fmt: skip
         physiology = getattr(session, "physiology", None)
         if physiology is not None:
             for _, stream, fields in physiology.chunks(session.config.start_time):

@@ -50,6 +50,8 @@ STATIONS = (
 )
 #: Camera position (world, m) and downward tilt (rad); it looks along +y, behind stations 1-3.
 CAMERA = ((3.2, -3.5, 2.4), math.radians(20.0))
+#: The second camera (``cameras=2``): behind the stations, tilted down 25 degrees, looking along -y.
+CAMERA2 = ((3.6, 3.8, 2.6), math.radians(25.0), math.pi)
 #: Where the worker stands, facing +y, to touch the tag with the straight left arm.
 TAG_STAND = (1.69, -0.05)
 _MASTER_HZ = 120.0
@@ -101,6 +103,10 @@ class ScenarioConfig:
     eda_hz : float
         Rate of the simulated skin conductance (the biosignalsplux's default 1000 Hz); the ECG is
         the Polar H10's 130 Hz.
+    cameras : int
+        1 (default) or 2: a second body tracker behind the stations, looking back at the first
+        (:data:`CAMERA2`), that sees the operator too, with its own noise; its skeletons are
+        ``SimulatedSession.second_camera_positions`` (frame ``camera2_depth_camera_link``).
     bystanders : int
         People without a suit who cross between the camera and the stations now and then (default
         0; at most 5). Each walks across the cell in a pass of about 6 s, every 20-90 s, in a
@@ -131,12 +137,15 @@ class ScenarioConfig:
     outage_s: float = 90.0
     cycle_s: float = 640.0
     eda_hz: float = 1000.0
+    cameras: int = 1
     bystanders: int = 0
 
     def __post_init__(self) -> None:
         """Check every field."""
         if not isinstance(self.bystanders, int) or isinstance(self.bystanders, bool) or self.bystanders > 5:
             raise ConfigError(f"expected a whole number from 0 to 5, got {self.bystanders!r}", key="bystanders")
+        if self.cameras not in (1, 2) or isinstance(self.cameras, bool):
+            raise ConfigError(f"expected 1 or 2, got {self.cameras!r}", key="cameras")
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             vals = v if isinstance(v, tuple) else (v,)
@@ -224,6 +233,10 @@ class SimulatedSession:
     bystander_confidences : (M, B, 32) or None
     bystander_ids : (M, B) int or None
         Their body ids, -1 while out of view.
+    second_camera_positions : (M, 32, 3) or None
+        With ``cameras=2``: the operator seen by the second tracker, in its frame (every frame).
+    T_world_camera2 : Transform or None
+        Its calibration (truth).
     """
 
     config: ScenarioConfig
@@ -248,6 +261,8 @@ class SimulatedSession:
     bystander_positions: np.ndarray | None = None
     bystander_confidences: np.ndarray | None = None
     bystander_ids: np.ndarray | None = None
+    second_camera_positions: np.ndarray | None = None
+    T_world_camera2: Transform | None = None
 
     markerless_ids = joint_ids("kinect")
     inertial_ids = joint_ids("xsens")
@@ -622,10 +637,13 @@ def _smooth_angles(P: dict) -> None:
             P[name] = np.convolve(np.pad(v, w // 2, mode="edge"), kernel, mode="valid")
 
 
-def _camera() -> Transform:
-    (cx, cy, cz), tilt = CAMERA
-    z = np.array([0.0, math.cos(tilt), -math.sin(tilt)])  # optical axis (forward)
-    x = np.array([1.0, 0.0, 0.0])  # right
+def _camera(where: tuple = CAMERA) -> Transform:
+    position, tilt, *rest = where
+    cx, cy, cz = position
+    heading = float(rest[0]) if rest else 0.0
+    c, s = math.cos(heading), math.sin(heading)
+    z = np.array([-s * math.cos(tilt), c * math.cos(tilt), -math.sin(tilt)])  # optical axis (forward)
+    x = np.array([c, s, 0.0])  # right
     y = np.cross(z, x)  # down
     return Transform(np.stack([x, y, z], axis=1), [cx, cy, cz])
 
@@ -794,6 +812,12 @@ def simulate(config: ScenarioConfig | None = None) -> SimulatedSession:
     flipped, outlier, no_body = _tracking_faults(cfg, rng, pos, conf, tm, segs)
     act_m = np.interp(tm, grid, act_grid).round().astype(int)
     crowd = _bystanders(cfg, T_wc, kin_world, act_m, tm, ~no_body) if cfg.bystanders else {}
+    if cfg.cameras == 2:
+        T_wc2 = _camera(CAMERA2)
+        rng2 = np.random.default_rng([cfg.seed, 13])
+        seen = T_wc2.inverse().apply(kin_world.reshape(-1, 3)).reshape(M, 32, 3)
+        crowd["second_camera_positions"] = seen + rng2.normal(scale=cfg.markerless_noise_m, size=seen.shape)
+        crowd["T_world_camera2"] = T_wc2
 
     # per inertial sample: is the markerless pelvis unavailable (occlusion or outage)?
     nb_i = np.interp(ti, tm, no_body.astype(float)) > 0.5
