@@ -16,6 +16,7 @@ nav:
       - Messages: messages.md
       - Method: method.md
       - People in view: operators.md
+      - Setting up a cell: setup.md
       - Ergonomics: ergonomics.md
       - Workcell: workcell.md
       - Physiology: physiology.md

@@ -449,6 +449,9 @@ def add_commands(sub) -> None:
     _add_convert(sub)
     _add_recover(sub)
     _add_align(sub)
+    from .calibrate import add_calibrate
+
+    add_calibrate(sub)
 
 
 def _add_live(sub) -> None:
