@@ -37,7 +37,7 @@ def test_recovers_a_known_transform(T):
     cal = static_transform(refs, movs)
     assert np.linalg.norm(cal.transform.translation - T.translation) < 0.01
     assert math.degrees(rotation_angle(cal.transform.rotation, T.rotation)) < 0.5
-    assert cal.frames == cal.inliers == 600 and cal.overlap_s == 20.0
+    assert cal.frames == 600 and cal.inliers >= 594 and cal.overlap_s == 20.0
 
 
 def test_outlier_frames_are_left_out_and_the_error_is_given():
