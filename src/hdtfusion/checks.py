@@ -8,10 +8,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from ._validation import MAX_COORDINATE, as_float_array, check_path
+from ._validation import MAX_COORDINATE, as_float_array, check_path, check_positive
 from ._validation import beyond_coordinates as _beyond
 
-__all__ = ["MAX_COORDINATE", "beyond_coordinates", "check_path"]
+__all__ = ["MAX_COORDINATE", "beyond_coordinates", "check_path", "check_positive"]
 
 
 def beyond_coordinates(values: Any) -> bool:

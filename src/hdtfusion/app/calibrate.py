@@ -1,17 +1,20 @@
 """``hdtfusion calibrate``: set up a cell's static transforms without ROS.
 
-``calibrate cameras`` finds the static transform between two body trackers from the person both
-see (:func:`hdtfusion.calibration.static_transform`) and writes it as the ``static_transforms``
-entry a session file takes.
+``calibrate tag`` places a camera in the world an AprilTag defines
+(:func:`hdtfusion.adapters.tag.tag_pose`); ``calibrate cameras`` finds the static transform between
+two body trackers from the person both see (:func:`hdtfusion.calibration.static_transform`). Both
+write the ``static_transforms`` entry a session file takes.
 """
 
 from __future__ import annotations
 
 import argparse
 
+import numpy as np
+
 from .extras import check_extras
 
-__all__ = ["add_calibrate", "cmd_calibrate_cameras", "static_yaml"]
+__all__ = ["add_calibrate", "cmd_calibrate_cameras", "cmd_calibrate_tag", "static_yaml"]
 
 
 def add_calibrate(sub) -> None:
@@ -29,7 +32,26 @@ def add_calibrate(sub) -> None:
         "between two body trackers from the person both see, with the aligner's own fit, cluster "
         "buffer and mean, and writes it in the form a session file's static_transforms take.",
     )
-    what = cal.add_subparsers(dest="what", required=True, metavar="{cameras}")
+    what = cal.add_subparsers(dest="what", required=True, metavar="{cameras,tag}")
+    tag = what.add_parser(
+        "tag",
+        help="world <- camera from an AprilTag seen in one image",
+        description="Detect one AprilTag in a camera image, estimate its pose from its four corners "
+        "(the planar square's closed form, refined on the reprojection error) and write the camera's "
+        "static transform in the world the tag defines (origin at the tag's centre, x right and y up "
+        "as printed, z out of its face). Refused in one line when the tag is not found, is found more "
+        "than once, is too small in the image, or the image and the intrinsics disagree in size.",
+    )
+    tag.add_argument("image", metavar="IMAGE", help="the camera's image (PNG, JPEG, ...)")
+    tag.add_argument("--camera-info", required=True, metavar="CAM.yaml", help="the ROS camera_info YAML")
+    tag.add_argument("--family", default="tag36h11", help="the tag family (default tag36h11)")
+    tag.add_argument("--id", type=int, required=True, metavar="N", help="the tag's id")
+    tag.add_argument("--size", type=float, required=True, metavar="M", help="the black square's side, metres")
+    tag.add_argument("--camera-frame", default="rgb_camera_link", help="the image's frame (default rgb_camera_link)")
+    tag.add_argument("--world-frame", default="world", help="the frame the tag defines (default world)")
+    tag.add_argument("-o", "--output", required=True, metavar="STATIC.yaml", help="where the transform goes")
+    tag.add_argument("--force", action="store_true", help="replace an existing output")
+    tag.set_defaults(func=cmd_calibrate_tag)
     cams = what.add_parser(
         "cameras",
         help="the static transform between two body trackers, from the person both see",
@@ -94,6 +116,55 @@ def cmd_calibrate_cameras(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate_tag(args: argparse.Namespace) -> int:
+    """Run ``hdtfusion calibrate tag``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line.
+
+    Returns
+    -------
+    int
+        The exit code.
+    """
+    from hdtfusion.adapters import tag as T
+
+    from ..errors import require
+    from ..outputs import SafeOutput
+
+    require("cv2", "tag", "detecting AprilTags")
+    out = SafeOutput(args.output, force=args.force, inputs=[args.image, args.camera_info])
+    camera = T.read_camera_info(args.camera_info)
+    pose = T.tag_pose(args.image, camera, family=args.family, tag_id=args.id, size_m=args.size)
+    world_camera = pose.T_camera_tag.inverse()
+    head = (
+        f"# hdtfusion calibrate tag: {args.family} {args.id} ({args.size:g} m) in {args.image}; "
+        f"reprojection {pose.reprojection_px:.3f} px\n"
+    )
+    with out:
+        out.partial.write_text(head + _entry_yaml(args.world_frame, args.camera_frame, world_camera))
+    d = float(np.linalg.norm(pose.T_camera_tag.translation))
+    q, t = world_camera.as_quat_tuple(), world_camera.translation
+    print(f"{args.family} {args.id}: {d:.3f} m from the camera, {pose.side_px:.0f} px across; reprojection "
+          f"{pose.reprojection_px:.3f} px")  # fmt: skip
+    print(f"{args.world_frame} <- {args.camera_frame}: translation [{t[0]:.4f}, {t[1]:.4f}, {t[2]:.4f}] m, "
+          f"rotation (xyzw) [{q[0]:.5f}, {q[1]:.5f}, {q[2]:.5f}, {q[3]:.5f}]")  # fmt: skip
+    print(f"wrote {args.output}")
+    return 0
+
+
+def _entry_yaml(parent: str, child: str, transform) -> str:
+    """One ``static_transforms`` entry as YAML text."""
+    import yaml
+
+    q, t = transform.as_quat_tuple(), transform.translation.tolist()
+    entry = {"parent": parent, "child": child, "translation": [round(v, 6) for v in t],
+             "rotation": [round(v, 8) for v in q]}  # fmt: skip
+    return yaml.safe_dump({"static_transforms": [entry]}, default_flow_style=None, sort_keys=False)
+
+
 def static_yaml(parent: str, child: str, cal) -> str:
     """Return the calibration as a session file's ``static_transforms`` entry (YAML text).
 
@@ -109,13 +180,8 @@ def static_yaml(parent: str, child: str, cal) -> str:
     str
         The YAML.
     """
-    import yaml
-
-    q, t = cal.transform.as_quat_tuple(), cal.transform.translation.tolist()
-    entry = {"parent": parent, "child": child, "translation": [round(v, 6) for v in t],
-             "rotation": [round(v, 8) for v in q]}  # fmt: skip
     head = (
         f"# hdtfusion calibrate cameras: {cal.inliers} of {cal.frames} frame pairs over {cal.overlap_s:.0f} s;\n"
         f"# standard error {1000 * cal.translation_se_m:.1f} mm, {cal.rotation_se_deg:.3f} deg\n"
     )
-    return head + yaml.safe_dump({"static_transforms": [entry]}, default_flow_style=None, sort_keys=False)
+    return head + _entry_yaml(parent, child, cal.transform)
