@@ -104,9 +104,7 @@ def cmd_calibrate_cameras(args: argparse.Namespace) -> int:
     parent, child = series[args.reference].frame_id, series[args.moving].frame_id
     with out:
         out.partial.write_text(static_yaml(parent, child, cal))
-    q, t = cal.transform.as_quat_tuple(), cal.transform.translation
-    print(f"{parent} <- {child}: translation [{t[0]:.4f}, {t[1]:.4f}, {t[2]:.4f}] m, rotation (xyzw) "
-          f"[{q[0]:.5f}, {q[1]:.5f}, {q[2]:.5f}, {q[3]:.5f}]")  # fmt: skip
+    print(_describe(parent, child, cal.transform))
     print(
         f"from {cal.inliers:,} of {cal.frames:,} frame pairs over {cal.overlap_s:.0f} s; standard error "
         f"{1000 * cal.translation_se_m:.1f} mm, {cal.rotation_se_deg:.3f} deg; median residual "
@@ -146,13 +144,20 @@ def cmd_calibrate_tag(args: argparse.Namespace) -> int:
     with out:
         out.partial.write_text(head + _entry_yaml(args.world_frame, args.camera_frame, world_camera))
     d = float(np.linalg.norm(pose.T_camera_tag.translation))
-    q, t = world_camera.as_quat_tuple(), world_camera.translation
     print(f"{args.family} {args.id}: {d:.3f} m from the camera, {pose.side_px:.0f} px across; reprojection "
           f"{pose.reprojection_px:.3f} px")  # fmt: skip
-    print(f"{args.world_frame} <- {args.camera_frame}: translation [{t[0]:.4f}, {t[1]:.4f}, {t[2]:.4f}] m, "
-          f"rotation (xyzw) [{q[0]:.5f}, {q[1]:.5f}, {q[2]:.5f}, {q[3]:.5f}]")  # fmt: skip
+    print(_describe(args.world_frame, args.camera_frame, world_camera))
     print(f"wrote {args.output}")
     return 0
+
+
+def _describe(parent: str, child: str, transform) -> str:
+    """One line: ``parent <- child`` with the translation and the quaternion."""
+    q, t = transform.as_quat_tuple(), transform.translation
+    return (
+        f"{parent} <- {child}: translation [{t[0]:.4f}, {t[1]:.4f}, {t[2]:.4f}] m, rotation (xyzw) "
+        f"[{q[0]:.5f}, {q[1]:.5f}, {q[2]:.5f}, {q[3]:.5f}]"
+    )
 
 
 def _entry_yaml(parent: str, child: str, transform) -> str:
