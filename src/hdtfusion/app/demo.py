@@ -15,7 +15,7 @@ from ..batch import SequenceAlignment
 from ..config import AlignerConfig
 from ..progress import Progress, stage
 from ..workcell import Workcell
-from .evaluation import evaluate_ergonomics, evaluate_physiology, evaluate_session, evaluate_workcell
+from .evaluation import camera_metrics, evaluate_ergonomics, evaluate_physiology, evaluate_session, evaluate_workcell
 from .sim import ScenarioConfig, SimulatedSession, demo_workcell, simulate
 
 __all__ = ["DemoRun", "demo_aligner_config", "measure_latency", "run_demo"]
@@ -144,6 +144,9 @@ def run_demo(
     latency = measure_latency(session, config, seconds=min(60.0, scenario.duration_s), progress=progress)
     with stage("evaluating against ground truth", enabled=progress):
         metrics, series = evaluate_session(session, result, latency, pairs_per_s, config)
+    if session.second_camera_positions is not None:
+        with stage("a second camera: calibrated from the session, aligned with the first", enabled=progress):
+            metrics["cameras"] = camera_metrics(session, result, config)
     with stage("scoring ergonomics (RULA, REBA) against ground truth", enabled=progress):
         ergo, ergo_series = evaluate_ergonomics(session, series)
         series.update(ergo_series)

@@ -605,3 +605,81 @@ def evaluate_workcell(
     }
     out = {f"occupancy_{k}": v for k, v in occ.items()} | {"zones_fused": table_f}
     return metrics, out
+
+
+def camera_metrics(session: SimulatedSession, one: SequenceAlignment, config: Any = None) -> dict[str, Any]:
+    """Return one camera against two: the second calibrated from the session, both feeding one estimate.
+
+    The second tracker is placed as a lab would place it: :func:`hdtfusion.calibration.static_transform`
+    on the first 60 s both saw, on the joints both measured (confidence 2 or more; its error against
+    the truth is reported). Its frames, mapped into the
+    first tracker's frame, join the first one's in stamp order, and one alignment takes both.
+
+    Parameters
+    ----------
+    session : SimulatedSession
+        A session with ``cameras=2``.
+    one : SequenceAlignment
+        Its alignment with the first camera alone.
+    config : AlignerConfig, optional
+        The aligner's configuration.
+
+    Returns
+    -------
+    dict
+        ``calibration`` (the error of the second tracker's transform: ``error_mm``, ``error_deg``)
+        and, for ``one`` and ``two`` cameras: ``fresh_fit_share`` (the share of inertial samples
+        with an aligned step in the 0.5 s before), ``aligned_pelvis_p95_m`` and
+        ``aligned_pelvis_occluded_p95_m`` (while the first camera does not see the pelvis).
+    """
+    from ..batch import align_sequence
+    from ..calibration import static_transform
+    from ..joints import XSENS_SEGMENTS
+    from ..rotations import rotation_angle
+    from ..skeleton import Skeleton
+
+    assert session.second_camera_positions is not None and session.second_camera_stamps is not None
+    assert session.T_world_camera2 is not None
+    rows = session.reference_rows()
+    pos2, st2 = session.second_camera_positions, session.second_camera_stamps
+    early = np.flatnonzero(st2 < st2[0] + 60.0)
+    ids = session.markerless_ids
+    conf2 = np.broadcast_to(session.markerless_confidences.max(axis=0), (st2.size, 32))
+
+    def frames(stamps, positions, confidences, k):
+        return [Skeleton(ids, positions[i], float(stamps[i]), "cam", confidences[i], system="kinect") for i in k]
+
+    first = np.flatnonzero(rows.stamps < rows.stamps[0] + 60.0)
+    cal = static_transform(
+        frames(rows.stamps, rows.positions, rows.confidences, first), frames(st2, pos2, conf2, early), min_confidence=2
+    )
+    truth = session.T_world_camera.inverse() @ session.T_world_camera2
+    mapped = cal.transform.apply(pos2.reshape(-1, 3)).reshape(pos2.shape)
+    stamps = np.concatenate([rows.stamps, st2])
+    order = np.argsort(stamps, kind="stable")
+    two = align_sequence(
+        np.concatenate([rows.positions, mapped])[order], session.inertial_positions, config,
+        reference_stamps=stamps[order], moving_stamps=session.inertial_stamps,
+        reference_confidences=np.concatenate([rows.confidences, conf2])[order],
+    )  # fmt: skip
+    pel = next(i - 1 for i, name in XSENS_SEGMENTS.items() if name == "Pelvis")
+    out: dict[str, Any] = {
+        "calibration": {
+            "error_mm": float(1000 * np.linalg.norm(cal.transform.translation - truth.translation)),
+            "error_deg": float(np.degrees(rotation_angle(cal.transform.rotation, truth.rotation))),
+        }
+    }
+    for name, res in (("one", one), ("two", two)):
+        aligned, _, _ = aligned_positions(
+            res, session.inertial_stamps, session.inertial_positions, session.T_world_camera
+        )
+        err = position_error(aligned[:, pel], session.truth_inertial_world[:, pel])
+        fits = res.stamps[res.aligned]
+        k = np.searchsorted(fits, session.inertial_stamps, side="right") - 1
+        age = session.inertial_stamps - fits[np.maximum(k, 0)]
+        out[name] = {
+            "fresh_fit_share": float(np.mean((k >= 0) & (age <= 0.5))),
+            "aligned_pelvis_p95_m": summary(err)["p95"],
+            "aligned_pelvis_occluded_p95_m": summary(err[session.markerless_occluded])["p95"],
+        }
+    return out

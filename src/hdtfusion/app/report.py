@@ -409,6 +409,7 @@ def write_report(metrics: dict, figures: list[Path], out: Path, config_text: str
         "were flipped.",
         "",
         *_association_lines(m.get("association")),
+        *_camera_lines(m.get("cameras")),
         "## Errors against ground truth",
         "",
         "| quantity | p50 | p95 | max |",
@@ -613,5 +614,22 @@ def _association_lines(a: dict | None) -> list[str]:
         f"at {100 * a['operator_taken_share']:.2f} % of the steps it could be; a bystander's body entered a fit "
         f"at {a['wrong_body_frames']:,} steps. Refused: {a['refused_nobody_there']:,} steps with nobody where "
         f"the suit is, {a['refused_too_close']:,} with bodies too close to tell apart (docs/operators.md).",
+        "",
+    ]
+
+
+def _camera_lines(c: dict | None) -> list[str]:
+    """Return the report's paragraph on the second camera (none with one camera)."""
+    if not c:
+        return []
+    one, two, cal = c["one"], c["two"], c["calibration"]
+    return [
+        f"Two cameras: the second placed by `calibrate cameras` on the first 60 s ({cal['error_mm']:.1f} mm, "
+        f"{cal['error_deg']:.3f} deg from the truth), its fits feeding the one estimate. A fit in the last 0.5 s: "
+        f"{100 * one['fresh_fit_share']:.1f} % of the time with one camera, {100 * two['fresh_fit_share']:.1f} % "
+        f"with two. Aligned pelvis p95: {one['aligned_pelvis_p95_m']:.3f} m against "
+        f"{two['aligned_pelvis_p95_m']:.3f} m; "
+        f"while the first camera does not see it: {one['aligned_pelvis_occluded_p95_m']:.3f} m against "
+        f"{two['aligned_pelvis_occluded_p95_m']:.3f} m.",
         "",
     ]

@@ -62,7 +62,7 @@ def write_session(path, session: SimulatedSession, *, progress: bool = True, mar
                 bar.update(5000)
         if session.second_camera_positions is not None:  # the second tracker, uncalibrated: no static
             rec.write_skeletons(
-                "/markerless2/skeleton", session.markerless_stamps, "camera2_depth_camera_link",
+                "/markerless2/skeleton", session.second_camera_stamps, "camera2_depth_camera_link",
                 session.markerless_ids, session.second_camera_positions, session.markerless_confidences,
                 system="kinect",
             )  # fmt: skip

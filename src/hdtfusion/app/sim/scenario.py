@@ -235,6 +235,8 @@ class SimulatedSession:
         Their body ids, -1 while out of view.
     second_camera_positions : (M, 32, 3) or None
         With ``cameras=2``: the operator seen by the second tracker, in its frame (every frame).
+    second_camera_stamps : (M,) or None
+        Its stamps, half a frame after the first tracker's.
     T_world_camera2 : Transform or None
         Its calibration (truth).
     """
@@ -262,6 +264,7 @@ class SimulatedSession:
     bystander_confidences: np.ndarray | None = None
     bystander_ids: np.ndarray | None = None
     second_camera_positions: np.ndarray | None = None
+    second_camera_stamps: np.ndarray | None = None
     T_world_camera2: Transform | None = None
 
     markerless_ids = joint_ids("kinect")
@@ -812,11 +815,14 @@ def simulate(config: ScenarioConfig | None = None) -> SimulatedSession:
     flipped, outlier, no_body = _tracking_faults(cfg, rng, pos, conf, tm, segs)
     act_m = np.interp(tm, grid, act_grid).round().astype(int)
     crowd = _bystanders(cfg, T_wc, kin_world, act_m, tm, ~no_body) if cfg.bystanders else {}
-    if cfg.cameras == 2:
+    if cfg.cameras == 2:  # half a frame after the first one (the two are not synchronised)
         T_wc2 = _camera(CAMERA2)
         rng2 = np.random.default_rng([cfg.seed, 13])
-        seen = T_wc2.inverse().apply(kin_world.reshape(-1, 3)).reshape(M, 32, 3)
+        half = 0.5
+        world2 = (1 - half) * kin_world + half * np.concatenate([kin_world[1:], kin_world[-1:]])
+        seen = T_wc2.inverse().apply(world2.reshape(-1, 3)).reshape(M, 32, 3)
         crowd["second_camera_positions"] = seen + rng2.normal(scale=cfg.markerless_noise_m, size=seen.shape)
+        crowd["second_camera_stamps"] = tm + cfg.start_time + half / cfg.markerless_hz
         crowd["T_world_camera2"] = T_wc2
 
     # per inertial sample: is the markerless pelvis unavailable (occlusion or outage)?
