@@ -116,3 +116,30 @@ def test_calibrate_tag_writes_world_from_the_camera(tmp_path, capsys):
     assert "reprojection" in capsys.readouterr().out
     assert main([*argv[:6], "7", *argv[7:], "--force"]) == 2  # tag 7 is not there: one line, no traceback
     assert "No tag36h11 tag 7" in capsys.readouterr().err
+
+
+def test_calibrate_tag_places_the_camera_in_a_world_the_tag_lies_in(tmp_path):
+    """--tag-pose: the tag 1 m along x in world, turned a quarter about z; --mcap: the same
+    transform on /tf_static."""
+    from hdtfusion.adapters import mcap_io
+    from hdtfusion.adapters.mcap_io.reader import iter_transforms
+
+    from hdtfusion.app.cli import main
+
+    T = facing(2.0, 30.0)
+    cv2.imwrite(str(tmp_path / "view.png"), render(T, 0.2))
+    cam = _camera_info(tmp_path / "cam.yaml")
+    q = [0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)]
+    argv = ["calibrate", "tag", str(tmp_path / "view.png"), "--camera-info", str(cam), "--id", "5", "--size", "0.2",
+            "--tag-pose", "1", "0", "0", *map(str, q), "-o", str(tmp_path / "w.yaml"),
+            "--mcap", str(tmp_path / "w.mcap")]  # fmt: skip
+    assert main(argv) == 0
+    world_tag = hf.Transform.from_quaternion(q, [1.0, 0.0, 0.0])
+    expected = world_tag @ T.inverse()
+    (entry,) = yaml.safe_load((tmp_path / "w.yaml").read_text())["static_transforms"]
+    got = hf.Transform.from_quaternion(entry["rotation"], entry["translation"])
+    assert np.linalg.norm(got.translation - expected.translation) < 0.01
+    ((_, parent, child, on_tf, topic),) = list(iter_transforms(tmp_path / "w.mcap"))
+    assert (parent, child, topic) == ("world", "rgb_camera_link", "/tf_static")
+    assert np.linalg.norm(on_tf.translation - got.translation) < 1e-6
+    assert {t.topic for t in mcap_io.topics(tmp_path / "w.mcap")} == {"/tf_static"}

@@ -9,6 +9,7 @@ write the ``static_transforms`` entry a session file takes.
 from __future__ import annotations
 
 import argparse
+import time
 
 import numpy as np
 
@@ -49,8 +50,13 @@ def add_calibrate(sub) -> None:
     tag.add_argument("--size", type=float, required=True, metavar="M", help="the black square's side, metres")
     tag.add_argument("--camera-frame", default="rgb_camera_link", help="the image's frame (default rgb_camera_link)")
     tag.add_argument("--world-frame", default="world", help="the frame the tag defines (default world)")
+    tag.add_argument(
+        "--tag-pose", type=float, nargs=7, metavar=("X", "Y", "Z", "QX", "QY", "QZ", "QW"),
+        help="where the tag lies in the world frame (default: the tag defines it)",
+    )  # fmt: skip
     tag.add_argument("-o", "--output", required=True, metavar="STATIC.yaml", help="where the transform goes")
-    tag.add_argument("--force", action="store_true", help="replace an existing output")
+    tag.add_argument("--mcap", metavar="STATIC.mcap", help="also write it as a /tf_static message in an MCAP file")
+    tag.add_argument("--force", action="store_true", help="replace existing outputs")
     tag.set_defaults(func=cmd_calibrate_tag)
     cams = what.add_parser(
         "cameras",
@@ -133,22 +139,45 @@ def cmd_calibrate_tag(args: argparse.Namespace) -> int:
     from ..outputs import SafeOutput
 
     require("cv2", "tag", "detecting AprilTags")
-    out = SafeOutput(args.output, force=args.force, inputs=[args.image, args.camera_info])
+    if args.mcap:
+        check_extras(mcap=True)
+    inputs = [args.image, args.camera_info]
+    out = SafeOutput(args.output, force=args.force, inputs=inputs)
+    rec = SafeOutput(args.mcap, force=args.force, inputs=[*inputs, args.output]) if args.mcap else None
+    world_tag = _tag_in_world(args.tag_pose)
     camera = T.read_camera_info(args.camera_info)
     pose = T.tag_pose(args.image, camera, family=args.family, tag_id=args.id, size_m=args.size)
-    world_camera = pose.T_camera_tag.inverse()
+    world_camera = world_tag @ pose.T_camera_tag.inverse()
     head = (
         f"# hdtfusion calibrate tag: {args.family} {args.id} ({args.size:g} m) in {args.image}; "
         f"reprojection {pose.reprojection_px:.3f} px\n"
     )
     with out:
         out.partial.write_text(head + _entry_yaml(args.world_frame, args.camera_frame, world_camera))
+    if rec is not None:
+        from hdtfusion.adapters import mcap_io
+
+        with rec, mcap_io.Recorder(rec.partial) as r:
+            r.write_transforms([(args.world_frame, args.camera_frame, world_camera)], time.time(), static=True)
     d = float(np.linalg.norm(pose.T_camera_tag.translation))
     print(f"{args.family} {args.id}: {d:.3f} m from the camera, {pose.side_px:.0f} px across; reprojection "
           f"{pose.reprojection_px:.3f} px")  # fmt: skip
     print(_describe(args.world_frame, args.camera_frame, world_camera))
-    print(f"wrote {args.output}")
+    print(f"wrote {args.output}" + (f" and {args.mcap}" if args.mcap else ""))
     return 0
+
+
+def _tag_in_world(values: list[float] | None):
+    """Return the tag's pose in the world frame (``--tag-pose``), identity when the tag defines it."""
+    import hdtfusion as hf
+
+    if values is None:
+        return hf.Transform.identity()
+    x, y, z, *q = values
+    try:
+        return hf.Transform.from_quaternion(q, [x, y, z])
+    except hf.InputError as exc:
+        raise hf.InputError(f"--tag-pose: {exc}") from None
 
 
 def _describe(parent: str, child: str, transform) -> str:
