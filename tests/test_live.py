@@ -410,6 +410,42 @@ def test_the_shipped_foxglove_layout_names_the_topics_a_session_publishes():
     assert channels["/sim/ecg"]["schemaName"] == SCHEMAS["signal"]
 
 
+def test_the_recording_layout_opens_what_align_and_live_recordings_hold(tmp_path):
+    """Every topic the recording layout names is in a `live` recording or its `align` output, and each
+    plotted `values[i]` is the indicator its label names in the recording's own messages."""
+    import json as _json
+    import re
+
+    from hdtfusion.adapters.foxglove_live import RECORDING_LAYOUT
+    from hdtfusion.adapters.mcap_io.reader import _decoded, _indicators_from
+
+    from hdtfusion.app.align_job import align_recording
+
+    rec, aligned = tmp_path / "live.mcap", tmp_path / "aligned.mcap"
+    cfg = {"session": {"status": False, "output": str(rec), "duration": 4.0},
+           "sources": [{"kind": "sim", "speed": 30.0, "duration_s": 120.0}]}  # fmt: skip
+
+    async def main():
+        async with live.Session(cfg) as s:
+            await s.wait(duration=4.0)
+
+    asyncio.run(asyncio.wait_for(main(), 60))
+    align_recording(rec, aligned, progress=False, reference_topic="/sim/markerless", moving_topic="/sim/inertial",
+                    replace=True)  # fmt: skip
+    topics = {t.topic for t in mcap_io.topics(rec)} | {t.topic for t in mcap_io.topics(aligned)}
+    layout = _json.loads(RECORDING_LAYOUT.read_text())
+    named = set(re.findall(r'"(/[a-z0-9_]+/[a-z0-9_]+)', _json.dumps(layout["configById"])))
+    assert named >= {"/hdtfusion/aligned_markers", "/hdtfusion/ergonomics", "/hdtfusion/hrv"}
+    assert not named - topics, f"the layout names topics no recording holds: {named - topics}"
+    for panel in layout["configById"].values():
+        for p in panel.get("paths", []):
+            m = re.fullmatch(r"(/[a-z0-9_/]+)\.values\[(\d+)\]", p["value"])
+            if m is None:
+                continue
+            _, names = next(_decoded(rec, m[1], "indicators", lambda t, c, d, _ch: _indicators_from(t, c, d)))
+            assert list(names)[int(m[2])] == p["label"], p
+
+
 def test_an_ordinary_disconnect_is_not_an_error(caplog):
     pytest.importorskip("foxglove", reason="the [foxglove] extra is not installed")
     import logging

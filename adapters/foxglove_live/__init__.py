@@ -38,10 +38,12 @@ def _timestamp(m, stamp: float):
     return m.Timestamp(sec=sec, nsec=nsec)
 
 
-__all__ = ["LAYOUT", "SCHEMAS", "FoxgloveSink", "OrdinaryDisconnects"]
+__all__ = ["LAYOUT", "RECORDING_LAYOUT", "SCHEMAS", "FoxgloveSink", "OrdinaryDisconnects"]
 
 #: The layout that opens a session's panels in Foxglove (Layouts > Import from file).
 LAYOUT = Path(__file__).with_name("hdtfusion_layout.json")
+#: The layout for recordings of ``hdtfusion align`` and ``hdtfusion live`` (docs/live.md).
+RECORDING_LAYOUT = Path(__file__).with_name("hdtfusion_recording_layout.json")
 
 #: The JSON channels' schema names (Foxglove shows them, and its panels pick topics by them).
 SCHEMAS = {
