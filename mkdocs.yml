@@ -6,6 +6,7 @@ site_dir: site
 strict: true
 theme:
   name: material
+  font: false  # the system's fonts: the site reads offline
   features: [navigation.sections, content.code.copy]
 nav:
   - Home: index.md
@@ -60,5 +61,5 @@ markdown_extensions:
       permalink: true
   - pymdownx.arithmatex:
       generic: true
-extra_javascript:
-  - https://unpkg.com/mathjax@3/es5/tex-mml-chtml.js
+hooks:
+  - docs/hooks/mathml.py

@@ -31,5 +31,12 @@ def test_the_site_builds_strictly(tmp_path):
     for name in ("r_peaks", "clean_rr", "hrv_time", "hrv_frequency", "scr_peaks", "HrvWindow", "EdaWindow"):
         assert name in physio, name
     assert "read_xdf" in (tmp_path / "api" / "adapters" / "index.html").read_text()
+    # the site reads offline: formulas as MathML drawn by the browser, no fonts or MathJax fetched
+    assert (tmp_path / "method" / "index.html").read_text().count("<math") > 20
+    for page in tmp_path.rglob("*.html"):
+        text = page.read_text()
+        fetched = [u for u in ("fonts.googleapis", "fonts.gstatic", "unpkg.com/mathjax", "MathJax.js") if u in text]
+        assert not fetched, (page, fetched, [text[max(0, text.find(u) - 200) : text.find(u) + 60] for u in fetched])
+        assert 'class="arithmatex"' not in text, page
     notebook = (tmp_path / "notebooks" / "drift_analysis" / "index.html").read_text()
     assert "DriftEstimate(" in notebook and "<img" in notebook  # executed: its outputs and figures
