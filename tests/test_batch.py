@@ -207,3 +207,23 @@ def test_a_state_refuses_latest_pairing_and_align_sequence_a_foreign_state():
     with pytest.raises(hf.InputError, match="SequenceState"):
         hf.align_sequence(np.zeros((1, 32, 3)), np.zeros((1, 23, 3)), reference_stamps=[0.0], moving_stamps=[0.0],
                           state={"aligner": None})  # fmt: skip
+
+
+def test_a_skeleton_series_is_aligned_as_its_arrays(streams):
+    """align_sequence takes a SkeletonSeries with its own stamps, ids and confidences: the steps of
+    the same frames given as arrays; passing stamps beside a series is refused."""
+    s, _, _ = streams
+    hb = s.markerless_has_body
+    ref = hf.SkeletonSeries(s.markerless_stamps[hb], s.markerless_ids, s.markerless_positions[hb],
+                            s.markerless_confidences[hb], "depth_camera_link", "kinect")  # fmt: skip
+    nan_conf = np.full((s.inertial_stamps.size, 23), np.nan)
+    mov = hf.SkeletonSeries(s.inertial_stamps, s.inertial_ids, s.inertial_positions, nan_conf, "xsens", "xsens")
+    cfg = hf.AlignerConfig(min_confidence=2)
+    got = hf.align_sequence(ref, mov, cfg)
+    want = s.align(cfg)
+    assert got.skipped == want.skipped
+    np.testing.assert_array_equal(got.translation, want.translation)
+    with pytest.raises(hf.InputError, match="is a SkeletonSeries"):
+        hf.align_sequence(ref, mov, cfg, reference_stamps=ref.stamps)
+    with pytest.raises(hf.InputError, match=r"positions \(T, J, 3\), confidence \(T, J\); got shapes"):
+        hf.SkeletonSeries(ref.stamps[:-1], ref.ids, ref.positions, ref.confidence, "c", "kinect")

@@ -24,6 +24,7 @@ import hdtfusion as hf
 from hdtfusion.checks import MAX_COORDINATE, beyond_coordinates
 from hdtfusion.errors import InputError, ProtocolError
 from hdtfusion.joints import guess_system
+from hdtfusion.series import SkeletonSeries
 
 from . import messages as M
 from .reader import (
@@ -42,96 +43,6 @@ __all__ = ["SeriesBuilder", "SkeletonSeries", "Streams", "join_series", "read_sk
 
 #: Messages decoded together at most (bounds the memory of a batch to about this many messages).
 BATCH = 4096
-
-
-@dataclass
-class SkeletonSeries:
-    """A skeleton topic as arrays, one row per message (in file order, then sorted by stamp).
-
-    Attributes
-    ----------
-    stamps : (T,) seconds
-    ids : (J,) int, the joint ids seen anywhere in the topic, increasing
-    positions : (T, J, 3) metres, NaN where a frame lacks the joint
-    confidence : (T, J), NaN where a frame lacks the joint or gives none
-    frame_id : str, the frame of the first message
-    system : str or None, the joint system the channel names, else guessed from the ids
-    """
-
-    stamps: np.ndarray
-    ids: np.ndarray
-    positions: np.ndarray
-    confidence: np.ndarray
-    frame_id: str
-    system: str | None
-
-    def __len__(self) -> int:
-        """Return the number of rows (messages)."""
-        return int(self.stamps.size)
-
-    def position_of(self, ids: Any) -> np.ndarray:
-        """Return the positions of some joints, in the order asked, NaN where the topic lacks one.
-
-        Positions ``(T, len(ids), 3)`` of the joints ``ids`` in that order (NaN for a joint the topic
-        never has), as :meth:`hdtfusion.Skeleton.position_of` gives them for one frame.
-
-        Parameters
-        ----------
-        ids : array_like of int
-            The joints asked for.
-
-        Returns
-        -------
-        ndarray, shape (T, len(ids), 3)
-            As above.
-        """
-        want = np.asarray(ids)
-        out = np.full((len(self), want.size, 3), np.nan)
-        col = np.searchsorted(self.ids, want)
-        have = (col < self.ids.size) & (self.ids[np.minimum(col, self.ids.size - 1)] == want)
-        out[:, have] = self.positions[:, col[have]]
-        return out
-
-    def rows(self, start: int, stop: int | None = None) -> SkeletonSeries:
-        """Return the frames ``start:stop`` (views of this series' arrays).
-
-        Parameters
-        ----------
-        start, stop : int
-            As a slice.
-
-        Returns
-        -------
-        SkeletonSeries
-            As above.
-        """
-        k = slice(start, stop)
-        return SkeletonSeries(
-            self.stamps[k], self.ids, self.positions[k], self.confidence[k], self.frame_id, self.system
-        )
-
-    def skeleton(self, k: int) -> hf.Skeleton:
-        """Row ``k`` as a :class:`~hdtfusion.Skeleton` (the joints it holds).
-
-        Parameters
-        ----------
-        k : int
-            The row.
-
-        Returns
-        -------
-        Skeleton
-            As above.
-        """
-        known = np.isfinite(self.positions[k]).all(axis=1)
-        return hf.Skeleton(
-            self.ids[known],
-            self.positions[k][known],
-            float(self.stamps[k]),
-            self.frame_id,
-            self.confidence[k][known],
-            system=self.system,
-        )
 
 
 def read_skeleton_series(path: Any, topic: str) -> SkeletonSeries:

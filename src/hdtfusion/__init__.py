@@ -34,6 +34,7 @@ from .frames import FrameTree, root_transform
 from .kabsch import RigidAlignment, kabsch
 from .mean import TransformMean
 from .operators import CellAligner
+from .series import SkeletonSeries
 from .skeleton import Skeleton
 from .timesync import estimate_time_offset
 from .transform import Transform
@@ -62,6 +63,7 @@ __all__ = [
     "SequenceState",
     "Skeleton",
     "SkeletonAligner",
+    "SkeletonSeries",
     "Transform",
     "TransformMean",
     "__version__",

@@ -26,6 +26,7 @@ from .fit import JointRows, fit_frames
 from .joints import joint_ids
 from .pairing import increasing, interpolate_moving_batch, pair_latest_batch
 from .rotations import matrix_from_quat_xyzw
+from .series import SkeletonSeries
 from .skeleton import Skeleton, skeleton_stream
 from .transform import Transform
 
@@ -249,6 +250,12 @@ def _frames_to_arrays(
     frames: Any, stamps: Any, ids: Any, conf: Any, system: str, want_ids: np.ndarray, name: str
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Gather the configured joints: returns (stamps (F,), points (F, k, 3), confidences (F, k) | None)."""
+    if isinstance(frames, SkeletonSeries):  # its own stamps, ids and confidences
+        if stamps is not None or ids is not None or conf is not None:
+            raise InputError(f"`{name}` is a SkeletonSeries: it has its stamps, ids and confidences; pass none.")
+        has_conf = bool(np.isfinite(frames.confidence).any())
+        return _array_frames(frames.positions, frames.stamps, frames.ids, frames.confidence if has_conf else None,
+                             system, want_ids, name)  # fmt: skip
     if isinstance(frames, np.ndarray) or (not isinstance(frames, Sequence | list) and hasattr(frames, "shape")):
         return _array_frames(frames, stamps, ids, conf, system, want_ids, name)
     skels = skeleton_stream(frames, name)
@@ -338,9 +345,10 @@ def align_sequence(
 
     Parameters
     ----------
-    reference_frames, moving_frames : sequence of Skeleton (None entries are skipped), or array
-        ``(T, N, 3)`` with ``*_stamps`` (seconds) and ``*_ids`` (default: all joints of the
-        system in id order). Consecutive reference frames with the same stamp are the bodies the
+    reference_frames, moving_frames : sequence of Skeleton (None entries are skipped), SkeletonSeries,
+        or array ``(T, N, 3)`` with ``*_stamps`` (seconds) and ``*_ids`` (default: all joints of
+        the system in id order). A :class:`~hdtfusion.SkeletonSeries` brings its own stamps, ids
+        and confidences (NaN confidences: none). Consecutive reference frames with the same stamp are the bodies the
         tracker saw at that stamp: one step is made of them, with the body that is the suit's
         operator (:mod:`hdtfusion.association`); give them to the streaming aligner in one
         ``push_reference`` call to get the same steps. A joint with NaN, an infinity or a value beyond ±1e100 counts as

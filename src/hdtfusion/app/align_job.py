@@ -389,18 +389,7 @@ class _AlignJob:
 
     def _align(self, ref: Any, mov: Any) -> Any:
         """:func:`hdtfusion.align_sequence` over one window (the state carries the buffer across)."""
-        conf = ref.confidence if np.isfinite(ref.confidence).any() else None
-        return hf.align_sequence(
-            ref.positions,
-            mov.positions,
-            self.config,
-            reference_stamps=ref.stamps,
-            moving_stamps=mov.stamps,
-            reference_ids=ref.ids,
-            moving_ids=mov.ids,
-            reference_confidences=conf,
-            state=self.state,
-        )
+        return hf.align_sequence(ref, mov, self.config, state=self.state)
 
     def write_steps(self, res: Any) -> None:
         """Write every step's diagnostics and, where aligned, its estimate.
