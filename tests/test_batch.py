@@ -216,7 +216,7 @@ def test_a_skeleton_series_is_aligned_as_its_arrays(streams):
     hb = s.markerless_has_body
     ref = hf.SkeletonSeries(s.markerless_stamps[hb], s.markerless_ids, s.markerless_positions[hb],
                             s.markerless_confidences[hb], "depth_camera_link", "kinect")  # fmt: skip
-    nan_conf = np.full((s.inertial_stamps.size, 23), np.nan)
+    nan_conf = np.full(s.inertial_positions.shape[:2], np.nan)
     mov = hf.SkeletonSeries(s.inertial_stamps, s.inertial_ids, s.inertial_positions, nan_conf, "xsens", "xsens")
     cfg = hf.AlignerConfig(min_confidence=2)
     got = hf.align_sequence(ref, mov, cfg)

@@ -153,7 +153,7 @@ def _frame_counts(session: SimulatedSession, result: SequenceAlignment) -> dict[
     skipped = int((result.skip_code >= 0).sum())
     has_body = session.markerless_has_body
     rows = session.reference_rows()
-    frame = rows.frame[np.flatnonzero(np.r_[True, rows.frame[1:] != rows.frame[:-1]])]
+    frame = rows.frame[rows.starts]
     return {
         "markerless": int(has_body.sum()),
         "inertial": int(session.inertial_stamps.size),
@@ -194,7 +194,7 @@ def association_metrics(session: SimulatedSession, result: SequenceAlignment, co
     from ..fit import SKIP_AMBIGUOUS, SKIP_NOT_THERE, SKIP_REASONS
 
     rows = session.reference_rows()
-    starts = np.flatnonzero(np.r_[True, rows.frame[1:] != rows.frame[:-1]])
+    starts = rows.starts
     ends = np.append(starts[1:], rows.frame.size)
     taken = np.where(result.body >= 0, starts + result.body, -1)
     who = np.where(taken >= 0, rows.who[np.maximum(taken, 0)], -1)

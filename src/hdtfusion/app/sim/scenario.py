@@ -197,6 +197,11 @@ class ReferenceRows:
     who: np.ndarray
     frame: np.ndarray
 
+    @property
+    def starts(self) -> np.ndarray:
+        """The first row of each frame (the rows of a frame are consecutive)."""
+        return np.flatnonzero(np.r_[True, self.frame[1:] != self.frame[:-1]])
+
 
 @dataclass
 class SimulatedSession:
@@ -331,7 +336,7 @@ class SimulatedSession:
         from ...skeleton import Skeleton
 
         rows = self.reference_rows()
-        starts = np.flatnonzero(np.r_[True, rows.frame[1:] != rows.frame[:-1]])
+        starts = rows.starts
         for a, b in zip(starts.tolist(), [*starts[1:].tolist(), rows.frame.size]):
             yield [self._body(rows, r, Skeleton) for r in range(a, b)]
 
