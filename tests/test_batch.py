@@ -1,5 +1,6 @@
 """align_sequence gives the same steps as streaming, faster."""
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -227,3 +228,20 @@ def test_a_skeleton_series_is_aligned_as_its_arrays(streams):
         hf.align_sequence(ref, mov, cfg, reference_stamps=ref.stamps)
     with pytest.raises(hf.InputError, match=r"positions \(T, J, 3\), confidence \(T, J\); got shapes"):
         hf.SkeletonSeries(ref.stamps[:-1], ref.ids, ref.positions, ref.confidence, "c", "kinect")
+
+
+def test_steps_gathered_into_one_result_equal_the_batch():
+    s = simulate(ScenarioConfig(duration_s=60.0, seed=6, flips_per_min=4.0))
+    batch = s.align(hf.AlignerConfig.lab_default())
+    again = hf.SequenceAlignment.from_steps([batch.step(i) for i in range(len(batch))])
+    for f in dataclasses.fields(batch):
+        a, b = getattr(batch, f.name), getattr(again, f.name)
+        if isinstance(a, np.ndarray):
+            assert a.dtype.kind == b.dtype.kind and a.shape == b.shape, f.name
+            np.testing.assert_allclose(a, b, atol=1e-12, err_msg=f.name) if a.dtype.kind == "f" else (
+                np.testing.assert_array_equal(a, b, err_msg=f.name)
+            )
+    assert len(hf.SequenceAlignment.from_steps([])) == 0
+    for bad in (batch.step(0), [batch.step(0), "step"], 3):
+        with pytest.raises(hf.InputError, match="AlignmentStep"):
+            hf.SequenceAlignment.from_steps(bad)

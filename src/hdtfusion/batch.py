@@ -219,6 +219,60 @@ class SequenceAlignment:
             int(self.n_bodies[i]),
         )
 
+    @classmethod
+    def from_steps(
+        cls, steps: Sequence[AlignmentStep], reference_frame: str | None = None, moving_frame: str | None = None
+    ) -> SequenceAlignment:
+        """Gather streaming steps into one result (the inverse of :meth:`step`).
+
+        Parameters
+        ----------
+        steps : sequence of AlignmentStep
+            The steps, in order (for example those a :class:`~hdtfusion.CellAligner` gave one suit).
+        reference_frame, moving_frame : str, optional
+            The frames the transforms map between.
+
+        Returns
+        -------
+        SequenceAlignment
+            One row per step.
+        """
+        if isinstance(steps, AlignmentStep) or not isinstance(steps, Sequence):
+            raise InputError(f"Expected a sequence of hdtfusion.AlignmentStep, got {type(steps).__name__}.")
+        bad = next((i for i, s in enumerate(steps) if not isinstance(s, AlignmentStep)), None)
+        if bad is not None:
+            raise InputError(
+                f"Expected steps[{bad}] to be an hdtfusion.AlignmentStep, got {type(steps[bad]).__name__}."
+            )
+        S = len(steps)
+
+        def poses(which: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            q, t = np.full((S, 4), np.nan), np.full((S, 3), np.nan)
+            for i, s in enumerate(steps):
+                tf = getattr(s, which)
+                if tf is not None:
+                    q[i], t[i] = tf.quat_xyzw, tf.translation
+            R = np.full((S, 3, 3), np.nan)
+            has = ~np.isnan(q[:, 0])
+            R[has] = matrix_from_quat_xyzw(q[has])
+            return R, t, q
+
+        fR, ft, _ = poses("frame_transform")
+        R, t, q = poses("transform")
+        codes = [-1 if s.skipped is None else SKIP_REASONS.index(s.skipped) for s in steps]
+
+        def column(name: str, dtype: Any) -> np.ndarray:
+            return np.array([getattr(s, name) for s in steps], dtype=dtype).reshape(S)
+
+        return cls(
+            stamps=column("stamp", np.float64), frame_rotation=fR, frame_translation=ft, rotation=R,
+            translation=t, quat_xyzw=q, skip_code=np.array(codes, dtype=np.int8).reshape(S),
+            rms=column("rms", np.float64), n_rotation_pairs=column("n_rotation_pairs", np.int64),
+            n_clusters=column("n_clusters", np.int64), flipped=column("flipped", bool),
+            skew=column("skew", np.float64), body=column("body", np.int64), n_bodies=column("n_bodies", np.int64),
+            reference_frame=reference_frame, moving_frame=moving_frame,
+        )  # fmt: skip
+
     def transform_at(self, times: Any) -> tuple[np.ndarray, np.ndarray]:
         """Return the estimate in force at each time (the last step at or before it; causal).
 
