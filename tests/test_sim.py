@@ -145,3 +145,33 @@ def test_the_stations_ask_for_the_postures_ergonomics_is_about(session):
     assert np.nanmin(a.neck_flexion[act == 2]) == pytest.approx(-15.0, abs=1.0)
     work = np.isin(act, (1, 3, 4))
     assert 8.0 < np.nanmedian(a.neck_flexion[work]) < 25.0 and np.nanmin(a.neck_flexion[work]) > -1.0
+
+
+def test_the_simulated_operators_keep_apart_and_have_their_own_streams():
+    s = simulate(ScenarioConfig(duration_s=700.0, seed=2, operators=2))
+    (co,) = s.co_workers
+    gap = np.linalg.norm(s.truth_inertial_world[:, 0, :2] - co.truth_inertial_world[:, 0, :2], axis=1)
+    assert gap.min() > 0.5  # the way back runs along the front of the line, clear of those at work
+    np.testing.assert_array_equal(s.inertial_stamps, co.inertial_stamps)
+    assert not np.allclose(s.T_world_inertial_translation[-1], co.T_world_inertial_translation[-1])
+    assert not np.array_equal(s.physiology.rr_s[:20], co.physiology.rr_s[:20])
+    # half a cycle apart: while one works at station 1, the other is at another station
+    at1 = s.activity == 1
+    assert np.mean(co.activity[at1] == 1) < 0.05
+    # either operator's view of the cell holds the same rows, the labels as each sees them
+    mine, theirs = s.reference_rows(), s.operator(1).reference_rows()
+    np.testing.assert_array_equal(mine.positions, theirs.positions)
+    assert set(mine.who[theirs.who == 0].tolist()) == {-1} and set(theirs.who[mine.who == 0].tolist()) == {-1}
+    ids = np.r_[s.markerless_body_ids[s.markerless_has_body], co.markerless_body_ids[co.markerless_has_body]]
+    assert ids.min() > 0 and not set(s.markerless_body_ids[s.markerless_has_body]) & set(
+        co.markerless_body_ids[co.markerless_has_body]
+    )  # a new id for every appearance of anyone
+
+
+@pytest.mark.parametrize(
+    "changes, key",
+    [({"operators": 4}, "operators"), ({"operators": 2, "cameras": 2}, "cameras"), ({"worker": 1}, "worker")],
+)
+def test_bad_cell_scenarios(changes, key):
+    with pytest.raises(hf.ConfigError, match=key):
+        ScenarioConfig(**changes)

@@ -113,6 +113,16 @@ class ScenarioConfig:
         walking pose of the operator's; the tracker gives every pass of a person, and every
         return of the operator after a loss, a new body id, and lists the bodies of a frame in a
         random order.
+    operators : int
+        Workers with a suit each (default 1; at most 3). Every other operator works the same line
+        ``cycle_s / operators`` seconds ahead in the schedule (two stations apart with two), with
+        a suit, a Polar H10 and an EDA sensor of their own, and is seen by the same camera:
+        ``SimulatedSession.co_workers``. The tracker gives every return of a body after a loss a
+        new id.
+    worker : int
+        Which operator of the cell this session is (0, the default: the first). Worker ``w`` starts
+        ``w * cycle_s / operators`` seconds into the line's schedule, and its random streams are
+        its own; :func:`simulate` makes the co-workers itself.
     """
 
     duration_s: float = 3840.0
@@ -139,9 +149,17 @@ class ScenarioConfig:
     eda_hz: float = 1000.0
     cameras: int = 1
     bystanders: int = 0
+    operators: int = 1
+    worker: int = 0
 
     def __post_init__(self) -> None:
         """Check every field."""
+        if self.operators not in (1, 2, 3) or isinstance(self.operators, bool):
+            raise ConfigError(f"expected 1, 2 or 3, got {self.operators!r}", key="operators")
+        if self.operators > 1 and self.cameras > 1:
+            raise ConfigError("a second camera is simulated for one operator only", key="cameras")
+        if not isinstance(self.worker, int) or isinstance(self.worker, bool) or not 0 <= self.worker < self.operators:
+            raise ConfigError(f"expected a whole number from 0 to operators - 1, got {self.worker!r}", key="worker")
         if not isinstance(self.bystanders, int) or isinstance(self.bystanders, bool) or self.bystanders > 5:
             raise ConfigError(f"expected a whole number from 0 to 5, got {self.bystanders!r}", key="bystanders")
         if self.cameras not in (1, 2) or isinstance(self.cameras, bool):
@@ -186,7 +204,7 @@ class ReferenceRows:
     positions : (R, 32, 3) camera frame
     confidences : (R, 32)
     body_ids : (R,) the tracker's ids
-    who : (R,) 0 for the operator, b + 1 for bystander b (truth)
+    who : (R,) 0 for the operator, b + 1 for bystander b, -(c + 1) for co-worker c (truth)
     frame : (R,) the markerless frame of each row
     """
 
@@ -244,6 +262,12 @@ class SimulatedSession:
         Its stamps, half a frame after the first tracker's.
     T_world_camera2 : Transform or None
         Its calibration (truth).
+    co_workers : tuple of SimulatedSession
+        With ``operators`` > 1: the other operators, each a session of its own (its suit, its
+        physiology, its body as the camera saw it, its truth; :meth:`operator` gives the cell as
+        one of them sees it).
+    person : int
+        This operator's index in the cell (0: the first).
     """
 
     config: ScenarioConfig
@@ -271,6 +295,8 @@ class SimulatedSession:
     second_camera_positions: np.ndarray | None = None
     second_camera_stamps: np.ndarray | None = None
     T_world_camera2: Transform | None = None
+    co_workers: tuple[SimulatedSession, ...] = ()
+    person: int = 0
 
     markerless_ids = joint_ids("kinect")
     inertial_ids = joint_ids("xsens")
@@ -301,35 +327,66 @@ class SimulatedSession:
     def reference_rows(self) -> ReferenceRows:
         """Return every body the camera saw, one row each, the bodies of a frame together.
 
-        Without bystanders, the frames that hold the operator's body, in order. With them, the
-        bystanders in view too, the bodies of each frame in a random order (the tracker's).
+        Without bystanders and co-workers, the frames that hold the operator's body, in order.
+        With them, every other person in view too, the bodies of each frame in a random order
+        (the tracker's; the same whichever operator's :meth:`operator` view it is).
 
         Returns
         -------
         ReferenceRows
             The rows.
         """
-        hb = self.markerless_has_body
-        frame, who = [np.flatnonzero(hb)], [np.zeros(int(hb.sum()), dtype=np.int64)]
+        # (who, person of the cell, has body per frame, positions, confidences, body ids)
+        people = [(0, self.person, self.markerless_has_body, self.markerless_positions,
+                   self.markerless_confidences, self.markerless_body_ids)]  # fmt: skip
+        for c, co in enumerate(self.co_workers):
+            people.append((-(c + 1), co.person, co.markerless_has_body, co.markerless_positions,
+                           co.markerless_confidences, co.markerless_body_ids))  # fmt: skip
         ids = self.bystander_ids
         if ids is not None:
+            assert self.bystander_positions is not None and self.bystander_confidences is not None
             for b in range(ids.shape[1]):
-                k = np.flatnonzero(ids[:, b] >= 0)
-                frame.append(k)
-                who.append(np.full(k.size, b + 1, dtype=np.int64))
-        f, w = np.concatenate(frame), np.concatenate(who)
-        if ids is not None:
-            order = np.lexsort((np.random.default_rng([self.config.seed, 12]).random(f.size), f))
-            f, w = f[order], w[order]
-        pos, conf = self.markerless_positions[f], self.markerless_confidences[f]
-        body_ids = np.zeros(f.size, dtype=np.int64) if self.markerless_body_ids is None else self.markerless_body_ids[f]
-        by = np.flatnonzero(w > 0)
-        if by.size:
-            assert self.bystander_positions is not None and self.bystander_confidences is not None and ids is not None
-            pos[by] = self.bystander_positions[f[by], w[by] - 1]
-            conf[by] = self.bystander_confidences[f[by], w[by] - 1]
-            body_ids[by] = ids[f[by], w[by] - 1]
+                people.append((b + 1, 10 + b, ids[:, b] >= 0, self.bystander_positions[:, b],
+                               self.bystander_confidences[:, b], ids[:, b]))  # fmt: skip
+        frames = [np.flatnonzero(p[2]) for p in people]
+        f = np.concatenate(frames)
+        w = np.concatenate([np.full(k.size, p[0], dtype=np.int64) for p, k in zip(people, frames)])
+        pos = np.concatenate([p[3][k] for p, k in zip(people, frames)])
+        conf = np.concatenate([p[4][k] for p, k in zip(people, frames)])
+        body_ids = np.concatenate(
+            [np.zeros(k.size, np.int64) if p[5] is None else p[5][k] for p, k in zip(people, frames)]
+        )
+        if len(people) > 1:
+            key = np.random.default_rng([self.config.seed, 12]).random((self.markerless_stamps.size, 16))
+            who_of = np.concatenate([np.full(k.size, p[1], dtype=np.int64) for p, k in zip(people, frames)])
+            order = np.lexsort((key[f, who_of], f))
+            f, w, pos, conf, body_ids = f[order], w[order], pos[order], conf[order], body_ids[order]
         return ReferenceRows(self.markerless_stamps[f], pos, conf, body_ids, w, f)
+
+    def operator(self, k: int) -> SimulatedSession:
+        """Return the cell as operator ``k`` sees it: its own streams and truth, the others as co-workers.
+
+        Parameters
+        ----------
+        k : int
+            The operator (0: this session's own; ``c + 1``: co-worker ``c``).
+
+        Returns
+        -------
+        SimulatedSession
+            Operator ``k``'s session, with the cell's bystanders and the other operators.
+        """
+        everyone = [dataclasses.replace(self, co_workers=()), *self.co_workers]
+        if not 0 <= k < len(everyone):
+            raise ConfigError(f"expected an operator from 0 to {len(everyone) - 1}, got {k!r}", key="operator")
+        if k == 0:
+            return self
+        me = everyone[k]
+        return dataclasses.replace(
+            me, co_workers=tuple(o for i, o in enumerate(everyone) if i != k),
+            bystander_positions=self.bystander_positions, bystander_confidences=self.bystander_confidences,
+            bystander_ids=self.bystander_ids,
+        )  # fmt: skip
 
     def markerless_frames(self):
         """Iterate every markerless frame that holds a body as the list of its bodies (:class:`~hdtfusion.Skeleton`)."""
@@ -346,6 +403,42 @@ class SimulatedSession:
             self.markerless_ids, rows.positions[r], float(rows.stamps[r]), "depth_camera_link",
             rows.confidences[r], int(rows.body_ids[r]), system="kinect",
         )  # fmt: skip
+
+    def align_cell(self, config=None) -> list:
+        """Align every operator's suit with :class:`hdtfusion.CellAligner`, streamed as the frames arrive.
+
+        Parameters
+        ----------
+        config : AlignerConfig, optional
+            The aligner's configuration (``pairing="nearest"``).
+
+        Returns
+        -------
+        list of SequenceAlignment
+            Operator ``k``'s steps (:meth:`operator` ``k``), one per frame set of the cell.
+        """
+        import heapq
+
+        from ...batch import SequenceAlignment
+        from ...operators import CellAligner
+
+        everyone = [self, *self.co_workers]
+        names = [f"operator {k + 1}" for k in range(len(everyone))]
+        steps: dict[str, list] = {n: [] for n in names}
+        cell = CellAligner(names, config, on_step=lambda n, st: steps[n].append(st))
+        sets = ((f[0].stamp, 1, -1, f) for f in self.markerless_frames())
+
+        def suit(k: int):
+            return ((s.stamp, 0, k, s) for s in everyone[k].inertial_skeletons())
+
+        suits = [suit(k) for k in range(len(everyone))]
+        for _, is_reference, k, item in heapq.merge(sets, *suits, key=lambda e: (e[0], e[1])):
+            if is_reference:
+                cell.push_reference(item)
+            else:
+                cell.push_moving(names[k], item)
+        cell.flush()
+        return [SequenceAlignment.from_steps(steps[n], "depth_camera_link", "xsens") for n in names]
 
     def inertial_skeletons(self):
         """Iterate the inertial frames as :class:`~hdtfusion.Skeleton`."""
@@ -428,6 +521,11 @@ class _Segment:
     station: int = 0
 
 
+def _seed(cfg: ScenarioConfig, *stream: int) -> list[int]:
+    """Return the seed of one of a worker's random streams (the first worker's as they always were)."""
+    return [cfg.seed, *stream] if cfg.worker == 0 else [cfg.seed, 1000 + cfg.worker, *stream]
+
+
 def _schedule(cfg: ScenarioConfig, rng: np.random.Generator) -> list[_Segment]:
     scale = cfg.cycle_s / 640.0
     work = (140.0, 150.0, 130.0, 170.0)
@@ -465,6 +563,9 @@ def _schedule(cfg: ScenarioConfig, rng: np.random.Generator) -> list[_Segment]:
                 segs.append(_Segment("work", t, t + dur, pos, pos, face, k + 1))
                 t += dur
         walk_to((6.8, 0.0), math.pi)
+        if cfg.operators > 1:  # back along the front of the line, 0.6 m clear of those at work
+            walk_to((6.8, -0.6), math.pi)
+            walk_to((0.0, -0.6), math.pi / 2)
         walk_to(STATIONS[0][0], STATIONS[0][1])
         cycle += 1
     return segs
@@ -496,7 +597,7 @@ def _pose_on_grid(cfg: ScenarioConfig, rng: np.random.Generator, segs: list[_Seg
     n = t.shape[0]
     # the depth of each bend and the head's posture: a generator of their own, so that the rest of
     # the session is the same
-    bend_rng = np.random.default_rng([cfg.seed, 1])
+    bend_rng = np.random.default_rng(_seed(cfg, 1))
     P = {k: np.zeros(n) for k in Pose.__dataclass_fields__}
     P["pelvis_height"][:] = body.STANDING_PELVIS_HEIGHT
     activity = np.zeros(n, dtype=np.int8)
@@ -757,7 +858,9 @@ def _tracking_faults(
     pos[outlier] += rng.uniform(-1.5, 1.5, size=(outlier.sum(), 1, 3))
     no_body = _runs(rng, M, cfg.dropout_rate, 1, 10)
     if cfg.outage_s > 0:  # during the second visit of station 3 (the first if only one fits)
-        s3 = [s for s in segs if s.kind == "work" and s.station == 3 and s.t0 + 10.0 + cfg.outage_s <= cfg.duration_s]
+        s3 = [
+            s for s in segs if s.kind == "work" and s.station == 3 and 0 <= s.t0 <= cfg.duration_s - 10.0 - cfg.outage_s
+        ]
         if s3:
             start = s3[min(1, len(s3) - 1)].t0 + 10.0
             no_body |= (tm >= start) & (tm < start + cfg.outage_s)
@@ -780,8 +883,11 @@ def simulate(config: ScenarioConfig | None = None) -> SimulatedSession:
         The session and its truth.
     """
     cfg = config or ScenarioConfig()
-    rng = np.random.default_rng(cfg.seed)
-    segs = _schedule(cfg, rng)
+    rng = np.random.default_rng(_seed(cfg))
+    ahead = cfg.worker * cfg.cycle_s / cfg.operators  # where in the schedule this worker starts
+    segs = _schedule(cfg.replace(duration_s=cfg.duration_s + ahead) if ahead else cfg, rng)
+    if ahead:
+        segs = [dataclasses.replace(x, t0=x.t0 - ahead, t1=x.t1 - ahead) for x in segs]
     grid = np.arange(0.0, cfg.duration_s + 1.0, 1.0 / _MASTER_HZ)
     P, act_grid = _pose_on_grid(cfg, rng, segs, grid)
     R_drift, t_drift = _drift(cfg, rng, grid)
@@ -819,16 +925,7 @@ def simulate(config: ScenarioConfig | None = None) -> SimulatedSession:
     _occlude(cfg, rng, pos, conf, np.interp(tm, grid, act_grid).round().astype(int))
     flipped, outlier, no_body = _tracking_faults(cfg, rng, pos, conf, tm, segs)
     act_m = np.interp(tm, grid, act_grid).round().astype(int)
-    crowd = _bystanders(cfg, T_wc, kin_world, act_m, tm, ~no_body) if cfg.bystanders else {}
-    if cfg.cameras == 2:  # half a frame after the first one (the two are not synchronised)
-        T_wc2 = _camera(CAMERA2)
-        rng2 = np.random.default_rng([cfg.seed, 13])
-        half = 0.5
-        world2 = (1 - half) * kin_world + half * np.concatenate([kin_world[1:], kin_world[-1:]])
-        seen = T_wc2.inverse().apply(world2.reshape(-1, 3)).reshape(M, 32, 3)
-        crowd["second_camera_positions"] = seen + rng2.normal(scale=cfg.markerless_noise_m, size=seen.shape)
-        crowd["second_camera_stamps"] = tm + cfg.start_time + half / cfg.markerless_hz
-        crowd["T_world_camera2"] = T_wc2
+    crowd = _crowd(cfg, T_wc, kin_world, act_m, tm, no_body)
 
     # per inertial sample: is the markerless pelvis unavailable (occlusion or outage)?
     nb_i = np.interp(ti, tm, no_body.astype(float)) > 0.5
@@ -838,7 +935,7 @@ def simulate(config: ScenarioConfig | None = None) -> SimulatedSession:
     return SimulatedSession(
         config=cfg,
         physiology=simulate_physiology(
-            cfg.duration_s, cfg.cycle_s, grid, act_grid, np.random.default_rng([cfg.seed, 7]), eda_hz=cfg.eda_hz
+            cfg.duration_s, cfg.cycle_s, grid, act_grid, np.random.default_rng(_seed(cfg, 7)), eda_hz=cfg.eda_hz
         ),
         markerless_stamps=tm + cfg.start_time,
         markerless_positions=pos,
@@ -856,15 +953,37 @@ def simulate(config: ScenarioConfig | None = None) -> SimulatedSession:
         tag_position=tag,
         activity=act_i,
         markerless_occluded=occluded_i,
+        person=cfg.worker,
         **crowd,
     )
 
 
+def _crowd(cfg: ScenarioConfig, T_wc: Transform, kin_world: np.ndarray, act_m: np.ndarray, tm: np.ndarray,
+           no_body: np.ndarray) -> dict:  # fmt: skip
+    """Return the :class:`SimulatedSession` fields of the others in the cell and of a second camera."""
+    crowd: dict = {}
+    if cfg.worker == 0 and cfg.operators > 1:
+        crowd["co_workers"] = tuple(simulate(cfg.replace(worker=w, bystanders=0)) for w in range(1, cfg.operators))
+    if cfg.worker == 0 and (cfg.bystanders or cfg.operators > 1):
+        crowd.update(_bystanders(cfg, T_wc, kin_world, act_m, tm, ~no_body, crowd.get("co_workers", ())))
+    if cfg.cameras == 2:  # half a frame after the first one (the two are not synchronised)
+        T_wc2 = _camera(CAMERA2)
+        rng2 = np.random.default_rng(_seed(cfg, 13))
+        half = 0.5
+        world2 = (1 - half) * kin_world + half * np.concatenate([kin_world[1:], kin_world[-1:]])
+        seen = T_wc2.inverse().apply(world2.reshape(-1, 3)).reshape(tm.size, 32, 3)
+        crowd["second_camera_positions"] = seen + rng2.normal(scale=cfg.markerless_noise_m, size=seen.shape)
+        crowd["second_camera_stamps"] = tm + cfg.start_time + half / cfg.markerless_hz
+        crowd["T_world_camera2"] = T_wc2
+    return crowd
+
+
 def _bystanders(cfg: ScenarioConfig, T_wc: Transform, kin_world: np.ndarray, act_m: np.ndarray, tm: np.ndarray,
-                has_body: np.ndarray) -> dict:  # fmt: skip
+                has_body: np.ndarray, co_workers: tuple) -> dict:  # fmt: skip
     """Simulate ``cfg.bystanders`` people crossing between the camera and the stations (see ScenarioConfig).
 
-    Returns the :class:`SimulatedSession` fields of the bystanders and the operator's body ids.
+    Returns the :class:`SimulatedSession` fields of the bystanders and the operator's body ids
+    (and sets each co-worker's: a new id for every appearance of anyone, in order).
     """
     rng = np.random.default_rng([cfg.seed, 11])
     M, B = tm.size, cfg.bystanders
@@ -873,7 +992,7 @@ def _bystanders(cfg: ScenarioConfig, T_wc: Transform, kin_world: np.ndarray, act
     walking = np.flatnonzero(act_m == 0)
     walking = walking if walking.size else np.arange(M)
     T_cw = T_wc.inverse()
-    shown: list[tuple[float, int, np.ndarray]] = []  # (from, who: 0 operator / b + 1, frames) of each appearance
+    shown: list[tuple[float, int, np.ndarray]] = []  # (from, who, frames) of each appearance
     for b in range(B):
         t, heading = rng.uniform(5.0, 40.0), 1.0
         while t < cfg.duration_s:
@@ -895,16 +1014,22 @@ def _bystanders(cfg: ScenarioConfig, T_wc: Transform, kin_world: np.ndarray, act
                 shown.append((float(tm[k[0]]), b + 1, k))
             t += dur + rng.uniform(20.0, 90.0)
             heading = -heading
-    edges = np.flatnonzero(np.diff(np.r_[0, has_body.astype(np.int8), 0]))
-    for a, z in zip(edges[::2].tolist(), edges[1::2].tolist()):
-        shown.append((float(tm[a]), 0, np.arange(a, z)))
-    op_ids = np.zeros(M, dtype=np.int64)
+    operators = [has_body, *(co.markerless_has_body for co in co_workers)]
+    for o, seen in enumerate(operators):  # an operator's every return after a loss
+        edges = np.flatnonzero(np.diff(np.r_[0, seen.astype(np.int8), 0]))
+        for a, z in zip(edges[::2].tolist(), edges[1::2].tolist()):
+            shown.append((float(tm[a]), -o, np.arange(a, z)))
+    op_ids = [np.zeros(M, dtype=np.int64) for _ in operators]
     for n, (_, who, k) in enumerate(sorted(shown, key=lambda e: (e[0], e[1]))):
-        if who == 0:
-            op_ids[k] = n + 1
+        if who <= 0:
+            op_ids[-who][k] = n + 1
         else:
             ids[k, who - 1] = n + 1
-    return {"markerless_body_ids": op_ids, "bystander_positions": pos, "bystander_confidences": conf,
+    for co, i in zip(co_workers, op_ids[1:]):
+        co.markerless_body_ids = i
+    if not B:
+        return {"markerless_body_ids": op_ids[0]}
+    return {"markerless_body_ids": op_ids[0], "bystander_positions": pos, "bystander_confidences": conf,
             "bystander_ids": ids}  # fmt: skip
 
 
