@@ -119,11 +119,13 @@ def test_min_confidence_drops_low_confidence_reference_joints():
     conf = np.full(32, 3.0)
     conf[12] = 1.0  # ...that the tracker marks as low confidence
     ref = hf.Skeleton(ref.ids, pos, 0.0, confidences=conf)
-    plain = hf.SkeletonAligner().align_pair(ref, mov)
+    plain = hf.SkeletonAligner(hf.AlignerConfig(body_residual=np.inf)).align_pair(ref, mov)
     filtered = hf.SkeletonAligner(hf.AlignerConfig(min_confidence=2)).align_pair(ref, mov)
     assert filtered.n_rotation_pairs == 12 and plain.n_rotation_pairs == 13
     assert filtered.frame_transform.allclose(T, atol=1e-9)
     assert not plain.frame_transform.allclose(T, atol=1e-3)
+    # by default the wrong joint's residual (over 1 m) says the body has not the suit's pose
+    assert hf.SkeletonAligner().align_pair(ref, mov).skipped == "no body where the suit is"
 
 
 def test_skeleton_missing_a_configured_joint_id_is_handled():
@@ -242,7 +244,8 @@ def test_flip_detection_rejects_a_mirrored_reference_skeleton():
 
     mov_s = [hf.Skeleton(np.arange(1, 24), mov, k / 30) for k in range(12)]
     for detect in (False, True):
-        aligner = hf.SkeletonAligner(hf.AlignerConfig(detect_flips=detect, max_rotation=math.pi))
+        cfg = hf.AlignerConfig(detect_flips=detect, max_rotation=math.pi, body_residual=math.inf)  # the flip test alone
+        aligner = hf.SkeletonAligner(cfg)
         steps = [aligner.align_pair(ref_skel(k / 30, mirrored=k >= 6), mov_s[k]) for k in range(12)]
         flagged = [s.flipped for s in steps]
         if detect:

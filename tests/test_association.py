@@ -464,3 +464,40 @@ def test_a_first_estimate_of_one_bad_frame_does_not_lock_the_operator_out():
     steps = [aligner.align_pair(*pair(rng, T, 0.1 * (k + 1), noise=0.01)) for k in range(40)]
     assert all(s.skipped is None for s in steps)
     assert np.linalg.norm(aligner.transform.translation) < 0.05
+
+
+def test_a_body_without_the_suits_pose_is_never_taken():
+    rng = np.random.default_rng(12)
+    T = hf.Transform.identity()
+    ref, mov = pair(rng, T, 0.0, noise=0.2)  # 20 cm per axis: a residual of about 0.3 m
+    step = hf.SkeletonAligner().align_pair(ref, mov)
+    assert step.skipped == NOT_THERE and step.rms > 0.2
+    assert hf.SkeletonAligner(hf.AlignerConfig(body_residual=math.inf)).align_pair(ref, mov).skipped is None
+    batch = hf.align_sequence([ref], [mov])
+    assert batch.skipped == [NOT_THERE]
+    with pytest.raises(hf.ConfigError, match="body_residual"):
+        hf.AlignerConfig(body_residual=0.0)
+    assert math.isinf(hf.AlignerConfig.original().body_residual)
+
+
+def test_a_mirrored_operator_at_the_suits_place_blocks_a_stranger_there():
+    """The operator's body is where the suit is but its labels are swapped; a stranger 20 cm away
+    would pass the gate. The step is skipped as mirrored, and the stranger is not taken."""
+    from hdtfusion.fit import mirror_permutation
+
+    rng = np.random.default_rng(13)
+    T = hf.Transform.identity()
+    aligner = hf.SkeletonAligner()
+    for k in range(MIN_SUPPORT + 5):
+        assert aligner.align_pair(*pair(rng, T, 0.1 * k, noise=0.005)).skipped is None
+    ref, mov = pair(rng, T, 2.0, noise=0.005)
+    perm = np.array(mirror_permutation("kinect", tuple(range(32))))
+    flipped = hf.Skeleton(ref.ids, ref.positions[perm], ref.stamp, ref.frame_id)
+    stranger = hf.Skeleton(ref.ids, ref.positions + [0.2, 0.0, 0.0], ref.stamp, ref.frame_id)
+    alone = hf.SkeletonAligner()
+    for k in range(MIN_SUPPORT + 5):
+        alone.align_pair(*pair(np.random.default_rng(k), T, 0.1 * k, noise=0.005))
+    if alone.align_pair(flipped, mov).skipped != "mirrored reference skeleton":
+        pytest.fail("the flip test should find the swapped labels on their own")
+    step = aligner.align_pair([stranger, flipped], mov)
+    assert step.skipped == "mirrored reference skeleton" and step.body == -1 and step.flipped

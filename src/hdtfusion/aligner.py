@@ -395,7 +395,22 @@ class SkeletonAligner:
         width, margin = self.gate.width, self.config.body_margin
         est = self.buffer.estimate
         sure = trusted(self.buffer)
-        k, code = pick(fits, 0, P.shape[0], cols, P, Qb, self.fitter.mirror, est, width, margin, skip, flipped, sure)
+        k, code = pick(
+            fits,
+            0,
+            P.shape[0],
+            cols,
+            P,
+            Qb,
+            self.fitter.mirror,
+            est,
+            width,
+            margin,
+            skip,
+            flipped,
+            sure,
+            self.config.body_residual,
+        )
         return self._commit(stamp, fits, cols, flipped, k, code, skew)
 
     def _fit_set(self, P: np.ndarray, Q: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, list]:

@@ -178,6 +178,7 @@ def pick(
     skip: np.ndarray,
     flipped: np.ndarray,
     trusted: bool = True,
+    residual: float = math.inf,
 ) -> tuple[int, int]:
     """Choose the operator's body among the rows ``start:stop`` of one frame set (the module's rule).
 
@@ -206,6 +207,9 @@ def pick(
     trusted : bool
         Whether the estimate has the support to say where the suit is (:func:`trusted`): when
         not, only pose decides (the flip test still uses the estimate).
+    residual : float
+        ``body_residual``: a row whose fit residual exceeds it is no candidate (it has not the
+        suit's pose), and counts as a body that is not where the suit is.
 
     Returns
     -------
@@ -218,7 +222,9 @@ def pick(
         where the suit is" when a fitted body lay beyond the gate, else the first row's own
         reason (no row could be fitted).
     """
-    costs, beyond, mirrored = body_costs(fits, start, stop, cols, P, Q, mirror, estimate, gate, skip, flipped, trusted)
+    costs, beyond, mirrored = body_costs(
+        fits, start, stop, cols, P, Q, mirror, estimate, gate, skip, flipped, trusted, residual
+    )
     return decide(costs, start, margin, beyond, mirrored, int(skip[start]))
 
 
@@ -235,12 +241,13 @@ def body_costs(
     skip: np.ndarray,
     flipped: np.ndarray,
     trusted: bool = True,
+    residual: float = math.inf,
 ) -> tuple[list[float], bool, int]:
     """Return the cost :math:`c_b` of each row ``start:stop`` as one suit's body (``inf``: no candidate).
 
     Parameters
     ----------
-    fits, start, stop, cols, P, Q, mirror, estimate, gate, skip, flipped, trusted
+    fits, start, stop, cols, P, Q, mirror, estimate, gate, skip, flipped, trusted, residual
         As :func:`pick` takes them.
 
     Returns
@@ -257,17 +264,28 @@ def body_costs(
     costs = [inf] * (stop - start)
     beyond = False
     mirrored = -1
+    where = trusted and estimate is not None
+
+    def distance(i: int) -> float:
+        """Return how far row ``i``'s pelvis lies from where the estimate puts the suit's."""
+        ex, ey, ez = rotate(estimate[0], (mx[i], my[i], mz[i]))
+        t = estimate[1]
+        dx, dy, dz = px[i] - ex - t[0], py[i] - ey - t[1], pz[i] - ez - t[2]
+        return math.sqrt(dx * dx + dy * dy + dz * dz)
+
     for i in range(start, stop):
         if skip[i] >= 0:
+            if skip[i] == _MIRRORED and where and mirrored < 0 and distance(i) <= gate:
+                mirrored = i  # found mirrored by the fit itself, where the suit is
             continue
         cost = rms[i]
+        if cost > residual:
+            beyond = True
+            continue
         if estimate is not None:
             d = 0.0
-            if trusted:
-                ex, ey, ez = rotate(estimate[0], (mx[i], my[i], mz[i]))
-                t = estimate[1]
-                dx, dy, dz = px[i] - ex - t[0], py[i] - ey - t[1], pz[i] - ez - t[2]
-                d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if where:
+                d = distance(i)
                 if d > gate:
                     beyond = True
                     continue
@@ -285,6 +303,9 @@ def decide(
     costs: list[float], start: int, margin: float, beyond: bool, mirrored: int, first_skip: int
 ) -> tuple[int, int]:
     """Take the cheapest candidate when every other costs ``margin`` more; else say why not.
+
+    A body within the gate that the flip test found mirrored is the operator with its labels
+    swapped: no other body is taken at that stamp.
 
     Parameters
     ----------
@@ -311,9 +332,9 @@ def decide(
             best, second, k = c, best, j
         elif c < second:
             second = c
+    if mirrored >= 0:  # a body where the suit is, its labels mirrored: the operator, mislabelled
+        return mirrored, _MIRRORED
     if k < 0:
-        if mirrored >= 0:
-            return mirrored, _MIRRORED
         return start, _NOT_THERE if beyond else first_skip
     if second - best < margin:
         return start, _AMBIGUOUS

@@ -573,7 +573,7 @@ def _buffer_pass(
     live = np.flatnonzero(np.logical_or.reduceat(skip < 0, starts)) if S else starts
     push = buf.push_quat
     estimate = buf.estimate  # None for a new buffer; the previous window's otherwise
-    gate, margin = aligner.gate, cfg.body_margin
+    gate, margin, residual = aligner.gate, cfg.body_margin, cfg.body_residual
     pushed: list[int] = []
     sizes: list[int] = []
     # The means after each push go into a flat float array, and the per-row inputs arrive as
@@ -583,7 +583,9 @@ def _buffer_pass(
     cols = fit_columns(fits)
     qx, qy, qz, qw, tx, ty, tz = cols[:7]
     for g, a, b, stamp in zip(live.tolist(), starts[live].tolist(), stops[live].tolist(), rs[starts[live]].tolist()):
-        k, code = pick(fits, a, b, cols, P, Q, mirror, estimate, gate.width, margin, skip, flipped, trusted(buf))
+        k, code = pick(
+            fits, a, b, cols, P, Q, mirror, estimate, gate.width, margin, skip, flipped, trusted(buf), residual
+        )
         gate.update(stamp, code)
         codes[g] = code
         shown[g] = k

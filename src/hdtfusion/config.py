@@ -35,6 +35,7 @@ _RANGES = (
     ("body_gate", 0.0, math.inf, True),
     ("body_gate_rate", 0.0, math.inf, False),
     ("body_margin", 0.0, math.inf, False),
+    ("body_residual", 0.0, math.inf, True),
 )
 
 #: The fields a reference node's ``marker_ids.yaml`` may set beside its marker entries.
@@ -52,6 +53,7 @@ _REFERENCE_LAYOUT_KEYS = frozenset(
         "body_gate",
         "body_gate_rate",
         "body_margin",
+        "body_residual",
         "reference",
         "moving",
     }
@@ -214,13 +216,17 @@ class AlignerConfig:
         (Default True.) Also fit the left/right mirrored labelling of the reference skeleton and reject a frame
         whose mirrored fit is as good as its direct one but closer to the current estimate (a
         tracker that flipped its front/back interpretation of the person).
-    body_gate, body_gate_rate, body_margin : float
+    body_gate, body_gate_rate, body_margin, body_residual : float
         Which body seen at a stamp is the suit's operator (:mod:`hdtfusion.association`, and
         docs/operators.md): a body is taken only when its pelvis lies within ``body_gate`` metres
         (default 0.5) of where the estimate puts the suit's, a gate that widens by
         ``body_gate_rate`` m/s (default 0.02) while bodies are seen and none is there, and when its cost (fit
         residual plus that distance) is at least ``body_margin`` metres (default 0.05) below
-        every other body's. ``body_gate=inf`` takes any body (the reference node's behaviour).
+        every other body's; a body whose fit residual exceeds ``body_residual`` metres (default
+        0.2; the operator's own body fits its suit within 0.165 m in every frame of the real
+        Kinect/Xsens take, flipped frames included) does not have the suit's pose and is never
+        taken. ``body_gate=inf`` and ``body_residual=inf`` take any body (the reference node's
+        behaviour).
     """
 
     reference: str = "kinect"
@@ -239,6 +245,7 @@ class AlignerConfig:
     body_gate: float = 0.5
     body_gate_rate: float = 0.02
     body_margin: float = 0.05
+    body_residual: float = 0.2
 
     def __post_init__(self) -> None:
         """Check every field (see :class:`AlignerConfig`)."""
@@ -281,7 +288,9 @@ class AlignerConfig:
         Its joint mapping, w = 0.95, 10 s / 0.5, 2 m / 2π (its cluster threshold defect included, see
         docs/method.md), pairing ``"latest"``, no flip detection, every body taken (no gate).
         """
-        return cls(max_rotation=2 * math.pi, pairing="latest", detect_flips=False, body_gate=math.inf)
+        return cls(
+            max_rotation=2 * math.pi, pairing="latest", detect_flips=False, body_gate=math.inf, body_residual=math.inf
+        )
 
     @classmethod
     def lab_default(cls) -> AlignerConfig:

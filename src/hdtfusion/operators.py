@@ -177,7 +177,19 @@ class CellAligner:
             fits, Qb, skip, flipped, cols = al._fit_set(P, Q)
             est = al.buffer.estimate
             costs, beyond, mirrored = body_costs(
-                fits, 0, B, cols, P, Qb, al.fitter.mirror, est, al.gate.width, skip, flipped, trusted(al.buffer)
+                fits,
+                0,
+                B,
+                cols,
+                P,
+                Qb,
+                al.fitter.mirror,
+                est,
+                al.gate.width,
+                skip,
+                flipped,
+                trusted(al.buffer),
+                self.config.body_residual,
             )
             live.append((name, al, fits, cols, flipped, costs, beyond, mirrored, skew))
         all_costs = [x[5] for x in live]
