@@ -391,11 +391,13 @@ def test_a_cell_of_one_suit_is_the_streaming_aligner(seed):
 
 def test_two_operators_each_get_their_own_body_and_twin():
     """Two operators with suits and a bystander in one camera, bodies in random order with the
-    tracker's ids: no body is given to the wrong suit, each suit's estimate equals its run alone
-    (within 1 cm, 10 s after the first body it could tell apart), and the bodies given to none are
-    counted as bystanders."""
+    tracker's ids: no body is given to the wrong suit, the steps refused while the two could not
+    be told apart all lie in the first 20 s, each suit's estimate equals its run alone within
+    1 cm from 60 s on (once the frames of the refused start have left its buffer), and the bodies
+    given to none are counted as bystanders."""
     a = simulate(ScenarioConfig(duration_s=120.0, seed=1, bystanders=1))
-    b = simulate(ScenarioConfig(duration_s=120.0, seed=2, outage_s=0.0))
+    # operator b does another task meanwhile (half a cycle ahead in the line's schedule)
+    b = simulate(ScenarioConfig(duration_s=120.0, seed=2, outage_s=0.0, operators=2, worker=1))
     shift = np.array([0.0, 0.0, 1.5])  # operator b works 1.5 m deeper in the camera's view
     rng = np.random.default_rng(3)
     sets, truth = [], []
@@ -420,10 +422,11 @@ def test_two_operators_each_get_their_own_body_and_twin():
         own = [[hf.Skeleton(f[0].ids, f[0].positions + shifted, f[0].stamp, f[0].frame_id, f[0].confidences)]
                for f in own]  # fmt: skip
         alone = {st.stamp: st for st in _stream(hf.AlignerConfig(), own, moving[name])}
-        first = next(st.stamp for st in steps[name] if st.transform is not None)
-        assert first - session.markerless_stamps[0] < 20.0, name  # refused while the two cannot be told apart
-        got = [st for st in steps[name] if st.stamp in alone and st.stamp > first + 10.0]
-        assert len(got) > 2500
+        t0 = session.markerless_stamps[0]
+        refused = [st.stamp - t0 for st in steps[name] if st.skipped == AMBIGUOUS]
+        assert max(refused, default=0.0) < 20.0, name  # refused while the two cannot be told apart
+        got = [st for st in steps[name] if st.stamp in alone and st.stamp > t0 + 60.0]
+        assert len(got) > 1500
         d = [np.linalg.norm(st.transform.translation - alone[st.stamp].transform.translation) for st in got]
         assert max(d) < 0.01, name
         wrong = [st for st, who in zip(steps[name], truth) if st.body >= 0 and who[st.body] != name]

@@ -36,6 +36,7 @@ _RANGES = (
     ("body_gate_rate", 0.0, math.inf, False),
     ("body_margin", 0.0, math.inf, False),
     ("body_residual", 0.0, math.inf, True),
+    ("suit_margin", 0.0, math.inf, False),
 )
 
 #: The fields a reference node's ``marker_ids.yaml`` may set beside its marker entries.
@@ -54,6 +55,7 @@ _REFERENCE_LAYOUT_KEYS = frozenset(
         "body_gate_rate",
         "body_margin",
         "body_residual",
+        "suit_margin",
         "reference",
         "moving",
     }
@@ -227,6 +229,12 @@ class AlignerConfig:
         Kinect/Xsens take, flipped frames included) does not have the suit's pose and is never
         taken. ``body_gate=inf`` and ``body_residual=inf`` take any body (the reference node's
         behaviour).
+    suit_margin : float
+        With several suits (:class:`~hdtfusion.CellAligner`): a suit whose estimate cannot yet say
+        where it is takes a body only when every other suit's fit of that body has a residual at
+        least ``suit_margin`` metres larger (default 0.02): the body's pose is this suit's and no
+        other's. The two fits share the body's noise, so a smaller margin than ``body_margin``
+        (which compares two bodies, each with its own noise) tells them apart.
     """
 
     reference: str = "kinect"
@@ -246,6 +254,7 @@ class AlignerConfig:
     body_gate_rate: float = 0.02
     body_margin: float = 0.05
     body_residual: float = 0.2
+    suit_margin: float = 0.02
 
     def __post_init__(self) -> None:
         """Check every field (see :class:`AlignerConfig`)."""

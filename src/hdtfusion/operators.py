@@ -9,10 +9,14 @@ assignment minimises the total cost over the pairs with a finite cost (the Hunga
 :func:`scipy.optimize.linear_sum_assignment`). Each suit then decides as a lone suit does, among
 its assigned body and the bodies no other suit was given: the assigned body is the cheapest of
 those (the assignment is optimal), and it is taken only when every other of those costs
-``body_margin`` more, and when swapping it with any other suit's body would cost at least
-``body_margin`` more in total (:math:`c_{nm'} + c_{n'm} - c_{nm} - c_{n'm'}`): two operators in
-one pose, before their estimates exist, are refused as "bodies too close to tell apart". With
-one suit the rule is :func:`hdtfusion.association.pick` itself. A body
+``body_margin`` more, and when every other suit's cost for that body is at least ``body_margin``
+more too (:math:`c_{n'm} \ge c_{nm} + \text{margin}`): the body must be clearly this suit's
+and no other's. That second test is the one that holds identity before the estimates exist.
+Two people in similar working postures fit either suit with about the same residual
+(:math:`c_{nm'}` against :math:`c_{nm}`: a few centimetres either way), but one body against
+two suits is told apart far better: the suit that is not its wearer's has a different pose. A
+body both suits could claim is refused as "bodies too close to tell apart". With one suit the
+rule is :func:`hdtfusion.association.pick` itself. A body
 given to no suit is a bystander (:attr:`CellAligner.bystanders` counts them).
 """
 
@@ -169,6 +173,7 @@ class CellAligner:
         P = first._points(bodies)  # one configuration: the same reference rows for every suit
         steps: dict[str, AlignmentStep] = {}
         live: list[tuple[str, SkeletonAligner, Any, list, np.ndarray, list[float], bool, int, float]] = []
+        poses: list[list[float]] = []  # each suit's fit residual of each body (inf: not fitted)
         for name, al in self.aligners.items():
             Q, skew = interpolate_moving(al._mov_stamps, al._mov_points, stamp, self.config.max_skew)
             if Q is None:
@@ -192,13 +197,18 @@ class CellAligner:
                 self.config.body_residual,
             )
             live.append((name, al, fits, cols, flipped, costs, beyond, mirrored, skew))
-        all_costs = [x[5] for x in live]
+            poses.append([r if k < 0 else math.inf for r, k in zip(cols[7], skip.tolist())])
+        sure = [trusted(x[1].buffer) for x in live]
+        claimed = [any(sure[n] and x[5][j] < math.inf for n, x in enumerate(live)) for j in range(B)]
+        # a body a trusted estimate puts where its suit is can be no other suit's
+        all_costs = [x[5] if sure[n] else [math.inf if claimed[j] else c for j, c in enumerate(x[5])]
+                     for n, x in enumerate(live)]  # fmt: skip
         owner = self._assign(all_costs, B)
-        torn = self._swappable(all_costs, owner, self.config.body_margin)
+        torn = self._contested(all_costs, poses, sure, owner, self.config.body_margin, self.config.suit_margin)
         taken = 0
         for n, (name, al, fits, cols, flipped, costs, beyond, mirrored, skew) in enumerate(live):
-            free = [c if owner[j] in (-1, n) else math.inf for j, c in enumerate(costs)]
-            lost = any(f != c for f, c in zip(free, costs))  # a candidate went to another suit
+            free = [c if owner[j] in (-1, n) else math.inf for j, c in enumerate(all_costs[n])]
+            lost = any(f != c for f, c in zip(free, costs))  # a candidate is another suit's
             k, code = decide(free, 0, self.config.body_margin, beyond or lost, mirrored, int(fits.skip[0]))
             if n in torn and code < 0:
                 k, code = 0, _AMBIGUOUS
@@ -208,20 +218,24 @@ class CellAligner:
         return self._emit(steps)
 
     @staticmethod
-    def _swappable(costs: list[list[float]], owner: list[int], margin: float) -> set[int]:
-        r"""Return the suits whose bodies could be swapped with another suit's for less than ``margin``.
+    def _contested(
+        costs: list[list[float]], poses: list[list[float]], sure: list[bool], owner: list[int], margin: float,
+        suit_margin: float,
+    ) -> set[int]:  # fmt: skip
+        r"""Return the suits whose body another suit could claim.
 
-        For suits :math:`n \ne n'` given bodies :math:`m, m'`: the swap costs
-        :math:`c_{nm'} + c_{n'm} - c_{nm} - c_{n'm'}`; below the margin neither suit can tell.
+        Suit :math:`n` given body :math:`m` keeps it only when, for every other suit :math:`n'`,
+        :math:`c_{n'm} \ge c_{nm} + \text{body\_margin}` (costs; a suit whose estimate says where
+        it is), or :math:`r_{n'm} \ge r_{nm} + \text{suit\_margin}` (fit residuals; a suit
+        without one, which only the pose can guide): the body must be clearly this suit's.
         """
-        given = {n: m for m, n in enumerate(owner) if n >= 0}
         torn: set[int] = set()
-        items = sorted(given.items())
-        for i, (n, m) in enumerate(items):
-            for n2, m2 in items[i + 1 :]:
-                swap = costs[n][m2] + costs[n2][m] - costs[n][m] - costs[n2][m2]
-                if swap < margin:
-                    torn.update((n, n2))
+        for m, n in enumerate(owner):
+            if n < 0:
+                continue
+            by, least = (costs, margin) if sure[n] else (poses, suit_margin)
+            if any(row[m] < by[n][m] + least for k, row in enumerate(by) if k != n):
+                torn.add(n)
         return torn
 
     @staticmethod

@@ -167,14 +167,15 @@ def _frame_counts(session: SimulatedSession, result: SequenceAlignment) -> dict[
 
 
 def association_metrics(session: SimulatedSession, result: SequenceAlignment, config: Any = None) -> dict[str, Any]:
-    """Return which body each step took against the truth: the operator's, a bystander's, none.
+    """Return which body each step took against the truth: the operator's, another's, none.
 
     Parameters
     ----------
     session : SimulatedSession
-        The simulated session (with or without bystanders).
+        The simulated session (with or without bystanders and co-workers), as its operator sees
+        it (:meth:`~hdtfusion.app.sim.SimulatedSession.operator`).
     result : SequenceAlignment
-        Its alignment (one step per markerless frame that holds a body).
+        The alignment of that operator's suit (one step per markerless frame that holds a body).
     config : AlignerConfig, optional
         The configuration ``result`` was aligned with (default ``AlignerConfig()``).
 
@@ -182,12 +183,12 @@ def association_metrics(session: SimulatedSession, result: SequenceAlignment, co
     -------
     dict
         ``operator_frames`` (steps whose frame holds the operator's body), ``operator_taken_share``
-        (of the steps at which the same session without its bystanders takes the operator's body,
-        the share at which this alignment took it too),
-        ``wrong_body_frames`` (steps that took a bystander's body: the target is 0),
-        ``bystander_frames`` (steps with a bystander in view), ``bystander_taken`` (the same
-        as ``wrong_body_frames`` with one operator), ``bystanders_seen`` (body ids the bystanders
-        had), and the steps refused as too close to tell apart and as nobody where the suit is.
+        (of the steps at which the operator alone in the cell is taken, the share at which this
+        alignment took the operator's body too), ``wrong_body_frames`` (steps that took anyone
+        else's body: the target is 0), ``bystander_frames`` (steps with a bystander in view),
+        ``bystander_taken`` (steps that took a bystander's body), ``co_worker_taken`` (steps that
+        took another operator's), ``bystanders_seen`` (body ids the bystanders had), and the steps
+        refused as too close to tell apart and as nobody where the suit is.
     """
     import dataclasses
 
@@ -195,29 +196,30 @@ def association_metrics(session: SimulatedSession, result: SequenceAlignment, co
 
     rows = session.reference_rows()
     starts = rows.starts
-    ends = np.append(starts[1:], rows.frame.size)
     taken = np.where(result.body >= 0, starts + result.body, -1)
-    who = np.where(taken >= 0, rows.who[np.maximum(taken, 0)], -1)
+    who = np.where(taken >= 0, rows.who[np.maximum(taken, 0)], 0)
+    has = taken >= 0
     op_row = np.add.reduceat((rows.who == 0).astype(np.int64), starts) > 0 if starts.size else starts.astype(bool)
-    by_row = (ends - starts) > op_row
+    by_row = np.add.reduceat((rows.who > 0).astype(np.int64), starts) > 0 if starts.size else starts.astype(bool)
     code = result.skip_code
     fair = op_row & (code < 0)
-    if session.bystander_ids is not None:  # the steps at which the operator alone is taken
+    if session.bystander_ids is not None or session.co_workers:  # the steps at which the operator alone is taken
         alone = dataclasses.replace(
-            session, bystander_ids=None, bystander_positions=None, bystander_confidences=None
+            session, bystander_ids=None, bystander_positions=None, bystander_confidences=None, co_workers=()
         ).align(config)
         at = np.searchsorted(result.stamps, alone.stamps[alone.aligned])
         fair = np.zeros(len(result), dtype=bool)
         fair[at] = True
-    wrong = int((who > 0).sum())
     ids = session.bystander_ids
     return {
-        "bystanders": int(session.config.bystanders),
+        "bystanders": 0 if ids is None else int(ids.shape[1]),
+        "operators": 1 + len(session.co_workers),
         "operator_frames": int(op_row.sum()),
-        "operator_taken_share": float(np.mean(who[fair] == 0)) if fair.any() else math.nan,
-        "wrong_body_frames": wrong,
+        "operator_taken_share": float(np.mean(has[fair] & (who[fair] == 0))) if fair.any() else math.nan,
+        "wrong_body_frames": int((has & (who != 0)).sum()),
         "bystander_frames": int(by_row.sum()),
-        "bystander_taken": wrong,
+        "bystander_taken": int((has & (who > 0)).sum()),
+        "co_worker_taken": int((has & (who < 0)).sum()),
         "bystanders_seen": int(np.unique(ids[ids >= 0]).size) if ids is not None else 0,
         "refused_too_close": int((code == SKIP_REASONS.index(SKIP_AMBIGUOUS)).sum()),
         "refused_nobody_there": int((code == SKIP_REASONS.index(SKIP_NOT_THERE)).sum()),
@@ -269,8 +271,8 @@ def _alignment_targets(metrics: dict[str, Any]) -> dict[str, bool]:
 
 
 def _association_targets(a: dict[str, Any]) -> dict[str, bool]:
-    """Return the association's targets (with bystanders in the scenario; none without)."""
-    if not a["bystanders"]:
+    """Return the association's targets (with bystanders or co-workers in the scenario; none without)."""
+    if not a["bystanders"] and a.get("operators", 1) == 1:
         return {}
     return {
         "operator_taken_share_ge_0.999": bool(a["operator_taken_share"] >= 0.999),

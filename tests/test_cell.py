@@ -1,0 +1,55 @@
+"""Several operators in one cell: each suit takes its own body, none takes another's.
+
+The simulated cell (``ScenarioConfig(operators=2)``) and the rules the cell adds to the
+association: a body a trusted estimate holds is no other suit's, and a suit without one takes a
+body only when its pose is clearly that suit's.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hdtfusion.app.demo import demo_aligner_config
+from hdtfusion.app.evaluation import association_metrics
+from hdtfusion.app.sim import ScenarioConfig, simulate
+
+
+@pytest.fixture(scope="module")
+def cell():
+    s = simulate(ScenarioConfig(duration_s=240.0, seed=4, operators=2, bystanders=1))
+    return s, s.align_cell(demo_aligner_config())
+
+
+def test_each_suit_of_the_cell_takes_its_own_body_only(cell):
+    s, results = cell
+    for k, result in enumerate(results):
+        a = association_metrics(s.operator(k), result, demo_aligner_config())
+        assert a["wrong_body_frames"] == 0 and a["bystander_taken"] == 0 and a["co_worker_taken"] == 0, k
+        assert a["operator_taken_share"] > 0.99, k
+        assert a["bystander_frames"] > 100 and a["operators"] == 2
+
+
+def test_each_suit_of_the_cell_follows_its_own_drift(cell):
+    """Each suit's own estimate puts its pelvis where its operator is (the truth in the camera's frame)."""
+    s, results = cell
+    for k, result in enumerate(results):
+        view = s.operator(k)
+        R, t = result.transform_at(view.inertial_stamps)
+        aligned = np.einsum("tij,tj->ti", R, view.inertial_positions[:, 0]) + t
+        truth = view.T_world_camera.inverse().apply(view.truth_inertial_world[:, 0])
+        later = view.inertial_stamps - view.inertial_stamps[0] > 30.0
+        err = np.linalg.norm(aligned[later] - truth[later], axis=1)
+        assert np.nanpercentile(err, 95) < 0.1 and not np.isnan(err).any(), k
+
+
+def test_a_suit_whose_operator_is_out_of_view_takes_no_one_elses_body():
+    """The second operator is never seen: their suit has no estimate, so only pose could decide,
+    and the first operator's body, held by the first suit's trusted estimate, is not theirs to take."""
+    s = simulate(ScenarioConfig(duration_s=120.0, seed=5, operators=2))
+    (co,) = s.co_workers
+    unseen = dataclasses.replace(co, markerless_has_body=np.zeros_like(co.markerless_has_body))
+    s = dataclasses.replace(s, co_workers=(unseen,))
+    first, second = s.align_cell(demo_aligner_config())
+    assert (second.body < 0).all() and np.isnan(second.translation).all()  # no estimate at all
+    assert first.aligned.mean() > 0.9
