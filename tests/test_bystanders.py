@@ -1,6 +1,7 @@
 """The simulated cell with bystanders: `hdtfusion demo --scenario bystanders=N` and its recording."""
 
 import numpy as np
+import pytest
 
 from hdtfusion.app.sim import ScenarioConfig, simulate
 from tests.test_association import _tf
@@ -42,3 +43,48 @@ def test_a_simulated_recording_with_bystanders_aligns_as_without(tmp_path):
         tf[n] = _tf(tmp_path / f"{n}_aligned.mcap")
     assert np.array_equal(tf[0][0], tf[1][0]) and tf[0][0].size > 2000
     assert np.linalg.norm(tf[0][1] - tf[1][1], axis=1).max() < 0.01
+
+
+def test_the_demo_of_two_operators_and_a_bystander_gives_each_their_twin(tmp_path):
+    """`hdtfusion demo --scenario operators=2 --scenario bystanders=1`: each operator's suit takes
+    their own body only, each gets the full evaluation, and the report shows them side by side."""
+    from hdtfusion.app.cli import main
+
+    out = tmp_path / "cell"
+    args = ["demo", "--duration", "240", "--seed", "2", "--scenario", "operators=2", "--scenario", "bystanders=1"]
+    assert main([*args, "--out", str(out), "--no-plots", "--json"]) == 0
+    import json
+
+    m = json.loads((out / "metrics.json").read_text())
+    ops = m["operators"]
+    assert [o["operator"] for o in ops] == [1, 2]
+    for o in ops:
+        a = o["association"]
+        assert a["wrong_body_frames"] == 0 and a["bystander_taken"] == 0 and a["co_worker_taken"] == 0
+        assert a["operator_taken_share"] >= 0.99 and a["operators"] == 2 and a["bystanders"] == 1
+        assert o["station_accuracy_fused"] > 0.95 and o["aligned_pelvis_p95_m"] < 0.1
+    assert m["targets"]["operator 2: wrong_body_frames_eq_0"] and m["targets"]["wrong_body_frames_eq_0"]
+    assert ops[0]["r_peak_f1"] > 0.99 and ops[1]["r_peak_f1"] > 0.99
+    report = (out / "report.md").read_text()
+    assert "## 2 operators, each with a suit" in report and "operator 2: a bystander" not in report
+    assert "- met: operator 2: " in report
+
+
+@pytest.mark.slow
+def test_half_an_hour_of_two_operators_meets_the_cells_targets(tmp_path):
+    """Half an hour (three cycles) of two operators and a bystander: for both operators the
+    association's targets (own body >= 99.9 % of the steps it can be taken at, no wrong body in a
+    fit, no bystander taken) and the alignment's and zones' targets are met. (The hour-long run,
+    which meets every target, is quoted in docs/operators.md.)"""
+    import json
+
+    from hdtfusion.app.cli import main
+
+    out = tmp_path / "cell"
+    assert main(["demo", "--duration", "1920", "--scenario", "operators=2", "--scenario", "bystanders=1",
+                 "--out", str(out), "--no-plots", "--json"]) == 0  # fmt: skip
+    m = json.loads((out / "metrics.json").read_text())
+    wanted = ["operator_taken_share_ge_0.999", "wrong_body_frames_eq_0", "bystander_taken_eq_0",
+              "aligned_pelvis_p95_le_0.05m", "station_accuracy_fused_ge_0.99", "r_peak_f1_ge_0.995"]  # fmt: skip
+    for prefix in ("", "operator 2: "):
+        assert all(m["targets"][prefix + k] for k in wanted), prefix

@@ -209,8 +209,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--scenario",
         action="append",
         metavar="KEY=VALUE",
-        help="set a simulator parameter, e.g. --scenario drift_translation_mm_s=3 (repeatable; "
-        "see hdtfusion.app.sim.ScenarioConfig for all)",
+        help="set a simulator parameter, e.g. --scenario drift_translation_mm_s=3, --scenario bystanders=2 "
+        "(people without a suit crossing the cell), --scenario operators=2 (a second operator with a suit; "
+        "each operator is evaluated), --scenario cameras=2 (repeatable; see hdtfusion.app.sim.ScenarioConfig "
+        "for all)",
     )
     demo.add_argument(
         "--force", action="store_true", help="replace an existing --out folder and --mcap file (once complete)"

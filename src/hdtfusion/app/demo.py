@@ -135,25 +135,58 @@ def run_demo(
     with stage(f"simulating {scenario.duration_s:.0f} s (seed {scenario.seed})", enabled=progress):
         session = simulate(scenario)
     hb = session.markerless_has_body
-    with stage(
-        f"aligning {int(hb.sum()):,} markerless with {session.inertial_stamps.size:,} inertial frames", enabled=progress
-    ):
+    n_ops = 1 + len(session.co_workers)
+    what = f"{int(hb.sum()):,} markerless" if n_ops == 1 else f"every body of {n_ops} operators' camera frames"
+    with stage(f"aligning {what} with {session.inertial_stamps.size:,} inertial frames", enabled=progress):
         t0 = time.perf_counter()
-        result = session.align(config)
-        pairs_per_s = len(result) / (time.perf_counter() - t0)
+        results = [session.align(config)] if n_ops == 1 else session.align_cell(config)
+        pairs_per_s = sum(len(r) for r in results) / (time.perf_counter() - t0)
+    result = results[0]
     latency = measure_latency(session, config, seconds=min(60.0, scenario.duration_s), progress=progress)
-    with stage("evaluating against ground truth", enabled=progress):
-        metrics, series = evaluate_session(session, result, latency, pairs_per_s, config)
+    cell = workcell or demo_workcell()
+    metrics, series = _evaluate_operator(session, result, latency, pairs_per_s, config, cell, progress)
     if session.second_camera_positions is not None:
         with stage("a second camera: calibrated from the session, aligned with the first", enabled=progress):
             metrics["cameras"] = camera_metrics(session, result, config)
+    if n_ops > 1:
+        metrics["operators"] = [_operator_summary(1, metrics)]
+        for k in range(1, n_ops):
+            with stage(f"operator {k + 1}: the same evaluation", enabled=progress):
+                mk, _ = _evaluate_operator(
+                    session.operator(k), results[k], latency, pairs_per_s, config, cell, progress=False
+                )
+            metrics["operators"].append(_operator_summary(k + 1, mk))
+            metrics["targets"].update({f"operator {k + 1}: {key}": ok for key, ok in mk["targets"].items()})
+    figures = []
+    if plots:
+        with stage("drawing figures", enabled=progress):
+            figures = write_figures(session, series, metrics, latency, out)
+    total = time.perf_counter() - t_start
+    metrics["timing"]["total_s"] = total
+    if scenario.duration_s >= ScenarioConfig.duration_s and n_ops == 1:  # the 60 s target: the default run
+        metrics["targets"]["runtime_le_60s"] = bool(total <= 60.0)
+    cfg_text = (
+        f"weight {config.weight}, max_rotation {config.max_rotation:.4f} rad, pairing {config.pairing}, "
+        f"min_confidence {config.min_confidence}, flip detection {'on' if config.detect_flips else 'off'}"
+    )
+    write_metrics(metrics, out / "metrics.json")
+    write_report(metrics, figures, out, cfg_text)
+    return DemoRun(metrics, session, result, out)
+
+
+def _evaluate_operator(
+    session: SimulatedSession, result: SequenceAlignment, latency: np.ndarray, pairs_per_s: float,
+    config: AlignerConfig, cell: Workcell, progress: bool,
+) -> tuple[dict, dict]:  # fmt: skip
+    """Return one operator's metrics and series: alignment, ergonomics, workcell, physiology, targets."""
+    with stage("evaluating against ground truth", enabled=progress):
+        metrics, series = evaluate_session(session, result, latency, pairs_per_s, config)
     with stage("scoring ergonomics (RULA, REBA) against ground truth", enabled=progress):
         ergo, ergo_series = evaluate_ergonomics(session, series)
         series.update(ergo_series)
         metrics["ergonomics"] = ergo
         metrics["targets"].update(_ergonomics_targets(ergo))
     with stage("locating the worker in the workcell's zones", enabled=progress):
-        cell = workcell or demo_workcell()
         wc, wc_series = evaluate_workcell(session, series, cell)
         series.update(wc_series)
         series["workcell"] = cell
@@ -165,21 +198,25 @@ def run_demo(
             series["physiology"] = phys_series
             metrics["physiology"] = phys
             metrics["targets"].update(_physiology_targets(phys))
-    figures = []
-    if plots:
-        with stage("drawing figures", enabled=progress):
-            figures = write_figures(session, series, metrics, latency, out)
-    total = time.perf_counter() - t_start
-    metrics["timing"]["total_s"] = total
-    if scenario.duration_s >= ScenarioConfig.duration_s:  # the 60 s target is for the default run
-        metrics["targets"]["runtime_le_60s"] = bool(total <= 60.0)
-    cfg_text = (
-        f"weight {config.weight}, max_rotation {config.max_rotation:.4f} rad, pairing {config.pairing}, "
-        f"min_confidence {config.min_confidence}, flip detection {'on' if config.detect_flips else 'off'}"
-    )
-    write_metrics(metrics, out / "metrics.json")
-    write_report(metrics, figures, out, cfg_text)
-    return DemoRun(metrics, session, result, out)
+    return metrics, series
+
+
+def _operator_summary(number: int, m: dict) -> dict:
+    """Return one operator's headline figures for ``metrics.json`` section ``operators``."""
+    out = {
+        "operator": number,
+        "association": m["association"],
+        "aligned_pelvis_p95_m": m["error_m"]["aligned_pelvis"]["p95"],
+        "aligned_pelvis_occluded_p95_m": m["error_m"]["aligned_pelvis_occluded"]["p95"],
+        "station_accuracy_fused": m["workcell"]["station_accuracy_fused"],
+        "rula_agreement_fused": m["ergonomics"]["rula_agreement_fused"],
+        "targets_met": sum(bool(v) for v in m["targets"].values()),
+        "targets": len(m["targets"]),
+    }
+    if "physiology" in m:
+        out["r_peak_f1"] = m["physiology"]["r_peak_f1"]
+        out["rmssd_error_pct"] = m["physiology"]["rmssd_error_pct"]
+    return out
 
 
 def _ergonomics_targets(ergo: dict) -> dict[str, bool]:

@@ -409,6 +409,7 @@ def write_report(metrics: dict, figures: list[Path], out: Path, config_text: str
         "were flipped.",
         "",
         *_association_lines(m.get("association")),
+        *_operator_lines(m.get("operators")),
         *_camera_lines(m.get("cameras")),
         "## Errors against ground truth",
         "",
@@ -480,7 +481,9 @@ def _target_lines(m: dict) -> list[str]:
     if m["scenario"]["duration_s"] < 3840 or m["scenario"]["seed"] != 0:
         lines += ["The targets are set for the default run (seed 0, 3840 s); this run is not that one.", ""]
     for key, ok in m["targets"].items():
-        lines.append(f"- {'met' if ok else '**NOT MET**'}: {TARGET_TEXT.get(key, key)}")
+        who, _, bare = key.rpartition(": ")
+        text = TARGET_TEXT.get(bare, bare)
+        lines.append(f"- {'met' if ok else '**NOT MET**'}: {f'{who}: ' if who else ''}{text}")
     missed = [k for k, ok in m["targets"].items() if not ok]
     if missed:
         lines += ["", f"**{len(missed)} target(s) not met** on this run; the numbers above are as measured."]
@@ -608,14 +611,41 @@ def _association_lines(a: dict | None) -> list[str]:
     """Return the report's paragraph on the bystanders (none without them)."""
     if not a or not a["bystanders"]:
         return []
+    others = a.get("co_worker_taken", 0)
     return [
         f"People in view: {a['bystanders']} bystander(s) without a suit crossed the cell, in view at "
         f"{a['bystander_frames']:,} steps under {a['bystanders_seen']:,} body ids. The suit's body was taken "
         f"at {100 * a['operator_taken_share']:.2f} % of the steps it could be; a bystander's body entered a fit "
-        f"at {a['wrong_body_frames']:,} steps. Refused: {a['refused_nobody_there']:,} steps with nobody where "
-        f"the suit is, {a['refused_too_close']:,} with bodies too close to tell apart (docs/operators.md).",
+        f"at {a['bystander_taken']:,} steps, a co-worker's at {others:,}. Refused: "
+        f"{a['refused_nobody_there']:,} steps with nobody where the suit is, {a['refused_too_close']:,} with "
+        "bodies too close to tell apart (docs/operators.md).",
         "",
     ]
+
+
+def _operator_lines(ops: list | None) -> list[str]:
+    """Return the report's table of the operators of the cell (none with one operator)."""
+    if not ops:
+        return []
+    lines = [
+        f"## {len(ops)} operators, each with a suit",
+        "",
+        "Every suit aligned with `hf.CellAligner`: the bodies of each camera frame shared out one to one "
+        "(docs/operators.md). The figures above are operator 1's; each operator's own:",
+        "",
+        "| operator | own body taken | wrong body in a fit | bystander taken | aligned pelvis p95 (m) "
+        "| in the true zone | RULA agreement | R-peak F1 | targets met |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for o in ops:
+        a = o["association"]
+        f1 = f"{o['r_peak_f1']:.4f}" if "r_peak_f1" in o else "-"
+        lines.append(
+            f"| {o['operator']} | {100 * a['operator_taken_share']:.2f} % | {a['wrong_body_frames']:,} "
+            f"| {a['bystander_taken']:,} | {o['aligned_pelvis_p95_m']:.3f} | {100 * o['station_accuracy_fused']:.2f} % "
+            f"| {100 * o['rula_agreement_fused']:.1f} % | {f1} | {o['targets_met']} of {o['targets']} |"
+        )
+    return [*lines, ""]
 
 
 def _camera_lines(c: dict | None) -> list[str]:
