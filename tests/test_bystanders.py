@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+import hdtfusion as hf
 from hdtfusion.app.sim import ScenarioConfig, simulate
 from tests.test_association import _tf
 
@@ -88,3 +89,42 @@ def test_half_an_hour_of_two_operators_meets_the_cells_targets(tmp_path):
               "aligned_pelvis_p95_le_0.05m", "station_accuracy_fused_ge_0.99", "r_peak_f1_ge_0.995"]  # fmt: skip
     for prefix in ("", "operator 2: "):
         assert all(m["targets"][prefix + k] for k in wanted), prefix
+
+
+def test_align_of_a_cell_recording_gives_every_suit_its_own_tf(tmp_path, capsys):
+    """A recording of two operators with suits and a bystander: `hdtfusion align` takes every
+    inertial topic, writes one /tf transform per suit (world <- xsens, world <- xsens2) equal to
+    CellAligner's streamed steps, each suit's outputs under its name, and --force replaces all of
+    them; naming the suits with --moving-topic gives the same."""
+    from hdtfusion.adapters.mcap_io import topics
+    from hdtfusion.adapters.mcap_io.reader import iter_transforms
+
+    from hdtfusion.app.align_job import suit_topics
+    from hdtfusion.app.cli import main
+    from hdtfusion.app.sim.record import operator_topics, write_session
+
+    s = simulate(ScenarioConfig(duration_s=90.0, seed=4, operators=2, bystanders=1))
+    rec = tmp_path / "cell.mcap"
+    write_session(rec, s, progress=False, markers=False)
+    (tmp_path / "lab.yaml").write_text("min_confidence: 2\n")
+    out = tmp_path / "aligned.mcap"
+    common = ["--config", str(tmp_path / "lab.yaml"), "-q"]
+    assert main(["align", str(rec), "-o", str(out), *common]) == 0
+    assert "2 suits in one cell" in capsys.readouterr().out
+    tf: dict = {}
+    for stamp, parent, child, T, _ in iter_transforms(out, ("/tf",)):
+        tf.setdefault((parent, child), []).append((stamp, T.translation))
+    assert set(tf) == {("world", "xsens"), ("world", "xsens2")}
+    cfg = hf.AlignerConfig(min_confidence=2)  # what --config lab.yaml gives
+    for k, result in enumerate(s.align_cell(cfg)):
+        ok = result.aligned
+        world = s.T_world_camera.apply(result.translation[ok])  # T_world_cam @ T_cam_suit, translation
+        got = np.array([t for _, t in tf[("world", "xsens" if k == 0 else "xsens2")]])
+        assert got.shape == world.shape and np.abs(got - world).max() < 1e-6, k  # (the messages' float rounding)
+    held = {t.topic for t in topics(out, time_ranges=False)}
+    assert set(suit_topics(operator_topics(2)["inertial"])) <= held and "/polar_h10_2/ecg" in held
+    again = tmp_path / "again.mcap"
+    names = ["--moving-topic", "/xsens/skeleton", "--moving-topic", "/xsens2/skeleton"]
+    assert main(["align", str(out), "-o", str(again), *common, *names, "--force"]) == 0
+    tf2 = [(p, c) for _, p, c, _, _ in iter_transforms(again, ("/tf",))]
+    assert len(tf2) == sum(len(v) for v in tf.values())  # the earlier run's transforms replaced, not stacked

@@ -638,6 +638,21 @@ def guess_skeleton_topics(path, reference: str | None = None, moving: str | None
     (Azure Kinect ids 0-31 vs Xsens MVN 1-23). Raises :class:`RecordingError` listing the
     candidates when the guess is ambiguous.
     """
+    ref, movs = guess_cell_topics(path, reference, None if moving is None else [moving])
+    if len(movs) > 1:
+        raise RecordingError(
+            f"{path}: cannot tell which skeleton topics to align (inertial candidates {movs}); "
+            "name the reference and the moving topic"
+        )
+    return ref, movs[0]
+
+
+def guess_cell_topics(path, reference: str | None = None, moving: list[str] | None = None) -> tuple[str, list[str]]:
+    """Return the reference skeleton topic and every suit's (inertial) skeleton topic of a recording.
+
+    As :func:`guess_skeleton_topics`, but a recording with several inertial skeleton topics gives
+    them all (one per operator's suit, in topic order) unless ``moving`` names them.
+    """
     every = topics(path, time_ranges=False)
     infos = [t for t in every if t.understood == "skeleton" and not t.topic.startswith(OUTPUT_PREFIX) and t.count > 0]
     if not infos:  # say what is needed, and what the file has instead
@@ -647,30 +662,33 @@ def guess_skeleton_topics(path, reference: str | None = None, moving: str | None
             f"({', '.join(t for t, k in UNDERSTOOD.items() if k == 'skeleton')}); the file has {held}"
         )
     names = [t.topic for t in infos]
-    for given, role in ((reference, "reference"), (moving, "moving")):
-        if given is not None and given not in names:
-            raise RecordingError(f"{path}: no skeleton topic {given!r} for the {role} stream; skeleton topics: {names}")
+    given = [reference, *(moving or [])]
+    for topic, role in zip(given, ["reference", *["moving"] * len(moving or [])]):
+        if topic is not None and topic not in names:
+            raise RecordingError(f"{path}: no skeleton topic {topic!r} for the {role} stream; skeleton topics: {names}")
+    if moving is not None and len(set(moving)) != len(moving):
+        raise RecordingError(f"{path}: a moving topic is named twice: {moving}")
     if reference and moving:
-        return reference, moving
+        return reference, list(moving)
     kinds: dict[str, list[str]] = {"kinect": [], "xsens": []}
     # Prefer skeleton messages over visualization markers of the same body.
     typed = {t.topic: t.type for t in infos}
     if any("MarkerArray" not in typed[t] for t in names):
-        names = [t for t in names if "MarkerArray" not in typed[t] or t in (reference, moving)]
-    todo = [t for t in names if t not in (reference, moving)]
+        names = [t for t in names if "MarkerArray" not in typed[t] or t in given]
+    todo = [t for t in names if t not in given]
     first = first_skeletons(path, todo)
     for t in todo:
         kind = system_of(first[t]) if t in first else None
         if kind in kinds:
             kinds[kind].append(t)
     ref = reference or (kinds["kinect"][0] if len(kinds["kinect"]) == 1 else None)
-    mov = moving or (kinds["xsens"][0] if len(kinds["xsens"]) == 1 else None)
-    if ref is None or mov is None:
+    movs = list(moving) if moving else sorted(kinds["xsens"])
+    if ref is None or not movs:
         raise RecordingError(
             f"{path}: cannot tell which skeleton topics to align (markerless candidates {kinds['kinect']}, "
             f"inertial candidates {kinds['xsens']}); name the reference and the moving topic"
         )
-    return ref, mov
+    return ref, movs
 
 
 def first_skeletons(path, wanted: list[str]) -> dict[str, hf.Skeleton]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,35 @@ __all__ = ["ALIGNMENT_TOPICS", "AlignSummary", "align_recording"]
 
 #: The topics an alignment writes (with its ``/tf`` transforms); ``--force`` replaces these only.
 ALIGNMENT_TOPICS = ("/hdtfusion/alignment", "/hdtfusion/aligned_skeleton", "/hdtfusion/aligned_markers")
+
+
+def suit_topics(moving_topic: str) -> tuple[str, str, str]:
+    """Return the output topics of one suit of several: :data:`ALIGNMENT_TOPICS` under the suit's name.
+
+    ``/xsens2/skeleton`` gives ``/hdtfusion/xsens2/alignment``, ``.../aligned_skeleton`` and
+    ``.../aligned_markers`` (the topic's words but its last one, for a topic of several).
+
+    Parameters
+    ----------
+    moving_topic : str
+        The suit's skeleton topic.
+
+    Returns
+    -------
+    tuple of str
+        Its alignment, aligned skeleton and aligned markers topics.
+    """
+    parts = [p for p in moving_topic.split("/") if p]
+    name = "_".join(parts[:-1] if len(parts) > 1 else parts) or "suit"
+    return tuple(t.replace("/hdtfusion/", f"/hdtfusion/{name}/") for t in ALIGNMENT_TOPICS)  # type: ignore[return-value]
+
+
+def _is_output(topic: str) -> bool:
+    """Whether a topic is one an alignment writes (of one suit or of several)."""
+    leaves = {t.rsplit("/", 1)[-1] for t in ALIGNMENT_TOPICS}
+    return topic in ALIGNMENT_TOPICS or (topic.startswith("/hdtfusion/") and topic.rsplit("/", 1)[-1] in leaves)
+
+
 _SYSTEM_NAMES = {"kinect": "Azure Kinect", "xsens": "Xsens MVN"}
 
 
@@ -49,6 +79,10 @@ class AlignSummary:
     drift: hf.DriftEstimate | None = None
     #: Median RMS residual of the aligned steps (m).
     residual_median_m: float = math.nan
+    #: With several suits: every suit's own summary, by moving topic (this one is the first's).
+    suits: dict = field(default_factory=dict)
+    #: With several suits: the bodies given to no suit (bystanders).
+    bystanders: int = 0
 
 
 @dataclass(frozen=True)
@@ -60,9 +94,11 @@ class _Plan:
     moving_topic: str
     tree: hf.FrameTree
     total: int
-    #: The earlier alignment's topics, dropped from the copy (``replace``), and its /tf pair.
+    #: The earlier alignment's topics, dropped from the copy (``replace``), and its /tf pairs.
     replaced: tuple[str, ...]
-    drop_tf: tuple[str, str] | None
+    drop_tf: frozenset[tuple[str, str]]
+    #: Every suit's topic (one, or the suits of a cell's operators).
+    moving_topics: tuple[str, ...] = ()
 
 
 def align_recording(
@@ -71,7 +107,7 @@ def align_recording(
     config: hf.AlignerConfig | None = None,
     *,
     reference_topic: str | None = None,
-    moving_topic: str | None = None,
+    moving_topic: str | Sequence[str] | None = None,
     batch: bool = True,
     progress: bool = True,
     markers: bool = True,
@@ -87,6 +123,13 @@ def align_recording(
     ``/hdtfusion/aligned_markers`` (MarkerArray). With ``batch`` (the default) the whole recording
     is aligned at once (:func:`hdtfusion.align_sequence`); ``batch=False`` feeds the streaming
     aligner frame by frame in recorded order, as a live session does: the steps are the same.
+
+    A recording of a cell with several suits (several inertial skeleton topics, or several
+    ``moving_topic``) aligns every suit to the one camera with :class:`hdtfusion.CellAligner`,
+    streamed in recorded order (the bodies of each stamp shared out one to one,
+    docs/operators.md): one ``/tf`` transform per suit (reference root <- that suit's root) and each
+    suit's outputs under its name (:func:`suit_topics`). The summary is the first suit's, with
+    every suit's in ``suits``.
 
     Everything is checked before ``output`` is opened: ``source`` must be an MCAP file, the topics
     must carry skeletons of the configuration's reference and moving systems (swapped topics are
@@ -106,8 +149,10 @@ def align_recording(
         The MCAP file to write.
     config : AlignerConfig, optional
         The aligner's configuration (the lab default).
-    reference_topic, moving_topic : str, optional
-        The skeleton topics (guessed from the joints when not given).
+    reference_topic : str, optional
+        The markerless skeleton topic (guessed from the joints when not given).
+    moving_topic : str or sequence of str, optional
+        The inertial skeleton topic, or every suit's (default: every inertial skeleton topic).
     batch : bool
         Align the whole recording at once (the default) rather than message by message.
     progress : bool
@@ -130,8 +175,15 @@ def align_recording(
     if source.resolve() == output.resolve():
         raise mcap_io.RecordingError("the output must be a different file from the source")
     config = config or hf.AlignerConfig()
-    plan = _plan(source, config, reference_topic, moving_topic, replace)
+    movings = [moving_topic] if isinstance(moving_topic, str) else None if moving_topic is None else list(moving_topic)
+    plan = _plan(source, config, reference_topic, movings, replace)
     with mcap_io.Recorder(output) as rec:
+        if len(plan.moving_topics) > 1:
+            cell = _CellJob(rec, plan, config, markers=markers)
+            cell.copy_and_feed(strict=strict, progress=progress)
+            cell.end()
+            cell.summary.messages_written = rec.count
+            return cell.finish()
         job = _AlignJob(rec, plan, config, markers=markers, batch=batch)
         job.copy_and_feed(strict=strict, progress=progress)
         if batch:
@@ -145,29 +197,31 @@ def align_recording(
 
 
 def _plan(
-    source: Path, config: hf.AlignerConfig, reference_topic: str | None, moving_topic: str | None, replace: bool
+    source: Path, config: hf.AlignerConfig, reference_topic: str | None, moving: list[str] | None, replace: bool
 ) -> _Plan:
     """Check the source (topics, their joint systems, an earlier alignment) before anything is written."""
     from hdtfusion.adapters import mcap_io
 
-    ref_topic, mov_topic = mcap_io.guess_skeleton_topics(source, reference_topic, moving_topic)
-    first = mcap_io.first_skeletons(source, [ref_topic, mov_topic])
-    _check_roles(source, ref_topic, mov_topic, config, first)
+    ref_topic, movs = mcap_io.guess_cell_topics(source, reference_topic, moving)
+    first = mcap_io.first_skeletons(source, [ref_topic, *movs])
+    for mov_topic in movs:
+        _check_roles(source, ref_topic, mov_topic, config, first)
     tree = mcap_io.read_frame_tree(source)
     counts = {t.topic: t.count for t in mcap_io.topics(source, time_ranges=False)}
-    earlier = tuple(sorted(t for t in counts if t in ALIGNMENT_TOPICS))
+    earlier = tuple(sorted(t for t in counts if _is_output(t)))
     if earlier and not replace:
         raise mcap_io.RecordingError(
             f"{source} already holds an alignment ({', '.join(earlier)}); pass --force to replace it "
             "(every other topic is kept)"
         )
-    drop_tf = None  # with replace: the (parent, child) of the /tf transform an earlier run wrote
-    if earlier and ref_topic in first and mov_topic in first:
-        ref_root, mov_root, _ = hf.root_transform(
-            tree, hf.Transform.identity(), first[ref_topic].frame_id, first[mov_topic].frame_id
-        )
-        drop_tf = (ref_root, mov_root)
-    return _Plan(source, ref_topic, mov_topic, tree, sum(counts.values()), earlier, drop_tf)
+    drop_tf: set[tuple[str, str]] = set()  # with replace: (parent, child) of each /tf transform an earlier run wrote
+    for mov_topic in movs if earlier and ref_topic in first else ():
+        if mov_topic in first:
+            ref_root, mov_root, _ = hf.root_transform(
+                tree, hf.Transform.identity(), first[ref_topic].frame_id, first[mov_topic].frame_id
+            )
+            drop_tf.add((ref_root, mov_root))
+    return _Plan(source, ref_topic, movs[0], tree, sum(counts.values()), earlier, frozenset(drop_tf), tuple(movs))
 
 
 def _check_roles(path, ref_topic: str, mov_topic: str, config: hf.AlignerConfig, first: dict) -> None:
@@ -193,9 +247,14 @@ def _check_roles(path, ref_topic: str, mov_topic: str, config: hf.AlignerConfig,
 class _AlignJob:
     """One run of :func:`align_recording`: the recorder, the aligner and what they have produced."""
 
-    def __init__(self, rec: Any, plan: _Plan, config: hf.AlignerConfig, *, markers: bool, batch: bool) -> None:
+    def __init__(
+        self, rec: Any, plan: _Plan, config: hf.AlignerConfig, *, markers: bool, batch: bool,
+        outputs: tuple[str, str, str] = ALIGNMENT_TOPICS,
+    ) -> None:  # fmt: skip
         self.rec, self.plan, self.config = rec, plan, config
         self.markers, self.batch = markers, batch
+        #: Where the steps, the aligned skeleton and its markers go.
+        self.outputs = outputs
         self.summary = AlignSummary(plan.reference_topic, plan.moving_topic)
         self.skipped: Counter = Counter()
         self.residuals: list[float] = []
@@ -235,7 +294,7 @@ class _AlignJob:
         from hdtfusion.adapters.mcap_io.series import SeriesBuilder
 
         plan = self.plan
-        wanted = (plan.reference_topic, plan.moving_topic)
+        wanted = (plan.reference_topic, *(plan.moving_topics or (plan.moving_topic,)))
         self.builders = {t: SeriesBuilder(t) for t in wanted} if self.batch else {}
         self.decoders = Decoders()
         copies: list = []
@@ -275,32 +334,47 @@ class _AlignJob:
             log.warning("%s: skipped a message at log time %d: %s", ch.topic, msg.log_time, exc)
             return
         for skel in skels:
-            self.take(skel, reference=ch.topic == self.plan.reference_topic)
+            self.take(skel, reference=ch.topic == self.plan.reference_topic, topic=ch.topic)
 
-    def take(self, skel: hf.Skeleton, *, reference: bool) -> None:
-        """Take a decoded skeleton to the streaming aligner.
+    def take(self, skel: hf.Skeleton, *, reference: bool, topic: str = "") -> None:
+        """Take a decoded skeleton (of ``topic``) to the streaming aligner.
 
         The reference bodies of one stamp (one message's, or consecutive messages') go to the
         aligner together, as one frame set: when a reference skeleton of another stamp or a
         moving skeleton comes, or at the end.
         """
         if reference:
-            self.ref_frame = skel.frame_id
+            for job in self._jobs():
+                job.ref_frame = skel.frame_id
             if self.bodies and self.bodies[0].stamp != skel.stamp:
                 self.push_bodies()
             self.bodies.append(skel)
             return
         self.push_bodies()
-        self.mov_frame = skel.frame_id
-        self.aligner.push_moving(skel)
-        if self.T_root is not None:
-            self.write_aligned(skel)
+        job = self._job(topic)
+        job.mov_frame = skel.frame_id
+        self._push_moving(topic, skel)
+        if job.T_root is not None:
+            job.write_aligned(skel)
 
     def push_bodies(self) -> None:
         """Give the held reference bodies (one stamp's) to the streaming aligner as one frame set."""
         if self.bodies:
             bodies, self.bodies = self.bodies, []
-            self.aligner.push_reference(bodies)
+            self._push_reference(bodies)
+
+    # the streaming path's aligner: one suit's here, a cell's in _CellJob
+    def _jobs(self) -> tuple[_AlignJob, ...]:
+        return (self,)
+
+    def _job(self, topic: str) -> _AlignJob:
+        return self
+
+    def _push_moving(self, topic: str, skel: hf.Skeleton) -> None:
+        self.aligner.push_moving(skel)
+
+    def _push_reference(self, bodies: list[hf.Skeleton]) -> None:
+        self.aligner.push_reference(bodies)
 
     #: Skeleton messages read between two windows of the batch path (the memory of a window, not
     #: of the recording: the arrays of about this many frames, whatever the recording's length).
@@ -424,7 +498,7 @@ class _AlignJob:
             res.stamps, self.ref_frame, reasons, res.rms, res.n_rotation_pairs, res.n_clusters, res.flipped,
             res.skew, frame_tq, est_tq,
         )  # fmt: skip
-        self.rec.write_many("/hdtfusion/alignment", step_type, datas, res.stamps.tolist())
+        self.rec.write_many(self.outputs[0], step_type, datas, res.stamps.tolist())
         have = ~np.isnan(res.translation[:, 0])
         if not have.any():
             return
@@ -484,9 +558,7 @@ class _AlignJob:
             aligned = P @ R.transpose(0, 2, 1) + t[:, None, :]  # p R^T + t, as Transform.apply maps points
             stamps, conf = mov.stamps[k], mov.confidence[k]
             aligned[~np.isfinite(P).all(axis=2)] = np.nan  # a joint the frame lacks stays out
-            self.rec.write_skeletons(
-                "/hdtfusion/aligned_skeleton", stamps, ref_root, mov.ids, aligned, conf, system=mov.system
-            )
+            self.rec.write_skeletons(self.outputs[1], stamps, ref_root, mov.ids, aligned, conf, system=mov.system)
             if not self.markers:
                 continue
             deciseconds = np.round(stamps * 10)
@@ -494,7 +566,7 @@ class _AlignJob:
             last = self.last_decisecond = deciseconds[-1]
             if new.size:
                 self.rec.write_skeletons_markers(
-                    "/hdtfusion/aligned_markers", stamps[new], ref_root, mov.ids, aligned[new], XSENS_BONES,
+                    self.outputs[2], stamps[new], ref_root, mov.ids, aligned[new], XSENS_BONES,
                     ns="aligned", color=COLORS["aligned"],
                 )  # fmt: skip
 
@@ -506,7 +578,7 @@ class _AlignJob:
             self.skipped[step.skipped] += 1
         elif math.isfinite(step.rms):
             self.residuals.append(step.rms)
-        self.rec.write_alignment_step("/hdtfusion/alignment", step, self.ref_frame)
+        self.rec.write_alignment_step(self.outputs[0], step, self.ref_frame)
         if step.transform is None:
             return
         ref_root, mov_root, T_root = self.root_of(step.transform)
@@ -563,15 +635,14 @@ class _AlignJob:
         # T_root maps the moving root frame into the reference root; the skeleton is in its own frame.
         T_mm = self.skeleton_to_root(moving.frame_id)
         aligned = moving.transformed(T_root if T_mm is None else T_root @ T_mm, ref_root)
-        self.rec.write_skeleton("/hdtfusion/aligned_skeleton", aligned)
+        self.rec.write_skeleton(self.outputs[1], aligned)
         decisecond = round(moving.stamp * 10)
         if self.markers and decisecond != self._last_marker:
             from hdtfusion.adapters.mcap_io import COLORS
 
             self._last_marker = decisecond  # 10 Hz is enough to look at
-            self.rec.write_skeleton_markers(
-                "/hdtfusion/aligned_markers", aligned, XSENS_BONES, ns="aligned", color=COLORS["aligned"]
-            )
+            color = COLORS["aligned"]
+            self.rec.write_skeleton_markers(self.outputs[2], aligned, XSENS_BONES, ns="aligned", color=color)
 
     def finish(self) -> AlignSummary:
         """Return the summary, with the drift of the estimates; refuses a run that aligned no frame."""
@@ -595,14 +666,63 @@ class _AlignJob:
         return s
 
 
-def _ours_tf(msg, pair) -> bool:
-    """Whether a ``/tf`` message holds only the transform ``pair`` (parent, child) that an earlier alignment wrote."""
+def _ours_tf(msg, pairs: frozenset[tuple[str, str]]) -> bool:
+    """Whether a ``/tf`` message holds only transforms ``(parent, child)`` that an earlier alignment wrote."""
     from hdtfusion.adapters.mcap_io import messages
 
-    if pair is None:
+    if not pairs:
         return False
     try:
         frames = messages.tf_frames(msg.data)
     except hf.ProtocolError:
         return False  # not ours to judge: copied as it is
-    return bool(frames) and all(f == pair for f in frames)
+    return bool(frames) and all(f in pairs for f in frames)
+
+
+class _CellJob(_AlignJob):
+    """One run of :func:`align_recording` on a cell of several suits: one :class:`_AlignJob` per suit.
+
+    The copy pass is this job's; the reference bodies of each stamp and every suit's skeletons go
+    to one :class:`hdtfusion.CellAligner` in recorded order, and each suit's steps to that suit's
+    job, which writes its ``/tf`` transform and its outputs (:func:`suit_topics`).
+    """
+
+    def __init__(self, rec: Any, plan: _Plan, config: hf.AlignerConfig, *, markers: bool) -> None:
+        super().__init__(rec, plan, config, markers=markers, batch=False)
+        import dataclasses
+
+        self.suits = {
+            t: _AlignJob(rec, dataclasses.replace(plan, moving_topic=t, moving_topics=(t,)), config, markers=markers,
+                         batch=False, outputs=suit_topics(t))
+            for t in plan.moving_topics
+        }  # fmt: skip
+        self.cell = hf.CellAligner(list(self.suits), config, on_step=lambda t, step: self.suits[t].on_step(step))
+
+    def _jobs(self) -> tuple[_AlignJob, ...]:
+        return tuple(self.suits.values())
+
+    def _job(self, topic: str) -> _AlignJob:
+        return self.suits[topic]
+
+    def _push_moving(self, topic: str, skel: hf.Skeleton) -> None:
+        self.cell.push_moving(topic, skel)
+
+    def _push_reference(self, bodies: list[hf.Skeleton]) -> None:
+        self.cell.push_reference(bodies)
+
+    def end(self) -> None:
+        """Resolve what is pending at the end of the recording."""
+        self.push_bodies()
+        self.cell.flush()
+
+    def finish(self) -> AlignSummary:
+        """Return the first suit's summary, with every suit's (each refuses a suit that aligned no frame)."""
+        summaries = {}
+        for topic, job in self.suits.items():
+            job.skipped.update(self.skipped)  # undecodable messages: the cell's, counted for each suit
+            job.summary.counters = dict(self.cell.aligners[topic].counters)
+            summaries[topic] = job.finish()
+        first = summaries[self.plan.moving_topics[0]]
+        first.suits, first.bystanders = summaries, self.cell.bystanders
+        first.messages_written = self.summary.messages_written
+        return first

@@ -194,6 +194,17 @@ def cmd_align(args: argparse.Namespace) -> int:
     summary, code = _into_output(args, job, "the part aligned so far", inputs=[args.recording, args.config])
     if code is not None:
         return code
+    for suit in summary.suits.values() or [summary]:
+        _print_alignment(suit)
+    if summary.suits:
+        n = len(summary.suits)
+        print(f"{n} suits in one cell; {summary.bystanders:,} bodies were given to no suit (bystanders)")
+    print(f"wrote {args.output} ({summary.messages_written:,} messages)")
+    return 0
+
+
+def _print_alignment(summary) -> None:
+    """Print one suit's alignment: its steps, skips, final transform and drift."""
     print(f"aligned {summary.moving_topic} to {summary.reference_topic}: {summary.steps:,} steps")
     for reason, n in sorted(summary.skipped.items(), key=lambda kv: -kv[1]):
         print(f"  skipped {n:,}: {reason}")
@@ -206,8 +217,6 @@ def cmd_align(args: argparse.Namespace) -> int:
         f"drift estimate: {summary.drift_translation_mm_s:.3f} mm/s, {summary.drift_rotation_mrad_s:.4f} mrad/s "
         "(Theil-Sen fit of the distance from the median early estimate)"
     )
-    print(f"wrote {args.output} ({summary.messages_written:,} messages)")
-    return 0
 
 
 def _into_output(args: argparse.Namespace, job, kept: str, inputs: list):
@@ -678,7 +687,13 @@ def _add_align(sub) -> None:
         "--config", metavar="YAML", help="aligner configuration; keys it omits keep the lab default (AlignerConfig())"
     )
     align.add_argument("--reference-topic", metavar="T", help="markerless skeleton topic")
-    align.add_argument("--moving-topic", metavar="T", help="inertial skeleton topic")
+    align.add_argument(
+        "--moving-topic",
+        metavar="T",
+        action="append",
+        help="inertial skeleton topic; repeat it for the suits of several operators, each aligned to the one "
+        "camera with its own /tf (default: every inertial skeleton topic of REC.mcap)",
+    )
     align.add_argument(
         "--streaming",
         action="store_true",

@@ -10,7 +10,7 @@ from ...progress import Progress
 if TYPE_CHECKING:
     from .scenario import SimulatedSession
 
-__all__ = ["PHYSIOLOGY_TOPICS", "XDF_LSL_EPOCH", "write_session", "write_session_xdf"]
+__all__ = ["PHYSIOLOGY_TOPICS", "XDF_LSL_EPOCH", "operator_topics", "write_session", "write_session_xdf"]
 
 #: Where a simulated session's physiological streams are written.
 PHYSIOLOGY_TOPICS = {"ecg": "/polar_h10/ecg", "rr": "/polar_h10/rr", "ch1_eda": "/plux/ch1_eda"}
@@ -23,7 +23,10 @@ def write_session(path, session: SimulatedSession, *, progress: bool = True, mar
     (in ``xsens``), ``/tf_static`` (``world`` ← ``depth_camera_link``), and with ``markers``
     ``/markerless/markers`` (MarkerArray at 10 Hz for a quick look in Foxglove), and the worker's
     physiology as the devices' adapters record it (``/polar_h10/ecg``, ``/polar_h10/rr``,
-    ``/plux/ch1_eda``). Returns the number of messages written.
+    ``/plux/ch1_eda``). A cell's other operators (``co_workers``) are in ``/markerless/skeleton``
+    with everybody in view; operator ``n``'s suit is ``/xsens<n>/skeleton`` (frame ``xsens<n>``) and
+    their physiology ``/polar_h10_<n>/ecg`` and so on (:func:`operator_topics`). Returns the number
+    of messages written.
 
     Parameters
     ----------
@@ -41,15 +44,22 @@ def write_session(path, session: SimulatedSession, *, progress: bool = True, mar
     int
         The messages written.
     """
+    import heapq
+
     from hdtfusion.adapters.mcap_io import COLORS, Recorder
 
-    total = int(session.markerless_has_body.sum()) + session.inertial_stamps.size
+    everyone = [session, *session.co_workers]
+    total = int(session.markerless_has_body.sum()) + session.inertial_stamps.size * len(everyone)
     with Recorder(path) as rec, Progress(total, f"writing {path}", enabled=progress) as bar:
         t0 = float(min(session.markerless_stamps[0], session.inertial_stamps[0]))
         rec.write_transforms([("world", "depth_camera_link", session.T_world_camera)], t0, static=True)
         n_ref = 0
-        for k, (_, is_reference, s) in enumerate(session.events()):
-            if is_reference:
+        suits = [_suit(op, n) for n, op in enumerate(everyone[1:], start=2)]
+        merged = heapq.merge(((*e, "") for e in session.events()), *suits, key=lambda e: (e[0], e[1]))
+        for k, (_, is_reference, s, topic) in enumerate(merged):
+            if topic:
+                rec.write_skeleton(topic, s)
+            elif is_reference:
                 rec.write_skeleton("/markerless/skeleton", s)
                 n_ref += 1
                 if markers and n_ref % 3 == 1:  # 10 Hz
@@ -66,11 +76,46 @@ def write_session(path, session: SimulatedSession, *, progress: bool = True, mar
                 session.markerless_ids, session.second_camera_positions, session.markerless_confidences,
                 system="kinect",
             )  # fmt: skip
-        physiology = getattr(session, "physiology", None)
-        if physiology is not None:
-            for _, stream, fields in physiology.chunks(session.config.start_time):
-                rec.write_signal(PHYSIOLOGY_TOPICS[stream], **fields)
+        for n, op in enumerate(everyone, start=1):
+            physiology = getattr(op, "physiology", None)
+            if physiology is not None:
+                named = operator_topics(n)
+                for _, stream, fields in physiology.chunks(session.config.start_time):
+                    rec.write_signal(named[stream], **fields)
         return rec.count
+
+
+def operator_topics(n: int) -> dict[str, str]:
+    """Return where the simulated recording puts operator ``n``'s streams (``n`` from 1).
+
+    Parameters
+    ----------
+    n : int
+        The operator.
+
+    Returns
+    -------
+    dict
+        ``inertial`` (the suit's skeleton topic) and the physiology's ``ecg``, ``rr`` and
+        ``ch1_eda``: :data:`PHYSIOLOGY_TOPICS` for the first operator, with ``_<n>`` after the
+        device's name for the others.
+    """
+    if n == 1:
+        return {"inertial": "/xsens/skeleton", **PHYSIOLOGY_TOPICS}
+    topics = {k: v.replace("/polar_h10/", f"/polar_h10_{n}/").replace("/plux/", f"/plux_{n}/")
+              for k, v in PHYSIOLOGY_TOPICS.items()}  # fmt: skip
+    return {"inertial": f"/xsens{n}/skeleton", **topics}
+
+
+def _suit(op: SimulatedSession, n: int):
+    """Operator ``n``'s suit as ``(stamp, 0, skeleton, topic)`` events, in frame ``xsens<n>``."""
+    from ...skeleton import Skeleton
+
+    topic, frame = operator_topics(n)["inertial"], f"xsens{n}"
+    for k in range(op.inertial_stamps.size):
+        yield (float(op.inertial_stamps[k]), 0,
+               Skeleton(op.inertial_ids, op.inertial_positions[k], float(op.inertial_stamps[k]), frame, system="xsens"),
+               topic)  # fmt: skip
 
 
 #: The Unix time of the simulated recorder's LSL clock zero (LSL clocks count from the host's boot).
