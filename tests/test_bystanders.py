@@ -121,10 +121,26 @@ def test_align_of_a_cell_recording_gives_every_suit_its_own_tf(tmp_path, capsys)
         world = s.T_world_camera.apply(result.translation[ok])  # T_world_cam @ T_cam_suit, translation
         got = np.array([t for _, t in tf[("world", "xsens" if k == 0 else "xsens2")]])
         assert got.shape == world.shape and np.abs(got - world).max() < 1e-6, k  # (the messages' float rounding)
-    held = {t.topic for t in topics(out, time_ranges=False)}
-    assert set(suit_topics(operator_topics(2)["inertial"])) <= held and "/polar_h10_2/ecg" in held
+    held = {t.topic for t in topics(out, time_ranges=False)}  # the recording names its operators
+    assert set(suit_topics(operator_topics(2)["inertial"], "operator 2")) <= held and "/polar_h10_2/ecg" in held
+    assert "/hdtfusion/operator_1/alignment" in held
     again = tmp_path / "again.mcap"
     names = ["--moving-topic", "/xsens/skeleton", "--moving-topic", "/xsens2/skeleton"]
     assert main(["align", str(out), "-o", str(again), *common, *names, "--force"]) == 0
     tf2 = [(p, c) for _, p, c, _, _ in iter_transforms(again, ("/tf",))]
     assert len(tf2) == sum(len(v) for v in tf.values())  # the earlier run's transforms replaced, not stacked
+    held = {t.topic for t in topics(again, time_ranges=False)}
+    assert "/hdtfusion/xsens2/alignment" in held and "/hdtfusion/operator_2/alignment" not in held
+    capsys.readouterr()
+    # an operators: section names the suits (and who they are) in the configuration
+    (tmp_path / "cell.yaml").write_text(
+        "min_confidence: 2\noperators:\n"
+        "  - {name: Anna, inertial: /xsens2/skeleton, ecg: /polar_h10_2/ecg}\n"
+        "  - {name: Ben, inertial: /xsens/skeleton}\n"
+    )
+    named = tmp_path / "named.mcap"
+    assert main(["align", str(rec), "-o", str(named), "--config", str(tmp_path / "cell.yaml"), "-q"]) == 0
+    printed = capsys.readouterr().out
+    assert "aligned /xsens2/skeleton (Anna)" in printed and "aligned /xsens/skeleton (Ben)" in printed
+    held = {t.topic for t in topics(named, time_ranges=False)}
+    assert {"/hdtfusion/anna/alignment", "/hdtfusion/ben/aligned_skeleton"} <= held

@@ -10,6 +10,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+import hdtfusion as hf
 from hdtfusion.app.demo import demo_aligner_config
 from hdtfusion.app.evaluation import association_metrics
 from hdtfusion.app.sim import ScenarioConfig, simulate
@@ -53,3 +54,59 @@ def test_a_suit_whose_operator_is_out_of_view_takes_no_one_elses_body():
     first, second = s.align_cell(demo_aligner_config())
     assert (second.body < 0).all() and np.isnan(second.translation).all()  # no estimate at all
     assert first.aligned.mean() > 0.9
+
+
+def test_an_operators_section_names_each_operators_streams():
+    ops = hf.read_operators(
+        [
+            {"name": "anna", "inertial": "/xsens/skeleton", "ecg": "/polar_h10/ecg", "rr": "/polar_h10/rr"},
+            {"name": " ben ", "inertial": "/xsens2/skeleton", "eda": "/plux_2/ch1_eda"},
+        ]
+    )
+    assert [o.name for o in ops] == ["anna", "ben"]
+    assert ops[0].topics() == {"inertial": "/xsens/skeleton", "ecg": "/polar_h10/ecg", "rr": "/polar_h10/rr"}
+    assert ops[1].eda == "/plux_2/ch1_eda" and ops[1].ecg is None
+    assert hf.read_operators(None) == ()  # one suit needs no section
+
+
+@pytest.mark.parametrize(
+    "data, key, match",
+    [
+        ([], "operators", "a list of operators"),
+        ({"name": "a", "inertial": "/x"}, "operators", "a list of operators"),
+        (["anna"], "operators[0]", "a mapping"),
+        ([{"name": "a"}], "operators[0].inertial", "missing key"),
+        ([{"inertial": "/x"}], "operators[0].name", "missing key"),
+        ([{"name": "a", "inertial": "/x", "heart": "/h"}], "operators[0].heart", "unknown key"),
+        ([{"name": "a", "inertial": 3}], "operators[0].inertial", "non-empty string"),
+        ([{"name": "", "inertial": "/x"}], "operators[0].name", "non-empty string"),
+        ([{"name": "a", "inertial": "/x"}, {"name": "a", "inertial": "/y"}], "operators[1].name", "listed twice"),
+        ([{"name": "a", "inertial": "/x"}, {"name": "b", "inertial": "/y", "ecg": "/x"}], "operators[1].ecg", "a's"),
+    ],
+)
+def test_a_bad_operators_section_names_the_key_and_the_file(data, key, match):
+    with pytest.raises(hf.ConfigError, match=match) as err:
+        hf.read_operators(data, path="cell.yaml")
+    assert err.value.key == key and err.value.path == "cell.yaml"
+
+
+def test_a_recording_says_whose_streams_are_whose(tmp_path):
+    from hdtfusion.adapters import mcap_io
+
+    from hdtfusion.app.sim.record import operator_topics, write_session
+
+    s = simulate(ScenarioConfig(duration_s=20.0, seed=1, operators=2, outage_s=0.0))
+    write_session(tmp_path / "cell.mcap", s, progress=False, markers=False)
+    ops = mcap_io.read_operators(tmp_path / "cell.mcap")
+    assert [o.name for o in ops] == ["operator 1", "operator 2"]
+    assert ops[1].inertial == operator_topics(2)["inertial"] and ops[1].eda == "/plux_2/ch1_eda"
+    write_session(tmp_path / "one.mcap", simulate(ScenarioConfig(duration_s=20.0)), progress=False, markers=False)
+    assert mcap_io.read_operators(tmp_path / "one.mcap") == ()
+    with mcap_io.Recorder(tmp_path / "bad.mcap") as rec:
+        with pytest.raises(ValueError, match="recorder itself"):
+            rec.add_metadata("hdtfusion.recording", {})
+        with pytest.raises(TypeError, match="strings"):
+            rec.add_metadata("hdtfusion.operators", {"a": 1})
+        rec.add_metadata("hdtfusion.operators", {"a": "[1]"})
+    with pytest.raises(mcap_io.RecordingError, match="not a JSON object"):
+        mcap_io.read_operators(tmp_path / "bad.mcap")

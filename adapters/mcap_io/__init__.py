@@ -15,6 +15,7 @@ Examples
 
 from .messages import DEFINITIONS, ROS_NAMES, schema_for
 from .reader import (
+    OPERATORS_METADATA,
     OUTPUT_PREFIX,
     UNDERSTOOD,
     RecordingError,
@@ -27,6 +28,8 @@ from .reader import (
     iter_transforms,
     read_frame_tree,
     read_indicators,
+    read_metadata,
+    read_operators,
     read_signals,
     read_skeletons,
     recording_status,
@@ -40,6 +43,7 @@ from .series import SkeletonSeries, Streams, read_skeleton_series, read_streams
 __all__ = [
     "COLORS",
     "DEFINITIONS",
+    "OPERATORS_METADATA",
     "OUTPUT_PREFIX",
     "ROS_NAMES",
     "UNDERSTOOD",
@@ -56,6 +60,8 @@ __all__ = [
     "iter_transforms",
     "read_frame_tree",
     "read_indicators",
+    "read_metadata",
+    "read_operators",
     "read_signals",
     "read_skeleton_series",
     "read_skeletons",

@@ -152,8 +152,26 @@ def recording_status(path) -> dict[str, str] | None:
     """
     from .recorder import RECORDING_METADATA
 
+    return read_metadata(path, RECORDING_METADATA)
+
+
+def read_metadata(path, name: str) -> dict[str, str] | None:
+    """Return the pairs of a recording's Metadata record ``name`` (None: no such record, or no summary).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The recording.
+    name : str
+        The record's name.
+
+    Returns
+    -------
+    dict of str to str or None
+        Its pairs.
+    """
     summary = _summary(path)
-    hit = summary.metadata.get(RECORDING_METADATA)
+    hit = summary.metadata.get(name)
     if hit is None:
         return None
     p, f = open_recording(path)
@@ -165,11 +183,49 @@ def recording_status(path) -> dict[str, str] | None:
         (n,) = struct.unpack_from("<Q", head, 1)
         try:
             c = Cursor(f.read(min(n, 1 << 20)), f"{p}, metadata at byte {hit[0]}")
-            name, meta = c.string(), c.map()
+            found, meta = c.string(), c.map()
         except McapFormatError as exc:
             log.debug("unreadable metadata: %s", exc)
             return None
-        return meta if name == RECORDING_METADATA else None
+        return meta if found == name else None
+
+
+#: The Metadata record in which a recording says which streams are whose: one pair per operator,
+#: the name and a JSON object of the keys of :data:`hdtfusion.operators.OPERATOR_KEYS` but ``name``.
+OPERATORS_METADATA = "hdtfusion.operators"
+
+
+def read_operators(path) -> tuple[hf.Operator, ...]:
+    """Return the operators a recording names (:data:`OPERATORS_METADATA`; none when it names none).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The recording.
+
+    Returns
+    -------
+    tuple of Operator
+        In the record's order.
+    """
+    import json
+
+    meta = read_metadata(path, OPERATORS_METADATA)
+    if not meta:
+        return ()
+    entries = []
+    for name, text in meta.items():
+        try:
+            streams = json.loads(text)
+        except ValueError as exc:
+            raise RecordingError(f"{path}: the {OPERATORS_METADATA} entry of {name!r} is not JSON: {exc}") from None
+        if not isinstance(streams, dict):
+            raise RecordingError(f"{path}: the {OPERATORS_METADATA} entry of {name!r} is not a JSON object")
+        entries.append({"name": name, **streams})
+    try:
+        return hf.read_operators(entries, path=str(path), key=OPERATORS_METADATA)
+    except hf.ConfigError as exc:
+        raise RecordingError(f"{path}: {exc}") from None
 
 
 def _kind(schema, channel) -> tuple[str, str | None]:

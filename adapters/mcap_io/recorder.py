@@ -225,6 +225,29 @@ class Recorder(MessageWriter):
             self._old_handlers.clear()
         self._check_signal()
 
+    def add_metadata(self, name: str, metadata: dict[str, str]) -> None:
+        """Write a Metadata record now (a name and string pairs; for example who the streams belong to).
+
+        Parameters
+        ----------
+        name : str
+            The record's name (``hdtfusion.recording`` is the recorder's own, written at close).
+        metadata : dict of str to str
+            Its pairs.
+        """
+        if name == RECORDING_METADATA:
+            raise ValueError(f"{RECORDING_METADATA} is written by the recorder itself when it closes")
+        bad = [k for k, v in metadata.items() if not isinstance(k, str) or not isinstance(v, str)]
+        if bad:
+            raise TypeError(f"metadata pairs must be strings, got {bad[0]!r}: {metadata[bad[0]]!r}")
+        self._busy = True
+        try:
+            with self._lock:
+                self._writer.add_metadata(name, dict(metadata))
+        finally:
+            self._busy = False
+        self._check_signal()
+
     def flush(self) -> None:
         """Close the current chunk and push it to the operating system."""
         self._busy = True

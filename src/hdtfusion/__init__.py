@@ -33,7 +33,7 @@ from .errors import (
 from .frames import FrameTree, root_transform
 from .kabsch import RigidAlignment, kabsch
 from .mean import TransformMean
-from .operators import CellAligner
+from .operators import CellAligner, Operator, read_operators
 from .series import SkeletonSeries
 from .skeleton import Skeleton
 from .timesync import estimate_time_offset
@@ -56,6 +56,7 @@ __all__ = [
     "HdtfusionError",
     "InputError",
     "MissingExtraError",
+    "Operator",
     "OutputExistsError",
     "ProtocolError",
     "RigidAlignment",
@@ -74,6 +75,7 @@ __all__ = [
     "kabsch",
     "normalized_distance",
     "physio",
+    "read_operators",
     "root_transform",
     "rotation_distance",
     "translation_distance",

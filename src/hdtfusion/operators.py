@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -32,16 +33,116 @@ import numpy as np
 from .aligner import SKIP_REASONS, AlignmentStep, SkeletonAligner, frame_set
 from .association import body_costs, decide, trusted
 from .config import AlignerConfig
-from .errors import InputError
+from .errors import ConfigError, InputError
 from .pairing import interpolate_moving
 from .skeleton import Skeleton
 
-__all__ = ["CellAligner"]
+__all__ = ["OPERATOR_KEYS", "CellAligner", "Operator", "read_operators"]
 
 _NO_MOVING = SKIP_REASONS.index("no moving skeleton within max_skew")
 _OUT_OF_ORDER = SKIP_REASONS.index("out-of-order reference stamp")
 _AMBIGUOUS = SKIP_REASONS.index("bodies too close to tell apart")
 _BIG = 1e12  # stands for "no candidate" in the assignment
+
+#: The keys of one entry of an ``operators:`` section.
+OPERATOR_KEYS = ("name", "inertial", "ecg", "rr", "eda")
+
+
+@dataclass(frozen=True)
+class Operator:
+    """One operator of a cell and the streams that are theirs (an entry of an ``operators:`` section).
+
+    Attributes
+    ----------
+    name : str
+        How the operator is called in outputs and reports.
+    inertial : str
+        Their suit's skeleton topic (or stream name).
+    ecg, rr, eda : str or None
+        Their ECG, RR-interval and EDA streams, when they wear the sensors.
+    """
+
+    name: str
+    inertial: str
+    ecg: str | None = None
+    rr: str | None = None
+    eda: str | None = None
+
+    def topics(self) -> dict[str, str]:
+        """Return the streams that are this operator's, by key (``inertial`` first).
+
+        Returns
+        -------
+        dict of str to str
+            The keys of :data:`OPERATOR_KEYS` but ``name`` that are set.
+        """
+        return {k: getattr(self, k) for k in OPERATOR_KEYS[1:] if getattr(self, k) is not None}
+
+
+def read_operators(data: Any, path: str | None = None, key: str = "operators") -> tuple[Operator, ...]:
+    """Read an ``operators:`` section: a list of ``{name, inertial, ecg, rr, eda}`` mappings.
+
+    ``name`` and ``inertial`` are required, the others optional. Names, and every stream, belong to
+    one operator only. None (no section) gives no operators: a recording of one suit needs none.
+
+    Parameters
+    ----------
+    data : list of mapping or None
+        The section's value.
+    path : str, optional
+        The file it came from, named by an error.
+    key : str
+        The section's key, named by an error.
+
+    Returns
+    -------
+    tuple of Operator
+        In the section's order.
+
+    Examples
+    --------
+    >>> import hdtfusion as hf
+    >>> hf.read_operators([{"name": "anna", "inertial": "/xsens/skeleton", "ecg": "/polar_h10/ecg"}])
+    (Operator(name='anna', inertial='/xsens/skeleton', ecg='/polar_h10/ecg', rr=None, eda=None),)
+    """
+    if data is None:
+        return ()
+    if isinstance(data, (str, bytes, Mapping)) or not isinstance(data, Sequence) or not data:
+        raise ConfigError(f"expected a list of operators, each with a name and an inertial topic, got {data!r}",
+                          key=key, path=path)  # fmt: skip
+    out: list[Operator] = []
+    streams: dict[str, str] = {}  # every stream (and name) named so far, and whose it is
+    for i, item in enumerate(data):
+        where = f"{key}[{i}]"
+        values = _operator_entry(item, where, path)
+        for k, v in values.items():
+            owner = streams.get(("name:" if k == "name" else "") + v)
+            if owner is not None:
+                said = f"operator {v!r} is listed twice" if k == "name" else f"{v} is already {owner}'s"
+                raise ConfigError(said, key=f"{where}.{k}", path=path)
+            streams[("name:" if k == "name" else "") + v] = values["name"]
+        out.append(Operator(**values))
+    return tuple(out)
+
+
+def _operator_entry(item: Any, where: str, path: str | None) -> dict[str, str]:
+    """Check one entry of an ``operators:`` section; return its keys and (stripped) values."""
+    if not isinstance(item, Mapping):
+        raise ConfigError(f"expected a mapping with {', '.join(OPERATOR_KEYS)}", key=where, path=path)
+    unknown = next((k for k in item if k not in OPERATOR_KEYS), None)
+    if unknown is not None:
+        raise ConfigError(f"unknown key (expected some of {list(OPERATOR_KEYS)})", key=f"{where}.{unknown}", path=path)
+    values = {}
+    for k in OPERATOR_KEYS:
+        v = item.get(k)
+        if v is None and k not in ("name", "inertial"):
+            continue
+        if k not in item:
+            raise ConfigError("missing key", key=f"{where}.{k}", path=path)
+        if not isinstance(v, str) or not v.strip():
+            raise ConfigError(f"expected a non-empty string, got {v!r}", key=f"{where}.{k}", path=path)
+        values[k] = v.strip()
+    return values
 
 
 class CellAligner:

@@ -31,24 +31,31 @@ __all__ = ["ALIGNMENT_TOPICS", "AlignSummary", "align_recording"]
 ALIGNMENT_TOPICS = ("/hdtfusion/alignment", "/hdtfusion/aligned_skeleton", "/hdtfusion/aligned_markers")
 
 
-def suit_topics(moving_topic: str) -> tuple[str, str, str]:
+def suit_topics(moving_topic: str, operator: str | None = None) -> tuple[str, str, str]:
     """Return the output topics of one suit of several: :data:`ALIGNMENT_TOPICS` under the suit's name.
 
-    ``/xsens2/skeleton`` gives ``/hdtfusion/xsens2/alignment``, ``.../aligned_skeleton`` and
-    ``.../aligned_markers`` (the topic's words but its last one, for a topic of several).
+    The operator's name when there is one (``"operator 2"`` gives ``/hdtfusion/operator_2/alignment``,
+    ``.../aligned_skeleton`` and ``.../aligned_markers``), else the topic's: ``/xsens2/skeleton``
+    gives ``/hdtfusion/xsens2/...`` (the topic's words but its last one, for a topic of several).
 
     Parameters
     ----------
     moving_topic : str
         The suit's skeleton topic.
+    operator : str, optional
+        The operator's name (letters, digits and ``_`` kept, lower case; the rest ``_``).
 
     Returns
     -------
     tuple of str
         Its alignment, aligned skeleton and aligned markers topics.
     """
+    import re
+
     parts = [p for p in moving_topic.split("/") if p]
     name = "_".join(parts[:-1] if len(parts) > 1 else parts) or "suit"
+    if operator:
+        name = re.sub(r"[^a-z0-9_]", "_", operator.strip().lower()) or name
     return tuple(t.replace("/hdtfusion/", f"/hdtfusion/{name}/") for t in ALIGNMENT_TOPICS)  # type: ignore[return-value]
 
 
@@ -83,6 +90,8 @@ class AlignSummary:
     suits: dict = field(default_factory=dict)
     #: With several suits: the bodies given to no suit (bystanders).
     bystanders: int = 0
+    #: The operator whose suit this is (``operators:``, or the recording's own list), if named.
+    operator: str = ""
 
 
 @dataclass(frozen=True)
@@ -99,6 +108,8 @@ class _Plan:
     drop_tf: frozenset[tuple[str, str]]
     #: Every suit's topic (one, or the suits of a cell's operators).
     moving_topics: tuple[str, ...] = ()
+    #: The operator of each suit's topic, where named.
+    operators: tuple[tuple[str, str], ...] = ()
 
 
 def align_recording(
@@ -113,6 +124,7 @@ def align_recording(
     markers: bool = True,
     replace: bool = False,
     strict: bool = False,
+    operators: Sequence[hf.Operator] | None = None,
 ) -> AlignSummary:
     """Align the two skeleton streams of ``source`` and write ``output``.
 
@@ -129,7 +141,10 @@ def align_recording(
     streamed in recorded order (the bodies of each stamp shared out one to one,
     docs/operators.md): one ``/tf`` transform per suit (reference root <- that suit's root) and each
     suit's outputs under its name (:func:`suit_topics`). The summary is the first suit's, with
-    every suit's in ``suits``.
+    every suit's in ``suits``. The suits are ``operators``' inertial topics when given (an
+    ``operators:`` section, :func:`hdtfusion.read_operators`), else those the recording names
+    (:func:`hdtfusion.adapters.mcap_io.read_operators`), else the topics as above; a named
+    operator's outputs go under their name.
 
     Everything is checked before ``output`` is opened: ``source`` must be an MCAP file, the topics
     must carry skeletons of the configuration's reference and moving systems (swapped topics are
@@ -163,6 +178,8 @@ def align_recording(
         Replace an existing output.
     strict : bool
         Stop at a damaged chunk instead of skipping it.
+    operators : sequence of Operator, optional
+        The cell's operators (their inertial topics are the suits; not with ``moving_topic``).
 
     Returns
     -------
@@ -176,7 +193,16 @@ def align_recording(
         raise mcap_io.RecordingError("the output must be a different file from the source")
     config = config or hf.AlignerConfig()
     movings = [moving_topic] if isinstance(moving_topic, str) else None if moving_topic is None else list(moving_topic)
+    if operators and movings:
+        raise mcap_io.RecordingError("name the suits once: by operators or by moving topics, not both")
+    named = tuple(operators or ()) if operators or movings else mcap_io.read_operators(source)
+    if named:
+        movings = [op.inertial for op in named]
     plan = _plan(source, config, reference_topic, movings, replace)
+    if named:
+        import dataclasses
+
+        plan = dataclasses.replace(plan, operators=tuple((op.inertial, op.name) for op in named))
     with mcap_io.Recorder(output) as rec:
         if len(plan.moving_topics) > 1:
             cell = _CellJob(rec, plan, config, markers=markers)
@@ -185,6 +211,7 @@ def align_recording(
             cell.summary.messages_written = rec.count
             return cell.finish()
         job = _AlignJob(rec, plan, config, markers=markers, batch=batch)
+        job.summary.operator = dict(plan.operators).get(plan.moving_topic, "")
         job.copy_and_feed(strict=strict, progress=progress)
         if batch:
             job.align_window(final=True)
@@ -691,11 +718,14 @@ class _CellJob(_AlignJob):
         super().__init__(rec, plan, config, markers=markers, batch=False)
         import dataclasses
 
+        who = dict(plan.operators)
         self.suits = {
             t: _AlignJob(rec, dataclasses.replace(plan, moving_topic=t, moving_topics=(t,)), config, markers=markers,
-                         batch=False, outputs=suit_topics(t))
+                         batch=False, outputs=suit_topics(t, who.get(t)))
             for t in plan.moving_topics
         }  # fmt: skip
+        for t, job in self.suits.items():
+            job.summary.operator = who.get(t, "")
         self.cell = hf.CellAligner(list(self.suits), config, on_step=lambda t, step: self.suits[t].on_step(step))
 
     def _jobs(self) -> tuple[_AlignJob, ...]:

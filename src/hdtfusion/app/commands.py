@@ -174,7 +174,10 @@ def cmd_align(args: argparse.Namespace) -> int:
     from .align_job import align_recording
 
     check_extras(mcap=True)
-    config = hf.AlignerConfig.from_yaml(args.config) if args.config else hf.AlignerConfig()
+    config, operators = _align_config(args.config)
+    if operators and args.moving_topic:
+        raise hf.ConfigError("name the suits once: --moving-topic or an operators: section", key="operators",
+                             path=args.config)  # fmt: skip
 
     def job(partial):
         print(f"aligner: {config.describe()}")  # once the output is known to be free
@@ -189,6 +192,7 @@ def cmd_align(args: argparse.Namespace) -> int:
             markers=not args.no_markers,
             replace=args.force,
             strict=args.strict,
+            operators=operators,
         )
 
     summary, code = _into_output(args, job, "the part aligned so far", inputs=[args.recording, args.config])
@@ -203,9 +207,25 @@ def cmd_align(args: argparse.Namespace) -> int:
     return 0
 
 
+def _align_config(path: str | None):
+    """Return the aligner configuration of ``align --config`` and the operators its ``operators:`` section names."""
+    import hdtfusion as hf
+    from hdtfusion.config import load_yaml
+
+    if not path:
+        return hf.AlignerConfig(), ()
+    data = load_yaml(path, "configuration")
+    if isinstance(data, dict) and "operators" in data:
+        data = dict(data)
+        operators = hf.read_operators(data.pop("operators"), path=str(path))
+        return hf.AlignerConfig.from_dict(data, path=str(path)), operators
+    return hf.AlignerConfig.from_dict(data, path=str(path)), ()
+
+
 def _print_alignment(summary) -> None:
     """Print one suit's alignment: its steps, skips, final transform and drift."""
-    print(f"aligned {summary.moving_topic} to {summary.reference_topic}: {summary.steps:,} steps")
+    whose = f" ({summary.operator})" if summary.operator else ""
+    print(f"aligned {summary.moving_topic}{whose} to {summary.reference_topic}: {summary.steps:,} steps")
     for reason, n in sorted(summary.skipped.items(), key=lambda kv: -kv[1]):
         print(f"  skipped {n:,}: {reason}")
     T = summary.final_transform
@@ -684,7 +704,11 @@ def _add_align(sub) -> None:
     align.add_argument("recording", metavar="REC.mcap")
     align.add_argument("-o", "--output", required=True, metavar="OUT.mcap")
     align.add_argument(
-        "--config", metavar="YAML", help="aligner configuration; keys it omits keep the lab default (AlignerConfig())"
+        "--config",
+        metavar="YAML",
+        help="aligner configuration; keys it omits keep the lab default (AlignerConfig()). An operators: section "
+        "(name, inertial, ecg, rr, eda of each) names the suits of a cell (default: the operators the recording "
+        "names, else every inertial skeleton topic)",
     )
     align.add_argument("--reference-topic", metavar="T", help="markerless skeleton topic")
     align.add_argument(

@@ -54,6 +54,14 @@ def write_session(path, session: SimulatedSession, *, progress: bool = True, mar
         t0 = float(min(session.markerless_stamps[0], session.inertial_stamps[0]))
         rec.write_transforms([("world", "depth_camera_link", session.T_world_camera)], t0, static=True)
         n_ref = 0
+        if session.co_workers:  # who the streams belong to
+            import json
+
+            from hdtfusion.adapters.mcap_io import OPERATORS_METADATA
+
+            whose = {f"operator {n}": {("eda" if k == "ch1_eda" else k): v for k, v in operator_topics(n).items()}
+                     for n in range(1, len(everyone) + 1)}  # fmt: skip
+            rec.add_metadata(OPERATORS_METADATA, {k: json.dumps(v) for k, v in whose.items()})
         suits = [_suit(op, n) for n, op in enumerate(everyone[1:], start=2)]
         merged = heapq.merge(((*e, "") for e in session.events()), *suits, key=lambda e: (e[0], e[1]))
         for k, (_, is_reference, s, topic) in enumerate(merged):
