@@ -110,3 +110,30 @@ def test_a_recording_says_whose_streams_are_whose(tmp_path):
         rec.add_metadata("hdtfusion.operators", {"a": "[1]"})
     with pytest.raises(mcap_io.RecordingError, match="not a JSON object"):
         mcap_io.read_operators(tmp_path / "bad.mcap")
+
+
+def test_wellbeing_of_a_cell_writes_one_report_per_operator(tmp_path, capsys):
+    """`hdtfusion wellbeing` of a recording that names two operators: a report each, from their own
+    suit and their own sensors (not the first ECG of the file for both), and an index."""
+    from hdtfusion.app.cli import main
+    from hdtfusion.app.sim.record import write_session
+
+    s = simulate(ScenarioConfig(duration_s=180.0, seed=1, operators=2))
+    rec = tmp_path / "cell.mcap"
+    write_session(rec, s, progress=False, markers=False)
+    out = tmp_path / "wb"
+    assert main(["wellbeing", str(rec), "-o", str(out), "--no-plots", "-q"]) == 0
+    printed = capsys.readouterr().out
+    index = (out / "report.md").read_text()
+    assert "[operator 1](operator_1/report.md)" in index and "ecg `/polar_h10_2/ecg`" in index
+    one, two = ((out / f"operator_{n}" / "report.md").read_text() for n in (1, 2))
+    assert "/xsens/skeleton" in one and "/xsens2/skeleton" in two
+    assert "`/polar_h10/rr`" in one and "`/polar_h10_2/rr`" in two and "/polar_h10/rr" not in two
+    assert "operator 2: " in printed and "RULA" in printed
+    hrv = [(out / f"operator_{n}" / "hrv.csv").read_text() for n in (1, 2)]
+    assert hrv[0] != hrv[1]  # two hearts
+    (tmp_path / "ops.yaml").write_text("operators:\n  - {name: Ben, inertial: /xsens2/skeleton, rr: /polar_h10_2/rr}\n")
+    assert main(["wellbeing", str(rec), "-o", str(tmp_path / "ben"), "--operators", str(tmp_path / "ops.yaml"),
+                 "--no-plots", "-q"]) == 0  # fmt: skip
+    ben = (tmp_path / "ben" / "ben" / "report.md").read_text()
+    assert "/polar_h10_2/rr" in ben and "Electrodermal" not in ben

@@ -352,7 +352,7 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ..outputs import SafeFolder
-    from .wellbeing import high_share, score_recording, write_wellbeing
+    from .wellbeing import score_recording, write_wellbeing
 
     check_extras(plots=not args.no_plots)
     _check_heart(args)
@@ -364,6 +364,9 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
         cell = Workcell.from_yaml(Path(args.workcell))  # a mistake in the file is told before the work
     # checked before the work (never an input, nor above one), written whole, renamed when complete
     folder = SafeFolder(out, force=args.force, inputs=[args.recording, args.workcell])
+    operators = _wellbeing_operators(args, cell)
+    if operators:
+        return _wellbeing_of_cell(args, folder, operators)
     try:
         with folder:
             heart = {"hr_rest": args.hr_rest, "hr_max": args.hr_max, "age": args.age}
@@ -395,6 +398,19 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         return folder_interrupted(folder)
     files = [out / f.relative_to(folder.partial) for f in written]
+    said = _wellbeing_said(result, physiology)
+    if zones is not None:
+        occ = zones.occupancy
+        said.append(f"{len(occ.visits)} visits to {len(zones.workcell.zones)} zones, {len(occ.intrusions)} intrusions")
+        print(f"floor extent of the pelvis track: {zones.extent}", file=sys.stderr)  # to measure the polygons
+    print("; ".join(said) + "; wrote " + ", ".join(str(f) for f in files))
+    return 0
+
+
+def _wellbeing_said(result, physiology) -> list[str]:
+    """Return the one-line summary's parts: the ergonomics, the HRV, the EDA."""
+    from .wellbeing import high_share
+
     said = []
     if result is not None:
         high = 100 * high_share(result.rula.action_level, result.stamps)
@@ -406,11 +422,64 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
         said.append(f"HRV: mean HR {t.mean_hr_bpm:.0f} bpm, RMSSD {t.rmssd_ms:.0f} ms")
     if physiology.eda is not None:
         said.append(f"EDA: {physiology.eda_whole['scr_count']} SCRs")
-    if zones is not None:
-        occ = zones.occupancy
-        said.append(f"{len(occ.visits)} visits to {len(zones.workcell.zones)} zones, {len(occ.intrusions)} intrusions")
-        print(f"floor extent of the pelvis track: {zones.extent}", file=sys.stderr)  # to measure the polygons
-    print("; ".join(said) + "; wrote " + ", ".join(str(f) for f in files))
+    return said
+
+
+def _wellbeing_operators(args: argparse.Namespace, cell) -> tuple:
+    """Return the operators of a cell recording that ``wellbeing`` reports one by one (none: one report)."""
+    import hdtfusion as hf
+    from hdtfusion.adapters import mcap_io
+
+    if args.operators:
+        from hdtfusion.config import load_yaml
+
+        data = load_yaml(args.operators, "operators")
+        section = data.get("operators") if isinstance(data, dict) else None
+        if section is None:
+            raise hf.ConfigError("missing key", key="operators", path=str(args.operators))
+        operators = hf.read_operators(section, path=str(args.operators))
+    elif args.moving_topic:
+        return ()
+    else:
+        operators = mcap_io.read_operators(args.recording)
+    if len(operators) > 1 and cell is not None:
+        raise hf.HdtfusionError(
+            "--workcell with several operators is not supported yet: run wellbeing once per operator "
+            "(--moving-topic), or without --workcell"
+        )
+    return operators if len(operators) > 1 or args.operators else ()
+
+
+def _wellbeing_of_cell(args: argparse.Namespace, folder, operators: tuple) -> int:
+    """Write one well-being report per operator of a cell (a folder each), and an index of them."""
+    import re
+
+    from .wellbeing import score_recording, write_wellbeing
+
+    heart = {"hr_rest": args.hr_rest, "hr_max": args.hr_max, "age": args.age}
+    index = ["# Well-being reports", "", f"Recording: `{args.recording}`; one report per operator.", ""]
+    said = []
+    try:
+        with folder:
+            for op in operators:
+                slug = re.sub(r"[^a-z0-9_]", "_", op.name.lower())
+                kinds = {k: v for k, v in op.topics().items() if k != "inertial"}
+                result, physiology, why = score_recording(
+                    args.recording, moving_topic=op.inertial, step_s=args.step, progress=not args.quiet,
+                    heart=heart, kinds=kinds,
+                )  # fmt: skip
+                if result is None:
+                    print(f"{op.name}: no ergonomics: {why}", file=sys.stderr)
+                write_wellbeing(result, folder.partial / slug, source=f"{args.recording} ({op.name})",
+                                plots=not args.no_plots, physiology=physiology)  # fmt: skip
+                index.append(f"- [{op.name}]({slug}/report.md): suit `{op.inertial}`, " + (
+                    ", ".join(f"{k} `{v}`" for k, v in kinds.items()) or "no physiological stream"))  # fmt: skip
+                said.append(f"{op.name}: " + ("; ".join(_wellbeing_said(result, physiology)) or "nothing to report"))
+            (folder.partial / "report.md").write_text("\n".join(index) + "\n")
+    except KeyboardInterrupt:
+        return folder_interrupted(folder)
+    print("\n".join(said))
+    print(f"wrote {len(operators)} reports into {args.output} (index: {args.output}/report.md)")
     return 0
 
 
@@ -593,6 +662,12 @@ def _add_wellbeing(sub) -> None:
     wb.add_argument("recording", metavar="REC.mcap")
     wb.add_argument("-o", "--output", required=True, metavar="DIR")
     wb.add_argument("--moving-topic", metavar="T", help="the inertial skeleton topic (guessed when not given)")
+    wb.add_argument(
+        "--operators",
+        metavar="YAML",
+        help="a file with an operators: section (name, inertial, ecg, rr, eda of each): one report per operator, "
+        "each with their own suit and sensors (default: the operators the recording names, if several)",
+    )
     wb.add_argument("--step", type=positive_seconds, default=1.0, metavar="S", help="seconds per table row (1)")
     wb.add_argument("--no-plots", action="store_true", help="skip the figures")
     wb.add_argument(

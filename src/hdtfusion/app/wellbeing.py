@@ -107,6 +107,7 @@ def score_recording(
     step_s: float = 1.0,
     progress: bool = True,
     heart: dict | None = None,
+    kinds: dict[str, str] | None = None,
 ) -> tuple[WellbeingResult | None, PhysiologyResult, str]:
     """Return the ergonomics and the physiology of a recording: ``(ergonomics, physiology, why)``.
 
@@ -127,6 +128,9 @@ def score_recording(
     heart : dict, optional
         ``hr_rest``, ``hr_max`` and ``age`` for the relative heart rate (see
         :func:`~hdtfusion.app.physiology_report.physiology_of_recording`).
+    kinds : dict, optional
+        The physiological topics to read by kind (``ecg``, ``rr``, ``eda``; one operator's of a
+        cell); by default the recording's first of each kind.
 
     Returns
     -------
@@ -141,7 +145,7 @@ def score_recording(
 
     from .physiology_report import physiology_of_recording, signal_topics
 
-    kinds = signal_topics(path)
+    kinds = signal_topics(path) if kinds is None else kinds
     wanted = sorted(set(kinds.values()))
     try:  # the skeletons and the signals in one pass over the file
         topic = moving_topic or mcap_io.guess_skeleton_topics(path)[1]
