@@ -13,7 +13,6 @@ import math
 import threading
 import time
 from collections import deque
-from collections.abc import Mapping
 
 import numpy as np
 from hdtfusion.adapters.mcap_io import messages as M
@@ -358,19 +357,9 @@ def _publish_list(value, key: str) -> list[str]:
 
 
 def _static_list(value, key: str) -> list[dict]:
-    if not isinstance(value, (list, tuple)):
-        raise ConfigError("expected a list of {parent, child, translation, rotation}", key=key)
-    out = []
-    for k, item in enumerate(value):
-        where = f"{key}[{k}]"
-        if not isinstance(item, Mapping) or set(item) != {"parent", "child", "translation", "rotation"}:
-            raise ConfigError("expected the keys parent, child, translation, rotation", key=where)
-        try:
-            t = hf.Transform.from_quaternion(item["rotation"], item["translation"])
-        except (HdtfusionError, TypeError, ValueError) as exc:
-            raise ConfigError(f"not a transform: {exc}", key=where) from exc
-        out.append({"parent": str(item["parent"]), "child": str(item["child"]), "transform": t})
-    return out
+    from hdtfusion.frames import read_static_transforms
+
+    return [{"parent": p, "child": c, "transform": t} for p, c, t in read_static_transforms(value, key)]
 
 
 # --- the source -----------------------------------------------------------------------------------

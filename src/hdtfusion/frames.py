@@ -6,10 +6,57 @@ frames (docs/conventions.md).
 
 from __future__ import annotations
 
-from .errors import InputError
+from collections.abc import Mapping
+from typing import Any
+
+from .errors import ConfigError, HdtfusionError, InputError
 from .transform import Transform
 
-__all__ = ["FrameTree", "root_transform"]
+__all__ = ["FrameTree", "read_static_transforms", "root_transform"]
+
+
+def read_static_transforms(
+    value: Any, key: str = "static_transforms", path: str | None = None
+) -> list[tuple[str, str, Transform]]:
+    """Read a ``static_transforms`` list: ``{parent, child, translation, rotation}`` entries.
+
+    ``rotation`` is a quaternion ``[x, y, z, w]``, ``translation`` metres; each entry is
+    ``T_parent_child`` (``hdtfusion calibrate`` writes them).
+
+    Parameters
+    ----------
+    value : list of mapping
+        The list.
+    key : str
+        Its key, named by an error.
+    path : str, optional
+        The file it came from, named by an error.
+
+    Returns
+    -------
+    list of (str, str, Transform)
+        ``(parent, child, T_parent_child)`` of each entry.
+
+    Examples
+    --------
+    >>> import hdtfusion as hf
+    >>> [(p, c) for p, c, _ in hf.frames.read_static_transforms(
+    ...     [{"parent": "world", "child": "cam", "translation": [1, 0, 2], "rotation": [0, 0, 0, 1]}])]
+    [('world', 'cam')]
+    """
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (list, tuple)):
+        raise ConfigError("expected a list of {parent, child, translation, rotation}", key=key, path=path)
+    out = []
+    for k, item in enumerate(value):
+        where = f"{key}[{k}]"
+        if not isinstance(item, Mapping) or set(item) != {"parent", "child", "translation", "rotation"}:
+            raise ConfigError("expected the keys parent, child, translation, rotation", key=where, path=path)
+        try:
+            t = Transform.from_quaternion(item["rotation"], item["translation"])
+        except (HdtfusionError, TypeError, ValueError) as exc:
+            raise ConfigError(f"not a transform: {exc}", key=where, path=path) from exc
+        out.append((str(item["parent"]), str(item["child"]), t))
+    return out
 
 
 class FrameTree:

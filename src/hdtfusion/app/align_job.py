@@ -110,6 +110,9 @@ class _Plan:
     moving_topics: tuple[str, ...] = ()
     #: The operator of each suit's topic, where named.
     operators: tuple[tuple[str, str], ...] = ()
+    #: Every camera's topic: the first, then each other one with its frame's static transform into
+    #: the first one's frame (``(topic, frame, T_first_frame)``).
+    cameras: tuple[tuple[str, str, hf.Transform], ...] = ()
 
 
 def align_recording(
@@ -117,7 +120,7 @@ def align_recording(
     output,
     config: hf.AlignerConfig | None = None,
     *,
-    reference_topic: str | None = None,
+    reference_topic: str | Sequence[str] | None = None,
     moving_topic: str | Sequence[str] | None = None,
     batch: bool = True,
     progress: bool = True,
@@ -125,6 +128,7 @@ def align_recording(
     replace: bool = False,
     strict: bool = False,
     operators: Sequence[hf.Operator] | None = None,
+    static_transforms: Sequence[tuple[str, str, hf.Transform]] = (),
 ) -> AlignSummary:
     """Align the two skeleton streams of ``source`` and write ``output``.
 
@@ -164,8 +168,13 @@ def align_recording(
         The MCAP file to write.
     config : AlignerConfig, optional
         The aligner's configuration (the lab default).
-    reference_topic : str, optional
-        The markerless skeleton topic (guessed from the joints when not given).
+    reference_topic : str or sequence of str, optional
+        The markerless skeleton topic (guessed from the joints when not given), or several cameras'.
+        Every camera after the first must be placed in the first one's frame by the recording's
+        static transforms (``/tf_static``, for example from ``hdtfusion calibrate cameras``); its
+        skeletons are mapped there and join the first camera's frames in recorded order, so that
+        every camera's fits feed one estimate (aligned streaming). Each step's diagnostics name the
+        frame of the camera it came from.
     moving_topic : str or sequence of str, optional
         The inertial skeleton topic, or every suit's (default: every inertial skeleton topic).
     batch : bool
@@ -180,6 +189,9 @@ def align_recording(
         Stop at a damaged chunk instead of skipping it.
     operators : sequence of Operator, optional
         The cell's operators (their inertial topics are the suits; not with ``moving_topic``).
+    static_transforms : sequence of (parent, child, Transform)
+        Static transforms to add to the recording's ``/tf_static`` (a ``static_transforms:``
+        list, :func:`hdtfusion.frames.read_static_transforms`; ``calibrate`` writes them).
 
     Returns
     -------
@@ -198,7 +210,14 @@ def align_recording(
     named = tuple(operators or ()) if operators or movings else mcap_io.read_operators(source)
     if named:
         movings = [op.inertial for op in named]
-    plan = _plan(source, config, reference_topic, movings, replace)
+    refs = [reference_topic] if isinstance(reference_topic, str) else reference_topic
+    refs = None if refs is None else list(refs)
+    plan = _plan(source, config, refs[0] if refs else None, movings, replace, static_transforms)
+    if refs and len(refs) > 1:
+        import dataclasses
+
+        plan = dataclasses.replace(plan, cameras=_cameras(source, plan, config, refs))
+        batch = False  # the cameras' frames join in recorded order
     if named:
         import dataclasses
 
@@ -224,8 +243,9 @@ def align_recording(
 
 
 def _plan(
-    source: Path, config: hf.AlignerConfig, reference_topic: str | None, moving: list[str] | None, replace: bool
-) -> _Plan:
+    source: Path, config: hf.AlignerConfig, reference_topic: str | None, moving: list[str] | None, replace: bool,
+    static: Sequence[tuple[str, str, hf.Transform]] = (),
+) -> _Plan:  # fmt: skip
     """Check the source (topics, their joint systems, an earlier alignment) before anything is written."""
     from hdtfusion.adapters import mcap_io
 
@@ -234,6 +254,12 @@ def _plan(
     for mov_topic in movs:
         _check_roles(source, ref_topic, mov_topic, config, first)
     tree = mcap_io.read_frame_tree(source)
+    for parent, child, T in static:
+        try:
+            tree.set(parent, child, T)
+        except hf.InputError as exc:
+            raise hf.ConfigError(f"{parent} <- {child} does not fit the recording's /tf_static: {exc}",
+                                 key="static_transforms") from None  # fmt: skip
     counts = {t.topic: t.count for t in mcap_io.topics(source, time_ranges=False)}
     earlier = tuple(sorted(t for t in counts if _is_output(t)))
     if earlier and not replace:
@@ -249,6 +275,40 @@ def _plan(
             )
             drop_tf.add((ref_root, mov_root))
     return _Plan(source, ref_topic, movs[0], tree, sum(counts.values()), earlier, frozenset(drop_tf), tuple(movs))
+
+
+def _cameras(source: Path, plan: _Plan, config: hf.AlignerConfig, refs: list[str]) -> tuple:
+    """Return every camera's topic, frame and static transform into the first camera's frame; refuse one not placed."""
+    from hdtfusion.adapters import mcap_io
+
+    if len(set(refs)) != len(refs):
+        raise mcap_io.RecordingError(f"{source}: a reference topic is named twice: {refs}")
+    held = {t.topic for t in mcap_io.topics(source, time_ranges=False) if t.understood == "skeleton"}
+    missing = [t for t in refs[1:] if t not in held]
+    if missing:
+        raise mcap_io.RecordingError(
+            f"{source}: no skeleton topic {missing[0]!r} for a camera; skeleton topics: {sorted(held)}"
+        )
+    first = mcap_io.first_skeletons(source, refs)
+    for t in refs[1:]:
+        _check_roles(source, t, plan.moving_topic, config, first)
+    if refs[0] not in first:
+        raise mcap_io.RecordingError(f"{source}: {refs[0]} holds no skeleton that can be decoded")
+    base = first[refs[0]].frame_id
+    out: list[tuple[str, str, hf.Transform]] = [(refs[0], base, hf.Transform.identity())]
+    for t in refs[1:]:
+        if t not in first:
+            raise mcap_io.RecordingError(f"{source}: {t} holds no skeleton that can be decoded")
+        frame = first[t].frame_id
+        tree = plan.tree
+        if frame not in tree or base not in tree or tree.root(frame) != tree.root(base):
+            raise mcap_io.RecordingError(
+                f"{source}: no static transform places {t}'s frame {frame!r} in {base!r} (the first camera's); "
+                f"calibrate the two (hdtfusion calibrate cameras {source} --reference {refs[0]} --moving {t}) and "
+                "add its transform to /tf_static"
+            )
+        out.append((t, frame, tree.lookup(base, frame)))
+    return tuple(out)
 
 
 def _check_roles(path, ref_topic: str, mov_topic: str, config: hf.AlignerConfig, first: dict) -> None:
@@ -307,6 +367,10 @@ class _AlignJob:
         self.seen = {True: 0, False: 0}  # frames of each stream
         self.taken = 0  # skeleton messages read
         self.aligner = hf.SkeletonAligner(config, on_step=self.on_step)
+        #: The other cameras' topics: the first camera's frame and the static transform into it.
+        self._into = {t: (plan.cameras[0][1], T) for t, _, T in plan.cameras[1:]}
+        #: The camera frame of the recent frame sets that came from another camera (by stamp).
+        self.set_camera: dict[float, str] = {}
 
     # --- reading ------------------------------------------------------------------------------------
     def copy_and_feed(self, *, strict: bool, progress: bool) -> None:
@@ -321,7 +385,8 @@ class _AlignJob:
         from hdtfusion.adapters.mcap_io.series import SeriesBuilder
 
         plan = self.plan
-        wanted = (plan.reference_topic, *(plan.moving_topics or (plan.moving_topic,)))
+        cams = tuple(c[0] for c in plan.cameras) or (plan.reference_topic,)
+        wanted = (*cams, *(plan.moving_topics or (plan.moving_topic,)))
         self.builders = {t: SeriesBuilder(t) for t in wanted} if self.batch else {}
         self.decoders = Decoders()
         copies: list = []
@@ -360,8 +425,12 @@ class _AlignJob:
             self.skipped["undecodable message"] += 1
             log.warning("%s: skipped a message at log time %d: %s", ch.topic, msg.log_time, exc)
             return
+        camera = self._into.get(ch.topic)
         for skel in skels:
-            self.take(skel, reference=ch.topic == self.plan.reference_topic, topic=ch.topic)
+            if camera is not None:  # another camera's body, in the first camera's frame
+                self.set_camera[skel.stamp] = skel.frame_id
+                skel = skel.transformed(camera[1], camera[0])
+            self.take(skel, reference=camera is not None or ch.topic == self.plan.reference_topic, topic=ch.topic)
 
     def take(self, skel: hf.Skeleton, *, reference: bool, topic: str = "") -> None:
         """Take a decoded skeleton (of ``topic``) to the streaming aligner.
@@ -389,6 +458,9 @@ class _AlignJob:
         if self.bodies:
             bodies, self.bodies = self.bodies, []
             self._push_reference(bodies)
+            if len(self.set_camera) > 4096:  # the steps of older sets are written: keep the recent ones
+                for stamp in list(self.set_camera)[:2048]:
+                    del self.set_camera[stamp]
 
     # the streaming path's aligner: one suit's here, a cell's in _CellJob
     def _jobs(self) -> tuple[_AlignJob, ...]:
@@ -605,7 +677,7 @@ class _AlignJob:
             self.skipped[step.skipped] += 1
         elif math.isfinite(step.rms):
             self.residuals.append(step.rms)
-        self.rec.write_alignment_step(self.outputs[0], step, self.ref_frame)
+        self.rec.write_alignment_step(self.outputs[0], step, self.set_camera.get(step.stamp, self.ref_frame))
         if step.transform is None:
             return
         ref_root, mov_root, T_root = self.root_of(step.transform)

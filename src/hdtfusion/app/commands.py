@@ -174,7 +174,7 @@ def cmd_align(args: argparse.Namespace) -> int:
     from .align_job import align_recording
 
     check_extras(mcap=True)
-    config, operators = _align_config(args.config)
+    config, operators, static = _align_config(args.config)
     if operators and args.moving_topic:
         raise hf.ConfigError("name the suits once: --moving-topic or an operators: section", key="operators",
                              path=args.config)  # fmt: skip
@@ -193,6 +193,7 @@ def cmd_align(args: argparse.Namespace) -> int:
             replace=args.force,
             strict=args.strict,
             operators=operators,
+            static_transforms=static,
         )
 
     summary, code = _into_output(args, job, "the part aligned so far", inputs=[args.recording, args.config])
@@ -208,18 +209,26 @@ def cmd_align(args: argparse.Namespace) -> int:
 
 
 def _align_config(path: str | None):
-    """Return the aligner configuration of ``align --config`` and the operators its ``operators:`` section names."""
+    """Return what ``align --config`` says: the aligner's configuration, the operators, the static transforms.
+
+    Beside the aligner's keys the file may hold an ``operators:`` section (the suits of a cell) and a
+    ``static_transforms:`` list (for example a second camera's place, from ``calibrate cameras``).
+    """
     import hdtfusion as hf
     from hdtfusion.config import load_yaml
+    from hdtfusion.frames import read_static_transforms
 
     if not path:
-        return hf.AlignerConfig(), ()
+        return hf.AlignerConfig(), (), []
     data = load_yaml(path, "configuration")
-    if isinstance(data, dict) and "operators" in data:
+    operators: tuple = ()
+    static: list = []
+    if isinstance(data, dict) and ("operators" in data or "static_transforms" in data):
         data = dict(data)
-        operators = hf.read_operators(data.pop("operators"), path=str(path))
-        return hf.AlignerConfig.from_dict(data, path=str(path)), operators
-    return hf.AlignerConfig.from_dict(data, path=str(path)), ()
+        operators = hf.read_operators(data.pop("operators", None), path=str(path))
+        if "static_transforms" in data:
+            static = read_static_transforms(data.pop("static_transforms"), path=str(path))
+    return hf.AlignerConfig.from_dict(data, path=str(path)), operators, static
 
 
 def _print_alignment(summary) -> None:
@@ -785,7 +794,13 @@ def _add_align(sub) -> None:
         "(name, inertial, ecg, rr, eda of each) names the suits of a cell (default: the operators the recording "
         "names, else every inertial skeleton topic)",
     )
-    align.add_argument("--reference-topic", metavar="T", help="markerless skeleton topic")
+    align.add_argument(
+        "--reference-topic",
+        metavar="T",
+        action="append",
+        help="markerless skeleton topic; repeat it for several cameras, each placed in the first one's frame by "
+        "/tf_static or the --config file's static_transforms (every camera's fits feed one estimate)",
+    )
     align.add_argument(
         "--moving-topic",
         metavar="T",

@@ -63,6 +63,8 @@ def write_session(path, session: SimulatedSession, *, progress: bool = True, mar
                      for n in range(1, len(everyone) + 1)}  # fmt: skip
             rec.add_metadata(OPERATORS_METADATA, {k: json.dumps(v) for k, v in whose.items()})
         suits = [_suit(op, n) for n, op in enumerate(everyone[1:], start=2)]
+        if session.second_camera_positions is not None:  # the second tracker, uncalibrated: no static
+            suits.append(_second_camera(session))
         merged = heapq.merge(((*e, "") for e in session.events()), *suits, key=lambda e: (e[0], e[1]))
         for k, (_, is_reference, s, topic) in enumerate(merged):
             if topic:
@@ -78,12 +80,6 @@ def write_session(path, session: SimulatedSession, *, progress: bool = True, mar
                 rec.write_skeleton("/xsens/skeleton", s)
             if k % 5000 == 0:
                 bar.update(5000)
-        if session.second_camera_positions is not None:  # the second tracker, uncalibrated: no static
-            rec.write_skeletons(
-                "/markerless2/skeleton", session.second_camera_stamps, "camera2_depth_camera_link",
-                session.markerless_ids, session.second_camera_positions, session.markerless_confidences,
-                system="kinect",
-            )  # fmt: skip
         for n, op in enumerate(everyone, start=1):
             physiology = getattr(op, "physiology", None)
             if physiology is not None:
@@ -113,6 +109,18 @@ def operator_topics(n: int) -> dict[str, str]:
     topics = {k: v.replace("/polar_h10/", f"/polar_h10_{n}/").replace("/plux/", f"/plux_{n}/")
               for k, v in PHYSIOLOGY_TOPICS.items()}  # fmt: skip
     return {"inertial": f"/xsens{n}/skeleton", **topics}
+
+
+def _second_camera(session: SimulatedSession):
+    """Yield the second tracker's frames as ``(stamp, 1, skeleton, topic)`` events, in its own frame."""
+    from ...skeleton import Skeleton
+
+    assert session.second_camera_positions is not None and session.second_camera_stamps is not None
+    for k in range(session.second_camera_stamps.size):
+        stamp = float(session.second_camera_stamps[k])
+        yield (stamp, 1, Skeleton(session.markerless_ids, session.second_camera_positions[k], stamp,
+                                  "camera2_depth_camera_link", session.markerless_confidences[k], system="kinect"),
+               "/markerless2/skeleton")  # fmt: skip
 
 
 def _suit(op: SimulatedSession, n: int):
