@@ -3,21 +3,22 @@ r"""Several operators in one cell: each suit gets its own body, its own estimate
 A cell with :math:`N` suits and a camera that sees :math:`M` bodies at a stamp: each suit
 :math:`n` has its own :class:`~hdtfusion.SkeletonAligner` (its own cluster buffer, gate, drift),
 and every frame set is shared out among them one to one. For each suit the bodies' costs
-:math:`c_{nb}` are those of :mod:`hdtfusion.association` (fit residual plus the distance from where
-that suit's estimate puts it; :math:`\infty` for a body that is no candidate of that suit). The
-assignment minimises the total cost over the pairs with a finite cost (the Hungarian method,
+:math:`c_{nb}` are those of :mod:`hdtfusion.association` (fit residual :math:`r_{nb}` plus the
+distance from where that suit's estimate puts it; :math:`\infty` for a body that is no candidate
+of that suit). A body within the gate of a suit whose estimate is trusted
+(:func:`~hdtfusion.association.trusted`) is that suit's candidate only. The assignment minimises
+the total cost over the pairs with a finite cost (the Hungarian method,
 :func:`scipy.optimize.linear_sum_assignment`). Each suit then decides as a lone suit does, among
-its assigned body and the bodies no other suit was given: the assigned body is the cheapest of
-those (the assignment is optimal), and it is taken only when every other of those costs
-``body_margin`` more, and when every other suit's cost for that body is at least ``body_margin``
-more too (:math:`c_{n'm} \ge c_{nm} + \text{margin}`): the body must be clearly this suit's
-and no other's. That second test is the one that holds identity before the estimates exist.
-Two people in similar working postures fit either suit with about the same residual
-(:math:`c_{nm'}` against :math:`c_{nm}`: a few centimetres either way), but one body against
-two suits is told apart far better: the suit that is not its wearer's has a different pose. A
-body both suits could claim is refused as "bodies too close to tell apart". With one suit the
-rule is :func:`hdtfusion.association.pick` itself. A body
-given to no suit is a bystander (:attr:`CellAligner.bystanders` counts them).
+its assigned body and the bodies no other suit was given, and keeps its body :math:`m` only when
+no other suit :math:`n'` could claim it: :math:`c_{n'm} \ge c_{nm} + \text{body\_margin}` for a
+suit whose estimate is trusted, :math:`r_{n'm} \ge r_{nm} + \text{suit\_margin}` for one without,
+which only the pose can guide. Two people in similar working postures fit either suit with about
+the same residual, but one body against two suits is told apart far better: the two fits share
+the body's noise, and only the wearer's suit has its pose. A body another suit could claim is
+refused as "bodies too close to tell apart". With one suit the rule is
+:func:`hdtfusion.association.pick` itself. A body no suit took at its stamp is counted in
+:attr:`CellAligner.bystanders`: the bystanders, and an operator's own body at a step that
+refused it.
 """
 
 from __future__ import annotations
@@ -185,7 +186,7 @@ class CellAligner:
         self.on_step = on_step
         #: Each suit's aligner (its buffer, gate and counters).
         self.aligners: dict[str, SkeletonAligner] = {n: SkeletonAligner(config) for n in names}
-        #: Bodies given to no suit, over every frame set so far.
+        #: Bodies no suit took, over every frame set so far (bystanders, and bodies refused at a step).
         self.bystanders = 0
         self._pending: deque[tuple[Skeleton, ...]] = deque()
         self._last_ref = -math.inf

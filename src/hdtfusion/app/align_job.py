@@ -88,7 +88,7 @@ class AlignSummary:
     residual_median_m: float = math.nan
     #: With several suits: every suit's own summary, by moving topic (this one is the first's).
     suits: dict = field(default_factory=dict)
-    #: With several suits: the bodies given to no suit (bystanders).
+    #: With several suits: the bodies no suit took (bystanders, and bodies refused at a step).
     bystanders: int = 0
     #: The operator whose suit this is (``operators:``, or the recording's own list), if named.
     operator: str = ""

@@ -203,7 +203,8 @@ def cmd_align(args: argparse.Namespace) -> int:
         _print_alignment(suit)
     if summary.suits:
         n = len(summary.suits)
-        print(f"{n} suits in one cell; {summary.bystanders:,} bodies were given to no suit (bystanders)")
+        took = f"{summary.bystanders:,} bodies no suit took (bystanders, and bodies refused at a step)"
+        print(f"{n} suits in one cell; {took}")
     print(f"wrote {args.output} ({summary.messages_written:,} messages)")
     return 0
 
