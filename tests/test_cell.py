@@ -137,3 +137,29 @@ def test_wellbeing_of_a_cell_writes_one_report_per_operator(tmp_path, capsys):
                  "--no-plots", "-q"]) == 0  # fmt: skip
     ben = (tmp_path / "ben" / "ben" / "report.md").read_text()
     assert "/polar_h10_2/rr" in ben and "Electrodermal" not in ben
+
+
+def test_joint_angles_and_occupancy_take_a_series_as_it_is():
+    """A SkeletonSeries brings its stamps, joint ids and system: the same results as its arrays."""
+    from hdtfusion.app.sim import demo_workcell
+    from hdtfusion.ergonomics import joint_angles
+    from hdtfusion.workcell import occupancy
+
+    s = simulate(ScenarioConfig(duration_s=60.0, seed=3))
+    P = s.truth_inertial_world
+    series = hf.SkeletonSeries(s.inertial_stamps, np.arange(1, 24), P, np.full(P.shape[:2], np.nan), "world", "xsens")
+    a, b = joint_angles(series), joint_angles(P, "xsens")
+    for f in dataclasses.fields(a):
+        np.testing.assert_array_equal(getattr(a, f.name), getattr(b, f.name), err_msg=f.name)
+    cell = demo_workcell()
+    got, want = occupancy(series, cell), occupancy(P, s.inertial_stamps, cell, system="xsens")
+    np.testing.assert_array_equal(got.zone, want.zone)
+    assert got.visits == want.visits
+    for call, match in (
+        (lambda: joint_angles(series, "kinect"), "system 'xsens'"),
+        (lambda: joint_angles(series, ids=np.arange(1, 24)), "own joint ids"),
+        (lambda: occupancy(series, s.inertial_stamps, cell), "own stamps"),
+        (lambda: occupancy(P, s.inertial_stamps, cell), "`system`"),
+    ):
+        with pytest.raises(hf.InputError, match=match):
+            call()

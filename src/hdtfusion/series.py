@@ -14,7 +14,38 @@ import numpy as np
 
 from .skeleton import Skeleton
 
-__all__ = ["SkeletonSeries"]
+__all__ = ["SkeletonSeries", "series_arrays"]
+
+
+def series_arrays(data: Any, system: str | None, ids: Any) -> tuple[Any, Any, Any, Any]:
+    """Return ``(positions, system, ids, stamps)`` of a :class:`SkeletonSeries`, or of loose arrays.
+
+    A series brings its own positions, joint ids, system and stamps; a ``system`` given with it
+    must be the series' (``ids`` cannot be). Loose arrays pass through, with no stamps.
+
+    Parameters
+    ----------
+    data : SkeletonSeries or array_like
+        The skeletons.
+    system : str or None
+        The joint system asked for.
+    ids : array_like or None
+        The columns' joint ids asked for.
+
+    Returns
+    -------
+    tuple
+        As above (``stamps`` None for arrays).
+    """
+    from .errors import InputError
+
+    if not isinstance(data, SkeletonSeries):
+        return data, system, ids, None
+    if ids is not None:
+        raise InputError("A SkeletonSeries brings its own joint ids: pass `ids` only with arrays.")
+    if system is not None and data.system is not None and system != data.system:
+        raise InputError(f"The series is of system {data.system!r}, not {system!r}.")
+    return data.positions, system or data.system, data.ids, data.stamps
 
 
 @dataclass

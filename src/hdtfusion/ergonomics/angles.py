@@ -108,16 +108,19 @@ class JointAngles:
 _ANGLE_FIELDS = tuple(f.name for f in fields(JointAngles))
 
 
-def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0, 0.0, 1.0)) -> JointAngles:
+def joint_angles(
+    positions: Any, system: str | None = None, *, ids: Any = None, up: Any = (0.0, 0.0, 1.0)
+) -> JointAngles:
     """Joint angles of a skeleton series (see the module for the definitions).
 
     Parameters
     ----------
-    positions : array_like, shape (T, N, 3) or (N, 3)
+    positions : SkeletonSeries or array_like, shape (T, N, 3) or (N, 3)
         Joint positions in metres (NaN = missing; an infinity or a coordinate beyond ±1e100 m
-        is an ``InputError``).
+        is an ``InputError``). A :class:`~hdtfusion.SkeletonSeries` brings its joint ids and
+        system with it.
     system : {"xsens", "kinect"}
-        Whose joint ids: MVN segment ids 1-23 or Azure Kinect joints 0-31.
+        Whose joint ids: MVN segment ids 1-23 or Azure Kinect joints 0-31 (required with arrays).
     ids : array_like of int, shape (N,), optional
         The joint id of each column (default: all of the system's ids in order).
     up : array_like, shape (3,)
@@ -136,6 +139,9 @@ def joint_angles(positions: Any, system: str, *, ids: Any = None, up: Any = (0.0
     >>> round(float(joint_angles(p, "xsens").trunk_flexion[0]), 6)
     0.0
     """
+    from ..series import series_arrays
+
+    positions, system, ids, _ = series_arrays(positions, system, ids)
     if not isinstance(system, str) or system not in _JOINTS:
         raise InputError(f"Expected system 'xsens' or 'kinect', got {system!r}.")
     P = as_float_array(positions, "positions")

@@ -184,10 +184,10 @@ def nearest(sorted_stamps: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def occupancy(
     positions: Any,
-    stamps: Any,
-    workcell: Workcell,
+    stamps: Any = None,
+    workcell: Workcell | None = None,
     *,
-    system: str,
+    system: str | None = None,
     ids: Any = None,
     dwell_s: float = 0.5,
     up: Any = None,
@@ -196,14 +196,16 @@ def occupancy(
 
     Parameters
     ----------
-    positions : array_like, shape (T, J, 3)
+    positions : SkeletonSeries or array_like, shape (T, J, 3)
         A skeleton series in the workcell's frame, metres (NaN: joint missing; an infinity or a
-        coordinate beyond ±1e100 m in a joint it reads is an ``InputError``).
+        coordinate beyond ±1e100 m in a joint it reads is an ``InputError``). A
+        :class:`~hdtfusion.SkeletonSeries` brings its stamps, joint ids and system:
+        ``occupancy(series, workcell)``.
     stamps : array_like, shape (T,)
-        Non-decreasing seconds.
+        Non-decreasing seconds (with arrays).
     workcell : Workcell
     system : {"xsens", "kinect"}
-        Whose joint ids the columns are.
+        Whose joint ids the columns are (required with arrays).
     ids : array_like of int, shape (J,), optional
         The joint id of each column (default: all the system's ids in order).
     dwell_s : float
@@ -225,8 +227,18 @@ def occupancy(
     >>> occupancy(p, [0.0, 1.0, 2.0], cell, system="xsens", dwell_s=0).zone.tolist()
     [0, 0, -1]
     """
+    from ..series import SkeletonSeries, series_arrays
+
+    if isinstance(positions, SkeletonSeries):
+        if workcell is None and isinstance(stamps, Workcell):  # occupancy(series, workcell)
+            stamps, workcell = None, stamps
+        if stamps is not None:
+            raise InputError("A SkeletonSeries brings its own stamps: pass `stamps` only with arrays.")
+        positions, system, ids, stamps = series_arrays(positions, system, ids)
     if not isinstance(workcell, Workcell):
         raise InputError(f"Expected a Workcell, got {type(workcell).__name__}.")
+    if system is None:
+        raise InputError("Expected `system` ('xsens' or 'kinect') with arrays of positions.")
     P, t, cols = _check_series(positions, stamps, system, ids)
     try:
         dwell = float(dwell_s)
