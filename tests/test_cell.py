@@ -163,3 +163,27 @@ def test_joint_angles_and_occupancy_take_a_series_as_it_is():
     ):
         with pytest.raises(hf.InputError, match=match):
             call()
+
+
+def test_wellbeing_of_a_cell_places_each_operator_in_the_zones(tmp_path, capsys):
+    """`wellbeing --workcell` of a cell: the recording is aligned once (both suits), and each
+    operator's report places their own aligned skeleton in the zones: their visits are where the
+    simulator put them (half a cycle apart: at the start one works at station 1, the other at 3)."""
+    import yaml
+
+    from hdtfusion.app.cli import main
+    from hdtfusion.app.sim import demo_workcell
+    from hdtfusion.app.sim.record import write_session
+
+    s = simulate(ScenarioConfig(duration_s=120.0, seed=1, operators=2))
+    rec = tmp_path / "cell.mcap"
+    write_session(rec, s, progress=False, markers=False)
+    (tmp_path / "cell.yaml").write_text(yaml.safe_dump({"workcell": demo_workcell().to_dict()}))
+    out = tmp_path / "wb"
+    assert main(["wellbeing", str(rec), "-o", str(out), "--workcell", str(tmp_path / "cell.yaml"), "--no-plots",
+                 "-q"]) == 0  # fmt: skip
+    printed = capsys.readouterr()
+    assert printed.err.count("aligning it first") == 1  # one alignment of the cell, for both
+    first = {n: (out / f"operator_{n}" / "visits.csv").read_text().splitlines()[1].split(",")[0] for n in (1, 2)}
+    assert first[1] == "station 1" and first[2] == "station 3", first
+    assert "visits" in printed.out

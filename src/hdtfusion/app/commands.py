@@ -376,7 +376,7 @@ def cmd_wellbeing(args: argparse.Namespace) -> int:
     folder = SafeFolder(out, force=args.force, inputs=[args.recording, args.workcell])
     operators = _wellbeing_operators(args, cell)
     if operators:
-        return _wellbeing_of_cell(args, folder, operators)
+        return _wellbeing_of_cell(args, folder, operators, cell)
     try:
         with folder:
             heart = {"hr_rest": args.hr_rest, "hr_max": args.hr_max, "age": args.age}
@@ -452,16 +452,15 @@ def _wellbeing_operators(args: argparse.Namespace, cell) -> tuple:
         return ()
     else:
         operators = mcap_io.read_operators(args.recording)
-    if len(operators) > 1 and cell is not None:
-        raise hf.HdtfusionError(
-            "--workcell with several operators is not supported yet: run wellbeing once per operator "
-            "(--moving-topic), or without --workcell"
-        )
     return operators if len(operators) > 1 or args.operators else ()
 
 
-def _wellbeing_of_cell(args: argparse.Namespace, folder, operators: tuple) -> int:
-    """Write one well-being report per operator of a cell (a folder each), and an index of them."""
+def _wellbeing_of_cell(args: argparse.Namespace, folder, operators: tuple, cell=None) -> int:
+    """Write one well-being report per operator of a cell (a folder each), and an index of them.
+
+    With a workcell, each operator's zones come from their own aligned skeleton (the recording's,
+    or one alignment of the whole cell made into the output folder).
+    """
     import re
 
     from .wellbeing import score_recording, write_wellbeing
@@ -480,11 +479,23 @@ def _wellbeing_of_cell(args: argparse.Namespace, folder, operators: tuple) -> in
                 )  # fmt: skip
                 if result is None:
                     print(f"{op.name}: no ergonomics: {why}", file=sys.stderr)
+                zones = None
+                if cell is not None:
+                    from .workcell_report import workcell_of_recording
+
+                    zones = workcell_of_recording(
+                        args.recording, cell, work_dir=folder.partial, ergonomics=result, physiology=physiology,
+                        progress=not args.quiet, operator=op, operators=operators,
+                    )  # fmt: skip
                 write_wellbeing(result, folder.partial / slug, source=f"{args.recording} ({op.name})",
-                                plots=not args.no_plots, physiology=physiology)  # fmt: skip
+                                plots=not args.no_plots, physiology=physiology, workcell=zones)  # fmt: skip
                 index.append(f"- [{op.name}]({slug}/report.md): suit `{op.inertial}`, " + (
                     ", ".join(f"{k} `{v}`" for k, v in kinds.items()) or "no physiological stream"))  # fmt: skip
-                said.append(f"{op.name}: " + ("; ".join(_wellbeing_said(result, physiology)) or "nothing to report"))
+                parts = _wellbeing_said(result, physiology)
+                if zones is not None:
+                    occ = zones.occupancy
+                    parts.append(f"{len(occ.visits)} visits, {len(occ.intrusions)} intrusions")
+                said.append(f"{op.name}: " + ("; ".join(parts) or "nothing to report"))
             (folder.partial / "report.md").write_text("\n".join(index) + "\n")
     except KeyboardInterrupt:
         return folder_interrupted(folder)

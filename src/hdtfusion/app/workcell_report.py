@@ -61,6 +61,8 @@ def workcell_of_recording(
     ergonomics: Any = None,
     physiology: PhysiologyResult | None = None,
     progress: bool = True,
+    operator: Any = None,
+    operators: tuple = (),
 ) -> WorkcellResult:
     """Return the occupancy and per-zone indicators of a recording.
 
@@ -83,6 +85,12 @@ def workcell_of_recording(
         Its physiology.
     progress : bool
         Show progress lines.
+    operator : Operator, optional
+        One operator of a cell: their aligned skeleton (under their name, ``align`` of a cell)
+        is the one placed in the zones.
+    operators : tuple of Operator
+        The cell's operators, for the alignment made here when the recording has none (made once
+        into ``work_dir``, for every operator).
 
     Returns
     -------
@@ -91,24 +99,29 @@ def workcell_of_recording(
     """
     from hdtfusion.adapters import mcap_io
 
+    from .align_job import suit_topics
+
+    topic = ALIGNED_TOPIC if operator is None else suit_topics(operator.inertial, operator.name)[1]
+
     if not isinstance(workcell, Workcell):
         raise InputError(f"Expected a Workcell, got {type(workcell).__name__}.")
     if not isinstance(path, (str, os.PathLike)) or not isinstance(work_dir, (str, os.PathLike)):
         raise InputError(f"Expected the recording and the working folder as paths, got {path!r} and {work_dir!r}.")
     source = Path(path)
     shown = str(source)
-    if ALIGNED_TOPIC not in {t.topic for t in mcap_io.topics(source, time_ranges=False)}:
+    if topic not in {t.topic for t in mcap_io.topics(source, time_ranges=False)}:
         from .align_job import align_recording
 
         aligned = Path(work_dir) / "aligned.mcap"
-        print(
-            f"{source} holds no {ALIGNED_TOPIC}: aligning it first into {aligned.name} in the output folder",
-            file=sys.stderr,
-        )
-        align_recording(source, aligned, progress=progress)
+        if not aligned.exists():  # (a cell's: made for its first operator, read for the others)
+            print(
+                f"{source} holds no {topic}: aligning it first into {aligned.name} in the output folder",
+                file=sys.stderr,
+            )
+            align_recording(source, aligned, progress=progress, operators=operators or None)
         source, shown = aligned, f"{aligned.name} (aligned here from {path})"
-    with stage(f"reading {ALIGNED_TOPIC}", enabled=progress):
-        series = mcap_io.read_skeleton_series(source, ALIGNED_TOPIC)
+    with stage(f"reading {topic}", enabled=progress):
+        series = mcap_io.read_skeleton_series(source, topic)
     frame, stamps = series.frame_id, series.stamps
     P = series.position_of(joint_ids("xsens"))
     T_cell = _to_workcell_frame(frame, workcell, source)  # None: the skeleton's own frame
@@ -116,7 +129,11 @@ def workcell_of_recording(
         P = T_cell.apply(P.reshape(-1, 3)).reshape(P.shape)
     up = workcell.up
     if up is None:
-        up = _estimated_up(source, frame)
+        suit = None
+        if operator is not None:  # the suit's own transform among the cell's
+            first = mcap_io.first_skeletons(source, [operator.inertial])
+            suit = first[operator.inertial].frame_id if operator.inertial in first else None
+        up = _estimated_up(source, frame, suit)
         up = up if T_cell is None else T_cell.rotation @ up
     occ = occupancy(P, stamps, workcell, system="xsens", up=up)
     table = per_zone(
@@ -152,7 +169,7 @@ def _to_workcell_frame(frame: str, workcell: Workcell, source: Path) -> Any:
         ) from None
 
 
-def _estimated_up(source: Path, frame: str) -> np.ndarray:
+def _estimated_up(source: Path, frame: str, suit: str | None = None) -> np.ndarray:
     """Return the inertial suit's z axis (gravity-aligned) in the aligned skeleton's frame.
 
     The normalised median of the third column of the ``/tf`` rotations from that frame to the suit's
@@ -169,7 +186,7 @@ def _estimated_up(source: Path, frame: str) -> np.ndarray:
             f"the vertical is not known: {source} has no /tf from {frame!r} (the alignment's); set workcell.up",
             key="workcell.up",
         )
-    child = Counter({c: len(v) for c, v in by_child.items()}).most_common(1)[0][0]
+    child = suit if suit in by_child else Counter({c: len(v) for c, v in by_child.items()}).most_common(1)[0][0]
     z = np.median(np.stack(by_child[child]), axis=0)
     return z / np.linalg.norm(z)
 
