@@ -86,7 +86,7 @@ def test_a_recording_with_a_workcell_gives_one_row_per_zone(folder, tmp_path):
     assert (tmp_path / "s0" / "wellbeing" / "zones.csv").is_file()
     write_zones([row, {"ok": False}], tmp_path / "zones.parquet")
     table = pq.read_table(tmp_path / "zones.parquet")
-    assert tuple(table.column_names) == ("path", *ZONE_COLUMNS) and table.num_rows == 7
+    assert tuple(table.column_names) == ("path", "operator", *ZONE_COLUMNS) and table.num_rows == 7
 
 
 @pytest.mark.slow  # a Dask cluster's start-up

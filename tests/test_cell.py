@@ -187,3 +187,30 @@ def test_wellbeing_of_a_cell_places_each_operator_in_the_zones(tmp_path, capsys)
     first = {n: (out / f"operator_{n}" / "visits.csv").read_text().splitlines()[1].split(",")[0] for n in (1, 2)}
     assert first[1] == "station 1" and first[2] == "station 3", first
     assert "visits" in printed.out
+
+
+def test_batch_gives_a_row_per_operator_of_a_cell(tmp_path):
+    """A cell's recording in `hdtfusion batch`: one summary row per operator, each with their own
+    suit's alignment (as `align` gives it) and their own well-being report and zones."""
+    import yaml
+
+    from hdtfusion.app.align_job import align_recording
+    from hdtfusion.app.batch_runner import COLUMNS, process_recording
+    from hdtfusion.app.sim import demo_workcell
+    from hdtfusion.app.sim.record import write_session
+
+    s = simulate(ScenarioConfig(duration_s=90.0, seed=1, operators=2))
+    rec = tmp_path / "cell.mcap"
+    write_session(rec, s, progress=False, markers=False)
+    cell = yaml.safe_load(yaml.safe_dump(demo_workcell().to_dict()))
+    row = process_recording(str(rec), str(tmp_path / "out"), workcell=cell)
+    rows = row["operators"]
+    assert [r["operator"] for r in rows] == ["operator 1", "operator 2"] and all(r["ok"] for r in rows)
+    direct = align_recording(rec, tmp_path / "direct.mcap", progress=False)
+    for r, suit in zip(rows, direct.suits.values()):
+        assert set(COLUMNS) <= set(r)
+        assert r["steps"] == suit.steps and r["residual_median_m"] == suit.residual_median_m
+        assert 60 < r["heart_rate_bpm"] < 100 and {z["operator"] for z in r["zones"]} == {r["operator"]}
+    assert rows[0]["heart_rate_bpm"] != rows[1]["heart_rate_bpm"]  # two hearts
+    for n in (1, 2):
+        assert (tmp_path / "out" / "wellbeing" / f"operator_{n}" / "report.md").is_file()

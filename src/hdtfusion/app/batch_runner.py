@@ -54,6 +54,7 @@ SKIP_COLUMNS = {r: _skip_column(r) for r in (*SKIP_REASONS, "undecodable message
 #: The summary's columns, in order (the indicator columns are NaN when a recording has none).
 COLUMNS = (
     "path",
+    "operator",
     "ok",
     "error",
     "duration_s",
@@ -77,7 +78,7 @@ COLUMNS = (
 
 def _empty_row(path: str) -> dict[str, Any]:
     row: dict[str, Any] = dict.fromkeys(COLUMNS, math.nan)
-    row.update(path=path, ok=False, error="", steps=0, aligned_steps=0, skipped=0, flips=0, warnings="")
+    row.update(path=path, operator="", ok=False, error="", steps=0, aligned_steps=0, skipped=0, flips=0, warnings="")
     row.update(dict.fromkeys(SKIP_COLUMNS.values(), 0))
     return row
 
@@ -137,17 +138,21 @@ def _process(path: str, out: Path, config: dict | None, wellbeing: bool, workcel
         row["duration_s"] = span[1] - span[0] if span is not None else math.nan
         with SafeOutput(out / "aligned.mcap", force=True) as target:  # discarded if the alignment fails
             summary = align_recording(path, target.partial, cfg, progress=False, replace=True)
-        skipped = sum(summary.skipped.values())
-        row.update(
-            steps=summary.steps,
-            aligned_steps=summary.steps - skipped,
-            skipped=skipped,
-            **{SKIP_COLUMNS[k]: int(v) for k, v in summary.skipped.items() if k in SKIP_COLUMNS},
-            flips=int(summary.skipped.get(SKIP_MIRRORED, 0)),
-            residual_median_m=summary.residual_median_m,
-            drift_translation_mm_s=summary.drift_translation_mm_s,
-            drift_rotation_mrad_s=summary.drift_rotation_mrad_s,
-        )
+        if summary.suits:  # a cell: one row per operator, each from their own suit and streams
+            operators = {op.inertial: op for op in mcap_io.read_operators(path)}
+            rows = []
+            for topic, suit in summary.suits.items():
+                op = operators.get(topic) or hf.Operator(suit.operator or topic, topic)
+                r = dict(row, operator=op.name)
+                _alignment_columns(r, suit, SKIP_MIRRORED)
+                if wellbeing:
+                    _wellbeing(path, out / "wellbeing" / _slug(op.name), r, workcell, out / "aligned.mcap", op)
+                r["ok"] = True
+                rows.append(r)
+            row.update(rows[0])
+            row["operators"] = rows
+            return
+        _alignment_columns(row, summary, SKIP_MIRRORED)
         if wellbeing:
             _wellbeing(path, out / "wellbeing", row, workcell, out / "aligned.mcap")
         row["ok"] = True
@@ -157,11 +162,35 @@ def _process(path: str, out: Path, config: dict | None, wellbeing: bool, workcel
             row["error"] += " | " + traceback.format_exc(limit=3).strip().splitlines()[-1]
 
 
-def _wellbeing(path: str, out: Path, row: dict, workcell: dict | None, aligned: Path) -> None:
+def _alignment_columns(row: dict, summary: Any, mirrored: str) -> None:
+    """Fill the alignment's columns of ``row`` from one suit's :class:`~hdtfusion.app.align_job.AlignSummary`."""
+    skipped = sum(summary.skipped.values())
+    row.update(
+        steps=summary.steps,
+        aligned_steps=summary.steps - skipped,
+        skipped=skipped,
+        **{SKIP_COLUMNS[k]: int(v) for k, v in summary.skipped.items() if k in SKIP_COLUMNS},
+        flips=int(summary.skipped.get(mirrored, 0)),
+        residual_median_m=summary.residual_median_m,
+        drift_translation_mm_s=summary.drift_translation_mm_s,
+        drift_rotation_mrad_s=summary.drift_rotation_mrad_s,
+    )
+
+
+def _slug(name: str) -> str:
+    """Return a folder name for an operator (lower case; letters, digits and ``_``)."""
+    return re.sub(r"[^a-z0-9_]", "_", name.lower()) or "operator"
+
+
+def _wellbeing(path: str, out: Path, row: dict, workcell: dict | None, aligned: Path, operator: Any = None) -> None:
     from .wellbeing import high_share, score_recording, write_wellbeing
 
     try:
-        result, physiology, _ = score_recording(path, progress=False)
+        if operator is None:
+            result, physiology, _ = score_recording(path, progress=False)
+        else:
+            kinds = {k: v for k, v in operator.topics().items() if k != "inertial"}
+            result, physiology, _ = score_recording(path, moving_topic=operator.inertial, progress=False, kinds=kinds)
     except HdtfusionError:  # nothing to score: the row keeps its indicator columns NaN
         return
     zones = None
@@ -171,11 +200,12 @@ def _wellbeing(path: str, out: Path, row: dict, workcell: dict | None, aligned: 
 
         cell = Workcell.from_dict(workcell)
         zones = workcell_of_recording(
-            aligned, cell, work_dir=out, ergonomics=result, physiology=physiology, progress=False
+            aligned, cell, work_dir=out, ergonomics=result, physiology=physiology, progress=False, operator=operator
         )
         table = zones.table
         row["zones"] = [
-            {"path": str(path), **{c: _plain(table[c][i]) for c in ZONE_COLUMNS}} for i in range(len(table["zone"]))
+            {"path": str(path), "operator": row.get("operator", ""), **{c: _plain(table[c][i]) for c in ZONE_COLUMNS}}
+            for i in range(len(table["zone"]))
         ]
     write_wellbeing(result, out, source=str(path), plots=False, physiology=physiology, workcell=zones)
     if result is not None:
@@ -376,6 +406,7 @@ def run_batch(
                     client.run(_quiet_dask, nanny=True)
             client.cancel([f for f, _ in futures.values()])
             interrupted = [rows.get(str(p)) or dict(_empty_row(str(p)), error="interrupted") for p in paths]
+            interrupted = [r for row in interrupted for r in row.get("operators", [row])]
             write_summary(interrupted, out / "summary.parquet")  # what was done, kept
             raise
     finally:
@@ -383,6 +414,7 @@ def run_batch(
         if cluster is not None:
             cluster.close()
     ordered = [rows.get(str(p)) or dict(_empty_row(str(p)), error="lost") for p in paths]
+    ordered = [r for row in ordered for r in row.get("operators", [row])]  # a cell: a row per operator
     write_summary(ordered, out / "summary.parquet")
     if cell is not None:
         write_zones(ordered, out / "zones.parquet")
@@ -512,7 +544,9 @@ def _plain(v: Any) -> Any:
 
 
 def write_zones(rows: list[dict], path: Path) -> None:
-    """``zones.parquet``: one row per recording and zone (``path`` and :data:`ZONE_COLUMNS`).
+    """``zones.parquet``: one row per recording (and operator, in a cell) and zone.
+
+    The columns: ``path``, ``operator`` (empty for a recording of one suit) and :data:`ZONE_COLUMNS`.
 
     Parameters
     ----------
@@ -525,7 +559,7 @@ def write_zones(rows: list[dict], path: Path) -> None:
     import pyarrow.parquet as pq
 
     zone_rows = [z for r in rows for z in r.get("zones", [])]
-    names = ("path", *ZONE_COLUMNS)
+    names = ("path", "operator", *ZONE_COLUMNS)
     table = pa.table({c: [z[c] for z in zone_rows] for c in names})
     with SafeOutput(path, force=True) as target:
         pq.write_table(table, target.partial)
