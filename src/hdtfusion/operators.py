@@ -38,7 +38,7 @@ from .errors import ConfigError, InputError
 from .pairing import interpolate_moving
 from .skeleton import Skeleton
 
-__all__ = ["OPERATOR_KEYS", "CellAligner", "Operator", "read_operators"]
+__all__ = ["OPERATOR_KEYS", "CellAligner", "Operator", "operator_slug", "read_operators"]
 
 _NO_MOVING = SKIP_REASONS.index("no moving skeleton within max_skew")
 _OUT_OF_ORDER = SKIP_REASONS.index("out-of-order reference stamp")
@@ -69,6 +69,11 @@ class Operator:
     rr: str | None = None
     eda: str | None = None
 
+    @property
+    def slug(self) -> str:
+        """The name as a folder or topic word: lower case, every character but ``a-z0-9_`` made ``_``."""
+        return operator_slug(self.name)
+
     def topics(self) -> dict[str, str]:
         """Return the streams that are this operator's, by key (``inertial`` first).
 
@@ -78,6 +83,30 @@ class Operator:
             The keys of :data:`OPERATOR_KEYS` but ``name`` that are set.
         """
         return {k: getattr(self, k) for k in OPERATOR_KEYS[1:] if getattr(self, k) is not None}
+
+
+def operator_slug(name: str) -> str:
+    """Return an operator's name as a folder or topic word (the outputs named after them).
+
+    Parameters
+    ----------
+    name : str
+        The name.
+
+    Returns
+    -------
+    str
+        Lower case, every character but ``a-z``, ``0-9`` and ``_`` made ``_``; ``"operator"`` for
+        an empty name.
+
+    Examples
+    --------
+    >>> operator_slug("Anna B.")
+    'anna_b_'
+    """
+    import re
+
+    return re.sub(r"[^a-z0-9_]", "_", str(name).strip().lower()) or "operator"
 
 
 def read_operators(data: Any, path: str | None = None, key: str = "operators") -> tuple[Operator, ...]:

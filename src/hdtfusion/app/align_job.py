@@ -50,12 +50,12 @@ def suit_topics(moving_topic: str, operator: str | None = None) -> tuple[str, st
     tuple of str
         Its alignment, aligned skeleton and aligned markers topics.
     """
-    import re
-
     parts = [p for p in moving_topic.split("/") if p]
     name = "_".join(parts[:-1] if len(parts) > 1 else parts) or "suit"
     if operator:
-        name = re.sub(r"[^a-z0-9_]", "_", operator.strip().lower()) or name
+        from ..operators import operator_slug
+
+        name = operator_slug(operator)
     return tuple(t.replace("/hdtfusion/", f"/hdtfusion/{name}/") for t in ALIGNMENT_TOPICS)  # type: ignore[return-value]
 
 

@@ -146,7 +146,7 @@ def _process(path: str, out: Path, config: dict | None, wellbeing: bool, workcel
                 r = dict(row, operator=op.name)
                 _alignment_columns(r, suit, SKIP_MIRRORED)
                 if wellbeing:
-                    _wellbeing(path, out / "wellbeing" / _slug(op.name), r, workcell, out / "aligned.mcap", op)
+                    _wellbeing(path, out / "wellbeing" / op.slug, r, workcell, out / "aligned.mcap", op)
                 r["ok"] = True
                 rows.append(r)
             row.update(rows[0])
@@ -175,11 +175,6 @@ def _alignment_columns(row: dict, summary: Any, mirrored: str) -> None:
         drift_translation_mm_s=summary.drift_translation_mm_s,
         drift_rotation_mrad_s=summary.drift_rotation_mrad_s,
     )
-
-
-def _slug(name: str) -> str:
-    """Return a folder name for an operator (lower case; letters, digits and ``_``)."""
-    return re.sub(r"[^a-z0-9_]", "_", name.lower()) or "operator"
 
 
 def _wellbeing(path: str, out: Path, row: dict, workcell: dict | None, aligned: Path, operator: Any = None) -> None:

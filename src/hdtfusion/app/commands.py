@@ -461,8 +461,6 @@ def _wellbeing_of_cell(args: argparse.Namespace, folder, operators: tuple, cell=
     With a workcell, each operator's zones come from their own aligned skeleton (the recording's,
     or one alignment of the whole cell made into the output folder).
     """
-    import re
-
     from .wellbeing import score_recording, write_wellbeing
 
     heart = {"hr_rest": args.hr_rest, "hr_max": args.hr_max, "age": args.age}
@@ -471,7 +469,7 @@ def _wellbeing_of_cell(args: argparse.Namespace, folder, operators: tuple, cell=
     try:
         with folder:
             for op in operators:
-                slug = re.sub(r"[^a-z0-9_]", "_", op.name.lower())
+                slug = op.slug
                 kinds = {k: v for k, v in op.topics().items() if k != "inertial"}
                 result, physiology, why = score_recording(
                     args.recording, moving_topic=op.inertial, step_s=args.step, progress=not args.quiet,
