@@ -74,3 +74,37 @@ def test_align_takes_several_cameras_placed_by_calibrate_cameras(tmp_path, capsy
     )
     assert set(frames) == {"depth_camera_link", "camera2_depth_camera_link"}
     assert min(frames.values()) > 10_000
+
+
+def test_a_cell_seen_by_two_cameras_names_each_steps_camera_for_every_suit(tmp_path):
+    """Two suits and two cameras: every suit's diagnostics name the camera each step came from
+    (the cell reads the cameras, and each suit's job writes its steps)."""
+    import dataclasses
+
+    from hdtfusion.adapters import mcap_io
+    from hdtfusion.adapters.mcap_io.typed import codec_for
+
+    import hdtfusion as hf
+    from hdtfusion.app.align_job import align_recording
+    from hdtfusion.app.sim import simulate
+    from hdtfusion.app.sim.record import write_session
+
+    s = simulate(ScenarioConfig(duration_s=30.0, seed=2, operators=2, outage_s=0.0))
+    T = hf.Transform.from_quaternion([0, 0, np.sin(0.3), np.cos(0.3)], [1.0, 0.5, 0.0])  # camera <- camera 2
+    pos = s.markerless_positions
+    pos2 = T.inverse().apply(np.nan_to_num(pos).reshape(-1, 3)).reshape(pos.shape)
+    pos2[np.isnan(pos)] = np.nan  # the second camera sees the first operator, half a frame later
+    s = dataclasses.replace(s, second_camera_positions=pos2, second_camera_stamps=s.markerless_stamps + 1 / 60)
+    write_session(tmp_path / "cell.mcap", s, progress=False, markers=False)
+    align_recording(
+        tmp_path / "cell.mcap", tmp_path / "out.mcap", progress=False,
+        reference_topic=["/markerless/skeleton", "/markerless2/skeleton"],
+        static_transforms=[("depth_camera_link", "camera2_depth_camera_link", T)],
+    )  # fmt: skip
+    codec = codec_for("hdtfusion_msgs/msg/AlignmentStep")
+    for n in (1, 2):
+        frames = Counter(
+            codec.decode("hdtfusion_msgs/AlignmentStep", m.data)["header"]["frame_id"]
+            for _, _, m in mcap_io.iter_raw(tmp_path / "out.mcap", {f"/hdtfusion/operator_{n}/alignment"})
+        )
+        assert set(frames) == {"depth_camera_link", "camera2_depth_camera_link"}, (n, frames)

@@ -798,6 +798,7 @@ class _CellJob(_AlignJob):
         }  # fmt: skip
         for t, job in self.suits.items():
             job.summary.operator = who.get(t, "")
+            job.set_camera = self.set_camera  # the cell reads the cameras; each suit's steps name theirs
         self.cell = hf.CellAligner(list(self.suits), config, on_step=lambda t, step: self.suits[t].on_step(step))
 
     def _jobs(self) -> tuple[_AlignJob, ...]:
