@@ -147,7 +147,7 @@ def test_joint_angles_and_occupancy_take_a_series_as_it_is():
 
     s = simulate(ScenarioConfig(duration_s=60.0, seed=3))
     P = s.truth_inertial_world
-    series = hf.SkeletonSeries(s.inertial_stamps, np.arange(1, 24), P, np.full(P.shape[:2], np.nan), "world", "xsens")
+    series = hf.SkeletonSeries(s.inertial_stamps, s.inertial_ids, P, np.full(P.shape[:2], np.nan), "world", "xsens")
     a, b = joint_angles(series), joint_angles(P, "xsens")
     for f in dataclasses.fields(a):
         np.testing.assert_array_equal(getattr(a, f.name), getattr(b, f.name), err_msg=f.name)
@@ -157,7 +157,7 @@ def test_joint_angles_and_occupancy_take_a_series_as_it_is():
     assert got.visits == want.visits
     for call, match in (
         (lambda: joint_angles(series, "kinect"), "system 'xsens'"),
-        (lambda: joint_angles(series, ids=np.arange(1, 24)), "own joint ids"),
+        (lambda: joint_angles(series, ids=s.inertial_ids), "own joint ids"),
         (lambda: occupancy(series, s.inertial_stamps, cell), "own stamps"),
         (lambda: occupancy(P, s.inertial_stamps, cell), "`system`"),
     ):

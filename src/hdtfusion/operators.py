@@ -27,7 +27,7 @@ import math
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -73,6 +73,16 @@ class Operator:
     def slug(self) -> str:
         """The name as a folder or topic word: lower case, every character but ``a-z0-9_`` made ``_``."""
         return operator_slug(self.name)
+
+    def sensor_topics(self) -> dict[str, str]:
+        """Return this operator's physiological streams by kind (``ecg``, ``rr``, ``eda``; those set).
+
+        Returns
+        -------
+        dict of str to str
+            :meth:`topics` without ``inertial``.
+        """
+        return {k: v for k, v in self.topics().items() if k != "inertial"}
 
     def topics(self) -> dict[str, str]:
         """Return the streams that are this operator's, by key (``inertial`` first).
@@ -173,6 +183,22 @@ def _operator_entry(item: Any, where: str, path: str | None) -> dict[str, str]:
             raise ConfigError(f"expected a non-empty string, got {v!r}", key=f"{where}.{k}", path=path)
         values[k] = v.strip()
     return values
+
+
+class _SuitFit(NamedTuple):
+    """One suit's fits of a frame set's bodies and what :func:`~hdtfusion.association.body_costs` made of them."""
+
+    name: str
+    aligner: SkeletonAligner
+    fits: Any
+    cols: list
+    flipped: np.ndarray
+    costs: list[float]
+    beyond: bool
+    mirrored: int
+    skew: float
+    sure: bool  # the suit's estimate is trusted (it says where the suit is)
+    pose: list[float]  # the fit residual of each body (inf: not fitted)
 
 
 class CellAligner:
@@ -303,41 +329,30 @@ class CellAligner:
         first = next(iter(self.aligners.values()))
         P = first._points(bodies)  # one configuration: the same reference rows for every suit
         steps: dict[str, AlignmentStep] = {}
-        live: list[tuple[str, SkeletonAligner, Any, list, np.ndarray, list[float], bool, int, float]] = []
-        poses: list[list[float]] = []  # each suit's fit residual of each body (inf: not fitted)
+        live: list[_SuitFit] = []
         for name, al in self.aligners.items():
             Q, skew = interpolate_moving(al._mov_stamps, al._mov_points, stamp, self.config.max_skew)
             if Q is None:
                 steps[name] = al._skip(stamp, SKIP_REASONS[_NO_MOVING], 0, skew, n_bodies=B)
                 continue
             fits, Qb, skip, flipped, cols = al._fit_set(P, Q)
-            est = al.buffer.estimate
+            known = trusted(al.buffer)
             costs, beyond, mirrored = body_costs(
-                fits,
-                0,
-                B,
-                cols,
-                P,
-                Qb,
-                al.fitter.mirror,
-                est,
-                al.gate.width,
-                skip,
-                flipped,
-                trusted(al.buffer),
+                fits, 0, B, cols, P, Qb, al.fitter.mirror, al.buffer.estimate, al.gate.width, skip, flipped, known,
                 self.config.body_residual,
-            )
-            live.append((name, al, fits, cols, flipped, costs, beyond, mirrored, skew))
-            poses.append([r if k < 0 else math.inf for r, k in zip(cols[7], skip.tolist())])
-        sure = [trusted(x[1].buffer) for x in live]
-        claimed = [any(sure[n] and x[5][j] < math.inf for n, x in enumerate(live)) for j in range(B)]
+            )  # fmt: skip
+            pose = [r if k < 0 else math.inf for r, k in zip(cols[7], skip.tolist())]
+            live.append(_SuitFit(name, al, fits, cols, flipped, costs, beyond, mirrored, skew, known, pose))
+        sure = [x.sure for x in live]
+        claimed = [any(x.sure and x.costs[j] < math.inf for x in live) for j in range(B)]
         # a body a trusted estimate puts where its suit is can be no other suit's
-        all_costs = [x[5] if sure[n] else [math.inf if claimed[j] else c for j, c in enumerate(x[5])]
-                     for n, x in enumerate(live)]  # fmt: skip
+        all_costs = [x.costs if x.sure else [math.inf if claimed[j] else c for j, c in enumerate(x.costs)]
+                     for x in live]  # fmt: skip
         owner = self._assign(all_costs, B)
+        poses = [x.pose for x in live]
         torn = self._contested(all_costs, poses, sure, owner, self.config.body_margin, self.config.suit_margin)
         taken = 0
-        for n, (name, al, fits, cols, flipped, costs, beyond, mirrored, skew) in enumerate(live):
+        for n, (name, al, fits, cols, flipped, costs, beyond, mirrored, skew, _, _) in enumerate(live):
             free = [c if owner[j] in (-1, n) else math.inf for j, c in enumerate(all_costs[n])]
             lost = any(f != c for f, c in zip(free, costs))  # a candidate is another suit's
             k, code = decide(free, 0, self.config.body_margin, beyond or lost, mirrored, int(fits.skip[0]))

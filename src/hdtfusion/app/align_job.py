@@ -13,6 +13,7 @@ import math
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from dataclasses import replace as replaced
 from pathlib import Path
 from typing import Any
 
@@ -212,16 +213,11 @@ def align_recording(
         movings = [op.inertial for op in named]
     refs = [reference_topic] if isinstance(reference_topic, str) else reference_topic
     refs = None if refs is None else list(refs)
-    plan = _plan(source, config, refs[0] if refs else None, movings, replace, static_transforms)
-    if refs and len(refs) > 1:
-        import dataclasses
-
-        plan = dataclasses.replace(plan, cameras=_cameras(source, plan, config, refs))
+    plan = _plan(source, config, refs, movings, replace, static_transforms)
+    if plan.cameras:
         batch = False  # the cameras' frames join in recorded order
     if named:
-        import dataclasses
-
-        plan = dataclasses.replace(plan, operators=tuple((op.inertial, op.name) for op in named))
+        plan = replaced(plan, operators=tuple((op.inertial, op.name) for op in named))
     with mcap_io.Recorder(output) as rec:
         if len(plan.moving_topics) > 1:
             cell = _CellJob(rec, plan, config, markers=markers)
@@ -243,16 +239,21 @@ def align_recording(
 
 
 def _plan(
-    source: Path, config: hf.AlignerConfig, reference_topic: str | None, moving: list[str] | None, replace: bool,
+    source: Path, config: hf.AlignerConfig, refs: list[str] | None, moving: list[str] | None, replace: bool,
     static: Sequence[tuple[str, str, hf.Transform]] = (),
 ) -> _Plan:  # fmt: skip
-    """Check the source (topics, their joint systems, an earlier alignment) before anything is written."""
+    """Check the source (topics, joint systems, cameras' places, an earlier alignment) before writing anything."""
     from hdtfusion.adapters import mcap_io
 
-    ref_topic, movs = mcap_io.guess_cell_topics(source, reference_topic, moving)
-    first = mcap_io.first_skeletons(source, [ref_topic, *movs])
+    ref_topic, movs = mcap_io.guess_cell_topics(source, refs[0] if refs else None, moving)
+    refs = refs or [ref_topic]
+    every = mcap_io.topics(source, time_ranges=False)
+    _check_cameras(source, refs, {t.topic for t in every if t.understood == "skeleton"})
+    first = mcap_io.first_skeletons(source, [*refs, *movs])  # one pass for every topic's first skeleton
     for mov_topic in movs:
         _check_roles(source, ref_topic, mov_topic, config, first)
+    for cam in refs[1:]:
+        _check_roles(source, cam, movs[0], config, first)
     tree = mcap_io.read_frame_tree(source)
     for parent, child, T in static:
         try:
@@ -260,7 +261,7 @@ def _plan(
         except hf.InputError as exc:
             raise hf.ConfigError(f"{parent} <- {child} does not fit the recording's /tf_static: {exc}",
                                  key="static_transforms") from None  # fmt: skip
-    counts = {t.topic: t.count for t in mcap_io.topics(source, time_ranges=False)}
+    counts = {t.topic: t.count for t in every}
     earlier = tuple(sorted(t for t in counts if _is_output(t)))
     if earlier and not replace:
         raise mcap_io.RecordingError(
@@ -274,33 +275,35 @@ def _plan(
                 tree, hf.Transform.identity(), first[ref_topic].frame_id, first[mov_topic].frame_id
             )
             drop_tf.add((ref_root, mov_root))
-    return _Plan(source, ref_topic, movs[0], tree, sum(counts.values()), earlier, frozenset(drop_tf), tuple(movs))
+    cameras = _cameras(source, refs, first, tree) if len(refs) > 1 else ()
+    return _Plan(source, ref_topic, movs[0], tree, sum(counts.values()), earlier, frozenset(drop_tf), tuple(movs),
+                 cameras=cameras)  # fmt: skip
 
 
-def _cameras(source: Path, plan: _Plan, config: hf.AlignerConfig, refs: list[str]) -> tuple:
-    """Return every camera's topic, frame and static transform into the first camera's frame; refuse one not placed."""
+def _check_cameras(source: Path, refs: list[str], held: set[str]) -> None:
+    """Refuse a camera topic named twice or not a skeleton topic of the recording."""
     from hdtfusion.adapters import mcap_io
 
     if len(set(refs)) != len(refs):
         raise mcap_io.RecordingError(f"{source}: a reference topic is named twice: {refs}")
-    held = {t.topic for t in mcap_io.topics(source, time_ranges=False) if t.understood == "skeleton"}
     missing = [t for t in refs[1:] if t not in held]
     if missing:
         raise mcap_io.RecordingError(
             f"{source}: no skeleton topic {missing[0]!r} for a camera; skeleton topics: {sorted(held)}"
         )
-    first = mcap_io.first_skeletons(source, refs)
-    for t in refs[1:]:
-        _check_roles(source, t, plan.moving_topic, config, first)
-    if refs[0] not in first:
-        raise mcap_io.RecordingError(f"{source}: {refs[0]} holds no skeleton that can be decoded")
+
+
+def _cameras(source: Path, refs: list[str], first: dict, tree: hf.FrameTree) -> tuple:
+    """Return every camera's topic, frame and static transform into the first camera's frame; refuse one not placed."""
+    from hdtfusion.adapters import mcap_io
+
+    for t in refs:
+        if t not in first:
+            raise mcap_io.RecordingError(f"{source}: {t} holds no skeleton that can be decoded")
     base = first[refs[0]].frame_id
     out: list[tuple[str, str, hf.Transform]] = [(refs[0], base, hf.Transform.identity())]
     for t in refs[1:]:
-        if t not in first:
-            raise mcap_io.RecordingError(f"{source}: {t} holds no skeleton that can be decoded")
         frame = first[t].frame_id
-        tree = plan.tree
         if frame not in tree or base not in tree or tree.root(frame) != tree.root(base):
             raise mcap_io.RecordingError(
                 f"{source}: no static transform places {t}'s frame {frame!r} in {base!r} (the first camera's); "
@@ -788,11 +791,9 @@ class _CellJob(_AlignJob):
 
     def __init__(self, rec: Any, plan: _Plan, config: hf.AlignerConfig, *, markers: bool) -> None:
         super().__init__(rec, plan, config, markers=markers, batch=False)
-        import dataclasses
-
         who = dict(plan.operators)
         self.suits = {
-            t: _AlignJob(rec, dataclasses.replace(plan, moving_topic=t, moving_topics=(t,)), config, markers=markers,
+            t: _AlignJob(rec, replaced(plan, moving_topic=t, moving_topics=(t,)), config, markers=markers,
                          batch=False, outputs=suit_topics(t, who.get(t)))
             for t in plan.moving_topics
         }  # fmt: skip

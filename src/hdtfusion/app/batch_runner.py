@@ -184,8 +184,9 @@ def _wellbeing(path: str, out: Path, row: dict, workcell: dict | None, aligned: 
         if operator is None:
             result, physiology, _ = score_recording(path, progress=False)
         else:
-            kinds = {k: v for k, v in operator.topics().items() if k != "inertial"}
-            result, physiology, _ = score_recording(path, moving_topic=operator.inertial, progress=False, kinds=kinds)
+            result, physiology, _ = score_recording(
+                path, moving_topic=operator.inertial, progress=False, kinds=operator.sensor_topics()
+            )
     except HdtfusionError:  # nothing to score: the row keeps its indicator columns NaN
         return
     zones = None

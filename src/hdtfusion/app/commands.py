@@ -470,7 +470,7 @@ def _wellbeing_of_cell(args: argparse.Namespace, folder, operators: tuple, cell=
         with folder:
             for op in operators:
                 slug = op.slug
-                kinds = {k: v for k, v in op.topics().items() if k != "inertial"}
+                kinds = op.sensor_topics()
                 result, physiology, why = score_recording(
                     args.recording, moving_topic=op.inertial, step_s=args.step, progress=not args.quiet,
                     heart=heart, kinds=kinds,

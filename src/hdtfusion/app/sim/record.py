@@ -125,13 +125,8 @@ def _second_camera(session: SimulatedSession):
 
 def _suit(op: SimulatedSession, n: int):
     """Operator ``n``'s suit as ``(stamp, 0, skeleton, topic)`` events, in frame ``xsens<n>``."""
-    from ...skeleton import Skeleton
-
-    topic, frame = operator_topics(n)["inertial"], f"xsens{n}"
-    for k in range(op.inertial_stamps.size):
-        yield (float(op.inertial_stamps[k]), 0,
-               Skeleton(op.inertial_ids, op.inertial_positions[k], float(op.inertial_stamps[k]), frame, system="xsens"),
-               topic)  # fmt: skip
+    topic = operator_topics(n)["inertial"]
+    return ((s.stamp, 0, s, topic) for s in op.inertial_skeletons(f"xsens{n}"))
 
 
 #: The Unix time of the simulated recorder's LSL clock zero (LSL clocks count from the host's boot).

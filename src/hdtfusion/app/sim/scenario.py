@@ -440,13 +440,24 @@ class SimulatedSession:
         cell.flush()
         return [SequenceAlignment.from_steps(steps[n], "depth_camera_link", "xsens") for n in names]
 
-    def inertial_skeletons(self):
-        """Iterate the inertial frames as :class:`~hdtfusion.Skeleton`."""
+    def inertial_skeletons(self, frame_id: str = "xsens"):
+        """Iterate the inertial frames as :class:`~hdtfusion.Skeleton`.
+
+        Parameters
+        ----------
+        frame_id : str
+            The suit's frame (``xsens``; the simulated recording names operator ``n``'s ``xsens<n>``).
+
+        Yields
+        ------
+        Skeleton
+            One inertial frame.
+        """
         from ...skeleton import Skeleton
 
         for k in range(self.inertial_stamps.shape[0]):
             stamp = float(self.inertial_stamps[k])
-            yield Skeleton(self.inertial_ids, self.inertial_positions[k], stamp, "xsens", system="xsens")
+            yield Skeleton(self.inertial_ids, self.inertial_positions[k], stamp, frame_id, system="xsens")
 
     def events(self, until: float | None = None):
         """Both streams merged as they would arrive.
